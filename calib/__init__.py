@@ -1,0 +1,1 @@
+"""Rig calibration through OpenCV: boards, intrinsics, extrinsics in one world frame, colour."""

@@ -1,0 +1,1 @@
+"""Footage: camera back-ends, synchronization, recording, takes, background subtraction (paper Sect. 4)."""

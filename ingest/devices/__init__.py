@@ -1,0 +1,1 @@
+"""Camera back-ends behind one small device protocol (see ``ingest.devices.protocol``)."""

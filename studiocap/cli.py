@@ -1,0 +1,55 @@
+"""The ``studiocap`` console script.
+
+Every subcommand lives in its own module of :mod:`studiocap.commands` with two
+functions: ``add_parser(subparsers)`` and ``run(args) -> int``. A user's mistake
+(a ``ValueError`` or ``OSError``: a bad file, a missing camera, a wrong option) is
+printed as one line naming the file and the problem, with exit status 2; a traceback
+means a bug in studiocap.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+__all__ = ["main", "COMMANDS"]
+
+#: The fixed commands of ../shared/FORMATS.md, in the order ``--help`` lists them.
+COMMANDS = ("demo", "simulate", "calibrate", "record", "ingest", "reconstruct")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="studiocap",
+        description="Human shape and motion from synchronized multi-view studio video.",
+    )
+    parser.add_argument("--version", action="version", version=f"studiocap {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in COMMANDS:
+        mod = importlib.import_module(f"studiocap.commands.{name}")
+        p = mod.add_parser(sub)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except KeyboardInterrupt:
+        print(f"studiocap {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, OSError) as exc:
+        msg = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"studiocap {args.command}: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,434 @@
+"""Pinhole cameras with OpenCV distortion, and the rig file ``rig.toml``.
+
+Conventions (``../shared/FORMATS.md``): world frame right-handed, metres, +Z up.
+Camera frame as OpenCV: x right, y down, z forward; world to camera is
+``X_cam = R @ X_world + t``. Pixel (0, 0) is the centre of the top-left pixel.
+Distortion is OpenCV's ``k1 k2 p1 p2 k3``.
+
+The rig file is a superset of aniposelib's ``calibration.toml``: ``[metadata]`` with
+``format = "studiocap-rig/1"`` and one ``[cam_i]`` section per camera, in rig order.
+Projection goes through ``cv2.projectPoints`` and ray casting through
+``cv2.undistortPoints`` so that studiocap and OpenCV never disagree.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import cv2
+import numpy as np
+
+from .checks import check_array, check_points, check_positive
+
+__all__ = ["Camera", "Rig", "RigFileError", "read_rig", "write_rig", "look_at", "RIG_FORMAT"]
+
+RIG_FORMAT = "studiocap-rig/1"
+
+
+class RigFileError(ValueError):
+    """A rig file that cannot be read: the message names the file and the problem."""
+
+
+@dataclass(frozen=True, eq=False)
+class Camera:
+    """A calibrated pinhole camera with OpenCV distortion.
+
+    Parameters
+    ----------
+    name : str
+        The camera's folder name in a take.
+    size : (2,) int
+        ``(width, height)`` [px].
+    K : (3, 3) float
+        Intrinsic matrix [px].
+    dist : (5,) float
+        Distortion ``k1 k2 p1 p2 k3``.
+    R : (3, 3) float
+        Rotation world -> camera (orthonormal, det +1).
+    t : (3,) float
+        Translation world -> camera [m].
+    color_transform : (3, 4) float or None
+        Affine map of this camera's RGB (0..255) to the rig's reference colour space:
+        ``rgb_ref = A @ [r, g, b, 1]``. ``None`` means identity.
+    """
+
+    name: str
+    size: tuple[int, int]
+    K: np.ndarray
+    dist: np.ndarray = field(default_factory=lambda: np.zeros(5))
+    R: np.ndarray = field(default_factory=lambda: np.eye(3))
+    t: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    color_transform: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"camera name must be a non-empty string, got {self.name!r}")
+        size = tuple(int(s) for s in np.asarray(self.size).ravel())
+        if len(size) != 2 or min(size) <= 0:
+            raise ValueError(f"camera {self.name!r}: size must be (width, height) > 0, got {self.size!r}")
+        K = check_array(self.K, name=f"camera {self.name!r} K", shape=(3, 3))
+        if K[0, 0] <= 0 or K[1, 1] <= 0 or abs(K[2, 2] - 1) > 1e-9 or K[1, 0] or K[2, 0] or K[2, 1]:
+            raise ValueError(f"camera {self.name!r}: K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0")
+        dist = check_array(self.dist, name=f"camera {self.name!r} dist").ravel()
+        if dist.size < 5:
+            dist = np.concatenate([dist, np.zeros(5 - dist.size)])
+        if dist.size != 5:
+            raise ValueError(f"camera {self.name!r}: dist must have 5 values k1 k2 p1 p2 k3, got {dist.size}")
+        R = check_array(self.R, name=f"camera {self.name!r} R")
+        if R.shape == (3,):
+            R = cv2.Rodrigues(R)[0]
+        if R.shape != (3, 3):
+            raise ValueError(f"camera {self.name!r}: R must be (3, 3) or a Rodrigues (3,), got {R.shape}")
+        if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+            raise ValueError(f"camera {self.name!r}: R must be a rotation (orthonormal, det +1)")
+        t = check_array(self.t, name=f"camera {self.name!r} t", shape=(3,))
+        A = None
+        if self.color_transform is not None:
+            A = check_array(self.color_transform, name=f"camera {self.name!r} color_transform", shape=(3, 4))
+        for key, val in (("size", size), ("K", K), ("dist", dist), ("R", R), ("t", t), ("color_transform", A)):
+            if isinstance(val, np.ndarray):
+                val.setflags(write=False)
+            object.__setattr__(self, key, val)
+
+    # -- derived quantities -------------------------------------------------------
+    @property
+    def width(self) -> int:
+        return self.size[0]
+
+    @property
+    def height(self) -> int:
+        return self.size[1]
+
+    @property
+    def rvec(self) -> np.ndarray:
+        """Rodrigues vector of ``R``, ``(3,)``."""
+        return cv2.Rodrigues(np.asarray(self.R))[0].ravel()
+
+    @property
+    def centre(self) -> np.ndarray:
+        """Optical centre in the world, ``(3,)`` [m]: ``-R.T @ t``."""
+        return -self.R.T @ self.t
+
+    @property
+    def forward(self) -> np.ndarray:
+        """Viewing direction (camera +z) in the world, ``(3,)`` unit."""
+        return self.R[2].copy()
+
+    @property
+    def P(self) -> np.ndarray:
+        """Projection matrix ``K [R | t]``, ``(3, 4)`` (ignores distortion)."""
+        return self.K @ np.hstack([self.R, self.t[:, None]])
+
+    @property
+    def has_distortion(self) -> bool:
+        return bool(np.any(self.dist != 0))
+
+    # -- geometry -----------------------------------------------------------------
+    def world_to_camera(self, X: Any) -> np.ndarray:
+        """World points ``(k, 3)`` [m] to camera coordinates ``(k, 3)`` [m]."""
+        X = check_points(X, name="X")
+        return X @ self.R.T + self.t
+
+    def depth(self, X: Any) -> np.ndarray:
+        """Camera z of world points, ``(k,)`` [m] (negative behind the camera)."""
+        return self.world_to_camera(X)[:, 2]
+
+    def project(self, X: Any) -> np.ndarray:
+        """Project world points to pixels with distortion, as ``cv2.projectPoints``.
+
+        Parameters
+        ----------
+        X : (k, 3) float
+            World points [m].
+
+        Returns
+        -------
+        (k, 2) float64
+            Pixel coordinates [px]; points behind the camera still get a value, check
+            :meth:`depth` for visibility.
+        """
+        X = check_points(X, name="X")
+        if len(X) == 0:
+            return np.zeros((0, 2))
+        if not self.has_distortion:
+            Xc = X @ self.R.T + self.t
+            z = Xc[:, 2:3]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                uv = (Xc[:, :2] / z) @ self.K[:2, :2].T + self.K[:2, 2]
+            return uv
+        uv, _ = cv2.projectPoints(X.reshape(-1, 1, 3), self.rvec, self.t, self.K, self.dist)
+        return uv.reshape(-1, 2).astype(np.float64)
+
+    def normalized_rays(self, uv: Any) -> np.ndarray:
+        """Undistorted normalized image coordinates ``(k, 3)`` with z = 1 (camera frame)."""
+        uv = check_points(uv, name="uv", dim=2)
+        if len(uv) == 0:
+            return np.zeros((0, 3))
+        if self.has_distortion:
+            xy = cv2.undistortPoints(uv.reshape(-1, 1, 2), self.K, self.dist).reshape(-1, 2)
+        else:
+            fx, fy, cx, cy, s = self.K[0, 0], self.K[1, 1], self.K[0, 2], self.K[1, 2], self.K[0, 1]
+            y = (uv[:, 1] - cy) / fy
+            x = (uv[:, 0] - cx - s * y) / fx
+            xy = np.stack([x, y], axis=1)
+        return np.hstack([xy, np.ones((len(xy), 1))])
+
+    def rays(self, uv: Any) -> tuple[np.ndarray, np.ndarray]:
+        """World rays through pixels, distortion undone.
+
+        Parameters
+        ----------
+        uv : (k, 2) float
+            Pixel coordinates [px].
+
+        Returns
+        -------
+        origins : (k, 3) float64
+            The camera centre, repeated [m].
+        directions : (k, 3) float64
+            Unit directions in the world.
+        """
+        d = self.normalized_rays(uv) @ self.R  # R.T applied to each row
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        return np.repeat(self.centre[None], len(d), axis=0), d
+
+    def pixel_grid(self) -> np.ndarray:
+        """Centres of all pixels, row-major, ``(h * w, 2)`` [px]."""
+        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
+        return np.stack([u.ravel(), v.ravel()], axis=1)
+
+    def scaled(self, factor: float) -> "Camera":
+        """The same camera imaging at ``factor`` times the resolution (image pyramids).
+
+        Pixel centres stay consistent: ``u' = factor * (u + 0.5) - 0.5``.
+        """
+        f = check_positive(factor, name="factor")
+        w, h = max(1, int(round(self.width * f))), max(1, int(round(self.height * f)))
+        sx, sy = w / self.width, h / self.height
+        K = self.K.copy()
+        K[0] *= sx
+        K[1] *= sy
+        K[0, 2] = sx * (self.K[0, 2] + 0.5) - 0.5
+        K[1, 2] = sy * (self.K[1, 2] + 0.5) - 0.5
+        return replace(self, size=(w, h), K=K)
+
+    def with_pose(self, R: Any, t: Any) -> "Camera":
+        """A copy with another world -> camera pose."""
+        return replace(self, R=np.asarray(R, dtype=float), t=np.asarray(t, dtype=float))
+
+    def apply_color_transform(self, image: Any) -> np.ndarray:
+        """Map an RGB image ``(h, w, 3)`` of this camera to the reference colour space.
+
+        Returns ``(h, w, 3)`` uint8 (clipped); identity if no transform is set.
+        """
+        img = np.asarray(image)
+        if img.ndim != 3 or img.shape[2] != 3:
+            raise ValueError(f"image must have shape (h, w, 3), got {img.shape}")
+        if self.color_transform is None:
+            return img.astype(np.uint8, copy=True)
+        A = self.color_transform
+        out = img.reshape(-1, 3).astype(np.float32) @ A[:, :3].T.astype(np.float32) + A[:, 3].astype(np.float32)
+        return np.clip(out + 0.5, 0, 255).astype(np.uint8).reshape(img.shape)
+
+    def __repr__(self) -> str:
+        fx = self.K[0, 0]
+        c = np.round(self.centre, 3).tolist()
+        return f"Camera({self.name!r}, size={self.size}, fx={fx:.1f}, centre={c})"
+
+
+def look_at(
+    name: str,
+    eye: Any,
+    target: Any,
+    *,
+    size: tuple[int, int],
+    focal_px: float,
+    up: Any = (0.0, 0.0, 1.0),
+    dist: Any = (0.0, 0.0, 0.0, 0.0, 0.0),
+) -> Camera:
+    """A camera at ``eye`` [m] looking at ``target`` [m], image ``up`` roughly world ``up``.
+
+    The principal point is the image centre ``((w - 1) / 2, (h - 1) / 2)``.
+    """
+    eye = check_array(eye, name="eye", shape=(3,))
+    target = check_array(target, name="target", shape=(3,))
+    up = check_array(up, name="up", shape=(3,))
+    z = target - eye
+    if np.linalg.norm(z) < 1e-12:
+        raise ValueError("eye and target must differ")
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-9:
+        raise ValueError("up must not be parallel to the viewing direction")
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    R = np.stack([x, y, z])
+    w, h = size
+    f = check_positive(focal_px, name="focal_px")
+    K = np.array([[f, 0.0, (w - 1) / 2], [0.0, f, (h - 1) / 2], [0.0, 0.0, 1.0]])
+    return Camera(name=name, size=(w, h), K=K, dist=np.asarray(dist, dtype=float), R=R, t=-R @ eye)
+
+
+@dataclass(frozen=True)
+class Rig:
+    """An ordered set of cameras in one world frame.
+
+    Parameters
+    ----------
+    cameras : tuple of Camera
+        In rig order (``cam_0`` first); names must be unique.
+    error_px : float or None
+        RMS reprojection error of the calibration [px], if known.
+    metadata : dict
+        Extra ``[metadata]`` keys kept on a round trip.
+    """
+
+    cameras: tuple[Camera, ...]
+    error_px: float | None = None
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        cams = tuple(self.cameras)
+        if not cams:
+            raise ValueError("a rig needs at least one camera")
+        for c in cams:
+            if not isinstance(c, Camera):
+                raise TypeError(f"rig cameras must be Camera objects, got {type(c).__name__}")
+        names = [c.name for c in cams]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"camera names must be unique, repeated: {dup}")
+        object.__setattr__(self, "cameras", cams)
+
+    @property
+    def names(self) -> list[str]:
+        return [c.name for c in self.cameras]
+
+    def __len__(self) -> int:
+        return len(self.cameras)
+
+    def __iter__(self) -> Iterator[Camera]:
+        return iter(self.cameras)
+
+    def __getitem__(self, key: int | str) -> Camera:
+        if isinstance(key, str):
+            for c in self.cameras:
+                if c.name == key:
+                    return c
+            raise KeyError(f"no camera named {key!r} in the rig (cameras: {self.names})")
+        return self.cameras[key]
+
+    def scaled(self, factor: float) -> "Rig":
+        """Every camera at ``factor`` times the resolution; see :meth:`Camera.scaled`."""
+        return replace(self, cameras=tuple(c.scaled(factor) for c in self.cameras))
+
+    def subset(self, names: Sequence[str]) -> "Rig":
+        return replace(self, cameras=tuple(self[n] for n in names))
+
+
+def _need(section: dict, key: str, path: str, sec: str) -> Any:
+    if key not in section:
+        raise RigFileError(f"{path}: [{sec}] lacks the key {key!r}")
+    return section[key]
+
+
+def read_rig(path: str | os.PathLike) -> Rig:
+    """Read a ``rig.toml`` (also plain aniposelib ``calibration.toml`` files).
+
+    Raises
+    ------
+    RigFileError
+        Naming the file and the problem: missing file, bad TOML, unknown format
+        version, missing keys, wrong shapes.
+    """
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except FileNotFoundError:
+        raise RigFileError(f"{path}: no such rig file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise RigFileError(f"{path}: not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise RigFileError(f"{path}: cannot read: {exc}") from None
+    meta = dict(data.get("metadata", {}))
+    fmt = meta.get("format")
+    if fmt is not None:
+        kind, _, major = str(fmt).partition("/")
+        if kind != "studiocap-rig":
+            raise RigFileError(f"{path}: metadata.format is {fmt!r}, not a studiocap-rig")
+        if major.split(".")[0] != "1":
+            raise RigFileError(f"{path}: rig format version {fmt!r} is not supported (this studiocap reads studiocap-rig/1)")
+    keys = [k for k in data if k.startswith("cam_")]
+    try:
+        keys.sort(key=lambda k: int(k[4:]))
+    except ValueError:
+        raise RigFileError(f"{path}: camera sections must be named cam_0 .. cam_n, got {keys}") from None
+    if not keys:
+        raise RigFileError(f"{path}: no [cam_i] sections")
+    if [int(k[4:]) for k in keys] != list(range(len(keys))):
+        raise RigFileError(f"{path}: camera sections must be numbered cam_0 .. cam_{len(keys) - 1} without gaps, got {keys}")
+    cams = []
+    for k in keys:
+        s = data[k]
+        try:
+            cams.append(
+                Camera(
+                    name=str(_need(s, "name", path, k)),
+                    size=tuple(_need(s, "size", path, k)),
+                    K=np.asarray(_need(s, "matrix", path, k), dtype=float),
+                    dist=np.asarray(_need(s, "distortions", path, k), dtype=float),
+                    R=cv2.Rodrigues(check_array(_need(s, "rotation", path, k), name="rotation", shape=(3,)))[0],
+                    t=np.asarray(_need(s, "translation", path, k), dtype=float),
+                    color_transform=None if "color_transform" not in s else np.asarray(s["color_transform"], dtype=float),
+                )
+            )
+        except RigFileError:
+            raise
+        except (ValueError, TypeError) as exc:
+            raise RigFileError(f"{path}: [{k}] {exc}") from None
+    error = meta.pop("error_px", None)
+    meta.pop("format", None)
+    try:
+        return Rig(cameras=tuple(cams), error_px=None if error is None else float(error), metadata=meta)
+    except ValueError as exc:
+        raise RigFileError(f"{path}: {exc}") from None
+
+
+def _floats(a: np.ndarray) -> Any:
+    return np.asarray(a, dtype=float).tolist()
+
+
+def write_rig(rig: Rig, path: str | os.PathLike) -> None:
+    """Write ``rig`` as ``rig.toml`` (atomically: a temporary file renamed into place)."""
+    import tomli_w
+
+    if not isinstance(rig, Rig):
+        raise TypeError(f"rig must be a Rig, got {type(rig).__name__}")
+    meta: dict[str, Any] = {"format": RIG_FORMAT, "units": "m", "up": "+z"}
+    meta.update({k: v for k, v in rig.metadata.items() if k not in ("format", "error_px")})
+    if rig.error_px is not None and math.isfinite(rig.error_px):
+        meta["error_px"] = float(rig.error_px)
+    doc: dict[str, Any] = {"metadata": meta}
+    for i, c in enumerate(rig.cameras):
+        sec: dict[str, Any] = {
+            "name": c.name,
+            "size": [int(c.size[0]), int(c.size[1])],
+            "matrix": _floats(c.K),
+            "distortions": _floats(c.dist),
+            "rotation": _floats(c.rvec),
+            "translation": _floats(c.t),
+        }
+        if c.color_transform is not None:
+            sec["color_transform"] = _floats(c.color_transform)
+        doc[f"cam_{i}"] = sec
+    path = os.fspath(path)
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "wb") as f:
+        tomli_w.dump(doc, f)
+    os.replace(tmp, path)

@@ -1,0 +1,1 @@
+"""Silhouette analysis-by-synthesis fitting of Sect. 6: skeleton adaptation, pose, spatio-temporal FFD."""

@@ -1,0 +1,1 @@
+"""Dynamic shape refinement of Sect. 7: seed displacements and Laplace interpolation of patches."""
