@@ -25,7 +25,7 @@ import numpy as np
 
 from .checks import check_array, check_points, check_positive
 
-__all__ = ["Camera", "Rig", "RigFileError", "read_rig", "write_rig", "look_at", "RIG_FORMAT"]
+__all__ = ["Camera", "Rig", "RigFileError", "read_rig", "write_rig", "look_at", "apply_affine_color", "RIG_FORMAT"]
 
 RIG_FORMAT = "studiocap-rig/1"
 
@@ -226,19 +226,36 @@ class Camera:
 
         Returns ``(h, w, 3)`` uint8 (clipped); identity if no transform is set.
         """
-        img = np.asarray(image)
-        if img.ndim != 3 or img.shape[2] != 3:
-            raise ValueError(f"image must have shape (h, w, 3), got {img.shape}")
         if self.color_transform is None:
-            return img.astype(np.uint8, copy=True)
-        A = self.color_transform
-        out = img.reshape(-1, 3).astype(np.float32) @ A[:, :3].T.astype(np.float32) + A[:, 3].astype(np.float32)
-        return np.clip(out + 0.5, 0, 255).astype(np.uint8).reshape(img.shape)
+            return apply_affine_color(image, np.hstack([np.eye(3), np.zeros((3, 1))]))
+        return apply_affine_color(image, self.color_transform)
 
     def __repr__(self) -> str:
         fx = self.K[0, 0]
         c = np.round(self.centre, 3).tolist()
         return f"Camera({self.name!r}, size={self.size}, fx={fx:.1f}, centre={c})"
+
+
+def apply_affine_color(image: Any, A: Any) -> np.ndarray:
+    """Apply a 3x4 affine colour map to an RGB image: ``rgb' = A @ [r, g, b, 1]``.
+
+    Parameters
+    ----------
+    image : (h, w, 3) uint8 or float
+        RGB values on the 0..255 scale.
+    A : (3, 4) float
+
+    Returns
+    -------
+    (h, w, 3) uint8
+        Rounded and clipped to 0..255.
+    """
+    img = np.asarray(image)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"image must have shape (h, w, 3), got {img.shape}")
+    A = check_array(A, name="A", shape=(3, 4)).astype(np.float32)
+    out = img.reshape(-1, 3).astype(np.float32) @ A[:, :3].T + A[:, 3]
+    return np.clip(out + 0.5, 0, 255).astype(np.uint8).reshape(img.shape)
 
 
 def look_at(

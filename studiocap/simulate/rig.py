@@ -13,7 +13,7 @@ import numpy as np
 from toolkit.camera import Camera, Rig, look_at
 from toolkit.checks import check_int, check_positive
 
-__all__ = ["studio_rig"]
+__all__ = ["studio_rig", "color_responses", "invert_color_response"]
 
 
 def studio_rig(
@@ -70,3 +70,35 @@ def studio_rig(
         dist[0] *= 1 + gen.uniform(-0.1, 0.1)
         cams.append(look_at(f"c{i}", eye, aim, size=tuple(size), focal_px=focal * (1 + gen.uniform(-0.01, 0.01)), dist=dist))
     return Rig(cameras=tuple(cams))
+
+
+def color_responses(
+    n_cameras: int, *, strength: float = 1.0, rng: np.random.Generator | int | None = 0
+) -> np.ndarray:
+    """Per-camera colour responses of the virtual studio: gain and offset per channel.
+
+    A camera records ``rgb_cam = A @ [rgb_true, 1]`` (then clipped and quantized) with
+    ``A = [diag(gain) | offset]``; gains within about +-15 %, offsets within about
+    +-12 levels (for ``strength`` 1). Camera responses of a real studio differ this much
+    before colour calibration (Sect. 4).
+
+    Returns
+    -------
+    (n_cameras, 3, 4) float64
+    """
+    from toolkit.checks import check_rng
+
+    gen = check_rng(rng)
+    n = check_int(n_cameras, name="n_cameras", minimum=1)
+    A = np.zeros((n, 3, 4))
+    for i in range(n):
+        A[i, :, :3] = np.diag(1.0 + strength * gen.uniform(-0.15, 0.15, 3))
+        A[i, :, 3] = strength * gen.uniform(-12.0, 12.0, 3)
+    return A
+
+
+def invert_color_response(A: np.ndarray) -> np.ndarray:
+    """The 3x4 affine map that undoes ``A`` (camera colour -> true colour)."""
+    A = np.asarray(A, dtype=float)
+    M = np.linalg.inv(A[:, :3])
+    return np.hstack([M, -(M @ A[:, 3])[:, None]])
