@@ -40,17 +40,17 @@ if [ -x .venv/bin/python ] && [ "$(cat .venv/.studiocap-stamp 2>/dev/null)" = "$
   exit 0   # current
 fi
 [ -x .venv/bin/python ] || { log "creating .venv"; "$PY" -m venv .venv; }
-pip=(.venv/bin/python -m pip --disable-pip-version-check -q)
+pip() { .venv/bin/python -m pip --disable-pip-version-check -q "$@" 2> >(grep -v -e "is ignored: it is neither" -e BuildBackendWarning >&2); }
 log "installing studiocap and its dependencies into .venv (first time: a few minutes)"
-"${pip[@]}" install --upgrade pip setuptools wheel >/dev/null
+pip install --upgrade pip setuptools wheel >/dev/null
 extras="test,gentl,v4l2,video"
 # The Aravis back-end needs PyGObject, which builds against the system's
 # girepository-1.0 (3.51+ needs girepository-2.0, which Debian 12 lacks).
 if pkg-config --exists gobject-introspection-1.0 cairo 2>/dev/null; then extras="$extras,aravis"; fi
-"${pip[@]}" install -e ".[${extras}]"
+pip install -e ".[${extras}]"
 # aniposelib (interoperability tests only) pins the GUI build of OpenCV and JAX; its
 # code needs neither, so it is installed without them to keep one cv2 in the venv.
-"${pip[@]}" install --no-deps "aniposelib==0.8.0"
-"${pip[@]}" install numba toml tqdm pandas
+pip install --no-deps "aniposelib==0.8.0"
+pip install numba toml tqdm pandas
 echo "$stamp_want" > .venv/.studiocap-stamp
 log "ready: .venv/bin/studiocap"

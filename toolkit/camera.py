@@ -29,6 +29,9 @@ __all__ = ["Camera", "Rig", "RigFileError", "read_rig", "write_rig", "look_at", 
 
 RIG_FORMAT = "studiocap-rig/1"
 
+# Undistortion to 1e-10 px (reprojection error), at most 50 iterations.
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
+
 
 class RigFileError(ValueError):
     """A rig file that cannot be read: the message names the file and the problem."""
@@ -45,7 +48,8 @@ class Camera:
     size : (2,) int
         ``(width, height)`` [px].
     K : (3, 3) float
-        Intrinsic matrix [px].
+        Intrinsic matrix ``[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`` [px] (no skew: OpenCV's
+        projection ignores it).
     dist : (5,) float
         Distortion ``k1 k2 p1 p2 k3``.
     R : (3, 3) float
@@ -68,12 +72,19 @@ class Camera:
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"camera name must be a non-empty string, got {self.name!r}")
-        size = tuple(int(s) for s in np.asarray(self.size).ravel())
+        try:
+            size = tuple(int(s) for s in check_array(self.size, name="size", shape=(2,), dtype=np.int64))
+        except (ValueError, TypeError):
+            size = ()
         if len(size) != 2 or min(size) <= 0:
             raise ValueError(f"camera {self.name!r}: size must be (width, height) > 0, got {self.size!r}")
         K = check_array(self.K, name=f"camera {self.name!r} K", shape=(3, 3))
         if K[0, 0] <= 0 or K[1, 1] <= 0 or abs(K[2, 2] - 1) > 1e-9 or K[1, 0] or K[2, 0] or K[2, 1]:
-            raise ValueError(f"camera {self.name!r}: K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0")
+            raise ValueError(f"camera {self.name!r}: K must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0")
+        if K[0, 1]:
+            # cv2.projectPoints and cv2.undistortPoints ignore K[0, 1]: a skewed K
+            # would make studiocap and OpenCV (and aniposelib) disagree.
+            raise ValueError(f"camera {self.name!r}: K must have zero skew K[0, 1] (OpenCV ignores it), got {K[0, 1]!r}")
         dist = check_array(self.dist, name=f"camera {self.name!r} dist").ravel()
         if dist.size < 5:
             dist = np.concatenate([dist, np.zeros(5 - dist.size)])
@@ -149,20 +160,28 @@ class Camera:
         Returns
         -------
         (k, 2) float64
-            Pixel coordinates [px]; points behind the camera still get a value, check
-            :meth:`depth` for visibility.
+            Pixel coordinates [px]; points behind the camera still get a value (as
+            from OpenCV), check :meth:`depth` for visibility.
         """
         X = check_points(X, name="X")
-        if len(X) == 0:
-            return np.zeros((0, 2))
-        if not self.has_distortion:
-            Xc = X @ self.R.T + self.t
-            z = Xc[:, 2:3]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                uv = (Xc[:, :2] / z) @ self.K[:2, :2].T + self.K[:2, 2]
-            return uv
-        uv, _ = cv2.projectPoints(X.reshape(-1, 1, 3), self.rvec, self.t, self.K, self.dist)
-        return uv.reshape(-1, 2).astype(np.float64)
+        # The OpenCV model written out in numpy (cv2.projectPoints costs ~5x more on
+        # the fitting's per-evaluation vertex counts); tests check it against
+        # cv2.projectPoints. Like OpenCV, a point with z == 0 is divided by 1.
+        Xc = X @ self.R.T + self.t
+        z = Xc[:, 2]
+        iz = np.divide(1.0, z, out=np.ones_like(z), where=z != 0)
+        x = Xc[:, 0] * iz
+        y = Xc[:, 1] * iz
+        if self.has_distortion:
+            k1, k2, p1, p2, k3 = self.dist
+            r2 = x * x + y * y
+            radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            xy2 = 2.0 * x * y
+            xd = x * radial + p1 * xy2 + p2 * (r2 + 2.0 * x * x)
+            yd = y * radial + p1 * (r2 + 2.0 * y * y) + p2 * xy2
+            x, y = xd, yd
+        K = self.K
+        return np.stack([K[0, 0] * x + K[0, 2], K[1, 1] * y + K[1, 2]], axis=1)
 
     def normalized_rays(self, uv: Any) -> np.ndarray:
         """Undistorted normalized image coordinates ``(k, 3)`` with z = 1 (camera frame)."""
@@ -170,12 +189,11 @@ class Camera:
         if len(uv) == 0:
             return np.zeros((0, 3))
         if self.has_distortion:
-            xy = cv2.undistortPoints(uv.reshape(-1, 1, 2), self.K, self.dist).reshape(-1, 2)
+            # cv2's default is a fixed 5 iterations, which leaves ~0.3 px of error in
+            # the corners of a moderately distorted image: iterate to convergence.
+            xy = cv2.undistortPoints(uv.reshape(-1, 1, 2), self.K, self.dist, criteria=_UNDISTORT_CRITERIA).reshape(-1, 2)
         else:
-            fx, fy, cx, cy, s = self.K[0, 0], self.K[1, 1], self.K[0, 2], self.K[1, 2], self.K[0, 1]
-            y = (uv[:, 1] - cy) / fy
-            x = (uv[:, 0] - cx - s * y) / fx
-            xy = np.stack([x, y], axis=1)
+            xy = (uv - self.K[:2, 2]) / np.diag(self.K)[:2]
         return np.hstack([xy, np.ones((len(xy), 1))])
 
     def rays(self, uv: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -446,6 +464,10 @@ def write_rig(rig: Rig, path: str | os.PathLike) -> None:
         doc[f"cam_{i}"] = sec
     path = os.fspath(path)
     tmp = f"{path}.tmp{os.getpid()}"
-    with open(tmp, "wb") as f:
-        tomli_w.dump(doc, f)
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            tomli_w.dump(doc, f)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)

@@ -86,6 +86,8 @@ def check_array(
         raise TypeError(f"{name} must be a numeric array: {exc}") from None
     if raw.dtype == object or not (np.issubdtype(raw.dtype, np.number) or raw.dtype == bool):
         raise TypeError(f"{name} must be a numeric array, got dtype {raw.dtype}")
+    if np.issubdtype(raw.dtype, np.complexfloating):  # numpy would drop the imaginary part
+        raise TypeError(f"{name} must be real, got dtype {raw.dtype}")
     target = np.dtype(dtype)
     if np.issubdtype(target, np.integer) and np.issubdtype(raw.dtype, np.floating):
         if raw.size and (not np.all(np.isfinite(raw)) or np.any(raw != np.round(raw))):

@@ -1,18 +1,74 @@
-"""``studiocap reconstruct``: not yet available (placeholder until its issue lands)."""
+"""``studiocap reconstruct TAKE --out OUT [--frames A:B] [--no-refine]``.
+
+Shape and motion of the actor of a take by silhouette fitting (Sect. 6), then the
+dynamic refinement (Sect. 7) unless ``--no-refine``; writes the reconstruction output
+folder of FORMATS.md (``body.json``, ``poses.json``, ``meshes_stc/``, ``meshes/``,
+``report.json``). With ``--no-refine`` ``meshes/`` holds the silhouette-fit (STC)
+meshes, the same as ``meshes_stc/``, and ``report.json`` says so.
+"""
 
 from __future__ import annotations
 
 import argparse
 
-from ._common import not_yet_available
+from ._common import parse_frames
 
 __all__ = ["add_parser", "run"]
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("reconstruct", help="(not yet available)", description="Not yet available.")
+    p = sub.add_parser(
+        "reconstruct",
+        help="shape and motion of the actor of a take (silhouette fit, then refinement)",
+        description=(
+            "Reconstruct the actor of a take: skeleton adaptation on the init frames, pose per "
+            "frame, spatio-temporal FFD on K key frames (Sect. 6), dynamic refinement (Sect. 7). "
+            "Writes body.json, poses.json, meshes_stc/, meshes/ and report.json under OUT."
+        ),
+    )
+    p.add_argument("take", metavar="TAKE", help="the take folder (take.toml, rig.toml, images/, masks/ or background/)")
+    p.add_argument("--out", required=True, metavar="OUT", help="output folder (created)")
+    p.add_argument("--frames", type=parse_frames, default=None, metavar="A:B",
+                   help="half-open range of frames to write (default: all)")
+    p.add_argument("--no-refine", action="store_true",
+                   help="skip the dynamic refinement; meshes/ then holds the silhouette-fit meshes")
+    p.add_argument("--overlays", action="store_true",
+                   help="write OUT/overlays/<cam>/<frame>.png: fitted silhouette over the image, XOR pixels coloured")
+    p.add_argument("--resolution", type=int, default=None, help="body model resolution (default 24)")
+    p.add_argument("--fit-px", type=int, default=None,
+                   help="finest fitting level: the first pyramid level at most this wide (default 512)")
+    p.add_argument("--key-frames", type=int, default=None, metavar="K", help="key frames of the spatio-temporal FFD (default 5)")
+    p.add_argument("--stc-iterations", type=int, default=None, help="rounds of FFD fit and re-posing (default 1)")
+    p.add_argument("--skeleton-iterations", type=int, default=None, help="rounds of the skeleton adaptation (default 3)")
+    p.add_argument("--method", choices=("bobyqa", "sbplx", "neldermead", "lbfgs"), default=None,
+                   help="optimizer (default bobyqa; lbfgs uses numerical gradients of the distance-weighted XOR)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    return not_yet_available(args)
+    import sys
+    from dataclasses import replace
+
+    from ..reconstruct import FitConfig, reconstruct_take
+
+    cfg = FitConfig()
+    numbers = (
+        ("--resolution", "resolution", args.resolution),
+        ("--fit-px", "fit_px", args.fit_px),
+        ("--key-frames", "k", args.key_frames),
+        ("--stc-iterations", "stc_iterations", args.stc_iterations),
+        ("--skeleton-iterations", "skeleton_iterations", args.skeleton_iterations),
+    )
+    for flag, key, v in numbers:
+        if v is not None:
+            if v < 1:
+                raise ValueError(f"{flag} must be >= 1, got {v}")
+            cfg = replace(cfg, **{key: v})
+    if args.method is not None:
+        cfg = replace(cfg, method=args.method)
+    progress = None if args.quiet else (lambda msg: print(f"[reconstruct] {msg}", file=sys.stderr, flush=True))
+    res = reconstruct_take(args.take, args.out, frames=args.frames, refine=not args.no_refine, overlays=args.overlays,
+                           config=cfg, progress=progress)
+    print(f"studiocap reconstruct: wrote {len(res.frames)} frames to {res.out}")
+    return 0

@@ -1,18 +1,67 @@
-"""``studiocap record``: not yet available (placeholder until its issue lands)."""
+"""``studiocap record SOURCE --out TAKE --seconds S [--fps F] [--size WxH]``: record a take.
+
+SOURCE is ``sim:N`` (N simulated cameras on a hardware trigger line),
+``aravis:ID[,ID...]`` (Aravis cameras; ``fake:NAME`` for an in-process fake),
+``gentl:CTI_PATH`` (every device of a GenTL producer), ``v4l2:/dev/videoN[,...]`` or
+``files:DIR``. See :func:`ingest.record.record`. Without ``--rig`` the take gets a
+placeholder rig (cameras on a circle, not a calibration; the rig's metadata says so).
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
 
-from ._common import not_yet_available
+from ._common import parse_size
 
 __all__ = ["add_parser", "run"]
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("record", help="(not yet available)", description="Not yet available.")
+    p = sub.add_parser(
+        "record",
+        help="record synchronized cameras into a take",
+        description="Record synchronized cameras into a take folder (images/, take.toml with a [sync] summary, "
+                    "sync.csv, sync.png). Every dropped frame is recorded: it has no file and is counted in "
+                    "take.toml's [sync] dropped.",
+    )
+    p.add_argument("source", metavar="SOURCE",
+                   help="sim:N | aravis:ID[,ID...] (fake:NAME for a fake camera) | gentl:CTI_PATH | "
+                        "v4l2:/dev/videoN[,...] | files:DIR")
+    p.add_argument("--out", required=True, metavar="TAKE", help="take folder to write")
+    p.add_argument("--seconds", required=True, type=float, metavar="S", help="length of the take [s]")
+    p.add_argument("--fps", type=float, default=None, metavar="F", help="frame rate [1/s] (default: 25, or the device's)")
+    p.add_argument("--size", type=parse_size, default=None, metavar="WxH", help="image size [px] (default: the device's; sim 1004x1004)")
+    p.add_argument("--rig", default=None, metavar="RIG_TOML", help="the studio's rig.toml (default: a placeholder rig)")
+    p.add_argument("--format", choices=("jpg", "png"), default="jpg",
+                   help="image files: jpg (default; keeps up with 8 cameras at 1004x1004 on 2 cores) or png (lossless, slow)")
+    p.add_argument("--quality", type=int, default=95, help="JPEG quality 0..100 (default 95)")
+    p.add_argument("--sync", choices=("frame_id", "timestamp"), default="frame_id",
+                   help="group frames into sets by trigger / frame id (default) or by timestamp")
+    p.add_argument("--tolerance", type=float, default=0.25, help="matching tolerance [frame periods] (default 0.25)")
+    p.add_argument("--writers", type=int, default=2, help="writer threads (default 2)")
+    p.add_argument("--software-trigger", action="store_true", help="software-trigger every camera once per period")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing take at --out")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    return not_yet_available(args)
+    from ingest.record import open_source, record
+    from toolkit.camera import read_rig
+
+    if not args.seconds > 0:
+        raise ValueError(f"--seconds must be > 0, got {args.seconds}")
+    if args.fps is not None and not args.fps > 0:
+        raise ValueError(f"--fps must be > 0, got {args.fps}")
+    rig = read_rig(args.rig) if args.rig else None
+    devices = open_source(args.source, fps=args.fps, size=args.size)
+    fps = args.fps or getattr(devices[0], "fps", None) or 25.0
+    r = record(devices, args.out, seconds=args.seconds, fps=float(fps), rig=rig, by=args.sync, tolerance=args.tolerance,
+               image_ext="." + args.format, jpeg_quality=args.quality, n_writers=args.writers,
+               software_trigger=args.software_trigger, overwrite=args.overwrite, progress=not args.quiet)
+    dropped = sum(r.dropped.values())
+    print(f"studiocap record: {args.out}: {r.frames} frame sets x {len(r.dropped)} cameras, {r.written} images written, "
+          f"{dropped} dropped ({', '.join(f'{c} {n}' for c, n in r.dropped.items() if n) or 'none'}), "
+          f"max skew {r.sync.max_skew_ms:.3f} ms", file=sys.stdout)
+    return 0

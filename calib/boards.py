@@ -1,0 +1,391 @@
+"""Calibration boards: the ``board.toml`` file, corner positions, a colour chart, the printed image.
+
+A board is a plane with a chessboard or a ChArUco pattern (FORMATS.md ``board.toml``)
+and, optionally, a colour chart printed beside the pattern (keys ``chart_*`` added to
+``board.toml``) so that colour calibration (Sect. 4) sees more than black and white.
+
+Board frame (OpenCV's): origin at the top-left outer corner of the pattern, x along
+``squares_x``, y along ``squares_y`` (down the printed page), z into the board (away
+from someone looking at the printed side); metres. Inner corner ``(i, j)`` (0-based)
+is at ``((i + 1) * s, (j + 1) * s, 0)`` with ``s = square_length_m``; its id is
+``j * (squares_x - 1) + i``, for ChArUco as in ``cv2.aruco.CharucoBoard`` and for a
+chessboard in the row-major order of ``cv2.findChessboardCorners``.
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import cv2
+import numpy as np
+
+from toolkit.checks import check_choice, check_int, check_positive
+
+__all__ = [
+    "BOARD_FORMAT",
+    "BoardFileError",
+    "ColorChart",
+    "Board",
+    "BoardTexture",
+    "COLORCHECKER24_SRGB",
+    "read_board",
+    "write_board",
+    "board_texture",
+    "PAPER_RGB",
+    "INK_RGB",
+]
+
+BOARD_FORMAT = "studiocap-board/1"
+
+#: sRGB values (0..255) of the 24 patches of the classic colour checker, row by row
+#: (BabelColor's published averages, rounded).
+COLORCHECKER24_SRGB = np.array(
+    [
+        [115, 82, 68], [194, 150, 130], [98, 122, 157], [87, 108, 67], [133, 128, 177], [103, 189, 170],
+        [214, 126, 44], [80, 91, 166], [193, 90, 99], [94, 60, 108], [157, 188, 64], [224, 163, 46],
+        [56, 61, 150], [70, 148, 73], [175, 54, 60], [231, 199, 31], [187, 86, 149], [8, 133, 161],
+        [243, 243, 242], [200, 200, 200], [160, 160, 160], [122, 122, 121], [85, 85, 85], [52, 52, 52],
+    ],
+    dtype=np.uint8,
+)
+
+#: Rendered albedo of the printed board as seen under the studio light: paper and ink
+#: are not 255 and 0, which keeps simulated cameras with gains > 1 out of saturation.
+PAPER_RGB = 205.0
+INK_RGB = 30.0
+
+
+class BoardFileError(ValueError):
+    """A ``board.toml`` that cannot be read: the message names the file and the problem."""
+
+
+@dataclass(frozen=True)
+class ColorChart:
+    """A grid of coloured patches printed on the board plane.
+
+    Parameters
+    ----------
+    origin_m : (2,) float
+        Board-frame position of the chart's top-left corner [m].
+    patch_m : float
+        Side of one square patch [m].
+    gap_m : float
+        Space between neighbouring patches [m].
+    columns, rows : int
+        Patches along board x and board y; patch ``r * columns + c`` has colour
+        ``colors[r * columns + c]``.
+    colors : (columns * rows, 3) uint8
+        sRGB of each patch (default: the 24 patches of the classic colour checker).
+    """
+
+    origin_m: tuple[float, float]
+    patch_m: float
+    gap_m: float = 0.0
+    columns: int = 6
+    rows: int = 4
+    colors: np.ndarray = field(default_factory=lambda: COLORCHECKER24_SRGB.copy())
+
+    def __post_init__(self) -> None:
+        check_positive(self.patch_m, name="chart patch_m")
+        if self.gap_m < 0:
+            raise ValueError(f"chart gap_m must be >= 0, got {self.gap_m}")
+        check_int(self.columns, name="chart columns", minimum=1)
+        check_int(self.rows, name="chart rows", minimum=1)
+        colors = np.asarray(self.colors)
+        if colors.shape != (self.columns * self.rows, 3):
+            raise ValueError(f"chart colors must have shape ({self.columns * self.rows}, 3), got {colors.shape}")
+        object.__setattr__(self, "colors", colors.astype(np.uint8))
+        object.__setattr__(self, "origin_m", (float(self.origin_m[0]), float(self.origin_m[1])))
+
+    @property
+    def n_patches(self) -> int:
+        return self.columns * self.rows
+
+    def patch_centres(self) -> np.ndarray:
+        """Board-frame centres of the patches, ``(n_patches, 3)`` [m] (z = 0)."""
+        c, r = np.meshgrid(np.arange(self.columns), np.arange(self.rows))
+        step = self.patch_m + self.gap_m
+        x = self.origin_m[0] + c.ravel() * step + self.patch_m / 2
+        y = self.origin_m[1] + r.ravel() * step + self.patch_m / 2
+        return np.stack([x, y, np.zeros_like(x)], axis=1)
+
+    @property
+    def extent_m(self) -> tuple[float, float]:
+        """Width and height of the whole chart [m]."""
+        step = self.patch_m + self.gap_m
+        return self.columns * step - self.gap_m, self.rows * step - self.gap_m
+
+
+@dataclass(frozen=True)
+class Board:
+    """A calibration board (FORMATS.md ``board.toml``).
+
+    Parameters
+    ----------
+    type : {'charuco', 'chessboard'}
+    squares_x, squares_y : int
+        Squares along board x and y (>= 3 and >= 2; a chessboard has
+        ``(squares_x - 1) x (squares_y - 1)`` inner corners).
+    square_length_m : float
+        Side of one square [m].
+    marker_length_m : float or None
+        Side of an ArUco marker [m] (ChArUco only, < ``square_length_m``).
+    dictionary : str
+        OpenCV predefined dictionary name (ChArUco only), e.g. ``"DICT_5X5_100"``.
+    chart : ColorChart or None
+        A colour chart printed on the same plane, if any.
+    """
+
+    type: str
+    squares_x: int
+    squares_y: int
+    square_length_m: float
+    marker_length_m: float | None = None
+    dictionary: str = "DICT_5X5_100"
+    chart: ColorChart | None = None
+
+    def __post_init__(self) -> None:
+        check_choice(self.type, ("charuco", "chessboard"), name="type")
+        check_int(self.squares_x, name="squares_x", minimum=3)
+        check_int(self.squares_y, name="squares_y", minimum=3 if self.type == "chessboard" else 2)
+        check_positive(self.square_length_m, name="square_length_m")
+        if self.type == "charuco":
+            if self.marker_length_m is None:
+                raise ValueError("marker_length_m is required for a charuco board")
+            m = check_positive(self.marker_length_m, name="marker_length_m")
+            if m >= self.square_length_m:
+                raise ValueError(
+                    f"marker_length_m must be < square_length_m ({self.square_length_m}), got {self.marker_length_m}"
+                )
+            if not self.dictionary.startswith("DICT_") or not hasattr(cv2.aruco, self.dictionary):
+                raise ValueError(f"dictionary must be an OpenCV predefined dictionary name like 'DICT_5X5_100', got {self.dictionary!r}")
+            n_markers = (self.squares_x * self.squares_y) // 2
+            if n_markers > self.aruco_dictionary().bytesList.shape[0]:
+                raise ValueError(f"dictionary {self.dictionary} has fewer markers than the board needs ({n_markers})")
+
+    # -- geometry ---------------------------------------------------------------
+    @property
+    def n_corners(self) -> int:
+        """Number of inner corners (ids ``0 .. n_corners - 1``)."""
+        return (self.squares_x - 1) * (self.squares_y - 1)
+
+    @property
+    def pattern_size(self) -> tuple[int, int]:
+        """Inner corners ``(columns, rows)``, as ``cv2.findChessboardCorners`` takes them."""
+        return self.squares_x - 1, self.squares_y - 1
+
+    def corner_points(self) -> np.ndarray:
+        """Board-frame positions of all inner corners by id, ``(n_corners, 3)`` [m]."""
+        i, j = np.meshgrid(np.arange(self.squares_x - 1), np.arange(self.squares_y - 1))
+        s = self.square_length_m
+        return np.stack([(i.ravel() + 1) * s, (j.ravel() + 1) * s, np.zeros(i.size)], axis=1)
+
+    @property
+    def extent_m(self) -> tuple[float, float]:
+        """Width and height of the pattern [m]."""
+        return self.squares_x * self.square_length_m, self.squares_y * self.square_length_m
+
+    def square_centres(self) -> tuple[np.ndarray, np.ndarray]:
+        """Board-frame centres of the plain (marker-free) black squares and of the white squares.
+
+        Returns ``(black (k, 3), white (m, 3))`` [m]. For ChArUco the white squares carry
+        markers, so only the corners of a white square outside its marker are plain; the
+        centres returned for white squares are then the midpoints between marker edge and
+        square edge (left side), still paper white.
+        """
+        s = self.square_length_m
+        i, j = np.meshgrid(np.arange(self.squares_x), np.arange(self.squares_y))
+        i, j = i.ravel(), j.ravel()
+        black = self._is_black(i, j)
+        cx, cy = (i + 0.5) * s, (j + 0.5) * s
+        pts_b = np.stack([cx[black], cy[black], np.zeros(black.sum())], axis=1)
+        wx = cx[~black]
+        if self.type == "charuco":
+            margin = (s - float(self.marker_length_m)) / 2
+            wx = i[~black] * s + margin / 2
+        pts_w = np.stack([wx, cy[~black], np.zeros((~black).sum())], axis=1)
+        return pts_b, pts_w
+
+    def _is_black(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        if self.type == "chessboard":
+            return (i + j) % 2 == 0
+        # Which ChArUco squares are black depends on OpenCV's layout rules (legacy or
+        # not, parity of squares_y): read it off the generated image, at a pixel near a
+        # square's corner, which a marker never covers.
+        p = 64
+        img = self.pattern_image(px_per_square=p)
+        return img[j * p + 1, i * p + 1] < 128
+
+    # -- OpenCV objects ---------------------------------------------------------
+    def aruco_dictionary(self) -> Any:
+        return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
+
+    def charuco_board(self) -> Any:
+        """The ``cv2.aruco.CharucoBoard`` of this board (ChArUco only)."""
+        if self.type != "charuco":
+            raise ValueError(f"board type is {self.type!r}, not 'charuco'")
+        return cv2.aruco.CharucoBoard(
+            (self.squares_x, self.squares_y), self.square_length_m, float(self.marker_length_m), self.aruco_dictionary()
+        )
+
+    def pattern_image(self, *, px_per_square: int = 64) -> np.ndarray:
+        """The printed pattern, ``(squares_y * p, squares_x * p)`` uint8 (0 black, 255 white).
+
+        ChArUco through ``CharucoBoard.generateImage``; a chessboard drawn here (top-left
+        square black).
+        """
+        p = check_int(px_per_square, name="px_per_square", minimum=4)
+        w, h = self.squares_x * p, self.squares_y * p
+        if self.type == "charuco":
+            return self.charuco_board().generateImage((w, h), marginSize=0, borderBits=1)
+        i, j = np.meshgrid(np.arange(self.squares_x), np.arange(self.squares_y))
+        cells = np.where((i + j) % 2 == 0, 0, 255).astype(np.uint8)
+        return np.kron(cells, np.ones((p, p), dtype=np.uint8))
+
+
+class BoardTexture(NamedTuple):
+    """The whole printed card as an image, for rendering.
+
+    ``image`` is ``(H, W, 4)`` uint8 RGBA (alpha 255 on the card); texture pixel
+    ``(u, v)`` has its centre at board point
+    ``(origin_m[0] + (u + 0.5) / px_per_m, origin_m[1] + (v + 0.5) / px_per_m)``.
+    """
+
+    image: np.ndarray
+    origin_m: tuple[float, float]
+    px_per_m: float
+
+
+def board_texture(board: Board, *, px_per_square: int = 48, margin_squares: float = 0.5) -> BoardTexture:
+    """Render the printed card: pattern, colour chart and a white margin, as RGBA.
+
+    Values are the board's albedo under the studio light: paper ``PAPER_RGB``, ink
+    ``INK_RGB``, and chart patches mapped the same way (``INK + (PAPER - INK) * srgb / 255``).
+    """
+    if not isinstance(board, Board):
+        raise TypeError(f"board must be a Board, got {type(board).__name__}")
+    p = check_int(px_per_square, name="px_per_square", minimum=4)
+    ppm = p / board.square_length_m
+    pw, ph = board.extent_m
+    x0, y0, x1, y1 = 0.0, 0.0, pw, ph
+    if board.chart is not None:
+        cw, ch = board.chart.extent_m
+        ox, oy = board.chart.origin_m
+        x0, y0, x1, y1 = min(x0, ox), min(y0, oy), max(x1, ox + cw), max(y1, oy + ch)
+    m = margin_squares * board.square_length_m
+    # Snap the card's origin to whole texture pixels so the pattern lands on pixel edges.
+    ox_px = int(np.ceil((m - x0) * ppm))
+    oy_px = int(np.ceil((m - y0) * ppm))
+    W = int(np.ceil((x1 + m) * ppm)) + ox_px
+    H = int(np.ceil((y1 + m) * ppm)) + oy_px
+    gray = np.full((H, W), 255, dtype=np.uint8)
+    pat = board.pattern_image(px_per_square=p)
+    gray[oy_px : oy_px + pat.shape[0], ox_px : ox_px + pat.shape[1]] = pat
+    rgb = np.repeat(gray[:, :, None], 3, axis=2)
+    if board.chart is not None:
+        ch = board.chart
+        step = ch.patch_m + ch.gap_m
+        for k in range(ch.n_patches):
+            r, c = divmod(k, ch.columns)
+            u0 = ox_px + int(round((ch.origin_m[0] + c * step) * ppm))
+            v0 = oy_px + int(round((ch.origin_m[1] + r * step) * ppm))
+            n = int(round(ch.patch_m * ppm))
+            rgb[v0 : v0 + n, u0 : u0 + n] = ch.colors[k]
+    albedo = INK_RGB + (PAPER_RGB - INK_RGB) * rgb.astype(np.float32) / 255.0
+    out = np.empty((H, W, 4), dtype=np.uint8)
+    out[:, :, :3] = np.clip(albedo + 0.5, 0, 255).astype(np.uint8)
+    out[:, :, 3] = 255
+    return BoardTexture(image=out, origin_m=(-ox_px / ppm, -oy_px / ppm), px_per_m=float(ppm))
+
+
+# -- board.toml ---------------------------------------------------------------------
+
+def read_board(path: str | os.PathLike) -> Board:
+    """Read a ``board.toml`` (FORMATS.md), with the optional ``chart_*`` keys.
+
+    Raises
+    ------
+    BoardFileError
+        Naming the file and the problem (missing file, bad TOML, unknown format,
+        missing or bad keys).
+    """
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except FileNotFoundError:
+        raise BoardFileError(f"{path}: no such board file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise BoardFileError(f"{path}: not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise BoardFileError(f"{path}: cannot read: {exc}") from None
+    fmt = data.get("format")
+    if fmt is None:
+        raise BoardFileError(f"{path}: lacks format = \"{BOARD_FORMAT}\"")
+    kind, _, major = str(fmt).partition("/")
+    if kind != "studiocap-board":
+        raise BoardFileError(f"{path}: format is {fmt!r}, not a studiocap-board")
+    if major.split(".")[0] != "1":
+        raise BoardFileError(f"{path}: board format version {fmt!r} is not supported (this studiocap reads {BOARD_FORMAT})")
+    for key in ("type", "squares_x", "squares_y", "square_length_m"):
+        if key not in data:
+            raise BoardFileError(f"{path}: lacks the key {key!r}")
+    try:
+        chart = None
+        if "chart" in data:
+            if data["chart"] != "colorchecker24":
+                raise ValueError(f"chart must be 'colorchecker24', got {data['chart']!r}")
+            chart = ColorChart(
+                origin_m=tuple(data["chart_origin_m"]),
+                patch_m=float(data["chart_patch_m"]),
+                gap_m=float(data.get("chart_gap_m", 0.0)),
+                columns=int(data.get("chart_columns", 6)),
+                rows=int(data.get("chart_rows", 4)),
+            )
+        return Board(
+            type=data["type"],
+            squares_x=data["squares_x"],
+            squares_y=data["squares_y"],
+            square_length_m=data["square_length_m"],
+            marker_length_m=data.get("marker_length_m"),
+            dictionary=data.get("dictionary", "DICT_5X5_100"),
+            chart=chart,
+        )
+    except KeyError as exc:
+        raise BoardFileError(f"{path}: lacks the key {exc.args[0]!r}") from None
+    except (ValueError, TypeError) as exc:
+        raise BoardFileError(f"{path}: {exc}") from None
+
+
+def write_board(board: Board, path: str | os.PathLike) -> None:
+    """Write ``board`` as ``board.toml``; a chart is written as ``chart_*`` keys."""
+    import tomli_w
+
+    if not isinstance(board, Board):
+        raise TypeError(f"board must be a Board, got {type(board).__name__}")
+    doc: dict[str, Any] = {
+        "format": BOARD_FORMAT,
+        "type": board.type,
+        "squares_x": int(board.squares_x),
+        "squares_y": int(board.squares_y),
+        "square_length_m": float(board.square_length_m),
+    }
+    if board.type == "charuco":
+        doc["marker_length_m"] = float(board.marker_length_m)  # type: ignore[arg-type]
+        doc["dictionary"] = board.dictionary
+    if board.chart is not None:
+        if not np.array_equal(board.chart.colors, COLORCHECKER24_SRGB):
+            raise ValueError("only the colorchecker24 chart can be written to board.toml")
+        doc.update(
+            chart="colorchecker24",
+            chart_origin_m=[float(v) for v in board.chart.origin_m],
+            chart_patch_m=float(board.chart.patch_m),
+            chart_gap_m=float(board.chart.gap_m),
+            chart_columns=int(board.chart.columns),
+            chart_rows=int(board.chart.rows),
+        )
+    with open(os.fspath(path), "wb") as f:
+        tomli_w.dump(doc, f)

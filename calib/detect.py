@@ -1,0 +1,323 @@
+"""Board detection in images: chessboard and ChArUco corners, sub-pixel refined.
+
+ChArUco boards go through OpenCV's ``cv2.aruco.CharucoDetector`` (partial views are
+used: every interpolated corner counts) with ``detectInvertedMarker`` on, so boards
+printed with inverted colours are found without a flag. Chessboards go through
+``cv2.findChessboardCorners`` and ``cv2.cornerSubPix`` (window 5 x 5, as OpenCV's own
+calibration test); when nothing is found the inverted image is tried. A chessboard
+must be seen whole.
+
+Detection of many cameras runs in threads (OpenCV releases the GIL), one task per
+camera; the result does not depend on the number of workers.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import cv2
+import numpy as np
+
+from toolkit.checks import check_int
+
+from .boards import Board
+
+__all__ = [
+    "Detection",
+    "CameraDetections",
+    "IMAGE_EXTENSIONS",
+    "detect_board",
+    "list_camera_sources",
+    "read_frames",
+    "detect_cameras",
+    "detection_counts",
+    "require_detections",
+]
+
+IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+
+#: Corner refinement of OpenCV's calibration test (README of the real chessboard data).
+SUBPIX_WINDOW = (5, 5)
+SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.1)
+
+
+class Detection(NamedTuple):
+    """Board corners found in one image.
+
+    Attributes
+    ----------
+    ids : (k,) int64
+        Corner ids (see :mod:`calib.boards`), increasing.
+    corners : (k, 2) float64
+        Pixel positions [px], pixel (0, 0) the centre of the top-left pixel.
+    inverted : bool
+        Whether the board was found with inverted colours.
+    """
+
+    ids: np.ndarray
+    corners: np.ndarray
+    inverted: bool
+
+
+class CameraDetections(NamedTuple):
+    """Detections of one camera over its frames.
+
+    Attributes
+    ----------
+    name : str
+        The camera's folder name.
+    image_size : (int, int)
+        ``(width, height)`` [px].
+    frames : list of Detection or None
+        Index = frame; ``None`` where no usable board was found.
+    """
+
+    name: str
+    image_size: tuple[int, int]
+    frames: list[Detection | None]
+
+    @property
+    def n_detected(self) -> int:
+        return sum(d is not None for d in self.frames)
+
+
+def _gray(image: Any) -> np.ndarray:
+    img = np.asarray(image)
+    if img.ndim == 3 and img.shape[2] == 3:
+        return cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    if img.ndim == 2:
+        return img
+    raise ValueError(f"image must be (h, w) grey or (h, w, 3) RGB, got shape {img.shape}")
+
+
+def _charuco_detector(board: Board) -> Any:
+    params = cv2.aruco.DetectorParameters()
+    params.detectInvertedMarker = True
+    cparams = cv2.aruco.CharucoParameters()
+    cparams.tryRefineMarkers = True
+    return cv2.aruco.CharucoDetector(board.charuco_board(), cparams, params)
+
+
+def _spans_plane(ids: np.ndarray, board: Board) -> bool:
+    """Whether corners span two rows and two columns of the board (not collinear)."""
+    cols = ids % (board.squares_x - 1)
+    rows = ids // (board.squares_x - 1)
+    return len(np.unique(cols)) >= 2 and len(np.unique(rows)) >= 2
+
+
+def detect_board(
+    image: Any,
+    board: Board,
+    *,
+    min_corners: int = 6,
+    detector: Any = None,
+) -> Detection | None:
+    """Find the board's corners in one image.
+
+    Parameters
+    ----------
+    image : (h, w) uint8 grey or (h, w, 3) uint8 RGB
+    board : Board
+    min_corners : int, default 6
+        Fewer corners (or corners on one line) count as not found.
+    detector : cv2.aruco.CharucoDetector, optional
+        A detector to reuse (built for ``board`` otherwise).
+
+    Returns
+    -------
+    Detection or None
+        ``None`` when no usable board is in the image.
+    """
+    if not isinstance(board, Board):
+        raise TypeError(f"board must be a Board, got {type(board).__name__}")
+    m = check_int(min_corners, name="min_corners", minimum=4)
+    gray = _gray(image)
+    if gray.dtype != np.uint8:
+        raise TypeError(f"image must be uint8, got {gray.dtype}")
+    if board.type == "charuco":
+        det = detector if detector is not None else _charuco_detector(board)
+        corners, ids, marker_corners, marker_ids = det.detectBoard(gray)
+        if ids is None or len(ids) < m:
+            return None
+        ids = ids.ravel().astype(np.int64)
+        order = np.argsort(ids)
+        ids = ids[order]
+        pts = corners.reshape(-1, 2).astype(np.float64)[order]
+        if not _spans_plane(ids, board):
+            return None
+        inverted = False
+        if marker_corners:
+            # An inverted print shows white marker borders: the ring just outside a
+            # marker is darker than its inside border cells in a normal print.
+            c = np.asarray(marker_corners[0]).reshape(4, 2)
+            centre = c.mean(axis=0)
+            edge = (c[0] + c[1]) / 2
+            inside = centre + 0.85 * (edge - centre)
+            x, y = np.clip(np.round(inside).astype(int), 0, [gray.shape[1] - 1, gray.shape[0] - 1])
+            inverted = bool(gray[y, x] > 127)
+        return Detection(ids=ids, corners=pts, inverted=inverted)
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
+    for inverted in (False, True):
+        g = 255 - gray if inverted else gray
+        found, corners = cv2.findChessboardCorners(g, board.pattern_size, flags=flags)
+        if found:
+            corners = cv2.cornerSubPix(g, corners, SUBPIX_WINDOW, (-1, -1), SUBPIX_CRITERIA)
+            ids = np.arange(board.n_corners, dtype=np.int64)
+            return Detection(ids=ids, corners=corners.reshape(-1, 2).astype(np.float64), inverted=inverted)
+    return None
+
+
+def list_camera_sources(images_dir: str | os.PathLike) -> dict[str, list[Path] | Path]:
+    """The cameras of an IMAGES folder: ``IMAGES/<cam>/`` image files or ``IMAGES/<cam>.mp4``.
+
+    Returns
+    -------
+    dict
+        Camera name -> sorted list of image paths (the n-th file is frame n), or the
+        path of its video. Cameras sorted by name (natural order: c2 before c10).
+
+    Raises
+    ------
+    ValueError
+        If the folder does not exist or holds no camera.
+    """
+    root = Path(images_dir)
+    if not root.is_dir():
+        raise ValueError(f"{root}: no such folder of calibration images")
+    out: dict[str, list[Path] | Path] = {}
+    for p in root.iterdir():
+        if p.is_dir():
+            files = sorted(q for q in p.iterdir() if q.suffix.lower() in IMAGE_EXTENSIONS)
+            if files:
+                out[p.name] = files
+        elif p.suffix.lower() in (".mp4", ".avi", ".mkv", ".mov"):
+            out[p.stem] = p
+    if not out:
+        raise ValueError(f"{root}: holds no camera folders with images (expected {root}/<cam>/000000.png or {root}/<cam>.mp4)")
+
+    def natural(name: str) -> tuple:
+        import re
+
+        return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", name))
+
+    return {k: out[k] for k in sorted(out, key=natural)}
+
+
+def read_frames(source: list[Path] | Path, *, grey: bool = False) -> Any:
+    """Iterate over a camera's frames as RGB ``(h, w, 3)`` (or grey ``(h, w)``) uint8.
+
+    ``source`` is a list of image files or a video file. An unreadable file raises
+    ``ValueError`` naming it.
+    """
+    if isinstance(source, (list, tuple)):
+        for path in source:
+            img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE if grey else cv2.IMREAD_COLOR)
+            if img is None:
+                raise ValueError(f"{path}: cannot read the image")
+            yield img if grey else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+        return
+    cap = cv2.VideoCapture(str(source))
+    if not cap.isOpened():
+        raise ValueError(f"{source}: cannot open the video")
+    try:
+        while True:
+            ok, img = cap.read()
+            if not ok:
+                break
+            yield cv2.cvtColor(img, cv2.COLOR_BGR2GRAY if grey else cv2.COLOR_BGR2RGB)
+    finally:
+        cap.release()
+
+
+def detect_cameras(
+    sources: dict[str, Any],
+    board: Board,
+    *,
+    min_corners: int = 6,
+    workers: int | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> list[CameraDetections]:
+    """Detect the board in every frame of every camera, cameras in parallel threads.
+
+    Parameters
+    ----------
+    sources : dict
+        Camera name -> list of image paths or a video path (:func:`list_camera_sources`).
+    board : Board
+    min_corners : int
+    workers : int or None
+        Threads (default ``min(2, os.cpu_count())``).
+    progress : callable(camera, done, total), optional
+        Called (from worker threads, serialized) after each camera finishes.
+
+    Returns
+    -------
+    list of CameraDetections
+        In the order of ``sources``.
+    """
+    if not isinstance(board, Board):
+        raise TypeError(f"board must be a Board, got {type(board).__name__}")
+    if not sources:
+        raise ValueError("sources must name at least one camera")
+    n_workers = workers if workers is not None else min(2, os.cpu_count() or 1)
+    check_int(n_workers, name="workers", minimum=1)
+    lock = threading.Lock()
+    done = [0]
+
+    def one(name: str) -> CameraDetections:
+        detector = _charuco_detector(board) if board.type == "charuco" else None
+        frames: list[Detection | None] = []
+        size = (0, 0)
+        for img in read_frames(sources[name], grey=True):
+            size = (img.shape[1], img.shape[0])
+            frames.append(detect_board(img, board, min_corners=min_corners, detector=detector))
+        if progress is not None:
+            with lock:
+                done[0] += 1
+                progress(name, done[0], len(sources))
+        return CameraDetections(name=name, image_size=size, frames=frames)
+
+    names = list(sources)
+    threads_before = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        if n_workers == 1:
+            return [one(n) for n in names]
+        with ThreadPoolExecutor(n_workers) as ex:
+            return list(ex.map(one, names))
+    finally:
+        cv2.setNumThreads(threads_before)
+
+
+def detection_counts(detections: Sequence[CameraDetections]) -> dict[str, tuple[int, int]]:
+    """Per camera ``(frames with the board, frames)``."""
+    return {d.name: (d.n_detected, len(d.frames)) for d in detections}
+
+
+def require_detections(detections: Sequence[CameraDetections], *, min_views: int = 3, board: Board | None = None) -> None:
+    """Raise a ``ValueError`` naming every camera that saw the board in fewer than ``min_views`` frames.
+
+    The message gives the per-camera counts and what to check.
+    """
+    counts = detection_counts(detections)
+    bad = [n for n, (k, _) in counts.items() if k < min_views]
+    if not bad:
+        return
+    table = ", ".join(f"{n} {k}/{t}" for n, (k, t) in counts.items())
+    never = [n for n in bad if counts[n][0] == 0]
+    what = "never saw the board" if len(never) == len(bad) else f"saw the board in fewer than {min_views} frames"
+    desc = ""
+    if board is not None:
+        desc = f" ({board.type} {board.squares_x}x{board.squares_y} squares" + (
+            f", {board.dictionary})" if board.type == "charuco" else ")"
+        )
+    raise ValueError(
+        f"camera(s) {', '.join(bad)} {what}; boards detected per camera (frames with board/frames): {table}. "
+        f"Check that these cameras' images show the board, that board.toml matches the printed board{desc}, "
+        f"and the cameras' focus and exposure"
+    )

@@ -1,0 +1,206 @@
+"""The whole rig calibration: detections -> intrinsics -> overlap -> spanning tree -> bundle adjustment -> world frame.
+
+Deterministic: no random sampling anywhere (ties broken by index), the same
+detections give the same rig, whatever the number of worker threads.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
+
+import numpy as np
+
+from toolkit.camera import Camera, Rig
+from toolkit.checks import check_int
+
+from .boards import Board
+from .detect import CameraDetections, Detection, require_detections
+from .extrinsics import (
+    BundleResult,
+    Observations,
+    bundle_adjust,
+    format_overlap,
+    initial_poses,
+    overlap_matrix,
+    require_connected,
+)
+from .intrinsics import Intrinsics, calibrate_intrinsics
+from .world import WorldFrame, apply_world_frame, board_frame, floor_frame
+
+__all__ = ["RigCalibration", "calibrate_rig"]
+
+
+class RigCalibration(NamedTuple):
+    """The result of :func:`calibrate_rig`.
+
+    Attributes
+    ----------
+    rig : Rig
+        The calibrated cameras in the world frame (+Z up, metres); ``error_px`` is the
+        RMS reprojection error of the bundle adjustment.
+    intrinsics : list of Intrinsics
+        The single-camera calibrations that initialised the bundle adjustment.
+    bundle : BundleResult
+        The bundle adjustment, transforms in the world frame.
+    overlap : (n, n) int64
+        Shared board views per camera pair.
+    world : WorldFrame
+        How the world frame was set.
+    board_poses : dict frame -> (4, 4) float64
+        Board -> world.
+    view_errors_px : list of dict frame -> float
+        Per camera, the RMS reprojection error of each view after adjustment [px].
+    observations : Observations
+        The corners that went into the adjustment.
+    """
+
+    rig: Rig
+    intrinsics: list[Intrinsics]
+    bundle: BundleResult
+    overlap: np.ndarray
+    world: WorldFrame
+    board_poses: dict[int, np.ndarray]
+    view_errors_px: list[dict[int, float]]
+    observations: Observations
+
+
+def _T(rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
+    import cv2
+
+    T = np.eye(4)
+    T[:3, :3] = cv2.Rodrigues(np.asarray(rvec, float))[0]
+    T[:3, 3] = tvec
+    return T
+
+
+def calibrate_rig(
+    detections: Sequence[CameraDetections],
+    board: Board,
+    *,
+    reference: int | str = 0,
+    world: str | tuple[str, int] = "floor",
+    known: dict[str, Camera] | None = None,
+    fix_k3: bool = False,
+    refine_intrinsics: bool = True,
+    min_views: int = 3,
+    max_views_intrinsics: int | None = 40,
+    workers: int | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> RigCalibration:
+    """Calibrate a rig from synchronized board detections.
+
+    Parameters
+    ----------
+    detections : sequence of CameraDetections
+        One per camera, in rig order; frame n of every camera is the same instant.
+    board : Board
+    reference : int or str, default 0
+        The reference camera (index or name): +X of the default world frame points
+        towards it, and it is the colour reference.
+    world : 'floor' or ('board', frame)
+        World frame definition, see :mod:`calib.world`.
+    known : dict name -> Camera, optional
+        Cameras whose intrinsics are known and locked (``K``, ``dist`` taken from them).
+    fix_k3 : bool
+        Hold ``k3`` at 0 (or its known value).
+    refine_intrinsics : bool
+        Refine the (not locked) intrinsics in the bundle adjustment.
+    min_views : int
+        Fewest board views a camera needs.
+    max_views_intrinsics : int or None
+        Views per camera used by ``cv2.calibrateCamera`` (evenly spaced) for speed;
+        all views still enter the bundle adjustment.
+    workers : int or None
+        Threads for the per-camera intrinsics (default ``min(2, os.cpu_count())``).
+    progress : callable(str), optional
+        Receives progress lines (the detection summary, the overlap matrix, ...).
+
+    Returns
+    -------
+    RigCalibration
+
+    Raises
+    ------
+    ValueError
+        A camera with too few board views (the message lists the per-camera counts), a
+        disconnected overlap graph (naming the cameras cut off), a bad option.
+    """
+    say = progress or (lambda s: None)
+    dets = list(detections)
+    if not dets:
+        raise ValueError("detections must hold at least one camera")
+    for d in dets:
+        if not isinstance(d, CameraDetections):
+            raise TypeError(f"detections must be CameraDetections, got {type(d).__name__}")
+    names = [d.name for d in dets]
+    n = len(dets)
+    if isinstance(reference, str):
+        if reference not in names:
+            raise ValueError(f"reference must name a camera of {names}, got {reference!r}")
+        ref = names.index(reference)
+    else:
+        ref = check_int(reference, name="reference", minimum=0, maximum=n - 1)
+    if not (world == "floor" or (isinstance(world, tuple) and len(world) == 2 and world[0] == "board")):
+        raise ValueError(f"world must be 'floor' or ('board', frame), got {world!r}")
+    known = dict(known or {})
+    unknown = sorted(set(known) - set(names))
+    if unknown:
+        raise ValueError(f"known names cameras not in the detections: {unknown} (cameras: {names})")
+    check_int(min_views, name="min_views", minimum=1)
+    require_detections(dets, min_views=min_views, board=board)
+    say("detections (frames with the board / frames): " + ", ".join(f"{d.name} {d.n_detected}/{len(d.frames)}" for d in dets))
+
+    def intr(c: int) -> Intrinsics:
+        d = dets[c]
+        kc = known.get(d.name)
+        if kc is not None:
+            return calibrate_intrinsics(d.frames, board, d.image_size, K=kc.K, dist=kc.dist, lock=True)
+        return calibrate_intrinsics(d.frames, board, d.image_size, fix_k3=fix_k3, max_views=max_views_intrinsics)
+
+    n_workers = workers if workers is not None else min(2, os.cpu_count() or 1)
+    with ThreadPoolExecutor(max(1, n_workers)) as ex:
+        intrinsics = list(ex.map(intr, range(n)))
+    for d, r in zip(dets, intrinsics):
+        rej = f", {len(r.rejected)} outlier view(s) dropped" if len(r.rejected) else ""
+        say(f"  {d.name}: intrinsics from {len(r.frames)} views, RMS {r.rms_px:.3f} px, fx {r.K[0, 0]:.1f}{rej}")
+    per_cam: list[dict[int, Detection]] = []
+    in_cam: list[dict[int, np.ndarray]] = []
+    for d, r in zip(dets, intrinsics):
+        per_cam.append({int(f): d.frames[f] for f in r.frames})  # type: ignore[misc]
+        in_cam.append({int(f): _T(rv, tv) for f, rv, tv in zip(r.frames, r.rvecs, r.tvecs)})
+    n_frames = max(len(d.frames) for d in dets)
+    overlap = overlap_matrix([r.frames for r in intrinsics], n_frames=n_frames)
+    say("overlap matrix (board views shared by each pair of cameras):\n" + format_overlap(overlap, names))
+    require_connected(overlap, names, reference=ref)
+    cams0, boards0 = initial_poses(in_cam, per_cam, board, [r.K for r in intrinsics], [r.dist for r in intrinsics], overlap, reference=ref)
+    obs = Observations.from_detections(per_cam, board)
+    refine = [refine_intrinsics and names[c] not in known for c in range(n)]
+    say(f"bundle adjustment: {n} cameras, {len(boards0)} board poses, {len(obs.camera)} corners")
+    ba = bundle_adjust(obs, cams0, [r.K for r in intrinsics], [r.dist for r in intrinsics], boards0,
+                       reference=ref, refine_intrinsics=refine, fix_k3=fix_k3)
+    if world == "floor":
+        wf = floor_frame(ba.cameras, ba.boards, board, reference=ref)
+    else:
+        wf = board_frame(ba.boards, int(world[1]))
+    cams, boards = apply_world_frame(wf, ba.cameras, ba.boards)
+    ba = ba._replace(cameras=cams, boards=boards)
+    say(f"  RMS {ba.rms_px:.3f} px; per camera: " + ", ".join(f"{nm} {e:.3f}" for nm, e in zip(names, ba.camera_rms_px)))
+    say(f"world frame: {wf.description}")
+    cameras = tuple(
+        Camera(name=names[c], size=dets[c].image_size, K=ba.Ks[c], dist=ba.dists[c], R=cams[c][:3, :3], t=cams[c][:3, 3])
+        for c in range(n)
+    )
+    rig = Rig(cameras=cameras, error_px=ba.rms_px, metadata={"world_frame": wf.description, "reference_camera": names[ref]})
+    d2 = np.sum(ba.residuals**2, axis=1)
+    view_err: list[dict[int, float]] = [dict() for _ in range(n)]
+    ok = np.isfinite(d2)
+    for c in range(n):
+        sel = ok & (obs.camera == c)
+        for f in np.unique(obs.frame[sel]):
+            view_err[c][int(f)] = float(np.sqrt(d2[sel & (obs.frame == f)].mean()))
+    return RigCalibration(rig=rig, intrinsics=intrinsics, bundle=ba, overlap=overlap, world=wf, board_poses=boards,
+                          view_errors_px=view_err, observations=obs)
+

@@ -1,0 +1,424 @@
+"""The reconstruction pipeline over a take (Sect. 6, then Sect. 7 unless disabled).
+
+``reconstruct_take(take, out)`` runs, on a take folder (FORMATS.md):
+
+1. silhouettes: the take's ``masks/``, or background subtraction against its clean
+   plates (:func:`ingest.background.subtract_background`) where masks are absent;
+2. initialization: visual hull of an init frame, position, height and facing
+   (:func:`toolkit.fit.skeleton_scale.initial_pose`);
+3. skeleton adaptation on the init frames (Sect. 6.1);
+4. pose tracking over the frames, each from a constant-velocity prediction;
+5. spatio-temporal FFD on K automatically chosen key frames, alternating with their
+   re-posing (Sect. 6.2), then every frame re-posed with the final shape;
+6. dynamic refinement (Sect. 7, :func:`toolkit.refine.refine.refine_sequence`) unless
+   ``refine=False``; then ``meshes/`` holds the silhouette-fit (STC) meshes unchanged;
+7. the output folder: ``body.json``, ``poses.json``, ``meshes_stc/``, ``meshes/``,
+   ``report.json`` (per-frame XOR pixels and IoU per camera at the cameras' full
+   resolution, timings per stage), and with ``overlays=True`` pictures
+   ``overlays/<cam>/<frame>.png`` (:mod:`studiocap.overlays`).
+
+Tracking runs from the first init frame through the requested range (frames before
+the range are tracked but not written), because a pose can only be found from a
+neighbour's: the init pose is the only one located without a prediction.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ingest.take import Take
+from toolkit.body.model import BodyModel, BodyShape, save_body_json, write_posed_ply
+from toolkit.body.skeleton import JOINT_NAMES, PARAM_NAMES
+from toolkit.checks import check_int
+from toolkit.fit.energy import SilhouetteEnergy
+from toolkit.fit.pose import fit_pose, track_poses
+from toolkit.fit.skeleton_scale import adapt_skeleton, initial_pose
+from toolkit.fit.stc import spatio_temporal_fit
+from toolkit.render import rasterize_silhouette
+from toolkit.silhouette import silhouette_iou, silhouette_xor
+
+__all__ = ["FitConfig", "ReconstructionResult", "reconstruct_take", "frame_silhouettes", "POSES_FORMAT", "REPORT_FORMAT"]
+
+POSES_FORMAT = "studiocap-poses/1"
+REPORT_FORMAT = "studiocap-report/1"
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """Settings of the silhouette fit (defaults balance accuracy and time on 2 cores).
+
+    Attributes
+    ----------
+    resolution : int
+        Body model resolution (:class:`toolkit.body.model.BodyModel`).
+    fit_px : int
+        The finest pyramid level used for fitting is the first whose images are at
+        most this wide [px] (level 0 for 512 x 512 cameras, level 1 for 1004 x 1004).
+    coarse_levels : int
+        Pyramid levels above the finest fitting level used coarse to fine.
+    init_frames : int
+        How many of the take's init frames the skeleton adaptation uses (spread over
+        them; they all show the same pose).
+    skeleton_iterations : int
+        Rounds of (bone scales, poses) in Sect. 6.1.
+    k : int
+        Key frames of the spatio-temporal FFD (the paper's 5).
+    stc_iterations : int
+        Rounds of (FFD fit, re-posing).
+    method : str
+        Optimizer for every stage ('bobyqa', 'sbplx', 'neldermead' or 'lbfgs').
+    pose_evals : int
+        Evaluation budget per pose block.
+    ffd_evals : int
+        Evaluation budget per segment of the FFD fit.
+    seed : int
+        Seed of the restarts' randomness.
+    """
+
+    resolution: int = 24
+    fit_px: int = 512
+    coarse_levels: int = 2
+    init_frames: int = 2
+    skeleton_iterations: int = 3
+    k: int = 5
+    stc_iterations: int = 1
+    method: str = "bobyqa"
+    pose_evals: int = 80
+    ffd_evals: int = 150
+    seed: int = 0
+
+
+class ReconstructionResult(NamedTuple):
+    """What :func:`reconstruct_take` wrote.
+
+    Attributes
+    ----------
+    out : pathlib.Path
+    frames : list of int
+        The frames written.
+    poses : (m, 35) float64
+    shape : BodyShape
+    timings_s : dict of str to float
+    mean_iou : dict of str to float
+        Per camera, mean over the frames written.
+    """
+
+    out: Path
+    frames: list[int]
+    poses: np.ndarray
+    shape: BodyShape
+    timings_s: dict[str, float]
+    mean_iou: dict[str, float]
+
+
+def frame_silhouettes(take: Take, frame: int) -> tuple[list[str], list[np.ndarray]]:
+    """Silhouettes of every camera that recorded ``frame``.
+
+    The take's mask where there is one, else background subtraction against the
+    camera's clean plate.
+
+    Returns
+    -------
+    cameras : list of str
+        Cameras with an image (or a mask) at ``frame``; dropped ones are left out.
+    masks : list of (h, w) bool
+
+    Raises
+    ------
+    ValueError
+        If a camera has neither a mask nor a clean plate for the frame.
+    """
+    from ingest.background import subtract_background
+
+    names, masks = [], []
+    for cam in take.cameras:
+        m = take.mask(cam, frame)
+        if m is None:
+            if not take.has_image(cam, frame):
+                continue
+            bg = take.background(cam)
+            if bg is None:
+                raise ValueError(
+                    f"{take.path}: camera {cam!r} frame {frame} has no mask and the take has no "
+                    f"background/{cam}.png to subtract"
+                )
+            m = subtract_background(take.image(cam, frame), bg)
+        names.append(cam)
+        masks.append(m)
+    return names, masks
+
+
+def _levels_for(take: Take, cfg: FitConfig) -> tuple[int, int]:
+    """(number of pyramid levels, finest fitting level) for the take's cameras."""
+    w = min(c.width for c in take.rig)
+    fine = 0
+    while w * 0.5**fine > cfg.fit_px:
+        fine += 1
+    return fine + cfg.coarse_levels + 1, fine
+
+
+def _say(progress: Callable[[str], None] | None, msg: str) -> None:
+    if progress is not None:
+        progress(msg)
+
+
+def _default_progress(msg: str) -> None:
+    print(f"[reconstruct] {msg}", file=sys.stderr, flush=True)
+
+
+def _refine_function() -> Callable[..., Any]:
+    try:
+        from toolkit.refine.refine import refine_sequence
+    except ImportError:
+        raise ValueError(
+            "dynamic refinement (toolkit.refine.refine.refine_sequence, Sect. 7) is not available in "
+            "this version; run with --no-refine for the silhouette fit alone"
+        ) from None
+    return refine_sequence
+
+
+def reconstruct_take(
+    take: str | os.PathLike | Take,
+    out: str | os.PathLike,
+    *,
+    frames: tuple[int | None, int | None] | None = None,
+    refine: bool = True,
+    overlays: bool = False,
+    config: FitConfig | None = None,
+    progress: Callable[[str], None] | None = _default_progress,
+) -> ReconstructionResult:
+    """Reconstruct shape and motion of the actor of a take; write the output folder.
+
+    Parameters
+    ----------
+    take : path or Take
+        The take folder (FORMATS.md).
+    out : path
+        Output folder (created; existing files of the same names are replaced).
+    frames : (start, stop) or None
+        Half-open range of frames to write (either end None = open); default all.
+    refine : bool
+        Run the dynamic refinement of Sect. 7 (``meshes/``); False writes the
+        silhouette-fit meshes to ``meshes/`` as well.
+    overlays : bool
+        Write ``overlays/<cam>/<frame>.png``: fitted silhouette over the image, XOR
+        pixels coloured.
+    config : FitConfig, optional
+    progress : callable ``str -> None`` or None
+        Receives one line per step (default: stderr).
+
+    Returns
+    -------
+    ReconstructionResult
+    """
+    cfg = FitConfig() if config is None else config
+    if not isinstance(cfg, FitConfig):
+        raise TypeError(f"config must be a FitConfig, got {type(cfg).__name__}")
+    tk = take if isinstance(take, Take) else Take.open(take)
+    a, b = (None, None) if frames is None else frames
+    a = 0 if a is None else check_int(a, name="frames start", minimum=0)
+    b = tk.frames if b is None else min(check_int(b, name="frames stop", minimum=0), tk.frames)
+    if a >= b:
+        raise ValueError(f"frames {a}:{b} select no frame of the take ({tk.frames} frames)")
+    refine_fn = _refine_function() if refine else None
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+    n_levels, fine = _levels_for(tk, cfg)
+    levels = list(range(fine + cfg.coarse_levels, fine - 1, -1))
+    cam_by_name = {c.name: c for c in tk.rig}
+    rng = np.random.default_rng(cfg.seed)
+
+    def energy(frame: int) -> SilhouetteEnergy:
+        names, masks = frame_silhouettes(tk, frame)
+        if not names:
+            raise ValueError(f"{tk.path}: frame {frame} has no image in any camera")
+        return SilhouetteEnergy(masks, [cam_by_name[n] for n in names], levels=n_levels)
+
+    model = BodyModel(resolution=cfg.resolution)
+    _say(progress, f"take {tk.path}: {len(tk.cameras)} cameras, frames {a}:{b}, model {model.n_vertices} vertices, "
+                   f"fitting levels {levels}")
+
+    # 1-2. initialization and skeleton adaptation on the init frames.
+    t0 = time.perf_counter()
+    init = [i for i in tk.init_frames if 0 <= i < tk.frames] or [a]
+    pick = sorted({init[int(round(j))] for j in np.linspace(0, len(init) - 1, max(1, min(cfg.init_frames, len(init))))})
+    E_init = [energy(i) for i in pick]
+    ip = initial_pose(model, E_init[0], level=levels[0], method=cfg.method)
+    timings["init"] = time.perf_counter() - t0
+    _say(progress, f"init: actor at {np.round(ip.placement.position[:2], 3).tolist()} m, height {ip.placement.height_m:.2f} m, "
+                   f"facing EF {ip.yaw_xor_px.tolist()} px -> yaw {math.degrees(ip.pose[5]):.0f} deg")
+    t0 = time.perf_counter()
+    sk = adapt_skeleton(model, ip.shape, [ip.pose] * len(pick), E_init, iterations=cfg.skeleton_iterations,
+                        levels=levels[: cfg.skeleton_iterations] if len(levels) >= 2 else levels, method=cfg.method,
+                        rng=rng, progress=lambda it, x: _say(progress, f"skeleton adaptation iteration {it + 1}: EF {x:.0f} px"))
+    timings["skeleton_adaptation"] = time.perf_counter() - t0
+    shape = sk.shape
+    start_pose = sk.poses[0]
+    i0 = pick[0]
+
+    # 3. tracking: forward from the first init frame to b - 1, backward to a.
+    t0 = time.perf_counter()
+    track_levels = levels[1:] if len(levels) > 1 else levels
+    fwd = list(range(i0, b))
+    bwd = list(range(i0 - 1, a - 1, -1))
+    poses: dict[int, np.ndarray] = {}
+
+    def tracked(order: list[int], start: np.ndarray) -> None:
+        if not order:
+            return
+        r = track_poses(model, shape, lambda j: energy(order[j]), start, n_frames=len(order), levels=track_levels,
+                        method=cfg.method, max_evals=cfg.pose_evals, rng=rng,
+                        progress=lambda j, fit: _say(progress, f"pose frame {order[j]}: EF {fit.xor_px} px"))
+        for f, p in zip(order, r.poses):
+            poses[f] = p
+
+    tracked(fwd, start_pose)
+    tracked(bwd, poses.get(i0, start_pose))
+    timings["pose_tracking"] = time.perf_counter() - t0
+
+    # 4. spatio-temporal FFD on K key frames of the written range (init frames included
+    # if tracked), alternating with re-posing; then every frame re-posed.
+    t0 = time.perf_counter()
+    cand = sorted(poses)
+    P = np.array([poses[f] for f in cand])
+    stc = spatio_temporal_fit(model, shape, P, lambda j: energy(cand[j]), k=cfg.k, iterations=cfg.stc_iterations,
+                              level=fine, pose_levels=[fine], method=cfg.method, max_evals=cfg.ffd_evals,
+                              progress=lambda it, x: _say(progress, f"spatio-temporal FFD iteration {it + 1}: EF_R {x:.0f} px"))
+    shape = stc.shape
+    key_frames = [cand[int(j)] for j in stc.key_frames]
+    timings["stc"] = time.perf_counter() - t0
+    _say(progress, f"key frames {key_frames}")
+    t0 = time.perf_counter()
+    out_frames = list(range(a, b))
+    final: dict[int, np.ndarray] = {}
+    for f in out_frames:
+        r = fit_pose(model, shape, poses[f], energy(f), levels=[fine], method=cfg.method, max_evals=cfg.pose_evals,
+                     sweeps=1, rng=rng)
+        final[f] = r.pose
+        _say(progress, f"final pose frame {f}: EF {r.xor_px} px")
+    timings["pose_final"] = time.perf_counter() - t0
+
+    # 5-6. meshes, refinement, report.
+    t0 = time.perf_counter()
+    (out / "meshes_stc").mkdir(exist_ok=True)
+    (out / "meshes").mkdir(exist_ok=True)
+    save_body_json(out / "body.json", model, shape)
+    posed = {f: model.evaluate(shape, final[f]) for f in out_frames}
+    for f in out_frames:
+        write_posed_ply(out / "meshes_stc" / f"{f:06d}.ply", posed[f], model)
+    doc = {
+        "format": POSES_FORMAT,
+        "params": list(PARAM_NAMES),
+        "joints": list(JOINT_NAMES),
+        "frames": [
+            {"frame": f, "values": [float(v) for v in final[f]], "positions": np.asarray(posed[f].joints).tolist()}
+            for f in out_frames
+        ],
+    }
+    _write_json(out / "poses.json", doc)
+    timings["write"] = time.perf_counter() - t0
+    if refine_fn is not None:
+        t0 = time.perf_counter()
+        _say(progress, "dynamic refinement (Sect. 7)")
+        _run_refinement(refine_fn, tk, model, shape, posed, out, out_frames, seed=cfg.seed)
+        timings["refine"] = time.perf_counter() - t0
+    else:
+        for f in out_frames:
+            write_posed_ply(out / "meshes" / f"{f:06d}.ply", posed[f], model)
+
+    t0 = time.perf_counter()
+    rows, ious = _report_rows(tk, model, posed, out_frames, out if overlays else None)
+    timings["report"] = time.perf_counter() - t0
+    report = {
+        "format": REPORT_FORMAT,
+        "frames": rows,
+        "timings_s": {k: round(v, 3) for k, v in timings.items()},
+        "refined": refine_fn is not None,
+        "meshes_note": None if refine_fn is not None else "run with --no-refine: meshes/ holds the silhouette-fit (STC) meshes",
+        "init_frames_used": pick,
+        "key_frames": key_frames,
+        "skeleton_adaptation_ef_px": sk.xor_px.tolist(),
+        "stc_ef_r_px": stc.xor_px.tolist(),
+        "config": cfg.__dict__,
+    }
+    _write_json(out / "report.json", report)
+    mean_iou = {c: float(np.mean(v)) for c, v in ious.items() if v}
+    _say(progress, "mean IoU per camera: " + ", ".join(f"{c} {v:.3f}" for c, v in mean_iou.items()))
+    _say(progress, "timings: " + ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()))
+    return ReconstructionResult(out, out_frames, np.array([final[f] for f in out_frames]), shape, timings, mean_iou)
+
+
+def _write_json(path: Path, doc: Any) -> None:
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(doc, fh)
+    os.replace(tmp, path)
+
+
+def _report_rows(tk: Take, model: BodyModel, posed: dict[int, Any], frames: list[int],
+                 overlay_dir: Path | None) -> tuple[list[dict[str, Any]], dict[str, list[float]]]:
+    """Per frame, XOR pixels and IoU per camera at full resolution (and the overlays)."""
+    from .overlays import silhouette_overlay, write_overlay
+
+    rows = []
+    ious: dict[str, list[float]] = {c: [] for c in tk.cameras}
+    cams = {c.name: c for c in tk.rig}
+    for f in frames:
+        names, masks = frame_silhouettes(tk, f)
+        xr, io = {}, {}
+        for n, m in zip(names, masks):
+            sil = rasterize_silhouette(posed[f].V, posed[f].F, cams[n])
+            xr[n] = int(silhouette_xor(sil, m))
+            io[n] = float(silhouette_iou(sil, m))
+            ious[n].append(io[n])
+            if overlay_dir is not None:
+                img = tk.image(n, f) if tk.has_image(n, f) else None
+                write_overlay(overlay_dir / "overlays" / n / f"{f:06d}.png", silhouette_overlay(img, sil, m))
+        rows.append({"frame": f, "silhouette_xor_px": xr, "silhouette_iou": io})
+    return rows, ious
+
+
+def _run_refinement(refine_fn: Callable[..., Any], tk: Take, model: BodyModel, shape: BodyShape,
+                    posed: dict[int, Any], out: Path, frames: list[int], *, chunk: int = 8, margin: int = 3,
+                    seed: int = 0) -> None:
+    """Hand the STC meshes to the Sect. 7 refinement and write its meshes to ``meshes/``.
+
+    The refinement wants every frame's images in memory; a whole take at 1004 x 1004 does
+    not fit, so it runs on chunks of ``chunk`` frames, each padded with ``margin`` frames
+    on either side for the temporal filter (their results are discarded). Cameras that
+    dropped any frame of the range are left out of the refinement (it needs one camera
+    set for all frames).
+    """
+    from toolkit.mesh import write_mesh
+
+    dropped = tk.dropped()
+    cams = [c for c in tk.rig if not any(frames[0] <= f <= frames[-1] for f in dropped[c.name])]
+    if not cams:
+        raise ValueError(f"{tk.path}: no camera recorded every frame of {frames[0]}:{frames[-1] + 1}; cannot refine")
+    rng = np.random.default_rng(seed)
+    for lo in range(0, len(frames), chunk):
+        hi = min(lo + chunk, len(frames))
+        plo, phi = max(0, lo - margin), min(len(frames), hi + margin)
+        fs = frames[plo:phi]
+        images, masks = [], []
+        for f in fs:
+            names, ms = frame_silhouettes(tk, f)
+            by = dict(zip(names, ms))
+            images.append([c.apply_color_transform(tk.image(c.name, f)) for c in cams])
+            masks.append([by[c.name] for c in cams])
+        res = refine_fn(np.array([posed[f].V for f in fs]), model.faces, images, cams, masks,
+                        vertex_segment=model.vertex_segment, rng=rng)
+        for j in range(lo, hi):
+            write_mesh(out / "meshes" / f"{frames[j]:06d}.ply", res.V[j - plo], model.faces,
+                       labels=model.vertex_segment, label_name="segment")

@@ -1,0 +1,393 @@
+"""Simulated calibration footage: a printed board moved through the studio, seen by a rig.
+
+Rendered exactly by ray casting: for each pixel the undistorted ray
+(``Camera.rays(Camera.pixel_grid())``) is intersected with the board plane, the
+printed card (``calib.boards.board_texture``: OpenCV's ChArUco image or a drawn
+chessboard, with a colour chart) is looked up with bilinear sampling from a
+pre-filtered pyramid level matched to the pixel footprint (anti-aliasing), over a
+lightly textured studio background; then the camera's colour response
+(``toolkit.camera.apply_affine_color``), a slight blur, sensor noise and 8-bit
+quantization. Cameras are rendered in parallel processes, each with its own random
+stream spawned from ``rng``, so the footage does not depend on the number of workers.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import cv2
+import numpy as np
+
+from calib.boards import Board, ColorChart, board_texture, write_board
+from toolkit.camera import Camera, Rig, apply_affine_color
+from toolkit.checks import check_array, check_choice, check_int, check_nonnegative, check_rng
+
+__all__ = ["CalibrationFootage", "default_board", "board_poses", "write_calibration_footage", "render_board_view"]
+
+
+class CalibrationFootage(NamedTuple):
+    """What :func:`write_calibration_footage` rendered.
+
+    Attributes
+    ----------
+    board : Board
+        The board (also written to ``out_dir/board.toml``).
+    poses : (n_frames, 4, 4) float64
+        Board -> world transforms: ``X_world = T[:3, :3] @ X_board + T[:3, 3]`` [m].
+    on_floor : (n_frames,) bool
+        Frames where the board lies flat on the floor (printed side up).
+    cameras : list of str
+        Camera folder names, in rig order.
+    visible : (n_cameras, n_frames) bool
+        Whether some of the printed side is in view of the camera.
+    """
+
+    board: Board
+    poses: np.ndarray
+    on_floor: np.ndarray
+    cameras: list[str]
+    visible: np.ndarray
+
+
+def default_board(kind: str = "charuco", *, image_width: int = 1004) -> Board:
+    """The studio's board: 7 x 5 squares with a 12 x 2 colour chart below the pattern.
+
+    Square size 0.11 m at 1004 px wide images (about 28 px at 4 m), scaled up for
+    smaller images so a square keeps about the same size in pixels.
+    """
+    check_choice(kind, ("charuco", "chessboard"), name="board")
+    w = check_int(image_width, name="image_width", minimum=16)
+    s = 0.11 * max(1.0, 1004 / w) ** 0.75
+    gap = 0.1 * s
+    patch = (7 * s - 11 * gap) / 12
+    chart = ColorChart(origin_m=(0.0, 5 * s + 0.3 * s), patch_m=patch, gap_m=gap, columns=12, rows=2)
+    if kind == "charuco":
+        return Board("charuco", 7, 5, s, 0.75 * s, "DICT_4X4_50", chart=chart)
+    return Board("chessboard", 7, 5, s, chart=chart)
+
+
+def _card_rect(board: Board) -> tuple[float, float, float, float]:
+    x0, y0 = 0.0, 0.0
+    x1, y1 = board.extent_m
+    if board.chart is not None:
+        cw, ch = board.chart.extent_m
+        ox, oy = board.chart.origin_m
+        x0, y0, x1, y1 = min(x0, ox), min(y0, oy), max(x1, ox + cw), max(y1, oy + ch)
+    return x0, y0, x1, y1
+
+
+def _frame_from_facing(centre: np.ndarray, facing: np.ndarray, spin: float, board: Board) -> np.ndarray:
+    """Board -> world transform with the printed side facing ``facing`` (unit, world)."""
+    ez = -facing / np.linalg.norm(facing)
+    ref = np.array([0.0, 0.0, 1.0]) if abs(ez[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    ex = np.cross(ref, ez)
+    ex /= np.linalg.norm(ex)
+    ey = np.cross(ez, ex)
+    c, s = np.cos(spin), np.sin(spin)
+    ex, ey = c * ex + s * ey, -s * ex + c * ey
+    R = np.stack([ex, ey, ez], axis=1)
+    x0, y0, x1, y1 = _card_rect(board)
+    mid = np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.0])
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = centre - R @ mid
+    return T
+
+
+def board_poses(
+    rig: Rig,
+    board: Board,
+    n_frames: int,
+    *,
+    floor_fraction: float = 0.15,
+    volume_m: tuple[float, float, float] = (4.0, 4.0, 3.0),
+    rng: np.random.Generator | int | None = 0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Board poses moved through the capture volume at varied tilts, some lying on the floor.
+
+    A standing pose faces a random camera of the rig, turned by up to +-40 deg in
+    azimuth and +-25 deg in elevation, spun in its plane by up to +-35 deg; its centre is
+    uniform in the central 80 % of the ``volume_m`` box (x, y centred on the origin,
+    z from 0.3 m), so boards near the edges are partly out of some views. Floor poses
+    lie at z = 0 with the printed side up, anywhere in the central 3 x 3 m.
+
+    Returns
+    -------
+    poses : (n_frames, 4, 4) float64
+        Board -> world.
+    on_floor : (n_frames,) bool
+    """
+    n = check_int(n_frames, name="n_frames", minimum=1)
+    gen = check_rng(rng)
+    centres = np.array([c.centre for c in rig])
+    n_floor = int(round(check_nonnegative(floor_fraction, name="floor_fraction") * n))
+    on_floor = np.zeros(n, dtype=bool)
+    if n_floor:
+        on_floor[np.linspace(0, n - 1, n_floor).round().astype(int)] = True
+    poses = np.empty((n, 4, 4))
+    vx, vy, vz = volume_m
+    for f in range(n):
+        if on_floor[f]:
+            centre = np.array([gen.uniform(-1.5, 1.5), gen.uniform(-1.5, 1.5), 0.0])
+            poses[f] = _frame_from_facing(centre, np.array([0.0, 0.0, 1.0]), gen.uniform(-np.pi, np.pi), board)
+            continue
+        centre = np.array([gen.uniform(-0.4, 0.4) * vx, gen.uniform(-0.4, 0.4) * vy, gen.uniform(0.3, 0.8 * vz)])
+        cam = centres[gen.integers(len(centres))]
+        d = cam - centre
+        az = np.arctan2(d[1], d[0]) + np.radians(gen.uniform(-40, 40))
+        el = np.arctan2(d[2], np.hypot(d[0], d[1])) + np.radians(gen.uniform(-25, 25))
+        facing = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+        poses[f] = _frame_from_facing(centre, facing, np.radians(gen.uniform(-35, 35)), board)
+    return poses, on_floor
+
+
+def _background(cam: Camera, gen: np.random.Generator) -> np.ndarray:
+    """A plain studio backdrop with soft, low-contrast texture, ``(h, w, 3)`` float32."""
+    w, h = cam.size
+    low = gen.normal(0.0, 1.0, (max(2, h // 48), max(2, w // 48), 4)).astype(np.float32)
+    smooth = cv2.resize(low, (w, h), interpolation=cv2.INTER_CUBIC)
+    base = np.array([118.0, 112.0, 104.0], dtype=np.float32)
+    return base + 10.0 * smooth[:, :, :1] + 3.0 * smooth[:, :, 1:]
+
+
+class _Texture(NamedTuple):
+    levels: list[np.ndarray]  # RGBA float32, premultiplied alpha, level L at px_per_m / 2**L
+    origin_m: tuple[float, float]
+    px_per_m: float
+
+
+def _texture_pyramid(board: Board, px_per_square: int) -> _Texture:
+    tex = board_texture(board, px_per_square=px_per_square)
+    rgba = tex.image.astype(np.float32)
+    rgba[:, :, :3] *= rgba[:, :, 3:4] / 255.0
+    levels = [rgba]
+    while min(levels[-1].shape[:2]) > 16:
+        levels.append(cv2.pyrDown(levels[-1]))
+    return _Texture(levels=levels, origin_m=tex.origin_m, px_per_m=tex.px_per_m)
+
+
+def render_board_view(
+    cam: Camera,
+    pose: np.ndarray,
+    texture: Any,
+    background: np.ndarray,
+    *,
+    rays: np.ndarray | None = None,
+    back_rgb: float = 80.0,
+) -> tuple[np.ndarray, bool, tuple[int, int, int, int]]:
+    """The true scene colour seen by ``cam``: the board at ``pose`` over ``background``.
+
+    Parameters
+    ----------
+    cam : Camera
+    pose : (4, 4) float
+        Board -> world.
+    texture : the pre-filtered card pyramid (internal ``_Texture``).
+    background : (h, w, 3) float32
+        The empty studio as this camera sees it.
+    rays : (h, w, 3) float32, optional
+        World ray directions of the pixels (``Camera.rays(Camera.pixel_grid())``),
+        precomputed by the caller when rendering many frames.
+
+    Returns
+    -------
+    image : (h, w, 3) float32
+        Scene colour (0..255 scale), before the camera's response.
+    printed_side_visible : bool
+    box : (u0, v0, u1, v1) int
+        The pixels that may differ from ``background`` (half-open; empty if none).
+    """
+    w, h = cam.size
+    if rays is None:
+        rays = cam.rays(cam.pixel_grid())[1].reshape(h, w, 3).astype(np.float32)
+    out = background.copy()
+    R, t = pose[:3, :3], pose[:3, 3]
+    n = R[:, 2]
+    C = cam.centre
+    x0, y0, x1, y1 = texture.origin_m[0], texture.origin_m[1], None, None
+    lv0 = texture.levels[0]
+    x1 = x0 + lv0.shape[1] / texture.px_per_m
+    y1 = y0 + lv0.shape[0] / texture.px_per_m
+    corners = np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]]) @ R.T + t
+    depth = cam.depth(corners)
+    if np.all(depth <= 0):
+        return out, False, (0, 0, 0, 0)
+    if np.all(depth > 0):
+        edge = np.concatenate([corners[k] + np.linspace(0, 1, 9)[:, None] * (corners[(k + 1) % 4] - corners[k]) for k in range(4)])
+        uv = cam.project(edge)
+        u0, v0 = np.floor(uv.min(axis=0)).astype(int) - 2
+        u1, v1 = np.ceil(uv.max(axis=0)).astype(int) + 3
+        u0, v0, u1, v1 = max(u0, 0), max(v0, 0), min(u1, w), min(v1, h)
+        if u0 >= u1 or v0 >= v1:
+            return out, False, (0, 0, 0, 0)
+    else:
+        u0, v0, u1, v1 = 0, 0, w, h
+    d = rays[v0:v1, u0:u1]
+    denom = d @ n
+    dist_plane = float((t - C) @ n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = dist_plane / denom
+    P = C + s[..., None] * d - t
+    bx = P @ R[:, 0]
+    by = P @ R[:, 1]
+    hit = (s > 0) & np.isfinite(s)
+    # The printed side faces -z_board: seen when the ray runs along +z_board.
+    front = dist_plane > 0
+    # Pyramid level from the pixel footprint on the board at the card's centre.
+    centre_w = (corners[0] + corners[2]) / 2
+    depth_c = max(float(cam.depth(centre_w[None])[0]), 1e-6)
+    view = centre_w - C
+    cos_t = abs(float(view @ n)) / np.linalg.norm(view)
+    footprint = depth_c / cam.K[0, 0] / max(cos_t, 0.2) ** 0.5
+    level = int(np.clip(np.floor(np.log2(max(texture.px_per_m * footprint, 1.0))), 0, len(texture.levels) - 1))
+    tex = texture.levels[level]
+    ppm = texture.px_per_m / 2**level
+    mapx = np.where(hit, (bx - texture.origin_m[0]) * ppm - 0.5, -10).astype(np.float32)
+    mapy = np.where(hit, (by - texture.origin_m[1]) * ppm - 0.5, -10).astype(np.float32)
+    if not front:
+        tex = np.zeros_like(tex)
+        tex[:, :, 3] = 255
+        tex[:, :, :3] = back_rgb
+    sample = cv2.remap(tex, mapx, mapy, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    alpha = sample[:, :, 3:4] / 255.0
+    region = out[v0:v1, u0:u1]
+    out[v0:v1, u0:u1] = sample[:, :, :3] + (1.0 - alpha) * region
+    return out, bool(front and np.any(alpha > 0.5)), (int(u0), int(v0), int(u1), int(v1))
+
+
+def _render_camera(job: dict[str, Any]) -> np.ndarray:
+    cv2.setNumThreads(1)
+    cam: Camera = job["camera"]
+    gen = np.random.default_rng(job["seed"])
+    texture = _texture_pyramid(job["board"], job["px_per_square"])
+    w, h = cam.size
+    rays = cam.rays(cam.pixel_grid())[1].reshape(h, w, 3).astype(np.float32)
+    bg = _background(cam, gen)
+    folder = Path(job["folder"])
+    folder.mkdir(parents=True, exist_ok=True)
+    A = job["color_response"]
+    if A is None:
+        A = np.hstack([np.eye(3), np.zeros((3, 1))])
+    blur = job["blur_sigma"]
+
+    def respond(scene: np.ndarray) -> np.ndarray:
+        img = apply_affine_color(scene, A)
+        return cv2.GaussianBlur(img, (0, 0), blur) if blur > 0 else img
+
+    # Colour response and blur are per pixel or local, so the static backdrop is
+    # processed once and each frame only redoes the board's box (grown by the blur
+    # kernel's reach): the same pixels as processing the whole frame, 10x faster.
+    bg_cam = respond(bg)
+    reach = 2 * (int(np.ceil(3 * blur)) + 1)
+    # Sensor noise: fresh Gaussian values per frame would dominate the cost, so each
+    # frame takes a window at a random offset into a long per-camera noise stream.
+    size = h * w * 3
+    extra = 1 << 18
+    sigma = job["noise_sigma"]
+    stream = None
+    if sigma > 0:
+        stream = np.round(sigma * gen.standard_normal(size + extra, dtype=np.float32)).astype(np.int16)
+    visible = np.zeros(len(job["poses"]), dtype=bool)
+    params = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
+    for f, pose in enumerate(job["poses"]):
+        scene, visible[f], (u0, v0, u1, v1) = render_board_view(cam, pose, texture, bg, rays=rays)
+        img = bg_cam.copy()
+        if u1 > u0 and v1 > v0:
+            a0, b0, a1, b1 = max(u0 - reach, 0), max(v0 - reach, 0), min(u1 + reach, w), min(v1 + reach, h)
+            crop = respond(scene[b0:b1, a0:a1])
+            c0, d0 = max(u0 - reach // 2, 0), max(v0 - reach // 2, 0)
+            c1, d1 = min(u1 + reach // 2, w), min(v1 + reach // 2, h)
+            img[d0:d1, c0:c1] = crop[d0 - b0 : d1 - b0, c0 - a0 : c1 - a0]
+        if stream is not None:
+            k = int(gen.integers(0, extra))
+            img = cv2.add(img, stream[k : k + size].reshape(h, w, 3), dtype=cv2.CV_8U)
+        if job["inverted"]:
+            img = 255 - img
+        cv2.imwrite(str(folder / f"{f:06d}.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR), params)
+    return visible
+
+
+def write_calibration_footage(
+    out_dir: str | os.PathLike,
+    rig: Rig,
+    *,
+    n_frames: int = 60,
+    board: str | Board = "charuco",
+    color_responses: Any = None,
+    noise_sigma: float = 1.5,
+    blur_sigma: float = 0.6,
+    floor_fraction: float = 0.15,
+    inverted: bool = False,
+    workers: int | None = None,
+    rng: np.random.Generator | int | None = 0,
+) -> CalibrationFootage:
+    """Render synchronized board footage: ``out_dir/<cam>/%06d.png`` and ``out_dir/board.toml``.
+
+    Parameters
+    ----------
+    out_dir : path
+        Created if missing; the n-th file of every camera folder is the same instant.
+    rig : Rig
+        The cameras (true calibration).
+    n_frames : int
+        Board poses (instants).
+    board : {'charuco', 'chessboard'} or Board
+        A kind (then :func:`default_board` for the rig's image width) or a board.
+    color_responses : (n_cameras, 3, 4) float or None
+        Each camera records ``A @ [rgb_true, 1]``; ``None`` records true colour.
+    noise_sigma : float
+        Sensor noise standard deviation [grey levels].
+    blur_sigma : float
+        Gaussian blur of the optics [px]; 0 for none.
+    floor_fraction : float
+        Share of frames with the board lying on the floor.
+    inverted : bool
+        Print the board with inverted colours (the whole image is inverted, as a
+        negative print seen by the camera would be).
+    workers : int or None
+        Processes (default: ``min(2, os.cpu_count())``).
+    rng : Generator, int or None
+
+    Returns
+    -------
+    CalibrationFootage
+        The board, its true poses, which frames are on the floor, where it is visible.
+    """
+    if not isinstance(rig, Rig):
+        raise TypeError(f"rig must be a Rig, got {type(rig).__name__}")
+    n = check_int(n_frames, name="n_frames", minimum=1)
+    if isinstance(board, str):
+        board = default_board(board, image_width=min(c.width for c in rig))
+    elif not isinstance(board, Board):
+        raise TypeError(f"board must be 'charuco', 'chessboard' or a Board, got {type(board).__name__}")
+    A = None
+    if color_responses is not None:
+        A = check_array(color_responses, name="color_responses", shape=(len(rig), 3, 4))
+    noise = check_nonnegative(noise_sigma, name="noise_sigma")
+    blur = check_nonnegative(blur_sigma, name="blur_sigma")
+    gen = check_rng(rng)
+    poses, on_floor = board_poses(rig, board, n, floor_fraction=floor_fraction, rng=gen)
+    seeds = gen.integers(0, 2**63 - 1, size=len(rig))
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    write_board(board, out / "board.toml")
+    # Texture resolution: fine enough for the closest view (about 1.5 m) of the sharpest camera.
+    fmax = max(c.K[0, 0] for c in rig)
+    pps = int(np.clip(np.ceil(fmax * board.square_length_m / 1.5), 16, 256))
+    jobs = [
+        dict(camera=cam, seed=int(seeds[i]), board=board, px_per_square=pps, folder=str(out / cam.name), poses=poses,
+             color_response=None if A is None else A[i], noise_sigma=noise, blur_sigma=blur, inverted=bool(inverted))
+        for i, cam in enumerate(rig)
+    ]
+    n_workers = min(len(jobs), workers if workers is not None else min(2, os.cpu_count() or 1))
+    if n_workers <= 1:
+        vis = [_render_camera(j) for j in jobs]
+    else:
+        import multiprocessing as mp
+
+        with ProcessPoolExecutor(n_workers, mp_context=mp.get_context("fork")) as ex:
+            vis = list(ex.map(_render_camera, jobs))
+    return CalibrationFootage(board=board, poses=poses, on_floor=on_floor, cameras=rig.names, visible=np.array(vis))

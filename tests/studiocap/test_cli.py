@@ -1,0 +1,46 @@
+"""The console script: every fixed command exists, has --help, and user errors exit 2 in one line."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from studiocap.cli import COMMANDS, main
+
+
+def test_fixed_commands_are_registered():
+    assert set(COMMANDS) == {"demo", "simulate", "calibrate", "record", "ingest", "reconstruct"}
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_every_subcommand_has_help(command, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([command, "--help"])
+    assert exc.value.code == 0
+    assert command in capsys.readouterr().out
+
+
+def test_no_command_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([])
+    assert exc.value.code == 2
+
+
+def test_console_script_module_runs():
+    r = subprocess.run([sys.executable, "-m", "studiocap", "--version"], capture_output=True, text=True)
+    assert r.returncode == 0
+    assert r.stdout.startswith("studiocap ")
+
+
+def test_user_error_is_one_line_exit_2(tmp_path):
+    missing = tmp_path / "nope"
+    r = subprocess.run(
+        [sys.executable, "-m", "studiocap", "reconstruct", str(missing), "--out", str(tmp_path / "out")],
+        capture_output=True, text=True,
+    )
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert str(missing) in r.stderr or "not yet available" in r.stderr

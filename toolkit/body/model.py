@@ -1,0 +1,452 @@
+"""The adaptable body model: template, shape parameters, posing (de Aguiar et al. 2005, Sect. 5).
+
+``BodyModel`` holds the template (16 segment meshes, :mod:`.template`), the skeleton
+(:mod:`.skeleton`) and the precomputed free-form deformation operators (:mod:`.ffd`);
+:meth:`BodyModel.evaluate` turns shape parameters (:class:`BodyShape`) and a pose
+(35 values, :data:`~.skeleton.PARAM_NAMES`) into the posed surface.
+
+Evaluation, per segment ``s`` driven by joint ``j`` (rest offsets ``X = V_rest - J_rest[j]``):
+
+1. free-form deformation (Sect. 5, Fig. 2): ``X' = ffd(X; shape.ffd[s])``;
+2. uniform bone scale about the joint: ``X'' = bone_scales[s] * X'``;
+3. normal displacement layer: ``X''' = X'' + displacements * N_rest`` where ``N_rest``
+   are the template's unit outward vertex normals (angle weighted) and
+   ``displacements`` [m] is not scaled;
+4. rigid transform of the posed joint: ``V = P[j] + Q[j] @ X'''`` (forward kinematics,
+   :func:`~.skeleton.forward_kinematics`).
+
+Everything is linear per segment, so one evaluation is a handful of small matrix
+products per segment (``bench/bench_body.py`` measures it).
+
+File format ``body.json``::
+
+    {"format": "studiocap-body/1", "resolution": 64,
+     "segments": [16 names], "bone_scales": [16 floats],
+     "ffd": [16 x 4 x 4 floats], "ffd_curves": [4 names],
+     "displacements": [n floats] or null, "n_vertices": n}
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ..checks import check_array, check_int
+from ..mesh import per_vertex_normals, write_mesh
+from .ffd import CURVE_NAMES, N_CONTROLS, N_CURVES, axis_coordinates, bspline_basis, ffd_operator
+from .skeleton import (
+    JOINT_NAMES,
+    N_PARAMS,
+    PARAM_NAMES,
+    SEGMENT_JOINT,
+    SEGMENT_NAMES,
+    Skeleton,
+    check_bone_scales,
+    check_pose,
+    forward_kinematics,
+)
+from .template import DEFAULT_RESOLUTION, Template, build_template
+
+__all__ = [
+    "BODY_FORMAT",
+    "BONE_SCALE_NAMES",
+    "FFD_NAMES",
+    "BodyShape",
+    "PosedBody",
+    "BodyModel",
+    "shape_to_dict",
+    "shape_from_dict",
+    "save_body_json",
+    "load_body_json",
+    "write_posed_ply",
+]
+
+BODY_FORMAT = "studiocap-body/1"
+N_SEGMENTS = len(SEGMENT_NAMES)
+
+BONE_SCALE_NAMES: tuple[str, ...] = tuple(f"scale_{s}" for s in SEGMENT_NAMES)
+"""Names of the 16 bone scales: ``scale_<segment>``."""
+FFD_NAMES: tuple[str, ...] = tuple(
+    f"ffd_{s}_{c}_{k}" for s in SEGMENT_NAMES for c in CURVE_NAMES for k in range(N_CONTROLS)
+)
+"""Names of the 256 FFD control values in ``ffd.ravel()`` order: ``ffd_<segment>_<curve>_<k>``
+(e.g. ``ffd_thorax_sagittal_front_0``)."""
+
+
+class BodyShape(NamedTuple):
+    """Shape parameters of the body.
+
+    Attributes
+    ----------
+    bone_scales : (16,) float
+        Uniform scale per segment (> 0), :data:`~.skeleton.SEGMENT_NAMES` order.
+    ffd : (16, 4, 4) float
+        B-spline control values ``ffd[segment, curve, control]``, curves ordered
+        (sagittal front, sagittal back, frontal left, frontal right); all ones is the
+        identity.
+    displacements : (n,) float or None
+        Per-vertex displacement along the template's outward normal [m]; None = zeros.
+    """
+
+    bone_scales: np.ndarray
+    ffd: np.ndarray
+    displacements: np.ndarray | None = None
+
+    @classmethod
+    def identity(cls, model: "BodyModel | None" = None) -> "BodyShape":
+        """The template's own shape: scales and control values all one, no displacements."""
+        return cls(bone_scales=np.ones(N_SEGMENTS), ffd=np.ones((N_SEGMENTS, N_CURVES, N_CONTROLS)), displacements=None)
+
+
+class PosedBody(NamedTuple):
+    """Result of :meth:`BodyModel.evaluate`.
+
+    Attributes
+    ----------
+    V : (n, 3) float64
+        Posed vertices [m] (only the requested segments' when ``segments`` was given).
+    F : (m, 3) int64
+        Faces into ``V``, counter-clockwise seen from outside.
+    joints : (17, 3) float64
+        World joint positions [m], :data:`~.skeleton.JOINT_NAMES` order.
+    segment_transforms : (16, 4, 4) float64
+        Per segment the rigid transform ``[Q | P]`` of its joint; a point ``x`` in the
+        segment's deformed, scaled rest offsets (relative to its rest joint) goes to
+        ``T[:3, :3] @ x + T[:3, 3]``.
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    joints: np.ndarray
+    segment_transforms: np.ndarray
+
+
+class BodyModel:
+    """The template body with precomputed deformation operators.
+
+    Parameters
+    ----------
+    resolution : int, default 64
+        Template resolution (vertices around the thorax); see
+        :func:`~.template.build_template`. 64 gives about 14k vertices, 12 a coarse body
+        of a few hundred.
+    skeleton : Skeleton, optional
+        Rest skeleton; the default adult of 1.75 m.
+
+    Attributes
+    ----------
+    faces : (m, 3) int64
+    vertex_segment : (n,) int64
+    n_vertices : int
+    rest_vertices : (n, 3) float64
+        Template in the skeleton's rest pose [m].
+    rest_normals : (n, 3) float64
+        Unit outward normals of the template (the displacement directions).
+    ffd_t : (n,) float64
+        Each vertex's FFD curve parameter ``t`` in [0, 1] along its segment's bone axis.
+    ffd_basis : (n, 4) float64
+        The clamped cubic B-spline basis at ``ffd_t`` (rows sum to 1), computed once.
+    template : Template
+    skeleton : Skeleton
+    """
+
+    def __init__(self, resolution: int = DEFAULT_RESOLUTION, *, skeleton: Skeleton | None = None) -> None:
+        self.resolution = check_int(resolution, name="resolution", minimum=8)
+        self.skeleton = Skeleton.default() if skeleton is None else skeleton
+        if not isinstance(self.skeleton, Skeleton):
+            raise TypeError(f"skeleton must be a Skeleton, got {type(skeleton).__name__}")
+        t: Template = build_template(self.skeleton, resolution=self.resolution)
+        self.template = t
+        self.faces = t.F
+        self.vertex_segment = t.vertex_segment
+        self.n_vertices = int(len(t.V))
+        self.rest_vertices = t.V
+        self.rest_normals = per_vertex_normals(t.V, t.F)
+        self.rest_normals.setflags(write=False)
+        self._slices = [slice(int(a), int(b)) for a, b in t.vertex_ranges]
+        self._offsets: list[np.ndarray] = []
+        self._ops: list[np.ndarray] = []
+        self._seg_faces: list[np.ndarray] = []
+        self.ffd_t = np.empty(self.n_vertices)
+        for s in range(N_SEGMENTS):
+            X = t.V[self._slices[s]] - self.skeleton.joints[SEGMENT_JOINT[s]]
+            u, f, left = t.frames[s]
+            self._offsets.append(X)
+            self.ffd_t[self._slices[s]] = axis_coordinates(X, axis=u, front=f, left=left, t_range=tuple(t.t_ranges[s])).t
+            self._ops.append(ffd_operator(X, axis=u, front=f, left=left, t_range=tuple(t.t_ranges[s])))
+            a, b = t.face_ranges[s]
+            self._seg_faces.append(t.F[a:b] - t.vertex_ranges[s, 0])
+        self.ffd_basis = bspline_basis(self.ffd_t, n_controls=N_CONTROLS)
+        for arr in (self.ffd_t, self.ffd_basis, *self._offsets, *self._ops):
+            arr.setflags(write=False)
+
+    # -- parameters ---------------------------------------------------------------
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return PARAM_NAMES
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return JOINT_NAMES
+
+    @property
+    def segment_names(self) -> tuple[str, ...]:
+        return SEGMENT_NAMES
+
+    def check_shape(self, shape: Any, *, name: str = "shape") -> BodyShape:
+        """Validate a :class:`BodyShape` for this model; returns checked float64 copies."""
+        if not isinstance(shape, BodyShape):
+            raise TypeError(f"{name} must be a BodyShape, got {type(shape).__name__}")
+        scales = check_bone_scales(shape.bone_scales, name=f"{name}.bone_scales")
+        ffd = check_array(shape.ffd, name=f"{name}.ffd", shape=(N_SEGMENTS, N_CURVES, N_CONTROLS))
+        disp = None
+        if shape.displacements is not None:
+            disp = check_array(shape.displacements, name=f"{name}.displacements", shape=(self.n_vertices,))
+        return BodyShape(scales, ffd, disp)
+
+    def segment_indices(self, segments: Sequence[str | int]) -> np.ndarray:
+        """Sorted unique segment indices of names or indices, (k,) int64."""
+        if isinstance(segments, (str, int, np.integer)):
+            segments = [segments]
+        out = []
+        for s in segments:
+            if isinstance(s, str):
+                if s not in SEGMENT_NAMES:
+                    raise ValueError(f"segments: unknown segment {s!r}; expected one of {', '.join(SEGMENT_NAMES)}")
+                out.append(SEGMENT_NAMES.index(s))
+            else:
+                out.append(check_int(s, name="segments", minimum=0, maximum=N_SEGMENTS - 1))
+        return np.unique(np.array(out, dtype=np.int64))
+
+    def vertex_indices(self, segments: Sequence[str | int]) -> np.ndarray:
+        """Indices into the full vertex array of the given segments' vertices, in the
+        order :meth:`evaluate` returns them with ``segments=``, (k,) int64."""
+        idx = self.segment_indices(segments)
+        return np.concatenate([np.arange(self._slices[s].start, self._slices[s].stop) for s in idx]).astype(np.int64)
+
+    # -- evaluation ---------------------------------------------------------------
+    def deformed_offsets(self, shape: BodyShape, segment: int) -> np.ndarray:
+        """A segment's deformed, scaled and displaced rest offsets from its joint, (n_s, 3) [m]."""
+        shape = self.check_shape(shape)
+        s = int(self.segment_indices([segment])[0])
+        return self._local(shape, s)
+
+    def _local(self, shape: BodyShape, s: int) -> np.ndarray:
+        X = self._offsets[s]
+        dc = shape.ffd[s].ravel() - 1.0
+        if dc.any():
+            X = X + (self._ops[s] @ dc).reshape(-1, 3)
+        sc = shape.bone_scales[s]
+        if sc != 1.0:
+            X = X * sc
+        if shape.displacements is not None:
+            sl = self._slices[s]
+            X = X + shape.displacements[sl, None] * self.rest_normals[sl]
+        return X
+
+    def evaluate(self, shape: BodyShape, pose: Any, *, segments: Sequence[str | int] | None = None) -> PosedBody:
+        """Pose the shaped body.
+
+        Parameters
+        ----------
+        shape : BodyShape
+            Shape parameters.
+        pose : (35,) float
+            Pose parameters (:data:`~.skeleton.PARAM_NAMES`; [m], [rad]); not clipped.
+        segments : sequence of str or int, optional
+            Evaluate only these segments: ``V`` then holds their vertices only, in
+            segment order (see :meth:`vertex_indices`), and ``F`` their faces
+            re-indexed into that ``V``. The joints and transforms are always complete.
+
+        Returns
+        -------
+        PosedBody
+        """
+        shape = self.check_shape(shape)
+        kin = forward_kinematics(self.skeleton, pose, bone_scales=shape.bone_scales)
+        seg_idx = range(N_SEGMENTS) if segments is None else self.segment_indices(segments)
+        T = np.zeros((N_SEGMENTS, 4, 4))
+        T[:, 3, 3] = 1.0
+        jr = list(SEGMENT_JOINT)
+        T[:, :3, :3] = kin.rotations[jr]
+        T[:, :3, 3] = kin.positions[jr]
+        if segments is None:
+            V = np.empty((self.n_vertices, 3))
+            for s in seg_idx:
+                V[self._slices[s]] = self._local(shape, s) @ T[s, :3, :3].T + T[s, :3, 3]
+            F = self.faces
+        else:
+            Vs, Fs, off = [], [], 0
+            for s in seg_idx:
+                Vs.append(self._local(shape, int(s)) @ T[s, :3, :3].T + T[s, :3, 3])
+                Fs.append(self._seg_faces[s] + off)
+                off += len(Vs[-1])
+            V = np.concatenate(Vs) if Vs else np.zeros((0, 3))
+            F = np.concatenate(Fs) if Fs else np.zeros((0, 3), dtype=np.int64)
+        return PosedBody(V=V, F=F, joints=kin.positions, segment_transforms=T)
+
+    def joint_positions(self, shape: BodyShape, pose: Any) -> dict[str, np.ndarray]:
+        """World position of every joint by name, ``{name: (3,)}`` [m]."""
+        shape = self.check_shape(shape)
+        P = forward_kinematics(self.skeleton, pose, bone_scales=shape.bone_scales).positions
+        return {n: P[i].copy() for i, n in enumerate(JOINT_NAMES)}
+
+    def rest_pose(self, shape: BodyShape) -> np.ndarray:
+        """The initialization pose standing on the floor at the origin, (35,).
+
+        All angles zero, root x = y = 0 and the root height such that the lowest vertex
+        of the feet (the shaped body, displacements included) touches z = 0.
+        """
+        shape = self.check_shape(shape)
+        pose = np.zeros(N_PARAMS)
+        feet = [SEGMENT_NAMES.index("foot_l"), SEGMENT_NAMES.index("foot_r")]
+        low = self.evaluate(shape, pose, segments=feet).V[:, 2].min()
+        pose[2] = -low
+        return pose
+
+    def __repr__(self) -> str:
+        return f"BodyModel(resolution={self.resolution}, n_vertices={self.n_vertices}, n_faces={len(self.faces)})"
+
+
+def shape_to_dict(shape: BodyShape) -> dict[str, float]:
+    """Bone scales and FFD control values as ``{name: value}`` (:data:`BONE_SCALE_NAMES`,
+    then :data:`FFD_NAMES`); the per-vertex displacements are not included."""
+    if not isinstance(shape, BodyShape):
+        raise TypeError(f"shape must be a BodyShape, got {type(shape).__name__}")
+    scales = check_bone_scales(shape.bone_scales, name="shape.bone_scales")
+    ffd = check_array(shape.ffd, name="shape.ffd", shape=(N_SEGMENTS, N_CURVES, N_CONTROLS))
+    out = {n: float(v) for n, v in zip(BONE_SCALE_NAMES, scales)}
+    out.update((n, float(v)) for n, v in zip(FFD_NAMES, ffd.ravel()))
+    return out
+
+
+def shape_from_dict(values: Any, *, default: BodyShape | None = None) -> BodyShape:
+    """A :class:`BodyShape` from ``{name: value}`` (inverse of :func:`shape_to_dict`).
+
+    Parameters
+    ----------
+    values : mapping of str to float
+        Keys from :data:`BONE_SCALE_NAMES` and :data:`FFD_NAMES`.
+    default : BodyShape, optional
+        Supplies missing values and the displacements; default the identity shape.
+    """
+    if not isinstance(values, dict):
+        raise TypeError(f"values must be a dict of parameter name to value, got {type(values).__name__}")
+    base = BodyShape.identity() if default is None else default
+    if not isinstance(base, BodyShape):
+        raise TypeError(f"default must be a BodyShape, got {type(base).__name__}")
+    flat = np.concatenate([check_bone_scales(base.bone_scales, name="default.bone_scales"),
+                           check_array(base.ffd, name="default.ffd", shape=(N_SEGMENTS, N_CURVES, N_CONTROLS)).ravel()])
+    index = {n: i for i, n in enumerate(BONE_SCALE_NAMES + FFD_NAMES)}
+    unknown = sorted(set(values) - set(index))
+    if unknown:
+        raise ValueError(f"values has unknown shape parameter name(s): {', '.join(map(str, unknown[:5]))}")
+    for n, v in values.items():
+        flat[index[n]] = v
+    flat = check_array(flat, name="values")
+    return BodyShape(
+        bone_scales=check_bone_scales(flat[:N_SEGMENTS], name="values (bone scales)"),
+        ffd=flat[N_SEGMENTS:].reshape(N_SEGMENTS, N_CURVES, N_CONTROLS),
+        displacements=None if base.displacements is None else np.array(base.displacements, dtype=np.float64),
+    )
+
+
+def save_body_json(path: str | os.PathLike, model: BodyModel, shape: BodyShape) -> None:
+    """Write ``body.json`` (format ``studiocap-body/1``): enough to rebuild the shaped model.
+
+    Floats are written with full precision (``repr``), so :func:`load_body_json` gives
+    back the same arrays bit for bit.
+    """
+    if not isinstance(model, BodyModel):
+        raise TypeError(f"model must be a BodyModel, got {type(model).__name__}")
+    shape = model.check_shape(shape)
+    doc = {
+        "format": BODY_FORMAT,
+        "resolution": model.resolution,
+        "skeleton": "default-1.75m",
+        "n_vertices": model.n_vertices,
+        "segments": list(SEGMENT_NAMES),
+        "ffd_curves": list(CURVE_NAMES),
+        "bone_scales": shape.bone_scales.tolist(),
+        "ffd": shape.ffd.tolist(),
+        "displacements": None if shape.displacements is None else shape.displacements.tolist(),
+    }
+    p = os.fspath(path)
+    tmp = f"{p}.tmp{os.getpid()}"
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(doc, fh)
+    os.replace(tmp, p)
+
+
+def load_body_json(path: str | os.PathLike) -> tuple[BodyModel, BodyShape]:
+    """Read ``body.json`` and rebuild the model and its shape.
+
+    Returns
+    -------
+    model : BodyModel
+    shape : BodyShape
+
+    Raises
+    ------
+    ValueError
+        Naming the file: missing, not JSON, another format or major version, or
+        inconsistent arrays.
+    """
+    p = os.fspath(path)
+    if not os.path.isfile(p):
+        raise ValueError(f"{p}: no such body file")
+    try:
+        with open(p, encoding="utf-8") as fh:
+            doc = json.load(fh)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{p}: not a JSON body file ({exc})") from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"{p}: expected a JSON object")
+    fmt = doc.get("format")
+    if not isinstance(fmt, str) or not fmt.startswith("studiocap-body/"):
+        raise ValueError(f"{p}: format must be {BODY_FORMAT!r}, got {fmt!r}")
+    if fmt.split("/", 1)[1].split(".")[0] != BODY_FORMAT.split("/")[1]:
+        raise ValueError(f"{p}: unsupported body format version {fmt!r} (this reader knows {BODY_FORMAT!r})")
+    try:
+        if doc.get("segments", list(SEGMENT_NAMES)) != list(SEGMENT_NAMES):
+            raise ValueError("segments do not match this version's segment names")
+        if doc.get("skeleton", "default-1.75m") != "default-1.75m":
+            raise ValueError(f"unknown skeleton {doc['skeleton']!r}")
+        model = BodyModel(resolution=doc["resolution"])
+        if "n_vertices" in doc and doc["n_vertices"] != model.n_vertices:
+            raise ValueError(f"n_vertices {doc['n_vertices']} does not match the rebuilt model's {model.n_vertices}")
+        disp = doc.get("displacements")
+        shape = model.check_shape(
+            BodyShape(
+                bone_scales=np.array(doc["bone_scales"], dtype=np.float64),
+                ffd=np.array(doc["ffd"], dtype=np.float64),
+                displacements=None if disp is None else np.array(disp, dtype=np.float64),
+            )
+        )
+    except KeyError as exc:
+        raise ValueError(f"{p}: missing key {exc.args[0]!r}") from None
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{p}: {exc}") from None
+    return model, shape
+
+
+def write_posed_ply(path: str | os.PathLike, posed: PosedBody, model: BodyModel) -> None:
+    """Write a posed body as binary PLY with the per-vertex property ``segment`` (int).
+
+    ``posed`` must be a full evaluation (all segments) of ``model``. The label is the
+    index into :data:`~.skeleton.SEGMENT_NAMES`; :func:`toolkit.mesh.read_vertex_labels`
+    (``name='segment'``) reads it back.
+    """
+    if not isinstance(posed, PosedBody):
+        raise TypeError(f"posed must be a PosedBody, got {type(posed).__name__}")
+    if not isinstance(model, BodyModel):
+        raise TypeError(f"model must be a BodyModel, got {type(model).__name__}")
+    if len(posed.V) != model.n_vertices:
+        raise ValueError(
+            f"posed must hold all {model.n_vertices} vertices of model, got {len(posed.V)} (a partial evaluation?)"
+        )
+    write_mesh(path, posed.V, posed.F, labels=model.vertex_segment, label_name="segment")

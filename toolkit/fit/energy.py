@@ -1,0 +1,218 @@
+"""The silhouette-XOR energy EF of Sect. 6, over an image pyramid.
+
+EF is the number of pixels set in the XOR of the model's and the image's silhouettes,
+summed over all cameras (Sect. 6). :class:`SilhouetteEnergy` holds, for one frame, the
+image silhouettes and the cameras at every level of a pyramid (level 0 = full
+resolution, level ``l`` = ``2**-l`` times it, cameras through
+:meth:`toolkit.camera.Camera.scaled`), so fits can run coarse-to-fine.
+
+The XOR count is piecewise constant in the model parameters: it changes only when a
+silhouette edge crosses a pixel centre. For the gradient-based stage a smoothed
+variant is offered, the *distance-weighted XOR*: every XOR pixel counts
+``1 + d`` where ``d`` [px] is its distance to the image silhouette's boundary (from the
+inner and outer distance fields of :func:`toolkit.silhouette.distance_fields`). It is
+zero exactly where EF is zero, grows with how far a limb is off, and so gives a
+central-difference gradient (step about one pixel at the level) a direction even when
+the limb is several pixels away. It is computed as ``const + sum(W[model])`` with
+``W = 1 + d_out`` outside and ``-(1 + d_in)`` inside the image silhouette
+(:func:`smooth_weights`).
+
+Speed: the model is rasterized with :func:`toolkit.render.rasterize_silhouette`.
+While a fit moves only some segments (a limb), the silhouettes of the fixed rest are
+rendered once (:meth:`SilhouetteEnergy.render`) and passed as ``base``; each
+evaluation then rasterizes only the moving triangles and ORs them in.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ..camera import Camera
+from ..checks import check_image_mask, check_int, check_mesh
+from ..render import rasterize_silhouette
+from ..silhouette import XorEnergy, distance_fields, mask_pyramid, pyramid_size, silhouette_iou, xor_energy
+
+__all__ = ["SilhouetteEnergy", "PyramidLevel", "smooth_weights"]
+
+
+class PyramidLevel(NamedTuple):
+    """One level of a :class:`SilhouetteEnergy` pyramid.
+
+    Attributes
+    ----------
+    factor : float
+        Resolution relative to the input (``2**-level``).
+    cameras : tuple of Camera
+        The cameras scaled to this level.
+    masks : tuple of (h, w) bool
+        Image silhouettes at this level.
+    """
+
+    factor: float
+    cameras: tuple[Camera, ...]
+    masks: tuple[np.ndarray, ...]
+
+
+def smooth_weights(mask: Any) -> tuple[np.ndarray, float]:
+    """Per-pixel weights of the distance-weighted XOR of one silhouette.
+
+    Parameters
+    ----------
+    mask : (h, w) bool
+        The image silhouette.
+
+    Returns
+    -------
+    weights : (h, w) float32
+        ``1 + d_out`` on background, ``-(1 + d_in)`` on the person [px], with ``d`` the
+        distance to the nearest pixel of the other class (an empty or full mask, with
+        no boundary, uses the image diagonal).
+    offset : float
+        ``sum(1 + d_in)`` over the person's pixels, so that the distance-weighted XOR
+        of a model silhouette ``M`` is ``offset + sum(weights[M])``.
+    """
+    m = check_image_mask(mask, name="mask")
+    inner, outer = distance_fields(m)
+    cap = float(np.hypot(*m.shape))
+    inner = np.minimum(inner, cap)
+    outer = np.minimum(outer, cap)
+    w = np.where(m, -(1.0 + inner), 1.0 + outer).astype(np.float32)
+    return w, float(np.sum(1.0 + inner[m]))
+
+
+class SilhouetteEnergy:
+    """EF for one frame: image silhouettes and cameras over a pyramid.
+
+    Parameters
+    ----------
+    masks : sequence of (h, w) bool or uint8
+        The image silhouettes, one per camera, at the cameras' full size.
+    cameras : sequence of Camera
+        Same order as ``masks``.
+    levels : int
+        Number of pyramid levels (1 = full resolution only).
+    coarsest_px : int
+        Levels are not made smaller than this many pixels across.
+    """
+
+    def __init__(self, masks: Sequence[Any], cameras: Sequence[Camera], *, levels: int = 3, coarsest_px: int = 32) -> None:
+        if len(masks) != len(cameras):
+            raise ValueError(f"masks and cameras must have the same length, got {len(masks)} and {len(cameras)}")
+        if len(cameras) == 0:
+            raise ValueError("cameras must not be empty")
+        for c in cameras:
+            if not isinstance(c, Camera):
+                raise TypeError(f"cameras must hold Camera objects, got {type(c).__name__}")
+        n_levels = check_int(levels, name="levels", minimum=1)
+        full = [check_image_mask(m, name=f"masks[{i}]", shape=(c.height, c.width)) for i, (m, c) in enumerate(zip(masks, cameras))]
+        small = min(min(c.size) for c in cameras)
+        n = 1
+        while n < n_levels and min(pyramid_size((small, small), n)) >= coarsest_px:
+            n += 1
+        pyramids = [mask_pyramid(m, n) for m in full]
+        self._levels: list[PyramidLevel] = []
+        for lev in range(n):
+            cams = tuple(c if lev == 0 else c.scaled(0.5**lev) for c in cameras)
+            self._levels.append(PyramidLevel(0.5**lev, cams, tuple(p[lev] for p in pyramids)))
+        self._weights: dict[int, tuple[list[np.ndarray], float]] = {}
+
+    # -- pyramid --------------------------------------------------------------------
+    @property
+    def n_levels(self) -> int:
+        """Number of pyramid levels actually built."""
+        return len(self._levels)
+
+    @property
+    def n_cameras(self) -> int:
+        return len(self._levels[0].cameras)
+
+    def level(self, level: int) -> PyramidLevel:
+        """The pyramid level ``level`` (0 = full resolution)."""
+        lev = check_int(level, name="level", minimum=0, maximum=self.n_levels - 1)
+        return self._levels[lev]
+
+    def weights(self, level: int) -> tuple[list[np.ndarray], float]:
+        """:func:`smooth_weights` of every camera at ``level`` and their summed offset.
+
+        Computed on first use and kept (the distance transforms cost more than a
+        rasterization, and only the gradient-based stage needs them).
+        """
+        lev = self.level(level)
+        if level not in self._weights:
+            pairs = [smooth_weights(m) for m in lev.masks]
+            self._weights[level] = ([w for w, _ in pairs], float(sum(o for _, o in pairs)))
+        return self._weights[level]
+
+    # -- rendering and energies ------------------------------------------------------
+    def render(self, V: Any, F: Any, *, level: int = 0, base: Sequence[np.ndarray] | None = None) -> list[np.ndarray]:
+        """Model silhouettes at ``level``: rasterized ``(V, F)`` ORed with ``base``.
+
+        Parameters
+        ----------
+        V : (n, 3) float
+            Vertices, world [m].
+        F : (m, 3) int
+            Triangles (may be a subset of the body's, e.g. the moving segments).
+        level : int
+        base : sequence of (h, w) bool, optional
+            Already rendered silhouettes of the fixed part, per camera, at ``level``.
+
+        Returns
+        -------
+        list of (h, w) bool, one per camera
+        """
+        lev = self.level(level)
+        V, F = check_mesh(V, F, allow_empty=True)
+        if base is not None and len(base) != len(lev.cameras):
+            raise ValueError(f"base must hold one mask per camera ({len(lev.cameras)}), got {len(base)}")
+        out = []
+        for i, cam in enumerate(lev.cameras):
+            if len(F):
+                m = rasterize_silhouette(V, F, cam)
+            else:
+                m = np.zeros((cam.height, cam.width), dtype=bool)
+            if base is not None:
+                m = m | base[i]
+            out.append(m)
+        return out
+
+    def xor(self, V: Any, F: Any, *, level: int = 0, base: Sequence[np.ndarray] | None = None) -> XorEnergy:
+        """EF: XOR pixels between model and image silhouettes at ``level``, per camera."""
+        return xor_energy(self.render(V, F, level=level, base=base), list(self.level(level).masks))
+
+    def smooth(self, V: Any, F: Any, *, level: int = 0, base: Sequence[np.ndarray] | None = None) -> float:
+        """Distance-weighted XOR at ``level`` (see the module docstring) [px]."""
+        ws, total = self.weights(level)
+        for m, w in zip(self.render(V, F, level=level, base=base), ws):
+            total += float(w[m].sum(dtype=np.float64))
+        return total
+
+    def value(self, V: Any, F: Any, *, level: int = 0, base: Sequence[np.ndarray] | None = None, smooth: bool = False) -> float:
+        """EF (``smooth=False``) or the distance-weighted XOR (``smooth=True``) as a float."""
+        if smooth:
+            return self.smooth(V, F, level=level, base=base)
+        return float(self.xor(V, F, level=level, base=base).total)
+
+    def iou(self, V: Any, F: Any, *, level: int = 0) -> np.ndarray:
+        """Silhouette IoU per camera at ``level``, ``(n_cameras,)``."""
+        lev = self.level(level)
+        return np.array([silhouette_iou(m, t) for m, t in zip(self.render(V, F, level=level), lev.masks)])
+
+    def pixel_size_m(self, point: Any, *, level: int = 0) -> float:
+        """Size of one pixel at ``level`` at the world point ``point`` [m], mean over cameras.
+
+        Used to match finite-difference and trust-region steps to the pyramid level.
+        """
+        lev = self.level(level)
+        p = np.asarray(point, dtype=float).reshape(1, 3)
+        sizes = []
+        for c in lev.cameras:
+            z = float(c.depth(p)[0])
+            if z > 0:
+                sizes.append(z / float(c.K[0, 0]))
+        if not sizes:
+            raise ValueError(f"point {p.ravel().tolist()} is behind every camera")
+        return float(np.mean(sizes))

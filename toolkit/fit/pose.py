@@ -1,0 +1,450 @@
+"""Pose estimation by silhouette analysis-by-synthesis (Sect. 6, 6.2), and tracking.
+
+For one frame, :func:`fit_pose` minimizes EF (the silhouette XOR, :mod:`.energy`) over
+the 35 pose parameters of the skeleton, block by block in the skeleton's hierarchy
+(:data:`POSE_BLOCKS`: the root first, then the torso, the head, upper arms and thighs,
+forearms and shanks, hands and feet), coarse to fine over the image pyramid. While a
+block is optimized only the segments it moves are evaluated and rasterized: the
+silhouettes of the other segments are rendered once per block and ORed in
+(:class:`SegmentSplit`).
+
+Steps are matched to the pyramid level: a translation step of one pixel at the actor
+[m], an angle step of one pixel at the lever arm of the moved segments [rad]. The
+derivative-free method (BOBYQA by default) minimizes the XOR count itself; the
+quasi-Newton one (L-BFGS with central differences) minimizes the distance-weighted
+XOR (:meth:`SilhouetteEnergy.smooth`), whose gradient still points the right way when
+a limb is several pixels off.
+
+:func:`track_poses` runs the fit frame after frame, starting each frame from a
+constant-velocity prediction; a frame whose XOR stays above ``retry_ratio`` of the
+silhouette area is refitted from other hypotheses (the previous pose, zero velocity,
+limbs perturbed) and the best result is kept.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ..body.skeleton import JOINT_NAMES, JOINT_PARENTS, PARAM_BOUNDS, PARAM_NAMES, SEGMENT_JOINT, SEGMENT_NAMES, check_pose
+from ..checks import check_int, check_rng
+from .energy import SilhouetteEnergy
+from .optimize import minimize, minimize_with_restarts
+
+__all__ = [
+    "POSE_BLOCKS",
+    "SegmentSplit",
+    "PoseFit",
+    "TrackResult",
+    "param_indices",
+    "moved_segments",
+    "fit_pose",
+    "fit_pose_block",
+    "track_poses",
+    "predict_pose",
+    "evaluate_segments",
+]
+
+#: Blocks of joints whose parameters are optimized together, in hierarchy order.
+POSE_BLOCKS: tuple[tuple[str, ...], ...] = (
+    ("root",),
+    ("spine", "chest"),
+    ("neck",),
+    ("shoulder_l", "elbow_l"),
+    ("shoulder_r", "elbow_r"),
+    ("hip_l", "knee_l"),
+    ("hip_r", "knee_r"),
+    ("wrist_l",),
+    ("wrist_r",),
+    ("ankle_l",),
+    ("ankle_r",),
+)
+"""Root, torso, head, then each arm (upper arm with forearm: the elbow's hinge and the
+shoulder's twist are only observable together), each leg (thigh with shank), then the
+hands and feet. Measured on a synthetic frame, pairing a limb's two joints lowered the
+XOR left after the fit by about 20 % against one block per joint."""
+
+#: The root translation is not limited by anatomy: a fit may move it this far [m]
+#: from its start (the actor cannot jump further between frames).
+ROOT_RANGE_M = 0.5
+
+
+def param_indices(joints: Sequence[str]) -> np.ndarray:
+    """Indices in :data:`PARAM_NAMES` of the degrees of freedom of ``joints``.
+
+    ``'root'`` gives its translation and rotation (6 parameters).
+    """
+    out = []
+    for j in joints:
+        if j not in JOINT_NAMES:
+            raise ValueError(f"joints: unknown joint {j!r} (expected one of {JOINT_NAMES})")
+        out += [i for i, n in enumerate(PARAM_NAMES) if n.rsplit("_", 1)[0] == j]
+    return np.asarray(out, dtype=np.int64)
+
+
+def _descendants(joint: int) -> set[int]:
+    out = {joint}
+    for j in range(len(JOINT_NAMES)):
+        p = j
+        while p >= 0:
+            if p == joint:
+                out.add(j)
+                break
+            p = JOINT_PARENTS[p]
+    return out
+
+
+def moved_segments(joints: Sequence[str]) -> np.ndarray:
+    """Segments (indices into :data:`SEGMENT_NAMES`) that the joints' parameters move."""
+    js: set[int] = set()
+    for j in joints:
+        if j not in JOINT_NAMES:
+            raise ValueError(f"joints: unknown joint {j!r}")
+        js |= _descendants(JOINT_NAMES.index(j))
+    return np.asarray([s for s, j in enumerate(SEGMENT_JOINT) if j in js], dtype=np.int64)
+
+
+class SegmentSplit:
+    """The template split into moving segments and the fixed rest.
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+        The body's triangles.
+    vertex_segment : (n,) int
+        Segment index of every vertex.
+    segments : sequence of int
+        The moving segments.
+
+    Attributes
+    ----------
+    vertices : (k,) int64
+        Indices of the moving segments' vertices.
+    faces_moving : (m1, 3) int64
+        Their triangles, indexing ``V[vertices]``.
+    faces_fixed : (m2, 3) int64
+        The other triangles, indexing the full ``V``.
+    """
+
+    def __init__(self, faces: Any, vertex_segment: Any, segments: Sequence[int]) -> None:
+        F = np.asarray(faces, dtype=np.int64)
+        seg = np.asarray(vertex_segment, dtype=np.int64)
+        moving_v = np.isin(seg, np.asarray(segments, dtype=np.int64))
+        moving_f = moving_v[F].all(axis=1)
+        self.segments = np.asarray(segments, dtype=np.int64)
+        self.vertices = np.flatnonzero(moving_v)
+        remap = np.full(len(seg), -1, dtype=np.int64)
+        remap[self.vertices] = np.arange(len(self.vertices))
+        self.faces_moving = remap[F[moving_f]]
+        self.faces_fixed = F[~moving_f]
+
+
+def evaluate_segments(model: Any, shape: Any, pose: np.ndarray, segments: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Posed ``(V, F)`` of ``segments`` only (the body model's partial evaluation); all if None."""
+    body = model.evaluate(shape, pose) if segments is None else model.evaluate(shape, pose, segments=segments)
+    return np.asarray(body.V), np.asarray(body.F)
+
+
+class PoseFit(NamedTuple):
+    """Result of :func:`fit_pose`.
+
+    Attributes
+    ----------
+    pose : (35,) float64
+        The fitted pose [m], [rad].
+    xor_px : int
+        EF at the finest level used [px], summed over cameras.
+    n_evals : int
+        Energy evaluations spent.
+    """
+
+    pose: np.ndarray
+    xor_px: int
+    n_evals: int
+
+
+def _block_bounds(idx: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lo = PARAM_BOUNDS[idx, 0].copy()
+    hi = PARAM_BOUNDS[idx, 1].copy()
+    for k, i in enumerate(idx):
+        if i < 3:
+            lo[k] = max(lo[k], start[k] - ROOT_RANGE_M)
+            hi[k] = min(hi[k], start[k] + ROOT_RANGE_M)
+    return lo, hi
+
+
+def _block_steps(idx: np.ndarray, joints: Sequence[str], V: np.ndarray, J: np.ndarray, split: SegmentSplit, px_m: float) -> np.ndarray:
+    """One pixel of image motion per parameter: [m] for translations, [rad] for angles."""
+    Vm = V[split.vertices]
+    steps = np.empty(len(idx))
+    for k, i in enumerate(idx):
+        if i < 3:
+            steps[k] = px_m
+            continue
+        joint = PARAM_NAMES[i].rsplit("_", 1)[0]
+        centre = J[JOINT_NAMES.index(joint)]
+        lever = float(np.max(np.linalg.norm(Vm - centre, axis=1))) if len(Vm) else 0.3
+        steps[k] = px_m / max(lever, 0.05)
+    return steps
+
+
+def fit_pose_block(
+    model: Any,
+    shape: Any,
+    pose: Any,
+    energies: Sequence[SilhouetteEnergy] | SilhouetteEnergy,
+    joints: Sequence[str],
+    *,
+    level: int = 0,
+    method: str = "bobyqa",
+    max_evals: int = 120,
+    n_restarts: int = 0,
+    step_scale: float = 1.0,
+    rng: np.random.Generator | int | None = None,
+) -> PoseFit:
+    """Optimize the parameters of ``joints`` only, the rest of the pose held.
+
+    Parameters
+    ----------
+    model : toolkit.body.model.BodyModel
+    shape : toolkit.body.model.BodyShape
+    pose : (35,) float
+        The start, also the value of every parameter not in the block.
+    energies : SilhouetteEnergy or a sequence of one
+        The frame's energy (a sequence of several would need as many poses: use
+        :func:`fit_pose` per frame).
+    joints : sequence of str
+        The block, e.g. ``('shoulder_l',)``.
+    level : int
+        Pyramid level (0 = full resolution).
+    method : {'bobyqa', 'sbplx', 'neldermead', 'lbfgs'}
+        ``'lbfgs'`` minimizes the distance-weighted XOR, the others EF itself.
+    max_evals, n_restarts, rng
+        Budget, restarts and their randomness (:func:`minimize_with_restarts`).
+    step_scale : float
+        Multiplies the one-pixel steps (initial trust region / difference step).
+
+    Returns
+    -------
+    PoseFit
+        With ``xor_px`` at ``level``.
+    """
+    energy = energies[0] if isinstance(energies, Sequence) else energies
+    if not isinstance(energy, SilhouetteEnergy):
+        raise TypeError(f"energies must be a SilhouetteEnergy, got {type(energy).__name__}")
+    p0 = check_pose(pose)
+    idx = param_indices(joints)
+    segs = moved_segments(joints)
+    split = SegmentSplit(model.faces, model.vertex_segment, segs)
+    body = model.evaluate(shape, p0)
+    V0, J0 = np.asarray(body.V), np.asarray(body.joints)
+    base = energy.render(V0, split.faces_fixed, level=level)
+    px = energy.pixel_size_m(J0[0], level=level)
+    steps = _block_steps(idx, joints, V0, J0, split, px) * float(step_scale)
+    smooth = method == "lbfgs"
+    partial = segs if len(segs) < len(SEGMENT_NAMES) else None
+
+    def f(x: np.ndarray) -> float:
+        p = p0.copy()
+        p[idx] = x
+        V, F = evaluate_segments(model, shape, p, partial)
+        return energy.value(V, F, level=level, base=base, smooth=smooth)
+
+    lo, hi = _block_bounds(idx, p0[idx])
+    if n_restarts:
+        res = minimize_with_restarts(f, p0[idx], lower=lo, upper=hi, step=steps, method=method, max_evals=max_evals,
+                                     n_restarts=n_restarts, perturbation=6 * steps, good_enough=0.0, rng=rng)
+    else:
+        res = minimize(f, p0[idx], lower=lo, upper=hi, step=steps, method=method, max_evals=max_evals, stop_value=0.0)
+    out = p0.copy()
+    out[idx] = res.x
+    if smooth:
+        xor = int(energy.xor(model.evaluate(shape, out).V, model.faces, level=level).total)
+        n = res.n_evals + 1
+    else:
+        xor, n = int(round(res.fun)), res.n_evals
+    # Keep the start if the block made things worse (possible with the smoothed energy).
+    x0 = int(energy.xor(V0, model.faces, level=level).total) if smooth else None
+    if x0 is not None and x0 < xor:
+        return PoseFit(p0, x0, n + 1)
+    return PoseFit(out, xor, n)
+
+
+def fit_pose(
+    model: Any,
+    shape: Any,
+    pose0: Any,
+    energy: SilhouetteEnergy,
+    *,
+    levels: Sequence[int] | None = None,
+    blocks: Sequence[Sequence[str]] = POSE_BLOCKS,
+    method: str = "bobyqa",
+    max_evals: int = 80,
+    n_restarts: int = 0,
+    sweeps: int = 2,
+    rng: np.random.Generator | int | None = None,
+) -> PoseFit:
+    """Fit all 35 pose parameters to one frame, hierarchically and coarse to fine.
+
+    Parameters
+    ----------
+    model, shape
+        The body model and its shape.
+    pose0 : (35,) float
+        Start (a prediction).
+    energy : SilhouetteEnergy
+        The frame's silhouettes.
+    levels : sequence of int, optional
+        Pyramid levels to run, coarse first; default all levels of ``energy`` from the
+        coarsest down to 1 (or 0 with a single level).
+    blocks : sequence of sequence of str
+        Joint blocks in order (:data:`POSE_BLOCKS`).
+    method, max_evals, n_restarts, rng
+        Per block, see :func:`fit_pose_block`.
+    sweeps : int
+        Passes over all blocks per level (a later pass corrects the root and torso
+        once the limbs are in place).
+
+    Returns
+    -------
+    PoseFit
+        ``xor_px`` at the last level of ``levels``.
+    """
+    if not isinstance(energy, SilhouetteEnergy):
+        raise TypeError(f"energy must be a SilhouetteEnergy, got {type(energy).__name__}")
+    gen = check_rng(rng)
+    if levels is None:
+        levels = list(range(energy.n_levels - 1, 0, -1)) or [0]
+    pose = check_pose(pose0, name="pose0")
+    total = 0
+    xor = -1
+    sweeps = check_int(sweeps, name="sweeps", minimum=1)
+    for lev in levels:
+        for _ in range(sweeps):
+            for blk in blocks:
+                r = fit_pose_block(model, shape, pose, energy, blk, level=lev, method=method, max_evals=max_evals,
+                                   n_restarts=n_restarts, rng=gen)
+                pose, xor, total = r.pose, r.xor_px, total + r.n_evals
+            if xor == 0:
+                break
+    if xor < 0:
+        xor = int(energy.xor(model.evaluate(shape, pose).V, model.faces, level=levels[-1]).total)
+    return PoseFit(pose, xor, total)
+
+
+def predict_pose(previous: Sequence[np.ndarray]) -> np.ndarray:
+    """Constant-velocity prediction from the earlier frames' poses (last one last).
+
+    One earlier pose: that pose. Two or more: ``2 p[-1] - p[-2]``, clipped to the joint
+    limits.
+    """
+    if len(previous) == 0:
+        raise ValueError("previous must hold at least one pose")
+    p1 = check_pose(previous[-1], name="previous[-1]")
+    if len(previous) == 1:
+        return p1
+    p2 = check_pose(previous[-2], name="previous[-2]")
+    return np.clip(2 * p1 - p2, PARAM_BOUNDS[:, 0], PARAM_BOUNDS[:, 1])
+
+
+class TrackResult(NamedTuple):
+    """Result of :func:`track_poses`.
+
+    Attributes
+    ----------
+    poses : (m, 35) float64
+        One pose per frame, in the order of the energies given.
+    xor_px : (m,) int64
+        EF per frame at the last fitting level [px].
+    retried : (m,) bool
+        Frames refitted from other hypotheses.
+    n_evals : int
+    """
+
+    poses: np.ndarray
+    xor_px: np.ndarray
+    retried: np.ndarray
+    n_evals: int
+
+
+def _silhouette_area(energy: SilhouetteEnergy, level: int) -> int:
+    return int(sum(int(m.sum()) for m in energy.level(level).masks))
+
+
+def track_poses(
+    model: Any,
+    shape: Any,
+    energies: Sequence[SilhouetteEnergy] | Callable[[int], SilhouetteEnergy],
+    start_pose: Any,
+    *,
+    n_frames: int | None = None,
+    levels: Sequence[int] | None = None,
+    method: str = "bobyqa",
+    max_evals: int = 80,
+    retry_ratio: float = 0.12,
+    rng: np.random.Generator | int | None = None,
+    progress: Callable[[int, PoseFit], None] | None = None,
+) -> TrackResult:
+    """Fit a pose to every frame in turn, each starting from a prediction.
+
+    Parameters
+    ----------
+    model, shape
+        Body model and shape.
+    energies : sequence of SilhouetteEnergy, or callable ``i -> SilhouetteEnergy``
+        The frames' energies in time order (a callable loads them lazily; give
+        ``n_frames`` with it).
+    start_pose : (35,) float
+        The pose the first frame starts from (e.g. the init-frame fit).
+    levels, method, max_evals
+        See :func:`fit_pose`.
+    retry_ratio : float
+        A frame whose XOR exceeds this fraction of its silhouette area is retried from
+        the other hypotheses (previous pose, limbs perturbed with restarts).
+    rng : Generator, int or None
+        For the perturbed hypotheses.
+    progress : callable ``(i, PoseFit)``, optional
+        Called after every frame.
+
+    Returns
+    -------
+    TrackResult
+    """
+    gen = check_rng(rng)
+    if callable(energies) and not isinstance(energies, Sequence):
+        if n_frames is None:
+            raise ValueError("n_frames is required when energies is a callable")
+        m = check_int(n_frames, name="n_frames", minimum=0)
+        get = energies
+    else:
+        m = len(energies)
+        get = energies.__getitem__  # type: ignore[union-attr]
+    poses: list[np.ndarray] = []
+    xors = np.zeros(m, dtype=np.int64)
+    retried = np.zeros(m, dtype=bool)
+    total = 0
+    start = check_pose(start_pose, name="start_pose")
+    for i in range(m):
+        e = get(i)
+        lv = (list(range(e.n_levels - 1, 0, -1)) or [0]) if levels is None else list(levels)
+        pred = predict_pose(poses[-2:]) if poses else start
+        r = fit_pose(model, shape, pred, e, levels=lv, method=method, max_evals=max_evals, rng=gen)
+        total += r.n_evals
+        area = max(_silhouette_area(e, lv[-1]), 1)
+        if r.xor_px > retry_ratio * area:
+            retried[i] = True
+            hyps = [poses[-1]] if poses else []
+            hyps.append(r.pose)  # the first result itself, refitted with restarts
+            for h in hyps:
+                r2 = fit_pose(model, shape, h, e, levels=lv, method=method, max_evals=max_evals, n_restarts=2, rng=gen)
+                total += r2.n_evals
+                if r2.xor_px < r.xor_px:
+                    r = r2
+        poses.append(r.pose)
+        xors[i] = r.xor_px
+        if progress is not None:
+            progress(i, r)
+    P = np.array(poses) if poses else np.zeros((0, len(PARAM_NAMES)))
+    return TrackResult(P, xors, retried, total)

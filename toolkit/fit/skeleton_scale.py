@@ -1,0 +1,373 @@
+"""Skeleton adaptation on the initialization frames (Sect. 6.1), and the first pose.
+
+The template's bone scales (``BodyShape.bone_scales``, one uniform scale per segment)
+are fitted to the init frames (the actor standing in the init pose) by alternating,
+for several iterations,
+
+1. bone-scale fitting: the scales, block by block in hierarchy order (pelvis, torso,
+   head, upper arms, thighs, forearms, shanks, hands, feet), minimizing the sum of EF
+   over the init frames with their poses held;
+2. pose fitting: every init frame's pose with the new scales (:func:`.pose.fit_pose`).
+
+:func:`initial_pose` finds the start without user input: the visual hull of the first
+init frame (:func:`.init.locate_actor`) gives position, height (a uniform first guess
+of the scales) and two candidate facings; both are fitted and the one with the lower
+EF is kept.
+
+:func:`fit_shape_block` is the shared engine for shape parameters fitted over several
+frames at once (bone scales here, the spatio-temporal FFD in :mod:`.stc`): the energy
+is the sum of EF over the frames, rendering only the segments the block changes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import is_dataclass, replace
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ..body.skeleton import JOINT_NAMES, SEGMENT_JOINT, SEGMENT_NAMES, check_pose
+from ..checks import check_int, check_positive, check_rng
+from .energy import SilhouetteEnergy
+from .init import ActorPlacement, locate_actor
+from .optimize import minimize
+from .pose import SegmentSplit, evaluate_segments, fit_pose, fit_pose_block, moved_segments
+
+__all__ = [
+    "SCALE_BLOCKS",
+    "SCALE_BOUNDS",
+    "ShapeBlockFit",
+    "SkeletonFit",
+    "InitialPose",
+    "replace_shape",
+    "fit_shape_block",
+    "fit_bone_scales",
+    "initial_pose",
+    "adapt_skeleton",
+]
+
+#: Bone-scale blocks in hierarchy order (segment names).
+SCALE_BLOCKS: tuple[tuple[str, ...], ...] = (
+    ("pelvis",),
+    ("abdomen", "thorax"),
+    ("head",),
+    ("upper_arm_l", "upper_arm_r"),
+    ("thigh_l", "thigh_r"),
+    ("forearm_l", "forearm_r"),
+    ("shank_l", "shank_r"),
+    ("hand_l", "hand_r"),
+    ("foot_l", "foot_r"),
+)
+
+#: Allowed range of a bone scale relative to the template.
+SCALE_BOUNDS = (0.7, 1.4)
+
+
+def replace_shape(shape: Any, **changes: Any) -> Any:
+    """A copy of a ``BodyShape`` with some fields replaced (NamedTuple or dataclass)."""
+    if hasattr(shape, "_replace"):
+        return shape._replace(**changes)
+    if is_dataclass(shape):
+        return replace(shape, **changes)
+    raise TypeError(f"shape must be a BodyShape, got {type(shape).__name__}")
+
+
+class ShapeBlockFit(NamedTuple):
+    """Result of :func:`fit_shape_block`.
+
+    Attributes
+    ----------
+    x : (k,) float64
+        The block's fitted values.
+    xor_px : float
+        Sum of EF over the frames at the level used [px].
+    n_evals : int
+    """
+
+    x: np.ndarray
+    xor_px: float
+    n_evals: int
+
+
+def fit_shape_block(
+    model: Any,
+    shape: Any,
+    poses: Sequence[np.ndarray],
+    energies: Sequence[SilhouetteEnergy],
+    x0: Any,
+    apply: Callable[[Any, np.ndarray], Any],
+    segments: Sequence[int],
+    *,
+    lower: Any,
+    upper: Any,
+    step: Any,
+    level: int = 0,
+    method: str = "bobyqa",
+    max_evals: int = 100,
+) -> ShapeBlockFit:
+    """Fit a block of shape values against the sum of EF over several frames.
+
+    Parameters
+    ----------
+    model : BodyModel
+    shape : BodyShape
+        The current shape; ``apply(shape, x)`` must return it with the block set to ``x``.
+    poses : sequence of (35,) float
+        One pose per frame, held.
+    energies : sequence of SilhouetteEnergy
+        The frames' energies, same order.
+    x0 : (k,) float
+        Start values of the block.
+    apply : callable ``(shape, x) -> shape``
+    segments : sequence of int
+        Segments whose geometry the block changes (only these are re-rendered).
+    lower, upper, step, method, max_evals
+        As :func:`toolkit.fit.optimize.minimize`; ``'lbfgs'`` uses the
+        distance-weighted XOR.
+    level : int
+        Pyramid level.
+
+    Returns
+    -------
+    ShapeBlockFit
+    """
+    if len(poses) != len(energies) or not energies:
+        raise ValueError(f"poses and energies must be non-empty and of equal length, got {len(poses)} and {len(energies)}")
+    split = SegmentSplit(model.faces, model.vertex_segment, segments)
+    partial = np.asarray(segments) if len(segments) < len(SEGMENT_NAMES) else None
+    bases = []
+    for p, e in zip(poses, energies):
+        V = np.asarray(model.evaluate(shape, p).V)
+        bases.append(e.render(V, split.faces_fixed, level=level))
+    smooth = method == "lbfgs"
+
+    def f(x: np.ndarray) -> float:
+        s = apply(shape, x)
+        tot = 0.0
+        for p, e, b in zip(poses, energies, bases):
+            V, F = evaluate_segments(model, s, p, partial)
+            tot += e.value(V, F, level=level, base=b, smooth=smooth)
+        return tot
+
+    res = minimize(f, x0, lower=lower, upper=upper, step=step, method=method, max_evals=max_evals, stop_value=0.0)
+    xor = res.fun
+    n = res.n_evals
+    if smooth:
+        s = apply(shape, res.x)
+        xor = float(sum(e.xor(model.evaluate(s, p).V, model.faces, level=level).total for p, e in zip(poses, energies)))
+        s0 = float(sum(e.xor(model.evaluate(shape, p).V, model.faces, level=level).total for p, e in zip(poses, energies)))
+        n += 2
+        if s0 < xor:
+            return ShapeBlockFit(np.asarray(x0, float), s0, n)
+    return ShapeBlockFit(res.x, float(xor), n)
+
+
+def fit_bone_scales(
+    model: Any,
+    shape: Any,
+    poses: Sequence[np.ndarray],
+    energies: Sequence[SilhouetteEnergy],
+    *,
+    level: int = 1,
+    blocks: Sequence[Sequence[str]] = SCALE_BLOCKS,
+    method: str = "bobyqa",
+    max_evals: int = 60,
+) -> tuple[Any, float, int]:
+    """Fit the bone scales block by block, poses held (step 1 of Sect. 6.1).
+
+    Returns
+    -------
+    shape : BodyShape
+        With new ``bone_scales``.
+    xor_px : float
+        Sum of EF over the frames after the last block.
+    n_evals : int
+    """
+    total, xor = 0, float("nan")
+    for blk in blocks:
+        segs = [SEGMENT_NAMES.index(s) for s in blk]
+        moved = sorted(set(np.concatenate([moved_segments([JOINT_NAMES[SEGMENT_JOINT[s]]]) for s in segs]).tolist()))
+        # Lever: a scale change of d moves the bone end by d * bone length; the template's
+        # bone lengths are about 0.1-0.45 m; use one pixel at 0.3 m.
+        px = energies[0].pixel_size_m(model.evaluate(shape, poses[0]).joints[0], level=level)
+        step = np.full(len(segs), max(px / 0.3, 0.01))
+        x0 = np.asarray(shape.bone_scales, float)[segs]
+
+        def apply(s: Any, x: np.ndarray, segs: list[int] = segs) -> Any:
+            b = np.array(s.bone_scales, dtype=float)
+            b[segs] = x
+            return replace_shape(s, bone_scales=b)
+
+        r = fit_shape_block(model, shape, poses, energies, x0, apply, moved, lower=np.full(len(segs), SCALE_BOUNDS[0]),
+                            upper=np.full(len(segs), SCALE_BOUNDS[1]), step=step, level=level, method=method,
+                            max_evals=max_evals)
+        shape = apply(shape, r.x)
+        total += r.n_evals
+        xor = r.xor_px
+    return shape, xor, total
+
+
+class InitialPose(NamedTuple):
+    """Result of :func:`initial_pose`.
+
+    Attributes
+    ----------
+    shape : BodyShape
+        The template with bone scales set uniformly to the hull's height ratio.
+    pose : (35,) float64
+        The fitted pose of the better facing.
+    xor_px : int
+        Its EF at the level used.
+    placement : ActorPlacement
+    yaw_xor_px : (2,) int64
+        EF of each candidate facing (``placement.yaw_candidates`` order).
+    """
+
+    shape: Any
+    pose: np.ndarray
+    xor_px: int
+    placement: ActorPlacement
+    yaw_xor_px: np.ndarray
+
+
+def _template_height(model: Any, shape: Any) -> float:
+    return float(np.asarray(model.evaluate(shape, model.rest_pose(shape)).V)[:, 2].max())
+
+
+def initial_pose(
+    model: Any,
+    energy: SilhouetteEnergy,
+    *,
+    shape: Any = None,
+    level: int | None = None,
+    voxel_size: float = 0.03,
+    scale_from_height: bool = True,
+    method: str = "bobyqa",
+) -> InitialPose:
+    """Locate the actor in an init frame and fit a first pose, both facings tried.
+
+    Parameters
+    ----------
+    model : BodyModel
+    energy : SilhouetteEnergy
+        An init frame; its coarsest-but-one level carves the hull.
+    shape : BodyShape, optional
+        Start shape; default ``BodyShape.identity(model)`` from ``model``'s module.
+    level : int, optional
+        Pyramid level of the facing test; default the coarsest.
+    voxel_size : float
+        Hull voxel [m].
+    scale_from_height : bool
+        Scale all bones uniformly by (hull height / template height) first.
+
+    Returns
+    -------
+    InitialPose
+    """
+    if not isinstance(energy, SilhouetteEnergy):
+        raise TypeError(f"energy must be a SilhouetteEnergy, got {type(energy).__name__}")
+    if shape is None:
+        from ..body.model import BodyShape
+
+        shape = BodyShape.identity(model)
+    lev = energy.n_levels - 1 if level is None else check_int(level, name="level", minimum=0, maximum=energy.n_levels - 1)
+    hull_level = energy.level(min(1, energy.n_levels - 1))
+    place = locate_actor(hull_level.masks, hull_level.cameras, voxel_size=check_positive(voxel_size, name="voxel_size"))
+    if scale_from_height:
+        ratio = float(np.clip(place.height_m / _template_height(model, shape), *SCALE_BOUNDS))
+        shape = replace_shape(shape, bone_scales=np.asarray(shape.bone_scales, float) * ratio)
+    rest = check_pose(model.rest_pose(shape))
+    results = []
+    for yaw in place.yaw_candidates:
+        p = rest.copy()
+        p[0:2] = place.position[:2]
+        p[5] = yaw
+        # Root alone first (position, heading), then the whole hierarchy, coarse level.
+        p = fit_pose_block(model, shape, p, energy, ("root",), level=lev, method=method, max_evals=150).pose
+        r = fit_pose(model, shape, p, energy, levels=[lev], method=method)
+        results.append(r)
+    xors = np.array([r.xor_px for r in results], dtype=np.int64)
+    best = int(np.argmin(xors))
+    return InitialPose(shape, results[best].pose, int(xors[best]), place, xors)
+
+
+class SkeletonFit(NamedTuple):
+    """Result of :func:`adapt_skeleton`.
+
+    Attributes
+    ----------
+    shape : BodyShape
+        Adapted bone scales (FFD untouched).
+    poses : (k, 35) float64
+        Pose of each init frame.
+    xor_px : (iterations,) float64
+        Sum of EF over the init frames after each iteration (at the finest level used).
+    n_evals : int
+    """
+
+    shape: Any
+    poses: np.ndarray
+    xor_px: np.ndarray
+    n_evals: int
+
+
+def adapt_skeleton(
+    model: Any,
+    shape: Any,
+    poses: Sequence[np.ndarray],
+    energies: Sequence[SilhouetteEnergy],
+    *,
+    iterations: int = 3,
+    levels: Sequence[int] | None = None,
+    method: str = "bobyqa",
+    max_evals: int = 60,
+    progress: Callable[[int, float], None] | None = None,
+    rng: np.random.Generator | int | None = None,
+) -> SkeletonFit:
+    """Alternate bone-scale fitting and pose fitting on the init frames (Sect. 6.1).
+
+    Parameters
+    ----------
+    model, shape
+        Body model and start shape.
+    poses : sequence of (35,) float
+        Start pose of every init frame (e.g. :func:`initial_pose` for each).
+    energies : sequence of SilhouetteEnergy
+        The init frames' energies.
+    iterations : int
+        Number of (scales, poses) rounds.
+    levels : sequence of int, optional
+        Pyramid levels, coarse first; each iteration uses
+        ``levels[min(i, len - 1)]`` for the scales and poses. Default: coarsest level
+        for the first iteration, then down to level 1.
+    method, max_evals
+        As :func:`fit_bone_scales` / :func:`toolkit.fit.pose.fit_pose`.
+    progress : callable ``(iteration, xor_px)``, optional
+    rng : Generator, int or None
+
+    Returns
+    -------
+    SkeletonFit
+    """
+    iterations = check_int(iterations, name="iterations", minimum=1)
+    if len(poses) != len(energies) or not energies:
+        raise ValueError(f"poses and energies must be non-empty and of equal length, got {len(poses)} and {len(energies)}")
+    gen = check_rng(rng)
+    n_lev = energies[0].n_levels
+    if levels is None:
+        fine = min(1, n_lev - 1)
+        levels = [n_lev - 1] + [max(fine, n_lev - 1 - i) for i in range(1, iterations)]
+    P = [check_pose(p, name=f"poses[{i}]") for i, p in enumerate(poses)]
+    hist, total = [], 0
+    for it in range(iterations):
+        lev = int(levels[min(it, len(levels) - 1)])
+        shape, _, n = fit_bone_scales(model, shape, P, energies, level=lev, method=method, max_evals=max_evals)
+        total += n
+        fits = [fit_pose(model, shape, p, e, levels=[lev], method=method, rng=gen) for p, e in zip(P, energies)]
+        P = [f.pose for f in fits]
+        total += sum(f.n_evals for f in fits)
+        hist.append(float(sum(f.xor_px for f in fits)))
+        if progress is not None:
+            progress(it, hist[-1])
+    return SkeletonFit(shape, np.array(P), np.array(hist), total)

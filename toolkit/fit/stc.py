@@ -1,0 +1,257 @@
+"""Spatio-temporal free-form deformation (Sect. 6.2).
+
+The B-spline control values of every segment (``BodyShape.ffd``, ``(16, 4, 4)``: four
+scaling curves of four control values each, all ones = identity) are fitted so that the
+model is silhouette-consistent in K body poses at once, against
+
+    EF_R = sum over the K key frames of EF (the XOR pixel count, Sect. 6).
+
+Segments are fitted in the skeleton's hierarchy order (torso first, then upper arms and
+thighs, then forearms and shanks, ...), each with the others held, and the FFD fit
+alternates with re-posing the K frames (pose fits with the new shape); the pair can be
+repeated (``iterations``). Key frames are chosen automatically for pose diversity by
+farthest-point sampling in pose space (:func:`select_key_frames`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ..checks import check_array, check_int
+
+__all__ = ["select_key_frames", "FFD_ORDER", "FFD_BOUNDS", "StcResult", "fit_ffd", "spatio_temporal_fit"]
+
+#: Segment groups in the order the FFD is fitted (Sect. 6.2: torso, then upper arms and
+#: upper legs, and so on outwards).
+FFD_ORDER: tuple[tuple[str, ...], ...] = (
+    ("pelvis", "abdomen", "thorax"),
+    ("head",),
+    ("upper_arm_l", "upper_arm_r", "thigh_l", "thigh_r"),
+    ("forearm_l", "forearm_r", "shank_l", "shank_r"),
+    ("hand_l", "hand_r", "foot_l", "foot_r"),
+)
+
+
+def select_key_frames(poses: Any, k: int = 5, *, first: int | None = None, columns: Any = None) -> np.ndarray:
+    """Choose ``k`` frames of diverse pose by farthest-point sampling.
+
+    Parameters
+    ----------
+    poses : (m, p) float
+        One pose vector per frame (the 35 pose parameters, or any feature vector).
+    k : int
+        Number of frames wanted; ``min(k, m)`` are returned.
+    first : int, optional
+        Index of the first pick. Default: the frame farthest from the mean pose, which
+        makes the choice deterministic and independent of frame order.
+    columns : array of int, optional
+        Which columns span "pose space". Default: all. The pipeline passes the joint
+        angles only (root translation and heading do not change the body's shape in
+        the images).
+
+    Returns
+    -------
+    (min(k, m),) int64
+        Row indices of ``poses``, in the order picked; each next pick maximizes the
+        Euclidean distance to the nearest one already picked.
+    """
+    P = check_array(poses, name="poses", shape=(None, None))
+    k = check_int(k, name="k", minimum=1)
+    m = len(P)
+    if m == 0:
+        raise ValueError("poses must hold at least one frame, got 0 rows")
+    if columns is not None:
+        cols = check_array(columns, name="columns", shape=(None,), dtype=np.int64)
+        if cols.size and (cols.min() < 0 or cols.max() >= P.shape[1]):
+            raise ValueError(f"columns must index the {P.shape[1]} columns of poses, got range [{cols.min()}, {cols.max()}]")
+        P = P[:, cols]
+    if first is None:
+        start = int(np.argmax(np.linalg.norm(P - P.mean(axis=0), axis=1)))
+    else:
+        start = check_int(first, name="first", minimum=0, maximum=m - 1)
+    picked = [start]
+    dist = np.linalg.norm(P - P[start], axis=1)
+    dist[start] = -1.0  # picked frames never win again, even among duplicates
+    while len(picked) < min(k, m):
+        nxt = int(np.argmax(dist))
+        picked.append(nxt)
+        dist = np.minimum(dist, np.linalg.norm(P - P[nxt], axis=1))
+        dist[picked] = -1.0
+    return np.asarray(picked, dtype=np.int64)
+
+
+#: Allowed range of an FFD control value (1 = the template's own width).
+FFD_BOUNDS = (0.6, 1.7)
+
+
+class StcResult(NamedTuple):
+    """Result of :func:`spatio_temporal_fit`.
+
+    Attributes
+    ----------
+    shape : BodyShape
+        With the fitted ``ffd`` (bone scales as given).
+    key_frames : (K,) int64
+        Indices (into the poses given) of the key frames.
+    poses : (K, 35) float64
+        The key frames' poses after the last re-posing.
+    xor_px : (iterations,) float64
+        EF_R after each iteration (at the level used).
+    n_evals : int
+    """
+
+    shape: Any
+    key_frames: np.ndarray
+    poses: np.ndarray
+    xor_px: np.ndarray
+    n_evals: int
+
+
+def _segment_radius(model: Any, shape: Any, pose: np.ndarray, segment: int) -> float:
+    """Typical distance of a segment's vertices from its centroid axis [m] (for step sizes)."""
+    V = np.asarray(model.evaluate(shape, pose).V)[np.asarray(model.vertex_segment) == segment]
+    if len(V) < 3:
+        return 0.1
+    X = V - V.mean(axis=0)
+    _, s, _ = np.linalg.svd(X, full_matrices=False)
+    # Second and third singular values span the cross-section.
+    return float(max(np.sqrt((s[1] ** 2 + s[2] ** 2) / (2 * len(V))) * np.sqrt(2), 0.02))
+
+
+def fit_ffd(
+    model: Any,
+    shape: Any,
+    poses: Sequence[np.ndarray],
+    energies: Sequence[Any],
+    *,
+    level: int = 1,
+    order: Sequence[Sequence[str]] = FFD_ORDER,
+    method: str = "bobyqa",
+    max_evals: int = 150,
+) -> tuple[Any, float, int]:
+    """Fit the 16 B-spline control values of each segment against EF_R, in ``order``.
+
+    Parameters
+    ----------
+    model : BodyModel
+    shape : BodyShape
+    poses : sequence of (35,) float
+        The K key frames' poses (held).
+    energies : sequence of SilhouetteEnergy
+        The K key frames' energies.
+    level : int
+        Pyramid level.
+    order : sequence of groups of segment names
+        Fitting order (:data:`FFD_ORDER`); within a group segments are fitted one by one.
+    method, max_evals
+        Per segment (16 unknowns), see :func:`toolkit.fit.optimize.minimize`.
+
+    Returns
+    -------
+    shape : BodyShape
+        With the new ``ffd``.
+    xor_px : float
+        EF_R after the last segment.
+    n_evals : int
+    """
+    from ..body.skeleton import SEGMENT_NAMES
+    from .skeleton_scale import fit_shape_block, replace_shape
+
+    total, xor = 0, float("nan")
+    px = energies[0].pixel_size_m(np.asarray(poses[0])[:3], level=level)
+    for group in order:
+        for name in group:
+            if name not in SEGMENT_NAMES:
+                raise ValueError(f"order: unknown segment {name!r}")
+            s = SEGMENT_NAMES.index(name)
+            r_seg = _segment_radius(model, shape, np.asarray(poses[0]), s)
+            step = np.full(16, float(np.clip(px / r_seg, 0.02, 0.3)))
+            x0 = np.asarray(shape.ffd, float)[s].ravel()
+
+            def apply(sh: Any, x: np.ndarray, s: int = s) -> Any:
+                f = np.array(sh.ffd, dtype=float)
+                f[s] = np.asarray(x).reshape(f.shape[1:])
+                return replace_shape(sh, ffd=f)
+
+            r = fit_shape_block(model, shape, poses, energies, x0, apply, [s], lower=np.full(16, FFD_BOUNDS[0]),
+                                upper=np.full(16, FFD_BOUNDS[1]), step=step, level=level, method=method,
+                                max_evals=max_evals)
+            shape = apply(shape, r.x)
+            total += r.n_evals
+            xor = r.xor_px
+    return shape, xor, total
+
+
+def spatio_temporal_fit(
+    model: Any,
+    shape: Any,
+    poses: Any,
+    energies: Sequence[Any] | Any,
+    *,
+    k: int = 5,
+    iterations: int = 1,
+    level: int = 1,
+    pose_levels: Sequence[int] | None = None,
+    method: str = "bobyqa",
+    max_evals: int = 150,
+    key_frames: Any = None,
+    progress: Any = None,
+) -> StcResult:
+    """The spatio-temporal FFD of Sect. 6.2 on K automatically chosen frames.
+
+    Parameters
+    ----------
+    model, shape
+        Body model and shape (bone scales already adapted).
+    poses : (m, 35) float
+        Tracked poses of the take's frames.
+    energies : sequence of SilhouetteEnergy, or callable ``i -> SilhouetteEnergy``
+        Energies of the same frames (only the key frames' are used).
+    k : int
+        Number of key frames (the paper uses 5).
+    iterations : int
+        Rounds of (FFD fit, re-posing of the key frames).
+    level : int
+        Pyramid level of the FFD fit.
+    pose_levels : sequence of int, optional
+        Levels of the re-posing; default ``[level]``.
+    method, max_evals
+        See :func:`fit_ffd`.
+    key_frames : array of int, optional
+        Use these frames instead of choosing by :func:`select_key_frames`.
+    progress : callable ``(iteration, xor_px)``, optional
+
+    Returns
+    -------
+    StcResult
+    """
+    from .pose import fit_pose
+
+    P = check_array(poses, name="poses", shape=(None, 35))
+    k = check_int(k, name="k", minimum=1)
+    iterations = check_int(iterations, name="iterations", minimum=1)
+    if key_frames is None:
+        keys = select_key_frames(P, k, columns=np.arange(6, 35))
+    else:
+        keys = check_array(key_frames, name="key_frames", shape=(None,), dtype=np.int64)
+        if keys.size == 0 or keys.min() < 0 or keys.max() >= len(P):
+            raise ValueError(f"key_frames must index the {len(P)} poses, got {keys.tolist()}")
+    get = energies if callable(energies) and not isinstance(energies, Sequence) else energies.__getitem__
+    E = [get(int(i)) for i in keys]
+    KP = [P[int(i)].copy() for i in keys]
+    hist, total = [], 0
+    lv = [level] if pose_levels is None else list(pose_levels)
+    for it in range(iterations):
+        shape, xor, n = fit_ffd(model, shape, KP, E, level=level, method=method, max_evals=max_evals)
+        total += n
+        fits = [fit_pose(model, shape, p, e, levels=lv, method=method) for p, e in zip(KP, E)]
+        KP = [f.pose for f in fits]
+        total += sum(f.n_evals for f in fits)
+        xr = float(sum(e.xor(model.evaluate(shape, p).V, model.faces, level=level).total for p, e in zip(KP, E)))
+        hist.append(xr)
+        if progress is not None:
+            progress(it, xr)
+    return StcResult(shape, keys, np.array(KP), np.array(hist), total)

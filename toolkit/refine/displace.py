@@ -1,0 +1,470 @@
+"""Seed-vertex displacements along the normal (Sect. 7.2, Eqs. 3-5).
+
+For every seed vertex ``j`` the scalar displacement ``r`` along its unit normal ``n_j``
+minimizes Eq. 3,
+
+``E(r) = w_I E_I(p) + w_S E_S(p) + w_D E_D(p) + w_P E_P(v_j, p)``, ``p = v_j + r n_j``,
+
+with
+
+* ``E_I`` the colour consistency of Eqs. 1-2 at ``p`` [(intensity level)^2, summed
+  over RGB], over the cameras that see ``p`` (:func:`toolkit.consistency.consistency_from_samples`);
+  where fewer than 2 cameras see ``p`` it is undefined and ``weights.color_undefined``
+  is used instead;
+* ``E_S = w_in sum_i inner_i(x_i) + w_out sum_i outer_i(x_i)`` (Eq. 4) [px], the inner
+  and outer distance fields of camera ``i``'s silhouette
+  (:func:`toolkit.silhouette.distance_fields`) sampled bilinearly at the projection
+  ``x_i`` of ``p`` in every camera with ``p`` in front of it;
+* ``E_D`` the mean triangle distortion kappa (Eq. 5, :func:`toolkit.mesh.triangle_distortion`)
+  of the triangles around ``j`` with ``j`` moved to ``p`` (dimensionless);
+* ``E_P = |n_vis(p) - n_vis(v_j)|``, the change in the number of cameras that see the
+  vertex.
+
+Visibility of a displaced vertex: it must lie in front of the camera, project into
+the image, face the camera with the normal of its moved triangle fan, and not be
+occluded by *other* parts of the body. That last test is taken once at the
+undisplaced vertex (``occlusion``, by ray casting, :func:`toolkit.render.vertex_visibility`):
+a displacement of a few centimetres does not change which limb is in front, while
+casting rays at displaced points against the undisplaced mesh would wrongly find an
+inward-moved vertex hidden under its own old surface.
+
+Minimization, per seed and within ``[-max_displacement_m, +max_displacement_m]``:
+first a coarse scan of ``n_scan`` evenly spaced displacements (E_I as a function of
+``r`` on a textured surface has many local minima, which a local method alone would
+fall into), then nlopt's ``LD_LBFGS`` (the paper uses L-BFGS-B) with a central-difference
+derivative inside one scan step around the best scan value. The energies of different
+seeds are independent, so all seeds are polished in one bounded L-BFGS problem on the
+sum of their energies; a seed keeps its polished value only where that lowers its own
+energy.
+
+Default weights (:class:`DisplacementWeights`) put every term on the scale of E_I in
+(intensity level)^2 so that, as the paper prescribes, E_I and E_S dominate: one pixel
+outside a silhouette in one camera costs as much as an RGB deviation of about 4 levels
+per channel; E_D and E_P are small regularizers that only decide between otherwise
+similar displacements.
+
+Speed: the images and distance fields are sampled in small windows around each
+seed's projected search segment, cut once per scan and per polish and laid out as one
+mosaic per camera, so that every evaluation of all seeds costs one
+:func:`toolkit.silhouette.sample_image` call per camera on a small array.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..camera import Camera
+from ..checks import check_array, check_int, check_mesh, check_nonnegative, check_positive, check_vertex_values
+from ..consistency import consistency_from_samples
+from ..mesh import per_vertex_normals, triangle_distortion
+from ..render import vertex_visibility
+from ..silhouette import DistanceFields, sample_image
+
+__all__ = ["DisplacementWeights", "EnergyTerms", "SeedDisplacements", "SeedEnergy", "seed_displacements"]
+
+#: kappa above this counts as this much (a degenerate triangle has kappa = inf).
+KAPPA_CAP = 1e3
+
+
+class DisplacementWeights(NamedTuple):
+    """Weights of Eq. 3 and Eq. 4, each converting its term to (intensity level)^2.
+
+    Attributes
+    ----------
+    color : float
+        w_I, per (intensity level)^2 of E_I.
+    silhouette : float
+        w_S, per pixel of E_S.
+    inner : float
+        w_in of Eq. 4 (relative weight of the inner distance field). Small by default:
+        the inner field rewards moving towards the silhouette outline in every view,
+        which is only a weak cue for a surface point.
+    outer : float
+        w_out of Eq. 4 (relative weight of the outer distance field).
+    distortion : float
+        w_D, per unit of mean kappa.
+    visibility : float
+        w_P, per camera gained or lost.
+    color_undefined : float
+        E_I used where fewer than 2 cameras see the displaced vertex
+        [(intensity level)^2].
+    """
+
+    color: float = 1.0
+    silhouette: float = 50.0
+    inner: float = 0.05
+    outer: float = 1.0
+    distortion: float = 5.0
+    visibility: float = 20.0
+    color_undefined: float = 3000.0
+
+
+class EnergyTerms(NamedTuple):
+    """The terms of Eq. 3 for a batch of (seed, displacement) pairs, each ``(k,)``.
+
+    Attributes
+    ----------
+    total : float64
+        The weighted sum E (Eq. 3) [(intensity level)^2].
+    color : float64
+        E_I [(intensity level)^2]; NaN where fewer than 2 cameras see the point.
+    silhouette : float64
+        E_S (Eq. 4) [px].
+    distortion : float64
+        E_D, mean kappa of the moved triangle fan.
+    visibility_change : int64
+        E_P, change in the number of cameras that see the vertex.
+    n_visible : int64
+        Number of cameras that see the displaced vertex.
+    """
+
+    total: np.ndarray
+    color: np.ndarray
+    silhouette: np.ndarray
+    distortion: np.ndarray
+    visibility_change: np.ndarray
+    n_visible: np.ndarray
+
+
+class SeedDisplacements(NamedTuple):
+    """Result of :func:`seed_displacements`.
+
+    Attributes
+    ----------
+    r : (s,) float64
+        Displacement of each seed along its normal [m] (positive outwards).
+    energy : (s,) float64
+        E (Eq. 3) at ``r``.
+    energy_zero : (s,) float64
+        E at ``r = 0``.
+    terms : EnergyTerms
+        The terms at ``r``.
+    n_evaluations : int
+        Batched evaluations of the energy (each covers every seed).
+    """
+
+    r: np.ndarray
+    energy: np.ndarray
+    energy_zero: np.ndarray
+    terms: EnergyTerms
+    n_evaluations: int
+
+
+class _Mosaic(NamedTuple):
+    tiles: list[np.ndarray]  # per camera (s * W, W, 5) float64: R, G, B, inner, outer
+    origin: np.ndarray  # (n_cameras, s, 2) int: pixel (u0, v0) of each seed's window
+    size: np.ndarray  # (n_cameras,) int: W
+
+
+def _check_cameras(cameras: Any) -> list[Camera]:
+    cams = list(cameras)
+    if not cams:
+        raise ValueError("cameras must not be empty")
+    for c in cams:
+        if not isinstance(c, Camera):
+            raise TypeError(f"cameras must hold Camera objects, got {type(c).__name__}")
+    return cams
+
+
+class SeedEnergy:
+    """Eq. 3 for displacements of chosen vertices along their normals.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions [m] (the surface before refinement).
+    F : (m, 3) int
+        Triangles, counter-clockwise seen from outside.
+    seeds : (s,) int
+        The vertices to displace (distinct).
+    images : sequence of (h, w, 3) uint8 or float
+        One colour-corrected RGB image per camera (0..255).
+    cameras : sequence of Camera
+    fields : sequence of DistanceFields
+        ``(inner, outer)`` distance fields [px] of each camera's silhouette
+        (:func:`toolkit.silhouette.distance_fields`).
+    normals : (n, 3) float, optional
+        Unit outward vertex normals; default :func:`toolkit.mesh.per_vertex_normals`.
+    occlusion : (n_cameras, n) bool, optional
+        Which cameras see each undisplaced vertex unoccluded and inside the image,
+        without a facing test; default :func:`toolkit.render.vertex_visibility` of
+        ``(V, F)`` without normals.
+    weights : DisplacementWeights
+    max_displacement_m : float, default 0.03
+        The search range ``[-max, +max]`` [m].
+    min_view_cos : float, default 0.0
+        A camera sees the displaced vertex only if the cosine between the moved
+        normal and the direction to the camera exceeds this (0: merely facing it).
+        Grazing views sample the silhouette rim, where pixels mix body and background.
+    """
+
+    def __init__(
+        self,
+        V: Any,
+        F: Any,
+        seeds: Any,
+        images: Sequence[Any],
+        cameras: Sequence[Camera],
+        fields: Sequence[DistanceFields],
+        *,
+        normals: Any = None,
+        occlusion: Any = None,
+        weights: DisplacementWeights = DisplacementWeights(),
+        max_displacement_m: float = 0.03,
+        min_view_cos: float = 0.0,
+    ) -> None:
+        V, F = check_mesh(V, F)
+        n = len(V)
+        seeds = check_array(seeds, name="seeds", shape=(None,), dtype=np.int64)
+        if seeds.size and (seeds.min() < 0 or seeds.max() >= n):
+            raise ValueError(f"seeds must lie in [0, {n}), got range [{seeds.min()}, {seeds.max()}]")
+        if len(np.unique(seeds)) != len(seeds):
+            raise ValueError("seeds must not repeat a vertex")
+        cams = _check_cameras(cameras)
+        imgs = list(images)
+        flds = list(fields)
+        if len(imgs) != len(cams):
+            raise ValueError(f"images must hold one image per camera ({len(cams)}), got {len(imgs)}")
+        if len(flds) != len(cams):
+            raise ValueError(f"fields must hold one (inner, outer) pair per camera ({len(cams)}), got {len(flds)}")
+        for i, (img, f, c) in enumerate(zip(imgs, flds, cams)):
+            shape = (c.height, c.width)
+            img = np.asarray(img)
+            if img.shape != shape + (3,):
+                raise ValueError(f"images[{i}] must have shape {shape + (3,)} for camera {c.name!r}, got {img.shape}")
+            if len(f) != 2 or np.shape(f[0]) != shape or np.shape(f[1]) != shape:
+                raise ValueError(f"fields[{i}] must be an (inner, outer) pair of {shape} arrays for camera {c.name!r}")
+        if not isinstance(weights, DisplacementWeights):
+            raise TypeError(f"weights must be a DisplacementWeights, got {type(weights).__name__}")
+        for k, v in weights._asdict().items():
+            check_nonnegative(v, name=f"weights.{k}")
+        self.weights = weights
+        self.max_displacement_m = check_positive(max_displacement_m, name="max_displacement_m")
+        self.min_view_cos = float(check_array(min_view_cos, name="min_view_cos", shape=()))
+        if not -1.0 <= self.min_view_cos < 1.0:
+            raise ValueError(f"min_view_cos must lie in [-1, 1), got {min_view_cos}")
+        self.N = per_vertex_normals(V, F, degenerate="zero") if normals is None else check_vertex_values(normals, n, name="normals", columns=3)
+        if occlusion is None:
+            occlusion = vertex_visibility(V, F, cams)
+        occ = np.asarray(occlusion)
+        if occ.dtype != bool or occ.shape != (len(cams), n):
+            raise ValueError(f"occlusion must be a ({len(cams)}, {n}) bool array, got {occ.dtype} {occ.shape}")
+        self.V, self.F, self.seeds, self.cameras = V, F, seeds, cams
+        self._images = imgs
+        # the inf of a field without the other class would poison the bilinear weights
+        self._fields = [tuple(np.minimum(np.asarray(a, dtype=np.float64), float(c.width + c.height)) for a in f) for f, c in zip(flds, cams)]
+        self._occ = occ[:, seeds]
+        self._centres = np.array([c.centre for c in cams])
+        # triangle fan of every seed: rows of the incidence matrix, in CSR order
+        inc = sp.csr_matrix((np.ones(F.size), (F.ravel(), np.repeat(np.arange(len(F)), 3))), shape=(n, len(F)))
+        inc.sum_duplicates()
+        sub = inc[seeds]
+        self._fan_ptr = sub.indptr.astype(np.int64)
+        self._fan_face = sub.indices.astype(np.int64)
+        self._fan_corner = np.argmax(F[self._fan_face] == np.repeat(seeds, np.diff(self._fan_ptr))[:, None], axis=1)
+        self._mosaic: _Mosaic | None = None
+        self.n_evaluations = 0
+        self._vis_zero = None
+        if len(seeds):
+            self.use_windows(np.zeros(len(seeds)), self.max_displacement_m)
+            self._vis_zero = self.evaluate(np.zeros(len(seeds))).n_visible
+
+    # -- windows --------------------------------------------------------------------
+    def use_windows(self, centre_r: Any, half_range_m: float, *, margin_px: int = 2) -> None:
+        """Cut the sampling windows for displacements ``centre_r +- half_range_m`` [m].
+
+        Every later :meth:`evaluate` must stay in that range (points beyond are
+        clamped to their window's edge).
+        """
+        s = len(self.seeds)
+        c = check_array(centre_r, name="centre_r", shape=(s,))
+        h = check_positive(half_range_m, name="half_range_m")
+        v, nrm = self.V[self.seeds], self.N[self.seeds]
+        ends = [v + (c - h)[:, None] * nrm, v + (c + h)[:, None] * nrm]
+        tiles, origins, sizes = [], [], []
+        for img, (inner, outer), cam in zip(self._images, self._fields, self.cameras):
+            uv = np.stack([cam.project(e) for e in ends])  # (2, s, 2)
+            uv = np.where(np.isfinite(uv), uv, 0.0)
+            lo = np.floor(uv.min(axis=0)).astype(np.int64) - margin_px
+            hi = np.ceil(uv.max(axis=0)).astype(np.int64) + margin_px
+            W = int(min(max(int((hi - lo).max()) + 1 if s else 1, 2), 4 * margin_px + 129))
+            ar = np.arange(W)
+            cols = np.clip(lo[:, 0:1] + ar, 0, cam.width - 1)  # 'nearest' outside the image
+            rows = np.clip(lo[:, 1:2] + ar, 0, cam.height - 1)
+            rr, cc = rows[:, :, None], cols[:, None, :]
+            tile = np.concatenate(
+                [np.asarray(img)[rr, cc].astype(np.float64), inner[rr, cc][..., None], outer[rr, cc][..., None]], axis=3
+            )
+            tiles.append(tile.reshape(s * W, W, 5))
+            origins.append(lo)
+            sizes.append(W)
+        self._mosaic = _Mosaic(tiles, np.array(origins), np.array(sizes))
+
+    # -- energy ---------------------------------------------------------------------
+    def evaluate(self, r: Any, *, which: Any = None) -> EnergyTerms:
+        """Eq. 3 for displacements ``r`` [m] of the seeds ``which`` (indices into ``seeds``).
+
+        Parameters
+        ----------
+        r : (k,) float
+            Displacements along the normals [m].
+        which : (k,) int, optional
+            Seed index (0 .. s-1) of each entry of ``r``; default ``arange(s)``.
+
+        Returns
+        -------
+        EnergyTerms
+        """
+        s = len(self.seeds)
+        q = np.arange(s) if which is None else check_array(which, name="which", shape=(None,), dtype=np.int64)
+        r = check_array(r, name="r", shape=(len(q),))
+        if q.size and (q.min() < 0 or q.max() >= s):
+            raise ValueError(f"which must lie in [0, {s}), got range [{q.min()}, {q.max()}]")
+        self.n_evaluations += 1
+        k = len(q)
+        w = self.weights
+        sid = self.seeds[q]
+        P = self.V[sid] + r[:, None] * self.N[sid]
+        # moved triangle fans: E_D and the moved normal
+        cnt = np.diff(self._fan_ptr)[q]
+        pair = np.repeat(np.arange(k), cnt)
+        start = np.repeat(self._fan_ptr[q], cnt)
+        row = start + np.arange(len(pair)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        tri = self.V[self.F[self._fan_face[row]]]
+        tri[np.arange(len(row)), self._fan_corner[row]] = P[pair]
+        kappa = np.minimum(triangle_distortion(tri.reshape(-1, 3), np.arange(3 * len(row)).reshape(-1, 3)), KAPPA_CAP)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            e_d = np.where(cnt > 0, np.bincount(pair, kappa, minlength=k) / cnt, 0.0)
+        fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        nrm = np.stack([np.bincount(pair, fn[:, a], minlength=k) for a in range(3)], axis=1)
+        # per camera: visibility, colour and distance-field samples
+        n_cam = len(self.cameras)
+        samples = np.full((n_cam, k, 3), np.nan)
+        e_s = np.zeros(k)
+        n_vis = np.zeros(k, dtype=np.int64)
+        mos = self._mosaic
+        for i, cam in enumerate(self.cameras):
+            uv = cam.project(P)
+            with np.errstate(invalid="ignore"):
+                front = (cam.depth(P) > 0) & np.all(np.isfinite(uv), axis=1)
+                inside = front & (uv[:, 0] >= -0.5) & (uv[:, 0] <= cam.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= cam.height - 0.5)
+            to_c = self._centres[i] - P
+            facing = np.einsum("ij,ij->i", nrm, to_c) > self.min_view_cos * np.linalg.norm(nrm, axis=1) * np.linalg.norm(to_c, axis=1)
+            vis = inside & facing & self._occ[i, q]
+            Wi = int(mos.size[i])
+            local = np.clip(np.where(np.isfinite(uv), uv, 0.0) - mos.origin[i, q], 0.0, Wi - 1.0)
+            local[:, 1] += q * Wi
+            vals = sample_image(mos.tiles[i], local)
+            samples[i, vis] = vals[vis, :3]
+            e_s += np.where(front, w.inner * vals[:, 3] + w.outer * vals[:, 4], 0.0)
+            n_vis += vis
+        e_i = consistency_from_samples(samples, min_cameras=2).energy
+        e_p = np.zeros(k, dtype=np.int64) if self._vis_zero is None else np.abs(n_vis - self._vis_zero[q])
+        total = w.color * np.where(np.isnan(e_i), w.color_undefined, e_i) + w.silhouette * e_s + w.distortion * e_d + w.visibility * e_p
+        return EnergyTerms(total=total, color=e_i, silhouette=e_s, distortion=e_d, visibility_change=e_p, n_visible=n_vis)
+
+
+def seed_displacements(
+    V: Any,
+    F: Any,
+    seeds: Any,
+    images: Sequence[Any],
+    cameras: Sequence[Camera],
+    fields: Sequence[DistanceFields],
+    *,
+    normals: Any = None,
+    occlusion: Any = None,
+    weights: DisplacementWeights = DisplacementWeights(),
+    max_displacement_m: float = 0.03,
+    min_view_cos: float = 0.0,
+    n_scan: int = 13,
+    polish: bool = True,
+    max_polish_evaluations: int = 30,
+) -> SeedDisplacements:
+    """The displacement along the normal of each seed vertex minimizing Eq. 3.
+
+    Parameters
+    ----------
+    V, F, seeds, images, cameras, fields, normals, occlusion, weights, max_displacement_m, min_view_cos
+        As :class:`SeedEnergy`.
+    n_scan : int, default 13
+        Number of displacements of the coarse scan over ``[-max, +max]`` (>= 2; an odd
+        number includes ``r = 0``).
+    polish : bool, default True
+        Refine the scan's best value with nlopt ``LD_LBFGS`` within one scan step.
+    max_polish_evaluations : int, default 30
+        Evaluation budget of the L-BFGS polish (each evaluation covers every seed and
+        is one batched energy evaluation of 3 displacements per seed, for the central
+        difference).
+
+    Returns
+    -------
+    SeedDisplacements
+    """
+    n_scan = check_int(n_scan, name="n_scan", minimum=2)
+    max_ev = check_int(max_polish_evaluations, name="max_polish_evaluations", minimum=1)
+    E = SeedEnergy(V, F, seeds, images, cameras, fields, normals=normals, occlusion=occlusion, weights=weights, max_displacement_m=max_displacement_m, min_view_cos=min_view_cos)
+    s = len(E.seeds)
+    if s == 0:
+        z = np.zeros(0)
+        zi = np.zeros(0, dtype=np.int64)
+        return SeedDisplacements(z, z, z, EnergyTerms(z, z, z, z, zi, zi), 0)
+    rmax = E.max_displacement_m
+    grid = np.linspace(-rmax, rmax, n_scan)
+    zero = E.evaluate(np.zeros(s)).total
+    scan = E.evaluate(np.tile(grid, s), which=np.repeat(np.arange(s), n_scan)).total.reshape(s, n_scan)
+    best = np.argmin(scan, axis=1)
+    r = grid[best]
+    e = scan[np.arange(s), best]
+    take_zero = zero <= e  # r = 0 is always a candidate
+    r[take_zero], e[take_zero] = 0.0, zero[take_zero]
+    if polish:
+        r, e = _polish(E, r, e, step=float(grid[1] - grid[0]), max_evaluations=max_ev)
+    terms = E.evaluate(r)
+    return SeedDisplacements(r=r, energy=terms.total, energy_zero=zero, terms=terms, n_evaluations=E.n_evaluations)
+
+
+def _polish(E: SeedEnergy, r0: np.ndarray, e0: np.ndarray, *, step: float, max_evaluations: int) -> tuple[np.ndarray, np.ndarray]:
+    """Bounded L-BFGS (nlopt) on the sum of the seeds' energies around the scan's best values."""
+    import nlopt
+
+    s = len(r0)
+    rmax = E.max_displacement_m
+    lo = np.maximum(r0 - step, -rmax)
+    hi = np.minimum(r0 + step, rmax)
+    E.use_windows((lo + hi) / 2, max(float((hi - lo).max()) / 2, 1e-6))
+    h = step * 1e-2
+    best = {"x": r0.copy(), "f": float(e0.sum())}
+
+    def objective(x: np.ndarray, grad: np.ndarray) -> float:
+        x = np.clip(x, lo, hi)
+        if grad.size:
+            xp, xm = np.minimum(x + h, hi), np.maximum(x - h, lo)
+            allv = E.evaluate(np.concatenate([x, xp, xm]), which=np.tile(np.arange(s), 3)).total
+            dx = xp - xm
+            grad[:] = (allv[s : 2 * s] - allv[2 * s :]) / np.where(dx > 0, dx, 1.0)
+            f = float(allv[:s].sum())
+        else:
+            f = float(E.evaluate(x).total.sum())
+        if f < best["f"]:
+            best["x"], best["f"] = x.copy(), f
+        return f
+
+    opt = nlopt.opt(nlopt.LD_LBFGS, s)
+    opt.set_lower_bounds(lo)
+    opt.set_upper_bounds(hi)
+    opt.set_min_objective(objective)
+    opt.set_maxeval(max_evaluations)
+    opt.set_xtol_abs(1e-4 * step)
+    try:
+        opt.optimize(r0.copy())
+    except (nlopt.RoundoffLimited, nlopt.exception, RuntimeError, ValueError):
+        pass  # a non-smooth energy can stop the line search; keep the best point seen
+    x = best["x"]
+    ex = E.evaluate(x).total
+    better = ex < e0
+    return np.where(better, x, r0), np.where(better, ex, e0)

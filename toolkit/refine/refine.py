@@ -1,0 +1,345 @@
+"""Dynamic shape refinement of one frame and of a sequence (Sect. 7).
+
+Per frame (:func:`refine_surface`), as the paper's list in Sect. 7:
+
+1. colour consistency E_I of every vertex over the cameras that see it (Eqs. 1-2,
+   :func:`toolkit.consistency.color_consistency`) and the T_LOD classification;
+2. region growing of the inconsistent vertices into patches, per body segment when
+   ``vertex_segment`` is given (:func:`toolkit.regions.grow_regions`);
+3. ``M = seed_fraction * N`` random seed vertices per patch of ``N`` vertices (at
+   least one), drawn with the ``rng`` passed in;
+4. each seed's displacement along its normal minimizing Eq. 3
+   (:func:`toolkit.refine.displace.seed_displacements`);
+5. Laplace interpolation of each patch from its seeds with the patch's outer ring
+   held (Eqs. 6-11, :class:`toolkit.laplacian.LaplaceInterpolator`), per segment.
+
+The result is expressed, like the body model's own refinement parameters (Sect. 5),
+as one scalar displacement per vertex along its unit normal: the normal component of
+the Laplace solution, zero outside the patches.
+
+Over a sequence (:func:`refine_sequence`) the per-frame displacements are then
+Gaussian-filtered over time (end of Sect. 7.3, :func:`toolkit.temporal.gaussian_filter_time`)
+and re-applied along each frame's normals.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ..camera import Camera
+from ..checks import check_array, check_int, check_mesh, check_nonnegative, check_positive, check_rng
+from ..consistency import color_consistency, inconsistent_vertices
+from ..laplacian import LaplaceInterpolator
+from ..mesh import displace_along_normals, per_vertex_normals
+from ..regions import grow_regions
+from ..render import vertex_visibility
+from ..silhouette import distance_fields
+from ..temporal import gaussian_filter_time
+from .displace import DisplacementWeights, seed_displacements
+
+__all__ = ["RefineResult", "SequenceResult", "refine_surface", "refine_sequence", "DEFAULT_T_LOD"]
+
+#: Default T_LOD [(intensity level)^2, summed over RGB]. The paper's Fig. 5a sweeps
+#: 100..225 for its own images and E_I scale; see the module docstring of
+#: :mod:`toolkit.consistency` for ours.
+DEFAULT_T_LOD = 300.0
+
+
+class RefineResult(NamedTuple):
+    """The refinement of one frame.
+
+    Attributes
+    ----------
+    V : (n, 3) float64
+        Refined vertex positions [m]: ``V_in + displacement * normals``.
+    displacement : (n,) float64
+        Displacement of each vertex along its unit normal [m] (positive outwards);
+        0 outside the patches.
+    inconsistent : (n,) bool
+        The T_LOD classification, E_I > t_lod, before refinement.
+    labels : (n,) int64
+        Patch of each vertex (0 .. k-1, numbered across segments), -1 outside.
+    stats : dict
+        Figures of the run: ``n_inconsistent``, ``n_patches``, ``n_seeds``,
+        ``seed_energy_before``/``seed_energy_after`` (sums of Eq. 3 over the seeds),
+        ``mean_abs_displacement_m``, ``max_abs_displacement_m``, ``energy`` (E_I per
+        vertex before refinement, (n,)), ``seeds`` (vertex indices), ``seed_r`` [m]
+        and ``timings_s`` (seconds per stage).
+    """
+
+    V: np.ndarray
+    displacement: np.ndarray
+    inconsistent: np.ndarray
+    labels: np.ndarray
+    stats: dict
+
+
+class SequenceResult(NamedTuple):
+    """The refinement of a sequence.
+
+    Attributes
+    ----------
+    V : (T, n, 3) float64
+        Refined positions per frame [m], with the temporally filtered displacements.
+    displacement : (T, n) float64
+        Filtered displacements along the normals [m].
+    raw_displacement : (T, n) float64
+        Per-frame displacements before the temporal filter [m].
+    frames : list of RefineResult
+        The per-frame results (before filtering).
+    """
+
+    V: np.ndarray
+    displacement: np.ndarray
+    raw_displacement: np.ndarray
+    frames: list
+
+
+def _check_views(images: Any, cameras: Any, masks: Any) -> tuple[list, list[Camera], list]:
+    cams = list(cameras)
+    if not cams:
+        raise ValueError("cameras must not be empty")
+    for c in cams:
+        if not isinstance(c, Camera):
+            raise TypeError(f"cameras must hold Camera objects, got {type(c).__name__}")
+    imgs, msks = list(images), list(masks)
+    if len(imgs) != len(cams):
+        raise ValueError(f"images must hold one image per camera ({len(cams)}), got {len(imgs)}")
+    if len(msks) != len(cams):
+        raise ValueError(f"masks must hold one mask per camera ({len(cams)}), got {len(msks)}")
+    for i, (m, c) in enumerate(zip(msks, cams)):
+        if np.shape(m) != (c.height, c.width):
+            raise ValueError(f"masks[{i}] must have shape ({c.height}, {c.width}) for camera {c.name!r}, got {np.shape(m)}")
+    return imgs, cams, msks
+
+
+def refine_surface(
+    V: Any,
+    F: Any,
+    images: Sequence[Any],
+    cameras: Sequence[Camera],
+    masks: Sequence[Any],
+    *,
+    vertex_segment: Any = None,
+    t_lod: float = DEFAULT_T_LOD,
+    seed_fraction: float = 0.1,
+    min_region_size: int = 3,
+    weights: DisplacementWeights = DisplacementWeights(),
+    max_displacement_m: float = 0.03,
+    min_view_cos: float = 0.3,
+    n_scan: int = 13,
+    polish: bool = True,
+    laplacian: str = "umbrella",
+    constraint_weight: float = 10.0,
+    rng: np.random.Generator | int | None = None,
+) -> RefineResult:
+    """Refine one frame's surface by colour and silhouette consistency (Sect. 7).
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        The surface before refinement (the silhouette fit) [m].
+    F : (m, 3) int
+        Triangles, counter-clockwise seen from outside.
+    images : sequence of (h, w, 3) uint8
+        One RGB image per camera, **colour-corrected** to the rig's reference space
+        (:meth:`toolkit.camera.Camera.apply_color_transform`).
+    cameras : sequence of Camera
+        In the order of ``images``.
+    masks : sequence of (h, w) bool or uint8
+        The person's silhouette in each camera (uint8: > 127 is person).
+    vertex_segment : (n,) int, optional
+        Body segment of each vertex; patches then never cross segments and each
+        segment is interpolated on its own (the paper works per segment).
+    t_lod : float, default DEFAULT_T_LOD
+        T_LOD [(intensity level)^2, summed over RGB]: vertices with E_I > t_lod are
+        refined. Smaller values refine more of the surface.
+    seed_fraction : float, default 0.1
+        M / N, seeds per patch vertex (the paper's 0.1); at least one seed per patch.
+    min_region_size : int, default 3
+        Patches with fewer vertices are left alone.
+    weights : DisplacementWeights
+        The weights of Eq. 3 (defaults documented in :mod:`toolkit.refine.displace`).
+    max_displacement_m : float, default 0.03
+        Search range of the seed displacements, ``+-`` [m].
+    min_view_cos : float, default 0.3
+        A camera counts as seeing a vertex (for E_I, Eqs. 1-2, and in Eq. 3) only if
+        the cosine between the vertex normal and the direction to the camera exceeds
+        this: grazing views sample the silhouette rim, where pixels mix body and
+        background, and would flag correct surface as inconsistent.
+    n_scan, polish
+        The seed search (:func:`toolkit.refine.displace.seed_displacements`).
+    laplacian : {'umbrella', 'cotangent'}, default 'umbrella'
+        Operator of the Laplace interpolation (Eq. 7 by default).
+    constraint_weight : float, default 10.0
+        w_i of the seed constraints (Eq. 9), relative to the Laplacian rows.
+    rng : numpy Generator, int or None
+        Draws the seeds.
+
+    Returns
+    -------
+    RefineResult
+    """
+    t0 = time.perf_counter()
+    timings: dict[str, float] = {}
+    V, F = check_mesh(V, F)
+    n = len(V)
+    imgs, cams, msks = _check_views(images, cameras, masks)
+    t_lod = check_nonnegative(t_lod, name="t_lod")
+    frac = check_positive(seed_fraction, name="seed_fraction")
+    if frac > 1:
+        raise ValueError(f"seed_fraction must be <= 1, got {seed_fraction}")
+    min_size = check_int(min_region_size, name="min_region_size", minimum=1)
+    gen = check_rng(rng)
+    seg = None
+    if vertex_segment is not None:
+        seg = check_array(vertex_segment, name="vertex_segment", shape=(n,), dtype=np.int64)
+
+    N = per_vertex_normals(V, F, degenerate="zero")
+    occ = vertex_visibility(V, F, cams)
+    vis = vertex_visibility(V, F, cams, normals=N)
+    cos_min = float(check_array(min_view_cos, name="min_view_cos", shape=()))
+    for i, c in enumerate(cams):
+        to_c = c.centre - V
+        vis[i] &= np.einsum("ij,ij->i", N, to_c) > cos_min * np.linalg.norm(to_c, axis=1)
+    timings["visibility"] = time.perf_counter() - t0
+
+    t = time.perf_counter()
+    cons = color_consistency(V, imgs, cams, vis)
+    inc = inconsistent_vertices(cons.energy, t_lod)
+    timings["consistency"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    labels = np.full(n, -1, dtype=np.int64)
+    groups = [np.arange(n)] if seg is None else [np.flatnonzero(seg == s) for s in np.unique(seg)]
+    seg_faces = []
+    n_patches = 0
+    for members in groups:
+        in_seg = np.zeros(n, bool)
+        in_seg[members] = True
+        Fs = F if seg is None else F[in_seg[F].all(axis=1)]
+        lab = grow_regions(Fs, inc & in_seg, n_vertices=n, min_size=min_size)
+        labels[lab >= 0] = lab[lab >= 0] + n_patches
+        n_patches += int(lab.max()) + 1 if np.any(lab >= 0) else 0
+        seg_faces.append((in_seg, Fs))
+    seeds_list = []
+    for p in range(n_patches):
+        members = np.flatnonzero(labels == p)
+        m = max(1, int(round(frac * len(members))))
+        seeds_list.append(np.sort(gen.choice(members, size=m, replace=False)))
+    seeds = np.concatenate(seeds_list) if seeds_list else np.zeros(0, dtype=np.int64)
+    timings["regions"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    fields = [distance_fields(m) for m in msks]
+    timings["distance_fields"] = time.perf_counter() - t
+    t = time.perf_counter()
+    sd = seed_displacements(
+        V, F, seeds, imgs, cams, fields, normals=N, occlusion=occ, weights=weights,
+        max_displacement_m=max_displacement_m, min_view_cos=cos_min, n_scan=n_scan, polish=polish,
+    )
+    timings["seed_displacements"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    d = np.zeros(n)
+    r_of = dict(zip(seeds.tolist(), sd.r.tolist()))
+    for in_seg, Fs in seg_faces:
+        region = (labels >= 0) & in_seg
+        if not region.any():
+            continue
+        con = np.flatnonzero(region & np.isin(np.arange(n), seeds))
+        r = np.array([r_of[i] for i in con])
+        solver = LaplaceInterpolator(V, Fs, region, con, weight=constraint_weight, laplacian=laplacian)
+        Vn = solver.solve(r[:, None] * N[con])
+        d[region] = np.einsum("ij,ij->i", Vn[region] - V[region], N[region])
+    timings["laplace"] = time.perf_counter() - t
+    Vout = displace_along_normals(V, F, d, normals=N)
+    timings["total"] = time.perf_counter() - t0
+    stats = {
+        "n_vertices": n,
+        "n_inconsistent": int(inc.sum()),
+        "n_patches": n_patches,
+        "n_seeds": int(len(seeds)),
+        "seed_energy_before": float(sd.energy_zero.sum()),
+        "seed_energy_after": float(sd.energy.sum()),
+        "mean_abs_displacement_m": float(np.abs(d[labels >= 0]).mean()) if n_patches else 0.0,
+        "max_abs_displacement_m": float(np.abs(d).max()) if n else 0.0,
+        "energy": cons.energy,
+        "seeds": seeds,
+        "seed_r": sd.r,
+        "timings_s": timings,
+    }
+    return RefineResult(V=Vout, displacement=d, inconsistent=inc, labels=labels, stats=stats)
+
+
+def refine_sequence(
+    V_frames: Any,
+    F: Any,
+    images: Sequence[Sequence[Any]],
+    cameras: Sequence[Camera],
+    masks: Sequence[Sequence[Any]],
+    *,
+    sigma_frames: float = 1.0,
+    rng: np.random.Generator | int | None = None,
+    **options: Any,
+) -> SequenceResult:
+    """Refine every frame of a sequence, then filter the displacements over time.
+
+    Each frame is refined by :func:`refine_surface`; the per-vertex normal
+    displacements are Gaussian-filtered along the frame axis
+    (:func:`toolkit.temporal.gaussian_filter_time`, boundary mode 'nearest') and
+    applied along each frame's own vertex normals. All frames share one topology
+    (the body model's): only the positions change.
+
+    Parameters
+    ----------
+    V_frames : (T, n, 3) float
+        The surface before refinement in each frame (the silhouette fit) [m].
+    F : (m, 3) int
+        The shared triangles, counter-clockwise seen from outside.
+    images : sequence of T sequences of (h, w, 3) uint8
+        ``images[t][i]``: frame ``t`` seen by camera ``i``, colour-corrected
+        (:meth:`toolkit.camera.Camera.apply_color_transform`).
+    cameras : sequence of Camera
+        The rig, in the order of ``images[t]``.
+    masks : sequence of T sequences of (h, w) bool or uint8
+        ``masks[t][i]``: the person's silhouette.
+    sigma_frames : float, default 1.0
+        Standard deviation of the temporal Gaussian [frames]; 0 disables the filter.
+    rng : numpy Generator, int or None
+        Draws the seeds of all frames (one generator, used frame after frame).
+    **options
+        Passed to :func:`refine_surface` (``t_lod``, ``vertex_segment``,
+        ``seed_fraction``, ``weights``, ...).
+
+    Returns
+    -------
+    SequenceResult
+        ``V`` (T, n, 3) refined and filtered, ``displacement`` (T, n) filtered [m],
+        ``raw_displacement`` (T, n) [m], ``frames`` (the per-frame results).
+
+    Examples
+    --------
+    >>> res = refine_sequence(stc_vertices, faces, images, rig.cameras, masks,
+    ...                       vertex_segment=model.vertex_segment, t_lod=300.0, rng=0)
+    >>> res.V[t]            # the refined mesh of frame t, with faces
+    """
+    Vs = check_array(V_frames, name="V_frames", shape=(None, None, 3))
+    T = len(Vs)
+    if T == 0:
+        raise ValueError("V_frames must hold at least one frame")
+    if len(images) != T:
+        raise ValueError(f"images must hold one list of images per frame ({T}), got {len(images)}")
+    if len(masks) != T:
+        raise ValueError(f"masks must hold one list of masks per frame ({T}), got {len(masks)}")
+    sigma = check_nonnegative(sigma_frames, name="sigma_frames")
+    gen = check_rng(rng)
+    frames = [refine_surface(Vs[t], F, images[t], cameras, masks[t], rng=gen, **options) for t in range(T)]
+    raw = np.stack([f.displacement for f in frames])
+    filt = gaussian_filter_time(raw, sigma_frames=sigma, axis=0)
+    Vout = np.stack([displace_along_normals(Vs[t], F, filt[t], normals=per_vertex_normals(Vs[t], F, degenerate="zero")) for t in range(T)])
+    return SequenceResult(V=Vout, displacement=filt, raw_displacement=raw, frames=frames)

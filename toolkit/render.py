@@ -1,0 +1,413 @@
+"""Rendering a triangle mesh in calibrated cameras: silhouettes, depth, visibility.
+
+Used by the silhouette energy of the paper's Sect. 6 (model silhouettes for the XOR
+energy E_F) and by the colour consistency and refinement of Sect. 7 (which cameras
+see a vertex).
+
+Two silhouette paths, both sampling at pixel centres (pixel ``(u, v)`` is lit iff the
+mesh covers the centre of that pixel; pixel (0, 0) is the centre of the top-left
+pixel, as in ``../shared/FORMATS.md``):
+
+* **Ray casting** (:func:`render_silhouette`, :class:`SilhouetteRenderer`,
+  :func:`render_depth`) through Open3D's ``RaycastingScene``: the undistorted ray of
+  every pixel (:meth:`toolkit.camera.Camera.rays`) is cast, so lens distortion is
+  respected exactly, curved edges included.
+* **Rasterizing** (:func:`rasterize_silhouette`), the fast path for the fitting
+  energy: vertices are projected with distortion and the triangles filled with
+  straight edges in the distorted image, which is exact for triangles small against
+  the distortion's curvature (the body meshes) and agrees with ray casting to well
+  under a pixel along the outline.
+
+Mesh data form: ``V`` ``(n, 3)`` float [m] in the world frame, ``F`` ``(m, 3)`` int.
+Winding does not matter for silhouettes and depth; it matters for the optional
+normal test in :func:`vertex_visibility` through the normals you pass. Open3D works in
+float32: coordinates are exact to about 1e-7 of their magnitude.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from .camera import Camera
+from .checks import check_mesh, check_nonnegative, check_vertex_values
+
+try:  # the rasterizer's inner loop; see _fill_triangles
+    import numba
+except ImportError:  # pragma: no cover - numba is a dependency, but fail at use, not import
+    numba = None
+
+__all__ = [
+    "SilhouetteRenderer",
+    "render_silhouette",
+    "render_depth",
+    "vertex_visibility",
+    "rasterize_silhouette",
+]
+
+
+def _o3d():
+    import open3d as o3d
+
+    return o3d
+
+
+def _check_cameras(cameras: Any, *, name: str = "cameras") -> tuple[Camera, ...]:
+    if isinstance(cameras, Camera):
+        raise TypeError(f"{name} must be a sequence of Camera objects, got a single Camera (wrap it in a list)")
+    try:
+        cams = tuple(cameras)
+    except TypeError:
+        raise TypeError(f"{name} must be a sequence of Camera objects, got {type(cameras).__name__}") from None
+    for i, c in enumerate(cams):
+        if not isinstance(c, Camera):
+            raise TypeError(f"{name}[{i}] must be a Camera, got {type(c).__name__}")
+    return cams
+
+
+def _check_camera(camera: Any, *, name: str = "camera") -> Camera:
+    if not isinstance(camera, Camera):
+        raise TypeError(f"{name} must be a Camera, got {type(camera).__name__}")
+    return camera
+
+
+def _scene(V: np.ndarray, F: np.ndarray):
+    """An Open3D ray-casting scene holding one mesh (empty ``F``: an empty scene)."""
+    o3d = _o3d()
+    scene = o3d.t.geometry.RaycastingScene()
+    if len(F):
+        scene.add_triangles(
+            o3d.core.Tensor(np.ascontiguousarray(V, dtype=np.float32)),
+            o3d.core.Tensor(np.ascontiguousarray(F, dtype=np.uint32)),
+        )
+    return scene
+
+
+def _crop_box(V: np.ndarray, camera: Camera, margin_px: float) -> tuple[int, int, int, int] | None:
+    """Pixel box ``(u0, u1, v0, v1)`` (half-open) holding the projected mesh, or None.
+
+    None means no crop is safe (a vertex at or behind the camera plane): cast every
+    pixel. An empty box ``u0 == u1`` means the mesh misses the image.
+    """
+    if len(V) == 0:
+        return (0, 0, 0, 0)
+    if np.any(camera.depth(V) <= 0):
+        return None
+    uv = camera.project(V)
+    if not np.all(np.isfinite(uv)):
+        return None
+    lo = np.floor(uv.min(axis=0) - margin_px)
+    hi = np.ceil(uv.max(axis=0) + margin_px) + 1
+    u0, v0 = (int(np.clip(x, 0, s)) for x, s in zip(lo, camera.size))
+    u1, v1 = (int(np.clip(x, 0, s)) for x, s in zip(hi, camera.size))
+    if u1 <= u0 or v1 <= v0:
+        return (0, 0, 0, 0)
+    return (u0, u1, v0, v1)
+
+
+class SilhouetteRenderer:
+    """Ray-cast silhouettes (and depth) of meshes in a fixed set of cameras.
+
+    Holds each camera's pixel rays (origin and unit direction, float32, distortion
+    undone), computed once; :meth:`render` builds one Open3D scene per mesh and casts
+    only the rays inside the box of the projected vertices (plus ``margin_px``).
+
+    Parameters
+    ----------
+    cameras : sequence of Camera
+        The cameras, in the order of the returned lists.
+    crop : bool, default True
+        Cast only the pixels within ``margin_px`` of the projected vertices' bounding
+        box. This assumes the projected outline stays within ``margin_px`` of that box,
+        true unless triangles are large and the distortion strong; with a vertex at or
+        behind the camera plane every pixel is cast anyway.
+    margin_px : float, default 2.0
+        Margin of the crop [px], >= 0.
+
+    Notes
+    -----
+    Memory: 28 bytes per pixel per camera (about 28 MB for a 1004x1004 camera).
+    """
+
+    def __init__(self, cameras: Sequence[Camera], *, crop: bool = True, margin_px: float = 2.0) -> None:
+        self._cameras = _check_cameras(cameras)
+        self._crop = bool(crop)
+        self._margin = check_nonnegative(margin_px, name="margin_px")
+        self._rays: list[np.ndarray] = []
+        self._cos: list[np.ndarray] = []
+        for cam in self._cameras:
+            o, d = cam.rays(cam.pixel_grid())
+            rays = np.hstack([o, d]).astype(np.float32).reshape(cam.height, cam.width, 6)
+            rays.setflags(write=False)
+            cos = (d @ cam.forward).reshape(cam.height, cam.width)  # z-depth = distance * cos
+            cos.setflags(write=False)
+            self._rays.append(rays)
+            self._cos.append(cos)
+
+    @property
+    def cameras(self) -> tuple[Camera, ...]:
+        return self._cameras
+
+    def __len__(self) -> int:
+        return len(self._cameras)
+
+    def _boxes(self, V: np.ndarray) -> list[tuple[int, int, int, int]]:
+        boxes = []
+        for cam in self._cameras:
+            box = _crop_box(V, cam, self._margin) if self._crop else None
+            boxes.append((0, cam.width, 0, cam.height) if box is None else box)
+        return boxes
+
+    def _cast(self, V: Any, F: Any, *, depth: bool) -> list[np.ndarray]:
+        V, F = check_mesh(V, F, allow_empty=True)
+        o3d = _o3d()
+        scene = _scene(V, F)
+        out = []
+        for cam, rays, cos, (u0, u1, v0, v1) in zip(self._cameras, self._rays, self._cos, self._boxes(V)):
+            img = np.full((cam.height, cam.width), np.inf) if depth else np.zeros((cam.height, cam.width), dtype=bool)
+            if len(F) and u1 > u0 and v1 > v0:
+                sub = o3d.core.Tensor(np.ascontiguousarray(rays[v0:v1, u0:u1]).reshape(-1, 6))
+                if depth:
+                    t = scene.cast_rays(sub)["t_hit"].numpy().reshape(v1 - v0, u1 - u0)
+                    img[v0:v1, u0:u1] = t * cos[v0:v1, u0:u1]
+                else:
+                    hit = scene.test_occlusions(sub).numpy().reshape(v1 - v0, u1 - u0)
+                    img[v0:v1, u0:u1] = hit
+            out.append(img)
+        return out
+
+    def render(self, V: Any, F: Any) -> list[np.ndarray]:
+        """Silhouettes of the mesh in every camera.
+
+        Parameters
+        ----------
+        V : (n, 3) float
+            Vertices in the world [m].
+        F : (m, 3) int
+            Triangles.
+
+        Returns
+        -------
+        list of (h, w) bool
+            One mask per camera, True where the pixel centre's ray hits the mesh.
+        """
+        return self._cast(V, F, depth=False)
+
+    def render_depth(self, V: Any, F: Any) -> list[np.ndarray]:
+        """Depth maps of the mesh in every camera; see :func:`render_depth`."""
+        return self._cast(V, F, depth=True)
+
+    def rasterize(self, V: Any, F: Any) -> list[np.ndarray]:
+        """Silhouettes in every camera by the fast path, :func:`rasterize_silhouette`."""
+        V, F = check_mesh(V, F, allow_empty=True)
+        return [rasterize_silhouette(V, F, cam) for cam in self._cameras]
+
+
+def render_silhouette(V: Any, F: Any, camera: Camera, *, crop: bool = True, margin_px: float = 2.0) -> np.ndarray:
+    """Ray-cast silhouette of a mesh in one camera, distortion respected.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertices in the world [m].
+    F : (m, 3) int
+        Triangles.
+    camera : Camera
+    crop, margin_px
+        See :class:`SilhouetteRenderer`.
+
+    Returns
+    -------
+    (h, w) bool
+        True where the ray through the pixel centre hits the mesh.
+    """
+    cam = _check_camera(camera)
+    return SilhouetteRenderer([cam], crop=crop, margin_px=margin_px).render(V, F)[0]
+
+
+def render_depth(V: Any, F: Any, camera: Camera, *, crop: bool = True, margin_px: float = 2.0) -> np.ndarray:
+    """Ray-cast depth map of a mesh in one camera, distortion respected.
+
+    Depth is the **z-depth in the camera frame** [m] of the first surface point hit by
+    the ray through the pixel centre (the z of ``X_cam = R X + t``, as OpenCV depth
+    maps and :meth:`Camera.depth`), not the distance along the ray.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertices in the world [m].
+    F : (m, 3) int
+        Triangles.
+    camera : Camera
+    crop, margin_px
+        See :class:`SilhouetteRenderer`.
+
+    Returns
+    -------
+    (h, w) float64
+        z-depth [m]; ``inf`` where the ray hits nothing.
+    """
+    cam = _check_camera(camera)
+    return SilhouetteRenderer([cam], crop=crop, margin_px=margin_px).render_depth(V, F)[0]
+
+
+def vertex_visibility(
+    V: Any,
+    F: Any,
+    cameras: Sequence[Camera],
+    *,
+    normals: Any = None,
+    rel_tol: float = 1e-3,
+) -> np.ndarray:
+    """Which cameras see each vertex.
+
+    A vertex is visible in a camera when it is in front of the camera (z > 0), projects
+    inside the image (``-0.5 <= u <= w - 0.5`` and likewise v, distortion included) and
+    is not occluded: the ray from the camera centre towards the vertex hits the mesh
+    no nearer than ``(1 - rel_tol)`` times the vertex's distance. With ``normals``, the
+    vertex must also face the camera: ``n . (c - v) > 0``.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertices in the world [m].
+    F : (m, 3) int
+        Triangles (the occluders; with none, only the camera tests apply).
+    cameras : sequence of Camera
+    normals : (n, 3) float, optional
+        Outward vertex normals (e.g. :func:`toolkit.mesh.per_vertex_normals`); None
+        skips the facing test.
+    rel_tol : float, default 1e-3
+        Occlusion tolerance as a fraction of the camera-vertex distance, >= 0.
+        It absorbs float32 ray casting and hits on the vertex's own triangles.
+
+    Returns
+    -------
+    (n_cameras, n) bool
+    """
+    V, F = check_mesh(V, F, allow_empty=True)
+    cams = _check_cameras(cameras)
+    tol = check_nonnegative(rel_tol, name="rel_tol")
+    N = None if normals is None else check_vertex_values(normals, len(V), name="normals", columns=3)
+    vis = np.zeros((len(cams), len(V)), dtype=bool)
+    if len(V) == 0 or not cams:
+        return vis
+    o3d = _o3d()
+    scene = _scene(V, F) if len(F) else None
+    for i, cam in enumerate(cams):
+        ok = cam.depth(V) > 0
+        uv = cam.project(V)
+        with np.errstate(invalid="ignore"):
+            ok &= (uv[:, 0] >= -0.5) & (uv[:, 0] <= cam.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= cam.height - 0.5)
+        to_v = V - cam.centre
+        dist = np.linalg.norm(to_v, axis=1)
+        if N is not None:
+            ok &= np.einsum("ij,ij->i", N, -to_v) > 0
+        idx = np.flatnonzero(ok & (dist > 0))
+        if scene is not None and idx.size:
+            d = to_v[idx] / dist[idx, None]
+            rays = np.hstack([np.broadcast_to(cam.centre, d.shape), d]).astype(np.float32)
+            t = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+            ok[idx] = t >= dist[idx] * (1.0 - tol)
+        vis[i] = ok & (dist > 0)
+    return vis
+
+
+# -- rasterizing ---------------------------------------------------------------------
+
+if numba is not None:
+
+    @numba.njit(cache=True, nogil=True)
+    def _fill_triangles(uv: np.ndarray, z: np.ndarray, F: np.ndarray, mask: np.ndarray) -> None:  # pragma: no cover - compiled
+        # Hand-written because OpenCV's fillPoly fills many polygons with the even-odd
+        # rule (overlapping triangles of a folded body cancel out) and rounds edges
+        # outwards by half a pixel; fillConvexPoly per triangle costs a Python call
+        # each. This samples pixel centres exactly as the ray caster does: a centre
+        # is lit iff it lies inside or on the edge of a projected triangle.
+        h, w = mask.shape
+        for k in range(F.shape[0]):
+            a, b, c = F[k, 0], F[k, 1], F[k, 2]
+            if not (z[a] > 0.0 and z[b] > 0.0 and z[c] > 0.0):
+                continue  # at or behind the camera plane: its projection is meaningless
+            x0, y0 = uv[a, 0], uv[a, 1]
+            x1, y1 = uv[b, 0], uv[b, 1]
+            x2, y2 = uv[c, 0], uv[c, 1]
+            area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+            if not np.isfinite(area) or area == 0.0:
+                continue
+            s = 1.0 if area > 0 else -1.0
+            xmin = max(np.ceil(min(x0, min(x1, x2))), 0.0)
+            xmax = min(np.floor(max(x0, max(x1, x2))), w - 1.0)
+            ymin = max(np.ceil(min(y0, min(y1, y2))), 0.0)
+            ymax = min(np.floor(max(y0, max(y1, y2))), h - 1.0)
+            if xmin > xmax or ymin > ymax:
+                continue
+            for yi in range(int(ymin), int(ymax) + 1):
+                y = float(yi)
+                # each edge function is linear in x: find the lit span of this row
+                lo = xmin
+                hi = xmax
+                empty = False
+                for e in range(3):
+                    if e == 0:
+                        ax, ay, bx, by = x0, y0, x1, y1
+                    elif e == 1:
+                        ax, ay, bx, by = x1, y1, x2, y2
+                    else:
+                        ax, ay, bx, by = x2, y2, x0, y0
+                    # s * ((bx - ax) * (y - ay) - (by - ay) * (x - ax)) >= 0
+                    coef = -s * (by - ay)
+                    const = s * ((bx - ax) * (y - ay) + (by - ay) * ax)
+                    if coef > 0:
+                        lo = max(lo, np.ceil(-const / coef - 1e-9))
+                    elif coef < 0:
+                        hi = min(hi, np.floor(-const / coef + 1e-9))
+                    elif const < 0:
+                        empty = True
+                if empty or lo > hi:
+                    continue
+                for xi in range(int(lo), int(hi) + 1):
+                    mask[yi, xi] = 1
+
+
+def rasterize_silhouette(V: Any, F: Any, camera: Camera) -> np.ndarray:
+    """Fast silhouette by projecting the vertices and filling the triangles.
+
+    The fast path for the fitting energy. Vertices are projected with distortion
+    (:meth:`Camera.project`) and every triangle is filled with **straight edges in the
+    distorted image**, which is exact for small triangles and agrees with
+    :func:`render_silhouette` along the outline to a small fraction of a pixel for body
+    meshes. Pixel centres are sampled as in the ray caster. Triangles with a corner at
+    or behind the camera plane are skipped (the fitting keeps the body in front of
+    every camera); winding does not matter.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertices in the world [m].
+    F : (m, 3) int
+        Triangles.
+    camera : Camera
+
+    Returns
+    -------
+    (h, w) bool
+        True where a pixel centre lies in a projected triangle (edges included).
+
+    Raises
+    ------
+    ImportError
+        Without numba, which compiles the fill loop.
+    """
+    V, F = check_mesh(V, F, allow_empty=True)
+    cam = _check_camera(camera)
+    if numba is None:  # pragma: no cover
+        raise ImportError("rasterize_silhouette needs numba: pip install numba (or use render_silhouette)")
+    mask = np.zeros((cam.height, cam.width), dtype=np.uint8)
+    if len(F) == 0:
+        return mask.view(bool)
+    z = V @ cam.R[2] + cam.t[2]
+    _fill_triangles(cam.project(V), z, F, mask)
+    return mask.view(bool)
