@@ -267,7 +267,7 @@ def bundle_adjust(
     fix_k3: bool = False,
     loss: str = "soft_l1",
     f_scale_px: float = 1.0,
-    max_nfev: int = 200,
+    max_nfev: int = 100,
 ) -> BundleResult:
     """Jointly refine camera poses, board poses and intrinsics by robust least squares.
 
@@ -403,7 +403,7 @@ def bundle_adjust(
         raise ValueError("bundle_adjust needs observations of boards with an initial pose")
     sol = least_squares(
         fun, x0, jac_sparsity=S, method="trf", loss=loss, f_scale=f_scale_px, x_scale="jac",
-        xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=max_nfev,
+        xtol=1e-9, ftol=1e-9, gtol=1e-10, max_nfev=max_nfev, tr_options={"regularize": False},
     )
     Rc, tc, Kc, dc, Rb, tb = unpack(sol.x)
     cams = np.zeros((n, 4, 4))

@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         if name == "rest":
             write_posed_ply(args.out / "rest.ply", posed, model)
-        moved = {k: round(float(np.rad2deg(v)), 1) for k, v in pose_to_dict(pose).items() if k[5:] and v and "_t" not in k}
+        moved = {k: round(float(np.rad2deg(v)), 1) for k, v in pose_to_dict(pose).items() if v and not k.startswith("root_t")}
         print(f"{path}: {model.n_vertices} vertices, angles [deg] {moved}")
     return 0
 

@@ -310,7 +310,11 @@ def record(
                             png_compression=png_compression, overwrite=overwrite,
                             metadata={"recorded_by": "studiocap record", "source_devices": names})
         writer.set_sync_summary({"complete": False, "max_skew_ms": 0.0})
-        sync = Synchronizer(cam_names, fps=fps, by=by, tolerance=tolerance, frame_id_style=styles)
+        # software triggers come when the host sends them, not on a period: the n-th
+        # frame of each camera answers the n-th trigger, so ids alone decide the set
+        sync = Synchronizer(cam_names, fps=fps, by=by, tolerance=tolerance, frame_id_style=styles,
+                            realign_after=None if software_trigger else 3,
+                            align="first" if software_trigger and by == "frame_id" else "time")
         lock = threading.Lock()
         stop = threading.Event()
         q: queue.Queue = queue.Queue(maxsize=qmax)

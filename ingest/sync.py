@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
@@ -138,14 +139,19 @@ class Synchronizer:
         Sets a camera may run ahead before a set it lacks is declared dropped.
     start_after : int
         Frames queued before the timeline starts even if a camera is still silent.
-    realign_after : int
+    realign_after : int or None
         ``by='frame_id'``: consecutive frames off their expected time by the same number
-        of sets before the camera is re-aligned by time.
+        of sets before the camera is re-aligned by time. None: never (software-triggered
+        cameras, whose frame times follow the irregular triggers, not a period).
+    align : {'time', 'first'}
+        How a camera's first frame finds its set: by its time on the timeline, or
+        ``'first'``: it is set 0 (software trigger: the first frame of every camera
+        answers the first trigger; a camera that lost that frame is then off by one).
     """
 
     def __init__(self, cameras: Sequence[str], *, fps: float, by: str = "frame_id", tolerance: float = 0.25,
                  frame_id_style: str | Mapping[str, str] = "gev16", reorder_window: int = 2,
-                 start_after: int | None = None, realign_after: int = 3) -> None:
+                 start_after: int | None = None, realign_after: int | None = 3, align: str = "time") -> None:
         cams = list(cameras)
         if not cams or len(set(cams)) != len(cams):
             raise ValueError(f"cameras must be distinct names, got {cams!r}")
@@ -161,7 +167,10 @@ class Synchronizer:
             check_choice(styles.get(c), FRAME_ID_STYLES, name=f"frame_id_style[{c!r}]")
         self.reorder_window = check_int(reorder_window, name="reorder_window", minimum=0)
         self.start_after = 3 * len(cams) if start_after is None else check_int(start_after, name="start_after", minimum=1)
-        self.realign_after = check_int(realign_after, name="realign_after", minimum=1)
+        self.align = check_choice(align, ("time", "first"), name="align")
+        if self.align == "first" and self.by != "frame_id":
+            raise ValueError("align='first' needs by='frame_id'")
+        self.realign_after = None if realign_after is None else check_int(realign_after, name="realign_after", minimum=1)
         self._cams = {c: _Cam(styles[c]) for c in cams}
         self._pending: list[FrameMeta] = []
         self._t0: float | None = None
@@ -241,7 +250,7 @@ class Synchronizer:
             # ids no longer follow the timeline (a lost first frame, a restart).
             shift = by_time - k
             off = abs(t - self.expected_time_ns(k)) > self.tolerance * self.period_fit_ns
-            if off and shift != 0 and (prev_last is None or u > prev_last):
+            if off and shift != 0 and self.realign_after is not None and (prev_last is None or u > prev_last):
                 cs.shifts.append(shift)
                 if len(cs.shifts) >= self.realign_after and len(set(cs.shifts[-self.realign_after:])) == 1:
                     cs.counts["realigned"] += 1
@@ -250,6 +259,9 @@ class Synchronizer:
                     cs.shifts.clear()
             else:
                 cs.shifts.clear()
+        elif self.align == "first" and cs.s0 is None:
+            k = 0
+            cs.s0, cs.u0 = 0, u
         else:
             k = by_time
             if self.by == "timestamp" and abs(t - self.expected_time_ns(k)) > self.tolerance * self.period_fit_ns:
@@ -619,7 +631,8 @@ def plot_sync(result: SyncResult, path: Any, *, title: str = "synchronization") 
     ax, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     ts = result.timestamps_ns.astype(np.float64)
     ts[result.table < 0] = np.nan
-    with np.errstate(invalid="ignore"):
+    with warnings.catch_warnings():  # a set every camera dropped has no mean: NaN, not a warning
+        warnings.simplefilter("ignore", RuntimeWarning)
         mean = np.nanmean(ts, axis=1) if result.n_sets else np.zeros(0)
     k = np.arange(result.n_sets)
     for j, c in enumerate(result.cameras):

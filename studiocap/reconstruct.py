@@ -45,7 +45,7 @@ from toolkit.fit.pose import fit_pose, track_poses
 from toolkit.fit.skeleton_scale import adapt_skeleton, initial_pose
 from toolkit.fit.stc import spatio_temporal_fit
 from toolkit.render import rasterize_silhouette
-from toolkit.silhouette import silhouette_iou, silhouette_xor
+from toolkit.silhouette import pyramid_size, silhouette_iou, silhouette_xor
 
 __all__ = ["FitConfig", "ReconstructionResult", "reconstruct_take", "frame_silhouettes", "POSES_FORMAT", "REPORT_FORMAT"]
 
@@ -66,6 +66,11 @@ class FitConfig:
         most this wide [px] (level 0 for 512 x 512 cameras, level 1 for 1004 x 1004).
     coarse_levels : int
         Pyramid levels above the finest fitting level used coarse to fine.
+    track_coarse_only : bool
+        The first tracking pass (before the spatio-temporal FFD) stops one level above
+        the finest; the final pass, with the final shape, fits at the finest level.
+    final_sweeps : int
+        Passes over the pose blocks in the final per-frame fit.
     init_frames : int
         How many of the take's init frames the skeleton adaptation uses (spread over
         them; they all show the same pose).
@@ -85,13 +90,15 @@ class FitConfig:
         Seed of the restarts' randomness.
     """
 
-    resolution: int = 24
+    resolution: int = 32
     fit_px: int = 512
     coarse_levels: int = 2
+    track_coarse_only: bool = True
+    final_sweeps: int = 2
     init_frames: int = 2
     skeleton_iterations: int = 3
     k: int = 5
-    stc_iterations: int = 1
+    stc_iterations: int = 2
     method: str = "bobyqa"
     pose_evals: int = 80
     ffd_evals: int = 150
@@ -158,13 +165,24 @@ def frame_silhouettes(take: Take, frame: int) -> tuple[list[str], list[np.ndarra
     return names, masks
 
 
+#: Pyramid levels are not made smaller than this [px] (SilhouetteEnergy's coarsest_px).
+COARSEST_PX = 32
+
+
 def _levels_for(take: Take, cfg: FitConfig) -> tuple[int, int]:
-    """(number of pyramid levels, finest fitting level) for the take's cameras."""
-    w = min(c.width for c in take.rig)
+    """(number of pyramid levels, finest fitting level) for the take's cameras.
+
+    The finest fitting level is the first at most ``cfg.fit_px`` wide; up to
+    ``cfg.coarse_levels`` coarser ones follow, none below :data:`COARSEST_PX`.
+    """
+    w = min(min(c.size) for c in take.rig)
     fine = 0
-    while w * 0.5**fine > cfg.fit_px:
+    while w * 0.5**fine > cfg.fit_px and w * 0.5 ** (fine + 1) >= COARSEST_PX:
         fine += 1
-    return fine + cfg.coarse_levels + 1, fine
+    n = fine + 1
+    while n <= fine + cfg.coarse_levels and min(pyramid_size((w, w), n)) >= COARSEST_PX:
+        n += 1
+    return n, fine
 
 
 def _say(progress: Callable[[str], None] | None, msg: str) -> None:
@@ -235,7 +253,7 @@ def reconstruct_take(
     out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
     n_levels, fine = _levels_for(tk, cfg)
-    levels = list(range(fine + cfg.coarse_levels, fine - 1, -1))
+    levels = list(range(n_levels - 1, fine - 1, -1))
     cam_by_name = {c.name: c for c in tk.rig}
     rng = np.random.default_rng(cfg.seed)
 
@@ -243,7 +261,7 @@ def reconstruct_take(
         names, masks = frame_silhouettes(tk, frame)
         if not names:
             raise ValueError(f"{tk.path}: frame {frame} has no image in any camera")
-        return SilhouetteEnergy(masks, [cam_by_name[n] for n in names], levels=n_levels)
+        return SilhouetteEnergy(masks, [cam_by_name[n] for n in names], levels=n_levels, coarsest_px=COARSEST_PX)
 
     model = BodyModel(resolution=cfg.resolution)
     _say(progress, f"take {tk.path}: {len(tk.cameras)} cameras, frames {a}:{b}, model {model.n_vertices} vertices, "
@@ -269,7 +287,7 @@ def reconstruct_take(
 
     # 3. tracking: forward from the first init frame to b - 1, backward to a.
     t0 = time.perf_counter()
-    track_levels = levels[1:] if len(levels) > 1 else levels
+    track_levels = levels[:-1] if cfg.track_coarse_only and len(levels) > 1 else levels
     fwd = list(range(i0, b))
     bwd = list(range(i0 - 1, a - 1, -1))
     poses: dict[int, np.ndarray] = {}
@@ -304,7 +322,7 @@ def reconstruct_take(
     final: dict[int, np.ndarray] = {}
     for f in out_frames:
         r = fit_pose(model, shape, poses[f], energy(f), levels=[fine], method=cfg.method, max_evals=cfg.pose_evals,
-                     sweeps=1, rng=rng)
+                     sweeps=cfg.final_sweeps, rng=rng)
         final[f] = r.pose
         _say(progress, f"final pose frame {f}: EF {r.xor_px} px")
     timings["pose_final"] = time.perf_counter() - t0

@@ -211,8 +211,12 @@ class Camera:
         directions : (k, 3) float64
             Unit directions in the world.
         """
-        d = self.normalized_rays(uv) @ self.R  # R.T applied to each row
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        n = self.normalized_rays(uv)
+        # R.T @ n for each row, written out: for a million pixel rays BLAS' threaded
+        # (k, 3) @ (3, 3) is several times slower on a busy machine
+        R = self.R
+        d = n[:, 0:1] * R[0] + n[:, 1:2] * R[1] + n[:, 2:3] * R[2]
+        d /= np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
         return np.repeat(self.centre[None], len(d), axis=0), d
 
     def pixel_grid(self) -> np.ndarray:

@@ -85,6 +85,20 @@ def _scene(V: np.ndarray, F: np.ndarray):
     return scene
 
 
+def _pixel_rays(camera: Camera, box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Rays of the pixels in ``box`` ``(u0, u1, v0, v1)``: ``(hb, wb, 6)`` float32 origin
+    and unit direction (:meth:`Camera.rays`), and ``(hb, wb)`` float32 cosines to the
+    optical axis (z-depth = ray distance * cosine)."""
+    u0, u1, v0, v1 = box
+    u, v = np.meshgrid(np.arange(u0, u1, dtype=np.float64), np.arange(v0, v1, dtype=np.float64))
+    o, d = camera.rays(np.stack([u.ravel(), v.ravel()], axis=1))
+    rays = np.empty((v1 - v0, u1 - u0, 6), dtype=np.float32)
+    rays[..., :3] = camera.centre
+    rays[..., 3:] = d.reshape(v1 - v0, u1 - u0, 3)
+    cos = (d @ camera.forward).astype(np.float32).reshape(v1 - v0, u1 - u0)
+    return rays, cos
+
+
 def _crop_box(V: np.ndarray, camera: Camera, margin_px: float) -> tuple[int, int, int, int] | None:
     """Pixel box ``(u0, u1, v0, v1)`` (half-open) holding the projected mesh, or None.
 
@@ -125,26 +139,40 @@ class SilhouetteRenderer:
         behind the camera plane every pixel is cast anyway.
     margin_px : float, default 2.0
         Margin of the crop [px], >= 0.
+    precompute : bool, default True
+        Undistort every pixel's ray once here. False computes only the rays inside
+        each call's crop box, at each call: for one-shot renders.
 
     Notes
     -----
-    Memory: 28 bytes per pixel per camera (about 28 MB for a 1004x1004 camera).
+    Memory: 28 bytes per pixel per camera (about 28 MB for a 1004x1004 camera). Set-up
+    undistorts every pixel (``cv2.undistortPoints`` to convergence): about 1 s per
+    1004x1004 camera with distortion on a loaded 2-core machine, so build one renderer
+    per camera set and resolution and keep it.
     """
 
-    def __init__(self, cameras: Sequence[Camera], *, crop: bool = True, margin_px: float = 2.0) -> None:
+    def __init__(
+        self, cameras: Sequence[Camera], *, crop: bool = True, margin_px: float = 2.0, precompute: bool = True
+    ) -> None:
         self._cameras = _check_cameras(cameras)
         self._crop = bool(crop)
         self._margin = check_nonnegative(margin_px, name="margin_px")
-        self._rays: list[np.ndarray] = []
-        self._cos: list[np.ndarray] = []
-        for cam in self._cameras:
-            o, d = cam.rays(cam.pixel_grid())
-            rays = np.hstack([o, d]).astype(np.float32).reshape(cam.height, cam.width, 6)
-            rays.setflags(write=False)
-            cos = (d @ cam.forward).reshape(cam.height, cam.width)  # z-depth = distance * cos
-            cos.setflags(write=False)
-            self._rays.append(rays)
-            self._cos.append(cos)
+        self._rays: list[np.ndarray] | None = None
+        self._cos: list[np.ndarray] | None = None
+        if precompute:
+            self._rays, self._cos = [], []
+            for cam in self._cameras:
+                rays, cos = _pixel_rays(cam, (0, cam.width, 0, cam.height))
+                rays.setflags(write=False)
+                cos.setflags(write=False)
+                self._rays.append(rays)
+                self._cos.append(cos)
+
+    def _box_rays(self, k: int, box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+        u0, u1, v0, v1 = box
+        if self._rays is None or self._cos is None:
+            return _pixel_rays(self._cameras[k], box)
+        return self._rays[k][v0:v1, u0:u1], self._cos[k][v0:v1, u0:u1]
 
     @property
     def cameras(self) -> tuple[Camera, ...]:
@@ -163,19 +191,36 @@ class SilhouetteRenderer:
     def _cast(self, V: Any, F: Any, *, depth: bool) -> list[np.ndarray]:
         V, F = check_mesh(V, F, allow_empty=True)
         o3d = _o3d()
+        boxes = self._boxes(V)
+        out = [
+            np.full((c.height, c.width), np.inf) if depth else np.zeros((c.height, c.width), dtype=bool)
+            for c in self._cameras
+        ]
+        counts = [(u1 - u0) * (v1 - v0) if len(F) else 0 for (u0, u1, v0, v1) in boxes]
+        total = sum(counts)
+        if total == 0:
+            return out
+        # one cast for all cameras: one scene build, one parallel job
+        rays = np.empty((total, 6), dtype=np.float32)
+        coss = []
+        at = 0
+        for k, (box, n) in enumerate(zip(boxes, counts)):
+            if n:
+                r, cos = self._box_rays(k, box)
+                rays[at : at + n].reshape(r.shape)[...] = r
+                coss.append(cos)
+                at += n
+            else:
+                coss.append(None)
         scene = _scene(V, F)
-        out = []
-        for cam, rays, cos, (u0, u1, v0, v1) in zip(self._cameras, self._rays, self._cos, self._boxes(V)):
-            img = np.full((cam.height, cam.width), np.inf) if depth else np.zeros((cam.height, cam.width), dtype=bool)
-            if len(F) and u1 > u0 and v1 > v0:
-                sub = o3d.core.Tensor(np.ascontiguousarray(rays[v0:v1, u0:u1]).reshape(-1, 6))
-                if depth:
-                    t = scene.cast_rays(sub)["t_hit"].numpy().reshape(v1 - v0, u1 - u0)
-                    img[v0:v1, u0:u1] = t * cos[v0:v1, u0:u1]
-                else:
-                    hit = scene.test_occlusions(sub).numpy().reshape(v1 - v0, u1 - u0)
-                    img[v0:v1, u0:u1] = hit
-            out.append(img)
+        T = o3d.core.Tensor.from_numpy(rays)
+        hits = scene.cast_rays(T)["t_hit"].numpy() if depth else scene.test_occlusions(T).numpy()
+        at = 0
+        for img, cos, (u0, u1, v0, v1), n in zip(out, coss, boxes, counts):
+            if n:
+                block = hits[at : at + n].reshape(v1 - v0, u1 - u0)
+                img[v0:v1, u0:u1] = block * cos if depth else block
+                at += n
         return out
 
     def render(self, V: Any, F: Any) -> list[np.ndarray]:
@@ -199,10 +244,10 @@ class SilhouetteRenderer:
         """Depth maps of the mesh in every camera; see :func:`render_depth`."""
         return self._cast(V, F, depth=True)
 
-    def rasterize(self, V: Any, F: Any) -> list[np.ndarray]:
+    def rasterize(self, V: Any, F: Any, *, cull_back_faces: bool = False) -> list[np.ndarray]:
         """Silhouettes in every camera by the fast path, :func:`rasterize_silhouette`."""
         V, F = check_mesh(V, F, allow_empty=True)
-        return [rasterize_silhouette(V, F, cam) for cam in self._cameras]
+        return [_rasterize(V, F, cam, bool(cull_back_faces)) for cam in self._cameras]
 
 
 def render_silhouette(V: Any, F: Any, camera: Camera, *, crop: bool = True, margin_px: float = 2.0) -> np.ndarray:
@@ -224,7 +269,7 @@ def render_silhouette(V: Any, F: Any, camera: Camera, *, crop: bool = True, marg
         True where the ray through the pixel centre hits the mesh.
     """
     cam = _check_camera(camera)
-    return SilhouetteRenderer([cam], crop=crop, margin_px=margin_px).render(V, F)[0]
+    return SilhouetteRenderer([cam], crop=crop, margin_px=margin_px, precompute=False).render(V, F)[0]
 
 
 def render_depth(V: Any, F: Any, camera: Camera, *, crop: bool = True, margin_px: float = 2.0) -> np.ndarray:
@@ -250,7 +295,7 @@ def render_depth(V: Any, F: Any, camera: Camera, *, crop: bool = True, margin_px
         z-depth [m]; ``inf`` where the ray hits nothing.
     """
     cam = _check_camera(camera)
-    return SilhouetteRenderer([cam], crop=crop, margin_px=margin_px).render_depth(V, F)[0]
+    return SilhouetteRenderer([cam], crop=crop, margin_px=margin_px, precompute=False).render_depth(V, F)[0]
 
 
 def vertex_visibility(
@@ -320,7 +365,7 @@ def vertex_visibility(
 if numba is not None:
 
     @numba.njit(cache=True, nogil=True)
-    def _fill_triangles(uv: np.ndarray, z: np.ndarray, F: np.ndarray, mask: np.ndarray) -> None:  # pragma: no cover - compiled
+    def _fill_triangles(uv: np.ndarray, z: np.ndarray, F: np.ndarray, mask: np.ndarray, front_only: bool) -> None:  # pragma: no cover - compiled
         # Hand-written because OpenCV's fillPoly fills many polygons with the even-odd
         # rule (overlapping triangles of a folded body cancel out) and rounds edges
         # outwards by half a pixel; fillConvexPoly per triangle costs a Python call
@@ -336,6 +381,10 @@ if numba is not None:
             x2, y2 = uv[c, 0], uv[c, 1]
             area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
             if not np.isfinite(area) or area == 0.0:
+                continue
+            if front_only and area > 0.0:
+                # counter-clockwise seen from outside shows as area < 0 in the image
+                # (v grows downwards) when the outside faces the camera
                 continue
             s = 1.0 if area > 0 else -1.0
             xmin = max(np.ceil(min(x0, min(x1, x2))), 0.0)
@@ -372,7 +421,7 @@ if numba is not None:
                     mask[yi, xi] = 1
 
 
-def rasterize_silhouette(V: Any, F: Any, camera: Camera) -> np.ndarray:
+def rasterize_silhouette(V: Any, F: Any, camera: Camera, *, cull_back_faces: bool = False) -> np.ndarray:
     """Fast silhouette by projecting the vertices and filling the triangles.
 
     The fast path for the fitting energy. Vertices are projected with distortion
@@ -381,7 +430,7 @@ def rasterize_silhouette(V: Any, F: Any, camera: Camera) -> np.ndarray:
     :func:`render_silhouette` along the outline to a small fraction of a pixel for body
     meshes. Pixel centres are sampled as in the ray caster. Triangles with a corner at
     or behind the camera plane are skipped (the fitting keeps the body in front of
-    every camera); winding does not matter.
+    every camera). Winding does not matter unless ``cull_back_faces``.
 
     Parameters
     ----------
@@ -390,6 +439,11 @@ def rasterize_silhouette(V: Any, F: Any, camera: Camera) -> np.ndarray:
     F : (m, 3) int
         Triangles.
     camera : Camera
+    cull_back_faces : bool, default False
+        Fill only the triangles whose outside faces the camera, about half the work.
+        Gives the same silhouette only for **closed** meshes (each component) with the
+        toolkit's winding, counter-clockwise seen from outside: the first surface a
+        pixel's ray meets is then always a front face.
 
     Returns
     -------
@@ -402,12 +456,16 @@ def rasterize_silhouette(V: Any, F: Any, camera: Camera) -> np.ndarray:
         Without numba, which compiles the fill loop.
     """
     V, F = check_mesh(V, F, allow_empty=True)
-    cam = _check_camera(camera)
+    return _rasterize(V, F, _check_camera(camera), bool(cull_back_faces))
+
+
+def _rasterize(V: np.ndarray, F: np.ndarray, cam: Camera, cull: bool) -> np.ndarray:
+    """:func:`rasterize_silhouette` on checked input."""
     if numba is None:  # pragma: no cover
         raise ImportError("rasterize_silhouette needs numba: pip install numba (or use render_silhouette)")
     mask = np.zeros((cam.height, cam.width), dtype=np.uint8)
     if len(F) == 0:
         return mask.view(bool)
     z = V @ cam.R[2] + cam.t[2]
-    _fill_triangles(cam.project(V), z, F, mask)
+    _fill_triangles(cam.project(V), z, F, mask, cull)
     return mask.view(bool)

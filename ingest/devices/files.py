@@ -48,7 +48,7 @@ class _FileCamera:
         self._index = 0
         self._t0 = 0
         self._counts = {"completed": 0, "failures": 0, "underruns": 0, "missing": 0}
-        self._size = (0, 0)
+        self._size = getattr(self, "_size", (0, 0))  # a subclass may have probed it already
 
     @property
     def size(self) -> tuple[int, int]:

@@ -307,7 +307,7 @@ class PatternSource:
         tex = cv2.resize(coarse, (2 * w, h), interpolation=cv2.INTER_CUBIC)
         tex = tex.reshape(h, 2 * w, channels)
         ramp = (np.arange(2 * w) * 64 // max(1, 2 * w)).astype(np.uint8)
-        tex = cv2.add(tex, np.broadcast_to(ramp[None, :, None], tex.shape).copy())
+        tex = cv2.add(tex, np.broadcast_to(ramp[None, :, None], tex.shape).copy()).reshape(h, 2 * w, channels)
         self._texture = tex if channels == 3 else tex[..., 0].copy()
 
     def render(self, index: int, out: np.ndarray) -> None:

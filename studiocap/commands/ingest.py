@@ -1,18 +1,70 @@
-"""``studiocap ingest``: not yet available (placeholder until its issue lands)."""
+"""``studiocap ingest``: footage (image folders or videos per camera) into a take, with masks.
+
+``studiocap ingest SOURCE_DIR --rig rig.toml --out TAKE``; see
+:func:`ingest.importer.import_footage`.
+"""
 
 from __future__ import annotations
 
 import argparse
 
-from ._common import not_yet_available
+__all__ = ["add_parser", "run", "parse_init_frames"]
 
-__all__ = ["add_parser", "run"]
+
+def parse_init_frames(text: str) -> list[int]:
+    """``'A:B'`` (half-open range) or ``'0,1,2'`` to frame indices; an ``argparse`` type."""
+    try:
+        if ":" in text:
+            a, b = text.split(":", 1)
+            return list(range(int(a or 0), int(b)))
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"init frames must be A:B or a comma list, got {text!r}") from None
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("ingest", help="(not yet available)", description="Not yet available.")
+    p = sub.add_parser(
+        "ingest",
+        help="import footage into a take, with silhouettes by background subtraction",
+        description="Import SOURCE_DIR into the take TAKE. SOURCE_DIR holds <cam>/ (images, the n-th file in "
+        "name order is frame n) or <cam>.mp4 for every camera of the rig, and background/<cam>.png (or "
+        "background/<cam>/ images of the empty studio, whose median is taken) for the clean plates. A frame "
+        "that cannot be read is reported and written as dropped.",
+    )
+    p.add_argument("source", metavar="SOURCE_DIR", help="footage folder")
+    p.add_argument("--rig", required=True, metavar="rig.toml", help="the cameras (names, sizes, geometry)")
+    p.add_argument("--out", required=True, metavar="TAKE", help="take folder to write")
+    p.add_argument("--apply-color", action="store_true",
+                   help="map the images through the rig's colour transforms (the take's rig then has none)")
+    p.add_argument("--no-masks", action="store_true", help="do not extract silhouettes")
+    p.add_argument("--fps", type=float, default=25.0, help="frame rate of the footage [1/s] (default 25)")
+    p.add_argument("--init-frames", type=parse_init_frames, default=[], metavar="A:B",
+                   help="frames that show the initialization pose, e.g. 0:8 (default none)")
+    p.add_argument("--noise-sigma", type=float, default=2.5, metavar="S",
+                   help="sensor noise of the footage [grey levels] for background subtraction (default 2.5)")
+    p.add_argument("--shadow-alpha", type=float, default=0.45, metavar="A",
+                   help="darkest brightness ratio a cast shadow can cause (default 0.45)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing take at TAKE")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    return not_yet_available(args)
+    import sys
+
+    from ingest.importer import import_footage
+
+    s = import_footage(
+        args.source, args.rig, args.out, apply_color=args.apply_color, masks=not args.no_masks, fps=args.fps,
+        init_frames=args.init_frames, overwrite=args.overwrite,
+        background_options={"noise_sigma": args.noise_sigma, "shadow_alpha": args.shadow_alpha},
+        progress=not args.quiet,
+    )
+    n_drop = sum(map(len, s.dropped.values()))
+    print(f"wrote {s.take}: {s.frames} frames, {len(s.cameras)} cameras, {n_drop} dropped, {s.masks} masks")
+    if s.problems:
+        print(f"studiocap ingest: {len(s.problems)} frame(s) could not be imported (written as dropped):",
+              file=sys.stderr)
+        for line in s.problems:
+            print(f"  {line}", file=sys.stderr)
+    return 0

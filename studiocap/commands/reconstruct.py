@@ -34,11 +34,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="skip the dynamic refinement; meshes/ then holds the silhouette-fit meshes")
     p.add_argument("--overlays", action="store_true",
                    help="write OUT/overlays/<cam>/<frame>.png: fitted silhouette over the image, XOR pixels coloured")
-    p.add_argument("--resolution", type=int, default=None, help="body model resolution (default 24)")
+    p.add_argument("--resolution", type=int, default=None, help="body model resolution (default 32)")
     p.add_argument("--fit-px", type=int, default=None,
                    help="finest fitting level: the first pyramid level at most this wide (default 512)")
     p.add_argument("--key-frames", type=int, default=None, metavar="K", help="key frames of the spatio-temporal FFD (default 5)")
-    p.add_argument("--stc-iterations", type=int, default=None, help="rounds of FFD fit and re-posing (default 1)")
+    p.add_argument("--stc-iterations", type=int, default=None, help="rounds of FFD fit and re-posing (default 2)")
     p.add_argument("--skeleton-iterations", type=int, default=None, help="rounds of the skeleton adaptation (default 3)")
     p.add_argument("--method", choices=("bobyqa", "sbplx", "neldermead", "lbfgs"), default=None,
                    help="optimizer (default bobyqa; lbfgs uses numerical gradients of the distance-weighted XOR)")

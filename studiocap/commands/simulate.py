@@ -1,18 +1,69 @@
-"""``studiocap simulate``: not yet available (placeholder until its issue lands)."""
+"""``studiocap simulate``: a simulated studio session (take, calibration footage, truth).
+
+``studiocap simulate --out DIR [--frames N] [--size WxH] [--seed S]`` writes ``DIR/take/``,
+``DIR/calibration/`` and ``DIR/truth/`` (``../shared/FORMATS.md``); see
+:func:`studiocap.simulate.session.simulate_session`.
+"""
 
 from __future__ import annotations
 
 import argparse
 
-from ._common import not_yet_available
+from ._common import parse_size
 
 __all__ = ["add_parser", "run"]
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("simulate", help="(not yet available)", description="Not yet available.")
+    from studiocap.simulate.motion import MOTIONS
+
+    p = sub.add_parser(
+        "simulate",
+        help="simulate a studio session: take, calibration footage and ground truth",
+        description="Render a simulated studio session into DIR: DIR/take/ (images and clean plates, exact "
+        "geometry, no colour transforms, no masks), DIR/calibration/ (board footage and board.toml, the layout "
+        "'studiocap calibrate' reads) and DIR/truth/ (exact rig with colour transforms, body, poses, meshes with "
+        "and without dynamic detail, silhouettes).",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="session folder to write")
+    p.add_argument("--frames", type=int, default=30, metavar="N", help="frames of the take (default 30)")
+    p.add_argument("--size", type=parse_size, default=(512, 512), metavar="WxH",
+                   help="image size of every camera (default 512x512; the paper's studio: 1004x1004)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of every random choice (default 0)")
+    p.add_argument("--cameras", type=int, default=8, metavar="N", help="number of cameras (default 8)")
+    p.add_argument("--motion", choices=MOTIONS, default="both",
+                   help="what follows the initialization pose: a walk with a turn, Tai Chi, both (default), still")
+    p.add_argument("--fps", type=float, default=25.0, help="frame rate [1/s] (default 25)")
+    p.add_argument("--init-frames", type=int, default=8, metavar="K",
+                   help="frames of the initialization pose at the start (default 8)")
+    p.add_argument("--resolution", type=int, default=32, metavar="R",
+                   help="body template resolution (default 32, about 4k vertices)")
+    p.add_argument("--noise", type=float, default=2.0, metavar="SIGMA", help="sensor noise [grey levels] (default 2)")
+    p.add_argument("--color-strength", type=float, default=1.0, metavar="X",
+                   help="scale of the per-camera colour responses (0: identical cameras; default 1)")
+    p.add_argument("--no-detail", action="store_true", help="leave out the dynamic surface detail")
+    p.add_argument("--calibration-frames", type=int, default=30, metavar="N",
+                   help="board poses of the calibration footage (default 30; 0 for none)")
+    p.add_argument("--board", choices=("charuco", "chessboard"), default="charuco", help="calibration board")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing session in DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    return not_yet_available(args)
+    from studiocap.simulate.session import simulate_session
+
+    if args.frames < 1:
+        raise ValueError(f"--frames must be >= 1, got {args.frames}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    if args.cameras < 1:
+        raise ValueError(f"--cameras must be >= 1, got {args.cameras}")
+    s = simulate_session(
+        args.out, n_frames=args.frames, size=args.size, seed=args.seed, n_cameras=args.cameras, motion=args.motion,
+        fps=args.fps, init_frames=args.init_frames, resolution=args.resolution, noise_sigma=args.noise,
+        color_strength=args.color_strength, detail=not args.no_detail, calibration_frames=args.calibration_frames,
+        board=args.board, overwrite=args.overwrite, progress=not args.quiet,
+    )
+    print(f"wrote {s.take}, {s.calibration}, {s.truth} ({s.frames} frames, {len(s.cameras)} cameras)")
+    return 0

@@ -103,16 +103,26 @@ def board_poses(
     n_frames: int,
     *,
     floor_fraction: float = 0.15,
+    close_fraction: float = 0.35,
     volume_m: tuple[float, float, float] = (4.0, 4.0, 3.0),
     rng: np.random.Generator | int | None = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Board poses moved through the capture volume at varied tilts, some lying on the floor.
+    """Board poses moved through the studio at varied tilts, some lying on the floor.
 
-    A standing pose faces a random camera of the rig, turned by up to +-40 deg in
-    azimuth and +-25 deg in elevation, spun in its plane by up to +-35 deg; its centre is
-    uniform in the central 80 % of the ``volume_m`` box (x, y centred on the origin,
-    z from 0.3 m), so boards near the edges are partly out of some views. Floor poses
-    lie at z = 0 with the printed side up, anywhere in the central 3 x 3 m.
+    Three kinds of frames, interleaved:
+
+    - in the volume: the centre uniform in the central 80 % of the ``volume_m`` box
+      (x, y centred on the origin, z from 0.3 m), facing a random camera of the rig
+      turned by up to +-40 deg in azimuth and +-25 deg in elevation, so neighbouring
+      cameras share views and boards near the edges are partly out of some views;
+    - close to a camera (``close_fraction``): 1.6 to 2.8 m in front of a random camera
+      on the ray through a random pixel (up to 10 % beyond the image border, so some
+      views are partial), tilted by up to +-35 deg: these fill the image and pin down
+      the intrinsics, as an operator walking the board up to each camera does;
+    - on the floor (``floor_fraction``): flat at z = 0, printed side up, anywhere in the
+      central 3 x 3 m.
+
+    Every pose is spun in its plane at random (by up to +-35 deg when standing).
 
     Returns
     -------
@@ -124,24 +134,47 @@ def board_poses(
     gen = check_rng(rng)
     centres = np.array([c.centre for c in rig])
     n_floor = int(round(check_nonnegative(floor_fraction, name="floor_fraction") * n))
-    on_floor = np.zeros(n, dtype=bool)
+    n_close = int(round(check_nonnegative(close_fraction, name="close_fraction") * n))
+    if n_floor + n_close > n:
+        raise ValueError(f"floor_fraction + close_fraction must be <= 1, got {floor_fraction} + {close_fraction}")
+    kind = np.zeros(n, dtype=np.int8)  # 0 volume, 1 close, 2 floor
     if n_floor:
-        on_floor[np.linspace(0, n - 1, n_floor).round().astype(int)] = True
+        kind[np.linspace(0, n - 1, n_floor).round().astype(int)] = 2
+    free = np.flatnonzero(kind == 0)
+    if n_close:
+        kind[free[np.linspace(0, len(free) - 1, n_close).round().astype(int) if len(free) > 1 else [0]]] = 1
     poses = np.empty((n, 4, 4))
     vx, vy, vz = volume_m
     for f in range(n):
-        if on_floor[f]:
+        if kind[f] == 2:
             centre = np.array([gen.uniform(-1.5, 1.5), gen.uniform(-1.5, 1.5), 0.0])
             poses[f] = _frame_from_facing(centre, np.array([0.0, 0.0, 1.0]), gen.uniform(-np.pi, np.pi), board)
             continue
+        if kind[f] == 1:
+            ci = int(gen.integers(len(rig)))
+            cam = rig[ci]
+            for _ in range(20):
+                uv = np.array([[gen.uniform(-0.1, 1.1) * cam.width, gen.uniform(-0.1, 1.1) * cam.height]])
+                ray = cam.rays(uv)[1][0]
+                centre = cam.centre + gen.uniform(1.6, 2.8) * ray
+                if centre[2] > 0.4:
+                    break
+            d = cam.centre - centre
+            d /= np.linalg.norm(d)
+            tilt_axis = np.cross(d, gen.normal(size=3))
+            tilt_axis /= np.linalg.norm(tilt_axis)
+            ang = np.radians(gen.uniform(-35, 35))
+            facing = d * np.cos(ang) + np.cross(tilt_axis, d) * np.sin(ang)
+            poses[f] = _frame_from_facing(centre, facing, np.radians(gen.uniform(-35, 35)), board)
+            continue
         centre = np.array([gen.uniform(-0.4, 0.4) * vx, gen.uniform(-0.4, 0.4) * vy, gen.uniform(0.3, 0.8 * vz)])
-        cam = centres[gen.integers(len(centres))]
-        d = cam - centre
+        cam_c = centres[gen.integers(len(centres))]
+        d = cam_c - centre
         az = np.arctan2(d[1], d[0]) + np.radians(gen.uniform(-40, 40))
         el = np.arctan2(d[2], np.hypot(d[0], d[1])) + np.radians(gen.uniform(-25, 25))
         facing = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
         poses[f] = _frame_from_facing(centre, facing, np.radians(gen.uniform(-35, 35)), board)
-    return poses, on_floor
+    return poses, kind == 2
 
 
 def _background(cam: Camera, gen: np.random.Generator) -> np.ndarray:
@@ -244,9 +277,11 @@ def render_board_view(
     footprint = depth_c / cam.K[0, 0] / max(cos_t, 0.2) ** 0.5
     level = int(np.clip(np.floor(np.log2(max(texture.px_per_m * footprint, 1.0))), 0, len(texture.levels) - 1))
     tex = texture.levels[level]
-    ppm = texture.px_per_m / 2**level
-    mapx = np.where(hit, (bx - texture.origin_m[0]) * ppm - 0.5, -10).astype(np.float32)
-    mapy = np.where(hit, (by - texture.origin_m[1]) * ppm - 0.5, -10).astype(np.float32)
+    # cv2.pyrDown centres pixel u of a level on pixel 2u of the level below, so a
+    # level-0 pixel index x is at index x / 2**level.
+    ppm, scale = texture.px_per_m, 0.5**level
+    mapx = np.where(hit, ((bx - texture.origin_m[0]) * ppm - 0.5) * scale, -10).astype(np.float32)
+    mapy = np.where(hit, ((by - texture.origin_m[1]) * ppm - 0.5) * scale, -10).astype(np.float32)
     if not front:
         tex = np.zeros_like(tex)
         tex[:, :, 3] = 255
@@ -320,6 +355,7 @@ def write_calibration_footage(
     noise_sigma: float = 1.5,
     blur_sigma: float = 0.6,
     floor_fraction: float = 0.15,
+    close_fraction: float = 0.35,
     inverted: bool = False,
     workers: int | None = None,
     rng: np.random.Generator | int | None = 0,
@@ -342,8 +378,9 @@ def write_calibration_footage(
         Sensor noise standard deviation [grey levels].
     blur_sigma : float
         Gaussian blur of the optics [px]; 0 for none.
-    floor_fraction : float
-        Share of frames with the board lying on the floor.
+    floor_fraction, close_fraction : float
+        Share of frames with the board lying on the floor, and close to one camera
+        (see :func:`board_poses`).
     inverted : bool
         Print the board with inverted colours (the whole image is inverted, as a
         negative print seen by the camera would be).
@@ -369,7 +406,7 @@ def write_calibration_footage(
     noise = check_nonnegative(noise_sigma, name="noise_sigma")
     blur = check_nonnegative(blur_sigma, name="blur_sigma")
     gen = check_rng(rng)
-    poses, on_floor = board_poses(rig, board, n, floor_fraction=floor_fraction, rng=gen)
+    poses, on_floor = board_poses(rig, board, n, floor_fraction=floor_fraction, close_fraction=close_fraction, rng=gen)
     seeds = gen.integers(0, 2**63 - 1, size=len(rig))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -103,6 +103,8 @@ def test_normalized_rays_by_hand():
     cam = Camera("h", (100, 80), K)
     np.testing.assert_allclose(cam.normalized_rays([[60.0, 30.0], [50, 40]]), [[0.1, -0.05, 1.0], [0, 0, 1.0]])
     assert cam.normalized_rays(np.zeros((0, 2))).shape == (0, 3)
+    o, d = cam.rays(np.zeros((0, 2)))
+    assert o.shape == (0, 3) and d.shape == (0, 3)
 
 
 def test_pixel_grid_row_major():

@@ -186,6 +186,8 @@ def test_renderer_renders_all_cameras_and_is_reusable():
     assert not np.array_equal(again[0], masks[0])
     np.testing.assert_array_equal(r.render(V, F)[1], masks[1])
     assert not masks[2].any()  # the third camera looks away from the sphere
+    for D, c in zip(r.render_depth(V, F), cams):
+        np.testing.assert_array_equal(D, render_depth(V, F, c))  # precomputed rays = rays per call
     raster = r.rasterize(V, F)
     for a, b in zip(masks, raster):
         assert (a ^ b).sum() <= 0.02 * max(1, a.sum())
@@ -337,3 +339,20 @@ def test_importing_toolkit_modules_pulls_in_no_sibling_package():
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_back_face_culling_keeps_the_silhouette_of_a_closed_mesh():
+    V, F = icosphere(3, 0.5)
+    V = V * [1.0, 0.7, 1.3]
+    cam = look_at("b", [0.4, -2.5, 0.6], [0.0, 0.0, 0.0], size=(96, 96), focal_px=120.0, dist=DIST)
+    full = rasterize_silhouette(V, F, cam)
+    culled = rasterize_silhouette(V, F, cam, cull_back_faces=True)
+    np.testing.assert_array_equal(culled, full)
+    # an open square: its normal (0, 0, 1) points away from the camera at the origin
+    cam0 = origin_camera()
+    Vs, Fs = square(0.3, 1.0)
+    assert not rasterize_silhouette(Vs, Fs, cam0, cull_back_faces=True).any()
+    np.testing.assert_array_equal(
+        rasterize_silhouette(Vs, Fs[:, ::-1], cam0, cull_back_faces=True), rasterize_silhouette(Vs, Fs, cam0)
+    )
+    np.testing.assert_array_equal(SilhouetteRenderer([cam]).rasterize(V, F, cull_back_faces=True)[0], full)

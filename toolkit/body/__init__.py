@@ -5,7 +5,7 @@ segment meshes), ``ffd`` (B-spline scaling curves), ``model`` (``BodyModel``,
 ``BodyShape``, ``PosedBody``, ``body.json``, posed PLY).
 """
 
-from .ffd import CURVE_NAMES, bspline_basis, ffd_deform, ffd_operator
+from .ffd import CURVE_NAMES, FFDFactors, bspline_basis, ffd_deform, ffd_displacement, ffd_factors
 from .model import (
     BODY_FORMAT,
     BONE_SCALE_NAMES,
@@ -42,5 +42,5 @@ __all__ = [
     "BODY_FORMAT", "BONE_SCALE_NAMES", "FFD_NAMES", "shape_from_dict", "shape_to_dict", "BodyModel", "BodyShape", "PosedBody", "load_body_json", "save_body_json", "write_posed_ply",
     "JOINT_NAMES", "JOINT_PARENTS", "N_PARAMS", "PARAM_BOUNDS", "PARAM_NAMES", "SEGMENT_JOINT", "SEGMENT_NAMES",
     "Kinematics", "Skeleton", "check_pose", "clip_to_limits", "forward_kinematics", "pose_from_dict", "pose_to_dict",
-    "within_limits", "CURVE_NAMES", "bspline_basis", "ffd_deform", "ffd_operator", "Template", "build_template",
+    "within_limits", "CURVE_NAMES", "bspline_basis", "ffd_deform", "ffd_displacement", "ffd_factors", "FFDFactors", "Template", "build_template",
 ]  # fmt: skip

@@ -22,9 +22,9 @@ identity.
 
 The basis is a clamped uniform cubic B-spline (degree ``min(3, N - 1)``, knots clamped at
 0 and 1, interior knots uniform), which is a partition of unity on [0, 1]. Since the
-deformation is linear in the control values, :func:`ffd_operator` precomputes it once
-per segment as a matrix ``G`` so that the deformed offsets are
-``X + (G @ (controls.ravel() - 1)).reshape(-1, 3)`` (one matrix-vector product).
+deformation is linear in the control values, :func:`ffd_factors` precomputes the fixed
+part once per segment (basis, split offsets, directions) and :func:`ffd_displacement`
+evaluates ``((basis @ (controls.T - 1)) * parts) @ directions``: three small products.
 """
 
 from __future__ import annotations
@@ -44,7 +44,9 @@ __all__ = [
     "bspline_basis",
     "AxisCoordinates",
     "axis_coordinates",
-    "ffd_operator",
+    "FFDFactors",
+    "ffd_factors",
+    "ffd_displacement",
     "ffd_deform",
 ]
 
@@ -168,8 +170,27 @@ def axis_coordinates(X: Any, *, axis: Any, front: Any, left: Any, t_range: tuple
     return AxisCoordinates(t=np.clip((h - h0) / (h1 - h0), 0.0, 1.0), foot=foot, sagittal=d @ f, frontal=d @ left)
 
 
-def ffd_operator(X: Any, *, axis: Any, front: Any, left: Any, t_range: tuple[float, float], n_controls: int = N_CONTROLS) -> np.ndarray:
-    """The linear FFD operator of one segment.
+class FFDFactors(NamedTuple):
+    """The fixed part of one segment's free-form deformation (see :func:`ffd_factors`).
+
+    Attributes
+    ----------
+    basis : (n, N) float
+        B-spline basis at each vertex's ``t`` (rows sum to 1).
+    parts : (n, 4) float
+        The off-axis components each curve scales: ``(max(s, 0), min(s, 0), max(f, 0),
+        min(f, 0))`` with ``s`` sagittal and ``f`` frontal [m].
+    directions : (4, 3) float
+        The direction each curve moves along: ``(e_front, e_front, e_left, e_left)``.
+    """
+
+    basis: np.ndarray
+    parts: np.ndarray
+    directions: np.ndarray
+
+
+def ffd_factors(X: Any, *, axis: Any, front: Any, left: Any, t_range: tuple[float, float], n_controls: int = N_CONTROLS) -> FFDFactors:
+    """Precompute what a segment's deformation needs besides the control values.
 
     Parameters
     ----------
@@ -182,29 +203,55 @@ def ffd_operator(X: Any, *, axis: Any, front: Any, left: Any, t_range: tuple[flo
 
     Returns
     -------
-    (3 n, 4 n_controls) float64
-        ``G`` such that the deformed offsets are
-        ``X + (G @ (controls.ravel() - 1)).reshape(n, 3)`` for ``controls`` of shape
-        ``(4, n_controls)`` (curve-major, see the module docstring).
+    FFDFactors
     """
     Xc = check_points(X, name="X")
-    u, f, left = _frame(axis, front, left)
-    ac = axis_coordinates(Xc, axis=u, front=f, left=left, t_range=t_range)
-    B = bspline_basis(ac.t, n_controls=n_controls)
+    u, f, lv = _frame(axis, front, left)
+    ac = axis_coordinates(Xc, axis=u, front=f, left=lv, t_range=t_range)
     s, fr = ac.sagittal, ac.frontal
-    # W[i, k] = the part of vertex i's offset that curve k scales.
-    W = np.stack(
-        [np.maximum(s, 0)[:, None] * f, np.minimum(s, 0)[:, None] * f, np.maximum(fr, 0)[:, None] * left, np.minimum(fr, 0)[:, None] * left],
-        axis=1,
-    )  # (n, 4, 3)
-    G = np.einsum("nj,nkd->ndkj", B, W)
-    return np.ascontiguousarray(G.reshape(len(Xc) * 3, N_CURVES * B.shape[1]))
+    parts = np.column_stack([np.maximum(s, 0), np.minimum(s, 0), np.maximum(fr, 0), np.minimum(fr, 0)])
+    return FFDFactors(basis=bspline_basis(ac.t, n_controls=n_controls), parts=parts, directions=np.stack([f, f, lv, lv]))
+
+
+def ffd_displacement(factors: FFDFactors, controls: Any, *, linear: Any = None) -> np.ndarray:
+    """Displacement of each vertex by the scaling curves, optionally mapped linearly.
+
+    ``D = ((basis @ (controls.T - 1)) * parts) @ directions``: vertex i moves by
+    ``(c_k(t_i) - 1)`` times the part of its offset that curve k scales, along that
+    curve's direction. All-ones controls give exactly zero.
+
+    Parameters
+    ----------
+    factors : FFDFactors
+        From :func:`ffd_factors`.
+    controls : (4, N) float
+        Control values (curves: sagittal front, sagittal back, frontal left, frontal right).
+    linear : (3, 3) float, optional
+        A linear map ``M`` applied to the displacements (``D @ M.T``), folded into the
+        small direction matrix: the body model passes its scaled rotation here.
+
+    Returns
+    -------
+    (n, 3) float64
+        Displacements [m].
+    """
+    if not isinstance(factors, FFDFactors):
+        raise TypeError(f"factors must be FFDFactors, got {type(factors).__name__}")
+    C = check_array(controls, name="controls", shape=(N_CURVES, factors.basis.shape[1]))
+    M = np.eye(3) if linear is None else check_array(linear, name="linear", shape=(3, 3))
+    return _displacement(factors, C, M)
+
+
+def _displacement(factors: FFDFactors, C: np.ndarray, M: np.ndarray) -> np.ndarray:
+    # The formula of ffd_displacement without its input checks, for the body model's
+    # inner loop (which checks its shape once per evaluation).
+    return ((factors.basis @ (C.T - 1.0)) * factors.parts) @ (factors.directions @ M.T)
 
 
 def ffd_deform(
     X: Any, controls: Any, *, axis: Any, front: Any, left: Any, t_range: tuple[float, float]
 ) -> np.ndarray:
-    """Deform a segment's rest offsets by its four scaling curves (reference form).
+    """Deform a segment's rest offsets by its four scaling curves.
 
     Parameters
     ----------
@@ -225,5 +272,5 @@ def ffd_deform(
     C = check_array(controls, name="controls", shape=(N_CURVES, None))
     if C.shape[1] < 1:
         raise ValueError("controls must have at least one control value per curve")
-    G = ffd_operator(Xc, axis=axis, front=front, left=left, t_range=t_range, n_controls=C.shape[1])
-    return Xc + (G @ (C.ravel() - 1.0)).reshape(-1, 3)
+    factors = ffd_factors(Xc, axis=axis, front=front, left=left, t_range=t_range, n_controls=C.shape[1])
+    return Xc + ffd_displacement(factors, C)

@@ -20,10 +20,15 @@ products per segment (``bench/bench_body.py`` measures it).
 
 File format ``body.json``::
 
-    {"format": "studiocap-body/1", "resolution": 64,
+    {"format": "studiocap-body/1", "resolution": 64, "n_vertices": n,
+     "skeleton": {"joints": [17 x 3], "frames": [17 x 3 x 3], "end_points": [16 x 3]},
      "segments": [16 names], "bone_scales": [16 floats],
      "ffd": [16 x 4 x 4 floats], "ffd_curves": [4 names],
-     "displacements": [n floats] or null, "n_vertices": n}
+     "displacements": [n floats] or null}
+
+``skeleton`` is the rest skeleton (:class:`~.skeleton.Skeleton`, [m]); a reader takes
+the default skeleton where it is absent. The template geometry is rebuilt from the
+skeleton and ``resolution``, so the file stays small apart from the displacements.
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ import numpy as np
 
 from ..checks import check_array, check_int
 from ..mesh import per_vertex_normals, write_mesh
-from .ffd import CURVE_NAMES, N_CONTROLS, N_CURVES, axis_coordinates, bspline_basis, ffd_operator
+from .ffd import CURVE_NAMES, N_CONTROLS, N_CURVES, FFDFactors, _displacement, axis_coordinates, ffd_factors
 from .skeleton import (
     JOINT_NAMES,
     N_PARAMS,
@@ -46,7 +51,6 @@ from .skeleton import (
     SEGMENT_NAMES,
     Skeleton,
     check_bone_scales,
-    check_pose,
     forward_kinematics,
 )
 from .template import DEFAULT_RESOLUTION, Template, build_template
@@ -98,7 +102,11 @@ class BodyShape(NamedTuple):
 
     @classmethod
     def identity(cls, model: "BodyModel | None" = None) -> "BodyShape":
-        """The template's own shape: scales and control values all one, no displacements."""
+        """The template's own shape: scales and control values all one, no displacements.
+
+        ``model`` is accepted for symmetry with the other constructors; the identity shape
+        is the same for every resolution.
+        """
         return cls(bone_scales=np.ones(N_SEGMENTS), ffd=np.ones((N_SEGMENTS, N_CURVES, N_CONTROLS)), displacements=None)
 
 
@@ -110,7 +118,8 @@ class PosedBody(NamedTuple):
     V : (n, 3) float64
         Posed vertices [m] (only the requested segments' when ``segments`` was given).
     F : (m, 3) int64
-        Faces into ``V``, counter-clockwise seen from outside.
+        Faces into ``V``, counter-clockwise seen from outside (for a full evaluation the
+        model's own read-only ``faces`` array, not a copy).
     joints : (17, 3) float64
         World joint positions [m], :data:`~.skeleton.JOINT_NAMES` order.
     segment_transforms : (16, 4, 4) float64
@@ -132,8 +141,7 @@ class BodyModel:
     ----------
     resolution : int, default 64
         Template resolution (vertices around the thorax); see
-        :func:`~.template.build_template`. 64 gives about 14k vertices, 12 a coarse body
-        of a few hundred.
+        :func:`~.template.build_template`. 64 gives 15,524 vertices, 12 a coarse body of 598.
     skeleton : Skeleton, optional
         Rest skeleton; the default adult of 1.75 m.
 
@@ -169,19 +177,20 @@ class BodyModel:
         self.rest_normals.setflags(write=False)
         self._slices = [slice(int(a), int(b)) for a, b in t.vertex_ranges]
         self._offsets: list[np.ndarray] = []
-        self._ops: list[np.ndarray] = []
+        self._factors: list[FFDFactors] = []
         self._seg_faces: list[np.ndarray] = []
-        self.ffd_t = np.empty(self.n_vertices)
         for s in range(N_SEGMENTS):
             X = t.V[self._slices[s]] - self.skeleton.joints[SEGMENT_JOINT[s]]
             u, f, left = t.frames[s]
             self._offsets.append(X)
-            self.ffd_t[self._slices[s]] = axis_coordinates(X, axis=u, front=f, left=left, t_range=tuple(t.t_ranges[s])).t
-            self._ops.append(ffd_operator(X, axis=u, front=f, left=left, t_range=tuple(t.t_ranges[s])))
+            self._factors.append(ffd_factors(X, axis=u, front=f, left=left, t_range=tuple(t.t_ranges[s])))
             a, b = t.face_ranges[s]
             self._seg_faces.append(t.F[a:b] - t.vertex_ranges[s, 0])
-        self.ffd_basis = bspline_basis(self.ffd_t, n_controls=N_CONTROLS)
-        for arr in (self.ffd_t, self.ffd_basis, *self._offsets, *self._ops):
+        self.ffd_basis = np.concatenate([fa.basis for fa in self._factors])
+        self.ffd_t = np.concatenate(
+            [axis_coordinates(X, axis=fr[0], front=fr[1], left=fr[2], t_range=tuple(tr)).t for X, fr, tr in zip(self._offsets, t.frames, t.t_ranges)]
+        )
+        for arr in (self.ffd_t, self.ffd_basis, *self._offsets, *(a for fa in self._factors for a in fa)):
             arr.setflags(write=False)
 
     # -- parameters ---------------------------------------------------------------
@@ -229,24 +238,30 @@ class BodyModel:
         return np.concatenate([np.arange(self._slices[s].start, self._slices[s].stop) for s in idx]).astype(np.int64)
 
     # -- evaluation ---------------------------------------------------------------
-    def deformed_offsets(self, shape: BodyShape, segment: int) -> np.ndarray:
-        """A segment's deformed, scaled and displaced rest offsets from its joint, (n_s, 3) [m]."""
+    def deformed_offsets(self, shape: BodyShape, segment: str | int) -> np.ndarray:
+        """A segment's deformed, scaled and displaced rest offsets from its joint, (n_s, 3) [m].
+
+        These are the segment's vertices before the rigid transform:
+        ``V = offsets @ T[:3, :3].T + T[:3, 3]`` with ``T = segment_transforms[segment]``.
+        """
         shape = self.check_shape(shape)
         s = int(self.segment_indices([segment])[0])
-        return self._local(shape, s)
+        return self._posed_segment(shape, s, np.eye(3), np.zeros(3))
 
-    def _local(self, shape: BodyShape, s: int) -> np.ndarray:
-        X = self._offsets[s]
-        dc = shape.ffd[s].ravel() - 1.0
-        if dc.any():
-            X = X + (self._ops[s] @ dc).reshape(-1, 3)
+    def _posed_segment(self, shape: BodyShape, s: int, Q: np.ndarray, P: np.ndarray) -> np.ndarray:
+        # (ffd(X) * scale + d * N) @ Q.T + P, with the scale and rotation folded into the
+        # small matrices so that each per-vertex array is read once.
         sc = shape.bone_scales[s]
-        if sc != 1.0:
-            X = X * sc
+        M = Q * sc
+        V = self._offsets[s] @ M.T
+        C = shape.ffd[s]
+        if np.any(C != 1.0):
+            V += _displacement(self._factors[s], C, M)
         if shape.displacements is not None:
             sl = self._slices[s]
-            X = X + shape.displacements[sl, None] * self.rest_normals[sl]
-        return X
+            V += shape.displacements[sl, None] * (self.rest_normals[sl] @ Q.T)
+        V += P
+        return V
 
     def evaluate(self, shape: BodyShape, pose: Any, *, segments: Sequence[str | int] | None = None) -> PosedBody:
         """Pose the shaped body.
@@ -277,12 +292,12 @@ class BodyModel:
         if segments is None:
             V = np.empty((self.n_vertices, 3))
             for s in seg_idx:
-                V[self._slices[s]] = self._local(shape, s) @ T[s, :3, :3].T + T[s, :3, 3]
+                V[self._slices[s]] = self._posed_segment(shape, s, T[s, :3, :3], T[s, :3, 3])
             F = self.faces
         else:
             Vs, Fs, off = [], [], 0
             for s in seg_idx:
-                Vs.append(self._local(shape, int(s)) @ T[s, :3, :3].T + T[s, :3, 3])
+                Vs.append(self._posed_segment(shape, int(s), T[s, :3, :3], T[s, :3, 3]))
                 Fs.append(self._seg_faces[s] + off)
                 off += len(Vs[-1])
             V = np.concatenate(Vs) if Vs else np.zeros((0, 3))
@@ -367,7 +382,11 @@ def save_body_json(path: str | os.PathLike, model: BodyModel, shape: BodyShape) 
     doc = {
         "format": BODY_FORMAT,
         "resolution": model.resolution,
-        "skeleton": "default-1.75m",
+        "skeleton": {
+            "joints": model.skeleton.joints.tolist(),
+            "frames": model.skeleton.frames.tolist(),
+            "end_points": model.skeleton.end_points.tolist(),
+        },
         "n_vertices": model.n_vertices,
         "segments": list(SEGMENT_NAMES),
         "ffd_curves": list(CURVE_NAMES),
@@ -414,9 +433,18 @@ def load_body_json(path: str | os.PathLike) -> tuple[BodyModel, BodyShape]:
     try:
         if doc.get("segments", list(SEGMENT_NAMES)) != list(SEGMENT_NAMES):
             raise ValueError("segments do not match this version's segment names")
-        if doc.get("skeleton", "default-1.75m") != "default-1.75m":
-            raise ValueError(f"unknown skeleton {doc['skeleton']!r}")
-        model = BodyModel(resolution=doc["resolution"])
+        sk = doc.get("skeleton")
+        if sk is None:
+            skeleton = Skeleton.default()
+        elif isinstance(sk, dict):
+            skeleton = Skeleton(
+                joints=np.array(sk["joints"], dtype=np.float64),
+                frames=np.array(sk["frames"], dtype=np.float64),
+                end_points=np.array(sk["end_points"], dtype=np.float64),
+            )
+        else:
+            raise ValueError(f"skeleton must be an object with joints, frames and end_points, got {type(sk).__name__}")
+        model = BodyModel(resolution=doc["resolution"], skeleton=skeleton)
         if "n_vertices" in doc and doc["n_vertices"] != model.n_vertices:
             raise ValueError(f"n_vertices {doc['n_vertices']} does not match the rebuilt model's {model.n_vertices}")
         disp = doc.get("displacements")

@@ -56,9 +56,21 @@ ankle      1    world        rx: + dorsiflexion (toes up), - plantarflexion
 The *arm frame* of a side is the world frame turned about +Y so that its local -Z runs
 along the rest arm (from shoulder to wrist): ``A = Ry(-45 deg)`` for the right arm,
 ``Ry(+45 deg)`` for the left. Its local +Y stays the world +Y (forward) and its local X is
-the elbow's hinge axis. Left and right use the same right-handed axes, so an angle
-that mirrors a motion changes sign between the sides for ``ry``/``rz`` of the shoulder
-and hip and ``ry`` of the wrist; :data:`PARAM_BOUNDS` are mirrored accordingly.
+the elbow's hinge axis. Left and right use the same right-handed axes, so the mirror
+image of a motion has the opposite sign on the other side for ``ry`` and ``rz`` (and the
+wrist's ``rx``, ``ry``); the asymmetric limits are mirrored accordingly.
+
+Joint limits
+------------
+:data:`PARAM_BOUNDS` [rad], in degrees (right side; the left mirrors ``ry`` where marked):
+
+* spine rx -50..30, ry -30..30, rz -35..35; chest rx -30..20
+* neck rx -60..50, ry -40..40, rz -70..70
+* shoulder rx -60..170, ry -135..60 (left: -60..135), rz -90..90
+* elbow rx 0..150; wrist rx -30..30, ry -70..80 (left: -80..70)
+* hip rx -30..120, ry -45..30 (left: -30..45), rz -45..45
+* knee rx -150..0; ankle rx -50..25
+* root rx -180..180, ry -90..90, rz -180..180; translation x, y -10..10 m, z -1..3 m
 
 Bone scales
 -----------
@@ -75,7 +87,8 @@ its parent's end.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping, NamedTuple
+from collections.abc import Mapping
+from typing import Any, NamedTuple
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -202,6 +215,24 @@ _AXIS = {"rx": 0, "ry": 1, "rz": 2}
 _ANGLE_SLOTS = np.array([JOINT_NAMES.index(n.rsplit("_", 1)[0]) * 3 + _AXIS[n.rsplit("_", 1)[1]] for n in PARAM_NAMES[6:]])
 
 _ARM_ANGLE = 45.0 * _D
+
+# Precomputed index arrays for the batched forward kinematics (constants of the hierarchy).
+_PARENTS_1 = np.array(JOINT_PARENTS[1:])
+_PARENT_SEGMENT = np.array([SEGMENT_JOINT.index(p) if p in SEGMENT_JOINT else -1 for p in JOINT_PARENTS[1:]])
+
+
+def _levels() -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    depth = [0] * len(JOINT_NAMES)
+    for j in range(1, len(JOINT_NAMES)):
+        depth[j] = depth[JOINT_PARENTS[j]] + 1
+    out = []
+    for d in range(1, max(depth) + 1):
+        idx = np.array([j for j in range(len(JOINT_NAMES)) if depth[j] == d])
+        out.append((idx, np.array([JOINT_PARENTS[j] for j in idx])))
+    return tuple(out)
+
+
+_LEVELS = _levels()
 
 
 def _ry(angle: float) -> np.ndarray:
@@ -465,17 +496,16 @@ def forward_kinematics(skeleton: Skeleton, pose: Any, *, bone_scales: Any = None
     R = joint_rotations(p)
     A = skeleton.frames
     L = A @ R @ A.transpose(0, 2, 1)
-    J = skeleton.joints
-    # Scale of the segment carrying each joint's rest offset = the segment driven by the parent.
-    joint_scale = np.ones(len(JOINT_NAMES))
-    for s, j in enumerate(SEGMENT_JOINT):
-        joint_scale[j] = scales[s]
+    # Each joint's rest offset from its parent, scaled by the segment its parent drives.
+    parent_scale = np.where(_PARENT_SEGMENT >= 0, scales[_PARENT_SEGMENT], 1.0)
+    offsets = (skeleton.joints[1:] - skeleton.joints[_PARENTS_1]) * parent_scale[:, None]
     Q = np.empty((len(JOINT_NAMES), 3, 3))
     P = np.empty((len(JOINT_NAMES), 3))
     Q[0] = L[0]
     P[0] = p[0:3]
-    for j in range(1, len(JOINT_NAMES)):
-        par = JOINT_PARENTS[j]
-        Q[j] = Q[par] @ L[j]
-        P[j] = P[par] + Q[par] @ ((J[j] - J[par]) * joint_scale[par])
+    # One batched step per depth of the tree (5) instead of one per joint (16).
+    for idx, par in _LEVELS:
+        Qp = Q[par]
+        Q[idx] = Qp @ L[idx]
+        P[idx] = P[par] + (Qp @ offsets[idx - 1, :, None])[:, :, 0]
     return Kinematics(positions=P, rotations=Q)

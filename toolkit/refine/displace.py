@@ -13,8 +13,9 @@ with
   is used instead;
 * ``E_S = w_in sum_i inner_i(x_i) + w_out sum_i outer_i(x_i)`` (Eq. 4) [px], the inner
   and outer distance fields of camera ``i``'s silhouette
-  (:func:`toolkit.silhouette.distance_fields`) sampled bilinearly at the projection
-  ``x_i`` of ``p`` in every camera with ``p`` in front of it;
+  (:func:`toolkit.silhouette.distance_fields`, less half a pixel so that the outline
+  between pixel centres reads 0) sampled bilinearly at the projection ``x_i`` of ``p``
+  in every camera with ``p`` in front of it;
 * ``E_D`` the mean triangle distortion kappa (Eq. 5, :func:`toolkit.mesh.triangle_distortion`)
   of the triangles around ``j`` with ``j`` moved to ``p`` (dimensionless);
 * ``E_P = |n_vis(p) - n_vis(v_j)|``, the change in the number of cameras that see the
@@ -96,7 +97,7 @@ class DisplacementWeights(NamedTuple):
 
     color: float = 1.0
     silhouette: float = 50.0
-    inner: float = 0.05
+    inner: float = 0.02
     outer: float = 1.0
     distortion: float = 5.0
     visibility: float = 20.0
@@ -196,9 +197,9 @@ class SeedEnergy:
     weights : DisplacementWeights
     max_displacement_m : float, default 0.03
         The search range ``[-max, +max]`` [m].
-    min_view_cos : float, default 0.0
+    min_view_cos : float, default 0.3
         A camera sees the displaced vertex only if the cosine between the moved
-        normal and the direction to the camera exceeds this (0: merely facing it).
+        normal and the direction to the camera exceeds this (0 would be: merely facing it).
         Grazing views sample the silhouette rim, where pixels mix body and background.
     """
 
@@ -215,7 +216,7 @@ class SeedEnergy:
         occlusion: Any = None,
         weights: DisplacementWeights = DisplacementWeights(),
         max_displacement_m: float = 0.03,
-        min_view_cos: float = 0.0,
+        min_view_cos: float = 0.3,
     ) -> None:
         V, F = check_mesh(V, F)
         n = len(V)
@@ -255,8 +256,13 @@ class SeedEnergy:
             raise ValueError(f"occlusion must be a ({len(cams)}, {n}) bool array, got {occ.dtype} {occ.shape}")
         self.V, self.F, self.seeds, self.cameras = V, F, seeds, cams
         self._images = imgs
-        # the inf of a field without the other class would poison the bilinear weights
-        self._fields = [tuple(np.minimum(np.asarray(a, dtype=np.float64), float(c.width + c.height)) for a in f) for f, c in zip(flds, cams)]
+        # The fields measure between pixel centres, so the outline itself, half-way
+        # between the last person and the first background pixel, reads 0.5 px in
+        # either field; shift by half a pixel so that a point on the outline costs 0.
+        # (The inf of a field without the other class would poison bilinear weights.)
+        self._fields = [
+            tuple(np.clip(np.asarray(a, dtype=np.float64) - 0.5, 0.0, float(c.width + c.height)) for a in f) for f, c in zip(flds, cams)
+        ]
         self._occ = occ[:, seeds]
         self._centres = np.array([c.centre for c in cams])
         # triangle fan of every seed: rows of the incidence matrix, in CSR order
@@ -380,7 +386,7 @@ def seed_displacements(
     occlusion: Any = None,
     weights: DisplacementWeights = DisplacementWeights(),
     max_displacement_m: float = 0.03,
-    min_view_cos: float = 0.0,
+    min_view_cos: float = 0.3,
     n_scan: int = 13,
     polish: bool = True,
     max_polish_evaluations: int = 30,

@@ -68,7 +68,8 @@ class RefineResult(NamedTuple):
         ``seed_energy_before``/``seed_energy_after`` (sums of Eq. 3 over the seeds),
         ``mean_abs_displacement_m``, ``max_abs_displacement_m``, ``energy`` (E_I per
         vertex before refinement, (n,)), ``seeds`` (vertex indices), ``seed_r`` [m]
-        and ``timings_s`` (seconds per stage).
+        (0 for seeds not accepted), ``n_seeds_accepted`` and ``timings_s`` (seconds
+        per stage).
     """
 
     V: np.ndarray
@@ -133,6 +134,7 @@ def refine_surface(
     min_view_cos: float = 0.3,
     n_scan: int = 13,
     polish: bool = True,
+    min_relative_gain: float = 0.2,
     laplacian: str = "umbrella",
     constraint_weight: float = 10.0,
     rng: np.random.Generator | int | None = None,
@@ -173,6 +175,11 @@ def refine_surface(
         background, and would flag correct surface as inconsistent.
     n_scan, polish
         The seed search (:func:`toolkit.refine.displace.seed_displacements`).
+    min_relative_gain : float, default 0.2
+        A seed keeps its displacement only if it lowers the seed's energy (Eq. 3) by at
+        least this fraction; otherwise it is constrained to stay (r = 0). Where no
+        displacement explains the images clearly better (a texture edge, noise), the
+        surface is left as the silhouette fit has it. 0 accepts every minimum.
     laplacian : {'umbrella', 'cotangent'}, default 'umbrella'
         Operator of the Laplace interpolation (Eq. 7 by default).
     constraint_weight : float, default 10.0
@@ -194,6 +201,9 @@ def refine_surface(
     if frac > 1:
         raise ValueError(f"seed_fraction must be <= 1, got {seed_fraction}")
     min_size = check_int(min_region_size, name="min_region_size", minimum=1)
+    gain = check_nonnegative(min_relative_gain, name="min_relative_gain")
+    if gain >= 1:
+        raise ValueError(f"min_relative_gain must be < 1, got {min_relative_gain}")
     gen = check_rng(rng)
     seg = None
     if vertex_segment is not None:
@@ -245,8 +255,10 @@ def refine_surface(
     timings["seed_displacements"] = time.perf_counter() - t
 
     t = time.perf_counter()
+    accepted = sd.energy <= (1.0 - gain) * sd.energy_zero
+    seed_r = np.where(accepted, sd.r, 0.0)
     d = np.zeros(n)
-    r_of = dict(zip(seeds.tolist(), sd.r.tolist()))
+    r_of = dict(zip(seeds.tolist(), seed_r.tolist()))
     for in_seg, Fs in seg_faces:
         region = (labels >= 0) & in_seg
         if not region.any():
@@ -265,12 +277,13 @@ def refine_surface(
         "n_patches": n_patches,
         "n_seeds": int(len(seeds)),
         "seed_energy_before": float(sd.energy_zero.sum()),
-        "seed_energy_after": float(sd.energy.sum()),
+        "seed_energy_after": float(np.where(accepted, sd.energy, sd.energy_zero).sum()),
         "mean_abs_displacement_m": float(np.abs(d[labels >= 0]).mean()) if n_patches else 0.0,
         "max_abs_displacement_m": float(np.abs(d).max()) if n else 0.0,
         "energy": cons.energy,
         "seeds": seeds,
-        "seed_r": sd.r,
+        "seed_r": seed_r,
+        "n_seeds_accepted": int(accepted.sum()),
         "timings_s": timings,
     }
     return RefineResult(V=Vout, displacement=d, inconsistent=inc, labels=labels, stats=stats)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from toolkit.body.ffd import axis_coordinates, bspline_basis, bspline_knots, ffd_deform, ffd_operator
+from toolkit.body.ffd import FFDFactors, axis_coordinates, bspline_basis, bspline_knots, ffd_deform, ffd_displacement, ffd_factors
 
 UP = dict(axis=(0.0, 0.0, 1.0), front=(0.0, 1.0, 0.0), left=(-1.0, 0.0, 0.0), t_range=(0.0, 1.0))
 
@@ -137,14 +137,36 @@ def test_deformation_is_continuous_across_sides():
     assert np.linalg.norm(Y[0] - Y[1]) < 1e-8
 
 
-def test_operator_matches_reference_and_shape():
+def test_factors_shapes_and_displacement():
     X = points(50)
-    G = ffd_operator(X, **UP)
-    assert G.shape == (150, 16)
+    fa = ffd_factors(X, **UP)
+    assert fa.basis.shape == (50, 4) and fa.parts.shape == (50, 4) and fa.directions.shape == (4, 3)
+    # the parts add back up to the off-axis offset: front/back along y, left/right along -x
+    np.testing.assert_allclose(fa.parts @ fa.directions, X * [1, 1, 0], atol=1e-15)
     C = np.random.default_rng(2).uniform(0.5, 1.5, (4, 4))
-    np.testing.assert_allclose(X + (G @ (C.ravel() - 1)).reshape(-1, 3), ffd_deform(X, C, **UP), atol=1e-15)
-    assert ffd_operator(np.zeros((0, 3)), **UP).shape == (0, 16)
-    assert ffd_operator(X, n_controls=6, **UP).shape == (150, 24)
+    np.testing.assert_allclose(X + ffd_displacement(fa, C), ffd_deform(X, C, **UP), atol=1e-15)
+    np.testing.assert_array_equal(ffd_displacement(fa, np.ones((4, 4))), 0.0)
+    assert ffd_factors(np.zeros((0, 3)), **UP).basis.shape == (0, 4)
+    assert ffd_factors(X, n_controls=6, **UP).basis.shape == (50, 6)
+
+
+def test_displacement_linear_map_is_applied_after():
+    X = points(40)
+    fa = ffd_factors(X, **UP)
+    C = np.random.default_rng(3).uniform(0.5, 1.5, (4, 4))
+    M = np.array([[0.0, -2.0, 0.0], [2.0, 0.0, 0.0], [0.0, 0.0, 2.0]])  # a rotation by 90 deg about z, scaled by 2
+    np.testing.assert_allclose(ffd_displacement(fa, C, linear=M), ffd_displacement(fa, C) @ M.T, atol=1e-15)
+
+
+def test_displacement_bad_input():
+    fa = ffd_factors(points(5), **UP)
+    with pytest.raises(TypeError, match="factors must be FFDFactors"):
+        ffd_displacement((fa.basis, fa.parts), np.ones((4, 4)))
+    with pytest.raises(ValueError, match=r"controls must have shape \(4, 4\)"):
+        ffd_displacement(fa, np.ones((4, 5)))
+    with pytest.raises(ValueError, match=r"linear must have shape \(3, 3\)"):
+        ffd_displacement(fa, np.ones((4, 4)), linear=np.eye(2))
+    assert isinstance(fa, FFDFactors)
 
 
 def test_ffd_deform_bad_controls():

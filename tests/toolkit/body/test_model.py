@@ -76,7 +76,7 @@ def test_identity_at_skeleton_pose_is_the_template(model, ident):
 
 
 def test_identity_ffd_changes_nothing(model):
-    # With all-ones control values the result equals pure scaling + rigid motion, bit for bit.
+    # With all-ones control values the result equals pure scaling + rigid motion.
     rng = np.random.default_rng(4)
     scales = rng.uniform(0.8, 1.2, 16)
     pose = random_pose(4)
@@ -85,7 +85,7 @@ def test_identity_ffd_changes_nothing(model):
         rows = model.vertex_segment == s
         X = model.rest_vertices[rows] - model.skeleton.joints[SEGMENT_JOINT[s]]
         T = posed.segment_transforms[s]
-        np.testing.assert_array_equal(posed.V[rows], (X * scales[s]) @ T[:3, :3].T + T[:3, 3])
+        np.testing.assert_allclose(posed.V[rows], (X * scales[s]) @ T[:3, :3].T + T[:3, 3], rtol=0, atol=1e-15)
     # and something other than ones does change the body (the test above can fail)
     ffd = np.ones((16, 4, 4))
     ffd[2, 0, 1] = 1.2
@@ -284,6 +284,27 @@ def test_body_json_round_trip_bit_for_bit(tmp_path, model):
     np.testing.assert_array_equal(m2.evaluate(s2, pose).V, model.evaluate(shape, pose).V)
 
 
+def test_body_json_custom_skeleton_and_missing_skeleton(tmp_path):
+    from toolkit.body.skeleton import Skeleton
+
+    sk = Skeleton.default()
+    joints = sk.joints.copy()
+    joints[:, 2] *= 1.1  # a taller rest skeleton
+    ends = sk.end_points.copy()
+    ends[:, 2] *= 1.1
+    m = BodyModel(8, skeleton=Skeleton(joints=joints, frames=sk.frames, end_points=ends))
+    shape = BodyShape.identity(m)
+    save_body_json(tmp_path / "b.json", m, shape)
+    m2, _ = load_body_json(tmp_path / "b.json")
+    np.testing.assert_array_equal(m2.skeleton.joints, joints)
+    np.testing.assert_array_equal(m2.rest_vertices, m.rest_vertices)
+    doc = json.loads((tmp_path / "b.json").read_text())
+    del doc["skeleton"]  # absent: the default skeleton
+    (tmp_path / "c.json").write_text(json.dumps(doc))
+    m3, _ = load_body_json(tmp_path / "c.json")
+    np.testing.assert_array_equal(m3.skeleton.joints, sk.joints)
+
+
 def test_body_json_without_displacements(tmp_path, model, ident):
     save_body_json(tmp_path / "b.json", model, ident)
     m2, s2 = load_body_json(tmp_path / "b.json")
@@ -298,7 +319,9 @@ def test_body_json_without_displacements(tmp_path, model, ident):
      (lambda d: d.pop("bone_scales"), "missing key 'bone_scales'"),
      (lambda d: d.update(ffd=[[1.0]]), r"shape.ffd must have shape"),
      (lambda d: d.update(n_vertices=3), "n_vertices 3 does not match"),
-     (lambda d: d.update(resolution=3), "resolution must be >= 8")],
+     (lambda d: d.update(resolution=3), "resolution must be >= 8"),
+     (lambda d: d.update(skeleton="tall"), "skeleton must be an object"),
+     (lambda d: d["skeleton"].update(joints=[[0.0, 0.0, 0.0]]), r"joints must have shape \(17, 3\)")],
 )  # fmt: skip
 def test_load_body_json_errors(tmp_path, model, ident, edit, match):
     path = tmp_path / "body.json"
@@ -387,3 +410,12 @@ def test_model_ffd_basis_precomputed(model):
     s = np.maximum(X @ front, 0)
     c = model.ffd_basis[rows] @ ffd[0, 0]
     np.testing.assert_allclose(D[rows], ((c - 1) * s)[:, None] * front, atol=1e-15)
+
+
+def test_segment_indices_forms(model):
+    np.testing.assert_array_equal(model.segment_indices("head"), [3])
+    np.testing.assert_array_equal(model.segment_indices(["foot_r", 0, "foot_r", "pelvis"]), [0, 15])  # sorted, unique
+    idx = model.vertex_indices(["head"])
+    np.testing.assert_array_equal(idx, np.flatnonzero(model.vertex_segment == 3))
+    with pytest.raises(TypeError, match="segments must be an integer"):
+        model.segment_indices([1.5])

@@ -6,7 +6,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from toolkit.body.skeleton import JOINT_NAMES, SEGMENT_JOINT, SEGMENT_NAMES, Skeleton
+from toolkit.body.skeleton import JOINT_NAMES, SEGMENT_NAMES, Skeleton
 from toolkit.body.template import DEFAULT_RESOLUTION, build_template, capsule_mesh, segment_frames
 
 SK = Skeleton.default()
@@ -40,7 +40,8 @@ def test_every_segment_watertight_manifold_outward(template):
         assert m.is_watertight(), name
         assert m.is_edge_manifold(allow_boundary_edges=False), name
         assert m.is_vertex_manifold(), name
-        assert len(V) - len(m.get_non_manifold_edges()) and len(V) - (len(F) * 3 // 2) + len(F) == 2, name  # sphere: chi = 2
+        assert not m.is_self_intersecting(), name
+        assert len(V) - len(F) * 3 // 2 + len(F) == 2, name  # Euler characteristic of a sphere
         assert signed_volume(V, F) > 0, f"{name}: faces must be counter-clockwise seen from outside"
         assert np.all(template.vertex_segment[template.vertex_ranges[s, 0] : template.vertex_ranges[s, 1]] == s)
 
@@ -122,7 +123,8 @@ def test_segment_frames_orthonormal():
 def test_capsule_hand_worked_cylinder():
     profile = [(0.0, 0.1, 0.1, 0.0, 0.0), (1.0, 0.1, 0.1, 0.0, 0.0)]
     V, F = capsule_mesh(profile, caps=(0.1, 0.1), edge_length=0.05)
-    np.testing.assert_allclose(V[-2], [0, 0, 0]) and np.testing.assert_allclose(V[-1], [0, 0, 1])  # poles
+    np.testing.assert_allclose(V[-2], [0, 0, 0])  # poles
+    np.testing.assert_allclose(V[-1], [0, 0, 1])
     r = np.hypot(V[:-2, 0], V[:-2, 1])
     mid = (V[:-2, 2] > 0.1) & (V[:-2, 2] < 0.9)
     np.testing.assert_allclose(r[mid], 0.1, atol=1e-12)  # straight part: radius exactly 0.1
@@ -170,3 +172,13 @@ def test_template_is_deterministic_and_read_only():
     np.testing.assert_array_equal(a.F, b.F)
     with pytest.raises(ValueError):
         a.V[0, 0] = 1.0
+
+
+@pytest.mark.parametrize("resolution", range(8, 49, 3))
+def test_closed_and_outward_across_resolutions(resolution):
+    t = build_template(SK, resolution=resolution)
+    for s, name in enumerate(SEGMENT_NAMES):
+        V, F = segment(t, s)
+        m = o3d_mesh(V, F)
+        assert m.is_watertight() and m.is_edge_manifold() and m.is_vertex_manifold(), (resolution, name)
+        assert signed_volume(V, F) > 0, (resolution, name)

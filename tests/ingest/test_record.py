@@ -1,0 +1,189 @@
+"""Tests of ingest.record: recording simulated (and fake Aravis) cameras into takes."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ingest.devices.simulated import Faults, RealClock, SimulatedRig, decode_frame_number
+from ingest.record import open_source, parse_source, placeholder_rig, record
+from ingest.take import Take, TakeWriter
+from toolkit.camera import read_rig, write_rig
+
+ROOT = Path(__file__).resolve().parents[2]
+CHECK_LAYOUT = Path("/work/shared/tools/check_layout.py")
+FPS = 50.0
+SIZE = (48, 32)
+
+
+def sim_rig(n=3, **kw):
+    kw.setdefault("trigger_jitter_ns", 1000.0)
+    return SimulatedRig(n, size=SIZE, fps=FPS, clock=RealClock(), rng=1, **kw)
+
+
+def check_layout(d, *extra):
+    if not CHECK_LAYOUT.is_file():
+        pytest.skip("the shared layout checker is absent (../shared)")
+    r = subprocess.run([sys.executable, str(CHECK_LAYOUT), "take", str(d), *extra], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_record_sim_take_is_consistent(tmp_path):
+    out = tmp_path / "take"
+    reports = []
+    r = record(sim_rig().cameras, out, seconds=0.4, fps=FPS, progress=reports.append, image_ext=".png")
+    assert r.frames == 20 and r.overflow == 0
+    t = Take.open(out)
+    assert t.frames == 20 and t.cameras == ["c0", "c1", "c2"] and t.rig.metadata.get("placeholder") is True
+    s = t.validate()
+    assert s.images == r.written and s.missing == sum(r.dropped.values())
+    assert t.sync["complete"] is True and t.sync["dropped"] == r.dropped
+    # one exposure per set: every camera of a set shows the same exposure number (hardware trigger)
+    for k, imgs in t.iter_frames():
+        nums = {decode_frame_number(im) for im in imgs.values() if im is not None}
+        assert len(nums) == 1
+    rows = t.read_sync_csv()
+    assert len(rows) == r.written and all(0 <= row[0] < 20 for row in rows)
+    assert (out / "sync.png").is_file()
+    assert reports and reports[-1].complete_sets == 20
+    check_layout(out)
+
+
+def test_injected_drops_are_all_recorded(tmp_path):
+    faults = {"c0": Faults(drop_frames={2, 5}), "c1": Faults(incomplete_frames={3}), "c2": Faults(duplicate_frames={4})}
+    out = tmp_path / "take"
+    r = record(sim_rig(faults=faults).cameras, out, seconds=0.4, fps=FPS)
+    t = Take.open(out)
+    d = t.dropped()
+    # the device faults hit exposures 2, 5 (c0) and 3 (c1); the sets follow the exposures
+    assert len(d["c0"]) == 2 and len(d["c1"]) == 1 and d["c2"] == []
+    assert r.incomplete == 1 and r.rejected.get("duplicate") == 1
+    assert t.sync["dropped"] == {c: len(v) for c, v in d.items()}
+    assert t.sync["duplicates"]["c2"] == 1
+    check_layout(out)
+
+
+def test_back_pressure_drops_are_recorded(tmp_path, monkeypatch):
+    slow = TakeWriter.write_image
+
+    def write_slowly(self, cam, frame, rgb):
+        time.sleep(0.03)  # a writer far slower than 3 cameras x 50 fps
+        return slow(self, cam, frame, rgb)
+
+    monkeypatch.setattr(TakeWriter, "write_image", write_slowly)
+    out = tmp_path / "take"
+    r = record(sim_rig().cameras, out, seconds=0.4, fps=FPS, n_writers=1, queue_frames=2)
+    assert r.overflow > 0 and r.peak_queue <= 2
+    t = Take.open(out)
+    missing = sum(len(v) for v in t.dropped().values())
+    assert missing == sum(t.sync["dropped"].values()) == sum(r.dropped.values()) >= r.overflow
+    assert t.validate().images == r.written
+    check_layout(out)
+
+
+def test_mono_and_rig_given(tmp_path):
+    rig = placeholder_rig(["left", "right"], SIZE)
+    write_rig(rig, tmp_path / "rig.toml")
+    devs = SimulatedRig(2, size=SIZE, fps=FPS, clock=RealClock(), rng=2, pixel_format="Mono8").cameras
+    r = record(devs, tmp_path / "t", seconds=0.2, fps=FPS, rig=read_rig(tmp_path / "rig.toml"))
+    t = Take.open(tmp_path / "t")
+    assert t.cameras == ["left", "right"] and r.frames == 10  # devices taken in rig order
+    img = t.image("left", 0)
+    assert img.shape == (SIZE[1], SIZE[0], 3) and np.array_equal(img[..., 0], img[..., 2])
+
+
+def test_record_errors(tmp_path):
+    with pytest.raises(ValueError, match="devices must not be empty"):
+        record([], tmp_path / "t", seconds=1, fps=25)
+    with pytest.raises(ValueError, match="seconds must be > 0"):
+        record(sim_rig(1).cameras, tmp_path / "t", seconds=0, fps=25)
+    bad = placeholder_rig(["a", "b", "c", "d"], SIZE)
+    with pytest.raises(ValueError, match="rig has cameras"):
+        record(sim_rig(2).cameras, tmp_path / "t", seconds=0.1, fps=FPS, rig=bad)
+    wrong = placeholder_rig(["c0"], (10, 10))
+    with pytest.raises(ValueError, match="gives 48x32 images but rig camera 'c0' is 10x10"):
+        record(sim_rig(1).cameras, tmp_path / "t2", seconds=0.1, fps=FPS, rig=wrong)
+
+
+@pytest.mark.parametrize(
+    "spec,match",
+    [
+        ("sim", "SOURCE must be one of"),
+        ("webcam:0", "SOURCE kind must be one of"),
+        ("sim:", "names no device"),
+        ("sim:x", "needs a camera count"),
+        ("sim:0", "needs one camera count >= 1"),
+    ],
+)
+def test_bad_sources(spec, match):
+    with pytest.raises(ValueError, match=match):
+        open_source(spec)
+
+
+def test_parse_source():
+    assert parse_source("aravis:fake:A,fake:B") == ("aravis", ["fake:A", "fake:B"])
+    assert parse_source("gentl:/x/y,z.cti") == ("gentl", ["/x/y,z.cti"])
+    assert parse_source("v4l2:/dev/video0,/dev/video2") == ("v4l2", ["/dev/video0", "/dev/video2"])
+    assert len(open_source("sim:2", size=(8, 8))) == 2
+
+
+def test_placeholder_rig():
+    rig = placeholder_rig(["a", "b", "c", "d"], (100, 80))
+    assert rig.names == ["a", "b", "c", "d"] and rig["a"].size == (100, 80)
+    # every camera 3 m from the axis at 1.5 m height, looking at the centre
+    for c in rig:
+        assert np.hypot(*c.centre[:2]) == pytest.approx(3.0) and c.centre[2] == pytest.approx(1.5)
+        uv = c.project(np.array([[0.0, 0.0, 1.0]]))[0]
+        assert uv == pytest.approx([49.5, 39.5], abs=1e-6)
+    with pytest.raises(ValueError, match="names must not be empty"):
+        placeholder_rig([], (10, 10))
+
+
+def test_sigkill_leaves_a_readable_take(tmp_path):
+    out = tmp_path / "take"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "studiocap", "record", "sim:2", "--out", str(out), "--seconds", "30",
+                             "--fps", "25", "--size", "64x48", "--quiet"], cwd=ROOT, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 30
+        frames = 0
+        while time.monotonic() < deadline and frames < 10:
+            time.sleep(0.1)
+            try:
+                frames = tomllib.loads((out / "take.toml").read_text())["take"]["frames"]
+            except (FileNotFoundError, tomllib.TOMLDecodeError, KeyError):
+                pass
+            assert proc.poll() is None, proc.stderr.read().decode()
+        assert frames >= 10, "the recording did not get going"
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    t = Take.open(out)
+    assert t.frames >= 10
+    t.validate()  # every image below `frames` readable, [sync] dropped = missing files
+    assert t.sync["complete"] is False
+    check_layout(out, "--after-crash")
+
+
+def test_record_aravis_fakes(tmp_path):
+    pytest.importorskip("gi", reason="PyGObject is not installed (pip install 'pygobject<3.51')")
+    from ingest.devices.protocol import BackendUnavailable
+
+    try:
+        devs = open_source("aravis:fake:F1,fake:F2", size=(64, 48), fps=30)
+    except BackendUnavailable as exc:
+        pytest.skip(str(exc))
+    r = record(devs, tmp_path / "t", seconds=0.5, fps=30)
+    t = Take.open(tmp_path / "t")
+    assert t.cameras == ["F1", "F2"] and t.frames == 15 and t.validate().images == r.written
+    assert all(c.completed > 0 for c in r.counters.values())
+    check_layout(tmp_path / "t")

@@ -1,0 +1,174 @@
+"""Tests of studiocap.reconstruct and the ``studiocap reconstruct`` command on a tiny synthetic take."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ingest.take import TakeWriter
+from studiocap.cli import main
+from studiocap.overlays import IMAGE_ONLY_RGB, MODEL_ONLY_RGB, silhouette_overlay
+from studiocap.reconstruct import FitConfig, frame_silhouettes, reconstruct_take
+from studiocap.simulate.rig import studio_rig
+from toolkit.body.model import BodyModel, BodyShape, load_body_json
+from toolkit.body.skeleton import JOINT_NAMES, PARAM_NAMES
+from toolkit.render import rasterize_silhouette
+
+ROOT = Path(__file__).resolve().parents[2]
+CHECK = ROOT.parent / "shared" / "tools" / "check_layout.py"
+TINY = FitConfig(resolution=12, fit_px=96, coarse_levels=1, init_frames=1, skeleton_iterations=1, k=2,
+                 stc_iterations=1, pose_evals=25, ffd_evals=20, final_sweeps=1)
+
+
+def write_take(path, *, n=3, size=96, masks=True, background=True, drop=None):
+    rig = studio_rig(size=(size, size))
+    model = BodyModel(resolution=12)
+    shape = BodyShape.identity(model)
+    shape = shape._replace(bone_scales=np.full(16, 1.03))
+    rest = model.rest_pose(shape)
+    poses = []
+    with TakeWriter(path, rig, fps=25.0, init_frames=[0, 1]) as w:
+        for i in range(n):
+            p = rest.copy()
+            p[0:2] = 0.2, -0.1
+            p[5] = 0.4
+            p[PARAM_NAMES.index("elbow_l_rx")] = 0.2 * max(0, i - 1)
+            poses.append(p)
+            V = model.evaluate(shape, p).V
+            for c in rig:
+                if drop == (c.name, i):
+                    w.mark_dropped(c.name, i)
+                    continue
+                m = rasterize_silhouette(V, model.faces, c)
+                w.write_image(c.name, i, np.where(m[..., None], 200, 30).astype(np.uint8).repeat(3, axis=2))
+                if masks:
+                    w.write_mask(c.name, i, m)
+        if background:
+            for c in rig:
+                w.write_background(c.name, np.full((size, size, 3), 30, np.uint8))
+    return model, shape, np.array(poses)
+
+
+@pytest.fixture(scope="module")
+def tiny_take(tmp_path_factory):
+    d = tmp_path_factory.mktemp("take") / "take"
+    model, shape, poses = write_take(d)
+    return d, model, shape, poses
+
+
+@pytest.fixture(scope="module")
+def tiny_output(tiny_take, tmp_path_factory):
+    out = tmp_path_factory.mktemp("out") / "out"
+    lines = []
+    res = reconstruct_take(tiny_take[0], out, refine=False, overlays=True, config=TINY, progress=lines.append)
+    return out, res, lines
+
+
+def test_output_passes_the_layout_check(tiny_output):
+    out = tiny_output[0]
+    r = subprocess.run([sys.executable, str(CHECK), "output", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "0 problems" in r.stdout
+
+
+def test_output_contents(tiny_output, tiny_take):
+    out, res, lines = tiny_output
+    _, model, true_shape, true_poses = tiny_take
+    poses = json.loads((out / "poses.json").read_text())
+    assert poses["format"] == "studiocap-poses/1"
+    assert poses["params"] == list(PARAM_NAMES) and poses["joints"] == list(JOINT_NAMES)
+    assert [f["frame"] for f in poses["frames"]] == [0, 1, 2]
+    for f in poses["frames"]:
+        assert len(f["values"]) == 35 and np.array(f["positions"]).shape == (17, 3)
+    # The actor is found where it stands (1 px is about 9 cm in these 96 px images).
+    root = np.array([f["values"][:2] for f in poses["frames"]])
+    assert np.abs(root - true_poses[:, :2]).max() < 0.06
+    report = json.loads((out / "report.json").read_text())
+    assert report["format"] == "studiocap-report/1"
+    assert set(report["timings_s"]) >= {"init", "skeleton_adaptation", "pose_tracking", "stc", "pose_final"}
+    assert report["refined"] is False and "STC" in report["meshes_note"]
+    for row in report["frames"]:
+        assert set(row["silhouette_iou"]) == {f"c{i}" for i in range(8)}
+        assert all(0.6 < v <= 1.0 for v in row["silhouette_iou"].values())
+        assert all(isinstance(v, int) and v >= 0 for v in row["silhouette_xor_px"].values())
+    # --no-refine: meshes/ holds the STC meshes.
+    for f in range(3):
+        assert (out / "meshes" / f"{f:06d}.ply").read_bytes() == (out / "meshes_stc" / f"{f:06d}.ply").read_bytes()
+    m2, shape = load_body_json(out / "body.json")
+    assert m2.n_vertices == BodyModel(12).n_vertices
+    np.testing.assert_allclose(shape.bone_scales, res.shape.bone_scales)
+    assert (out / "overlays" / "c0" / "000002.png").is_file()
+    assert any("init:" in l for l in lines) and any("key frames" in l for l in lines)
+    assert set(res.mean_iou) == {f"c{i}" for i in range(8)}
+
+
+def test_frame_range_and_background_subtraction(tmp_path):
+    take = tmp_path / "take"
+    write_take(take, n=3, masks=False, drop=("c3", 2))
+    names, masks = frame_silhouettes(__import__("ingest.take", fromlist=["Take"]).Take.open(take), 2)
+    assert "c3" not in names and len(names) == 7 and masks[0].any()
+    out = tmp_path / "out"
+    res = reconstruct_take(take, out, frames=(1, 3), refine=False, config=TINY, progress=None)
+    assert res.frames == [1, 2]
+    assert sorted(p.name for p in (out / "meshes_stc").iterdir()) == ["000001.ply", "000002.ply"]
+    rep = json.loads((out / "report.json").read_text())
+    assert "c3" not in rep["frames"][1]["silhouette_iou"]
+
+
+def test_command_line(tiny_take, tmp_path, capsys):
+    out = tmp_path / "cli"
+    rc = main(["reconstruct", str(tiny_take[0]), "--out", str(out), "--frames", "0:2", "--no-refine", "--quiet",
+               "--resolution", "12", "--fit-px", "96", "--key-frames", "1", "--skeleton-iterations", "1",
+               "--stc-iterations", "1"])
+    assert rc == 0
+    assert "wrote 2 frames" in capsys.readouterr().out
+    assert len(list((out / "meshes").iterdir())) == 2
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--frames", "5:9"], "select no frame"),
+        (["--resolution", "0"], "--resolution must be >= 1"),
+    ],
+)
+def test_command_line_errors(tiny_take, tmp_path, capsys, argv, message):
+    rc = main(["reconstruct", str(tiny_take[0]), "--out", str(tmp_path / "x"), "--no-refine", *argv])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_missing_take_and_missing_silhouettes(tmp_path, capsys):
+    assert main(["reconstruct", str(tmp_path / "nope"), "--out", str(tmp_path / "o"), "--no-refine"]) == 2
+    assert "no such take" in capsys.readouterr().err
+    take = tmp_path / "bare"
+    write_take(take, n=2, masks=False, background=False)
+    with pytest.raises(ValueError, match="has no mask and the take has no background"):
+        reconstruct_take(take, tmp_path / "o2", refine=False, config=TINY, progress=None)
+
+
+def test_config_is_checked(tiny_take, tmp_path):
+    with pytest.raises(TypeError, match="config must be a FitConfig"):
+        reconstruct_take(tiny_take[0], tmp_path / "o", refine=False, config={"k": 1})
+
+
+def test_overlay_colours_hand_worked():
+    model = np.zeros((2, 3), bool)
+    image = np.zeros((2, 3), bool)
+    model[0, 0] = image[0, 0] = True   # agree
+    model[0, 1] = True                 # model only
+    image[1, 2] = True                 # image only
+    pic = silhouette_overlay(np.full((2, 3, 3), 100, np.uint8), model, image)
+    assert tuple(pic[0, 1]) == MODEL_ONLY_RGB
+    assert tuple(pic[1, 2]) == IMAGE_ONLY_RGB
+    assert tuple(pic[1, 0]) == (60, 60, 60)  # background dimmed to 60 %
+    assert pic[0, 0, 1] > pic[0, 0, 0]       # agreement tinted green
+    assert silhouette_overlay(None, model, image)[1, 0].tolist() == [0, 0, 0]
+    with pytest.raises(ValueError, match="image_mask must have shape"):
+        silhouette_overlay(None, model, np.zeros((3, 3), bool))
+    with pytest.raises(ValueError, match="image must be"):
+        silhouette_overlay(np.zeros((2, 3), np.uint8), model, image)
