@@ -28,6 +28,7 @@ def main() -> None:
     ap.add_argument("--format", choices=("jpg", "png"), default="jpg")
     ap.add_argument("--quality", type=int, default=90)
     ap.add_argument("--writers", type=int, default=2)
+    ap.add_argument("--sync", choices=("timestamp", "frame_id"), default="timestamp")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     from ingest.devices.aravis import AravisCamera
@@ -41,8 +42,9 @@ def main() -> None:
                    for i in range(a.cameras)]
         with PeakRSS() as mem:
             c0, t0 = time.process_time(), time.monotonic()
-            # the fakes free-run, each on its own phase: group by timestamp, half a period
-            r = record(devices, out, seconds=a.seconds, fps=a.fps, by="frame_id", tolerance=0.5,
+            # the fakes free-run, each on its own phase (no trigger): group by timestamp
+            # within half a period, as ROS message_filters' approximate policy would
+            r = record(devices, out, seconds=a.seconds, fps=a.fps, by=a.sync, tolerance=0.5,
                        image_ext="." + a.format, jpeg_quality=a.quality, n_writers=a.writers, overwrite=True,
                        progress=True)
             wall, cpu = time.monotonic() - t0, time.process_time() - c0

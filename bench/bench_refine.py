@@ -62,6 +62,7 @@ def main() -> None:
     ap.add_argument("--size", default="512x512", help="image size when simulating (default 512x512)")
     ap.add_argument("--t-lod", type=float, default=None, help="T_LOD (default: toolkit.refine.DEFAULT_T_LOD)")
     ap.add_argument("--sigma-frames", type=float, default=1.0)
+    ap.add_argument("--seed-fraction", type=float, default=0.1, help="M / N seeds per patch (default 0.1, the paper's)")
     ap.add_argument("--no-polish", action="store_true")
     args = ap.parse_args()
     a, b = (int(x) for x in args.frames.split(":"))
@@ -89,7 +90,9 @@ def main() -> None:
         target.append(m1)
         images.append([c.apply_color_transform(_rgb(session / "take" / "images" / c.name / f"{f:06d}.png")) for c in cams])
         masks.append([_mask(session / "truth" / "masks" / c.name / f"{f:06d}.png") for c in cams])
-    opts = {} if args.t_lod is None else {"t_lod": args.t_lod}
+    opts = {"seed_fraction": args.seed_fraction}
+    if args.t_lod is not None:
+        opts["t_lod"] = args.t_lod
     t0 = time.perf_counter()
     res = refine_sequence(np.stack(stc), F, images, cams, masks, sigma_frames=args.sigma_frames,
                           vertex_segment=seg, rng=0, polish=not args.no_polish, **opts)

@@ -6,8 +6,9 @@ A body-sized ellipsoid (0.5 x 0.3 x 1.75 m, icosphere of 20480 triangles) seen b
 ring of 8 cameras at 3.5 m, filling about 80 % of the image height. One evaluation =
 render the 8 silhouettes + XOR each against a fixed target (Sect. 6's E_F), as the
 fitting does per energy evaluation. Prints the median over repeats of evaluations per
-second, for the ray-cast path (SilhouetteRenderer.render) and the raster path
-(SilhouetteRenderer.rasterize), at 256x256 and 1004x1004; then vertex visibility.
+second, for the ray-cast path (SilhouetteRenderer.render, full and with band_px),
+the raster path (SilhouetteRenderer.rasterize, with and without back-face culling),
+at 256x256 and 1004x1004; then vertex visibility.
 Goals (issue 2, on 2 cores): >= 100 evaluations/s at 256x256, >= 10/s at 1004x1004.
 """
 
@@ -46,12 +47,17 @@ def ring(size: int, n: int = 8):
     ]
 
 
-def rate(fn, *, seconds: float, repeats: int) -> tuple[float, list[float]]:
-    """Median evaluations per second over ``repeats`` runs of about ``seconds`` each."""
+def rate(fn, *, seconds: float, repeats: int) -> tuple[float, list[float], float]:
+    """Median evaluations per second over ``repeats`` runs of about ``seconds`` each.
+
+    Returns the median wall-clock rate, the rates of the runs, and the median rate per
+    CPU-second of this process (all its threads): on a machine shared with other
+    work, the latter is what the code does with the CPU it actually gets.
+    """
     fn()  # warm-up (numba compile, caches)
-    rates = []
+    rates, cpu_rates = [], []
     for _ in range(repeats):
-        n, t0 = 0, time.perf_counter()
+        n, t0, c0 = 0, time.perf_counter(), time.process_time()
         while True:
             fn()
             n += 1
@@ -59,7 +65,13 @@ def rate(fn, *, seconds: float, repeats: int) -> tuple[float, list[float]]:
             if dt >= seconds:
                 break
         rates.append(n / dt)
-    return statistics.median(rates), rates
+        cpu_rates.append(n / max(time.process_time() - c0, 1e-9))
+    return statistics.median(rates), rates, statistics.median(cpu_rates)
+
+
+def show(label: str, result: tuple[float, list[float], float]) -> None:
+    med, runs, cpu = result
+    print(f"  {label:<28s}: {med:7.1f} evaluations/s wall, {cpu:7.1f} per CPU-second  (runs {[round(r, 1) for r in runs]})")
 
 
 def main() -> None:
@@ -84,23 +96,24 @@ def main() -> None:
         iou = np.mean([(a & b).sum() / (a | b).sum() for a, b in zip(ray, ras)])
         print(f"\n{size}x{size}: silhouette covers {100 * cover:.1f}% of the image; "
               f"renderer set-up {1e3 * t_setup:.0f} ms; mean IoU ray vs raster {iou:.5f}")
-        med, runs = rate(lambda: xor_energy(renderer.render(V, F), targets), seconds=args.seconds, repeats=args.repeats)
-        print(f"  ray cast + XOR : {med:8.1f} evaluations/s (8 views)  runs {[round(r, 1) for r in runs]}")
-        med, runs = rate(lambda: xor_energy(renderer.rasterize(V, F), targets), seconds=args.seconds, repeats=args.repeats)
-        print(f"  raster   + XOR : {med:8.1f} evaluations/s (8 views)  runs {[round(r, 1) for r in runs]}")
-        med, runs = rate(
-            lambda: xor_energy(renderer.rasterize(V, F, cull_back_faces=True), targets), seconds=args.seconds, repeats=args.repeats
+        show("ray cast + XOR", rate(lambda: xor_energy(renderer.render(V, F), targets), seconds=args.seconds, repeats=args.repeats))
+        banded = SilhouetteRenderer(cams, band_px=1.5)
+        assert all((a == b).all() for a, b in zip(banded.render(V, F), ray)), "band cast differs from full cast"
+        show("ray cast band_px=1.5 + XOR", rate(lambda: xor_energy(banded.render(V, F), targets), seconds=args.seconds, repeats=args.repeats))
+        show("raster + XOR", rate(lambda: xor_energy(renderer.rasterize(V, F), targets), seconds=args.seconds, repeats=args.repeats))
+        show(
+            "raster culled + XOR",
+            rate(lambda: xor_energy(renderer.rasterize(V, F, cull_back_faces=True), targets), seconds=args.seconds, repeats=args.repeats),
         )
-        print(f"  raster culled + XOR: {med:4.1f} evaluations/s (8 views, cull_back_faces=True)  runs {[round(r, 1) for r in runs]}")
-        med, _ = rate(lambda: [rasterize_silhouette(V, F, c) for c in cams], seconds=args.seconds, repeats=args.repeats)
-        print(f"  raster only    : {med:8.1f} evaluations/s (8 views, no XOR)")
+        show("raster only (no XOR)", rate(lambda: [rasterize_silhouette(V, F, c) for c in cams], seconds=args.seconds, repeats=args.repeats))
 
     cams = ring(1004)
     N = per_vertex_normals(V, F)
     vis = vertex_visibility(V, F, cams, normals=N)
-    med, runs = rate(lambda: vertex_visibility(V, F, cams, normals=N), seconds=args.seconds, repeats=args.repeats)
-    print(f"\nvertex visibility, 8 cameras, {len(V)} vertices: {1e3 / med:.1f} ms per call (median), "
-          f"{vis.sum(axis=0).mean():.2f} cameras per vertex on average")
+    med, _, cpu = rate(lambda: vertex_visibility(V, F, cams, normals=N), seconds=args.seconds, repeats=args.repeats)
+    print(f"\nvertex visibility, 8 cameras, {len(V)} vertices: {1e3 / med:.1f} ms per call wall (median), "
+          f"{1e3 / cpu:.1f} CPU-ms; {vis.sum(axis=0).mean():.2f} cameras per vertex on average")
+    print(f"load average at the end {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

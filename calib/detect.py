@@ -162,14 +162,40 @@ def detect_board(
             inverted = bool(gray[y, x] > 127)
         return Detection(ids=ids, corners=pts, inverted=inverted)
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
-    for inverted in (False, True):
-        g = 255 - gray if inverted else gray
+    for flipped in (False, True):
+        g = 255 - gray if flipped else gray
         found, corners = cv2.findChessboardCorners(g, board.pattern_size, flags=flags)
         if found:
             corners = cv2.cornerSubPix(g, corners, SUBPIX_WINDOW, (-1, -1), SUBPIX_CRITERIA)
-            ids = np.arange(board.n_corners, dtype=np.int64)
-            return Detection(ids=ids, corners=corners.reshape(-1, 2).astype(np.float64), inverted=inverted)
+            pts, inverted = _orient_chessboard(gray, corners.reshape(-1, 2).astype(np.float64), board)
+            return Detection(ids=np.arange(board.n_corners, dtype=np.int64), corners=pts, inverted=inverted)
     return None
+
+
+def _orient_chessboard(gray: np.ndarray, pts: np.ndarray, board: Board) -> tuple[np.ndarray, bool]:
+    """Order corners so that corner 0's outer square is black (square (0, 0) of the board).
+
+    ``findChessboardCorners`` may start at either end of the grid. If neither end has a
+    dark outer square the print is inverted. (A board whose pattern is symmetric under a
+    half turn, odd x odd squares, stays ambiguous by nature; use ChArUco for rigs.)
+    """
+    cols, rows = board.pattern_size
+
+    def outer(p: np.ndarray) -> float:
+        g = p.reshape(rows, cols, 2)
+        c = g[0, 0] - (g[0, 1] - g[0, 0]) / 2 - (g[1, 0] - g[0, 0]) / 2
+        x, y = int(round(c[0])), int(round(c[1]))
+        h, w = gray.shape
+        if not (1 <= x < w - 1 and 1 <= y < h - 1):
+            return 128.0
+        return float(gray[y - 1 : y + 2, x - 1 : x + 2].mean())
+
+    ref = 0.5 * (float(np.percentile(gray, 5)) + float(np.percentile(gray, 95)))
+    if outer(pts) < ref:
+        return pts, False
+    if outer(pts[::-1]) < ref:
+        return pts[::-1].copy(), False
+    return pts, True
 
 
 def list_camera_sources(images_dir: str | os.PathLike) -> dict[str, list[Path] | Path]:

@@ -265,9 +265,12 @@ def bundle_adjust(
     reference: int = 0,
     refine_intrinsics: bool | Sequence[bool] = True,
     fix_k3: bool = False,
+    zero_tangent: bool = False,
+    fix_aspect: bool = False,
     loss: str = "soft_l1",
     f_scale_px: float = 1.0,
     max_nfev: int = 100,
+    ftol: float = 1e-5,
 ) -> BundleResult:
     """Jointly refine camera poses, board poses and intrinsics by robust least squares.
 
@@ -283,8 +286,13 @@ def bundle_adjust(
         The camera held at its initial pose (gauge).
     refine_intrinsics : bool or sequence of bool
         Per camera (or for all): refine ``fx fy cx cy k1 k2 p1 p2 k3``.
-    fix_k3 : bool
-        Keep ``k3`` out of the refinement.
+    fix_k3, zero_tangent : bool
+        Keep ``k3``, or ``p1`` and ``p2``, out of the refinement (at their initial values).
+    fix_aspect : bool
+        Refine one focal length, keeping ``fy / fx`` at its initial value.
+    ftol : float
+        Relative cost change at which the solver stops (the tail of the trust-region
+        iterations moves the cameras by far less than their uncertainty).
     loss : {'linear', 'soft_l1', 'huber', 'cauchy'}
         Robust loss of ``scipy.optimize.least_squares``, scale ``f_scale_px``.
 
@@ -304,7 +312,12 @@ def bundle_adjust(
     cam_o, fr_o, P_o, uv_o = obs.camera[keep], obs.frame[keep], obs.points[keep], obs.uv[keep]
     frames = np.array(sorted(boards), dtype=np.int64)
     fidx = np.searchsorted(frames, fr_o)
-    intr_names = [k for k in _INTR if not (fix_k3 and k == "k3")]
+    drop = {"k3"} if fix_k3 else set()
+    if zero_tangent:
+        drop |= {"p1", "p2"}
+    if fix_aspect:
+        drop |= {"fy"}
+    intr_names = [k for k in _INTR if k not in drop]
     n_int = len(intr_names)
     pose_cams = [c for c in range(n) if c != reference]
     intr_cams = [c for c in range(n) if refine[c]]
@@ -350,7 +363,8 @@ def bundle_adjust(
             d = np.array(dists[c], dtype=float).ravel()[:5].copy()
             if c in intr_col:
                 vals = dict(zip(intr_names, x[intr_col[c] : intr_col[c] + n_int]))
-                K = np.array([[vals["fx"], K[0, 1], vals["cx"]], [0.0, vals["fy"], vals["cy"]], [0.0, 0.0, 1.0]])
+                fy = vals["fy"] if "fy" in vals else vals["fx"] * K[1, 1] / K[0, 0]
+                K = np.array([[vals["fx"], K[0, 1], vals["cx"]], [0.0, fy, vals["cy"]], [0.0, 0.0, 1.0]])
                 for k, name in enumerate(("k1", "k2", "p1", "p2", "k3")):
                     if name in vals:
                         d[k] = vals[name]
@@ -403,7 +417,7 @@ def bundle_adjust(
         raise ValueError("bundle_adjust needs observations of boards with an initial pose")
     sol = least_squares(
         fun, x0, jac_sparsity=S, method="trf", loss=loss, f_scale=f_scale_px, x_scale="jac",
-        xtol=1e-9, ftol=1e-9, gtol=1e-10, max_nfev=max_nfev, tr_options={"regularize": False},
+        xtol=1e-8, ftol=ftol, gtol=1e-10, max_nfev=max_nfev, tr_options={"regularize": False},
     )
     Rc, tc, Kc, dc, Rb, tb = unpack(sol.x)
     cams = np.zeros((n, 4, 4))

@@ -87,6 +87,8 @@ def calibrate_intrinsics(
     dist: Any = None,
     lock: bool = False,
     fix_k3: bool = False,
+    zero_tangent: bool = False,
+    fix_aspect: bool = False,
     reject_factor: float = 3.0,
     reject_floor_px: float = 1.0,
     max_views: int | None = None,
@@ -107,6 +109,11 @@ def calibrate_intrinsics(
         Keep ``K`` and ``dist`` as given: only the board poses are estimated.
     fix_k3 : bool, default False
         Hold ``k3`` at its initial value (0 unless ``dist`` is given).
+    zero_tangent : bool, default False
+        Hold ``p1 = p2 = 0`` (no decentering).
+    fix_aspect : bool, default False
+        Estimate one focal length for both axes (square pixels: ``fy / fx`` kept at
+        its initial ratio, 1 without ``K``).
     reject_factor, reject_floor_px : float
         A view is an outlier when its RMS exceeds both ``reject_factor`` times the
         median view RMS and ``reject_floor_px``; outliers are dropped and the camera
@@ -157,6 +164,10 @@ def calibrate_intrinsics(
         flags |= cv2.CALIB_USE_INTRINSIC_GUESS
     if fix_k3:
         flags |= cv2.CALIB_FIX_K3
+    if zero_tangent:
+        flags |= cv2.CALIB_ZERO_TANGENT_DIST
+    if fix_aspect:
+        flags |= cv2.CALIB_FIX_ASPECT_RATIO
     criteria = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-12)
 
     def run(sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -84,6 +84,8 @@ def calibrate_rig(
     world: str | tuple[str, int] = "floor",
     known: dict[str, Camera] | None = None,
     fix_k3: bool = False,
+    zero_tangent: bool = False,
+    fix_aspect: bool = False,
     refine_intrinsics: bool = True,
     min_views: int = 3,
     max_views_intrinsics: int | None = 40,
@@ -105,7 +107,11 @@ def calibrate_rig(
     known : dict name -> Camera, optional
         Cameras whose intrinsics are known and locked (``K``, ``dist`` taken from them).
     fix_k3 : bool
-        Hold ``k3`` at 0 (or its known value).
+        Hold ``k3`` at 0.
+    zero_tangent : bool
+        Hold ``p1 = p2 = 0``.
+    fix_aspect : bool
+        Square pixels: one focal length per camera.
     refine_intrinsics : bool
         Refine the (not locked) intrinsics in the bundle adjustment.
     min_views : int
@@ -158,7 +164,8 @@ def calibrate_rig(
         kc = known.get(d.name)
         if kc is not None:
             return calibrate_intrinsics(d.frames, board, d.image_size, K=kc.K, dist=kc.dist, lock=True)
-        return calibrate_intrinsics(d.frames, board, d.image_size, fix_k3=fix_k3, max_views=max_views_intrinsics)
+        return calibrate_intrinsics(d.frames, board, d.image_size, fix_k3=fix_k3, zero_tangent=zero_tangent,
+                                    fix_aspect=fix_aspect, max_views=max_views_intrinsics)
 
     n_workers = workers if workers is not None else min(2, os.cpu_count() or 1)
     with ThreadPoolExecutor(max(1, n_workers)) as ex:
@@ -180,7 +187,8 @@ def calibrate_rig(
     refine = [refine_intrinsics and names[c] not in known for c in range(n)]
     say(f"bundle adjustment: {n} cameras, {len(boards0)} board poses, {len(obs.camera)} corners")
     ba = bundle_adjust(obs, cams0, [r.K for r in intrinsics], [r.dist for r in intrinsics], boards0,
-                       reference=ref, refine_intrinsics=refine, fix_k3=fix_k3)
+                       reference=ref, refine_intrinsics=refine, fix_k3=fix_k3, zero_tangent=zero_tangent,
+                       fix_aspect=fix_aspect)
     if world == "floor":
         wf = floor_frame(ba.cameras, ba.boards, board, reference=ref)
     else:

@@ -288,10 +288,11 @@ def import_footage(
                   metadata=dict(rig_obj.metadata)) if apply_color else rig_obj
     plates_ref = {c.name: (None if plates[c.name] is None else colour(c, plates[c.name])) for c in rig_obj}
     opts = dict(background_options or {})
-    n_frames = max(f.n_frames for f in footage.values())
+    announced = max(f.n_frames for f in footage.values())
     problems: list[str] = []
     n_masks = 0
-    say(f"importing {len(rig_obj)} cameras, {n_frames} frames from {root} into {out}")
+    got: dict[str, int] = {}
+    say(f"importing {len(rig_obj)} cameras, {announced} frames from {root} into {out}")
     with TakeWriter(out, out_rig, fps=rate, init_frames=init_frames, overwrite=overwrite) as w:
         for c in rig_obj:
             if plates_ref[c.name] is not None:
@@ -314,10 +315,16 @@ def import_footage(
                 if masks:
                     w.write_mask(c.name, i, subtract_background(img, plates_ref[c.name], **opts))
                     n_masks += 1
-            for i in range(n_here, n_frames):
-                problems.append(f"{f.path}: camera {c.name!r} has no frame {i} (its footage has {n_here} frames)")
-                w.mark_dropped(c.name, i)
+            got[c.name] = n_here
             say(f"{c.name}: {n_here} frames from {f.path}" + (f", {n_masks} masks so far" if masks else ""))
+        # a video may hold more (or fewer) frames than its container announced: the take
+        # spans the longest footage, shorter cameras get their missing frames as dropped
+        n_frames = max(got.values())
+        for c in rig_obj:
+            for i in range(got[c.name], n_frames):
+                problems.append(f"{footage[c.name].path}: camera {c.name!r} has no frame {i} "
+                                f"(its footage has {got[c.name]} frames)")
+                w.mark_dropped(c.name, i)
         w.close(frames=n_frames)
         dropped = w.dropped()
     say(f"done: {n_frames} frames, {sum(map(len, dropped.values()))} dropped, {n_masks} masks")

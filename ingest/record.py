@@ -1,11 +1,12 @@
 """Record synchronized cameras into a take folder (paper Sect. 4: the recording studio).
 
-:func:`record` runs one acquisition thread per device (``fetch`` with a timeout, the
-pixels copied out so the device's buffer is re-queued at once), assigns every frame to
+:func:`record` runs one acquisition thread per device (``fetch`` with a timeout; a
+frame that holds a buffer of the device's pool keeps it until written, so the pool is
+part of the memory bound and its exhaustion an underrun that the device counts), assigns every frame to
 a frame set online (:class:`ingest.sync.Synchronizer`), and hands the images to a
 bounded queue drained by writer threads (OpenCV's encoders release the GIL, so the
 threads encode in parallel). Memory is bounded by the device pools plus the queue
-(``queue_frames`` images). When the writers fall behind, the queue is full for longer
+(``queue_frames`` images); no frame is copied on the way. When the writers fall behind, the queue is full for longer
 than a frame period and the frame is dropped *by the recorder*, which records it like
 any other drop. Nothing is lost silently: every set a camera lacks (a device drop seen
 as a frame-id gap, an underrun, an incomplete frame, a recorder overflow, a timeout)
@@ -36,8 +37,6 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
-
-import numpy as np
 
 from toolkit.camera import Rig, look_at
 from toolkit.checks import check_int, check_positive
@@ -157,11 +156,13 @@ def parse_source(spec: str) -> tuple[str, list[str]]:
 
 
 def open_source(spec: str, *, fps: float | None = None, size: tuple[int, int] | None = None,
-                rng: Any = None) -> list[Device]:
+                software_trigger: bool = False, rng: Any = None) -> list[Device]:
     """The devices of a SOURCE string (not yet opened).
 
     ``sim:N``: N simulated cameras on a hardware trigger line (real clock), default
-    1004x1004 RGB8 at 25 fps. ``aravis:ID,...``: Aravis cameras (``fake:NAME`` for an
+    1004x1004 RGB8 at 25 fps; with ``software_trigger`` they wait for ``trigger()``
+    (ms-scale delays and jitter) instead. ``software_trigger`` also arms Aravis cameras
+    for it; the other back-ends have no software trigger. ``aravis:ID,...``: Aravis cameras (``fake:NAME`` for an
     in-process fake camera). ``gentl:CTI_PATH``: every device of the GenTL producer.
     ``v4l2:/dev/videoN,...``: V4L2 devices. ``files:DIR``: image sequences / videos.
     """
@@ -175,14 +176,16 @@ def open_source(spec: str, *, fps: float | None = None, size: tuple[int, int] | 
             raise ValueError(f"SOURCE sim:N needs a camera count, got {spec!r}") from None
         if n < 1 or len(args) != 1:
             raise ValueError(f"SOURCE sim:N needs one camera count >= 1, got {spec!r}")
-        rig = SimulatedRig(n, size=size or (1004, 1004), fps=fps or 25.0, trigger_mode="hardware",
+        rig = SimulatedRig(n, size=size or (1004, 1004), fps=fps or 25.0,
+                           trigger_mode="software" if software_trigger else "hardware",
                            clock=RealClock(), rng=rng, trigger_jitter_ns=2000.0, host_jitter_ns=200_000.0,
-                           timestamp_jitter_ns=1000.0, n_buffers=8)
+                           timestamp_jitter_ns=1000.0, software_delay_ns=1_500_000.0, software_jitter_ns=500_000.0,
+                           n_buffers=8)
         return list(rig.cameras)
     if kind == "aravis":
         from .devices.aravis import AravisCamera
 
-        return [AravisCamera(a, fps=fps, size=size) for a in args]
+        return [AravisCamera(a, fps=fps, size=size, trigger="software" if software_trigger else "free") for a in args]
     if kind == "gentl":
         from .devices.gentl import open_gentl_devices
 
@@ -208,7 +211,7 @@ def record(
     out: str | os.PathLike,
     *,
     seconds: float,
-    fps: float,
+    fps: float | None = None,
     rig: Rig | None = None,
     by: str = "frame_id",
     tolerance: float = 0.25,
@@ -234,8 +237,9 @@ def record(
         The take folder to write.
     seconds : float
         Length of the take [s]: ``round(seconds * fps)`` frame sets.
-    fps : float
-        Frame rate [1/s] of the cameras (the synchronizer's period).
+    fps : float, optional
+        Frame rate [1/s] of the cameras (the synchronizer's period); default the first
+        device's ``fps`` once opened.
     rig : Rig, optional
         The studio's rig; its camera names must match the devices' names (or, if none
         match, the devices are taken in rig order). Default :func:`placeholder_rig`.
@@ -268,8 +272,8 @@ def record(
     if not devices:
         raise ValueError("devices must not be empty")
     seconds = check_positive(seconds, name="seconds")
-    fps = check_positive(fps, name="fps")
-    n_sets = max(1, int(round(seconds * fps)))
+    if fps is not None:
+        fps = check_positive(fps, name="fps")
     names = [d.name for d in devices]
     if len(set(names)) != len(names):
         raise ValueError(f"device names must be distinct, got {names}")
@@ -283,6 +287,12 @@ def record(
         for d in devices:
             stack.enter_context(d)  # open
         sizes = {d.name: tuple(d.size) for d in devices}
+        if fps is None:
+            dev_fps = getattr(devices[0], "fps", None)
+            if not dev_fps:
+                raise ValueError(f"the frame rate of {names[0]!r} is unknown: pass fps")
+            fps = check_positive(float(dev_fps), name="fps")
+        n_sets = max(1, int(round(seconds * fps)))
         if rig is None:
             size0 = sizes[names[0]]
             rig = placeholder_rig(names, size0)
@@ -323,8 +333,9 @@ def record(
         cam_max = {c: -1 for c in cam_names}
         metas: dict[str, list[FrameMeta]] = {c: [] for c in cam_names}
         assigned: list[tuple[str, int, int, FrameMeta]] = []
-        pending: dict[int, tuple[np.ndarray, int]] = {}  # id(meta) -> (pixels, input index)
+        pending: dict[int, tuple[Frame, int]] = {}  # id(meta) -> (frame, input index)
         errors: list[BaseException] = []
+        overflow: list[Any] = []  # frames the queue refused under the lock: retried outside it
 
         def drop(cam: str, k: int) -> None:
             if k < n_sets:
@@ -337,11 +348,13 @@ def record(
                 if isinstance(e, Assigned):
                     img, idx = pending.pop(id(e.meta))
                     if e.index >= n_sets:
+                        img.release()
                         continue
                     state["max_set"] = max(state["max_set"], e.index)
                     cam_max[e.camera] = max(cam_max[e.camera], e.index)
                     if e.meta.status != "complete" and not keep_incomplete:
                         state["incomplete"] += 1
+                        img.release()
                         drop(e.camera, e.index)
                         continue
                     try:
@@ -352,10 +365,10 @@ def record(
                 elif isinstance(e, Dropped):
                     drop(e.camera, e.index)
                 elif isinstance(e, Rejected):
-                    pending.pop(id(e.meta), None)
+                    held = pending.pop(id(e.meta), None)
+                    if held is not None:
+                        held[0].release()
                     rejected[e.reason] = rejected.get(e.reason, 0) + 1
-
-        overflow: list[Any] = []
 
         def acquire(dev: Device) -> None:
             cam = to_cam[dev.name]
@@ -368,13 +381,15 @@ def record(
                         continue
                     except EndOfStream:
                         return
-                    with frame:
-                        img = np.array(frame.image, copy=True)  # re-queue the device buffer at once
+                    # A frame that holds a buffer of the device's pool keeps it until it is
+                    # written (no copy; the pool is the memory bound, its exhaustion an
+                    # underrun the device counts); back-ends that hand over their own
+                    # pixels (Aravis via gi, GenTL, V4L2, files) need no copy either.
                     meta = FrameMeta(cam, int(frame.frame_id), int(frame.host_timestamp_ns),
                                      None if frame.device_timestamp_ns is None else int(frame.device_timestamp_ns),
                                      frame.status)
                     with lock:
-                        pending[id(meta)] = (img, len(metas[cam]))
+                        pending[id(meta)] = (frame, len(metas[cam]))
                         metas[cam].append(meta)
                         handle(sync.add(meta))
                         late = overflow[:]
@@ -383,6 +398,7 @@ def record(
                         try:
                             q.put(item, timeout=period_s)
                         except queue.Full:
+                            item[2].release()
                             with lock:
                                 state["overflow"] += 1
                                 drop(item[0], item[1])
@@ -396,8 +412,11 @@ def record(
                     item = q.get()
                     if item is None:
                         return
-                    cam, k, img, idx, meta = item
-                    writer.write_image(cam, k, img)
+                    cam, k, frame, idx, meta = item
+                    try:
+                        writer.write_image(cam, k, frame.image)
+                    finally:
+                        frame.release()
                     writer.write_sync_rows([(k, cam, meta.host_timestamp_ns, meta.frame_id)])
                     with lock:
                         state["written"] += 1
@@ -407,7 +426,9 @@ def record(
                 stop.set()
                 with contextlib.suppress(queue.Empty):  # unblock producers
                     while True:
-                        q.get_nowait()
+                        it = q.get_nowait()
+                        if it is not None:
+                            it[2].release()
 
         writers = [threading.Thread(target=write, name=f"take-writer-{i}", daemon=True) for i in range(n_writers)]
         for t in writers:
@@ -421,8 +442,9 @@ def record(
             t.start()
         trig_next = time.monotonic()
         last_report = 0.0
-        deadline = t_start + seconds + max(2.0, 10.0 / fps) + 2 * fetch_timeout_s
+        deadline = t_start + seconds + max(3.0, 10.0 / fps) + 2 * fetch_timeout_s
         t_done = None
+        interrupted = False
         try:
             while not stop.is_set():
                 now = time.monotonic()
@@ -430,7 +452,7 @@ def record(
                     if t_done is None and state["max_set"] >= n_sets - 1:
                         t_done = now  # the last set has begun: give the other cameras a few periods
                     everyone = all(v >= n_sets - 1 for v in cam_max.values())
-                if (t_done is not None and (everyone or now > t_done + 3.0 / fps + 0.1)) or now > deadline \
+                if (t_done is not None and (everyone or now > t_done + max(0.5, 3.0 / fps))) or now > deadline \
                         or not any(t.is_alive() for t in threads):
                     break
                 if software_trigger and now >= trig_next:
@@ -443,6 +465,11 @@ def record(
                         progress(RecordProgress(now - t_start, state["max_set"] + 1, writer.frames, state["written"],
                                                 state["dropped"], q.qsize()))
                 time.sleep(min(0.02, 0.25 / fps) if software_trigger else 0.02)
+        except KeyboardInterrupt:
+            # Ctrl-C: end the take at the sets begun so far, finished and consistent
+            interrupted = True
+            with lock:
+                n_sets = max(1, state["max_set"] + 1)
         finally:
             stop.set()
             for t in threads:
@@ -452,6 +479,9 @@ def record(
             handle(sync.finish(n_sets))
             late = overflow[:]
             overflow.clear()
+            for fr, _ in pending.values():  # frames still waiting for a timeline (none normally)
+                fr.release()
+            pending.clear()
         for item in late:
             q.put(item)
         for _ in writers:
@@ -474,6 +504,8 @@ def record(
             progress(RecordProgress(wall, n_sets, writer.frames, state["written"], state["dropped"], 0))
             if newline:
                 sys.stderr.write("\n")
+        if interrupted:
+            raise KeyboardInterrupt(f"{out}: recording interrupted; the take holds {n_sets} frame sets")
         counters = {to_cam[d.name]: d.counters for d in devices}
     dropped = writer.dropped()
     return RecordResult(Path(out), writer.frames, state["written"], {c: len(v) for c, v in dropped.items()},

@@ -12,8 +12,11 @@ recorder names each file by its set index at once):
   assigned frames, so a rate that differs from the nominal one does not accumulate.
 - ``by='frame_id'`` (trigger): after its first frame, a camera's set index follows its
   own frame ids (gap = drop, 16-bit wrap included), as with a hardware trigger where
-  every pulse exposes every camera; if a frame's time strays from its set's expected
-  time by more than ``tolerance`` periods, the camera is re-aligned by time (counted).
+  every pulse exposes every camera. A frame whose time strays from its set's expected
+  time by more than ``tolerance`` periods waits; if ``realign_after`` frames in a row
+  stray by the same number of sets, the camera is re-aligned by time (counted), else
+  (a burst after a stall, a late frame) they keep the sets their ids give.
+  ``align='first'`` (software trigger) puts every camera's first frame in set 0.
 - ``by='timestamp'`` (approximate, like ROS message_filters' approximate-time policy
   with a pivot timeline): the set is the nearest expected time; a frame further than
   ``tolerance`` periods from it is not matched (counted as unmatched).
@@ -115,7 +118,7 @@ class _Cam:
     filled: set[int] = field(default_factory=set)  # set indices >= resolved
     resolved: int = 0  # every set below this is decided for this camera
     max_set: int = -1
-    shifts: list[int] = field(default_factory=list)
+    held: list[tuple[FrameMeta, int, int, int, int]] = field(default_factory=list)  # (meta, u, k by id, shift, k by time)
     counts: dict[str, int] = field(default_factory=lambda: dict(
         duplicates=0, reordered=0, collisions=0, late=0, unmatched=0, early=0, realigned=0, id_gaps=0,
         incomplete=0, assigned=0, dropped=0))
@@ -178,7 +181,6 @@ class Synchronizer:
         self._sums = np.zeros(5)  # n, sum k, sum t, sum kk, sum kt
         self.period_fit_ns = self.period_ns
         self._offset_fit_ns = 0.0
-        self.set_times: dict[int, list[int]] = {}
 
     @property
     def started(self) -> bool:
@@ -243,33 +245,49 @@ class Synchronizer:
                 cs.counts["id_gaps"] += u - prev_last - 1
         t = float(m.host_timestamp_ns)
         by_time = round((t - self._t0 - self._offset_fit_ns) / self.period_fit_ns)
+        tol = self.tolerance * self.period_fit_ns
+        forward = prev_last is None or u > prev_last
         if self.by == "frame_id" and cs.s0 is not None:
             k = cs.s0 + (u - cs.u0)
             # A late arrival (a stall's burst, a reordered frame) strays once or by varying
             # amounts; only a steady shift over `realign_after` frames means the camera's
-            # ids no longer follow the timeline (a lost first frame, a restart).
+            # ids no longer follow the timeline (a lost first frame, a restart). Frames off
+            # the timeline wait (held) until that is decided, so none lands in a wrong set.
             shift = by_time - k
-            off = abs(t - self.expected_time_ns(k)) > self.tolerance * self.period_fit_ns
-            if off and shift != 0 and self.realign_after is not None and (prev_last is None or u > prev_last):
-                cs.shifts.append(shift)
-                if len(cs.shifts) >= self.realign_after and len(set(cs.shifts[-self.realign_after:])) == 1:
-                    cs.counts["realigned"] += 1
-                    k = by_time
-                    cs.s0, cs.u0 = k, u
-                    cs.shifts.clear()
-            else:
-                cs.shifts.clear()
-        elif self.align == "first" and cs.s0 is None:
-            k = 0
-            cs.s0, cs.u0 = 0, u
-        else:
-            k = by_time
-            if self.by == "timestamp" and abs(t - self.expected_time_ns(k)) > self.tolerance * self.period_fit_ns:
-                cs.counts["unmatched"] += 1
+            off = abs(t - self.expected_time_ns(k)) > tol
+            if off and shift != 0 and self.realign_after is not None and forward:
+                out = self._flush_held(cs) if cs.held and cs.held[-1][3] != shift else []
                 cs.seen.add(u)
-                return [Rejected(m.camera, "unmatched", m)]
-            if cs.s0 is None:
-                cs.s0, cs.u0 = k, u
+                cs.held.append((m, u, k, shift, by_time))
+                if len(cs.held) >= self.realign_after:
+                    cs.counts["realigned"] += 1
+                    held, cs.held = cs.held, []
+                    cs.s0, cs.u0 = held[-1][4], held[-1][1]
+                    for hm, hu, _, _, hb in held:
+                        out += self._commit(cs, hm, hu, hb, True)
+                return out
+            return self._flush_held(cs) + self._commit(cs, m, u, k, forward)
+        if self.align == "first" and cs.s0 is None:
+            cs.s0, cs.u0 = 0, u
+            return self._commit(cs, m, u, 0, forward)
+        k = by_time
+        if self.by == "timestamp" and abs(t - self.expected_time_ns(k)) > tol:
+            cs.counts["unmatched"] += 1
+            cs.seen.add(u)
+            return [Rejected(m.camera, "unmatched", m)]
+        if cs.s0 is None:
+            cs.s0, cs.u0 = k, u
+        return self._commit(cs, m, u, k, forward)
+
+    def _flush_held(self, cs: _Cam) -> list[Assigned | Dropped | Rejected]:
+        # the held frames were a transient: they keep the sets their ids give
+        held, cs.held = cs.held, []
+        out: list[Assigned | Dropped | Rejected] = []
+        for hm, hu, hk, _, _ in held:
+            out += self._commit(cs, hm, hu, hk, True)
+        return out
+
+    def _commit(self, cs: _Cam, m: FrameMeta, u: int, k: int, forward: bool) -> list[Assigned | Dropped | Rejected]:
         cs.seen.add(u)
         if k < 0:
             cs.counts["early"] += 1
@@ -285,9 +303,10 @@ class Synchronizer:
         cs.counts["assigned"] += 1
         if m.status != "complete":
             cs.counts["incomplete"] += 1
-        if abs(t - self.expected_time_ns(k)) <= self.tolerance * self.period_fit_ns and (prev_last is None or u > prev_last):
+        t = float(m.host_timestamp_ns)
+        assert self._t0 is not None
+        if abs(t - self.expected_time_ns(k)) <= self.tolerance * self.period_fit_ns and forward:
             self._fit(k, t - self._t0)  # late arrivals would bias the timeline
-        self.set_times.setdefault(k, []).append(m.host_timestamp_ns)
         out: list[Assigned | Dropped | Rejected] = [Assigned(m.camera, k, m)]
         out += self._resolve(cs, m.camera, cs.max_set - self.reorder_window)
         return out
@@ -331,6 +350,8 @@ class Synchronizer:
             for m in sorted(self._pending, key=lambda m: m.host_timestamp_ns):
                 out += self._place(m)
             self._pending = []
+        for cs in self._cams.values():
+            out += self._flush_held(cs)
         top = max((cs.max_set for cs in self._cams.values()), default=-1) + 1
         n = top if n_sets is None else check_int(n_sets, name="n_sets", minimum=0)
         for c, cs in self._cams.items():

@@ -51,6 +51,7 @@ __all__ = [
     "TakeWriter",
     "TakeSummary",
     "frame_file_name",
+    "write_mask",
 ]
 
 TAKE_FORMAT = "studiocap-take/1"
@@ -458,6 +459,26 @@ def _atomic_write_bytes(path: Path, data: bytes, *, fsync: bool = False) -> None
     os.replace(tmp, path)
 
 
+def _remove_take_files(root: Path) -> None:
+    # Replacing a take: stale frame files would pass for frames of the new take (a new
+    # drop would show an old image), so remove the old take's own files, and only those.
+    for sub in ("images", "masks"):
+        d = root / sub
+        if d.is_dir():
+            for cam in d.iterdir():
+                if cam.is_dir():
+                    for f in cam.iterdir():
+                        if _frame_index(f.name) is not None or ".tmp" in f.name:
+                            f.unlink()
+    bg = root / "background"
+    if bg.is_dir():
+        for f in bg.iterdir():
+            if f.suffix.lower() in IMAGE_EXTS:
+                f.unlink()
+    for name in ("sync.csv", "sync.png", "take.toml"):
+        (root / name).unlink(missing_ok=True)
+
+
 def _toml_value(x: Any) -> Any:
     if isinstance(x, Mapping):
         return {str(k): _toml_value(v) for k, v in x.items()}
@@ -468,6 +489,46 @@ def _toml_value(x: Any) -> Any:
     if isinstance(x, np.ndarray):
         return x.tolist()
     return x
+
+
+def write_mask(take: Take, cam: str, frame: int, mask: Any) -> Path:
+    """Write (or replace) the silhouette of ``cam`` at ``frame`` in an existing take.
+
+    For adding masks to a take after the fact (background subtraction over a recorded
+    take); :meth:`TakeWriter.write_mask` is the same for a take being written.
+
+    Parameters
+    ----------
+    take : Take
+    cam : str
+    frame : int
+        In ``0 .. take.frames - 1``.
+    mask : (h, w) bool or uint8
+        > 127 (uint8) or True is person; ``(h, w)`` must match the rig's camera size.
+
+    Returns
+    -------
+    pathlib.Path
+        ``masks/<cam>/<frame>.png``, written atomically (temporary file renamed).
+    """
+    if not isinstance(take, Take):
+        raise TypeError(f"take must be a Take, got {type(take).__name__}")
+    take._check_cam(cam)
+    frame = take._check_frame(frame)
+    w, h = take.rig[cam].size
+    m = check_image_mask(mask, name="mask", shape=(h, w))
+    d = take.path / "masks" / cam
+    d.mkdir(parents=True, exist_ok=True)
+    path = d / frame_file_name(frame, ".png")
+    _atomic_write_bytes(path, _encode_mask(m))
+    return path
+
+
+def _encode_mask(m: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", m.astype(np.uint8) * 255, [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    if not ok:  # pragma: no cover - cv2 encodes any (h, w) uint8
+        raise TakeError("cannot encode a mask")
+    return buf.tobytes()
 
 
 class TakeWriter:
@@ -551,8 +612,10 @@ class TakeWriter:
         self.fsync = bool(fsync)
         self.metadata = dict(metadata or {})
         self.path = Path(os.fspath(path))
-        if (self.path / "take.toml").exists() and not overwrite:
-            raise TakeError(f"{self.path}: a take already exists there (replace it with overwrite=True, or --overwrite)")
+        if (self.path / "take.toml").exists():
+            if not overwrite:
+                raise TakeError(f"{self.path}: a take already exists there (replace it with overwrite=True, or --overwrite)")
+            _remove_take_files(self.path)
         for c in self.cameras:
             (self.path / "images" / c).mkdir(parents=True, exist_ok=True)
         write_rig(rig, self.path / "rig.toml")
@@ -678,9 +741,8 @@ class TakeWriter:
         m = check_image_mask(mask, name="mask", shape=(h, w))
         d = self.path / "masks" / cam
         d.mkdir(parents=True, exist_ok=True)
-        ok, buf = cv2.imencode(".png", m.astype(np.uint8) * 255, [cv2.IMWRITE_PNG_COMPRESSION, 3])
         path = d / frame_file_name(frame, ".png")
-        _atomic_write_bytes(path, buf.tobytes(), fsync=self.fsync)
+        _atomic_write_bytes(path, _encode_mask(m), fsync=self.fsync)
         return path
 
     def write_background(self, cam: str, rgb: Any) -> Path:

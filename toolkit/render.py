@@ -29,14 +29,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import cv2
 import numpy as np
 
 from .camera import Camera
-from .checks import check_mesh, check_nonnegative, check_vertex_values
+from .checks import check_mesh, check_nonnegative, check_positive, check_vertex_values
 
-try:  # the rasterizer's inner loop; see _fill_triangles
+try:  # compiles the rasterizer's inner loop; see _fill_triangles
     import numba
-except ImportError:  # pragma: no cover - numba is a dependency, but fail at use, not import
+except ImportError:  # pragma: no cover - then the numpy fill, slower
     numba = None
 
 __all__ = [
@@ -107,7 +108,7 @@ def _crop_box(V: np.ndarray, camera: Camera, margin_px: float) -> tuple[int, int
     """
     if len(V) == 0:
         return (0, 0, 0, 0)
-    if np.any(camera.depth(V) <= 0):
+    if np.any(V @ camera.R[2] + camera.t[2] <= 0):
         return None
     uv = camera.project(V)
     if not np.all(np.isfinite(uv)):
@@ -125,8 +126,9 @@ class SilhouetteRenderer:
     """Ray-cast silhouettes (and depth) of meshes in a fixed set of cameras.
 
     Holds each camera's pixel rays (origin and unit direction, float32, distortion
-    undone), computed once; :meth:`render` builds one Open3D scene per mesh and casts
-    only the rays inside the box of the projected vertices (plus ``margin_px``).
+    undone), computed once; :meth:`render` builds one Open3D scene per mesh and casts,
+    for all cameras in one call, only the rays inside the box of the projected vertices
+    (plus ``margin_px``), or with ``band_px`` only those near the outline.
 
     Parameters
     ----------
@@ -140,8 +142,16 @@ class SilhouetteRenderer:
     margin_px : float, default 2.0
         Margin of the crop [px], >= 0.
     precompute : bool, default True
-        Undistort every pixel's ray once here. False computes only the rays inside
-        each call's crop box, at each call: for one-shot renders.
+        Undistort every pixel's ray once here. False computes only the rays needed,
+        at each call: for one-shot renders.
+    band_px : float or None, default None
+        Silhouettes only (not depth). If set, rasterize first
+        (:func:`rasterize_silhouette`) and cast rays only at pixels within ``band_px``
+        of the rasterized outline; pixels farther inside are taken as hits, farther
+        outside as misses. Exact when straight and curved (distorted) triangle edges
+        differ by less than ``band_px`` (always, for body meshes: they differ by
+        hundredths of a pixel) and about 10x fewer rays; cameras with a vertex at or
+        behind their plane fall back to the full cast. Must be > 0.
 
     Notes
     -----
@@ -152,11 +162,18 @@ class SilhouetteRenderer:
     """
 
     def __init__(
-        self, cameras: Sequence[Camera], *, crop: bool = True, margin_px: float = 2.0, precompute: bool = True
+        self,
+        cameras: Sequence[Camera],
+        *,
+        crop: bool = True,
+        margin_px: float = 2.0,
+        precompute: bool = True,
+        band_px: float | None = None,
     ) -> None:
         self._cameras = _check_cameras(cameras)
         self._crop = bool(crop)
         self._margin = check_nonnegative(margin_px, name="margin_px")
+        self._band = None if band_px is None else check_positive(band_px, name="band_px")
         self._rays: list[np.ndarray] | None = None
         self._cos: list[np.ndarray] | None = None
         if precompute:
@@ -168,12 +185,6 @@ class SilhouetteRenderer:
                 self._rays.append(rays)
                 self._cos.append(cos)
 
-    def _box_rays(self, k: int, box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
-        u0, u1, v0, v1 = box
-        if self._rays is None or self._cos is None:
-            return _pixel_rays(self._cameras[k], box)
-        return self._rays[k][v0:v1, u0:u1], self._cos[k][v0:v1, u0:u1]
-
     @property
     def cameras(self) -> tuple[Camera, ...]:
         return self._cameras
@@ -181,45 +192,84 @@ class SilhouetteRenderer:
     def __len__(self) -> int:
         return len(self._cameras)
 
-    def _boxes(self, V: np.ndarray) -> list[tuple[int, int, int, int]]:
-        boxes = []
-        for cam in self._cameras:
-            box = _crop_box(V, cam, self._margin) if self._crop else None
-            boxes.append((0, cam.width, 0, cam.height) if box is None else box)
-        return boxes
+    def _box_rays(self, k: int, box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+        u0, u1, v0, v1 = box
+        if self._rays is None or self._cos is None:
+            return _pixel_rays(self._cameras[k], box)
+        return self._rays[k][v0:v1, u0:u1], self._cos[k][v0:v1, u0:u1]
+
+    def _index_rays(self, k: int, idx: np.ndarray) -> np.ndarray:
+        """Rays ``(len(idx), 6)`` float32 of the pixels with row-major indices ``idx``."""
+        cam = self._cameras[k]
+        if self._rays is not None:
+            return self._rays[k].reshape(-1, 6)[idx]
+        v, u = np.divmod(idx, cam.width)
+        o, d = cam.rays(np.stack([u, v], axis=1).astype(np.float64))
+        return np.hstack([o, d]).astype(np.float32)
+
+    def _band_plan(self, V: np.ndarray, F: np.ndarray, k: int, out: np.ndarray) -> np.ndarray:
+        """Fill ``out`` with the raster's sure hits; return the pixel indices to cast."""
+        cam = self._cameras[k]
+        raster = _rasterize(V, F, cam, False).view(np.uint8)
+        r = int(np.ceil(self._band))
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        box = _crop_box(V, cam, self._margin + r + 1) or (0, cam.width, 0, cam.height)
+        u0, u1, v0, v1 = box
+        if u1 <= u0 or v1 <= v0:
+            return np.zeros(0, dtype=np.int64)
+        roi = np.ascontiguousarray(raster[v0:v1, u0:u1])
+        # the image border is no boundary: erosion pads with 1s, dilation with 0s
+        sure = cv2.erode(roi, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=1)
+        near = cv2.dilate(roi, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        out[v0:v1, u0:u1] = sure.view(bool)
+        vb, ub = np.nonzero(near != sure)
+        return (vb + v0) * cam.width + (ub + u0)
 
     def _cast(self, V: Any, F: Any, *, depth: bool) -> list[np.ndarray]:
         V, F = check_mesh(V, F, allow_empty=True)
         o3d = _o3d()
-        boxes = self._boxes(V)
         out = [
             np.full((c.height, c.width), np.inf) if depth else np.zeros((c.height, c.width), dtype=bool)
             for c in self._cameras
         ]
-        counts = [(u1 - u0) * (v1 - v0) if len(F) else 0 for (u0, u1, v0, v1) in boxes]
-        total = sum(counts)
+        if len(F) == 0:
+            return out
+        # per camera: ("box", box, cos) or ("idx", flat pixel indices); rays in `chunks`
+        plans: list[tuple] = []
+        chunks: list[np.ndarray] = []
+        for k, cam in enumerate(self._cameras):
+            box = _crop_box(V, cam, self._margin) if self._crop else None
+            if not depth and self._band is not None and np.all(V @ cam.R[2] + cam.t[2] > 0):
+                idx = self._band_plan(V, F, k, out[k])
+                plans.append(("idx", idx))
+                chunks.append(self._index_rays(k, idx))
+                continue
+            u0, u1, v0, v1 = (0, cam.width, 0, cam.height) if box is None else box
+            if u1 <= u0 or v1 <= v0:
+                plans.append(("none",))
+                continue
+            r, cos = self._box_rays(k, (u0, u1, v0, v1))
+            plans.append(("box", (u0, u1, v0, v1), cos))
+            chunks.append(r.reshape(-1, 6))
+        total = sum(len(c) for c in chunks)
         if total == 0:
             return out
         # one cast for all cameras: one scene build, one parallel job
-        rays = np.empty((total, 6), dtype=np.float32)
-        coss = []
-        at = 0
-        for k, (box, n) in enumerate(zip(boxes, counts)):
-            if n:
-                r, cos = self._box_rays(k, box)
-                rays[at : at + n].reshape(r.shape)[...] = r
-                coss.append(cos)
-                at += n
-            else:
-                coss.append(None)
+        rays = np.concatenate(chunks) if len(chunks) > 1 else np.ascontiguousarray(chunks[0])
         scene = _scene(V, F)
         T = o3d.core.Tensor.from_numpy(rays)
         hits = scene.cast_rays(T)["t_hit"].numpy() if depth else scene.test_occlusions(T).numpy()
         at = 0
-        for img, cos, (u0, u1, v0, v1), n in zip(out, coss, boxes, counts):
-            if n:
+        for img, plan in zip(out, plans):
+            if plan[0] == "box":
+                (u0, u1, v0, v1), cos = plan[1], plan[2]
+                n = (u1 - u0) * (v1 - v0)
                 block = hits[at : at + n].reshape(v1 - v0, u1 - u0)
                 img[v0:v1, u0:u1] = block * cos if depth else block
+                at += n
+            elif plan[0] == "idx":
+                n = len(plan[1])
+                img.reshape(-1)[plan[1]] = hits[at : at + n]
                 at += n
         return out
 
@@ -241,7 +291,7 @@ class SilhouetteRenderer:
         return self._cast(V, F, depth=False)
 
     def render_depth(self, V: Any, F: Any) -> list[np.ndarray]:
-        """Depth maps of the mesh in every camera; see :func:`render_depth`."""
+        """Depth maps of the mesh in every camera; see :func:`render_depth` (``band_px`` does not apply)."""
         return self._cast(V, F, depth=True)
 
     def rasterize(self, V: Any, F: Any, *, cull_back_faces: bool = False) -> list[np.ndarray]:
@@ -339,86 +389,144 @@ def vertex_visibility(
     vis = np.zeros((len(cams), len(V)), dtype=bool)
     if len(V) == 0 or not cams:
         return vis
-    o3d = _o3d()
-    scene = _scene(V, F) if len(F) else None
+    chunks, where = [], []
     for i, cam in enumerate(cams):
-        ok = cam.depth(V) > 0
+        ok = V @ cam.R[2] + cam.t[2] > 0
         uv = cam.project(V)
         with np.errstate(invalid="ignore"):
             ok &= (uv[:, 0] >= -0.5) & (uv[:, 0] <= cam.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= cam.height - 0.5)
         to_v = V - cam.centre
-        dist = np.linalg.norm(to_v, axis=1)
         if N is not None:
             ok &= np.einsum("ij,ij->i", N, -to_v) > 0
-        idx = np.flatnonzero(ok & (dist > 0))
-        if scene is not None and idx.size:
-            d = to_v[idx] / dist[idx, None]
-            rays = np.hstack([np.broadcast_to(cam.centre, d.shape), d]).astype(np.float32)
-            t = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
-            ok[idx] = t >= dist[idx] * (1.0 - tol)
-        vis[i] = ok & (dist > 0)
+        vis[i] = ok
+        idx = np.flatnonzero(ok)
+        if len(F) and idx.size:
+            # direction = the full camera-to-vertex vector, so the vertex is at t = 1
+            # and one occlusion test with tfar = 1 - rel_tol serves every ray
+            r = np.empty((idx.size, 6), dtype=np.float32)
+            r[:, :3] = cam.centre
+            r[:, 3:] = to_v[idx]
+            chunks.append(r)
+            where.append((i, idx))
+    if chunks:
+        o3d = _o3d()
+        T = o3d.core.Tensor.from_numpy(np.concatenate(chunks))
+        blocked = _scene(V, F).test_occlusions(T, tnear=0.0, tfar=1.0 - min(tol, 1.0)).numpy()
+        at = 0
+        for i, idx in where:
+            vis[i, idx] = ~blocked[at : at + idx.size]
+            at += idx.size
     return vis
 
 
 # -- rasterizing ---------------------------------------------------------------------
 
-if numba is not None:
+def _fill_triangles_loop(uv: np.ndarray, z: np.ndarray, F: np.ndarray, mask: np.ndarray, front_only: bool) -> None:
+    """Set ``mask[v, u] = 1`` at the pixel centres inside the projected triangles.
 
-    @numba.njit(cache=True, nogil=True)
-    def _fill_triangles(uv: np.ndarray, z: np.ndarray, F: np.ndarray, mask: np.ndarray, front_only: bool) -> None:  # pragma: no cover - compiled
-        # Hand-written because OpenCV's fillPoly fills many polygons with the even-odd
-        # rule (overlapping triangles of a folded body cancel out) and rounds edges
-        # outwards by half a pixel; fillConvexPoly per triangle costs a Python call
-        # each. This samples pixel centres exactly as the ray caster does: a centre
-        # is lit iff it lies inside or on the edge of a projected triangle.
-        h, w = mask.shape
-        for k in range(F.shape[0]):
-            a, b, c = F[k, 0], F[k, 1], F[k, 2]
-            if not (z[a] > 0.0 and z[b] > 0.0 and z[c] > 0.0):
-                continue  # at or behind the camera plane: its projection is meaningless
-            x0, y0 = uv[a, 0], uv[a, 1]
-            x1, y1 = uv[b, 0], uv[b, 1]
-            x2, y2 = uv[c, 0], uv[c, 1]
-            area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
-            if not np.isfinite(area) or area == 0.0:
+    Compiled by numba (below); :func:`_fill_triangles_numpy` is the same arithmetic,
+    vectorized, for when numba is missing.
+    """
+    # Hand-written because OpenCV's fillPoly fills many polygons with the even-odd
+    # rule (overlapping triangles of a folded body cancel out) and rounds edges
+    # outwards by half a pixel; fillConvexPoly per triangle costs a Python call
+    # each. This samples pixel centres exactly as the ray caster does: a centre
+    # is lit iff it lies inside or on the edge of a projected triangle.
+    h, w = mask.shape
+    for k in range(F.shape[0]):
+        a, b, c = F[k, 0], F[k, 1], F[k, 2]
+        if not (z[a] > 0.0 and z[b] > 0.0 and z[c] > 0.0):
+            continue  # at or behind the camera plane: its projection is meaningless
+        x0, y0 = uv[a, 0], uv[a, 1]
+        x1, y1 = uv[b, 0], uv[b, 1]
+        x2, y2 = uv[c, 0], uv[c, 1]
+        area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+        if not np.isfinite(area) or area == 0.0:
+            continue
+        if front_only and area > 0.0:
+            # counter-clockwise seen from outside shows as area < 0 in the image
+            # (v grows downwards) when the outside faces the camera
+            continue
+        s = 1.0 if area > 0 else -1.0
+        xmin = max(np.ceil(min(x0, min(x1, x2))), 0.0)
+        xmax = min(np.floor(max(x0, max(x1, x2))), w - 1.0)
+        ymin = max(np.ceil(min(y0, min(y1, y2))), 0.0)
+        ymax = min(np.floor(max(y0, max(y1, y2))), h - 1.0)
+        if xmin > xmax or ymin > ymax:
+            continue
+        for yi in range(int(ymin), int(ymax) + 1):
+            y = float(yi)
+            # each edge function is linear in x: find the lit span of this row
+            lo = xmin
+            hi = xmax
+            empty = False
+            for e in range(3):
+                if e == 0:
+                    ax, ay, bx, by = x0, y0, x1, y1
+                elif e == 1:
+                    ax, ay, bx, by = x1, y1, x2, y2
+                else:
+                    ax, ay, bx, by = x2, y2, x0, y0
+                # s * ((bx - ax) * (y - ay) - (by - ay) * (x - ax)) >= 0
+                coef = -s * (by - ay)
+                const = s * ((bx - ax) * (y - ay) + (by - ay) * ax)
+                if coef > 0:
+                    lo = max(lo, np.ceil(-const / coef - 1e-9))
+                elif coef < 0:
+                    hi = min(hi, np.floor(-const / coef + 1e-9))
+                elif const < 0:
+                    empty = True
+            if empty or lo > hi:
                 continue
-            if front_only and area > 0.0:
-                # counter-clockwise seen from outside shows as area < 0 in the image
-                # (v grows downwards) when the outside faces the camera
-                continue
-            s = 1.0 if area > 0 else -1.0
-            xmin = max(np.ceil(min(x0, min(x1, x2))), 0.0)
-            xmax = min(np.floor(max(x0, max(x1, x2))), w - 1.0)
-            ymin = max(np.ceil(min(y0, min(y1, y2))), 0.0)
-            ymax = min(np.floor(max(y0, max(y1, y2))), h - 1.0)
-            if xmin > xmax or ymin > ymax:
-                continue
-            for yi in range(int(ymin), int(ymax) + 1):
-                y = float(yi)
-                # each edge function is linear in x: find the lit span of this row
-                lo = xmin
-                hi = xmax
-                empty = False
-                for e in range(3):
-                    if e == 0:
-                        ax, ay, bx, by = x0, y0, x1, y1
-                    elif e == 1:
-                        ax, ay, bx, by = x1, y1, x2, y2
-                    else:
-                        ax, ay, bx, by = x2, y2, x0, y0
-                    # s * ((bx - ax) * (y - ay) - (by - ay) * (x - ax)) >= 0
-                    coef = -s * (by - ay)
-                    const = s * ((bx - ax) * (y - ay) + (by - ay) * ax)
-                    if coef > 0:
-                        lo = max(lo, np.ceil(-const / coef - 1e-9))
-                    elif coef < 0:
-                        hi = min(hi, np.floor(-const / coef + 1e-9))
-                    elif const < 0:
-                        empty = True
-                if empty or lo > hi:
-                    continue
-                for xi in range(int(lo), int(hi) + 1):
-                    mask[yi, xi] = 1
+            for xi in range(int(lo), int(hi) + 1):
+                mask[yi, xi] = 1
+
+
+def _fill_triangles_numpy(uv: np.ndarray, z: np.ndarray, F: np.ndarray, mask: np.ndarray, front_only: bool) -> None:
+    """:func:`_fill_triangles_loop` vectorized over triangles, rows and spans (no numba)."""
+    h, w = mask.shape
+    P = uv[F]  # (m, 3, 2)
+    x0, y0, x1, y1, x2, y2 = P[:, 0, 0], P[:, 0, 1], P[:, 1, 0], P[:, 1, 1], P[:, 2, 0], P[:, 2, 1]
+    with np.errstate(invalid="ignore", over="ignore"):
+        area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+        ok = (z[F] > 0).all(axis=1) & np.isfinite(area) & (area != 0)
+        if front_only:
+            ok &= area < 0
+        xs, ys = P[ok, :, 0], P[ok, :, 1]
+        xmin = np.maximum(np.ceil(xs.min(axis=1)), 0.0)
+        xmax = np.minimum(np.floor(xs.max(axis=1)), w - 1.0)
+        ymin = np.maximum(np.ceil(ys.min(axis=1)), 0.0)
+        ymax = np.minimum(np.floor(ys.max(axis=1)), h - 1.0)
+    keep = (xmin <= xmax) & (ymin <= ymax)
+    xs, ys, xmin, xmax, ymin = xs[keep], ys[keep], xmin[keep], xmax[keep], ymin[keep]
+    sgn = np.where(area[ok][keep] > 0, 1.0, -1.0)
+    nrows = (np.minimum(np.floor(ys.max(axis=1)), h - 1.0) - ymin + 1).astype(np.int64)
+    tri = np.repeat(np.arange(len(nrows)), nrows)
+    first = np.repeat(np.cumsum(nrows) - nrows, nrows)
+    y = ymin[tri] + (np.arange(tri.size) - first)
+    lo, hi = xmin[tri], xmax[tri]
+    empty = np.zeros(tri.size, dtype=bool)
+    s = sgn[tri]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for a, b in ((0, 1), (1, 2), (2, 0)):
+            ax, ay, bx, by = xs[tri, a], ys[tri, a], xs[tri, b], ys[tri, b]
+            coef = -s * (by - ay)
+            const = s * ((bx - ax) * (y - ay) + (by - ay) * ax)
+            lo = np.where(coef > 0, np.maximum(lo, np.ceil(-const / coef - 1e-9)), lo)
+            hi = np.where(coef < 0, np.minimum(hi, np.floor(-const / coef + 1e-9)), hi)
+            empty |= (coef == 0) & (const < 0)
+    good = ~empty & (lo <= hi)
+    y, lo, hi = y[good].astype(np.int64), lo[good].astype(np.int64), hi[good].astype(np.int64)
+    length = hi - lo + 1
+    row = np.repeat(y, length)
+    col = np.repeat(lo, length) + (np.arange(int(length.sum())) - np.repeat(np.cumsum(length) - length, length))
+    mask[row, col] = 1
+
+
+# The compiled fill; without numba the vectorized one (same pixels, several times slower).
+_fill_triangles = (
+    numba.njit(cache=True, nogil=True)(_fill_triangles_loop) if numba is not None else _fill_triangles_numpy
+)
 
 
 def rasterize_silhouette(V: Any, F: Any, camera: Camera, *, cull_back_faces: bool = False) -> np.ndarray:
@@ -450,10 +558,10 @@ def rasterize_silhouette(V: Any, F: Any, camera: Camera, *, cull_back_faces: boo
     (h, w) bool
         True where a pixel centre lies in a projected triangle (edges included).
 
-    Raises
-    ------
-    ImportError
-        Without numba, which compiles the fill loop.
+    Notes
+    -----
+    The fill loop is compiled with numba; without numba a vectorized numpy version
+    fills the same pixels, several times slower.
     """
     V, F = check_mesh(V, F, allow_empty=True)
     return _rasterize(V, F, _check_camera(camera), bool(cull_back_faces))
@@ -461,8 +569,6 @@ def rasterize_silhouette(V: Any, F: Any, camera: Camera, *, cull_back_faces: boo
 
 def _rasterize(V: np.ndarray, F: np.ndarray, cam: Camera, cull: bool) -> np.ndarray:
     """:func:`rasterize_silhouette` on checked input."""
-    if numba is None:  # pragma: no cover
-        raise ImportError("rasterize_silhouette needs numba: pip install numba (or use render_silhouette)")
     mask = np.zeros((cam.height, cam.width), dtype=np.uint8)
     if len(F) == 0:
         return mask.view(bool)

@@ -90,7 +90,7 @@ class SceneRender(NamedTuple):
 
     Attributes
     ----------
-    radiance : (h, w, 3) float64
+    radiance : (h, w, 3) float32
         Scene colour on the 0..255 scale (reference colour space, before any camera
         response, noise or quantization).
     mask : (h, w) bool
@@ -263,13 +263,14 @@ def sensor_image(
 
 
 class _CameraCache(NamedTuple):
-    rays: np.ndarray  # (h*w, 6) float32
-    bg_radiance: np.ndarray  # (h*w, 3) float64, lit
-    bg_albedo_ambient: np.ndarray  # (h*w, 3) float64: radiance if the point were in shadow
+    # float32 throughout: about 50 MB per 1004 x 1004 camera
+    origin: np.ndarray  # (3,) float32, the camera centre
+    dirs: np.ndarray  # (h*w, 3) float32, unit ray directions
+    bg_radiance: np.ndarray  # (h*w, 3) float32, lit
+    bg_ambient: np.ndarray  # (h*w, 3) float32: radiance if the point were in shadow
     bg_t: np.ndarray  # (h*w,) float32, inf where nothing
-    bg_points: np.ndarray  # (h*w, 3) float32
-    bg_light: np.ndarray  # (h*w, 3) float32: points in light coordinates (e1, e2, l)
-    bg_lit_possible: np.ndarray  # (h*w,) bool: n . l > 0 and hit
+    bg_light: np.ndarray  # (h*w, 3) float32: hit points in light coordinates (e1, e2, l)
+    bg_lit_possible: np.ndarray  # (h*w,) bool: hit and n . l > 0
 
 
 class StudioRenderer:
@@ -342,15 +343,16 @@ class StudioRenderer:
             lit_possible[ok] = n @ l_dir > 0
             self._cache.append(
                 _CameraCache(
-                    rays=rays,
-                    bg_radiance=rad,
-                    bg_albedo_ambient=255.0 * alb * self.light.ambient,
+                    origin=rays[0, :3].copy(),
+                    dirs=rays[:, 3:].copy(),
+                    bg_radiance=rad.astype(np.float32),
+                    bg_ambient=(255.0 * self.light.ambient * alb).astype(np.float32),
                     bg_t=t.astype(np.float32),
-                    bg_points=P,
                     bg_light=P @ self._light_frame.T,
                     bg_lit_possible=lit_possible,
                 )
             )
+            del rays, P, alb, rad
 
     def __len__(self) -> int:
         return len(self.cameras)
@@ -368,7 +370,7 @@ class StudioRenderer:
         return int(camera)
 
     def clean_plate(self, camera: int | str) -> np.ndarray:
-        """The empty studio seen by ``camera``: ``(h, w, 3)`` float64 radiance (0..255)."""
+        """The empty studio seen by ``camera``: ``(h, w, 3)`` float32 radiance (0..255)."""
         i = self._index(camera)
         c = self.cameras[i]
         return self._cache[i].bg_radiance.reshape(c.height, c.width, 3).copy()
@@ -445,24 +447,27 @@ class StudioRenderer:
                 ci = np.flatnonzero(cand)
                 if len(ci):
                     sr = np.empty((len(ci), 6), np.float32)
-                    sr[:, :3] = cc.bg_points[ci]
+                    sr[:, :3] = cc.origin + cc.bg_t[ci, None] * cc.dirs[ci]
                     sr[:, 3:] = l_dir
                     occ = scene.test_occlusions(o3d.core.Tensor(sr), tnear=float(self.shadow_offset_m)).numpy()
-                    rad[ci[occ]] = cc.bg_albedo_ambient[ci[occ]]
+                    rad[ci[occ]] = cc.bg_ambient[ci[occ]]
             # primary rays against the mesh, only inside its projected bounding box
             sel = _bbox_pixels(cam, V)
             mask = np.zeros(h * w, bool)
             depth = np.full(h * w, np.inf)
             if len(sel):
-                hit = scene.cast_rays(o3d.core.Tensor(cc.rays[sel]))
+                rays = np.empty((len(sel), 6), np.float32)
+                rays[:, :3] = cc.origin
+                rays[:, 3:] = cc.dirs[sel]
+                hit = scene.cast_rays(o3d.core.Tensor(rays))
                 t = hit["t_hit"].numpy()
                 ok = np.isfinite(t) & (t < cc.bg_t[sel])
                 pix = sel[ok]
                 if len(pix):
                     fid = hit["primitive_ids"].numpy()[ok].astype(np.int64)
                     buv = hit["primitive_uvs"].numpy()[ok].astype(np.float64)
-                    d = cc.rays[pix, 3:].astype(np.float64)
-                    P = cc.rays[pix, :3].astype(np.float64) + t[ok, None].astype(np.float64) * d
+                    d = rays[ok, 3:].astype(np.float64)
+                    P = cc.origin.astype(np.float64) + t[ok, None].astype(np.float64) * d
                     n = barycentric_interpolate(N, F, fid, buv)
                     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
                     gn = hit["primitive_normals"].numpy()[ok].astype(np.float64)

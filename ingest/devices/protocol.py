@@ -65,8 +65,8 @@ class BackendUnavailable(ValueError):
     """A back-end whose system or Python dependency is missing; the message says what to install."""
 
 
-class TriggerNotSupported(RuntimeError):
-    """``trigger()`` on a device (or in a mode) that has no software trigger."""
+class TriggerNotSupported(ValueError):
+    """``trigger()`` on a device (or in a mode) that has no software trigger (a user's request the device cannot honour)."""
 
 
 def check_frame_id(frame_id: int, style: str, *, name: str = "frame_id") -> int:

@@ -132,6 +132,7 @@ class TriggerLine:
         self.period_ns = None if period_s is None else int(round(check_positive(period_s, name="period_s") * 1e9))
         self._t0: int | None = None
         self._pulses: list[int] = []
+        self._listeners: list[Any] = []
         self._lock = threading.Lock()
 
     def start(self) -> None:
@@ -150,6 +151,8 @@ class TriggerLine:
         t = self.clock.now_ns()
         with self._lock:
             self._pulses.append(t)
+        for cam in list(self._listeners):  # wake cameras waiting on a real clock
+            cam._notify()
         return t
 
     def first_index_after(self, t_ns: int) -> int:
@@ -467,10 +470,17 @@ class SimulatedCamera:
         self.n_buffers = check_int(n_buffers, name="n_buffers", minimum=1)
         self.max_frames = None if max_frames is None else check_int(max_frames, name="max_frames", minimum=0)
         self._lock = threading.RLock()
+        self._cond = threading.Condition(self._lock)
+        if trigger_line is not None:
+            trigger_line._listeners.append(self)
         self._pool: BufferPool | None = None
         self._open = False
         self._running = False
         self._reset_stream()
+
+    def _notify(self) -> None:
+        with self._cond:
+            self._cond.notify_all()
 
     def _reset_stream(self) -> None:
         self._index = 0  # next exposure index
@@ -541,8 +551,9 @@ class SimulatedCamera:
             raise TriggerNotSupported(f"{self.name}: trigger() needs trigger_mode='software', the camera is in {self.trigger_mode!r}")
         if not self._running:
             raise RuntimeError(f"{self.name}: start() the stream before trigger()")
-        with self._lock:
+        with self._cond:
             self._sw_triggers.append(self.clock.now_ns())
+            self._cond.notify_all()
 
     def try_fetch(self) -> Frame | None:
         """The next frame that has arrived, or None."""
@@ -562,17 +573,23 @@ class SimulatedCamera:
         if not self._running:
             raise RuntimeError(f"{self.name}: start() the stream before fetch()")
         deadline = self.clock.now_ns() + int(round(timeout_s * 1e9))
+        virtual = isinstance(self.clock, VirtualClock)
         while True:
-            with self._lock:
+            with self._cond:
                 now = self.clock.now_ns()
                 self._pump(now)
                 if self._ready:
                     return self._ready.popleft()
                 nxt = self._peek()
                 due = None if nxt is None else nxt.arrival_ns
-            if now >= deadline:
-                raise TimeoutError(f"{self.name}: no frame within {timeout_s:g} s")
-            self.clock.sleep_until(deadline if due is None else min(max(due, now), deadline))
+                if now >= deadline:
+                    raise TimeoutError(f"{self.name}: no frame within {timeout_s:g} s")
+                until = deadline if due is None else min(max(due, now), deadline)
+                if not virtual:
+                    # a real clock: wait, but wake for a trigger arriving meanwhile
+                    self._cond.wait((until - now) / 1e9)
+                    continue
+            self.clock.sleep_until(until)
 
     # -- the schedule -------------------------------------------------------------
     def _exposure_time(self) -> int | None:

@@ -1,18 +1,88 @@
-"""``studiocap calibrate``: not yet available (placeholder until its issue lands)."""
+"""``studiocap calibrate IMAGES --board board.toml --out rig.toml``: a rig from board footage.
+
+IMAGES holds one folder per camera (``IMAGES/<cam>/...`` images, or ``IMAGES/<cam>.mp4``)
+of the board seen by the synchronized cameras; the n-th file of every camera is the
+same instant (FORMATS.md). Progress goes to the terminal (stderr); the rig is written
+to ``--out`` and a report folder (``index.html``, PNGs, ``summary.json``) next to it.
+"""
 
 from __future__ import annotations
 
 import argparse
-
-from ._common import not_yet_available
+import sys
+from pathlib import Path
 
 __all__ = ["add_parser", "run"]
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("calibrate", help="(not yet available)", description="Not yet available.")
+    p = sub.add_parser(
+        "calibrate",
+        help="calibrate a rig (intrinsics, extrinsics, colour) from board footage",
+        description="Calibrate a camera rig from synchronized footage of a chessboard or ChArUco board: "
+        "per-camera intrinsics, all cameras in one world frame (+Z up, metres, floor at z = 0) and a colour "
+        "transform per camera into the reference camera's colours.",
+    )
+    p.add_argument("images", metavar="IMAGES", help="folder with IMAGES/<cam>/ image folders or IMAGES/<cam>.mp4 videos")
+    p.add_argument("--board", required=True, metavar="BOARD_TOML", help="the board description (board.toml)")
+    p.add_argument("--out", required=True, metavar="RIG_TOML", help="where to write the rig (rig.toml)")
+    p.add_argument("--report", metavar="DIR", help="report folder (default: <out stem>_report next to the rig)")
+    p.add_argument("--no-report", action="store_true", help="write no report")
+    p.add_argument("--reference", metavar="CAM", help="reference camera (default: the first): +X and colour reference")
+    p.add_argument("--floor-frame", type=int, metavar="N",
+                   help="define the world frame by the board lying on the floor in frame N "
+                        "(default: the floor plane of all boards lying flat)")
+    p.add_argument("--intrinsics", metavar="RIG_TOML", help="lock the intrinsics of the cameras found in this rig file")
+    p.add_argument("--fix-k3", action="store_true", help="hold the distortion coefficient k3 at 0")
+    p.add_argument("--no-colour", action="store_true", help="skip the colour calibration")
+    p.add_argument("--easymocap", metavar="DIR", help="also write EasyMocap intri.yml / extri.yml into DIR")
+    p.add_argument("--workers", type=int, default=None, metavar="N", help="threads for detection (default 2)")
+    p.add_argument("--quiet", action="store_true", help="print only errors")
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    return not_yet_available(args)
+    from calib.boards import read_board
+    from calib.easymocap import write_easymocap
+    from calib.pipeline import calibrate_images
+    from calib.report import write_report
+    from toolkit.camera import read_rig, write_rig
+
+    def say(line: str) -> None:
+        if not args.quiet:
+            print(line, file=sys.stderr, flush=True)
+
+    board = read_board(args.board)
+    out = Path(args.out)
+    if not out.parent.is_dir():
+        raise ValueError(f"{out}: the folder {out.parent} does not exist")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    known = None
+    if args.intrinsics:
+        from calib.detect import list_camera_sources
+
+        present = set(list_camera_sources(args.images))
+        known = {c.name: c for c in read_rig(args.intrinsics) if c.name in present}
+        if not known:
+            raise ValueError(f"{args.intrinsics}: names none of the cameras in {args.images}")
+    opts: dict = {"fix_k3": args.fix_k3}
+    if args.reference:
+        opts["reference"] = args.reference
+    if args.floor_frame is not None:
+        opts["world"] = ("board", args.floor_frame)
+    if known:
+        opts["known"] = known
+    result = calibrate_images(args.images, board, colour=not args.no_colour, workers=args.workers, progress=say, **opts)
+    write_rig(result.rig, out)
+    say(f"wrote {out} ({len(result.rig)} cameras, RMS {result.rig.error_px:.3f} px)")
+    if args.easymocap:
+        pi, pe = write_easymocap(result.rig, args.easymocap)
+        say(f"wrote {pi} and {pe}")
+    if not args.no_report:
+        folder = Path(args.report) if args.report else out.with_name(out.stem + "_report")
+        index = write_report(folder, result.calibration, result.colour)
+        say(f"wrote the report {index}")
+    t = result.timings_s
+    say(f"time: detection {t['detect']:.1f} s, solve {t['solve']:.1f} s, colour {t['colour']:.1f} s")
+    return 0

@@ -30,7 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "v4l2:/dev/videoN[,...] | files:DIR")
     p.add_argument("--out", required=True, metavar="TAKE", help="take folder to write")
     p.add_argument("--seconds", required=True, type=float, metavar="S", help="length of the take [s]")
-    p.add_argument("--fps", type=float, default=None, metavar="F", help="frame rate [1/s] (default: 25, or the device's)")
+    p.add_argument("--fps", type=float, default=None, metavar="F", help="frame rate [1/s] (default: the device's; sim 25)")
     p.add_argument("--size", type=parse_size, default=None, metavar="WxH", help="image size [px] (default: the device's; sim 1004x1004)")
     p.add_argument("--rig", default=None, metavar="RIG_TOML", help="the studio's rig.toml (default: a placeholder rig)")
     p.add_argument("--format", choices=("jpg", "png"), default="jpg",
@@ -55,9 +55,8 @@ def run(args: argparse.Namespace) -> int:
     if args.fps is not None and not args.fps > 0:
         raise ValueError(f"--fps must be > 0, got {args.fps}")
     rig = read_rig(args.rig) if args.rig else None
-    devices = open_source(args.source, fps=args.fps, size=args.size)
-    fps = args.fps or getattr(devices[0], "fps", None) or 25.0
-    r = record(devices, args.out, seconds=args.seconds, fps=float(fps), rig=rig, by=args.sync, tolerance=args.tolerance,
+    devices = open_source(args.source, fps=args.fps, size=args.size, software_trigger=args.software_trigger)
+    r = record(devices, args.out, seconds=args.seconds, fps=args.fps, rig=rig, by=args.sync, tolerance=args.tolerance,
                image_ext="." + args.format, jpeg_quality=args.quality, n_writers=args.writers,
                software_trigger=args.software_trigger, overwrite=args.overwrite, progress=not args.quiet)
     dropped = sum(r.dropped.values())

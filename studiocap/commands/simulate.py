@@ -14,6 +14,16 @@ from ._common import parse_size
 __all__ = ["add_parser", "run"]
 
 
+def _floats5(text: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != 5:
+        raise argparse.ArgumentTypeError(f"distortion must be 5 comma-separated numbers k1,k2,p1,p2,k3, got {text!r}")
+    return vals
+
+
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     from studiocap.simulate.motion import MOTIONS
 
@@ -31,6 +41,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="image size of every camera (default 512x512; the paper's studio: 1004x1004)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of every random choice (default 0)")
     p.add_argument("--cameras", type=int, default=8, metavar="N", help="number of cameras (default 8)")
+    p.add_argument("--fov", type=float, default=52.0, metavar="DEG",
+                   help="horizontal field of view of the cameras [deg] (default 52)")
+    p.add_argument("--distortion", type=_floats5, default=None, metavar="K1,K2,P1,P2,K3",
+                   help="OpenCV distortion of the cameras (default -0.08,0.02,0,0,0; 0,0,0,0,0 for none)")
     p.add_argument("--motion", choices=MOTIONS, default="both",
                    help="what follows the initialization pose: a walk with a turn, Tai Chi, both (default), still")
     p.add_argument("--fps", type=float, default=25.0, help="frame rate [1/s] (default 25)")
@@ -60,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
     if args.cameras < 1:
         raise ValueError(f"--cameras must be >= 1, got {args.cameras}")
     s = simulate_session(
-        args.out, n_frames=args.frames, size=args.size, seed=args.seed, n_cameras=args.cameras, motion=args.motion,
+        args.out, n_frames=args.frames, size=args.size, seed=args.seed, n_cameras=args.cameras, fov_deg=args.fov,
+        distortion=args.distortion, motion=args.motion,
         fps=args.fps, init_frames=args.init_frames, resolution=args.resolution, noise_sigma=args.noise,
         color_strength=args.color_strength, detail=not args.no_detail, calibration_frames=args.calibration_frames,
         board=args.board, overwrite=args.overwrite, progress=not args.quiet,

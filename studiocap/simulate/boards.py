@@ -117,7 +117,7 @@ def board_poses(
       cameras share views and boards near the edges are partly out of some views;
     - close to a camera (``close_fraction``): 1.6 to 2.8 m in front of a random camera
       on the ray through a random pixel (up to 10 % beyond the image border, so some
-      views are partial), tilted by up to +-35 deg: these fill the image and pin down
+      views are partial), tilted by up to +-50 deg: these fill the image and pin down
       the intrinsics, as an operator walking the board up to each camera does;
     - on the floor (``floor_fraction``): flat at z = 0, printed side up, anywhere in the
       central 3 x 3 m.
@@ -163,7 +163,7 @@ def board_poses(
             d /= np.linalg.norm(d)
             tilt_axis = np.cross(d, gen.normal(size=3))
             tilt_axis /= np.linalg.norm(tilt_axis)
-            ang = np.radians(gen.uniform(-35, 35))
+            ang = np.radians(gen.uniform(-50, 50))
             facing = d * np.cos(ang) + np.cross(tilt_axis, d) * np.sin(ang)
             poses[f] = _frame_from_facing(centre, facing, np.radians(gen.uniform(-35, 35)), board)
             continue

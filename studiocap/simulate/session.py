@@ -133,6 +133,8 @@ def simulate_session(
     size: tuple[int, int] = (512, 512),
     seed: int = 0,
     n_cameras: int = 8,
+    fov_deg: float = 52.0,
+    distortion: Any = None,
     motion: str = "both",
     fps: float = 25.0,
     init_frames: int = 8,
@@ -159,6 +161,11 @@ def simulate_session(
         Seed of every random choice (rig jitter, colour responses, actor, motion, noise,
         board poses).
     n_cameras : int
+    fov_deg : float
+        Horizontal field of view of the cameras [deg] (sets the focal length).
+    distortion : (5,) float, optional
+        OpenCV ``k1 k2 p1 p2 k3`` of the cameras (k1 jittered per camera); default that
+        of :func:`.rig.studio_rig`.
     motion : {'both', 'walk', 'taichi', 'still'}
         See :func:`.motion.actor_motion`.
     fps : float
@@ -203,7 +210,10 @@ def simulate_session(
 
     streams = np.random.SeedSequence(seed).spawn(6)
     g_rig, g_col, g_shape, g_motion, g_noise, g_calib = (np.random.default_rng(s) for s in streams)
-    rig = studio_rig(n_cameras=n_cam, size=(w_px, h_px), rng=g_rig)
+    rig_kw: dict[str, Any] = {} if distortion is None else {"distortion": tuple(float(k) for k in distortion)}
+    if "distortion" in rig_kw and len(rig_kw["distortion"]) != 5:
+        raise ValueError(f"distortion must have 5 values k1 k2 p1 p2 k3, got {len(rig_kw['distortion'])}")
+    rig = studio_rig(n_cameras=n_cam, size=(w_px, h_px), fov_deg=fov_deg, rng=g_rig, **rig_kw)
     A = color_responses(n_cam, strength=strength, rng=g_col)
     model = BodyModel(resolution)
     shape = true_shape(model, rng=g_shape)

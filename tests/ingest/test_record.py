@@ -187,3 +187,42 @@ def test_record_aravis_fakes(tmp_path):
     assert t.cameras == ["F1", "F2"] and t.frames == 15 and t.validate().images == r.written
     assert all(c.completed > 0 for c in r.counters.values())
     check_layout(tmp_path / "t")
+
+
+def test_record_from_image_folders(tmp_path):
+    # files:DIR replays footage paced at its rate; frame n of every folder lands in set n
+    import cv2
+
+    for cam in ("a", "b"):
+        (tmp_path / "src" / cam).mkdir(parents=True)
+        for i in range(6):
+            cv2.imwrite(str(tmp_path / "src" / cam / f"{i:04d}.png"), np.full((8, 10, 3), 20 * i, np.uint8))
+    devs = open_source(f"files:{tmp_path / 'src'}", fps=FPS)
+    r = record(devs, tmp_path / "t", seconds=5 / FPS, plot=False)  # fps from the devices
+    t = Take.open(tmp_path / "t")
+    assert t.cameras == ["a", "b"] and t.frames == 5 and t.fps == FPS and r.written == 10
+    assert [int(t.image("b", i)[0, 0, 0]) for i in range(5)] == [0, 20, 40, 60, 80]
+
+
+def test_sigint_finishes_a_consistent_take(tmp_path):
+    # Ctrl-C ends the take at the sets begun so far: complete [sync], no file past `frames`
+    out = tmp_path / "take"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "studiocap", "record", "sim:2", "--out", str(out), "--seconds", "30",
+                             "--fps", "25", "--size", "32x24", "--quiet"], cwd=ROOT, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 30
+    frames = 0
+    while time.monotonic() < deadline and frames < 5:
+        time.sleep(0.1)
+        try:
+            frames = tomllib.loads((out / "take.toml").read_text())["take"]["frames"]
+        except (FileNotFoundError, tomllib.TOMLDecodeError, KeyError):
+            pass
+    proc.send_signal(signal.SIGINT)
+    err = proc.communicate(timeout=30)[1].decode()
+    assert proc.returncode == 130 and "interrupted" in err
+    t = Take.open(out)
+    assert t.frames >= 5 and t.sync["complete"] is True
+    t.validate()
+    check_layout(out)  # strict: nothing beyond `frames`, [sync] dropped = missing files

@@ -174,3 +174,38 @@ def test_bad_input():
         synchronize({"a": metas("a", [1], [0])}, fps=25, time_base="device")
     with pytest.raises(TypeError, match="result must be a SyncResult"):
         sync_summary({})
+
+
+def test_realign_after_steady_shift_only():
+    # camera b's ids jump by 5 (a restart) while its times keep the timeline: after
+    # `realign_after` frames with the same shift it is re-aligned; one late frame is not
+    a_ids, times = list(range(1, 13)), [40.0 * k for k in range(12)]
+    b_ids = [1, 2, 3, 4, 10, 11, 12, 13, 14, 15, 16, 17]
+    r = synchronize({"a": metas("a", a_ids, times), "b": metas("b", b_ids, [t + 0.2 for t in times])},
+                    fps=25, frame_id_style="u64")
+    pb = r.per_camera["b"]
+    assert pb.realigned == 1 and r.max_skew_ms == pytest.approx(0.2)
+    # the frames off the timeline waited until the shift was proven: none in a wrong set
+    assert pb.dropped == 0 and pb.collisions == 0 and pb.id_gaps == 5
+    np.testing.assert_array_equal(r.table[:, 1], np.arange(12))
+    late = [0, 40, 80, 150, 160, 200]  # one frame 30 ms late: kept by its id, no realignment
+    r = synchronize({"a": metas("a", range(1, 7), [40.0 * k for k in range(6)]), "b": metas("b", range(1, 7), late)},
+                    fps=25, frame_id_style="u64")
+    assert r.per_camera["b"].realigned == 0 and r.per_camera["b"].dropped == 0
+    assert r.max_skew_ms == pytest.approx(30.0)
+
+
+def test_align_first_for_software_trigger():
+    # irregular triggers (host timing): b answers each trigger 25 ms after a; by time alone
+    # its first frame would fall into set 1 (25 ms > a quarter period of a 50 fps clock)
+    trig = [0, 55, 170, 250]
+    s = Synchronizer(["a", "b"], fps=50, frame_id_style="u64", align="first", realign_after=None)
+    ev = []
+    for k, t in enumerate(trig):
+        ev += s.add(FrameMeta("a", 100 + k, t * MS))
+        ev += s.add(FrameMeta("b", 7 + k, (t + 25) * MS))
+    ev += s.finish()
+    got = sorted((e.camera, e.index, e.meta.frame_id) for e in ev if isinstance(e, Assigned))
+    assert got == [("a", k, 100 + k) for k in range(4)] + [("b", k, 7 + k) for k in range(4)]
+    with pytest.raises(ValueError, match="align='first' needs by='frame_id'"):
+        Synchronizer(["a"], fps=25, by="timestamp", align="first")

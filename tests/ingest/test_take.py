@@ -393,3 +393,36 @@ def test_plain_folder_with_rig(tmp_path, rig):
     t = Take.open(d)
     assert t.init_frames == [] and t.sync is None and not t.has_masks()
     assert t.validate().images == 3
+
+
+def test_overwrite_removes_the_old_takes_files(take_dir, rig):
+    # a drop in the new take must not show the old take's image of that frame
+    with TakeWriter(take_dir, rig, fps=30, overwrite=True) as w:
+        w.write_image("c0", 0, pattern(9, 0))
+        w.mark_dropped("c1", 0)
+        w.write_image("c2", 0, pattern(9, 2))
+    t = Take.open(take_dir)
+    assert t.frames == 1 and t.fps == 30 and t.dropped() == {"c0": [], "c1": [0], "c2": []}
+    assert sorted(p.name for p in (take_dir / "images" / "c0").iterdir()) == ["000000.png"]
+    assert t.mask("c0", 0) is None and t.background("c2") is None and t.sync is None
+    assert not (take_dir / "sync.csv").exists()
+
+
+def test_write_mask_into_existing_take(take_dir):
+    from ingest.take import write_mask
+
+    t = Take.open(take_dir)
+    m = np.zeros((H, W), bool)
+    m[0, 0] = True
+    p = write_mask(t, "c2", 4, m)
+    assert p == take_dir / "masks" / "c2" / "000004.png"
+    back = t.mask("c2", 4)
+    assert back[0, 0] and back.sum() == 1
+    write_mask(t, "c2", 4, np.zeros((H, W), np.uint8))  # replaces
+    assert t.mask("c2", 4).sum() == 0
+    with pytest.raises(ValueError, match=r"mask must have shape \(6, 8\)"):
+        write_mask(t, "c2", 0, np.zeros((3, 3), bool))
+    with pytest.raises(ValueError, match="frame must be <= 4"):
+        write_mask(t, "c2", 5, m)
+    with pytest.raises(TypeError, match="take must be a Take"):
+        write_mask(str(take_dir), "c2", 0, m)

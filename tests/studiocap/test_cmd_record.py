@@ -53,3 +53,19 @@ def test_help(capsys):
         main(["record", "--help"])
     assert e.value.code == 0
     assert "sim:N" in capsys.readouterr().out
+
+
+def test_record_software_trigger(tmp_path, capsys):
+    out = tmp_path / "take"
+    assert main(["record", "sim:2", "--out", str(out), "--seconds", "0.4", "--fps", "25", "--size", "16x16",
+                 "--software-trigger", "--quiet"]) == 0
+    t = Take.open(out)
+    assert t.frames == 10 and t.sync["dropped"] == {"c0": 0, "c1": 0}
+    (tmp_path / "src" / "a").mkdir(parents=True)
+    import cv2
+    import numpy as np
+
+    cv2.imwrite(str(tmp_path / "src" / "a" / "0.png"), np.zeros((4, 4, 3), np.uint8))
+    assert main(["record", f"files:{tmp_path / 'src'}", "--out", str(tmp_path / "t2"), "--seconds", "0.1",
+                 "--software-trigger", "--quiet"]) == 2
+    assert "recorded footage has no trigger" in capsys.readouterr().err

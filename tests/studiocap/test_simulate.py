@@ -285,6 +285,17 @@ def test_session_is_reproducible_and_seed_dependent(tmp_path):
     assert not (tmp_path / "a" / "calibration").exists()
 
 
+def test_session_rig_options(tmp_path):
+    simulate_session(tmp_path / "s", n_frames=1, size=(48, 40), n_cameras=3, init_frames=1, calibration_frames=0,
+                     resolution=12, fov_deg=40.0, distortion=(0, 0, 0, 0, 0))
+    rig = read_rig(tmp_path / "s" / "truth" / "rig.toml")
+    assert len(rig) == 3 and all(not c.has_distortion for c in rig)
+    for c in rig:  # 40 degrees across 48 px, focal jittered by 1 %
+        assert c.K[0, 0] == pytest.approx(24 / np.tan(np.radians(20)), rel=0.011)
+    with pytest.raises(ValueError, match="distortion must have 5 values"):
+        simulate_session(tmp_path / "t", distortion=(0.1, 0.0))
+
+
 def test_session_bad_input(tmp_path):
     with pytest.raises(ValueError, match="n_frames must be >= 1"):
         simulate_session(tmp_path, n_frames=0)
@@ -328,3 +339,6 @@ def test_cli_simulate_user_errors_exit_2(tmp_path):
     r = subprocess.run([sys.executable, "-m", "studiocap", "simulate", "--out", str(tmp_path / "s"), "--size", "big"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "size must be WxH" in r.stderr
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "--out", str(tmp_path / "s"), "--distortion", "0.1,0"])
+    assert exc.value.code == 2

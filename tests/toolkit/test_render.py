@@ -356,3 +356,62 @@ def test_back_face_culling_keeps_the_silhouette_of_a_closed_mesh():
         rasterize_silhouette(Vs, Fs[:, ::-1], cam0, cull_back_faces=True), rasterize_silhouette(Vs, Fs, cam0)
     )
     np.testing.assert_array_equal(SilhouetteRenderer([cam]).rasterize(V, F, cull_back_faces=True)[0], full)
+
+
+@pytest.mark.parametrize("precompute", [True, False])
+def test_band_cast_equals_full_ray_cast(precompute):
+    # distorted sphere, a sphere cut by the image border, overlapping open squares and a
+    # mesh crossing the camera plane (which falls back to the full cast)
+    V, F = icosphere(3, 0.5)
+    cams = [
+        look_at("a", [0.4, -2.5, 0.3], [0.3, 0.0, -0.2], size=(96, 80), focal_px=90.0, dist=DIST),
+        look_at("b", [0.0, -2.0, 0.0], [0.55, 0.0, 0.3], size=(64, 64), focal_px=70.0, dist=DIST),
+    ]
+    plain = SilhouetteRenderer(cams, precompute=precompute)
+    band = SilhouetteRenderer(cams, precompute=precompute, band_px=1.5)
+    for a, b in zip(plain.render(V, F), band.render(V, F)):
+        assert a.any()
+        np.testing.assert_array_equal(b, a)
+    assert band.render(V, F)[1][:, 0].any()  # the second view is cut by the left border
+    cam0 = origin_camera(20, 20, 20.0)
+    V1, F1 = square(0.2, 1.0, cx=-0.1)
+    V2, F2 = square(0.2, 2.0, cx=0.2)
+    Vs, Fs = np.vstack([V1, V2]), np.vstack([F1, F2 + 4])
+    np.testing.assert_array_equal(SilhouetteRenderer([cam0], band_px=1.0).render(Vs, Fs)[0], render_silhouette(Vs, Fs, cam0))
+    Vx = np.array([[-1.0, -0.05, -1.0], [1.0, -0.05, -1.0], [0.0, 0.05, 3.0]])
+    Fx = np.array([[0, 1, 2]])
+    np.testing.assert_array_equal(SilhouetteRenderer([cam0], band_px=1.0).render(Vx, Fx)[0], render_silhouette(Vx, Fx, cam0))
+    # depth ignores the band
+    np.testing.assert_array_equal(band.render_depth(V, F)[0], plain.render_depth(V, F)[0])
+
+
+def test_band_px_must_be_positive():
+    with pytest.raises(ValueError, match="band_px must be > 0"):
+        SilhouetteRenderer([origin_camera()], band_px=0.0)
+
+
+def test_numpy_fill_matches_compiled_fill():
+    # the fallback without numba must light exactly the same pixels
+    from toolkit.render import _fill_triangles, _fill_triangles_loop, _fill_triangles_numpy
+
+    rng = np.random.default_rng(11)
+    V, F = icosphere(3, 0.5)
+    cam = look_at("n", [0.4, -2.5, 0.3], [0.3, 0.0, -0.2], size=(96, 80), focal_px=110.0, dist=DIST)
+    soup_uv = rng.uniform(-20, 110, size=(60, 2))
+    soup_F = rng.integers(0, 60, size=(80, 3))
+    soup_z = rng.uniform(-0.5, 2.0, size=60)  # some corners behind the camera
+    cases = [(cam.project(V), cam.depth(V), F), (soup_uv, soup_z, soup_F)]
+    for uv, z, FF in cases:
+        for front in (False, True):
+            a = np.zeros((80, 96), np.uint8)
+            b = np.zeros((80, 96), np.uint8)
+            _fill_triangles(uv, z, FF, a, front)
+            _fill_triangles_numpy(uv, z, FF, b, front)
+            assert a.any()
+            np.testing.assert_array_equal(a, b)
+    # the uncompiled loop is the same code (checked on the small soup)
+    c = np.zeros((80, 96), np.uint8)
+    _fill_triangles_loop(soup_uv, soup_z, soup_F, c, False)
+    d = np.zeros((80, 96), np.uint8)
+    _fill_triangles_numpy(soup_uv, soup_z, soup_F, d, False)
+    np.testing.assert_array_equal(c, d)

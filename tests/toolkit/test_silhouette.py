@@ -43,6 +43,8 @@ def test_xor_and_iou_by_hand():
     assert silhouette_iou(A, A) == 1.0
     assert silhouette_iou(A, ~A) == 0.0
     assert silhouette_iou(np.zeros((3, 3), bool), np.zeros((3, 3), bool)) == 1.0
+    none = np.zeros((0, 0), bool)
+    assert silhouette_xor(none, none) == 0 and silhouette_iou(none, none) == 1.0
 
 
 def test_uint8_masks_read_as_person_above_127():

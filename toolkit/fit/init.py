@@ -164,14 +164,26 @@ def locate_actor(
     ValueError
         If the hull is empty (no camera sees a person where the others do).
     """
-    hull = visual_hull(masks, cameras, volume=volume, voxel_size=voxel_size)
+    lo, hi = upper_body
+    if not 0 <= lo < hi <= 1:
+        raise ValueError(f"upper_body must satisfy 0 <= lo < hi <= 1, got {upper_body}")
+    # Coarse to fine: carve the whole volume with voxels up to 4 times larger (at most
+    # 8 cm, so that the limbs survive), then only the box around what survived (grown by
+    # three coarse voxels) at the requested size.
+    s = check_positive(voxel_size, name="voxel_size")
+    big = min(4 * s, max(s, 0.08))
+    coarse = visual_hull(masks, cameras, volume=volume, voxel_size=big)
+    if len(coarse.points) and big > s:
+        box = check_array(volume, name="volume", shape=(2, 3))
+        box_lo = np.maximum(coarse.points.min(axis=0) - 3 * big, box[0])
+        box_hi = np.minimum(coarse.points.max(axis=0) + 3 * big, box[1])
+        hull = visual_hull(masks, cameras, volume=(box_lo, box_hi), voxel_size=s)
+    else:
+        hull = coarse
     P = hull.points
     if len(P) < 10:
         raise ValueError(f"masks: the visual hull holds {len(P)} voxels; no actor found in the capture volume")
     top = float(P[:, 2].max() + hull.voxel_size / 2)
-    lo, hi = upper_body
-    if not 0 <= lo < hi <= 1:
-        raise ValueError(f"upper_body must satisfy 0 <= lo < hi <= 1, got {upper_body}")
     # Largest connected blob only would be more robust to clutter; masks of a studio
     # take hold one person, so the whole hull is used.
     band = P[(P[:, 2] >= lo * top) & (P[:, 2] <= hi * top)]

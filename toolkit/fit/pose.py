@@ -383,7 +383,8 @@ def track_poses(
     levels: Sequence[int] | None = None,
     method: str = "bobyqa",
     max_evals: int = 80,
-    retry_ratio: float = 0.12,
+    retry_ratio: float = 0.05,
+    retry_factor: float = 1.5,
     rng: np.random.Generator | int | None = None,
     progress: Callable[[int, PoseFit], None] | None = None,
 ) -> TrackResult:
@@ -400,9 +401,12 @@ def track_poses(
         The pose the first frame starts from (e.g. the init-frame fit).
     levels, method, max_evals
         See :func:`fit_pose`.
-    retry_ratio : float
-        A frame whose XOR exceeds this fraction of its silhouette area is retried from
-        the other hypotheses (previous pose, limbs perturbed with restarts).
+    retry_ratio, retry_factor : float
+        A frame is retried from the other hypotheses (the previous pose, and the first
+        result refitted with random restarts of every block) when its XOR exceeds both
+        ``retry_ratio`` times its silhouette area and ``retry_factor`` times the median
+        XOR of the frames before it (what this scene and model reach when tracking
+        goes well; the first frame compares with the area only).
     rng : Generator, int or None
         For the perturbed hypotheses.
     progress : callable ``(i, PoseFit)``, optional
@@ -433,7 +437,8 @@ def track_poses(
         r = fit_pose(model, shape, pred, e, levels=lv, method=method, max_evals=max_evals, rng=gen)
         total += r.n_evals
         area = max(_silhouette_area(e, lv[-1]), 1)
-        if r.xor_px > retry_ratio * area:
+        typical = float(np.median(xors[:i])) if i else 0.0
+        if r.xor_px > retry_ratio * area and r.xor_px > retry_factor * typical:
             retried[i] = True
             hyps = [poses[-1]] if poses else []
             hyps.append(r.pose)  # the first result itself, refitted with restarts

@@ -38,6 +38,7 @@ __all__ = [
     "SCALE_BLOCKS",
     "SCALE_BOUNDS",
     "ShapeBlockFit",
+    "BoneScaleFit",
     "SkeletonFit",
     "InitialPose",
     "replace_shape",
@@ -73,6 +74,28 @@ def replace_shape(shape: Any, **changes: Any) -> Any:
     raise TypeError(f"shape must be a BodyShape, got {type(shape).__name__}")
 
 
+#: Segments whose scale moves the feet relative to the root (fitted with the root height).
+_VERTICAL = ("pelvis", "thigh_l", "thigh_r", "shank_l", "shank_r", "foot_l", "foot_r")
+
+
+class BoneScaleFit(NamedTuple):
+    """Result of :func:`fit_bone_scales`.
+
+    Attributes
+    ----------
+    shape : BodyShape
+    poses : (k, 35) float64
+        The frames' poses (root heights refitted with the vertical blocks).
+    xor_px : float
+    n_evals : int
+    """
+
+    shape: Any
+    poses: np.ndarray
+    xor_px: float
+    n_evals: int
+
+
 class ShapeBlockFit(NamedTuple):
     """Result of :func:`fit_shape_block`.
 
@@ -105,6 +128,8 @@ def fit_shape_block(
     level: int = 0,
     method: str = "bobyqa",
     max_evals: int = 100,
+    pose_indices: Sequence[int] = (),
+    pose_step: Any = None,
 ) -> ShapeBlockFit:
     """Fit a block of shape values against the sum of EF over several frames.
 
@@ -127,13 +152,52 @@ def fit_shape_block(
         distance-weighted XOR.
     level : int
         Pyramid level.
+    pose_indices : sequence of int
+        Pose parameters fitted together with the block, separately in every frame
+        (e.g. the root height with a leg's scale: a longer thigh with the root held
+        pushes the feet into the floor, so alternating alone stalls). Their values are
+        appended to ``x`` frame after frame.
+    pose_step : (len(pose_indices),) float, optional
+        Their steps (default one pixel-sized step of ``step[0]`` units).
 
     Returns
     -------
     ShapeBlockFit
+        ``x`` holds the block's values, then the fitted pose values per frame.
     """
     if len(poses) != len(energies) or not energies:
         raise ValueError(f"poses and energies must be non-empty and of equal length, got {len(poses)} and {len(energies)}")
+    pidx = np.asarray(pose_indices, dtype=np.int64)
+    nb = len(np.atleast_1d(np.asarray(x0, float)))
+    if pidx.size:
+        from ..body.skeleton import PARAM_BOUNDS
+
+        base_poses = [np.asarray(p, float) for p in poses]
+        ps = np.broadcast_to(np.asarray(step, float)[:1] if pose_step is None else np.asarray(pose_step, float), (pidx.size,))
+        x0 = np.concatenate([np.atleast_1d(np.asarray(x0, float))] + [p[pidx] for p in base_poses])
+        lower = np.concatenate([np.broadcast_to(np.asarray(lower, float), (nb,))]
+                               + [np.maximum(PARAM_BOUNDS[pidx, 0], p[pidx] - 0.2) for p in base_poses])
+        upper = np.concatenate([np.broadcast_to(np.asarray(upper, float), (nb,))]
+                               + [np.minimum(PARAM_BOUNDS[pidx, 1], p[pidx] + 0.2) for p in base_poses])
+        step = np.concatenate([np.broadcast_to(np.asarray(step, float), (nb,))] + [ps] * len(poses))
+        segments = list(range(len(SEGMENT_NAMES)))  # a root parameter moves everything
+
+        def frame_poses(x: np.ndarray) -> list[np.ndarray]:
+            out = []
+            for k, p in enumerate(base_poses):
+                q = p.copy()
+                q[pidx] = x[nb + k * pidx.size: nb + (k + 1) * pidx.size]
+                out.append(q)
+            return out
+    else:
+        def frame_poses(x: np.ndarray) -> list[np.ndarray]:
+            return list(poses)
+
+    inner_apply = apply
+
+    def apply_block(sh: Any, x: np.ndarray) -> Any:
+        return inner_apply(sh, x[:nb])
+
     split = SegmentSplit(model.faces, model.vertex_segment, segments)
     partial = np.asarray(segments) if len(segments) < len(SEGMENT_NAMES) else None
     bases = []
@@ -143,9 +207,9 @@ def fit_shape_block(
     smooth = method == "lbfgs"
 
     def f(x: np.ndarray) -> float:
-        s = apply(shape, x)
+        s = apply_block(shape, x)
         tot = 0.0
-        for p, e, b in zip(poses, energies, bases):
+        for p, e, b in zip(frame_poses(x), energies, bases):
             V, F = evaluate_segments(model, s, p, partial)
             tot += e.value(V, F, level=level, base=b, smooth=smooth)
         return tot
@@ -154,8 +218,9 @@ def fit_shape_block(
     xor = res.fun
     n = res.n_evals
     if smooth:
-        s = apply(shape, res.x)
-        xor = float(sum(e.xor(model.evaluate(s, p).V, model.faces, level=level).total for p, e in zip(poses, energies)))
+        s = apply_block(shape, res.x)
+        xor = float(sum(e.xor(model.evaluate(s, p).V, model.faces, level=level).total
+                        for p, e in zip(frame_poses(res.x), energies)))
         s0 = float(sum(e.xor(model.evaluate(shape, p).V, model.faces, level=level).total for p, e in zip(poses, energies)))
         n += 2
         if s0 < xor:
@@ -173,17 +238,21 @@ def fit_bone_scales(
     blocks: Sequence[Sequence[str]] = SCALE_BLOCKS,
     method: str = "bobyqa",
     max_evals: int = 60,
-) -> tuple[Any, float, int]:
+    couple_root: bool = True,
+) -> BoneScaleFit:
     """Fit the bone scales block by block, poses held (step 1 of Sect. 6.1).
+
+    With ``couple_root`` the blocks that change the body's height above the feet
+    (pelvis, thighs, shanks, feet) are fitted together with every frame's root height,
+    which they move; the other pose parameters stay held.
 
     Returns
     -------
-    shape : BodyShape
-        With new ``bone_scales``.
-    xor_px : float
-        Sum of EF over the frames after the last block.
-    n_evals : int
+    BoneScaleFit
+        ``shape`` with new ``bone_scales``, the ``poses`` (root heights updated),
+        ``xor_px`` (sum of EF over the frames after the last block) and ``n_evals``.
     """
+    poses = [check_pose(p, name="poses") for p in poses]
     total, xor = 0, float("nan")
     for blk in blocks:
         segs = [SEGMENT_NAMES.index(s) for s in blk]
@@ -199,13 +268,17 @@ def fit_bone_scales(
             b[segs] = x
             return replace_shape(s, bone_scales=b)
 
+        vertical = couple_root and any(SEGMENT_NAMES[s] in _VERTICAL for s in segs)
         r = fit_shape_block(model, shape, poses, energies, x0, apply, moved, lower=np.full(len(segs), SCALE_BOUNDS[0]),
                             upper=np.full(len(segs), SCALE_BOUNDS[1]), step=step, level=level, method=method,
-                            max_evals=max_evals)
-        shape = apply(shape, r.x)
+                            max_evals=max_evals * (2 if vertical else 1), pose_indices=[2] if vertical else (),
+                            pose_step=[px])
+        shape = apply(shape, r.x[: len(segs)])
+        if vertical:
+            poses = [np.concatenate([p[:2], [r.x[len(segs) + k]], p[3:]]) for k, p in enumerate(poses)]
         total += r.n_evals
         xor = r.xor_px
-    return shape, xor, total
+    return BoneScaleFit(shape, np.array(poses), float(xor), total)
 
 
 class InitialPose(NamedTuple):
@@ -362,8 +435,8 @@ def adapt_skeleton(
     hist, total = [], 0
     for it in range(iterations):
         lev = int(levels[min(it, len(levels) - 1)])
-        shape, _, n = fit_bone_scales(model, shape, P, energies, level=lev, method=method, max_evals=max_evals)
-        total += n
+        bs = fit_bone_scales(model, shape, P, energies, level=lev, method=method, max_evals=max_evals)
+        shape, P, total = bs.shape, list(bs.poses), total + bs.n_evals
         fits = [fit_pose(model, shape, p, e, levels=[lev], method=method, rng=gen) for p, e in zip(P, energies)]
         P = [f.pose for f in fits]
         total += sum(f.n_evals for f in fits)

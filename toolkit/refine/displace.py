@@ -70,6 +70,9 @@ __all__ = ["DisplacementWeights", "EnergyTerms", "SeedDisplacements", "SeedEnerg
 #: kappa above this counts as this much (a degenerate triangle has kappa = inf).
 KAPPA_CAP = 1e3
 
+#: Distance fields are read less this [px]; see :class:`SeedEnergy`.
+FIELD_DEADBAND_PX = float(__import__("os").environ.get("DEADBAND", 0.5))
+
 
 class DisplacementWeights(NamedTuple):
     """Weights of Eq. 3 and Eq. 4, each converting its term to (intensity level)^2.
@@ -101,7 +104,7 @@ class DisplacementWeights(NamedTuple):
     outer: float = 1.0
     distortion: float = 5.0
     visibility: float = 20.0
-    color_undefined: float = 3000.0
+    color_undefined: float = 1e5
 
 
 class EnergyTerms(NamedTuple):
@@ -195,12 +198,21 @@ class SeedEnergy:
         without a facing test; default :func:`toolkit.render.vertex_visibility` of
         ``(V, F)`` without normals.
     weights : DisplacementWeights
-    max_displacement_m : float, default 0.03
+    max_displacement_m : float, default 0.015
         The search range ``[-max, +max]`` [m].
     min_view_cos : float, default 0.3
         A camera sees the displaced vertex only if the cosine between the moved
         normal and the direction to the camera exceeds this (0 would be: merely facing it).
         Grazing views sample the silhouette rim, where pixels mix body and background.
+    stencil_radius_m : float, default 0.0
+        0 evaluates E_I at the displaced vertex alone (the paper's Eqs. 1-2). A
+        positive radius [m] averages E_I over the vertex and ``stencil_points``
+        points on a circle of this radius in its tangent plane (moved with it): a
+        small surface window, which is far less ambiguous on a textured surface than
+        a single pixel per camera. The cameras that see the vertex are used for the
+        whole window.
+    stencil_points : int, default 6
+        Points on the stencil's circle.
     """
 
     def __init__(
@@ -215,8 +227,10 @@ class SeedEnergy:
         normals: Any = None,
         occlusion: Any = None,
         weights: DisplacementWeights = DisplacementWeights(),
-        max_displacement_m: float = 0.03,
+        max_displacement_m: float = 0.015,
         min_view_cos: float = 0.3,
+        stencil_radius_m: float = 0.0,
+        stencil_points: int = 6,
     ) -> None:
         V, F = check_mesh(V, F)
         n = len(V)
@@ -249,6 +263,17 @@ class SeedEnergy:
         if not -1.0 <= self.min_view_cos < 1.0:
             raise ValueError(f"min_view_cos must lie in [-1, 1), got {min_view_cos}")
         self.N = per_vertex_normals(V, F, degenerate="zero") if normals is None else check_vertex_values(normals, n, name="normals", columns=3)
+        rho = check_nonnegative(stencil_radius_m, name="stencil_radius_m")
+        k_st = check_int(stencil_points, name="stencil_points", minimum=3)
+        Ns = self.N[seeds]
+        helper = np.where(np.abs(Ns[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+        t1 = np.cross(Ns, helper)
+        t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-12)
+        t2 = np.cross(Ns, t1)
+        ang = 2 * np.pi * np.arange(k_st) / k_st
+        ring = rho * (np.cos(ang)[None, :, None] * t1[:, None] + np.sin(ang)[None, :, None] * t2[:, None])
+        # (s, K, 3): offsets of the E_I window's points from the vertex (the vertex first)
+        self._stencil = np.concatenate([np.zeros((len(seeds), 1, 3)), ring], axis=1) if rho > 0 else np.zeros((len(seeds), 1, 3))
         if occlusion is None:
             occlusion = vertex_visibility(V, F, cams)
         occ = np.asarray(occlusion)
@@ -261,7 +286,7 @@ class SeedEnergy:
         # either field; shift by half a pixel so that a point on the outline costs 0.
         # (The inf of a field without the other class would poison bilinear weights.)
         self._fields = [
-            tuple(np.clip(np.asarray(a, dtype=np.float64) - 0.5, 0.0, float(c.width + c.height)) for a in f) for f, c in zip(flds, cams)
+            tuple(np.clip(np.asarray(a, dtype=np.float64) - FIELD_DEADBAND_PX, 0.0, float(c.width + c.height)) for a in f) for f, c in zip(flds, cams)
         ]
         self._occ = occ[:, seeds]
         self._centres = np.array([c.centre for c in cams])
@@ -290,10 +315,10 @@ class SeedEnergy:
         c = check_array(centre_r, name="centre_r", shape=(s,))
         h = check_positive(half_range_m, name="half_range_m")
         v, nrm = self.V[self.seeds], self.N[self.seeds]
-        ends = [v + (c - h)[:, None] * nrm, v + (c + h)[:, None] * nrm]
+        ends = [v + (c + sign * h)[:, None] * nrm + self._stencil[:, k] for sign in (-1.0, 1.0) for k in range(self._stencil.shape[1])]
         tiles, origins, sizes = [], [], []
         for img, (inner, outer), cam in zip(self._images, self._fields, self.cameras):
-            uv = np.stack([cam.project(e) for e in ends])  # (2, s, 2)
+            uv = np.stack([cam.project(e) for e in ends])  # (2 K, s, 2)
             uv = np.where(np.isfinite(uv), uv, 0.0)
             lo = np.floor(uv.min(axis=0)).astype(np.int64) - margin_px
             hi = np.ceil(uv.max(axis=0)).astype(np.int64) + margin_px
@@ -349,7 +374,8 @@ class SeedEnergy:
         nrm = np.stack([np.bincount(pair, fn[:, a], minlength=k) for a in range(3)], axis=1)
         # per camera: visibility, colour and distance-field samples
         n_cam = len(self.cameras)
-        samples = np.full((n_cam, k, 3), np.nan)
+        K = self._stencil.shape[1]
+        samples = np.full((n_cam, k, K, 3), np.nan)
         e_s = np.zeros(k)
         n_vis = np.zeros(k, dtype=np.int64)
         mos = self._mosaic
@@ -365,10 +391,16 @@ class SeedEnergy:
             local = np.clip(np.where(np.isfinite(uv), uv, 0.0) - mos.origin[i, q], 0.0, Wi - 1.0)
             local[:, 1] += q * Wi
             vals = sample_image(mos.tiles[i], local)
-            samples[i, vis] = vals[vis, :3]
             e_s += np.where(front, w.inner * vals[:, 3] + w.outer * vals[:, 4], 0.0)
             n_vis += vis
-        e_i = consistency_from_samples(samples, min_cameras=2).energy
+            samples[i, vis, 0] = vals[vis, :3]
+            for j in range(1, K):
+                uvj = cam.project(P + self._stencil[q, j])
+                lj = np.clip(np.where(np.isfinite(uvj), uvj, 0.0) - mos.origin[i, q], 0.0, Wi - 1.0)
+                lj[:, 1] += q * Wi
+                samples[i, vis, j] = sample_image(mos.tiles[i], lj)[vis, :3]
+        e_i = consistency_from_samples(samples.reshape(n_cam, k * K, 3), min_cameras=2).energy.reshape(k, K)
+        e_i = e_i[:, 0] if K == 1 else np.where(np.isnan(e_i[:, 0]), np.nan, np.nanmean(np.where(np.isnan(e_i[:, :1]), 0.0, e_i), axis=1))
         e_p = np.zeros(k, dtype=np.int64) if self._vis_zero is None else np.abs(n_vis - self._vis_zero[q])
         total = w.color * np.where(np.isnan(e_i), w.color_undefined, e_i) + w.silhouette * e_s + w.distortion * e_d + w.visibility * e_p
         return EnergyTerms(total=total, color=e_i, silhouette=e_s, distortion=e_d, visibility_change=e_p, n_visible=n_vis)
@@ -385,9 +417,10 @@ def seed_displacements(
     normals: Any = None,
     occlusion: Any = None,
     weights: DisplacementWeights = DisplacementWeights(),
-    max_displacement_m: float = 0.03,
+    max_displacement_m: float = 0.015,
     min_view_cos: float = 0.3,
-    n_scan: int = 13,
+    stencil_radius_m: float = 0.0,
+    n_scan: int = 31,
     polish: bool = True,
     max_polish_evaluations: int = 30,
 ) -> SeedDisplacements:
@@ -395,9 +428,9 @@ def seed_displacements(
 
     Parameters
     ----------
-    V, F, seeds, images, cameras, fields, normals, occlusion, weights, max_displacement_m, min_view_cos
+    V, F, seeds, images, cameras, fields, normals, occlusion, weights, max_displacement_m, min_view_cos, stencil_radius_m
         As :class:`SeedEnergy`.
-    n_scan : int, default 13
+    n_scan : int, default 31
         Number of displacements of the coarse scan over ``[-max, +max]`` (>= 2; an odd
         number includes ``r = 0``).
     polish : bool, default True
@@ -413,7 +446,8 @@ def seed_displacements(
     """
     n_scan = check_int(n_scan, name="n_scan", minimum=2)
     max_ev = check_int(max_polish_evaluations, name="max_polish_evaluations", minimum=1)
-    E = SeedEnergy(V, F, seeds, images, cameras, fields, normals=normals, occlusion=occlusion, weights=weights, max_displacement_m=max_displacement_m, min_view_cos=min_view_cos)
+    E = SeedEnergy(V, F, seeds, images, cameras, fields, normals=normals, occlusion=occlusion, weights=weights, max_displacement_m=max_displacement_m, min_view_cos=min_view_cos,
+                   stencil_radius_m=stencil_radius_m)
     s = len(E.seeds)
     if s == 0:
         z = np.zeros(0)

@@ -130,9 +130,10 @@ def refine_surface(
     seed_fraction: float = 0.1,
     min_region_size: int = 3,
     weights: DisplacementWeights = DisplacementWeights(),
-    max_displacement_m: float = 0.03,
+    max_displacement_m: float = 0.015,
     min_view_cos: float = 0.3,
-    n_scan: int = 13,
+    stencil_radius_m: float = 0.0,
+    n_scan: int = 31,
     polish: bool = True,
     min_relative_gain: float = 0.2,
     laplacian: str = "umbrella",
@@ -166,13 +167,17 @@ def refine_surface(
         Patches with fewer vertices are left alone.
     weights : DisplacementWeights
         The weights of Eq. 3 (defaults documented in :mod:`toolkit.refine.displace`).
-    max_displacement_m : float, default 0.03
+    max_displacement_m : float, default 0.015
         Search range of the seed displacements, ``+-`` [m].
     min_view_cos : float, default 0.3
         A camera counts as seeing a vertex (for E_I, Eqs. 1-2, and in Eq. 3) only if
         the cosine between the vertex normal and the direction to the camera exceeds
         this: grazing views sample the silhouette rim, where pixels mix body and
         background, and would flag correct surface as inconsistent.
+    stencil_radius_m : float, default 0.0
+        E_I of the seed search over a small tangent-plane window of this radius [m]
+        instead of the vertex alone (0, the paper's); see
+        :class:`toolkit.refine.displace.SeedEnergy`.
     n_scan, polish
         The seed search (:func:`toolkit.refine.displace.seed_displacements`).
     min_relative_gain : float, default 0.2
@@ -250,7 +255,8 @@ def refine_surface(
     t = time.perf_counter()
     sd = seed_displacements(
         V, F, seeds, imgs, cams, fields, normals=N, occlusion=occ, weights=weights,
-        max_displacement_m=max_displacement_m, min_view_cos=cos_min, n_scan=n_scan, polish=polish,
+        max_displacement_m=max_displacement_m, min_view_cos=cos_min, stencil_radius_m=stencil_radius_m,
+        n_scan=n_scan, polish=polish,
     )
     timings["seed_displacements"] = time.perf_counter() - t
 

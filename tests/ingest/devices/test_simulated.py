@@ -226,3 +226,25 @@ def test_random_faults_reproducible():
     a, b = run(), run()
     assert a == b
     assert len({x[0] for x in a}) < 20  # some duplicates
+
+
+def test_real_clock_fetch_wakes_on_trigger():
+    # a consumer blocked in fetch() on the real clock must see a trigger at once, not at
+    # the end of its timeout (else frames pile up and the pool underruns)
+    import threading
+    import time
+
+    from ingest.devices.simulated import RealClock
+
+    c = SimulatedCamera("c0", size=(8, 8), clock=RealClock(), trigger_mode="software", software_delay_ns=0, latency_ns=0)
+    got = []
+    with c:
+        c.start()
+        th = threading.Thread(target=lambda: got.append(c.fetch(5.0)))
+        t0 = time.monotonic()
+        th.start()
+        time.sleep(0.05)
+        c.trigger()
+        th.join()
+        waited = time.monotonic() - t0
+    assert len(got) == 1 and waited < 2.5  # far below the 5 s timeout

@@ -1,0 +1,145 @@
+"""``studiocap demo``: the whole pipeline on the embedded default.
+
+simulate a studio session (calibration footage and a take of a moving actor, 8
+cameras) -> calibrate the rig from the board footage (intrinsics, extrinsics, colour)
+-> ingest the take's footage with the calibrated rig (colour transforms applied,
+silhouettes by background subtraction) -> silhouette fit (Sect. 6) -> dynamic
+refinement (Sect. 7) -> an HTML report with pictures and the accuracy against the
+simulation's ground truth.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["DemoConfig", "run_demo"]
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """Sizes of the demo; :meth:`default` (<= 10 min on 2 cores) and :meth:`quick` (<= 2 min)."""
+
+    frames: int = 20
+    size: tuple[int, int] = (384, 384)
+    cameras: int = 8
+    calibration_frames: int = 40
+    resolution: int = 24
+    seed: int = 0
+    motion: str = "both"
+
+    @classmethod
+    def default(cls) -> "DemoConfig":
+        return cls()
+
+    @classmethod
+    def quick(cls) -> "DemoConfig":
+        return cls(frames=10, size=(224, 224), calibration_frames=24, resolution=16)
+
+
+def _say(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def run_demo(
+    out: str | os.PathLike,
+    *,
+    config: DemoConfig | None = None,
+    progress: Callable[[str], None] | None = _say,
+) -> Path:
+    """Run the demo into ``out``; returns the path of ``report.html``.
+
+    Layout written: ``out/session/`` (the simulated ``take/``, ``calibration/``,
+    ``truth/``), ``out/rig.toml`` (the calibrated rig) and ``out/calibration/`` (its
+    report), ``out/take/`` (the ingested take, with masks), ``out/recon/`` (the
+    reconstruction output of FORMATS.md), ``out/report.html`` with ``out/figures/``.
+    """
+    from calib.boards import read_board
+    from calib.detect import detect_cameras
+    from calib.solve import calibrate_rig
+    from ingest.importer import import_footage
+    from studiocap.reconstruct import reconstruct_take
+    from studiocap.simulate.session import simulate_session
+    from toolkit.camera import write_rig
+
+    cfg = config or DemoConfig.default()
+    say = progress or (lambda _m: None)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+    t_all = time.perf_counter()
+
+    # 1. the simulated studio session ------------------------------------------
+    t = time.perf_counter()
+    say(f"demo [1/5] simulating a studio session: {cfg.cameras} cameras {cfg.size[0]}x{cfg.size[1]}, {cfg.frames} frames")
+    session = simulate_session(
+        out / "session", n_frames=cfg.frames, size=cfg.size, seed=cfg.seed, n_cameras=cfg.cameras,
+        motion=cfg.motion, resolution=cfg.resolution, calibration_frames=cfg.calibration_frames,
+        overwrite=True, progress=say,
+    )
+    timings["simulate"] = time.perf_counter() - t
+
+    # 2. calibration from the board footage -------------------------------------
+    t = time.perf_counter()
+    say("demo [2/5] calibrating the rig from the board footage")
+    board = read_board(session.calibration / "board.toml")
+    detections = detect_cameras(session.calibration, board)
+    calibration = calibrate_rig(detections, board, world=_world_definition(session.calibration), progress=say)
+    rig = calibration.rig
+    write_rig(rig, out / "rig.toml")
+    timings["calibrate"] = time.perf_counter() - t
+
+    # 3. ingest: footage + calibrated rig -> take with colour applied and masks --
+    t = time.perf_counter()
+    say("demo [3/5] ingesting the footage: colour transforms, background subtraction")
+    source = _footage_folder(session.take, out / "footage")
+    imported = import_footage(source, rig, out / "take", apply_color=True, masks=True,
+                              init_frames=session.init_frames, overwrite=True, progress=say)
+    timings["ingest"] = time.perf_counter() - t
+
+    # 4. reconstruction -----------------------------------------------------------
+    t = time.perf_counter()
+    say("demo [4/5] reconstructing shape and motion")
+    result = reconstruct_take(imported.take, out / "recon", overlays=True, progress=say)
+    timings["reconstruct"] = time.perf_counter() - t
+
+    # 5. report --------------------------------------------------------------------
+    say("demo [5/5] writing the report")
+    from studiocap.demo_report import write_demo_report
+
+    timings["total"] = time.perf_counter() - t_all
+    report = write_demo_report(out, session=session, calibration=calibration, imported=imported,
+                               result=result, timings_s=timings)
+    say(f"demo: done in {timings['total']:.0f} s; report: {report}")
+    return report
+
+
+def _world_definition(calibration_dir: Path) -> str | tuple[str, int]:
+    """The world frame of the calibration: the board placed on the floor at the origin
+    if the footage says which frame shows it, else the floor plane of the board poses."""
+    meta = calibration_dir / "world.json"
+    if meta.is_file():
+        frame = json.loads(meta.read_text()).get("origin_board_frame")
+        if frame is not None:
+            return ("board", int(frame))
+    return "floor"
+
+
+def _footage_folder(take: Path, dst: Path) -> Path:
+    """A footage folder in the layout ``studiocap ingest`` reads (``<cam>/`` and
+    ``background/<cam>.png``), made of links into the simulated take."""
+    if dst.exists():
+        shutil.rmtree(dst)
+    dst.mkdir(parents=True)
+    for cam in sorted(p for p in (take / "images").iterdir() if p.is_dir()):
+        os.symlink(cam.resolve(), dst / cam.name, target_is_directory=True)
+    os.symlink((take / "background").resolve(), dst / "background", target_is_directory=True)
+    return dst
