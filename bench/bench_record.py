@@ -63,7 +63,8 @@ def report(name: str, r, out: Path, wall_s: float, cpu_s: float, peak_rss: int, 
           f"unreported drops: {expected - r.written - missing}")
     print(f"  peak RSS: {peak_rss / 2**20:.0f} MiB; on disk {nbytes / max(1, len(files)) / 1024:.0f} KiB per frame "
           f"({t.image_path(t.cameras[0], t.complete_frames()[0]).suffix if t.complete_frames() else '?'}), "
-          f"{nbytes / 2**20:.0f} MiB in total; max skew {r.sync.max_skew_ms:.3f} ms; peak queue {r.peak_queue}")
+          f"{nbytes / 2**20:.0f} MiB in total; max skew {r.sync.max_skew_ms:.3f} ms ({t.sync.get('time_base')} time); "
+          f"peak queue {r.peak_queue}")
     print(f"  frames matched to no set: {r.rejected or 'none'}; device counters: "
           f"{sum(c.completed for c in r.counters.values())} completed, "
           f"{sum(c.underruns for c in r.counters.values())} underruns")

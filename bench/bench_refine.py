@@ -6,8 +6,11 @@ surface (``truth/meshes``), the images the take's, colour-corrected with the exa
 (``truth/rig.toml``), the silhouettes the exact ones (``truth/masks``).
 
 Prints, over the frames refined: seconds per frame, the mean surface error to the
-truth in the regions with dynamic detail and elsewhere, before and after, and the
-silhouette IoU before and after. Run::
+truth (point to true mesh) in the regions with dynamic detail (> 2 mm) and elsewhere,
+before and after, the same restricted to the outer surface (vertices not inside
+another segment's closed shell: the body's segments overlap at the joints, and a
+vertex inside another segment is hidden in every image), and the silhouette IoU
+before and after. Run::
 
     .venv/bin/python bench/bench_refine.py                  # simulates a session in a temp dir
     .venv/bin/python bench/bench_refine.py --session DIR    # an existing `studiocap simulate` folder
@@ -55,6 +58,26 @@ def _surface_error(V: np.ndarray, target_V: np.ndarray, target_F: np.ndarray) ->
     return np.sqrt(d2)
 
 
+def _outer_surface(V: np.ndarray, F: np.ndarray, seg: np.ndarray | None) -> np.ndarray:
+    """Vertices not inside another body segment (the segments are closed, overlapping shells).
+
+    A vertex inside another segment's volume is hidden in every image, whatever its
+    position: no image-based method can recover detail there.
+    """
+    import igl
+
+    out = np.ones(len(V), bool)
+    if seg is None:
+        return out
+    for s in np.unique(seg):
+        faces = F[(seg[F] == s).all(axis=1)]
+        others = np.flatnonzero(seg != s)
+        if len(faces) and len(others):
+            w = igl.winding_number(V, faces, V[others])
+            out[others[np.abs(w) > 0.5]] = False
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--session", type=Path, help="a `studiocap simulate` folder (default: simulate one)")
@@ -64,6 +87,8 @@ def main() -> None:
     ap.add_argument("--sigma-frames", type=float, default=1.0)
     ap.add_argument("--seed-fraction", type=float, default=0.1, help="M / N seeds per patch (default 0.1, the paper's)")
     ap.add_argument("--no-polish", action="store_true")
+    ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
+                    help="another keyword option of refine_surface (a number), e.g. stencil_radius_m=0.004")
     args = ap.parse_args()
     a, b = (int(x) for x in args.frames.split(":"))
     tmp = None
@@ -93,6 +118,9 @@ def main() -> None:
     opts = {"seed_fraction": args.seed_fraction}
     if args.t_lod is not None:
         opts["t_lod"] = args.t_lod
+    for o in args.option:
+        k, _, v = o.partition("=")
+        opts[k] = float(v) if "." in v or "e" in v else int(v)
     t0 = time.perf_counter()
     res = refine_sequence(np.stack(stc), F, images, cams, masks, sigma_frames=args.sigma_frames,
                           vertex_segment=seg, rng=0, polish=not args.no_polish, **opts)
@@ -104,25 +132,35 @@ def main() -> None:
     stages = {k: np.median([r.stats["timings_s"][k] for r in res.frames]) for k in res.frames[0].stats["timings_s"]}
     print("  per-frame stage medians [s]: " + ", ".join(f"{k} {v:.3f}" for k, v in stages.items()))
     e_in0, e_in1, e_out0, e_out1, iou0, iou1 = [], [], [], [], [], []
+    v_in0, v_in1, v_out0, v_out1 = [], [], [], []
     for t, f in enumerate(frames):
         detail = np.linalg.norm(target[t].V - stc[t], axis=1) > DETAIL_M
         err0 = _surface_error(stc[t], target[t].V, target[t].F)
         err1 = _surface_error(res.V[t], target[t].V, target[t].F)
         e_in0.append(err0[detail].mean()); e_in1.append(err1[detail].mean())
         e_out0.append(err0[~detail].mean()); e_out1.append(err1[~detail].mean())
+        outer = _outer_surface(stc[t], F, seg)
+        v_in0.append(err0[detail & outer].mean()); v_in1.append(err1[detail & outer].mean())
+        v_out0.append(err0[~detail & outer].mean()); v_out1.append(err1[~detail & outer].mean())
         for c, m in zip(cams, masks[t]):
             iou0.append(silhouette_iou(render_silhouette(stc[t], F, c), m))
             iou1.append(silhouette_iou(render_silhouette(res.V[t], F, c), m))
         st = res.frames[t].stats
         print(f"  frame {f}: {st['n_inconsistent']} inconsistent, {st['n_patches']} patches, {st['n_seeds']} seeds, "
               f"detail region {detail.sum()} vertices: {err0[detail].mean() * 1e3:.2f} -> {err1[detail].mean() * 1e3:.2f} mm, "
-              f"elsewhere {err0[~detail].mean() * 1e3:.3f} -> {err1[~detail].mean() * 1e3:.3f} mm")
+              f"elsewhere {err0[~detail].mean() * 1e3:.3f} -> {err1[~detail].mean() * 1e3:.3f} mm; "
+              f"of them on the outer surface: detail {(detail & outer).sum()}: "
+              f"{err0[detail & outer].mean() * 1e3:.2f} -> {err1[detail & outer].mean() * 1e3:.2f} mm")
     ein0, ein1, eout0, eout1 = (float(np.mean(x)) for x in (e_in0, e_in1, e_out0, e_out1))
     print(f"mean surface error, regions with dynamic detail (> {DETAIL_M * 1e3:.0f} mm): {ein0 * 1e3:.2f} -> {ein1 * 1e3:.2f} mm "
           f"({100 * (1 - ein1 / ein0):+.1f} % reduction; goal >= 30 %)")
     print(f"mean surface error elsewhere: {eout0 * 1e3:.3f} -> {eout1 * 1e3:.3f} mm "
-          f"(change {ein1 and 100 * (eout1 / max(eout0, 1e-12) - 1):+.1f} %; goal <= +5 %, or in absolute terms "
+          f"(change {100 * (eout1 / max(eout0, 1e-12) - 1):+.1f} %; goal <= +5 %, or in absolute terms "
           f"{(eout1 - eout0) * 1e3:+.3f} mm)")
+    a0, a1, b0, b1 = (float(np.mean(x)) for x in (v_in0, v_in1, v_out0, v_out1))
+    print(f"  the same on the outer surface only (vertices not inside another segment, the part any camera can see): "
+          f"detail {a0 * 1e3:.2f} -> {a1 * 1e3:.2f} mm ({100 * (1 - a1 / a0):+.1f} % reduction), "
+          f"elsewhere {b0 * 1e3:.3f} -> {b1 * 1e3:.3f} mm ({100 * (b1 / max(b0, 1e-12) - 1):+.1f} %)")
     print(f"silhouette IoU (mean over cameras and frames): {np.mean(iou0):.4f} -> {np.mean(iou1):.4f}")
     if tmp is not None:
         tmp.cleanup()

@@ -62,7 +62,7 @@ class BoardFileError(ValueError):
     """A ``board.toml`` that cannot be read: the message names the file and the problem."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ColorChart:
     """A grid of coloured patches printed on the board plane.
 
@@ -99,6 +99,16 @@ class ColorChart:
             raise ValueError(f"chart colors must have shape ({self.columns * self.rows}, 3), got {colors.shape}")
         object.__setattr__(self, "colors", colors.astype(np.uint8))
         object.__setattr__(self, "origin_m", (float(self.origin_m[0]), float(self.origin_m[1])))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, ColorChart):
+            return NotImplemented
+        return (self.origin_m, self.patch_m, self.gap_m, self.columns, self.rows) == (
+            other.origin_m, other.patch_m, other.gap_m, other.columns, other.rows
+        ) and np.array_equal(self.colors, other.colors)
+
+    def __hash__(self) -> int:
+        return hash((self.origin_m, self.patch_m, self.gap_m, self.columns, self.rows))
 
     @property
     def n_patches(self) -> int:

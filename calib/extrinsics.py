@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 import cv2
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
 from scipy.spatial.transform import Rotation
 
@@ -271,6 +271,7 @@ def bundle_adjust(
     f_scale_px: float = 1.0,
     max_nfev: int = 100,
     ftol: float = 1e-5,
+    analytic_jacobian: bool = True,
 ) -> BundleResult:
     """Jointly refine camera poses, board poses and intrinsics by robust least squares.
 
@@ -391,10 +392,54 @@ def bundle_adjust(
     def fun(x: np.ndarray) -> np.ndarray:
         return (project(x) - uv_o).ravel()
 
-    # Sparsity: an observation depends on its camera's pose and intrinsics and its frame's board pose.
-    rows, cols = [], []
     k = len(cam_o)
     r2 = np.stack([2 * np.arange(k), 2 * np.arange(k) + 1], axis=1)
+    jcol = {"fx": 6, "fy": 7, "cx": 8, "cy": 9, "k1": 10, "k2": 11, "p1": 12, "p2": 13, "k3": 14}
+
+    def jac(x: np.ndarray) -> csr_matrix:
+        # Analytic Jacobian: cv2.projectPoints gives d(uv)/d(camera pose, f, c, dist); the
+        # board pose enters through X_world, with d(uv)/dX_world = d(uv)/dt_cam @ R_cam and
+        # dR/dr from cv2.Rodrigues. Exact and about 20x cheaper than finite differences.
+        Rc, tc, Kc, dc, Rb, tb = unpack(x)
+        bp = x[board_col0:].reshape(-1, 6)
+        JR = np.array([cv2.Rodrigues(bp[i, :3])[1] for i in range(len(bp))]).reshape(-1, 3, 3, 3)
+        Xw = np.einsum("kij,kj->ki", Rb[fidx], P_o) + tb[fidx]
+        dXdr = np.einsum("nkij,nj->nik", JR[fidx], P_o)  # dX_i / dr_k
+        R_, C_, V_ = [], [], []
+
+        def put(idx: np.ndarray, vals: np.ndarray, cols: np.ndarray) -> None:
+            m = vals.shape[2]
+            R_.append(np.broadcast_to(r2[idx][:, :, None], (len(idx), 2, m)).ravel())
+            cc = cols[:, None, :] if cols.ndim == 2 else cols[None, None, :]
+            C_.append(np.broadcast_to(cc, (len(idx), 2, m)).ravel())
+            V_.append(vals.ravel())
+
+        for c in range(n):
+            idx = by_cam[c]
+            if len(idx) == 0:
+                continue
+            rv = cv2.Rodrigues(Rc[c])[0]
+            _, J = cv2.projectPoints(Xw[idx].reshape(-1, 1, 3), rv, tc[c], Kc[c], dc[c])
+            J = J.reshape(len(idx), 2, -1)
+            if c in pose_col:
+                put(idx, J[:, :, :6], pose_col[c] + np.arange(6))
+            if c in intr_col:
+                cols_i = []
+                vals_i = []
+                for j, name in enumerate(intr_names):
+                    v = J[:, :, jcol[name]]
+                    if name == "fx" and "fy" not in intr_names:
+                        v = v + (Kc[c][1, 1] / Kc[c][0, 0]) * J[:, :, 7]
+                    vals_i.append(v)
+                    cols_i.append(intr_col[c] + j)
+                put(idx, np.stack(vals_i, axis=2), np.array(cols_i))
+            dpdX = J[:, :, 3:6] @ Rc[c]
+            bcols = board_col0 + 6 * fidx[idx][:, None] + np.arange(6)[None]
+            put(idx, np.concatenate([np.einsum("nij,njk->nik", dpdX, dXdr[idx]), dpdX], axis=2), bcols)
+        return csr_matrix((np.concatenate(V_), (np.concatenate(R_), np.concatenate(C_))), shape=(2 * k, n_par))
+
+    # Sparsity: an observation depends on its camera's pose and intrinsics and its frame's board pose.
+    rows, cols = [], []
     for c in range(n):
         idx = by_cam[c]
         blocks = []
@@ -415,8 +460,9 @@ def bundle_adjust(
     S.data[:] = 1
     if k == 0 or n_par == 0:
         raise ValueError("bundle_adjust needs observations of boards with an initial pose")
+    jac_mode: Any = jac if analytic_jacobian else "2-point"
     sol = least_squares(
-        fun, x0, jac_sparsity=S, method="trf", loss=loss, f_scale=f_scale_px, x_scale="jac",
+        fun, x0, jac=jac_mode, jac_sparsity=None if jac_mode is jac else S, method="trf", loss=loss, f_scale=f_scale_px, x_scale="jac",
         xtol=1e-8, ftol=ftol, gtol=1e-10, max_nfev=max_nfev, tr_options={"regularize": False},
     )
     Rc, tc, Kc, dc, Rb, tb = unpack(sol.x)

@@ -39,10 +39,22 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from toolkit.camera import Rig, look_at
-from toolkit.checks import check_int, check_positive
+from toolkit.checks import check_choice, check_int, check_positive
 
 from .devices.protocol import Counters, Device, EndOfStream, Frame
-from .sync import Assigned, Dropped, FrameMeta, Rejected, SyncResult, Synchronizer, plot_sync, sync_result, sync_summary
+from .sync import (
+    Assigned,
+    Dropped,
+    FrameMeta,
+    Rejected,
+    SyncResult,
+    Synchronizer,
+    device_time_on_host_clock,
+    has_device_time,
+    plot_sync,
+    sync_result,
+    sync_summary,
+)
 from .take import TakeWriter
 
 __all__ = ["record", "RecordResult", "RecordProgress", "open_source", "placeholder_rig", "parse_source", "SOURCE_KINDS"]
@@ -226,6 +238,7 @@ def record(
     fetch_timeout_s: float = 0.5,
     progress: Callable[[RecordProgress], None] | bool | None = None,
     plot: bool = True,
+    time_base: str = "auto",
 ) -> RecordResult:
     """Record ``seconds`` of synchronized frames from ``devices`` into the take ``out``.
 
@@ -267,6 +280,11 @@ def record(
         Called with a :class:`RecordProgress` about once a second; True prints to stderr.
     plot : bool
         Write ``sync.png`` (matplotlib) beside ``sync.csv``.
+    time_base : {'auto', 'device', 'host'}
+        Clock of the synchronization figures in ``[sync]`` and ``sync.png`` (skew,
+        jitter): device clocks mapped to the host's (``'auto'``: where every frame has a
+        device timestamp) or host arrival times. Sets are assigned live on host time
+        either way, and ``sync.csv`` holds the host arrival times.
     """
     devices = list(devices)
     if not devices:
@@ -278,6 +296,7 @@ def record(
     if len(set(names)) != len(names):
         raise ValueError(f"device names must be distinct, got {names}")
     n_writers = check_int(n_writers, name="n_writers", minimum=1)
+    check_choice(time_base, ("auto", "device", "host"), name="time_base")
     qmax = 4 * len(devices) if queue_frames is None else check_int(queue_frames, name="queue_frames", minimum=1)
     newline = progress is True
     if progress is True:
@@ -316,15 +335,17 @@ def record(
                                      f"is {rig[cn].size[0]}x{rig[cn].size[1]}")
         to_cam = dict(zip(names, cam_names))
         styles = {to_cam[d.name]: d.frame_id_style for d in devices}
-        writer = TakeWriter(out, rig, fps=fps, image_ext=image_ext, jpeg_quality=jpeg_quality,
-                            png_compression=png_compression, overwrite=overwrite,
-                            metadata={"recorded_by": "studiocap record", "source_devices": names})
-        writer.set_sync_summary({"complete": False, "max_skew_ms": 0.0})
         # software triggers come when the host sends them, not on a period: the n-th
         # frame of each camera answers the n-th trigger, so ids alone decide the set
         sync = Synchronizer(cam_names, fps=fps, by=by, tolerance=tolerance, frame_id_style=styles,
                             realign_after=None if software_trigger else 3,
                             align="first" if software_trigger and by == "frame_id" else "time")
+        # flush_interval_s=0: take.toml follows every completed set (a small atomic rewrite,
+        # ~0.2 ms), so a SIGKILL loses no complete set
+        writer = TakeWriter(out, rig, fps=fps, image_ext=image_ext, jpeg_quality=jpeg_quality,
+                            png_compression=png_compression, overwrite=overwrite, flush_interval_s=0.0,
+                            metadata={"recorded_by": "studiocap record", "source_devices": names})
+        writer.set_sync_summary({"complete": False, "max_skew_ms": 0.0})
         lock = threading.Lock()
         stop = threading.Event()
         q: queue.Queue = queue.Queue(maxsize=qmax)
@@ -475,6 +496,9 @@ def record(
             for t in threads:
                 t.join(timeout=5 * fetch_timeout_s + 5)
         wall = time.monotonic() - t_start
+        if errors:  # a device or writer failed: end the take at the sets begun so far
+            with lock:
+                n_sets = max(1, state["max_set"] + 1)
         with lock:
             handle(sync.finish(n_sets))
             late = overflow[:]
@@ -488,16 +512,29 @@ def record(
             q.put(None)
         for t in writers:
             t.join()
-        if errors:
-            writer.flush()
-            raise errors[0]
+        # The figures (skew, jitter) on device clocks mapped to the host's where every
+        # frame has one: host arrival times carry transfer jitter and stall bursts that
+        # say nothing of when the images were exposed. The sets were assigned live.
+        base = "device" if time_base == "device" or (time_base == "auto" and has_device_time(metas)) else "host"
+        if base == "device":
+            mapped = device_time_on_host_clock(metas)
+            assigned = [(c, k, i, mapped[c][i]) for c, k, i, _ in assigned]
         result = sync_result(cam_names, assigned, metas, n_sets=n_sets, counts={c: sync.counts(c) for c in cam_names},
                              period_ns=sync.period_fit_ns, by=by, tolerance=tolerance)
         summary = sync_summary(result, dropped=None)
         del summary["dropped"]  # the writer's own count of missing files fills it
-        summary.update(complete=True, overflow=int(state["overflow"]), wall_s=round(wall, 3))
+        summary.update(complete=not errors, overflow=int(state["overflow"]), wall_s=round(wall, 3), time_base=base)
+        if errors:
+            summary["error"] = " ".join(str(errors[0]).split()) or type(errors[0]).__name__
         writer.set_sync_summary(summary)
-        writer.close(frames=n_sets)
+        try:
+            writer.close(frames=n_sets)
+        except Exception:
+            if errors:  # the original failure matters more (a full disk fails both)
+                raise errors[0] from None
+            raise
+        if errors:
+            raise errors[0]
         if plot and result.n_sets:
             plot_sync(result, Path(out) / "sync.png", title=str(Path(out).name))
         if progress:

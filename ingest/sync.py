@@ -55,6 +55,8 @@ __all__ = [
     "SyncResult",
     "synchronize",
     "sync_result",
+    "device_time_on_host_clock",
+    "has_device_time",
     "sync_summary",
     "sync_rows",
     "plot_sync",
@@ -435,23 +437,59 @@ class SyncResult(NamedTuple):
     tolerance: float
 
 
-def _fit_line(x: np.ndarray, y: np.ndarray, *, robust: bool = True) -> tuple[float, float, np.ndarray]:
-    # least squares y = a + b x via numpy.polyfit, centred for precision on ns values;
-    # robust: one refit without the points beyond 4 MAD-sigmas (late arrivals of a stall
-    # or a reordered frame would otherwise tilt a drift estimate). Residuals of all points.
+def _fit_line(x: np.ndarray, y: np.ndarray, *, robust: bool = True, max_points: int = 1000) -> tuple[float, float, np.ndarray]:
+    # y = a + b x. Robust: the Theil-Sen estimator (scipy.stats.theilslopes: median of
+    # pairwise slopes, median intercept), which ignores up to ~29 % of outliers such as
+    # late arrivals after a stall or a reordered frame; on at most `max_points` evenly
+    # spread points (it is quadratic). Else least squares (numpy.polyfit). Centred for
+    # precision on ns values. Returns the residuals of all points.
     if len(x) < 2:
         return (float(y[0]) if len(y) else 0.0), math.nan, np.zeros(len(y))
-    xm, ym = x.mean(), y.mean()
-    b, a = np.polyfit(x - xm, y - ym, 1)
-    res = (y - ym) - (a + b * (x - xm))
-    if robust and len(x) >= 5:
-        sigma = 1.4826 * np.median(np.abs(res - np.median(res)))
-        keep = np.abs(res) <= 4 * sigma if sigma > 0 else np.abs(res) <= np.abs(res).min()
-        if 2 <= keep.sum() < len(x):
-            xm, ym = x[keep].mean(), y[keep].mean()
-            b, a = np.polyfit(x[keep] - xm, y[keep] - ym, 1)
-            res = (y - ym) - (a + b * (x - xm))
+    xm, ym = float(x.mean()), float(y.mean())
+    xc, yc = x - xm, y - ym
+    if robust:
+        from scipy.stats import theilslopes
+
+        idx = np.linspace(0, len(x) - 1, min(len(x), max_points)).round().astype(int)
+        b, _, _, _ = theilslopes(yc[idx], xc[idx])
+        a = float(np.median(yc - b * xc))
+    else:
+        b, a = np.polyfit(xc, yc, 1)
+    res = yc - (a + b * xc)
     return float(ym + a - b * xm), float(b), res
+
+
+def has_device_time(frames: Mapping[str, Sequence[FrameMeta]]) -> bool:
+    """Whether every frame of every camera has a device timestamp (and there is a frame)."""
+    return any(len(v) for v in frames.values()) and all(
+        m.device_timestamp_ns is not None for v in frames.values() for m in v)
+
+
+def device_time_on_host_clock(frames: Mapping[str, Sequence[FrameMeta]]) -> dict[str, list[FrameMeta]]:
+    """Each frame's device timestamp mapped to the host clock, as its ``host_timestamp_ns``.
+
+    Per camera, a robust linear fit ``host = a + b * device`` (clock offset and drift;
+    late arrivals, such as a stall's burst, are left out of the fit) maps the device
+    clock onto the host's: the result keeps the device clock's precision (no transfer
+    jitter) on the host's time base, so that cameras can be compared.
+
+    Raises
+    ------
+    ValueError
+        If a frame lacks a device timestamp.
+    """
+    out = {}
+    for c, seq in frames.items():
+        seq = list(seq)
+        if any(m.device_timestamp_ns is None for m in seq):
+            raise ValueError(f"time_base='device' needs device timestamps, camera {c!r} has frames without")
+        if len(seq) >= 2:
+            dev = np.array([m.device_timestamp_ns for m in seq], dtype=np.float64)
+            host = np.array([m.host_timestamp_ns for m in seq], dtype=np.float64)
+            a, b, _ = _fit_line(dev, host)
+            seq = [m._replace(host_timestamp_ns=int(round(a + b * d))) for m, d in zip(seq, dev)]
+        out[c] = seq
+    return out
 
 
 def synchronize(
@@ -490,21 +528,11 @@ def synchronize(
     """
     cams = list(frames)
     check_choice(time_base, ("host", "device"), name="time_base")
-    metas: dict[str, list[FrameMeta]] = {}
     for c in cams:
-        seq = list(frames[c])
-        for m in seq:
+        for m in frames[c]:
             if not isinstance(m, FrameMeta):
                 raise TypeError(f"frames[{c!r}] must hold FrameMeta, got {type(m).__name__}")
-        if time_base == "device":
-            dev = np.array([m.device_timestamp_ns for m in seq if m.device_timestamp_ns is not None], dtype=np.float64)
-            if len(dev) != len(seq):
-                raise ValueError(f"time_base='device' needs device timestamps, camera {c!r} has frames without")
-            if len(seq) >= 2:
-                host = np.array([m.host_timestamp_ns for m in seq], dtype=np.float64)
-                a, b, _ = _fit_line(dev, host)
-                seq = [m._replace(host_timestamp_ns=int(round(a + b * d))) for m, d in zip(seq, dev)]
-        metas[c] = seq
+    metas = device_time_on_host_clock(frames) if time_base == "device" else {c: list(frames[c]) for c in cams}
     sync = Synchronizer(cams, fps=fps, by=by, tolerance=tolerance, frame_id_style=frame_id_style,
                         reorder_window=reorder_window)
     # merge the cameras by time, keeping each camera's own arrival order (a reordered
@@ -657,8 +685,8 @@ def plot_sync(result: SyncResult, path: Any, *, title: str = "synchronization") 
         mean = np.nanmean(ts, axis=1) if result.n_sets else np.zeros(0)
     k = np.arange(result.n_sets)
     for j, c in enumerate(result.cameras):
-        ax.plot(k, (ts[:, j] - mean) / 1e6, ".", ms=2, label=c)
         d = np.nonzero(result.table[:, j] < 0)[0]
+        ax.plot(k, (ts[:, j] - mean) / 1e6, ".", ms=2, label=f"{c} ({d.size} dropped)")
         if d.size:
             ax2.plot(d, np.full(d.size, j), "x", color="red", ms=4)
     ax.set_ylabel("offset from set mean [ms]")

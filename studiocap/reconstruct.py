@@ -69,8 +69,9 @@ class FitConfig:
     track_coarse_only : bool
         The first tracking pass (before the spatio-temporal FFD) stops one level above
         the finest; the final pass, with the final shape, fits at the finest level.
-    final_sweeps : int
-        Passes over the pose blocks in the final per-frame fit.
+    track_sweeps, final_sweeps : int
+        Passes over the pose blocks per level in the first tracking pass and in the
+        final per-frame fit.
     init_frames : int
         How many of the take's init frames the skeleton adaptation uses (spread over
         them; they all show the same pose).
@@ -94,6 +95,7 @@ class FitConfig:
     fit_px: int = 512
     coarse_levels: int = 2
     track_coarse_only: bool = True
+    track_sweeps: int = 1
     final_sweeps: int = 2
     init_frames: int = 2
     skeleton_iterations: int = 3
@@ -291,15 +293,18 @@ def reconstruct_take(
     fwd = list(range(i0, b))
     bwd = list(range(i0 - 1, a - 1, -1))
     poses: dict[int, np.ndarray] = {}
+    retried: list[int] = []
 
     def tracked(order: list[int], start: np.ndarray) -> None:
         if not order:
             return
         r = track_poses(model, shape, lambda j: energy(order[j]), start, n_frames=len(order), levels=track_levels,
-                        method=cfg.method, max_evals=cfg.pose_evals, rng=rng,
+                        method=cfg.method, max_evals=cfg.pose_evals, sweeps=cfg.track_sweeps, rng=rng,
                         progress=lambda j, fit: _say(progress, f"pose frame {order[j]}: EF {fit.xor_px} px"))
-        for f, p in zip(order, r.poses):
+        for f, p, again in zip(order, r.poses, r.retried):
             poses[f] = p
+            if again:
+                retried.append(f)
 
     tracked(fwd, start_pose)
     tracked(bwd, poses.get(i0, start_pose))
@@ -366,6 +371,7 @@ def reconstruct_take(
         "meshes_note": None if refine_fn is not None else "run with --no-refine: meshes/ holds the silhouette-fit (STC) meshes",
         "init_frames_used": pick,
         "key_frames": key_frames,
+        "tracking_retried_frames": sorted(retried),
         "skeleton_adaptation_ef_px": sk.xor_px.tolist(),
         "stc_ef_r_px": stc.xor_px.tolist(),
         "config": cfg.__dict__,

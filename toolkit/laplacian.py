@@ -43,7 +43,7 @@ from .checks import (
     check_positive,
     check_vertex_mask,
 )
-from .mesh import subset_boundary, vertex_adjacency
+from .mesh import degenerate_faces, subset_boundary, vertex_adjacency
 
 __all__ = [
     "cotangent_laplacian",
@@ -75,11 +75,23 @@ def cotangent_laplacian(V: Any, F: Any) -> sp.csr_matrix:
     -------
     (n, n) scipy.sparse.csr_matrix of float64
         Symmetric, rows summing to zero, dimensionless (invariant under scaling of V).
+
+    Raises
+    ------
+    ValueError
+        If a face is degenerate (zero area, :func:`toolkit.mesh.degenerate_faces`):
+        its cotangents are infinite. The umbrella Laplacian has no such limit.
     """
     V, F = check_mesh(V, F, allow_empty=True)
     n = len(V)
     if len(F) == 0:
         return sp.csr_matrix((n, n))
+    bad = degenerate_faces(V, F)
+    if bad.any():
+        raise ValueError(
+            f"F has {int(bad.sum())} degenerate (zero-area) face(s), first {int(np.flatnonzero(bad)[0])}: "
+            "their cotangent weights are infinite; remove them or use the umbrella Laplacian"
+        )
     L = -igl.cotmatrix(V, F)
     return sp.csr_matrix(L)
 

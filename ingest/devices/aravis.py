@@ -14,8 +14,8 @@ Stream discipline (what users of Aravis trip over most): a pool of ``n_buffers``
 buffers is pushed at start; each popped buffer is copied out and pushed back at once,
 including failed ones, so the pool never starves; the stream's counters
 (``n_completed_buffers``, ``n_failures``, ``n_underruns``, ``n_missing_frames``) are
-exposed as :class:`~ingest.devices.protocol.Counters`, ``missing`` being the larger of
-Aravis' count and the 16-bit frame-id gaps seen here. Frame ids are GigE Vision 1.x
+exposed as :class:`~ingest.devices.protocol.Counters`, ``missing`` being the largest of
+Aravis' count, the underruns and the 16-bit frame-id gaps seen here. Frame ids are GigE Vision 1.x
 block ids (``gev16``: 1..65535, wrapping to 1). Host timestamps are Aravis' system
 timestamps mapped to the monotonic clock of :func:`time.monotonic_ns`.
 """
@@ -186,8 +186,11 @@ class AravisCamera:
 
     @property
     def counters(self) -> Counters:
-        return Counters(self._info("n_completed_buffers"), self._info("n_failures"), self._info("n_underruns"),
-                        max(self._info("n_missing_frames"), self._gaps))
+        under = self._info("n_underruns")
+        # the fake cameras do not advance their ids for a frame lost to an underrun, a GigE
+        # camera does: the largest of the three counts is what is surely missing
+        return Counters(self._info("n_completed_buffers"), self._info("n_failures"), under,
+                        max(self._info("n_missing_frames"), self._gaps, under))
 
     def start(self) -> None:
         if self._cam is None:

@@ -1,18 +1,39 @@
-"""``studiocap demo``: not yet available (placeholder until its issue lands)."""
+"""``studiocap demo --out DIR [--quick]``: the whole pipeline on the embedded default."""
 
 from __future__ import annotations
 
 import argparse
-
-from ._common import not_yet_available
+from dataclasses import replace
 
 __all__ = ["add_parser", "run"]
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("demo", help="(not yet available)", description="Not yet available.")
+    p = sub.add_parser(
+        "demo",
+        help="simulate a session, calibrate, ingest, reconstruct, report",
+        description=(
+            "Simulate a studio session (board footage and a take of a moving actor, 8 cameras), calibrate the "
+            "rig, ingest the footage with background subtraction, fit the body model to the silhouettes, refine "
+            "the surface by colour consistency and write DIR/report.html with pictures and the accuracy against "
+            "the simulation's ground truth. About 10 minutes on 2 cores; --quick about 2."
+        ),
+    )
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--quick", action="store_true", help="smaller images and fewer frames (about 2 minutes)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulated session (default 0)")
+    p.add_argument("--frames", type=int, default=None, help="frames of the simulated take")
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    return not_yet_available(args)
+    from studiocap.demo import DemoConfig, run_demo
+
+    cfg = DemoConfig.quick() if args.quick else DemoConfig.default()
+    cfg = replace(cfg, seed=args.seed)
+    if args.frames is not None:
+        if args.frames < 9:
+            raise ValueError(f"--frames must be at least 9 (8 initialization frames and one more), got {args.frames}")
+        cfg = replace(cfg, frames=args.frames)
+    run_demo(args.out, config=cfg)
+    return 0

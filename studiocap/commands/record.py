@@ -32,9 +32,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--seconds", required=True, type=float, metavar="S", help="length of the take [s]")
     p.add_argument("--fps", type=float, default=None, metavar="F", help="frame rate [1/s] (default: the device's; sim 25)")
     p.add_argument("--size", type=parse_size, default=None, metavar="WxH", help="image size [px] (default: the device's; sim 1004x1004)")
-    p.add_argument("--rig", default=None, metavar="RIG_TOML", help="the studio's rig.toml (default: a placeholder rig)")
+    p.add_argument("--rig", default=None, metavar="RIG_TOML", help="the studio's rig.toml (default: a placeholder rig, cameras on a 3 m circle "
+                        "looking at the centre: not a calibration)")
     p.add_argument("--format", choices=("jpg", "png"), default="jpg",
-                   help="image files: jpg (default; keeps up with 8 cameras at 1004x1004 on 2 cores) or png (lossless, slow)")
+                   help="image files: jpg (default; ~3 ms per 1004x1004 RGB frame, what 8 cameras in real time need) "
+                        "or png (lossless, 15-50 ms per frame at that size)")
     p.add_argument("--quality", type=int, default=95, help="JPEG quality 0..100 (default 95)")
     p.add_argument("--sync", choices=("frame_id", "timestamp"), default="frame_id",
                    help="group frames into sets by trigger / frame id (default) or by timestamp")

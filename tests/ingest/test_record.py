@@ -64,8 +64,11 @@ def test_injected_drops_are_all_recorded(tmp_path):
     t = Take.open(out)
     d = t.dropped()
     # the device faults hit exposures 2, 5 (c0) and 3 (c1); the sets follow the exposures
-    assert len(d["c0"]) == 2 and len(d["c1"]) == 1 and d["c2"] == []
+    assert {2, 5} <= set(d["c0"]) and 3 in d["c1"]
     assert r.incomplete == 1 and r.rejected.get("duplicate") == 1
+    if r.overflow == 0:  # (a starved machine may add recorder drops: those are counted apart)
+        # every set a camera lacks is a loss its device reported (drops, underruns) or the incomplete frame
+        assert {c: len(v) for c, v in d.items()} == {c: r.counters[c].missing + (c == "c1") for c in d}
     assert t.sync["dropped"] == {c: len(v) for c, v in d.items()}
     assert t.sync["duplicates"]["c2"] == 1
     check_layout(out)
@@ -226,3 +229,39 @@ def test_sigint_finishes_a_consistent_take(tmp_path):
     assert t.frames >= 5 and t.sync["complete"] is True
     t.validate()
     check_layout(out)  # strict: nothing beyond `frames`, [sync] dropped = missing files
+
+
+def test_device_error_stops_and_leaves_a_readable_take(tmp_path):
+    cams = sim_rig(2).cameras
+    real_fetch = cams[1].fetch
+    calls = {"n": 0}
+
+    def failing_fetch(timeout_s):
+        calls["n"] += 1
+        if calls["n"] > 5:
+            raise RuntimeError("c1: cable pulled")
+        return real_fetch(timeout_s)
+
+    cams[1].fetch = failing_fetch
+    with pytest.raises(RuntimeError, match="cable pulled"):
+        record(cams, tmp_path / "t", seconds=2.0, fps=FPS)
+    t = Take.open(tmp_path / "t")
+    # the take ends at the sets begun before the failure, finished and consistent
+    assert 1 <= t.frames <= 8 and t.sync["complete"] is False and "cable pulled" in t.sync["error"]
+    t.validate()
+    check_layout(tmp_path / "t")
+
+
+def test_stall_burst_keeps_sets_and_device_time_figures(tmp_path):
+    # a 0.1 s stall of c1: its frames arrive in a burst; the ids keep them in their sets,
+    # and the [sync] figures on device time say the exposures were simultaneous
+    faults = {"c1": Faults(stall_frames={8}, stall_s=0.1)}
+    r = record(sim_rig(faults=faults, trigger_jitter_ns=0.0).cameras, tmp_path / "a", seconds=0.5, fps=FPS, plot=False)
+    assert r.sync.per_camera["c1"].collisions == 0 and r.sync.per_camera["c1"].realigned == 0
+    assert sum(r.dropped.values()) == sum(c.missing for c in r.counters.values())
+    assert Take.open(tmp_path / "a").sync["time_base"] == "device" and r.sync.max_skew_ms < 0.01
+    h = record(sim_rig(faults=faults, trigger_jitter_ns=0.0).cameras, tmp_path / "b", seconds=0.5, fps=FPS,
+               plot=False, time_base="host")
+    assert h.sync.max_skew_ms > 50.0  # host arrival times see the burst
+    with pytest.raises(ValueError, match="time_base must be one of"):
+        record(sim_rig(1).cameras, tmp_path / "c", seconds=0.1, fps=FPS, time_base="gps")

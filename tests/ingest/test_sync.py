@@ -209,3 +209,32 @@ def test_align_first_for_software_trigger():
     assert got == [("a", k, 100 + k) for k in range(4)] + [("b", k, 7 + k) for k in range(4)]
     with pytest.raises(ValueError, match="align='first' needs by='frame_id'"):
         Synchronizer(["a"], fps=25, by="timestamp", align="first")
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    drops=st.lists(st.sets(st.integers(0, 39), max_size=12), min_size=2, max_size=4),
+    first_ids=st.lists(st.integers(65300, 65535), min_size=4, max_size=4),
+    jitter_ms=st.lists(st.floats(-3.0, 3.0), min_size=160, max_size=160),
+    by=st.sampled_from(["frame_id", "timestamp"]),
+)
+def test_drops_recovered_exactly(drops, first_ids, jitter_ms, by):
+    # invariant: with set 0 and the last set complete, the sets each camera lacks are
+    # exactly the frames it dropped, whatever the ids' wrap and a few ms of jitter
+    n = 40
+    frames = {}
+    for c, dropped in enumerate(drops):
+        dropped = dropped - {0, n - 1}
+        keep = [k for k in range(n) if k not in dropped]
+        ids = [(first_ids[c] - 1 + k) % 65535 + 1 for k in keep]
+        times = [40.0 * k + jitter_ms[(c * n + k) % 160] for k in keep]
+        frames[f"c{c}"] = metas(f"c{c}", ids, times)
+    r = synchronize(frames, fps=25, by=by, frame_id_style="gev16")
+    assert r.n_sets == n
+    for j, (c, dropped) in enumerate(zip(frames, drops)):
+        assert set(np.nonzero(r.table[:, j] < 0)[0]) == dropped - {0, n - 1}
+    assert r.max_skew_ms <= 6.0 + 1e-9

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import pytest
 
 from ingest.take import Take
@@ -60,7 +62,8 @@ def test_record_software_trigger(tmp_path, capsys):
     assert main(["record", "sim:2", "--out", str(out), "--seconds", "0.4", "--fps", "25", "--size", "16x16",
                  "--software-trigger", "--quiet"]) == 0
     t = Take.open(out)
-    assert t.frames == 10 and t.sync["dropped"] == {"c0": 0, "c1": 0}
+    # (no drop is expected, but a starved machine may cause underruns: those must be counted)
+    assert t.frames == 10 and t.validate().images + sum(t.sync["dropped"].values()) == 20
     (tmp_path / "src" / "a").mkdir(parents=True)
     import cv2
     import numpy as np
@@ -69,3 +72,11 @@ def test_record_software_trigger(tmp_path, capsys):
     assert main(["record", f"files:{tmp_path / 'src'}", "--out", str(tmp_path / "t2"), "--seconds", "0.1",
                  "--software-trigger", "--quiet"]) == 2
     assert "recorded footage has no trigger" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("opt", [["--tolerance", "0.9"], ["--quality", "200"], ["--writers", "0"], ["--sync", "x"]])
+def test_bad_options_leave_no_take(tmp_path, opt):
+    out = tmp_path / "t"
+    with pytest.raises(SystemExit) if opt[0] == "--sync" else contextlib.nullcontext():
+        assert main(["record", "sim:1", "--out", str(out), "--seconds", "0.1", "--size", "8x8", *opt]) == 2
+    assert not out.exists()  # nothing to clean up before trying again

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from toolkit.camera import Camera, look_at
-from toolkit.consistency import Consistency, color_consistency, inconsistent_vertices, sample_vertex_colors
+from toolkit.consistency import Consistency, color_consistency, consistency_from_samples, inconsistent_vertices, sample_vertex_colors
 from toolkit.mesh import icosphere, per_vertex_normals
 from toolkit.scene import Light, StudioRenderer
 
@@ -157,3 +157,31 @@ def test_bad_input(kwargs, match):
 def test_inconsistent_bad_input(energy, t, match):
     with pytest.raises(ValueError, match=match):
         inconsistent_vertices(energy, t)
+
+
+def test_consistency_from_samples_by_hand():
+    # (camera, vertex, rgb): vertex 0 seen by both cameras, vertex 1 by one, vertex 2 by none
+    s = np.full((2, 3, 3), np.nan)
+    s[0, 0], s[1, 0] = [10.0, 20.0, 30.0], [14.0, 20.0, 24.0]
+    s[1, 1] = [5.0, 5.0, 5.0]
+    c = consistency_from_samples(s)
+    np.testing.assert_allclose(c.energy[0], 13.0)
+    assert np.isnan(c.energy[1]) and np.isnan(c.energy[2])
+    np.testing.assert_allclose(c.mean[:2], [[12.0, 20.0, 27.0], [5.0, 5.0, 5.0]])
+    np.testing.assert_array_equal(c.n_visible, [2, 1, 0])
+    assert consistency_from_samples(s, min_cameras=1).energy[1] == 0.0
+    # E_I does not depend on the order of the cameras
+    np.testing.assert_allclose(consistency_from_samples(s[::-1]).energy, c.energy, equal_nan=True)
+
+
+@pytest.mark.parametrize(
+    "samples, kwargs, match",
+    [
+        (np.zeros((2, 3)), {}, r"samples must have shape \(k, k, 3\)"),
+        (np.full((1, 1, 3), np.inf), {}, "samples must not hold infinite"),
+        (np.zeros((1, 1, 3)), dict(min_cameras=0), "min_cameras must be >= 1"),
+    ],
+)
+def test_consistency_from_samples_bad_input(samples, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        consistency_from_samples(samples, **kwargs)

@@ -122,6 +122,27 @@ def test_cotangent_linear_precision_on_planar_mesh():
     assert abs((umbrella_laplacian(F, len(V)) @ V)[inner]).max() > 1e-3
 
 
+def test_non_manifold_fin_by_hand():
+    # three triangles on the edge (0, 1): vertices 0 and 1 have 4 neighbours, the tips 2
+    F = np.array([[0, 1, 2], [0, 1, 3], [0, 1, 4]])
+    L = umbrella_laplacian(F, 5).toarray()
+    expected = -np.array([[0, 1, 1, 1, 1], [1, 0, 1, 1, 1], [1, 1, 0, 0, 0], [1, 1, 0, 0, 0], [1, 1, 0, 0, 0]], dtype=float)
+    np.fill_diagonal(expected, -expected.sum(axis=1))
+    np.testing.assert_array_equal(L, expected)
+    # interpolation on it: the three tips with 0 and 1 held, the edge (0, 1) is an open border
+    V = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, -1, 0], [0.5, 0, 1.0]])
+    out = laplace_interpolate(V, F, np.array([0, 0, 1, 1, 1], bool), [2], [[0.0, 0.0, 0.1]], hard=True)
+    np.testing.assert_allclose(out[2], V[2] + [0, 0, 0.1])
+    np.testing.assert_array_equal(out[[0, 1, 3, 4]], V[[0, 1, 3, 4]])  # open-border tips are held
+
+
+def test_cotangent_rejects_degenerate_face():
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 0]])
+    with pytest.raises(ValueError, match=r"F has 1 degenerate \(zero-area\) face\(s\), first 0"):
+        cotangent_laplacian(V, [[0, 1, 2], [0, 1, 3]])
+    assert umbrella_laplacian([[0, 1, 2], [0, 1, 3]], 4).nnz > 0  # the umbrella operator is fine
+
+
 def test_empty_faces():
     assert umbrella_laplacian(np.zeros((0, 3), int), 3).shape == (3, 3)
     assert cotangent_laplacian(np.zeros((3, 3)), np.zeros((0, 3), int)).nnz == 0

@@ -13,7 +13,10 @@ Steps are matched to the pyramid level: a translation step of one pixel at the a
 derivative-free method (BOBYQA by default) minimizes the XOR count itself; the
 quasi-Newton one (L-BFGS with central differences) minimizes the distance-weighted
 XOR (:meth:`SilhouetteEnergy.smooth`), whose gradient still points the right way when
-a limb is several pixels off.
+a limb is several pixels off. Measured on a synthetic frame (8 cameras at 256 px,
+root off by 6 cm and 0.1 rad, four joints off by 0.2-0.3 rad, levels 2-1-0): BOBYQA
+ended at 370 XOR pixels after 810 evaluations (1.0 s), L-BFGS at 355 after 4530
+(5.3 s); BOBYQA is the default.
 
 :func:`track_poses` runs the fit frame after frame, starting each frame from a
 constant-velocity prediction; a frame whose XOR stays above ``retry_ratio`` of the
@@ -383,6 +386,7 @@ def track_poses(
     levels: Sequence[int] | None = None,
     method: str = "bobyqa",
     max_evals: int = 80,
+    sweeps: int = 2,
     retry_ratio: float = 0.05,
     retry_factor: float = 1.5,
     rng: np.random.Generator | int | None = None,
@@ -399,7 +403,7 @@ def track_poses(
         ``n_frames`` with it).
     start_pose : (35,) float
         The pose the first frame starts from (e.g. the init-frame fit).
-    levels, method, max_evals
+    levels, method, max_evals, sweeps
         See :func:`fit_pose`.
     retry_ratio, retry_factor : float
         A frame is retried from the other hypotheses (the previous pose, and the first
@@ -434,7 +438,7 @@ def track_poses(
         e = get(i)
         lv = (list(range(e.n_levels - 1, 0, -1)) or [0]) if levels is None else list(levels)
         pred = predict_pose(poses[-2:]) if poses else start
-        r = fit_pose(model, shape, pred, e, levels=lv, method=method, max_evals=max_evals, rng=gen)
+        r = fit_pose(model, shape, pred, e, levels=lv, method=method, max_evals=max_evals, sweeps=sweeps, rng=gen)
         total += r.n_evals
         area = max(_silhouette_area(e, lv[-1]), 1)
         typical = float(np.median(xors[:i])) if i else 0.0
@@ -443,7 +447,8 @@ def track_poses(
             hyps = [poses[-1]] if poses else []
             hyps.append(r.pose)  # the first result itself, refitted with restarts
             for h in hyps:
-                r2 = fit_pose(model, shape, h, e, levels=lv, method=method, max_evals=max_evals, n_restarts=2, rng=gen)
+                r2 = fit_pose(model, shape, h, e, levels=lv, method=method, max_evals=max_evals, n_restarts=2,
+                              sweeps=sweeps, rng=gen)
                 total += r2.n_evals
                 if r2.xor_px < r.xor_px:
                     r = r2

@@ -198,6 +198,7 @@ def spatio_temporal_fit(
     method: str = "bobyqa",
     max_evals: int = 150,
     key_frames: Any = None,
+    refit_scales: bool = True,
     progress: Any = None,
 ) -> StcResult:
     """The spatio-temporal FFD of Sect. 6.2 on K automatically chosen frames.
@@ -222,6 +223,12 @@ def spatio_temporal_fit(
         See :func:`fit_ffd`.
     key_frames : array of int, optional
         Use these frames instead of choosing by :func:`select_key_frames`.
+    refit_scales : bool
+        After each FFD fit, refit the bone scales on the key frames (with the new FFD)
+        before re-posing. A uniform bone scale also sets a segment's width, so scales
+        fitted before any FFD (Sect. 6.1) trade length for width (a thinner true shank
+        came out shorter, its thigh longer); refitting them once the widths are free
+        removes that bias. An extension of the paper's alternation.
     progress : callable ``(iteration, xor_px)``, optional
 
     Returns
@@ -247,6 +254,11 @@ def spatio_temporal_fit(
     for it in range(iterations):
         shape, xor, n = fit_ffd(model, shape, KP, E, level=level, method=method, max_evals=max_evals)
         total += n
+        if refit_scales:
+            from .skeleton_scale import fit_bone_scales
+
+            bs = fit_bone_scales(model, shape, KP, E, level=level, method=method)
+            shape, KP, total = bs.shape, list(bs.poses), total + bs.n_evals
         fits = [fit_pose(model, shape, p, e, levels=lv, method=method) for p, e in zip(KP, E)]
         KP = [f.pose for f in fits]
         total += sum(f.n_evals for f in fits)

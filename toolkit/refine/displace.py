@@ -10,12 +10,15 @@ with
 * ``E_I`` the colour consistency of Eqs. 1-2 at ``p`` [(intensity level)^2, summed
   over RGB], over the cameras that see ``p`` (:func:`toolkit.consistency.consistency_from_samples`);
   where fewer than 2 cameras see ``p`` it is undefined and ``weights.color_undefined``
-  is used instead;
+  (large by default) is used instead, so that a seed cannot lower its energy by
+  hiding from the cameras; optionally averaged over a small tangent-plane window
+  (``stencil_radius_m``, off by default);
 * ``E_S = w_in sum_i inner_i(x_i) + w_out sum_i outer_i(x_i)`` (Eq. 4) [px], the inner
   and outer distance fields of camera ``i``'s silhouette
-  (:func:`toolkit.silhouette.distance_fields`, less half a pixel so that the outline
-  between pixel centres reads 0) sampled bilinearly at the projection ``x_i`` of ``p``
-  in every camera with ``p`` in front of it;
+  (:func:`toolkit.silhouette.distance_fields`, read less one pixel and clipped at 0:
+  a pixel mask fixes the outline only to within a pixel, and without this dead band
+  the outer field pulls points on the true outline inwards) sampled bilinearly at the
+  projection ``x_i`` of ``p`` in every camera with ``p`` in front of it;
 * ``E_D`` the mean triangle distortion kappa (Eq. 5, :func:`toolkit.mesh.triangle_distortion`)
   of the triangles around ``j`` with ``j`` moved to ``p`` (dimensionless);
 * ``E_P = |n_vis(p) - n_vis(v_j)|``, the change in the number of cameras that see the
@@ -29,8 +32,10 @@ a displacement of a few centimetres does not change which limb is in front, whil
 casting rays at displaced points against the undisplaced mesh would wrongly find an
 inward-moved vertex hidden under its own old surface.
 
-Minimization, per seed and within ``[-max_displacement_m, +max_displacement_m]``:
-first a coarse scan of ``n_scan`` evenly spaced displacements (E_I as a function of
+Minimization, per seed and within ``[-max_displacement_m, +max_displacement_m]``
+(default +-15 mm, the scale of the dynamic detail the paper recovers; a wider range
+mostly adds false colour matches): first a scan of ``n_scan`` evenly spaced
+displacements (default 31, a 1 mm step; E_I as a function of
 ``r`` on a textured surface has many local minima, which a local method alone would
 fall into), then nlopt's ``LD_LBFGS`` (the paper uses L-BFGS-B) with a central-difference
 derivative inside one scan step around the best scan value. The energies of different
@@ -47,7 +52,8 @@ similar displacements.
 Speed: the images and distance fields are sampled in small windows around each
 seed's projected search segment, cut once per scan and per polish and laid out as one
 mosaic per camera, so that every evaluation of all seeds costs one
-:func:`toolkit.silhouette.sample_image` call per camera on a small array.
+:func:`toolkit.silhouette.sample_image` call per camera (and stencil point) on a small
+array instead of a copy of every full image.
 """
 
 from __future__ import annotations
@@ -70,8 +76,8 @@ __all__ = ["DisplacementWeights", "EnergyTerms", "SeedDisplacements", "SeedEnerg
 #: kappa above this counts as this much (a degenerate triangle has kappa = inf).
 KAPPA_CAP = 1e3
 
-#: Distance fields are read less this [px]; see :class:`SeedEnergy`.
-FIELD_DEADBAND_PX = float(__import__("os").environ.get("DEADBAND", 0.5))
+#: Distance fields are read less this [px] (clipped at 0); see the module docstring.
+FIELD_DEADBAND_PX = 1.0
 
 
 class DisplacementWeights(NamedTuple):
@@ -281,10 +287,12 @@ class SeedEnergy:
             raise ValueError(f"occlusion must be a ({len(cams)}, {n}) bool array, got {occ.dtype} {occ.shape}")
         self.V, self.F, self.seeds, self.cameras = V, F, seeds, cams
         self._images = imgs
-        # The fields measure between pixel centres, so the outline itself, half-way
-        # between the last person and the first background pixel, reads 0.5 px in
-        # either field; shift by half a pixel so that a point on the outline costs 0.
-        # (The inf of a field without the other class would poison bilinear weights.)
+        # A silhouette is known to a pixel: the outline lies anywhere between the last
+        # person and the first background pixel centre, where the outer field reads
+        # 0..1 (and the inner field likewise). Reading the fields less one pixel makes
+        # that band free, so E_S does not pull points on the true outline inwards by
+        # up to a pixel. (Clipping also removes the inf of a field without the other
+        # class, which would poison the bilinear weights.)
         self._fields = [
             tuple(np.clip(np.asarray(a, dtype=np.float64) - FIELD_DEADBAND_PX, 0.0, float(c.width + c.height)) for a in f) for f, c in zip(flds, cams)
         ]
@@ -322,7 +330,8 @@ class SeedEnergy:
             uv = np.where(np.isfinite(uv), uv, 0.0)
             lo = np.floor(uv.min(axis=0)).astype(np.int64) - margin_px
             hi = np.ceil(uv.max(axis=0)).astype(np.int64) + margin_px
-            W = int(min(max(int((hi - lo).max()) + 1 if s else 1, 2), 4 * margin_px + 129))
+            # capped: a window beyond 64 px (a camera very close to the body) is clamped
+            W = int(min(max(int((hi - lo).max()) + 1 if s else 1, 2), 65))
             ar = np.arange(W)
             cols = np.clip(lo[:, 0:1] + ar, 0, cam.width - 1)  # 'nearest' outside the image
             rows = np.clip(lo[:, 1:2] + ar, 0, cam.height - 1)

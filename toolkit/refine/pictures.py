@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..camera import Camera
-from ..checks import check_array, check_mesh, check_nonnegative, check_vertex_values
+from ..checks import check_array, check_int, check_mesh, check_nonnegative, check_vertex_values
 from ..consistency import inconsistent_vertices
 from ..scene import Backdrop, Light, StudioRenderer
 
@@ -33,6 +33,22 @@ def _plain_backdrop(gray: float = 1.0) -> Backdrop:
     V = np.array([[s, 0, 0], [-s, 0, 0], [0, s, 0], [0, -s, 0], [0, 0, s], [0, 0, -s]], dtype=np.float64)
     F = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]], dtype=np.int64)
     return Backdrop(V, F, lambda p, f: np.full((len(p), 3), gray))
+
+
+def _crop(images: list[np.ndarray], points: np.ndarray, camera: Camera, margin_px: int | None) -> list[np.ndarray]:
+    """Cut every image to the projected bounding box of ``points`` plus a margin (None: no crop)."""
+    if margin_px is None or len(points) == 0:
+        return images
+    m = check_int(margin_px, name="crop_margin_px", minimum=0)
+    uv = camera.project(points)
+    uv = uv[np.all(np.isfinite(uv), axis=1) & (camera.depth(points) > 0)]
+    if len(uv) == 0:
+        return images
+    u0 = int(np.clip(np.floor(uv[:, 0].min()) - m, 0, camera.width - 1))
+    u1 = int(np.clip(np.ceil(uv[:, 0].max()) + m, u0, camera.width - 1))
+    v0 = int(np.clip(np.floor(uv[:, 1].min()) - m, 0, camera.height - 1))
+    v1 = int(np.clip(np.ceil(uv[:, 1].max()) + m, v0, camera.height - 1))
+    return [im[v0 : v1 + 1, u0 : u1 + 1].copy() for im in images]
 
 
 def render_vertex_colors(
@@ -78,6 +94,7 @@ def consistency_pictures(
     camera: Camera,
     *,
     t_lods: Sequence[float] = (100.0, 150.0, 175.0, 200.0, 225.0),
+    crop_margin_px: int | None = 8,
 ) -> list[np.ndarray]:
     """Colour-coded colour consistency for a sweep of T_LOD, as the paper's Fig. 5a.
 
@@ -93,12 +110,15 @@ def consistency_pictures(
         The viewpoint.
     t_lods : sequence of float
         The thresholds [(intensity level)^2, summed over RGB], one picture each.
+    crop_margin_px : int or None, default 8
+        Cut the pictures to the mesh's projected bounding box plus this margin [px];
+        None keeps the camera's full image.
 
     Returns
     -------
     list of (h, w, 3) uint8
-        One picture per threshold: consistent vertices red, inconsistent (E_I > T_LOD)
-        black, unmeasured grey.
+        One picture per threshold (all the same size): consistent vertices red,
+        inconsistent (E_I > T_LOD) black, unmeasured grey.
     """
     V, F = check_mesh(V, F)
     e = check_array(energy, name="energy", shape=(len(V),), finite=False)
@@ -113,7 +133,7 @@ def consistency_pictures(
         C[inconsistent_vertices(e, t)] = INCONSISTENT_RGB
         C[np.isnan(e)] = UNKNOWN_RGB
         pics.append(render_vertex_colors(V, F, C, [camera])[0])
-    return pics
+    return _crop(pics, V, camera, crop_margin_px)
 
 
 def surface_pictures(
@@ -124,6 +144,7 @@ def surface_pictures(
     *,
     target: Any = None,
     max_error_m: float = 0.02,
+    crop_margin_px: int | None = 8,
 ) -> list[np.ndarray]:
     """The surface before and after refinement, side by side in one camera.
 
@@ -140,11 +161,14 @@ def surface_pictures(
         to ``max_error_m``) instead of plain grey.
     max_error_m : float, default 0.02
         Top of the error colour scale [m].
+    crop_margin_px : int or None, default 8
+        Cut both pictures to the surfaces' projected bounding box plus this margin
+        [px]; None keeps the camera's full image.
 
     Returns
     -------
     list of two (h, w, 3) uint8
-        Before, after.
+        Before, after (the same size).
     """
     Vb, F = check_mesh(V_before, F)
     Va = check_vertex_values(V_after, len(Vb), name="V_after", columns=3)
@@ -160,4 +184,4 @@ def surface_pictures(
             err = np.linalg.norm(Vs - T, axis=1) / max(top, 1e-12)
             C = colormaps["viridis"](np.clip(err, 0, 1))[:, :3]
         pics.append(render_vertex_colors(Vs, F, C, [camera])[0])
-    return pics
+    return _crop(pics, np.vstack([Vb, Va]), camera, crop_margin_px)

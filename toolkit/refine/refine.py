@@ -43,9 +43,10 @@ from .displace import DisplacementWeights, seed_displacements
 
 __all__ = ["RefineResult", "SequenceResult", "refine_surface", "refine_sequence", "DEFAULT_T_LOD"]
 
-#: Default T_LOD [(intensity level)^2, summed over RGB]. The paper's Fig. 5a sweeps
-#: 100..225 for its own images and E_I scale; see the module docstring of
-#: :mod:`toolkit.consistency` for ours.
+#: Default T_LOD [(intensity level)^2, summed over RGB; see :mod:`toolkit.consistency`].
+#: The paper's Fig. 5a sweeps 100..225 on its own scale. On the simulated studio (noise
+#: 2 levels) E_I of the *true* surface has its 90th percentile near 100 at 1004 x 1004
+#: and near 330 at 512 x 512 (texture edges, resampling): 300 flags few correct vertices.
 DEFAULT_T_LOD = 300.0
 
 
@@ -132,6 +133,7 @@ def refine_surface(
     weights: DisplacementWeights = DisplacementWeights(),
     max_displacement_m: float = 0.015,
     min_view_cos: float = 0.3,
+    min_cameras: int = 2,
     stencil_radius_m: float = 0.0,
     n_scan: int = 31,
     polish: bool = True,
@@ -174,6 +176,9 @@ def refine_surface(
         the cosine between the vertex normal and the direction to the camera exceeds
         this: grazing views sample the silhouette rim, where pixels mix body and
         background, and would flag correct surface as inconsistent.
+    min_cameras : int, default 2
+        Fewest cameras that must see a vertex for its E_I to be measured (Eqs. 1-2);
+        vertices seen by fewer are never classified inconsistent.
     stencil_radius_m : float, default 0.0
         E_I of the seed search over a small tangent-plane window of this radius [m]
         instead of the vertex alone (0, the paper's); see
@@ -224,7 +229,7 @@ def refine_surface(
     timings["visibility"] = time.perf_counter() - t0
 
     t = time.perf_counter()
-    cons = color_consistency(V, imgs, cams, vis)
+    cons = color_consistency(V, imgs, cams, vis, min_cameras=min_cameras)
     inc = inconsistent_vertices(cons.energy, t_lod)
     timings["consistency"] = time.perf_counter() - t
 

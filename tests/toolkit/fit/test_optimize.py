@@ -107,3 +107,12 @@ def test_minimize_bad_input(kwargs, err, match):
 def test_minimize_rejects_empty_x0():
     with pytest.raises(ValueError, match="x0 must not be empty"):
         minimize(quadratic, [], lower=[], upper=[], step=0.1)
+
+
+def test_errors_of_the_objective_propagate():
+    def bad(x):
+        raise RuntimeError("boom in the energy")
+
+    for method in ("bobyqa", "lbfgs"):
+        with pytest.raises(RuntimeError, match="boom in the energy"):
+            minimize(bad, np.zeros(2), lower=-np.ones(2), upper=np.ones(2), step=0.1, method=method)

@@ -63,19 +63,37 @@ def test_shape_block_over_two_frames_recovers_a_forearm_scale(scene):
         fit_shape_block(scene.model, scene.shape, [p1], E, [1.0], apply, segs, lower=[0.7], upper=[1.4], step=[0.05])
 
 
-def test_fit_bone_scales_improves_the_energy(scene):
-    true = scaled(scene, upper_arm_l=1.15, upper_arm_r=1.15, shank_l=0.9, shank_r=0.9)
+def test_fit_bone_scales_recovers_arm_scales(scene):
+    true = scaled(scene, upper_arm_l=1.15, upper_arm_r=1.15)
+    p = scene.pose()
+    E = [scene.energy(p, true)]
+    before = E[0].xor(scene.model.evaluate(scene.shape, p).V, scene.model.faces, level=0).total
+    r = fit_bone_scales(scene.model, scene.shape, [p], E, level=0, blocks=[("upper_arm_l", "upper_arm_r")])
+    assert r.xor_px < before / 3
+    b = r.shape.bone_scales
+    assert abs(b[SEGMENT_NAMES.index("upper_arm_l")] - 1.15) < 0.05
+    assert abs(b[SEGMENT_NAMES.index("upper_arm_r")] - 1.15) < 0.05
+    assert r.n_evals > 0
+    # Arms do not move the feet: the pose is untouched.
+    np.testing.assert_array_equal(r.poses[0], p)
+
+
+def test_fit_bone_scales_fits_the_root_height_with_the_legs(scene):
+    true = scaled(scene, shank_l=0.9, shank_r=0.9)
     p = scene.pose()
     p_true = p.copy()
+    p_true[2] -= 0.04  # 10 % shorter shanks (0.40 m) put the pelvis 4 cm lower
     E = [scene.energy(p_true, true)]
     before = E[0].xor(scene.model.evaluate(scene.shape, p).V, scene.model.faces, level=0).total
-    shape, xor, n = fit_bone_scales(scene.model, scene.shape, [p], E, level=0,
-                                    blocks=[("upper_arm_l", "upper_arm_r"), ("shank_l", "shank_r")])
-    assert xor < before / 3
-    b = shape.bone_scales
-    assert abs(b[SEGMENT_NAMES.index("upper_arm_l")] - 1.15) < 0.05
-    assert abs(b[SEGMENT_NAMES.index("shank_r")] - 0.9) < 0.05
-    assert n > 0
+    r = fit_bone_scales(scene.model, scene.shape, [p], E, level=0, blocks=[("shank_l", "shank_r")])
+    assert r.xor_px < before / 3
+    # At 128 px one pixel is 3 cm, about 8 % of a shank: the scale moves the right way.
+    assert np.all(r.shape.bone_scales[[SEGMENT_NAMES.index("shank_l"), SEGMENT_NAMES.index("shank_r")]] < 0.99)
+    assert abs(r.poses[0, 2] - p_true[2]) < 0.015
+    np.testing.assert_array_equal(np.delete(r.poses[0], 2), np.delete(p, 2))
+    # Without the coupling the root stays where it was.
+    r0 = fit_bone_scales(scene.model, scene.shape, [p], E, level=0, blocks=[("shank_l", "shank_r")], couple_root=False)
+    assert r0.poses[0, 2] == p[2]
 
 
 def test_initial_pose_finds_position_and_facing(scene):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from toolkit.camera import Camera, look_at
+from toolkit.camera import look_at
 from toolkit.mesh import icosphere, per_vertex_normals, vertex_distortion
 from toolkit.refine.displace import DisplacementWeights, SeedEnergy, seed_displacements
 from toolkit.scene import StudioRenderer
@@ -61,8 +61,8 @@ def test_energy_terms_by_hand_on_a_flat_fan():
     r = np.array([0.0, 0.02, -0.04])
     t = E.evaluate(r, which=[0, 0, 0])
     # vertex 0 projects to the image centre u = 20 whatever its height (it moves along the
-    # view axis); the field is read less half a pixel (the outline lies between pixel centres)
-    np.testing.assert_allclose(t.silhouette, [19.5, 19.5, 19.5], atol=1e-9)
+    # view axis); the field is read less one pixel (FIELD_DEADBAND_PX: the outline is known to a pixel)
+    np.testing.assert_allclose(t.silhouette, [19.0, 19.0, 19.0], atol=1e-9)
     # the regular fan is 6 equilateral triangles: kappa 0 flat; lifted by h each triangle has
     # sides a = 0.1, b = c = sqrt(0.01 + h^2), area A = a / 2 * sqrt(b^2 - a^2 / 4)
     def kappa(h):
@@ -76,7 +76,7 @@ def test_energy_terms_by_hand_on_a_flat_fan():
     assert np.all(np.isnan(t.color))
     np.testing.assert_array_equal(t.n_visible, [1, 1, 1])
     np.testing.assert_array_equal(t.visibility_change, [0, 0, 0])
-    np.testing.assert_allclose(t.total, 7.0 + 2.0 * 19.5 + 3.0 * t.distortion)
+    np.testing.assert_allclose(t.total, 7.0 + 2.0 * 19.0 + 3.0 * t.distortion)
 
 
 def test_colour_term_two_cameras_by_hand():
@@ -187,3 +187,27 @@ def test_seed_displacements_bad_options():
         E.evaluate([0.0], which=[1])
     with pytest.raises(ValueError, match=r"r must have shape \(1,\)"):
         E.evaluate([0.0, 0.1])
+
+
+def test_stencil_window():
+    V, F, cam = flat_fan()
+    cam2 = look_at("top2", [0.3, 0.0, 1.0], [0.0, 0.0, 0.0], size=(41, 41), focal_px=100.0, up=(0.0, 1.0, 0.0))
+    fields = [DistanceFields(np.zeros((41, 41)), np.zeros((41, 41)))] * 2
+    flat = [np.full((41, 41, 3), (100, 50, 0), np.uint8), np.full((41, 41, 3), (110, 50, 6), np.uint8)]
+    # constant images: every stencil point sees the same colours, E_I as without the stencil
+    a = SeedEnergy(V, F, [0], flat, [cam, cam2], fields).evaluate([0.01]).color
+    b = SeedEnergy(V, F, [0], flat, [cam, cam2], fields, stencil_radius_m=0.02).evaluate([0.01]).color
+    np.testing.assert_allclose(b, a)
+    # a ramp image seen identically by two copies of one camera: 0 everywhere on the window
+    u = np.tile(np.arange(41, dtype=float) * 6, (41, 1))
+    ramp = np.stack([u, u, u], axis=2).astype(np.uint8)
+    c = SeedEnergy(V, F, [0], [ramp, ramp], [cam, cam], fields, stencil_radius_m=0.02).evaluate([0.0]).color
+    np.testing.assert_allclose(c, 0.0, atol=1e-9)
+    # ... and not 0 when the second camera sees a shifted ramp, for the window as for the vertex
+    shifted = np.roll(ramp, 3, axis=1)
+    d = SeedEnergy(V, F, [0], [ramp, shifted], [cam, cam], fields, stencil_radius_m=0.02).evaluate([0.0]).color
+    assert d[0] > 100
+    with pytest.raises(ValueError, match="stencil_radius_m must be >= 0"):
+        SeedEnergy(V, F, [0], flat, [cam, cam2], fields, stencil_radius_m=-0.01)
+    with pytest.raises(ValueError, match="stencil_points must be >= 3"):
+        SeedEnergy(V, F, [0], flat, [cam, cam2], fields, stencil_radius_m=0.01, stencil_points=2)

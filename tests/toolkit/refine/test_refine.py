@@ -11,7 +11,7 @@ from test_displace import bump_scene  # noqa: E402
 
 from toolkit.consistency import color_consistency, inconsistent_vertices
 from toolkit.mesh import per_vertex_normals
-from toolkit.refine import consistency_pictures, refine_sequence, refine_surface, surface_pictures
+from toolkit.refine import consistency_pictures, refine_sequence, refine_surface, render_vertex_colors, surface_pictures
 from toolkit.render import vertex_visibility
 from toolkit.temporal import gaussian_filter_time
 
@@ -124,16 +124,26 @@ def test_sequence_filters_displacements(scene):
 def test_pictures(scene, refined):
     s = scene
     cam = s["cams"][0]
-    pics = consistency_pictures(s["V0"], s["F"], refined.stats["energy"], cam, t_lods=[5.0, 15.0, 100.0])
+    pics = consistency_pictures(s["V0"], s["F"], refined.stats["energy"], cam, t_lods=[5.0, 15.0, 100.0], crop_margin_px=None)
     assert len(pics) == 3 and all(p.shape == (cam.height, cam.width, 3) and p.dtype == np.uint8 for p in pics)
     # more black (inconsistent) pixels at a lower threshold, red where consistent
     black = [np.count_nonzero(p.sum(axis=2) == 0) for p in pics]
     assert black[0] > black[1] > black[2] >= 0
     red = pics[2][..., 0].astype(int) - pics[2][..., 1]
     assert np.count_nonzero(red > 60) > 100
-    before, after = surface_pictures(s["V0"], refined.V, s["F"], cam, target=s["Vt"])
+    before, after = surface_pictures(s["V0"], refined.V, s["F"], cam, target=s["Vt"], crop_margin_px=None)
     assert before.shape == after.shape == (cam.height, cam.width, 3)
     assert np.any(before != after)
+    # cropped to the sphere (about 2 x 0.4 / 2.2 * 192 = 70 px across) plus the margin
+    cropped = consistency_pictures(s["V0"], s["F"], refined.stats["energy"], cam, t_lods=[15.0], crop_margin_px=4)[0]
+    assert 60 < cropped.shape[0] < 100 and 60 < cropped.shape[1] < 100
+    np.testing.assert_array_equal(np.sort(cropped.reshape(-1, 3), axis=0)[-1], np.sort(pics[1].reshape(-1, 3), axis=0)[-1])
+    with pytest.raises(ValueError, match="t_lods must not be empty"):
+        consistency_pictures(s["V0"], s["F"], refined.stats["energy"], cam, t_lods=[])
+    with pytest.raises(TypeError, match="camera must be a Camera"):
+        consistency_pictures(s["V0"], s["F"], refined.stats["energy"], "c0")
+    with pytest.raises(ValueError, match=r"colors must lie in \[0, 1\]"):
+        render_vertex_colors(s["V0"], s["F"], np.full((len(s["V0"]), 3), 2.0), [cam])
 
 
 @pytest.mark.parametrize(
@@ -174,3 +184,20 @@ def test_sequence_bad_input(scene):
         refine_sequence(s["V0"], s["F"], [s["imgs"]], s["cams"], [s["masks"]])
     with pytest.raises(ValueError, match="sigma_frames must be >= 0"):
         refine_sequence(np.stack([s["V0"]]), s["F"], [s["imgs"]], s["cams"], [s["masks"]], sigma_frames=-1)
+
+
+def test_min_relative_gain_rejects_seeds(scene):
+    s = scene
+    res = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, rng=0, polish=False, min_relative_gain=0.999)
+    assert res.stats["n_seeds"] > 0 and res.stats["n_seeds_accepted"] == 0
+    np.testing.assert_allclose(res.displacement, 0.0, atol=1e-12)  # every seed held in place
+    assert res.stats["seed_energy_after"] == res.stats["seed_energy_before"]
+    with pytest.raises(ValueError, match="min_relative_gain must be < 1"):
+        refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], min_relative_gain=1.0)
+
+
+def test_min_cameras_beyond_the_rig_flags_nothing(scene):
+    s = scene
+    res = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, rng=0, min_cameras=9)
+    assert np.all(np.isnan(res.stats["energy"])) and res.stats["n_inconsistent"] == 0
+    np.testing.assert_array_equal(res.V, s["V0"])

@@ -1,0 +1,202 @@
+"""The demo's HTML report: the rig, calibration, silhouettes, the fit, refinement, accuracy.
+
+Everything here is measured on what the demo wrote: the calibrated rig against the
+simulation's true rig, the ingested masks against the exact silhouettes, the
+reconstruction against the true poses and surfaces (:mod:`studiocap.evaluate`), and
+the timings beside the paper's 2005 figures.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .report import PAPER_TIMINGS_S, Report, plot_rig
+
+__all__ = ["write_demo_report", "mask_accuracy"]
+
+
+def mask_accuracy(take_dir: Path, truth_dir: Path) -> dict[str, float]:
+    """Mean IoU of the take's masks against the exact masks, per camera."""
+    from ingest.take import Take
+    from toolkit.silhouette import silhouette_iou
+
+    take = Take.open(take_dir)
+    out: dict[str, float] = {}
+    for cam in take.cameras:
+        ious = []
+        for f in range(take.frames):
+            m = take.mask(cam, f) if take.has_image(cam, f) else None
+            p = truth_dir / "masks" / cam / f"{f:06d}.png"
+            if m is None or not p.is_file():
+                continue
+            import cv2
+
+            t = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) > 127
+            ious.append(silhouette_iou(m, t))
+        out[cam] = float(np.mean(ious)) if ious else float("nan")
+    return out
+
+
+def _grid(images: list[np.ndarray], *, cols: int) -> np.ndarray:
+    h = max(i.shape[0] for i in images)
+    w = max(i.shape[1] for i in images)
+    rows = (len(images) + cols - 1) // cols
+    canvas = np.full((rows * h, cols * w, 3), 255, np.uint8)
+    for k, im in enumerate(images):
+        r, c = divmod(k, cols)
+        im = im if im.ndim == 3 else np.repeat(im[..., None], 3, axis=2)
+        canvas[r * h:r * h + im.shape[0], c * w:c * w + im.shape[1]] = im
+    return canvas
+
+
+def _read_rgb(path: Path) -> np.ndarray:
+    import cv2
+
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise OSError(f"{path}: unreadable image")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def _error_colors(err_m: np.ndarray, top_m: float) -> np.ndarray:
+    from matplotlib import colormaps
+
+    return colormaps["magma"](np.clip(err_m / top_m, 0, 1))[:, :3]
+
+
+def write_demo_report(
+    out: Path,
+    *,
+    session: Any,
+    calibration: Any,
+    imported: Any,
+    result: Any,
+    timings_s: dict[str, float],
+) -> Path:
+    """Write ``out/report.html`` (and ``out/figures/``) for a finished demo run."""
+    from calib.compare import compare_rigs
+    from studiocap.evaluate import evaluate_output, surface_error
+    from toolkit.camera import read_rig
+    from toolkit.mesh import read_mesh
+
+    recon = Path(result.out)
+    truth = Path(session.truth)
+    rep = Report(out, title="studiocap demo: a simulated studio session, reconstructed")
+    rep.paragraph(
+        f"{len(session.cameras)} cameras, {session.frames} frames; the actor holds the initialization pose for "
+        f"frames {session.init_frames[0]}-{session.init_frames[-1]}, then walks, turns and moves arms and torso. "
+        "Every figure below is measured against the simulation's ground truth."
+    )
+
+    # -- timings -----------------------------------------------------------------
+    rep.heading("Timings")
+    recon_report = json.loads((recon / "report.json").read_text())
+    stage = recon_report.get("timings_s", {})
+    rows = [(k, v) for k, v in timings_s.items()]
+    rep.table(rows, header=("demo stage", "seconds"))
+    n_frames = max(1, len(result.frames))
+    per = recon_report.get("per_stage_paper", {})
+    paper_rows = []
+    for name, paper in PAPER_TIMINGS_S.items():
+        ours = per.get(name)
+        paper_rows.append((name, "" if ours is None else ours, paper))
+    rep.table(paper_rows, header=("step", "studiocap [s] (this machine)", "paper [s] (2005)"))
+    rep.mapping({k: v for k, v in stage.items()}, header=("reconstruction stage", "seconds"))
+    rep.paragraph(f"{n_frames} frames reconstructed.")
+
+    # -- rig and calibration -----------------------------------------------------
+    rep.heading("Calibration")
+    rig = calibration.rig
+    rep.figure(plot_rig(rig, rep.figures / "rig.png", title="calibrated rig"), caption="the calibrated rig")
+    true_rig = read_rig(truth / "rig.toml")
+    errs = compare_rigs(rig, true_rig)
+    rep.table(
+        [(c.name, 100 * errs.focal_rel[i], 1000 * errs.centre_m[i], errs.rotation_deg[i]) for i, c in enumerate(true_rig)],
+        header=("camera", "focal error [%]", "centre error [mm]", "rotation error [deg]"),
+    )
+    rep.paragraph(f"RMS reprojection error {rig.error_px:.3f} px; scale of the aligning similarity {errs.scale:.5f}.")
+
+    # -- silhouettes ---------------------------------------------------------------
+    rep.heading("Silhouettes by background subtraction")
+    ious = mask_accuracy(Path(imported.take), truth)
+    rep.mapping(ious, header=("camera", "mask IoU vs exact"))
+
+    # -- silhouette fit ------------------------------------------------------------
+    rep.heading("Silhouette fit (Sect. 6)")
+    over = recon / "overlays"
+    if over.is_dir():
+        frames = result.frames
+        for f in sorted({frames[0], frames[len(frames) // 2], frames[-1]}):
+            pics = [
+                _read_rgb(over / cam / f"{f:06d}.png")
+                for cam in session.cameras
+                if (over / cam / f"{f:06d}.png").is_file()
+            ]
+            if pics:
+                rep.image(f"overlay_{f:06d}", _grid(pics, cols=4),
+                          caption=f"frame {f}: fitted silhouette over the images, XOR pixels coloured")
+    mean_iou = {cam: float(np.mean([fr["silhouette_iou"][cam] for fr in recon_report["frames"]
+                                    if cam in fr.get("silhouette_iou", {})] or [np.nan]))
+                for cam in session.cameras}
+    rep.mapping(mean_iou, header=("camera", "fit IoU, mean over frames"))
+
+    # -- accuracy against the truth -------------------------------------------------
+    rep.heading("Accuracy against the ground truth")
+    ev = evaluate_output(recon, truth)
+    rep.mapping({"mean joint error [mm]": 1000 * ev.joint_error_mean_m,
+                 **{f"  {j} [mm]": 1000 * e for j, e in ev.joint_error_per_joint_m.items()}},
+                header=("joints", ""))
+    srows = []
+    for st, vals in ev.surface.items():
+        srows.append((st, 1000 * vals["mean"], 1000 * vals["detail"], 1000 * vals["elsewhere"],
+                      1000 * vals["recon_to_truth"]))
+    rep.table(srows, header=("surface", "mean [mm]", "detail regions [mm]", "elsewhere [mm]", "recon -> truth [mm]"))
+    if "stc" in ev.surface and "refined" in ev.surface:
+        a, b = ev.surface["stc"], ev.surface["refined"]
+        rep.paragraph(
+            f"Refinement changes the error in the regions with dynamic detail by "
+            f"{100 * (b['detail'] - a['detail']) / a['detail']:+.1f}% and elsewhere by "
+            f"{100 * (b['elsewhere'] - a['elsewhere']) / a['elsewhere']:+.1f}%."
+        )
+
+    # -- error maps before and after refinement ----------------------------------------
+    try:
+        from toolkit.refine.pictures import render_vertex_colors
+    except ImportError:  # pragma: no cover - refinement pictures are optional
+        render_vertex_colors = None
+    if render_vertex_colors is not None and ev.frames:
+        f = ev.frames[len(ev.frames) // 2]
+        Vt, Ft = read_mesh(truth / "meshes" / f"{f:06d}.ply")
+        Vn = read_mesh(truth / "meshes_nodetail" / f"{f:06d}.ply").V
+        cams = [true_rig[0], true_rig[len(true_rig) // 2]]
+        pics = []
+        for sub in ("meshes_stc", "meshes"):
+            p = recon / sub / f"{f:06d}.ply"
+            if p.is_file():
+                Vr, Fr = read_mesh(p)
+                se = surface_error(Vr, Fr, Vt, Ft, V_true_nodetail=Vn)
+                pics += render_vertex_colors(Vt, Ft, _error_colors(se.to_recon, 0.02), cams)
+        if pics:
+            rep.image("error_maps", _grid(pics, cols=len(cams)),
+                      caption=f"frame {f}: distance of the true surface to the reconstruction, 0 (black) to 20 mm "
+                              "(yellow); top row silhouette fit, bottom row after refinement")
+        detail = np.linalg.norm(Vt - Vn, axis=1)
+        rep.image("true_detail", _grid(render_vertex_colors(Vt, Ft, _error_colors(detail, 0.015), cams), cols=2),
+                  caption=f"frame {f}: the true dynamic detail, 0 to 15 mm")
+    cons = recon / "consistency"
+    if cons.is_dir():
+        for p in sorted(cons.glob("*.png")):
+            rep.figure(p, caption=f"colour consistency, {p.stem} (red consistent, black inconsistent)")
+    report_json = out / "demo.json"
+    report_json.write_text(json.dumps({"timings_s": timings_s, "mask_iou": ious, "fit_iou": mean_iou,
+                                       "evaluation": ev.as_dict(),
+                                       "calibration": {"rms_px": rig.error_px,
+                                                       "focal_rel_max": float(errs.focal_rel.max()),
+                                                       "centre_m_max": float(errs.centre_m.max()),
+                                                       "rotation_deg_max": float(errs.rotation_deg.max())}},
+                                      indent=1, default=float))
+    return rep.write()

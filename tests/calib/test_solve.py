@@ -1,0 +1,143 @@
+"""The whole calibration on simulated studio footage (small size), on real photos, and its errors."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from calib.boards import Board
+from calib.compare import compare_rigs
+from calib.detect import CameraDetections, Detection, detect_board
+from calib.pipeline import calibrate_images
+from calib.solve import calibrate_rig
+from studiocap.simulate.boards import write_calibration_footage
+from studiocap.simulate.rig import color_responses, studio_rig
+
+SIZE = 480  # the issue's figures are for 1004 px: bench/bench_calibrate.py measures those
+STUDIO = dict(fix_k3=True, zero_tangent=True, fix_aspect=True)
+
+
+@pytest.fixture(scope="module")
+def studio(tmp_path_factory):
+    rig = studio_rig(size=(SIZE, SIZE))
+    out = tmp_path_factory.mktemp("calib_footage")
+    footage = write_calibration_footage(out, rig, n_frames=80, color_responses=color_responses(8), rng=1)
+    return rig, out, footage
+
+
+@pytest.fixture(scope="module")
+def calibrated(studio):
+    rig, out, footage = studio
+    return calibrate_images(out, footage.board, **STUDIO)
+
+
+def test_simulated_studio_figures(studio, calibrated):
+    rig, _, _ = studio
+    res = calibrated
+    assert res.rig.names == rig.names
+    e = compare_rigs(res.rig, rig)
+    assert e.focal_rel.max() < 0.005  # issue: < 0.5 %
+    assert e.centre_m.max() < 0.005  # issue: < 5 mm
+    # issue: < 0.1 deg at 1004 px; an image pixel here is 1004 / 480 times wider
+    assert e.rotation_deg.max() < 0.1 * 1004 / SIZE * 1.2
+    assert res.rig.error_px < 0.3
+    assert abs(e.scale - 1) < 0.002  # metric scale from the board
+    assert e.up_deg < 0.1  # +Z up from the floor boards
+    # floor at z = 0: the true heights come back without any alignment
+    np.testing.assert_allclose([c.centre[2] for c in res.rig], [c.centre[2] for c in rig], atol=0.01)
+
+
+def test_colour_difference_reduced(calibrated):
+    col = calibrated.colour
+    assert col is not None and col.linked.all()
+    assert col.reduction >= 0.8  # issue: >= 80 %
+    for c in calibrated.rig:
+        assert c.color_transform is not None
+    np.testing.assert_allclose(calibrated.rig[0].color_transform, np.hstack([np.eye(3), np.zeros((3, 1))]))
+
+
+def test_repeatable(studio, calibrated):
+    _, out, footage = studio
+    again = calibrate_rig(calibrated.detections, footage.board, workers=1, **STUDIO)
+    for a, b in zip(again.rig, calibrated.rig):
+        np.testing.assert_array_equal(a.K, b.K)
+        np.testing.assert_array_equal(a.t, b.t)
+
+
+def test_world_from_one_floor_board(studio, calibrated):
+    rig, _, footage = studio
+    f = int(next(i for i in np.flatnonzero(footage.on_floor) if i in calibrated.calibration.board_poses))
+    res = calibrate_rig(calibrated.detections, footage.board, world=("board", f), **STUDIO)
+    assert "board of frame" in res.world.description
+    # the chosen board lies at z = 0 with its corners where the truth has them, up to its own pose
+    T = res.board_poses[f]
+    np.testing.assert_allclose(T[:3, 2], [0, 0, -1], atol=2e-3)
+    np.testing.assert_allclose(T[:3, 3], 0, atol=1e-9)
+    heights = [c.centre[2] for c in res.rig]
+    # one 0.8 m board sets the floor's tilt less well than all floor boards: 3 cm at 4 m
+    np.testing.assert_allclose(heights, [c.centre[2] for c in rig], atol=0.03)
+
+
+def test_locked_intrinsics_are_kept(studio, calibrated):
+    rig, _, footage = studio
+    known = {"c1": rig["c1"]}
+    res = calibrate_rig(calibrated.detections, footage.board, known=known, **STUDIO)
+    np.testing.assert_array_equal(res.rig["c1"].K, rig["c1"].K)
+    np.testing.assert_array_equal(res.rig["c1"].dist, rig["c1"].dist)
+    with pytest.raises(ValueError, match="known names cameras not in the detections"):
+        calibrate_rig(calibrated.detections, footage.board, known={"cX": rig[0]})
+
+
+def dets_for(names, frames_seen, n_frames=6):
+    d = Detection(np.arange(12), np.random.default_rng(0).uniform(0, 100, (12, 2)), False)
+    return [CameraDetections(n, (100, 100), [d if f in fs else None for f in range(n_frames)]) for n, fs in zip(names, frames_seen)]
+
+
+def test_camera_that_never_sees_the_board():
+    board = Board("charuco", 5, 4, 0.04, 0.03, "DICT_4X4_50")
+    dets = dets_for(["c0", "c1", "c2"], [{0, 1, 2, 3}, {1, 2, 3}, set()])
+    with pytest.raises(ValueError, match=r"c2 never saw the board.*c0 4/6, c1 3/6, c2 0/6"):
+        calibrate_rig(dets, board)
+
+
+def test_bad_options():
+    board = Board("charuco", 5, 4, 0.04, 0.03, "DICT_4X4_50")
+    dets = dets_for(["c0"], [{0, 1, 2}])
+    with pytest.raises(ValueError, match="reference must name a camera"):
+        calibrate_rig(dets, board, reference="c9")
+    with pytest.raises(ValueError, match="world must be 'floor' or"):
+        calibrate_rig(dets, board, world="ceiling")
+    with pytest.raises(ValueError, match="at least one camera"):
+        calibrate_rig([], board)
+    with pytest.raises(TypeError, match="must be CameraDetections"):
+        calibrate_rig(["c0"], board)
+
+
+def test_disconnected_rig_names_the_cameras(studio, calibrated):
+    _, _, footage = studio
+    dets = list(calibrated.detections[:3])
+    # camera c2 keeps only frames that c0 and c1 did not see
+    seen01 = {f for d in dets[:2] for f, x in enumerate(d.frames) if x is not None}
+    dets[2] = dets[2]._replace(frames=[None if f in seen01 else x for f, x in enumerate(dets[2].frames)])
+    if dets[2].n_detected < 3:
+        pytest.skip("c2 has too few views of its own in this footage")
+    with pytest.raises(ValueError, match=r"camera\(s\) c2 share no board view"):
+        calibrate_rig(dets, footage.board, **STUDIO)
+
+
+def test_real_stereo_pair_as_a_rig(opencv_chessboard_dir):
+    board = Board("chessboard", 10, 7, 0.025)  # 9 x 6 inner corners; the true square size is not published
+    cams = []
+    for side in ("left", "right"):
+        files = sorted(opencv_chessboard_dir.glob(f"{side}*.jpg"))
+        frames = [detect_board(cv2.imread(str(f), cv2.IMREAD_GRAYSCALE), board) for f in files]
+        cams.append(CameraDetections(side, (640, 480), frames))
+    res = calibrate_rig(cams, board)
+    assert res.rig.names == ["left", "right"]
+    assert res.rig.error_px < 0.5
+    assert res.overlap[0, 1] >= 10
+    # the two cameras of the pair sit side by side, a few centimetres apart (for 25 mm squares), looking the same way
+    base = np.linalg.norm(res.rig[0].centre - res.rig[1].centre)
+    assert 0.01 < base < 0.5
+    assert res.rig[0].forward @ res.rig[1].forward > np.cos(np.radians(10))
