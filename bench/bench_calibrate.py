@@ -32,6 +32,7 @@ def main() -> None:
     ap.add_argument("--out", default=None, help="footage folder (default: a temporary folder); reused if it exists")
     ap.add_argument("--model", choices=("full", "studio", "both"), default="both")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--reuse", action="store_true", help="calibrate footage already rendered into --out with the same options")
     args = ap.parse_args()
 
     from calib.compare import compare_rigs
@@ -45,14 +46,21 @@ def main() -> None:
     if out is None:
         tmp = tempfile.TemporaryDirectory(prefix="bench_calibrate_")
         out = tmp.name
-    t = time.perf_counter()
-    fo = write_calibration_footage(out, rig, n_frames=args.frames, color_responses=color_responses(args.cameras), rng=args.seed)
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at start")
-    print(f"render: {args.cameras} cameras x {args.frames} frames at {args.size}x{args.size}: {time.perf_counter() - t:.1f} s")
+    t = time.perf_counter()
+    if args.reuse and os.path.isfile(os.path.join(out, "board.toml")):
+        from calib.boards import read_board
+
+        board = read_board(os.path.join(out, "board.toml"))
+        print(f"reusing the footage in {out}")
+    else:
+        fo = write_calibration_footage(out, rig, n_frames=args.frames, color_responses=color_responses(args.cameras), rng=args.seed)
+        board = fo.board
+        print(f"render: {args.cameras} cameras x {args.frames} frames at {args.size}x{args.size}: {time.perf_counter() - t:.1f} s")
     models = {"full": {}, "studio": dict(fix_k3=True, zero_tangent=True, fix_aspect=True)}
     for name in (("full", "studio") if args.model == "both" else (args.model,)):
         t = time.perf_counter()
-        res = calibrate_images(out, fo.board, **models[name])
+        res = calibrate_images(out, board, **models[name])
         total = time.perf_counter() - t
         e = compare_rigs(res.rig, rig)
         tm = res.timings_s

@@ -65,6 +65,7 @@ def report(name: str, r, out: Path, wall_s: float, cpu_s: float, peak_rss: int, 
           f"({t.image_path(t.cameras[0], t.complete_frames()[0]).suffix if t.complete_frames() else '?'}), "
           f"{nbytes / 2**20:.0f} MiB in total; max skew {r.sync.max_skew_ms:.3f} ms ({t.sync.get('time_base')} time); "
           f"peak queue {r.peak_queue}")
+    print(f"  complete frame sets (every camera): {len(t.complete_frames())} of {t.frames}")
     print(f"  frames matched to no set: {r.rejected or 'none'}; device counters: "
           f"{sum(c.completed for c in r.counters.values())} completed, "
           f"{sum(c.underruns for c in r.counters.values())} underruns")

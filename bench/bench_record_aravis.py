@@ -29,6 +29,7 @@ def main() -> None:
     ap.add_argument("--quality", type=int, default=90)
     ap.add_argument("--writers", type=int, default=2)
     ap.add_argument("--sync", choices=("timestamp", "frame_id"), default="timestamp")
+    ap.add_argument("--buffers", type=int, default=16, help="stream buffers per camera")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     from ingest.devices.aravis import AravisCamera
@@ -38,7 +39,7 @@ def main() -> None:
     tmp = None if a.out else tempfile.mkdtemp(prefix="bench_record_aravis_")
     out = Path(a.out or os.path.join(tmp, "take"))
     try:
-        devices = [AravisCamera(f"fake:B{i}", size=(w, h), fps=a.fps, pixel_format="Mono8", name=f"c{i}")
+        devices = [AravisCamera(f"fake:B{i}", size=(w, h), fps=a.fps, pixel_format="Mono8", name=f"c{i}", n_buffers=a.buffers)
                    for i in range(a.cameras)]
         with PeakRSS() as mem:
             c0, t0 = time.process_time(), time.monotonic()

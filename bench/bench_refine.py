@@ -1,24 +1,30 @@
 """Benchmark and accuracy of the dynamic shape refinement (Sect. 7) on the simulated studio.
 
-Until the silhouette fit exists this isolates Sect. 7: the "STC" surface is the true
-surface without its dynamic detail (``truth/meshes_nodetail``), the target the true
-surface (``truth/meshes``), the images the take's, colour-corrected with the exact rig
-(``truth/rig.toml``), the silhouettes the exact ones (``truth/masks``).
+Refines a silhouette fit (``--stc OUT``: a reconstruction output folder with
+``meshes_stc/`` and ``poses.json``) of a simulated session (``--session DIR``: a
+``studiocap simulate`` folder with ``take/`` and ``truth/``), writes the refined meshes
+to a scratch output folder next to the STC meshes, and measures both with
+:func:`studiocap.evaluate.evaluate_output` (exposed outer surface only, detail regions
+= true detail > 2 mm). Without ``--stc`` the start is the true surface without its
+dynamic detail (``truth/meshes_nodetail``), which isolates Sect. 7 from the fit.
 
-Prints, over the frames refined: seconds per frame, the mean surface error to the
-truth (point to true mesh) in the regions with dynamic detail (> 2 mm) and elsewhere,
-before and after, the same restricted to the outer surface (vertices not inside
-another segment's closed shell: the body's segments overlap at the joints, and a
-vertex inside another segment is hidden in every image), and the silhouette IoU
-before and after. Run::
+Images: the take's, colour-corrected with the colour transforms of ``truth/rig.toml``
+(as a colour-calibrated rig would). Masks: background subtraction against
+``take/background/<cam>.png`` (:func:`ingest.background.subtract_background`, what the
+pipeline does), or the exact ``truth/masks`` with ``--true-masks``.
 
-    .venv/bin/python bench/bench_refine.py                  # simulates a session in a temp dir
-    .venv/bin/python bench/bench_refine.py --session DIR    # an existing `studiocap simulate` folder
+Prints seconds per frame (and per stage), the surface errors before and after, the
+change against the goals of issue 8 (detail -30 %, elsewhere at most +5 %) and the
+silhouette IoU against the exact masks before and after. Run::
+
+    .venv/bin/python bench/bench_refine.py --session /tmp/devF/sim512 --stc /tmp/devF/out512c --frames 8:12
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -28,13 +34,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from studiocap.evaluate import evaluate_output
 from toolkit.camera import read_rig
-from toolkit.mesh import read_mesh, read_vertex_labels
+from toolkit.mesh import read_mesh, read_vertex_labels, write_mesh
 from toolkit.refine import refine_sequence
 from toolkit.render import render_silhouette
 from toolkit.silhouette import silhouette_iou
-
-DETAIL_M = 0.002  # a vertex is in a "region with dynamic detail" where the detail exceeds this
 
 
 def _rgb(path: Path) -> np.ndarray:
@@ -51,119 +56,113 @@ def _mask(path: Path) -> np.ndarray:
     return m > 127
 
 
-def _surface_error(V: np.ndarray, target_V: np.ndarray, target_F: np.ndarray) -> np.ndarray:
-    import igl
-
-    d2, _, _ = igl.point_mesh_squared_distance(V, target_V, target_F)
-    return np.sqrt(d2)
-
-
-def _outer_surface(V: np.ndarray, F: np.ndarray, seg: np.ndarray | None) -> np.ndarray:
-    """Vertices not inside another body segment (the segments are closed, overlapping shells).
-
-    A vertex inside another segment's volume is hidden in every image, whatever its
-    position: no image-based method can recover detail there.
-    """
-    import igl
-
-    out = np.ones(len(V), bool)
-    if seg is None:
-        return out
-    for s in np.unique(seg):
-        faces = F[(seg[F] == s).all(axis=1)]
-        others = np.flatnonzero(seg != s)
-        if len(faces) and len(others):
-            w = igl.winding_number(V, faces, V[others])
-            out[others[np.abs(w) > 0.5]] = False
-    return out
+def _number(v: str) -> float | int | str:
+    for kind in (int, float):
+        try:
+            return kind(v)
+        except ValueError:
+            pass
+    return v
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--session", type=Path, help="a `studiocap simulate` folder (default: simulate one)")
+    ap.add_argument("--stc", type=Path, help="a reconstruction output folder with meshes_stc/ and poses.json "
+                    "(default: the true surface without detail)")
     ap.add_argument("--frames", default="8:12", help="A:B, frames to refine (default 8:12)")
     ap.add_argument("--size", default="512x512", help="image size when simulating (default 512x512)")
+    ap.add_argument("--true-masks", action="store_true", help="use truth/masks instead of background subtraction")
     ap.add_argument("--t-lod", type=float, default=None, help="T_LOD (default: toolkit.refine.DEFAULT_T_LOD)")
     ap.add_argument("--sigma-frames", type=float, default=1.0)
-    ap.add_argument("--seed-fraction", type=float, default=0.1, help="M / N seeds per patch (default 0.1, the paper's)")
-    ap.add_argument("--no-polish", action="store_true")
     ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
-                    help="another keyword option of refine_surface (a number), e.g. stencil_radius_m=0.004")
+                    help="another keyword option of refine_surface, e.g. stencil_radius_m=0.004")
+    ap.add_argument("--keep", type=Path, help="write the output folder here instead of a temporary one")
     args = ap.parse_args()
     a, b = (int(x) for x in args.frames.split(":"))
-    tmp = None
+    tmp = tempfile.TemporaryDirectory()
     session = args.session
     if session is None:
-        tmp = tempfile.TemporaryDirectory()
         session = Path(tmp.name) / "sim"
         print(f"simulating {b} frames at {args.size} into {session} ...", flush=True)
         exe = Path(sys.executable).with_name("studiocap")
         subprocess.run([str(exe), "simulate", "--out", str(session), "--frames", str(b), "--size", args.size,
                         "--calibration-frames", "0", "--quiet"], check=True)
-    rig = read_rig(session / "truth" / "rig.toml")
+    truth = session / "truth"
+    rig = read_rig(truth / "rig.toml")
     cams = list(rig.cameras)
     frames = list(range(a, b))
-    stc, target, images, masks = [], [], [], []
+    out = args.keep if args.keep is not None else Path(tmp.name) / "out"
+    (out / "meshes").mkdir(parents=True, exist_ok=True)
+    (out / "meshes_stc").mkdir(parents=True, exist_ok=True)
+    poses_src = (args.stc if args.stc is not None else truth) / "poses.json"
+    shutil.copyfile(poses_src, out / "poses.json")
+
+    stc, images, masks, exact = [], [], [], []
     F = seg = None
     for f in frames:
         name = f"{f:06d}.ply"
-        m0 = read_mesh(session / "truth" / "meshes_nodetail" / name)
-        m1 = read_mesh(session / "truth" / "meshes" / name)
+        src = (args.stc / "meshes_stc" / name) if args.stc is not None else (truth / "meshes_nodetail" / name)
+        m0 = read_mesh(src)
         F = m0.F
-        seg = read_vertex_labels(session / "truth" / "meshes_nodetail" / name, name="segment")
+        seg = read_vertex_labels(src, name="segment")
         stc.append(m0.V)
-        target.append(m1)
-        images.append([c.apply_color_transform(_rgb(session / "take" / "images" / c.name / f"{f:06d}.png")) for c in cams])
-        masks.append([_mask(session / "truth" / "masks" / c.name / f"{f:06d}.png") for c in cams])
-    opts = {"seed_fraction": args.seed_fraction}
+        write_mesh(out / "meshes_stc" / name, m0.V, m0.F, labels=seg, label_name="segment")
+        raw = [_rgb(session / "take" / "images" / c.name / name.replace(".ply", ".png")) for c in cams]
+        images.append([c.apply_color_transform(im) for c, im in zip(cams, raw)])
+        exact.append([_mask(truth / "masks" / c.name / name.replace(".ply", ".png")) for c in cams])
+        if args.true_masks:
+            masks.append(exact[-1])
+        else:
+            from ingest.background import subtract_background
+
+            masks.append([subtract_background(im, _rgb(session / "take" / "background" / f"{c.name}.png"))
+                          for c, im in zip(cams, raw)])
+    opts: dict = {}
     if args.t_lod is not None:
         opts["t_lod"] = args.t_lod
     for o in args.option:
         k, _, v = o.partition("=")
-        opts[k] = float(v) if "." in v or "e" in v else int(v)
+        opts[k] = _number(v)
     t0 = time.perf_counter()
     res = refine_sequence(np.stack(stc), F, images, cams, masks, sigma_frames=args.sigma_frames,
-                          vertex_segment=seg, rng=0, polish=not args.no_polish, **opts)
+                          vertex_segment=seg, rng=0, **opts)
     wall = time.perf_counter() - t0
+    for t, f in enumerate(frames):
+        write_mesh(out / "meshes" / f"{f:06d}.ply", res.V[t], F, labels=seg, label_name="segment")
     per_frame = [r.stats["timings_s"]["total"] for r in res.frames]
-    print(f"{len(stc[0])} vertices, {len(cams)} cameras at {cams[0].width}x{cams[0].height}, frames {a}..{b - 1}")
+    print(f"{len(stc[0])} vertices, {len(cams)} cameras at {cams[0].width}x{cams[0].height}, frames {a}..{b - 1}, "
+          f"start: {'STC ' + str(args.stc) if args.stc else 'true surface without detail'}, "
+          f"masks: {'exact' if args.true_masks else 'background subtraction'}")
     print(f"refine_sequence: {wall:.2f} s wall for {len(frames)} frames; per frame median {np.median(per_frame):.2f} s "
           f"(max {max(per_frame):.2f} s)")
     stages = {k: np.median([r.stats["timings_s"][k] for r in res.frames]) for k in res.frames[0].stats["timings_s"]}
     print("  per-frame stage medians [s]: " + ", ".join(f"{k} {v:.3f}" for k, v in stages.items()))
-    e_in0, e_in1, e_out0, e_out1, iou0, iou1 = [], [], [], [], [], []
-    v_in0, v_in1, v_out0, v_out1 = [], [], [], []
     for t, f in enumerate(frames):
-        detail = np.linalg.norm(target[t].V - stc[t], axis=1) > DETAIL_M
-        err0 = _surface_error(stc[t], target[t].V, target[t].F)
-        err1 = _surface_error(res.V[t], target[t].V, target[t].F)
-        e_in0.append(err0[detail].mean()); e_in1.append(err1[detail].mean())
-        e_out0.append(err0[~detail].mean()); e_out1.append(err1[~detail].mean())
-        outer = _outer_surface(stc[t], F, seg)
-        v_in0.append(err0[detail & outer].mean()); v_in1.append(err1[detail & outer].mean())
-        v_out0.append(err0[~detail & outer].mean()); v_out1.append(err1[~detail & outer].mean())
-        for c, m in zip(cams, masks[t]):
+        st = res.frames[t].stats
+        print(f"  frame {f}: {st['n_inconsistent']} inconsistent, {st['n_patches']} patches, {st['n_seeds']} seeds "
+              f"({st['n_seeds_accepted']} accepted), mean |d| {st['mean_abs_displacement_m'] * 1e3:.2f} mm")
+    ev = evaluate_output(out, truth, frames=frames)
+    s0, s1 = ev.surface["stc"], ev.surface["refined"]
+    for row in ev.per_frame:
+        print(f"  frame {row['frame']}: detail {row['stc']['detail'] * 1e3:.2f} -> {row['refined']['detail'] * 1e3:.2f} mm, "
+              f"elsewhere {row['stc']['elsewhere'] * 1e3:.3f} -> {row['refined']['elsewhere'] * 1e3:.3f} mm")
+    print(f"exposed-surface error, mean: {s0['mean'] * 1e3:.3f} -> {s1['mean'] * 1e3:.3f} mm")
+    print(f"  regions with dynamic detail: {s0['detail'] * 1e3:.3f} -> {s1['detail'] * 1e3:.3f} mm "
+          f"({100 * (1 - s1['detail'] / s0['detail']):+.1f} % reduction; goal >= 30 %)")
+    print(f"  elsewhere: {s0['elsewhere'] * 1e3:.3f} -> {s1['elsewhere'] * 1e3:.3f} mm "
+          f"(change {100 * (s1['elsewhere'] / s0['elsewhere'] - 1):+.1f} %; goal <= +5 %)")
+    print(f"  reconstructed to truth: {s0['recon_to_truth'] * 1e3:.3f} -> {s1['recon_to_truth'] * 1e3:.3f} mm")
+    iou0, iou1 = [], []
+    for t in range(len(frames)):
+        for c, m in zip(cams, exact[t]):
             iou0.append(silhouette_iou(render_silhouette(stc[t], F, c), m))
             iou1.append(silhouette_iou(render_silhouette(res.V[t], F, c), m))
-        st = res.frames[t].stats
-        print(f"  frame {f}: {st['n_inconsistent']} inconsistent, {st['n_patches']} patches, {st['n_seeds']} seeds, "
-              f"detail region {detail.sum()} vertices: {err0[detail].mean() * 1e3:.2f} -> {err1[detail].mean() * 1e3:.2f} mm, "
-              f"elsewhere {err0[~detail].mean() * 1e3:.3f} -> {err1[~detail].mean() * 1e3:.3f} mm; "
-              f"of them on the outer surface: detail {(detail & outer).sum()}: "
-              f"{err0[detail & outer].mean() * 1e3:.2f} -> {err1[detail & outer].mean() * 1e3:.2f} mm")
-    ein0, ein1, eout0, eout1 = (float(np.mean(x)) for x in (e_in0, e_in1, e_out0, e_out1))
-    print(f"mean surface error, regions with dynamic detail (> {DETAIL_M * 1e3:.0f} mm): {ein0 * 1e3:.2f} -> {ein1 * 1e3:.2f} mm "
-          f"({100 * (1 - ein1 / ein0):+.1f} % reduction; goal >= 30 %)")
-    print(f"mean surface error elsewhere: {eout0 * 1e3:.3f} -> {eout1 * 1e3:.3f} mm "
-          f"(change {100 * (eout1 / max(eout0, 1e-12) - 1):+.1f} %; goal <= +5 %, or in absolute terms "
-          f"{(eout1 - eout0) * 1e3:+.3f} mm)")
-    a0, a1, b0, b1 = (float(np.mean(x)) for x in (v_in0, v_in1, v_out0, v_out1))
-    print(f"  the same on the outer surface only (vertices not inside another segment, the part any camera can see): "
-          f"detail {a0 * 1e3:.2f} -> {a1 * 1e3:.2f} mm ({100 * (1 - a1 / a0):+.1f} % reduction), "
-          f"elsewhere {b0 * 1e3:.3f} -> {b1 * 1e3:.3f} mm ({100 * (b1 / max(b0, 1e-12) - 1):+.1f} %)")
-    print(f"silhouette IoU (mean over cameras and frames): {np.mean(iou0):.4f} -> {np.mean(iou1):.4f}")
-    if tmp is not None:
-        tmp.cleanup()
+    print(f"silhouette IoU against the exact masks (mean over cameras and frames): {np.mean(iou0):.4f} -> {np.mean(iou1):.4f}")
+    summary = {"seconds_per_frame_median": float(np.median(per_frame)), "stc": s0, "refined": s1,
+               "iou_stc": float(np.mean(iou0)), "iou_refined": float(np.mean(iou1)), "options": opts}
+    print("json " + json.dumps(summary))
+    tmp.cleanup()
 
 
 if __name__ == "__main__":

@@ -1,1 +1,17 @@
-"""Rig calibration through OpenCV: boards, intrinsics, extrinsics in one world frame, colour."""
+"""Rig calibration through OpenCV: boards, intrinsics, extrinsics in one world frame, colour.
+
+Modules, in the order a calibration runs:
+
+- :mod:`calib.boards` — ``board.toml``, corner geometry, the printed card and colour chart;
+- :mod:`calib.detect` — chessboard / ChArUco corners (inverted prints included), per camera in threads;
+- :mod:`calib.intrinsics` — ``cv2.calibrateCamera`` per camera, outlier views dropped, or locked intrinsics;
+- :mod:`calib.extrinsics` — overlap matrix, spanning-tree initialisation, robust bundle adjustment;
+- :mod:`calib.world` — the world frame (+Z up, metres, floor at z = 0);
+- :mod:`calib.solve` — :func:`calib.solve.calibrate_rig`, the steps above in one call;
+- :mod:`calib.colour` — 3x4 affine colour transforms into the reference camera's colours (Sect. 4);
+- :mod:`calib.pipeline` — a folder of footage to a rig, as ``studiocap calibrate`` does;
+- :mod:`calib.report`, :mod:`calib.compare`, :mod:`calib.easymocap` — report, figures against a
+  known rig, EasyMocap ``intri.yml`` / ``extri.yml``.
+
+``calib`` imports ``toolkit`` only.
+"""

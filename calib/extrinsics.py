@@ -222,6 +222,76 @@ def initial_poses(
     return cams, boards
 
 
+class _Solution(NamedTuple):
+    x: np.ndarray
+    fun: np.ndarray
+    nfev: int
+
+
+def _robust(loss: str, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``rho(z)`` and ``rho'(z)`` of scipy's robust losses, ``z = (r / f_scale)**2``."""
+    if loss == "linear":
+        return z, np.ones_like(z)
+    if loss == "soft_l1":
+        s = np.sqrt(1 + z)
+        return 2 * (s - 1), 1 / s
+    if loss == "huber":
+        big = z > 1
+        sq = np.sqrt(np.where(big, z, 1.0))
+        return np.where(big, 2 * sq - 1, z), np.where(big, 1 / sq, 1.0)
+    if loss == "cauchy":
+        return np.log1p(z), 1 / (1 + z)
+    raise ValueError(f"loss must be one of {{'linear', 'soft_l1', 'huber', 'cauchy'}}, got {loss!r}")
+
+
+def _sparse_lm(fun: Any, jac: Any, x0: np.ndarray, *, loss: str, f_scale: float, ftol: float, max_iter: int) -> _Solution:
+    """Levenberg-Marquardt with iteratively reweighted robust loss on the sparse normal equations.
+
+    Written here because SciPy has no LM for sparse Jacobians: with some 10^3 unknowns
+    the normal matrix ``J^T W J`` is small and dense, and one Cholesky solve per step
+    (``scipy.linalg.cho_factor``) beats the trust-region LSMR iterations by far.
+    Marquardt's scaling ``lambda * diag(J^T W J)`` makes steps invariant to parameter units.
+    """
+    from scipy.linalg import LinAlgError, cho_factor, cho_solve
+
+    def cost_of(r: np.ndarray) -> float:
+        return float(0.5 * f_scale**2 * _robust(loss, (r / f_scale) ** 2)[0].sum())
+
+    x = x0.copy()
+    r = fun(x)
+    cost = cost_of(r)
+    lam = 1e-3
+    nfev = 1
+    for _ in range(max_iter):
+        J = jac(x)
+        w = _robust(loss, (r / f_scale) ** 2)[1]
+        JW = J.multiply(w[:, None]).tocsr()
+        A = (J.T @ JW).toarray()
+        g = JW.T @ r
+        d = np.maximum(np.diag(A), 1e-12)
+        improved = False
+        for _ in range(12):
+            try:
+                step = -cho_solve(cho_factor(A + lam * np.diag(d)), g)
+            except LinAlgError:
+                lam *= 10
+                continue
+            x_new = x + step
+            r_new = fun(x_new)
+            nfev += 1
+            c_new = cost_of(r_new)
+            if c_new < cost:
+                improved = True
+                rel = (cost - c_new) / max(cost, 1e-300)
+                x, r, cost = x_new, r_new, c_new
+                lam = max(lam / 3, 1e-9)
+                break
+            lam *= 4
+        if not improved or rel < ftol:
+            break
+    return _Solution(x=x, fun=r, nfev=nfev)
+
+
 class BundleResult(NamedTuple):
     """The result of :func:`bundle_adjust`.
 
@@ -272,6 +342,7 @@ def bundle_adjust(
     max_nfev: int = 100,
     ftol: float = 1e-5,
     analytic_jacobian: bool = True,
+    solver: str = "lm",
 ) -> BundleResult:
     """Jointly refine camera poses, board poses and intrinsics by robust least squares.
 
@@ -291,6 +362,11 @@ def bundle_adjust(
         Keep ``k3``, or ``p1`` and ``p2``, out of the refinement (at their initial values).
     fix_aspect : bool
         Refine one focal length, keeping ``fy / fx`` at its initial value.
+    solver : {'lm', 'trf'}
+        ``'lm'``: Levenberg-Marquardt on the sparse normal equations (below);
+        ``'trf'``: ``scipy.optimize.least_squares`` (same loss; slower here, its LSMR
+        inner solver needs thousands of products per step on this ill-conditioned
+        problem).
     ftol : float
         Relative cost change at which the solver stops (the tail of the trust-region
         iterations moves the cameras by far less than their uncertainty).
@@ -461,10 +537,13 @@ def bundle_adjust(
     if k == 0 or n_par == 0:
         raise ValueError("bundle_adjust needs observations of boards with an initial pose")
     jac_mode: Any = jac if analytic_jacobian else "2-point"
-    sol = least_squares(
-        fun, x0, jac=jac_mode, jac_sparsity=None if jac_mode is jac else S, method="trf", loss=loss, f_scale=f_scale_px, x_scale="jac",
-        xtol=1e-8, ftol=ftol, gtol=1e-10, max_nfev=max_nfev, tr_options={"regularize": False},
-    )
+    if solver == "lm":
+        sol = _sparse_lm(fun, jac, x0, loss=loss, f_scale=f_scale_px, ftol=ftol, max_iter=max_nfev)
+    else:
+        sol = least_squares(
+            fun, x0, jac=jac_mode, jac_sparsity=None if jac_mode is jac else S, method="trf", loss=loss, f_scale=f_scale_px,
+            x_scale="jac", xtol=1e-8, ftol=ftol, gtol=1e-10, max_nfev=max_nfev, tr_options={"regularize": False},
+        )
     Rc, tc, Kc, dc, Rb, tb = unpack(sol.x)
     cams = np.zeros((n, 4, 4))
     for c in range(n):

@@ -1,17 +1,21 @@
 """Record synchronized cameras into a take folder (paper Sect. 4: the recording studio).
 
-:func:`record` runs one acquisition thread per device (``fetch`` with a timeout; a
-frame that holds a buffer of the device's pool keeps it until written, so the pool is
-part of the memory bound and its exhaustion an underrun that the device counts), assigns every frame to
-a frame set online (:class:`ingest.sync.Synchronizer`), and hands the images to a
-bounded queue drained by writer threads (OpenCV's encoders release the GIL, so the
-threads encode in parallel). Memory is bounded by the device pools plus the queue
-(``queue_frames`` images); no frame is copied on the way. When the writers fall behind, the queue is full for longer
-than a frame period and the frame is dropped *by the recorder*, which records it like
-any other drop. Nothing is lost silently: every set a camera lacks (a device drop seen
-as a frame-id gap, an underrun, an incomplete frame, a recorder overflow, a timeout)
-is declared dropped in the take (no file, counted in ``[sync] dropped``, which the
-writer keeps equal to the number of missing files).
+:func:`record` runs one acquisition thread per device (``fetch`` with a timeout),
+assigns every frame to a frame set online (:class:`ingest.sync.Synchronizer`) and
+hands the images to a bounded queue drained by writer threads (OpenCV's encoders
+release the GIL, so the threads encode in parallel). No frame is copied on the way: a
+frame that holds a buffer of its device's pool keeps it until written, so memory is
+bounded by the device pools plus the queue (``queue_frames`` images), and a pool
+exhausted by a stalled consumer shows as underruns that the device counts.
+
+When the writers fall behind, a frame that finds the queue full for a moment is
+dropped *by the recorder* and, with ``shed_sets`` (the default), so is the rest of its
+frame set (a set missing one camera is of little use to the reconstruction, so an
+overloaded recording keeps fewer but complete sets). Nothing is lost silently: every
+set a camera lacks (a device drop seen as a frame-id gap, an underrun, an incomplete
+frame, a recorder overflow, a timeout) is declared dropped in the take (no file,
+counted in ``[sync] dropped``, which the writer keeps equal to the number of missing
+files).
 
 The take stays readable while it grows: :class:`ingest.take.TakeWriter` rewrites
 ``take.toml`` atomically whenever the count of complete frame sets grows, images are
@@ -239,6 +243,7 @@ def record(
     progress: Callable[[RecordProgress], None] | bool | None = None,
     plot: bool = True,
     time_base: str = "auto",
+    shed_sets: bool = True,
 ) -> RecordResult:
     """Record ``seconds`` of synchronized frames from ``devices`` into the take ``out``.
 
@@ -280,6 +285,10 @@ def record(
         Called with a :class:`RecordProgress` about once a second; True prints to stderr.
     plot : bool
         Write ``sync.png`` (matplotlib) beside ``sync.csv``.
+    shed_sets : bool
+        When the writers fall behind and a frame must be dropped, drop its whole set
+        (the other cameras' frames of that set too, queued ones included), so that the
+        sets that are kept are complete; False drops single frames only.
     time_base : {'auto', 'device', 'host'}
         Clock of the synchronization figures in ``[sync]`` and ``sync.png`` (skew,
         jitter): device clocks mapped to the host's (``'auto'``: where every frame has a
@@ -357,6 +366,7 @@ def record(
         pending: dict[int, tuple[Frame, int]] = {}  # id(meta) -> (frame, input index)
         errors: list[BaseException] = []
         overflow: list[Any] = []  # frames the queue refused under the lock: retried outside it
+        shed: set[int] = set()  # sets given up whole when the writers fall behind
 
         def drop(cam: str, k: int) -> None:
             if k < n_sets:
@@ -375,6 +385,11 @@ def record(
                     cam_max[e.camera] = max(cam_max[e.camera], e.index)
                     if e.meta.status != "complete" and not keep_incomplete:
                         state["incomplete"] += 1
+                        img.release()
+                        drop(e.camera, e.index)
+                        continue
+                    if e.index in shed:  # a set given up under overload: no partial writes
+                        state["overflow"] += 1
                         img.release()
                         drop(e.camera, e.index)
                         continue
@@ -415,14 +430,19 @@ def record(
                         handle(sync.add(meta))
                         late = overflow[:]
                         overflow.clear()
-                    for item in late:  # back-pressure: wait up to one period, then drop (recorded)
+                    # back-pressure: wait a little, then drop (recorded). Shedding whole sets
+                    # waits only a quarter period: a longer wait stalls this camera's
+                    # stream, whose buffers then overflow into scattered device underruns.
+                    for item in late:
                         try:
-                            q.put(item, timeout=period_s)
+                            q.put(item, timeout=period_s / 4 if shed_sets else period_s)
                         except queue.Full:
                             item[2].release()
                             with lock:
                                 state["overflow"] += 1
                                 drop(item[0], item[1])
+                                if shed_sets:
+                                    shed.add(item[1])
             except BaseException as exc:  # noqa: BLE001 - reported by the main thread
                 errors.append(exc)
                 stop.set()
@@ -434,6 +454,14 @@ def record(
                     if item is None:
                         return
                     cam, k, frame, idx, meta = item
+                    with lock:
+                        skip = k in shed
+                        if skip:
+                            state["overflow"] += 1
+                            drop(cam, k)
+                    if skip:
+                        frame.release()
+                        continue
                     try:
                         writer.write_image(cam, k, frame.image)
                     finally:
@@ -495,6 +523,12 @@ def record(
             stop.set()
             for t in threads:
                 t.join(timeout=5 * fetch_timeout_s + 5)
+            # stop the streams now: a camera left streaming while the writers drain
+            # would count the frames nobody fetches as underruns
+            for d in devices:
+                with contextlib.suppress(Exception):
+                    d.stop()
+        counters = {to_cam[d.name]: d.counters for d in devices}
         wall = time.monotonic() - t_start
         if errors:  # a device or writer failed: end the take at the sets begun so far
             with lock:
@@ -543,7 +577,6 @@ def record(
                 sys.stderr.write("\n")
         if interrupted:
             raise KeyboardInterrupt(f"{out}: recording interrupted; the take holds {n_sets} frame sets")
-        counters = {to_cam[d.name]: d.counters for d in devices}
     dropped = writer.dropped()
     return RecordResult(Path(out), writer.frames, state["written"], {c: len(v) for c, v in dropped.items()},
                         state["overflow"], state["incomplete"], rejected, counters, wall, state["peak"], result)

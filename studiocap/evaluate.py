@@ -3,10 +3,12 @@
 Compares a reconstruction output folder (FORMATS.md ``out/``) with a ``truth/`` folder:
 
 - joint position error [m] over the 13 joints that FORMATS.md names;
-- surface error [m]: for every vertex of the true surface, the distance to the
+- surface error [m]: for every vertex of the true *outer* surface (not inside another
+  segment's shell, :func:`toolkit.mesh.exposed_vertices`: the segments overlap at the
+  joints and what lies inside is no surface a camera sees), the distance to the
   reconstructed surface (Open3D ``RaycastingScene.compute_distance``), averaged over
   the whole body and split into the regions with dynamic detail (true detail larger
-  than ``detail_threshold_m``) and the rest; and the mean distance from the
+  than ``detail_threshold_m``) and the rest; and the mean distance from the exposed
   reconstructed vertices to the true surface;
 - silhouette IoU of the reconstruction's rendered silhouette against the exact masks.
 
@@ -63,10 +65,13 @@ def _distance_to(V_query: np.ndarray, V: np.ndarray, F: np.ndarray) -> np.ndarra
 class SurfaceError:
     """Surface error of one reconstructed frame against the truth, all in [m].
 
-    ``to_recon`` is per true vertex: its distance to the reconstructed surface.
+    ``to_recon`` is per true vertex: its distance to the reconstructed surface;
+    ``exposed`` marks the true vertices on the outer surface, ``detail`` those of them
+    with dynamic detail. The means are over exposed vertices only.
     """
 
     to_recon: np.ndarray
+    exposed: np.ndarray
     detail: np.ndarray
     mean: float
     mean_detail: float
@@ -98,22 +103,32 @@ def surface_error(
         [m].
     """
     from toolkit.checks import check_mesh
+    from toolkit.mesh import exposed_vertices
 
     V_rec, F_rec = check_mesh(V_rec, F_rec)
     V_true, F_true = check_mesh(V_true, F_true)
     d = _distance_to(V_true, V_rec, F_rec)
-    back = _distance_to(V_rec, V_true, F_true)
+    exposed = exposed_vertices(V_true, F_true)
+    rec_exposed = exposed_vertices(V_rec, F_rec)
+    back = _distance_to(V_rec[rec_exposed], V_true, F_true)
     if V_true_nodetail is None:
         detail = np.zeros(len(V_true), dtype=bool)
     else:
         detail = np.linalg.norm(V_true - np.asarray(V_true_nodetail, dtype=float), axis=1) > detail_threshold_m
+    detail &= exposed
+    rest = exposed & ~detail
+
+    def mean(m: np.ndarray) -> float:
+        return float(d[m].mean()) if m.any() else float("nan")
+
     return SurfaceError(
         to_recon=d,
+        exposed=exposed,
         detail=detail,
-        mean=float(d.mean()),
-        mean_detail=float(d[detail].mean()) if detail.any() else float("nan"),
-        mean_elsewhere=float(d[~detail].mean()) if (~detail).any() else float("nan"),
-        recon_to_truth=float(back.mean()),
+        mean=mean(exposed),
+        mean_detail=mean(detail),
+        mean_elsewhere=mean(rest),
+        recon_to_truth=float(back.mean()) if len(back) else float("nan"),
     )
 
 

@@ -41,7 +41,7 @@ from toolkit.body.model import BodyModel, BodyShape, save_body_json, write_posed
 from toolkit.body.skeleton import JOINT_NAMES, PARAM_NAMES
 from toolkit.checks import check_int
 from toolkit.fit.energy import SilhouetteEnergy
-from toolkit.fit.pose import fit_pose, track_poses
+from toolkit.fit.pose import fit_pose, predict_pose, track_poses
 from toolkit.fit.skeleton_scale import adapt_skeleton, initial_pose
 from toolkit.fit.stc import spatio_temporal_fit
 from toolkit.render import rasterize_silhouette
@@ -68,7 +68,7 @@ class FitConfig:
         Pyramid levels above the finest fitting level used coarse to fine.
     track_coarse_only : bool
         The first tracking pass (before the spatio-temporal FFD) stops one level above
-        the finest; the final pass, with the final shape, fits at the finest level.
+        the finest; the final pass, with the final shape, fits that level and the finest.
     track_sweeps, final_sweeps : int
         Passes over the pose blocks per level in the first tracking pass and in the
         final per-frame fit.
@@ -325,9 +325,20 @@ def reconstruct_take(
     t0 = time.perf_counter()
     out_frames = list(range(a, b))
     final: dict[int, np.ndarray] = {}
+    final_levels = levels[-2:] if cfg.track_coarse_only else [fine]
     for f in out_frames:
-        r = fit_pose(model, shape, poses[f], energy(f), levels=[fine], method=cfg.method, max_evals=cfg.pose_evals,
-                     sweeps=cfg.final_sweeps, rng=rng)
+        e = energy(f)
+        # Two starts: the first pass's pose (fitted with the shape before the FFD) and
+        # the constant-velocity prediction from the final poses before; the one with the
+        # lower EF at the coarser level goes on.
+        starts = [poses[f]]
+        prev = [final[g] for g in (f - 2, f - 1) if g in final]
+        if prev:
+            starts.append(predict_pose(prev))
+        lv0 = final_levels[0]
+        ef = [e.xor(model.evaluate(shape, p).V, model.faces, level=lv0).total for p in starts]
+        r = fit_pose(model, shape, starts[int(np.argmin(ef))], e, levels=final_levels, method=cfg.method,
+                     max_evals=cfg.pose_evals, sweeps=cfg.final_sweeps, rng=rng)
         final[f] = r.pose
         _say(progress, f"final pose frame {f}: EF {r.xor_px} px")
     timings["pose_final"] = time.perf_counter() - t0

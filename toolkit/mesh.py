@@ -29,6 +29,7 @@ import scipy.sparse as sp
 from .checks import check_array, check_choice, check_faces, check_int, check_mesh, check_positive, check_vertex_mask, check_vertex_values
 
 __all__ = [
+    "exposed_vertices",
     "Mesh",
     "per_vertex_normals",
     "face_areas",
@@ -343,6 +344,55 @@ def displace_along_normals(V: Any, F: Any, amounts: Any, *, normals: Any = None)
     else:
         N = check_vertex_values(normals, len(V), name="normals", columns=3)
     return V + d[:, None] * N
+
+
+def exposed_vertices(V: Any, F: Any, *, labels: Any = None) -> np.ndarray:
+    """Vertices of a segmented mesh that lie outside every *other* component.
+
+    The body model's segments are closed meshes that overlap at the joints; a vertex
+    of one segment inside another segment's shell is not on the body's outer surface,
+    and no camera can see it. Occupancy is Open3D's ``RaycastingScene.compute_occupancy``
+    (ray parity), so every component other than the vertex's own must be closed.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions [m].
+    F : (m, 3) int
+        Triangles of all components.
+    labels : (n,) int, optional
+        Component of each vertex (e.g. the body model's ``vertex_segment``); default the
+        connected components of ``F`` (``igl.vertex_components``).
+
+    Returns
+    -------
+    (n,) bool
+        True where the vertex is not inside any other component.
+    """
+    import open3d as o3d
+
+    V, F = check_mesh(V, F)
+    if labels is None:
+        lab = np.asarray(igl.vertex_components(F), dtype=np.int64)
+        if len(lab) < len(V):  # isolated trailing vertices have no face
+            lab = np.concatenate([lab, np.arange(len(lab), len(V)) + lab.max(initial=-1) + 1])
+    else:
+        lab = check_array(labels, name="labels", shape=(len(V),), dtype=np.int64)
+    face_lab = lab[F[:, 0]]
+    out = np.ones(len(V), dtype=bool)
+    groups = np.unique(lab)
+    if len(groups) < 2:
+        return out
+    for g in groups:
+        others = F[face_lab != g]
+        if len(others) == 0:
+            continue
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(others.astype(np.uint32)))
+        idx = np.flatnonzero(lab == g)
+        occ = scene.compute_occupancy(o3d.core.Tensor(V[idx].astype(np.float32))).numpy()
+        out[idx] = occ < 0.5
+    return out
 
 
 def icosphere(subdivisions: int = 2, radius: float = 1.0, *, centre: Any = (0.0, 0.0, 0.0)) -> Mesh:

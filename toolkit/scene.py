@@ -144,6 +144,13 @@ def lambert_radiance(albedo: Any, normals: Any, light: Light, *, lit: Any = None
     return 255.0 * a * (amb + inten * cos)[:, None]
 
 
+def _rows_times(X: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``X @ M.T`` for ``X (k, 3)``, ``M (m, 3)``, by einsum: numpy's BLAS matrix product
+    is slow for an inner dimension of 3 and, with its thread pool on a loaded machine,
+    erratic (0.4 s against 0.04 s per megapixel measured here)."""
+    return np.einsum("ij,kj->ik", X, M.astype(X.dtype, copy=False))
+
+
 def barycentric_interpolate(values: np.ndarray, F: np.ndarray, face_ids: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """Interpolate per-vertex ``values (n, d)`` at hits ``(face_ids (k,), uv (k, 2))``.
 
@@ -156,7 +163,7 @@ def barycentric_interpolate(values: np.ndarray, F: np.ndarray, face_ids: np.ndar
 
 def _wave_pattern(p: np.ndarray, freqs: np.ndarray, phases: np.ndarray) -> np.ndarray:
     """Smooth band-limited pattern in [-1, 1]: a normalized sum of plane waves at ``p (k, 3)``."""
-    arg = p.astype(np.float32) @ freqs.T.astype(np.float32) + phases.astype(np.float32)
+    arg = _rows_times(p.astype(np.float32), freqs.astype(np.float32)) + phases.astype(np.float32)
     return np.sin(arg, out=arg).mean(axis=1, dtype=np.float64)
 
 
@@ -348,7 +355,7 @@ class StudioRenderer:
                     bg_radiance=rad.astype(np.float32),
                     bg_ambient=(255.0 * self.light.ambient * alb).astype(np.float32),
                     bg_t=t.astype(np.float32),
-                    bg_light=P @ self._light_frame.T,
+                    bg_light=_rows_times(P, self._light_frame),
                     bg_lit_possible=lit_possible,
                 )
             )

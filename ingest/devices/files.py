@@ -188,7 +188,7 @@ class ImageFolderCamera(_FileCamera):
         self._open = False
 
     def _rewind(self) -> None:
-        pass
+        pass  # files are read by index: nothing to rewind
 
     def _read(self, index: int) -> tuple[np.ndarray | None, int | None] | None:
         if index >= len(self.files):

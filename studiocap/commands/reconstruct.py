@@ -70,5 +70,6 @@ def run(args: argparse.Namespace) -> int:
     progress = None if args.quiet else (lambda msg: print(f"[reconstruct] {msg}", file=sys.stderr, flush=True))
     res = reconstruct_take(args.take, args.out, frames=args.frames, refine=not args.no_refine, overlays=args.overlays,
                            config=cfg, progress=progress)
-    print(f"studiocap reconstruct: wrote {len(res.frames)} frames to {res.out}")
+    n = len(res.frames)
+    print(f"studiocap reconstruct: wrote {n} frame{'' if n == 1 else 's'} to {res.out}")
     return 0

@@ -43,6 +43,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--tolerance", type=float, default=0.25, help="matching tolerance [frame periods] (default 0.25)")
     p.add_argument("--writers", type=int, default=2, help="writer threads (default 2)")
     p.add_argument("--software-trigger", action="store_true", help="software-trigger every camera once per period")
+    p.add_argument("--drop-single-frames", action="store_true",
+                   help="when the writers fall behind, drop single frames (default: drop whole frame sets, so that "
+                        "the sets kept are complete)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing take at --out")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     return p
@@ -60,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
     devices = open_source(args.source, fps=args.fps, size=args.size, software_trigger=args.software_trigger)
     r = record(devices, args.out, seconds=args.seconds, fps=args.fps, rig=rig, by=args.sync, tolerance=args.tolerance,
                image_ext="." + args.format, jpeg_quality=args.quality, n_writers=args.writers,
-               software_trigger=args.software_trigger, overwrite=args.overwrite, progress=not args.quiet)
+               software_trigger=args.software_trigger, overwrite=args.overwrite, progress=not args.quiet,
+               shed_sets=not args.drop_single_frames)
     dropped = sum(r.dropped.values())
     print(f"studiocap record: {args.out}: {r.frames} frame sets x {len(r.dropped)} cameras, {r.written} images written, "
           f"{dropped} dropped ({', '.join(f'{c} {n}' for c, n in r.dropped.items() if n) or 'none'}), "

@@ -217,7 +217,8 @@ def _waves(p: np.ndarray, period_m: float, seed: int, n: int = 4) -> np.ndarray:
     dirs = gen.normal(size=(n, 3))
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     ph = gen.uniform(0, 2 * np.pi, n)
-    return np.sin(p @ (dirs.T * (2 * np.pi / period_m)) + ph).mean(axis=1)
+    # einsum, not @: numpy's BLAS product with an inner dimension of 3 is slow under load
+    return np.sin(np.einsum("ij,kj->ik", p, dirs * (2 * np.pi / period_m)) + ph).mean(axis=1)
 
 
 def actor_albedo(model: BodyModel) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:

@@ -137,3 +137,27 @@ def test_require_detections_message():
     with pytest.raises(ValueError, match="fewer than 3 frames"):
         require_detections(dets)
     require_detections(dets, min_views=1)
+
+
+def test_video_sources_are_read_frame_by_frame(tmp_path):
+    from calib.detect import read_frames
+    from calib.pipeline import frame_loader
+
+    b = BOARDS["chessboard"]
+    img = drawn(b)
+    h, w = img.shape
+    vw = cv2.VideoWriter(str(tmp_path / "c0.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 10, (w, h))
+    if not vw.isOpened():
+        pytest.skip("this OpenCV build cannot write mp4")
+    for frame in (np.full_like(img, 200), img, img):
+        vw.write(cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR))
+    vw.release()
+    src = list_camera_sources(tmp_path)
+    assert list(src) == ["c0"] and src["c0"].suffix == ".mp4"
+    frames = list(read_frames(src["c0"], grey=True))
+    assert len(frames) == 3 and frames[0].shape == (h, w)
+    dets = detect_cameras(src, b, workers=1)
+    assert [d is None for d in dets[0].frames] == [True, False, False]
+    assert frame_loader(src)("c0", 2).shape == (h, w, 3)
+    with pytest.raises(ValueError, match="cannot read frame 7"):
+        frame_loader(src)("c0", 7)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ingest.background import (
     PixelClass,
@@ -43,6 +45,18 @@ def test_background_distortion_exact():
     np.testing.assert_allclose(t.alpha[0, 1], 2.0)
     np.testing.assert_allclose(t.cd[0, 1], 0.0, atol=1e-12)
     np.testing.assert_allclose(t.plate_norm[0], [100.0, 50.0])
+
+
+@settings(max_examples=40, deadline=None)
+@given(rgb=st.tuples(*[st.floats(5, 250)] * 3), k=st.floats(0.05, 3.0), perp=st.floats(-20, 20))
+def test_distortion_separates_brightness_from_chromaticity(rgb, k, perp):
+    E = np.array([[rgb]], float)
+    # a direction orthogonal to E: changes chromaticity only
+    o = np.cross(E[0, 0], [1.0, 2.0, 3.0])
+    o = o / np.linalg.norm(o) if np.linalg.norm(o) > 1e-9 else np.zeros(3)
+    t = background_distortion(k * E + perp * o, E)
+    assert t.alpha[0, 0] == pytest.approx(k, rel=1e-9, abs=1e-9)
+    assert t.cd[0, 0] == pytest.approx(abs(perp) * np.linalg.norm(o), abs=1e-7)
 
 
 def test_classify_pixels_each_class():
@@ -150,6 +164,11 @@ def test_subtract_background_of_the_plate_itself_is_empty():
     assert not subtract_background(E, E).any()
 
 
+def test_empty_image_gives_empty_mask():
+    m = subtract_background(np.zeros((0, 5, 3), np.uint8), np.zeros((0, 5, 3), np.uint8))
+    assert m.shape == (0, 5) and m.dtype == bool
+
+
 def test_median_background_exact():
     a = np.zeros((2, 2, 3), np.uint8)
     b = np.full((2, 2, 3), 10, np.uint8)
@@ -222,6 +241,8 @@ def test_extract_masks_writes_masks_and_skips_dropped_frames(tmp_path):
         if (c, f) != ("c1", 1):
             assert iou(t.mask(c, f), m) > 0.95
     assert 0 < s.foreground_fraction["c0"] < 0.5
+    assert t.validate().masks == 5  # the take reader accepts the written masks
+    assert not list((tmp_path / "t" / "masks" / "c0").glob("*.tmp*"))  # no temporary files left
 
 
 def test_extract_masks_needs_plates(tmp_path):

@@ -89,7 +89,26 @@ def test_back_pressure_drops_are_recorded(tmp_path, monkeypatch):
     missing = sum(len(v) for v in t.dropped().values())
     assert missing == sum(t.sync["dropped"].values()) == sum(r.dropped.values()) >= r.overflow
     assert t.validate().images == r.written
+    # overload sheds whole sets: what is kept is complete (a set whose frames were all
+    # written before the overload is the only other kind)
+    d = t.dropped()
+    partial = [k for k in range(t.frames) if 0 < sum(k in d[c] for c in d) < len(d)]
+    hit = t.frames - len(t.complete_frames())
+    assert hit > 0 and len(partial) <= max(2, hit // 4)  # without shedding nearly all would be partial
     check_layout(out)
+
+
+def test_overload_without_set_shedding_drops_single_frames(tmp_path, monkeypatch):
+    slow = TakeWriter.write_image
+    monkeypatch.setattr(TakeWriter, "write_image", lambda self, *a: (time.sleep(0.03), slow(self, *a))[1])
+    r = record(sim_rig().cameras, tmp_path / "t", seconds=0.4, fps=FPS, n_writers=1, queue_frames=2, shed_sets=False,
+               plot=False)
+    t = Take.open(tmp_path / "t")
+    assert r.overflow > 0 and t.validate().images == r.written
+    d = t.dropped()
+    assert sum(len(v) for v in d.values()) == sum(t.sync["dropped"].values())
+    partial = [k for k in range(t.frames) if 0 < sum(k in d[c] for c in d) < len(d)]
+    assert len(partial) > len(t.complete_frames())  # single frames lost all over the take
 
 
 def test_mono_and_rig_given(tmp_path):

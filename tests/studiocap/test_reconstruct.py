@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ingest.take import TakeWriter
+from ingest.take import Take, TakeWriter
 from studiocap.cli import main
 from studiocap.overlays import IMAGE_ONLY_RGB, MODEL_ONLY_RGB, silhouette_overlay
 from studiocap.reconstruct import FitConfig, frame_silhouettes, reconstruct_take
@@ -63,7 +63,7 @@ def tiny_take(tmp_path_factory):
 def tiny_output(tiny_take, tmp_path_factory):
     out = tmp_path_factory.mktemp("out") / "out"
     lines = []
-    res = reconstruct_take(tiny_take[0], out, refine=False, overlays=True, config=TINY, progress=lines.append)
+    res = reconstruct_take(tiny_take[0], out, refine=True, overlays=True, config=TINY, progress=lines.append)
     return out, res, lines
 
 
@@ -88,15 +88,20 @@ def test_output_contents(tiny_output, tiny_take):
     assert np.abs(root - true_poses[:, :2]).max() < 0.06
     report = json.loads((out / "report.json").read_text())
     assert report["format"] == "studiocap-report/1"
-    assert set(report["timings_s"]) >= {"init", "skeleton_adaptation", "pose_tracking", "stc", "pose_final"}
-    assert report["refined"] is False and "STC" in report["meshes_note"]
+    assert set(report["timings_s"]) >= {"init", "skeleton_adaptation", "pose_tracking", "stc", "pose_final", "refine"}
+    assert report["refined"] is True and report["meshes_note"] is None
     for row in report["frames"]:
         assert set(row["silhouette_iou"]) == {f"c{i}" for i in range(8)}
         assert all(0.6 < v <= 1.0 for v in row["silhouette_iou"].values())
         assert all(isinstance(v, int) and v >= 0 for v in row["silhouette_xor_px"].values())
-    # --no-refine: meshes/ holds the STC meshes.
+    # The refinement wrote its own meshes, same topology as the STC ones.
+    from toolkit.mesh import read_mesh
+
     for f in range(3):
-        assert (out / "meshes" / f"{f:06d}.ply").read_bytes() == (out / "meshes_stc" / f"{f:06d}.ply").read_bytes()
+        Vr, Fr = read_mesh(out / "meshes" / f"{f:06d}.ply")[:2]
+        Vs, Fs = read_mesh(out / "meshes_stc" / f"{f:06d}.ply")[:2]
+        assert Vr.shape == Vs.shape and np.array_equal(Fr, Fs)
+        assert np.abs(Vr - Vs).max() < 0.05
     m2, shape = load_body_json(out / "body.json")
     assert m2.n_vertices == BodyModel(12).n_vertices
     np.testing.assert_allclose(shape.bone_scales, res.shape.bone_scales)
@@ -107,25 +112,28 @@ def test_output_contents(tiny_output, tiny_take):
 
 def test_frame_range_and_background_subtraction(tmp_path):
     take = tmp_path / "take"
-    write_take(take, n=3, masks=False, drop=("c3", 2))
-    names, masks = frame_silhouettes(__import__("ingest.take", fromlist=["Take"]).Take.open(take), 2)
+    write_take(take, n=2, masks=False, drop=("c3", 1))
+    names, masks = frame_silhouettes(Take.open(take), 1)
     assert "c3" not in names and len(names) == 7 and masks[0].any()
     out = tmp_path / "out"
-    res = reconstruct_take(take, out, frames=(1, 3), refine=False, config=TINY, progress=None)
-    assert res.frames == [1, 2]
-    assert sorted(p.name for p in (out / "meshes_stc").iterdir()) == ["000001.ply", "000002.ply"]
+    res = reconstruct_take(take, out, frames=(1, 2), refine=False, config=TINY, progress=None)
+    assert res.frames == [1]
+    assert sorted(p.name for p in (out / "meshes_stc").iterdir()) == ["000001.ply"]
     rep = json.loads((out / "report.json").read_text())
-    assert "c3" not in rep["frames"][1]["silhouette_iou"]
+    assert "c3" not in rep["frames"][0]["silhouette_iou"] and "c2" in rep["frames"][0]["silhouette_iou"]
 
 
 def test_command_line(tiny_take, tmp_path, capsys):
     out = tmp_path / "cli"
-    rc = main(["reconstruct", str(tiny_take[0]), "--out", str(out), "--frames", "0:2", "--no-refine", "--quiet",
+    rc = main(["reconstruct", str(tiny_take[0]), "--out", str(out), "--frames", "0:1", "--no-refine", "--quiet",
                "--resolution", "12", "--fit-px", "96", "--key-frames", "1", "--skeleton-iterations", "1",
                "--stc-iterations", "1"])
     assert rc == 0
-    assert "wrote 2 frames" in capsys.readouterr().out
-    assert len(list((out / "meshes").iterdir())) == 2
+    assert "wrote 1 frame to" in capsys.readouterr().out
+    # --no-refine: meshes/ holds the STC meshes, and the report says so.
+    assert (out / "meshes" / "000000.ply").read_bytes() == (out / "meshes_stc" / "000000.ply").read_bytes()
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["refined"] is False and "STC" in rep["meshes_note"]
 
 
 @pytest.mark.parametrize(

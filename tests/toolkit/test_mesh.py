@@ -388,3 +388,29 @@ def test_mesh_file_errors(tmp_path):
         write_mesh(tmp_path / "x.ply", V, F, labels=np.full(12, 2**40))
     with pytest.raises(TypeError, match="labels must hold integers"):
         write_mesh(tmp_path / "x.ply", V, F, labels=np.full(12, 0.5))
+
+
+def test_exposed_vertices_of_two_overlapping_spheres():
+    from toolkit.mesh import exposed_vertices, icosphere
+
+    a = icosphere(2, 1.0)
+    b = icosphere(2, 1.0, centre=(1.5, 0.0, 0.0))
+    V = np.vstack([a.V, b.V])
+    F = np.vstack([a.F, b.F + len(a.V)])
+    hidden = ~exposed_vertices(V, F)
+    # a vertex of one sphere is hidden exactly when it lies inside the other sphere
+    expect = np.concatenate([np.linalg.norm(a.V - [1.5, 0, 0], axis=1) < 1, np.linalg.norm(b.V, axis=1) < 1])
+    assert hidden.sum() > 0
+    np.testing.assert_array_equal(hidden, expect)
+    # the same with explicit labels, and a single closed component hides nothing
+    labels = np.repeat([0, 1], [len(a.V), len(b.V)])
+    np.testing.assert_array_equal(exposed_vertices(V, F, labels=labels), ~expect)
+    assert exposed_vertices(a.V, a.F).all()
+
+
+def test_exposed_vertices_rejects_bad_labels():
+    from toolkit.mesh import exposed_vertices, icosphere
+
+    a = icosphere(1, 1.0)
+    with pytest.raises(ValueError, match="labels"):
+        exposed_vertices(a.V, a.F, labels=np.zeros(3, int))

@@ -71,7 +71,7 @@ from ..mesh import per_vertex_normals, triangle_distortion
 from ..render import vertex_visibility
 from ..silhouette import DistanceFields, sample_image
 
-__all__ = ["DisplacementWeights", "EnergyTerms", "SeedDisplacements", "SeedEnergy", "seed_displacements"]
+__all__ = ["DisplacementWeights", "EnergyTerms", "RimCameras", "SeedDisplacements", "SeedEnergy", "rim_cameras", "signed_distance", "seed_displacements"]
 
 #: kappa above this counts as this much (a degenerate triangle has kappa = inf).
 KAPPA_CAP = 1e3
@@ -102,6 +102,11 @@ class DisplacementWeights(NamedTuple):
     color_undefined : float
         E_I used where fewer than 2 cameras see the displaced vertex
         [(intensity level)^2].
+    rim : float
+        w_R, per px^2 of the rim term E_R (the extension of Eq. 4 described in the
+        module docstring): a rim vertex a third of a pixel off the outline in one
+        camera costs as much as an RGB deviation of about 6 levels per channel. 0
+        disables the term (the paper's Eq. 3).
     """
 
     color: float = 1.0
@@ -111,6 +116,7 @@ class DisplacementWeights(NamedTuple):
     distortion: float = 5.0
     visibility: float = 20.0
     color_undefined: float = 1e5
+    rim: float = 300.0
 
 
 class EnergyTerms(NamedTuple):
@@ -130,6 +136,9 @@ class EnergyTerms(NamedTuple):
         E_P, change in the number of cameras that see the vertex.
     n_visible : int64
         Number of cameras that see the displaced vertex.
+    rim : float64
+        E_R [px^2]: sum over the seed's rim cameras of the squared signed distance of
+        the projection to the silhouette outline; 0 for a seed without rim camera.
     """
 
     total: np.ndarray
@@ -138,6 +147,7 @@ class EnergyTerms(NamedTuple):
     distortion: np.ndarray
     visibility_change: np.ndarray
     n_visible: np.ndarray
+    rim: np.ndarray
 
 
 class SeedDisplacements(NamedTuple):
@@ -155,6 +165,10 @@ class SeedDisplacements(NamedTuple):
         The terms at ``r``.
     n_evaluations : int
         Batched evaluations of the energy (each covers every seed).
+    n_rim_cameras : (s,) int64
+        Number of rim cameras of each seed (:attr:`SeedEnergy.rim_cameras`); a seed
+        with at least one has its displacement measured against the silhouette
+        outline, not by colour alone.
     """
 
     r: np.ndarray
@@ -162,12 +176,126 @@ class SeedDisplacements(NamedTuple):
     energy_zero: np.ndarray
     terms: EnergyTerms
     n_evaluations: int
+    n_rim_cameras: np.ndarray
 
 
 class _Mosaic(NamedTuple):
-    tiles: list[np.ndarray]  # per camera (s * W, W, 5) float64: R, G, B, inner, outer
+    tiles: list[np.ndarray]  # per camera (s * W, W, 6) float64: R, G, B, inner, outer, signed distance
     origin: np.ndarray  # (n_cameras, s, 2) int: pixel (u0, v0) of each seed's window
     size: np.ndarray  # (n_cameras,) int: W
+
+
+def signed_distance(fields: DistanceFields) -> np.ndarray:
+    """Signed distance to a silhouette's outline, ``outer - inner`` [px], positive outside.
+
+    With the fields of :func:`toolkit.silhouette.distance_fields` (distances between
+    pixel centres) it runs linearly from -1 at the last person pixel to +1 at the
+    first background pixel, so its bilinear zero crossing is the sub-pixel outline
+    midway between them. Infinite distances (a mask without outline) are clipped to
+    ``h + w``.
+
+    Parameters
+    ----------
+    fields : DistanceFields
+        ``(inner, outer)``, each (h, w) [px].
+
+    Returns
+    -------
+    (h, w) float64
+    """
+    if len(fields) != 2:
+        raise ValueError("fields must be an (inner, outer) pair")
+    inner = np.asarray(fields[0], dtype=np.float64)
+    outer = np.asarray(fields[1], dtype=np.float64)
+    if inner.ndim != 2 or inner.shape != outer.shape:
+        raise ValueError(f"fields must be two (h, w) arrays of one shape, got {inner.shape} and {outer.shape}")
+    big = float(sum(inner.shape))
+    return np.clip(outer, 0.0, big) - np.clip(inner, 0.0, big)
+
+
+class RimCameras(NamedTuple):
+    """Result of :func:`rim_cameras`.
+
+    Attributes
+    ----------
+    rim : (n_cameras, k) bool
+        Camera ``i`` is a rim camera of point ``j``.
+    distance_px : (n_cameras, k) float64
+        Signed distance of the point's projection to camera ``i``'s outline [px]
+        (positive outside); ``inf`` where the point does not project into the image.
+    """
+
+    rim: np.ndarray
+    distance_px: np.ndarray
+
+
+def rim_cameras(
+    P: Any,
+    normals: Any,
+    cameras: Sequence[Camera],
+    sdfs: Sequence[Any],
+    occlusion: Any,
+    *,
+    rim_cos: float = 0.3,
+    rim_max_px: float = 2.0,
+) -> RimCameras:
+    """The cameras in which surface points lie on the silhouette's rim (term E_R).
+
+    Camera ``i`` is a rim camera of point ``j`` where the camera sees the point
+    (``occlusion``), views it at a grazing angle (``|cos(normal, to camera)| <
+    rim_cos``) and the point projects within ``rim_max_px`` of the outline: there the
+    outline is the image of the point's own surface, and the point's distance to it
+    measures the surface's error along the normal to about a third of a pixel.
+
+    Parameters
+    ----------
+    P : (k, 3) float
+        Points [m].
+    normals : (k, 3) float
+        Their unit outward normals.
+    cameras : sequence of Camera
+    sdfs : sequence of (h, w) float
+        Per camera :func:`signed_distance` of its silhouette [px].
+    occlusion : (n_cameras, k) bool
+        Which cameras see each point unoccluded.
+    rim_cos : float, default 0.3
+        In [0, 1].
+    rim_max_px : float, default 2.0
+        [px], > 0.
+
+    Returns
+    -------
+    RimCameras
+    """
+    P = check_array(P, name="P", shape=(None, 3))
+    k = len(P)
+    Nrm = check_vertex_values(normals, k, name="normals", columns=3)
+    cams = _check_cameras(cameras)
+    sd_list = list(sdfs)
+    if len(sd_list) != len(cams):
+        raise ValueError(f"sdfs must hold one field per camera ({len(cams)}), got {len(sd_list)}")
+    occ = np.asarray(occlusion)
+    if occ.dtype != bool or occ.shape != (len(cams), k):
+        raise ValueError(f"occlusion must be a ({len(cams)}, {k}) bool array, got {occ.dtype} {occ.shape}")
+    rc = float(check_array(rim_cos, name="rim_cos", shape=()))
+    if not 0.0 <= rc <= 1.0:
+        raise ValueError(f"rim_cos must lie in [0, 1], got {rim_cos}")
+    rmax = check_positive(rim_max_px, name="rim_max_px")
+    rim = np.zeros((len(cams), k), dtype=bool)
+    dist = np.full((len(cams), k), np.inf)
+    for i, cam in enumerate(cams):
+        if k == 0:
+            break
+        to_c = cam.centre - P
+        cos = np.einsum("ij,ij->i", Nrm, to_c) / np.maximum(np.linalg.norm(to_c, axis=1), 1e-12)
+        uv = cam.project(P)
+        with np.errstate(invalid="ignore"):
+            ok = np.all(np.isfinite(uv), axis=1) & (cam.depth(P) > 0)
+            ok &= (uv[:, 0] >= -0.5) & (uv[:, 0] <= cam.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= cam.height - 0.5)
+        if ok.any():
+            dist[i, ok] = sample_image(sd_list[i], uv[ok])
+        rim[i] = occ[i] & ok & (np.abs(cos) < rc) & (np.abs(dist[i]) < rmax)
+    return RimCameras(rim=rim, distance_px=dist)
 
 
 def _check_cameras(cameras: Any) -> list[Camera]:
@@ -219,6 +347,15 @@ class SeedEnergy:
         whole window.
     stencil_points : int, default 6
         Points on the stencil's circle.
+    rim_cos : float, default 0.3
+        Camera ``i`` is a *rim camera* of a seed (E_R) where ``|cos|`` of the angle
+        between the seed's normal and the direction to the camera is below this, the
+        camera sees the undisplaced seed (``occlusion``) and its projection lies
+        within ``rim_max_px`` of the silhouette outline.
+    rim_max_px : float, default 2.0
+        [px]; see ``rim_cos``. A seed far from the outline in a grazing view is
+        hidden behind another part of the silhouette there, whose outline says
+        nothing about the seed.
     """
 
     def __init__(
@@ -237,6 +374,8 @@ class SeedEnergy:
         min_view_cos: float = 0.3,
         stencil_radius_m: float = 0.0,
         stencil_points: int = 6,
+        rim_cos: float = 0.3,
+        rim_max_px: float = 2.0,
     ) -> None:
         V, F = check_mesh(V, F)
         n = len(V)
@@ -296,7 +435,13 @@ class SeedEnergy:
         self._fields = [
             tuple(np.clip(np.asarray(a, dtype=np.float64) - FIELD_DEADBAND_PX, 0.0, float(c.width + c.height)) for a in f) for f, c in zip(flds, cams)
         ]
+        # E_R reads the undeadbanded signed distance outer - inner: between the last
+        # person and the first background pixel centre it runs linearly from -1 to +1,
+        # so its bilinear zero crossing is the sub-pixel outline midway between them.
+        self._sdf = [signed_distance(f) for f in flds]
         self._occ = occ[:, seeds]
+        # the rim cameras of each seed, fixed at the undisplaced seed (as the occlusion)
+        self._rim = rim_cameras(V[seeds], self.N[seeds], cams, self._sdf, self._occ, rim_cos=rim_cos, rim_max_px=rim_max_px).rim
         self._centres = np.array([c.centre for c in cams])
         # triangle fan of every seed: rows of the incidence matrix, in CSR order
         inc = sp.csr_matrix((np.ones(F.size), (F.ravel(), np.repeat(np.arange(len(F)), 3))), shape=(n, len(F)))
@@ -312,6 +457,11 @@ class SeedEnergy:
             self.use_windows(np.zeros(len(seeds)), self.max_displacement_m)
             self._vis_zero = self.evaluate(np.zeros(len(seeds))).n_visible
 
+    @property
+    def rim_cameras(self) -> np.ndarray:
+        """(n_cameras, s) bool: the rim cameras of each seed (see ``rim_cos``), a copy."""
+        return self._rim.copy()
+
     # -- windows --------------------------------------------------------------------
     def use_windows(self, centre_r: Any, half_range_m: float, *, margin_px: int = 2) -> None:
         """Cut the sampling windows for displacements ``centre_r +- half_range_m`` [m].
@@ -325,7 +475,7 @@ class SeedEnergy:
         v, nrm = self.V[self.seeds], self.N[self.seeds]
         ends = [v + (c + sign * h)[:, None] * nrm + self._stencil[:, k] for sign in (-1.0, 1.0) for k in range(self._stencil.shape[1])]
         tiles, origins, sizes = [], [], []
-        for img, (inner, outer), cam in zip(self._images, self._fields, self.cameras):
+        for img, (inner, outer), sdf, cam in zip(self._images, self._fields, self._sdf, self.cameras):
             uv = np.stack([cam.project(e) for e in ends])  # (2 K, s, 2)
             uv = np.where(np.isfinite(uv), uv, 0.0)
             lo = np.floor(uv.min(axis=0)).astype(np.int64) - margin_px
@@ -337,9 +487,9 @@ class SeedEnergy:
             rows = np.clip(lo[:, 1:2] + ar, 0, cam.height - 1)
             rr, cc = rows[:, :, None], cols[:, None, :]
             tile = np.concatenate(
-                [np.asarray(img)[rr, cc].astype(np.float64), inner[rr, cc][..., None], outer[rr, cc][..., None]], axis=3
+                [np.asarray(img)[rr, cc].astype(np.float64), inner[rr, cc][..., None], outer[rr, cc][..., None], sdf[rr, cc][..., None]], axis=3
             )
-            tiles.append(tile.reshape(s * W, W, 5))
+            tiles.append(tile.reshape(s * W, W, 6))
             origins.append(lo)
             sizes.append(W)
         self._mosaic = _Mosaic(tiles, np.array(origins), np.array(sizes))
@@ -386,6 +536,7 @@ class SeedEnergy:
         K = self._stencil.shape[1]
         samples = np.full((n_cam, k, K, 3), np.nan)
         e_s = np.zeros(k)
+        e_r = np.zeros(k)
         n_vis = np.zeros(k, dtype=np.int64)
         mos = self._mosaic
         for i, cam in enumerate(self.cameras):
@@ -401,6 +552,7 @@ class SeedEnergy:
             local[:, 1] += q * Wi
             vals = sample_image(mos.tiles[i], local)
             e_s += np.where(front, w.inner * vals[:, 3] + w.outer * vals[:, 4], 0.0)
+            e_r += np.where(self._rim[i, q] & front, vals[:, 5] ** 2, 0.0)
             n_vis += vis
             samples[i, vis, 0] = vals[vis, :3]
             for j in range(1, K):
@@ -411,8 +563,9 @@ class SeedEnergy:
         e_i = consistency_from_samples(samples.reshape(n_cam, k * K, 3), min_cameras=2).energy.reshape(k, K)
         e_i = e_i[:, 0] if K == 1 else np.where(np.isnan(e_i[:, 0]), np.nan, np.nanmean(np.where(np.isnan(e_i[:, :1]), 0.0, e_i), axis=1))
         e_p = np.zeros(k, dtype=np.int64) if self._vis_zero is None else np.abs(n_vis - self._vis_zero[q])
-        total = w.color * np.where(np.isnan(e_i), w.color_undefined, e_i) + w.silhouette * e_s + w.distortion * e_d + w.visibility * e_p
-        return EnergyTerms(total=total, color=e_i, silhouette=e_s, distortion=e_d, visibility_change=e_p, n_visible=n_vis)
+        total = (w.color * np.where(np.isnan(e_i), w.color_undefined, e_i) + w.silhouette * e_s + w.distortion * e_d
+                 + w.visibility * e_p + w.rim * e_r)
+        return EnergyTerms(total=total, color=e_i, silhouette=e_s, distortion=e_d, visibility_change=e_p, n_visible=n_vis, rim=e_r)
 
 
 def seed_displacements(
@@ -429,6 +582,8 @@ def seed_displacements(
     max_displacement_m: float = 0.015,
     min_view_cos: float = 0.3,
     stencil_radius_m: float = 0.0,
+    rim_cos: float = 0.3,
+    rim_max_px: float = 2.0,
     n_scan: int = 31,
     polish: bool = True,
     max_polish_evaluations: int = 30,
@@ -437,7 +592,7 @@ def seed_displacements(
 
     Parameters
     ----------
-    V, F, seeds, images, cameras, fields, normals, occlusion, weights, max_displacement_m, min_view_cos, stencil_radius_m
+    V, F, seeds, images, cameras, fields, normals, occlusion, weights, max_displacement_m, min_view_cos, stencil_radius_m, rim_cos, rim_max_px
         As :class:`SeedEnergy`.
     n_scan : int, default 31
         Number of displacements of the coarse scan over ``[-max, +max]`` (>= 2; an odd
@@ -456,12 +611,12 @@ def seed_displacements(
     n_scan = check_int(n_scan, name="n_scan", minimum=2)
     max_ev = check_int(max_polish_evaluations, name="max_polish_evaluations", minimum=1)
     E = SeedEnergy(V, F, seeds, images, cameras, fields, normals=normals, occlusion=occlusion, weights=weights, max_displacement_m=max_displacement_m, min_view_cos=min_view_cos,
-                   stencil_radius_m=stencil_radius_m)
+                   stencil_radius_m=stencil_radius_m, rim_cos=rim_cos, rim_max_px=rim_max_px)
     s = len(E.seeds)
     if s == 0:
         z = np.zeros(0)
         zi = np.zeros(0, dtype=np.int64)
-        return SeedDisplacements(z, z, z, EnergyTerms(z, z, z, z, zi, zi), 0)
+        return SeedDisplacements(z, z, z, EnergyTerms(z, z, z, z, zi, zi, z), 0, zi)
     rmax = E.max_displacement_m
     grid = np.linspace(-rmax, rmax, n_scan)
     zero = E.evaluate(np.zeros(s)).total
@@ -474,7 +629,8 @@ def seed_displacements(
     if polish:
         r, e = _polish(E, r, e, step=float(grid[1] - grid[0]), max_evaluations=max_ev)
     terms = E.evaluate(r)
-    return SeedDisplacements(r=r, energy=terms.total, energy_zero=zero, terms=terms, n_evaluations=E.n_evaluations)
+    return SeedDisplacements(r=r, energy=terms.total, energy_zero=zero, terms=terms, n_evaluations=E.n_evaluations,
+                             n_rim_cameras=E.rim_cameras.sum(axis=0).astype(np.int64))
 
 
 def _polish(E: SeedEnergy, r0: np.ndarray, e0: np.ndarray, *, step: float, max_evaluations: int) -> tuple[np.ndarray, np.ndarray]:

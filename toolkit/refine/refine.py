@@ -39,7 +39,7 @@ from ..regions import grow_regions
 from ..render import vertex_visibility
 from ..silhouette import distance_fields
 from ..temporal import gaussian_filter_time
-from .displace import DisplacementWeights, seed_displacements
+from .displace import DisplacementWeights, rim_cameras, seed_displacements, signed_distance
 
 __all__ = ["RefineResult", "SequenceResult", "refine_surface", "refine_sequence", "DEFAULT_T_LOD"]
 
@@ -135,9 +135,14 @@ def refine_surface(
     min_view_cos: float = 0.3,
     min_cameras: int = 2,
     stencil_radius_m: float = 0.0,
+    rim_cos: float = 0.3,
+    rim_max_px: float = 2.0,
+    t_rim_px: float = 0.3,
     n_scan: int = 31,
     polish: bool = True,
     min_relative_gain: float = 0.2,
+    min_gain: float = 0.0,
+    accept_rim: bool = True,
     laplacian: str = "umbrella",
     constraint_weight: float = 10.0,
     rng: np.random.Generator | int | None = None,
@@ -183,6 +188,13 @@ def refine_surface(
         E_I of the seed search over a small tangent-plane window of this radius [m]
         instead of the vertex alone (0, the paper's); see
         :class:`toolkit.refine.displace.SeedEnergy`.
+    rim_cos, rim_max_px
+        Which cameras are *rim cameras* of a vertex, where its projection should lie
+        on the silhouette outline (:func:`toolkit.refine.displace.rim_cameras`).
+    t_rim_px : float, default 0.3
+        Silhouette inconsistency [px]: a vertex that lies more than this off the
+        outline in one of its rim cameras is refined as well as the colour-inconsistent
+        ones (E_I > t_lod). ``inf`` classifies by colour alone (the paper's Sect. 7.1).
     n_scan, polish
         The seed search (:func:`toolkit.refine.displace.seed_displacements`).
     min_relative_gain : float, default 0.2
@@ -190,6 +202,13 @@ def refine_surface(
         least this fraction; otherwise it is constrained to stay (r = 0). Where no
         displacement explains the images clearly better (a texture edge, noise), the
         surface is left as the silhouette fit has it. 0 accepts every minimum.
+    min_gain : float, default 0.0
+        The same as an absolute lowering of Eq. 3 [(intensity level)^2] that a seed
+        must reach (both must hold): on weakly textured surface E_I is small everywhere
+        and a relative gain alone accepts noise.
+    accept_rim : bool, default True
+        Seeds with a rim camera keep their displacement whatever the gain: the
+        outline measures them directly (the term E_R of :mod:`toolkit.refine.displace`).
     laplacian : {'umbrella', 'cotangent'}, default 'umbrella'
         Operator of the Laplace interpolation (Eq. 7 by default).
     constraint_weight : float, default 10.0
@@ -214,6 +233,10 @@ def refine_surface(
     gain = check_nonnegative(min_relative_gain, name="min_relative_gain")
     if gain >= 1:
         raise ValueError(f"min_relative_gain must be < 1, got {min_relative_gain}")
+    abs_gain = check_nonnegative(min_gain, name="min_gain")
+    t_rim = float(check_array(t_rim_px, name="t_rim_px", shape=(), finite=False))
+    if not t_rim >= 0:
+        raise ValueError(f"t_rim_px must be >= 0, got {t_rim_px}")
     gen = check_rng(rng)
     seg = None
     if vertex_segment is not None:
@@ -229,8 +252,17 @@ def refine_surface(
     timings["visibility"] = time.perf_counter() - t0
 
     t = time.perf_counter()
+    fields = [distance_fields(m) for m in msks]
+    timings["distance_fields"] = time.perf_counter() - t
+
+    t = time.perf_counter()
     cons = color_consistency(V, imgs, cams, vis, min_cameras=min_cameras)
     inc = inconsistent_vertices(cons.energy, t_lod)
+    rims = rim_cameras(V, N, cams, [signed_distance(f) for f in fields], occ, rim_cos=rim_cos, rim_max_px=rim_max_px)
+    with np.errstate(invalid="ignore"):
+        off_rim = np.where(rims.rim, np.abs(rims.distance_px), 0.0).max(axis=0, initial=0.0)
+    inc_colour = inc.copy()
+    inc |= off_rim > t_rim
     timings["consistency"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -255,18 +287,17 @@ def refine_surface(
     timings["regions"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    fields = [distance_fields(m) for m in msks]
-    timings["distance_fields"] = time.perf_counter() - t
-    t = time.perf_counter()
     sd = seed_displacements(
         V, F, seeds, imgs, cams, fields, normals=N, occlusion=occ, weights=weights,
         max_displacement_m=max_displacement_m, min_view_cos=cos_min, stencil_radius_m=stencil_radius_m,
-        n_scan=n_scan, polish=polish,
+        rim_cos=rim_cos, rim_max_px=rim_max_px, n_scan=n_scan, polish=polish,
     )
     timings["seed_displacements"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    accepted = sd.energy <= (1.0 - gain) * sd.energy_zero
+    accepted = (sd.energy <= (1.0 - gain) * sd.energy_zero) & (sd.energy_zero - sd.energy >= abs_gain)
+    if accept_rim:
+        accepted |= sd.n_rim_cameras > 0
     seed_r = np.where(accepted, sd.r, 0.0)
     d = np.zeros(n)
     r_of = dict(zip(seeds.tolist(), seed_r.tolist()))
@@ -285,6 +316,8 @@ def refine_surface(
     stats = {
         "n_vertices": n,
         "n_inconsistent": int(inc.sum()),
+        "n_inconsistent_colour": int(inc_colour.sum()),
+        "n_inconsistent_rim": int((off_rim > t_rim).sum()),
         "n_patches": n_patches,
         "n_seeds": int(len(seeds)),
         "seed_energy_before": float(sd.energy_zero.sum()),

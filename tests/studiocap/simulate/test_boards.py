@@ -105,3 +105,14 @@ def test_bad_input(tmp_path):
         write_calibration_footage(tmp_path, rig, noise_sigma=-1)
     with pytest.raises(ValueError, match="floor_fraction \\+ close_fraction must be <= 1"):
         board_poses(rig, default_board(), 10, floor_fraction=0.7, close_fraction=0.5)
+
+
+def test_inverted_print_is_detected_without_a_flag(tmp_path):
+    rig = studio_rig(size=(400, 400)).subset(["c0"])
+    fo = write_calibration_footage(tmp_path, rig, n_frames=8, inverted=True, workers=1, rng=4)
+    found = []
+    for f in range(8):
+        d = detect_board(cv2.imread(str(tmp_path / "c0" / f"{f:06d}.png"), cv2.IMREAD_GRAYSCALE), fo.board)
+        if d is not None:
+            found.append(d.inverted)
+    assert found and all(found)
