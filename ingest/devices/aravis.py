@@ -31,7 +31,7 @@ import numpy as np
 
 from toolkit.checks import check_choice, check_int, check_nonnegative
 
-from .protocol import BackendUnavailable, Counters, Frame, TriggerNotSupported, frame_id_gap
+from .protocol import BackendUnavailable, Counters, DeviceBase, Frame, TriggerNotSupported, frame_id_gap
 
 __all__ = ["AravisCamera", "aravis_module", "list_aravis_devices"]
 
@@ -62,7 +62,7 @@ def _safe_name(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_") or "cam"
 
 
-class AravisCamera:
+class AravisCamera(DeviceBase):
     """An Aravis camera behind :class:`ingest.devices.protocol.Device`.
 
     Parameters
@@ -155,21 +155,6 @@ class AravisCamera:
         self.stop()
         self._stream = None
         self._cam = None
-
-    def __enter__(self) -> "AravisCamera":
-        self.open()
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
-
-    @property
-    def size(self) -> tuple[int, int]:
-        return self._size
-
-    @property
-    def pixel_format(self) -> str:
-        return self._format
 
     @property
     def camera(self) -> Any:

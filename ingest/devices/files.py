@@ -25,7 +25,7 @@ import numpy as np
 
 from toolkit.checks import check_choice, check_nonnegative, check_positive
 
-from .protocol import Counters, EndOfStream, Frame, TriggerNotSupported
+from .protocol import DeviceBase, EndOfStream, Frame, TriggerNotSupported
 from .simulated import Clock, RealClock
 
 __all__ = ["ImageFolderCamera", "VideoFileCamera", "open_folder_devices", "IMAGE_SUFFIXES", "VIDEO_SUFFIXES"]
@@ -34,7 +34,7 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".webm")
 
 
-class _FileCamera:
+class _FileCamera(DeviceBase):
     frame_id_style = "u64"
 
     def __init__(self, name: str, *, fps: float, pixel_format: str, pace: bool, clock: Clock | None) -> None:
@@ -47,27 +47,8 @@ class _FileCamera:
         self._running = False
         self._index = 0
         self._t0 = 0
-        self._counts = {"completed": 0, "failures": 0, "underruns": 0, "missing": 0}
+        self._reset_counts()
         self._size = getattr(self, "_size", (0, 0))  # a subclass may have probed it already
-
-    @property
-    def size(self) -> tuple[int, int]:
-        return self._size
-
-    @property
-    def pixel_format(self) -> str:
-        return self._format
-
-    @property
-    def counters(self) -> Counters:
-        return Counters(**self._counts)
-
-    def __enter__(self) -> Any:
-        self.open()
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
 
     def start(self) -> None:
         if not self._open:
@@ -75,7 +56,7 @@ class _FileCamera:
         self._rewind()
         self._index = 0
         self._t0 = self.clock.now_ns()
-        self._counts = dict.fromkeys(self._counts, 0)
+        self._reset_counts()
         self._running = True
 
     def stop(self) -> None:

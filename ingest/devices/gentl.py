@@ -24,7 +24,7 @@ import numpy as np
 
 from toolkit.checks import check_choice, check_int, check_nonnegative
 
-from .protocol import BackendUnavailable, Counters, Frame, TriggerNotSupported, frame_id_gap
+from .protocol import BackendUnavailable, Counters, DeviceBase, Frame, TriggerNotSupported, frame_id_gap
 
 __all__ = ["GenTLCamera", "open_gentl_devices", "sample_producer_path"]
 
@@ -85,7 +85,7 @@ class _Producer:
             self.release()
 
 
-class GenTLCamera:
+class GenTLCamera(DeviceBase):
     """A GenTL device behind :class:`ingest.devices.protocol.Device`.
 
     Parameters
@@ -120,7 +120,7 @@ class GenTLCamera:
         self._ia: Any = None
         self._size = (0, 0)
         self._running = False
-        self._counts = {"completed": 0, "failures": 0, "underruns": 0, "missing": 0}
+        self._reset_counts()
         self._last_id: int | None = None
 
     def open(self) -> None:
@@ -163,30 +163,11 @@ class GenTLCamera:
         self._ia = None
         self._producer.release()
 
-    def __enter__(self) -> "GenTLCamera":
-        self.open()
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
-
-    @property
-    def size(self) -> tuple[int, int]:
-        return self._size
-
-    @property
-    def pixel_format(self) -> str:
-        return self._format
-
-    @property
-    def counters(self) -> Counters:
-        return Counters(**self._counts)
-
     def start(self) -> None:
         if self._ia is None:
             raise RuntimeError(f"{self.name}: open the device (use it as a context manager) before start()")
         if not self._running:
-            self._counts = dict.fromkeys(self._counts, 0)
+            self._reset_counts()
             self._last_id = None
             self._ia.start()
             self._running = True

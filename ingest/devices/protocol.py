@@ -41,6 +41,7 @@ __all__ = [
     "Frame",
     "Counters",
     "Device",
+    "DeviceBase",
     "BufferPool",
     "EndOfStream",
     "BackendUnavailable",
@@ -247,6 +248,49 @@ class BufferPool:
     def frame_release(self, buf: np.ndarray) -> Callable[[], None]:
         """A callback for :class:`Frame` that releases ``buf``."""
         return lambda: self.release(buf)
+
+
+class DeviceBase:
+    """Plumbing shared by the back-ends: the context manager, ``size``,
+    ``pixel_format`` and the stream counters kept in ``self._counts``.
+
+    A subclass sets ``self._size`` and ``self._format`` and implements ``open``,
+    ``close``, ``start``, ``stop``, ``fetch``, ``try_fetch`` and ``trigger``; it calls
+    :meth:`_reset_counts` when a stream starts.
+    """
+
+    _size: tuple[int, int] = (0, 0)
+    _format: str = "RGB8"
+    _counts: dict[str, int]
+
+    def _reset_counts(self) -> None:
+        self._counts = dict.fromkeys(Counters._fields, 0)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """``(width, height)`` [px] of the images."""
+        return self._size
+
+    @property
+    def pixel_format(self) -> str:
+        return self._format
+
+    @property
+    def counters(self) -> Counters:
+        return Counters(**self._counts)
+
+    def open(self) -> None:  # pragma: no cover - every back-end overrides it
+        raise NotImplementedError
+
+    def close(self) -> None:  # pragma: no cover - every back-end overrides it
+        raise NotImplementedError
+
+    def __enter__(self) -> Any:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
 
 
 @runtime_checkable

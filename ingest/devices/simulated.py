@@ -37,6 +37,7 @@ import numpy as np
 from toolkit.checks import check_choice, check_int, check_nonnegative, check_positive, check_rng
 
 from .protocol import (
+    DeviceBase,
     FRAME_ID_STYLES,
     BufferPool,
     Counters,
@@ -359,7 +360,7 @@ class _Exposure(NamedTuple):
     faults: frozenset[str]
 
 
-class SimulatedCamera:
+class SimulatedCamera(DeviceBase):
     """A simulated camera implementing :class:`ingest.devices.protocol.Device`.
 
     Parameters
@@ -435,7 +436,7 @@ class SimulatedCamera:
         if not isinstance(name, str) or not name:
             raise ValueError(f"name must be a non-empty string, got {name!r}")
         self.name = name
-        self.pixel_format = check_choice(pixel_format, ("RGB8", "Mono8"), name="pixel_format")
+        self._format = check_choice(pixel_format, ("RGB8", "Mono8"), name="pixel_format")
         self.fps = check_positive(fps, name="fps")
         self.frame_id_style = check_choice(frame_id_style, FRAME_ID_STYLES, name="frame_id_style")
         if first_frame_id is None:
@@ -491,17 +492,9 @@ class SimulatedCamera:
         self._stall_until = -1
         self._ready: deque[Frame] = deque()
         self._held: Frame | None = None
-        self._counts = {"completed": 0, "failures": 0, "underruns": 0, "missing": 0}
+        self._reset_counts()
 
     # -- protocol -----------------------------------------------------------------
-    @property
-    def size(self) -> tuple[int, int]:
-        return self._size
-
-    @property
-    def counters(self) -> Counters:
-        return Counters(**self._counts)
-
     @property
     def is_open(self) -> bool:
         return self._open
@@ -517,13 +510,6 @@ class SimulatedCamera:
         self.stop()
         self._open = False
         self._pool = None
-
-    def __enter__(self) -> "SimulatedCamera":
-        self.open()
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
 
     def start(self) -> None:
         """Start the stream: exposure index 0 is the first exposure from now."""

@@ -29,7 +29,7 @@ import numpy as np
 
 from toolkit.checks import check_choice, check_int, check_nonnegative
 
-from .protocol import BackendUnavailable, Counters, Frame, TriggerNotSupported, frame_id_gap
+from .protocol import BackendUnavailable, Counters, DeviceBase, Frame, TriggerNotSupported, frame_id_gap
 
 __all__ = ["V4L2Camera", "linuxpy_video"]
 
@@ -48,7 +48,7 @@ def linuxpy_video() -> Any:
 _FOURCC = {"YUYV": "YUYV", "MJPG": "MJPG", "RGB24": "RGB3", "GREY": "GREY"}
 
 
-class V4L2Camera:
+class V4L2Camera(DeviceBase):
     """A V4L2 capture device behind :class:`ingest.devices.protocol.Device`.
 
     Parameters
@@ -93,23 +93,11 @@ class V4L2Camera:
         self._size = (0, 0)
         self._running = False
         self._dev_fourcc = ""
-        self._counts = {"completed": 0, "failures": 0, "underruns": 0, "missing": 0}
+        self._reset_counts()
         self._last_seq: int | None = None
         self._n_read = 0
 
     # -- protocol -----------------------------------------------------------------
-    @property
-    def size(self) -> tuple[int, int]:
-        return self._size
-
-    @property
-    def pixel_format(self) -> str:
-        return self._format
-
-    @property
-    def counters(self) -> Counters:
-        return Counters(**self._counts)
-
     @property
     def device_pixel_format(self) -> str:
         """The device's pixel format (e.g. ``YUYV``)."""
@@ -169,19 +157,12 @@ class V4L2Camera:
             self._cv.release()
             self._cv = None
 
-    def __enter__(self) -> "V4L2Camera":
-        self.open()
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
-
     def start(self) -> None:
         if self._dev is None and self._cv is None:
             raise RuntimeError(f"{self.name}: open the device (use it as a context manager) before start()")
         if self._running:
             return
-        self._counts = dict.fromkeys(self._counts, 0)
+        self._reset_counts()
         self._last_seq = None
         self._n_read = 0
         if self._dev is not None:

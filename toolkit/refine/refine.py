@@ -128,7 +128,7 @@ def refine_surface(
     *,
     vertex_segment: Any = None,
     t_lod: float = DEFAULT_T_LOD,
-    seed_fraction: float = 0.1,
+    seed_fraction: float = 1.0,
     min_region_size: int = 3,
     weights: DisplacementWeights = DisplacementWeights(),
     max_displacement_m: float = 0.015,

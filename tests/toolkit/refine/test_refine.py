@@ -11,11 +11,15 @@ from test_displace import bump_scene  # noqa: E402
 
 from toolkit.consistency import color_consistency, inconsistent_vertices
 from toolkit.mesh import per_vertex_normals
-from toolkit.refine import consistency_pictures, refine_sequence, refine_surface, render_vertex_colors, surface_pictures
+from toolkit.refine import DisplacementWeights, consistency_pictures, refine_sequence, refine_surface, render_vertex_colors, surface_pictures
 from toolkit.render import vertex_visibility
 from toolkit.temporal import gaussian_filter_time
 
 T_LOD = 15.0  # this synthetic scene: E_I ~ 1 on the true surface, 50-200 on the bump
+# Sect. 7 as the paper writes it: colour classification only, no rim term, M = 0.1 N seeds.
+# The bump scene's silhouettes come from a perfect sphere fit; the rim options are tested
+# on their own below (test_rim_*).
+PAPER = dict(t_rim_px=np.inf, accept_rim=False, seed_fraction=0.1, weights=DisplacementWeights(rim=0.0))
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +30,7 @@ def scene():
 @pytest.fixture(scope="module")
 def refined(scene):
     s = scene
-    return refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, rng=0)
+    return refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, **PAPER, rng=0)
 
 
 def errors(s, d):
@@ -81,15 +85,15 @@ def test_energy_is_that_of_color_consistency(scene, refined):
 
 def test_seeded_and_reproducible(scene, refined):
     s = scene
-    again = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, rng=0)
+    again = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, **PAPER, rng=0)
     np.testing.assert_array_equal(again.displacement, refined.displacement)
-    other = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, rng=1, polish=False)
+    other = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, **PAPER, rng=1, polish=False)
     assert not np.array_equal(other.stats["seeds"], refined.stats["seeds"])
 
 
 def test_high_threshold_changes_nothing(scene):
     s = scene
-    res = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=1e9, rng=0)
+    res = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=1e9, rng=0, **PAPER)
     assert res.stats["n_patches"] == 0 and res.stats["n_seeds"] == 0
     np.testing.assert_array_equal(res.V, s["V0"])
     assert np.all(res.labels == -1)
@@ -98,17 +102,17 @@ def test_high_threshold_changes_nothing(scene):
 def test_per_segment_patches_do_not_cross(scene):
     s = scene
     seg = (s["V0"][:, 1] > 0.0).astype(np.int64)  # split the bump region in two segments
-    res = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, vertex_segment=seg, rng=0, polish=False)
+    res = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, **PAPER, vertex_segment=seg, rng=0, polish=False)
     for p in range(res.stats["n_patches"]):
         assert len(np.unique(seg[res.labels == p])) == 1
-    whole = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, rng=0, polish=False)
+    whole = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, **PAPER, rng=0, polish=False)
     assert res.stats["n_patches"] > whole.stats["n_patches"]  # the bump's patch is cut by the segment border
 
 
 def test_sequence_filters_displacements(scene):
     s = scene
     V = np.stack([s["V0"], s["V0"]])
-    res = refine_sequence(V, s["F"], [s["imgs"]] * 2, s["cams"], [s["masks"]] * 2, sigma_frames=1.0, t_lod=T_LOD, rng=0, polish=False)
+    res = refine_sequence(V, s["F"], [s["imgs"]] * 2, s["cams"], [s["masks"]] * 2, sigma_frames=1.0, t_lod=T_LOD, **PAPER, rng=0, polish=False)
     assert res.V.shape == V.shape and res.displacement.shape == (2, len(s["V0"]))
     np.testing.assert_allclose(res.displacement, gaussian_filter_time(res.raw_displacement, sigma_frames=1.0))
     np.testing.assert_array_equal(res.raw_displacement[0], res.frames[0].displacement)
@@ -117,7 +121,7 @@ def test_sequence_filters_displacements(scene):
     # different seeds in the two frames (one generator), so the filter changed something
     assert not np.array_equal(res.raw_displacement[0], res.raw_displacement[1])
     assert np.abs(res.displacement - res.raw_displacement).max() > 0
-    flat = refine_sequence(V, s["F"], [s["imgs"]] * 2, s["cams"], [s["masks"]] * 2, sigma_frames=0.0, t_lod=T_LOD, rng=0, polish=False)
+    flat = refine_sequence(V, s["F"], [s["imgs"]] * 2, s["cams"], [s["masks"]] * 2, sigma_frames=0.0, t_lod=T_LOD, **PAPER, rng=0, polish=False)
     np.testing.assert_array_equal(flat.displacement, flat.raw_displacement)
 
 
@@ -188,7 +192,7 @@ def test_sequence_bad_input(scene):
 
 def test_min_relative_gain_rejects_seeds(scene):
     s = scene
-    res = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, rng=0, polish=False, min_relative_gain=0.999)
+    res = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, **PAPER, rng=0, polish=False, min_relative_gain=0.999)
     assert res.stats["n_seeds"] > 0 and res.stats["n_seeds_accepted"] == 0
     np.testing.assert_allclose(res.displacement, 0.0, atol=1e-12)  # every seed held in place
     assert res.stats["seed_energy_after"] == res.stats["seed_energy_before"]
@@ -198,6 +202,6 @@ def test_min_relative_gain_rejects_seeds(scene):
 
 def test_min_cameras_beyond_the_rig_flags_nothing(scene):
     s = scene
-    res = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, rng=0, min_cameras=9)
+    res = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, **PAPER, rng=0, min_cameras=9)
     assert np.all(np.isnan(res.stats["energy"])) and res.stats["n_inconsistent"] == 0
     np.testing.assert_array_equal(res.V, s["V0"])
