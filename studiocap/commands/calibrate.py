@@ -22,6 +22,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         description="Calibrate a camera rig from synchronized footage of a chessboard or ChArUco board: "
         "per-camera intrinsics, all cameras in one world frame (+Z up, metres, floor at z = 0) and a colour "
         "transform per camera into the reference camera's colours.",
+        epilog="World frame: by default the floor is the plane of the boards seen lying flat on the floor "
+        "(z = 0, +Z up out of it), the origin the floor point below the centroid of the cameras and +X points "
+        "towards the reference camera; with --floor-frame N the board lying on the floor in frame N is the frame "
+        "(origin at its origin corner, +X along its x, +Z out of its printed side). Poses in rig.toml are world -> "
+        "camera, X_cam = R X + t (OpenCV). Inverted prints are detected without a flag.",
     )
     p.add_argument("images", metavar="IMAGES", help="folder with IMAGES/<cam>/ image folders or IMAGES/<cam>.mp4 videos")
     p.add_argument("--board", required=True, metavar="BOARD_TOML", help="the board description (board.toml)")

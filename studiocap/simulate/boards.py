@@ -7,14 +7,14 @@ chessboard, with a colour chart) is looked up with bilinear sampling from a
 pre-filtered pyramid level matched to the pixel footprint (anti-aliasing), over a
 lightly textured studio background; then the camera's colour response
 (``toolkit.camera.apply_affine_color``), a slight blur, sensor noise and 8-bit
-quantization. Cameras are rendered in parallel processes, each with its own random
+quantization. Cameras are rendered in parallel threads, each with its own random
 stream spawned from ``rng``, so the footage does not depend on the number of workers.
 """
 
 from __future__ import annotations
 
 import os
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -294,7 +294,6 @@ def render_board_view(
 
 
 def _render_camera(job: dict[str, Any]) -> np.ndarray:
-    cv2.setNumThreads(1)
     cam: Camera = job["camera"]
     gen = np.random.default_rng(job["seed"])
     texture = _texture_pyramid(job["board"], job["px_per_square"])
@@ -385,7 +384,7 @@ def write_calibration_footage(
         Print the board with inverted colours (the whole image is inverted, as a
         negative print seen by the camera would be).
     workers : int or None
-        Processes (default: ``min(2, os.cpu_count())``).
+        Threads, one camera each at a time (default: ``min(2, os.cpu_count())``).
     rng : Generator, int or None
 
     Returns
@@ -420,11 +419,17 @@ def write_calibration_footage(
         for i, cam in enumerate(rig)
     ]
     n_workers = min(len(jobs), workers if workers is not None else min(2, os.cpu_count() or 1))
-    if n_workers <= 1:
-        vis = [_render_camera(j) for j in jobs]
-    else:
-        import multiprocessing as mp
-
-        with ProcessPoolExecutor(n_workers, mp_context=mp.get_context("fork")) as ex:
-            vis = list(ex.map(_render_camera, jobs))
+    # Threads, not processes: the work is in OpenCV and large NumPy operations, which
+    # release the GIL, and threads need no picklable jobs, no __main__ guard in the
+    # caller's script and cannot deadlock as forked children of a threaded process can.
+    threads_before = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        if n_workers <= 1:
+            vis = [_render_camera(j) for j in jobs]
+        else:
+            with ThreadPoolExecutor(n_workers) as ex:
+                vis = list(ex.map(_render_camera, jobs))
+    finally:
+        cv2.setNumThreads(threads_before)
     return CalibrationFootage(board=board, poses=poses, on_floor=on_floor, cameras=rig.names, visible=np.array(vis))

@@ -65,7 +65,13 @@ def test_easymocap_errors(tmp_path):
 def test_rig_toml_loads_in_aniposelib(tmp_path):
     from aniposelib.cameras import CameraGroup
 
+    from dataclasses import replace
+
     rig = studio_rig(n_cameras=4, size=(640, 480))
+    A = np.hstack([np.eye(3) * 1.1, np.ones((3, 1))])
+    # as calibrate writes it: colour transforms, error and world-frame metadata included
+    rig = replace(rig, cameras=tuple(replace(c, color_transform=A) for c in rig), error_px=0.2,
+                  metadata={"world_frame": "floor", "reference_camera": "c0"})
     write_rig(rig, tmp_path / "rig.toml")
     group = CameraGroup.load(str(tmp_path / "rig.toml"))
     assert group.get_names() == rig.names

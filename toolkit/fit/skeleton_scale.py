@@ -27,12 +27,12 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..body.skeleton import JOINT_NAMES, SEGMENT_JOINT, SEGMENT_NAMES, check_pose
+from ..body.skeleton import JOINT_NAMES, JOINT_PARENTS, SEGMENT_JOINT, SEGMENT_NAMES, check_pose
 from ..checks import check_int, check_positive, check_rng
 from .energy import SilhouetteEnergy
 from .init import ActorPlacement, locate_actor
 from .optimize import minimize
-from .pose import SegmentSplit, evaluate_segments, fit_pose, fit_pose_block, moved_segments
+from .pose import SegmentSplit, evaluate_segments, fit_pose, fit_pose_block, moved_segments, param_indices
 
 __all__ = [
     "SCALE_BLOCKS",
@@ -76,6 +76,10 @@ def replace_shape(shape: Any, **changes: Any) -> Any:
 
 #: Segments whose scale moves the feet relative to the root (fitted with the root height).
 _VERTICAL = ("pelvis", "thigh_l", "thigh_r", "shank_l", "shank_r", "foot_l", "foot_r")
+
+
+#: Segments whose scale is fitted with their joints' angles when ``couple_joints``.
+_LIMB_BONES = ("upper_arm", "forearm", "thigh", "shank")
 
 
 class BoneScaleFit(NamedTuple):
@@ -170,7 +174,7 @@ def fit_shape_block(
     pidx = np.asarray(pose_indices, dtype=np.int64)
     nb = len(np.atleast_1d(np.asarray(x0, float)))
     if pidx.size:
-        from ..body.skeleton import PARAM_BOUNDS
+        from ..body.skeleton import PARAM_BOUNDS, PARAM_NAMES
 
         base_poses = [np.asarray(p, float) for p in poses]
         ps = np.broadcast_to(np.asarray(step, float)[:1] if pose_step is None else np.asarray(pose_step, float), (pidx.size,))
@@ -180,7 +184,11 @@ def fit_shape_block(
         upper = np.concatenate([np.broadcast_to(np.asarray(upper, float), (nb,))]
                                + [np.minimum(PARAM_BOUNDS[pidx, 1], p[pidx] + 0.2) for p in base_poses])
         step = np.concatenate([np.broadcast_to(np.asarray(step, float), (nb,))] + [ps] * len(poses))
-        segments = list(range(len(SEGMENT_NAMES)))  # a root parameter moves everything
+        if pidx.min() < 6:
+            segments = list(range(len(SEGMENT_NAMES)))  # a root parameter moves everything
+        else:
+            joints = sorted({PARAM_NAMES[i].rsplit("_", 1)[0] for i in pidx})
+            segments = sorted(set(np.asarray(segments).tolist()) | set(moved_segments(joints).tolist()))
 
         def frame_poses(x: np.ndarray) -> list[np.ndarray]:
             out = []
@@ -239,12 +247,18 @@ def fit_bone_scales(
     method: str = "bobyqa",
     max_evals: int = 60,
     couple_root: bool = True,
+    couple_joints: bool = False,
 ) -> BoneScaleFit:
     """Fit the bone scales block by block, poses held (step 1 of Sect. 6.1).
 
     With ``couple_root`` the blocks that change the body's height above the feet
     (pelvis, thighs, shanks, feet) are fitted together with every frame's root height,
-    which they move; the other pose parameters stay held.
+    which they move; the other pose parameters stay held. With ``couple_joints`` each
+    block is also fitted together with, in every frame, the angles of its segments'
+    joints and of their child joints, for the long limb bones (upper arms, forearms,
+    thighs, shanks): in frames with bent limbs a bone's length and a joint angle trade
+    against each other. Give one-segment blocks then: the unknowns grow by 3-6 per
+    frame and segment.
 
     Returns
     -------
@@ -269,13 +283,33 @@ def fit_bone_scales(
             return replace_shape(s, bone_scales=b)
 
         vertical = couple_root and any(SEGMENT_NAMES[s] in _VERTICAL for s in segs)
+        pidx: list[int] = [2] if vertical else []
+        psteps: list[float] = [px] if vertical else []
+        if couple_joints:
+            # The segment's own joint and its child joints: their angles trade against
+            # the bone's length (a longer shank with a less bent knee looks alike).
+            for sgi in segs:
+                j = SEGMENT_JOINT[sgi]
+                if not SEGMENT_NAMES[sgi].startswith(_LIMB_BONES):
+                    continue
+                kids = [k for k in range(len(JOINT_NAMES)) if JOINT_PARENTS[k] == j]
+                for jj in [j] + kids:
+                    for i in param_indices([JOINT_NAMES[jj]]):
+                        if i not in pidx:
+                            pidx.append(int(i))
+                            psteps.append(px / 0.3)
+        n_coupled = len(pidx) * len(poses)
         r = fit_shape_block(model, shape, poses, energies, x0, apply, moved, lower=np.full(len(segs), SCALE_BOUNDS[0]),
                             upper=np.full(len(segs), SCALE_BOUNDS[1]), step=step, level=level, method=method,
-                            max_evals=max_evals * (2 if vertical else 1), pose_indices=[2] if vertical else (),
-                            pose_step=[px])
+                            max_evals=max_evals + 6 * n_coupled, pose_indices=pidx, pose_step=psteps)
         shape = apply(shape, r.x[: len(segs)])
-        if vertical:
-            poses = [np.concatenate([p[:2], [r.x[len(segs) + k]], p[3:]]) for k, p in enumerate(poses)]
+        if pidx:
+            new_poses = []
+            for k, p in enumerate(poses):
+                q = p.copy()
+                q[pidx] = r.x[len(segs) + k * len(pidx): len(segs) + (k + 1) * len(pidx)]
+                new_poses.append(q)
+            poses = new_poses
         total += r.n_evals
         xor = r.xor_px
     return BoneScaleFit(shape, np.array(poses), float(xor), total)

@@ -83,6 +83,14 @@ def select_key_frames(poses: Any, k: int = 5, *, first: int | None = None, colum
     return np.asarray(picked, dtype=np.int64)
 
 
+#: Bone-scale blocks refitted on the key frames (one limb segment per block, since
+#: each is fitted with its joints' angles in every key frame).
+STC_SCALE_BLOCKS: tuple[tuple[str, ...], ...] = (
+    ("pelvis",), ("abdomen", "thorax"), ("head",),
+    ("upper_arm_l",), ("upper_arm_r",), ("thigh_l",), ("thigh_r",),
+    ("forearm_l",), ("forearm_r",), ("shank_l",), ("shank_r",),
+)
+
 #: Allowed range of an FFD control value (1 = the template's own width).
 FFD_BOUNDS = (0.6, 1.7)
 
@@ -257,7 +265,8 @@ def spatio_temporal_fit(
         if refit_scales:
             from .skeleton_scale import fit_bone_scales
 
-            bs = fit_bone_scales(model, shape, KP, E, level=level, method=method)
+            bs = fit_bone_scales(model, shape, KP, E, level=level, method=method, blocks=STC_SCALE_BLOCKS,
+                                 couple_joints=True)
             shape, KP, total = bs.shape, list(bs.poses), total + bs.n_evals
         fits = [fit_pose(model, shape, p, e, levels=lv, method=method) for p, e in zip(KP, E)]
         KP = [f.pose for f in fits]

@@ -22,7 +22,21 @@ with
 * ``E_D`` the mean triangle distortion kappa (Eq. 5, :func:`toolkit.mesh.triangle_distortion`)
   of the triangles around ``j`` with ``j`` moved to ``p`` (dimensionless);
 * ``E_P = |n_vis(p) - n_vis(v_j)|``, the change in the number of cameras that see the
-  vertex.
+  vertex;
+* beyond the paper, ``E_R = sum_{i in rim(j)} (sd_i(x_i) - sd*_ij)^2`` [px^2], the *rim
+  term*: ``sd_i`` is the signed distance to camera ``i``'s silhouette outline
+  (:func:`signed_distance`, sub-pixel: bilinear in the pixel-centre distances, its zero
+  midway between the last person and the first background pixel), ``rim(j)`` the
+  cameras that see the seed at a grazing angle near the outline (:func:`rim_cameras`),
+  and ``sd*_ij`` the seed's signed distance to the outline of the surface's *own*
+  silhouette in that camera (``model_fields``; 0 without). Where a camera grazes the
+  surface, the outline is the image of the surface itself and a displacement along the
+  normal moves the point across it almost one for one, so the outline measures the
+  seed's error directly, to a fraction of a pixel; with 8 cameras most vertices have a
+  rim view. Eq. 4's fields say the same only one-sidedly and through a one-pixel dead
+  band (below). The target ``sd*`` makes the term unbiased for points near, but not
+  on, the contour generator, which lie a little inside the outline even on the true
+  surface.
 
 Visibility of a displaced vertex: it must lie in front of the camera, project into
 the image, face the camera with the normal of its moved triangle fan, and not be
@@ -47,7 +61,10 @@ Default weights (:class:`DisplacementWeights`) put every term on the scale of E_
 (intensity level)^2 so that, as the paper prescribes, E_I and E_S dominate: one pixel
 outside a silhouette in one camera costs as much as an RGB deviation of about 4 levels
 per channel; E_D and E_P are small regularizers that only decide between otherwise
-similar displacements.
+similar displacements. ``w_R = 300`` per px^2 makes a rim seed a third of a pixel off
+cost as much as 6 levels of RGB deviation per channel: on the simulated studio
+(8 mm per pixel, 8 cameras) it is the term that recovers most of the detail
+(``bench/bench_refine.py``).
 
 Speed: the images and distance fields are sampled in small windows around each
 seed's projected search segment, cut once per scan and per polish and laid out as one
@@ -223,10 +240,15 @@ class RimCameras(NamedTuple):
     distance_px : (n_cameras, k) float64
         Signed distance of the point's projection to camera ``i``'s outline [px]
         (positive outside); ``inf`` where the point does not project into the image.
+    target_px : (n_cameras, k) float64
+        The signed distance the point should have [px]: its distance to the outline of
+        the surface's own silhouette (``model_sdfs``), 0 without it; ``inf`` where it
+        does not project into the image.
     """
 
     rim: np.ndarray
     distance_px: np.ndarray
+    target_px: np.ndarray
 
 
 def rim_cameras(
@@ -236,6 +258,7 @@ def rim_cameras(
     sdfs: Sequence[Any],
     occlusion: Any,
     *,
+    model_sdfs: Sequence[Any] | None = None,
     rim_cos: float = 0.3,
     rim_max_px: float = 2.0,
 ) -> RimCameras:
@@ -243,9 +266,14 @@ def rim_cameras(
 
     Camera ``i`` is a rim camera of point ``j`` where the camera sees the point
     (``occlusion``), views it at a grazing angle (``|cos(normal, to camera)| <
-    rim_cos``) and the point projects within ``rim_max_px`` of the outline: there the
-    outline is the image of the point's own surface, and the point's distance to it
-    measures the surface's error along the normal to about a third of a pixel.
+    rim_cos``), the point projects within ``rim_max_px`` of the outline of the
+    surface's own silhouette (``model_sdfs``: it is on the surface's rim in that view,
+    not inside the silhouette of another part) and within ``rim_max_px`` of where it
+    should be relative to the image's outline. There the image's outline is the image
+    of the point's own surface, and the point's offset from it, less its offset from
+    the surface's own outline (the target: a point near but not on the contour
+    generator lies a little inside the outline), measures the surface's error along
+    the normal to about a third of a pixel.
 
     Parameters
     ----------
@@ -258,6 +286,10 @@ def rim_cameras(
         Per camera :func:`signed_distance` of its silhouette [px].
     occlusion : (n_cameras, k) bool
         Which cameras see each point unoccluded.
+    model_sdfs : sequence of (h, w) float, optional
+        Per camera :func:`signed_distance` of the silhouette of the surface the points
+        lie on [px]; None takes the points as lying exactly on the contour generator
+        (target 0).
     rim_cos : float, default 0.3
         In [0, 1].
     rim_max_px : float, default 2.0
@@ -281,8 +313,12 @@ def rim_cameras(
     if not 0.0 <= rc <= 1.0:
         raise ValueError(f"rim_cos must lie in [0, 1], got {rim_cos}")
     rmax = check_positive(rim_max_px, name="rim_max_px")
+    md_list = None if model_sdfs is None else list(model_sdfs)
+    if md_list is not None and len(md_list) != len(cams):
+        raise ValueError(f"model_sdfs must hold one field per camera ({len(cams)}), got {len(md_list)}")
     rim = np.zeros((len(cams), k), dtype=bool)
     dist = np.full((len(cams), k), np.inf)
+    target = np.full((len(cams), k), np.inf)
     for i, cam in enumerate(cams):
         if k == 0:
             break
@@ -294,8 +330,10 @@ def rim_cameras(
             ok &= (uv[:, 0] >= -0.5) & (uv[:, 0] <= cam.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= cam.height - 0.5)
         if ok.any():
             dist[i, ok] = sample_image(sd_list[i], uv[ok])
-        rim[i] = occ[i] & ok & (np.abs(cos) < rc) & (np.abs(dist[i]) < rmax)
-    return RimCameras(rim=rim, distance_px=dist)
+            target[i, ok] = 0.0 if md_list is None else sample_image(md_list[i], uv[ok])
+        with np.errstate(invalid="ignore"):
+            rim[i] = occ[i] & ok & (np.abs(cos) < rc) & (np.abs(target[i]) < rmax) & (np.abs(dist[i] - target[i]) < rmax)
+    return RimCameras(rim=rim, distance_px=dist, target_px=target)
 
 
 def _check_cameras(cameras: Any) -> list[Camera]:
@@ -356,6 +394,11 @@ class SeedEnergy:
         [px]; see ``rim_cos``. A seed far from the outline in a grazing view is
         hidden behind another part of the silhouette there, whose outline says
         nothing about the seed.
+    model_fields : sequence of DistanceFields, optional
+        ``(inner, outer)`` fields of the silhouettes of ``(V, F)`` itself in each camera
+        (:func:`toolkit.render.render_silhouette`, :func:`toolkit.silhouette.distance_fields`):
+        E_R then asks a rim seed to keep the offset from the image's outline that the
+        surface has from its own outline (see :func:`rim_cameras`). None: offset 0.
     """
 
     def __init__(
@@ -376,6 +419,7 @@ class SeedEnergy:
         stencil_points: int = 6,
         rim_cos: float = 0.3,
         rim_max_px: float = 2.0,
+        model_fields: Sequence[DistanceFields] | None = None,
     ) -> None:
         V, F = check_mesh(V, F)
         n = len(V)
@@ -441,7 +485,12 @@ class SeedEnergy:
         self._sdf = [signed_distance(f) for f in flds]
         self._occ = occ[:, seeds]
         # the rim cameras of each seed, fixed at the undisplaced seed (as the occlusion)
-        self._rim = rim_cameras(V[seeds], self.N[seeds], cams, self._sdf, self._occ, rim_cos=rim_cos, rim_max_px=rim_max_px).rim
+        if model_fields is not None and len(list(model_fields)) != len(cams):
+            raise ValueError(f"model_fields must hold one (inner, outer) pair per camera ({len(cams)}), got {len(list(model_fields))}")
+        msdf = None if model_fields is None else [signed_distance(f) for f in model_fields]
+        rc = rim_cameras(V[seeds], self.N[seeds], cams, self._sdf, self._occ, model_sdfs=msdf, rim_cos=rim_cos, rim_max_px=rim_max_px)
+        self._rim = rc.rim
+        self._rim_target = np.where(rc.rim, rc.target_px, 0.0)
         self._centres = np.array([c.centre for c in cams])
         # triangle fan of every seed: rows of the incidence matrix, in CSR order
         inc = sp.csr_matrix((np.ones(F.size), (F.ravel(), np.repeat(np.arange(len(F)), 3))), shape=(n, len(F)))
@@ -552,7 +601,7 @@ class SeedEnergy:
             local[:, 1] += q * Wi
             vals = sample_image(mos.tiles[i], local)
             e_s += np.where(front, w.inner * vals[:, 3] + w.outer * vals[:, 4], 0.0)
-            e_r += np.where(self._rim[i, q] & front, vals[:, 5] ** 2, 0.0)
+            e_r += np.where(self._rim[i, q] & front, (vals[:, 5] - self._rim_target[i, q]) ** 2, 0.0)
             n_vis += vis
             samples[i, vis, 0] = vals[vis, :3]
             for j in range(1, K):
@@ -584,6 +633,7 @@ def seed_displacements(
     stencil_radius_m: float = 0.0,
     rim_cos: float = 0.3,
     rim_max_px: float = 2.0,
+    model_fields: Sequence[DistanceFields] | None = None,
     n_scan: int = 31,
     polish: bool = True,
     max_polish_evaluations: int = 30,
@@ -592,7 +642,7 @@ def seed_displacements(
 
     Parameters
     ----------
-    V, F, seeds, images, cameras, fields, normals, occlusion, weights, max_displacement_m, min_view_cos, stencil_radius_m, rim_cos, rim_max_px
+    V, F, seeds, images, cameras, fields, normals, occlusion, weights, max_displacement_m, min_view_cos, stencil_radius_m, rim_cos, rim_max_px, model_fields
         As :class:`SeedEnergy`.
     n_scan : int, default 31
         Number of displacements of the coarse scan over ``[-max, +max]`` (>= 2; an odd
@@ -611,7 +661,7 @@ def seed_displacements(
     n_scan = check_int(n_scan, name="n_scan", minimum=2)
     max_ev = check_int(max_polish_evaluations, name="max_polish_evaluations", minimum=1)
     E = SeedEnergy(V, F, seeds, images, cameras, fields, normals=normals, occlusion=occlusion, weights=weights, max_displacement_m=max_displacement_m, min_view_cos=min_view_cos,
-                   stencil_radius_m=stencil_radius_m, rim_cos=rim_cos, rim_max_px=rim_max_px)
+                   stencil_radius_m=stencil_radius_m, rim_cos=rim_cos, rim_max_px=rim_max_px, model_fields=model_fields)
     s = len(E.seeds)
     if s == 0:
         z = np.zeros(0)

@@ -20,6 +20,28 @@ the Laplace solution, zero outside the patches.
 Over a sequence (:func:`refine_sequence`) the per-frame displacements are then
 Gaussian-filtered over time (end of Sect. 7.3, :func:`toolkit.temporal.gaussian_filter_time`)
 and re-applied along each frame's normals.
+
+Where the defaults go past the paper, and why (figures from ``bench/bench_refine.py``
+on a simulated 8-camera session at 512 x 512, where a pixel is about 8 mm on the
+actor and the body model's edges are about 3 cm long):
+
+- **Silhouette classification and the rim term.** A vertex is also refined where it
+  lies more than ``t_rim_px`` off the image outline in a camera that grazes it
+  (relative to its offset from the surface's own outline), and its seed search adds
+  the rim term E_R (:mod:`toolkit.refine.displace`). With 8 cameras the outline
+  measures most of the body's vertices to a fraction of a pixel, which colour at
+  this resolution does not. ``t_rim_px=inf, accept_rim=False,
+  weights=DisplacementWeights(rim=0)`` is the paper's colour-only Sect. 7.
+- **Every patch vertex a seed** (``seed_fraction=1.0``; the paper's 0.1 suits its
+  much denser mesh). Cloth ripples of 11 cm wavelength span under four edges of the
+  model's mesh: a tenth of the vertices as seeds cannot represent them, and the
+  Laplace interpolation then only blends the seeds' displacements into the held
+  patch border.
+- **Robust acceptance**: a seed keeps its displacement if the outline measures it
+  (``accept_rim``) or its energy fell by ``min_relative_gain`` (and ``min_gain``);
+  otherwise it is held at 0.
+- **E_I over a tangent-plane window** (``stencil_radius_m``, 8 mm: about a pixel)
+  instead of a single pixel per camera, far less ambiguous on textured cloth.
 """
 
 from __future__ import annotations
@@ -36,7 +58,7 @@ from ..consistency import color_consistency, inconsistent_vertices
 from ..laplacian import LaplaceInterpolator
 from ..mesh import displace_along_normals, per_vertex_normals
 from ..regions import grow_regions
-from ..render import vertex_visibility
+from ..render import render_silhouette, vertex_visibility
 from ..silhouette import distance_fields
 from ..temporal import gaussian_filter_time
 from .displace import DisplacementWeights, rim_cameras, seed_displacements, signed_distance
@@ -61,13 +83,16 @@ class RefineResult(NamedTuple):
         Displacement of each vertex along its unit normal [m] (positive outwards);
         0 outside the patches.
     inconsistent : (n,) bool
-        The T_LOD classification, E_I > t_lod, before refinement.
+        The vertices classified for refinement before it: E_I > t_lod (the T_LOD
+        classification, Sect. 7.1) or more than ``t_rim_px`` off the outline in a rim
+        camera.
     labels : (n,) int64
         Patch of each vertex (0 .. k-1, numbered across segments), -1 outside.
     stats : dict
         Figures of the run: ``n_inconsistent``, ``n_patches``, ``n_seeds``,
         ``seed_energy_before``/``seed_energy_after`` (sums of Eq. 3 over the seeds),
-        ``mean_abs_displacement_m``, ``max_abs_displacement_m``, ``energy`` (E_I per
+        ``n_inconsistent_colour`` (E_I > t_lod), ``n_inconsistent_rim`` (off the
+        outline), ``mean_abs_displacement_m``, ``max_abs_displacement_m``, ``energy`` (E_I per
         vertex before refinement, (n,)), ``seeds`` (vertex indices), ``seed_r`` [m]
         (0 for seeds not accepted), ``n_seeds_accepted`` and ``timings_s`` (seconds
         per stage).
@@ -168,8 +193,9 @@ def refine_surface(
     t_lod : float, default DEFAULT_T_LOD
         T_LOD [(intensity level)^2, summed over RGB]: vertices with E_I > t_lod are
         refined. Smaller values refine more of the surface.
-    seed_fraction : float, default 0.1
-        M / N, seeds per patch vertex (the paper's 0.1); at least one seed per patch.
+    seed_fraction : float, default 1.0
+        M / N, seeds per patch vertex (the paper's 0.1; see the module docstring for
+        why every vertex by default); at least one seed per patch.
     min_region_size : int, default 3
         Patches with fewer vertices are left alone.
     weights : DisplacementWeights
@@ -253,14 +279,21 @@ def refine_surface(
 
     t = time.perf_counter()
     fields = [distance_fields(m) for m in msks]
+    # the surface's own silhouettes: E_R measures a rim vertex's offset from the image's
+    # outline against its offset from these (see toolkit.refine.displace.rim_cameras)
+    model_fields = [distance_fields(render_silhouette(V, F, c)) for c in cams] if np.isfinite(t_rim) or accept_rim or weights.rim > 0 else None
     timings["distance_fields"] = time.perf_counter() - t
 
     t = time.perf_counter()
     cons = color_consistency(V, imgs, cams, vis, min_cameras=min_cameras)
     inc = inconsistent_vertices(cons.energy, t_lod)
-    rims = rim_cameras(V, N, cams, [signed_distance(f) for f in fields], occ, rim_cos=rim_cos, rim_max_px=rim_max_px)
-    with np.errstate(invalid="ignore"):
-        off_rim = np.where(rims.rim, np.abs(rims.distance_px), 0.0).max(axis=0, initial=0.0)
+    if model_fields is not None:
+        rims = rim_cameras(V, N, cams, [signed_distance(f) for f in fields], occ,
+                           model_sdfs=[signed_distance(f) for f in model_fields], rim_cos=rim_cos, rim_max_px=rim_max_px)
+        with np.errstate(invalid="ignore"):
+            off_rim = np.where(rims.rim, np.abs(rims.distance_px - rims.target_px), 0.0).max(axis=0, initial=0.0)
+    else:
+        off_rim = np.zeros(n)
     inc_colour = inc.copy()
     inc |= off_rim > t_rim
     timings["consistency"] = time.perf_counter() - t
@@ -290,7 +323,7 @@ def refine_surface(
     sd = seed_displacements(
         V, F, seeds, imgs, cams, fields, normals=N, occlusion=occ, weights=weights,
         max_displacement_m=max_displacement_m, min_view_cos=cos_min, stencil_radius_m=stencil_radius_m,
-        rim_cos=rim_cos, rim_max_px=rim_max_px, n_scan=n_scan, polish=polish,
+        rim_cos=rim_cos, rim_max_px=rim_max_px, model_fields=model_fields, n_scan=n_scan, polish=polish,
     )
     timings["seed_displacements"] = time.perf_counter() - t
 

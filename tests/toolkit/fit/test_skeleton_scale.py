@@ -125,3 +125,25 @@ def test_adapt_skeleton_lowers_the_energy(scene):
         adapt_skeleton(scene.model, scene.shape, [p], E, iterations=0)
     with pytest.raises(ValueError, match="equal length"):
         adapt_skeleton(scene.model, scene.shape, [p, p], E)
+
+
+def test_couple_joints_fits_angles_with_the_bone(scene):
+    # A bent elbow seen with a wrong start angle: the forearm scale alone cannot explain
+    # it; fitted together with the elbow (and wrist) angles it can.
+    from toolkit.body.skeleton import PARAM_NAMES
+
+    true = scaled(scene, forearm_r=1.15)
+    p_true = scene.pose()
+    e = PARAM_NAMES.index("elbow_r_rx")
+    p_true[e] = 1.0
+    E = [scene.energy(p_true, true)]
+    start = p_true.copy()
+    start[e] = 0.85
+    alone = fit_bone_scales(scene.model, scene.shape, [start], E, level=0, blocks=[("forearm_r",)])
+    both = fit_bone_scales(scene.model, scene.shape, [start], E, level=0, blocks=[("forearm_r",)], couple_joints=True)
+    assert both.xor_px < alone.xor_px
+    assert abs(both.poses[0, e] - 1.0) < 0.08
+    assert abs(both.shape.bone_scales[SEGMENT_NAMES.index("forearm_r")] - 1.15) < 0.06
+    # Only the elbow's and the wrist's angles moved.
+    moved = {PARAM_NAMES[i] for i in np.flatnonzero(both.poses[0] != start)}
+    assert moved <= {"elbow_r_rx", "wrist_r_rx", "wrist_r_ry"}

@@ -5,7 +5,7 @@ import pytest
 
 from toolkit.camera import look_at
 from toolkit.mesh import icosphere, per_vertex_normals, vertex_distortion
-from toolkit.refine.displace import DisplacementWeights, SeedEnergy, seed_displacements
+from toolkit.refine.displace import DisplacementWeights, SeedEnergy, rim_cameras, seed_displacements, signed_distance
 from toolkit.scene import StudioRenderer
 from toolkit.silhouette import DistanceFields, distance_fields
 
@@ -211,3 +211,117 @@ def test_stencil_window():
         SeedEnergy(V, F, [0], flat, [cam, cam2], fields, stencil_radius_m=-0.01)
     with pytest.raises(ValueError, match="stencil_points must be >= 3"):
         SeedEnergy(V, F, [0], flat, [cam, cam2], fields, stencil_radius_m=0.01, stencil_points=2)
+
+
+# -- the rim term E_R ---------------------------------------------------------------
+
+
+def test_signed_distance_by_hand():
+    # three person columns, three background columns: pixel-centre distances to the
+    # other class are 3 2 1 | 1 2 3, signed negative inside
+    mask = np.zeros((3, 6), bool)
+    mask[:, :3] = True
+    sd = signed_distance(distance_fields(mask))
+    np.testing.assert_allclose(sd, np.tile([-3.0, -2.0, -1.0, 1.0, 2.0, 3.0], (3, 1)))
+    # the bilinear zero crossing is the outline midway between the pixel centres
+    from toolkit.silhouette import sample_image
+
+    np.testing.assert_allclose(sample_image(sd, [[2.5, 1.0], [2.25, 1.0]]), [0.0, -0.5])
+    # flipping the mask flips the sign (a symmetry of the definition)
+    np.testing.assert_allclose(signed_distance(distance_fields(~mask)), -sd)
+    # no outline: the infinite distances are clipped to h + w
+    full = signed_distance(distance_fields(np.ones((3, 6), bool)))
+    np.testing.assert_array_equal(full, -9.0)
+    with pytest.raises(ValueError, match="fields must be an"):
+        signed_distance((np.zeros((3, 6)),))
+    with pytest.raises(ValueError, match="fields must be two"):
+        signed_distance((np.zeros((3, 6)), np.zeros((3, 5))))
+
+
+def side_fan():
+    """The flat fan with a top camera (normal +z: not a rim view) and a side camera at
+    (1, 0, 0) (grazing the fan: a rim view) whose signed distance is a ramp in the rows:
+    the seed at height r [m] projects to row 20 - 100 r, where it reads 100 r + 0.5 px."""
+    V, F, top = flat_fan()
+    side = look_at("side", [1.0, 0.0, 0.0], [0.0, 0.0, 0.0], size=(41, 41), focal_px=100.0)
+    ramp = np.tile((20.0 - np.arange(41.0))[:, None] + 0.5, (1, 41))
+    fields = [DistanceFields(np.zeros((41, 41)), np.zeros((41, 41))),
+              DistanceFields(inner=np.maximum(-ramp, 0.0), outer=np.maximum(ramp, 0.0))]
+    imgs = [np.full((41, 41, 3), 100, np.uint8)] * 2
+    return V, F, [top, side], fields, imgs
+
+
+def test_rim_cameras_by_hand():
+    V, F, cams, fields, _ = side_fan()
+    sdfs = [signed_distance(f) for f in fields]
+    P = np.zeros((3, 3))
+    normals = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    occ = np.array([[True, True, True], [True, True, False]])
+    rc = rim_cameras(P, normals, cams, sdfs, occ)
+    # point 0: grazing in the side camera (cos 0), facing the top one; point 1 faces the
+    # side camera (cos 1) and grazes the top one; point 2 is hidden from the side camera
+    np.testing.assert_array_equal(rc.rim, [[False, True, False], [True, False, False]])
+    np.testing.assert_allclose(rc.distance_px[1], [0.5, 0.5, 0.5])
+    np.testing.assert_array_equal(rc.target_px, 0.0)
+    # the target is the surface's own signed distance; a point far from that outline
+    # (here 2.5 px) is not on the rim in that view
+    model = [np.zeros((41, 41)), np.full((41, 41), 0.3)]
+    rc2 = rim_cameras(P, normals, cams, sdfs, occ, model_sdfs=model)
+    np.testing.assert_allclose(rc2.target_px[1], 0.3)
+    np.testing.assert_array_equal(rc2.rim, rc.rim)
+    far = rim_cameras(P, normals, cams, sdfs, occ, model_sdfs=[np.zeros((41, 41)), np.full((41, 41), -2.5)])
+    assert not far.rim[1].any()
+    assert not rim_cameras(P, normals, cams, sdfs, occ, rim_max_px=0.4).rim[1].any()  # 0.5 px off
+    assert not rim_cameras(P, normals, cams, sdfs, occ, rim_cos=0.0).rim.any()
+    # empty input
+    e = rim_cameras(np.zeros((0, 3)), np.zeros((0, 3)), cams, sdfs, np.zeros((2, 0), bool))
+    assert e.rim.shape == (2, 0) and e.distance_px.shape == (2, 0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(rim_cos=1.5), r"rim_cos must lie in \[0, 1\]"),
+        (dict(rim_max_px=0.0), "rim_max_px must be > 0"),
+        (dict(occlusion=np.ones((2, 2), bool)), r"occlusion must be a \(2, 3\) bool array"),
+        (dict(sdfs=[np.zeros((41, 41))]), r"sdfs must hold one field per camera \(2\)"),
+        (dict(model_sdfs=[np.zeros((41, 41))]), r"model_sdfs must hold one field per camera \(2\)"),
+        (dict(normals=np.zeros((2, 3))), "normals"),
+    ],
+)
+def test_rim_cameras_bad_input(kwargs, match):
+    V, F, cams, fields, _ = side_fan()
+    args = dict(P=np.zeros((3, 3)), normals=np.tile([0.0, 0.0, 1.0], (3, 1)), cameras=cams,
+                sdfs=[signed_distance(f) for f in fields], occlusion=np.ones((2, 3), bool))
+    args.update(kwargs)
+    pos = [args.pop(k) for k in ("P", "normals", "cameras", "sdfs", "occlusion")]
+    with pytest.raises(ValueError, match=match):
+        rim_cameras(*pos, **args)
+
+
+def test_rim_term_by_hand():
+    V, F, cams, fields, imgs = side_fan()
+    occ = np.ones((2, len(V)), bool)
+    w = DisplacementWeights(color=0.0, silhouette=0.0, distortion=0.0, visibility=0.0, rim=2.0)
+    E = SeedEnergy(V, F, [0], imgs, cams, fields, occlusion=occ, weights=w, max_displacement_m=0.02)
+    np.testing.assert_array_equal(E.rim_cameras, [[False], [True]])
+    t = E.evaluate([0.0, 0.01, -0.005], which=[0, 0, 0])
+    # E_R = (100 r + 0.5)^2 from the side camera alone; the top camera is no rim view
+    np.testing.assert_allclose(t.rim, [0.25, 2.25, 0.0], atol=1e-9)
+    np.testing.assert_allclose(t.total, 2.0 * t.rim, atol=1e-9)
+    # against the surface's own outline (0.3 px outside it here): E_R = (100 r + 0.2)^2
+    model = [DistanceFields(np.zeros((41, 41)), np.zeros((41, 41))), DistanceFields(np.zeros((41, 41)), np.full((41, 41), 0.3))]
+    t2 = SeedEnergy(V, F, [0], imgs, cams, fields, occlusion=occ, weights=w, max_displacement_m=0.02,
+                    model_fields=model).evaluate([0.0, -0.002], which=[0, 0])
+    np.testing.assert_allclose(t2.rim, [0.04, 0.0], atol=1e-9)
+    # the search finds the outline: r = -5 mm
+    res = seed_displacements(V, F, [0], imgs, cams, fields, occlusion=occ, weights=w, max_displacement_m=0.02, n_scan=41)
+    np.testing.assert_allclose(res.r, [-0.005], atol=2e-4)
+    np.testing.assert_array_equal(res.n_rim_cameras, [1])
+    # w_R = 0 (the paper's Eq. 3) ignores the outline
+    w0 = w._replace(rim=0.0)
+    np.testing.assert_allclose(SeedEnergy(V, F, [0], imgs, cams, fields, occlusion=occ, weights=w0).evaluate([0.01]).total, 0.0)
+    with pytest.raises(ValueError, match=r"model_fields must hold one \(inner, outer\) pair per camera \(2\)"):
+        SeedEnergy(V, F, [0], imgs, cams, fields, occlusion=occ, model_fields=model[:1])
+    with pytest.raises(ValueError, match="weights.rim must be >= 0"):
+        SeedEnergy(V, F, [0], imgs, cams, fields, occlusion=occ, weights=w._replace(rim=-1.0))

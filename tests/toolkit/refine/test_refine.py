@@ -160,6 +160,9 @@ def test_pictures(scene, refined):
         (dict(seed_fraction=0.0), "seed_fraction must be > 0"),
         (dict(t_lod=-1.0), "t_lod must be >= 0"),
         (dict(min_region_size=0), "min_region_size must be >= 1"),
+        (dict(t_rim_px=-1.0), "t_rim_px must be >= 0"),
+        (dict(min_gain=-1.0), "min_gain must be >= 0"),
+        (dict(rim_cos=2.0), r"rim_cos must lie in \[0, 1\]"),
         (dict(vertex_segment=np.zeros(3, int)), r"vertex_segment must have shape \(2562,\)"),
         (dict(cameras=[]), "cameras must not be empty"),
         (dict(rng="seed"), "rng must be a numpy Generator"),
@@ -205,3 +208,77 @@ def test_min_cameras_beyond_the_rig_flags_nothing(scene):
     res = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, **PAPER, rng=0, min_cameras=9)
     assert np.all(np.isnan(res.stats["energy"])) and res.stats["n_inconsistent"] == 0
     np.testing.assert_array_equal(res.V, s["V0"])
+
+
+# -- the rim term: silhouettes measure the surface where colour cannot ----------------
+
+
+@pytest.fixture(scope="module")
+def shrunken():
+    """A plain grey 0.4 m sphere seen by 8 cameras; the surface to refine is 8 mm too small.
+
+    Without texture colour says nothing; only the outlines can."""
+    from toolkit.mesh import icosphere
+    from toolkit.scene import StudioRenderer
+
+    from test_displace import C0
+
+    s = bump_scene(subdivisions=3, size=96, height=0.0)
+    Vt, F = icosphere(3, radius=0.4, centre=tuple(C0))
+    V0, _ = icosphere(3, radius=0.392, centre=tuple(C0))
+    R = StudioRenderer(s["cams"]).render(Vt, F, albedo=lambda p, f: np.full((len(p), 3), 0.6), attributes=Vt)
+    imgs = [np.clip(r.radiance + 0.5, 0, 255).astype(np.uint8) for r in R]
+    return dict(V0=V0, Vt=Vt, F=F, cams=s["cams"], imgs=imgs, masks=[r.mask for r in R])
+
+
+def _radial_error(V):
+    from test_displace import C0
+
+    return np.abs(np.linalg.norm(V - C0, axis=1) - 0.4)
+
+
+def test_rim_term_recovers_a_shrunken_sphere(shrunken):
+    s = shrunken
+    res = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], rng=0)
+    st = res.stats
+    # the colour is consistent everywhere (plain Lambertian sphere); the outline is not
+    assert st["n_inconsistent_colour"] == 0 and st["n_inconsistent_rim"] > 0
+    assert st["n_inconsistent"] == np.count_nonzero(res.inconsistent) >= st["n_inconsistent_rim"]
+    moved = res.labels >= 0
+    assert moved.mean() > 0.4
+    before, after = _radial_error(s["V0"]), _radial_error(res.V)
+    np.testing.assert_allclose(before, 0.008, atol=1e-3)  # icosphere vertices lie on the sphere
+    assert after[moved].mean() < 0.5 * before[moved].mean()
+    # outwards, by about the 8 mm missing (a pixel is 15 mm here)
+    assert 0.004 < np.median(res.displacement[moved]) < 0.012
+    # every patch vertex is a seed (seed_fraction 1.0 by default)
+    np.testing.assert_array_equal(np.sort(st["seeds"]), np.flatnonzero(moved))
+    # colour alone (the paper's classification, no rim term) leaves the sphere as it is
+    paper = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], rng=0, **PAPER)
+    assert paper.stats["n_patches"] == 0
+    np.testing.assert_array_equal(paper.V, s["V0"])
+
+
+def test_rim_threshold_controls_the_refined_set(shrunken):
+    s = shrunken
+    lo = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], rng=0, t_rim_px=0.2, polish=False)
+    hi = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], rng=0, t_rim_px=1e9, polish=False)
+    assert lo.stats["n_inconsistent_rim"] > 0 and hi.stats["n_inconsistent_rim"] == 0
+    np.testing.assert_array_equal(hi.V, s["V0"])
+
+
+def test_min_gain_rejects_seeds(scene):
+    s = scene
+    res = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, **PAPER, rng=0, polish=False, min_gain=1e9)
+    assert res.stats["n_seeds"] > 0 and res.stats["n_seeds_accepted"] == 0
+    np.testing.assert_allclose(res.displacement, 0.0, atol=1e-12)
+
+
+def test_defaults_on_the_bump(scene):
+    # the defaults (rim term and classification, every patch vertex a seed) recover the
+    # bump at least as well as the paper's setting and leave the true sphere alone
+    s = scene
+    res = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, rng=0)
+    b_in, a_in, b_out, a_out = errors(s, res.displacement)
+    assert a_in < 0.4 * b_in
+    assert a_out < b_out + 0.0005
