@@ -28,10 +28,8 @@ morphological opening by default: at small image sizes it would erase thin limbs
 
 from __future__ import annotations
 
-import os
 import sys
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any, NamedTuple
 
 import cv2
@@ -330,17 +328,6 @@ class MaskSummary(NamedTuple):
     foreground_fraction: dict[str, float]
 
 
-def _write_mask_png(path: Path, mask: np.ndarray) -> None:
-    # Writing masks into an existing take: ingest.take.TakeWriter only writes new
-    # takes, so the file is written here, atomically (temporary file renamed).
-    ok, buf = cv2.imencode(".png", mask.astype(np.uint8) * 255, [cv2.IMWRITE_PNG_COMPRESSION, 3])
-    if not ok:  # pragma: no cover - cv2 encodes any (h, w) uint8
-        raise OSError(f"{path}: cannot encode the mask")
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_bytes(buf.tobytes())
-    os.replace(tmp, path)
-
-
 def extract_masks(
     take: Any,
     *,
@@ -370,7 +357,7 @@ def extract_masks(
     ingest.take.TakeError
         If a camera has no clean plate (naming the file that is missing).
     """
-    from .take import Take, TakeError
+    from .take import Take, TakeError, write_mask
 
     t = take if isinstance(take, Take) else Take.open(take)
     cams = list(t.cameras) if cameras is None else list(cameras)
@@ -389,8 +376,6 @@ def extract_masks(
     skipped: dict[str, list[int]] = {}
     frac: dict[str, float] = {}
     for c in cams:
-        d = t.path / "masks" / c
-        d.mkdir(parents=True, exist_ok=True)
         skipped[c] = []
         fr = []
         for i in range(t.frames):
@@ -404,7 +389,7 @@ def extract_masks(
                 skipped[c].append(i)
                 continue
             m = subtract_background(img, plates[c], **options)
-            _write_mask_png(d / f"{i:06d}.png", m)
+            write_mask(t, c, i, m)
             written += 1
             fr.append(float(m.mean()))
         frac[c] = float(np.mean(fr)) if fr else 0.0

@@ -275,9 +275,11 @@ def apply_affine_color(image: Any, A: Any) -> np.ndarray:
     img = np.asarray(image)
     if img.ndim != 3 or img.shape[2] != 3:
         raise ValueError(f"image must have shape (h, w, 3), got {img.shape}")
-    A = check_array(A, name="A", shape=(3, 4)).astype(np.float32)
-    out = img.reshape(-1, 3).astype(np.float32) @ A[:, :3].T + A[:, 3]
-    return np.clip(out + 0.5, 0, 255).astype(np.uint8).reshape(img.shape)
+    A = check_array(A, name="A", shape=(3, 4))
+    # cv2.transform applies the affine map per pixel in one pass; numpy's (N, 3) @ (3, 3)
+    # goes through threaded BLAS and is ~100x slower on a loaded 2-core machine.
+    out = cv2.transform(img.astype(np.float32, copy=False), A.astype(np.float32))
+    return np.clip(out + 0.5, 0, 255).astype(np.uint8)
 
 
 def look_at(

@@ -165,6 +165,7 @@ def refine_surface(
     t_rim_px: float = 0.3,
     n_scan: int = 31,
     polish: bool = True,
+    max_polish_evaluations: int = 30,
     min_relative_gain: float = 0.2,
     min_gain: float = 0.0,
     accept_rim: bool = True,
@@ -221,7 +222,7 @@ def refine_surface(
         Silhouette inconsistency [px]: a vertex that lies more than this off the
         outline in one of its rim cameras is refined as well as the colour-inconsistent
         ones (E_I > t_lod). ``inf`` classifies by colour alone (the paper's Sect. 7.1).
-    n_scan, polish
+    n_scan, polish, max_polish_evaluations
         The seed search (:func:`toolkit.refine.displace.seed_displacements`).
     min_relative_gain : float, default 0.2
         A seed keeps its displacement only if it lowers the seed's energy (Eq. 3) by at
@@ -324,6 +325,7 @@ def refine_surface(
         V, F, seeds, imgs, cams, fields, normals=N, occlusion=occ, weights=weights,
         max_displacement_m=max_displacement_m, min_view_cos=cos_min, stencil_radius_m=stencil_radius_m,
         rim_cos=rim_cos, rim_max_px=rim_max_px, model_fields=model_fields, n_scan=n_scan, polish=polish,
+        max_polish_evaluations=max_polish_evaluations,
     )
     timings["seed_displacements"] = time.perf_counter() - t
 
