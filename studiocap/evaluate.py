@@ -133,19 +133,10 @@ def surface_error(
 
 
 def read_poses_json(path: str | os.PathLike) -> dict:
-    """Read ``poses.json`` and check its format tag; frames keyed by frame index."""
-    path = os.fspath(path)
-    try:
-        with open(path) as f:
-            data = json.load(f)
-    except FileNotFoundError:
-        raise ValueError(f"{path}: no such poses file") from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not valid JSON: {exc}") from None
-    fmt = str(data.get("format", ""))
-    if fmt.split("/")[0] != "studiocap-poses" or fmt.split("/")[-1].split(".")[0] != "1":
-        raise ValueError(f"{path}: format is {fmt!r}, expected studiocap-poses/1")
-    return data
+    """Read ``poses.json`` (:func:`toolkit.body.model.load_poses_json`)."""
+    from toolkit.body.model import load_poses_json
+
+    return load_poses_json(path)
 
 
 def joint_errors(rec_poses: dict, true_poses: dict, *, joints: Iterable[str] = REQUIRED_JOINTS) -> dict[int, np.ndarray]:

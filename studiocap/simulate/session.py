@@ -38,7 +38,7 @@ import cv2
 import numpy as np
 
 from ingest.take import TakeWriter
-from toolkit.body.model import BodyModel, BodyShape, save_body_json, write_posed_ply
+from toolkit.body.model import BodyModel, BodyShape, save_body_json, save_poses_json, write_posed_ply
 from toolkit.body.skeleton import JOINT_NAMES, PARAM_NAMES
 from toolkit.camera import Rig, write_rig
 from toolkit.checks import check_int, check_nonnegative, check_positive
@@ -49,9 +49,8 @@ from .boards import write_calibration_footage
 from .motion import MOTIONS, actor_motion
 from .rig import color_responses, invert_color_response, studio_rig
 
-__all__ = ["SessionSummary", "simulate_session", "write_poses_json", "POSES_FORMAT"]
+__all__ = ["SessionSummary", "simulate_session"]
 
-POSES_FORMAT = "studiocap-poses/1"
 
 
 class SessionSummary(NamedTuple):
@@ -76,41 +75,6 @@ class SessionSummary(NamedTuple):
     cameras: list[str]
     init_frames: list[int]
     timings_s: dict[str, float]
-
-
-def write_poses_json(path: str | os.PathLike, poses: np.ndarray, joints: np.ndarray, *, frames: Any = None) -> None:
-    """Write ``poses.json`` (FORMATS.md, ``studiocap-poses/1``).
-
-    Parameters
-    ----------
-    path : path
-    poses : (k, 35) float
-        Pose parameters per frame ([m], [rad]) in ``PARAM_NAMES`` order.
-    joints : (k, 17, 3) float
-        World joint positions per frame [m] in ``JOINT_NAMES`` order.
-    frames : (k,) int, optional
-        Frame indices; default ``0 .. k-1``.
-    """
-    P = np.asarray(poses, dtype=np.float64)
-    J = np.asarray(joints, dtype=np.float64)
-    if P.ndim != 2 or P.shape[1] != len(PARAM_NAMES):
-        raise ValueError(f"poses must have shape (k, {len(PARAM_NAMES)}), got {P.shape}")
-    if J.shape != (len(P), len(JOINT_NAMES), 3):
-        raise ValueError(f"joints must have shape ({len(P)}, {len(JOINT_NAMES)}, 3), got {J.shape}")
-    idx = list(range(len(P))) if frames is None else [int(f) for f in frames]
-    if len(idx) != len(P):
-        raise ValueError(f"frames must have {len(P)} entries, got {len(idx)}")
-    doc = {
-        "format": POSES_FORMAT,
-        "params": list(PARAM_NAMES),
-        "joints": list(JOINT_NAMES),
-        "frames": [{"frame": f, "values": P[i].tolist(), "positions": J[i].tolist()} for i, f in enumerate(idx)],
-    }
-    p = os.fspath(path)
-    tmp = f"{p}.tmp{os.getpid()}"
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(doc, fh)
-    os.replace(tmp, p)
 
 
 def _progress(progress: bool | Callable[[str], None]) -> Callable[[str], None]:
@@ -261,7 +225,7 @@ def simulate_session(
             timings["write"] += t3 - t2
             if f == n - 1 or (f + 1) % max(1, n // 10) == 0:
                 say(f"  frame {f + 1}/{n}: {1000 * (t2 - t1):.0f} ms render, {1000 * (t3 - t2):.0f} ms write")
-    write_poses_json(truth_dir / "poses.json", mo.poses, joints)
+    save_poses_json(truth_dir / "poses.json", mo.poses, joints)
     if n_calib:
         t4 = time.perf_counter()
         say(f"simulate: calibration footage, {n_calib} board poses -> {calib_dir}")

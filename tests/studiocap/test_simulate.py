@@ -17,7 +17,7 @@ from studiocap.cli import main
 from studiocap.simulate.actor import REGIONS, actor_albedo, axial_coordinate, dynamic_detail, true_shape, vertex_regions
 from studiocap.simulate.motion import actor_motion
 from studiocap.simulate.rig import color_responses, invert_color_response
-from studiocap.simulate.session import simulate_session, write_poses_json
+from studiocap.simulate.session import simulate_session
 from toolkit.body.model import BodyModel, BodyShape, load_body_json
 from toolkit.body.skeleton import PARAM_NAMES, SEGMENT_NAMES, Skeleton, forward_kinematics, within_limits
 from toolkit.camera import read_rig
@@ -305,16 +305,6 @@ def test_session_bad_input(tmp_path):
         simulate_session(tmp_path, motion="jump")
     with pytest.raises(ValueError, match="noise_sigma must be >= 0"):
         simulate_session(tmp_path, noise_sigma=-1)
-
-
-def test_write_poses_json_checks_shapes(tmp_path):
-    with pytest.raises(ValueError, match=r"poses must have shape \(k, 35\)"):
-        write_poses_json(tmp_path / "p.json", np.zeros((2, 3)), np.zeros((2, 17, 3)))
-    with pytest.raises(ValueError, match=r"joints must have shape \(2, 17, 3\)"):
-        write_poses_json(tmp_path / "p.json", np.zeros((2, 35)), np.zeros((2, 16, 3)))
-    write_poses_json(tmp_path / "p.json", np.ones((1, 35)), np.zeros((1, 17, 3)), frames=[7])
-    doc = json.loads((tmp_path / "p.json").read_text())
-    assert doc["frames"] == [{"frame": 7, "values": [1.0] * 35, "positions": [[0.0, 0.0, 0.0]] * 17}]
 
 
 # -- command line ---------------------------------------------------------------------

@@ -66,10 +66,14 @@ __all__ = [
     "shape_from_dict",
     "save_body_json",
     "load_body_json",
+    "POSES_FORMAT",
+    "save_poses_json",
+    "load_poses_json",
     "write_posed_ply",
 ]
 
 BODY_FORMAT = "studiocap-body/1"
+POSES_FORMAT = "studiocap-poses/1"
 N_SEGMENTS = len(SEGMENT_NAMES)
 
 BONE_SCALE_NAMES: tuple[str, ...] = tuple(f"scale_{s}" for s in SEGMENT_NAMES)
@@ -394,11 +398,71 @@ def save_body_json(path: str | os.PathLike, model: BodyModel, shape: BodyShape) 
         "ffd": shape.ffd.tolist(),
         "displacements": None if shape.displacements is None else shape.displacements.tolist(),
     }
+    _write_json_atomic(path, doc)
+
+
+def _write_json_atomic(path: str | os.PathLike, doc: Any) -> None:
     p = os.fspath(path)
     tmp = f"{p}.tmp{os.getpid()}"
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(doc, fh)
-    os.replace(tmp, p)
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(doc, fh)
+        os.replace(tmp, p)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def save_poses_json(path: str | os.PathLike, poses: Any, joints: Any, *, frames: Any = None) -> None:
+    """Write ``poses.json`` (FORMATS.md, ``studiocap-poses/1``), atomically.
+
+    Parameters
+    ----------
+    path : path
+    poses : (k, 35) float
+        Pose parameters per frame ([m], [rad]) in ``PARAM_NAMES`` order.
+    joints : (k, 17, 3) float
+        World joint positions per frame [m] in ``JOINT_NAMES`` order.
+    frames : (k,) int, optional
+        Frame indices; default ``0 .. k-1``.
+    """
+    P = check_array(poses, name="poses", shape=(None, len(PARAM_NAMES)))
+    J = check_array(joints, name="joints", shape=(len(P), len(JOINT_NAMES), 3))
+    idx = list(range(len(P))) if frames is None else [int(f) for f in frames]
+    if len(idx) != len(P):
+        raise ValueError(f"frames must have {len(P)} entries, got {len(idx)}")
+    doc = {
+        "format": POSES_FORMAT,
+        "params": list(PARAM_NAMES),
+        "joints": list(JOINT_NAMES),
+        "frames": [{"frame": f, "values": P[i].tolist(), "positions": J[i].tolist()} for i, f in enumerate(idx)],
+    }
+    _write_json_atomic(path, doc)
+
+
+def load_poses_json(path: str | os.PathLike) -> dict[str, Any]:
+    """Read ``poses.json``; the document as written (``params``, ``joints``, ``frames``).
+
+    Raises
+    ------
+    ValueError
+        Naming the file: missing, not JSON, another format or major version.
+    """
+    p = os.fspath(path)
+    try:
+        with open(p, encoding="utf-8") as fh:
+            doc = json.load(fh)
+    except FileNotFoundError:
+        raise ValueError(f"{p}: no such poses file") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{p}: not valid JSON: {exc}") from None
+    fmt = str(doc.get("format", "")) if isinstance(doc, dict) else ""
+    if fmt.split("/")[0] != "studiocap-poses" or fmt.split("/")[-1].split(".")[0] != "1":
+        raise ValueError(f"{p}: format is {fmt!r}, expected {POSES_FORMAT}")
+    for key in ("params", "joints", "frames"):
+        if key not in doc:
+            raise ValueError(f"{p}: lacks the key {key!r}")
+    return doc
 
 
 def load_body_json(path: str | os.PathLike) -> tuple[BodyModel, BodyShape]:

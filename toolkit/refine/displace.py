@@ -259,8 +259,8 @@ def rim_cameras(
     occlusion: Any,
     *,
     model_sdfs: Sequence[Any] | None = None,
-    rim_cos: float = 0.3,
-    rim_max_px: float = 2.0,
+    rim_cos: float = 0.5,
+    rim_max_px: float = 3.0,
 ) -> RimCameras:
     """The cameras in which surface points lie on the silhouette's rim (term E_R).
 
@@ -290,9 +290,9 @@ def rim_cameras(
         Per camera :func:`signed_distance` of the silhouette of the surface the points
         lie on [px]; None takes the points as lying exactly on the contour generator
         (target 0).
-    rim_cos : float, default 0.3
+    rim_cos : float, default 0.5
         In [0, 1].
-    rim_max_px : float, default 2.0
+    rim_max_px : float, default 3.0
         [px], > 0.
 
     Returns
@@ -385,12 +385,12 @@ class SeedEnergy:
         whole window.
     stencil_points : int, default 6
         Points on the stencil's circle.
-    rim_cos : float, default 0.3
+    rim_cos : float, default 0.5
         Camera ``i`` is a *rim camera* of a seed (E_R) where ``|cos|`` of the angle
         between the seed's normal and the direction to the camera is below this, the
         camera sees the undisplaced seed (``occlusion``) and its projection lies
         within ``rim_max_px`` of the silhouette outline.
-    rim_max_px : float, default 2.0
+    rim_max_px : float, default 3.0
         [px]; see ``rim_cos``. A seed far from the outline in a grazing view is
         hidden behind another part of the silhouette there, whose outline says
         nothing about the seed.
@@ -417,8 +417,8 @@ class SeedEnergy:
         min_view_cos: float = 0.3,
         stencil_radius_m: float = 0.0,
         stencil_points: int = 6,
-        rim_cos: float = 0.3,
-        rim_max_px: float = 2.0,
+        rim_cos: float = 0.5,
+        rim_max_px: float = 3.0,
         model_fields: Sequence[DistanceFields] | None = None,
     ) -> None:
         V, F = check_mesh(V, F)
@@ -631,8 +631,8 @@ def seed_displacements(
     max_displacement_m: float = 0.015,
     min_view_cos: float = 0.3,
     stencil_radius_m: float = 0.0,
-    rim_cos: float = 0.3,
-    rim_max_px: float = 2.0,
+    rim_cos: float = 0.5,
+    rim_max_px: float = 3.0,
     model_fields: Sequence[DistanceFields] | None = None,
     n_scan: int = 31,
     polish: bool = True,

@@ -68,8 +68,11 @@ __all__ = ["RefineResult", "SequenceResult", "refine_surface", "refine_sequence"
 #: Default T_LOD [(intensity level)^2, summed over RGB; see :mod:`toolkit.consistency`].
 #: The paper's Fig. 5a sweeps 100..225 on its own scale. On the simulated studio (noise
 #: 2 levels) E_I of the *true* surface has its 90th percentile near 100 at 1004 x 1004
-#: and near 330 at 512 x 512 (texture edges, resampling): 300 flags few correct vertices.
-DEFAULT_T_LOD = 300.0
+#: and near 330 at 512 x 512 (texture edges, resampling). 150 flags some correct
+#: vertices too; their seeds find no clearly better displacement and are held
+#: (``min_relative_gain``), while the detail regions' error falls further than at 300
+#: (bench/bench_refine.py, frames 8-10 at 512 x 512: 3.19 mm at 300, 3.04 mm at 150).
+DEFAULT_T_LOD = 150.0
 
 
 class RefineResult(NamedTuple):
@@ -159,13 +162,13 @@ def refine_surface(
     max_displacement_m: float = 0.015,
     min_view_cos: float = 0.3,
     min_cameras: int = 2,
-    stencil_radius_m: float = 0.0,
-    rim_cos: float = 0.3,
-    rim_max_px: float = 2.0,
+    stencil_radius_m: float = 0.008,
+    rim_cos: float = 0.5,
+    rim_max_px: float = 3.0,
     t_rim_px: float = 0.3,
     n_scan: int = 31,
     polish: bool = True,
-    max_polish_evaluations: int = 30,
+    max_polish_evaluations: int = 10,
     min_relative_gain: float = 0.2,
     min_gain: float = 0.0,
     accept_rim: bool = True,
@@ -211,10 +214,11 @@ def refine_surface(
     min_cameras : int, default 2
         Fewest cameras that must see a vertex for its E_I to be measured (Eqs. 1-2);
         vertices seen by fewer are never classified inconsistent.
-    stencil_radius_m : float, default 0.0
+    stencil_radius_m : float, default 0.008
         E_I of the seed search over a small tangent-plane window of this radius [m]
         instead of the vertex alone (0, the paper's); see
-        :class:`toolkit.refine.displace.SeedEnergy`.
+        :class:`toolkit.refine.displace.SeedEnergy`. 8 mm is about a pixel on the
+        actor at 512 x 512 and 4 m.
     rim_cos, rim_max_px
         Which cameras are *rim cameras* of a vertex, where its projection should lie
         on the silhouette outline (:func:`toolkit.refine.displace.rim_cameras`).

@@ -419,3 +419,25 @@ def test_segment_indices_forms(model):
     np.testing.assert_array_equal(idx, np.flatnonzero(model.vertex_segment == 3))
     with pytest.raises(TypeError, match="segments must be an integer"):
         model.segment_indices([1.5])
+
+
+def test_poses_json_round_trip_and_shape_checks(tmp_path):
+    import json
+
+    from toolkit.body.model import load_poses_json, save_poses_json
+
+    p = tmp_path / "p.json"
+    with pytest.raises(ValueError, match=r"poses must have shape \(k, 35\)"):
+        save_poses_json(p, np.zeros((2, 3)), np.zeros((2, 17, 3)))
+    with pytest.raises(ValueError, match=r"joints must have shape \(2, 17, 3\)"):
+        save_poses_json(p, np.zeros((2, 35)), np.zeros((2, 16, 3)))
+    with pytest.raises(ValueError, match="frames must have 1 entries"):
+        save_poses_json(p, np.ones((1, 35)), np.zeros((1, 17, 3)), frames=[1, 2])
+    save_poses_json(p, np.ones((1, 35)), np.zeros((1, 17, 3)), frames=[7])
+    doc = load_poses_json(p)
+    assert doc["frames"] == [{"frame": 7, "values": [1.0] * 35, "positions": [[0.0, 0.0, 0.0]] * 17}]
+    assert len(doc["params"]) == 35 and "head" in doc["joints"]
+    assert not list(tmp_path.glob("*.tmp*"))
+    p.write_text(json.dumps({"format": "studiocap-poses/2"}))
+    with pytest.raises(ValueError, match="expected studiocap-poses/1"):
+        load_poses_json(p)

@@ -16,10 +16,11 @@ from toolkit.render import vertex_visibility
 from toolkit.temporal import gaussian_filter_time
 
 T_LOD = 15.0  # this synthetic scene: E_I ~ 1 on the true surface, 50-200 on the bump
-# Sect. 7 as the paper writes it: colour classification only, no rim term, M = 0.1 N seeds.
+# Sect. 7 as the paper writes it: colour classification only, no rim term, M = 0.1 N seeds,
+# E_I per pixel.
 # The bump scene's silhouettes come from a perfect sphere fit; the rim options are tested
 # on their own below (test_rim_*).
-PAPER = dict(t_rim_px=np.inf, accept_rim=False, seed_fraction=0.1, weights=DisplacementWeights(rim=0.0))
+PAPER = dict(t_rim_px=np.inf, accept_rim=False, seed_fraction=0.1, stencil_radius_m=0.0, weights=DisplacementWeights(rim=0.0))
 
 
 @pytest.fixture(scope="module")
