@@ -268,6 +268,8 @@ def refine_surface(
     t_rim = float(check_array(t_rim_px, name="t_rim_px", shape=(), finite=False))
     if not t_rim >= 0:
         raise ValueError(f"t_rim_px must be >= 0, got {t_rim_px}")
+    if not isinstance(weights, DisplacementWeights):
+        raise TypeError(f"weights must be a DisplacementWeights, got {type(weights).__name__}")
     gen = check_rng(rng)
     seg = None
     if vertex_segment is not None:
@@ -286,7 +288,8 @@ def refine_surface(
     fields = [distance_fields(m) for m in msks]
     # the surface's own silhouettes: E_R measures a rim vertex's offset from the image's
     # outline against its offset from these (see toolkit.refine.displace.rim_cameras)
-    model_fields = [distance_fields(render_silhouette(V, F, c)) for c in cams] if np.isfinite(t_rim) or accept_rim or weights.rim > 0 else None
+    use_rim = bool(np.isfinite(t_rim) or accept_rim or weights.rim > 0)
+    model_fields = [distance_fields(render_silhouette(V, F, c)) for c in cams] if use_rim else None
     timings["distance_fields"] = time.perf_counter() - t
 
     t = time.perf_counter()

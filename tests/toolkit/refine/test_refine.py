@@ -164,6 +164,7 @@ def test_pictures(scene, refined):
         (dict(t_rim_px=-1.0), "t_rim_px must be >= 0"),
         (dict(min_gain=-1.0), "min_gain must be >= 0"),
         (dict(rim_cos=2.0), r"rim_cos must lie in \[0, 1\]"),
+        (dict(weights=(1.0, 2.0)), "weights must be a DisplacementWeights"),
         (dict(vertex_segment=np.zeros(3, int)), r"vertex_segment must have shape \(2562,\)"),
         (dict(cameras=[]), "cameras must not be empty"),
         (dict(rng="seed"), "rng must be a numpy Generator"),
