@@ -32,8 +32,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from studiocap.evaluate import evaluate_output  # noqa: E402
-from studiocap.reconstruct import FitConfig, reconstruct_take  # noqa: E402
+from studiocap.evaluate import evaluate_output
+from studiocap.reconstruct import FitConfig, reconstruct_take
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"\nmachine: {os.cpu_count()} cores (load average {os.getloadavg()[0]:.1f}); take {session / 'take'}, {n} frames")
     print(f"{'figure':44s} {'studiocap':>12s} {'target':>10s} {'paper 2005':>12s}")
-    row = lambda name, v, target, paper: print(f"{name:44s} {v:>12s} {target:>10s} {paper:>12s}")  # noqa: E731
+    row = lambda name, v, target, paper: print(f"{name:44s} {v:>12s} {target:>10s} {paper:>12s}")
     row("skeleton adaptation per iteration [s]", f"{tim['skeleton_adaptation'] / cfg.skeleton_iterations:.1f}", "<= 20", "~60")
     row(f"spatio-temporal FFD, K = {cfg.k}, {cfg.stc_iterations} it. [s]", f"{tim['stc']:.1f}", "<= 90", "~900")
     row("pose estimation per frame (final fit) [s]", f"{tim['pose_final'] / n:.2f}", "<= 2", "-")

@@ -26,16 +26,16 @@ from toolkit.checks import check_choice, check_int, check_positive
 
 __all__ = [
     "BOARD_FORMAT",
-    "BoardFileError",
-    "ColorChart",
-    "Board",
-    "BoardTexture",
     "COLORCHECKER24_SRGB",
+    "INK_RGB",
+    "PAPER_RGB",
+    "Board",
+    "BoardFileError",
+    "BoardTexture",
+    "ColorChart",
+    "board_texture",
     "read_board",
     "write_board",
-    "board_texture",
-    "PAPER_RGB",
-    "INK_RGB",
 ]
 
 BOARD_FORMAT = "studiocap-board/1"

@@ -29,7 +29,7 @@ from toolkit.checks import check_array, check_int, check_positive
 
 from .boards import Board
 
-__all__ = ["ColorSamples", "ColorCalibration", "surface_patches", "sample_board_colors", "estimate_color_transforms", "pair_color_difference"]
+__all__ = ["ColorCalibration", "ColorSamples", "estimate_color_transforms", "pair_color_difference", "sample_board_colors", "surface_patches"]
 
 
 class ColorSamples(NamedTuple):
@@ -311,4 +311,4 @@ def estimate_color_transforms(
             break
         inl = new
     after = pair_color_difference(V, A)
-    return ColorCalibration(A, before, after, int(len(k)), float(inl.mean()), linked)
+    return ColorCalibration(A, before, after, len(k), float(inl.mean()), linked)

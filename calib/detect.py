@@ -28,14 +28,14 @@ from toolkit.checks import check_int
 from .boards import Board
 
 __all__ = [
-    "Detection",
-    "CameraDetections",
     "IMAGE_EXTENSIONS",
+    "CameraDetections",
+    "Detection",
     "detect_board",
-    "list_camera_sources",
-    "read_frames",
     "detect_cameras",
     "detection_counts",
+    "list_camera_sources",
+    "read_frames",
     "require_detections",
 ]
 
@@ -141,7 +141,7 @@ def detect_board(
         raise TypeError(f"image must be uint8, got {gray.dtype}")
     if board.type == "charuco":
         det = detector if detector is not None else _charuco_detector(board)
-        corners, ids, marker_corners, marker_ids = det.detectBoard(gray)
+        corners, ids, marker_corners, _ = det.detectBoard(gray)
         if ids is None or len(ids) < m:
             return None
         ids = ids.ravel().astype(np.int64)

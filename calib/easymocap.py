@@ -18,7 +18,7 @@ import numpy as np
 
 from toolkit.camera import Camera, Rig
 
-__all__ = ["write_easymocap", "read_easymocap"]
+__all__ = ["read_easymocap", "write_easymocap"]
 
 
 def _write_names(fs: cv2.FileStorage, names: list[str]) -> None:

@@ -25,7 +25,11 @@ import cv2
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.sparse import coo_matrix, csr_matrix
-from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
+from scipy.sparse.csgraph import (
+    breadth_first_order,
+    connected_components,
+    minimum_spanning_tree,
+)
 from scipy.spatial.transform import Rotation
 
 from toolkit.checks import check_array, check_int
@@ -34,14 +38,14 @@ from .boards import Board
 from .detect import Detection
 
 __all__ = [
-    "Observations",
     "BundleResult",
+    "Observations",
+    "bundle_adjust",
+    "format_overlap",
+    "initial_poses",
     "overlap_matrix",
     "require_connected",
     "spanning_tree",
-    "initial_poses",
-    "bundle_adjust",
-    "format_overlap",
 ]
 
 
@@ -66,7 +70,7 @@ class Observations(NamedTuple):
     uv: np.ndarray
 
     @classmethod
-    def from_detections(cls, per_camera: Sequence[dict[int, Detection]], board: Board) -> "Observations":
+    def from_detections(cls, per_camera: Sequence[dict[int, Detection]], board: Board) -> Observations:
         """From ``per_camera[c][frame] = Detection`` (only the views to use)."""
         pts3 = board.corner_points()
         cam, fr, P, uv = [], [], [], []
@@ -387,7 +391,7 @@ def bundle_adjust(
             raise ValueError(f"refine_intrinsics must have one flag per camera ({n}), got {len(refine)}")
     keep = np.isin(obs.frame, list(boards)) & np.all(np.isfinite(cameras[obs.camera].reshape(len(obs.camera), -1)), axis=1)
     cam_o, fr_o, P_o, uv_o = obs.camera[keep], obs.frame[keep], obs.points[keep], obs.uv[keep]
-    frames = np.array(sorted(boards), dtype=np.int64)
+    frames = np.array(sorted(set(boards) & set(fr_o.tolist())), dtype=np.int64)  # boards nobody sees drop out
     fidx = np.searchsorted(frames, fr_o)
     drop = {"k3"} if fix_k3 else set()
     if zero_tangent:

@@ -19,7 +19,7 @@ from toolkit.checks import check_array, check_nonnegative
 from .boards import Board
 from .detect import Detection
 
-__all__ = ["Intrinsics", "calibrate_intrinsics", "view_errors", "board_pose_pnp"]
+__all__ = ["Intrinsics", "board_pose_pnp", "calibrate_intrinsics", "view_errors"]
 
 
 class Intrinsics(NamedTuple):

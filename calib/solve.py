@@ -89,6 +89,7 @@ def calibrate_rig(
     refine_intrinsics: bool = True,
     min_views: int = 3,
     max_views_intrinsics: int | None = 40,
+    reject_views_factor: float | None = 3.0,
     workers: int | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> RigCalibration:
@@ -119,6 +120,9 @@ def calibrate_rig(
     max_views_intrinsics : int or None
         Views per camera used by ``cv2.calibrateCamera`` (evenly spaced) for speed;
         all views still enter the bundle adjustment.
+    reject_views_factor : float or None
+        After a first adjustment, views whose RMS exceeds this factor times the median
+        view RMS (and 0.5 px) are dropped and the rig adjusted again; ``None`` keeps all.
     workers : int or None
         Threads for the per-camera intrinsics (default ``min(2, os.cpu_count())``).
     progress : callable(str), optional
@@ -186,9 +190,22 @@ def calibrate_rig(
     obs = Observations.from_detections(per_cam, board)
     refine = [refine_intrinsics and names[c] not in known for c in range(n)]
     say(f"bundle adjustment: {n} cameras, {len(boards0)} board poses, {len(obs.camera)} corners")
-    ba = bundle_adjust(obs, cams0, [r.K for r in intrinsics], [r.dist for r in intrinsics], boards0,
-                       reference=ref, refine_intrinsics=refine, fix_k3=fix_k3, zero_tangent=zero_tangent,
-                       fix_aspect=fix_aspect)
+    ba_opts = dict(reference=ref, refine_intrinsics=refine, fix_k3=fix_k3, zero_tangent=zero_tangent, fix_aspect=fix_aspect)
+    ba = bundle_adjust(obs, cams0, [r.K for r in intrinsics], [r.dist for r in intrinsics], boards0, **ba_opts)
+    if reject_views_factor is not None:
+        # Drop views far worse than the rest (a mis-detection, a grazing view) and adjust again.
+        d2 = np.sum(ba.residuals**2, axis=1)
+        key = obs.camera * (n_frames + 1) + obs.frame
+        uniq, inv = np.unique(key, return_inverse=True)
+        with np.errstate(invalid="ignore"):
+            view_rms = np.sqrt(np.bincount(inv, weights=np.nan_to_num(d2)) / np.bincount(inv))
+        limit = max(reject_views_factor * float(np.median(view_rms)), 0.5)
+        bad = view_rms > limit
+        if bad.any():
+            keep = ~bad[inv]
+            obs = Observations(obs.camera[keep], obs.frame[keep], obs.points[keep], obs.uv[keep])
+            say(f"  {int(bad.sum())} view(s) with RMS above {limit:.2f} px dropped; adjusting again")
+            ba = bundle_adjust(obs, ba.cameras, list(ba.Ks), list(ba.dists), ba.boards, **ba_opts)
     if world == "floor":
         wf = floor_frame(ba.cameras, ba.boards, board, reference=ref)
     else:

@@ -23,7 +23,7 @@ import numpy as np
 
 from .boards import Board
 
-__all__ = ["WorldFrame", "floor_frame", "board_frame", "apply_world_frame"]
+__all__ = ["WorldFrame", "apply_world_frame", "board_frame", "floor_frame"]
 
 
 class WorldFrame(NamedTuple):

@@ -30,7 +30,7 @@ from toolkit.fit.energy import SilhouetteEnergy
 from toolkit.fit.pose import fit_pose
 from toolkit.render import rasterize_silhouette
 
-__all__ = ["true_and_start_pose", "fit_one_frame", "main"]
+__all__ = ["fit_one_frame", "main", "true_and_start_pose"]
 
 
 def true_and_start_pose(model: BodyModel, shape: BodyShape, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

@@ -42,7 +42,7 @@ class DemoConfig:
 
     @classmethod
     def quick(cls) -> "DemoConfig":
-        return cls(frames=10, size=(224, 224), calibration_frames=24, resolution=16)
+        return cls(frames=10, size=(320, 320), calibration_frames=40, resolution=16)
 
 
 def _say(msg: str) -> None:
@@ -63,8 +63,7 @@ def run_demo(
     reconstruction output of FORMATS.md), ``out/report.html`` with ``out/figures/``.
     """
     from calib.boards import read_board
-    from calib.detect import detect_cameras
-    from calib.solve import calibrate_rig
+    from calib.pipeline import calibrate_images
     from ingest.importer import import_footage
     from studiocap.reconstruct import reconstruct_take
     from studiocap.simulate.session import simulate_session
@@ -91,8 +90,8 @@ def run_demo(
     t = time.perf_counter()
     say("demo [2/5] calibrating the rig from the board footage")
     board = read_board(session.calibration / "board.toml")
-    detections = detect_cameras(session.calibration, board)
-    calibration = calibrate_rig(detections, board, world=_world_definition(session.calibration), progress=say)
+    calibration = calibrate_images(session.calibration, board, colour=True, progress=say,
+                                   world=_world_definition(session.calibration))
     rig = calibration.rig
     write_rig(rig, out / "rig.toml")
     timings["calibrate"] = time.perf_counter() - t

@@ -19,7 +19,7 @@ import numpy as np
 
 from toolkit.checks import check_image_mask
 
-__all__ = ["silhouette_overlay", "write_overlay", "MODEL_ONLY_RGB", "IMAGE_ONLY_RGB", "AGREE_RGB"]
+__all__ = ["AGREE_RGB", "IMAGE_ONLY_RGB", "MODEL_ONLY_RGB", "silhouette_overlay", "write_overlay"]
 
 MODEL_ONLY_RGB = (255, 40, 40)
 IMAGE_ONLY_RGB = (40, 90, 255)

@@ -30,7 +30,7 @@ import os
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -47,7 +47,7 @@ from toolkit.fit.stc import spatio_temporal_fit
 from toolkit.render import rasterize_silhouette
 from toolkit.silhouette import pyramid_size, silhouette_iou, silhouette_xor
 
-__all__ = ["FitConfig", "ReconstructionResult", "reconstruct_take", "frame_silhouettes", "POSES_FORMAT", "REPORT_FORMAT"]
+__all__ = ["POSES_FORMAT", "REPORT_FORMAT", "FitConfig", "ReconstructionResult", "frame_silhouettes", "reconstruct_take"]
 
 POSES_FORMAT = "studiocap-poses/1"
 REPORT_FORMAT = "studiocap-report/1"
@@ -70,8 +70,8 @@ class FitConfig:
         The first tracking pass (before the spatio-temporal FFD) stops one level above
         the finest; the final pass, with the final shape, fits that level and the finest.
     track_sweeps, final_sweeps : int
-        Passes over the pose blocks per level in the first tracking pass and in the
-        final per-frame fit.
+        Passes over the pose blocks per level in the first tracking pass, and at the
+        finest level of the final per-frame fit (one pass at the level above it).
     init_frames : int
         How many of the take's init frames the skeleton adaptation uses (spread over
         them; they all show the same pose).
@@ -337,8 +337,13 @@ def reconstruct_take(
             starts.append(predict_pose(prev))
         lv0 = final_levels[0]
         ef = [e.xor(model.evaluate(shape, p).V, model.faces, level=lv0).total for p in starts]
-        r = fit_pose(model, shape, starts[int(np.argmin(ef))], e, levels=final_levels, method=cfg.method,
-                     max_evals=cfg.pose_evals, sweeps=cfg.final_sweeps, rng=rng)
+        p = starts[int(np.argmin(ef))]
+        if len(final_levels) > 1:  # one sweep at the coarser level, the full count at the finest
+            r = fit_pose(model, shape, p, e, levels=final_levels[:-1], method=cfg.method, max_evals=cfg.pose_evals,
+                         sweeps=1, rng=rng)
+            p = r.pose
+        r = fit_pose(model, shape, p, e, levels=final_levels[-1:], method=cfg.method, max_evals=cfg.pose_evals,
+                     sweeps=cfg.final_sweeps, rng=rng)
         final[f] = r.pose
         _say(progress, f"final pose frame {f}: EF {r.xor_px} px")
     timings["pose_final"] = time.perf_counter() - t0

@@ -39,10 +39,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "(default: the floor plane of all boards lying flat)")
     p.add_argument("--intrinsics", metavar="RIG_TOML", help="lock the intrinsics of the cameras found in this rig file")
     p.add_argument("--fix-k3", action="store_true", help="hold the distortion coefficient k3 at 0")
-    p.add_argument("--model", choices=("studio", "full"), default="studio",
-                   help="camera model: 'studio' (default: square pixels, radial distortion k1 k2, as machine-vision "
-                        "studio cameras have; steadier with few or distant views) or 'full' (fx fy cx cy k1 k2 p1 p2 k3, "
-                        "for lenses with strong or decentred distortion)")
+    p.add_argument("--model", choices=("full", "studio"), default="full",
+                   help="camera model: 'full' (default: fx fy cx cy, k1 k2 p1 p2 k3, OpenCV's) or 'studio' "
+                        "(square pixels, radial k1 k2 only, as machine-vision studio lenses: steadier with few "
+                        "or distant views)")
     p.add_argument("--no-colour", action="store_true", help="skip the colour calibration")
     p.add_argument("--easymocap", metavar="DIR", help="also write EasyMocap intri.yml / extri.yml into DIR")
     p.add_argument("--workers", type=int, default=None, metavar="N", help="threads for detection (default 2)")

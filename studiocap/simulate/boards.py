@@ -23,9 +23,15 @@ import numpy as np
 
 from calib.boards import Board, ColorChart, board_texture, write_board
 from toolkit.camera import Camera, Rig, apply_affine_color
-from toolkit.checks import check_array, check_choice, check_int, check_nonnegative, check_rng
+from toolkit.checks import (
+    check_array,
+    check_choice,
+    check_int,
+    check_nonnegative,
+    check_rng,
+)
 
-__all__ = ["CalibrationFootage", "default_board", "board_poses", "write_calibration_footage", "render_board_view"]
+__all__ = ["CalibrationFootage", "board_poses", "default_board", "render_board_view", "write_calibration_footage"]
 
 
 class CalibrationFootage(NamedTuple):

@@ -6,7 +6,11 @@ import numpy as np
 import pytest
 
 from calib.boards import INK_RGB, PAPER_RGB, Board, ColorChart
-from calib.colour import estimate_color_transforms, pair_color_difference, sample_board_colors, surface_patches
+from calib.colour import (
+    estimate_color_transforms,
+    pair_color_difference,
+    sample_board_colors,
+)
 from studiocap.simulate.rig import color_responses, invert_color_response
 from toolkit.camera import Rig, look_at
 
@@ -90,7 +94,7 @@ def test_sampling_rendered_board_gives_its_albedo():
     assert front
     img = np.clip(img + 0.5, 0, 255).astype(np.uint8)
     s = sample_board_colors(Rig((cam,)), board, {0: T}, lambda c, f: img, workers=1)
-    centres, _ = surface_patches(board)
+
     nb, nw = (len(x) for x in board.square_centres())
     ok = np.isfinite(s.values[0, :, 0])
     assert ok[:nb].all() and ok[nb + nw :].all()  # black squares and chart patches in view

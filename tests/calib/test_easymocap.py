@@ -63,9 +63,9 @@ def test_easymocap_errors(tmp_path):
 
 
 def test_rig_toml_loads_in_aniposelib(tmp_path):
-    from aniposelib.cameras import CameraGroup
-
     from dataclasses import replace
+
+    from aniposelib.cameras import CameraGroup
 
     rig = studio_rig(n_cameras=4, size=(640, 480))
     A = np.hstack([np.eye(3) * 1.1, np.ones((3, 1))])

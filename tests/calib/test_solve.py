@@ -28,7 +28,7 @@ def studio(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def calibrated(studio):
-    rig, out, footage = studio
+    _, out, footage = studio
     return calibrate_images(out, footage.board, **STUDIO)
 
 
@@ -58,7 +58,7 @@ def test_colour_difference_reduced(calibrated):
 
 
 def test_repeatable(studio, calibrated):
-    _, out, footage = studio
+    _, _, footage = studio
     again = calibrate_rig(calibrated.detections, footage.board, workers=1, **STUDIO)
     for a, b in zip(again.rig, calibrated.rig):
         np.testing.assert_array_equal(a.K, b.K)
@@ -141,3 +141,11 @@ def test_real_stereo_pair_as_a_rig(opencv_chessboard_dir):
     base = np.linalg.norm(res.rig[0].centre - res.rig[1].centre)
     assert 0.01 < base < 0.5
     assert res.rig[0].forward @ res.rig[1].forward > np.cos(np.radians(10))
+
+
+def test_full_camera_model_on_the_same_footage(studio, calibrated):
+    rig, _, footage = studio
+    res = calibrate_rig(calibrated.detections, footage.board)  # fx fy cx cy k1 k2 p1 p2 k3
+    e = compare_rigs(res.rig, rig)
+    assert e.focal_rel.max() < 0.005 and e.centre_m.max() < 0.005 and res.rig.error_px < 0.3
+    print(f"full model at {SIZE} px: rotation {e.rotation_deg.max():.3f} deg")  # 1004 px figures: bench

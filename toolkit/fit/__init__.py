@@ -13,32 +13,40 @@
 from .energy import SilhouetteEnergy
 from .init import ActorPlacement, VisualHull, locate_actor, visual_hull
 from .optimize import OptimizeResult, minimize, minimize_with_restarts
-from .pose import POSE_BLOCKS, PoseFit, TrackResult, fit_pose, fit_pose_block, predict_pose, track_poses
+from .pose import (
+    POSE_BLOCKS,
+    PoseFit,
+    TrackResult,
+    fit_pose,
+    fit_pose_block,
+    predict_pose,
+    track_poses,
+)
 from .skeleton_scale import SkeletonFit, adapt_skeleton, fit_bone_scales, initial_pose
 from .stc import StcResult, fit_ffd, select_key_frames, spatio_temporal_fit
 
 __all__ = [
-    "SilhouetteEnergy",
-    "ActorPlacement",
-    "VisualHull",
-    "locate_actor",
-    "visual_hull",
-    "OptimizeResult",
-    "minimize",
-    "minimize_with_restarts",
     "POSE_BLOCKS",
+    "ActorPlacement",
+    "OptimizeResult",
     "PoseFit",
-    "TrackResult",
-    "fit_pose",
-    "fit_pose_block",
-    "predict_pose",
-    "track_poses",
+    "SilhouetteEnergy",
     "SkeletonFit",
+    "StcResult",
+    "TrackResult",
+    "VisualHull",
     "adapt_skeleton",
     "fit_bone_scales",
-    "initial_pose",
-    "StcResult",
     "fit_ffd",
+    "fit_pose",
+    "fit_pose_block",
+    "initial_pose",
+    "locate_actor",
+    "minimize",
+    "minimize_with_restarts",
+    "predict_pose",
     "select_key_frames",
     "spatio_temporal_fit",
+    "track_poses",
+    "visual_hull",
 ]

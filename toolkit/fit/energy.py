@@ -33,9 +33,16 @@ import numpy as np
 from ..camera import Camera
 from ..checks import check_image_mask, check_int, check_mesh
 from ..render import rasterize_silhouette
-from ..silhouette import XorEnergy, distance_fields, mask_pyramid, pyramid_size, silhouette_iou, xor_energy
+from ..silhouette import (
+    XorEnergy,
+    distance_fields,
+    mask_pyramid,
+    pyramid_size,
+    silhouette_iou,
+    xor_energy,
+)
 
-__all__ = ["SilhouetteEnergy", "PyramidLevel", "smooth_weights"]
+__all__ = ["PyramidLevel", "SilhouetteEnergy", "smooth_weights"]
 
 
 class PyramidLevel(NamedTuple):

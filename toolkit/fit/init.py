@@ -29,7 +29,7 @@ import numpy as np
 from ..camera import Camera
 from ..checks import check_array, check_image_mask, check_int, check_positive
 
-__all__ = ["VisualHull", "ActorPlacement", "visual_hull", "locate_actor", "DEFAULT_VOLUME"]
+__all__ = ["DEFAULT_VOLUME", "ActorPlacement", "VisualHull", "locate_actor", "visual_hull"]
 
 #: Default carving volume: the 4 x 4 m capture area, 2.4 m high [m] (min corner, max corner).
 DEFAULT_VOLUME = ((-2.0, -2.0, 0.0), (2.0, 2.0, 2.4))

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..checks import check_array, check_choice, check_int, check_rng
 
-__all__ = ["METHODS", "OptimizeResult", "minimize", "minimize_with_restarts", "central_gradient"]
+__all__ = ["METHODS", "OptimizeResult", "central_gradient", "minimize", "minimize_with_restarts"]
 
 #: Method names accepted by :func:`minimize`, and the nlopt algorithm behind each.
 METHODS = {

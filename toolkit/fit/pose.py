@@ -31,23 +31,31 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..body.skeleton import JOINT_NAMES, JOINT_PARENTS, PARAM_BOUNDS, PARAM_NAMES, SEGMENT_JOINT, SEGMENT_NAMES, check_pose
+from ..body.skeleton import (
+    JOINT_NAMES,
+    JOINT_PARENTS,
+    PARAM_BOUNDS,
+    PARAM_NAMES,
+    SEGMENT_JOINT,
+    SEGMENT_NAMES,
+    check_pose,
+)
 from ..checks import check_int, check_rng
 from .energy import SilhouetteEnergy
 from .optimize import minimize, minimize_with_restarts
 
 __all__ = [
     "POSE_BLOCKS",
-    "SegmentSplit",
     "PoseFit",
+    "SegmentSplit",
     "TrackResult",
-    "param_indices",
-    "moved_segments",
+    "evaluate_segments",
     "fit_pose",
     "fit_pose_block",
-    "track_poses",
+    "moved_segments",
+    "param_indices",
     "predict_pose",
-    "evaluate_segments",
+    "track_poses",
 ]
 
 #: Blocks of joints whose parameters are optimized together, in hierarchy order.
@@ -150,6 +158,37 @@ def evaluate_segments(model: Any, shape: Any, pose: np.ndarray, segments: np.nda
     return np.asarray(body.V), np.asarray(body.F)
 
 
+class _HeldChildren:
+    """Recompute child joints' angles so their world orientation survives a root turn.
+
+    The root's children here have the world as their frame (``A = I``), so a child's
+    world rotation is ``R_root @ L_child``; keeping it under a new root rotation
+    ``R'`` means ``L' = R'^T R_root L_child``, read back as the joint's x-y-z Euler
+    angles (:func:`toolkit.body.skeleton.joint_rotations` conventions).
+    """
+
+    def __init__(self, pose: np.ndarray, joints: Sequence[str]) -> None:
+        from ..body.skeleton import joint_rotations
+
+        for j in joints:
+            if j not in ("hip_l", "hip_r", "spine"):
+                raise ValueError(f"hold_world: {j!r} is not a child joint of the root with 3 angles")
+        R = joint_rotations(pose)
+        self.R_root = R[0]
+        self.children = [(param_indices([j]), R[JOINT_NAMES.index(j)]) for j in joints]
+
+    def apply(self, pose: np.ndarray) -> np.ndarray:
+        from scipy.spatial.transform import Rotation
+
+        from ..body.skeleton import joint_rotations
+
+        out = pose.copy()
+        D = joint_rotations(pose)[0].T @ self.R_root
+        for idx, L in self.children:
+            out[idx] = Rotation.from_matrix(D @ L).as_euler("XYZ")
+        return np.clip(out, PARAM_BOUNDS[:, 0], PARAM_BOUNDS[:, 1])
+
+
 class PoseFit(NamedTuple):
     """Result of :func:`fit_pose`.
 
@@ -205,6 +244,8 @@ def fit_pose_block(
     max_evals: int = 120,
     n_restarts: int = 0,
     step_scale: float = 1.0,
+    only_segments: Sequence[int] | None = None,
+    hold_world: Sequence[str] = (),
     rng: np.random.Generator | int | None = None,
 ) -> PoseFit:
     """Optimize the parameters of ``joints`` only, the rest of the pose held.
@@ -228,6 +269,16 @@ def fit_pose_block(
         Budget, restarts and their randomness (:func:`minimize_with_restarts`).
     step_scale : float
         Multiplies the one-pixel steps (initial trust region / difference step).
+    only_segments : sequence of int, optional
+        Render only these segments (nothing else) against the image silhouettes: e.g.
+        the root's heading from the torso alone, without the limbs, whose held angles
+        otherwise pin the root where they were fitted. ``xor_px`` is then that of the
+        whole body at the result.
+    hold_world : sequence of str
+        With the root block: child joints of the root (``'hip_l'``, ``'hip_r'``) whose
+        world orientation is kept while the root turns (their angles are recomputed),
+        so the pelvis can turn over planted legs, a move that the root alone (turning
+        the feet too) and the hips alone cannot make.
 
     Returns
     -------
@@ -239,19 +290,32 @@ def fit_pose_block(
         raise TypeError(f"energies must be a SilhouetteEnergy, got {type(energy).__name__}")
     p0 = check_pose(pose)
     idx = param_indices(joints)
-    segs = moved_segments(joints)
+    if only_segments is None:
+        segs = moved_segments(joints)
+    else:
+        segs = np.asarray(sorted(set(int(s) for s in only_segments)), dtype=np.int64)
     split = SegmentSplit(model.faces, model.vertex_segment, segs)
     body = model.evaluate(shape, p0)
     V0, J0 = np.asarray(body.V), np.asarray(body.joints)
-    base = energy.render(V0, split.faces_fixed, level=level)
+    base = energy.render(V0, split.faces_fixed, level=level) if only_segments is None else None
     px = energy.pixel_size_m(J0[0], level=level)
     steps = _block_steps(idx, joints, V0, J0, split, px) * float(step_scale)
     smooth = method == "lbfgs"
     partial = segs if len(segs) < len(SEGMENT_NAMES) else None
 
+    held = _HeldChildren(p0, hold_world) if hold_world else None
+    if held is not None:
+        if tuple(joints) != ("root",):
+            raise ValueError(f"hold_world needs the root block, got joints {tuple(joints)}")
+        # Held children move with the root's rotation: render everything.
+        split = SegmentSplit(model.faces, model.vertex_segment, np.arange(len(SEGMENT_NAMES)))
+        base, partial = None, None
+
     def f(x: np.ndarray) -> float:
         p = p0.copy()
         p[idx] = x
+        if held is not None:
+            p = held.apply(p)
         V, F = evaluate_segments(model, shape, p, partial)
         return energy.value(V, F, level=level, base=base, smooth=smooth)
 
@@ -263,6 +327,11 @@ def fit_pose_block(
         res = minimize(f, p0[idx], lower=lo, upper=hi, step=steps, method=method, max_evals=max_evals, stop_value=0.0)
     out = p0.copy()
     out[idx] = res.x
+    if held is not None:
+        out = held.apply(out)
+    if only_segments is not None:
+        full = int(energy.xor(model.evaluate(shape, out).V, model.faces, level=level).total)
+        return PoseFit(out, full, res.n_evals + 1)
     if smooth:
         xor = int(energy.xor(model.evaluate(shape, out).V, model.faces, level=level).total)
         n = res.n_evals + 1
@@ -287,6 +356,7 @@ def fit_pose(
     max_evals: int = 80,
     n_restarts: int = 0,
     sweeps: int = 2,
+    pelvis_twist: bool = False,
     rng: np.random.Generator | int | None = None,
 ) -> PoseFit:
     """Fit all 35 pose parameters to one frame, hierarchically and coarse to fine.
@@ -309,6 +379,11 @@ def fit_pose(
     sweeps : int
         Passes over all blocks per level (a later pass corrects the root and torso
         once the limbs are in place).
+    pelvis_twist : bool
+        After the root block, fit the root's rotation again with the hips held in
+        their world orientation (the actor turning over planted feet), and keep it if
+        EF drops (see ``hold_world`` of :func:`fit_pose_block`). Off by default: on the
+        simulated take it lowered EF by 1-3 % at 30 % more time per frame.
 
     Returns
     -------
@@ -330,6 +405,12 @@ def fit_pose(
                 r = fit_pose_block(model, shape, pose, energy, blk, level=lev, method=method, max_evals=max_evals,
                                    n_restarts=n_restarts, rng=gen)
                 pose, xor, total = r.pose, r.xor_px, total + r.n_evals
+                if pelvis_twist and tuple(blk) == ("root",):
+                    r = fit_pose_block(model, shape, pose, energy, blk, level=lev, method=method, max_evals=max_evals,
+                                       hold_world=("hip_l", "hip_r"), rng=gen)
+                    if r.xor_px < xor:
+                        pose, xor = r.pose, r.xor_px
+                    total += r.n_evals
             if xor == 0:
                 break
     if xor < 0:

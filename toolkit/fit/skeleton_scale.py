@@ -27,25 +27,38 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..body.skeleton import JOINT_NAMES, JOINT_PARENTS, SEGMENT_JOINT, SEGMENT_NAMES, check_pose
+from ..body.skeleton import (
+    JOINT_NAMES,
+    JOINT_PARENTS,
+    SEGMENT_JOINT,
+    SEGMENT_NAMES,
+    check_pose,
+)
 from ..checks import check_int, check_positive, check_rng
 from .energy import SilhouetteEnergy
 from .init import ActorPlacement, locate_actor
 from .optimize import minimize
-from .pose import SegmentSplit, evaluate_segments, fit_pose, fit_pose_block, moved_segments, param_indices
+from .pose import (
+    SegmentSplit,
+    evaluate_segments,
+    fit_pose,
+    fit_pose_block,
+    moved_segments,
+    param_indices,
+)
 
 __all__ = [
     "SCALE_BLOCKS",
     "SCALE_BOUNDS",
-    "ShapeBlockFit",
     "BoneScaleFit",
-    "SkeletonFit",
     "InitialPose",
-    "replace_shape",
-    "fit_shape_block",
-    "fit_bone_scales",
-    "initial_pose",
+    "ShapeBlockFit",
+    "SkeletonFit",
     "adapt_skeleton",
+    "fit_bone_scales",
+    "fit_shape_block",
+    "initial_pose",
+    "replace_shape",
 ]
 
 #: Bone-scale blocks in hierarchy order (segment names).

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..checks import check_array, check_int
 
-__all__ = ["select_key_frames", "FFD_ORDER", "FFD_BOUNDS", "StcResult", "fit_ffd", "spatio_temporal_fit"]
+__all__ = ["FFD_BOUNDS", "FFD_ORDER", "StcResult", "fit_ffd", "select_key_frames", "spatio_temporal_fit"]
 
 #: Segment groups in the order the FFD is fitted (Sect. 6.2: torso, then upper arms and
 #: upper legs, and so on outwards).
@@ -260,7 +260,7 @@ def spatio_temporal_fit(
     hist, total = [], 0
     lv = [level] if pose_levels is None else list(pose_levels)
     for it in range(iterations):
-        shape, xor, n = fit_ffd(model, shape, KP, E, level=level, method=method, max_evals=max_evals)
+        shape, _, n = fit_ffd(model, shape, KP, E, level=level, method=method, max_evals=max_evals)
         total += n
         if refit_scales:
             from .skeleton_scale import fit_bone_scales

@@ -29,7 +29,7 @@ with
   midway between the last person and the first background pixel), ``rim(j)`` the
   cameras that see the seed at a grazing angle near the outline (:func:`rim_cameras`),
   and ``sd*_ij`` the seed's signed distance to the outline of the surface's *own*
-  silhouette in that camera (``model_fields``; 0 without). Where a camera grazes the
+  silhouette in that camera (``model_fields``; without them the term is off). Where a camera grazes the
   surface, the outline is the image of the surface itself and a displacement along the
   normal moves the point across it almost one for one, so the outline measures the
   seed's error directly, to a fraction of a pixel; with 8 cameras most vertices have a
@@ -260,7 +260,7 @@ def rim_cameras(
     *,
     model_sdfs: Sequence[Any] | None = None,
     rim_cos: float = 0.5,
-    rim_max_px: float = 3.0,
+    rim_max_px: float = 5.0,
 ) -> RimCameras:
     """The cameras in which surface points lie on the silhouette's rim (term E_R).
 
@@ -292,7 +292,7 @@ def rim_cameras(
         (target 0).
     rim_cos : float, default 0.5
         In [0, 1].
-    rim_max_px : float, default 3.0
+    rim_max_px : float, default 5.0
         [px], > 0.
 
     Returns
@@ -390,7 +390,7 @@ class SeedEnergy:
         between the seed's normal and the direction to the camera is below this, the
         camera sees the undisplaced seed (``occlusion``) and its projection lies
         within ``rim_max_px`` of the silhouette outline.
-    rim_max_px : float, default 3.0
+    rim_max_px : float, default 5.0
         [px]; see ``rim_cos``. A seed far from the outline in a grazing view is
         hidden behind another part of the silhouette there, whose outline says
         nothing about the seed.
@@ -398,7 +398,9 @@ class SeedEnergy:
         ``(inner, outer)`` fields of the silhouettes of ``(V, F)`` itself in each camera
         (:func:`toolkit.render.render_silhouette`, :func:`toolkit.silhouette.distance_fields`):
         E_R then asks a rim seed to keep the offset from the image's outline that the
-        surface has from its own outline (see :func:`rim_cameras`). None: offset 0.
+        surface has from its own outline (see :func:`rim_cameras`). None: no seed has
+        a rim camera and E_R is 0 (without the surface's own outline a point near the
+        rim cannot tell how far inside the image's outline it should lie).
     """
 
     def __init__(
@@ -418,7 +420,7 @@ class SeedEnergy:
         stencil_radius_m: float = 0.0,
         stencil_points: int = 6,
         rim_cos: float = 0.5,
-        rim_max_px: float = 3.0,
+        rim_max_px: float = 5.0,
         model_fields: Sequence[DistanceFields] | None = None,
     ) -> None:
         V, F = check_mesh(V, F)
@@ -489,8 +491,8 @@ class SeedEnergy:
             raise ValueError(f"model_fields must hold one (inner, outer) pair per camera ({len(cams)}), got {len(list(model_fields))}")
         msdf = None if model_fields is None else [signed_distance(f) for f in model_fields]
         rc = rim_cameras(V[seeds], self.N[seeds], cams, self._sdf, self._occ, model_sdfs=msdf, rim_cos=rim_cos, rim_max_px=rim_max_px)
-        self._rim = rc.rim
-        self._rim_target = np.where(rc.rim, rc.target_px, 0.0)
+        self._rim = rc.rim if msdf is not None else np.zeros_like(rc.rim)
+        self._rim_target = np.where(self._rim, rc.target_px, 0.0)
         self._centres = np.array([c.centre for c in cams])
         # triangle fan of every seed: rows of the incidence matrix, in CSR order
         inc = sp.csr_matrix((np.ones(F.size), (F.ravel(), np.repeat(np.arange(len(F)), 3))), shape=(n, len(F)))
@@ -632,7 +634,7 @@ def seed_displacements(
     min_view_cos: float = 0.3,
     stencil_radius_m: float = 0.0,
     rim_cos: float = 0.5,
-    rim_max_px: float = 3.0,
+    rim_max_px: float = 5.0,
     model_fields: Sequence[DistanceFields] | None = None,
     n_scan: int = 31,
     polish: bool = True,

@@ -164,7 +164,7 @@ def refine_surface(
     min_cameras: int = 2,
     stencil_radius_m: float = 0.008,
     rim_cos: float = 0.5,
-    rim_max_px: float = 3.0,
+    rim_max_px: float = 5.0,
     t_rim_px: float = 0.3,
     n_scan: int = 31,
     polish: bool = True,

@@ -8,7 +8,11 @@ import pytest
 
 from calib.boards import read_board
 from calib.detect import detect_board
-from studiocap.simulate.boards import board_poses, default_board, write_calibration_footage
+from studiocap.simulate.boards import (
+    board_poses,
+    default_board,
+    write_calibration_footage,
+)
 from studiocap.simulate.rig import studio_rig
 
 
@@ -71,7 +75,7 @@ def test_colour_response_and_inversion(tmp_path):
     A = np.array([[[0.5, 0, 0, 10.0], [0, 1, 0, 0], [0, 0, 1, 0]]])
     a = write_calibration_footage(tmp_path / "a", rig, n_frames=1, noise_sigma=0, blur_sigma=0, rng=0)
     b = write_calibration_footage(tmp_path / "b", rig, n_frames=1, color_responses=A, noise_sigma=0, blur_sigma=0, rng=0)
-    c = write_calibration_footage(tmp_path / "c", rig, n_frames=1, noise_sigma=0, blur_sigma=0, inverted=True, rng=0)
+    write_calibration_footage(tmp_path / "c", rig, n_frames=1, noise_sigma=0, blur_sigma=0, inverted=True, rng=0)
     ia = cv2.imread(str(tmp_path / "a/c0/000000.png"))[:, :, ::-1].astype(float)
     ib = cv2.imread(str(tmp_path / "b/c0/000000.png"))[:, :, ::-1].astype(float)
     ic = cv2.imread(str(tmp_path / "c/c0/000000.png"))[:, :, ::-1].astype(float)

@@ -1,6 +1,5 @@
 """A small synthetic studio for the fitting tests: 8 cameras at 128 x 128, a coarse body."""
 
-import numpy as np
 import pytest
 
 from studiocap.simulate.rig import studio_rig

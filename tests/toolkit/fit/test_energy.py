@@ -87,7 +87,7 @@ def test_smooth_weights_hand_worked():
 def test_smooth_energy_grows_with_the_offset_and_is_zero_at_the_fit(camera):
     V, F = square(0.25)
     E = SilhouetteEnergy([rasterize_silhouette(V, F, camera)], [camera], levels=1)
-    vals = [E.smooth(V + [k / 16, 0, 0], F) for k in range(0, 8)]
+    vals = [E.smooth(V + [k / 16, 0, 0], F) for k in range(8)]
     assert vals[0] == 0.0
     assert all(b > a for a, b in zip(vals, vals[1:]))
     # The plain XOR saturates once the squares no longer overlap (k >= 8 px); the smoothed one does not.

@@ -3,7 +3,12 @@
 import numpy as np
 import pytest
 
-from toolkit.fit.optimize import METHODS, central_gradient, minimize, minimize_with_restarts
+from toolkit.fit.optimize import (
+    METHODS,
+    central_gradient,
+    minimize,
+    minimize_with_restarts,
+)
 
 TARGET = np.array([0.3, -0.2, 0.1])
 

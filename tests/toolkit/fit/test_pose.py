@@ -144,3 +144,49 @@ def test_bad_input(scene):
         fit_pose(scene.model, scene.shape, scene.pose(), E, sweeps=0)
     with pytest.raises(ValueError, match="method must be one of"):
         fit_pose_block(scene.model, scene.shape, scene.pose(), E, ("elbow_l",), method="powell")
+
+
+def test_hold_world_keeps_the_hips_orientation_while_the_root_turns(scene):
+    from toolkit.body.skeleton import JOINT_NAMES, joint_rotations
+    from toolkit.fit.pose import _HeldChildren
+
+    p = scene.pose()
+    p[param_indices(["hip_l"])] = [0.3, 0.1, -0.2]
+    p[param_indices(["hip_r"])] = [-0.2, -0.1, 0.1]
+    held = _HeldChildren(p, ("hip_l", "hip_r"))
+    q = p.copy()
+    q[3:6] += [0.05, -0.04, 0.3]
+    q = held.apply(q)
+    R0, R1 = joint_rotations(p), joint_rotations(q)
+    for j in ("hip_l", "hip_r"):
+        k = JOINT_NAMES.index(j)
+        np.testing.assert_allclose(R1[0] @ R1[k], R0[0] @ R0[k], atol=1e-9)
+    # ... so each thigh keeps its direction in the world, while a plain root turn swings it.
+    J0, J1 = scene.joints(p), scene.joints(q)
+    q2 = p.copy()
+    q2[3:6] += [0.05, -0.04, 0.3]
+    J2 = scene.joints(q2)
+    for side in ("l", "r"):
+        h, k = JOINT_NAMES.index(f"hip_{side}"), JOINT_NAMES.index(f"knee_{side}")
+        np.testing.assert_allclose(J1[k] - J1[h], J0[k] - J0[h], atol=1e-9)
+        assert np.linalg.norm((J2[k] - J2[h]) - (J0[k] - J0[h])) > 0.02
+    with pytest.raises(ValueError, match="not a child joint of the root"):
+        _HeldChildren(p, ("knee_l",))
+
+
+def test_block_with_hold_world_and_torso_only(scene):
+    from toolkit.body.skeleton import SEGMENT_NAMES as S
+
+    true = scene.pose()
+    E = scene.energy(true)
+    start = true.copy()
+    start[5] += 0.1
+    r = fit_pose_block(scene.model, scene.shape, start, E, ("root",), level=0, hold_world=("hip_l", "hip_r"))
+    assert r.xor_px < E.xor(scene.model.evaluate(scene.shape, start).V, scene.model.faces).total
+    torso = [S.index(s) for s in ("pelvis", "abdomen", "thorax", "head")]
+    r2 = fit_pose_block(scene.model, scene.shape, start, E, ("root",), level=0, only_segments=torso)
+    assert abs(r2.pose[5] - true[5]) < 0.08
+    with pytest.raises(ValueError, match="hold_world needs the root block"):
+        fit_pose_block(scene.model, scene.shape, start, E, ("spine",), hold_world=("hip_l",))
+    r3 = fit_pose(scene.model, scene.shape, start, E, levels=[0], sweeps=1, pelvis_twist=True)
+    assert r3.xor_px < r.xor_px + 50

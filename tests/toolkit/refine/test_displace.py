@@ -264,12 +264,12 @@ def test_rim_cameras_by_hand():
     np.testing.assert_allclose(rc.distance_px[1], [0.5, 0.5, 0.5])
     np.testing.assert_array_equal(rc.target_px, 0.0)
     # the target is the surface's own signed distance; a point far from that outline
-    # (here 2.5 px) is not on the rim in that view
+    # (here 6 px, beyond rim_max_px) is not on the rim in that view
     model = [np.zeros((41, 41)), np.full((41, 41), 0.3)]
     rc2 = rim_cameras(P, normals, cams, sdfs, occ, model_sdfs=model)
     np.testing.assert_allclose(rc2.target_px[1], 0.3)
     np.testing.assert_array_equal(rc2.rim, rc.rim)
-    far = rim_cameras(P, normals, cams, sdfs, occ, model_sdfs=[np.zeros((41, 41)), np.full((41, 41), -2.5)])
+    far = rim_cameras(P, normals, cams, sdfs, occ, model_sdfs=[np.zeros((41, 41)), np.full((41, 41), -6.0)])
     assert not far.rim[1].any()
     assert not rim_cameras(P, normals, cams, sdfs, occ, rim_max_px=0.4).rim[1].any()  # 0.5 px off
     assert not rim_cameras(P, normals, cams, sdfs, occ, rim_cos=0.0).rim.any()
@@ -303,7 +303,8 @@ def test_rim_term_by_hand():
     V, F, cams, fields, imgs = side_fan()
     occ = np.ones((2, len(V)), bool)
     w = DisplacementWeights(color=0.0, silhouette=0.0, distortion=0.0, visibility=0.0, rim=2.0)
-    E = SeedEnergy(V, F, [0], imgs, cams, fields, occlusion=occ, weights=w, max_displacement_m=0.02)
+    zero = [DistanceFields(np.zeros((41, 41)), np.zeros((41, 41)))] * 2  # the seed on its own outline
+    E = SeedEnergy(V, F, [0], imgs, cams, fields, occlusion=occ, weights=w, max_displacement_m=0.02, model_fields=zero)
     np.testing.assert_array_equal(E.rim_cameras, [[False], [True]])
     t = E.evaluate([0.0, 0.01, -0.005], which=[0, 0, 0])
     # E_R = (100 r + 0.5)^2 from the side camera alone; the top camera is no rim view
@@ -315,12 +316,17 @@ def test_rim_term_by_hand():
                     model_fields=model).evaluate([0.0, -0.002], which=[0, 0])
     np.testing.assert_allclose(t2.rim, [0.04, 0.0], atol=1e-9)
     # the search finds the outline: r = -5 mm
-    res = seed_displacements(V, F, [0], imgs, cams, fields, occlusion=occ, weights=w, max_displacement_m=0.02, n_scan=41)
+    res = seed_displacements(V, F, [0], imgs, cams, fields, occlusion=occ, weights=w, max_displacement_m=0.02, n_scan=41,
+                             model_fields=zero)
     np.testing.assert_allclose(res.r, [-0.005], atol=2e-4)
     np.testing.assert_array_equal(res.n_rim_cameras, [1])
+    # without the surface's own outline there is no rim term
+    E_none = SeedEnergy(V, F, [0], imgs, cams, fields, occlusion=occ, weights=w)
+    assert not E_none.rim_cameras.any()
+    np.testing.assert_array_equal(E_none.evaluate([0.01]).rim, 0.0)
     # w_R = 0 (the paper's Eq. 3) ignores the outline
     w0 = w._replace(rim=0.0)
-    np.testing.assert_allclose(SeedEnergy(V, F, [0], imgs, cams, fields, occlusion=occ, weights=w0).evaluate([0.01]).total, 0.0)
+    np.testing.assert_allclose(SeedEnergy(V, F, [0], imgs, cams, fields, occlusion=occ, weights=w0, model_fields=zero).evaluate([0.01]).total, 0.0)
     with pytest.raises(ValueError, match=r"model_fields must hold one \(inner, outer\) pair per camera \(2\)"):
         SeedEnergy(V, F, [0], imgs, cams, fields, occlusion=occ, model_fields=model[:1])
     with pytest.raises(ValueError, match="weights.rim must be >= 0"):
