@@ -28,7 +28,8 @@ __all__ = ["DemoConfig", "run_demo"]
 class DemoConfig:
     """Sizes of the demo; :meth:`default` (<= 10 min on 2 cores) and :meth:`quick` (<= 2 min)."""
 
-    frames: int = 20
+    frames: int = 24
+    init_frames: int = 8
     size: tuple[int, int] = (384, 384)
     cameras: int = 8
     calibration_frames: int = 40
@@ -42,7 +43,7 @@ class DemoConfig:
 
     @classmethod
     def quick(cls) -> "DemoConfig":
-        return cls(frames=10, size=(320, 320), calibration_frames=40, resolution=16)
+        return cls(frames=12, init_frames=4, size=(320, 320), calibration_frames=40, resolution=16)
 
 
 def _say(msg: str) -> None:
@@ -82,16 +83,18 @@ def run_demo(
     session = simulate_session(
         out / "session", n_frames=cfg.frames, size=cfg.size, seed=cfg.seed, n_cameras=cfg.cameras,
         motion=cfg.motion, resolution=cfg.resolution, calibration_frames=cfg.calibration_frames,
+        init_frames=cfg.init_frames,
         overwrite=True, progress=say,
     )
     timings["simulate"] = time.perf_counter() - t
 
-    # 2. calibration from the board footage -------------------------------------
+    # 2. calibration from the board footage; the world frame from the board laid on
+    #    the floor at the origin in frame 0 (see studiocap.simulate.boards.board_poses)
     t = time.perf_counter()
     say("demo [2/5] calibrating the rig from the board footage")
     board = read_board(session.calibration / "board.toml")
     calibration = calibrate_images(session.calibration, board, colour=True, progress=say,
-                                   world=_world_definition(session.calibration))
+                                   world=("board", 0))
     rig = calibration.rig
     write_rig(rig, out / "rig.toml")
     timings["calibrate"] = time.perf_counter() - t
@@ -119,17 +122,6 @@ def run_demo(
                                result=result, timings_s=timings)
     say(f"demo: done in {timings['total']:.0f} s; report: {report}")
     return report
-
-
-def _world_definition(calibration_dir: Path) -> str | tuple[str, int]:
-    """The world frame of the calibration: the board placed on the floor at the origin
-    if the footage says which frame shows it, else the floor plane of the board poses."""
-    meta = calibration_dir / "world.json"
-    if meta.is_file():
-        frame = json.loads(meta.read_text()).get("origin_board_frame")
-        if frame is not None:
-            return ("board", int(frame))
-    return "floor"
 
 
 def _footage_folder(take: Path, dst: Path) -> Path:

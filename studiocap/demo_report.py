@@ -16,7 +16,25 @@ import numpy as np
 
 from .report import PAPER_TIMINGS_S, Report, plot_rig
 
-__all__ = ["write_demo_report", "mask_accuracy"]
+__all__ = ["write_demo_report", "mask_accuracy", "portrait_cameras"]
+
+
+def portrait_cameras(V: np.ndarray, *, n_views: int = 2, size: tuple[int, int] = (240, 360),
+                     distance_m: float = 4.0) -> list:
+    """Cameras framing a body (vertices ``V`` [m]) from ``n_views`` directions around it,
+    for pictures of the surface (error maps, detail)."""
+    from toolkit.camera import look_at
+
+    lo, hi = V.min(0), V.max(0)
+    c = (lo + hi) / 2
+    extent = float(max(hi[2] - lo[2], np.linalg.norm(hi[:2] - lo[:2]), 0.1))
+    f = 0.92 * size[1] * distance_m / extent
+    cams = []
+    for k in range(n_views):
+        a = np.pi / 2 + 2 * np.pi * k / n_views  # first view from +Y, the facing at zero rotation
+        eye = c + distance_m * np.array([np.cos(a), np.sin(a), 0.15])
+        cams.append(look_at(f"view{k}", eye, c, size=size, focal_px=f))
+    return cams
 
 
 def mask_accuracy(take_dir: Path, truth_dir: Path) -> dict[str, float]:
@@ -99,14 +117,17 @@ def write_demo_report(
     rows = [(k, v) for k, v in timings_s.items()]
     rep.table(rows, header=("demo stage", "seconds"))
     n_frames = max(1, len(result.frames))
-    per = recon_report.get("per_stage_paper", {})
-    paper_rows = []
-    for name, paper in PAPER_TIMINGS_S.items():
-        ours = per.get(name)
-        paper_rows.append((name, "" if ours is None else ours, paper))
-    rep.table(paper_rows, header=("step", "studiocap [s] (this machine)", "paper [s] (2005)"))
+    iterations = max(1, int(recon_report.get("config", {}).get("skeleton_iterations", 3)))
+    ours = {
+        "skeleton adaptation, per iteration": stage.get("skeleton_adaptation", float("nan")) / iterations,
+        "spatio-temporal FFD, K = 5": stage.get("stc", float("nan")),
+        "dynamic refinement, per frame": stage.get("refine", float("nan")) / n_frames,
+    }
+    rep.table([(k, ours[k], v) for k, v in PAPER_TIMINGS_S.items()],
+              header=("step", "studiocap [s] (this machine)", "paper [s] (2005, Pentium 4 + GeForce 6800)"))
     rep.mapping({k: v for k, v in stage.items()}, header=("reconstruction stage", "seconds"))
-    rep.paragraph(f"{n_frames} frames reconstructed.")
+    rep.paragraph(f"{n_frames} frames reconstructed; pose estimation "
+                  f"{(stage.get('pose_tracking', 0) + stage.get('pose_final', 0)) / n_frames:.2f} s per frame.")
 
     # -- rig and calibration -----------------------------------------------------
     rep.heading("Calibration")
@@ -172,7 +193,7 @@ def write_demo_report(
         f = ev.frames[len(ev.frames) // 2]
         Vt, Ft = read_mesh(truth / "meshes" / f"{f:06d}.ply")
         Vn = read_mesh(truth / "meshes_nodetail" / f"{f:06d}.ply").V
-        cams = [true_rig[0], true_rig[len(true_rig) // 2]]
+        cams = portrait_cameras(Vt, n_views=2, size=(240, 360))
         pics = []
         for sub in ("meshes_stc", "meshes"):
             p = recon / sub / f"{f:06d}.ply"

@@ -111,9 +111,16 @@ def board_poses(
     floor_fraction: float = 0.15,
     close_fraction: float = 0.35,
     volume_m: tuple[float, float, float] = (4.0, 4.0, 3.0),
+    origin_board: bool = False,
     rng: np.random.Generator | int | None = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Board poses moved through the studio at varied tilts, some lying on the floor.
+
+    With ``origin_board`` (and ``floor_fraction`` > 0) frame 0 is the board laid on the
+    floor at the world origin, as a studio marks its world frame: origin corner at
+    (0, 0, 0), board x along world +X, printed side up. Calibrating with
+    ``world=("board", 0)`` (``studiocap calibrate --floor-frame 0``) then recovers the
+    simulation's world frame.
 
     Three kinds of frames, interleaved:
 
@@ -152,6 +159,10 @@ def board_poses(
     poses = np.empty((n, 4, 4))
     vx, vy, vz = volume_m
     for f in range(n):
+        if f == 0 and kind[f] == 2 and origin_board:
+            # board -> world: x -> +X, y -> -Y, z -> -Z (printed side, board -z, faces up)
+            poses[f] = np.diag([1.0, -1.0, -1.0, 1.0])
+            continue
         if kind[f] == 2:
             centre = np.array([gen.uniform(-1.5, 1.5), gen.uniform(-1.5, 1.5), 0.0])
             poses[f] = _frame_from_facing(centre, np.array([0.0, 0.0, 1.0]), gen.uniform(-np.pi, np.pi), board)
@@ -362,6 +373,7 @@ def write_calibration_footage(
     floor_fraction: float = 0.15,
     close_fraction: float = 0.35,
     inverted: bool = False,
+    origin_board: bool = False,
     workers: int | None = None,
     rng: np.random.Generator | int | None = 0,
 ) -> CalibrationFootage:
@@ -389,6 +401,10 @@ def write_calibration_footage(
     inverted : bool
         Print the board with inverted colours (the whole image is inverted, as a
         negative print seen by the camera would be).
+    origin_board : bool
+        Frame 0 is the board laid on the floor at the world origin (see
+        :func:`board_poses`), so ``studiocap calibrate --floor-frame 0`` recovers the
+        simulation's world frame.
     workers : int or None
         Threads, one camera each at a time (default: ``min(2, os.cpu_count())``).
     rng : Generator, int or None
@@ -411,7 +427,8 @@ def write_calibration_footage(
     noise = check_nonnegative(noise_sigma, name="noise_sigma")
     blur = check_nonnegative(blur_sigma, name="blur_sigma")
     gen = check_rng(rng)
-    poses, on_floor = board_poses(rig, board, n, floor_fraction=floor_fraction, close_fraction=close_fraction, rng=gen)
+    poses, on_floor = board_poses(rig, board, n, floor_fraction=floor_fraction, close_fraction=close_fraction,
+                                  origin_board=origin_board, rng=gen)
     seeds = gen.integers(0, 2**63 - 1, size=len(rig))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -229,7 +229,8 @@ def simulate_session(
     if n_calib:
         t4 = time.perf_counter()
         say(f"simulate: calibration footage, {n_calib} board poses -> {calib_dir}")
-        write_calibration_footage(calib_dir, rig, n_frames=n_calib, board=board, color_responses=A, rng=g_calib)
+        write_calibration_footage(calib_dir, rig, n_frames=n_calib, board=board, color_responses=A, origin_board=True,
+                                  rng=g_calib)
         timings["calibration"] = time.perf_counter() - t4
     say(f"simulate: done in {time.perf_counter() - t0:.1f} s")
     return SessionSummary(out=out, take=take_dir, calibration=calib_dir, truth=truth_dir, frames=n,

@@ -166,9 +166,9 @@ def refine_surface(
     rim_cos: float = 0.5,
     rim_max_px: float = 5.0,
     t_rim_px: float = 0.3,
-    n_scan: int = 31,
+    n_scan: int = 15,
     polish: bool = True,
-    max_polish_evaluations: int = 10,
+    max_polish_evaluations: int = 6,
     min_relative_gain: float = 0.2,
     min_gain: float = 0.0,
     accept_rim: bool = True,
@@ -227,7 +227,11 @@ def refine_surface(
         outline in one of its rim cameras is refined as well as the colour-inconsistent
         ones (E_I > t_lod). ``inf`` classifies by colour alone (the paper's Sect. 7.1).
     n_scan, polish, max_polish_evaluations
-        The seed search (:func:`toolkit.refine.displace.seed_displacements`).
+        The seed search (:func:`toolkit.refine.displace.seed_displacements`): by
+        default coarse to fine, a scan in steps of about 2 mm over the range, then
+        nlopt's L-BFGS within one step of the scan's best. A finer scan (31) or a longer
+        polish (30) changed the figures of ``bench/bench_refine.py`` by under 0.01 mm
+        and cost twice the time.
     min_relative_gain : float, default 0.2
         A seed keeps its displacement only if it lowers the seed's energy (Eq. 3) by at
         least this fraction; otherwise it is constrained to stay (r = 0). Where no

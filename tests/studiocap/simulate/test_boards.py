@@ -120,3 +120,15 @@ def test_inverted_print_is_detected_without_a_flag(tmp_path):
         if d is not None:
             found.append(d.inverted)
     assert found and all(found)
+
+
+def test_origin_board_lies_on_the_floor_at_the_world_origin():
+    from studiocap.simulate.boards import board_poses, default_board
+    from studiocap.simulate.rig import studio_rig
+
+    rig = studio_rig(size=(200, 200))
+    poses, on_floor = board_poses(rig, default_board(), 10, origin_board=True, rng=0)
+    assert on_floor[0]
+    np.testing.assert_allclose(poses[0], np.diag([1.0, -1.0, -1.0, 1.0]))
+    other, _ = board_poses(rig, default_board(), 10, origin_board=False, rng=0)
+    assert not np.allclose(other[0], poses[0])
