@@ -67,12 +67,16 @@ def main(argv: list[str] | None = None) -> int:
     ev = evaluate_output(out, session / "truth")
 
     print(f"\nmachine: {os.cpu_count()} cores (load average {os.getloadavg()[0]:.1f}); take {session / 'take'}, {n} frames")
-    print(f"{'figure':44s} {'studiocap':>12s} {'target':>10s} {'paper 2005':>12s}")
-    row = lambda name, v, target, paper: print(f"{name:44s} {v:>12s} {target:>10s} {paper:>12s}")
-    row("skeleton adaptation per iteration [s]", f"{tim['skeleton_adaptation'] / cfg.skeleton_iterations:.1f}", "<= 20", "~60")
-    row(f"spatio-temporal FFD, K = {cfg.k}, {cfg.stc_iterations} it. [s]", f"{tim['stc']:.1f}", "<= 90", "~900")
-    row("pose estimation per frame (final fit) [s]", f"{tim['pose_final'] / n:.2f}", "<= 2", "-")
-    row("  first tracking pass per frame [s]", f"{tim['pose_tracking'] / n:.2f}", "", "")
+    cpu = rep.get("timings_cpu_s", {})
+    print("times: wall-clock [s], and in brackets this process's CPU time [s] (what the same run takes on an")
+    print("otherwise idle core; the fit is single-threaded)")
+    print(f"{'figure':44s} {'studiocap':>16s} {'target':>10s} {'paper 2005':>12s}")
+    row = lambda name, v, target, paper: print(f"{name:44s} {v:>16s} {target:>10s} {paper:>12s}")
+    both = lambda key, div: f"{tim[key] / div:.2f} ({cpu.get(key, float('nan')) / div:.2f})"
+    row("skeleton adaptation per iteration [s]", both("skeleton_adaptation", cfg.skeleton_iterations), "<= 20", "~60")
+    row(f"spatio-temporal FFD, K = {cfg.k}, {cfg.stc_iterations} it. [s]", both("stc", 1), "<= 90", "~900")
+    row("pose estimation per frame (final fit) [s]", both("pose_final", n), "<= 2", "-")
+    row("  first tracking pass per frame [s]", both("pose_tracking", n), "", "")
     ious = {c: float(np.mean([f["silhouette_iou"][c] for f in rep["frames"] if c in f["silhouette_iou"]]))
             for c in rep["frames"][0]["silhouette_iou"]}
     row("silhouette IoU per camera, min over cameras", f"{min(ious.values()):.4f}", ">= 0.97", "-")

@@ -15,9 +15,12 @@ pipeline does), or the exact ``truth/masks`` with ``--true-masks``.
 
 Prints seconds per frame (and per stage), the surface errors before and after, the
 change against the goals of issue 8 (detail -30 %, elsewhere at most +5 %) and the
-silhouette IoU against the exact masks before and after. Run::
+silhouette IoU against the exact masks before and after (mean, and the (frame, camera)
+pairs where it fell). Options of :func:`toolkit.refine.refine_surface` are set with
+``--option NAME=VALUE`` and the weights of Eq. 3 with ``--weight NAME=VALUE``. Run::
 
-    .venv/bin/python bench/bench_refine.py --session /tmp/devF/sim512 --stc /tmp/devF/out512c --frames 8:12
+    .venv/bin/python bench/bench_refine.py --session /tmp/devF/sim512 --stc /tmp/devF/out512c --frames 0:24
+    .venv/bin/python bench/bench_refine.py --session DIR --stc OUT --option t_rim_px=inf --weight rim=0
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ import numpy as np
 from studiocap.evaluate import evaluate_output
 from toolkit.camera import read_rig
 from toolkit.mesh import read_mesh, read_vertex_labels, write_mesh
-from toolkit.refine import refine_sequence
+from toolkit.refine import DisplacementWeights, refine_sequence
 from toolkit.render import render_silhouette
 from toolkit.silhouette import silhouette_iou
 
@@ -77,6 +80,8 @@ def main() -> None:
     ap.add_argument("--sigma-frames", type=float, default=1.0)
     ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                     help="another keyword option of refine_surface, e.g. stencil_radius_m=0.004")
+    ap.add_argument("--weight", action="append", default=[], metavar="NAME=VALUE",
+                    help="a field of toolkit.refine.DisplacementWeights, e.g. rim=1000")
     ap.add_argument("--keep", type=Path, help="write the output folder here instead of a temporary one")
     args = ap.parse_args()
     a, b = (int(x) for x in args.frames.split(":"))
@@ -124,6 +129,9 @@ def main() -> None:
     for o in args.option:
         k, _, v = o.partition("=")
         opts[k] = _number(v)
+    if args.weight:
+        w = {k: float(v) for k, _, v in (o.partition("=") for o in args.weight)}
+        opts["weights"] = DisplacementWeights(**w)
     t0 = time.perf_counter()
     res = refine_sequence(np.stack(stc), F, images, cams, masks, sigma_frames=args.sigma_frames,
                           vertex_segment=seg, rng=0, **opts)
@@ -158,9 +166,12 @@ def main() -> None:
         for c, m in zip(cams, exact[t]):
             iou0.append(silhouette_iou(render_silhouette(stc[t], F, c), m))
             iou1.append(silhouette_iou(render_silhouette(res.V[t], F, c), m))
-    print(f"silhouette IoU against the exact masks (mean over cameras and frames): {np.mean(iou0):.4f} -> {np.mean(iou1):.4f}")
+    print(f"silhouette IoU against the exact masks (mean over cameras and frames): {np.mean(iou0):.4f} -> {np.mean(iou1):.4f}; "
+          f"lower after refinement in {int(np.sum(np.array(iou1) < np.array(iou0)))} of {len(iou0)} (frame, camera) pairs, "
+          f"worst change {min(np.array(iou1) - np.array(iou0)):+.4f}")
     summary = {"seconds_per_frame_median": float(np.median(per_frame)), "stc": s0, "refined": s1,
-               "iou_stc": float(np.mean(iou0)), "iou_refined": float(np.mean(iou1)), "options": opts}
+               "iou_stc": float(np.mean(iou0)), "iou_refined": float(np.mean(iou1)),
+               "options": {k: (v._asdict() if hasattr(v, "_asdict") else v) for k, v in opts.items()}}
     print("json " + json.dumps(summary))
     tmp.cleanup()
 

@@ -2,7 +2,8 @@
 
 Per frame and camera (issue 7): the image, dimmed, with
 
-- pixels where model and image silhouettes agree tinted green,
+- pixels where model and image silhouettes agree tinted yellow (visible on a green
+  studio backdrop too),
 - XOR pixels where the model covers background (model only) in red,
 - XOR pixels of the person the model misses (image only) in blue,
 
@@ -23,7 +24,7 @@ __all__ = ["AGREE_RGB", "IMAGE_ONLY_RGB", "MODEL_ONLY_RGB", "silhouette_overlay"
 
 MODEL_ONLY_RGB = (255, 40, 40)
 IMAGE_ONLY_RGB = (40, 90, 255)
-AGREE_RGB = (60, 220, 60)
+AGREE_RGB = (255, 210, 60)
 
 
 def silhouette_overlay(image: Any, model_mask: Any, image_mask: Any, *, alpha: float = 0.45) -> np.ndarray:

@@ -8,8 +8,9 @@
    (:func:`toolkit.fit.skeleton_scale.initial_pose`);
 3. skeleton adaptation on the init frames (Sect. 6.1);
 4. pose tracking over the frames, each from a constant-velocity prediction;
-5. spatio-temporal FFD on K automatically chosen key frames, alternating with their
-   re-posing (Sect. 6.2), then every frame re-posed with the final shape;
+5. spatio-temporal FFD on K automatically chosen key frames, alternating with a
+   bone-scale refit and their re-posing (Sect. 6.2), then every frame re-posed with
+   the final shape;
 6. dynamic refinement (Sect. 7, :func:`toolkit.refine.refine.refine_sequence`) unless
    ``refine=False``; then ``meshes/`` holds the silhouette-fit (STC) meshes unchanged;
 7. the output folder: ``body.json``, ``poses.json``, ``meshes_stc/``, ``meshes/``,
@@ -60,7 +61,10 @@ class FitConfig:
     Attributes
     ----------
     resolution : int
-        Body model resolution (:class:`toolkit.body.model.BodyModel`).
+        Body model resolution (:class:`toolkit.body.model.BodyModel`). 32 (3688
+        vertices): at 24 the template's faceting alone cost about 1 % of silhouette IoU
+        on the simulated studio at 512 px; finer resolutions cost time in every
+        rasterization.
     fit_px : int
         The finest pyramid level used for fitting is the first whose images are at
         most this wide [px] (level 0 for 512 x 512 cameras, level 1 for 1004 x 1004).
@@ -80,7 +84,7 @@ class FitConfig:
     k : int
         Key frames of the spatio-temporal FFD (the paper's 5).
     stc_iterations : int
-        Rounds of (FFD fit, re-posing).
+        Rounds of (FFD fit, bone-scale refit on the key frames, re-posing).
     method : str
         Optimizer for every stage ('bobyqa', 'sbplx', 'neldermead' or 'lbfgs').
     pose_evals : int
@@ -254,6 +258,7 @@ def reconstruct_take(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
+    cpu: dict[str, float] = {}  # CPU time of this process: comparable on a loaded machine
     n_levels, fine = _levels_for(tk, cfg)
     levels = list(range(n_levels - 1, fine - 1, -1))
     cam_by_name = {c.name: c for c in tk.rig}
@@ -270,25 +275,27 @@ def reconstruct_take(
                    f"fitting levels {levels}")
 
     # 1-2. initialization and skeleton adaptation on the init frames.
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     init = [i for i in tk.init_frames if 0 <= i < tk.frames] or [a]
     pick = sorted({init[int(round(j))] for j in np.linspace(0, len(init) - 1, max(1, min(cfg.init_frames, len(init))))})
     E_init = [energy(i) for i in pick]
     ip = initial_pose(model, E_init[0], level=levels[0], method=cfg.method)
     timings["init"] = time.perf_counter() - t0
+    cpu["init"] = time.process_time() - c0
     _say(progress, f"init: actor at {np.round(ip.placement.position[:2], 3).tolist()} m, height {ip.placement.height_m:.2f} m, "
                    f"facing EF {ip.yaw_xor_px.tolist()} px -> yaw {math.degrees(ip.pose[5]):.0f} deg")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     sk = adapt_skeleton(model, ip.shape, [ip.pose] * len(pick), E_init, iterations=cfg.skeleton_iterations,
                         levels=levels[: cfg.skeleton_iterations] if len(levels) >= 2 else levels, method=cfg.method,
                         rng=rng, progress=lambda it, x: _say(progress, f"skeleton adaptation iteration {it + 1}: EF {x:.0f} px"))
     timings["skeleton_adaptation"] = time.perf_counter() - t0
+    cpu["skeleton_adaptation"] = time.process_time() - c0
     shape = sk.shape
     start_pose = sk.poses[0]
     i0 = pick[0]
 
     # 3. tracking: forward from the first init frame to b - 1, backward to a.
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     track_levels = levels[:-1] if cfg.track_coarse_only and len(levels) > 1 else levels
     fwd = list(range(i0, b))
     bwd = list(range(i0 - 1, a - 1, -1))
@@ -309,10 +316,11 @@ def reconstruct_take(
     tracked(fwd, start_pose)
     tracked(bwd, poses.get(i0, start_pose))
     timings["pose_tracking"] = time.perf_counter() - t0
+    cpu["pose_tracking"] = time.process_time() - c0
 
     # 4. spatio-temporal FFD on K key frames of the written range (init frames included
     # if tracked), alternating with re-posing; then every frame re-posed.
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     cand = sorted(poses)
     P = np.array([poses[f] for f in cand])
     stc = spatio_temporal_fit(model, shape, P, lambda j: energy(cand[j]), k=cfg.k, iterations=cfg.stc_iterations,
@@ -321,8 +329,9 @@ def reconstruct_take(
     shape = stc.shape
     key_frames = [cand[int(j)] for j in stc.key_frames]
     timings["stc"] = time.perf_counter() - t0
+    cpu["stc"] = time.process_time() - c0
     _say(progress, f"key frames {key_frames}")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     out_frames = list(range(a, b))
     final: dict[int, np.ndarray] = {}
     final_levels = levels[-2:] if cfg.track_coarse_only else [fine]
@@ -347,9 +356,10 @@ def reconstruct_take(
         final[f] = r.pose
         _say(progress, f"final pose frame {f}: EF {r.xor_px} px")
     timings["pose_final"] = time.perf_counter() - t0
+    cpu["pose_final"] = time.process_time() - c0
 
     # 5-6. meshes, refinement, report.
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     (out / "meshes_stc").mkdir(exist_ok=True)
     (out / "meshes").mkdir(exist_ok=True)
     save_body_json(out / "body.json", model, shape)
@@ -367,22 +377,26 @@ def reconstruct_take(
     }
     _write_json(out / "poses.json", doc)
     timings["write"] = time.perf_counter() - t0
+    cpu["write"] = time.process_time() - c0
     if refine_fn is not None:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         _say(progress, "dynamic refinement (Sect. 7)")
         _run_refinement(refine_fn, tk, model, shape, posed, out, out_frames, seed=cfg.seed)
         timings["refine"] = time.perf_counter() - t0
+        cpu["refine"] = time.process_time() - c0
     else:
         for f in out_frames:
             write_posed_ply(out / "meshes" / f"{f:06d}.ply", posed[f], model)
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     rows, ious = _report_rows(tk, model, posed, out_frames, out if overlays else None)
     timings["report"] = time.perf_counter() - t0
+    cpu["report"] = time.process_time() - c0
     report = {
         "format": REPORT_FORMAT,
         "frames": rows,
         "timings_s": {k: round(v, 3) for k, v in timings.items()},
+        "timings_cpu_s": {k: round(v, 3) for k, v in cpu.items()},
         "refined": refine_fn is not None,
         "meshes_note": None if refine_fn is not None else "run with --no-refine: meshes/ holds the silhouette-fit (STC) meshes",
         "init_frames_used": pick,

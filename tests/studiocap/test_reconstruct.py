@@ -10,7 +10,7 @@ import pytest
 
 from ingest.take import Take, TakeWriter
 from studiocap.cli import main
-from studiocap.overlays import IMAGE_ONLY_RGB, MODEL_ONLY_RGB, silhouette_overlay
+from studiocap.overlays import AGREE_RGB, IMAGE_ONLY_RGB, MODEL_ONLY_RGB, silhouette_overlay
 from studiocap.reconstruct import FitConfig, frame_silhouettes, reconstruct_take
 from studiocap.simulate.rig import studio_rig
 from toolkit.body.model import BodyModel, BodyShape, load_body_json
@@ -90,6 +90,8 @@ def test_output_contents(tiny_output, tiny_take):
     assert report["format"] == "studiocap-report/1"
     assert set(report["timings_s"]) >= {"init", "skeleton_adaptation", "pose_tracking", "stc", "pose_final", "refine"}
     assert report["refined"] is True and report["meshes_note"] is None
+    assert set(report["timings_cpu_s"]) == set(report["timings_s"])
+    assert all(v >= 0 for v in report["timings_cpu_s"].values())
     for row in report["frames"]:
         assert set(row["silhouette_iou"]) == {f"c{i}" for i in range(8)}
         assert all(0.6 < v <= 1.0 for v in row["silhouette_iou"].values())
@@ -174,7 +176,9 @@ def test_overlay_colours_hand_worked():
     assert tuple(pic[0, 1]) == MODEL_ONLY_RGB
     assert tuple(pic[1, 2]) == IMAGE_ONLY_RGB
     assert tuple(pic[1, 0]) == (60, 60, 60)  # background dimmed to 60 %
-    assert pic[0, 0, 1] > pic[0, 0, 0]       # agreement tinted green
+    # Agreement: 55 % of the dimmed image plus 45 % of the tint, rounded.
+    expect = [int(0.55 * 60 + 0.45 * c + 0.5) for c in AGREE_RGB]
+    assert np.abs(pic[0, 0].astype(int) - expect).max() <= 1
     assert silhouette_overlay(None, model, image)[1, 0].tolist() == [0, 0, 0]
     with pytest.raises(ValueError, match="image_mask must have shape"):
         silhouette_overlay(None, model, np.zeros((3, 3), bool))

@@ -1,7 +1,8 @@
 """Dynamic shape refinement of Sect. 7: seed displacements and Laplace interpolation of patches.
 
 - :mod:`toolkit.refine.displace`: per seed vertex, the displacement along the normal
-  minimizing Eq. 3 (colour, silhouette, distortion and visibility terms).
+  minimizing Eq. 3 (colour, silhouette, distortion and visibility terms, and the rim
+  term that measures rim vertices against the silhouette outlines).
 - :mod:`toolkit.refine.refine`: :func:`refine_surface` (one frame: consistency, T_LOD,
   region growing, seeds, Laplace interpolation) and :func:`refine_sequence` (every
   frame, then temporal Gaussian filtering of the displacements).
@@ -9,15 +10,31 @@
   pictures as RGB arrays.
 """
 
-from .displace import DisplacementWeights, EnergyTerms, SeedDisplacements, SeedEnergy, seed_displacements
+from .displace import (
+    DisplacementWeights,
+    EnergyTerms,
+    RimCameras,
+    SeedDisplacements,
+    SeedEnergy,
+    rim_cameras,
+    seed_displacements,
+    signed_distance,
+)
 from .pictures import consistency_pictures, render_vertex_colors, surface_pictures
-from .refine import DEFAULT_T_LOD, RefineResult, SequenceResult, refine_sequence, refine_surface
+from .refine import (
+    DEFAULT_T_LOD,
+    RefineResult,
+    SequenceResult,
+    refine_sequence,
+    refine_surface,
+)
 
 __all__ = [
     "DEFAULT_T_LOD",
     "DisplacementWeights",
     "EnergyTerms",
     "RefineResult",
+    "RimCameras",
     "SeedDisplacements",
     "SeedEnergy",
     "SequenceResult",
@@ -25,6 +42,8 @@ __all__ = [
     "refine_sequence",
     "refine_surface",
     "render_vertex_colors",
+    "rim_cameras",
     "seed_displacements",
+    "signed_distance",
     "surface_pictures",
 ]

@@ -61,10 +61,12 @@ Default weights (:class:`DisplacementWeights`) put every term on the scale of E_
 (intensity level)^2 so that, as the paper prescribes, E_I and E_S dominate: one pixel
 outside a silhouette in one camera costs as much as an RGB deviation of about 4 levels
 per channel; E_D and E_P are small regularizers that only decide between otherwise
-similar displacements. ``w_R = 300`` per px^2 makes a rim seed a third of a pixel off
-cost as much as 6 levels of RGB deviation per channel: on the simulated studio
+similar displacements. ``w_R = 1000`` per px^2 makes a rim seed a third of a pixel off
+cost about as much as 6 levels of RGB deviation per channel: on the simulated studio
 (8 mm per pixel, 8 cameras) it is the term that recovers most of the detail
-(``bench/bench_refine.py``).
+(``bench/bench_refine.py``). With 300 the detail regions came out 0.2 mm better but
+the rest of the surface 0.1 mm worse, and on a start that is already right (the true
+surface without its detail) colour then moved correct rim vertices off the outline.
 
 Speed: the images and distance fields are sampled in small windows around each
 seed's projected search segment, cut once per scan and per polish and laid out as one
@@ -82,13 +84,20 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..camera import Camera
-from ..checks import check_array, check_int, check_mesh, check_nonnegative, check_positive, check_vertex_values
+from ..checks import (
+    check_array,
+    check_int,
+    check_mesh,
+    check_nonnegative,
+    check_positive,
+    check_vertex_values,
+)
 from ..consistency import consistency_from_samples
 from ..mesh import per_vertex_normals, triangle_distortion
 from ..render import vertex_visibility
 from ..silhouette import DistanceFields, sample_image
 
-__all__ = ["DisplacementWeights", "EnergyTerms", "RimCameras", "SeedDisplacements", "SeedEnergy", "rim_cameras", "signed_distance", "seed_displacements"]
+__all__ = ["DisplacementWeights", "EnergyTerms", "RimCameras", "SeedDisplacements", "SeedEnergy", "rim_cameras", "seed_displacements", "signed_distance"]
 
 #: kappa above this counts as this much (a degenerate triangle has kappa = inf).
 KAPPA_CAP = 1e3
@@ -122,8 +131,8 @@ class DisplacementWeights(NamedTuple):
     rim : float
         w_R, per px^2 of the rim term E_R (the extension of Eq. 4 described in the
         module docstring): a rim vertex a third of a pixel off the outline in one
-        camera costs as much as an RGB deviation of about 6 levels per channel. 0
-        disables the term (the paper's Eq. 3).
+        camera costs about as much as an RGB deviation of 6 levels per channel
+        (3 x 6^2 = 108). 0 disables the term (the paper's Eq. 3).
     """
 
     color: float = 1.0
@@ -133,7 +142,7 @@ class DisplacementWeights(NamedTuple):
     distortion: float = 5.0
     visibility: float = 20.0
     color_undefined: float = 1e5
-    rim: float = 300.0
+    rim: float = 1000.0
 
 
 class EnergyTerms(NamedTuple):

@@ -15,11 +15,17 @@ from typing import Any
 import numpy as np
 
 from ..camera import Camera
-from ..checks import check_array, check_int, check_mesh, check_nonnegative, check_vertex_values
+from ..checks import (
+    check_array,
+    check_int,
+    check_mesh,
+    check_nonnegative,
+    check_vertex_values,
+)
 from ..consistency import inconsistent_vertices
 from ..scene import Backdrop, Light, StudioRenderer
 
-__all__ = ["render_vertex_colors", "consistency_pictures", "surface_pictures", "CONSISTENT_RGB", "INCONSISTENT_RGB", "UNKNOWN_RGB"]
+__all__ = ["CONSISTENT_RGB", "INCONSISTENT_RGB", "UNKNOWN_RGB", "consistency_pictures", "render_vertex_colors", "surface_pictures"]
 
 #: Fig. 5a's code: colour-consistent vertices red, inconsistent black; unmeasured grey.
 CONSISTENT_RGB = (0.85, 0.1, 0.1)

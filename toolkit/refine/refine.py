@@ -53,7 +53,14 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..camera import Camera
-from ..checks import check_array, check_int, check_mesh, check_nonnegative, check_positive, check_rng
+from ..checks import (
+    check_array,
+    check_int,
+    check_mesh,
+    check_nonnegative,
+    check_positive,
+    check_rng,
+)
 from ..consistency import color_consistency, inconsistent_vertices
 from ..laplacian import LaplaceInterpolator
 from ..mesh import displace_along_normals, per_vertex_normals
@@ -61,9 +68,14 @@ from ..regions import grow_regions
 from ..render import render_silhouette, vertex_visibility
 from ..silhouette import distance_fields
 from ..temporal import gaussian_filter_time
-from .displace import DisplacementWeights, rim_cameras, seed_displacements, signed_distance
+from .displace import (
+    DisplacementWeights,
+    rim_cameras,
+    seed_displacements,
+    signed_distance,
+)
 
-__all__ = ["RefineResult", "SequenceResult", "refine_surface", "refine_sequence", "DEFAULT_T_LOD"]
+__all__ = ["DEFAULT_T_LOD", "RefineResult", "SequenceResult", "refine_sequence", "refine_surface"]
 
 #: Default T_LOD [(intensity level)^2, summed over RGB; see :mod:`toolkit.consistency`].
 #: The paper's Fig. 5a sweeps 100..225 on its own scale. On the simulated studio (noise
@@ -365,7 +377,7 @@ def refine_surface(
         "n_inconsistent_colour": int(inc_colour.sum()),
         "n_inconsistent_rim": int((off_rim > t_rim).sum()),
         "n_patches": n_patches,
-        "n_seeds": int(len(seeds)),
+        "n_seeds": len(seeds),
         "seed_energy_before": float(sd.energy_zero.sum()),
         "seed_energy_after": float(np.where(accepted, sd.energy, sd.energy_zero).sum()),
         "mean_abs_displacement_m": float(np.abs(d[labels >= 0]).mean()) if n_patches else 0.0,

@@ -5,7 +5,13 @@ import pytest
 
 from toolkit.camera import look_at
 from toolkit.mesh import icosphere, per_vertex_normals, vertex_distortion
-from toolkit.refine.displace import DisplacementWeights, SeedEnergy, rim_cameras, seed_displacements, signed_distance
+from toolkit.refine.displace import (
+    DisplacementWeights,
+    SeedEnergy,
+    rim_cameras,
+    seed_displacements,
+    signed_distance,
+)
 from toolkit.scene import StudioRenderer
 from toolkit.silhouette import DistanceFields, distance_fields
 
@@ -252,7 +258,7 @@ def side_fan():
 
 
 def test_rim_cameras_by_hand():
-    V, F, cams, fields, _ = side_fan()
+    _, _, cams, fields, _ = side_fan()
     sdfs = [signed_distance(f) for f in fields]
     P = np.zeros((3, 3))
     normals = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
@@ -290,7 +296,7 @@ def test_rim_cameras_by_hand():
     ],
 )
 def test_rim_cameras_bad_input(kwargs, match):
-    V, F, cams, fields, _ = side_fan()
+    _, _, cams, fields, _ = side_fan()
     args = dict(P=np.zeros((3, 3)), normals=np.tile([0.0, 0.0, 1.0], (3, 1)), cameras=cams,
                 sdfs=[signed_distance(f) for f in fields], occlusion=np.ones((2, 3), bool))
     args.update(kwargs)

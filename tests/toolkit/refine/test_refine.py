@@ -7,11 +7,18 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_displace import bump_scene  # noqa: E402
+from test_displace import bump_scene
 
 from toolkit.consistency import color_consistency, inconsistent_vertices
 from toolkit.mesh import per_vertex_normals
-from toolkit.refine import DisplacementWeights, consistency_pictures, refine_sequence, refine_surface, render_vertex_colors, surface_pictures
+from toolkit.refine import (
+    DisplacementWeights,
+    consistency_pictures,
+    refine_sequence,
+    refine_surface,
+    render_vertex_colors,
+    surface_pictures,
+)
 from toolkit.render import vertex_visibility
 from toolkit.temporal import gaussian_filter_time
 
@@ -220,10 +227,10 @@ def shrunken():
     """A plain grey 0.4 m sphere seen by 8 cameras; the surface to refine is 8 mm too small.
 
     Without texture colour says nothing; only the outlines can."""
+    from test_displace import C0
+
     from toolkit.mesh import icosphere
     from toolkit.scene import StudioRenderer
-
-    from test_displace import C0
 
     s = bump_scene(subdivisions=3, size=96, height=0.0)
     Vt, F = icosphere(3, radius=0.4, centre=tuple(C0))
