@@ -10,16 +10,14 @@ simulation's ground truth.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 
 __all__ = ["DemoConfig", "run_demo"]
 

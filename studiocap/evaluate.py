@@ -18,7 +18,6 @@ notes, so that every figure quoted is computed one way.
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field

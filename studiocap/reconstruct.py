@@ -38,8 +38,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ingest.take import Take
-from toolkit.body.model import BodyModel, BodyShape, save_body_json, write_posed_ply
-from toolkit.body.skeleton import JOINT_NAMES, PARAM_NAMES
+from toolkit.body.model import POSES_FORMAT, BodyModel, BodyShape, save_body_json, save_poses_json, write_posed_ply
 from toolkit.checks import check_int
 from toolkit.fit.energy import SilhouetteEnergy
 from toolkit.fit.pose import fit_pose, predict_pose, track_poses
@@ -50,7 +49,6 @@ from toolkit.silhouette import pyramid_size, silhouette_iou, silhouette_xor
 
 __all__ = ["POSES_FORMAT", "REPORT_FORMAT", "FitConfig", "ReconstructionResult", "frame_silhouettes", "reconstruct_take"]
 
-POSES_FORMAT = "studiocap-poses/1"
 REPORT_FORMAT = "studiocap-report/1"
 
 
@@ -366,16 +364,8 @@ def reconstruct_take(
     posed = {f: model.evaluate(shape, final[f]) for f in out_frames}
     for f in out_frames:
         write_posed_ply(out / "meshes_stc" / f"{f:06d}.ply", posed[f], model)
-    doc = {
-        "format": POSES_FORMAT,
-        "params": list(PARAM_NAMES),
-        "joints": list(JOINT_NAMES),
-        "frames": [
-            {"frame": f, "values": [float(v) for v in final[f]], "positions": np.asarray(posed[f].joints).tolist()}
-            for f in out_frames
-        ],
-    }
-    _write_json(out / "poses.json", doc)
+    save_poses_json(out / "poses.json", np.array([final[f] for f in out_frames]),
+                    np.array([posed[f].joints for f in out_frames]), frames=out_frames)
     timings["write"] = time.perf_counter() - t0
     cpu["write"] = time.process_time() - c0
     if refine_fn is not None:

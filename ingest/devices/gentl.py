@@ -24,7 +24,7 @@ import numpy as np
 
 from toolkit.checks import check_choice, check_int, check_nonnegative
 
-from .protocol import BackendUnavailable, Counters, DeviceBase, Frame, TriggerNotSupported, frame_id_gap
+from .protocol import BackendUnavailable, DeviceBase, Frame, TriggerNotSupported, frame_id_gap
 
 __all__ = ["GenTLCamera", "open_gentl_devices", "sample_producer_path"]
 

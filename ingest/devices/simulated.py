@@ -40,7 +40,6 @@ from .protocol import (
     DeviceBase,
     FRAME_ID_STYLES,
     BufferPool,
-    Counters,
     Frame,
     TriggerNotSupported,
     check_frame_id,

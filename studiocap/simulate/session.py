@@ -25,7 +25,6 @@ option does not reshuffle the others.
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -39,7 +38,7 @@ import numpy as np
 
 from ingest.take import TakeWriter
 from toolkit.body.model import BodyModel, BodyShape, save_body_json, save_poses_json, write_posed_ply
-from toolkit.body.skeleton import JOINT_NAMES, PARAM_NAMES
+from toolkit.body.skeleton import JOINT_NAMES
 from toolkit.camera import Rig, write_rig
 from toolkit.checks import check_int, check_nonnegative, check_positive
 from toolkit.scene import StudioRenderer, sensor_image
