@@ -38,7 +38,14 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ingest.take import Take
-from toolkit.body.model import POSES_FORMAT, BodyModel, BodyShape, save_body_json, save_poses_json, write_posed_ply
+from toolkit.body.model import (
+    POSES_FORMAT,
+    BodyModel,
+    BodyShape,
+    save_body_json,
+    save_poses_json,
+    write_posed_ply,
+)
 from toolkit.checks import check_int
 from toolkit.fit.energy import SilhouetteEnergy
 from toolkit.fit.pose import fit_pose, predict_pose, track_poses
