@@ -310,10 +310,11 @@ def import_footage(
                     say(f"{problems[-1]}: frame {i} of camera {c.name!r} written as dropped")
                     w.mark_dropped(c.name, i)
                     continue
-                img = colour(c, img)
-                w.write_image(c.name, i, img)
+                w.write_image(c.name, i, colour(c, img))
                 if masks:
-                    w.write_mask(c.name, i, subtract_background(img, plates_ref[c.name], **opts))
+                    # on the camera's own colours: a colour transform can clip, and
+                    # subtraction compares a camera only with its own plate
+                    w.write_mask(c.name, i, subtract_background(img, plates[c.name], **opts))
                     n_masks += 1
             got[c.name] = n_here
             say(f"{c.name}: {n_here} frames from {f.path}" + (f", {n_masks} masks so far" if masks else ""))

@@ -16,6 +16,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 from pathlib import Path
 
 
@@ -34,6 +35,7 @@ class DemoConfig:
     resolution: int = 24
     seed: int = 0
     motion: str = "both"
+    fit: Any = None  # studiocap.reconstruct.FitConfig; None = its defaults
 
     @classmethod
     def default(cls) -> "DemoConfig":
@@ -41,7 +43,10 @@ class DemoConfig:
 
     @classmethod
     def quick(cls) -> "DemoConfig":
-        return cls(frames=12, init_frames=4, size=(320, 320), calibration_frames=40, resolution=16)
+        from studiocap.reconstruct import FitConfig
+
+        fit = FitConfig(skeleton_iterations=2, stc_iterations=1, k=3, ffd_evals=100)
+        return cls(frames=12, init_frames=4, size=(320, 320), calibration_frames=40, resolution=16, fit=fit)
 
 
 def _say(msg: str) -> None:
@@ -108,7 +113,7 @@ def run_demo(
     # 4. reconstruction -----------------------------------------------------------
     t = time.perf_counter()
     say("demo [4/5] reconstructing shape and motion")
-    result = reconstruct_take(imported.take, out / "recon", overlays=True, progress=say)
+    result = reconstruct_take(imported.take, out / "recon", overlays=True, config=cfg.fit, progress=say)
     timings["reconstruct"] = time.perf_counter() - t
 
     # 5. report --------------------------------------------------------------------

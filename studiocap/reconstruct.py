@@ -30,7 +30,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -205,17 +205,6 @@ def _default_progress(msg: str) -> None:
     print(f"[reconstruct] {msg}", file=sys.stderr, flush=True)
 
 
-def _refine_function() -> Callable[..., Any]:
-    try:
-        from toolkit.refine.refine import refine_sequence
-    except ImportError:
-        raise ValueError(
-            "dynamic refinement (toolkit.refine.refine.refine_sequence, Sect. 7) is not available in "
-            "this version; run with --no-refine for the silhouette fit alone"
-        ) from None
-    return refine_sequence
-
-
 def reconstruct_take(
     take: str | os.PathLike | Take,
     out: str | os.PathLike,
@@ -259,7 +248,6 @@ def reconstruct_take(
     b = tk.frames if b is None else min(check_int(b, name="frames stop", minimum=0), tk.frames)
     if a >= b:
         raise ValueError(f"frames {a}:{b} select no frame of the take ({tk.frames} frames)")
-    refine_fn = _refine_function() if refine else None
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
@@ -375,10 +363,10 @@ def reconstruct_take(
                     np.array([posed[f].joints for f in out_frames]), frames=out_frames)
     timings["write"] = time.perf_counter() - t0
     cpu["write"] = time.process_time() - c0
-    if refine_fn is not None:
+    if refine:
         t0, c0 = time.perf_counter(), time.process_time()
         _say(progress, "dynamic refinement (Sect. 7)")
-        _run_refinement(refine_fn, tk, model, shape, posed, out, out_frames, seed=cfg.seed)
+        _run_refinement(tk, model, posed, out, out_frames, seed=cfg.seed)
         timings["refine"] = time.perf_counter() - t0
         cpu["refine"] = time.process_time() - c0
     else:
@@ -394,8 +382,8 @@ def reconstruct_take(
         "frames": rows,
         "timings_s": {k: round(v, 3) for k, v in timings.items()},
         "timings_cpu_s": {k: round(v, 3) for k, v in cpu.items()},
-        "refined": refine_fn is not None,
-        "meshes_note": None if refine_fn is not None else "run with --no-refine: meshes/ holds the silhouette-fit (STC) meshes",
+        "refined": bool(refine),
+        "meshes_note": None if refine else "run with --no-refine: meshes/ holds the silhouette-fit (STC) meshes",
         "init_frames_used": pick,
         "key_frames": key_frames,
         "tracking_retried_frames": sorted(retried),
@@ -440,36 +428,46 @@ def _report_rows(tk: Take, model: BodyModel, posed: dict[int, Any], frames: list
     return rows, ious
 
 
-def _run_refinement(refine_fn: Callable[..., Any], tk: Take, model: BodyModel, shape: BodyShape,
-                    posed: dict[int, Any], out: Path, frames: list[int], *, chunk: int = 8, margin: int = 3,
-                    seed: int = 0) -> None:
-    """Hand the STC meshes to the Sect. 7 refinement and write its meshes to ``meshes/``.
+class _FrameViews(Sequence):
+    """``views[t]``: the colour-corrected images (or masks) of every camera at frame
+    ``frames[t]``, read from the take when asked for, so a whole take never sits in memory."""
 
-    The refinement wants every frame's images in memory; a whole take at 1004 x 1004 does
-    not fit, so it runs on chunks of ``chunk`` frames, each padded with ``margin`` frames
-    on either side for the temporal filter (their results are discarded). Cameras that
-    dropped any frame of the range are left out of the refinement (it needs one camera
+    def __init__(self, take: Take, cameras: list, frames: list[int], *, masks: bool) -> None:
+        self._take, self._cams, self._frames, self._masks = take, cameras, frames, masks
+
+    def __len__(self) -> int:
+        return len(self._frames)
+
+    def __getitem__(self, t: int) -> list[np.ndarray]:  # type: ignore[override]
+        f = self._frames[t]
+        if self._masks:
+            names, ms = frame_silhouettes(self._take, f)
+            by = dict(zip(names, ms))
+            return [by[c.name] for c in self._cams]
+        return [c.apply_color_transform(self._take.image(c.name, f)) for c in self._cams]
+
+
+def _run_refinement(tk: Take, model: BodyModel, posed: dict[int, Any], out: Path, frames: list[int], *,
+                    seed: int = 0) -> None:
+    """Hand the STC meshes to the Sect. 7 refinement (``refine_sequence``: per frame, then
+    the temporal filter) and write its meshes to ``meshes/``.
+
+    Images and masks are read frame by frame as the refinement asks for them. Cameras
+    that dropped any frame of the range are left out (the refinement needs one camera
     set for all frames).
     """
     from toolkit.mesh import write_mesh
+    from toolkit.refine.refine import refine_sequence
 
     dropped = tk.dropped()
     cams = [c for c in tk.rig if not any(frames[0] <= f <= frames[-1] for f in dropped[c.name])]
     if not cams:
         raise ValueError(f"{tk.path}: no camera recorded every frame of {frames[0]}:{frames[-1] + 1}; cannot refine")
-    rng = np.random.default_rng(seed)
-    for lo in range(0, len(frames), chunk):
-        hi = min(lo + chunk, len(frames))
-        plo, phi = max(0, lo - margin), min(len(frames), hi + margin)
-        fs = frames[plo:phi]
-        images, masks = [], []
-        for f in fs:
-            names, ms = frame_silhouettes(tk, f)
-            by = dict(zip(names, ms))
-            images.append([c.apply_color_transform(tk.image(c.name, f)) for c in cams])
-            masks.append([by[c.name] for c in cams])
-        res = refine_fn(np.array([posed[f].V for f in fs]), model.faces, images, cams, masks,
-                        vertex_segment=model.vertex_segment, rng=rng)
-        for j in range(lo, hi):
-            write_mesh(out / "meshes" / f"{frames[j]:06d}.ply", res.V[j - plo], model.faces,
-                       labels=model.vertex_segment, label_name="segment")
+    res = refine_sequence(np.array([posed[f].V for f in frames]), model.faces,
+                          _FrameViews(tk, cams, frames, masks=False), cams, _FrameViews(tk, cams, frames, masks=True),
+                          vertex_segment=model.vertex_segment, rng=np.random.default_rng(seed))
+    for j, f in enumerate(frames):
+        write_mesh(out / "meshes" / f"{f:06d}.ply", res.V[j], model.faces, labels=model.vertex_segment,
+                   label_name="segment")
+
+
