@@ -23,3 +23,25 @@ def opencv_chessboard_dir() -> Path:
     if not (d / "left01.jpg").is_file():
         pytest.skip(f"real chessboard images not found at {d} (they live in ../shared, absent from a user's clone)")
     return d
+
+
+@pytest.fixture(scope="session")
+def check_layout():
+    """Run ``../shared/tools/check_layout.py KIND DIR [extra...]`` and assert it finds no problem.
+
+    Where ``../shared`` is absent (a user's clone) the call skips the rest of the test,
+    saying why; what the test checked before the call has run.
+    """
+    import subprocess
+    import sys
+
+    tool = SHARED / "tools" / "check_layout.py"
+
+    def run(kind: str, path, *extra: str) -> str:
+        if not tool.is_file():
+            pytest.skip(f"the shared layout checker {tool} is absent (it lives in ../shared)")
+        r = subprocess.run([sys.executable, str(tool), kind, str(path), *extra], capture_output=True, text=True)
+        assert r.returncode == 0, r.stdout + r.stderr
+        return r.stdout
+
+    return run

@@ -19,7 +19,6 @@ from ingest.take import Take, TakeWriter
 from toolkit.camera import read_rig, write_rig
 
 ROOT = Path(__file__).resolve().parents[2]
-CHECK_LAYOUT = Path("/work/shared/tools/check_layout.py")
 FPS = 50.0
 SIZE = (48, 32)
 
@@ -29,14 +28,7 @@ def sim_rig(n=3, **kw):
     return SimulatedRig(n, size=SIZE, fps=FPS, clock=RealClock(), rng=1, **kw)
 
 
-def check_layout(d, *extra):
-    if not CHECK_LAYOUT.is_file():
-        pytest.skip("the shared layout checker is absent (../shared)")
-    r = subprocess.run([sys.executable, str(CHECK_LAYOUT), "take", str(d), *extra], capture_output=True, text=True)
-    assert r.returncode == 0, r.stdout + r.stderr
-
-
-def test_record_sim_take_is_consistent(tmp_path):
+def test_record_sim_take_is_consistent(tmp_path, check_layout):
     out = tmp_path / "take"
     reports = []
     r = record(sim_rig().cameras, out, seconds=0.4, fps=FPS, progress=reports.append, image_ext=".png")
@@ -54,10 +46,10 @@ def test_record_sim_take_is_consistent(tmp_path):
     assert len(rows) == r.written and all(0 <= row[0] < 20 for row in rows)
     assert (out / "sync.png").is_file()
     assert reports and reports[-1].complete_sets == 20
-    check_layout(out)
+    check_layout("take", out)
 
 
-def test_injected_drops_are_all_recorded(tmp_path):
+def test_injected_drops_are_all_recorded(tmp_path, check_layout):
     faults = {"c0": Faults(drop_frames={2, 5}), "c1": Faults(incomplete_frames={3}), "c2": Faults(duplicate_frames={4})}
     out = tmp_path / "take"
     r = record(sim_rig(faults=faults).cameras, out, seconds=0.4, fps=FPS)
@@ -71,10 +63,10 @@ def test_injected_drops_are_all_recorded(tmp_path):
         assert {c: len(v) for c, v in d.items()} == {c: r.counters[c].missing + (c == "c1") for c in d}
     assert t.sync["dropped"] == {c: len(v) for c, v in d.items()}
     assert t.sync["duplicates"]["c2"] == 1
-    check_layout(out)
+    check_layout("take", out)
 
 
-def test_back_pressure_drops_are_recorded(tmp_path, monkeypatch):
+def test_back_pressure_drops_are_recorded(tmp_path, monkeypatch, check_layout):
     slow = TakeWriter.write_image
 
     def write_slowly(self, cam, frame, rgb):
@@ -95,7 +87,7 @@ def test_back_pressure_drops_are_recorded(tmp_path, monkeypatch):
     partial = [k for k in range(t.frames) if 0 < sum(k in d[c] for c in d) < len(d)]
     hit = t.frames - len(t.complete_frames())
     assert hit > 0 and len(partial) <= max(2, hit // 4)  # without shedding nearly all would be partial
-    check_layout(out)
+    check_layout("take", out)
 
 
 def test_overload_without_set_shedding_drops_single_frames(tmp_path, monkeypatch):
@@ -169,7 +161,7 @@ def test_placeholder_rig():
         placeholder_rig([], (10, 10))
 
 
-def test_sigkill_leaves_a_readable_take(tmp_path):
+def test_sigkill_leaves_a_readable_take(tmp_path, check_layout):
     out = tmp_path / "take"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-m", "studiocap", "record", "sim:2", "--out", str(out), "--seconds", "30",
@@ -193,10 +185,10 @@ def test_sigkill_leaves_a_readable_take(tmp_path):
     assert t.frames >= 10
     t.validate()  # every image below `frames` readable, [sync] dropped = missing files
     assert t.sync["complete"] is False
-    check_layout(out, "--after-crash")
+    check_layout("take", out, "--after-crash")
 
 
-def test_record_aravis_fakes(tmp_path):
+def test_record_aravis_fakes(tmp_path, check_layout):
     pytest.importorskip("gi", reason="PyGObject is not installed (pip install 'pygobject<3.51')")
     from ingest.devices.protocol import BackendUnavailable
 
@@ -208,7 +200,7 @@ def test_record_aravis_fakes(tmp_path):
     t = Take.open(tmp_path / "t")
     assert t.cameras == ["F1", "F2"] and t.frames == 15 and t.validate().images == r.written
     assert all(c.completed > 0 for c in r.counters.values())
-    check_layout(tmp_path / "t")
+    check_layout("take", tmp_path / "t")
 
 
 def test_record_from_image_folders(tmp_path):
@@ -226,7 +218,7 @@ def test_record_from_image_folders(tmp_path):
     assert [int(t.image("b", i)[0, 0, 0]) for i in range(5)] == [0, 20, 40, 60, 80]
 
 
-def test_sigint_finishes_a_consistent_take(tmp_path):
+def test_sigint_finishes_a_consistent_take(tmp_path, check_layout):
     # Ctrl-C ends the take at the sets begun so far: complete [sync], no file past `frames`
     out = tmp_path / "take"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -247,10 +239,10 @@ def test_sigint_finishes_a_consistent_take(tmp_path):
     t = Take.open(out)
     assert t.frames >= 5 and t.sync["complete"] is True
     t.validate()
-    check_layout(out)  # strict: nothing beyond `frames`, [sync] dropped = missing files
+    check_layout("take", out)  # strict: nothing beyond `frames`, [sync] dropped = missing files
 
 
-def test_device_error_stops_and_leaves_a_readable_take(tmp_path):
+def test_device_error_stops_and_leaves_a_readable_take(tmp_path, check_layout):
     cams = sim_rig(2).cameras
     real_fetch = cams[1].fetch
     calls = {"n": 0}
@@ -268,7 +260,7 @@ def test_device_error_stops_and_leaves_a_readable_take(tmp_path):
     # the take ends at the sets begun before the failure, finished and consistent
     assert 1 <= t.frames <= 8 and t.sync["complete"] is False and "cable pulled" in t.sync["error"]
     t.validate()
-    check_layout(tmp_path / "t")
+    check_layout("take", tmp_path / "t")
 
 
 def test_stall_burst_keeps_sets_and_device_time_figures(tmp_path):

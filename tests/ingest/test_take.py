@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
@@ -24,7 +22,6 @@ from ingest.take import (
 from toolkit.camera import Rig, look_at, write_rig
 
 W, H = 8, 6
-CHECK_LAYOUT = Path("/work/shared/tools/check_layout.py")
 
 
 def make_rig(n=3, size=(W, H)):
@@ -205,10 +202,8 @@ def test_no_temp_files_left(take_dir):
     assert leftovers == []
 
 
-@pytest.mark.skipif(not CHECK_LAYOUT.is_file(), reason="the shared layout checker is absent (../shared)")
-def test_check_layout_accepts(take_dir):
-    r = subprocess.run([sys.executable, str(CHECK_LAYOUT), "take", str(take_dir)], capture_output=True, text=True)
-    assert r.returncode == 0, r.stdout
+def test_check_layout_accepts(take_dir, check_layout):
+    check_layout("take", take_dir)
 
 
 # -- writer bad input ----------------------------------------------------------------

@@ -17,7 +17,6 @@ from studiocap.cli import main
 from studiocap.commands.ingest import parse_init_frames
 from studiocap.simulate.session import simulate_session
 
-CHECK_LAYOUT = Path(__file__).resolve().parents[3] / "shared" / "tools" / "check_layout.py"
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +37,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "studiocap", "ingest", *args], capture_output=True, text=True)
 
 
-def test_ingest_writes_a_valid_take_with_masks(footage, tmp_path, capsys):
+def test_ingest_writes_a_valid_take_with_masks(footage, tmp_path, capsys, check_layout):
     out = tmp_path / "take"
     rc = main(["ingest", str(footage / "footage"), "--rig", str(footage / "sim" / "truth" / "rig.toml"),
                "--out", str(out), "--init-frames", "0:1"])
@@ -53,9 +52,7 @@ def test_ingest_writes_a_valid_take_with_masks(footage, tmp_path, capsys):
             truth = cv2.imread(str(footage / "sim" / "truth" / "masks" / cam / f"{f:06d}.png"), 0) > 127
             m = t.mask(cam, f)
             assert (m & truth).sum() / (m | truth).sum() > 0.9
-    if CHECK_LAYOUT.is_file():
-        r = subprocess.run([sys.executable, str(CHECK_LAYOUT), "take", str(out)], capture_output=True, text=True)
-        assert r.returncode == 0, r.stdout
+    check_layout("take", out)
 
 
 def test_ingest_apply_color_uses_the_rig_transforms(footage, tmp_path):

@@ -1,8 +1,6 @@
 """Tests of studiocap.reconstruct and the ``studiocap reconstruct`` command on a tiny synthetic take."""
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +16,6 @@ from toolkit.body.skeleton import JOINT_NAMES, PARAM_NAMES
 from toolkit.render import rasterize_silhouette
 
 ROOT = Path(__file__).resolve().parents[2]
-CHECK = ROOT.parent / "shared" / "tools" / "check_layout.py"
 TINY = FitConfig(resolution=12, fit_px=96, coarse_levels=1, init_frames=1, skeleton_iterations=1, k=2,
                  stc_iterations=1, pose_evals=25, ffd_evals=20, final_sweeps=1)
 
@@ -67,11 +64,8 @@ def tiny_output(tiny_take, tmp_path_factory):
     return out, res, lines
 
 
-def test_output_passes_the_layout_check(tiny_output):
-    out = tiny_output[0]
-    r = subprocess.run([sys.executable, str(CHECK), "output", str(out)], capture_output=True, text=True)
-    assert r.returncode == 0, r.stdout + r.stderr
-    assert "0 problems" in r.stdout
+def test_output_passes_the_layout_check(tiny_output, check_layout):
+    assert "0 problems" in check_layout("output", tiny_output[0])
 
 
 def test_output_contents(tiny_output, tiny_take):

@@ -23,7 +23,6 @@ from toolkit.body.skeleton import PARAM_NAMES, SEGMENT_NAMES, Skeleton, forward_
 from toolkit.camera import read_rig
 from toolkit.mesh import read_mesh, vertex_adjacency
 
-CHECK_LAYOUT = Path(__file__).resolve().parents[3] / "shared" / "tools" / "check_layout.py"
 I = {n: i for i, n in enumerate(PARAM_NAMES)}
 
 
@@ -215,12 +214,9 @@ def test_motion_bad_input():
 # -- session --------------------------------------------------------------------------
 
 
-def test_session_layout_passes_the_shared_checker(session):
-    if not CHECK_LAYOUT.is_file():
-        pytest.skip(f"{CHECK_LAYOUT} not found (it lives in ../shared)")
+def test_session_layout_passes_the_shared_checker(session, check_layout):
     for kind, d in (("take", session / "take"), ("truth", session / "truth")):
-        r = subprocess.run([sys.executable, str(CHECK_LAYOUT), kind, str(d)], capture_output=True, text=True)
-        assert r.returncode == 0, r.stdout + r.stderr
+        check_layout(kind, d)
 
 
 def test_session_take_has_exact_geometry_no_colour_no_masks(session):
