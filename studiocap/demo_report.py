@@ -59,6 +59,32 @@ def mask_accuracy(take_dir: Path, truth_dir: Path) -> dict[str, float]:
     return out
 
 
+#: The paper's T_LOD sweep of Fig. 5a [(intensity level)^2, summed over RGB].
+T_LOD_SWEEP = (100.0, 150.0, 175.0, 200.0, 225.0)
+
+
+def consistency_sweep(take_dir: Path, recon: Path, frame: int) -> list[np.ndarray]:
+    """Pictures of the colour consistency (Eqs. 1-2) of the silhouette-fit mesh of
+    ``frame`` for the T_LOD sweep of the paper's Fig. 5a."""
+    from ingest.take import Take
+    from toolkit.consistency import color_consistency
+    from toolkit.mesh import read_mesh
+    from toolkit.refine.pictures import consistency_pictures
+    from toolkit.render import vertex_visibility
+
+    p = recon / "meshes_stc" / f"{frame:06d}.ply"
+    if not p.is_file():
+        return []
+    take = Take.open(take_dir)
+    cams = [c for c in take.rig if take.has_image(c.name, frame)]
+    V, F = read_mesh(p)
+    images = [c.apply_color_transform(take.image(c.name, frame)) for c in cams]
+    vis = vertex_visibility(V, F, cams)
+    energy = color_consistency(V, images, cams, vis).energy
+    view = portrait_cameras(V, n_views=1, size=(200, 300))[0]
+    return consistency_pictures(V, F, energy, view, t_lods=T_LOD_SWEEP)
+
+
 def _grid(images: list[np.ndarray], *, cols: int) -> np.ndarray:
     h = max(i.shape[0] for i in images)
     w = max(i.shape[1] for i in images)
@@ -208,10 +234,14 @@ def write_demo_report(
         detail = np.linalg.norm(Vt - Vn, axis=1)
         rep.image("true_detail", _grid(render_vertex_colors(Vt, Ft, _error_colors(detail, 0.015), cams), cols=2),
                   caption=f"frame {f}: the true dynamic detail, 0 to 15 mm")
-    cons = recon / "consistency"
-    if cons.is_dir():
-        for p in sorted(cons.glob("*.png")):
-            rep.figure(p, caption=f"colour consistency, {p.stem} (red consistent, black inconsistent)")
+    if ev.frames:
+        f = ev.frames[len(ev.frames) // 2]
+        pics = consistency_sweep(Path(imported.take), recon, f)
+        if pics:
+            rep.image("consistency_sweep", _grid(pics, cols=len(pics)),
+                      caption=f"frame {f}: colour consistency E_I of the silhouette fit for T_LOD = "
+                              f"{', '.join(str(int(t)) for t in T_LOD_SWEEP)} (as the paper's Fig. 5a): "
+                              "red consistent, black inconsistent, grey seen by fewer than two cameras")
     report_json = out / "demo.json"
     report_json.write_text(json.dumps({"timings_s": timings_s, "mask_iou": ious, "fit_iou": mean_iou,
                                        "evaluation": ev.as_dict(),
