@@ -15,7 +15,6 @@ chessboard in the row-major order of ``cv2.findChessboardCorners``.
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -23,6 +22,7 @@ import cv2
 import numpy as np
 
 from toolkit.checks import check_choice, check_int, check_positive
+from toolkit.fileformat import check_format_tag, read_toml
 
 __all__ = [
     "BOARD_FORMAT",
@@ -323,23 +323,8 @@ def read_board(path: str | os.PathLike) -> Board:
         missing or bad keys).
     """
     path = os.fspath(path)
-    try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except FileNotFoundError:
-        raise BoardFileError(f"{path}: no such board file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise BoardFileError(f"{path}: not valid TOML: {exc}") from None
-    except OSError as exc:
-        raise BoardFileError(f"{path}: cannot read: {exc}") from None
-    fmt = data.get("format")
-    if fmt is None:
-        raise BoardFileError(f"{path}: lacks format = \"{BOARD_FORMAT}\"")
-    kind, _, major = str(fmt).partition("/")
-    if kind != "studiocap-board":
-        raise BoardFileError(f"{path}: format is {fmt!r}, not a studiocap-board")
-    if major.split(".")[0] != "1":
-        raise BoardFileError(f"{path}: board format version {fmt!r} is not supported (this studiocap reads {BOARD_FORMAT})")
+    data = read_toml(path, missing="no such board file", error=BoardFileError)
+    check_format_tag(data.get("format"), BOARD_FORMAT, path=path, error=BoardFileError)
     for key in ("type", "squares_x", "squares_y", "square_length_m"):
         if key not in data:
             raise BoardFileError(f"{path}: lacks the key {key!r}")

@@ -31,7 +31,6 @@ import io
 import os
 import threading
 import time
-import tomllib
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -41,6 +40,7 @@ import numpy as np
 
 from toolkit.camera import Rig, RigFileError, read_rig, write_rig
 from toolkit.checks import check_image_mask, check_int, check_positive
+from toolkit.fileformat import check_format_tag, read_toml
 
 __all__ = [
     "TAKE_FORMAT",
@@ -105,13 +105,7 @@ def _frame_index(file_name: str) -> int | None:
 
 
 def _check_format(fmt: Any, path: str) -> None:
-    if fmt is None:
-        raise TakeError(f"{path}: [take] lacks the key 'format' (expected {TAKE_FORMAT!r})")
-    kind, _, version = str(fmt).partition("/")
-    if kind != "studiocap-take":
-        raise TakeError(f"{path}: [take] format is {fmt!r}, not a studiocap-take")
-    if version.split(".")[0] != "1":
-        raise TakeError(f"{path}: take format version {fmt!r} is not supported (this studiocap reads {TAKE_FORMAT})")
+    check_format_tag(fmt, TAKE_FORMAT, path=path, error=TakeError)
 
 
 def _read_image_file(path: str, *, flags: int) -> np.ndarray:
@@ -181,15 +175,7 @@ class Take:
         if not root.is_dir():
             raise TakeError(f"{root}: no such take folder")
         toml_path = root / "take.toml"
-        try:
-            with open(toml_path, "rb") as f:
-                meta = tomllib.load(f)
-        except FileNotFoundError:
-            raise TakeError(f"{toml_path}: no take.toml in the take folder") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise TakeError(f"{toml_path}: not valid TOML: {exc}") from None
-        except OSError as exc:
-            raise TakeError(f"{toml_path}: cannot read: {exc}") from None
+        meta = read_toml(toml_path, missing="no take.toml in the take folder", error=TakeError)
         take = meta.get("take")
         if not isinstance(take, dict):
             raise TakeError(f"{toml_path}: no [take] table")

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -24,6 +23,7 @@ import cv2
 import numpy as np
 
 from .checks import check_array, check_points, check_positive
+from .fileformat import check_format_tag, read_toml
 
 __all__ = ["Camera", "Rig", "RigFileError", "read_rig", "write_rig", "look_at", "apply_affine_color", "RIG_FORMAT"]
 
@@ -388,23 +388,10 @@ def read_rig(path: str | os.PathLike) -> Rig:
         version, missing keys, wrong shapes.
     """
     path = os.fspath(path)
-    try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except FileNotFoundError:
-        raise RigFileError(f"{path}: no such rig file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise RigFileError(f"{path}: not valid TOML: {exc}") from None
-    except OSError as exc:
-        raise RigFileError(f"{path}: cannot read: {exc}") from None
+    data = read_toml(path, missing="no such rig file", error=RigFileError)
     meta = dict(data.get("metadata", {}))
-    fmt = meta.get("format")
-    if fmt is not None:
-        kind, _, major = str(fmt).partition("/")
-        if kind != "studiocap-rig":
-            raise RigFileError(f"{path}: metadata.format is {fmt!r}, not a studiocap-rig")
-        if major.split(".")[0] != "1":
-            raise RigFileError(f"{path}: rig format version {fmt!r} is not supported (this studiocap reads studiocap-rig/1)")
+    if meta.get("format") is not None:  # plain aniposelib files have no tag
+        check_format_tag(meta["format"], RIG_FORMAT, path=path, key="metadata.format", error=RigFileError)
     keys = [k for k in data if k.startswith("cam_")]
     try:
         keys.sort(key=lambda k: int(k[4:]))

@@ -95,7 +95,7 @@ def test_board_toml_round_trip(tmp_path):
     [
         ('format = "studiocap-board/2"\ntype="chessboard"', "version .* is not supported"),
         ('format = "other/1"', "not a studiocap-board"),
-        ('type = "chessboard"', "lacks format"),
+        ('type = "chessboard"', "lacks the key 'format'"),
         ('format = "studiocap-board/1"\ntype = "chessboard"\nsquares_x = 5\nsquares_y = 4', "lacks the key 'square_length_m'"),
         ('format = "studiocap-board/1"\ntype = "chessboard"\nsquares_x = 1\nsquares_y = 4\nsquare_length_m = 0.1', "squares_x must be >= 3"),
         ("format = [", "not valid TOML"),
