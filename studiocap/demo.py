@@ -86,7 +86,7 @@ def run_demo(
     session = simulate_session(
         out / "session", n_frames=cfg.frames, size=cfg.size, seed=cfg.seed, n_cameras=cfg.cameras,
         motion=cfg.motion, resolution=cfg.resolution, calibration_frames=cfg.calibration_frames,
-        init_frames=cfg.init_frames,
+        init_frames=cfg.init_frames, board="charuco",
         overwrite=True, progress=say,
     )
     timings["simulate"] = time.perf_counter() - t

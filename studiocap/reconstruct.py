@@ -48,7 +48,7 @@ from toolkit.body.model import (
 )
 from toolkit.checks import check_int
 from toolkit.fit.energy import SilhouetteEnergy
-from toolkit.fit.pose import fit_pose, predict_pose, track_poses
+from toolkit.fit.pose import fit_pose, predict_pose, track_poses, turn_heading
 from toolkit.fit.skeleton_scale import adapt_skeleton, initial_pose
 from toolkit.fit.stc import spatio_temporal_fit
 from toolkit.render import rasterize_silhouette
@@ -96,6 +96,12 @@ class FitConfig:
         Evaluation budget per pose block.
     ffd_evals : int
         Evaluation budget per segment of the FFD fit.
+    heading_ratio : float
+        A frame of the final pass whose EF exceeds this times the median EF of the
+        (up to 5) frames fitted before it is refitted from heading hypotheses: the root
+        turned by each of ``heading_deltas`` [rad] over held hips
+        (:func:`toolkit.fit.pose.turn_heading`), one sweep at the finest level with the
+        pelvis twist; the lowest EF is kept. ``inf`` disables it.
     seed : int
         Seed of the restarts' randomness.
     """
@@ -113,6 +119,8 @@ class FitConfig:
     method: str = "bobyqa"
     pose_evals: int = 80
     ffd_evals: int = 150
+    heading_ratio: float = 1.08
+    heading_deltas: tuple[float, ...] = (-0.12, 0.12)
     seed: int = 0
 
 
@@ -327,6 +335,8 @@ def reconstruct_take(
     t0, c0 = time.perf_counter(), time.process_time()
     out_frames = list(range(a, b))
     final: dict[int, np.ndarray] = {}
+    final_ef: dict[int, int] = {}
+    heading_retried: list[int] = []
     final_levels = levels[-2:] if cfg.track_coarse_only else [fine]
     for f in out_frames:
         e = energy(f)
@@ -346,8 +356,19 @@ def reconstruct_take(
             p = r.pose
         r = fit_pose(model, shape, p, e, levels=final_levels[-1:], method=cfg.method, max_evals=cfg.pose_evals,
                      sweeps=cfg.final_sweeps, rng=rng)
-        final[f] = r.pose
-        _say(progress, f"final pose frame {f}: EF {r.xor_px} px")
+        best, note = r, ""
+        before = [final_ef[g] for g in sorted(final_ef)[-5:]]
+        if len(before) >= 3 and r.xor_px > cfg.heading_ratio * float(np.median(before)):
+            for d in (0.0, *cfg.heading_deltas):
+                h = fit_pose(model, shape, turn_heading(r.pose, d), e, levels=final_levels[-1:], method=cfg.method,
+                             max_evals=cfg.pose_evals, sweeps=1, pelvis_twist=True, rng=rng)
+                if h.xor_px < best.xor_px:
+                    best = h
+            heading_retried.append(f)
+            note = f" (heading retry from {r.xor_px} px)"
+        final[f] = best.pose
+        final_ef[f] = best.xor_px
+        _say(progress, f"final pose frame {f}: EF {best.xor_px} px{note}")
     timings["pose_final"] = time.perf_counter() - t0
     cpu["pose_final"] = time.process_time() - c0
 
@@ -387,6 +408,7 @@ def reconstruct_take(
         "init_frames_used": pick,
         "key_frames": key_frames,
         "tracking_retried_frames": sorted(retried),
+        "heading_retried_frames": heading_retried,
         "skeleton_adaptation_ef_px": sk.xor_px.tolist(),
         "stc_ef_r_px": stc.xor_px.tolist(),
         "config": cfg.__dict__,

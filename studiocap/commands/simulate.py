@@ -58,7 +58,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--no-detail", action="store_true", help="leave out the dynamic surface detail")
     p.add_argument("--calibration-frames", type=int, default=30, metavar="N",
                    help="board poses of the calibration footage (default 30; 0 for none)")
-    p.add_argument("--board", choices=("charuco", "chessboard"), default="charuco", help="calibration board")
+    p.add_argument("--board", choices=("charuco", "chessboard", "both"), default="both",
+                   help="calibration board: 'both' (default) writes ChArUco footage to DIR/calibration/ and "
+                        "chessboard footage to DIR/calibration_chessboard/")
     p.add_argument("--overwrite", action="store_true", help="replace an existing session in DIR")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p

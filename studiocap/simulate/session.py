@@ -12,7 +12,9 @@ convergent cameras (:func:`.rig.studio_rig`), each with its own colour response
   but no colour transforms, and the take has no masks: silhouettes come from background
   subtraction and colours from calibration, as with real footage;
 - ``DIR/calibration/``: a board moved through the volume (:mod:`.boards`), the layout
-  ``studiocap calibrate`` reads, with its ``board.toml``;
+  ``studiocap calibrate`` reads, with its ``board.toml`` (ChArUco by default); with
+  ``board="both"`` also ``DIR/calibration_chessboard/``, a chessboard seen by the same
+  cameras;
 - ``DIR/truth/`` (FORMATS.md): ``rig.toml`` with each camera's colour transform = the
   inverse of its response, ``body.json`` (true shape), ``poses.json`` (35 parameters
   and 17 joint positions per frame), ``meshes/`` (true surface with the dynamic detail),
@@ -40,7 +42,7 @@ from ingest.take import TakeWriter
 from toolkit.body.model import BodyModel, BodyShape, save_body_json, save_poses_json, write_posed_ply
 from toolkit.body.skeleton import JOINT_NAMES
 from toolkit.camera import Rig, write_rig
-from toolkit.checks import check_int, check_nonnegative, check_positive
+from toolkit.checks import check_choice, check_int, check_nonnegative, check_positive
 from toolkit.scene import StudioRenderer, sensor_image
 
 from .actor import actor_albedo, dynamic_detail, true_shape
@@ -145,7 +147,9 @@ def simulate_session(
         Add the dynamic surface detail (muscle bulge, cloth ripples).
     calibration_frames : int
         Board poses in the calibration footage; 0 writes none.
-    board : {'charuco', 'chessboard'}
+    board : {'charuco', 'chessboard', 'both'}
+        The board of ``calibration/``; 'both' is ChArUco there and a chessboard in
+        ``calibration_chessboard/``.
     overwrite : bool
         Replace an existing take in ``out_dir/take``.
     progress : bool or callable
@@ -167,6 +171,7 @@ def simulate_session(
     sigma = check_nonnegative(noise_sigma, name="noise_sigma")
     strength = check_nonnegative(color_strength, name="color_strength")
     n_calib = check_int(calibration_frames, name="calibration_frames", minimum=0)
+    check_choice(board, ("charuco", "chessboard", "both"), name="board")
     say = _progress(progress)
     t0 = time.perf_counter()
     timings = {"setup": 0.0, "render": 0.0, "write": 0.0, "calibration": 0.0}
@@ -227,9 +232,12 @@ def simulate_session(
     save_poses_json(truth_dir / "poses.json", mo.poses, joints)
     if n_calib:
         t4 = time.perf_counter()
-        say(f"simulate: calibration footage, {n_calib} board poses -> {calib_dir}")
-        write_calibration_footage(calib_dir, rig, n_frames=n_calib, board=board, color_responses=A, origin_board=True,
-                                  rng=g_calib)
+        boards = {"charuco": [("charuco", calib_dir)], "chessboard": [("chessboard", calib_dir)],
+                  "both": [("charuco", calib_dir), ("chessboard", out / "calibration_chessboard")]}[board]
+        for kind, folder in boards:
+            say(f"simulate: calibration footage, {n_calib} poses of a {kind} board -> {folder}")
+            write_calibration_footage(folder, rig, n_frames=n_calib, board=kind, color_responses=A,
+                                      origin_board=True, rng=g_calib)
         timings["calibration"] = time.perf_counter() - t4
     say(f"simulate: done in {time.perf_counter() - t0:.1f} s")
     return SessionSummary(out=out, take=take_dir, calibration=calib_dir, truth=truth_dir, frames=n,

@@ -328,3 +328,16 @@ def test_cli_simulate_user_errors_exit_2(tmp_path):
     with pytest.raises(SystemExit) as exc:
         main(["simulate", "--out", str(tmp_path / "s"), "--distortion", "0.1,0"])
     assert exc.value.code == 2
+
+
+def test_both_boards_write_charuco_and_chessboard_footage(tmp_path):
+    import tomllib
+
+    simulate_session(tmp_path, n_frames=1, size=(64, 64), n_cameras=2, resolution=12, calibration_frames=2,
+                     board="both")
+    charuco = tomllib.loads((tmp_path / "calibration" / "board.toml").read_text())
+    chess = tomllib.loads((tmp_path / "calibration_chessboard" / "board.toml").read_text())
+    assert charuco["type"] == "charuco" and chess["type"] == "chessboard"
+    assert len(list((tmp_path / "calibration_chessboard" / "c1").glob("*.png"))) == 2
+    with pytest.raises(ValueError, match="board must be one of"):
+        simulate_session(tmp_path / "x", board="dots")

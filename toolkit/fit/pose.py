@@ -40,7 +40,7 @@ from ..body.skeleton import (
     SEGMENT_NAMES,
     check_pose,
 )
-from ..checks import check_int, check_rng
+from ..checks import check_array, check_int, check_rng
 from .energy import SilhouetteEnergy
 from .optimize import minimize, minimize_with_restarts
 
@@ -56,6 +56,7 @@ __all__ = [
     "param_indices",
     "predict_pose",
     "track_poses",
+    "turn_heading",
 ]
 
 #: Blocks of joints whose parameters are optimized together, in hierarchy order.
@@ -187,6 +188,39 @@ class _HeldChildren:
         for idx, L in self.children:
             out[idx] = Rotation.from_matrix(D @ L).as_euler("XYZ")
         return np.clip(out, PARAM_BOUNDS[:, 0], PARAM_BOUNDS[:, 1])
+
+
+def turn_heading(pose: Any, delta: float, *, hold: Sequence[str] = ("hip_l", "hip_r")) -> np.ndarray:
+    """The pose with the root turned by ``delta`` about the vertical, children of the
+    root in ``hold`` keeping their world orientation.
+
+    ``R_root = Rz Ry Rx``, so a world turn about z adds ``delta`` to ``root_rz``; the
+    held joints' angles are recomputed (as for ``hold_world`` of
+    :func:`fit_pose_block`), so the pelvis turns over planted legs: a heading
+    hypothesis for a frame whose tracked heading drifted while the hips compensated.
+
+    Parameters
+    ----------
+    pose : (35,) float
+        Pose [m], [rad].
+    delta : float
+        Turn about the world's vertical (z) axis [rad], counter-clockwise from above.
+    hold : sequence of str
+        Child joints of the root held in world orientation (``'hip_l'``, ``'hip_r'``,
+        ``'spine'``); empty turns the whole body.
+
+    Returns
+    -------
+    (35,) float64
+        Clipped to the parameter bounds.
+    """
+    p0 = check_pose(pose)
+    d = float(check_array(delta, name="delta", shape=()))
+    out = p0.copy()
+    out[PARAM_NAMES.index("root_rz")] += d
+    if hold:
+        out = _HeldChildren(p0, tuple(hold)).apply(out)
+    return out
 
 
 class PoseFit(NamedTuple):

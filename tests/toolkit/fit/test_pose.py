@@ -13,6 +13,7 @@ from toolkit.fit.pose import (
     param_indices,
     predict_pose,
     track_poses,
+    turn_heading,
 )
 
 
@@ -190,3 +191,40 @@ def test_block_with_hold_world_and_torso_only(scene):
         fit_pose_block(scene.model, scene.shape, start, E, ("spine",), hold_world=("hip_l",))
     r3 = fit_pose(scene.model, scene.shape, start, E, levels=[0], sweeps=1, pelvis_twist=True)
     assert r3.xor_px < r.xor_px + 50
+
+
+def test_turn_heading_turns_the_root_about_the_vertical_over_held_hips(scene):
+    from toolkit.body.skeleton import JOINT_NAMES, joint_rotations
+
+    p = scene.pose(yaw=0.5)
+    p[param_indices(["hip_l"])] = [0.3, 0.1, -0.2]
+    p[param_indices(["root"])[3:5]] = [0.04, -0.03]
+    # Hand-worked: R_root = Rz Ry Rx, so a world turn about z only adds to root_rz.
+    q = turn_heading(p, 0.2, hold=())
+    expected = p.copy()
+    expected[5] = 0.7
+    np.testing.assert_allclose(q, expected, atol=0)
+    c, s = np.cos(0.2), np.sin(0.2)
+    Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    np.testing.assert_allclose(joint_rotations(q)[0], Rz @ joint_rotations(p)[0], atol=1e-12)
+    # Whole-body turn: every joint turns about the root's vertical; heights unchanged.
+    J0, J1 = scene.joints(p), scene.joints(q)
+    np.testing.assert_allclose(J1[:, 2], J0[:, 2], atol=1e-9)
+    np.testing.assert_allclose((J1 - J1[0])[:, :2], ((J0 - J0[0]) @ Rz.T)[:, :2], atol=1e-9)
+    # With the hips held (default), the thighs keep their world orientation.
+    h = turn_heading(p, -0.15)
+    assert h[5] == pytest.approx(0.35)
+    R0, R1 = joint_rotations(p), joint_rotations(h)
+    for j in ("hip_l", "hip_r"):
+        k = JOINT_NAMES.index(j)
+        np.testing.assert_allclose(R1[0] @ R1[k], R0[0] @ R0[k], atol=1e-9)
+    assert not np.allclose(h[param_indices(["hip_l"])], p[param_indices(["hip_l"])])
+    # Zero turn is the identity; the input is not modified.
+    np.testing.assert_allclose(turn_heading(p, 0.0), p, atol=1e-12)
+    assert p[5] == 0.5
+    with pytest.raises(ValueError, match="delta must be finite"):
+        turn_heading(p, float("nan"))
+    with pytest.raises(ValueError, match="not a child joint of the root"):
+        turn_heading(p, 0.1, hold=("knee_l",))
+    with pytest.raises((ValueError, TypeError), match="pose"):
+        turn_heading(p[:10], 0.1)
