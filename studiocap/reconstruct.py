@@ -46,7 +46,7 @@ from toolkit.body.model import (
     save_poses_json,
     write_posed_ply,
 )
-from toolkit.checks import check_int
+from toolkit.checks import check_array, check_int
 from toolkit.fit.energy import SilhouetteEnergy
 from toolkit.fit.pose import fit_pose, predict_pose, track_poses, turn_heading
 from toolkit.fit.skeleton_scale import adapt_skeleton, initial_pose
@@ -98,7 +98,7 @@ class FitConfig:
         Evaluation budget per segment of the FFD fit.
     heading_ratio : float
         A frame of the final pass whose EF exceeds this times the median EF of the
-        (up to 5) frames fitted before it is refitted from heading hypotheses: the root
+        (2 to 5) frames fitted before it is refitted from heading hypotheses: the root
         turned by each of ``heading_deltas`` [rad] over held hips
         (:func:`toolkit.fit.pose.turn_heading`), one sweep at the finest level with the
         pelvis twist; the lowest EF is kept. ``inf`` disables it.
@@ -250,6 +250,10 @@ def reconstruct_take(
     cfg = FitConfig() if config is None else config
     if not isinstance(cfg, FitConfig):
         raise TypeError(f"config must be a FitConfig, got {type(cfg).__name__}")
+    if not cfg.heading_ratio > 0:  # also rejects NaN; inf disables the heading retry
+        raise ValueError(f"config.heading_ratio must be > 0, got {cfg.heading_ratio!r}")
+    for d in cfg.heading_deltas:
+        check_array(d, name="config.heading_deltas", shape=())
     tk = take if isinstance(take, Take) else Take.open(take)
     a, b = (None, None) if frames is None else frames
     a = 0 if a is None else check_int(a, name="frames start", minimum=0)
@@ -358,7 +362,7 @@ def reconstruct_take(
                      sweeps=cfg.final_sweeps, rng=rng)
         best, note = r, ""
         before = [final_ef[g] for g in sorted(final_ef)[-5:]]
-        if len(before) >= 3 and r.xor_px > cfg.heading_ratio * float(np.median(before)):
+        if len(before) >= 2 and r.xor_px > cfg.heading_ratio * float(np.median(before)):
             for d in (0.0, *cfg.heading_deltas):
                 h = fit_pose(model, shape, turn_heading(r.pose, d), e, levels=final_levels[-1:], method=cfg.method,
                              max_evals=cfg.pose_evals, sweeps=1, pelvis_twist=True, rng=rng)

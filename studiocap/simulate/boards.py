@@ -59,7 +59,11 @@ class CalibrationFootage(NamedTuple):
 
 
 def default_board(kind: str = "charuco", *, image_width: int = 1004) -> Board:
-    """The studio's board: 7 x 5 squares with a 12 x 2 colour chart below the pattern.
+    """The studio's board: 7 x 5 squares (ChArUco) or 8 x 5 (chessboard) with a 12 x 2
+    colour chart below the pattern.
+
+    The chessboard has an even number of squares along x so that it is not symmetric
+    under a half turn: corner 0 is then the same physical corner in every camera.
 
     Square size 0.11 m at 1004 px wide images (about 28 px at 4 m), scaled up for
     smaller images so a square keeps about the same size in pixels.
@@ -72,7 +76,7 @@ def default_board(kind: str = "charuco", *, image_width: int = 1004) -> Board:
     chart = ColorChart(origin_m=(0.0, 5 * s + 0.3 * s), patch_m=patch, gap_m=gap, columns=12, rows=2)
     if kind == "charuco":
         return Board("charuco", 7, 5, s, 0.75 * s, "DICT_4X4_50", chart=chart)
-    return Board("chessboard", 7, 5, s, chart=chart)
+    return Board("chessboard", 8, 5, s, chart=chart)
 
 
 def _card_rect(board: Board) -> tuple[float, float, float, float]:

@@ -158,6 +158,31 @@ def test_missing_take_and_missing_silhouettes(tmp_path, capsys):
 def test_config_is_checked(tiny_take, tmp_path):
     with pytest.raises(TypeError, match="config must be a FitConfig"):
         reconstruct_take(tiny_take[0], tmp_path / "o", refine=False, config={"k": 1})
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="config.heading_ratio must be > 0"):
+            reconstruct_take(tiny_take[0], tmp_path / "o", refine=False, config=FitConfig(heading_ratio=bad))
+    with pytest.raises(ValueError, match="config.heading_deltas must be finite"):
+        reconstruct_take(tiny_take[0], tmp_path / "o", refine=False, config=FitConfig(heading_deltas=(0.1, float("inf"))))
+
+
+def test_heading_retry_only_on_frames_above_the_ratio(tiny_take, tmp_path):
+    """A frame whose final EF is above heading_ratio x the median of the frames before it
+    (at least 2) is refitted from heading hypotheses, and never ends worse than its fit."""
+    import dataclasses
+
+    take = tiny_take[0]
+    always = dataclasses.replace(TINY, heading_ratio=1e-9, heading_deltas=(-0.1, 0.1))
+    lines = []
+    reconstruct_take(take, tmp_path / "a", refine=False, config=always, progress=lines.append)
+    rep = json.loads((tmp_path / "a" / "report.json").read_text())
+    assert rep["heading_retried_frames"] == [2]  # frames 0 and 1 have fewer than 2 before them
+    (line,) = [l for l in lines if l.startswith("final pose frame 2:")]
+    before = int(line.split("heading retry from ")[1].split(" px")[0])
+    after = int(line.split("EF ")[1].split(" px")[0])
+    assert after <= before
+    never = dataclasses.replace(TINY, heading_ratio=float("inf"))
+    reconstruct_take(take, tmp_path / "n", refine=False, config=never, progress=None)
+    assert json.loads((tmp_path / "n" / "report.json").read_text())["heading_retried_frames"] == []
 
 
 def test_overlay_colours_hand_worked():

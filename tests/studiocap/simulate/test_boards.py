@@ -132,3 +132,11 @@ def test_origin_board_lies_on_the_floor_at_the_world_origin():
     np.testing.assert_allclose(poses[0], np.diag([1.0, -1.0, -1.0, 1.0]))
     other, _ = board_poses(rig, default_board(), 10, origin_board=False, rng=0)
     assert not np.allclose(other[0], poses[0])
+
+
+def test_default_chessboard_is_not_symmetric_under_a_half_turn():
+    from studiocap.simulate.boards import default_board
+
+    b = default_board("chessboard")
+    # odd x odd squares look the same turned by 180 deg: corner 0 would be ambiguous
+    assert (b.squares_x * b.squares_y) % 2 == 0
