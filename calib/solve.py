@@ -7,6 +7,7 @@ detections give the same rig, whatever the number of worker threads.
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
@@ -147,6 +148,12 @@ def calibrate_rig(
             raise TypeError(f"detections must be CameraDetections, got {type(d).__name__}")
     names = [d.name for d in dets]
     n = len(dets)
+    if board.type == "chessboard" and n > 1 and board.squares_x % 2 and board.squares_y % 2:
+        msg = (f"a chessboard of {board.squares_x} x {board.squares_y} squares looks the same turned by 180 "
+               "degrees, so cameras may number its corners from opposite ends and the extrinsics come out "
+               "wrong; use a board with an even number of squares along one side, or ChArUco")
+        warnings.warn(msg, stacklevel=2)
+        say(f"warning: {msg}")
     if isinstance(reference, str):
         if reference not in names:
             raise ValueError(f"reference must name a camera of {names}, got {reference!r}")

@@ -149,3 +149,15 @@ def test_full_camera_model_on_the_same_footage(studio, calibrated):
     e = compare_rigs(res.rig, rig)
     assert e.focal_rel.max() < 0.005 and e.centre_m.max() < 0.005 and res.rig.error_px < 0.3
     print(f"full model at {SIZE} px: rotation {e.rotation_deg.max():.3f} deg")  # 1004 px figures: bench
+
+
+def test_half_turn_symmetric_chessboard_is_warned_about():
+    from calib.boards import Board
+    from calib.detect import CameraDetections
+    from calib.solve import calibrate_rig
+
+    board = Board("chessboard", 7, 5, 0.1)
+    dets = [CameraDetections(name=f"c{i}", image_size=(100, 100), frames=[None] * 3) for i in range(2)]
+    with pytest.warns(UserWarning, match="looks the same turned by 180 degrees"):
+        with pytest.raises(ValueError):
+            calibrate_rig(dets, board)
