@@ -81,6 +81,10 @@ class FitConfig:
     track_sweeps, final_sweeps : int
         Passes over the pose blocks per level in the first tracking pass, and at the
         finest level of the final per-frame fit (one pass at the level above it).
+        final_sweeps 3 against the default 2, measured as for ``heading_ratio``: IoU
+        min 0.9660 / mean 0.9723 against 0.9650 / 0.9714, joint error 7.9 against
+        8.1 mm, surface 2.35 against 2.39 mm, but 2.00 against 1.63 s per frame (CPU
+        time): the default keeps pose estimation within 2 s per frame.
     init_frames : int
         How many of the take's init frames the skeleton adaptation uses (spread over
         them; they all show the same pose).
@@ -101,7 +105,18 @@ class FitConfig:
         (2 to 5) frames fitted before it is refitted from heading hypotheses: the root
         turned by each of ``heading_deltas`` [rad] over held hips
         (:func:`toolkit.fit.pose.turn_heading`), one sweep at the finest level with the
-        pelvis twist; the lowest EF is kept. ``inf`` disables it.
+        pelvis twist; the lowest EF is kept. ``inf`` (the default) disables it.
+        Measured with bench/bench_fit.py on the simulated studio (24 frames, 8 cameras
+        at 512 px, 2-core VM; final_sweeps 2): off, IoU per camera min 0.9650 / mean
+        0.9714 at 1.63 s per frame; ratio 1.08 with deltas +-0.12 rad, 0.9657 /
+        0.9722 at 2.79 s; ratio 1.15 with +-0.05 rad, 0.9657 / 0.9721 at 2.01 s;
+        ratio 1.1, no deltas, 2 restarts, 0.9666 / 0.9728 at 3.06 s. Joint error
+        (7.9-8.1 mm) and surface distance (2.3-2.4 mm) about unchanged. The
+        heading hypotheses gained no more than a third sweep did (below); with
+        final_sweeps 3 plus ratio 1.1, 2 restarts: 0.9673 / 0.9732, 7.7 mm, 2.29 mm,
+        at 3.25 s per frame.
+    heading_restarts : int
+        Restarts per block (:func:`toolkit.fit.pose.fit_pose_block`) in those refits.
     seed : int
         Seed of the restarts' randomness.
     """
@@ -119,8 +134,9 @@ class FitConfig:
     method: str = "bobyqa"
     pose_evals: int = 80
     ffd_evals: int = 150
-    heading_ratio: float = 1.08
+    heading_ratio: float = math.inf
     heading_deltas: tuple[float, ...] = (-0.12, 0.12)
+    heading_restarts: int = 0
     seed: int = 0
 
 
@@ -365,7 +381,8 @@ def reconstruct_take(
         if len(before) >= 2 and r.xor_px > cfg.heading_ratio * float(np.median(before)):
             for d in (0.0, *cfg.heading_deltas):
                 h = fit_pose(model, shape, turn_heading(r.pose, d), e, levels=final_levels[-1:], method=cfg.method,
-                             max_evals=cfg.pose_evals, sweeps=1, pelvis_twist=True, rng=rng)
+                             max_evals=cfg.pose_evals, sweeps=1, pelvis_twist=True,
+                             n_restarts=cfg.heading_restarts, rng=rng)
                 if h.xor_px < best.xor_px:
                     best = h
             heading_retried.append(f)
