@@ -28,14 +28,13 @@ morphological opening by default: at small image sizes it would erase thin limbs
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
 
-from toolkit.checks import check_array, check_image, check_image_mask, check_int, check_nonnegative, check_positive
+from toolkit.checks import check_array, check_image, check_image_mask, check_int, check_nonnegative, check_positive, check_progress
 
 __all__ = [
     "PixelClass",
@@ -364,7 +363,7 @@ def extract_masks(
     bad = [c for c in cams if c not in t.cameras]
     if bad:
         raise ValueError(f"cameras must be cameras of the take {t.cameras}, got {bad}")
-    say = _progress(progress)
+    say = check_progress(progress)
     plates = {}
     for c in cams:
         plate = t.background(c)
@@ -397,9 +396,3 @@ def extract_masks(
     return MaskSummary(written=written, skipped=skipped, foreground_fraction=frac)
 
 
-def _progress(progress: bool | Callable[[str], None]) -> Callable[[str], None]:
-    if callable(progress):
-        return progress
-    if progress:
-        return lambda s: print(s, file=sys.stderr, flush=True)
-    return lambda s: None

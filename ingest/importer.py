@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import os
 import re
-import sys
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import replace
 from pathlib import Path
@@ -32,7 +31,7 @@ import cv2
 import numpy as np
 
 from toolkit.camera import Camera, Rig, read_rig
-from toolkit.checks import check_positive
+from toolkit.checks import check_positive, check_progress
 
 from .background import median_background, subtract_background
 from .take import TakeWriter
@@ -199,12 +198,6 @@ def _check_size(img: np.ndarray, cam: Camera, where: Any) -> None:
         raise FootageError(f"{where}: size {w}x{h} differs from the rig's size {cam.width}x{cam.height} of camera {cam.name!r}")
 
 
-def _progress(progress: bool | Callable[[str], None]) -> Callable[[str], None]:
-    if callable(progress):
-        return progress
-    if progress:
-        return lambda s: print(s, file=sys.stderr, flush=True)
-    return lambda s: None
 
 
 def import_footage(
@@ -260,7 +253,7 @@ def import_footage(
     """
     rig_obj = rig if isinstance(rig, Rig) else read_rig(rig)
     rate = check_positive(fps, name="fps")
-    say = _progress(progress)
+    say = check_progress(progress)
     root = Path(os.fspath(source_dir))
     footage = find_footage(root, rig_obj)
     known = set(rig_obj.names) | {"background"}

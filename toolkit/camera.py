@@ -25,7 +25,17 @@ import numpy as np
 from .checks import check_array, check_points, check_positive
 from .fileformat import check_format_tag, read_toml
 
-__all__ = ["Camera", "Rig", "RigFileError", "read_rig", "write_rig", "look_at", "apply_affine_color", "RIG_FORMAT"]
+__all__ = [
+    "Camera",
+    "Rig",
+    "RigFileError",
+    "check_cameras",
+    "read_rig",
+    "write_rig",
+    "look_at",
+    "apply_affine_color",
+    "RIG_FORMAT",
+]
 
 RIG_FORMAT = "studiocap-rig/1"
 
@@ -256,6 +266,31 @@ class Camera:
         fx = self.K[0, 0]
         c = np.round(self.centre, 3).tolist()
         return f"Camera({self.name!r}, size={self.size}, fx={fx:.1f}, centre={c})"
+
+
+def check_cameras(cameras: Any, *, name: str = "cameras", allow_empty: bool = False) -> tuple[Camera, ...]:
+    """Check a sequence of :class:`Camera` objects (a :class:`Rig` is one); returns a tuple.
+
+    Raises
+    ------
+    TypeError
+        For a single Camera, a non-sequence, or an element that is not a Camera
+        (naming its index).
+    ValueError
+        For an empty sequence unless ``allow_empty``.
+    """
+    if isinstance(cameras, Camera):
+        raise TypeError(f"{name} must be a sequence of Camera objects, got a single Camera (wrap it in a list)")
+    try:
+        cams = tuple(cameras)
+    except TypeError:
+        raise TypeError(f"{name} must be a sequence of Camera objects, got {type(cameras).__name__}") from None
+    if not cams and not allow_empty:
+        raise ValueError(f"{name} must not be empty")
+    for i, c in enumerate(cams):
+        if not isinstance(c, Camera):
+            raise TypeError(f"{name} must hold Camera objects: {name}[{i}] must be a Camera, got {type(c).__name__}")
+    return cams
 
 
 def apply_affine_color(image: Any, A: Any) -> np.ndarray:

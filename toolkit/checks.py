@@ -13,7 +13,8 @@ winding seen from outside, images are ``(h, w)`` or ``(h, w, 3)``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import sys
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -33,6 +34,7 @@ __all__ = [
     "check_int",
     "check_choice",
     "check_rng",
+    "check_progress",
 ]
 
 
@@ -225,6 +227,18 @@ def check_rng(rng: np.random.Generator | int | None) -> np.random.Generator:
     if rng is None or (isinstance(rng, (int, np.integer)) and not isinstance(rng, bool)):
         return np.random.default_rng(rng)
     raise TypeError(f"rng must be a numpy Generator, an int seed or None, got {type(rng).__name__}")
+
+
+def check_progress(progress: Any) -> Callable[[str], None]:
+    """A progress callback from a bool or a callable: True prints each line to stderr,
+    False or None drops them, a callable receives them."""
+    if callable(progress):
+        return progress
+    if progress is None or isinstance(progress, (bool, np.bool_)):
+        if progress:
+            return lambda s: print(s, file=sys.stderr, flush=True)
+        return lambda s: None
+    raise TypeError(f"progress must be a bool or a callable, got {type(progress).__name__}")
 
 
 def _scalar(x: Any, name: str) -> float:

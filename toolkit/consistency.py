@@ -29,7 +29,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .camera import Camera
+from .camera import Camera, check_cameras
 from .checks import check_array, check_image, check_int, check_vertices
 from .silhouette import sample_image
 
@@ -57,10 +57,7 @@ class Consistency(NamedTuple):
 
 
 def _check_cameras_images(images: Any, cameras: Any) -> tuple[list[np.ndarray], list[Camera]]:
-    cams = list(cameras)
-    for c in cams:
-        if not isinstance(c, Camera):
-            raise TypeError(f"cameras must hold Camera objects, got {type(c).__name__}")
+    cams = list(check_cameras(cameras, allow_empty=True))
     imgs = list(images)
     if len(imgs) != len(cams):
         raise ValueError(f"images must hold one image per camera ({len(cams)}), got {len(imgs)}")

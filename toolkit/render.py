@@ -32,7 +32,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .camera import Camera
+from .camera import Camera, check_cameras
 from .checks import check_mesh, check_nonnegative, check_positive, check_vertex_values
 
 try:  # compiles the rasterizer's inner loop; see _fill_triangles
@@ -56,16 +56,7 @@ def _o3d():
 
 
 def _check_cameras(cameras: Any, *, name: str = "cameras") -> tuple[Camera, ...]:
-    if isinstance(cameras, Camera):
-        raise TypeError(f"{name} must be a sequence of Camera objects, got a single Camera (wrap it in a list)")
-    try:
-        cams = tuple(cameras)
-    except TypeError:
-        raise TypeError(f"{name} must be a sequence of Camera objects, got {type(cameras).__name__}") from None
-    for i, c in enumerate(cams):
-        if not isinstance(c, Camera):
-            raise TypeError(f"{name}[{i}] must be a Camera, got {type(c).__name__}")
-    return cams
+    return check_cameras(cameras, name=name, allow_empty=True)
 
 
 def _check_camera(camera: Any, *, name: str = "camera") -> Camera:

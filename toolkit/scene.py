@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .camera import Camera, Rig, apply_affine_color
+from .camera import Camera, Rig, apply_affine_color, check_cameras
 from .mesh import per_vertex_normals
 from .checks import check_array, check_image, check_mesh, check_nonnegative, check_positive, check_rng
 
@@ -307,12 +307,7 @@ class StudioRenderer:
     ) -> None:
         import open3d as o3d
 
-        cams = tuple(cameras)
-        if not cams:
-            raise ValueError("cameras must not be empty")
-        for c in cams:
-            if not isinstance(c, Camera):
-                raise TypeError(f"cameras must hold Camera objects, got {type(c).__name__}")
+        cams = check_cameras(cameras)
         self.cameras = cams
         self.backdrop = studio_backdrop() if backdrop is None else backdrop
         if not isinstance(self.backdrop, Backdrop):

@@ -28,7 +28,6 @@ option does not reshuffle the others.
 from __future__ import annotations
 
 import os
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -42,7 +41,7 @@ from ingest.take import TakeWriter
 from toolkit.body.model import BodyModel, BodyShape, save_body_json, save_poses_json, write_posed_ply
 from toolkit.body.skeleton import JOINT_NAMES
 from toolkit.camera import Rig, write_rig
-from toolkit.checks import check_choice, check_int, check_nonnegative, check_positive
+from toolkit.checks import check_choice, check_int, check_nonnegative, check_positive, check_progress
 from toolkit.scene import StudioRenderer, sensor_image
 
 from .actor import actor_albedo, dynamic_detail, true_shape
@@ -78,12 +77,6 @@ class SessionSummary(NamedTuple):
     timings_s: dict[str, float]
 
 
-def _progress(progress: bool | Callable[[str], None]) -> Callable[[str], None]:
-    if callable(progress):
-        return progress
-    if progress:
-        return lambda s: print(s, file=sys.stderr, flush=True)
-    return lambda s: None
 
 
 def _write_mask(path: Path, mask: np.ndarray) -> None:
@@ -172,7 +165,7 @@ def simulate_session(
     strength = check_nonnegative(color_strength, name="color_strength")
     n_calib = check_int(calibration_frames, name="calibration_frames", minimum=0)
     check_choice(board, ("charuco", "chessboard", "both"), name="board")
-    say = _progress(progress)
+    say = check_progress(progress)
     t0 = time.perf_counter()
     timings = {"setup": 0.0, "render": 0.0, "write": 0.0, "calibration": 0.0}
 

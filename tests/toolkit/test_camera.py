@@ -335,3 +335,19 @@ def test_read_rig_missing_file_and_plain_calibration(tmp_path):
     rig = read_rig(p)
     assert rig.names == ["c0"] and rig.error_px is None
     np.testing.assert_allclose(rig[0].project([[0.0, 0.0, 0.0]]), [[50.0, 40.0]])
+
+
+def test_check_cameras_accepts_sequences_and_names_bad_elements():
+    from toolkit.camera import check_cameras, look_at
+
+    cam = look_at("a", [3.0, 0.0, 1.0], [0.0, 0.0, 1.0], size=(32, 32), focal_px=30.0)
+    assert check_cameras([cam, cam]) == (cam, cam)
+    assert check_cameras([], allow_empty=True) == ()
+    with pytest.raises(ValueError, match="cameras must not be empty"):
+        check_cameras([])
+    with pytest.raises(TypeError, match="got a single Camera"):
+        check_cameras(cam)
+    with pytest.raises(TypeError, match=r"views must hold Camera objects: views\[1\] must be a Camera, got int"):
+        check_cameras([cam, 3], name="views")
+    with pytest.raises(TypeError, match="sequence of Camera objects, got int"):
+        check_cameras(5)

@@ -223,3 +223,22 @@ def test_check_rng():
     for bad in (1.5, True, np.random.RandomState(0), "seed"):
         with pytest.raises(TypeError, match="rng must be a numpy Generator, an int seed or None"):
             check_rng(bad)
+
+
+def test_check_progress():
+    from toolkit.checks import check_progress
+
+    got = []
+    check_progress(got.append)("a")
+    assert got == ["a"]
+    check_progress(False)("dropped")
+    check_progress(None)("dropped")
+    with pytest.raises(TypeError, match="progress must be a bool or a callable, got int"):
+        check_progress(3)
+
+
+def test_check_progress_true_prints_to_stderr(capsys):
+    from toolkit.checks import check_progress
+
+    check_progress(True)("hello")
+    assert capsys.readouterr().err == "hello\n"

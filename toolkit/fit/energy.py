@@ -30,7 +30,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..camera import Camera
+from ..camera import Camera, check_cameras
 from ..checks import check_image_mask, check_int, check_mesh
 from ..render import rasterize_silhouette
 from ..silhouette import (
@@ -108,11 +108,7 @@ class SilhouetteEnergy:
     def __init__(self, masks: Sequence[Any], cameras: Sequence[Camera], *, levels: int = 3, coarsest_px: int = 32) -> None:
         if len(masks) != len(cameras):
             raise ValueError(f"masks and cameras must have the same length, got {len(masks)} and {len(cameras)}")
-        if len(cameras) == 0:
-            raise ValueError("cameras must not be empty")
-        for c in cameras:
-            if not isinstance(c, Camera):
-                raise TypeError(f"cameras must hold Camera objects, got {type(c).__name__}")
+        cameras = check_cameras(cameras)
         n_levels = check_int(levels, name="levels", minimum=1)
         full = [check_image_mask(m, name=f"masks[{i}]", shape=(c.height, c.width)) for i, (m, c) in enumerate(zip(masks, cameras))]
         small = min(min(c.size) for c in cameras)

@@ -26,7 +26,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..camera import Camera
+from ..camera import Camera, check_cameras
 from ..checks import check_array, check_image_mask, check_int, check_positive
 
 __all__ = ["DEFAULT_VOLUME", "ActorPlacement", "VisualHull", "locate_actor", "visual_hull"]
@@ -104,11 +104,7 @@ def visual_hull(
     """
     if len(masks) != len(cameras):
         raise ValueError(f"masks and cameras must have the same length, got {len(masks)} and {len(cameras)}")
-    if len(cameras) == 0:
-        raise ValueError("cameras must not be empty")
-    for c in cameras:
-        if not isinstance(c, Camera):
-            raise TypeError(f"cameras must hold Camera objects, got {type(c).__name__}")
+    cameras = check_cameras(cameras)
     ms = [check_image_mask(m, name=f"masks[{i}]", shape=(c.height, c.width)) for i, (m, c) in enumerate(zip(masks, cameras))]
     box = check_array(volume, name="volume", shape=(2, 3))
     if np.any(box[1] <= box[0]):

@@ -83,7 +83,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import scipy.sparse as sp
 
-from ..camera import Camera
+from ..camera import Camera, check_cameras
 from ..checks import (
     check_array,
     check_int,
@@ -346,13 +346,7 @@ def rim_cameras(
 
 
 def _check_cameras(cameras: Any) -> list[Camera]:
-    cams = list(cameras)
-    if not cams:
-        raise ValueError("cameras must not be empty")
-    for c in cams:
-        if not isinstance(c, Camera):
-            raise TypeError(f"cameras must hold Camera objects, got {type(c).__name__}")
-    return cams
+    return list(check_cameras(cameras))
 
 
 class SeedEnergy:

@@ -52,7 +52,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..camera import Camera
+from ..camera import Camera, check_cameras
 from ..checks import (
     check_array,
     check_int,
@@ -142,12 +142,7 @@ class SequenceResult(NamedTuple):
 
 
 def _check_views(images: Any, cameras: Any, masks: Any) -> tuple[list, list[Camera], list]:
-    cams = list(cameras)
-    if not cams:
-        raise ValueError("cameras must not be empty")
-    for c in cams:
-        if not isinstance(c, Camera):
-            raise TypeError(f"cameras must hold Camera objects, got {type(c).__name__}")
+    cams = list(check_cameras(cameras))
     imgs, msks = list(images), list(masks)
     if len(imgs) != len(cams):
         raise ValueError(f"images must hold one image per camera ({len(cams)}), got {len(imgs)}")
