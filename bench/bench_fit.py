@@ -36,6 +36,17 @@ from studiocap.evaluate import evaluate_output
 from studiocap.reconstruct import FitConfig, reconstruct_take
 
 
+def _parse(default: object, value: str) -> object:
+    """``value`` read as the type of the FitConfig field's default."""
+    if isinstance(default, bool):
+        if value.lower() not in ("true", "false", "1", "0"):
+            raise SystemExit(f"bench_fit: expected true or false, got {value!r}")
+        return value.lower() in ("true", "1")
+    if isinstance(default, tuple):
+        return tuple(float(v) for v in value.split(",") if v)
+    return type(default)(value)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size", type=int, default=512, help="image width = height [px] of the simulated cameras")
@@ -44,6 +55,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--session", type=Path, default=None, help="an existing simulated session (take/ and truth/)")
     ap.add_argument("--out", type=Path, default=None, help="where to write the reconstruction (default: a temp dir)")
     ap.add_argument("--resolution", type=int, default=None, help="body model resolution of the fit")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="override a FitConfig field (repeatable), e.g. --set twist_weight=0")
     args = ap.parse_args(argv)
 
     work = Path(tempfile.mkdtemp(prefix="bench_fit_"))
@@ -57,7 +70,14 @@ def main(argv: list[str] | None = None) -> int:
                          calibration_frames=0)
         print(f"simulated {args.frames} frames at {args.size}x{args.size} in {time.perf_counter() - t:.1f} s")
     out = args.out or (work / "out")
-    cfg = FitConfig() if args.resolution is None else FitConfig(resolution=args.resolution)
+    over: dict[str, object] = {} if args.resolution is None else {"resolution": args.resolution}
+    fields = FitConfig.__dataclass_fields__
+    for item in args.set:
+        name, sep, value = item.partition("=")
+        if not sep or name not in fields:
+            ap.error(f"--set {item!r}: expected NAME=VALUE with NAME one of {', '.join(fields)}")
+        over[name] = _parse(getattr(FitConfig(), name), value)
+    cfg = FitConfig(**over)
     t = time.perf_counter()
     res = reconstruct_take(session / "take", out, refine=False, config=cfg, progress=None)
     total = time.perf_counter() - t
@@ -77,6 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     row(f"spatio-temporal FFD, K = {cfg.k}, {cfg.stc_iterations} it. [s]", both("stc", 1), "<= 90", "~900")
     row("pose estimation per frame (final fit) [s]", both("pose_final", n), "<= 2", "-")
     row("  first tracking pass per frame [s]", both("pose_tracking", n), "", "")
+    if "silhouettes" in tim:
+        row("  silhouette extraction per frame [s]", both("silhouettes", n), "", "")
     ious = {c: float(np.mean([f["silhouette_iou"][c] for f in rep["frames"] if c in f["silhouette_iou"]]))
             for c in rep["frames"][0]["silhouette_iou"]}
     row("silhouette IoU per camera, min over cameras", f"{min(ious.values()):.4f}", ">= 0.97", "-")
@@ -88,6 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     print("\nIoU per camera: " + ", ".join(f"{c} {v:.4f}" for c, v in ious.items()))
     print("joint error per joint [mm]: " + ", ".join(f"{j} {1000 * v:.1f}" for j, v in ev.joint_error_per_joint_m.items()))
     print("stage timings [s]: " + ", ".join(f"{k} {v:.1f}" for k, v in tim.items()) + f"; total {total:.1f}")
+    if over:
+        print("config overrides: " + ", ".join(f"{k}={v}" for k, v in over.items()))
     print(f"output: {out}")
     return 0
 

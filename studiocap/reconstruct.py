@@ -25,12 +25,13 @@ neighbour's: the init pose is the only one located without a prediction.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -89,7 +90,10 @@ class FitConfig:
         How many of the take's init frames the skeleton adaptation uses (spread over
         them; they all show the same pose).
     skeleton_iterations : int
-        Rounds of (bone scales, poses) in Sect. 6.1.
+        Rounds of (bone scales, poses) in Sect. 6.1: the first at the level above the
+        finest fitting level, the others at the finest.
+    skeleton_evals : int
+        Evaluation budget per bone-scale block in those rounds.
     k : int
         Key frames of the spatio-temporal FFD (the paper's 5).
     stc_iterations : int
@@ -115,6 +119,9 @@ class FitConfig:
         heading hypotheses gained no more than a third sweep did (below); with
         final_sweeps 3 plus ratio 1.1, 2 restarts: 0.9673 / 0.9732, 7.7 mm, 2.29 mm,
         at 3.25 s per frame.
+    twist_weight : float
+        Weight of the limb-twist prior in every pose fit
+        (:func:`toolkit.fit.pose.twist_penalty`, [1 / rad**2]); 0 fits EF alone.
     heading_restarts : int
         Restarts per block (:func:`toolkit.fit.pose.fit_pose_block`) in those refits.
     seed : int
@@ -128,7 +135,8 @@ class FitConfig:
     track_sweeps: int = 1
     final_sweeps: int = 2
     init_frames: int = 2
-    skeleton_iterations: int = 3
+    skeleton_iterations: int = 4
+    skeleton_evals: int = 200
     k: int = 5
     stc_iterations: int = 2
     method: str = "bobyqa"
@@ -137,6 +145,7 @@ class FitConfig:
     heading_ratio: float = math.inf
     heading_deltas: tuple[float, ...] = (-0.12, 0.12)
     heading_restarts: int = 0
+    twist_weight: float = 1.0
     seed: int = 0
 
 
@@ -198,6 +207,60 @@ def frame_silhouettes(take: Take, frame: int) -> tuple[list[str], list[np.ndarra
         names.append(cam)
         masks.append(m)
     return names, masks
+
+
+class _SilhouetteCache:
+    """``cache(frame)``: :func:`frame_silhouettes` of the take, computed once per frame.
+
+    Every stage asks for the same frames again (tracking, the key frames, the final
+    pass, the report, the refinement), and background subtraction costs about 0.13 s
+    per camera at 1004 x 1004 px. The masks are kept bit-packed (8 cameras at
+    1004 x 1004 px: 1 MB per frame). ``seconds`` and ``cpu_seconds`` add up the time
+    spent computing them.
+    """
+
+    def __init__(self, take: Take) -> None:
+        self._take = take
+        self._packed: dict[int, tuple[list[str], list[tuple[np.ndarray, tuple[int, int]]]]] = {}
+        self.seconds = 0.0
+        self.cpu_seconds = 0.0
+
+    def __call__(self, frame: int) -> tuple[list[str], list[np.ndarray]]:
+        if frame not in self._packed:
+            t0, c0 = time.perf_counter(), time.process_time()
+            names, masks = frame_silhouettes(self._take, frame)
+            self._packed[frame] = (names, [(np.packbits(m, axis=None), m.shape) for m in masks])
+            self.seconds += time.perf_counter() - t0
+            self.cpu_seconds += time.process_time() - c0
+        names, packed = self._packed[frame]
+        return list(names), [np.unpackbits(b, count=h * w).reshape(h, w).view(bool) for b, (h, w) in packed]
+
+
+class _StageClock:
+    """Wall-clock and CPU time per pipeline stage, the silhouette extraction apart.
+
+    ``with clock.stage(name):`` adds the block's time to ``timings[name]`` and
+    ``cpu[name]``, less what the block spent in the silhouette cache, which goes to
+    ``'silhouettes'``: so ``pose_final`` is pose estimation only.
+    """
+
+    def __init__(self, cache: _SilhouetteCache) -> None:
+        self._cache = cache
+        self.timings: dict[str, float] = {"silhouettes": 0.0}
+        self.cpu: dict[str, float] = {"silhouettes": 0.0}
+
+    @contextlib.contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        t0, c0 = time.perf_counter(), time.process_time()
+        s0, sc0 = self._cache.seconds, self._cache.cpu_seconds
+        try:
+            yield
+        finally:
+            ds, dc = self._cache.seconds - s0, self._cache.cpu_seconds - sc0
+            self.timings[name] = self.timings.get(name, 0.0) + time.perf_counter() - t0 - ds
+            self.cpu[name] = self.cpu.get(name, 0.0) + time.process_time() - c0 - dc
+            self.timings["silhouettes"] += ds
+            self.cpu["silhouettes"] += dc
 
 
 #: Pyramid levels are not made smaller than this [px] (SilhouetteEnergy's coarsest_px).
@@ -278,15 +341,16 @@ def reconstruct_take(
         raise ValueError(f"frames {a}:{b} select no frame of the take ({tk.frames} frames)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    timings: dict[str, float] = {}
-    cpu: dict[str, float] = {}  # CPU time of this process: comparable on a loaded machine
+    sils = _SilhouetteCache(tk)
+    clock = _StageClock(sils)
+    timings, cpu = clock.timings, clock.cpu  # cpu: this process's CPU time, comparable on a loaded machine
     n_levels, fine = _levels_for(tk, cfg)
     levels = list(range(n_levels - 1, fine - 1, -1))
     cam_by_name = {c.name: c for c in tk.rig}
     rng = np.random.default_rng(cfg.seed)
 
     def energy(frame: int) -> SilhouetteEnergy:
-        names, masks = frame_silhouettes(tk, frame)
+        names, masks = sils(frame)
         if not names:
             raise ValueError(f"{tk.path}: frame {frame} has no image in any camera")
         return SilhouetteEnergy(masks, [cam_by_name[n] for n in names], levels=n_levels, coarsest_px=COARSEST_PX)
@@ -296,129 +360,116 @@ def reconstruct_take(
                    f"fitting levels {levels}")
 
     # 1-2. initialization and skeleton adaptation on the init frames.
-    t0, c0 = time.perf_counter(), time.process_time()
-    init = [i for i in tk.init_frames if 0 <= i < tk.frames] or [a]
-    pick = sorted({init[int(round(j))] for j in np.linspace(0, len(init) - 1, max(1, min(cfg.init_frames, len(init))))})
-    E_init = [energy(i) for i in pick]
-    ip = initial_pose(model, E_init[0], level=levels[0], method=cfg.method)
-    timings["init"] = time.perf_counter() - t0
-    cpu["init"] = time.process_time() - c0
+    with clock.stage("init"):
+        init = [i for i in tk.init_frames if 0 <= i < tk.frames] or [a]
+        pick = sorted({init[int(round(j))] for j in np.linspace(0, len(init) - 1, max(1, min(cfg.init_frames, len(init))))})
+        E_init = [energy(i) for i in pick]
+        ip = initial_pose(model, E_init[0], level=levels[0], method=cfg.method)
     _say(progress, f"init: actor at {np.round(ip.placement.position[:2], 3).tolist()} m, height {ip.placement.height_m:.2f} m, "
                    f"facing EF {ip.yaw_xor_px.tolist()} px -> yaw {math.degrees(ip.pose[5]):.0f} deg")
-    t0, c0 = time.perf_counter(), time.process_time()
-    sk = adapt_skeleton(model, ip.shape, [ip.pose] * len(pick), E_init, iterations=cfg.skeleton_iterations,
-                        levels=levels[: cfg.skeleton_iterations] if len(levels) >= 2 else levels, method=cfg.method,
-                        rng=rng, progress=lambda it, x: _say(progress, f"skeleton adaptation iteration {it + 1}: EF {x:.0f} px"))
-    timings["skeleton_adaptation"] = time.perf_counter() - t0
-    cpu["skeleton_adaptation"] = time.process_time() - c0
+    with clock.stage("skeleton_adaptation"):
+        sk_levels = levels[-2:-1] + levels[-1:] * (cfg.skeleton_iterations - 1) if len(levels) >= 2 else levels
+        sk = adapt_skeleton(model, ip.shape, [ip.pose] * len(pick), E_init, iterations=cfg.skeleton_iterations,
+                            levels=sk_levels, method=cfg.method, max_evals=cfg.skeleton_evals,
+                            rng=rng, progress=lambda it, x: _say(progress, f"skeleton adaptation iteration {it + 1}: EF {x:.0f} px"))
     shape = sk.shape
     start_pose = sk.poses[0]
     i0 = pick[0]
 
     # 3. tracking: forward from the first init frame to b - 1, backward to a.
-    t0, c0 = time.perf_counter(), time.process_time()
-    track_levels = levels[:-1] if cfg.track_coarse_only and len(levels) > 1 else levels
-    fwd = list(range(i0, b))
-    bwd = list(range(i0 - 1, a - 1, -1))
-    poses: dict[int, np.ndarray] = {}
-    retried: list[int] = []
+    with clock.stage("pose_tracking"):
+        track_levels = levels[:-1] if cfg.track_coarse_only and len(levels) > 1 else levels
+        fwd = list(range(i0, b))
+        bwd = list(range(i0 - 1, a - 1, -1))
+        poses: dict[int, np.ndarray] = {}
+        retried: list[int] = []
 
-    def tracked(order: list[int], start: np.ndarray) -> None:
-        if not order:
-            return
-        r = track_poses(model, shape, lambda j: energy(order[j]), start, n_frames=len(order), levels=track_levels,
-                        method=cfg.method, max_evals=cfg.pose_evals, sweeps=cfg.track_sweeps, rng=rng,
-                        progress=lambda j, fit: _say(progress, f"pose frame {order[j]}: EF {fit.xor_px} px"))
-        for f, p, again in zip(order, r.poses, r.retried):
-            poses[f] = p
-            if again:
-                retried.append(f)
+        def tracked(order: list[int], start: np.ndarray) -> None:
+            if not order:
+                return
+            r = track_poses(model, shape, lambda j: energy(order[j]), start, n_frames=len(order), levels=track_levels,
+                            method=cfg.method, max_evals=cfg.pose_evals, sweeps=cfg.track_sweeps,
+                            twist_weight=cfg.twist_weight, rng=rng,
+                            progress=lambda j, fit: _say(progress, f"pose frame {order[j]}: EF {fit.xor_px} px"))
+            for f, p, again in zip(order, r.poses, r.retried):
+                poses[f] = p
+                if again:
+                    retried.append(f)
 
-    tracked(fwd, start_pose)
-    tracked(bwd, poses.get(i0, start_pose))
-    timings["pose_tracking"] = time.perf_counter() - t0
-    cpu["pose_tracking"] = time.process_time() - c0
+        tracked(fwd, start_pose)
+        tracked(bwd, poses.get(i0, start_pose))
 
     # 4. spatio-temporal FFD on K key frames of the written range (init frames included
     # if tracked), alternating with re-posing; then every frame re-posed.
-    t0, c0 = time.perf_counter(), time.process_time()
-    cand = sorted(poses)
-    P = np.array([poses[f] for f in cand])
-    stc = spatio_temporal_fit(model, shape, P, lambda j: energy(cand[j]), k=cfg.k, iterations=cfg.stc_iterations,
-                              level=fine, pose_levels=[fine], method=cfg.method, max_evals=cfg.ffd_evals,
-                              progress=lambda it, x: _say(progress, f"spatio-temporal FFD iteration {it + 1}: EF_R {x:.0f} px"))
-    shape = stc.shape
-    key_frames = [cand[int(j)] for j in stc.key_frames]
-    timings["stc"] = time.perf_counter() - t0
-    cpu["stc"] = time.process_time() - c0
+    with clock.stage("stc"):
+        cand = sorted(poses)
+        P = np.array([poses[f] for f in cand])
+        stc = spatio_temporal_fit(model, shape, P, lambda j: energy(cand[j]), k=cfg.k, iterations=cfg.stc_iterations,
+                                  level=fine, pose_levels=[fine], method=cfg.method, max_evals=cfg.ffd_evals,
+                                  twist_weight=cfg.twist_weight,
+                                  progress=lambda it, x: _say(progress, f"spatio-temporal FFD iteration {it + 1}: EF_R {x:.0f} px"))
+        shape = stc.shape
+        key_frames = [cand[int(j)] for j in stc.key_frames]
     _say(progress, f"key frames {key_frames}")
-    t0, c0 = time.perf_counter(), time.process_time()
-    out_frames = list(range(a, b))
-    final: dict[int, np.ndarray] = {}
-    final_ef: dict[int, int] = {}
-    heading_retried: list[int] = []
-    final_levels = levels[-2:] if cfg.track_coarse_only else [fine]
-    for f in out_frames:
-        e = energy(f)
-        # Two starts: the first pass's pose (fitted with the shape before the FFD) and
-        # the constant-velocity prediction from the final poses before; the one with the
-        # lower EF at the coarser level goes on.
-        starts = [poses[f]]
-        prev = [final[g] for g in (f - 2, f - 1) if g in final]
-        if prev:
-            starts.append(predict_pose(prev))
-        lv0 = final_levels[0]
-        ef = [e.xor(model.evaluate(shape, p).V, model.faces, level=lv0).total for p in starts]
-        p = starts[int(np.argmin(ef))]
-        if len(final_levels) > 1:  # one sweep at the coarser level, the full count at the finest
-            r = fit_pose(model, shape, p, e, levels=final_levels[:-1], method=cfg.method, max_evals=cfg.pose_evals,
-                         sweeps=1, rng=rng)
-            p = r.pose
-        r = fit_pose(model, shape, p, e, levels=final_levels[-1:], method=cfg.method, max_evals=cfg.pose_evals,
-                     sweeps=cfg.final_sweeps, rng=rng)
-        best, note = r, ""
-        before = [final_ef[g] for g in sorted(final_ef)[-5:]]
-        if len(before) >= 2 and r.xor_px > cfg.heading_ratio * float(np.median(before)):
-            for d in (0.0, *cfg.heading_deltas):
-                h = fit_pose(model, shape, turn_heading(r.pose, d), e, levels=final_levels[-1:], method=cfg.method,
-                             max_evals=cfg.pose_evals, sweeps=1, pelvis_twist=True,
-                             n_restarts=cfg.heading_restarts, rng=rng)
-                if h.xor_px < best.xor_px:
-                    best = h
-            heading_retried.append(f)
-            note = f" (heading retry from {r.xor_px} px)"
-        final[f] = best.pose
-        final_ef[f] = best.xor_px
-        _say(progress, f"final pose frame {f}: EF {best.xor_px} px{note}")
-    timings["pose_final"] = time.perf_counter() - t0
-    cpu["pose_final"] = time.process_time() - c0
+    with clock.stage("pose_final"):
+        out_frames = list(range(a, b))
+        final: dict[int, np.ndarray] = {}
+        final_ef: dict[int, int] = {}
+        heading_retried: list[int] = []
+        final_levels = levels[-2:] if cfg.track_coarse_only else [fine]
+        for f in out_frames:
+            e = energy(f)
+            # Two starts: the first pass's pose (fitted with the shape before the FFD) and
+            # the constant-velocity prediction from the final poses before; the one with the
+            # lower EF at the coarser level goes on.
+            starts = [poses[f]]
+            prev = [final[g] for g in (f - 2, f - 1) if g in final]
+            if prev:
+                starts.append(predict_pose(prev))
+            lv0 = final_levels[0]
+            ef = [e.xor(model.evaluate(shape, p).V, model.faces, level=lv0).total for p in starts]
+            p = starts[int(np.argmin(ef))]
+            if len(final_levels) > 1:  # one sweep at the coarser level, the full count at the finest
+                r = fit_pose(model, shape, p, e, levels=final_levels[:-1], method=cfg.method, max_evals=cfg.pose_evals,
+                             sweeps=1, twist_weight=cfg.twist_weight, rng=rng)
+                p = r.pose
+            r = fit_pose(model, shape, p, e, levels=final_levels[-1:], method=cfg.method, max_evals=cfg.pose_evals,
+                         sweeps=cfg.final_sweeps, twist_weight=cfg.twist_weight, rng=rng)
+            best, note = r, ""
+            before = [final_ef[g] for g in sorted(final_ef)[-5:]]
+            if len(before) >= 2 and r.xor_px > cfg.heading_ratio * float(np.median(before)):
+                for d in (0.0, *cfg.heading_deltas):
+                    h = fit_pose(model, shape, turn_heading(r.pose, d), e, levels=final_levels[-1:], method=cfg.method,
+                                 max_evals=cfg.pose_evals, sweeps=1, pelvis_twist=True, twist_weight=cfg.twist_weight,
+                                 n_restarts=cfg.heading_restarts, rng=rng)
+                    if h.xor_px < best.xor_px:
+                        best = h
+                heading_retried.append(f)
+                note = f" (heading retry from {r.xor_px} px)"
+            final[f] = best.pose
+            final_ef[f] = best.xor_px
+            _say(progress, f"final pose frame {f}: EF {best.xor_px} px{note}")
 
     # 5-6. meshes, refinement, report.
-    t0, c0 = time.perf_counter(), time.process_time()
-    (out / "meshes_stc").mkdir(exist_ok=True)
-    (out / "meshes").mkdir(exist_ok=True)
-    save_body_json(out / "body.json", model, shape)
-    posed = {f: model.evaluate(shape, final[f]) for f in out_frames}
-    for f in out_frames:
-        write_posed_ply(out / "meshes_stc" / f"{f:06d}.ply", posed[f], model)
-    save_poses_json(out / "poses.json", np.array([final[f] for f in out_frames]),
-                    np.array([posed[f].joints for f in out_frames]), frames=out_frames)
-    timings["write"] = time.perf_counter() - t0
-    cpu["write"] = time.process_time() - c0
+    with clock.stage("write"):
+        (out / "meshes_stc").mkdir(exist_ok=True)
+        (out / "meshes").mkdir(exist_ok=True)
+        save_body_json(out / "body.json", model, shape)
+        posed = {f: model.evaluate(shape, final[f]) for f in out_frames}
+        for f in out_frames:
+            write_posed_ply(out / "meshes_stc" / f"{f:06d}.ply", posed[f], model)
+        save_poses_json(out / "poses.json", np.array([final[f] for f in out_frames]),
+                        np.array([posed[f].joints for f in out_frames]), frames=out_frames)
     if refine:
-        t0, c0 = time.perf_counter(), time.process_time()
-        _say(progress, "dynamic refinement (Sect. 7)")
-        _run_refinement(tk, model, posed, out, out_frames, seed=cfg.seed)
-        timings["refine"] = time.perf_counter() - t0
-        cpu["refine"] = time.process_time() - c0
+        with clock.stage("refine"):
+            _say(progress, "dynamic refinement (Sect. 7)")
+            _run_refinement(tk, model, posed, out, out_frames, seed=cfg.seed, silhouettes=sils)
     else:
         for f in out_frames:
             write_posed_ply(out / "meshes" / f"{f:06d}.ply", posed[f], model)
 
-    t0, c0 = time.perf_counter(), time.process_time()
-    rows, ious = _report_rows(tk, model, posed, out_frames, out if overlays else None)
-    timings["report"] = time.perf_counter() - t0
-    cpu["report"] = time.process_time() - c0
+    with clock.stage("report"):
+        rows, ious = _report_rows(tk, model, posed, out_frames, out if overlays else None, silhouettes=sils)
     report = {
         "format": REPORT_FORMAT,
         "frames": rows,
@@ -449,7 +500,8 @@ def _write_json(path: Path, doc: Any) -> None:
 
 
 def _report_rows(tk: Take, model: BodyModel, posed: dict[int, Any], frames: list[int],
-                 overlay_dir: Path | None) -> tuple[list[dict[str, Any]], dict[str, list[float]]]:
+                 overlay_dir: Path | None, *, silhouettes: Callable[[int], tuple[list[str], list[np.ndarray]]]
+                 ) -> tuple[list[dict[str, Any]], dict[str, list[float]]]:
     """Per frame, XOR pixels and IoU per camera at full resolution (and the overlays)."""
     from .overlays import silhouette_overlay, write_overlay
 
@@ -457,7 +509,7 @@ def _report_rows(tk: Take, model: BodyModel, posed: dict[int, Any], frames: list
     ious: dict[str, list[float]] = {c: [] for c in tk.cameras}
     cams = {c.name: c for c in tk.rig}
     for f in frames:
-        names, masks = frame_silhouettes(tk, f)
+        names, masks = silhouettes(f)
         xr, io = {}, {}
         for n, m in zip(names, masks):
             sil = rasterize_silhouette(posed[f].V, posed[f].F, cams[n])
@@ -475,7 +527,8 @@ class _FrameViews(Sequence):
     """``views[t]``: the colour-corrected images (or masks) of every camera at frame
     ``frames[t]``, read from the take when asked for, so a whole take never sits in memory."""
 
-    def __init__(self, take: Take, cameras: list, frames: list[int], *, masks: bool) -> None:
+    def __init__(self, take: Take, cameras: list, frames: list[int], *,
+                 masks: Callable[[int], tuple[list[str], list[np.ndarray]]] | None) -> None:
         self._take, self._cams, self._frames, self._masks = take, cameras, frames, masks
 
     def __len__(self) -> int:
@@ -483,15 +536,15 @@ class _FrameViews(Sequence):
 
     def __getitem__(self, t: int) -> list[np.ndarray]:  # type: ignore[override]
         f = self._frames[t]
-        if self._masks:
-            names, ms = frame_silhouettes(self._take, f)
+        if self._masks is not None:
+            names, ms = self._masks(f)
             by = dict(zip(names, ms))
             return [by[c.name] for c in self._cams]
         return [c.apply_color_transform(self._take.image(c.name, f)) for c in self._cams]
 
 
 def _run_refinement(tk: Take, model: BodyModel, posed: dict[int, Any], out: Path, frames: list[int], *,
-                    seed: int = 0) -> None:
+                    seed: int = 0, silhouettes: Callable[[int], tuple[list[str], list[np.ndarray]]]) -> None:
     """Hand the STC meshes to the Sect. 7 refinement (``refine_sequence``: per frame, then
     the temporal filter) and write its meshes to ``meshes/``.
 
@@ -507,7 +560,7 @@ def _run_refinement(tk: Take, model: BodyModel, posed: dict[int, Any], out: Path
     if not cams:
         raise ValueError(f"{tk.path}: no camera recorded every frame of {frames[0]}:{frames[-1] + 1}; cannot refine")
     res = refine_sequence(np.array([posed[f].V for f in frames]), model.faces,
-                          _FrameViews(tk, cams, frames, masks=False), cams, _FrameViews(tk, cams, frames, masks=True),
+                          _FrameViews(tk, cams, frames, masks=None), cams, _FrameViews(tk, cams, frames, masks=silhouettes),
                           vertex_segment=model.vertex_segment, rng=np.random.default_rng(seed))
     for j, f in enumerate(frames):
         write_mesh(out / "meshes" / f"{f:06d}.ply", res.V[j], model.faces, labels=model.vertex_segment,

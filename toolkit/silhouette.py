@@ -248,10 +248,20 @@ def mask_pyramid(mask: Any, levels: int) -> list[np.ndarray]:
     """A silhouette at ``levels`` resolutions for coarse-to-fine evaluation.
 
     Level ``i`` has the size that ``camera.scaled(0.5 ** i)`` renders (see
-    :func:`pyramid_size`) and is the full-resolution mask area-averaged onto that grid
-    (``cv2.resize`` with ``INTER_AREA``) and thresholded at half coverage, so a coarse
-    pixel is person iff at least half of the fine pixels it covers are; compare it with
-    a silhouette rendered through ``camera.scaled(0.5 ** i)``.
+    :func:`pyramid_size`), to be compared with a silhouette rendered through that
+    camera, which samples the model at each coarse pixel's centre. So the coarse mask
+    is the full-resolution one read at the same points: Gaussian-weighted coverage
+    (sigma = 0.4 coarse pixels, ``cv2.GaussianBlur``) interpolated at the coarse pixel
+    centres (``cv2.remap``, the centres of :meth:`toolkit.camera.Camera.scaled`) and
+    thresholded at one half.
+
+    Plain area averaging over each coarse pixel's block (``INTER_AREA``) is biased at
+    factor 2: a coarse centre is a corner of four fine pixels, an edge through it
+    covers two of them, and the tie went to the person, so the coarse mask came out
+    fatter than the model rendered at that level. Measured on the simulated studio
+    (true shape and pose rendered at 1004 px, 8 cameras): XOR against the direct
+    rendering 126 px per camera at 502 px and 26.8 at 251 px with area averaging;
+    64 and 13.8 with this sampling.
 
     Parameters
     ----------
@@ -272,5 +282,11 @@ def mask_pyramid(mask: Any, levels: int) -> list[np.ndarray]:
     out = [m]
     for lv in range(1, n):
         wl, hl = pyramid_size((w, h), lv)
-        out.append(cv2.resize(src, (wl, hl), interpolation=cv2.INTER_AREA) >= 0.5)
+        sx, sy = wl / w, hl / h
+        # Fine-pixel coordinates of the coarse centres: u = (u' + 0.5) / s - 0.5.
+        xs = ((np.arange(wl) + 0.5) / sx - 0.5).astype(np.float32)
+        ys = ((np.arange(hl) + 0.5) / sy - 0.5).astype(np.float32)
+        blur = cv2.GaussianBlur(src, (0, 0), sigmaX=0.4 / sx, sigmaY=0.4 / sy, borderType=cv2.BORDER_REPLICATE)
+        mx, my = np.meshgrid(xs, ys)
+        out.append(cv2.remap(blur, mx, my, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE) >= 0.5)
     return out

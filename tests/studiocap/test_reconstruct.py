@@ -82,7 +82,8 @@ def test_output_contents(tiny_output, tiny_take):
     assert np.abs(root - true_poses[:, :2]).max() < 0.06
     report = json.loads((out / "report.json").read_text())
     assert report["format"] == "studiocap-report/1"
-    assert set(report["timings_s"]) >= {"init", "skeleton_adaptation", "pose_tracking", "stc", "pose_final", "refine"}
+    assert set(report["timings_s"]) >= {"silhouettes", "init", "skeleton_adaptation", "pose_tracking", "stc",
+                                        "pose_final", "refine"}
     assert report["refined"] is True and report["meshes_note"] is None
     assert set(report["timings_cpu_s"]) == set(report["timings_s"])
     assert all(v >= 0 for v in report["timings_cpu_s"].values())
@@ -117,6 +118,27 @@ def test_frame_range_and_background_subtraction(tmp_path):
     assert sorted(p.name for p in (out / "meshes_stc").iterdir()) == ["000001.ply"]
     rep = json.loads((out / "report.json").read_text())
     assert "c3" not in rep["frames"][0]["silhouette_iou"] and "c2" in rep["frames"][0]["silhouette_iou"]
+
+
+def test_silhouettes_are_extracted_once_per_frame(tmp_path, monkeypatch):
+    # Background subtraction (no masks in the take) runs once per frame however many
+    # stages read the frame; its time is the 'silhouettes' stage, not the others'.
+    import studiocap.reconstruct as rec
+
+    take = tmp_path / "take"
+    write_take(take, n=3, masks=False)
+    calls = []
+    real = rec.frame_silhouettes
+
+    def counted(tk, f):
+        calls.append(f)
+        return real(tk, f)
+
+    monkeypatch.setattr(rec, "frame_silhouettes", counted)
+    reconstruct_take(take, tmp_path / "out", refine=True, config=TINY, progress=None)
+    assert sorted(calls) == [0, 1, 2]
+    rep = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert rep["timings_s"]["silhouettes"] > 0
 
 
 def test_command_line(tiny_take, tmp_path, capsys):

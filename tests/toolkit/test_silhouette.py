@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy import ndimage
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -213,16 +214,39 @@ def test_sample_image_bad_input():
 
 def test_mask_pyramid_by_hand():
     m = np.zeros((8, 8), bool)
-    m[2:6, 2:6] = True
-    m[0, 0:2] = True  # half of a coarse pixel: kept (>= 0.5)
+    m[2:6, 2:6] = True  # a 2 x 2 block of coarse pixels at level 1
+    m[0, 7] = True  # a lone fine pixel: a quarter of a coarse pixel, dropped
     lv = mask_pyramid(m, 3)
     assert [x.shape for x in lv] == [(8, 8), (4, 4), (2, 2)]
     np.testing.assert_array_equal(lv[0], m)
     expected1 = np.zeros((4, 4), bool)
     expected1[1:3, 1:3] = True
-    expected1[0, 0] = True
     np.testing.assert_array_equal(lv[1], expected1)
-    np.testing.assert_array_equal(lv[2], np.zeros((2, 2), bool))  # 4 (+2) of 16 per coarse pixel
+    # Level 2: the block is a quarter of each 4 x 4 coarse pixel, around its corner.
+    np.testing.assert_array_equal(lv[2], np.zeros((2, 2), bool))
+    full = np.ones((8, 8), bool)
+    assert all(x.all() for x in mask_pyramid(full, 3))
+    # One coarse pixel's worth (2 x 2 fine pixels on its centre) survives.
+    one = np.zeros((8, 8), bool)
+    one[2:4, 4:6] = True
+    assert np.flatnonzero(mask_pyramid(one, 2)[1]).tolist() == [1 * 4 + 2]
+
+
+def test_coarse_mask_of_slanted_edges_agrees_with_the_coarse_render():
+    # A rotated square rendered at full size, then reduced, against the same square
+    # rendered through the scaled camera: the edges agree to within a pixel's worth.
+    cam = look_at("c", [0.0, -3.0, 0.0], [0, 0, 0], size=(256, 256), focal_px=300.0)
+    a = np.deg2rad(20.0)
+    corners = [(np.cos(a + k * np.pi / 2), np.sin(a + k * np.pi / 2)) for k in range(4)]
+    V = np.array([[0.5 * x, 0.0, 0.5 * z] for x, z in corners])
+    F = np.array([[0, 1, 2], [0, 2, 3]])
+    full = rasterize_silhouette(V, F, cam)
+    for i, m in enumerate(mask_pyramid(full, 3)[1:], start=1):
+        coarse = rasterize_silhouette(V, F, cam.scaled(0.5**i))
+        outline = int((coarse & ~ndimage.binary_erosion(coarse)).sum())
+        assert int((m ^ coarse).sum()) < 0.1 * outline
+        # and no bias: as many pixels gained as lost, within a few
+        assert abs(int((m & ~coarse).sum()) - int((coarse & ~m).sum())) <= 0.05 * outline + 2
 
 
 @pytest.mark.parametrize("size", [(1004, 1004), (640, 479), (7, 3)])

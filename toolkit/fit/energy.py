@@ -121,6 +121,7 @@ class SilhouetteEnergy:
             cams = tuple(c if lev == 0 else c.scaled(0.5**lev) for c in cameras)
             self._levels.append(PyramidLevel(0.5**lev, cams, tuple(p[lev] for p in pyramids)))
         self._weights: dict[int, tuple[list[np.ndarray], float]] = {}
+        self._outline: dict[int, int] = {}
 
     # -- pyramid --------------------------------------------------------------------
     @property
@@ -148,6 +149,20 @@ class SilhouetteEnergy:
             pairs = [smooth_weights(m) for m in lev.masks]
             self._weights[level] = ([w for w, _ in pairs], float(sum(o for _, o in pairs)))
         return self._weights[level]
+
+    def outline_px(self, level: int) -> int:
+        """Length of the image silhouettes' outlines at ``level`` [px], summed over cameras.
+
+        Counted as silhouette pixels with a 4-neighbour off the silhouette. Used to
+        express priors in pixels: a cost of ``c * outline_px`` equals moving every
+        outline by ``c`` pixels.
+        """
+        lev = self.level(level)
+        if level not in self._outline:
+            from scipy.ndimage import binary_erosion
+
+            self._outline[level] = int(sum(int((m & ~binary_erosion(m, border_value=0)).sum()) for m in lev.masks))
+        return self._outline[level]
 
     # -- rendering and energies ------------------------------------------------------
     def render(self, V: Any, F: Any, *, level: int = 0, base: Sequence[np.ndarray] | None = None) -> list[np.ndarray]:

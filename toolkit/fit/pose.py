@@ -46,6 +46,7 @@ from .optimize import minimize, minimize_with_restarts
 
 __all__ = [
     "POSE_BLOCKS",
+    "TWIST_PARAMS",
     "PoseFit",
     "SegmentSplit",
     "TrackResult",
@@ -77,6 +78,13 @@ POSE_BLOCKS: tuple[tuple[str, ...], ...] = (
 shoulder's twist are only observable together), each leg (thigh with shank), then the
 hands and feet. Measured on a synthetic frame, pairing a limb's two joints lowered the
 XOR left after the fit by about 20 % against one block per joint."""
+
+#: The limbs' twists about their own long axes (upper arm, leg). A silhouette barely
+#: shows them: a round limb looks the same however it is turned, so the fit drifts
+#: along them and the neighbours compensate (a tracked heading that lags while the
+#: hips twist the other way). ``twist_weight`` of :func:`fit_pose` holds them near
+#: neutral, as pose priors of body trackers do.
+TWIST_PARAMS: tuple[str, ...] = ("shoulder_l_rz", "shoulder_r_rz", "hip_l_rz", "hip_r_rz")
 
 #: The root translation is not limited by anatomy: a fit may move it this far [m]
 #: from its start (the actor cannot jump further between frames).
@@ -241,6 +249,34 @@ class PoseFit(NamedTuple):
     n_evals: int
 
 
+def twist_penalty(pose: Any, energy: SilhouetteEnergy, *, level: int = 0, weight: float = 0.0) -> float:
+    """The twist prior of a pose at ``level`` [px]: ``weight * outline_px * sum(twist**2)``.
+
+    Parameters
+    ----------
+    pose : (35,) float
+        Pose [m], [rad]; only the :data:`TWIST_PARAMS` count.
+    energy : SilhouetteEnergy
+        Gives the outline length at ``level`` (:meth:`SilhouetteEnergy.outline_px`).
+    level : int
+    weight : float
+        [1 / rad**2]: a twist of 1 rad costs as much as ``weight`` pixels of error
+        along every outline; 0 disables the prior.
+
+    Returns
+    -------
+    float
+        [px], comparable with EF at ``level``.
+    """
+    if weight == 0.0:
+        return 0.0
+    p = np.asarray(pose, dtype=float)
+    return float(weight) * energy.outline_px(level) * float(np.sum(p[_TWIST_IDX] ** 2))
+
+
+_TWIST_IDX = np.asarray([PARAM_NAMES.index(n) for n in TWIST_PARAMS], dtype=np.int64)
+
+
 def _block_bounds(idx: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     lo = PARAM_BOUNDS[idx, 0].copy()
     hi = PARAM_BOUNDS[idx, 1].copy()
@@ -280,6 +316,7 @@ def fit_pose_block(
     step_scale: float = 1.0,
     only_segments: Sequence[int] | None = None,
     hold_world: Sequence[str] = (),
+    twist_weight: float = 0.0,
     rng: np.random.Generator | int | None = None,
 ) -> PoseFit:
     """Optimize the parameters of ``joints`` only, the rest of the pose held.
@@ -313,6 +350,9 @@ def fit_pose_block(
         world orientation is kept while the root turns (their angles are recomputed),
         so the pelvis can turn over planted legs, a move that the root alone (turning
         the feet too) and the hips alone cannot make.
+    twist_weight : float
+        Weight of the twist prior added to the energy (:func:`twist_penalty`,
+        [1 / rad**2]); 0 fits EF alone. ``xor_px`` is EF without it.
 
     Returns
     -------
@@ -336,6 +376,11 @@ def fit_pose_block(
     steps = _block_steps(idx, joints, V0, J0, split, px) * float(step_scale)
     smooth = method == "lbfgs"
     partial = segs if len(segs) < len(SEGMENT_NAMES) else None
+    tw = float(check_array(twist_weight, name="twist_weight", shape=()))
+    if not tw >= 0:
+        raise ValueError(f"twist_weight must be >= 0, got {twist_weight!r}")
+    if not np.isin(idx, _TWIST_IDX).any():
+        tw = 0.0  # the block holds every twist: the prior is a constant
 
     held = _HeldChildren(p0, hold_world) if hold_world else None
     if held is not None:
@@ -351,7 +396,7 @@ def fit_pose_block(
         if held is not None:
             p = held.apply(p)
         V, F = evaluate_segments(model, shape, p, partial)
-        return energy.value(V, F, level=level, base=base, smooth=smooth)
+        return energy.value(V, F, level=level, base=base, smooth=smooth) + twist_penalty(p, energy, level=level, weight=tw)
 
     lo, hi = _block_bounds(idx, p0[idx])
     if n_restarts:
@@ -370,7 +415,7 @@ def fit_pose_block(
         xor = int(energy.xor(model.evaluate(shape, out).V, model.faces, level=level).total)
         n = res.n_evals + 1
     else:
-        xor, n = int(round(res.fun)), res.n_evals
+        xor, n = int(round(res.fun - twist_penalty(out, energy, level=level, weight=tw))), res.n_evals
     # Keep the start if the block made things worse (possible with the smoothed energy).
     x0 = int(energy.xor(V0, model.faces, level=level).total) if smooth else None
     if x0 is not None and x0 < xor:
@@ -391,6 +436,7 @@ def fit_pose(
     n_restarts: int = 0,
     sweeps: int = 2,
     pelvis_twist: bool = False,
+    twist_weight: float = 0.0,
     rng: np.random.Generator | int | None = None,
 ) -> PoseFit:
     """Fit all 35 pose parameters to one frame, hierarchically and coarse to fine.
@@ -418,6 +464,8 @@ def fit_pose(
         their world orientation (the actor turning over planted feet), and keep it if
         EF drops (see ``hold_world`` of :func:`fit_pose_block`). Off by default: on the
         simulated take it lowered EF by 1-3 % at 30 % more time per frame.
+    twist_weight : float
+        The twist prior's weight (:func:`twist_penalty`); 0 (default) fits EF alone.
 
     Returns
     -------
@@ -437,7 +485,7 @@ def fit_pose(
         for _ in range(sweeps):
             for blk in blocks:
                 r = fit_pose_block(model, shape, pose, energy, blk, level=lev, method=method, max_evals=max_evals,
-                                   n_restarts=n_restarts, rng=gen)
+                                   n_restarts=n_restarts, twist_weight=twist_weight, rng=gen)
                 pose, xor, total = r.pose, r.xor_px, total + r.n_evals
                 if pelvis_twist and tuple(blk) == ("root",):
                     r = fit_pose_block(model, shape, pose, energy, blk, level=lev, method=method, max_evals=max_evals,
@@ -504,6 +552,7 @@ def track_poses(
     sweeps: int = 2,
     retry_ratio: float = 0.05,
     retry_factor: float = 1.5,
+    twist_weight: float = 0.0,
     rng: np.random.Generator | int | None = None,
     progress: Callable[[int, PoseFit], None] | None = None,
 ) -> TrackResult:
@@ -518,7 +567,7 @@ def track_poses(
         ``n_frames`` with it).
     start_pose : (35,) float
         The pose the first frame starts from (e.g. the init-frame fit).
-    levels, method, max_evals, sweeps
+    levels, method, max_evals, sweeps, twist_weight
         See :func:`fit_pose`.
     retry_ratio, retry_factor : float
         A frame is retried from the other hypotheses (the previous pose, and the first
@@ -553,7 +602,8 @@ def track_poses(
         e = get(i)
         lv = (list(range(e.n_levels - 1, 0, -1)) or [0]) if levels is None else list(levels)
         pred = predict_pose(poses[-2:]) if poses else start
-        r = fit_pose(model, shape, pred, e, levels=lv, method=method, max_evals=max_evals, sweeps=sweeps, rng=gen)
+        r = fit_pose(model, shape, pred, e, levels=lv, method=method, max_evals=max_evals, sweeps=sweeps,
+                     twist_weight=twist_weight, rng=gen)
         total += r.n_evals
         area = max(_silhouette_area(e, lv[-1]), 1)
         typical = float(np.median(xors[:i])) if i else 0.0
@@ -563,7 +613,7 @@ def track_poses(
             hyps.append(r.pose)  # the first result itself, refitted with restarts
             for h in hyps:
                 r2 = fit_pose(model, shape, h, e, levels=lv, method=method, max_evals=max_evals, n_restarts=2,
-                              sweeps=sweeps, rng=gen)
+                              sweeps=sweeps, twist_weight=twist_weight, rng=gen)
                 total += r2.n_evals
                 if r2.xor_px < r.xor_px:
                     r = r2

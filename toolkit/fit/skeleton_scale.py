@@ -261,6 +261,7 @@ def fit_bone_scales(
     max_evals: int = 60,
     couple_root: bool = True,
     couple_joints: bool = False,
+    scale_step: float | None = None,
 ) -> BoneScaleFit:
     """Fit the bone scales block by block, poses held (step 1 of Sect. 6.1).
 
@@ -287,7 +288,7 @@ def fit_bone_scales(
         # Lever: a scale change of d moves the bone end by d * bone length; the template's
         # bone lengths are about 0.1-0.45 m; use one pixel at 0.3 m.
         px = energies[0].pixel_size_m(model.evaluate(shape, poses[0]).joints[0], level=level)
-        step = np.full(len(segs), max(px / 0.3, 0.01))
+        step = np.full(len(segs), max(px / 0.3, 0.01) if scale_step is None else float(scale_step))
         x0 = np.asarray(shape.bone_scales, float)[segs]
 
         def apply(s: Any, x: np.ndarray, segs: list[int] = segs) -> Any:
@@ -442,6 +443,7 @@ def adapt_skeleton(
     levels: Sequence[int] | None = None,
     method: str = "bobyqa",
     max_evals: int = 60,
+    blocks: Sequence[Sequence[str]] = SCALE_BLOCKS,
     progress: Callable[[int, float], None] | None = None,
     rng: np.random.Generator | int | None = None,
 ) -> SkeletonFit:
@@ -482,7 +484,7 @@ def adapt_skeleton(
     hist, total = [], 0
     for it in range(iterations):
         lev = int(levels[min(it, len(levels) - 1)])
-        bs = fit_bone_scales(model, shape, P, energies, level=lev, method=method, max_evals=max_evals)
+        bs = fit_bone_scales(model, shape, P, energies, level=lev, method=method, max_evals=max_evals, blocks=blocks)
         shape, P, total = bs.shape, list(bs.poses), total + bs.n_evals
         fits = [fit_pose(model, shape, p, e, levels=[lev], method=method, rng=gen) for p, e in zip(P, energies)]
         P = [f.pose for f in fits]

@@ -207,6 +207,7 @@ def spatio_temporal_fit(
     max_evals: int = 150,
     key_frames: Any = None,
     refit_scales: bool = True,
+    twist_weight: float = 0.0,
     progress: Any = None,
 ) -> StcResult:
     """The spatio-temporal FFD of Sect. 6.2 on K automatically chosen frames.
@@ -237,6 +238,8 @@ def spatio_temporal_fit(
         fitted before any FFD (Sect. 6.1) trade length for width (a thinner true shank
         came out shorter, its thigh longer); refitting them once the widths are free
         removes that bias. An extension of the paper's alternation.
+    twist_weight : float
+        The twist prior of the re-posing (:func:`toolkit.fit.pose.fit_pose`).
     progress : callable ``(iteration, xor_px)``, optional
 
     Returns
@@ -268,7 +271,7 @@ def spatio_temporal_fit(
             bs = fit_bone_scales(model, shape, KP, E, level=level, method=method, blocks=STC_SCALE_BLOCKS,
                                  couple_joints=True)
             shape, KP, total = bs.shape, list(bs.poses), total + bs.n_evals
-        fits = [fit_pose(model, shape, p, e, levels=lv, method=method) for p, e in zip(KP, E)]
+        fits = [fit_pose(model, shape, p, e, levels=lv, method=method, twist_weight=twist_weight) for p, e in zip(KP, E)]
         KP = [f.pose for f in fits]
         total += sum(f.n_evals for f in fits)
         xr = float(sum(e.xor(model.evaluate(shape, p).V, model.faces, level=level).total for p, e in zip(KP, E)))

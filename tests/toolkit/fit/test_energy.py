@@ -113,3 +113,12 @@ def test_bad_input(camera):
         E.xor(V, F, base=[target, target])
     with pytest.raises(ValueError, match="behind every camera"):
         E.pixel_size_m((0, -10, 0))
+
+
+def test_outline_px_hand_worked(camera):
+    # The 8 x 8 px square: its outline (pixels with a 4-neighbour outside) is the
+    # square minus its 6 x 6 interior = 28 px; at level 1 (4 x 4 px) 16 - 4 = 12 px.
+    V, F = square(0.25)
+    E = SilhouetteEnergy([rasterize_silhouette(V, F, camera)] * 2, [camera, camera], levels=2)
+    assert E.outline_px(0) == 2 * 28
+    assert E.outline_px(1) == 2 * 12

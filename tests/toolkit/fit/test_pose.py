@@ -228,3 +228,42 @@ def test_turn_heading_turns_the_root_about_the_vertical_over_held_hips(scene):
         turn_heading(p, 0.1, hold=("knee_l",))
     with pytest.raises((ValueError, TypeError), match="pose"):
         turn_heading(p[:10], 0.1)
+
+
+def test_twist_penalty_hand_worked(scene):
+    from toolkit.fit.pose import TWIST_PARAMS, twist_penalty
+
+    E = scene.energy(scene.pose())
+    p = scene.pose()
+    assert twist_penalty(p, E, weight=1.0) == 0.0  # the rest pose has no twist
+    p[PARAM_NAMES.index("hip_l_rz")] = 0.2
+    p[PARAM_NAMES.index("shoulder_r_rz")] = -0.1
+    p[PARAM_NAMES.index("spine_rz")] = 0.5  # not a limb twist: free
+    assert twist_penalty(p, E, level=1, weight=2.0) == pytest.approx(2.0 * E.outline_px(1) * (0.04 + 0.01))
+    assert twist_penalty(p, E, weight=0.0) == 0.0
+    assert set(TWIST_PARAMS) == {"hip_l_rz", "hip_r_rz", "shoulder_l_rz", "shoulder_r_rz"}
+    with pytest.raises(ValueError, match="twist_weight must be >= 0"):
+        fit_pose_block(scene.model, scene.shape, p, E, ("hip_l", "knee_l"), twist_weight=-1.0)
+
+
+def test_twist_prior_pulls_the_twist_towards_neutral_and_reports_pure_ef(scene):
+    # The true leg is twisted by 0.3 rad; EF alone moves the twist towards it from
+    # 0.15 (the foot shows it a little); a strong prior trades EF for a twist nearer 0;
+    # xor_px stays EF itself.
+    true = scene.pose()
+    i = PARAM_NAMES.index("hip_r_rz")
+    true[i] = 0.3
+    E = scene.energy(true)
+    start = true.copy()
+    start[i] = 0.15
+    free = fit_pose_block(scene.model, scene.shape, start, E, ("hip_r", "knee_r"), level=0)
+    held = fit_pose_block(scene.model, scene.shape, start, E, ("hip_r", "knee_r"), level=0, twist_weight=5.0)
+    assert free.pose[i] > 0.15
+    assert 0.0 <= held.pose[i] < free.pose[i] - 0.05
+    assert held.xor_px >= free.xor_px
+    ef = E.xor(scene.model.evaluate(scene.shape, held.pose).V, scene.model.faces, level=0).total
+    assert held.xor_px == ef
+    # A block without a twist ignores the weight.
+    a = fit_pose_block(scene.model, scene.shape, start, E, ("knee_r",), level=0)
+    b = fit_pose_block(scene.model, scene.shape, start, E, ("knee_r",), level=0, twist_weight=5.0)
+    np.testing.assert_array_equal(a.pose, b.pose)
