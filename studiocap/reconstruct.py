@@ -94,6 +94,10 @@ class FitConfig:
         finest fitting level, the others at the finest.
     skeleton_evals : int
         Evaluation budget per bone-scale block in those rounds.
+    skeleton_starts, skeleton_keep : int
+        Starts of the skeleton adaptation (the uniform scales of the initialization and
+        random ones around them), and how many go on past its first round
+        (:func:`toolkit.fit.skeleton_scale.adapt_skeleton`).
     k : int
         Key frames of the spatio-temporal FFD (the paper's 5).
     stc_iterations : int
@@ -122,6 +126,11 @@ class FitConfig:
     twist_weight : float
         Weight of the limb-twist prior in every pose fit
         (:func:`toolkit.fit.pose.twist_penalty`, [1 / rad**2]); 0 fits EF alone.
+    pelvis_twist : bool
+        In the tracking and final pose fits, refit the root after its block with the
+        joints of ``pelvis_hold`` held in world orientation
+        (:func:`toolkit.fit.pose.fit_pose`).
+    pelvis_hold : tuple of str
     heading_restarts : int
         Restarts per block (:func:`toolkit.fit.pose.fit_pose_block`) in those refits.
     seed : int
@@ -137,6 +146,8 @@ class FitConfig:
     init_frames: int = 2
     skeleton_iterations: int = 4
     skeleton_evals: int = 200
+    skeleton_starts: int = 8
+    skeleton_keep: int = 2
     k: int = 5
     stc_iterations: int = 2
     method: str = "bobyqa"
@@ -146,6 +157,8 @@ class FitConfig:
     heading_deltas: tuple[float, ...] = (-0.12, 0.12)
     heading_restarts: int = 0
     twist_weight: float = 1.0
+    pelvis_twist: bool = False
+    pelvis_hold: tuple[str, ...] = ("hip_l", "hip_r", "spine")
     seed: int = 0
 
 
@@ -371,6 +384,7 @@ def reconstruct_take(
         sk_levels = levels[-2:-1] + levels[-1:] * (cfg.skeleton_iterations - 1) if len(levels) >= 2 else levels
         sk = adapt_skeleton(model, ip.shape, [ip.pose] * len(pick), E_init, iterations=cfg.skeleton_iterations,
                             levels=sk_levels, method=cfg.method, max_evals=cfg.skeleton_evals,
+                            n_starts=cfg.skeleton_starts, keep=cfg.skeleton_keep,
                             rng=rng, progress=lambda it, x: _say(progress, f"skeleton adaptation iteration {it + 1}: EF {x:.0f} px"))
     shape = sk.shape
     start_pose = sk.poses[0]
@@ -389,7 +403,8 @@ def reconstruct_take(
                 return
             r = track_poses(model, shape, lambda j: energy(order[j]), start, n_frames=len(order), levels=track_levels,
                             method=cfg.method, max_evals=cfg.pose_evals, sweeps=cfg.track_sweeps,
-                            twist_weight=cfg.twist_weight, rng=rng,
+                            twist_weight=cfg.twist_weight, pelvis_twist=cfg.pelvis_twist, pelvis_hold=cfg.pelvis_hold,
+                        rng=rng,
                             progress=lambda j, fit: _say(progress, f"pose frame {order[j]}: EF {fit.xor_px} px"))
             for f, p, again in zip(order, r.poses, r.retried):
                 poses[f] = p
@@ -431,10 +446,12 @@ def reconstruct_take(
             p = starts[int(np.argmin(ef))]
             if len(final_levels) > 1:  # one sweep at the coarser level, the full count at the finest
                 r = fit_pose(model, shape, p, e, levels=final_levels[:-1], method=cfg.method, max_evals=cfg.pose_evals,
-                             sweeps=1, twist_weight=cfg.twist_weight, rng=rng)
+                             sweeps=1, twist_weight=cfg.twist_weight, pelvis_twist=cfg.pelvis_twist,
+                         pelvis_hold=cfg.pelvis_hold, rng=rng)
                 p = r.pose
             r = fit_pose(model, shape, p, e, levels=final_levels[-1:], method=cfg.method, max_evals=cfg.pose_evals,
-                         sweeps=cfg.final_sweeps, twist_weight=cfg.twist_weight, rng=rng)
+                         sweeps=cfg.final_sweeps, twist_weight=cfg.twist_weight, pelvis_twist=cfg.pelvis_twist,
+                     pelvis_hold=cfg.pelvis_hold, rng=rng)
             best, note = r, ""
             before = [final_ef[g] for g in sorted(final_ef)[-5:]]
             if len(before) >= 2 and r.xor_px > cfg.heading_ratio * float(np.median(before)):

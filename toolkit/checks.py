@@ -154,10 +154,13 @@ def check_vertex_values(x: Any, n_vertices: int, *, name: str, columns: int | No
     return check_array(x, name=name, shape=shape, dtype=np.float64)
 
 
-def check_image_mask(mask: Any, *, name: str = "mask", shape: tuple[int, int] | None = None) -> np.ndarray:
+def check_image_mask(mask: Any, *, name: str = "mask", shape: tuple[int, int] | None = None,
+                     copy: bool = True) -> np.ndarray:
     """Check a binary image ``(h, w)``; any value > 127 (uint8) or True is person.
 
-    Returns a new ``(h, w)`` bool array.
+    Returns a new ``(h, w)`` bool array; with ``copy=False`` a bool input is returned
+    as it is (for readers that do not keep or modify it, such as the XOR count on the
+    fitting's hot path).
     """
     raw = np.asarray(mask)
     if raw.ndim != 2:
@@ -165,7 +168,7 @@ def check_image_mask(mask: Any, *, name: str = "mask", shape: tuple[int, int] | 
     if shape is not None and raw.shape != tuple(shape):
         raise ValueError(f"{name} must have shape {tuple(shape)}, got {raw.shape}")
     if raw.dtype == bool:
-        return raw.copy()
+        return raw.copy() if copy else raw
     if not np.issubdtype(raw.dtype, np.number):
         raise TypeError(f"{name} must be a bool or uint8 mask, got dtype {raw.dtype}")
     return raw > 127 if raw.dtype == np.uint8 else raw > 0.5

@@ -520,7 +520,8 @@ _fill_triangles = (
 )
 
 
-def rasterize_silhouette(V: Any, F: Any, camera: Camera, *, cull_back_faces: bool = False) -> np.ndarray:
+def rasterize_silhouette(V: Any, F: Any, camera: Camera, *, cull_back_faces: bool = False,
+                         out: np.ndarray | None = None) -> np.ndarray:
     """Fast silhouette by projecting the vertices and filling the triangles.
 
     The fast path for the fitting energy. Vertices are projected with distortion
@@ -543,6 +544,11 @@ def rasterize_silhouette(V: Any, F: Any, camera: Camera, *, cull_back_faces: boo
         Gives the same silhouette only for **closed** meshes (each component) with the
         toolkit's winding, counter-clockwise seen from outside: the first surface a
         pixel's ray meets is then always a front face.
+    out : (h, w) bool, optional
+        Filled in place and returned: pixels already set stay set, so the result is
+        ``out | silhouette`` without another image pass (the fitting ORs the moving
+        segments into the silhouette of the fixed rest this way). C-contiguous, the
+        camera's size.
 
     Returns
     -------
@@ -555,12 +561,18 @@ def rasterize_silhouette(V: Any, F: Any, camera: Camera, *, cull_back_faces: boo
     fills the same pixels, several times slower.
     """
     V, F = check_mesh(V, F, allow_empty=True)
-    return _rasterize(V, F, _check_camera(camera), bool(cull_back_faces))
+    cam = _check_camera(camera)
+    if out is not None:
+        if not isinstance(out, np.ndarray) or out.dtype != bool or out.shape != (cam.height, cam.width) \
+                or not out.flags.c_contiguous or not out.flags.writeable:
+            raise ValueError(f"out must be a writeable C-contiguous ({cam.height}, {cam.width}) bool array, got "
+                             f"{getattr(out, 'dtype', type(out).__name__)} {getattr(out, 'shape', '')}")
+    return _rasterize(V, F, cam, bool(cull_back_faces), out)
 
 
-def _rasterize(V: np.ndarray, F: np.ndarray, cam: Camera, cull: bool) -> np.ndarray:
-    """:func:`rasterize_silhouette` on checked input."""
-    mask = np.zeros((cam.height, cam.width), dtype=np.uint8)
+def _rasterize(V: np.ndarray, F: np.ndarray, cam: Camera, cull: bool, out: np.ndarray | None = None) -> np.ndarray:
+    """:func:`rasterize_silhouette` on checked input (``out``: a checked bool image)."""
+    mask = np.zeros((cam.height, cam.width), dtype=np.uint8) if out is None else out.view(np.uint8)
     if len(F) == 0:
         return mask.view(bool)
     z = V @ cam.R[2] + cam.t[2]

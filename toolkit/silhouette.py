@@ -70,8 +70,8 @@ class DistanceFields(NamedTuple):
 
 
 def _pair(model: Any, image: Any) -> tuple[np.ndarray, np.ndarray]:
-    m = check_image_mask(model, name="model")
-    i = check_image_mask(image, name="image")
+    m = check_image_mask(model, name="model", copy=False)
+    i = check_image_mask(image, name="image", copy=False)
     if m.shape != i.shape:
         raise ValueError(f"model and image must have the same shape, got {m.shape} and {i.shape}")
     return m, i

@@ -415,3 +415,23 @@ def test_numpy_fill_matches_compiled_fill():
     d = np.zeros((80, 96), np.uint8)
     _fill_triangles_numpy(soup_uv, soup_z, soup_F, d, False)
     np.testing.assert_array_equal(c, d)
+
+
+def test_rasterize_into_out_ors_in_place():
+    from toolkit.camera import look_at
+    from toolkit.render import rasterize_silhouette
+
+    cam = look_at("c", [0.0, -3.0, 0.0], [0, 0, 0], size=(64, 48), focal_px=60.0)
+    V = np.array([[-0.5, 0, -0.5], [0.5, 0, -0.5], [0.5, 0, 0.5], [-0.5, 0, 0.5]], float)
+    F = np.array([[0, 1, 2], [0, 2, 3]])
+    alone = rasterize_silhouette(V, F, cam)
+    base = np.zeros((48, 64), bool)
+    base[0, :] = True
+    out = base.copy()
+    got = rasterize_silhouette(V, F, cam, out=out)
+    assert got is out or np.shares_memory(got, out)
+    np.testing.assert_array_equal(out, alone | base)
+    with pytest.raises(ValueError, match=r"out must be a writeable C-contiguous \(48, 64\) bool array"):
+        rasterize_silhouette(V, F, cam, out=np.zeros((48, 64), np.uint8))
+    with pytest.raises(ValueError, match="out must be"):
+        rasterize_silhouette(V, F, cam, out=np.zeros((64, 48), bool))

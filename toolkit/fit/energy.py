@@ -184,17 +184,17 @@ class SilhouetteEnergy:
         """
         lev = self.level(level)
         V, F = check_mesh(V, F, allow_empty=True)
-        if base is not None and len(base) != len(lev.cameras):
-            raise ValueError(f"base must hold one mask per camera ({len(lev.cameras)}), got {len(base)}")
+        if base is not None:
+            if len(base) != len(lev.cameras):
+                raise ValueError(f"base must hold one mask per camera ({len(lev.cameras)}), got {len(base)}")
+            for i, (b, cam) in enumerate(zip(base, lev.cameras)):
+                if np.shape(b) != (cam.height, cam.width):
+                    raise ValueError(f"base[{i}] must have the level's image shape {(cam.height, cam.width)}, "
+                                     f"got {np.shape(b)}")
         out = []
         for i, cam in enumerate(lev.cameras):
-            if len(F):
-                m = rasterize_silhouette(V, F, cam)
-            else:
-                m = np.zeros((cam.height, cam.width), dtype=bool)
-            if base is not None:
-                m = m | base[i]
-            out.append(m)
+            m = np.zeros((cam.height, cam.width), dtype=bool) if base is None else np.array(base[i], dtype=bool, order="C")
+            out.append(rasterize_silhouette(V, F, cam, out=m) if len(F) else m)
         return out
 
     def xor(self, V: Any, F: Any, *, level: int = 0, base: Sequence[np.ndarray] | None = None) -> XorEnergy:

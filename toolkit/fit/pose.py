@@ -379,7 +379,7 @@ def fit_pose_block(
     tw = float(check_array(twist_weight, name="twist_weight", shape=()))
     if not tw >= 0:
         raise ValueError(f"twist_weight must be >= 0, got {twist_weight!r}")
-    if not np.isin(idx, _TWIST_IDX).any():
+    if not np.isin(idx, _TWIST_IDX).any() and not hold_world:
         tw = 0.0  # the block holds every twist: the prior is a constant
 
     held = _HeldChildren(p0, hold_world) if hold_world else None
@@ -436,6 +436,7 @@ def fit_pose(
     n_restarts: int = 0,
     sweeps: int = 2,
     pelvis_twist: bool = False,
+    pelvis_hold: Sequence[str] = ("hip_l", "hip_r"),
     twist_weight: float = 0.0,
     rng: np.random.Generator | int | None = None,
 ) -> PoseFit:
@@ -464,6 +465,11 @@ def fit_pose(
         their world orientation (the actor turning over planted feet), and keep it if
         EF drops (see ``hold_world`` of :func:`fit_pose_block`). Off by default: on the
         simulated take it lowered EF by 1-3 % at 30 % more time per frame.
+    pelvis_hold : sequence of str
+        The joints held in world orientation by ``pelvis_twist``: the hips (the body
+        above turns with the pelvis), or the hips and ``'spine'`` (the pelvis alone
+        turns, between legs and trunk that stay: a heading split wrongly between the
+        root and the spine's twist is corrected without moving anything else).
     twist_weight : float
         The twist prior's weight (:func:`twist_penalty`); 0 (default) fits EF alone.
 
@@ -489,8 +495,9 @@ def fit_pose(
                 pose, xor, total = r.pose, r.xor_px, total + r.n_evals
                 if pelvis_twist and tuple(blk) == ("root",):
                     r = fit_pose_block(model, shape, pose, energy, blk, level=lev, method=method, max_evals=max_evals,
-                                       hold_world=("hip_l", "hip_r"), rng=gen)
-                    if r.xor_px < xor:
+                                       hold_world=tuple(pelvis_hold), twist_weight=twist_weight, rng=gen)
+                    pen = lambda q: twist_penalty(q, energy, level=lev, weight=twist_weight)  # noqa: E731
+                    if r.xor_px + pen(r.pose) < xor + pen(pose):
                         pose, xor = r.pose, r.xor_px
                     total += r.n_evals
             if xor == 0:
@@ -553,6 +560,8 @@ def track_poses(
     retry_ratio: float = 0.05,
     retry_factor: float = 1.5,
     twist_weight: float = 0.0,
+    pelvis_twist: bool = False,
+    pelvis_hold: Sequence[str] = ("hip_l", "hip_r"),
     rng: np.random.Generator | int | None = None,
     progress: Callable[[int, PoseFit], None] | None = None,
 ) -> TrackResult:
@@ -567,7 +576,7 @@ def track_poses(
         ``n_frames`` with it).
     start_pose : (35,) float
         The pose the first frame starts from (e.g. the init-frame fit).
-    levels, method, max_evals, sweeps, twist_weight
+    levels, method, max_evals, sweeps, twist_weight, pelvis_twist, pelvis_hold
         See :func:`fit_pose`.
     retry_ratio, retry_factor : float
         A frame is retried from the other hypotheses (the previous pose, and the first
@@ -602,8 +611,9 @@ def track_poses(
         e = get(i)
         lv = (list(range(e.n_levels - 1, 0, -1)) or [0]) if levels is None else list(levels)
         pred = predict_pose(poses[-2:]) if poses else start
-        r = fit_pose(model, shape, pred, e, levels=lv, method=method, max_evals=max_evals, sweeps=sweeps,
-                     twist_weight=twist_weight, rng=gen)
+        opts = dict(method=method, max_evals=max_evals, sweeps=sweeps, twist_weight=twist_weight,
+                    pelvis_twist=pelvis_twist, pelvis_hold=pelvis_hold)
+        r = fit_pose(model, shape, pred, e, levels=lv, rng=gen, **opts)
         total += r.n_evals
         area = max(_silhouette_area(e, lv[-1]), 1)
         typical = float(np.median(xors[:i])) if i else 0.0
@@ -612,8 +622,7 @@ def track_poses(
             hyps = [poses[-1]] if poses else []
             hyps.append(r.pose)  # the first result itself, refitted with restarts
             for h in hyps:
-                r2 = fit_pose(model, shape, h, e, levels=lv, method=method, max_evals=max_evals, n_restarts=2,
-                              sweeps=sweeps, twist_weight=twist_weight, rng=gen)
+                r2 = fit_pose(model, shape, h, e, levels=lv, n_restarts=2, rng=gen, **opts)
                 total += r2.n_evals
                 if r2.xor_px < r.xor_px:
                     r = r2

@@ -444,6 +444,9 @@ def adapt_skeleton(
     method: str = "bobyqa",
     max_evals: int = 60,
     blocks: Sequence[Sequence[str]] = SCALE_BLOCKS,
+    n_starts: int = 1,
+    keep: int = 2,
+    start_spread: float = 0.05,
     progress: Callable[[int, float], None] | None = None,
     rng: np.random.Generator | int | None = None,
 ) -> SkeletonFit:
@@ -465,12 +468,34 @@ def adapt_skeleton(
         for the first iteration, then down to level 1.
     method, max_evals
         As :func:`fit_bone_scales` / :func:`toolkit.fit.pose.fit_pose`.
+    blocks : sequence of sequence of str
+        Bone-scale blocks (:data:`SCALE_BLOCKS`).
+    n_starts : int
+        Starts of the alternation: ``shape`` itself and ``n_starts - 1`` random ones,
+        its bone scales each multiplied by ``1 + d``, ``d`` uniform in
+        ``[-start_spread, start_spread]`` and equal for a segment and its mirror
+        image. Every start runs the first iteration; the ``keep`` with the lowest EF
+        run the others, and the lowest EF at the end wins. The alternation is a local
+        search whose blocks trade against each other (a shorter thorax under longer
+        upper arms, a longer pelvis over shorter shanks), so from the uniform scales
+        of :func:`initial_pose` it can stop in the wrong trade; measured on a
+        simulated actor (init frames, 8 cameras at 512 px), four random starts ended
+        at EF 2696-4209 px where the uniform start ended at 2971 and the true scales
+        at 2433.
+    keep : int
+        Starts carried past the first iteration.
+    start_spread : float
+        Relative spread of the random starts.
     progress : callable ``(iteration, xor_px)``, optional
+        After the first iteration of every start, then after every later iteration
+        (the lowest EF of the starts kept).
     rng : Generator, int or None
+        For the pose fits and the random starts.
 
     Returns
     -------
     SkeletonFit
+        ``n_evals`` counts every start.
     """
     iterations = check_int(iterations, name="iterations", minimum=1)
     if len(poses) != len(energies) or not energies:
@@ -480,16 +505,52 @@ def adapt_skeleton(
     if levels is None:
         fine = min(1, n_lev - 1)
         levels = [n_lev - 1] + [max(fine, n_lev - 1 - i) for i in range(1, iterations)]
-    P = [check_pose(p, name=f"poses[{i}]") for i, p in enumerate(poses)]
-    hist, total = [], 0
-    for it in range(iterations):
+    n_starts = check_int(n_starts, name="n_starts", minimum=1)
+    keep = check_int(keep, name="keep", minimum=1)
+    spread = float(start_spread)
+    if not 0 <= spread < 1:
+        raise ValueError(f"start_spread must be in [0, 1), got {start_spread!r}")
+    P0 = [check_pose(p, name=f"poses[{i}]") for i, p in enumerate(poses)]
+    mirror = np.array([SEGMENT_NAMES.index(_mirror_name(s)) for s in SEGMENT_NAMES])
+    b0 = np.asarray(shape.bone_scales, float)
+    starts = [shape]
+    for _ in range(n_starts - 1):
+        d = gen.uniform(-spread, spread, len(b0))
+        starts.append(replace_shape(shape, bone_scales=np.clip(b0 * (1 + 0.5 * (d + d[mirror])), *SCALE_BOUNDS)))
+    total = 0
+
+    def iteration(it: int, shape: Any, P: list[np.ndarray]) -> tuple[Any, list[np.ndarray], float]:
+        nonlocal total
         lev = int(levels[min(it, len(levels) - 1)])
         bs = fit_bone_scales(model, shape, P, energies, level=lev, method=method, max_evals=max_evals, blocks=blocks)
         shape, P, total = bs.shape, list(bs.poses), total + bs.n_evals
         fits = [fit_pose(model, shape, p, e, levels=[lev], method=method, rng=gen) for p, e in zip(P, energies)]
-        P = [f.pose for f in fits]
         total += sum(f.n_evals for f in fits)
-        hist.append(float(sum(f.xor_px for f in fits)))
+        return shape, [f.pose for f in fits], float(sum(f.xor_px for f in fits))
+
+    runs = []
+    for sh in starts:
+        sh, P, x = iteration(0, sh, P0)
+        runs.append((x, sh, P, [x]))
         if progress is not None:
-            progress(it, hist[-1])
+            progress(0, x)
+    runs = sorted(runs, key=lambda r: r[0])[:keep]
+    for it in range(1, iterations):
+        nxt = []
+        for _, sh, P, hist in runs:
+            sh, P, x = iteration(it, sh, P)
+            nxt.append((x, sh, P, hist + [x]))
+        runs = nxt
+        if progress is not None:
+            progress(it, min(r[0] for r in runs))
+    _, shape, P, hist = min(runs, key=lambda r: r[0])
     return SkeletonFit(shape, np.array(P), np.array(hist), total)
+
+
+def _mirror_name(name: str) -> str:
+    """The segment's mirror image (``thigh_l`` <-> ``thigh_r``; itself on the midline)."""
+    if name.endswith("_l"):
+        return name[:-2] + "_r"
+    if name.endswith("_r"):
+        return name[:-2] + "_l"
+    return name

@@ -111,6 +111,8 @@ def test_bad_input(camera):
     E = SilhouetteEnergy([target], [camera], levels=1)
     with pytest.raises(ValueError, match="base must hold one mask per camera"):
         E.xor(V, F, base=[target, target])
+    with pytest.raises(ValueError, match=r"base\[0\] must have the level's image shape \(64, 64\)"):
+        E.xor(V, F, base=[np.zeros((32, 32), bool)])
     with pytest.raises(ValueError, match="behind every camera"):
         E.pixel_size_m((0, -10, 0))
 

@@ -127,6 +127,31 @@ def test_adapt_skeleton_lowers_the_energy(scene):
         adapt_skeleton(scene.model, scene.shape, [p, p], E)
 
 
+def test_adapt_skeleton_with_several_starts_keeps_the_best(scene):
+    # Every start runs the first round, the best `keep` go on; the result is not
+    # worse than the single start's.
+    true = scaled(scene, thigh_l=1.1, thigh_r=1.1, thorax=1.08)
+    p = scene.pose()
+    p_true = p.copy()
+    p_true[2] += 0.04
+    E = [scene.energy(p_true, true)]
+    one = adapt_skeleton(scene.model, scene.shape, [p], E, iterations=2, levels=[1, 1], max_evals=40, rng=0)
+    seen = []
+    many = adapt_skeleton(scene.model, scene.shape, [p], E, iterations=2, levels=[1, 1], max_evals=40, rng=0,
+                          n_starts=4, keep=2, progress=lambda i, x: seen.append(i))
+    assert seen == [0, 0, 0, 0, 1]
+    assert many.xor_px[-1] <= one.xor_px[-1] * 1.05
+    assert many.n_evals > one.n_evals
+    # One start is the plain alternation from the given shape.
+    again = adapt_skeleton(scene.model, scene.shape, [p], E, iterations=2, levels=[1, 1], max_evals=40, rng=0,
+                           n_starts=1)
+    np.testing.assert_array_equal(again.shape.bone_scales, one.shape.bone_scales)
+    with pytest.raises(ValueError, match="n_starts must be >= 1"):
+        adapt_skeleton(scene.model, scene.shape, [p], E, n_starts=0)
+    with pytest.raises(ValueError, match=r"start_spread must be in \[0, 1\)"):
+        adapt_skeleton(scene.model, scene.shape, [p], E, start_spread=1.5)
+
+
 def test_couple_joints_fits_angles_with_the_bone(scene):
     # A bent elbow seen with a wrong start angle: the forearm scale alone cannot explain
     # it; fitted together with the elbow (and wrist) angles it can.
