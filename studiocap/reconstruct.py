@@ -64,6 +64,12 @@ REPORT_FORMAT = "studiocap-report/1"
 class FitConfig:
     """Settings of the silhouette fit (defaults balance accuracy and time on 2 cores).
 
+    The figures quoted below are from ``bench/bench_fit.py`` on simulated sessions (24
+    frames, 8 cameras, the project's 2-core VM): "IoU" is the lowest over the cameras
+    of each camera's silhouette IoU, mean over frames, at full resolution; "seed" is
+    the session's (``studiocap simulate --seed``, each a different actor). Where not
+    said otherwise, the other settings are the defaults.
+
     Attributes
     ----------
     resolution : int
@@ -82,10 +88,10 @@ class FitConfig:
     track_sweeps, final_sweeps : int
         Passes over the pose blocks per level in the first tracking pass, and at the
         finest level of the final per-frame fit (one pass at the level above it).
-        final_sweeps 3 against the default 2, measured as for ``heading_ratio``: IoU
-        min 0.9660 / mean 0.9723 against 0.9650 / 0.9714, joint error 7.9 against
-        8.1 mm, surface 2.35 against 2.39 mm, but 2.00 against 1.63 s per frame (CPU
-        time): the default keeps pose estimation within 2 s per frame.
+        final_sweeps 3 against the default 2, measured as for ``heading_ratio`` (before
+        the twist prior): IoU min 0.9660 / mean 0.9723 against 0.9650 / 0.9714, joint
+        error 7.9 against 8.1 mm, surface 2.35 against 2.39 mm, but 2.00 against
+        1.63 s per frame (CPU time).
     init_frames : int
         How many of the take's init frames the skeleton adaptation uses (spread over
         them; they all show the same pose).
@@ -93,15 +99,25 @@ class FitConfig:
         Rounds of (bone scales, poses) in Sect. 6.1: the first at the level above the
         finest fitting level, the others at the finest.
     skeleton_evals : int
-        Evaluation budget per bone-scale block in those rounds.
+        Evaluation budget per bone-scale block in those rounds. 4 rounds of 200, the
+        first at the level above the finest, against the former 3 rounds of 60 at the
+        three coarsest levels: IoU 0.9714 against 0.9638 (seed 1, 1004 px), 0.9746
+        against 0.9738 (seed 0, 512 px), at 2.1-2.3 s against 1.7-1.8 s per round.
     skeleton_starts, skeleton_keep : int
         Starts of the skeleton adaptation (the uniform scales of the initialization and
         random ones around them), and how many go on past its first round
-        (:func:`toolkit.fit.skeleton_scale.adapt_skeleton`).
+        (:func:`toolkit.fit.skeleton_scale.adapt_skeleton`). 8 starts always found
+        a lower EF on the init frames, but the init pose (straight limbs) does not
+        show where a knee or an elbow lies, and the lower EF did not carry over to the
+        take: IoU 0.9697 against 0.9746 with one start (seed 0, 512 px), 0.9679 against
+        0.9686 (seed 1, 512 px), 0.9700 against 0.9697 (seed 2, 1004 px). One start is
+        the default.
     k : int
         Key frames of the spatio-temporal FFD (the paper's 5).
     stc_iterations : int
-        Rounds of (FFD fit, bone-scale refit on the key frames, re-posing).
+        Rounds of (FFD fit, bone-scale refit on the key frames, re-posing). With 8
+        skeleton starts (seed 1, 512 px): IoU 0.9683 with 3 rounds against 0.9679 with
+        2, at 77 s against 57 s; ``k`` 8 gave 0.9657 at 112 s.
     method : str
         Optimizer for every stage ('bobyqa', 'sbplx', 'neldermead' or 'lbfgs').
     pose_evals : int
@@ -114,8 +130,8 @@ class FitConfig:
         turned by each of ``heading_deltas`` [rad] over held hips
         (:func:`toolkit.fit.pose.turn_heading`), one sweep at the finest level with the
         pelvis twist; the lowest EF is kept. ``inf`` (the default) disables it.
-        Measured with bench/bench_fit.py on the simulated studio (24 frames, 8 cameras
-        at 512 px, 2-core VM; final_sweeps 2): off, IoU per camera min 0.9650 / mean
+        Measured before the twist prior and the pyramid fix (seed 0, 512 px,
+        final_sweeps 2): off, IoU per camera min 0.9650 / mean
         0.9714 at 1.63 s per frame; ratio 1.08 with deltas +-0.12 rad, 0.9657 /
         0.9722 at 2.79 s; ratio 1.15 with +-0.05 rad, 0.9657 / 0.9721 at 2.01 s;
         ratio 1.1, no deltas, 2 restarts, 0.9666 / 0.9728 at 3.06 s. Joint error
@@ -126,10 +142,14 @@ class FitConfig:
     twist_weight : float
         Weight of the limb-twist prior in every pose fit
         (:func:`toolkit.fit.pose.twist_penalty`, [1 / rad**2]); 0 fits EF alone.
+        Seed 0, 512 px, before the pyramid fix: IoU 0.9620 with 0, 0.9691 with 0.2,
+        0.9734 with 1, 0.9704 with 3; joint error 7.9, 7.0, 6.4, 7.4 mm.
     pelvis_twist : bool
         In the tracking and final pose fits, refit the root after its block with the
         joints of ``pelvis_hold`` held in world orientation
-        (:func:`toolkit.fit.pose.fit_pose`).
+        (:func:`toolkit.fit.pose.fit_pose`). Off: with 8 skeleton starts it gave IoU
+        0.9685 against 0.9679 (seed 1, 512 px) and 0.9671 against 0.9700 (seed 2,
+        1004 px), at 0.3 s more per frame.
     pelvis_hold : tuple of str
     heading_restarts : int
         Restarts per block (:func:`toolkit.fit.pose.fit_pose_block`) in those refits.
@@ -146,7 +166,7 @@ class FitConfig:
     init_frames: int = 2
     skeleton_iterations: int = 4
     skeleton_evals: int = 200
-    skeleton_starts: int = 8
+    skeleton_starts: int = 1
     skeleton_keep: int = 2
     k: int = 5
     stc_iterations: int = 2

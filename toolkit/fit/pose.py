@@ -18,6 +18,13 @@ root off by 6 cm and 0.1 rad, four joints off by 0.2-0.3 rad, levels 2-1-0): BOB
 ended at 370 XOR pixels after 810 evaluations (1.0 s), L-BFGS at 355 after 4530
 (5.3 s); BOBYQA is the default.
 
+A silhouette hardly shows a limb's twist about its own long axis, so EF alone lets
+the upper arms' and legs' twists drift while their neighbours compensate (on the
+simulated walk, a root heading 0.2 rad off with the hips twisted 0.2 rad back). An
+optional prior, :func:`twist_penalty`, holds those twists near neutral as the pose
+priors of body trackers do; it is added to EF in every block that moves a twist
+(``twist_weight``), and ``xor_px`` stays EF itself.
+
 :func:`track_poses` runs the fit frame after frame, starting each frame from a
 constant-velocity prediction; a frame whose XOR stays above ``retry_ratio`` of the
 silhouette area is refitted from other hypotheses (the previous pose, zero velocity,
@@ -58,6 +65,7 @@ __all__ = [
     "predict_pose",
     "track_poses",
     "turn_heading",
+    "twist_penalty",
 ]
 
 #: Blocks of joints whose parameters are optimized together, in hierarchy order.
