@@ -88,10 +88,9 @@ class FitConfig:
     track_sweeps, final_sweeps : int
         Passes over the pose blocks per level in the first tracking pass, and at the
         finest level of the final per-frame fit (one pass at the level above it).
-        final_sweeps 3 against the default 2, measured as for ``heading_ratio`` (before
-        the twist prior): IoU min 0.9660 / mean 0.9723 against 0.9650 / 0.9714, joint
-        error 7.9 against 8.1 mm, surface 2.35 against 2.39 mm, but 2.00 against
-        1.63 s per frame (CPU time).
+        final_sweeps 3 against 2: IoU 0.9701 against 0.9686 (seed 1, 512 px) and
+        0.9706 against 0.9697 (seed 2, 1004 px), at 1.5 against 1.1 s per frame (CPU
+        time). Before the twist prior (seed 0, 512 px): 0.9660 against 0.9650.
     init_frames : int
         How many of the take's init frames the skeleton adaptation uses (spread over
         them; they all show the same pose).
@@ -162,7 +161,7 @@ class FitConfig:
     coarse_levels: int = 2
     track_coarse_only: bool = True
     track_sweeps: int = 1
-    final_sweeps: int = 2
+    final_sweeps: int = 3
     init_frames: int = 2
     skeleton_iterations: int = 4
     skeleton_evals: int = 200
