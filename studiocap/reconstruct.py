@@ -68,7 +68,10 @@ class FitConfig:
     frames, 8 cameras, the project's 2-core VM): "IoU" is the lowest over the cameras
     of each camera's silhouette IoU, mean over frames, at full resolution; "seed" is
     the session's (``studiocap simulate --seed``, each a different actor). Where not
-    said otherwise, the other settings are the defaults.
+    said otherwise, the other settings are the defaults, except that the comparisons
+    of the other options ran with ``final_sweeps`` 2, before it became 3. With all
+    defaults: 0.9754 (seed 0, 512 px), 0.9732 (seed 0, 1004 px), 0.9701 (seed 1,
+    512 px), 0.9716 (seed 1, 1004 px), 0.9706 (seed 2, 1004 px).
 
     Attributes
     ----------
