@@ -30,7 +30,7 @@ import numpy as np
 
 from toolkit.body.ffd import N_CONTROLS, N_CURVES
 from toolkit.body.model import BodyModel, BodyShape
-from toolkit.body.skeleton import PARAM_NAMES, SEGMENT_JOINT, SEGMENT_NAMES, check_pose
+from toolkit.body.skeleton import PARAM_NAMES, SEGMENT_JOINT, SEGMENT_MIRROR, SEGMENT_NAMES, check_pose
 from toolkit.checks import check_nonnegative, check_rng
 
 __all__ = ["true_shape", "dynamic_detail", "actor_albedo", "REGIONS", "vertex_regions", "axial_coordinate"]
@@ -40,14 +40,6 @@ _PI = {n: i for i, n in enumerate(PARAM_NAMES)}
 
 #: Clothing regions of :func:`vertex_regions` (index = label).
 REGIONS = ("hair", "skin", "shirt", "trousers", "belt", "shoes")
-
-
-def _mirror(name: str) -> str | None:
-    if name.endswith("_l"):
-        return name[:-2] + "_r"
-    if name.endswith("_r"):
-        return name[:-2] + "_l"
-    return None
 
 
 def true_shape(
@@ -89,10 +81,9 @@ def true_shape(
     asym = gen.uniform(-0.01, 0.01, n)
     ffd_asym = gen.uniform(-0.2, 0.2, (n, N_CURVES, N_CONTROLS))
     for s, name in enumerate(SEGMENT_NAMES):  # mirrored segments share their draw
-        m = _mirror(name)
-        if m is not None and name.endswith("_r"):
-            own[s] = own[_SEG[m]]
-            ffd_raw[s] = ffd_raw[_SEG[m]]
+        if name.endswith("_r"):
+            own[s] = own[SEGMENT_MIRROR[s]]
+            ffd_raw[s] = ffd_raw[SEGMENT_MIRROR[s]]
     scales = np.clip((1 + stature) * (1 + own + asym) , 1 - bs, 1 + bs)
     # smooth along the curve: moving average over three neighbours of a longer draw
     smooth = (ffd_raw[..., :-2] + ffd_raw[..., 1:-1] + ffd_raw[..., 2:]) / 3.0

@@ -101,6 +101,7 @@ __all__ = [
     "SEGMENT_NAMES",
     "SEGMENT_JOINT",
     "SEGMENT_END",
+    "SEGMENT_MIRROR",
     "PARAM_NAMES",
     "PARAM_BOUNDS",
     "N_PARAMS",
@@ -141,6 +142,12 @@ SEGMENT_NAMES: tuple[str, ...] = (
     "thigh_l", "thigh_r", "shank_l", "shank_r", "foot_l", "foot_r",
 )  # fmt: skip
 """The 16 body segments, in the order of the template's vertices."""
+
+SEGMENT_MIRROR: tuple[int, ...] = tuple(
+    SEGMENT_NAMES.index(n[:-2] + ("_r" if n.endswith("_l") else "_l")) if n.endswith(("_l", "_r")) else i
+    for i, n in enumerate(SEGMENT_NAMES)
+)
+"""Index of each segment's mirror image (``thigh_l`` <-> ``thigh_r``); itself on the midline."""
 
 _SEGMENT_JOINT_NAME = {
     "pelvis": "root", "abdomen": "spine", "thorax": "chest", "head": "neck",

@@ -31,6 +31,7 @@ from ..body.skeleton import (
     JOINT_NAMES,
     JOINT_PARENTS,
     SEGMENT_JOINT,
+    SEGMENT_MIRROR,
     SEGMENT_NAMES,
     check_pose,
 )
@@ -511,7 +512,7 @@ def adapt_skeleton(
     if not 0 <= spread < 1:
         raise ValueError(f"start_spread must be in [0, 1), got {start_spread!r}")
     P0 = [check_pose(p, name=f"poses[{i}]") for i, p in enumerate(poses)]
-    mirror = np.array([SEGMENT_NAMES.index(_mirror_name(s)) for s in SEGMENT_NAMES])
+    mirror = np.asarray(SEGMENT_MIRROR)
     b0 = np.asarray(shape.bone_scales, float)
     starts = [shape]
     for _ in range(n_starts - 1):
@@ -546,11 +547,3 @@ def adapt_skeleton(
     _, shape, P, hist = min(runs, key=lambda r: r[0])
     return SkeletonFit(shape, np.array(P), np.array(hist), total)
 
-
-def _mirror_name(name: str) -> str:
-    """The segment's mirror image (``thigh_l`` <-> ``thigh_r``; itself on the midline)."""
-    if name.endswith("_l"):
-        return name[:-2] + "_r"
-    if name.endswith("_r"):
-        return name[:-2] + "_l"
-    return name
