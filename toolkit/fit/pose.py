@@ -90,8 +90,8 @@ XOR left after the fit by about 20 % against one block per joint."""
 #: The limbs' twists about their own long axes (upper arm, leg). A silhouette barely
 #: shows them: a round limb looks the same however it is turned, so the fit drifts
 #: along them and the neighbours compensate (a tracked heading off while the hips
-#: twist the other way to make up for it). ``twist_weight`` of :func:`fit_pose` holds them near
-#: neutral, as pose priors of body trackers do.
+#: twist the other way to make up for it). ``twist_weight`` of :func:`fit_pose`
+#: holds them near neutral, as pose priors of body trackers do.
 TWIST_PARAMS: tuple[str, ...] = ("shoulder_l_rz", "shoulder_r_rz", "hip_l_rz", "hip_r_rz")
 
 #: The root translation is not limited by anatomy: a fit may move it this far [m]
