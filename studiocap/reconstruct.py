@@ -31,6 +31,7 @@ import math
 import os
 import sys
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -250,21 +251,31 @@ class _SilhouetteCache:
     Every stage asks for the same frames again (tracking, the key frames, the final
     pass, the report, the refinement), and background subtraction costs about 0.13 s
     per camera at 1004 x 1004 px. The masks are kept bit-packed (8 cameras at
-    1004 x 1004 px: 1 MB per frame). ``seconds`` and ``cpu_seconds`` add up the time
-    spent computing them.
+    1004 x 1004 px: 1 MB per frame), the least recently used dropped beyond
+    ``max_bytes`` (a longer take then computes some frames again, as without the
+    cache). ``seconds`` and ``cpu_seconds`` add up the time spent computing them.
     """
 
-    def __init__(self, take: Take) -> None:
+    def __init__(self, take: Take, *, max_bytes: int = 1 << 30) -> None:
         self._take = take
-        self._packed: dict[int, tuple[list[str], list[tuple[np.ndarray, tuple[int, int]]]]] = {}
+        self._packed: OrderedDict[int, tuple[list[str], list[tuple[np.ndarray, tuple[int, int]]]]] = OrderedDict()
+        self._bytes = 0
+        self._max_bytes = max_bytes
         self.seconds = 0.0
         self.cpu_seconds = 0.0
 
     def __call__(self, frame: int) -> tuple[list[str], list[np.ndarray]]:
-        if frame not in self._packed:
+        if frame in self._packed:
+            self._packed.move_to_end(frame)
+        else:
             t0, c0 = time.perf_counter(), time.process_time()
             names, masks = frame_silhouettes(self._take, frame)
-            self._packed[frame] = (names, [(np.packbits(m, axis=None), m.shape) for m in masks])
+            entry = (names, [(np.packbits(m, axis=None), m.shape) for m in masks])
+            self._packed[frame] = entry
+            self._bytes += sum(b.nbytes for b, _ in entry[1])
+            while self._bytes > self._max_bytes and len(self._packed) > 1:
+                _, (_, old) = self._packed.popitem(last=False)
+                self._bytes -= sum(b.nbytes for b, _ in old)
             self.seconds += time.perf_counter() - t0
             self.cpu_seconds += time.process_time() - c0
         names, packed = self._packed[frame]

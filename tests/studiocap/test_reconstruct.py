@@ -225,3 +225,21 @@ def test_overlay_colours_hand_worked():
         silhouette_overlay(None, model, np.zeros((3, 3), bool))
     with pytest.raises(ValueError, match="image must be"):
         silhouette_overlay(np.zeros((2, 3), np.uint8), model, image)
+
+
+def test_silhouette_cache_drops_the_least_recently_used_beyond_its_budget(tmp_path, monkeypatch):
+    import studiocap.reconstruct as rec
+
+    take = tmp_path / "take"
+    write_take(take, n=3, masks=True)
+    calls = []
+    real = rec.frame_silhouettes
+    monkeypatch.setattr(rec, "frame_silhouettes", lambda tk, f: calls.append(f) or real(tk, f))
+    per_frame = 8 * (96 * 96 // 8)  # bytes of one frame's packed masks
+    cache = rec._SilhouetteCache(Take.open(take), max_bytes=2 * per_frame)
+    for f in (0, 1, 0, 2, 0, 1):
+        names, masks = cache(f)
+        assert len(names) == 8 and masks[0].dtype == bool and masks[0].shape == (96, 96)
+    # 0 stays (used again before 2 arrived); 1 was dropped for 2, then read again.
+    assert calls == [0, 1, 2, 1]
+    np.testing.assert_array_equal(cache(2)[1][3], real(Take.open(take), 2)[1][3])
