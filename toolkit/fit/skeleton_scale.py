@@ -262,7 +262,6 @@ def fit_bone_scales(
     max_evals: int = 60,
     couple_root: bool = True,
     couple_joints: bool = False,
-    scale_step: float | None = None,
 ) -> BoneScaleFit:
     """Fit the bone scales block by block, poses held (step 1 of Sect. 6.1).
 
@@ -289,7 +288,7 @@ def fit_bone_scales(
         # Lever: a scale change of d moves the bone end by d * bone length; the template's
         # bone lengths are about 0.1-0.45 m; use one pixel at 0.3 m.
         px = energies[0].pixel_size_m(model.evaluate(shape, poses[0]).joints[0], level=level)
-        step = np.full(len(segs), max(px / 0.3, 0.01) if scale_step is None else float(scale_step))
+        step = np.full(len(segs), max(px / 0.3, 0.01))
         x0 = np.asarray(shape.bone_scales, float)[segs]
 
         def apply(s: Any, x: np.ndarray, segs: list[int] = segs) -> Any:
