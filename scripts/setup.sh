@@ -52,5 +52,10 @@ pip install -e ".[${extras}]"
 # code needs neither, so it is installed without them to keep one cv2 in the venv.
 pip install --no-deps "aniposelib==0.8.0"
 pip install numba toml tqdm pandas
+# The keypoints extra: mediapipe pins the GUI OpenCV (a second cv2 over the headless one)
+# and JAX; its Pose solution needs neither, so it goes in --no-deps beside the runtime
+# dependencies it does import. pip check then lists those four pins as unmet, by design.
+pip install --no-deps "mediapipe==0.10.14"
+pip install "absl-py>=1.0" "flatbuffers>=2.0" "protobuf>=4.25.3,<5"
 echo "$stamp_want" > .venv/.studiocap-stamp
 log "ready: .venv/bin/studiocap"
