@@ -11,25 +11,49 @@ cd "$here"
 PY="${PYTHON:-python3}"
 log() { printf 'setup: %s\n' "$*" >&2; }
 
-# --- system libraries ------------------------------------------------------------
-# libusb-1.0 is needed by Open3D on Linux; the Aravis typelib and the GObject
-# introspection headers serve the optional Aravis camera back-end.
-apt_pkgs=(libusb-1.0-0 libgl1 libgomp1 gir1.2-aravis-0.8 libgirepository1.0-dev libcairo2-dev pkg-config iproute2)
+# --- system packages ---------------------------------------------------------------
+# Installed through apt-get when run as root (the fresh-machine promise); otherwise the
+# one command to run is printed. Each line: package, required or optional, and why.
+# A required package that cannot be installed stops the set-up; an optional one is
+# reported with the feature that will be missing.
+sys_pkgs=(
+  "libusb-1.0-0 required Open3D's Linux wheel links it"
+  "libgl1 required OpenCV's wheel (with the contrib modules) links libGL"
+  "libgomp1 required OpenMP runtime of Open3D and libigl"
+  "gir1.2-aravis-0.8 optional Aravis (GigE/USB3 Vision) camera back-end"
+  "libgirepository1.0-dev optional building PyGObject for the Aravis back-end"
+  "libcairo2-dev optional building PyGObject for the Aravis back-end"
+  "pkg-config optional finding GObject introspection for the Aravis back-end"
+  "iproute2 optional the network-namespace tests of the GigE back-end"
+)
 if [ "$(uname -s)" = Linux ] && command -v dpkg-query >/dev/null 2>&1; then
-  missing=()
-  for p in "${apt_pkgs[@]}"; do
-    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  missing=(); missing_required=()
+  for line in "${sys_pkgs[@]}"; do
+    read -r p kind why <<<"$line"
+    if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+      missing+=("$p"); [ "$kind" = required ] && missing_required+=("$p")
+      log "system package $p ($kind): $why"
+    fi
   done
   if [ ${#missing[@]} -gt 0 ]; then
     if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
       log "installing system packages: ${missing[*]}"
       export DEBIAN_FRONTEND=noninteractive
-      apt-get update -q >/dev/null || true
-      apt-get install -y -q --no-install-recommends "${missing[@]}" >/dev/null \
-        || log "could not install ${missing[*]}; the Aravis back-end will be unavailable"
+      apt-get update -q >/dev/null || log "apt-get update failed; trying the install with the old package lists"
+      if ! apt-get install -y -q --no-install-recommends "${missing[@]}" >/tmp/studiocap-apt.log 2>&1; then
+        log "apt-get install failed (log: /tmp/studiocap-apt.log)"
+        for p in "${missing[@]}"; do
+          apt-get install -y -q --no-install-recommends "$p" >>/tmp/studiocap-apt.log 2>&1 || {
+            case " ${missing_required[*]} " in
+              *" $p "*) log "required system package $p could not be installed"; exit 1 ;;
+              *) log "optional system package $p could not be installed; its feature is unavailable" ;;
+            esac; }
+        done
+      fi
     else
       log "system packages missing: ${missing[*]}"
       log "run: sudo apt-get install -y ${missing[*]}"
+      [ ${#missing_required[@]} -eq 0 ] || exit 1
     fi
   fi
 fi
@@ -43,19 +67,14 @@ fi
 pip() { .venv/bin/python -m pip --disable-pip-version-check -q "$@" 2> >(grep -v -e "is ignored: it is neither" -e BuildBackendWarning >&2); }
 log "installing studiocap and its dependencies into .venv (first time: a few minutes)"
 pip install --upgrade pip setuptools wheel >/dev/null
-extras="test,gentl,v4l2,video"
+extras="test,bench,keypoints,gentl,v4l2,video"
 # The Aravis back-end needs PyGObject, which builds against the system's
 # girepository-1.0 (3.51+ needs girepository-2.0, which Debian 12 lacks).
 if pkg-config --exists gobject-introspection-1.0 cairo 2>/dev/null; then extras="$extras,aravis"; fi
+# One cv2 in the environment: an environment made before studiocap required the GUI
+# build of OpenCV (which mediapipe and aniposelib name) still has the headless one.
+.venv/bin/python -m pip uninstall -q -y opencv-contrib-python-headless opencv-python-headless 2>/dev/null || true
 pip install -e ".[${extras}]"
-# aniposelib (interoperability tests only) pins the GUI build of OpenCV and JAX; its
-# code needs neither, so it is installed without them to keep one cv2 in the venv.
-pip install --no-deps "aniposelib==0.8.0"
-pip install numba toml tqdm pandas
-# The keypoints extra: mediapipe pins the GUI OpenCV (a second cv2 over the headless one)
-# and JAX; its Pose solution needs neither, so it goes in --no-deps beside the runtime
-# dependencies it does import. pip check then lists those four pins as unmet, by design.
-pip install --no-deps "mediapipe==0.10.14"
-pip install "absl-py>=1.0" "flatbuffers>=2.0" "protobuf>=4.25.3,<5"
+.venv/bin/python -m pip check || { log "pip check failed (above)"; exit 1; }
 echo "$stamp_want" > .venv/.studiocap-stamp
 log "ready: .venv/bin/studiocap"
