@@ -55,8 +55,9 @@ def _read_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
 def _distance_to(V_query: np.ndarray, V: np.ndarray, F: np.ndarray) -> np.ndarray:
     import open3d as o3d
 
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(F.astype(np.uint32)))
+    from toolkit.render import raycasting_scene
+
+    scene = raycasting_scene(V, F)
     return scene.compute_distance(o3d.core.Tensor(V_query.astype(np.float32))).numpy().astype(np.float64)
 
 

@@ -29,6 +29,7 @@ __all__ = [
     "Camera",
     "Rig",
     "RigFileError",
+    "check_camera",
     "check_cameras",
     "read_rig",
     "write_rig",
@@ -193,6 +194,27 @@ class Camera:
         K = self.K
         return np.stack([K[0, 0] * x + K[0, 2], K[1, 1] * y + K[1, 2]], axis=1)
 
+    def in_image(self, uv: Any) -> np.ndarray:
+        """Which pixel positions lie inside the image area.
+
+        The image area is ``[-0.5, w - 0.5] x [-0.5, h - 0.5]`` (pixel (0, 0) is the centre
+        of the top-left pixel, so this is the union of all pixels, borders included).
+
+        Parameters
+        ----------
+        uv : (k, 2) float
+            Pixel positions [px], e.g. from :meth:`project`; NaN or inf count as outside.
+
+        Returns
+        -------
+        (k,) bool
+        """
+        p = np.asarray(uv, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != 2:
+            raise ValueError(f"uv must have shape (k, 2), got {p.shape}")
+        with np.errstate(invalid="ignore"):
+            return (p[:, 0] >= -0.5) & (p[:, 0] <= self.width - 0.5) & (p[:, 1] >= -0.5) & (p[:, 1] <= self.height - 0.5)
+
     def normalized_rays(self, uv: Any) -> np.ndarray:
         """Undistorted normalized image coordinates ``(k, 3)`` with z = 1 (camera frame)."""
         uv = check_points(uv, name="uv", dim=2)
@@ -266,6 +288,13 @@ class Camera:
         fx = self.K[0, 0]
         c = np.round(self.centre, 3).tolist()
         return f"Camera({self.name!r}, size={self.size}, fx={fx:.1f}, centre={c})"
+
+
+def check_camera(camera: Any, *, name: str = "camera") -> Camera:
+    """``camera`` itself if it is a :class:`Camera`; otherwise a TypeError naming ``name``."""
+    if not isinstance(camera, Camera):
+        raise TypeError(f"{name} must be a Camera, got {type(camera).__name__}")
+    return camera
 
 
 def check_cameras(cameras: Any, *, name: str = "cameras", allow_empty: bool = False) -> tuple[Camera, ...]:

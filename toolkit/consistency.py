@@ -116,7 +116,7 @@ def sample_vertex_colors(V: Any, images: Sequence[Any], cameras: Sequence[Camera
         uv = cam.project(P)
         with np.errstate(invalid="ignore"):
             ok = (cam.depth(P) > 0) & np.all(np.isfinite(uv), axis=1)
-            ok &= (uv[:, 0] >= -0.5) & (uv[:, 0] <= cam.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= cam.height - 0.5)
+            ok &= cam.in_image(uv)
         out[i, idx[ok]] = sample_image(img, uv[ok])
     return out
 

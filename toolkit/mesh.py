@@ -371,6 +371,8 @@ def exposed_vertices(V: Any, F: Any, *, labels: Any = None) -> np.ndarray:
     """
     import open3d as o3d
 
+    from .render.raycast import raycasting_scene
+
     V, F = check_mesh(V, F)
     if labels is None:
         lab = np.asarray(igl.vertex_components(F), dtype=np.int64)
@@ -387,8 +389,7 @@ def exposed_vertices(V: Any, F: Any, *, labels: Any = None) -> np.ndarray:
         others = F[face_lab != g]
         if len(others) == 0:
             continue
-        scene = o3d.t.geometry.RaycastingScene()
-        scene.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(others.astype(np.uint32)))
+        scene = raycasting_scene(V, others)
         idx = np.flatnonzero(lab == g)
         occ = scene.compute_occupancy(o3d.core.Tensor(V[idx].astype(np.float32))).numpy()
         out[idx] = occ < 0.5

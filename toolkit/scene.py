@@ -34,6 +34,7 @@ import numpy as np
 
 from .camera import Camera, Rig, apply_affine_color, check_cameras
 from .mesh import per_vertex_normals
+from .render.raycast import raycasting_scene
 from .checks import check_array, check_image, check_mesh, check_nonnegative, check_positive, check_rng
 
 __all__ = [
@@ -323,8 +324,7 @@ class StudioRenderer:
         self._light_frame = np.stack([e1, e2, l_dir]).astype(np.float32)
 
         bV, bF = check_mesh(self.backdrop.V, self.backdrop.F)
-        scene = o3d.t.geometry.RaycastingScene()
-        scene.add_triangles(bV.astype(np.float32), bF.astype(np.uint32))
+        scene = raycasting_scene(bV, bF)
         self._cache: list[_CameraCache] = []
         for cam in cams:
             o, d = cam.rays(cam.pixel_grid())
@@ -427,8 +427,7 @@ class StudioRenderer:
         else:
             N = check_array(normals, name="normals", shape=(len(V), 3))
         idx = list(range(len(self.cameras))) if cameras is None else [self._index(c) for c in cameras]
-        scene = o3d.t.geometry.RaycastingScene()
-        scene.add_triangles(V.astype(np.float32), F.astype(np.uint32))
+        scene = raycasting_scene(V, F)
         l_dir = self.light.direction
         VL = V @ self._light_frame.T.astype(np.float64)
         lo, hi = VL.min(axis=0), VL.max(axis=0)

@@ -351,3 +351,23 @@ def test_check_cameras_accepts_sequences_and_names_bad_elements():
         check_cameras([cam, 3], name="views")
     with pytest.raises(TypeError, match="sequence of Camera objects, got int"):
         check_cameras(5)
+
+
+def test_check_camera_names_the_argument():
+    from toolkit.camera import check_camera
+
+    cam = look_at("a", [3.0, 0.0, 1.0], [0.0, 0.0, 1.0], size=(32, 32), focal_px=30.0)
+    assert check_camera(cam) is cam
+    with pytest.raises(TypeError, match="view must be a Camera, got list"):
+        check_camera([cam], name="view")
+
+
+def test_in_image_by_hand():
+    # the image area of a 4 x 3 camera is [-0.5, 3.5] x [-0.5, 2.5], borders included
+    cam = look_at("a", [3.0, 0.0, 1.0], [0.0, 0.0, 1.0], size=(4, 3), focal_px=3.0)
+    uv = np.array([[-0.5, -0.5], [3.5, 2.5], [0.0, 0.0], [-0.51, 1.0], [3.51, 1.0], [1.0, 2.51],
+                   [np.nan, 1.0], [np.inf, 1.0], [1.0, -np.inf]])
+    np.testing.assert_array_equal(cam.in_image(uv), [True, True, True, False, False, False, False, False, False])
+    assert cam.in_image(np.zeros((0, 2))).shape == (0,)
+    with pytest.raises(ValueError, match=r"uv must have shape \(k, 2\), got \(3,\)"):
+        cam.in_image([1.0, 2.0, 3.0])

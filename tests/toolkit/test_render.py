@@ -390,31 +390,34 @@ def test_band_px_must_be_positive():
         SilhouetteRenderer([origin_camera()], band_px=0.0)
 
 
-def test_numpy_fill_matches_compiled_fill():
-    # the fallback without numba must light exactly the same pixels
-    from toolkit.render import _fill_triangles, _fill_triangles_loop, _fill_triangles_numpy
+@pytest.mark.parametrize("compiled", [True, False])
+def test_triangle_fill_by_hand(compiled):
+    # corners at pixel positions (0.5, 0.5), (4.5, 0.5), (0.5, 4.5): the lit centres are
+    # u >= 1, v >= 1, u + v <= 5 (the hypotenuse's centres included), 4 + 3 + 2 + 1 of them
+    from toolkit.render.raster import _fill_triangles, _fill_triangles_loop
 
-    rng = np.random.default_rng(11)
-    V, F = icosphere(3, 0.5)
-    cam = look_at("n", [0.4, -2.5, 0.3], [0.3, 0.0, -0.2], size=(96, 80), focal_px=110.0, dist=DIST)
-    soup_uv = rng.uniform(-20, 110, size=(60, 2))
-    soup_F = rng.integers(0, 60, size=(80, 3))
-    soup_z = rng.uniform(-0.5, 2.0, size=60)  # some corners behind the camera
-    cases = [(cam.project(V), cam.depth(V), F), (soup_uv, soup_z, soup_F)]
-    for uv, z, FF in cases:
-        for front in (False, True):
-            a = np.zeros((80, 96), np.uint8)
-            b = np.zeros((80, 96), np.uint8)
-            _fill_triangles(uv, z, FF, a, front)
-            _fill_triangles_numpy(uv, z, FF, b, front)
-            assert a.any()
-            np.testing.assert_array_equal(a, b)
-    # the uncompiled loop is the same code (checked on the small soup)
-    c = np.zeros((80, 96), np.uint8)
-    _fill_triangles_loop(soup_uv, soup_z, soup_F, c, False)
-    d = np.zeros((80, 96), np.uint8)
-    _fill_triangles_numpy(soup_uv, soup_z, soup_F, d, False)
-    np.testing.assert_array_equal(c, d)
+    fill = _fill_triangles if compiled else _fill_triangles_loop
+    uv = np.array([[0.5, 0.5], [4.5, 0.5], [0.5, 4.5]])
+    z = np.ones(3)
+    want = np.zeros((6, 7), np.uint8)
+    for v in range(6):
+        for u in range(7):
+            want[v, u] = u >= 1 and v >= 1 and u + v <= 5
+    assert want.sum() == 10
+    for F, front, lit in [([[0, 1, 2]], False, True), ([[0, 2, 1]], False, True),
+                          ([[0, 2, 1]], True, True), ([[0, 1, 2]], True, False)]:
+        # (0, 1, 2) runs clockwise on screen (v down): its back faces the camera
+        got = np.zeros((6, 7), np.uint8)
+        fill(uv, z, np.array(F), got, front)
+        np.testing.assert_array_equal(got, want if lit else 0 * want)
+    # a corner at or behind the camera plane: the triangle is skipped
+    got = np.zeros((6, 7), np.uint8)
+    fill(uv, np.array([1.0, 0.0, 1.0]), np.array([[0, 1, 2]]), got, False)
+    assert not got.any()
+    # degenerate (collinear) and off-image triangles light nothing
+    fill(np.array([[0.5, 0.5], [2.5, 2.5], [4.5, 4.5]]), z, np.array([[0, 1, 2]]), got, False)
+    fill(uv + 100.0, z, np.array([[0, 1, 2]]), got, False)
+    assert not got.any()
 
 
 def test_rasterize_into_out_ors_in_place():

@@ -336,7 +336,7 @@ def rim_cameras(
         uv = cam.project(P)
         with np.errstate(invalid="ignore"):
             ok = np.all(np.isfinite(uv), axis=1) & (cam.depth(P) > 0)
-            ok &= (uv[:, 0] >= -0.5) & (uv[:, 0] <= cam.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= cam.height - 0.5)
+            ok &= cam.in_image(uv)
         if ok.any():
             dist[i, ok] = sample_image(sd_list[i], uv[ok])
             target[i, ok] = 0.0 if md_list is None else sample_image(md_list[i], uv[ok])
@@ -597,7 +597,7 @@ class SeedEnergy:
             uv = cam.project(P)
             with np.errstate(invalid="ignore"):
                 front = (cam.depth(P) > 0) & np.all(np.isfinite(uv), axis=1)
-                inside = front & (uv[:, 0] >= -0.5) & (uv[:, 0] <= cam.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= cam.height - 0.5)
+                inside = front & cam.in_image(uv)
             to_c = self._centres[i] - P
             facing = np.einsum("ij,ij->i", nrm, to_c) > self.min_view_cos * np.linalg.norm(nrm, axis=1) * np.linalg.norm(to_c, axis=1)
             vis = inside & facing & self._occ[i, q]

@@ -1,22 +1,17 @@
-"""Rendering a triangle mesh in calibrated cameras: silhouettes, depth, visibility.
+"""Ray casting a triangle mesh in calibrated cameras: silhouettes, depth, visibility.
 
 Used by the silhouette energy of the paper's Sect. 6 (model silhouettes for the XOR
-energy E_F) and by the colour consistency and refinement of Sect. 7 (which cameras
-see a vertex).
+energy E_F), by the colour consistency and refinement of Sect. 7 (which cameras see a
+vertex) and by the studio simulator (:mod:`toolkit.scene`).
 
-Two silhouette paths, both sampling at pixel centres (pixel ``(u, v)`` is lit iff the
-mesh covers the centre of that pixel; pixel (0, 0) is the centre of the top-left
-pixel, as in ``../shared/FORMATS.md``):
-
-* **Ray casting** (:func:`render_silhouette`, :class:`SilhouetteRenderer`,
-  :func:`render_depth`) through Open3D's ``RaycastingScene``: the undistorted ray of
-  every pixel (:meth:`toolkit.camera.Camera.rays`) is cast, so lens distortion is
-  respected exactly, curved edges included.
-* **Rasterizing** (:func:`rasterize_silhouette`), the fast path for the fitting
-  energy: vertices are projected with distortion and the triangles filled with
-  straight edges in the distorted image, which is exact for triangles small against
-  the distortion's curvature (the body meshes) and agrees with ray casting to well
-  under a pixel along the outline.
+Silhouettes sample pixel centres (pixel ``(u, v)`` is lit iff the mesh covers the
+centre of that pixel; pixel (0, 0) is the centre of the top-left pixel, as in
+``docs/FORMATS.md``). The undistorted ray of every pixel
+(:meth:`toolkit.camera.Camera.rays`) is cast through Open3D's ``RaycastingScene``
+(built by :func:`raycasting_scene`, the one place that builds one), so lens
+distortion is respected exactly, curved edges included. The fast path for the fitting
+energy, rasterizing with straight edges in the distorted image, is
+:mod:`toolkit.render.raster`.
 
 Mesh data form: ``V`` ``(n, 3)`` float [m] in the world frame, ``F`` ``(m, 3)`` int.
 Winding does not matter for silhouettes and depth; it matters for the optional
@@ -32,42 +27,36 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .camera import Camera, check_cameras
-from .checks import check_mesh, check_nonnegative, check_positive, check_vertex_values
-
-try:  # compiles the rasterizer's inner loop; see _fill_triangles
-    import numba
-except ImportError:  # pragma: no cover - then the numpy fill, slower
-    numba = None
+from ..camera import Camera, check_camera, check_cameras
+from ..checks import check_mesh, check_nonnegative, check_positive, check_vertex_values
+from .raster import _rasterize
 
 __all__ = [
     "SilhouetteRenderer",
+    "raycasting_scene",
     "render_silhouette",
     "render_depth",
     "vertex_visibility",
-    "rasterize_silhouette",
 ]
 
 
-def _o3d():
+def raycasting_scene(V: Any, F: Any) -> Any:
+    """An Open3D ``RaycastingScene`` holding one triangle mesh.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertices [m]; cast to float32 (Open3D's precision).
+    F : (m, 3) int
+        Triangles; an empty ``F`` gives an empty scene (every ray misses).
+
+    Returns
+    -------
+    open3d.t.geometry.RaycastingScene
+        For ``cast_rays``, ``test_occlusions``, ``compute_distance``, ``compute_occupancy``.
+    """
     import open3d as o3d
 
-    return o3d
-
-
-def _check_cameras(cameras: Any, *, name: str = "cameras") -> tuple[Camera, ...]:
-    return check_cameras(cameras, name=name, allow_empty=True)
-
-
-def _check_camera(camera: Any, *, name: str = "camera") -> Camera:
-    if not isinstance(camera, Camera):
-        raise TypeError(f"{name} must be a Camera, got {type(camera).__name__}")
-    return camera
-
-
-def _scene(V: np.ndarray, F: np.ndarray):
-    """An Open3D ray-casting scene holding one mesh (empty ``F``: an empty scene)."""
-    o3d = _o3d()
     scene = o3d.t.geometry.RaycastingScene()
     if len(F):
         scene.add_triangles(
@@ -161,7 +150,7 @@ class SilhouetteRenderer:
         precompute: bool = True,
         band_px: float | None = None,
     ) -> None:
-        self._cameras = _check_cameras(cameras)
+        self._cameras = check_cameras(cameras, allow_empty=True)
         self._crop = bool(crop)
         self._margin = check_nonnegative(margin_px, name="margin_px")
         self._band = None if band_px is None else check_positive(band_px, name="band_px")
@@ -218,7 +207,6 @@ class SilhouetteRenderer:
 
     def _cast(self, V: Any, F: Any, *, depth: bool) -> list[np.ndarray]:
         V, F = check_mesh(V, F, allow_empty=True)
-        o3d = _o3d()
         out = [
             np.full((c.height, c.width), np.inf) if depth else np.zeros((c.height, c.width), dtype=bool)
             for c in self._cameras
@@ -247,8 +235,8 @@ class SilhouetteRenderer:
             return out
         # one cast for all cameras: one scene build, one parallel job
         rays = np.concatenate(chunks) if len(chunks) > 1 else np.ascontiguousarray(chunks[0])
-        scene = _scene(V, F)
-        T = o3d.core.Tensor.from_numpy(rays)
+        scene = raycasting_scene(V, F)
+        T = _tensor(rays)
         hits = scene.cast_rays(T)["t_hit"].numpy() if depth else scene.test_occlusions(T).numpy()
         at = 0
         for img, plan in zip(out, plans):
@@ -309,7 +297,7 @@ def render_silhouette(V: Any, F: Any, camera: Camera, *, crop: bool = True, marg
     (h, w) bool
         True where the ray through the pixel centre hits the mesh.
     """
-    cam = _check_camera(camera)
+    cam = check_camera(camera)
     return SilhouetteRenderer([cam], crop=crop, margin_px=margin_px, precompute=False).render(V, F)[0]
 
 
@@ -335,7 +323,7 @@ def render_depth(V: Any, F: Any, camera: Camera, *, crop: bool = True, margin_px
     (h, w) float64
         z-depth [m]; ``inf`` where the ray hits nothing.
     """
-    cam = _check_camera(camera)
+    cam = check_camera(camera)
     return SilhouetteRenderer([cam], crop=crop, margin_px=margin_px, precompute=False).render_depth(V, F)[0]
 
 
@@ -374,7 +362,7 @@ def vertex_visibility(
     (n_cameras, n) bool
     """
     V, F = check_mesh(V, F, allow_empty=True)
-    cams = _check_cameras(cameras)
+    cams = check_cameras(cameras, allow_empty=True)
     tol = check_nonnegative(rel_tol, name="rel_tol")
     N = None if normals is None else check_vertex_values(normals, len(V), name="normals", columns=3)
     vis = np.zeros((len(cams), len(V)), dtype=bool)
@@ -382,10 +370,7 @@ def vertex_visibility(
         return vis
     chunks, where = [], []
     for i, cam in enumerate(cams):
-        ok = V @ cam.R[2] + cam.t[2] > 0
-        uv = cam.project(V)
-        with np.errstate(invalid="ignore"):
-            ok &= (uv[:, 0] >= -0.5) & (uv[:, 0] <= cam.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= cam.height - 0.5)
+        ok = (V @ cam.R[2] + cam.t[2] > 0) & cam.in_image(cam.project(V))
         to_v = V - cam.centre
         if N is not None:
             ok &= np.einsum("ij,ij->i", N, -to_v) > 0
@@ -400,9 +385,8 @@ def vertex_visibility(
             chunks.append(r)
             where.append((i, idx))
     if chunks:
-        o3d = _o3d()
-        T = o3d.core.Tensor.from_numpy(np.concatenate(chunks))
-        blocked = _scene(V, F).test_occlusions(T, tnear=0.0, tfar=1.0 - min(tol, 1.0)).numpy()
+        T = _tensor(np.concatenate(chunks))
+        blocked = raycasting_scene(V, F).test_occlusions(T, tnear=0.0, tfar=1.0 - min(tol, 1.0)).numpy()
         at = 0
         for i, idx in where:
             vis[i, idx] = ~blocked[at : at + idx.size]
@@ -410,171 +394,7 @@ def vertex_visibility(
     return vis
 
 
-# -- rasterizing ---------------------------------------------------------------------
+def _tensor(rays: np.ndarray) -> Any:
+    import open3d as o3d
 
-def _fill_triangles_loop(uv: np.ndarray, z: np.ndarray, F: np.ndarray, mask: np.ndarray, front_only: bool) -> None:
-    """Set ``mask[v, u] = 1`` at the pixel centres inside the projected triangles.
-
-    Compiled by numba (below); :func:`_fill_triangles_numpy` is the same arithmetic,
-    vectorized, for when numba is missing.
-    """
-    # Hand-written because OpenCV's fillPoly fills many polygons with the even-odd
-    # rule (overlapping triangles of a folded body cancel out) and rounds edges
-    # outwards by half a pixel; fillConvexPoly per triangle costs a Python call
-    # each. This samples pixel centres exactly as the ray caster does: a centre
-    # is lit iff it lies inside or on the edge of a projected triangle.
-    h, w = mask.shape
-    for k in range(F.shape[0]):
-        a, b, c = F[k, 0], F[k, 1], F[k, 2]
-        if not (z[a] > 0.0 and z[b] > 0.0 and z[c] > 0.0):
-            continue  # at or behind the camera plane: its projection is meaningless
-        x0, y0 = uv[a, 0], uv[a, 1]
-        x1, y1 = uv[b, 0], uv[b, 1]
-        x2, y2 = uv[c, 0], uv[c, 1]
-        area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
-        if not np.isfinite(area) or area == 0.0:
-            continue
-        if front_only and area > 0.0:
-            # counter-clockwise seen from outside shows as area < 0 in the image
-            # (v grows downwards) when the outside faces the camera
-            continue
-        s = 1.0 if area > 0 else -1.0
-        xmin = max(np.ceil(min(x0, min(x1, x2))), 0.0)
-        xmax = min(np.floor(max(x0, max(x1, x2))), w - 1.0)
-        ymin = max(np.ceil(min(y0, min(y1, y2))), 0.0)
-        ymax = min(np.floor(max(y0, max(y1, y2))), h - 1.0)
-        if xmin > xmax or ymin > ymax:
-            continue
-        for yi in range(int(ymin), int(ymax) + 1):
-            y = float(yi)
-            # each edge function is linear in x: find the lit span of this row
-            lo = xmin
-            hi = xmax
-            empty = False
-            for e in range(3):
-                if e == 0:
-                    ax, ay, bx, by = x0, y0, x1, y1
-                elif e == 1:
-                    ax, ay, bx, by = x1, y1, x2, y2
-                else:
-                    ax, ay, bx, by = x2, y2, x0, y0
-                # s * ((bx - ax) * (y - ay) - (by - ay) * (x - ax)) >= 0
-                coef = -s * (by - ay)
-                const = s * ((bx - ax) * (y - ay) + (by - ay) * ax)
-                if coef > 0:
-                    lo = max(lo, np.ceil(-const / coef - 1e-9))
-                elif coef < 0:
-                    hi = min(hi, np.floor(-const / coef + 1e-9))
-                elif const < 0:
-                    empty = True
-            if empty or lo > hi:
-                continue
-            for xi in range(int(lo), int(hi) + 1):
-                mask[yi, xi] = 1
-
-
-def _fill_triangles_numpy(uv: np.ndarray, z: np.ndarray, F: np.ndarray, mask: np.ndarray, front_only: bool) -> None:
-    """:func:`_fill_triangles_loop` vectorized over triangles, rows and spans (no numba)."""
-    h, w = mask.shape
-    P = uv[F]  # (m, 3, 2)
-    x0, y0, x1, y1, x2, y2 = P[:, 0, 0], P[:, 0, 1], P[:, 1, 0], P[:, 1, 1], P[:, 2, 0], P[:, 2, 1]
-    with np.errstate(invalid="ignore", over="ignore"):
-        area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
-        ok = (z[F] > 0).all(axis=1) & np.isfinite(area) & (area != 0)
-        if front_only:
-            ok &= area < 0
-        xs, ys = P[ok, :, 0], P[ok, :, 1]
-        xmin = np.maximum(np.ceil(xs.min(axis=1)), 0.0)
-        xmax = np.minimum(np.floor(xs.max(axis=1)), w - 1.0)
-        ymin = np.maximum(np.ceil(ys.min(axis=1)), 0.0)
-        ymax = np.minimum(np.floor(ys.max(axis=1)), h - 1.0)
-    keep = (xmin <= xmax) & (ymin <= ymax)
-    xs, ys, xmin, xmax, ymin = xs[keep], ys[keep], xmin[keep], xmax[keep], ymin[keep]
-    sgn = np.where(area[ok][keep] > 0, 1.0, -1.0)
-    nrows = (np.minimum(np.floor(ys.max(axis=1)), h - 1.0) - ymin + 1).astype(np.int64)
-    tri = np.repeat(np.arange(len(nrows)), nrows)
-    first = np.repeat(np.cumsum(nrows) - nrows, nrows)
-    y = ymin[tri] + (np.arange(tri.size) - first)
-    lo, hi = xmin[tri], xmax[tri]
-    empty = np.zeros(tri.size, dtype=bool)
-    s = sgn[tri]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for a, b in ((0, 1), (1, 2), (2, 0)):
-            ax, ay, bx, by = xs[tri, a], ys[tri, a], xs[tri, b], ys[tri, b]
-            coef = -s * (by - ay)
-            const = s * ((bx - ax) * (y - ay) + (by - ay) * ax)
-            lo = np.where(coef > 0, np.maximum(lo, np.ceil(-const / coef - 1e-9)), lo)
-            hi = np.where(coef < 0, np.minimum(hi, np.floor(-const / coef + 1e-9)), hi)
-            empty |= (coef == 0) & (const < 0)
-    good = ~empty & (lo <= hi)
-    y, lo, hi = y[good].astype(np.int64), lo[good].astype(np.int64), hi[good].astype(np.int64)
-    length = hi - lo + 1
-    row = np.repeat(y, length)
-    col = np.repeat(lo, length) + (np.arange(int(length.sum())) - np.repeat(np.cumsum(length) - length, length))
-    mask[row, col] = 1
-
-
-# The compiled fill; without numba the vectorized one (same pixels, several times slower).
-_fill_triangles = (
-    numba.njit(cache=True, nogil=True)(_fill_triangles_loop) if numba is not None else _fill_triangles_numpy
-)
-
-
-def rasterize_silhouette(V: Any, F: Any, camera: Camera, *, cull_back_faces: bool = False,
-                         out: np.ndarray | None = None) -> np.ndarray:
-    """Fast silhouette by projecting the vertices and filling the triangles.
-
-    The fast path for the fitting energy. Vertices are projected with distortion
-    (:meth:`Camera.project`) and every triangle is filled with **straight edges in the
-    distorted image**, which is exact for small triangles and agrees with
-    :func:`render_silhouette` along the outline to a small fraction of a pixel for body
-    meshes. Pixel centres are sampled as in the ray caster. Triangles with a corner at
-    or behind the camera plane are skipped (the fitting keeps the body in front of
-    every camera). Winding does not matter unless ``cull_back_faces``.
-
-    Parameters
-    ----------
-    V : (n, 3) float
-        Vertices in the world [m].
-    F : (m, 3) int
-        Triangles.
-    camera : Camera
-    cull_back_faces : bool, default False
-        Fill only the triangles whose outside faces the camera, about half the work.
-        Gives the same silhouette only for **closed** meshes (each component) with the
-        toolkit's winding, counter-clockwise seen from outside: the first surface a
-        pixel's ray meets is then always a front face.
-    out : (h, w) bool, optional
-        Filled in place and returned: pixels already set stay set, so the result is
-        ``out | silhouette`` without another image pass (the fitting ORs the moving
-        segments into the silhouette of the fixed rest this way). C-contiguous, the
-        camera's size.
-
-    Returns
-    -------
-    (h, w) bool
-        True where a pixel centre lies in a projected triangle (edges included).
-
-    Notes
-    -----
-    The fill loop is compiled with numba; without numba a vectorized numpy version
-    fills the same pixels, several times slower.
-    """
-    V, F = check_mesh(V, F, allow_empty=True)
-    cam = _check_camera(camera)
-    if out is not None:
-        if not isinstance(out, np.ndarray) or out.dtype != bool or out.shape != (cam.height, cam.width) \
-                or not out.flags.c_contiguous or not out.flags.writeable:
-            raise ValueError(f"out must be a writeable C-contiguous ({cam.height}, {cam.width}) bool array, got "
-                             f"{getattr(out, 'dtype', type(out).__name__)} {getattr(out, 'shape', '')}")
-    return _rasterize(V, F, cam, bool(cull_back_faces), out)
-
-
-def _rasterize(V: np.ndarray, F: np.ndarray, cam: Camera, cull: bool, out: np.ndarray | None = None) -> np.ndarray:
-    """:func:`rasterize_silhouette` on checked input (``out``: a checked bool image)."""
-    mask = np.zeros((cam.height, cam.width), dtype=np.uint8) if out is None else out.view(np.uint8)
-    if len(F) == 0:
-        return mask.view(bool)
-    z = V @ cam.R[2] + cam.t[2]
-    _fill_triangles(cam.project(V), z, F, mask, cull)
-    return mask.view(bool)
+    return o3d.core.Tensor.from_numpy(rays)

@@ -1,0 +1,31 @@
+"""Rendering a triangle mesh in calibrated cameras: silhouettes, depth, visibility.
+
+Used by the silhouette energy of the paper's Sect. 6 (model silhouettes for the XOR
+energy E_F) and by the colour consistency and refinement of Sect. 7 (which cameras
+see a vertex). Two silhouette paths, both sampling at pixel centres:
+
+- :mod:`toolkit.render.raycast`: ray casting through Open3D (:func:`render_silhouette`,
+  :class:`SilhouetteRenderer`, :func:`render_depth`, :func:`vertex_visibility`, and
+  :func:`raycasting_scene`, the one builder of Open3D ray-casting scenes), distortion
+  respected exactly;
+- :mod:`toolkit.render.raster`: rasterizing with straight edges in the distorted image
+  (:func:`rasterize_silhouette`), the fast path for the fitting energy.
+"""
+
+from .raster import rasterize_silhouette
+from .raycast import (
+    SilhouetteRenderer,
+    raycasting_scene,
+    render_depth,
+    render_silhouette,
+    vertex_visibility,
+)
+
+__all__ = [
+    "SilhouetteRenderer",
+    "raycasting_scene",
+    "render_silhouette",
+    "render_depth",
+    "vertex_visibility",
+    "rasterize_silhouette",
+]

@@ -1,0 +1,149 @@
+"""Rasterized silhouettes: the fast path of the silhouette-XOR energy (Sect. 6).
+
+Vertices are projected with distortion (:meth:`toolkit.camera.Camera.project`) and
+every triangle is filled with straight edges in the distorted image, sampling pixel
+centres as the ray caster (:mod:`toolkit.render.raycast`) does: pixel ``(u, v)`` is lit
+iff its centre lies inside or on the edge of a projected triangle; pixel (0, 0) is the
+centre of the top-left pixel. Exact for triangles small against the distortion's
+curvature (the body meshes), where it agrees with ray casting to well under a pixel
+along the outline.
+
+Mesh data form: ``V`` ``(n, 3)`` float [m] in the world frame, ``F`` ``(m, 3)`` int,
+counter-clockwise seen from outside (which matters only for back-face culling).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numba
+import numpy as np
+
+from ..camera import Camera, check_camera
+from ..checks import check_mesh
+
+__all__ = ["rasterize_silhouette"]
+
+
+def _fill_triangles_loop(uv: np.ndarray, z: np.ndarray, F: np.ndarray, mask: np.ndarray, front_only: bool) -> None:
+    """Set ``mask[v, u] = 1`` at the pixel centres inside the projected triangles.
+
+    Compiled by numba (below, :data:`_fill_triangles`); the plain Python function is
+    kept for the tests, which run it on small cases worked by hand.
+    """
+    # Hand-written because OpenCV's fillPoly fills many polygons with the even-odd
+    # rule (overlapping triangles of a folded body cancel out) and rounds edges
+    # outwards by half a pixel; fillConvexPoly per triangle costs a Python call
+    # each. This samples pixel centres exactly as the ray caster does: a centre
+    # is lit iff it lies inside or on the edge of a projected triangle.
+    h, w = mask.shape
+    for k in range(F.shape[0]):
+        a, b, c = F[k, 0], F[k, 1], F[k, 2]
+        if not (z[a] > 0.0 and z[b] > 0.0 and z[c] > 0.0):
+            continue  # at or behind the camera plane: its projection is meaningless
+        x0, y0 = uv[a, 0], uv[a, 1]
+        x1, y1 = uv[b, 0], uv[b, 1]
+        x2, y2 = uv[c, 0], uv[c, 1]
+        area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+        if not np.isfinite(area) or area == 0.0:
+            continue
+        if front_only and area > 0.0:
+            # counter-clockwise seen from outside shows as area < 0 in the image
+            # (v grows downwards) when the outside faces the camera
+            continue
+        s = 1.0 if area > 0 else -1.0
+        xmin = max(np.ceil(min(x0, min(x1, x2))), 0.0)
+        xmax = min(np.floor(max(x0, max(x1, x2))), w - 1.0)
+        ymin = max(np.ceil(min(y0, min(y1, y2))), 0.0)
+        ymax = min(np.floor(max(y0, max(y1, y2))), h - 1.0)
+        if xmin > xmax or ymin > ymax:
+            continue
+        for yi in range(int(ymin), int(ymax) + 1):
+            y = float(yi)
+            # each edge function is linear in x: find the lit span of this row
+            lo = xmin
+            hi = xmax
+            empty = False
+            for e in range(3):
+                if e == 0:
+                    ax, ay, bx, by = x0, y0, x1, y1
+                elif e == 1:
+                    ax, ay, bx, by = x1, y1, x2, y2
+                else:
+                    ax, ay, bx, by = x2, y2, x0, y0
+                # s * ((bx - ax) * (y - ay) - (by - ay) * (x - ax)) >= 0
+                coef = -s * (by - ay)
+                const = s * ((bx - ax) * (y - ay) + (by - ay) * ax)
+                if coef > 0:
+                    lo = max(lo, np.ceil(-const / coef - 1e-9))
+                elif coef < 0:
+                    hi = min(hi, np.floor(-const / coef + 1e-9))
+                elif const < 0:
+                    empty = True
+            if empty or lo > hi:
+                continue
+            for xi in range(int(lo), int(hi) + 1):
+                mask[yi, xi] = 1
+
+
+#: The compiled fill (numba is a core dependency).
+_fill_triangles = numba.njit(cache=True, nogil=True)(_fill_triangles_loop)
+
+
+def rasterize_silhouette(V: Any, F: Any, camera: Camera, *, cull_back_faces: bool = False,
+                         out: np.ndarray | None = None) -> np.ndarray:
+    """Fast silhouette by projecting the vertices and filling the triangles.
+
+    The fast path for the fitting energy. Vertices are projected with distortion
+    (:meth:`Camera.project`) and every triangle is filled with **straight edges in the
+    distorted image**, which is exact for small triangles and agrees with
+    :func:`render_silhouette` along the outline to a small fraction of a pixel for body
+    meshes. Pixel centres are sampled as in the ray caster. Triangles with a corner at
+    or behind the camera plane are skipped (the fitting keeps the body in front of
+    every camera). Winding does not matter unless ``cull_back_faces``.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertices in the world [m].
+    F : (m, 3) int
+        Triangles.
+    camera : Camera
+    cull_back_faces : bool, default False
+        Fill only the triangles whose outside faces the camera, about half the work.
+        Gives the same silhouette only for **closed** meshes (each component) with the
+        toolkit's winding, counter-clockwise seen from outside: the first surface a
+        pixel's ray meets is then always a front face.
+    out : (h, w) bool, optional
+        Filled in place and returned: pixels already set stay set, so the result is
+        ``out | silhouette`` without another image pass (the fitting ORs the moving
+        segments into the silhouette of the fixed rest this way). C-contiguous, the
+        camera's size.
+
+    Returns
+    -------
+    (h, w) bool
+        True where a pixel centre lies in a projected triangle (edges included).
+
+    Notes
+    -----
+    The fill loop is compiled with numba (compiled once and cached on disk).
+    """
+    V, F = check_mesh(V, F, allow_empty=True)
+    cam = check_camera(camera)
+    if out is not None:
+        if not isinstance(out, np.ndarray) or out.dtype != bool or out.shape != (cam.height, cam.width) \
+                or not out.flags.c_contiguous or not out.flags.writeable:
+            raise ValueError(f"out must be a writeable C-contiguous ({cam.height}, {cam.width}) bool array, got "
+                             f"{getattr(out, 'dtype', type(out).__name__)} {getattr(out, 'shape', '')}")
+    return _rasterize(V, F, cam, bool(cull_back_faces), out)
+
+
+def _rasterize(V: np.ndarray, F: np.ndarray, cam: Camera, cull: bool, out: np.ndarray | None = None) -> np.ndarray:
+    """:func:`rasterize_silhouette` on checked input (``out``: a checked bool image)."""
+    mask = np.zeros((cam.height, cam.width), dtype=np.uint8) if out is None else out.view(np.uint8)
+    if len(F) == 0:
+        return mask.view(bool)
+    z = V @ cam.R[2] + cam.t[2]
+    _fill_triangles(cam.project(V), z, F, mask, cull)
+    return mask.view(bool)
