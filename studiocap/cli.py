@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 __all__ = ["main", "COMMANDS"]
 
-#: The fixed commands of ../shared/FORMATS.md, in the order ``--help`` lists them.
+#: The fixed commands of docs/FORMATS.md, in the order ``--help`` lists them.
 COMMANDS = ("demo", "simulate", "calibrate", "record", "ingest", "reconstruct")
 
 

@@ -1,6 +1,6 @@
 """Pinhole cameras with OpenCV distortion, and the rig file ``rig.toml``.
 
-Conventions (``../shared/FORMATS.md``): world frame right-handed, metres, +Z up.
+Conventions (``docs/FORMATS.md``): world frame right-handed, metres, +Z up.
 Camera frame as OpenCV: x right, y down, z forward; world to camera is
 ``X_cam = R @ X_world + t``. Pixel (0, 0) is the centre of the top-left pixel.
 Distortion is OpenCV's ``k1 k2 p1 p2 k3``.

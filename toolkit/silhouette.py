@@ -9,7 +9,7 @@
   that :meth:`toolkit.camera.Camera.scaled` renders at.
 
 Masks are ``(h, w)`` bool (True = person); uint8 masks are accepted with > 127 as
-person (``../shared/FORMATS.md``). Pixel ``(u, v)`` is column ``u``, row ``v``; pixel
+person (``docs/FORMATS.md``). Pixel ``(u, v)`` is column ``u``, row ``v``; pixel
 (0, 0) is the centre of the top-left pixel.
 """
 

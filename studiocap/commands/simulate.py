@@ -1,7 +1,7 @@
 """``studiocap simulate``: a simulated studio session (take, calibration footage, truth).
 
 ``studiocap simulate --out DIR [--frames N] [--size WxH] [--seed S]`` writes ``DIR/take/``,
-``DIR/calibration/`` and ``DIR/truth/`` (``../shared/FORMATS.md``); see
+``DIR/calibration/`` and ``DIR/truth/`` (``docs/FORMATS.md``); see
 :func:`studiocap.simulate.session.simulate_session`.
 """
 
