@@ -1,0 +1,144 @@
+"""The rig formats by name, and which one a file is.
+
+Every format has a reader ``(path) -> Rig`` and a writer ``(rig, path) -> Path``. A format
+is guessed from the file (its name, then its content) when not given; a path that fits no
+format, or two, is refused with a one-line error naming it.
+A rig import, not a paper method (the paper assumes a calibrated rig, Sect. 4).
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from toolkit.camera import Rig
+
+from . import qualisys, studiocap
+
+__all__ = ["RigFormat", "FORMATS", "FORMAT_NAMES", "guess_format", "guess_output_format", "read_rig_any", "write_rig_any"]
+
+
+class RigFormat(NamedTuple):
+    """One rig file format: its name, reader, writer and a one-line description."""
+
+    name: str
+    read: Callable[[Path], Rig]
+    write: Callable[[Rig, Path], Any]
+    description: str
+
+
+FORMATS: dict[str, RigFormat] = {
+    f.name: f
+    for f in (
+        RigFormat("studiocap", studiocap.read_studiocap, studiocap.write_studiocap, "studiocap rig.toml"),
+        RigFormat("qualisys", qualisys.read_qualisys, qualisys.write_qualisys, "Qualisys .qca.txt (XML)"),
+    )
+}
+FORMAT_NAMES: tuple[str, ...] = tuple(FORMATS)
+
+
+def _check_name(fmt: str, *, name: str) -> str:
+    if fmt not in FORMATS:
+        raise ValueError(f"{name} must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    return fmt
+
+
+def _toml_kind(path: Path) -> str:
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    if studiocap.looks_like_studiocap(data):
+        return "studiocap"
+    if isinstance(data.get("cameras"), dict):
+        return "caliscope"
+    if any(k.startswith("cam_") and isinstance(v, dict) for k, v in data.items()):
+        return "anipose"
+    raise ValueError(f"{path}: a TOML file that is no rig format studiocap knows (no [cam_i] or [cameras.N] sections)")
+
+
+def _guess_folder(root: Path) -> str:
+    if (root / "intri.yml").is_file() and (root / "extri.yml").is_file():
+        return "easymocap"
+    found = []
+    for name, fmt in (("rig.toml", None), ("calibration.toml", None), ("camera_array.toml", "caliscope")):
+        if (root / name).is_file():
+            found.append(root / name)
+    found += sorted(p for p in root.iterdir() if p.name.lower().endswith((".qca.txt", ".qca")))
+    if found:
+        raise ValueError(f"{root}: a folder; give the rig file in it ({', '.join(p.name for p in found)})")
+    if any(p.suffix.lower() in (".xml", ".yml", ".yaml") for p in root.iterdir() if p.is_file()):
+        return "opencv"
+    raise ValueError(f"{root}: a folder with no rig files (intri.yml/extri.yml, or OpenCV .xml/.yml per camera)")
+
+
+def guess_format(path: str | os.PathLike) -> str:
+    """The format of an existing rig file or folder, from its name and content.
+
+    Raises
+    ------
+    ValueError
+        The path does not exist or fits no format; the message names it.
+    """
+    p = Path(path)
+    if p.is_dir():
+        return _guess_folder(p)
+    if not p.is_file():
+        raise ValueError(f"{p}: no such rig file or folder")
+    low = p.name.lower()
+    if qualisys.looks_like_qualisys(p):
+        return "qualisys"
+    if low.endswith(".toml"):
+        return _toml_kind(p)
+    if low in ("intri.yml", "extri.yml"):
+        return "easymocap"
+    if p.suffix.lower() in (".xml", ".yml", ".yaml", ".json"):
+        return "opencv"
+    raise ValueError(f"{p}: cannot tell the rig format from the file; give it (one of {', '.join(FORMATS)})")
+
+
+def guess_output_format(path: str | os.PathLike) -> str:
+    """The format to write ``path`` in, from its name alone (the file need not exist)."""
+    p = Path(path)
+    low = p.name.lower()
+    if low.endswith((".qca.txt", ".qca")):
+        return "qualisys"
+    if low == "camera_array.toml":
+        return "caliscope"
+    if low == "calibration.toml":
+        return "anipose"
+    if low.endswith(".toml"):
+        return "studiocap"
+    if low in ("intri.yml", "extri.yml"):
+        return "easymocap"
+    if p.suffix.lower() in (".xml", ".yml", ".yaml"):
+        return "opencv"
+    raise ValueError(f"{p}: cannot tell which rig format to write from the name; give it (one of {', '.join(FORMATS)})")
+
+
+def read_rig_any(path: str | os.PathLike, fmt: str | None = None) -> Rig:
+    """Read a rig in any known format (``fmt`` from :data:`FORMAT_NAMES`, guessed when ``None``).
+
+    The Rig is in studiocap's conventions: OpenCV camera frames, ``X_cam = R X_world + t``,
+    metres. Units and axes are converted where the format fixes them and are not checked
+    here: see :func:`calib.formats.check_rig_axes`.
+
+    Raises
+    ------
+    ValueError
+        An unknown format name, an unreadable or broken file; one line naming the file.
+    """
+    fmt = guess_format(path) if fmt is None else _check_name(fmt, name="fmt")
+    return FORMATS[fmt].read(Path(path))
+
+
+def write_rig_any(rig: Rig, path: str | os.PathLike, fmt: str | None = None) -> Path:
+    """Write ``rig`` in a format (guessed from the name of ``path`` when ``None``); returns the path written."""
+    if not isinstance(rig, Rig):
+        raise TypeError(f"rig must be a Rig, got {type(rig).__name__}")
+    fmt = guess_output_format(path) if fmt is None else _check_name(fmt, name="fmt")
+    return Path(FORMATS[fmt].write(rig, Path(path)))
