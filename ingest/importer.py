@@ -3,9 +3,11 @@
 The import half of the paper's recording step (Sect. 4) for footage recorded
 elsewhere: ``SOURCE_DIR`` holds, for every camera of the rig,
 
-- ``<cam>/`` with one image per frame (PNG, JPEG, BMP or TIFF; the n-th file in
-  natural name order is frame n), or ``<cam>.mp4`` (also ``.avi``, ``.mov``, ``.mkv``;
-  the n-th decoded frame is frame n);
+- ``<cam>/`` with one image per frame (PNG, JPEG, BMP or TIFF), matched across cameras
+  by the number in the file name (``frame7.png`` is the frame numbered 7; the smallest
+  number of any camera is the take's frame 0; a number a camera lacks is a gap, written
+  as dropped and reported), or ``<cam>.mp4`` (also ``.avi``, ``.mov``, ``.mkv``,
+  ``.webm``; the n-th decoded frame is frame n);
 - ``background/<cam>.png`` (or ``.jpg``), a clean plate of the empty studio, or
   ``background/<cam>/`` with several images of it, whose per-pixel median is the plate.
 
@@ -21,25 +23,29 @@ import carries on.
 from __future__ import annotations
 
 import os
-import re
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
-import cv2
 import numpy as np
 
 from toolkit.camera import Camera, Rig, read_rig
-from toolkit.checks import check_positive, check_progress
+from toolkit.checks import check_camera_name, check_positive, check_progress
+from toolkit.fileio import (
+    IMAGE_EXTENSIONS,
+    VIDEO_EXTENSIONS,
+    VideoReader,
+    align_footage,
+    read_image,
+    scan_image_folder,
+)
 
 from .background import median_background, subtract_background
 from .take import TakeWriter
 
 __all__ = ["ImportSummary", "FootageError", "find_footage", "import_footage", "IMAGE_EXTENSIONS", "VIDEO_EXTENSIONS"]
 
-IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
-VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv")
 
 
 class FootageError(ValueError):
@@ -72,21 +78,17 @@ class ImportSummary(NamedTuple):
     masks: int
 
 
-def _natural_key(name: str) -> list[Any]:
-    return [int(p) if p.isdigit() else p.lower() for p in re.split(r"(\d+)", name)]
-
-
-def _image_files(folder: Path) -> list[Path]:
-    return sorted((p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_EXTENSIONS),
-                  key=lambda p: _natural_key(p.name))
+def _image_files(folder: Path) -> dict[int, Path]:
+    return scan_image_folder(folder, error=FootageError)
 
 
 class _Footage(NamedTuple):
     cam: str
     kind: str  # 'images' or 'video'
     path: Path
-    files: list[Path]  # images only
+    files: list[Path]  # images only, in increasing frame number
     n_frames: int
+    numbers: dict[int, Path] = {}  # images only: frame number -> file
 
 
 def find_footage(source_dir: str | os.PathLike, rig: Rig) -> dict[str, _Footage]:
@@ -95,7 +97,8 @@ def find_footage(source_dir: str | os.PathLike, rig: Rig) -> dict[str, _Footage]
     Returns
     -------
     dict of str to footage
-        Per camera: ``kind`` ('images' or 'video'), ``path``, ``files``, ``n_frames``.
+        Per camera: ``kind`` ('images' or 'video'), ``path``, ``files`` (in increasing
+        frame number), ``n_frames``, ``numbers`` (frame number -> file).
 
     Raises
     ------
@@ -108,21 +111,23 @@ def find_footage(source_dir: str | os.PathLike, rig: Rig) -> dict[str, _Footage]
         raise FootageError(f"{root}: no such footage folder")
     out = {}
     for cam in rig.names:
+        try:
+            check_camera_name(cam, name="rig camera name")
+        except ValueError as exc:
+            raise FootageError(str(exc)) from None
         folder = root / cam
         videos = [root / f"{cam}{ext}" for ext in VIDEO_EXTENSIONS if (root / f"{cam}{ext}").is_file()]
         if folder.is_dir():
-            files = _image_files(folder)
-            if not files:
+            numbers = _image_files(folder)
+            if not numbers:
                 raise FootageError(f"{folder}: no images (expected {', '.join(IMAGE_EXTENSIONS)}) for camera {cam!r}")
-            out[cam] = _Footage(cam, "images", folder, files, len(files))
+            out[cam] = _Footage(cam, "images", folder, list(numbers.values()), len(numbers), numbers)
         elif videos:
-            cap = cv2.VideoCapture(str(videos[0]))
-            ok = cap.isOpened()
-            n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if ok else 0
-            cap.release()
-            if not ok:
-                raise FootageError(f"{videos[0]}: cannot open the video of camera {cam!r}")
-            out[cam] = _Footage(cam, "video", videos[0], [], max(n, 0))
+            try:
+                n = VideoReader(videos[0], reader="opencv", error=FootageError).frame_count
+            except FootageError:
+                raise FootageError(f"{videos[0]}: cannot open the video of camera {cam!r}") from None
+            out[cam] = _Footage(cam, "video", videos[0], [], n)
         else:
             raise FootageError(
                 f"{root}: no footage for the rig's camera {cam!r} (expected the folder {folder.name}/ "
@@ -133,37 +138,37 @@ def find_footage(source_dir: str | os.PathLike, rig: Rig) -> dict[str, _Footage]
 
 def _read_rgb(path: Path) -> np.ndarray | None:
     try:
-        data = np.fromfile(str(path), dtype=np.uint8)
-    except OSError:
+        return read_image(path, error=FootageError)
+    except FootageError:
         return None
-    bgr = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
-    return None if bgr is None else cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
-def _frames(f: _Footage, problems: list[str]) -> Iterator[tuple[np.ndarray | None, str]]:
-    """Yield ``(rgb or None, where)`` per frame of one camera's footage."""
+def _frames(f: _Footage, problems: list[str], files: list[Path | None] | None = None,
+            first: int = 0) -> Iterator[tuple[np.ndarray | None, str]]:
+    """Yield ``(rgb or None, where)`` per frame of one camera's footage.
+
+    ``files`` are the camera's images on the common numbering (None for a gap, see
+    :func:`toolkit.fileio.align_footage`), ``first`` the number of frame 0.
+    """
     if f.kind == "images":
-        for p in f.files:
+        for i, p in enumerate(f.files if files is None else files):
+            if p is None:
+                problems.append(f"{f.path}: camera {f.cam!r} has no frame {i} (no image numbered {first + i})")
+                yield None, f"{f.path} frame {i}"
+                continue
             img = _read_rgb(p)
             if img is None:
                 problems.append(f"{p}: unreadable image (not a valid image file)")
             yield img, str(p)
         return
-    cap = cv2.VideoCapture(str(f.path))
-    try:
-        i = 0
-        while True:
-            ok, bgr = cap.read()
-            if not ok:
-                if i < f.n_frames:  # the container announced more frames than decode
-                    for j in range(i, f.n_frames):
-                        problems.append(f"{f.path}: frame {j} cannot be decoded")
-                        yield None, f"{f.path} frame {j}"
-                return
-            yield cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), f"{f.path} frame {i}"
-            i += 1
-    finally:
-        cap.release()
+    # OpenCV here, as the frame count of find_footage: the two agree on what is a frame
+    i = 0
+    for img, _ in VideoReader(f.path, reader="opencv", error=FootageError).frames():
+        yield img, f"{f.path} frame {i}"
+        i += 1
+    for j in range(i, f.n_frames):  # the container announced more frames than decode
+        problems.append(f"{f.path}: frame {j} cannot be decoded")
+        yield None, f"{f.path} frame {j}"
 
 
 def _plate(root: Path, cam: Camera) -> np.ndarray | None:
@@ -182,7 +187,7 @@ def _plate(root: Path, cam: Camera) -> np.ndarray | None:
         if not files:
             raise FootageError(f"{folder}: no images of the empty studio for camera {cam.name!r}")
         imgs = []
-        for p in files:
+        for p in files.values():
             img = _read_rgb(p)
             if img is None:
                 raise FootageError(f"{p}: unreadable image of the empty studio")
@@ -281,7 +286,8 @@ def import_footage(
                   metadata=dict(rig_obj.metadata)) if apply_color else rig_obj
     plates_ref = {c.name: (None if plates[c.name] is None else colour(c, plates[c.name])) for c in rig_obj}
     opts = dict(background_options or {})
-    announced = max(f.n_frames for f in footage.values())
+    aligned = align_footage({c: f.numbers for c, f in footage.items() if f.kind == "images"})
+    announced = max(len(aligned.frames[c]) if f.kind == "images" else f.n_frames for c, f in footage.items())
     problems: list[str] = []
     n_masks = 0
     got: dict[str, int] = {}
@@ -293,7 +299,7 @@ def import_footage(
         for c in rig_obj:
             f = footage[c.name]
             n_here = 0
-            for i, (img, where) in enumerate(_frames(f, problems)):
+            for i, (img, where) in enumerate(_frames(f, problems, aligned.frames.get(c.name), aligned.first)):
                 n_here = i + 1
                 if img is not None and tuple(img.shape[1::-1]) != tuple(c.size):
                     problems.append(f"{where}: size {img.shape[1]}x{img.shape[0]} differs from the rig's size "

@@ -13,6 +13,7 @@ winding seen from outside, images are ``(h, w)`` or ``(h, w, 3)``.
 
 from __future__ import annotations
 
+import re
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -35,7 +36,17 @@ __all__ = [
     "check_choice",
     "check_rng",
     "check_progress",
+    "check_camera_name",
+    "CAMERA_NAME_PATTERN",
+    "Progress",
 ]
+
+#: The one progress callback of every long operation (fit, refine, calib, ingest,
+#: simulate): it receives one human-readable line per step, without a trailing
+#: newline. Library functions take ``progress: Progress | None = None`` (None is
+#: silent) and never print; the command line decides the display (prefix, stderr).
+#: :func:`check_progress` turns a bool, None or a callable into one.
+Progress = Callable[[str], None]
 
 
 def _shape_str(shape: Sequence[int | None]) -> str:
@@ -232,7 +243,7 @@ def check_rng(rng: np.random.Generator | int | None) -> np.random.Generator:
     raise TypeError(f"rng must be a numpy Generator, an int seed or None, got {type(rng).__name__}")
 
 
-def check_progress(progress: Any) -> Callable[[str], None]:
+def check_progress(progress: Any) -> Progress:
     """A progress callback from a bool or a callable: True prints each line to stderr,
     False or None drops them, a callable receives them."""
     if callable(progress):
@@ -242,6 +253,27 @@ def check_progress(progress: Any) -> Callable[[str], None]:
             return lambda s: print(s, file=sys.stderr, flush=True)
         return lambda s: None
     raise TypeError(f"progress must be a bool or a callable, got {type(progress).__name__}")
+
+
+#: The characters a camera name may hold: it becomes a folder and file name of a take
+#: (``images/<cam>/``), so it must be a plain name, never a path (issue 19).
+CAMERA_NAME_PATTERN = r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}"
+_CAMERA_NAME = re.compile(CAMERA_NAME_PATTERN)
+
+
+def check_camera_name(x: Any, *, name: str = "camera name") -> str:
+    """Check a camera name: 1 to 64 of ``A-Z a-z 0-9 _ . -``, not starting with ``.`` or ``-``.
+
+    Camera names become folder and file names (``images/<cam>/000000.png``), so a name
+    with a ``/``, a ``..``, a leading dot, spaces, a comma or any other character is
+    refused: a name can never point outside the folder it is used in.
+    """
+    if not isinstance(x, str):
+        raise TypeError(f"{name} must be a string, got {type(x).__name__} {x!r}")
+    if not _CAMERA_NAME.fullmatch(x):
+        raise ValueError(f"{name} {x!r} is not a plain camera name (1 to 64 of the characters A-Z a-z 0-9 _ . -, "
+                         "not starting with '.' or '-')")
+    return x
 
 
 def _scalar(x: Any, name: str) -> float:

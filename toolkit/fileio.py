@@ -1,0 +1,503 @@
+"""Shared file input and output: atomic writes, safe reads, format tags, footage folders.
+
+One home for what every reader and writer of studiocap's files needs (issue 12, "one
+copy of each piece of logic"; issue 19, hardening):
+
+- :func:`atomic_write`: a file written whole or not at all (a temporary file in the same
+  folder renamed over the target), so a crash never leaves half a file.
+- :func:`read_bytes` and :func:`read_toml`: inputs are read only when they are
+  *regular files* (a named pipe, ``/dev/zero`` or a link to one is refused at once,
+  never read), every failure an error naming the file.
+- :func:`check_format_tag`: the ``format = "kind/major"`` tag of every file format
+  of ``docs/FORMATS.md``.
+- :data:`IMAGE_EXTENSIONS`, :data:`VIDEO_EXTENSIONS`: the one list of each.
+- :func:`scan_footage`: a folder with ``<cam>/`` image folders or ``<cam>.mp4`` videos,
+  cameras in natural order (``c2`` before ``c10``); image frames are matched by the
+  number in their file name (``000007.png``, ``frame_7.jpg`` and ``7.png`` are frame
+  7), never by their position in a listing, and gaps are reported
+  (:func:`align_footage`).
+- :func:`read_image` and :func:`iter_video_frames`: the one frame reader for image
+  files (decoded from bytes: missing and undecodable files give different messages)
+  and videos (PyAV where installed, else OpenCV).
+- :func:`replace_folder`: write a new folder beside an old one, then swap them (an
+  ``--overwrite`` that leaves no stale file and survives a crash with the old folder
+  intact; links inside the old folder are removed, never followed).
+
+Images in memory are RGB ``(h, w, 3)`` uint8 or grey ``(h, w)`` uint8; OpenCV's BGR
+appears only at the cv2 call.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import stat
+import threading
+import tomllib
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+__all__ = [
+    "IMAGE_EXTENSIONS",
+    "VIDEO_EXTENSIONS",
+    "atomic_write",
+    "read_bytes",
+    "read_toml",
+    "check_format_tag",
+    "natural_key",
+    "frame_number",
+    "CameraFootage",
+    "AlignedFootage",
+    "scan_footage",
+    "scan_image_folder",
+    "align_footage",
+    "read_image",
+    "VideoReader",
+    "iter_video_frames",
+    "read_video_frame",
+    "replace_folder",
+]
+
+#: Image files a footage folder may hold (lower case; matched case-insensitively).
+IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+#: Video files a footage folder may hold.
+VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv", ".webm")
+
+
+# -- writing ---------------------------------------------------------------------------
+def atomic_write(path: str | os.PathLike, data: bytes | str, *, fsync: bool = False) -> Path:
+    """Write ``data`` to ``path`` whole or not at all.
+
+    The data go to a hidden temporary file in the same folder, which is then renamed
+    over ``path`` (``os.replace``, atomic on POSIX); on any failure the temporary file
+    is removed and ``path`` is untouched. A ``str`` is written as UTF-8.
+
+    Parameters
+    ----------
+    path : path-like
+    data : bytes or str
+    fsync : bool, default False
+        ``fsync`` the file before the rename (survives a power loss, not only a kill).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
+    p = Path(os.fspath(path))
+    raw = data.encode("utf-8") if isinstance(data, str) else bytes(data)
+    tmp = p.with_name(f".{p.name}.tmp{os.getpid()}.{threading.get_ident()}")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(raw)
+            if fsync:
+                f.flush()
+                os.fsync(f.fileno())
+        os.replace(tmp, p)
+    finally:
+        if os.path.lexists(tmp):
+            os.remove(tmp)
+    return p
+
+
+# -- reading ---------------------------------------------------------------------------
+def read_bytes(path: str | os.PathLike, *, missing: str = "no such file",
+               error: type[Exception] = ValueError) -> bytes:
+    """The bytes of the regular file ``path``; every failure is ``error("<path>: <problem>")``.
+
+    A path that is not a regular file (a folder, a named pipe, a device such as
+    ``/dev/zero``, or a link to one) is refused without reading from it: opening uses
+    ``O_NONBLOCK`` so a pipe cannot block, and the type is checked on the open file.
+    """
+    p = os.fspath(path)
+    try:
+        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except FileNotFoundError:
+        raise error(f"{p}: {missing}") from None
+    except IsADirectoryError:
+        raise error(f"{p}: is a folder, not a file") from None
+    except OSError as exc:
+        raise error(f"{p}: cannot read: {exc.strerror or exc}") from None
+    try:
+        st = os.fstat(fd)
+        if stat.S_ISDIR(st.st_mode):
+            raise error(f"{p}: is a folder, not a file")
+        if not stat.S_ISREG(st.st_mode):
+            raise error(f"{p}: not a regular file (a pipe, socket or device is not read)")
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            return f.read()
+    except OSError as exc:
+        raise error(f"{p}: cannot read: {exc.strerror or exc}") from None
+    finally:
+        os.close(fd)
+
+
+def read_toml(path: str | os.PathLike, *, missing: str, error: type[ValueError] = ValueError) -> dict[str, Any]:
+    """Load a TOML file (a regular file only); every failure is ``error("<path>: <problem>")``.
+
+    Parameters
+    ----------
+    path : path
+    missing : str
+        The problem stated when the file does not exist, e.g. ``"no such rig file"``.
+    error : ValueError subclass
+        The exception raised.
+    """
+    p = os.fspath(path)
+    data = read_bytes(p, missing=missing, error=error)
+    try:
+        return tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise error(f"{p}: not valid TOML: not UTF-8 text (byte {exc.start})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{p}: not valid TOML: {exc}") from None
+
+
+def check_format_tag(tag: Any, expected: str, *, path: str | os.PathLike, key: str = "format",
+                     error: type[ValueError] = ValueError) -> None:
+    """Check a format tag against ``expected`` (``"kind/major"``): same kind, same major.
+
+    Minor versions (``"kind/1.2"``) are accepted. Raises ``error`` naming the file,
+    the key (e.g. ``"metadata.format"``) and the tag found.
+    """
+    kind, _, major = expected.partition("/")
+    p = os.fspath(path)
+    if tag is None:
+        raise error(f"{p}: lacks the key {key!r} (expected {key} = \"{expected}\")")
+    got_kind, _, got_major = str(tag).partition("/")
+    if got_kind != kind:
+        raise error(f"{p}: {key} is {tag!r}, not a {kind}")
+    if got_major.split(".")[0] != major:
+        raise error(f"{p}: {kind.removeprefix('studiocap-')} format version {tag!r} is not supported "
+                    f"(this studiocap reads {expected})")
+
+
+# -- footage folders -------------------------------------------------------------------
+def natural_key(name: str) -> tuple[Any, ...]:
+    """Sort key of natural order: digit runs compare as numbers (``c2`` before ``c10``)."""
+    return tuple((0, int(t), "") if t.isdigit() else (1, 0, t.lower()) for t in re.split(r"(\d+)", name) if t)
+
+
+_DIGITS = re.compile(r"(\d+)")
+
+
+def frame_number(file_name: str) -> int | None:
+    """The frame number of an image file: the last run of digits in its stem, or None.
+
+    ``000042.png`` -> 42, ``frame_7.jpg`` -> 7, ``cam2_0013.tif`` -> 13, ``plate.png``
+    -> None.
+    """
+    runs = _DIGITS.findall(os.path.splitext(os.path.basename(file_name))[0])
+    return int(runs[-1]) if runs else None
+
+
+class CameraFootage(NamedTuple):
+    """One camera's footage in a footage folder.
+
+    Attributes
+    ----------
+    name : str
+        The camera's name (the folder's name, or the video's stem).
+    kind : {'images', 'video'}
+    path : pathlib.Path
+        The image folder or the video file.
+    files : dict of int to pathlib.Path
+        Images only: frame number -> file, in increasing number (empty for a video).
+    """
+
+    name: str
+    kind: str
+    path: Path
+    files: dict[int, Path]
+
+
+class AlignedFootage(NamedTuple):
+    """Image footage of several cameras on one frame numbering (:func:`align_footage`).
+
+    Attributes
+    ----------
+    first : int
+        The smallest frame number over all cameras: frame index 0.
+    frames : dict of str to list
+        Per camera, index ``i`` -> the file numbered ``first + i``, or None (a gap);
+        every list spans the common range ``first .. last``.
+    gaps : dict of str to list of int
+        Per camera, the frame indices without a file (empty lists where none).
+    """
+
+    first: int
+    frames: dict[str, list[Path | None]]
+    gaps: dict[str, list[int]]
+
+
+def _visible(p: Path) -> bool:
+    return not p.name.startswith(".")
+
+
+def scan_image_folder(folder: str | os.PathLike, *, error: type[ValueError] = ValueError) -> dict[int, Path]:
+    """The image files of ``folder`` by frame number (:func:`frame_number`), in increasing number.
+
+    Hidden files are ignored. Raises ``error`` naming the folder and the files when an
+    image has no number or two images share one (``7.png`` and ``007.png``).
+    """
+    d = Path(os.fspath(folder))
+    got: dict[int, Path] = {}
+    for p in d.iterdir():
+        if not (_visible(p) and p.suffix.lower() in IMAGE_EXTENSIONS and p.is_file()):
+            continue
+        n = frame_number(p.name)
+        if n is None:
+            raise error(f"{p}: an image without a frame number in its name (expected e.g. 000000.png)")
+        if n in got:
+            a, b = sorted((got[n].name, p.name))
+            raise error(f"{d}: two images of frame {n} ({a} and {b})")
+        got[n] = p
+    return {n: got[n] for n in sorted(got)}
+
+
+def scan_footage(root: str | os.PathLike, *, error: type[ValueError] = ValueError,
+                 what: str = "footage") -> dict[str, CameraFootage]:
+    """The cameras of a footage folder: ``<cam>/`` folders of images and ``<cam>.<video>`` files.
+
+    Parameters
+    ----------
+    root : path
+    error : ValueError subclass
+    what : str
+        What the folder holds, for the messages (``"calibration images"``).
+
+    Returns
+    -------
+    dict of str to CameraFootage
+        In natural order of the camera names (``c2`` before ``c10``). Folders without
+        images (e.g. ``background/`` holding only plates) are left out, as are hidden
+        entries; a camera with both a folder and a video keeps the folder.
+
+    Raises
+    ------
+    error
+        If ``root`` is not a folder, or as :func:`scan_image_folder`.
+    """
+    r = Path(os.fspath(root))
+    if not r.is_dir():
+        raise error(f"{r}: no such folder of {what}")
+    out: dict[str, CameraFootage] = {}
+    videos: dict[str, Path] = {}
+    for p in r.iterdir():
+        if not _visible(p):
+            continue
+        if p.is_dir():
+            files = scan_image_folder(p, error=error)
+            if files:
+                out[p.name] = CameraFootage(p.name, "images", p, files)
+        elif p.suffix.lower() in VIDEO_EXTENSIONS and p.is_file():
+            videos.setdefault(p.stem, p)
+    for name, p in videos.items():
+        out.setdefault(name, CameraFootage(name, "video", p, {}))
+    return {k: out[k] for k in sorted(out, key=natural_key)}
+
+
+def align_footage(cameras: Mapping[str, CameraFootage] | Mapping[str, Mapping[int, Path]]) -> AlignedFootage:
+    """Put image footage of several cameras on one frame numbering, gaps as None.
+
+    Frame index 0 is the smallest frame number of any camera; every camera's list runs
+    to the largest number of any camera. A camera's missing numbers are its gaps.
+    Videos (no files) get empty lists.
+    """
+    files = {k: (v.files if isinstance(v, CameraFootage) else dict(v)) for k, v in cameras.items()}
+    numbers = [n for f in files.values() for n in f]
+    if not numbers:
+        return AlignedFootage(0, {k: [] for k in files}, {k: [] for k in files})
+    first, last = min(numbers), max(numbers)
+    frames = {k: [f.get(n) for n in range(first, last + 1)] for k, f in files.items()}
+    gaps = {k: [i for i, p in enumerate(v) if p is None] for k, v in frames.items()}
+    return AlignedFootage(first, frames, gaps)
+
+
+# -- frames ----------------------------------------------------------------------------
+def read_image(path: str | os.PathLike, *, grey: bool = False, error: type[ValueError] = ValueError) -> np.ndarray:
+    """Read an image file as RGB ``(h, w, 3)`` uint8, or grey ``(h, w)`` uint8 with ``grey``.
+
+    A grey file is returned as grey RGB. Raises ``error`` naming the file: missing,
+    not a regular file, or not a decodable image.
+    """
+    import cv2
+
+    data = np.frombuffer(read_bytes(path, error=error), dtype=np.uint8)
+    img = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE if grey else cv2.IMREAD_COLOR) if data.size else None
+    if img is None:
+        raise error(f"{os.fspath(path)}: unreadable image (not a valid image file)")
+    return img if grey else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def _have_av() -> bool:
+    try:
+        import av  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class VideoReader:
+    """A video file read frame by frame: PyAV (``pip install av``) where installed, else OpenCV.
+
+    Parameters
+    ----------
+    path : path-like
+    reader : {'auto', 'av', 'opencv'}
+    error : ValueError subclass
+
+    Attributes
+    ----------
+    size : (int, int)
+        ``(width, height)`` [px].
+    fps : float
+        The stream's average rate [1/s] (0 if unknown).
+    frame_count : int
+        Frames the container announces (0 if unknown; decoding may give fewer or more).
+    """
+
+    def __init__(self, path: str | os.PathLike, *, reader: str = "auto", error: type[ValueError] = ValueError) -> None:
+        self.path = Path(os.fspath(path))
+        self.error = error
+        if reader not in ("auto", "av", "opencv"):
+            raise ValueError(f"reader must be one of {{'auto', 'av', 'opencv'}}, got {reader!r}")
+        if not self.path.is_file():
+            raise error(f"{self.path}: no such video file")
+        self.reader = ("av" if _have_av() else "opencv") if reader == "auto" else reader
+        if self.reader == "av":
+            import av
+
+            try:
+                with av.open(str(self.path)) as c:
+                    s = c.streams.video[0]
+                    self.size = (int(s.codec_context.width), int(s.codec_context.height))
+                    self.fps = float(s.average_rate or 0)
+                    self.frame_count = int(s.frames or 0)
+            except (av.FFmpegError, IndexError) as exc:
+                raise error(f"{self.path}: not a readable video: {exc}") from None
+        else:
+            import cv2
+
+            cap = cv2.VideoCapture(str(self.path))
+            try:
+                if not cap.isOpened():
+                    raise error(f"{self.path}: not a readable video (OpenCV)")
+                self.size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+                self.fps = float(cap.get(cv2.CAP_PROP_FPS) or 0)
+                self.frame_count = max(int(cap.get(cv2.CAP_PROP_FRAME_COUNT)), 0)
+            finally:
+                cap.release()
+
+    def frames(self, *, grey: bool = False) -> Iterator[tuple[np.ndarray, int | None]]:
+        """Yield ``(image, time_ns)`` per decoded frame: RGB ``(h, w, 3)`` (or grey
+        ``(h, w)``) uint8 and the presentation time [ns] from the stream's start (None
+        if unknown)."""
+        import cv2
+
+        if self.reader == "av":
+            import av
+
+            with av.open(str(self.path)) as c:
+                try:
+                    for fr in c.decode(video=0):
+                        t = None if fr.time is None else int(round(fr.time * 1e9))
+                        yield fr.to_ndarray(format="gray" if grey else "rgb24"), t
+                except av.FFmpegError:
+                    return  # a damaged tail ends the stream: callers count what they got
+            return
+        cap = cv2.VideoCapture(str(self.path))
+        try:
+            while True:
+                ok, bgr = cap.read()
+                if not ok:
+                    return
+                t = int(round(cap.get(cv2.CAP_PROP_POS_MSEC) * 1e6))
+                yield cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY if grey else cv2.COLOR_BGR2RGB), t
+        finally:
+            cap.release()
+
+
+def iter_video_frames(path: str | os.PathLike, *, grey: bool = False, reader: str = "auto",
+                      error: type[ValueError] = ValueError) -> Iterator[np.ndarray]:
+    """Yield the frames of a video as RGB ``(h, w, 3)`` (or grey ``(h, w)``) uint8."""
+    for img, _ in VideoReader(path, reader=reader, error=error).frames(grey=grey):
+        yield img
+
+
+def read_video_frame(path: str | os.PathLike, index: int, *, error: type[ValueError] = ValueError) -> np.ndarray:
+    """Frame ``index`` (0-based) of a video as RGB ``(h, w, 3)`` uint8 (OpenCV seek)."""
+    import cv2
+
+    cap = cv2.VideoCapture(os.fspath(path))
+    try:
+        if not cap.isOpened():
+            raise error(f"{os.fspath(path)}: cannot open the video")
+        cap.set(cv2.CAP_PROP_POS_FRAMES, int(index))
+        ok, img = cap.read()
+    finally:
+        cap.release()
+    if not ok:
+        raise error(f"{os.fspath(path)}: cannot read frame {index}")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+# -- replacing a folder ----------------------------------------------------------------
+class replace_folder:
+    """Build a folder beside ``path`` and swap it in when done (a whole-folder overwrite).
+
+    ``staging`` is a new, empty hidden sibling folder; write everything there, then call
+    :meth:`commit`: the old folder (if any) is renamed aside, the new one renamed to
+    ``path``, and the old one deleted. The deletion removes links inside the old folder
+    and never follows them (``shutil.rmtree`` does not descend into linked folders), so
+    nothing outside it is touched. :meth:`abort` deletes the staging folder and leaves
+    the old one as it was; a crash before :meth:`commit` also leaves the old one intact
+    (the staging folder stays behind as ``.NAME.new-PID``).
+
+    Raises
+    ------
+    ValueError
+        If ``path`` is a symbolic link (the link is not replaced, nor its target).
+    """
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(os.fspath(path))
+        if self.path.is_symlink():
+            raise ValueError(f"{self.path}: is a symbolic link; refusing to replace it (give the real folder)")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.staging = self.path.with_name(f".{self.path.name}.new-{os.getpid()}-{threading.get_ident()}")
+        if os.path.lexists(self.staging):
+            _remove_tree(self.staging)
+        self.staging.mkdir()
+        self.done = False
+
+    def commit(self) -> Path:
+        """Swap the staging folder in at ``path``; delete the old folder. Returns ``path``."""
+        if self.done:
+            return self.path
+        old = None
+        if os.path.lexists(self.path):
+            old = self.path.with_name(f".{self.path.name}.old-{os.getpid()}-{threading.get_ident()}")
+            os.replace(self.path, old)
+        os.replace(self.staging, self.path)
+        self.done = True
+        if old is not None:
+            _remove_tree(old)
+        return self.path
+
+    def abort(self) -> None:
+        """Delete the staging folder; the old folder stays as it was."""
+        if not self.done:
+            _remove_tree(self.staging)
+            self.done = True
+
+
+def _remove_tree(p: Path) -> None:
+    if p.is_symlink() or not p.is_dir():
+        p.unlink(missing_ok=True)
+    else:
+        shutil.rmtree(p)
