@@ -119,15 +119,15 @@ def read_bytes(path: str | os.PathLike, *, missing: str = "no such file",
     except FileNotFoundError:
         raise error(f"{p}: {missing}") from None
     except IsADirectoryError:
-        raise error(f"{p}: is a folder, not a file") from None
+        raise error(f"{p}: cannot read: is a folder, not a file") from None
     except OSError as exc:
         raise error(f"{p}: cannot read: {exc.strerror or exc}") from None
     try:
         st = os.fstat(fd)
         if stat.S_ISDIR(st.st_mode):
-            raise error(f"{p}: is a folder, not a file")
+            raise error(f"{p}: cannot read: is a folder, not a file")
         if not stat.S_ISREG(st.st_mode):
-            raise error(f"{p}: not a regular file (a pipe, socket or device is not read)")
+            raise error(f"{p}: cannot read: not a regular file (a pipe, socket or device is not read)")
         with os.fdopen(fd, "rb", closefd=False) as f:
             return f.read()
     except OSError as exc:

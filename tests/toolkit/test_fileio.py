@@ -1,0 +1,135 @@
+"""toolkit.fileio: atomic writes, regular-file reads, the footage scanner, the folder swap."""
+
+from __future__ import annotations
+
+import os
+
+import cv2
+import numpy as np
+import pytest
+
+from toolkit.checks import check_camera_name
+from toolkit.fileio import (
+    align_footage,
+    atomic_write,
+    frame_number,
+    natural_key,
+    read_bytes,
+    read_image,
+    read_toml,
+    replace_folder,
+    scan_footage,
+    scan_image_folder,
+)
+
+
+def test_atomic_write_replaces_whole_and_leaves_no_temporary(tmp_path):
+    p = tmp_path / "a.txt"
+    atomic_write(p, "one")
+    atomic_write(p, b"two")
+    assert p.read_bytes() == b"two" and os.listdir(tmp_path) == ["a.txt"]
+    with pytest.raises(OSError):
+        atomic_write(tmp_path / "missing" / "b.txt", b"x")
+
+
+def test_reads_refuse_pipes_and_devices_without_blocking(tmp_path):
+    fifo = tmp_path / "rig.toml"
+    os.mkfifo(fifo)
+    with pytest.raises(ValueError, match="rig.toml: cannot read: not a regular file"):
+        read_toml(fifo, missing="no such rig file")  # would block forever if opened for reading
+    link = tmp_path / "take.toml"
+    link.symlink_to("/dev/zero")
+    with pytest.raises(ValueError, match="take.toml: cannot read: not a regular file"):
+        read_bytes(link)
+    with pytest.raises(ValueError, match="nope: no such thing"):
+        read_bytes(tmp_path / "nope", missing="no such thing")
+    (tmp_path / "bad.toml").write_bytes(b"x = '\xff\xfe'")
+    with pytest.raises(ValueError, match="bad.toml: not valid TOML: not UTF-8"):
+        read_toml(tmp_path / "bad.toml", missing="-")
+
+
+def test_natural_order_and_frame_numbers():
+    assert sorted(["c10", "c2", "c1", "C3"], key=natural_key) == ["c1", "c2", "C3", "c10"]
+    assert [frame_number(n) for n in ("000042.png", "frame_7.jpg", "cam2_0013.tif", "plate.png")] == [42, 7, 13, None]
+
+
+def _img(path, value=0):
+    cv2.imwrite(str(path), np.full((4, 6, 3), value, np.uint8))
+
+
+def test_scan_footage_matches_frames_by_number_and_reports_gaps(tmp_path):
+    for cam in ("c10", "c2", "c1"):
+        (tmp_path / cam).mkdir()
+    for n in (1, 2, 10, 11):  # unpadded: text order would put 10 before 2
+        _img(tmp_path / "c1" / f"{n}.png", n)
+    for n in (1, 2, 11):  # frame 10 missing
+        _img(tmp_path / "c2" / f"img_{n:04d}.jpg", n)
+    for n in (1, 2, 10, 11):
+        _img(tmp_path / "c10" / f"{n:06d}.png", n)
+    (tmp_path / "c3.mp4").write_bytes(b"")
+    (tmp_path / ".hidden").mkdir()
+    src = scan_footage(tmp_path)
+    assert list(src) == ["c1", "c2", "c3", "c10"] and src["c3"].kind == "video"
+    assert [p.name for p in src["c1"].files.values()] == ["1.png", "2.png", "10.png", "11.png"]
+    al = align_footage({k: v for k, v in src.items() if v.kind == "images"})
+    assert al.first == 1 and len(al.frames["c2"]) == 11
+    assert al.gaps["c1"] == al.gaps["c10"] == list(range(2, 9)) and al.gaps["c2"] == list(range(2, 10))
+    assert al.frames["c2"][10].name == "img_0011.jpg"
+    assert int(read_image(al.frames["c10"][9])[0, 0, 0]) == 10
+
+
+def test_scan_image_folder_refuses_ambiguous_names(tmp_path):
+    _img(tmp_path / "7.png")
+    _img(tmp_path / "007.png")
+    with pytest.raises(ValueError, match="two images of frame 7"):
+        scan_image_folder(tmp_path)
+    (tmp_path / "007.png").unlink()
+    _img(tmp_path / "plate.png")
+    with pytest.raises(ValueError, match="plate.png: an image without a frame number"):
+        scan_image_folder(tmp_path)
+
+
+def test_read_image_errors_name_the_file(tmp_path):
+    (tmp_path / "x.png").write_bytes(b"junk")
+    with pytest.raises(ValueError, match="x.png: unreadable image"):
+        read_image(tmp_path / "x.png")
+    with pytest.raises(ValueError, match="y.png: no such file"):
+        read_image(tmp_path / "y.png")
+
+
+def test_replace_folder_never_follows_links_out(tmp_path):
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    (outside / "precious.png").write_bytes(b"keep me")
+    old = tmp_path / "take"
+    (old / "images").mkdir(parents=True)
+    (old / "images" / "c9").symlink_to(outside, target_is_directory=True)
+    (old / "link.png").symlink_to(outside / "precious.png")
+    (old / "stale.txt").write_text("old")
+    r = replace_folder(old)
+    (r.staging / "new.txt").write_text("new")
+    assert (old / "stale.txt").exists()  # untouched until the commit
+    r.commit()
+    assert sorted(os.listdir(old)) == ["new.txt"]  # no stale file survives
+    assert (outside / "precious.png").read_bytes() == b"keep me"
+    assert sorted(os.listdir(tmp_path)) == ["outside", "take"]
+    r2 = replace_folder(old)
+    r2.abort()
+    assert sorted(os.listdir(tmp_path)) == ["outside", "take"] and (old / "new.txt").exists()
+    (tmp_path / "alias").symlink_to(old, target_is_directory=True)
+    with pytest.raises(ValueError, match="alias: is a symbolic link"):
+        replace_folder(tmp_path / "alias")
+
+
+@pytest.mark.parametrize("name", ["c0", "cam_1", "A-2.left", "x" * 64])
+def test_camera_names_accepted(name):
+    assert check_camera_name(name) == name
+
+
+@pytest.mark.parametrize("name", ["", ".", "..", "../../x", "/abs", "a/b", "a\\b", ".hidden", "-x", "c1,999",
+                                  "a b", "x" * 65, "c\n1", "é"])
+def test_camera_names_refused(name):
+    with pytest.raises(ValueError, match="is not a plain camera name"):
+        check_camera_name(name)
+    with pytest.raises(TypeError, match="must be a string"):
+        check_camera_name(3)
