@@ -1,0 +1,81 @@
+"""Export a reconstruction to the tools people already use, and a browser viewer of it.
+
+A reconstruction output folder (FORMATS.md; the body model of Sect. 5, the refined
+surface of Sect. 7) is read once into a :class:`Performance`
+(:func:`load_performance`) and written by one module per format:
+
+========== ================ ===========================================================
+format     module           contents
+========== ================ ===========================================================
+glb        :mod:`.gltf`     skinned body, 17-joint skeleton, animation, refined surface
+                            as per-frame morph targets (glTF 2.0 binary)
+usd        :mod:`.usd`      time-sampled surface points and a UsdSkel skeleton
+abc        :mod:`.alembic`  mesh cache (optional extra ``alembic``)
+bvh        :mod:`.bvh`      skeleton motion
+trc        :mod:`.trc`      the 13 joints as OpenSim/Pose2Sim markers
+keypoints3d :mod:`.keypoints3d` EasyMocap-style per-frame 3D keypoints
+========== ================ ===========================================================
+
+:mod:`.viewer` writes an HTML page (three.js, offline) that plays the ``.glb``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from .performance import Z_UP_TO_Y_UP, Performance, load_performance
+
+__all__ = ["FORMATS", "Performance", "Z_UP_TO_Y_UP", "export_performance", "load_performance"]
+
+FORMATS: tuple[str, ...] = ("glb", "usd", "abc", "bvh", "trc", "keypoints3d")
+"""Formats of :func:`export_performance` (``usd`` writes ``.usda``, ``.usdc`` or ``.usd``
+as the target's suffix says; ``keypoints3d`` writes a folder)."""
+
+
+def export_performance(perf: Performance, fmt: str, target: str | os.PathLike) -> Path:
+    """Write a performance in one of :data:`FORMATS`.
+
+    Parameters
+    ----------
+    perf : Performance
+        From :func:`load_performance`.
+    fmt : {'glb', 'usd', 'abc', 'bvh', 'trc', 'keypoints3d'}
+    target : path
+        The file to write (a folder for ``keypoints3d``); its parent is created.
+
+    Returns
+    -------
+    Path
+        ``target``.
+    """
+    from toolkit.checks import check_choice
+
+    fmt = check_choice(fmt, FORMATS, name="fmt")
+    p = Path(target)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    if fmt == "glb":
+        from .gltf import write_glb
+
+        write_glb(perf, p)
+    elif fmt == "usd":
+        from .usd import write_usd
+
+        write_usd(perf, p)
+    elif fmt == "abc":
+        from .alembic import write_abc
+
+        write_abc(perf, p)
+    elif fmt == "bvh":
+        from .bvh import write_bvh
+
+        write_bvh(perf, p)
+    elif fmt == "trc":
+        from .trc import write_trc
+
+        write_trc(perf, p)
+    else:
+        from .keypoints3d import write_keypoints3d
+
+        write_keypoints3d(perf, p)
+    return p

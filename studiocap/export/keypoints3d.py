@@ -1,0 +1,72 @@
+"""EasyMocap-style ``keypoints3d`` export of the joints of a performance.
+
+A folder with one ``<frame>.json`` (``%06d``) per frame in EasyMocap's layout
+``[{"id": 0, "keypoints3d": [[x, y, z, confidence] x 25]}]``, OpenPose BODY_25 order,
+studio frame (+Z up), metres. The 13 joints of FORMATS.md (the body model's joint
+centres, Sect. 5) get confidence 1; ``MidHip`` and ``Neck`` are the midpoints of the hips
+and of the shoulders (confidence 1); the face, toe and heel points do not exist in the
+model and are zeros with confidence 0, EasyMocap's convention for a missing point.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from toolkit.body.skeleton import JOINT_NAMES
+
+from .performance import Performance
+from .trc import MARKER_JOINTS, TRC_NAMES
+
+__all__ = ["BODY25_NAMES", "write_keypoints3d", "read_keypoints3d"]
+
+BODY25_NAMES: tuple[str, ...] = (
+    "Nose", "Neck", "RShoulder", "RElbow", "RWrist", "LShoulder", "LElbow", "LWrist", "MidHip",
+    "RHip", "RKnee", "RAnkle", "LHip", "LKnee", "LAnkle", "REye", "LEye", "REar", "LEar",
+    "LBigToe", "LSmallToe", "LHeel", "RBigToe", "RSmallToe", "RHeel",
+)  # fmt: skip
+"""OpenPose BODY_25 keypoint order (EasyMocap's ``body25``)."""
+
+
+def write_keypoints3d(perf: Performance, folder: str | os.PathLike) -> None:
+    """Write EasyMocap-style ``keypoints3d``: ``folder/<frame>.json`` per frame."""
+    if not isinstance(perf, Performance):
+        raise TypeError(f"perf must be a Performance, got {type(perf).__name__}")
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    J = {n: perf.joints[:, i] for i, n in enumerate(JOINT_NAMES)}
+    ours = dict(zip(TRC_NAMES, MARKER_JOINTS))
+    for i, f in enumerate(perf.frames):
+        pts = np.zeros((len(BODY25_NAMES), 4))
+        for b, name in enumerate(BODY25_NAMES):
+            if name in ours:
+                pts[b, :3] = J[ours[name]][i]
+            elif name == "MidHip":
+                pts[b, :3] = 0.5 * (J["hip_l"][i] + J["hip_r"][i])
+            elif name == "Neck":
+                pts[b, :3] = 0.5 * (J["shoulder_l"][i] + J["shoulder_r"][i])
+            else:
+                continue
+            pts[b, 3] = 1.0
+        doc = [{"id": 0, "keypoints3d": [[round(float(x), 7) for x in row] for row in pts]}]
+        (out / f"{int(f):06d}.json").write_text(json.dumps(doc), encoding="utf-8")
+
+
+def read_keypoints3d(folder: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """Read a ``keypoints3d`` folder back: frames (k,) int and points (k, 25, 4) of person 0."""
+    out = Path(folder)
+    files = sorted(out.glob("*.json"))
+    if not files:
+        raise ValueError(f"{out}: no keypoints3d JSON files")
+    frames, pts = [], []
+    for fp in files:
+        try:
+            doc = json.loads(fp.read_text(encoding="utf-8"))
+            pts.append(np.array(doc[0]["keypoints3d"], dtype=np.float64))
+        except (json.JSONDecodeError, KeyError, IndexError, TypeError) as exc:
+            raise ValueError(f"{fp}: not an EasyMocap keypoints3d file ({exc})") from None
+        frames.append(int(fp.stem))
+    return np.array(frames), np.stack(pts)
