@@ -2,7 +2,9 @@
 
 - :mod:`~ingest.devices.protocol`: the ``Device`` protocol, ``Frame``, ``Counters``,
   ``BufferPool`` and the frame-id arithmetic (``gev16`` / ``u64`` / ``v4l2seq``).
-- :mod:`~ingest.devices.simulated`: the simulated driver (virtual clock, triggers, faults).
+- :mod:`~ingest.devices.clock`: real and virtual clocks (devices and the recorder).
+- :mod:`~ingest.devices.simulated`: the simulated driver (triggers, faults, cameras, rig).
+- :mod:`~ingest.devices.frame_sources`: its pixels (pattern with a bar code, a take's frames).
 - :mod:`~ingest.devices.files`: image sequences and video files.
 - :mod:`~ingest.devices.aravis`: GenICam cameras through Aravis (optional: PyGObject + gir1.2-aravis-0.8).
 - :mod:`~ingest.devices.gentl`: GenTL producers through harvesters (optional).

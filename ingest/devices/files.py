@@ -1,10 +1,14 @@
 """Recorded footage behind the device protocol: image sequences and video files.
 
-- :class:`ImageFolderCamera`: a folder of images, the n-th file in name order is the
-  n-th frame (``frame_id`` = n, style ``u64``), no device timestamps.
-- :class:`VideoFileCamera`: a video file read with PyAV (``pip install av``) or,
-  without it, OpenCV's ``VideoCapture``; ``frame_id`` = frame number, the device
+- :class:`ImageFolderCamera`: a folder of images, each file's frame the number in its
+  name (``frame_id`` = number - first number, style ``u64``; a missing number is an id
+  gap, which the synchronizer records as a drop), no device timestamps.
+- :class:`VideoFileCamera`: a video file read with :class:`toolkit.fileio.VideoReader`
+  (PyAV where installed, else OpenCV); ``frame_id`` = frame number, the device
   timestamp is the frame's presentation time [ns] from the start of the stream.
+
+Folders are scanned by :func:`toolkit.fileio.scan_footage` (cameras in natural order,
+``c2`` before ``c10``; the image and video extensions of :mod:`toolkit.fileio`).
 
 Both are finite: past the last frame ``fetch`` raises
 :class:`~ingest.devices.protocol.EndOfStream` and ``try_fetch`` returns None. With
@@ -24,14 +28,23 @@ import cv2
 import numpy as np
 
 from toolkit.checks import check_choice, check_nonnegative, check_positive
+from toolkit.fileio import (
+    IMAGE_EXTENSIONS,
+    VIDEO_EXTENSIONS,
+    VideoReader,
+    align_footage,
+    read_image,
+    scan_footage,
+    scan_image_folder,
+)
 
 from .protocol import DeviceBase, EndOfStream, Frame, TriggerNotSupported
-from .simulated import Clock, RealClock
+from .clock import Clock, RealClock
 
 __all__ = ["ImageFolderCamera", "VideoFileCamera", "open_folder_devices", "IMAGE_SUFFIXES", "VIDEO_SUFFIXES"]
 
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
-VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".webm")
+IMAGE_SUFFIXES = IMAGE_EXTENSIONS  # the names this module exported before toolkit.fileio
+VIDEO_SUFFIXES = VIDEO_EXTENSIONS
 
 
 class _FileCamera(DeviceBase):
@@ -65,8 +78,11 @@ class _FileCamera(DeviceBase):
     def trigger(self) -> None:
         raise TriggerNotSupported(f"{self.name}: recorded footage has no trigger")
 
+    def _frame_id(self, index: int) -> int:
+        return index  # the index-th frame delivered; image folders map it to the file's number
+
     def _due_ns(self) -> int:
-        return self._t0 + int(round(self._index * 1e9 / self.fps))
+        return self._t0 + int(round(self._frame_id(self._index) * 1e9 / self.fps))
 
     def _to_format(self, rgb: np.ndarray) -> np.ndarray:
         if self._format == "Mono8":
@@ -96,7 +112,7 @@ class _FileCamera(DeviceBase):
         else:
             img, status = self._to_format(rgb), "complete"
             self._counts["completed"] += 1
-        f = Frame(self.name, img, self._index, device_ns, self.clock.now_ns(), status)
+        f = Frame(self.name, img, self._frame_id(self._index), device_ns, self.clock.now_ns(), status)
         self._index += 1
         return f
 
@@ -122,7 +138,7 @@ class _FileCamera(DeviceBase):
 
 
 class ImageFolderCamera(_FileCamera):
-    """A folder of images as a camera: the n-th file (name order) is frame n.
+    """A folder of images as a camera: the file numbered ``first + n`` is frame n.
 
     Parameters
     ----------
@@ -135,22 +151,31 @@ class ImageFolderCamera(_FileCamera):
     pace : bool
         Deliver at ``fps`` on ``clock`` (default False: as fast as asked).
     clock : Clock, optional
+    first : int, optional
+        The file number of frame 0 (default the folder's smallest number); cameras of
+        one footage folder share the smallest number of all (:func:`open_folder_devices`).
 
     Notes
     -----
-    An unreadable file or one whose size differs from the first image's is delivered
+    A number missing in the folder is an id gap (a dropped frame). An unreadable file or one whose size differs from the first image's is delivered
     as an ``'incomplete'`` frame (counted in ``failures``), so it is recorded as a drop.
     """
 
     def __init__(self, folder: str | os.PathLike, *, name: str | None = None, fps: float = 25.0,
-                 pixel_format: str = "RGB8", pace: bool = False, clock: Clock | None = None) -> None:
+                 pixel_format: str = "RGB8", pace: bool = False, clock: Clock | None = None,
+                 first: int | None = None) -> None:
         self.folder = Path(os.fspath(folder))
         if not self.folder.is_dir():
             raise ValueError(f"{self.folder}: no such image folder")
-        self.files = sorted(p for p in self.folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()
-                            and not p.name.startswith("."))
-        if not self.files:
-            raise ValueError(f"{self.folder}: no images ({', '.join(IMAGE_SUFFIXES)})")
+        numbers = scan_image_folder(self.folder)
+        if not numbers:
+            raise ValueError(f"{self.folder}: no images ({', '.join(IMAGE_EXTENSIONS)})")
+        self.files = list(numbers.values())
+        self.numbers = list(numbers)
+        self.first = self.numbers[0] if first is None else int(first)
+        if self.first > self.numbers[0]:
+            raise ValueError(f"first must be <= the folder's smallest frame number {self.numbers[0]}, got {first}")
+        self.gaps = align_footage({"": numbers}).gaps[""]
         super().__init__(name or self.folder.name, fps=fps, pixel_format=pixel_format, pace=pace, clock=clock)
 
     def __len__(self) -> int:
@@ -158,11 +183,12 @@ class ImageFolderCamera(_FileCamera):
 
     def open(self) -> None:
         if not self._open:
-            first = cv2.imread(str(self.files[0]), cv2.IMREAD_COLOR)
-            if first is None:
-                raise ValueError(f"{self.files[0]}: unreadable image")
+            first = read_image(self.files[0])
             self._size = (first.shape[1], first.shape[0])
             self._open = True
+
+    def _frame_id(self, index: int) -> int:
+        return self.numbers[min(index, len(self.numbers) - 1)] - self.first + max(0, index - len(self.numbers) + 1)
 
     def close(self) -> None:
         self.stop()
@@ -174,10 +200,13 @@ class ImageFolderCamera(_FileCamera):
     def _read(self, index: int) -> tuple[np.ndarray | None, int | None] | None:
         if index >= len(self.files):
             return None
-        bgr = cv2.imread(str(self.files[index]), cv2.IMREAD_COLOR)
-        if bgr is None or (bgr.shape[1], bgr.shape[0]) != self._size:
+        try:
+            rgb = read_image(self.files[index])
+        except ValueError:
             return None, None
-        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), None
+        if (rgb.shape[1], rgb.shape[0]) != self._size:
+            return None, None
+        return rgb, None
 
 
 class VideoFileCamera(_FileCamera):
@@ -202,40 +231,14 @@ class VideoFileCamera(_FileCamera):
         self.path = Path(os.fspath(path))
         if not self.path.is_file():
             raise ValueError(f"{self.path}: no such video file")
-        self.reader = check_choice(reader, ("auto", "av", "opencv"), name="reader")
-        if self.reader == "auto":
-            try:
-                import av  # noqa: F401
-
-                self.reader = "av"
-            except ImportError:
-                self.reader = "opencv"
-        self._container: Any = None
+        check_choice(reader, ("auto", "av", "opencv"), name="reader")
+        self._video = VideoReader(self.path, reader=reader)
+        self.reader = self._video.reader
+        self._size = self._video.size
+        self._stream_fps = self._video.fps
         self._frames: Any = None
-        self._cap: Any = None
-        self._stream_fps = 0.0
-        self._probe()
         super().__init__(name or self.path.stem, fps=fps or self._stream_fps or 25.0, pixel_format=pixel_format,
                          pace=pace, clock=clock)
-
-    def _probe(self) -> None:
-        if self.reader == "av":
-            import av
-
-            try:
-                with av.open(str(self.path)) as c:
-                    s = c.streams.video[0]
-                    self._size = (int(s.codec_context.width), int(s.codec_context.height))
-                    self._stream_fps = float(s.average_rate or 0)
-            except (av.FFmpegError, IndexError) as exc:
-                raise ValueError(f"{self.path}: not a readable video: {exc}") from None
-        else:
-            cap = cv2.VideoCapture(str(self.path))
-            if not cap.isOpened():
-                raise ValueError(f"{self.path}: not a readable video (OpenCV)")
-            self._size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
-            self._stream_fps = float(cap.get(cv2.CAP_PROP_FPS) or 0)
-            cap.release()
 
     def open(self) -> None:
         self._open = True
@@ -246,49 +249,37 @@ class VideoFileCamera(_FileCamera):
         self._open = False
 
     def _release(self) -> None:
-        if self._container is not None:
-            self._container.close()
-        if self._cap is not None:
-            self._cap.release()
-        self._container = self._frames = self._cap = None
+        if self._frames is not None:
+            self._frames.close()  # closes the container or capture
+        self._frames = None
 
     def _rewind(self) -> None:
         self._release()
-        if self.reader == "av":
-            import av
-
-            self._container = av.open(str(self.path))
-            self._frames = self._container.decode(video=0)
-        else:
-            self._cap = cv2.VideoCapture(str(self.path))
+        self._frames = self._video.frames()
 
     def _read(self, index: int) -> tuple[np.ndarray | None, int | None] | None:
-        if self.reader == "av":
-            try:
-                fr = next(self._frames)
-            except StopIteration:
-                return None
-            t = None if fr.time is None else int(round(fr.time * 1e9))
-            return fr.to_ndarray(format="rgb24"), t
-        ok, bgr = self._cap.read()
-        if not ok:
+        try:
+            return next(self._frames)
+        except StopIteration:
             return None
-        t = int(round(self._cap.get(cv2.CAP_PROP_POS_MSEC) * 1e6))
-        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), t
 
 
 def open_folder_devices(folder: str | os.PathLike, *, fps: float | None = None, pace: bool = True,
                         clock: Clock | None = None) -> list[_FileCamera]:
-    """One camera per ``<cam>/`` image folder and per ``<cam>.mp4`` (etc.) video in ``folder``, by name."""
+    """One camera per ``<cam>/`` image folder and per ``<cam>.mp4`` (etc.) video in ``folder``.
+
+    Cameras come in natural order of their names (``c2`` before ``c10``); the image
+    folders share one frame numbering (the smallest file number of any is frame 0).
+    """
     root = Path(os.fspath(folder))
-    if not root.is_dir():
-        raise ValueError(f"{root}: no such folder of footage")
+    found = scan_footage(root)  # natural order: c2 before c10
+    first = align_footage({k: v for k, v in found.items() if v.kind == "images"}).first
     out: list[_FileCamera] = []
-    for p in sorted(root.iterdir()):
-        if p.is_dir() and any(q.suffix.lower() in IMAGE_SUFFIXES for q in p.iterdir()):
-            out.append(ImageFolderCamera(p, fps=fps or 25.0, pace=pace, clock=clock))
-        elif p.is_file() and p.suffix.lower() in VIDEO_SUFFIXES:
-            out.append(VideoFileCamera(p, fps=fps, pace=pace, clock=clock))
+    for f in found.values():
+        if f.kind == "images":
+            out.append(ImageFolderCamera(f.path, fps=fps or 25.0, pace=pace, clock=clock, first=first))
+        else:
+            out.append(VideoFileCamera(f.path, fps=fps, pace=pace, clock=clock))
     if not out:
         raise ValueError(f"{root}: no camera folders of images or video files")
     return out

@@ -8,7 +8,7 @@ import pytest
 
 from ingest.devices.protocol import Device, EndOfStream, TriggerNotSupported
 from ingest.devices.files import ImageFolderCamera, VideoFileCamera, open_folder_devices
-from ingest.devices.simulated import VirtualClock
+from ingest.devices.clock import VirtualClock
 
 
 def write_images(folder, n, size=(16, 12)):
@@ -105,3 +105,27 @@ def test_errors(tmp_path):
     (tmp_path / "bad.mp4").write_bytes(b"not a video")
     with pytest.raises(ValueError, match="not a readable video"):
         VideoFileCamera(tmp_path / "bad.mp4", reader="opencv")
+
+
+def test_folders_in_natural_order_and_frames_by_number(tmp_path):
+    # c2 before c10 (text order would swap them); unpadded names matched by their number,
+    # a missing number is an id gap (a drop the synchronizer records), never a shift
+    for cam in ("c10", "c2"):
+        (tmp_path / cam).mkdir()
+    for n in (1, 2, 10, 11):
+        cv2.imwrite(str(tmp_path / "c2" / f"{n}.png"), np.full((4, 4, 3), n, np.uint8))
+    for n in (1, 11):
+        cv2.imwrite(str(tmp_path / "c10" / f"{n}.png"), np.full((4, 4, 3), n, np.uint8))
+    devs = open_folder_devices(tmp_path, fps=10, pace=False)
+    assert [d.name for d in devs] == ["c2", "c10"]
+    ids = {}
+    for d in devs:
+        with d:
+            d.start()
+            got = []
+            while (f := d.try_fetch()) is not None:
+                got.append((f.frame_id, int(f.image[0, 0, 0])))
+            ids[d.name] = got
+    assert ids["c2"] == [(0, 1), (1, 2), (9, 10), (10, 11)]
+    assert ids["c10"] == [(0, 1), (10, 11)]
+    assert devs[1].gaps == list(range(1, 10))
