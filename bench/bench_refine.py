@@ -16,8 +16,9 @@ pipeline does), or the exact ``truth/masks`` with ``--true-masks``.
 Prints seconds per frame (and per stage), the surface errors before and after, the
 change against the goals of issue 8 (detail -30 %, elsewhere at most +5 %) and the
 silhouette IoU against the exact masks before and after (mean, and the (frame, camera)
-pairs where it fell). Options of :func:`toolkit.refine.refine_surface` are set with
-``--option NAME=VALUE`` and the weights of Eq. 3 with ``--weight NAME=VALUE``. Run::
+pairs where it fell). Fields of :class:`toolkit.refine.RefineOptions` (whose defaults are
+the pipeline's) are set with ``--option NAME=VALUE`` and the weights of Eq. 3 with
+``--weight NAME=VALUE``. Run::
 
     .venv/bin/python bench/bench_refine.py --session /tmp/devF/sim512 --stc /tmp/devF/out512c --frames 0:24
     .venv/bin/python bench/bench_refine.py --session DIR --stc OUT --option t_rim_px=inf --weight rim=0
@@ -40,7 +41,7 @@ import numpy as np
 from studiocap.evaluate import evaluate_output
 from toolkit.camera import read_rig
 from toolkit.mesh import read_mesh, read_vertex_labels, write_mesh
-from toolkit.refine import DisplacementWeights, refine_sequence
+from toolkit.refine import DisplacementWeights, RefineOptions, refine_sequence
 from toolkit.render import render_silhouette
 from toolkit.silhouette import silhouette_iou
 
@@ -79,7 +80,7 @@ def main() -> None:
     ap.add_argument("--t-lod", type=float, default=None, help="T_LOD (default: toolkit.refine.DEFAULT_T_LOD)")
     ap.add_argument("--sigma-frames", type=float, default=1.0)
     ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
-                    help="another keyword option of refine_surface, e.g. stencil_radius_m=0.004")
+                    help="a field of toolkit.refine.RefineOptions, e.g. stencil_radius_m=0.004")
     ap.add_argument("--weight", action="append", default=[], metavar="NAME=VALUE",
                     help="a field of toolkit.refine.DisplacementWeights, e.g. rim=1000")
     ap.add_argument("--keep", type=Path, help="write the output folder here instead of a temporary one")
@@ -132,9 +133,10 @@ def main() -> None:
     if args.weight:
         w = {k: float(v) for k, _, v in (o.partition("=") for o in args.weight)}
         opts["weights"] = DisplacementWeights(**w)
+    options = RefineOptions(**opts)
     t0 = time.perf_counter()
     res = refine_sequence(np.stack(stc), F, images, cams, masks, sigma_frames=args.sigma_frames,
-                          vertex_segment=seg, rng=0, **opts)
+                          vertex_segment=seg, options=options, rng=0)
     wall = time.perf_counter() - t0
     for t, f in enumerate(frames):
         write_mesh(out / "meshes" / f"{f:06d}.ply", res.V[t], F, labels=seg, label_name="segment")

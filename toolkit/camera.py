@@ -31,6 +31,7 @@ __all__ = [
     "RigFileError",
     "check_camera",
     "check_cameras",
+    "check_per_camera",
     "read_rig",
     "write_rig",
     "look_at",
@@ -320,6 +321,25 @@ def check_cameras(cameras: Any, *, name: str = "cameras", allow_empty: bool = Fa
         if not isinstance(c, Camera):
             raise TypeError(f"{name} must hold Camera objects: {name}[{i}] must be a Camera, got {type(c).__name__}")
     return cams
+
+
+def check_per_camera(items: Any, cameras: Sequence[Camera], *, name: str, what: str) -> list:
+    """``items`` as a list holding one entry per camera, else a ValueError naming ``name``.
+
+    Parameters
+    ----------
+    items : iterable
+        Per-camera data (images, masks, fields, ...), in the order of ``cameras``.
+    cameras : sequence of Camera
+    name : str
+        The argument's name, for the message.
+    what : str
+        What one entry is, for the message (``"image"``, ``"mask"``, ...).
+    """
+    out = list(items)
+    if len(out) != len(cameras):
+        raise ValueError(f"{name} must hold one {what} per camera ({len(cameras)}), got {len(out)}")
+    return out
 
 
 def apply_affine_color(image: Any, A: Any) -> np.ndarray:

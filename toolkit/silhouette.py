@@ -4,7 +4,9 @@
   silhouettes, summed over all cameras (:func:`xor_energy`).
 * E_S (Sect. 7.2, Eq. 4): inner and outer distance fields of an image silhouette
   (:func:`distance_fields`), looked up at a vertex's projection with sub-pixel
-  bilinear interpolation (:func:`sample_image`).
+  bilinear interpolation (:func:`sample_image`); their difference, the signed
+  distance to the outline (:func:`signed_distance`), for the rim term of
+  :mod:`toolkit.refine.seed_energy`.
 * Coarse-to-fine evaluation: :func:`mask_pyramid` downsamples a mask to the sizes
   that :meth:`toolkit.camera.Camera.scaled` renders at.
 
@@ -31,6 +33,7 @@ __all__ = [
     "xor_energy",
     "silhouette_iou",
     "distance_fields",
+    "signed_distance",
     "sample_image",
     "mask_pyramid",
     "pyramid_size",
@@ -175,6 +178,34 @@ def distance_fields(mask: Any) -> DistanceFields:
             d = cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(np.float64)
         out.append(d)
     return DistanceFields(out[0], out[1])
+
+
+def signed_distance(fields: DistanceFields) -> np.ndarray:
+    """Signed distance to a silhouette's outline, ``outer - inner`` [px], positive outside.
+
+    With the fields of :func:`distance_fields` (distances between
+    pixel centres) it runs linearly from -1 at the last person pixel to +1 at the
+    first background pixel, so its bilinear zero crossing is the sub-pixel outline
+    midway between them. Infinite distances (a mask without outline) are clipped to
+    ``h + w``.
+
+    Parameters
+    ----------
+    fields : DistanceFields
+        ``(inner, outer)``, each (h, w) [px].
+
+    Returns
+    -------
+    (h, w) float64
+    """
+    if len(fields) != 2:
+        raise ValueError("fields must be an (inner, outer) pair")
+    inner = np.asarray(fields[0], dtype=np.float64)
+    outer = np.asarray(fields[1], dtype=np.float64)
+    if inner.ndim != 2 or inner.shape != outer.shape:
+        raise ValueError(f"fields must be two (h, w) arrays of one shape, got {inner.shape} and {outer.shape}")
+    big = float(sum(inner.shape))
+    return np.clip(outer, 0.0, big) - np.clip(inner, 0.0, big)
 
 
 def sample_image(field: Any, uv: Any, *, outside: float | None = None) -> np.ndarray:

@@ -52,40 +52,20 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..camera import Camera, check_cameras
-from ..checks import (
-    check_array,
-    check_int,
-    check_mesh,
-    check_nonnegative,
-    check_positive,
-    check_rng,
-)
+from ..camera import Camera, check_cameras, check_per_camera
+from ..checks import check_array, check_mesh, check_nonnegative, check_rng
 from ..consistency import color_consistency, inconsistent_vertices
 from ..laplacian import LaplaceInterpolator
 from ..mesh import displace_along_normals, per_vertex_normals
 from ..regions import grow_regions
 from ..render import render_silhouette, vertex_visibility
-from ..silhouette import distance_fields
+from ..silhouette import distance_fields, signed_distance
 from ..temporal import gaussian_filter_time
-from .displace import (
-    DisplacementWeights,
-    rim_cameras,
-    seed_displacements,
-    signed_distance,
-)
+from .displace import seed_displacements
+from .options import DEFAULT_T_LOD, RefineOptions, refine_options
+from .rim import rim_cameras
 
 __all__ = ["DEFAULT_T_LOD", "RefineResult", "SequenceResult", "refine_sequence", "refine_surface"]
-
-#: Default T_LOD [(intensity level)^2, summed over RGB; see :mod:`toolkit.consistency`].
-#: The paper's Fig. 5a sweeps 100..225 on its own scale. On the simulated studio (noise
-#: 2 levels) E_I of the *true* surface has its 90th percentile near 100 at 1004 x 1004
-#: and near 330 at 512 x 512 (texture edges, resampling). 150 flags some correct
-#: vertices too; their seeds find no clearly better displacement and are held
-#: (``min_relative_gain``), while the detail regions' error falls further than at 300
-#: (bench/bench_refine.py, frames 8-10 at 512 x 512: 3.19 mm at 300, 3.04 mm at 150).
-DEFAULT_T_LOD = 150.0
-
 
 class RefineResult(NamedTuple):
     """The refinement of one frame.
@@ -143,11 +123,8 @@ class SequenceResult(NamedTuple):
 
 def _check_views(images: Any, cameras: Any, masks: Any) -> tuple[list, list[Camera], list]:
     cams = list(check_cameras(cameras))
-    imgs, msks = list(images), list(masks)
-    if len(imgs) != len(cams):
-        raise ValueError(f"images must hold one image per camera ({len(cams)}), got {len(imgs)}")
-    if len(msks) != len(cams):
-        raise ValueError(f"masks must hold one mask per camera ({len(cams)}), got {len(msks)}")
+    imgs = check_per_camera(images, cams, name="images", what="image")
+    msks = check_per_camera(masks, cams, name="masks", what="mask")
     for i, (m, c) in enumerate(zip(msks, cams)):
         if np.shape(m) != (c.height, c.width):
             raise ValueError(f"masks[{i}] must have shape ({c.height}, {c.width}) for camera {c.name!r}, got {np.shape(m)}")
@@ -162,26 +139,9 @@ def refine_surface(
     masks: Sequence[Any],
     *,
     vertex_segment: Any = None,
-    t_lod: float = DEFAULT_T_LOD,
-    seed_fraction: float = 1.0,
-    min_region_size: int = 3,
-    weights: DisplacementWeights = DisplacementWeights(),
-    max_displacement_m: float = 0.015,
-    min_view_cos: float = 0.3,
-    min_cameras: int = 2,
-    stencil_radius_m: float = 0.008,
-    rim_cos: float = 0.5,
-    rim_max_px: float = 5.0,
-    t_rim_px: float = 0.3,
-    n_scan: int = 15,
-    polish: bool = True,
-    max_polish_evaluations: int = 6,
-    min_relative_gain: float = 0.2,
-    min_gain: float = 0.0,
-    accept_rim: bool = True,
-    laplacian: str = "umbrella",
-    constraint_weight: float = 10.0,
+    options: RefineOptions | None = None,
     rng: np.random.Generator | int | None = None,
+    **changes: Any,
 ) -> RefineResult:
     """Refine one frame's surface by colour and silhouette consistency (Sect. 7).
 
@@ -201,62 +161,18 @@ def refine_surface(
     vertex_segment : (n,) int, optional
         Body segment of each vertex; patches then never cross segments and each
         segment is interpolated on its own (the paper works per segment).
-    t_lod : float, default DEFAULT_T_LOD
-        T_LOD [(intensity level)^2, summed over RGB]: vertices with E_I > t_lod are
-        refined. Smaller values refine more of the surface.
-    seed_fraction : float, default 1.0
-        M / N, seeds per patch vertex (the paper's 0.1; see the module docstring for
-        why every vertex by default); at least one seed per patch.
-    min_region_size : int, default 3
-        Patches with fewer vertices are left alone.
-    weights : DisplacementWeights
-        The weights of Eq. 3 (defaults documented in :mod:`toolkit.refine.displace`).
-    max_displacement_m : float, default 0.015
-        Search range of the seed displacements, ``+-`` [m].
-    min_view_cos : float, default 0.3
-        A camera counts as seeing a vertex (for E_I, Eqs. 1-2, and in Eq. 3) only if
-        the cosine between the vertex normal and the direction to the camera exceeds
-        this: grazing views sample the silhouette rim, where pixels mix body and
-        background, and would flag correct surface as inconsistent.
-    min_cameras : int, default 2
-        Fewest cameras that must see a vertex for its E_I to be measured (Eqs. 1-2);
-        vertices seen by fewer are never classified inconsistent.
-    stencil_radius_m : float, default 0.008
-        E_I of the seed search over a small tangent-plane window of this radius [m]
-        instead of the vertex alone (0, the paper's); see
-        :class:`toolkit.refine.displace.SeedEnergy`. 8 mm is about a pixel on the
-        actor at 512 x 512 and 4 m.
-    rim_cos, rim_max_px
-        Which cameras are *rim cameras* of a vertex, where its projection should lie
-        on the silhouette outline (:func:`toolkit.refine.displace.rim_cameras`).
-    t_rim_px : float, default 0.3
-        Silhouette inconsistency [px]: a vertex that lies more than this off the
-        outline in one of its rim cameras is refined as well as the colour-inconsistent
-        ones (E_I > t_lod). ``inf`` classifies by colour alone (the paper's Sect. 7.1).
-    n_scan, polish, max_polish_evaluations
-        The seed search (:func:`toolkit.refine.displace.seed_displacements`): by
-        default coarse to fine, a scan in steps of about 2 mm over the range, then
-        nlopt's L-BFGS within one step of the scan's best. A finer scan (31) or a longer
-        polish (30) changed the figures of ``bench/bench_refine.py`` by under 0.01 mm
-        and cost twice the time.
-    min_relative_gain : float, default 0.2
-        A seed keeps its displacement only if it lowers the seed's energy (Eq. 3) by at
-        least this fraction; otherwise it is constrained to stay (r = 0). Where no
-        displacement explains the images clearly better (a texture edge, noise), the
-        surface is left as the silhouette fit has it. 0 accepts every minimum.
-    min_gain : float, default 0.0
-        The same as an absolute lowering of Eq. 3 [(intensity level)^2] that a seed
-        must reach (both must hold): on weakly textured surface E_I is small everywhere
-        and a relative gain alone accepts noise.
-    accept_rim : bool, default True
-        Seeds with a rim camera keep their displacement whatever the gain: the
-        outline measures them directly (the term E_R of :mod:`toolkit.refine.displace`).
-    laplacian : {'umbrella', 'cotangent'}, default 'umbrella'
-        Operator of the Laplace interpolation (Eq. 7 by default).
-    constraint_weight : float, default 10.0
-        w_i of the seed constraints (Eq. 9), relative to the Laplacian rows.
+    options : RefineOptions, optional
+        Every option of the refinement (default :class:`RefineOptions`, the pipeline's):
+        ``t_lod`` (the T_LOD classification), ``t_rim_px`` (the silhouette
+        classification), ``seed_fraction``, ``min_region_size``, the seed energy's and
+        search's options, the acceptance of seed displacements (``min_relative_gain``,
+        ``min_gain``, ``accept_rim``) and the Laplace interpolation (``laplacian``,
+        ``constraint_weight``).
     rng : numpy Generator, int or None
         Draws the seeds.
+    **changes
+        Fields of :class:`RefineOptions` that replace those of ``options``
+        (``refine_surface(..., t_lod=300.0)``).
 
     Returns
     -------
@@ -267,20 +183,8 @@ def refine_surface(
     V, F = check_mesh(V, F)
     n = len(V)
     imgs, cams, msks = _check_views(images, cameras, masks)
-    t_lod = check_nonnegative(t_lod, name="t_lod")
-    frac = check_positive(seed_fraction, name="seed_fraction")
-    if frac > 1:
-        raise ValueError(f"seed_fraction must be <= 1, got {seed_fraction}")
-    min_size = check_int(min_region_size, name="min_region_size", minimum=1)
-    gain = check_nonnegative(min_relative_gain, name="min_relative_gain")
-    if gain >= 1:
-        raise ValueError(f"min_relative_gain must be < 1, got {min_relative_gain}")
-    abs_gain = check_nonnegative(min_gain, name="min_gain")
-    t_rim = float(check_array(t_rim_px, name="t_rim_px", shape=(), finite=False))
-    if not t_rim >= 0:
-        raise ValueError(f"t_rim_px must be >= 0, got {t_rim_px}")
-    if not isinstance(weights, DisplacementWeights):
-        raise TypeError(f"weights must be a DisplacementWeights, got {type(weights).__name__}")
+    opt = refine_options(options, **changes)
+    t_rim = opt.t_rim_px
     gen = check_rng(rng)
     seg = None
     if vertex_segment is not None:
@@ -289,7 +193,7 @@ def refine_surface(
     N = per_vertex_normals(V, F, degenerate="zero")
     occ = vertex_visibility(V, F, cams)
     vis = vertex_visibility(V, F, cams, normals=N)
-    cos_min = float(check_array(min_view_cos, name="min_view_cos", shape=()))
+    cos_min = opt.min_view_cos
     for i, c in enumerate(cams):
         to_c = c.centre - V
         vis[i] &= np.einsum("ij,ij->i", N, to_c) > cos_min * np.linalg.norm(to_c, axis=1)
@@ -299,16 +203,16 @@ def refine_surface(
     fields = [distance_fields(m) for m in msks]
     # the surface's own silhouettes: E_R measures a rim vertex's offset from the image's
     # outline against its offset from these (see toolkit.refine.displace.rim_cameras)
-    use_rim = bool(np.isfinite(t_rim) or accept_rim or weights.rim > 0)
+    use_rim = opt.uses_rim
     model_fields = [distance_fields(render_silhouette(V, F, c)) for c in cams] if use_rim else None
     timings["distance_fields"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    cons = color_consistency(V, imgs, cams, vis, min_cameras=min_cameras)
-    inc = inconsistent_vertices(cons.energy, t_lod)
+    cons = color_consistency(V, imgs, cams, vis, min_cameras=opt.min_cameras)
+    inc = inconsistent_vertices(cons.energy, opt.t_lod)
     if model_fields is not None:
         rims = rim_cameras(V, N, cams, [signed_distance(f) for f in fields], occ,
-                           model_sdfs=[signed_distance(f) for f in model_fields], rim_cos=rim_cos, rim_max_px=rim_max_px)
+                           model_sdfs=[signed_distance(f) for f in model_fields], rim_cos=opt.rim_cos, rim_max_px=opt.rim_max_px)
         with np.errstate(invalid="ignore"):
             off_rim = np.where(rims.rim, np.abs(rims.distance_px - rims.target_px), 0.0).max(axis=0, initial=0.0)
     else:
@@ -326,30 +230,25 @@ def refine_surface(
         in_seg = np.zeros(n, bool)
         in_seg[members] = True
         Fs = F if seg is None else F[in_seg[F].all(axis=1)]
-        lab = grow_regions(Fs, inc & in_seg, n_vertices=n, min_size=min_size)
+        lab = grow_regions(Fs, inc & in_seg, n_vertices=n, min_size=opt.min_region_size)
         labels[lab >= 0] = lab[lab >= 0] + n_patches
         n_patches += int(lab.max()) + 1 if np.any(lab >= 0) else 0
         seg_faces.append((in_seg, Fs))
     seeds_list = []
     for p in range(n_patches):
         members = np.flatnonzero(labels == p)
-        m = max(1, int(round(frac * len(members))))
+        m = max(1, int(round(opt.seed_fraction * len(members))))
         seeds_list.append(np.sort(gen.choice(members, size=m, replace=False)))
     seeds = np.concatenate(seeds_list) if seeds_list else np.zeros(0, dtype=np.int64)
     timings["regions"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    sd = seed_displacements(
-        V, F, seeds, imgs, cams, fields, normals=N, occlusion=occ, weights=weights,
-        max_displacement_m=max_displacement_m, min_view_cos=cos_min, stencil_radius_m=stencil_radius_m,
-        rim_cos=rim_cos, rim_max_px=rim_max_px, model_fields=model_fields, n_scan=n_scan, polish=polish,
-        max_polish_evaluations=max_polish_evaluations,
-    )
+    sd = seed_displacements(V, F, seeds, imgs, cams, fields, normals=N, occlusion=occ, model_fields=model_fields, options=opt)
     timings["seed_displacements"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    accepted = (sd.energy <= (1.0 - gain) * sd.energy_zero) & (sd.energy_zero - sd.energy >= abs_gain)
-    if accept_rim:
+    accepted = (sd.energy <= (1.0 - opt.min_relative_gain) * sd.energy_zero) & (sd.energy_zero - sd.energy >= opt.min_gain)
+    if opt.accept_rim:
         accepted |= sd.n_rim_cameras > 0
     seed_r = np.where(accepted, sd.r, 0.0)
     d = np.zeros(n)
@@ -360,7 +259,7 @@ def refine_surface(
             continue
         con = np.flatnonzero(region & np.isin(np.arange(n), seeds))
         r = np.array([r_of[i] for i in con])
-        solver = LaplaceInterpolator(V, Fs, region, con, weight=constraint_weight, laplacian=laplacian)
+        solver = LaplaceInterpolator(V, Fs, region, con, weight=opt.constraint_weight, laplacian=opt.laplacian)
         Vn = solver.solve(r[:, None] * N[con])
         d[region] = np.einsum("ij,ij->i", Vn[region] - V[region], N[region])
     timings["laplace"] = time.perf_counter() - t
@@ -393,9 +292,11 @@ def refine_sequence(
     cameras: Sequence[Camera],
     masks: Sequence[Sequence[Any]],
     *,
+    vertex_segment: Any = None,
+    options: RefineOptions | None = None,
     sigma_frames: float = 1.0,
     rng: np.random.Generator | int | None = None,
-    **options: Any,
+    **changes: Any,
 ) -> SequenceResult:
     """Refine every frame of a sequence, then filter the displacements over time.
 
@@ -418,13 +319,18 @@ def refine_sequence(
         The rig, in the order of ``images[t]``.
     masks : sequence of T sequences of (h, w) bool or uint8
         ``masks[t][i]``: the person's silhouette.
+    vertex_segment : (n,) int, optional
+        Body segment of each vertex, as for :func:`refine_surface`.
+    options : RefineOptions, optional
+        The options of every frame's :func:`refine_surface` (default
+        :class:`RefineOptions`).
     sigma_frames : float, default 1.0
         Standard deviation of the temporal Gaussian [frames]; 0 disables the filter.
     rng : numpy Generator, int or None
         Draws the seeds of all frames (one generator, used frame after frame).
-    **options
-        Passed to :func:`refine_surface` (``t_lod``, ``vertex_segment``,
-        ``seed_fraction``, ``weights``, ...).
+    **changes
+        Fields of :class:`RefineOptions` that replace those of ``options``
+        (``t_lod``, ``seed_fraction``, ``weights``, ...).
 
     Returns
     -------
@@ -434,7 +340,7 @@ def refine_sequence(
 
     Examples
     --------
-    >>> res = refine_sequence(stc_vertices, faces, images, rig.cameras, masks,
+    >>> res = refine_sequence(fit_vertices, faces, images, rig.cameras, masks,
     ...                       vertex_segment=model.vertex_segment, t_lod=300.0, rng=0)
     >>> res.V[t]            # the refined mesh of frame t, with faces
     """
@@ -448,7 +354,9 @@ def refine_sequence(
         raise ValueError(f"masks must hold one list of masks per frame ({T}), got {len(masks)}")
     sigma = check_nonnegative(sigma_frames, name="sigma_frames")
     gen = check_rng(rng)
-    frames = [refine_surface(Vs[t], F, images[t], cameras, masks[t], rng=gen, **options) for t in range(T)]
+    opt = refine_options(options, **changes)
+    frames = [refine_surface(Vs[t], F, images[t], cameras, masks[t], vertex_segment=vertex_segment, options=opt, rng=gen)
+              for t in range(T)]
     raw = np.stack([f.displacement for f in frames])
     filt = gaussian_filter_time(raw, sigma_frames=sigma, axis=0)
     Vout = np.stack([displace_along_normals(Vs[t], F, filt[t], normals=per_vertex_normals(Vs[t], F, degenerate="zero")) for t in range(T)])

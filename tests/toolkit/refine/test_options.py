@@ -1,0 +1,78 @@
+"""Tests of toolkit.refine.options: one options object, one set of defaults end to end."""
+
+import dataclasses
+import inspect
+
+import numpy as np
+import pytest
+
+from toolkit.refine import (
+    DEFAULT_T_LOD,
+    DisplacementWeights,
+    RefineOptions,
+    SeedEnergy,
+    refine_options,
+    refine_sequence,
+    refine_surface,
+    seed_displacements,
+)
+
+
+def test_defaults_are_the_pipelines():
+    o = RefineOptions()
+    assert o.t_lod == DEFAULT_T_LOD
+    assert (o.stencil_radius_m, o.n_scan, o.max_polish_evaluations) == (0.008, 15, 6)
+    assert o.weights == DisplacementWeights()
+    assert o.uses_rim
+
+
+@pytest.mark.parametrize("fn", [SeedEnergy, seed_displacements, refine_surface, refine_sequence])
+def test_no_stage_carries_its_own_defaults(fn):
+    # every option comes from RefineOptions: no stage has a keyword of its own for one
+    names = {f.name for f in dataclasses.fields(RefineOptions)}
+    params = inspect.signature(fn).parameters
+    assert not names & set(params), sorted(names & set(params))
+    assert params["options"].default is None
+
+
+def test_refine_options_replaces_fields_and_names_unknown_ones():
+    base = RefineOptions(t_lod=300.0)
+    o = refine_options(base, n_scan=31)
+    assert (o.t_lod, o.n_scan) == (300.0, 31) and base.n_scan == 15
+    assert refine_options() == RefineOptions()
+    assert refine_options(base) is base
+    with pytest.raises(TypeError, match="unknown refinement option.*stencil_radius\\b"):
+        refine_options(stencil_radius=0.01)
+    with pytest.raises(TypeError, match="options must be a RefineOptions, got dict"):
+        refine_options({"t_lod": 1.0})
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        base.t_lod = 1.0  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(seed_fraction=1.5), "seed_fraction must be <= 1"),
+        (dict(t_lod=-1.0), "t_lod must be >= 0"),
+        (dict(t_rim_px=float("nan")), "t_rim_px must be >= 0"),
+        (dict(n_scan=1), "n_scan must be >= 2"),
+        (dict(max_polish_evaluations=0), "max_polish_evaluations must be >= 1"),
+        (dict(min_view_cos=1.0), r"min_view_cos must lie in \[-1, 1\)"),
+        (dict(rim_cos=-0.1), r"rim_cos must lie in \[0, 1\]"),
+        (dict(min_relative_gain=1.0), "min_relative_gain must be < 1"),
+        (dict(laplacian="harmonic"), "laplacian"),
+        (dict(constraint_weight=0.0), "constraint_weight must be > 0"),
+        (dict(polish="yes"), "polish must be a bool"),
+        (dict(weights=DisplacementWeights(rim=-1.0)), "weights.rim must be >= 0"),
+    ],
+)
+def test_bad_options(kwargs, match):
+    with pytest.raises((ValueError, TypeError), match=match):
+        RefineOptions(**kwargs)
+
+
+def test_values_are_normalized():
+    o = RefineOptions(t_rim_px=np.inf, polish=np.True_, n_scan=np.int64(7), accept_rim=0)
+    assert o.t_rim_px == float("inf") and o.polish is True and o.n_scan == 7 and type(o.n_scan) is int
+    assert o.accept_rim is False
+    assert not RefineOptions(t_rim_px=np.inf, accept_rim=False, weights=DisplacementWeights(rim=0.0)).uses_rim
