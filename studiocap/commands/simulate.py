@@ -25,6 +25,7 @@ def _floats5(text: str) -> tuple[float, ...]:
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    from studiocap.simulate.actors import ACTORS
     from studiocap.simulate.motion import MOTIONS
 
     p = sub.add_parser(
@@ -47,6 +48,12 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="OpenCV distortion of the cameras (default -0.08,0.02,0,0,0; 0,0,0,0,0 for none)")
     p.add_argument("--motion", choices=MOTIONS, default="both",
                    help="what follows the initialization pose: a walk with a turn, Tai Chi, both (default), still")
+    p.add_argument("--actor", choices=ACTORS, default="template",
+                   help="who is filmed: 'template' (default; the body model's own template, reshaped by seed) or "
+                        "'base-mesh' (an independent rigged CC0 body from ../shared/data/actors, or "
+                        "$STUDIOCAP_ACTORS_DIR; proportions by seed)")
+    p.add_argument("--hidden-cameras", type=int, default=1, metavar="N",
+                   help="cameras the take does not contain, for evaluation: truth/hidden/ (default 1)")
     p.add_argument("--fps", type=float, default=25.0, help="frame rate [1/s] (default 25)")
     p.add_argument("--init-frames", type=int, default=8, metavar="K",
                    help="frames of the initialization pose at the start (default 8)")
@@ -75,9 +82,11 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
     if args.cameras < 1:
         raise ValueError(f"--cameras must be >= 1, got {args.cameras}")
+    if not 0 <= args.hidden_cameras <= args.cameras // 2:
+        raise ValueError(f"--hidden-cameras must lie in 0..{args.cameras // 2} (half the cameras), got {args.hidden_cameras}")
     s = simulate_session(
         args.out, n_frames=args.frames, size=args.size, seed=args.seed, n_cameras=args.cameras, fov_deg=args.fov,
-        distortion=args.distortion, motion=args.motion,
+        distortion=args.distortion, motion=args.motion, actor=args.actor, hidden_cameras=args.hidden_cameras,
         fps=args.fps, init_frames=args.init_frames, resolution=args.resolution, noise_sigma=args.noise,
         color_strength=args.color_strength, detail=not args.no_detail, calibration_frames=args.calibration_frames,
         board=args.board, overwrite=args.overwrite, progress=not args.quiet,

@@ -33,7 +33,7 @@ from toolkit.body.model import BodyModel, BodyShape
 from toolkit.body.skeleton import PARAM_NAMES, SEGMENT_JOINT, SEGMENT_MIRROR, SEGMENT_NAMES, check_pose
 from toolkit.checks import check_nonnegative, check_rng
 
-__all__ = ["true_shape", "dynamic_detail", "actor_albedo", "REGIONS", "vertex_regions", "axial_coordinate"]
+__all__ = ["true_shape", "dynamic_detail", "actor_albedo", "clothing_albedo", "REGIONS", "vertex_regions", "axial_coordinate"]
 
 _SEG = {n: i for i, n in enumerate(SEGMENT_NAMES)}
 _PI = {n: i for i, n in enumerate(PARAM_NAMES)}
@@ -226,21 +226,47 @@ def actor_albedo(model: BodyModel) -> Callable[[np.ndarray, np.ndarray], np.ndar
     if not isinstance(model, BodyModel):
         raise TypeError(f"model must be a BodyModel, got {type(model).__name__}")
     face_seg = model.vertex_segment[model.faces[:, 0]]
-    cols = {
-        "hair": np.array([0.20, 0.12, 0.07]),
-        "skin": np.array([0.86, 0.60, 0.46]),
-        "shirt_a": np.array([0.78, 0.14, 0.12]),  # red
-        "shirt_b": np.array([0.92, 0.68, 0.10]),  # ochre
-        "shirt_c": np.array([0.10, 0.12, 0.30]),  # dark blue
-        "trousers": np.array([0.17, 0.25, 0.55]),
-        "belt": np.array([0.30, 0.16, 0.06]),
-        "shoes": np.array([0.10, 0.07, 0.06]),
-    }
+    return clothing_albedo(lambda X, fid: _regions(model, X, face_seg[fid]))
+
+
+_COLOURS = {
+    "hair": np.array([0.20, 0.12, 0.07]),
+    "skin": np.array([0.86, 0.60, 0.46]),
+    "shirt_a": np.array([0.78, 0.14, 0.12]),  # red
+    "shirt_b": np.array([0.92, 0.68, 0.10]),  # ochre
+    "shirt_c": np.array([0.10, 0.12, 0.30]),  # dark blue
+    "trousers": np.array([0.17, 0.25, 0.55]),
+    "belt": np.array([0.30, 0.16, 0.06]),
+    "shoes": np.array([0.10, 0.07, 0.06]),
+}
+
+
+def clothing_albedo(
+    regions: Callable[[np.ndarray, np.ndarray], np.ndarray],
+) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """The clothed reflectance of any actor as a ``toolkit.scene`` albedo callback.
+
+    Parameters
+    ----------
+    regions : callable
+        ``regions(rest_points (k, 3) [m], face_ids (k,)) -> (k,) int``: the clothing
+        region (index into :data:`REGIONS`) of each hit point.
+
+    Returns
+    -------
+    callable
+        ``albedo(rest_points (k, 3) [m], face_ids (k,)) -> (k, 3)`` in [0, 1]: per region
+        a colour and a pattern evaluated at the rest-pose point (plaid shirt, woven
+        trousers, skin, hair, shoes, belt).
+    """
+    if not callable(regions):
+        raise TypeError(f"regions must be callable, got {type(regions).__name__}")
+    cols = _COLOURS
 
     def albedo(points: np.ndarray, face_ids: np.ndarray) -> np.ndarray:
         X = np.asarray(points, dtype=np.float64)
         fid = np.asarray(face_ids, dtype=np.int64)
-        reg = _regions(model, X, face_seg[fid])
+        reg = np.asarray(regions(X, fid), dtype=np.int64)
         out = np.empty((len(X), 3))
         for r, name in enumerate(REGIONS):
             v = reg == r

@@ -1,4 +1,4 @@
-"""Motions of the simulated actor: the initialization pose, a walk with a turn, Tai Chi.
+"""Motions of the simulated actor: the initialization pose, a walk with a turn, Tai Chi, squats.
 
 Every take of the paper starts with the actor striking the initialization pose for a
 short moment, then moving freely (Sect. 3); the paper's showcase is a Tai Chi take.
@@ -14,7 +14,10 @@ parameters of :data:`toolkit.body.skeleton.PARAM_NAMES`, absolute: root translat
   the floor;
 - ``'taichi'``: knees bent, weight shifting from side to side, both arms raised in front
   and circling in opposition ("cloud hands") while the torso twists;
-- ``'both'``: the walk, then Tai Chi at the point where the walk ends.
+- ``'both'``: the walk, then Tai Chi at the point where the walk ends;
+- ``'squat'``: deep knee bends (hips to 95 degrees, knees to 115 degrees, every 3.2 s,
+  feet flat and in place, the trunk leaning forward) while both arms, raised in front,
+  cross the body and open again (every 2.0 s; the right arm above the left).
 
 Phases are joined by smoothstep cross-fades of 0.6 s, so every parameter is C1 in time.
 Every pose is clipped to the joint limits (:func:`toolkit.body.skeleton.clip_to_limits`).
@@ -33,7 +36,7 @@ from toolkit.checks import check_choice, check_int, check_nonnegative, check_pos
 
 __all__ = ["Motion", "MOTIONS", "actor_motion"]
 
-MOTIONS = ("both", "walk", "taichi", "still")
+MOTIONS = ("both", "walk", "taichi", "squat", "still")
 
 _I = {n: i for i, n in enumerate(PARAM_NAMES)}
 _D = np.pi / 180.0
@@ -88,6 +91,27 @@ def _legs_bent(p: np.ndarray, w: np.ndarray, hip_deg: float, knee_deg: float, th
     p[:, _I["root_tz"]] -= thigh_m * (1 - np.cos(a_h)) + shank_m * (1 - np.cos(shank_tilt))
 
 
+def _squats(p: np.ndarray, w: np.ndarray, t: np.ndarray, heading: np.ndarray, thigh_m: float, shank_m: float) -> None:
+    """Deep knee bends with the arms crossing the body (the ``'squat'`` motion)."""
+    bend = w * 0.5 * (1.0 - np.cos(2 * np.pi * t / 3.2))
+    _legs_bent(p, bend, 95.0, 115.0, thigh_m, shank_m)
+    a_h, tilt = 95.0 * _D * bend, 20.0 * _D * bend
+    # feet stay in place: the pelvis moves back by as much as the bent legs reach forward
+    back = thigh_m * np.sin(a_h) - shank_m * np.sin(tilt)
+    p[:, _I["root_tx"]] += back * np.sin(heading)  # forward at heading h is (-sin h, cos h)
+    p[:, _I["root_ty"]] -= back * np.cos(heading)
+    p[:, _I["spine_rx"]] -= 25.0 * _D * bend  # lean forward for balance
+    # arms: raised in front, crossing the body and opening again
+    lift = w * _smoothstep(t / 0.8)
+    cross = 0.5 * (1.0 - np.cos(2 * np.pi * t / 2.0))
+    p[:, _I["shoulder_r_rx"]] += lift * 85.0 * _D
+    p[:, _I["shoulder_l_rx"]] += lift * 70.0 * _D
+    p[:, _I["shoulder_r_ry"]] += lift * (40.0 * cross - 10.0 * (1 - cross)) * _D
+    p[:, _I["shoulder_l_ry"]] -= lift * (40.0 * cross - 10.0 * (1 - cross)) * _D
+    p[:, _I["elbow_r_rx"]] += lift * (20.0 + 30.0 * cross) * _D
+    p[:, _I["elbow_l_rx"]] += lift * (20.0 + 30.0 * cross) * _D
+
+
 def actor_motion(
     n_frames: int,
     rest_pose: Any,
@@ -99,6 +123,7 @@ def actor_motion(
     walk_speed_m_s: float = 0.75,
     area_half_m: float = 2.0,
     clip: bool = True,
+    leg_lengths_m: tuple[float, float] | None = None,
     rng: np.random.Generator | int | None = 0,
 ) -> Motion:
     """The actor's pose sequence: initialization pose, then the chosen motion.
@@ -110,7 +135,7 @@ def actor_motion(
     rest_pose : (35,) float
         The actor's rest pose (``BodyModel.rest_pose(shape)``: feet on the floor at the
         origin); its root height is kept, its root x, y and heading replaced.
-    motion : {'both', 'walk', 'taichi', 'still'}
+    motion : {'both', 'walk', 'taichi', 'squat', 'still'}
         What follows the initialization pose ('still' holds it throughout).
     fps : float
         Frame rate [1/s].
@@ -126,6 +151,10 @@ def actor_motion(
     clip : bool
         Clip the poses to the joint limits (the motion is designed within them; a turn
         of more than a full circle wraps the heading instead).
+    leg_lengths_m : (float, float), optional
+        The actor's thigh (hip to knee) and shank (knee to ankle) lengths [m], which keep
+        the feet on the floor when the legs bend; default 0.44 and 0.42 times the rest
+        root height (the body model's default proportions).
     rng : Generator, int or None
         Draws the start position (the arc's centre) and the initial heading.
 
@@ -153,7 +182,10 @@ def actor_motion(
     heading0 = 0.0  # set below, once the total turn is known
 
     root_z = rest[_I["root_tz"]]
-    thigh_m, shank_m = 0.44 * root_z, 0.42 * root_z  # leg segment lengths of the default proportions
+    if leg_lengths_m is None:
+        thigh_m, shank_m = 0.44 * root_z, 0.42 * root_z  # leg segment lengths of the default proportions
+    else:
+        thigh_m, shank_m = (check_positive(x, name="leg_lengths_m") for x in leg_lengths_m)
     leg_m = thigh_m + shank_m
 
     t = (np.arange(n) - n_init) / rate  # time since the end of the initialization pose [s]
@@ -168,7 +200,7 @@ def actor_motion(
         return Motion(poses=clip_to_limits(P) if clip else P, init_frames=list(range(n)), fps=rate)
 
     walk_s = 4.0 if kind == "both" else np.inf  # duration of the walk in 'both' [s]
-    if kind == "taichi":
+    if kind in ("taichi", "squat"):
         w_walk = np.zeros(n)
         w_tai = _smoothstep(t_move / _FADE_S)
         t_tai = t_move
@@ -182,7 +214,7 @@ def actor_motion(
         t_tai = np.maximum(t_move - walk_s, 0.0)
 
     # -- where the actor is: along the arc, speed ramping up and down smoothly --------
-    if kind == "taichi":
+    if kind in ("taichi", "squat"):
         dist = np.zeros(n)
     elif kind == "walk":
         dist = speed * _ramp_integral(t_move, _FADE_S)
@@ -223,7 +255,7 @@ def actor_motion(
     P[:, _I["neck_rz"]] -= g * 4 * _D * sw
 
     # -- Tai Chi: cloud hands, slow (period 4 s) ------------------------------------
-    w = w_tai
+    w = w_tai if kind != "squat" else np.zeros(n)
     om = 2 * np.pi / 4.0
     c = np.sin(om * t_tai)
     _legs_bent(P, w, 14.0, 30.0, thigh_m, shank_m)
@@ -243,6 +275,9 @@ def actor_motion(
     P[:, _I["root_tx"]] += shift * np.cos(heading)
     P[:, _I["root_ty"]] += shift * np.sin(heading)
     P[:, _I["spine_ry"]] -= w * 4 * _D * c
+
+    if kind == "squat":
+        _squats(P, w_tai, t_tai, heading, thigh_m, shank_m)
 
     if P.shape != (n, N_PARAMS):  # pragma: no cover - construction guarantees it
         raise RuntimeError("pose array has the wrong shape")

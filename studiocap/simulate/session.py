@@ -38,18 +38,18 @@ import cv2
 import numpy as np
 
 from ingest.take import TakeWriter
-from toolkit.body.model import BodyModel, BodyShape, save_body_json, save_poses_json, write_posed_ply
+from toolkit.body.model import save_poses_json
 from toolkit.body.skeleton import JOINT_NAMES
-from toolkit.camera import Rig, write_rig
+from toolkit.camera import Camera, Rig, look_at, write_rig
 from toolkit.checks import check_choice, check_int, check_nonnegative, check_positive, check_progress
 from toolkit.scene import StudioRenderer, sensor_image
 
-from .actor import actor_albedo, dynamic_detail, true_shape
+from .actors import ACTORS, make_actor
 from .boards import write_calibration_footage
 from .motion import MOTIONS, actor_motion
 from .rig import color_responses, invert_color_response, studio_rig
 
-__all__ = ["SessionSummary", "simulate_session"]
+__all__ = ["SessionSummary", "simulate_session", "hidden_rig"]
 
 
 
@@ -79,9 +79,60 @@ class SessionSummary(NamedTuple):
 
 
 
+def _write_json(path: Path, doc: dict) -> None:
+    import json
+
+    path.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
+
+
+def _write_image(path: Path, rgb: np.ndarray) -> None:
+    if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[:, :, ::-1]), [cv2.IMWRITE_PNG_COMPRESSION, 3]):
+        raise OSError(f"{path}: cannot write the image")
+
+
 def _write_mask(path: Path, mask: np.ndarray) -> None:
     if not cv2.imwrite(str(path), mask.astype(np.uint8) * 255, [cv2.IMWRITE_PNG_COMPRESSION, 3]):
         raise OSError(f"{path}: cannot write the mask")
+
+
+def hidden_rig(rig: Rig, n_hidden: int = 1, *, height_m: float = 1.75, target: Any = (0.0, 0.0, 0.95)) -> Rig:
+    """Cameras that no take contains, for evaluation in views the fit never saw.
+
+    Hidden camera ``h{k}`` stands half-way (in angle and distance from the vertical axis)
+    between input cameras ``2k`` and ``2k + 1`` of ``rig``, ``height_m`` above the floor,
+    looking at ``target``, with the size, focal length and distortion of camera ``2k``.
+
+    Parameters
+    ----------
+    rig : Rig
+        The input cameras (at least 2).
+    n_hidden : int
+        Number of hidden cameras, at most ``len(rig) // 2``.
+    height_m : float
+        [m].
+    target : (3,) float
+        [m].
+
+    Returns
+    -------
+    Rig
+    """
+    if not isinstance(rig, Rig):
+        raise TypeError(f"rig must be a Rig, got {type(rig).__name__}")
+    k_max = len(rig) // 2
+    n = check_int(n_hidden, name="n_hidden", minimum=0, maximum=max(k_max, 0))
+    cams: list[Camera] = []
+    for k in range(n):
+        a, b = rig[2 * k].centre, rig[2 * k + 1].centre
+        ang = 0.5 * (np.arctan2(a[1], a[0]) + np.arctan2(b[1], b[0]))
+        if abs(np.arctan2(a[1], a[0]) - np.arctan2(b[1], b[0])) > np.pi:
+            ang += np.pi
+        r = 0.5 * (np.hypot(a[0], a[1]) + np.hypot(b[0], b[1]))
+        eye = np.array([r * np.cos(ang), r * np.sin(ang), check_positive(height_m, name="height_m")])
+        ref = rig[2 * k]
+        cams.append(look_at(f"h{k}", eye, np.asarray(target, dtype=float), size=ref.size,
+                            focal_px=float(ref.K[0, 0]), dist=np.asarray(ref.dist, dtype=float)))
+    return Rig(cameras=tuple(cams))
 
 
 def simulate_session(
@@ -94,6 +145,8 @@ def simulate_session(
     fov_deg: float = 52.0,
     distortion: Any = None,
     motion: str = "both",
+    actor: str = "template",
+    hidden_cameras: int = 1,
     fps: float = 25.0,
     init_frames: int = 8,
     resolution: int = 32,
@@ -124,14 +177,21 @@ def simulate_session(
     distortion : (5,) float, optional
         OpenCV ``k1 k2 p1 p2 k3`` of the cameras (k1 jittered per camera); default that
         of :func:`.rig.studio_rig`.
-    motion : {'both', 'walk', 'taichi', 'still'}
+    motion : {'both', 'walk', 'taichi', 'squat', 'still'}
         See :func:`.motion.actor_motion`.
+    actor : {'template', 'base-mesh'}
+        Who is filmed (:mod:`.actors`): the body model's own template, or the
+        independent rigged mesh of ``../shared/data/actors`` (``truth/body.json`` is
+        then absent, ``truth/actor.json`` describes it).
+    hidden_cameras : int
+        Cameras of ``truth/hidden/`` (:func:`hidden_rig`): images (true colours, no
+        noise) and exact masks in views that the take does not contain.
     fps : float
         Frame rate [1/s].
     init_frames : int
         Frames of the initialization pose at the start.
     resolution : int
-        Body template resolution (see ``toolkit.body.model.BodyModel``).
+        Body template resolution of the ``template`` actor (``toolkit.body.model.BodyModel``).
     noise_sigma : float
         Sensor noise [levels of 0..255].
     color_strength : float
@@ -165,6 +225,8 @@ def simulate_session(
     strength = check_nonnegative(color_strength, name="color_strength")
     n_calib = check_int(calibration_frames, name="calibration_frames", minimum=0)
     check_choice(board, ("charuco", "chessboard", "both"), name="board")
+    check_choice(actor, ACTORS, name="actor")
+    n_hidden = check_int(hidden_cameras, name="hidden_cameras", minimum=0, maximum=n_cam // 2)
     say = check_progress(progress)
     t0 = time.perf_counter()
     timings = {"setup": 0.0, "render": 0.0, "write": 0.0, "calibration": 0.0}
@@ -176,10 +238,11 @@ def simulate_session(
         raise ValueError(f"distortion must have 5 values k1 k2 p1 p2 k3, got {len(rig_kw['distortion'])}")
     rig = studio_rig(n_cameras=n_cam, size=(w_px, h_px), fov_deg=fov_deg, rng=g_rig, **rig_kw)
     A = color_responses(n_cam, strength=strength, rng=g_col)
-    model = BodyModel(resolution)
-    shape = true_shape(model, rng=g_shape)
-    rest = model.rest_pose(shape)
-    mo = actor_motion(n, rest, motion=motion, fps=rate, init_frames=init_frames, rng=g_motion)
+    who = make_actor(actor, resolution=resolution, rng=g_shape)
+    rest = who.rest_pose()
+    mo = actor_motion(n, rest, motion=motion, fps=rate, init_frames=init_frames, leg_lengths_m=who.leg_lengths_m,
+                      rng=g_motion)
+    hidden = hidden_rig(rig, n_hidden)
 
     out = Path(os.fspath(out_dir))
     take_dir, calib_dir, truth_dir = out / "take", out / "calibration", out / "truth"
@@ -189,34 +252,48 @@ def simulate_session(
         (truth_dir / sub).mkdir(exist_ok=True)
     for c in rig:
         (truth_dir / "masks" / c.name).mkdir(parents=True, exist_ok=True)
+    for c in hidden:
+        for sub in ("images", "masks"):
+            (truth_dir / "hidden" / sub / c.name).mkdir(parents=True, exist_ok=True)
     true_rig = Rig(tuple(replace(c, color_transform=invert_color_response(A[i])) for i, c in enumerate(rig)))
     write_rig(true_rig, truth_dir / "rig.toml")
-    save_body_json(truth_dir / "body.json", model, shape)
+    if len(hidden):
+        write_rig(hidden, truth_dir / "hidden" / "rig.toml")
+    stale = truth_dir / "body.json"
+    if actor != "template" and stale.is_file():
+        stale.unlink()  # an earlier session of the template actor in the same folder
+    who.write_truth(truth_dir)
+    _write_json(truth_dir / "actor.json", {"format": "studiocap-actor/1", **who.description(), "seed": seed,
+                                           "motion": motion})
 
     renderer = StudioRenderer(rig)
-    albedo = actor_albedo(model)
+    hidden_renderer = StudioRenderer(hidden) if len(hidden) else None
     timings["setup"] = time.perf_counter() - t0
-    say(f"simulate: {n_cam} cameras {w_px}x{h_px}, {n} frames ({motion}), body of {model.n_vertices} vertices -> {out}")
+    say(f"simulate: {n_cam} cameras {w_px}x{h_px} (+{len(hidden)} hidden), {n} frames ({motion}), "
+        f"{actor} actor of {who.n_vertices} vertices -> {out}")
     joints = np.empty((n, len(JOINT_NAMES), 3))
     with TakeWriter(take_dir, rig, fps=rate, init_frames=mo.init_frames, overwrite=overwrite,
-                    metadata={"simulated": True, "seed": seed, "motion": motion}) as writer:
+                    metadata={"simulated": True, "seed": seed, "motion": motion, "actor": actor}) as writer:
         for i, c in enumerate(rig):
             writer.write_background(c.name, sensor_image(renderer.clean_plate(i), response=A[i], noise_sigma=sigma,
                                                          rng=g_noise))
         for f in range(n):
-            pose = mo.poses[f]
-            disp = dynamic_detail(model, pose, time_s=f / rate) if detail else np.zeros(model.n_vertices)
-            posed = model.evaluate(BodyShape(shape.bone_scales, shape.ffd, disp), pose)
-            plain = model.evaluate(shape, pose)
-            joints[f] = posed.joints
+            fr = who.frame(mo.poses[f], time_s=f / rate, detail=detail)
+            joints[f] = fr.joints
             t1 = time.perf_counter()
-            views = renderer.render(posed.V, posed.F, albedo=albedo, attributes=model.rest_vertices)
+            views = renderer.render(fr.V, who.F, albedo=who.albedo, attributes=who.rest_points)
+            hidden_views = [] if hidden_renderer is None else \
+                hidden_renderer.render(fr.V, who.F, albedo=who.albedo, attributes=who.rest_points)
             t2 = time.perf_counter()
             for i, (c, v) in enumerate(zip(rig, views)):
                 writer.write_image(c.name, f, sensor_image(v.radiance, response=A[i], noise_sigma=sigma, rng=g_noise))
                 _write_mask(truth_dir / "masks" / c.name / f"{f:06d}.png", v.mask)
-            write_posed_ply(truth_dir / "meshes" / f"{f:06d}.ply", posed, model)
-            write_posed_ply(truth_dir / "meshes_nodetail" / f"{f:06d}.ply", plain, model)
+            for c, v in zip(hidden, hidden_views):
+                _write_image(truth_dir / "hidden" / "images" / c.name / f"{f:06d}.png",
+                             sensor_image(v.radiance, noise_sigma=0.0))
+                _write_mask(truth_dir / "hidden" / "masks" / c.name / f"{f:06d}.png", v.mask)
+            who.write_mesh(truth_dir / "meshes" / f"{f:06d}.ply", fr.V)
+            who.write_mesh(truth_dir / "meshes_nodetail" / f"{f:06d}.ply", fr.V_nodetail)
             t3 = time.perf_counter()
             timings["render"] += t2 - t1
             timings["write"] += t3 - t2
