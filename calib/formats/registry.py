@@ -16,7 +16,7 @@ from typing import Any, NamedTuple
 
 from toolkit.camera import Rig
 
-from . import qualisys, studiocap
+from . import anipose, caliscope, easymocap, opencv, qualisys, studiocap
 
 __all__ = ["RigFormat", "FORMATS", "FORMAT_NAMES", "guess_format", "guess_output_format", "read_rig_any", "write_rig_any"]
 
@@ -34,6 +34,11 @@ FORMATS: dict[str, RigFormat] = {
     f.name: f
     for f in (
         RigFormat("studiocap", studiocap.read_studiocap, studiocap.write_studiocap, "studiocap rig.toml"),
+        RigFormat("anipose", anipose.read_anipose, anipose.write_anipose, "anipose / aniposelib / Pose2Sim calibration.toml"),
+        RigFormat("caliscope", caliscope.read_caliscope, caliscope.write_caliscope, "caliscope camera_array.toml"),
+        RigFormat("easymocap", easymocap.read_easymocap, lambda rig, p: Path(easymocap.write_easymocap(rig, p)[0]).parent,
+                  "EasyMocap folder with intri.yml and extri.yml"),
+        RigFormat("opencv", opencv.read_opencv, opencv.write_opencv, "OpenCV FileStorage XML/YAML, one file per camera or a folder"),
         RigFormat("qualisys", qualisys.read_qualisys, qualisys.write_qualisys, "Qualisys .qca.txt (XML)"),
     )
 }
@@ -56,7 +61,10 @@ def _toml_kind(path: Path) -> str:
         return "studiocap"
     if isinstance(data.get("cameras"), dict):
         return "caliscope"
-    if any(k.startswith("cam_") and isinstance(v, dict) for k, v in data.items()):
+    cams = [v for k, v in data.items() if k.startswith("cam_") and isinstance(v, dict)]
+    if cams and all("name" not in v and ("port" in v or "cam_id" in v) for v in cams):
+        return "caliscope"  # older caliscope config.toml: [cam_<port>] tables
+    if cams:
         return "anipose"
     raise ValueError(f"{path}: a TOML file that is no rig format studiocap knows (no [cam_i] or [cameras.N] sections)")
 
@@ -65,13 +73,13 @@ def _guess_folder(root: Path) -> str:
     if (root / "intri.yml").is_file() and (root / "extri.yml").is_file():
         return "easymocap"
     found = []
-    for name, fmt in (("rig.toml", None), ("calibration.toml", None), ("camera_array.toml", "caliscope")):
+    for name in ("rig.toml", "calibration.toml", "camera_array.toml"):
         if (root / name).is_file():
             found.append(root / name)
     found += sorted(p for p in root.iterdir() if p.name.lower().endswith((".qca.txt", ".qca")))
     if found:
         raise ValueError(f"{root}: a folder; give the rig file in it ({', '.join(p.name for p in found)})")
-    if any(p.suffix.lower() in (".xml", ".yml", ".yaml") for p in root.iterdir() if p.is_file()):
+    if any(p.suffix.lower() in opencv.SUFFIXES for p in root.iterdir() if p.is_file()):
         return "opencv"
     raise ValueError(f"{root}: a folder with no rig files (intri.yml/extri.yml, or OpenCV .xml/.yml per camera)")
 

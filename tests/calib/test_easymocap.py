@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calib.easymocap import read_easymocap, write_easymocap
+from calib.formats.easymocap import read_easymocap, write_easymocap
 from studiocap.simulate.rig import studio_rig
 from toolkit.camera import write_rig
 
@@ -45,10 +45,20 @@ def test_easymocap_without_rot_or_size(tmp_path):
     fe.write("T_c0", c.t.reshape(3, 1))
     fi.release()
     fe.release()
-    back = read_easymocap(tmp_path)
+    with pytest.warns(UserWarning, match="image size of 'c0' taken as 640x480 from the principal point"):
+        back = read_easymocap(tmp_path)
     np.testing.assert_allclose(back[0].R, c.R, atol=1e-12)
     assert back[0].size == (640, 480)  # from the principal point (w - 1) / 2
     assert read_easymocap(tmp_path, image_size=(800, 600))[0].size == (800, 600)
+
+
+def test_old_module_path_and_file_paths(tmp_path):
+    import calib.easymocap
+
+    assert calib.easymocap.read_easymocap is read_easymocap
+    rig = studio_rig(n_cameras=2, size=(320, 240))
+    write_easymocap(rig, tmp_path / "intri.yml")  # a file of the pair stands for its folder
+    assert read_easymocap(tmp_path / "extri.yml").names == rig.names
 
 
 def test_easymocap_errors(tmp_path):

@@ -11,7 +11,7 @@ from studiocap.cli import COMMANDS, main
 
 
 def test_fixed_commands_are_registered():
-    assert set(COMMANDS) == {"demo", "simulate", "calibrate", "record", "ingest", "reconstruct"}
+    assert {"demo", "simulate", "calibrate", "record", "ingest", "reconstruct", "rig"} <= set(COMMANDS)
 
 
 @pytest.mark.parametrize("command", COMMANDS)

@@ -1,0 +1,220 @@
+"""One camera per ``cv2.FileStorage`` file (XML, YAML or JSON), or a folder of them: read and write.
+
+Course and lab setups keep a calibration as one OpenCV file per camera, written by
+``cv2.FileStorage`` after ``calibrateCamera`` / ``stereoCalibrate``, with no fixed key names.
+The reader takes the first key present of each group (case as written):
+
+- intrinsics: ``camera_matrix``, ``cameraMatrix``, ``K``, ``intrinsic_matrix``, ``intrinsics``,
+  ``mtx``, ``M``; distortion ``distortion_coefficients``, ``dist_coeffs``, ``distCoeffs``,
+  ``dist``, ``D``, ``distortion`` (``k1 k2 p1 p2 k3``; fewer padded with zeros, more refused:
+  the rational and thin-prism terms are not in studiocap's model);
+- image size: ``image_width`` and ``image_height``, or ``image_size`` / ``imageSize``
+  ``[width, height]``, or ``width``/``height``; without one it is taken from the principal
+  point (``2 c + 1``) with a warning;
+- rotation world -> camera: ``R``, ``rotation_matrix``, ``Rot``, ``rotation`` (3x3, or 3
+  values as a Rodrigues vector), ``rvec``, ``rotation_vector``; translation ``T``, ``t``,
+  ``tvec``, ``translation``, ``translation_vector``; or one 3x4 / 4x4 ``extrinsics``,
+  ``extrinsic``, ``RT``, ``Rt``, ``world_to_camera`` matrix ``[R | t]``. A file without
+  extrinsics is refused (an intrinsics-only file is not a rig);
+- the camera's name: ``camera_name`` / ``name``, else the file's stem.
+
+The convention is OpenCV's (camera frame x right, y down, z forward, ``X_cam = R X_world +
+t``); the units are those of the calibration object, millimetres as often as metres, and
+the world is the board's frame: neither is recorded, so :func:`calib.formats.check_rig_axes`
+checks them. The writer writes ``camera_name``, ``image_width``, ``image_height``,
+``camera_matrix``, ``distortion_coefficients`` (5x1), ``R`` (3x3), ``rvec`` and ``tvec``
+(3x1, metres): a folder ``<camera>.yml`` per camera (``.xml`` with ``ext="xml"``), or a
+single file for a one-camera rig. Lost on export: colour transforms and the rig's error.
+A rig import, not a paper method (the paper assumes a calibrated rig, Sect. 4).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import warnings
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from toolkit.camera import Camera, Rig
+
+__all__ = ["read_opencv", "read_opencv_camera", "write_opencv"]
+
+SUFFIXES = (".xml", ".yml", ".yaml", ".json")
+_K = ("camera_matrix", "cameraMatrix", "K", "intrinsic_matrix", "intrinsics", "mtx", "M")
+_DIST = ("distortion_coefficients", "dist_coeffs", "distCoeffs", "dist", "D", "distortion")
+_ROT = ("R", "rotation_matrix", "Rot", "rotation", "rvec", "rotation_vector")
+_TRANS = ("T", "t", "tvec", "translation", "translation_vector")
+_RT = ("extrinsics", "extrinsic", "RT", "Rt", "world_to_camera")
+
+
+def _natural(p: Path) -> list:
+    return [int(s) if s.isdigit() else s.lower() for s in re.split(r"(\d+)", p.name)]
+
+
+def _node(fs: cv2.FileStorage, keys: tuple[str, ...]) -> tuple[str, cv2.FileNode] | None:
+    for k in keys:
+        n = fs.getNode(k)
+        if not n.empty():
+            return k, n
+    return None
+
+
+def _values(node: cv2.FileNode, key: str, path: Path) -> np.ndarray:
+    if node.isSeq():
+        vals = [node.at(i).real() for i in range(node.size())]
+        return np.asarray(vals, dtype=np.float64)
+    if node.isReal() or node.isInt():
+        return np.asarray([node.real()])
+    m = node.mat()
+    if m is None:
+        raise ValueError(f"{path}: {key} is neither a matrix nor a list of numbers")
+    return np.asarray(m, dtype=np.float64)
+
+
+def _int(fs: cv2.FileStorage, key: str) -> int | None:
+    n = fs.getNode(key)
+    return None if n.empty() else int(round(n.real()))
+
+
+def read_opencv_camera(path: str | os.PathLike) -> Camera:
+    """Read one camera from one ``cv2.FileStorage`` file (keys in the module docstring).
+
+    Raises
+    ------
+    ValueError
+        The file cannot be parsed, or lacks the camera matrix or the extrinsics, or a
+        value has the wrong size; the message names the file and the key.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"{p}: no such OpenCV camera file")
+    try:
+        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
+    except cv2.error as exc:
+        raise ValueError(f"{p}: not an OpenCV FileStorage file (XML/YAML/JSON): {' '.join(str(exc).split())[-120:]}") from None
+    if not fs.isOpened():
+        raise ValueError(f"{p}: not an OpenCV FileStorage file (XML/YAML/JSON)")
+    try:
+        found = _node(fs, _K)
+        if found is None:
+            raise ValueError(f"{p}: no camera matrix (one of {', '.join(_K)})")
+        K = _values(found[1], found[0], p)
+        if K.size != 9:
+            raise ValueError(f"{p}: {found[0]} must have 9 values (3x3), got {K.size}")
+        K = K.reshape(3, 3)
+        found = _node(fs, _DIST)
+        dist = np.zeros(5) if found is None else _values(found[1], found[0], p).ravel()
+        if dist.size > 5:
+            if np.any(dist[5:] != 0):
+                raise ValueError(f"{p}: {found[0]} has {dist.size} values: the terms after k3 (rational, thin prism, "
+                                 "tilt) are not in studiocap's k1 k2 p1 p2 k3 model")
+            dist = dist[:5]
+        R = t = None
+        rt = _node(fs, _RT)
+        if rt is not None:
+            M = _values(rt[1], rt[0], p)
+            if M.size not in (12, 16):
+                raise ValueError(f"{p}: {rt[0]} must be 3x4 or 4x4 [R | t], got {M.size} values")
+            M = M.reshape(-1, 4)
+            R, t = M[:3, :3], M[:3, 3]
+        rot, trans = _node(fs, _ROT), _node(fs, _TRANS)
+        if rot is not None:
+            R = _values(rot[1], rot[0], p)
+            if R.size == 3:
+                R = cv2.Rodrigues(R.reshape(3, 1))[0]
+            elif R.size == 9:
+                R = R.reshape(3, 3)
+            else:
+                raise ValueError(f"{p}: {rot[0]} must be 3x3 or a Rodrigues vector, got {R.size} values")
+        if trans is not None:
+            t = _values(trans[1], trans[0], p).ravel()
+            if t.size != 3:
+                raise ValueError(f"{p}: {trans[0]} must have 3 values, got {t.size}")
+        if R is None or t is None:
+            raise ValueError(f"{p}: no extrinsics (rotation: one of {', '.join(_ROT)}; translation: one of "
+                             f"{', '.join(_TRANS)}; or {', '.join(_RT)}): an intrinsics-only file is not a rig")
+        w, h = _int(fs, "image_width"), _int(fs, "image_height")
+        if w is None or h is None:
+            sz = _node(fs, ("image_size", "imageSize", "size"))
+            if sz is not None and _values(sz[1], sz[0], p).size == 2:
+                w, h = (int(round(v)) for v in _values(sz[1], sz[0], p).ravel())
+            else:
+                w, h = _int(fs, "width"), _int(fs, "height")
+        if w is None or h is None:
+            w, h = int(round(2 * K[0, 2] + 1)), int(round(2 * K[1, 2] + 1))
+            warnings.warn(f"{p}: no image size: taken as {w}x{h} from the principal point", stacklevel=3)
+        name_node = _node(fs, ("camera_name", "name"))
+        name = name_node[1].string() if name_node is not None and name_node[1].isString() else p.name.split(".")[0]
+    finally:
+        fs.release()
+    try:
+        return Camera(name=name, size=(w, h), K=K, dist=dist, R=R, t=t)
+    except ValueError as exc:
+        raise ValueError(f"{p}: {exc}") from None
+
+
+def read_opencv(path: str | os.PathLike) -> Rig:
+    """Read one OpenCV camera file, or every ``.xml/.yml/.yaml/.json`` camera file of a folder.
+
+    In a folder, files in natural name order; files with no camera matrix (notes, board
+    files) are skipped; any other problem is an error naming the file.
+    """
+    p = Path(path)
+    if p.is_dir():
+        files = sorted((f for f in p.iterdir() if f.is_file() and f.suffix.lower() in SUFFIXES), key=_natural)
+        cams = []
+        for f in files:
+            try:
+                cams.append(read_opencv_camera(f))
+            except ValueError as exc:
+                if "no camera matrix" not in str(exc) and "not an OpenCV FileStorage" not in str(exc):
+                    raise
+        if not cams:
+            raise ValueError(f"{p}: no OpenCV camera file (.xml/.yml/.yaml/.json with a camera matrix) in the folder")
+    else:
+        cams = [read_opencv_camera(p)]
+    try:
+        return Rig(cameras=tuple(cams))
+    except ValueError as exc:
+        raise ValueError(f"{p}: {exc}") from None
+
+
+def _write_one(c: Camera, path: Path) -> None:
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    try:
+        fs.write("camera_name", c.name)
+        fs.write("image_width", int(c.width))
+        fs.write("image_height", int(c.height))
+        fs.write("camera_matrix", np.asarray(c.K, dtype=np.float64))
+        fs.write("distortion_coefficients", np.asarray(c.dist, dtype=np.float64).reshape(5, 1))
+        fs.write("R", np.asarray(c.R, dtype=np.float64))
+        fs.write("rvec", c.rvec.reshape(3, 1))
+        fs.write("tvec", np.asarray(c.t, dtype=np.float64).reshape(3, 1))
+    finally:
+        fs.release()
+
+
+def write_opencv(rig: Rig, path: str | os.PathLike, *, ext: str = "yml") -> Path:
+    """Write one OpenCV file per camera into the folder ``path`` (``<camera>.<ext>``).
+
+    When ``path`` ends in ``.xml``, ``.yml``, ``.yaml`` or ``.json`` and the rig has one
+    camera, that file is written instead. Returns the folder or file written.
+    """
+    if not isinstance(rig, Rig):
+        raise TypeError(f"rig must be a Rig, got {type(rig).__name__}")
+    if ext not in ("xml", "yml", "yaml", "json"):
+        raise ValueError(f"ext must be one of xml, yml, yaml, json, got {ext!r}")
+    out = Path(path)
+    if out.suffix.lower() in SUFFIXES:
+        if len(rig) != 1:
+            raise ValueError(f"{out}: one OpenCV file holds one camera; give a folder for {len(rig)} cameras")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        _write_one(rig[0], out)
+        return out
+    out.mkdir(parents=True, exist_ok=True)
+    for c in rig:
+        _write_one(c, out / f"{c.name}.{ext}")
+    return out

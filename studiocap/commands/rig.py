@@ -1,0 +1,79 @@
+"""``studiocap rig convert IN OUT [--from FMT] [--to FMT]`` and ``studiocap rig check RIG``.
+
+Rig files of other tools in and out through :mod:`calib.formats` (formats and their
+conventions: docs/FORMATS.md, "Rig formats"). Both commands check the rig's units and
+axes (:func:`calib.formats.check_rig_axes`) and print one warning line per doubt
+(millimetres, +Z down, +Z not up); ``rig check`` exits 1 when there is one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    from calib.formats import FORMATS
+
+    names = list(FORMATS)
+    listing = "; ".join(f"{f.name}: {f.description}" for f in FORMATS.values())
+    p = sub.add_parser("rig", help="convert rig files between formats, check a rig's units and axes",
+                       description="Rig files of other tools: " + listing + ".")
+    rsub = p.add_subparsers(dest="rig_command", metavar="ACTION")
+    rsub.required = True
+    c = rsub.add_parser("convert", help="read a rig in one format and write it in another",
+                        description="Read IN and write OUT; each format is guessed from the file (IN: name and "
+                        "content, OUT: name) when not given. Formats: " + listing + ".",
+                        epilog="Poses are world -> camera (X_cam = R X + t, OpenCV camera frame), metres. "
+                        "A warning is printed when the rig looks like millimetres or its +Z is not up.")
+    c.add_argument("input", metavar="IN", help="rig file or folder to read")
+    c.add_argument("output", metavar="OUT", help="rig file or folder to write")
+    c.add_argument("--from", dest="from_fmt", choices=names, metavar="FMT", help=f"format of IN ({', '.join(names)})")
+    c.add_argument("--to", dest="to_fmt", choices=names, metavar="FMT", help=f"format of OUT ({', '.join(names)})")
+    c.add_argument("--quiet", action="store_true", help="print only errors and warnings")
+    k = rsub.add_parser("check", help="read a rig and report doubtful units or axes (exit 1 if any)",
+                        description="Read RIG in any format and check that it is in metres with +Z up.")
+    k.add_argument("input", metavar="RIG", help="rig file or folder")
+    k.add_argument("--from", dest="from_fmt", choices=names, metavar="FMT", help="format of RIG")
+    return p
+
+
+def _read(args: argparse.Namespace):
+    from calib.formats import guess_format, read_rig_any
+
+    fmt = args.from_fmt or guess_format(args.input)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rig = read_rig_any(args.input, fmt)
+    for w in caught:
+        print(f"studiocap rig: warning: {' '.join(str(w.message).split())}", file=sys.stderr)
+    return rig, fmt
+
+
+def _warn_axes(rig, path: str) -> int:
+    from calib.formats import check_rig_axes
+
+    problems = check_rig_axes(rig)
+    for pr in problems:
+        print(f"studiocap rig: warning: {path}: {pr.message}", file=sys.stderr)
+    return len(problems)
+
+
+def run(args: argparse.Namespace) -> int:
+    from calib.formats import guess_output_format, write_rig_any
+
+    rig, fmt_in = _read(args)
+    if args.rig_command == "check":
+        n = _warn_axes(rig, args.input)
+        print(f"{args.input}: {fmt_in}, {len(rig)} cameras ({', '.join(rig.names)}): "
+              + ("metres, +Z up" if n == 0 else f"{n} problem(s)"))
+        return 1 if n else 0
+    fmt_out = args.to_fmt or guess_output_format(args.output)
+    _warn_axes(rig, args.input)
+    out = write_rig_any(rig, args.output, fmt_out)
+    if not args.quiet:
+        print(f"wrote {out} ({fmt_out}, {len(rig)} cameras) from {args.input} ({fmt_in})")
+    return 0
