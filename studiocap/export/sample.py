@@ -67,6 +67,7 @@ def write_sample_output(
     lo, hi = PARAM_BOUNDS[:, 0], PARAM_BOUNDS[:, 1]
     amp = 0.25 * np.minimum(hi - lo, np.pi)
     amp[:3] = 0.0
+    amp[3:5] = 0.1  # the root stays about upright
     phase = g.uniform(0, 2 * np.pi, len(rest))
     omega = g.uniform(2.0, 6.0, len(rest))
     poses = rest + amp * np.sin(omega * t[:, None] + phase)

@@ -1,0 +1,44 @@
+"""Tests of ``studiocap export`` and ``studiocap view`` on the command line."""
+
+from __future__ import annotations
+
+import pytest
+
+from studiocap.cli import main
+from studiocap.commands.export import guess_format
+
+
+@pytest.mark.parametrize("name, fmt", [("a.glb", "glb"), ("a.usda", "usd"), ("a.usdc", "usd"), ("a.bvh", "bvh"),
+                                       ("a.trc", "trc"), ("a.abc", "abc"), ("kp", "keypoints3d")])
+def test_guess_format(name, fmt):
+    assert guess_format(name) == fmt
+
+
+@pytest.mark.parametrize("fmt, name", [("glb", "p.glb"), ("usd", "p.usda"), ("bvh", "p.bvh"), ("trc", "p.trc"),
+                                       ("keypoints3d", "kp")])
+def test_export_each_format(recon, tmp_path, capsys, fmt, name):
+    if fmt == "usd":
+        pytest.importorskip("pxr", reason="usd-core is not installed")
+    target = tmp_path / "sub" / name
+    assert main(["export", str(recon), "--format", fmt, "--out", str(target)]) == 0
+    assert target.exists()
+    assert f"{fmt}, 6 frames" in capsys.readouterr().err
+
+
+def test_bad_input_exits_2(recon, tmp_path, capsys):
+    assert main(["export", str(tmp_path / "absent"), "--out", str(tmp_path / "p.glb")]) == 2
+    assert "no such reconstruction output folder" in capsys.readouterr().err
+    assert main(["export", str(recon), "--out", str(tmp_path / "p.fbx")]) == 2
+    assert "cannot tell the format" in capsys.readouterr().err
+
+
+def test_view_writes_the_page(recon, tmp_path, capsys):
+    from studiocap.export.viewer import three_dir
+
+    try:
+        three_dir()
+    except OSError as exc:
+        pytest.skip(f"three.js is not installed: {exc}")
+    assert main(["view", str(recon), "--out", str(tmp_path / "v"), "--no-open"]) == 0
+    assert (tmp_path / "v" / "index.html").is_file()
+    assert str(tmp_path / "v" / "index.html") in capsys.readouterr().out
