@@ -1,0 +1,342 @@
+"""Free-viewpoint video of a reconstruction: render it in any camera, measure it in hidden ones.
+
+The application side of :mod:`toolkit.freeview`: it reads a reconstruction output folder
+(``meshes/<frame>.ply``, or ``meshes_stc/`` for the silhouette fit alone) and the take it
+was made from (images, masks when present, the rig with its colour transforms), renders
+every frame in every camera of a views rig into ``DIR/<cam>/<frame>.png`` (RGBA, alpha =
+coverage) plus one MP4 per camera, and, for a simulated session, compares renders in
+the hidden cameras of ``truth/hidden/`` with their true images (PSNR and SSIM in the
+person's box and over the whole image, mask IoU; :mod:`toolkit.image_quality`).
+
+Renders are in the rig's reference colour space; a render for comparison with a real
+camera's image is mapped into that camera's colour response first
+(:func:`toolkit.freeview.to_camera_colors`, from the ``color_transform`` of its rig).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import cv2
+import numpy as np
+
+from ingest.take import Take
+from toolkit.camera import Camera, Rig, look_at, read_rig
+from toolkit.fileio import atomic_write, read_image
+from toolkit.freeview import ViewTexturer, rgba_image, to_camera_colors
+from toolkit.image_quality import compare_views
+from toolkit.mesh import read_mesh
+
+__all__ = ["RenderSummary", "output_frames", "orbit_cameras", "render_output", "write_video",
+           "HiddenViewFigures", "evaluate_hidden_views"]
+
+#: Where the meshes of each kind of result sit in a reconstruction output folder.
+MESH_DIRS = {"refined": "meshes", "stc": "meshes_stc"}
+
+
+class RenderSummary(NamedTuple):
+    """What :func:`render_output` wrote."""
+
+    folder: Path
+    cameras: list[str]
+    frames: list[int]
+    images: int
+    videos: list[Path]
+    seconds_per_view: float  # mean wall time of one frame in one view (texturing set-up shared) [s]
+
+
+def output_frames(out_dir: str | os.PathLike, *, mesh_dir: str = "meshes",
+                  frames: tuple[int | None, int | None] | None = None) -> list[int]:
+    """Frames of a reconstruction output that have a mesh in ``mesh_dir``, sorted.
+
+    ``frames`` is a half-open range ``(A, B)`` (either end None) to keep.
+    """
+    folder = Path(out_dir) / mesh_dir
+    if not folder.is_dir():
+        raise ValueError(f"{folder}: no such folder (is {out_dir} a reconstruction output?)")
+    found = sorted(int(p.stem) for p in folder.glob("*.ply") if p.stem.isdigit())
+    if frames is not None:
+        a, b = frames
+        found = [f for f in found if (a is None or f >= a) and (b is None or f < b)]
+    if not found:
+        raise ValueError(f"{folder}: no meshes" + ("" if frames is None else f" in frames {frames[0]}:{frames[1]}"))
+    return found
+
+
+def orbit_cameras(rig: Rig | Sequence[Camera], centre: Any, n: int, *, size: tuple[int, int] | None = None,
+                  name: str = "orbit") -> list[Camera]:
+    """``n`` cameras on a horizontal circle around ``centre``, looking at it.
+
+    The circle's radius and height are the medians of the rig's cameras' horizontal
+    distance from ``centre`` and of their heights; the focal length and image size are
+    the first camera's (``size`` overrides it, the focal length scaled with the width).
+    No distortion. The first orbit camera sits at the azimuth of the rig's first camera.
+
+    Returns
+    -------
+    list of Camera
+        Named ``f"{name}{i:03d}"``.
+    """
+    cams = list(rig)
+    if not cams:
+        raise ValueError("orbit_cameras needs a rig with at least one camera")
+    if int(n) < 1:
+        raise ValueError(f"the number of orbit views must be >= 1, got {n}")
+    c = np.asarray(centre, dtype=np.float64).reshape(3)
+    C = np.array([cam.centre for cam in cams])
+    radius = float(np.median(np.hypot(C[:, 0] - c[0], C[:, 1] - c[1])))
+    height = float(np.median(C[:, 2]))
+    first = cams[0]
+    w, h = size if size is not None else first.size
+    f = float(first.K[0, 0]) * w / first.width
+    a0 = math.atan2(C[0, 1] - c[1], C[0, 0] - c[0])
+    target = np.array([c[0], c[1], c[2]])
+    out = []
+    for i in range(int(n)):
+        a = a0 + 2 * math.pi * i / int(n)
+        eye = [c[0] + radius * math.cos(a), c[1] + radius * math.sin(a), height]
+        out.append(look_at(f"{name}{i:03d}", eye, target, size=(int(w), int(h)), focal_px=f))
+    return out
+
+
+def _take_views(take: Take, frame: int) -> tuple[list[Camera], list[np.ndarray], list[np.ndarray | None]]:
+    cams, images, masks = [], [], []
+    for cam in take.rig:
+        if not take.has_image(cam.name, frame):
+            continue  # a dropped frame: that camera does not texture it
+        cams.append(cam)
+        images.append(take.image(cam.name, frame))
+        masks.append(take.mask(cam.name, frame))
+    if not cams:
+        raise ValueError(f"{take.path}: frame {frame} has no image in any camera")
+    if any(m is None for m in masks):
+        masks = [None] * len(cams)
+    return cams, images, masks
+
+
+def _png_rgba(rgba: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGRA))
+    if not ok:  # pragma: no cover - cv2 encodes any uint8 image
+        raise OSError("could not encode a PNG")
+    return buf.tobytes()
+
+
+def write_video(images: Sequence[np.ndarray], path: str | os.PathLike, *, fps: float = 25.0) -> Path:
+    """Write RGB(A) frames to an MP4 (H.264 through PyAV where installed, else OpenCV's
+    MPEG-4 part 2); alpha is composited over black. Written to a temporary file first,
+    then renamed: a crash leaves no half video."""
+    p = Path(path)
+    if not images:
+        raise ValueError(f"{p}: no frames to write")
+    h, w = images[0].shape[:2]
+    W, H = w + (w % 2), h + (h % 2)  # yuv420p needs even sizes
+    tmp = p.with_name(f".{p.name}.tmp{os.getpid()}.mp4")
+
+    def rgb_of(im: np.ndarray) -> np.ndarray:
+        x = im[..., :3].astype(np.float32)
+        if im.shape[2] == 4:
+            x *= im[..., 3:4].astype(np.float32) / 255.0
+        out = np.zeros((H, W, 3), np.uint8)
+        out[:h, :w] = np.clip(np.rint(x), 0, 255).astype(np.uint8)
+        return out
+
+    try:
+        try:
+            import av
+        except ImportError:
+            av = None
+        if av is not None:
+            with av.open(str(tmp), "w", format="mp4") as box:
+                stream = box.add_stream("libx264", rate=max(1, int(round(fps))))
+                stream.width, stream.height, stream.pix_fmt = W, H, "yuv420p"
+                stream.options = {"crf": "18"}
+                for im in images:
+                    for pkt in stream.encode(av.VideoFrame.from_ndarray(rgb_of(im), format="rgb24")):
+                        box.mux(pkt)
+                for pkt in stream.encode():
+                    box.mux(pkt)
+        else:
+            vw = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (W, H))
+            if not vw.isOpened():
+                raise OSError(f"{p}: OpenCV cannot write MP4 here")
+            for im in images:
+                vw.write(cv2.cvtColor(rgb_of(im), cv2.COLOR_RGB2BGR))
+            vw.release()
+        os.replace(tmp, p)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return p
+
+
+def render_output(
+    out_dir: str | os.PathLike,
+    take: Take | str | os.PathLike,
+    views: Rig | Sequence[Camera],
+    dest: str | os.PathLike,
+    *,
+    frames: tuple[int | None, int | None] | None = None,
+    mesh_dir: str = "meshes",
+    supersample: int = 1,
+    video: bool = True,
+    progress: Callable[[str], None] | None = None,
+    **texture_options: Any,
+) -> RenderSummary:
+    """Render every frame of a reconstruction in every camera of ``views``.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        The reconstruction output folder.
+    take : Take or path-like
+        The take it was reconstructed from (images, masks, rig).
+    views : Rig or sequence of Camera
+        The cameras to render; names must be plain names (they become folders).
+    dest : path-like
+        Where ``<cam>/<frame>.png`` (RGBA, ``%06d``) and ``<cam>.mp4`` go (created).
+    frames : (A, B), optional
+        Half-open range of frames; default every frame with a mesh.
+    mesh_dir : {'meshes', 'meshes_stc'}
+        Refined meshes or the silhouette fit's.
+    supersample : int, default 1
+        Sample rays per pixel along each axis (:meth:`toolkit.freeview.ViewTexturer.render`).
+    video : bool, default True
+        Also write one MP4 per camera.
+    progress : callable(str), optional
+        Receives one line per frame.
+    **texture_options
+        :class:`toolkit.freeview.ViewTexturer`'s options (``k``, ``edge_px``, ...).
+
+    Returns
+    -------
+    RenderSummary
+    """
+    import time
+
+    from toolkit.checks import check_camera_name
+
+    tk = take if isinstance(take, Take) else Take.open(take)
+    cams = list(views)
+    if not cams:
+        raise ValueError("no cameras to render")
+    for c in cams:
+        check_camera_name(c.name)
+    if mesh_dir not in MESH_DIRS.values():
+        raise ValueError(f"mesh_dir must be one of {sorted(MESH_DIRS.values())}, got {mesh_dir!r}")
+    todo = output_frames(out_dir, mesh_dir=mesh_dir, frames=frames)
+    dest = Path(dest)
+    for c in cams:
+        (dest / c.name).mkdir(parents=True, exist_ok=True)
+    seq: dict[str, list[np.ndarray]] = {c.name: [] for c in cams}
+    spent, n = 0.0, 0
+    for j, f in enumerate(todo):
+        mesh = read_mesh(Path(out_dir) / mesh_dir / f"{f:06d}.ply")
+        in_cams, images, masks = _take_views(tk, f)
+        t0 = time.perf_counter()
+        tex = ViewTexturer(mesh.V, mesh.F, in_cams, images, masks=None if masks[0] is None else masks,
+                           **texture_options)
+        for c in cams:
+            r = tex.render(c, supersample=supersample)
+            rgba = rgba_image(r, rgb=to_camera_colors(r.rgb, c))
+            atomic_write(dest / c.name / f"{f:06d}.png", _png_rgba(rgba))
+            if video:
+                seq[c.name].append(rgba)
+        spent += time.perf_counter() - t0
+        n += len(cams)
+        if progress is not None:
+            progress(f"rendered frame {f} in {len(cams)} view(s) ({j + 1}/{len(todo)})")
+    videos = []
+    if video:
+        for c in cams:
+            videos.append(write_video(seq[c.name], dest / f"{c.name}.mp4", fps=tk.fps))
+    return RenderSummary(dest, [c.name for c in cams], todo, n, videos, spent / max(n, 1))
+
+
+class HiddenViewFigures(NamedTuple):
+    """Free-viewpoint figures in the hidden cameras, per camera and over all of them."""
+
+    per_camera: dict[str, dict[str, float]]  # camera -> means over frames
+    per_frame: list[dict[str, Any]]  # {"frame", "camera", psnr/ssim/iou values}
+    mean: dict[str, float]  # over every (frame, camera)
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def evaluate_hidden_views(
+    out_dir: str | os.PathLike,
+    take: Take | str | os.PathLike,
+    truth_dir: str | os.PathLike,
+    *,
+    frames: tuple[int | None, int | None] | None = None,
+    mesh_dir: str = "meshes",
+    supersample: int = 1,
+    write_dir: str | os.PathLike | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> HiddenViewFigures:
+    """Render a reconstruction in the hidden cameras of a simulated session and compare.
+
+    For every frame and hidden camera of ``truth_dir/hidden/`` (``rig.toml``,
+    ``images/<cam>/<frame>.png``, ``masks/<cam>/<frame>.png``): PSNR [dB] and SSIM in the
+    person's bounding box and over the whole image (background removed alike from
+    both, :func:`toolkit.image_quality.compare_views`), and the IoU of the render's
+    coverage (alpha >= 0.5) with the true mask. With ``write_dir``, the renders are
+    written there as ``<cam>/<frame>.png`` too.
+
+    Returns
+    -------
+    HiddenViewFigures
+        JSON-ready (non-finite values as None).
+    """
+    hidden = Path(truth_dir) / "hidden"
+    rig_path = hidden / "rig.toml"
+    if not rig_path.is_file():
+        raise ValueError(f"{rig_path}: no hidden cameras in this truth folder")
+    hrig = read_rig(rig_path)
+    tk = take if isinstance(take, Take) else Take.open(take)
+    todo = output_frames(out_dir, mesh_dir=mesh_dir, frames=frames)
+    rows: list[dict[str, Any]] = []
+    for f in todo:
+        mesh = read_mesh(Path(out_dir) / mesh_dir / f"{f:06d}.ply")
+        in_cams, images, masks = _take_views(tk, f)
+        tex = ViewTexturer(mesh.V, mesh.F, in_cams, images, masks=None if masks[0] is None else masks)
+        for cam in hrig:
+            img_p = hidden / "images" / cam.name / f"{f:06d}.png"
+            mask_p = hidden / "masks" / cam.name / f"{f:06d}.png"
+            if not img_p.is_file() or not mask_p.is_file():
+                continue
+            image = read_image(img_p)
+            mask = read_image(mask_p, grey=True) > 127
+            r = tex.render(cam, supersample=supersample)
+            rgb = to_camera_colors(r.rgb, cam)
+            q = compare_views(rgb, r.alpha, image, mask)
+            cover = r.alpha >= 0.5
+            union = int((cover | mask).sum())
+            iou = float((cover & mask).sum() / union) if union else 1.0
+            rows.append({"frame": f, "camera": cam.name, "psnr_box_db": _finite(q.psnr_box_db),
+                         "ssim_box": q.ssim_box, "psnr_image_db": _finite(q.psnr_image_db),
+                         "ssim_image": q.ssim_image, "mask_iou": iou})
+            if write_dir is not None:
+                d = Path(write_dir) / cam.name
+                d.mkdir(parents=True, exist_ok=True)
+                atomic_write(d / f"{f:06d}.png", _png_rgba(rgba_image(r, rgb=rgb)))
+        if progress is not None:
+            progress(f"hidden views of frame {f} compared")
+    if not rows:
+        raise ValueError(f"{hidden}: no hidden image matches a reconstructed frame")
+    keys = ("psnr_box_db", "ssim_box", "psnr_image_db", "ssim_image", "mask_iou")
+
+    def means(sel: list[dict[str, Any]]) -> dict[str, float]:
+        out = {}
+        for k in keys:
+            vals = [r[k] for r in sel if r[k] is not None]
+            out[k] = float(np.mean(vals)) if vals else None
+        return out
+
+    per_cam = {c: means([r for r in rows if r["camera"] == c]) for c in dict.fromkeys(r["camera"] for r in rows)}
+    return HiddenViewFigures(per_cam, rows, means(rows))

@@ -1,0 +1,82 @@
+"""Tests of studiocap.freeview and ``studiocap render``: free-viewpoint video of an output.
+
+The reconstruction here is the simulated session's own true surface (``truth/meshes``
+copied into an output folder): exact geometry, so what is measured is the texturing
+and the files, not the fit.
+"""
+
+from __future__ import annotations
+
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+
+from studiocap.cli import main
+from studiocap.freeview import evaluate_hidden_views, orbit_cameras, output_frames
+from studiocap.simulate.session import simulate_session
+from toolkit.camera import read_rig
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    root = tmp_path_factory.mktemp("freeview")
+    simulate_session(root / "sim", n_frames=2, size=(128, 128), init_frames=1, calibration_frames=0,
+                     hidden_cameras=1, seed=3)
+    out = root / "out"
+    shutil.copytree(root / "sim" / "truth" / "meshes", out / "meshes")
+    return root / "sim", out
+
+
+def test_render_command_writes_rgba_images_and_videos(session, tmp_path, capsys):
+    sim, out = session
+    dest = tmp_path / "views"
+    rc = main(["render", str(out), "--take", str(sim / "take"), "--rig", str(sim / "truth" / "hidden" / "rig.toml"),
+               "--out", str(dest), "--orbit", "3", "--quiet"])
+    assert rc == 0, capsys.readouterr().err
+    hidden = read_rig(sim / "truth" / "hidden" / "rig.toml").names
+    for cam in hidden + ["orbit000", "orbit001", "orbit002"]:
+        files = sorted((dest / cam).glob("*.png"))
+        assert [p.name for p in files] == ["000000.png", "000001.png"]
+        im = cv2.imread(str(files[0]), cv2.IMREAD_UNCHANGED)
+        assert im.shape == (128, 128, 4) and im[..., 3].max() == 255 and im[..., 3].min() == 0
+        cap = cv2.VideoCapture(str(dest / f"{cam}.mp4"))
+        assert cap.isOpened() and int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 2
+    assert (dest / "turntable.mp4").is_file()
+    assert "2 frame(s) in 4 view(s)" in capsys.readouterr().out
+
+
+def test_hidden_camera_figures_on_the_true_surface(session):
+    sim, out = session
+    figs = evaluate_hidden_views(out, sim / "take", sim / "truth")
+    assert len(figs.per_frame) == 2
+    assert figs.mean["mask_iou"] > 0.97
+    assert figs.mean["psnr_box_db"] > 24.0  # 128 px, sensor noise and a lit actor
+    assert figs.mean["ssim_box"] > 0.8
+    # the whole-image protocol counts the empty background too: the higher figure
+    assert figs.mean["psnr_image_db"] > figs.mean["psnr_box_db"]
+
+
+def test_orbit_cameras_circle_the_actor():
+    from toolkit.camera import look_at
+
+    rig = [look_at(f"c{i}", [3 * np.cos(a), 3 * np.sin(a), 2.0], [0, 0, 1], size=(64, 48), focal_px=50)
+           for i, a in enumerate(np.linspace(0, 2 * np.pi, 4, endpoint=False))]
+    cams = orbit_cameras(rig, [0.5, 0, 1], 6, size=(128, 96))
+    assert [c.name for c in cams][:2] == ["orbit000", "orbit001"]
+    for c in cams:
+        assert c.size == (128, 96)
+        assert c.K[0, 0] == pytest.approx(100.0)
+        assert c.centre[2] == pytest.approx(2.0)
+        np.testing.assert_allclose(c.project(np.array([[0.5, 0, 1.0]])), [[63.5, 47.5]], atol=1e-6)
+
+
+def test_bad_input_is_one_line(session, tmp_path, capsys):
+    sim, out = session
+    assert main(["render", str(out), "--take", str(sim / "take"), "--out", str(tmp_path / "x")]) == 2
+    assert "give --rig" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="no such folder"):
+        output_frames(tmp_path / "nothing")
+    with pytest.raises(ValueError, match="no meshes in frames 5:9"):
+        output_frames(out, frames=(5, 9))

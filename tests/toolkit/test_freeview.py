@@ -1,0 +1,129 @@
+"""Tests of toolkit.freeview: view-dependent projective texturing (ULR blending)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from toolkit.camera import look_at
+from toolkit.freeview import ViewTexturer, render_free_view, rgba_image, to_camera_colors
+from toolkit.freeview import _depth_aware_sample
+from toolkit.image_quality import psnr
+from toolkit.mesh import icosphere
+from toolkit.render import raycasting_scene
+
+
+def solid_texture(X):
+    """A view-independent colour field on the surface (0..255)."""
+    return 127.5 + 100 * np.stack([np.sin(12 * X[:, 0]), np.sin(10 * X[:, 1] + 1), np.cos(14 * X[:, 2])], 1)
+
+
+def exact_image(V, F, cam):
+    """The true image of the textured mesh: ray-cast, colour = solid_texture at the hit."""
+    import open3d as o3d
+
+    o, d = cam.rays(cam.pixel_grid())
+    hit = raycasting_scene(V, F).cast_rays(o3d.core.Tensor(np.hstack([o, d]).astype(np.float32)))
+    t = hit["t_hit"].numpy()
+    ok = np.isfinite(t)
+    img = np.zeros((len(o), 3))
+    img[ok] = solid_texture(o[ok] + d[ok] * t[ok, None])
+    return img.reshape(cam.height, cam.width, 3), ok.reshape(cam.height, cam.width)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    V1, F1 = icosphere(4, radius=0.3, centre=(0, 0, 1))
+    V2, F2 = icosphere(3, radius=0.12, centre=(0.0, -0.45, 1.0))  # an occluder beside it
+    V, F = np.vstack([V1, V2]), np.vstack([F1, F2 + len(V1)])
+    S = 128
+    cams = [look_at(f"c{i}", [3 * np.cos(a), 3 * np.sin(a), 1.5], [0, 0, 1], size=(S, S), focal_px=250)
+            for i, a in enumerate(np.linspace(0, 2 * np.pi, 8, endpoint=False))]
+    shots = [exact_image(V, F, c) for c in cams]
+    return V, F, cams, [s[0] for s in shots], [s[1] for s in shots]
+
+
+def test_a_view_between_cameras_matches_the_true_image(scene):
+    V, F, cams, images, masks = scene
+    a = np.pi / 8
+    view = look_at("v", [3 * np.cos(a), 3 * np.sin(a), 1.2], [0, 0, 1], size=(128, 128), focal_px=250)
+    r = render_free_view(V, F, cams, images, view, masks=masks)
+    gt, gm = exact_image(V, F, view)
+    cover = r.alpha > 0
+    assert (cover == gm).mean() > 0.999
+    assert psnr(r.rgb[gm], gt[gm]) > 30.0
+
+
+def test_a_view_that_is_an_input_camera_reproduces_its_image(scene):
+    V, F, cams, images, masks = scene
+    r = ViewTexturer(V, F, cams, images, masks=masks).render(cams[2])
+    m = masks[2]
+    assert psnr(r.rgb[m], images[2][m]) > 50.0
+    assert np.all(r.cameras_used[m] >= 1)
+
+
+def test_supersampled_alpha_is_fractional_at_the_rim_only(scene):
+    V, F, cams, images, masks = scene
+    r = ViewTexturer(V, F, cams, images).render(cams[0], supersample=2)
+    assert set(np.unique(r.alpha)) <= {0.0, 0.25, 0.5, 0.75, 1.0}
+    inner = r.alpha == 1.0
+    assert inner.sum() > 0.8 * (r.alpha > 0).sum()
+
+
+def test_ulr_weights_by_hand():
+    tx = object.__new__(ViewTexturer)
+    tx.k = 2
+    pen = np.array([[0.1, 0.2, 0.4, np.inf]])
+    w = ViewTexturer._blend(tx, pen, np.ones_like(pen))
+    # threshold = the third smallest penalty (0.4): w ~ (1 - p / 0.4) / p = 7.5, 2.5, 0, 0
+    np.testing.assert_allclose(w, [[0.75, 0.25, 0.0, 0.0]], atol=1e-5)
+    # with the rim ramp at 0 for the best camera, the second takes all
+    w = ViewTexturer._blend(tx, pen, np.array([[0.0, 1.0, 1.0, 1.0]]))
+    np.testing.assert_allclose(w, [[0.0, 1.0, 0.0, 0.0]], atol=1e-5)
+    # every visible camera at a rim: the ramp is dropped rather than leaving a hole
+    w = ViewTexturer._blend(tx, pen, np.zeros_like(pen))
+    np.testing.assert_allclose(w, [[0.75, 0.25, 0.0, 0.0]], atol=1e-5)
+
+
+def test_depth_aware_sample_ignores_the_occluders_pixels():
+    depth = np.array([[2.0, 2.0], [1.0, 2.0]])  # the bottom-left pixel is an occluder
+    image = np.array([[[10.0], [10.0]], [[200.0], [10.0]]])
+    col, support = _depth_aware_sample(image, depth, np.array([[0.5, 0.5]]), np.array([2.0]), np.array([0.01]))
+    np.testing.assert_allclose(col, [[10.0]])
+    np.testing.assert_allclose(support, [0.75])
+    # a point at the occluder's depth sees only the occluder's pixel
+    col, support = _depth_aware_sample(image, depth, np.array([[0.5, 0.5]]), np.array([1.0]), np.array([0.01]))
+    np.testing.assert_allclose(col, [[200.0]])
+
+
+def test_colour_transform_round_trip():
+    from dataclasses import replace
+
+    cam = look_at("c", [3, 0, 1], [0, 0, 1], size=(8, 8), focal_px=10)
+    A = np.array([[1.1, 0.05, 0.0, 3.0], [0.0, 0.9, 0.1, -2.0], [0.02, 0.0, 1.2, 1.0]])
+    cam = replace(cam, color_transform=A)
+    rgb = np.random.default_rng(0).uniform(30, 220, (8, 8, 3))
+    cam_rgb = to_camera_colors(rgb, cam)
+    # apply_color_transform rounds to 8 bits
+    np.testing.assert_allclose(cam.apply_color_transform(cam_rgb), rgb, atol=0.51)
+
+
+def test_rgba_image_and_bad_input(scene):
+    V, F, cams, images, masks = scene
+    r = ViewTexturer(V, F, cams[:2], images[:2]).render(cams[0])
+    rgba = rgba_image(r)
+    assert rgba.dtype == np.uint8 and rgba.shape == (128, 128, 4)
+    assert set(np.unique(rgba[..., 3])) <= {0, 255}
+    with pytest.raises(ValueError, match="one image per camera"):
+        ViewTexturer(V, F, cams[:2], images[:1])
+    with pytest.raises(ValueError, match="must be 128x128 px"):
+        ViewTexturer(V, F, cams[:1], [np.zeros((10, 10, 3))])
+    with pytest.raises(ValueError, match="k must be >= 1"):
+        ViewTexturer(V, F, cams[:1], images[:1], k=0)
+
+
+def test_a_view_that_misses_the_mesh_is_empty(scene):
+    V, F, cams, images, masks = scene
+    away = look_at("away", [3, 0, 1], [6, 0, 1], size=(32, 32), focal_px=30)
+    r = ViewTexturer(V, F, cams, images).render(away)
+    assert r.alpha.max() == 0 and r.rgb.max() == 0
