@@ -10,8 +10,9 @@ Modules, in the order a calibration runs:
 - :mod:`calib.solve` — :func:`calib.solve.calibrate_rig`, the steps above in one call;
 - :mod:`calib.colour` — 3x4 affine colour transforms into the reference camera's colours (Sect. 4);
 - :mod:`calib.pipeline` — a folder of footage to a rig, as ``studiocap calibrate`` does;
-- :mod:`calib.report`, :mod:`calib.compare`, :mod:`calib.easymocap` — report, figures against a
-  known rig, EasyMocap ``intri.yml`` / ``extri.yml``.
+- :mod:`calib.report`, :mod:`calib.compare` — report, figures against a known rig;
+- :mod:`calib.formats` — rig files of other tools in and out (Qualisys, caliscope, anipose,
+  EasyMocap, OpenCV FileStorage): ``read_rig_any``, ``write_rig_any``, ``check_rig_axes``.
 
 ``calib`` imports ``toolkit`` only.
 """

@@ -60,6 +60,16 @@ def _id(key: str, sec: dict, path: str) -> int:
     return int(m.group(1))
 
 
+def _array(sec: dict, key: str, table: str, path: str, sizes: tuple[int, ...]) -> np.ndarray:
+    try:
+        a = np.asarray(sec[key], dtype=float)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.size not in sizes:
+        raise ValueError(f"{path}: [{table}] {key} must be {' or '.join(map(str, sizes))} numbers, got {sec[key]!r}")
+    return a
+
+
 def read_caliscope(path: str | os.PathLike) -> Rig:
     """Read caliscope's ``camera_array.toml`` into a Rig, cameras in id order, named ``cam_<id>``.
 
@@ -82,13 +92,13 @@ def read_caliscope(path: str | os.PathLike) -> Rig:
                 what = "extrinsics (not yet calibrated?)" if k in ("rotation", "translation") else "key"
                 raise ValueError(f"{p}: [{key}] lacks the {what} {k!r}")
         try:
-            R = np.asarray(sec["rotation"], dtype=float)
-            if R.shape == (3,):
-                R = cv2.Rodrigues(R)[0]
+            R = _array(sec, "rotation", key, p, (9, 3))
+            R = cv2.Rodrigues(R.reshape(3, 1))[0] if R.size == 3 else R.reshape(3, 3)
             name = sec.get("name") or f"cam_{_id(key, sec, p)}"  # "name": written by studiocap only
-            cams.append(Camera(name=str(name), size=tuple(sec["size"]), K=np.asarray(sec["matrix"], dtype=float),
-                               dist=np.asarray(sec.get("distortions", np.zeros(5)), dtype=float), R=R,
-                               t=np.asarray(sec["translation"], dtype=float).ravel()))
+            K = _array(sec, "matrix", key, p, (9,)).reshape(3, 3)
+            dist = _array(sec, "distortions", key, p, (0, 1, 2, 3, 4, 5)) if "distortions" in sec else np.zeros(5)
+            t = _array(sec, "translation", key, p, (3,)).ravel()
+            cams.append(Camera(name=str(name), size=tuple(sec["size"]), K=K, dist=dist, R=R, t=t))
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{p}: [{key}] {exc}") from None
         e = sec.get("error")

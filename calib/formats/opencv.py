@@ -93,7 +93,7 @@ def read_opencv_camera(path: str | os.PathLike) -> Camera:
         raise ValueError(f"{p}: no such OpenCV camera file")
     try:
         fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
-    except cv2.error as exc:
+    except (cv2.error, SystemError) as exc:  # cv2 raises SystemError for some parse errors
         raise ValueError(f"{p}: not an OpenCV FileStorage file (XML/YAML/JSON): {' '.join(str(exc).split())[-120:]}") from None
     if not fs.isOpened():
         raise ValueError(f"{p}: not an OpenCV FileStorage file (XML/YAML/JSON)")
