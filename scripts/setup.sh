@@ -25,6 +25,9 @@ sys_pkgs=(
   "libcairo2-dev optional building PyGObject for the Aravis back-end"
   "pkg-config optional finding GObject introspection for the Aravis back-end"
   "iproute2 optional the network-namespace tests of the GigE back-end"
+  "nodejs optional runs the Khronos glTF validator in the export tests"
+  "npm optional fetches gltf-validator and three.js (studiocap view) from the npm registry"
+  "chromium optional the headless-browser test of the studiocap view page"
 )
 if [ "$(uname -s)" = Linux ] && command -v dpkg-query >/dev/null 2>&1; then
   missing=(); missing_required=()
@@ -67,7 +70,7 @@ fi
 pip() { .venv/bin/python -m pip --disable-pip-version-check -q "$@" 2> >(grep -v -e "is ignored: it is neither" -e BuildBackendWarning >&2); }
 log "installing studiocap and its dependencies into .venv (first time: a few minutes)"
 pip install --upgrade pip setuptools wheel >/dev/null
-extras="test,bench,keypoints,gentl,v4l2,video"
+extras="test,bench,keypoints,gentl,v4l2,video,export"
 # The Aravis back-end needs PyGObject, which builds against the system's
 # girepository-1.0 (3.51+ needs girepository-2.0, which Debian 12 lacks).
 if pkg-config --exists gobject-introspection-1.0 cairo 2>/dev/null; then extras="$extras,aravis"; fi
@@ -75,6 +78,18 @@ if pkg-config --exists gobject-introspection-1.0 cairo 2>/dev/null; then extras=
 # build of OpenCV (which mediapipe and aniposelib name) still has the headless one.
 .venv/bin/python -m pip uninstall -q -y opencv-contrib-python-headless opencv-python-headless 2>/dev/null || true
 pip install -e ".[${extras}]"
+# Alembic export (optional): alembic3d has binary wheels for some Pythons only.
+pip install -e ".[alembic]" || log "alembic3d did not install on this Python; 'studiocap export --format abc' is unavailable"
+# npm packages of the exporters, into .venv/node/node_modules (studiocap.export.viewer
+# and the tests look there): the glTF validator, and three.js r147, the last release
+# with classic-script builds, which work from file:// pages.
+if command -v npm >/dev/null 2>&1; then
+  mkdir -p .venv/node
+  npm install --prefix .venv/node --no-audit --no-fund --loglevel=error gltf-validator@2.0.0-dev.3.10 three@0.147.0 >/dev/null \
+    || log "npm install of gltf-validator and three failed; 'studiocap view' and the glTF validator test are unavailable"
+else
+  log "npm not found: 'studiocap view' and the glTF validator test are unavailable"
+fi
 .venv/bin/python -m pip check || { log "pip check failed (above)"; exit 1; }
 echo "$stamp_want" > .venv/.studiocap-stamp
 log "ready: .venv/bin/studiocap"
