@@ -370,6 +370,48 @@ def test_mesh_file_round_trip_with_labels(tmp_path):
     np.testing.assert_array_equal(read_vertex_labels(p, name="segment"), labels)
 
 
+def test_mesh_file_layout_by_hand(tmp_path):
+    # one triangle, label 7: the header and the 3 * 8 + 4 bytes per vertex, 1 + 3 * 4 per face
+    V = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    p = tmp_path / "t.ply"
+    write_mesh(p, V, [[0, 1, 2]], labels=[7, 7, 7], label_name="segment")
+    header = (b"ply\nformat binary_little_endian 1.0\ncomment studiocap\nelement vertex 3\n"
+              b"property double x\nproperty double y\nproperty double z\nproperty int segment\n"
+              b"element face 1\nproperty list uchar int vertex_indices\nend_header\n")
+    raw = p.read_bytes()
+    assert raw.startswith(header)
+    body = raw[len(header):]
+    assert len(body) == 3 * 28 + 13
+    assert body[-13:] == bytes([3]) + np.array([0, 1, 2], "<i4").tobytes()
+    assert body[24:28] == np.int32(7).tobytes()
+    # without labels: the same layout less the label
+    write_mesh(p, V, [[0, 1, 2]])
+    assert len(p.read_bytes()) == len(header.replace(b"property int segment\n", b"")) + 3 * 24 + 13
+    assert not list(tmp_path.glob(".*tmp*"))  # the atomic write leaves no temporary file
+
+
+def test_read_vertex_labels_of_other_files(tmp_path):
+    bad = tmp_path / "bad.ply"
+    bad.write_bytes(b"this is not a ply file")
+    with pytest.raises(ValueError, match="bad.ply: not a readable PLY mesh file"):
+        read_vertex_labels(bad)
+    # a quad face cannot be read as a triangle block: a named error, not garbage
+    quad = tmp_path / "quad.ply"
+    quad.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+                     b"property float z\nproperty int label\nelement face 1\nproperty list uchar int vertex_indices\n"
+                     b"end_header\n0 0 0 1\n1 0 0 2\n1 1 0 3\n0 1 0 4\n4 0 1 2 3\n")
+    np.testing.assert_array_equal(read_vertex_labels(quad), [1, 2, 3, 4])  # ASCII: read row by row
+    # binary with a quad: the fast triangle read fails and the general one reads it
+    from plyfile import PlyData, PlyElement
+
+    vd = np.array([(0, 0, 0, 1), (1, 0, 0, 2), (1, 1, 0, 3), (0, 1, 0, 4)], dtype=[("x", "f4"), ("y", "f4"), ("z", "f4"), ("label", "i4")])
+    fd = np.empty(2, dtype=[("vertex_indices", "O")])
+    fd[0] = (np.array([0, 1, 2, 3], dtype="i4"),)
+    fd[1] = (np.array([0, 1, 2], dtype="i4"),)
+    PlyData([PlyElement.describe(vd, "vertex"), PlyElement.describe(fd, "face")]).write(str(quad))
+    np.testing.assert_array_equal(read_vertex_labels(quad), [1, 2, 3, 4])
+
+
 def test_mesh_file_errors(tmp_path):
     with pytest.raises(ValueError, match="no such mesh file"):
         read_mesh(tmp_path / "missing.ply")

@@ -1,34 +1,34 @@
-"""Triangle-mesh basics: normals, adjacency, distortion, displacement and PLY files.
+"""Mesh quantities: areas, normals, adjacency, region boundaries, displacement, occupancy.
 
 Data form: vertices ``V`` ``(n, 3)`` float64 [m], faces ``F`` ``(m, 3)`` int64 indices
 into ``V``, counter-clockwise seen from outside (so the right-hand normal of a face
 points out of the body). Every function returns new arrays and never modifies its
 inputs.
 
-Implements the mesh quantities the paper's Sect. 7 builds on: the triangle distortion
-kappa of Eq. 5 (Sect. 7.2, term E_D) and its per-vertex average, displacement of
+Implements the mesh quantities the paper's Sect. 7 builds on: displacement of
 vertices along their normals (Sect. 7.2), and the boundary of a vertex region
-(Sect. 7.3, the vertices held fixed by the Laplace interpolation).
+(Sect. 7.3, the vertices held fixed by the Laplace interpolation). The triangle
+distortion of Eq. 5 is :mod:`toolkit.mesh.distortion`, mesh files
+:mod:`toolkit.mesh.io`.
 
 Degenerate input: a *degenerate face* has (numerically) zero area, which includes a
 face that repeats a vertex index. :func:`degenerate_faces` finds them;
-:func:`triangle_distortion` gives them ``inf`` (Eq. 5's limit);
 :func:`per_vertex_normals` raises where a vertex has no face with a defined normal
 (unless told to return zeros there).
 """
 
 from __future__ import annotations
 
-import os
 from typing import Any, NamedTuple
 
 import igl
 import numpy as np
 import scipy.sparse as sp
 
-from .checks import check_array, check_choice, check_faces, check_int, check_mesh, check_positive, check_vertex_mask, check_vertex_values
+from ..checks import check_array, check_choice, check_faces, check_int, check_mesh, check_positive, check_vertex_mask, check_vertex_values
 
 __all__ = [
+    "DEGENERATE_TOL",
     "exposed_vertices",
     "Mesh",
     "per_vertex_normals",
@@ -37,13 +37,8 @@ __all__ = [
     "vertex_adjacency",
     "vertex_neighbors",
     "subset_boundary",
-    "triangle_distortion",
-    "vertex_distortion",
     "displace_along_normals",
     "icosphere",
-    "read_mesh",
-    "read_vertex_labels",
-    "write_mesh",
 ]
 
 #: Faces with ``2 * area <= DEGENERATE_TOL * (longest edge)^2`` count as degenerate.
@@ -70,6 +65,11 @@ def _cross(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
 
 
+def _double_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Twice the area of each face ``(m,)`` (checked input)."""
+    return np.linalg.norm(_cross(V, F), axis=1)
+
+
 def face_areas(V: Any, F: Any) -> np.ndarray:
     """Area of each triangle.
 
@@ -86,7 +86,7 @@ def face_areas(V: Any, F: Any) -> np.ndarray:
         Areas [m^2].
     """
     V, F = check_mesh(V, F, allow_empty=True)
-    return 0.5 * np.linalg.norm(_cross(V, F), axis=1)
+    return 0.5 * _double_areas(V, F)
 
 
 def degenerate_faces(V: Any, F: Any, *, tol: float = DEGENERATE_TOL) -> np.ndarray:
@@ -115,7 +115,7 @@ def degenerate_faces(V: Any, F: Any, *, tol: float = DEGENERATE_TOL) -> np.ndarr
         raise ValueError(f"tol must be >= 0, got {tol!r}")
     if len(F) == 0:
         return np.zeros(0, dtype=bool)
-    double_area = np.linalg.norm(_cross(V, F), axis=1)
+    double_area = _double_areas(V, F)
     e = V[F[:, [1, 2, 0]]] - V[F]
     longest2 = np.max(np.einsum("mij,mij->mi", e, e), axis=1)
     repeated = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])
@@ -244,80 +244,6 @@ def subset_boundary(F: Any, mask: Any) -> np.ndarray:
     return m & (outside_neighbours > 0)
 
 
-def triangle_distortion(V: Any, F: Any) -> np.ndarray:
-    """Triangle distortion kappa of Eq. 5: ``(a^2 + b^2 + c^2) / (4 sqrt(3) A) - 1``.
-
-    ``a, b, c`` are the edge lengths and ``A`` the area. kappa is 0 for an equilateral
-    triangle, positive otherwise, scale and rotation invariant, and grows without bound
-    as the triangle degenerates; a triangle of zero area (collinear or repeated
-    corners, see :func:`degenerate_faces`) gets ``inf``.
-
-    Parameters
-    ----------
-    V : (n, 3) float
-        Vertex positions [m].
-    F : (m, 3) int
-        Triangle indices.
-
-    Returns
-    -------
-    (m,) float64
-        kappa, dimensionless, in ``[0, inf]``.
-    """
-    V, F = check_mesh(V, F, allow_empty=True)
-    if len(F) == 0:
-        return np.zeros(0)
-    e = V[F[:, [1, 2, 0]]] - V[F]
-    sq = np.einsum("mij,mij->m", e, e)
-    area = 0.5 * np.linalg.norm(_cross(V, F), axis=1)
-    deg = degenerate_faces(V, F)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        kappa = sq / (4.0 * np.sqrt(3.0) * area) - 1.0
-    kappa[deg] = np.inf
-    # rounding can leave an equilateral triangle a hair below 0
-    return np.maximum(kappa, 0.0)
-
-
-def vertex_distortion(V: Any, F: Any) -> np.ndarray:
-    """Per-vertex distortion: the mean kappa (Eq. 5) over the triangles at each vertex.
-
-    This is E_D of Sect. 7.2. A vertex that no triangle references gets 0 (nothing
-    around it is distorted); a vertex on a degenerate triangle gets ``inf``.
-
-    Parameters
-    ----------
-    V : (n, 3) float
-        Vertex positions [m].
-    F : (m, 3) int
-        Triangle indices.
-
-    Returns
-    -------
-    (n,) float64
-        Mean kappa, dimensionless.
-    """
-    V, F = check_mesh(V, F, allow_empty=True)
-    n = len(V)
-    kappa = triangle_distortion(V, F)
-    if len(F) == 0:
-        return np.zeros(n)
-    # A face counts once per distinct corner (a face repeating an index is degenerate
-    # anyway and already makes its vertices inf).
-    rows = F.ravel()
-    cols = np.repeat(np.arange(len(F)), 3)
-    inc = sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(n, len(F))).tocsr()
-    inc.data[:] = 1.0  # duplicates summed by tocsr
-    count = np.asarray(inc.sum(axis=1)).ravel()
-    finite = np.isfinite(kappa)
-    total = inc @ np.where(finite, kappa, 0.0)
-    has_inf = (inc @ (~finite).astype(np.float64)) > 0
-    out = np.zeros(n)
-    used = count > 0
-    out[used] = total[used] / count[used]
-    out[has_inf] = np.inf
-    return out
-
-
 def displace_along_normals(V: Any, F: Any, amounts: Any, *, normals: Any = None) -> np.ndarray:
     """Move every vertex along its normal: ``V + amounts[:, None] * N``.
 
@@ -371,7 +297,7 @@ def exposed_vertices(V: Any, F: Any, *, labels: Any = None) -> np.ndarray:
     """
     import open3d as o3d
 
-    from .render.raycast import raycasting_scene
+    from ..render.raycast import raycasting_scene
 
     V, F = check_mesh(V, F)
     if labels is None:
@@ -426,125 +352,3 @@ def icosphere(subdivisions: int = 2, radius: float = 1.0, *, centre: Any = (0.0,
     V = V / np.linalg.norm(V, axis=1, keepdims=True) * r + c
     F = np.asarray(m.triangles, dtype=np.int64).copy()
     return Mesh(V, F)
-
-
-# -- PLY files -------------------------------------------------------------------------
-
-
-def read_mesh(path: str | os.PathLike) -> Mesh:
-    """Read a triangle mesh from a PLY (or any format Open3D reads) file.
-
-    Parameters
-    ----------
-    path : str or path-like
-
-    Returns
-    -------
-    Mesh
-        ``V`` ``(n, 3)`` float64 [m], ``F`` ``(m, 3)`` int64 (polygons triangulated by
-        Open3D).
-
-    Raises
-    ------
-    ValueError
-        Naming the file: missing, unreadable or without vertices.
-    """
-    import open3d as o3d
-
-    p = os.fspath(path)
-    if not os.path.isfile(p):
-        raise ValueError(f"{p}: no such mesh file")
-    m = o3d.io.read_triangle_mesh(p)
-    V = np.asarray(m.vertices, dtype=np.float64).copy()
-    F = np.asarray(m.triangles, dtype=np.int64).reshape(-1, 3).copy()
-    if len(V) == 0:
-        raise ValueError(f"{p}: not a readable mesh file (Open3D found no vertices)")
-    return Mesh(*check_mesh(V, F, allow_empty=True))
-
-
-def read_vertex_labels(path: str | os.PathLike, *, name: str = "label") -> np.ndarray | None:
-    """Read a per-vertex integer property of a PLY file (as :func:`write_mesh` writes).
-
-    Parameters
-    ----------
-    path : str or path-like
-    name : str, default 'label'
-        The PLY vertex property.
-
-    Returns
-    -------
-    (n,) int64 or None
-        None if the file has no such property.
-    """
-    import open3d as o3d
-
-    p = os.fspath(path)
-    if not os.path.isfile(p):
-        raise ValueError(f"{p}: no such mesh file")
-    # Open3D's triangle-mesh readers drop custom vertex properties; its point-cloud
-    # reader keeps them (and ignores the faces).
-    pc = o3d.t.io.read_point_cloud(p)
-    if name not in pc.point:
-        return None
-    return pc.point[name].numpy().reshape(-1).astype(np.int64)
-
-
-def write_mesh(path: str | os.PathLike, V: Any, F: Any, *, labels: Any = None, label_name: str = "label") -> None:
-    """Write a triangle mesh as binary little-endian PLY.
-
-    Parameters
-    ----------
-    path : str or path-like
-        Target file (``.ply``).
-    V : (n, 3) float
-        Vertex positions [m], written as double.
-    F : (m, 3) int
-        Triangle indices.
-    labels : (n,) int, optional
-        A per-vertex integer (e.g. the body segment), written as the PLY vertex
-        property ``label_name`` (int32).
-    label_name : str, default 'label'
-
-    Raises
-    ------
-    ValueError
-        Bad arrays (named), or a file Open3D could not write.
-    """
-    V, F = check_mesh(V, F, allow_empty=True)
-    p = os.fspath(path)
-    if labels is None:
-        import open3d as o3d
-
-        m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(F.astype(np.int32)))
-        if not o3d.io.write_triangle_mesh(p, m, write_ascii=False, compressed=False, write_vertex_normals=False, write_vertex_colors=False):
-            raise ValueError(f"{p}: Open3D could not write the mesh")
-        return
-    lab = check_array(labels, name="labels", shape=(len(V),), dtype=np.int64)
-    if lab.size and (lab.min() < np.iinfo(np.int32).min or lab.max() > np.iinfo(np.int32).max):
-        raise ValueError("labels must fit in int32")
-    if not isinstance(label_name, str) or not label_name.isidentifier():
-        raise ValueError(f"label_name must be an identifier, got {label_name!r}")
-    _write_labelled_ply(p, V, F, lab, label_name)
-
-
-def _write_labelled_ply(path: str, V: np.ndarray, F: np.ndarray, labels: np.ndarray, label_name: str) -> None:
-    # Hand-written because Open3D 0.20's triangle-mesh writers (legacy and tensor) drop
-    # custom vertex attributes, and its point-cloud writer, which keeps them, drops faces.
-    header = (
-        "ply\nformat binary_little_endian 1.0\ncomment studiocap\n"
-        f"element vertex {len(V)}\nproperty double x\nproperty double y\nproperty double z\n"
-        f"property int {label_name}\n"
-        f"element face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n"
-    ).encode("ascii")
-    vd = np.empty(len(V), dtype=[("p", "<f8", (3,)), ("l", "<i4")])
-    vd["p"] = V
-    vd["l"] = labels
-    fd = np.empty(len(F), dtype=[("n", "u1"), ("f", "<i4", (3,))])
-    fd["n"] = 3
-    fd["f"] = F
-    tmp = f"{path}.tmp{os.getpid()}"
-    with open(tmp, "wb") as fh:
-        fh.write(header)
-        fh.write(vd.tobytes())
-        fh.write(fd.tobytes())
-    os.replace(tmp, path)
