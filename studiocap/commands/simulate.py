@@ -53,7 +53,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "'base-mesh' (an independent rigged CC0 body from ../shared/data/actors, or "
                         "$STUDIOCAP_ACTORS_DIR; proportions by seed)")
     p.add_argument("--hidden-cameras", type=int, default=1, metavar="N",
-                   help="cameras the take does not contain, for evaluation: truth/hidden/ (default 1)")
+                   help="cameras the take does not contain, for evaluation: truth/hidden/ (default 1; at most half the cameras)")
     p.add_argument("--fps", type=float, default=25.0, help="frame rate [1/s] (default 25)")
     p.add_argument("--init-frames", type=int, default=8, metavar="K",
                    help="frames of the initialization pose at the start (default 8)")
@@ -82,8 +82,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
     if args.cameras < 1:
         raise ValueError(f"--cameras must be >= 1, got {args.cameras}")
-    if not 0 <= args.hidden_cameras <= args.cameras // 2:
-        raise ValueError(f"--hidden-cameras must lie in 0..{args.cameras // 2} (half the cameras), got {args.hidden_cameras}")
+    if args.hidden_cameras < 0:
+        raise ValueError(f"--hidden-cameras must be >= 0, got {args.hidden_cameras}")
     s = simulate_session(
         args.out, n_frames=args.frames, size=args.size, seed=args.seed, n_cameras=args.cameras, fov_deg=args.fov,
         distortion=args.distortion, motion=args.motion, actor=args.actor, hidden_cameras=args.hidden_cameras,

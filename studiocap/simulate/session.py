@@ -107,7 +107,7 @@ def hidden_rig(rig: Rig, n_hidden: int = 1, *, height_m: float = 1.75, target: A
     rig : Rig
         The input cameras (at least 2).
     n_hidden : int
-        Number of hidden cameras, at most ``len(rig) // 2``.
+        Number of hidden cameras, 1 to ``len(rig) // 2``.
     height_m : float
         [m].
     target : (3,) float
@@ -120,7 +120,9 @@ def hidden_rig(rig: Rig, n_hidden: int = 1, *, height_m: float = 1.75, target: A
     if not isinstance(rig, Rig):
         raise TypeError(f"rig must be a Rig, got {type(rig).__name__}")
     k_max = len(rig) // 2
-    n = check_int(n_hidden, name="n_hidden", minimum=0, maximum=max(k_max, 0))
+    n = check_int(n_hidden, name="n_hidden", minimum=1, maximum=max(k_max, 1))
+    if n > k_max:
+        raise ValueError(f"n_hidden must be at most len(rig) // 2 = {k_max}, got {n}")
     cams: list[Camera] = []
     for k in range(n):
         a, b = rig[2 * k].centre, rig[2 * k + 1].centre
@@ -185,7 +187,8 @@ def simulate_session(
         then absent, ``truth/actor.json`` describes it).
     hidden_cameras : int
         Cameras of ``truth/hidden/`` (:func:`hidden_rig`): images (true colours, no
-        noise) and exact masks in views that the take does not contain.
+        noise) and exact masks in views that the take does not contain; at most half
+        the input cameras (fewer where the rig has fewer).
     fps : float
         Frame rate [1/s].
     init_frames : int
@@ -226,7 +229,7 @@ def simulate_session(
     n_calib = check_int(calibration_frames, name="calibration_frames", minimum=0)
     check_choice(board, ("charuco", "chessboard", "both"), name="board")
     check_choice(actor, ACTORS, name="actor")
-    n_hidden = check_int(hidden_cameras, name="hidden_cameras", minimum=0, maximum=n_cam // 2)
+    n_hidden = min(check_int(hidden_cameras, name="hidden_cameras", minimum=0), n_cam // 2)
     say = check_progress(progress)
     t0 = time.perf_counter()
     timings = {"setup": 0.0, "render": 0.0, "write": 0.0, "calibration": 0.0}
@@ -242,7 +245,7 @@ def simulate_session(
     rest = who.rest_pose()
     mo = actor_motion(n, rest, motion=motion, fps=rate, init_frames=init_frames, leg_lengths_m=who.leg_lengths_m,
                       rng=g_motion)
-    hidden = hidden_rig(rig, n_hidden)
+    hidden = hidden_rig(rig, n_hidden) if n_hidden else ()
 
     out = Path(os.fspath(out_dir))
     take_dir, calib_dir, truth_dir = out / "take", out / "calibration", out / "truth"
@@ -257,7 +260,7 @@ def simulate_session(
             (truth_dir / "hidden" / sub / c.name).mkdir(parents=True, exist_ok=True)
     true_rig = Rig(tuple(replace(c, color_transform=invert_color_response(A[i])) for i, c in enumerate(rig)))
     write_rig(true_rig, truth_dir / "rig.toml")
-    if len(hidden):
+    if n_hidden:
         write_rig(hidden, truth_dir / "hidden" / "rig.toml")
     stale = truth_dir / "body.json"
     if actor != "template" and stale.is_file():
@@ -267,7 +270,7 @@ def simulate_session(
                                            "motion": motion})
 
     renderer = StudioRenderer(rig)
-    hidden_renderer = StudioRenderer(hidden) if len(hidden) else None
+    hidden_renderer = StudioRenderer(hidden) if n_hidden else None
     timings["setup"] = time.perf_counter() - t0
     say(f"simulate: {n_cam} cameras {w_px}x{h_px} (+{len(hidden)} hidden), {n} frames ({motion}), "
         f"{actor} actor of {who.n_vertices} vertices -> {out}")

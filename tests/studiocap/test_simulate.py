@@ -155,7 +155,7 @@ def test_albedo_regions_and_pattern(model):
 # -- motion ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("kind", ["both", "walk", "taichi"])
+@pytest.mark.parametrize("kind", ["both", "walk", "taichi", "squat"])
 def test_motion_within_limits_smooth_and_inside_the_area(kind):
     rest = np.zeros(35)
     rest[2] = 0.95
