@@ -93,8 +93,8 @@ def read_opencv_camera(path: str | os.PathLike) -> Camera:
         raise ValueError(f"{p}: no such OpenCV camera file")
     try:
         fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
-    except (cv2.error, SystemError) as exc:  # cv2 raises SystemError for some parse errors
-        raise ValueError(f"{p}: not an OpenCV FileStorage file (XML/YAML/JSON): {' '.join(str(exc).split())[-120:]}") from None
+    except (cv2.error, SystemError):  # cv2 raises SystemError for some parse errors, its text says nothing more
+        raise ValueError(f"{p}: not an OpenCV FileStorage file (XML/YAML/JSON): cannot be parsed") from None
     if not fs.isOpened():
         raise ValueError(f"{p}: not an OpenCV FileStorage file (XML/YAML/JSON)")
     try:

@@ -69,30 +69,44 @@ def _toml_kind(path: Path) -> str:
     raise ValueError(f"{path}: a TOML file that is no rig format studiocap knows (no [cam_i] or [cameras.N] sections)")
 
 
+def _rig_files(root: Path) -> list[Path]:
+    found = [root / n for n in ("rig.toml", "calibration.toml", "camera_array.toml") if (root / n).is_file()]
+    return found + sorted(p for p in root.iterdir() if p.is_file() and p.name.lower().endswith((".qca.txt", ".qca")))
+
+
+def _resolve(path: Path) -> Path:
+    """A folder that holds exactly one rig file (and is no EasyMocap folder) stands for that file."""
+    if path.is_dir() and not ((path / "intri.yml").is_file() and (path / "extri.yml").is_file()):
+        found = _rig_files(path)
+        if len(found) == 1:
+            return found[0]
+        if found:
+            raise ValueError(f"{path}: a folder with several rig files; give one ({', '.join(p.name for p in found)})")
+    return path
+
+
 def _guess_folder(root: Path) -> str:
     if (root / "intri.yml").is_file() and (root / "extri.yml").is_file():
         return "easymocap"
-    found = []
-    for name in ("rig.toml", "calibration.toml", "camera_array.toml"):
-        if (root / name).is_file():
-            found.append(root / name)
-    found += sorted(p for p in root.iterdir() if p.name.lower().endswith((".qca.txt", ".qca")))
-    if found:
-        raise ValueError(f"{root}: a folder; give the rig file in it ({', '.join(p.name for p in found)})")
     if any(p.suffix.lower() in opencv.SUFFIXES for p in root.iterdir() if p.is_file()):
         return "opencv"
-    raise ValueError(f"{root}: a folder with no rig files (intri.yml/extri.yml, or OpenCV .xml/.yml per camera)")
+    raise ValueError(f"{root}: a folder with no rig files (intri.yml/extri.yml, OpenCV .xml/.yml per camera, "
+                     "rig.toml, calibration.toml, camera_array.toml or .qca.txt)")
 
 
 def guess_format(path: str | os.PathLike) -> str:
     """The format of an existing rig file or folder, from its name and content.
+
+    A folder is an EasyMocap folder (``intri.yml`` and ``extri.yml``), else stands for the
+    one rig file it holds (``rig.toml``, ``calibration.toml``, ``camera_array.toml``,
+    ``*.qca.txt``), else is a folder of OpenCV camera files.
 
     Raises
     ------
     ValueError
         The path does not exist or fits no format; the message names it.
     """
-    p = Path(path)
+    p = _resolve(Path(path))
     if p.is_dir():
         return _guess_folder(p)
     if not p.is_file():
@@ -140,8 +154,9 @@ def read_rig_any(path: str | os.PathLike, fmt: str | None = None) -> Rig:
     ValueError
         An unknown format name, an unreadable or broken file; one line naming the file.
     """
-    fmt = guess_format(path) if fmt is None else _check_name(fmt, name="fmt")
-    return FORMATS[fmt].read(Path(path))
+    p = _resolve(Path(path)) if fmt not in ("easymocap", "opencv") else Path(path)
+    fmt = guess_format(p) if fmt is None else _check_name(fmt, name="fmt")
+    return FORMATS[fmt].read(p)
 
 
 def write_rig_any(rig: Rig, path: str | os.PathLike, fmt: str | None = None) -> Path:

@@ -50,7 +50,10 @@ def test_binning_and_marker_cameras(tmp_path):
 
 
 def test_pose2sim_demo(qualisys_demo):
+    from calib.formats import read_rig_any
+
     rig = read_qualisys(qualisys_demo)
+    assert read_rig_any(qualisys_demo.parent).names == rig.names  # the calibration folder will do
     assert rig.names == ["cam01", "cam02", "cam03", "cam04"]
     c = rig["cam01"]
     assert c.size == (1088, 1920)

@@ -103,8 +103,12 @@ def test_unknown_and_broken(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(ValueError, match="empty: a folder with no rig files"):
         read_rig_any(tmp_path / "empty")
-    write_rig_any(studio_rig(n_cameras=2, size=(64, 48)), tmp_path / "d" / "rig.toml")
-    with pytest.raises(ValueError, match="give the rig file in it \\(rig.toml\\)"):
+    rig = studio_rig(n_cameras=2, size=(64, 48))
+    write_rig_any(rig, tmp_path / "d" / "rig.toml")
+    assert guess_format(tmp_path / "d") == "studiocap"  # the folder stands for its one rig file
+    assert read_rig_any(tmp_path / "d").names == rig.names
+    write_rig_any(rig, tmp_path / "d" / "Calib.qca.txt")
+    with pytest.raises(ValueError, match="d: a folder with several rig files; give one \\(rig.toml, Calib.qca.txt\\)"):
         read_rig_any(tmp_path / "d")
     with pytest.raises(TypeError, match="rig must be a Rig"):
         write_rig_any("rig", tmp_path / "rig.toml")
