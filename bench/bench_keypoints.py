@@ -1,0 +1,199 @@
+"""Benchmark of the keypoint branch (issue 14): MediaPipe cost, triangulation, pose from keypoints.
+
+Three parts (``--part``, default all):
+
+- ``timing``: MediaPipe Pose per image and camera on a simulated 1004 x 1004 take
+  (``studiocap simulate --size 1004x1004``), per-image detection (``static``) and
+  tracking (``tracking``, one camera's frames in order); median over ``--runs`` runs of
+  the mean time per image. Target: <= 0.2 s per frame and camera on 2 cores.
+- ``sim``: a simulated session (``--session DIR`` or one made at 512 px, 8 frames):
+  MediaPipe in every camera and frame, triangulation through the take's rig, the 13
+  joints from the landmarks (:func:`toolkit.fit.keypoint_pose.joints_from_landmarks`)
+  against ``truth/poses.json``; then the pose from keypoints (bone scales from the
+  lengths, :func:`~toolkit.fit.keypoint_pose.pose_from_keypoints`) against the truth.
+  Also the hip correction that would fit the truth best (inset, drop), for the record.
+- ``real``: the Pose2Sim demo (``../shared/data/pose2sim-demo``): its Qualisys
+  calibration imported by :func:`calib.formats.read_rig_any`, MediaPipe on the videos,
+  triangulation; the RMS reprojection error per camera over the 13 joints' landmarks.
+  Target: <= 10 px in every camera.
+
+Run: ``.venv/bin/python bench/bench_keypoints.py [--part timing|sim|real] [--session DIR]``.
+Times are wall-clock on whatever machine runs it; say which when quoting them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from ingest.keypoints import MEDIAPIPE_NAMES, MediaPipePose
+from ingest.take import Take
+from toolkit.body.skeleton import JOINT_NAMES, Skeleton
+from toolkit.fit.keypoint_pose import KEYPOINT_JOINTS, joints_from_landmarks, pose_from_keypoints
+from toolkit.fit.triangulate import reprojection_rms, triangulate_keypoints
+
+DEMO = ROOT.parent / "shared" / "data" / "pose2sim-demo"
+# The landmarks behind the 13 joints (for the reprojection figure of the real footage).
+_BODY_LANDMARKS = [MEDIAPIPE_NAMES.index(n) for n in (
+    "left_ear", "right_ear", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist",
+    "right_wrist", "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle")]
+
+
+def _simulate(out: Path, size: int, frames: int) -> Path:
+    cmd = [sys.executable, "-m", "studiocap", "simulate", "--out", str(out), "--frames", str(frames), "--size", f"{size}x{size}"]
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    return out
+
+
+def part_timing(args: argparse.Namespace, tmp: Path) -> dict:
+    session = Path(args.session_1004) if args.session_1004 else _simulate(tmp / "sim1004", 1004, 4)
+    take = Take.open(session / "take")
+    images = [take.image(c, f) for c in take.cameras[:4] for f in range(take.frames)]
+    out = {"image_px": list(images[0].shape[:2]), "images": len(images)}
+    for mode in ("static", "tracking"):
+        per_run = []
+        for _ in range(args.runs):
+            with MediaPipePose(tracking=mode == "tracking", max_side_px=args.max_side) as det:
+                det.detect(images[0])  # graph warm-up outside the clock
+                t0 = time.perf_counter()
+                for i, img in enumerate(images):
+                    if mode == "tracking" and i % take.frames == 0:
+                        det.reset()
+                    det.detect(img)
+                per_run.append((time.perf_counter() - t0) / len(images))
+        out[f"{mode}_s_per_image_median"] = float(np.median(per_run))
+        out[f"{mode}_s_per_image_runs"] = [round(x, 4) for x in per_run]
+    return out
+
+
+def _detect_all(images_by_cam: list[list[np.ndarray]], max_side: int) -> tuple[np.ndarray, np.ndarray]:
+    c, f = len(images_by_cam), len(images_by_cam[0])
+    uv = np.full((f, c, len(MEDIAPIPE_NAMES), 2), np.nan)
+    conf = np.zeros((f, c, len(MEDIAPIPE_NAMES)))
+    with MediaPipePose(max_side_px=max_side) as det:
+        for j, imgs in enumerate(images_by_cam):
+            for i, img in enumerate(imgs):
+                kp = det.detect(img)
+                uv[i, j], conf[i, j] = kp.uv, kp.confidence
+    return uv, conf
+
+
+def _triangulate(cams, uv, conf, threshold_px):
+    return [triangulate_keypoints(cams, uv[i], conf[i], threshold_px=threshold_px) for i in range(len(uv))]
+
+
+def part_sim(args: argparse.Namespace, tmp: Path) -> dict:
+    session = Path(args.session) if args.session else _simulate(tmp / "sim512", 512, 8)
+    take = Take.open(session / "take")
+    cams = list(take.rig)
+    truth = json.loads((session / "truth" / "poses.json").read_text())
+    ti = [truth["joints"].index(j) for j in KEYPOINT_JOINTS]
+    frames = list(range(take.frames))
+    T = np.array([np.asarray(fr["positions"])[ti] for fr in truth["frames"]])[frames]
+    uv, conf = _detect_all([[take.image(c.name, f) for f in frames] for c in cams], args.max_side)
+    tris = _triangulate(cams, uv, conf, args.threshold_px)
+    L = np.array([t.points for t in tris])
+    Lc = np.array([t.confidence for t in tris])
+    rms = np.nanmax(np.array([reprojection_rms(t) for t in tris]), axis=0)
+    J, Jc = joints_from_landmarks(L, Lc, MEDIAPIPE_NAMES)
+    err = np.linalg.norm(J - T, axis=2)
+    J0, _ = joints_from_landmarks(L, Lc, MEDIAPIPE_NAMES, hip_inset=0.0, hip_drop=0.0)
+    err_raw_hip = np.linalg.norm(J0 - T, axis=2)[:, [KEYPOINT_JOINTS.index("hip_l"), KEYPOINT_JOINTS.index("hip_r")]]
+    # The hip correction that fits this truth best (least squares over frames and sides).
+    li, ri = MEDIAPIPE_NAMES.index("left_hip"), MEDIAPIPE_NAMES.index("right_hip")
+    ls, rs = MEDIAPIPE_NAMES.index("left_shoulder"), MEDIAPIPE_NAMES.index("right_shoulder")
+    A, b = [], []
+    for this, other, jt in ((li, ri, "hip_l"), (ri, li, "hip_r")):
+        base = L[:, this]
+        d_in = L[:, other] - base
+        d_dn = 0.5 * (L[:, li] + L[:, ri]) - 0.5 * (L[:, ls] + L[:, rs])
+        A.append(np.stack([d_in, d_dn], axis=-1).reshape(-1, 2))
+        b.append((T[:, KEYPOINT_JOINTS.index(jt)] - base).reshape(-1))
+    A, b = np.concatenate(A), np.concatenate(b)
+    good = np.all(np.isfinite(A), axis=1) & np.isfinite(b)
+    best_hip = np.linalg.lstsq(A[good], b[good], rcond=None)[0]
+    sk = Skeleton.default()
+    pose_err = []
+    for i in frames:
+        kp = pose_from_keypoints(sk, J[i], Jc[i])
+        pose_err.append(np.linalg.norm(kp.positions[[JOINT_NAMES.index(n) for n in KEYPOINT_JOINTS]] - T[i], axis=1))
+    pose_err = np.array(pose_err)
+    return {
+        "session": str(session), "frames": len(frames), "cameras": len(cams),
+        "detected_fraction": float(np.mean(conf[:, :, _BODY_LANDMARKS] > 0.3)),
+        "reprojection_rms_px_worst_frame_per_camera": dict(zip([c.name for c in cams], np.round(rms, 2).tolist())),
+        "triangulated_joint_error_mean_mm": round(float(np.nanmean(err)) * 1000, 1),
+        "triangulated_joint_error_per_joint_mm": {n: round(float(np.nanmean(err[:, k])) * 1000, 1)
+                                                  for k, n in enumerate(KEYPOINT_JOINTS)},
+        "hip_error_uncorrected_mm": round(float(np.nanmean(err_raw_hip)) * 1000, 1),
+        "best_hip_inset_drop": np.round(best_hip, 3).tolist(),
+        "pose_from_keypoints_joint_error_mean_mm": round(float(np.nanmean(pose_err)) * 1000, 1),
+        "pose_from_keypoints_per_joint_mm": {n: round(float(np.nanmean(pose_err[:, k])) * 1000, 1)
+                                             for k, n in enumerate(KEYPOINT_JOINTS)},
+    }
+
+
+def part_real(args: argparse.Namespace, tmp: Path) -> dict:
+    if not DEMO.is_dir():
+        return {"skipped": f"{DEMO} is absent"}
+    from calib.formats import read_rig_any
+    from toolkit.fileio import iter_video_frames
+
+    rig = read_rig_any(DEMO / "calibration" / "Calib.qca.txt")
+    cams = list(rig)
+    imgs = []
+    for cam in cams:
+        frames = list(iter_video_frames(DEMO / "videos" / f"{cam.name}.mp4"))
+        imgs.append(frames[:: args.real_step])
+    n = min(len(x) for x in imgs)
+    imgs = [x[:n] for x in imgs]
+    sizes = {cam.name: list(im[0].shape[1::-1]) for cam, im in zip(cams, imgs)}
+    uv, conf = _detect_all(imgs, args.max_side)
+    uvb, confb = uv[:, :, _BODY_LANDMARKS], conf[:, :, _BODY_LANDMARKS]
+    tris = _triangulate(cams, uvb, confb, args.threshold_px)
+    per_frame = np.array([reprojection_rms(t) for t in tris])  # (f, c)
+    sq = np.nansum(np.array([np.where(t.inliers, np.nan_to_num(t.reprojection_px) ** 2, 0) for t in tris]), axis=(0, 2))
+    cnt = np.array([t.inliers.sum(axis=1) for t in tris]).sum(axis=0)
+    sq_all = np.nansum(np.array([np.where(np.isfinite(t.reprojection_px), t.reprojection_px ** 2, 0) for t in tris]), axis=(0, 2))
+    cnt_all = np.array([np.isfinite(t.reprojection_px).sum(axis=1) for t in tris]).sum(axis=0)
+    names = [c.name for c in cams]
+    return {
+        "frames": n, "frame_step": args.real_step, "video_sizes": sizes, "rig_sizes": {c.name: list(c.size) for c in cams},
+        "rms_px_inliers": dict(zip(names, np.round(np.sqrt(sq / np.maximum(cnt, 1)), 2).tolist())),
+        "rms_px_all_detections": dict(zip(names, np.round(np.sqrt(sq_all / np.maximum(cnt_all, 1)), 2).tolist())),
+        "worst_frame_rms_px": dict(zip(names, np.round(np.nanmax(per_frame, axis=0), 2).tolist())),
+        "inlier_fraction": dict(zip(names, np.round(cnt / np.maximum(cnt_all, 1), 3).tolist())),
+        "points_triangulated_fraction": float(np.mean([np.isfinite(t.points[:, 0]).mean() for t in tris])),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--part", choices=("all", "timing", "sim", "real"), default="all")
+    ap.add_argument("--session", help="a simulated session (studiocap simulate --out DIR) for the sim part")
+    ap.add_argument("--session-1004", help="a simulated session at 1004 px for the timing part")
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--max-side", type=int, default=512, help="downscale images to this longer side before MediaPipe")
+    ap.add_argument("--threshold-px", type=float, default=20.0)
+    ap.add_argument("--real-step", type=int, default=2, help="every n-th frame of the real videos")
+    args = ap.parse_args()
+    res = {}
+    with tempfile.TemporaryDirectory() as d:
+        for part, fn in (("timing", part_timing), ("sim", part_sim), ("real", part_real)):
+            if args.part in ("all", part):
+                res[part] = fn(args, Path(d))
+                print(json.dumps({part: res[part]}, indent=1), flush=True)
+
+
+if __name__ == "__main__":
+    main()

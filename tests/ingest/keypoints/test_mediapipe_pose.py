@@ -1,0 +1,64 @@
+"""Tests of ingest.keypoints.mediapipe_pose: offline MediaPipe Pose on a rendered actor.
+
+They need the ``keypoints`` extra and skip with the reason otherwise.
+"""
+
+import numpy as np
+import pytest
+
+from ingest.keypoints import MEDIAPIPE_NAMES, KeypointDetector, MediaPipePose, mediapipe_available
+
+pytestmark = pytest.mark.skipif(not mediapipe_available(), reason="mediapipe (the keypoints extra) is not installed")
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    import json
+    import subprocess
+    import sys
+
+    from ingest.take import Take
+
+    d = tmp_path_factory.mktemp("mp_sim")
+    subprocess.run([sys.executable, "-m", "studiocap", "simulate", "--out", str(d), "--frames", "1", "--size", "384x384"],
+                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    take = Take.open(d / "take")
+    truth = json.loads((d / "truth" / "poses.json").read_text())
+    return take, np.asarray(truth["frames"][0]["positions"]), truth["joints"]
+
+
+def test_detects_the_simulated_actor_where_the_truth_projects(rendered):
+    take, P, joints = rendered
+    cam = take.rig[0]
+    with MediaPipePose() as det:
+        assert isinstance(det, KeypointDetector) and det.names == MEDIAPIPE_NAMES
+        kp = det.detect(take.image(cam.name, 0))
+    assert kp.uv.shape == (33, 2)
+    for lm, j in (("left_shoulder", "shoulder_l"), ("right_knee", "knee_r"), ("left_ankle", "ankle_l")):
+        i = MEDIAPIPE_NAMES.index(lm)
+        assert kp.confidence[i] > 0.5
+        truth_uv = cam.project(P[[joints.index(j)]])[0]
+        assert np.linalg.norm(kp.uv[i] - truth_uv) < 0.05 * cam.width
+
+
+def test_downscaling_keeps_full_resolution_pixels(rendered):
+    take, _, _ = rendered
+    img = take.image(take.cameras[0], 0)
+    with MediaPipePose(max_side_px=384) as a, MediaPipePose(max_side_px=192) as b:
+        ka, kb = a.detect(img), b.detect(img)
+    good = (ka.confidence > 0.8) & (kb.confidence > 0.8)
+    assert good.sum() > 10
+    assert np.median(np.linalg.norm(ka.uv[good] - kb.uv[good], axis=1)) < 6.0
+
+
+def test_empty_image_finds_nobody_and_bad_input():
+    with MediaPipePose(tracking=True) as det:
+        kp = det.detect(np.zeros((128, 128, 3), np.uint8))
+        assert np.isnan(kp.uv).all() and (kp.confidence == 0).all()
+        det.reset()
+        with pytest.raises(ValueError, match=r"image must have shape \(h, w, 3\)"):
+            det.detect(np.zeros((8, 8), np.uint8))
+        with pytest.raises(TypeError, match="uint8"):
+            det.detect(np.zeros((8, 8, 3)))
+    with pytest.raises(ValueError, match="max_side_px"):
+        MediaPipePose(max_side_px=4)

@@ -1,0 +1,232 @@
+"""Robust multi-view triangulation of 2D keypoints with a calibrated rig.
+
+Part of the keypoint branch of the fit (issue 14; it feeds the initialization and the
+keypoint term beside the silhouette energy of Sect. 6). Each keypoint seen by several
+cameras is triangulated on its own:
+
+1. every pair of cameras that sees it with enough confidence proposes a point (linear
+   triangulation, DLT, on undistorted normalized coordinates);
+2. the proposal with the largest summed confidence of cameras reprojecting within
+   ``threshold_px`` wins (RANSAC over cameras; with the 4-12 cameras of a studio all
+   pairs are tried, which is cheaper and deterministic compared with random sampling);
+3. the point is re-estimated from the winner's inlier cameras by confidence-weighted
+   DLT, reweighted twice by the inverse depth so that the residual it minimizes
+   approaches the reprojection error in pixels (Hartley and Sturm's iterative linear
+   method), and the inlier set is updated once more.
+
+Inputs are arrays and :class:`toolkit.camera.Camera` objects only: ``uv (c, k, 2)``
+pixel positions [px] (pixel (0, 0) is the centre of the top-left pixel) and
+``confidence (c, k)`` in [0, 1] (0 = not detected), cameras in the same order.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from itertools import combinations
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ..camera import Camera, check_cameras
+from ..checks import check_array, check_int, check_nonnegative, check_positive
+
+__all__ = ["Triangulation", "triangulate_keypoints", "reprojection_rms"]
+
+
+class Triangulation(NamedTuple):
+    """Result of :func:`triangulate_keypoints` for one frame.
+
+    Attributes
+    ----------
+    points : (k, 3) float64
+        World positions [m]; NaN rows where a keypoint could not be triangulated (fewer
+        than ``min_views`` consistent cameras).
+    confidence : (k,) float64
+        Mean detection confidence of the inlier cameras (0 where not triangulated).
+    inliers : (c, k) bool
+        The cameras each point was triangulated from.
+    reprojection_px : (c, k) float64
+        Distance between the reprojected point and the detection [px], in every camera
+        that detected the keypoint (inlier or not); NaN where either is missing.
+    """
+
+    points: np.ndarray
+    confidence: np.ndarray
+    inliers: np.ndarray
+    reprojection_px: np.ndarray
+
+
+def _projection_rows(P: np.ndarray, xy: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """DLT rows ``w * (x P3 - P1), w * (y P3 - P2)``: P (c, 3, 4), xy (c, k, 2), w (c, k) -> (k, 2c, 4)."""
+    r1 = xy[:, :, 0, None] * P[:, None, 2] - P[:, None, 0]
+    r2 = xy[:, :, 1, None] * P[:, None, 2] - P[:, None, 1]
+    rows = np.stack([r1, r2], axis=1) * w[:, None, :, None]  # (c, 2, k, 4)
+    return rows.transpose(2, 0, 1, 3).reshape(xy.shape[1], -1, 4)
+
+
+def _dlt(P: np.ndarray, xy: np.ndarray, w: np.ndarray, *, iterations: int = 2) -> np.ndarray:
+    """Weighted linear triangulation of k points; rows with weight 0 drop out. -> (k, 3), NaN if degenerate."""
+    k = xy.shape[1]
+    wi = w.copy()
+    X = np.full((k, 3), np.nan)
+    for it in range(iterations + 1):
+        A = _projection_rows(P, xy, wi)
+        # Normalize each row set so the smallest singular vector is well conditioned.
+        _, _, Vt = np.linalg.svd(A)
+        Xh = Vt[:, -1, :]
+        ok = np.abs(Xh[:, 3]) > 1e-12
+        X = np.full((k, 3), np.nan)
+        X[ok] = Xh[ok, :3] / Xh[ok, 3:4]
+        X[(w > 0).sum(axis=0) < 2] = np.nan
+        if it == iterations:
+            break
+        # Inverse-depth reweighting: the algebraic residual of a row is depth x the
+        # normalized-image residual, so dividing by the depth approximates the latter.
+        depth = np.einsum("cj,kj->ck", P[:, 2, :3], np.where(ok[:, None], X, 0.0)) + P[:, 2, 3][:, None]
+        depth = np.where(np.isfinite(depth) & (depth > 1e-6), depth, np.inf)
+        wi = w / depth
+        wi = wi / np.maximum(wi.max(axis=0, keepdims=True), 1e-300)
+    return X
+
+
+def _project_all(cameras: Sequence[Camera], X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Project (m, 3) points (NaN allowed) into every camera: uv (c, m, 2), depth (c, m)."""
+    good = np.all(np.isfinite(X), axis=1)
+    Xs = np.where(good[:, None], X, 0.0)
+    uv = np.stack([cam.project(Xs) for cam in cameras])
+    depth = np.stack([cam.depth(Xs) for cam in cameras])
+    uv[:, ~good] = np.nan
+    depth[:, ~good] = np.nan
+    return uv, depth
+
+
+def triangulate_keypoints(
+    cameras: Sequence[Camera],
+    uv: Any,
+    confidence: Any,
+    *,
+    min_confidence: float = 0.3,
+    threshold_px: float = 20.0,
+    min_views: int = 2,
+) -> Triangulation:
+    """Triangulate one frame's keypoints, rejecting cameras that disagree.
+
+    Parameters
+    ----------
+    cameras : sequence of Camera, length c
+        The calibrated rig (world -> camera, OpenCV distortion).
+    uv : (c, k, 2) float
+        Detected pixel positions [px]; NaN where a camera has no detection.
+    confidence : (c, k) float
+        Detection confidence in [0, 1]; a camera takes part in a keypoint only where it
+        is at least ``min_confidence``. It weights the linear solve and the RANSAC score.
+    min_confidence : float, default 0.3
+        Detections below it are ignored.
+    threshold_px : float, default 20
+        Inlier threshold of the reprojection error [px].
+    min_views : int, default 2
+        Least number of inlier cameras for a point to be kept.
+
+    Returns
+    -------
+    Triangulation
+        Points ``(k, 3)`` [m] (NaN where not triangulated), their confidence, the inlier
+        cameras and the reprojection error in every camera [px].
+
+    Raises
+    ------
+    ValueError
+        If the shapes disagree with each other or with the number of cameras, or an
+        option is out of range.
+    """
+    cams = check_cameras(cameras)
+    c = len(cams)
+    uv = check_array(uv, name="uv", shape=(c, None, 2), finite=False)
+    k = uv.shape[1]
+    conf = check_array(confidence, name="confidence", shape=(c, k), finite=False)
+    min_conf = check_nonnegative(min_confidence, name="min_confidence")
+    thr = check_positive(threshold_px, name="threshold_px")
+    min_views = check_int(min_views, name="min_views", minimum=2)
+    seen = np.isfinite(conf) & (conf >= min_conf) & np.all(np.isfinite(uv), axis=2)
+    conf = np.where(seen, np.clip(np.nan_to_num(conf), 0.0, 1.0), 0.0)
+    # Confidence exactly 0 (allowed when min_confidence = 0) still takes part with a tiny weight.
+    w = np.where(seen, np.maximum(conf, 1e-3), 0.0)
+
+    # Undistorted normalized coordinates and normalized projection matrices [R | t].
+    xy = np.zeros((c, k, 2))
+    for i, cam in enumerate(cams):
+        if seen[i].any():
+            xy[i, seen[i]] = cam.normalized_rays(uv[i, seen[i]])[:, :2]
+    P = np.stack([np.hstack([cam.R, cam.t[:, None]]) for cam in cams])
+
+    points = np.full((k, 3), np.nan)
+    inliers = np.zeros((c, k), dtype=bool)
+    n_seen = seen.sum(axis=0)
+    todo = n_seen >= min_views
+    if c >= 2 and todo.any():
+        # RANSAC over cameras: every pair proposes a point for every keypoint it sees.
+        best_score = np.full(k, -np.inf)
+        best_in = np.zeros((c, k), dtype=bool)
+        for a, b in combinations(range(c), 2):
+            both = seen[a] & seen[b] & todo
+            if not both.any():
+                continue
+            wp = np.zeros((c, k))
+            wp[[a, b]] = w[[a, b]]
+            X = _dlt(P, xy, wp, iterations=0)
+            X[~both] = np.nan
+            proj, depth = _project_all(cams, X)
+            err = np.linalg.norm(proj - uv, axis=2)
+            inl = seen & (err < thr) & (depth > 0)
+            inl[:, ~both] = False
+            # Score: summed confidence of the agreeing cameras, ties to the smaller error.
+            score = np.where(inl, conf, 0.0).sum(axis=0) - 1e-6 * np.where(inl, err, 0.0).sum(axis=0) / thr
+            better = (inl.sum(axis=0) >= 2) & (score > best_score)
+            best_score[better] = score[better]
+            best_in[:, better] = inl[:, better]
+        for _ in range(2):  # refit on the inliers, then update the inlier set once
+            ok = best_in.sum(axis=0) >= 2
+            X = _dlt(P, xy, np.where(best_in, w, 0.0), iterations=2)
+            X[~ok] = np.nan
+            proj, depth = _project_all(cams, X)
+            err = np.linalg.norm(proj - uv, axis=2)
+            new_in = seen & (err < thr) & (depth > 0) & ok[None]
+            keep = new_in.sum(axis=0) >= 2
+            best_in[:, keep] = new_in[:, keep]
+        final = best_in.sum(axis=0) >= min_views
+        X = _dlt(P, xy, np.where(best_in, w, 0.0), iterations=2)
+        points[final] = X[final]
+        inliers[:, final] = best_in[:, final]
+
+    proj, _ = _project_all(cams, points)
+    reproj = np.linalg.norm(proj - uv, axis=2)
+    reproj[~seen] = np.nan
+    n_in = inliers.sum(axis=0)
+    pconf = np.divide(np.where(inliers, conf, 0.0).sum(axis=0), n_in, out=np.zeros(k), where=n_in > 0)
+    return Triangulation(points=points, confidence=pconf, inliers=inliers, reprojection_px=reproj)
+
+
+def reprojection_rms(result: Triangulation, *, inliers_only: bool = True) -> np.ndarray:
+    """Root-mean-square reprojection error per camera [px].
+
+    Parameters
+    ----------
+    result : Triangulation
+        A result of :func:`triangulate_keypoints`.
+    inliers_only : bool, default True
+        Average only over the keypoints each camera took part in; with False, over every
+        triangulated keypoint the camera detected (outliers included: a camera whose
+        calibration or detections disagree with the others stands out).
+
+    Returns
+    -------
+    (c,) float64
+        NaN for a camera with no keypoint to average.
+    """
+    if not isinstance(result, Triangulation):
+        raise TypeError(f"result must be a Triangulation, got {type(result).__name__}")
+    e = result.reprojection_px
+    use = result.inliers if inliers_only else np.isfinite(e)
+    sq = np.where(use, np.nan_to_num(e) ** 2, 0.0).sum(axis=1)
+    n = use.sum(axis=1)
+    return np.sqrt(np.divide(sq, n, out=np.full(len(n), np.nan), where=n > 0))
