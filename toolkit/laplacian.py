@@ -346,16 +346,10 @@ def laplace_interpolate(V: Any, F: Any, region: Any, constrained: Any, displacem
 
     Parameters
     ----------
-    V : (n, 3) float
-        Vertex positions [m].
-    F : (m, 3) int
-        Triangles.
-    region : (n,) bool or (k,) int
-        Vertices allowed to move.
-    constrained : (n,) bool or (c,) int
-        Displaced vertices (a subset of ``region``).
+    V, F, region, constrained
+        As :class:`LaplaceInterpolator`.
     displacements : (c, 3) float
-        Their displacements [m], in increasing vertex order.
+        As :meth:`LaplaceInterpolator.solve`.
 
     Returns
     -------

@@ -41,6 +41,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..checks import check_array, check_int
+from ..fileio import atomic_write
 from ..mesh import per_vertex_normals, write_mesh
 from .ffd import CURVE_NAMES, N_CONTROLS, N_CURVES, FFDFactors, _displacement, axis_coordinates, ffd_factors
 from .skeleton import (
@@ -398,19 +399,7 @@ def save_body_json(path: str | os.PathLike, model: BodyModel, shape: BodyShape) 
         "ffd": shape.ffd.tolist(),
         "displacements": None if shape.displacements is None else shape.displacements.tolist(),
     }
-    _write_json_atomic(path, doc)
-
-
-def _write_json_atomic(path: str | os.PathLike, doc: Any) -> None:
-    p = os.fspath(path)
-    tmp = f"{p}.tmp{os.getpid()}"
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh)
-        os.replace(tmp, p)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    atomic_write(path, json.dumps(doc))
 
 
 def save_poses_json(path: str | os.PathLike, poses: Any, joints: Any, *, frames: Any = None) -> None:
@@ -437,7 +426,7 @@ def save_poses_json(path: str | os.PathLike, poses: Any, joints: Any, *, frames:
         "joints": list(JOINT_NAMES),
         "frames": [{"frame": f, "values": P[i].tolist(), "positions": J[i].tolist()} for i, f in enumerate(idx)],
     }
-    _write_json_atomic(path, doc)
+    atomic_write(path, json.dumps(doc))
 
 
 def load_poses_json(path: str | os.PathLike) -> dict[str, Any]:

@@ -12,6 +12,7 @@ never modifies its inputs.
 - :mod:`toolkit.mesh.io`: PLY files with an optional per-vertex label.
 """
 
+from . import distortion, io, quantities
 from .distortion import triangle_distortion, vertex_distortion
 from .io import read_mesh, read_vertex_labels, write_mesh
 from .quantities import (
@@ -28,21 +29,4 @@ from .quantities import (
     vertex_neighbors,
 )
 
-__all__ = [
-    "DEGENERATE_TOL",
-    "exposed_vertices",
-    "Mesh",
-    "per_vertex_normals",
-    "face_areas",
-    "degenerate_faces",
-    "vertex_adjacency",
-    "vertex_neighbors",
-    "subset_boundary",
-    "triangle_distortion",
-    "vertex_distortion",
-    "displace_along_normals",
-    "icosphere",
-    "read_mesh",
-    "read_vertex_labels",
-    "write_mesh",
-]
+__all__ = [*quantities.__all__, *distortion.__all__, *io.__all__]

@@ -106,10 +106,8 @@ def consistency_pictures(
 
     Parameters
     ----------
-    V : (n, 3) float
-        Vertex positions [m].
-    F : (m, 3) int
-        Triangles.
+    V, F
+        The mesh, as :func:`render_vertex_colors`.
     energy : (n,) float
         E_I per vertex (:attr:`toolkit.consistency.Consistency.energy`); NaN = unmeasured.
     camera : Camera

@@ -86,7 +86,7 @@ class RefineResult(NamedTuple):
     stats : dict
         Figures of the run: ``n_inconsistent``, ``n_patches``, ``n_seeds``,
         ``seed_energy_before``/``seed_energy_after`` (sums of Eq. 3 over the seeds),
-        ``n_inconsistent_colour`` (E_I > t_lod), ``n_inconsistent_rim`` (off the
+        ``n_inconsistent_color`` (E_I > t_lod), ``n_inconsistent_rim`` (off the
         outline), ``mean_abs_displacement_m``, ``max_abs_displacement_m``, ``energy`` (E_I per
         vertex before refinement, (n,)), ``seeds`` (vertex indices), ``seed_r`` [m]
         (0 for seeds not accepted), ``n_seeds_accepted`` and ``timings_s`` (seconds
@@ -217,7 +217,7 @@ def refine_surface(
             off_rim = np.where(rims.rim, np.abs(rims.distance_px - rims.target_px), 0.0).max(axis=0, initial=0.0)
     else:
         off_rim = np.zeros(n)
-    inc_colour = inc.copy()
+    inc_color = inc.copy()
     inc |= off_rim > t_rim
     timings["consistency"] = time.perf_counter() - t
 
@@ -268,7 +268,7 @@ def refine_surface(
     stats = {
         "n_vertices": n,
         "n_inconsistent": int(inc.sum()),
-        "n_inconsistent_colour": int(inc_colour.sum()),
+        "n_inconsistent_color": int(inc_color.sum()),
         "n_inconsistent_rim": int((off_rim > t_rim).sum()),
         "n_patches": n_patches,
         "n_seeds": len(seeds),

@@ -12,20 +12,8 @@ see a vertex). Two silhouette paths, both sampling at pixel centres:
   (:func:`rasterize_silhouette`), the fast path for the fitting energy.
 """
 
+from . import raster, raycast
 from .raster import rasterize_silhouette
-from .raycast import (
-    SilhouetteRenderer,
-    raycasting_scene,
-    render_depth,
-    render_silhouette,
-    vertex_visibility,
-)
+from .raycast import SilhouetteRenderer, raycasting_scene, render_depth, render_silhouette, vertex_visibility
 
-__all__ = [
-    "SilhouetteRenderer",
-    "raycasting_scene",
-    "render_silhouette",
-    "render_depth",
-    "vertex_visibility",
-    "rasterize_silhouette",
-]
+__all__ = [*raycast.__all__, *raster.__all__]

@@ -310,13 +310,8 @@ def render_depth(V: Any, F: Any, camera: Camera, *, crop: bool = True, margin_px
 
     Parameters
     ----------
-    V : (n, 3) float
-        Vertices in the world [m].
-    F : (m, 3) int
-        Triangles.
-    camera : Camera
-    crop, margin_px
-        See :class:`SilhouetteRenderer`.
+    V, F, camera, crop, margin_px
+        As :func:`render_silhouette`.
 
     Returns
     -------

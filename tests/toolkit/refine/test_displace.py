@@ -85,7 +85,7 @@ def test_energy_terms_by_hand_on_a_flat_fan():
     np.testing.assert_allclose(t.total, 7.0 + 2.0 * 19.0 + 3.0 * t.distortion)
 
 
-def test_colour_term_two_cameras_by_hand():
+def test_color_term_two_cameras_by_hand():
     V, F, cam = flat_fan()
     cam2 = look_at("top2", [0.3, 0.0, 1.0], [0.0, 0.0, 0.0], size=(41, 41), focal_px=100.0, up=(0.0, 1.0, 0.0))
     imgs = [np.full((41, 41, 3), (100, 50, 0), np.uint8), np.full((41, 41, 3), (110, 50, 6), np.uint8)]

@@ -251,7 +251,7 @@ def test_rim_term_recovers_a_shrunken_sphere(shrunken):
     res = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], rng=0)
     st = res.stats
     # the colour is consistent everywhere (plain Lambertian sphere); the outline is not
-    assert st["n_inconsistent_colour"] == 0 and st["n_inconsistent_rim"] > 0
+    assert st["n_inconsistent_color"] == 0 and st["n_inconsistent_rim"] > 0
     assert st["n_inconsistent"] == np.count_nonzero(res.inconsistent) >= st["n_inconsistent_rim"]
     moved = res.labels >= 0
     assert moved.mean() > 0.4
