@@ -27,9 +27,8 @@ import numpy as np
 from toolkit.body.model import BodyModel, BodyShape, load_body_json, load_poses_json
 from toolkit.body.skeleton import JOINT_NAMES, JOINT_PARENTS, PARAM_NAMES, SEGMENT_JOINT, forward_kinematics
 from toolkit.checks import check_positive
-from toolkit.mesh import read_mesh
 
-__all__ = ["Performance", "load_performance", "ply_vertex_colours", "Z_UP_TO_Y_UP"]
+__all__ = ["Performance", "load_performance", "read_ply_vertices", "Z_UP_TO_Y_UP"]
 
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 """(3, 3) rotation from the studio world (+Z up) to the +Y-up frame of glTF, Alembic and
@@ -107,17 +106,42 @@ class Performance:
         return np.einsum("knji,knj->kni", R, d)
 
 
-def ply_vertex_colours(path: str | os.PathLike) -> np.ndarray | None:
-    """The vertex colours of a PLY file, (n, 3) float in [0, 1], or None if it has none."""
-    import open3d as o3d
+def read_ply_vertices(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None]:
+    """Vertex positions and colours of a PLY mesh (through plyfile: one pass, no Open3D import).
+
+    Returns
+    -------
+    V : (n, 3) float64
+        [m].
+    colours : (n, 3) float64 in [0, 1] or None
+        From the vertex properties ``red green blue`` (8-bit, or float in [0, 1]) where present.
+
+    Raises
+    ------
+    ValueError
+        Naming the file: missing, not PLY, or without x, y, z vertex properties.
+    """
+    from plyfile import PlyData, PlyElementParseError, PlyHeaderParseError
 
     p = os.fspath(path)
-    with open(p, "rb") as fh:
-        head = fh.read(4096).split(b"end_header", 1)[0]
-    if b"property uchar red" not in head and b"property float red" not in head:
-        return None
-    m = o3d.io.read_triangle_mesh(p)
-    return np.asarray(m.vertex_colors, dtype=np.float64).copy() if m.has_vertex_colors() else None
+    try:
+        # Triangles: the known list length lets plyfile read the faces in one block
+        # (element by element it takes ~0.4 s per mesh of 3,688 vertices).
+        v = PlyData.read(p, known_list_len={"face": {"vertex_indices": 3}})["vertex"].data
+    except FileNotFoundError:
+        raise ValueError(f"{p}: no such mesh file") from None
+    except (PlyHeaderParseError, PlyElementParseError, KeyError, ValueError) as exc:
+        raise ValueError(f"{p}: not a PLY mesh with vertices ({exc})") from None
+    names = v.dtype.names or ()
+    if not {"x", "y", "z"} <= set(names):
+        raise ValueError(f"{p}: the vertices have no x, y, z properties")
+    V = np.column_stack([v["x"], v["y"], v["z"]]).astype(np.float64)
+    cols = None
+    if {"red", "green", "blue"} <= set(names):
+        cols = np.column_stack([v["red"], v["green"], v["blue"]]).astype(np.float64)
+        if v["red"].dtype.kind in "ui":
+            cols /= 255.0
+    return V, cols
 
 
 def load_performance(out: str | os.PathLike, *, fps: float = 25.0, surface: str = "meshes") -> Performance:
@@ -171,11 +195,11 @@ def load_performance(out: str | os.PathLike, *, fps: float = 25.0, surface: str 
         mp = root / surface / f"{f:06d}.ply"
         if not mp.is_file():
             raise ValueError(f"{mp}: no mesh for frame {f} of poses.json")
-        mesh = read_mesh(mp)
-        if len(mesh.V) != n:
-            raise ValueError(f"{mp}: {len(mesh.V)} vertices, the body model of body.json has {n}")
-        V[i] = mesh.V
-        colours.append(ply_vertex_colours(mp))
+        Vf, cf = read_ply_vertices(mp)
+        if len(Vf) != n:
+            raise ValueError(f"{mp}: {len(Vf)} vertices, the body model of body.json has {n}")
+        V[i] = Vf
+        colours.append(cf)
     cols = np.stack(colours) if all(c is not None and len(c) == n for c in colours) else None
 
     rest = model.rest_pose(shape)

@@ -88,3 +88,18 @@ def test_mesh_of_another_model_is_refused(recon, tmp_path):
     write_mesh(broken / "meshes" / "000000.ply", s.V, s.F)
     with pytest.raises(ValueError, match=r"000000\.ply: 42 vertices, the body model of body.json has"):
         load_performance(broken)
+
+
+def test_read_ply_vertices_colours_and_errors(recon, recon_coloured, tmp_path):
+    from studiocap.export.performance import read_ply_vertices
+
+    V, c = read_ply_vertices(recon / "meshes" / "000000.ply")
+    assert V.shape[1] == 3 and c is None
+    V2, c2 = read_ply_vertices(recon_coloured / "meshes" / "000000.ply")
+    np.testing.assert_allclose(V2, V)
+    assert c2.shape == V.shape and 0 <= c2.min() and c2.max() <= 1
+    with pytest.raises(ValueError, match="no such mesh file"):
+        read_ply_vertices(tmp_path / "absent.ply")
+    (tmp_path / "x.ply").write_text("not a ply")
+    with pytest.raises(ValueError, match=r"x\.ply: not a PLY mesh"):
+        read_ply_vertices(tmp_path / "x.ply")
