@@ -29,7 +29,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .camera import Camera, check_cameras
+from .camera import Camera, check_cameras, check_per_camera
 from .checks import check_array, check_image, check_int, check_vertices
 from .silhouette import sample_image
 
@@ -58,9 +58,7 @@ class Consistency(NamedTuple):
 
 def _check_cameras_images(images: Any, cameras: Any) -> tuple[list[np.ndarray], list[Camera]]:
     cams = list(check_cameras(cameras, allow_empty=True))
-    imgs = list(images)
-    if len(imgs) != len(cams):
-        raise ValueError(f"images must hold one image per camera ({len(cams)}), got {len(imgs)}")
+    imgs = check_per_camera(images, cams, name="images", what="image")
     checked = []
     for i, (img, cam) in enumerate(zip(imgs, cams)):
         raw = np.asarray(img)
