@@ -10,7 +10,12 @@ Compares a reconstruction output folder (FORMATS.md ``out/``) with a ``truth/`` 
   the whole body and split into the regions with dynamic detail (true detail larger
   than ``detail_threshold_m``) and the rest; and the mean distance from the exposed
   reconstructed vertices to the true surface;
-- silhouette IoU of the reconstruction's rendered silhouette against the exact masks.
+- both ways: the area-weighted mean and 95th percentile of the distances from the
+  true outer surface to the reconstruction and back (each direction weighs half; a
+  vertex weighs a third of its faces' area), :func:`surface_error`;
+- silhouette IoU of the reconstruction's rendered silhouette (ray cast, distortion
+  respected) against the exact masks of the input cameras (``truth/masks``) and of the
+  hidden cameras that no take contains (``truth/hidden/``), :func:`silhouette_ious`.
 
 The same numbers serve the tests, the benchmarks, the demo's report and the closing
 notes, so that every figure quoted is computed one way.
@@ -33,6 +38,8 @@ __all__ = [
     "Evaluation",
     "evaluate_output",
     "read_poses_json",
+    "silhouette_ious",
+    "weighted_percentile",
 ]
 
 REQUIRED_JOINTS = (
@@ -77,6 +84,10 @@ class SurfaceError:
     mean_detail: float
     mean_elsewhere: float
     recon_to_truth: float
+    p95: float = float("nan")
+    recon_to_truth_p95: float = float("nan")
+    both_mean: float = float("nan")
+    both_p95: float = float("nan")
 
 
 def surface_error(
@@ -111,6 +122,15 @@ def surface_error(
     exposed = exposed_vertices(V_true, F_true)
     rec_exposed = exposed_vertices(V_rec, F_rec)
     back = _distance_to(V_rec[rec_exposed], V_true, F_true)
+    w_true = _vertex_areas(V_true, F_true)[exposed]
+    w_rec = _vertex_areas(V_rec, F_rec)[rec_exposed]
+    d_true = d[exposed]
+    if len(d_true) and len(back) and w_true.sum() > 0 and w_rec.sum() > 0:
+        both_d = np.concatenate([d_true, back])
+        both_w = np.concatenate([0.5 * w_true / w_true.sum(), 0.5 * w_rec / w_rec.sum()])
+        both_mean, both_p95 = float(both_d @ both_w), weighted_percentile(both_d, both_w, 95.0)
+    else:
+        both_mean = both_p95 = float("nan")
     if V_true_nodetail is None:
         detail = np.zeros(len(V_true), dtype=bool)
     else:
@@ -129,7 +149,81 @@ def surface_error(
         mean_detail=mean(detail),
         mean_elsewhere=mean(rest),
         recon_to_truth=float(back.mean()) if len(back) else float("nan"),
+        p95=float(np.percentile(d_true, 95)) if len(d_true) else float("nan"),
+        recon_to_truth_p95=float(np.percentile(back, 95)) if len(back) else float("nan"),
+        both_mean=both_mean,
+        both_p95=both_p95,
     )
+
+
+def _vertex_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    from toolkit.mesh import face_areas
+
+    a = np.zeros(len(V))
+    np.add.at(a, F.ravel(), np.repeat(face_areas(V, F) / 3.0, 3))
+    return a
+
+
+def weighted_percentile(values: np.ndarray, weights: np.ndarray, q: float) -> float:
+    """The ``q``-th percentile of ``values`` with non-negative ``weights`` (lower interpolation).
+
+    Parameters
+    ----------
+    values, weights : (n,) float
+    q : float
+        In [0, 100].
+
+    Returns
+    -------
+    float
+        The smallest value whose cumulative weight reaches ``q`` % of the total; NaN when
+        there is no weight.
+    """
+    v = np.asarray(values, dtype=float).ravel()
+    w = np.asarray(weights, dtype=float).ravel()
+    if v.shape != w.shape:
+        raise ValueError(f"values and weights must have the same shape, got {v.shape} and {w.shape}")
+    if not 0.0 <= float(q) <= 100.0:
+        raise ValueError(f"q must lie in [0, 100], got {q}")
+    if np.any(w < 0):
+        raise ValueError("weights must be >= 0")
+    if len(v) == 0 or w.sum() <= 0:
+        return float("nan")
+    order = np.argsort(v)
+    c = np.cumsum(w[order])
+    k = int(np.searchsorted(c, float(q) / 100.0 * c[-1] * (1 - 1e-12)))
+    return float(v[order][min(k, len(v) - 1)])
+
+
+def silhouette_ious(V: np.ndarray, F: np.ndarray, cameras, masks) -> list[float]:
+    """IoU of the mesh's ray-cast silhouette against one mask per camera.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        [m].
+    F : (m, 3) int
+    cameras : sequence of Camera
+    masks : sequence of (h, w) bool or uint8
+        Exact silhouettes (> 127 or True is the person), one per camera.
+
+    Returns
+    -------
+    list of float
+        One IoU per camera, in [0, 1].
+    """
+    from toolkit.render import render_silhouette
+    from toolkit.silhouette import silhouette_iou
+
+    cams = list(cameras)
+    ms = list(masks)
+    if len(ms) != len(cams):
+        raise ValueError(f"masks must hold one mask per camera ({len(cams)}), got {len(ms)}")
+    out = []
+    for cam, m in zip(cams, ms):
+        m = np.asarray(m)
+        out.append(silhouette_iou(render_silhouette(V, F, cam), m > 127 if m.dtype != bool else m))
+    return out
 
 
 def read_poses_json(path: str | os.PathLike) -> dict:
@@ -153,24 +247,109 @@ def joint_errors(rec_poses: dict, true_poses: dict, *, joints: Iterable[str] = R
     return out
 
 
+_SURFACE_KEYS = (("mean", "mean"), ("detail", "mean_detail"), ("elsewhere", "mean_elsewhere"),
+                 ("recon_to_truth", "recon_to_truth"), ("p95", "p95"), ("recon_to_truth_p95", "recon_to_truth_p95"),
+                 ("both_mean", "both_mean"), ("both_p95", "both_p95"))
+_STAGES = (("stc", "meshes_stc"), ("refined", "meshes"))
+
+
+def _strict(x):
+    """``x`` with every non-finite float replaced by None (strict JSON)."""
+    if isinstance(x, dict):
+        return {k: _strict(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_strict(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+def _nanmean(values) -> float:
+    v = np.asarray([x for x in values if x is not None], dtype=float)
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if len(v) else float("nan")
+
+
 @dataclass
 class Evaluation:
-    """Figures of one reconstruction against the truth (see :func:`evaluate_output`)."""
+    """Figures of one reconstruction against the truth (see :func:`evaluate_output`).
+
+    Attributes
+    ----------
+    frames : list of int
+    joint_error_mean_m : float
+        Mean over frames and the 13 joints [m].
+    joint_error_per_joint_m, joint_error_max_m : dict of str to float
+        Per joint, the mean and the largest error over frames [m].
+    surface : dict
+        ``surface[stage][key]`` for stage ``'stc'`` (``meshes_stc/``) and ``'refined'``
+        (``meshes/``), mean over frames [m]: ``mean`` (truth -> reconstruction over the
+        exposed true vertices), ``detail``, ``elsewhere``, ``recon_to_truth``, ``p95``,
+        ``recon_to_truth_p95``, ``both_mean``, ``both_p95`` (both ways, area-weighted).
+    silhouette : dict
+        ``silhouette[stage] = {"input": {cam: IoU}, "hidden": {cam: IoU}, "input_mean",
+        "input_min", "hidden_mean", "hidden_min"}``: the mean over frames per camera of
+        the IoU against the exact masks of ``truth/masks`` and ``truth/hidden/masks``.
+    report_iou_mean : float
+        Mean of ``OUT/report.json``'s ``silhouette_iou`` (the fit's own figure against
+        the take's masks), NaN without it.
+    per_frame : list of dict
+    """
 
     frames: list[int] = field(default_factory=list)
     joint_error_mean_m: float = float("nan")
     joint_error_per_joint_m: dict[str, float] = field(default_factory=dict)
+    joint_error_max_m: dict[str, float] = field(default_factory=dict)
     surface: dict[str, dict[str, float]] = field(default_factory=dict)
+    silhouette: dict[str, dict] = field(default_factory=dict)
+    report_iou_mean: float = float("nan")
     per_frame: list[dict] = field(default_factory=list)
 
     def as_dict(self) -> dict:
-        return {
+        """The figures as strict-JSON-ready data (non-finite values become None)."""
+        return _strict({
+            "format": "studiocap-evaluation/1",
             "frames": self.frames,
             "joint_error_mean_m": self.joint_error_mean_m,
             "joint_error_per_joint_m": self.joint_error_per_joint_m,
+            "joint_error_max_m": self.joint_error_max_m,
             "surface": self.surface,
+            "silhouette": self.silhouette,
+            "report_iou_mean": self.report_iou_mean,
             "per_frame": self.per_frame,
-        }
+        })
+
+
+def _masks_of(folder: Path, cameras, frame: int) -> list | None:
+    import cv2
+
+    out = []
+    for c in cameras:
+        p = folder / c.name / f"{frame:06d}.png"
+        if not p.is_file():
+            return None
+        m = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        if m is None:
+            raise ValueError(f"{p}: not a readable mask image")
+        out.append(m)
+    return out
+
+
+def _report_iou(out_dir: Path, frames: set[int]) -> float:
+    import json
+
+    p = out_dir / "report.json"
+    if not p.is_file():
+        return float("nan")
+    try:
+        doc = json.loads(p.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{p}: not valid JSON ({exc})") from None
+    vals = [v for fr in doc.get("frames", []) if fr.get("frame") in frames
+            for v in (fr.get("silhouette_iou") or {}).values()]
+    return _nanmean(vals)
 
 
 def evaluate_output(
@@ -179,13 +358,31 @@ def evaluate_output(
     *,
     frames: Iterable[int] | None = None,
     detail_threshold_m: float = 0.002,
+    silhouettes: bool = True,
 ) -> Evaluation:
     """Compare a reconstruction output folder with a simulated session's ``truth/``.
 
-    Returns joint errors and, for ``meshes_stc/`` (silhouette fit) and ``meshes/``
-    (refined), the surface errors: ``surface[stage] = {"mean", "detail",
-    "elsewhere", "recon_to_truth"}`` averaged over frames, [m].
+    Parameters
+    ----------
+    out_dir : path
+        A reconstruction output (FORMATS.md ``out/``).
+    truth_dir : path
+        The session's ``truth/``; ``truth/hidden/`` is used where present.
+    frames : iterable of int, optional
+        Frames to evaluate (default every frame both have).
+    detail_threshold_m : float
+        See :func:`surface_error` [m].
+    silhouettes : bool
+        Measure the silhouette IoU in the input and hidden cameras.
+
+    Returns
+    -------
+    Evaluation
+        Joint errors; for ``meshes_stc/`` (silhouette fit) and ``meshes/`` (refined) the
+        surface errors and silhouette IoUs, averaged over frames.
     """
+    from toolkit.camera import read_rig
+
     out_dir, truth_dir = Path(out_dir), Path(truth_dir)
     rec = read_poses_json(out_dir / "poses.json")
     tru = read_poses_json(truth_dir / "poses.json")
@@ -197,29 +394,51 @@ def evaluate_output(
         E = np.stack([je[f] for f in wanted])
         ev.joint_error_mean_m = float(E.mean())
         ev.joint_error_per_joint_m = {j: float(E[:, k].mean()) for k, j in enumerate(REQUIRED_JOINTS)}
+        ev.joint_error_max_m = {j: float(E[:, k].max()) for k, j in enumerate(REQUIRED_JOINTS)}
+    ev.report_iou_mean = _report_iou(out_dir, set(wanted))
+    views: dict[str, tuple] = {}
+    if silhouettes:
+        if (truth_dir / "rig.toml").is_file() and (truth_dir / "masks").is_dir():
+            views["input"] = (read_rig(truth_dir / "rig.toml"), truth_dir / "masks")
+        if (truth_dir / "hidden" / "rig.toml").is_file():
+            views["hidden"] = (read_rig(truth_dir / "hidden" / "rig.toml"), truth_dir / "hidden" / "masks")
     sums: dict[str, list[SurfaceError]] = {}
+    ious: dict[str, dict[str, dict[str, list[float]]]] = {}
     for f in wanted:
         row: dict = {"frame": f, "joint_error_m": float(je[f].mean())}
         tpath = truth_dir / "meshes" / f"{f:06d}.ply"
-        if not tpath.is_file():
-            ev.per_frame.append(row)
-            continue
-        Vt, Ft = _read_mesh(tpath)
-        npath = truth_dir / "meshes_nodetail" / f"{f:06d}.ply"
-        Vn = _read_mesh(npath)[0] if npath.is_file() else None
-        for stage, sub in (("stc", "meshes_stc"), ("refined", "meshes")):
+        have_truth = tpath.is_file()
+        if have_truth:
+            Vt, Ft = _read_mesh(tpath)
+            npath = truth_dir / "meshes_nodetail" / f"{f:06d}.ply"
+            Vn = _read_mesh(npath)[0] if npath.is_file() else None
+        masks = {k: _masks_of(folder, rig, f) for k, (rig, folder) in views.items()}
+        for stage, sub in _STAGES:
             p = out_dir / sub / f"{f:06d}.ply"
-            if p.is_file():
-                Vr, Fr = _read_mesh(p)
+            if not p.is_file():
+                continue
+            Vr, Fr = _read_mesh(p)
+            if have_truth:
                 se = surface_error(Vr, Fr, Vt, Ft, V_true_nodetail=Vn, detail_threshold_m=detail_threshold_m)
                 sums.setdefault(stage, []).append(se)
-                row[stage] = {"mean": se.mean, "detail": se.mean_detail, "elsewhere": se.mean_elsewhere,
-                              "recon_to_truth": se.recon_to_truth}
+                row[stage] = {k: getattr(se, a) for k, a in _SURFACE_KEYS}
+            for kind, (rig, _folder) in views.items():
+                if masks[kind] is None:
+                    continue
+                vals = silhouette_ious(Vr, Fr, list(rig), masks[kind])
+                row.setdefault("iou", {}).setdefault(stage, {}).update({c.name: v for c, v in zip(rig, vals)})
+                per = ious.setdefault(stage, {}).setdefault(kind, {})
+                for c, v in zip(rig, vals):
+                    per.setdefault(c.name, []).append(v)
         ev.per_frame.append(row)
     for stage, lst in sums.items():
-        ev.surface[stage] = {
-            k: float(np.nanmean([getattr(s, a) for s in lst]))
-            for k, a in (("mean", "mean"), ("detail", "mean_detail"), ("elsewhere", "mean_elsewhere"),
-                         ("recon_to_truth", "recon_to_truth"))
-        }
+        ev.surface[stage] = {k: _nanmean([getattr(s, a) for s in lst]) for k, a in _SURFACE_KEYS}
+    for stage, kinds in ious.items():
+        d: dict = {}
+        for kind, per in kinds.items():
+            cams = {c: _nanmean(v) for c, v in per.items()}
+            d[kind] = cams
+            d[f"{kind}_mean"] = _nanmean([x for v in per.values() for x in v])
+            d[f"{kind}_min"] = float(min(cams.values())) if cams else float("nan")
+        ev.silhouette[stage] = d
     return ev

@@ -64,3 +64,76 @@ def test_read_poses_json_names_the_file_and_the_problem(tmp_path):
         read_poses_json(p)
     with pytest.raises(ValueError, match="no such poses file"):
         read_poses_json(tmp_path / "missing.json")
+
+
+# -- both ways, percentiles, hidden cameras, the command -----------------------------------
+
+
+def test_weighted_percentile_by_hand():
+    from studiocap.evaluate import weighted_percentile
+
+    assert weighted_percentile([3.0, 1.0, 2.0], [1.0, 1.0, 1.0], 50) == 2.0
+    assert weighted_percentile([1.0, 2.0, 3.0], [0.0, 0.0, 1.0], 10) == 3.0
+    assert weighted_percentile([1.0, 2.0], [1.0, 3.0], 25) == 1.0
+    assert weighted_percentile([1.0, 2.0], [1.0, 3.0], 26) == 2.0
+    assert np.isnan(weighted_percentile([], [], 50))
+    with pytest.raises(ValueError, match="q must"):
+        weighted_percentile([1.0], [1.0], 101)
+    with pytest.raises(ValueError, match="same shape"):
+        weighted_percentile([1.0], [1.0, 2.0], 5)
+
+
+def test_surface_error_both_ways_on_spheres():
+    inner = icosphere(4, 1.0)
+    outer = icosphere(3, 1.02)  # coarser: the area weighting, not the vertex count, decides
+    se = surface_error(inner.V, inner.F, outer.V, outer.F)
+    assert se.both_mean == pytest.approx(0.02, abs=2e-3)
+    assert se.both_p95 == pytest.approx(0.02, abs=3e-3) and se.both_p95 >= se.both_mean - 1e-3
+    assert se.p95 >= se.mean - 1e-9 and se.recon_to_truth_p95 >= se.recon_to_truth - 1e-9
+
+
+@pytest.fixture(scope="module")
+def perfect(tmp_path_factory):
+    """A template session and an 'output' that is its own truth."""
+    import shutil
+
+    from studiocap.simulate.session import simulate_session
+
+    root = tmp_path_factory.mktemp("ev")
+    simulate_session(root / "s", n_frames=2, size=(96, 96), calibration_frames=0, init_frames=1, resolution=16)
+    truth = root / "s" / "truth"
+    out = root / "out"
+    out.mkdir()
+    shutil.copy(truth / "poses.json", out / "poses.json")
+    shutil.copytree(truth / "meshes", out / "meshes_stc")
+    return out, truth
+
+
+def test_evaluate_output_of_the_truth_itself(perfect):
+    from studiocap.evaluate import evaluate_output
+
+    out, truth = perfect
+    ev = evaluate_output(out, truth)
+    assert ev.frames == [0, 1] and ev.joint_error_mean_m == 0.0
+    assert ev.surface["stc"]["both_mean"] < 1e-6 and ev.surface["stc"]["both_p95"] < 1e-6
+    sil = ev.silhouette["stc"]
+    assert set(sil["input"]) == {f"c{i}" for i in range(8)} and set(sil["hidden"]) == {"h0"}
+    assert sil["input_min"] > 0.99 and sil["hidden_min"] > 0.99  # the same ray casting
+    assert "refined" not in ev.surface
+    doc = ev.as_dict()
+    assert doc["format"] == "studiocap-evaluation/1" and doc["report_iou_mean"] is None
+    json.dumps(doc, allow_nan=False)
+
+
+def test_cli_evaluate_prints_and_writes_strict_json(perfect, tmp_path, capsys):
+    from studiocap.cli import main
+
+    out, truth = perfect
+    js = tmp_path / "ev.json"
+    assert main(["evaluate", str(out), "--truth", str(truth), "--json", str(js)]) == 0
+    text = capsys.readouterr().out
+    assert "IoU hidden" in text and "surface both ways" in text and "shoulder_l" in text
+    doc = json.loads(js.read_text())
+    assert doc["silhouette"]["stc"]["hidden"]["h0"] > 0.99
+    assert main(["evaluate", str(tmp_path / "nothing"), "--truth", str(truth)]) == 2
+    assert "no such reconstruction output folder" in capsys.readouterr().err

@@ -1,0 +1,87 @@
+"""``studiocap evaluate``: the figures of a reconstruction against a simulated session's truth.
+
+``studiocap evaluate OUT --truth TRUTH_DIR [--json FILE] [--frames A:B]`` prints the
+silhouette IoU in the input and hidden cameras, the surface distance both ways (mean and
+95th percentile), and the per-joint errors (:func:`studiocap.evaluate.evaluate_output`);
+``--json`` writes them as strict JSON (``studiocap-evaluation/1``, non-finite values as
+``null``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ._common import parse_frames
+
+__all__ = ["add_parser", "run", "format_evaluation"]
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "evaluate",
+        help="figures of a reconstruction against a simulated session's truth",
+        description="Compare a reconstruction output folder (studiocap reconstruct --out OUT) with the truth/ "
+        "folder of a simulated session: silhouette IoU in the input cameras and in the hidden cameras of "
+        "truth/hidden/, surface distance both ways (mean, 95th percentile), per-joint errors.",
+    )
+    p.add_argument("out", metavar="OUT", help="reconstruction output folder")
+    p.add_argument("--truth", required=True, metavar="TRUTH_DIR", help="the session's truth/ folder")
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the figures as JSON to FILE")
+    p.add_argument("--frames", type=parse_frames, default=None, metavar="A:B", help="only these frames")
+    p.add_argument("--no-silhouettes", action="store_true", help="skip the silhouette IoU (faster)")
+    return p
+
+
+def format_evaluation(doc: dict) -> str:
+    """Human-readable lines of an ``Evaluation.as_dict()``, millimetres and IoU."""
+
+    def mm(x) -> str:
+        return "-" if x is None else f"{1000 * x:.1f}"
+
+    def iou(x) -> str:
+        return "-" if x is None else f"{x:.3f}"
+
+    fr = doc["frames"]
+    lines = [f"frames: {len(fr)}" + (f" ({fr[0]}..{fr[-1]})" if fr else "")]
+    if doc.get("report_iou_mean") is not None:
+        lines.append(f"IoU in the input cameras, report.json (against the take's masks): {iou(doc['report_iou_mean'])}")
+    for stage, name in (("stc", "silhouette fit (meshes_stc)"), ("refined", "refined (meshes)")):
+        sil, sur = doc["silhouette"].get(stage), doc["surface"].get(stage)
+        if not sil and not sur:
+            continue
+        lines.append(f"{name}:")
+        if sil:
+            for kind in ("input", "hidden"):
+                if kind in sil:
+                    cams = " ".join(f"{c} {iou(v)}" for c, v in sil[kind].items())
+                    lines.append(f"  IoU {kind:6s} mean {iou(sil[f'{kind}_mean'])}, min {iou(sil[f'{kind}_min'])}: {cams}")
+        if sur:
+            lines.append(f"  surface both ways: mean {mm(sur['both_mean'])} mm, p95 {mm(sur['both_p95'])} mm "
+                         f"(truth->recon mean {mm(sur['mean'])}, p95 {mm(sur['p95'])}; recon->truth mean "
+                         f"{mm(sur['recon_to_truth'])}, p95 {mm(sur['recon_to_truth_p95'])})")
+    lines.append(f"joints: mean {mm(doc['joint_error_mean_m'])} mm")
+    for j, e in doc["joint_error_per_joint_m"].items():
+        lines.append(f"  {j:11s} mean {mm(e)} mm, max {mm(doc['joint_error_max_m'].get(j))} mm")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from studiocap.evaluate import evaluate_output
+
+    out, truth = Path(args.out), Path(args.truth)
+    if not out.is_dir():
+        raise OSError(f"{out}: no such reconstruction output folder")
+    if not truth.is_dir():
+        raise OSError(f"{truth}: no such truth folder")
+    frames = None
+    if args.frames is not None:
+        a, b = args.frames
+        frames = range(a or 0, b if b is not None else 10**9)
+    ev = evaluate_output(out, truth, frames=frames, silhouettes=not args.no_silhouettes)
+    doc = ev.as_dict()
+    print(format_evaluation(doc))
+    if args.json:
+        Path(args.json).write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    return 0
