@@ -30,6 +30,7 @@ from toolkit.fileio import atomic_write, read_image
 from toolkit.freeview import ViewTexturer, rgba_image, to_camera_colors
 from toolkit.image_quality import compare_views
 from toolkit.mesh import read_mesh
+from toolkit.render import SilhouetteRenderer
 
 __all__ = ["RenderSummary", "output_frames", "orbit_cameras", "render_output", "write_video",
            "HiddenViewFigures", "evaluate_hidden_views"]
@@ -103,9 +104,17 @@ def orbit_cameras(rig: Rig | Sequence[Camera], centre: Any, n: int, *, size: tup
     return out
 
 
-def _take_views(take: Take, frame: int) -> tuple[list[Camera], list[np.ndarray], list[np.ndarray | None]]:
+def _input_rig(take: Take, rig: Rig | None) -> Rig:
+    if rig is None:
+        return take.rig
+    if rig.names != take.rig.names:
+        raise ValueError(f"rig must name the take's cameras {take.rig.names}, got {rig.names}")
+    return rig
+
+
+def _take_views(take: Take, frame: int, rig: Rig) -> tuple[list[Camera], list[np.ndarray], list[np.ndarray | None]]:
     cams, images, masks = [], [], []
-    for cam in take.rig:
+    for cam in rig:
         if not take.has_image(cam.name, frame):
             continue  # a dropped frame: that camera does not texture it
         cams.append(cam)
@@ -183,6 +192,7 @@ def render_output(
     mesh_dir: str = "meshes",
     supersample: int = 1,
     video: bool = True,
+    rig: Rig | None = None,
     progress: Callable[[str], None] | None = None,
     **texture_options: Any,
 ) -> RenderSummary:
@@ -206,6 +216,9 @@ def render_output(
         Sample rays per pixel along each axis (:meth:`toolkit.freeview.ViewTexturer.render`).
     video : bool, default True
         Also write one MP4 per camera.
+    rig : Rig, optional
+        The input cameras to texture from, e.g. with colour transforms from a colour
+        calibration (default: the take's rig).
     progress : callable(str), optional
         Receives one line per frame.
     **texture_options
@@ -220,6 +233,7 @@ def render_output(
     from toolkit.checks import check_camera_name
 
     tk = take if isinstance(take, Take) else Take.open(take)
+    in_rig = _input_rig(tk, rig)
     cams = list(views)
     if not cams:
         raise ValueError("no cameras to render")
@@ -232,13 +246,14 @@ def render_output(
     for c in cams:
         (dest / c.name).mkdir(parents=True, exist_ok=True)
     seq: dict[str, list[np.ndarray]] = {c.name: [] for c in cams}
+    renderer = SilhouetteRenderer(list(in_rig))  # the input cameras' pixel rays, undistorted once
     spent, n = 0.0, 0
     for j, f in enumerate(todo):
         mesh = read_mesh(Path(out_dir) / mesh_dir / f"{f:06d}.ply")
-        in_cams, images, masks = _take_views(tk, f)
+        in_cams, images, masks = _take_views(tk, f, in_rig)
         t0 = time.perf_counter()
         tex = ViewTexturer(mesh.V, mesh.F, in_cams, images, masks=None if masks[0] is None else masks,
-                           **texture_options)
+                           renderer=renderer if len(in_cams) == len(tk.rig) else None, **texture_options)
         for c in cams:
             r = tex.render(c, supersample=supersample)
             rgba = rgba_image(r, rgb=to_camera_colors(r.rgb, c))
@@ -277,6 +292,7 @@ def evaluate_hidden_views(
     mesh_dir: str = "meshes",
     supersample: int = 1,
     write_dir: str | os.PathLike | None = None,
+    rig: Rig | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> HiddenViewFigures:
     """Render a reconstruction in the hidden cameras of a simulated session and compare.
@@ -286,7 +302,8 @@ def evaluate_hidden_views(
     person's bounding box and over the whole image (background removed alike from
     both, :func:`toolkit.image_quality.compare_views`), and the IoU of the render's
     coverage (alpha >= 0.5) with the true mask. With ``write_dir``, the renders are
-    written there as ``<cam>/<frame>.png`` too.
+    written there as ``<cam>/<frame>.png`` too. ``rig`` overrides the take's rig as the
+    input cameras (as in :func:`render_output`).
 
     Returns
     -------
@@ -299,12 +316,15 @@ def evaluate_hidden_views(
         raise ValueError(f"{rig_path}: no hidden cameras in this truth folder")
     hrig = read_rig(rig_path)
     tk = take if isinstance(take, Take) else Take.open(take)
+    in_rig = _input_rig(tk, rig)
     todo = output_frames(out_dir, mesh_dir=mesh_dir, frames=frames)
+    renderer = SilhouetteRenderer(list(in_rig))
     rows: list[dict[str, Any]] = []
     for f in todo:
         mesh = read_mesh(Path(out_dir) / mesh_dir / f"{f:06d}.ply")
-        in_cams, images, masks = _take_views(tk, f)
-        tex = ViewTexturer(mesh.V, mesh.F, in_cams, images, masks=None if masks[0] is None else masks)
+        in_cams, images, masks = _take_views(tk, f, in_rig)
+        tex = ViewTexturer(mesh.V, mesh.F, in_cams, images, masks=None if masks[0] is None else masks,
+                           renderer=renderer if len(in_cams) == len(tk.rig) else None)
         for cam in hrig:
             img_p = hidden / "images" / cam.name / f"{f:06d}.png"
             mask_p = hidden / "masks" / cam.name / f"{f:06d}.png"

@@ -50,7 +50,7 @@ import numpy as np
 
 from .camera import Camera, check_cameras, check_camera
 from .checks import check_image, check_image_mask, check_int, check_mesh, check_nonnegative, check_positive
-from .render import raycasting_scene, render_depth
+from .render import SilhouetteRenderer, raycasting_scene
 from .render.raycast import _crop_box as projected_box
 
 __all__ = ["FreeViewRender", "ViewTexturer", "render_free_view", "to_camera_colors", "rgba_image"]
@@ -186,11 +186,15 @@ class ViewTexturer:
         (0 turns the ramp off).
     depth_tol_m : float, default 0.01
         Tolerance of the depth test [m], plus 0.5 % of the depth.
+    renderer : SilhouetteRenderer, optional
+        A renderer of exactly ``cameras``, kept across frames (its pixel rays are
+        undistorted once); by default one is made for this frame.
 
     Notes
     -----
     The set-up casts one ray per pixel of each input camera inside the box of the
-    projected mesh (its depth map, :func:`toolkit.render.render_depth`).
+    projected mesh (the depth maps, :meth:`toolkit.render.SilhouetteRenderer.render_depth`,
+    all cameras in one cast).
     """
 
     def __init__(
@@ -205,6 +209,7 @@ class ViewTexturer:
         resolution_weight: float = 0.2,
         edge_px: float = 3.0,
         depth_tol_m: float = 0.01,
+        renderer: SilhouetteRenderer | None = None,
     ) -> None:
         self.V, self.F = check_mesh(V, F)
         cams = check_cameras(cameras)
@@ -218,6 +223,11 @@ class ViewTexturer:
         self.depth_tol_m = check_nonnegative(depth_tol_m, name="depth_tol_m")
         self._scene = raycasting_scene(self.V, self.F)
         self._face_normals = _face_normals(self.V, self.F)
+        if renderer is None:
+            renderer = SilhouetteRenderer(cams, precompute=False)
+        elif renderer.cameras != cams:
+            raise ValueError("renderer must render exactly the input cameras, in order")
+        depths = renderer.render_depth(self.V, self.F)  # one scene, one cast for every camera
         views = []
         for i, cam in enumerate(cams):
             img = check_image(images[i], name=f"images[{i}]")
@@ -228,7 +238,7 @@ class ViewTexturer:
             mask = None
             if masks is not None and masks[i] is not None:
                 mask = check_image_mask(masks[i], name=f"masks[{i}]", shape=(cam.height, cam.width))
-            depth = render_depth(self.V, self.F, cam).astype(np.float32)
+            depth = depths[i].astype(np.float32)
             views.append(_InputView(cam, np.ascontiguousarray(ref, dtype=np.float32), depth,
                                     _edge_distance(depth, mask), mask))
         self._views = tuple(views)
