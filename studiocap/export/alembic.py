@@ -60,9 +60,7 @@ def write_abc(perf: Performance, path: str | os.PathLike) -> None:
     counts = imath.IntArrayFromBuffer(np.full(len(perf.faces), 3, dtype=np.int32))
     # Alembic's uniform time sampling assumes consecutive frames; a gap is written as
     # the last frame held, so that sample i is always frame frames[0] + i.
-    full = np.arange(perf.frames[0], perf.frames[-1] + 1)
-    src = np.searchsorted(perf.frames, full, side="right") - 1
-    for i in src:
+    for i in perf.consecutive_index:
         P = imath.V3fArrayFromBuffer(np.ascontiguousarray(perf.vertices[i] @ _C.T, dtype=np.float32))
         schema.set(AbcGeom.OPolyMeshSchemaSample(P, F, counts))
     del schema, mesh, archive  # the archive is written out when its last reference goes

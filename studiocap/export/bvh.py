@@ -12,7 +12,8 @@ Channels: the root ``Xposition Yposition Zposition Zrotation Xrotation Yrotation
 other joint ``Zrotation Xrotation Yrotation``, angles in degrees. A joint's local matrix
 is ``R = Rz(z) @ Rx(x) @ Ry(y)`` (the channels' order, applied from the parent's side),
 its world transform ``W = W_parent @ T(OFFSET) @ R`` (the root's ``T`` is its position
-channels). Z-X-Y is the order of the CMU motion-capture BVH files that most tools read.
+channels). One motion line per frame index from the first to the last (a frame missing
+from ``poses.json`` repeats the one before it). Z-X-Y is the order of the CMU motion-capture BVH files that most tools read.
 """
 
 from __future__ import annotations
@@ -84,10 +85,12 @@ def bvh_text(perf: Performance) -> str:
         lines.append(f"{ind}}}")
 
     emit(0, 0)
-    k = len(perf.frames)
-    R = _C @ perf.local_rotations[:, order] @ _C.T
+    # BVH has one frame time: a gap in the frames holds the frame before it.
+    rows = perf.consecutive_index
+    k = len(rows)
+    R = _C @ perf.local_rotations[rows][:, order] @ _C.T
     eul = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_euler(BVH_ROTATION_ORDER, degrees=True).reshape(k, len(order), 3)
-    root = perf.poses[:, :3] @ _C.T
+    root = perf.poses[rows, :3] @ _C.T
     lines += ["MOTION", f"Frames: {k}", f"Frame Time: {1.0 / perf.fps:.8f}"]
     motion = np.concatenate([root, eul.reshape(k, -1)], axis=1)
     lines += [" ".join(f"{x:.6f}" for x in row) for row in motion]

@@ -96,6 +96,14 @@ class Performance:
         return out
 
     @property
+    def consecutive_index(self) -> np.ndarray:
+        """(frames[-1] - frames[0] + 1,) int: for every frame index from the first to the
+        last, the row of the last frame at or before it (so a gap holds the frame before),
+        for formats with a uniform frame rate (BVH, Alembic)."""
+        full = np.arange(self.frames[0], self.frames[-1] + 1)
+        return np.searchsorted(self.frames, full, side="right") - 1
+
+    @property
     def bind_offsets(self) -> np.ndarray:
         """(k, n, 3) float: the refined surface minus the model surface, in the bind pose [m].
 

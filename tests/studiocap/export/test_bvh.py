@@ -70,3 +70,14 @@ def test_rotation_order_by_hand():
 def test_bad_input():
     with pytest.raises(TypeError, match="perf must be a Performance"):
         bvh_text(None)
+
+
+def test_a_gap_in_the_frames_holds_the_frame_before(perf):
+    import dataclasses
+
+    keep = [0, 1, 3, 4, 5]  # frame 2 missing
+    sub = dataclasses.replace(perf, frames=perf.frames[keep], poses=perf.poses[keep], joints=perf.joints[keep],
+                              local_rotations=perf.local_rotations[keep])
+    m = bvh.Bvh(bvh_text(sub))
+    assert m.nframes == 6
+    assert m.frames[2] == m.frames[1] and m.frames[3] != m.frames[2]

@@ -103,3 +103,11 @@ def test_read_ply_vertices_colours_and_errors(recon, recon_coloured, tmp_path):
     (tmp_path / "x.ply").write_text("not a ply")
     with pytest.raises(ValueError, match=r"x\.ply: not a PLY mesh"):
         read_ply_vertices(tmp_path / "x.ply")
+
+
+def test_consecutive_index(perf):
+    import dataclasses
+
+    assert perf.consecutive_index.tolist() == list(range(FRAMES))
+    sub = dataclasses.replace(perf, frames=np.array([3, 4, 7]))
+    assert sub.consecutive_index.tolist() == [0, 1, 1, 1, 2]
