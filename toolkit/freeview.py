@@ -369,14 +369,14 @@ class ViewTexturer:
             hits = np.maximum(np.bincount(spix, minlength=h * w), 1)
             rgb /= hits[:, None]
             np.maximum.at(used, spix, n_used.astype(np.uint8))
-        rgb = rgb.reshape(h, w, 3)
+        image = rgb.reshape(h, w, 3)
         holes = (alpha.reshape(h, w) > 0) & (used.reshape(h, w) == 0)
         if holes.any() and (used > 0).any():
             # surface no input camera sees: filled from the rendered pixels around it
-            filled = cv2.inpaint(np.clip(np.rint(rgb), 0, 255).astype(np.uint8), holes.astype(np.uint8),
+            filled = cv2.inpaint(np.clip(np.rint(image), 0, 255).astype(np.uint8), holes.astype(np.uint8),
                                  3, cv2.INPAINT_TELEA)
-            rgb[holes] = filled[holes]
-        return FreeViewRender(rgb.astype(np.float32), alpha.reshape(h, w), used.reshape(h, w))
+            image[holes] = filled[holes]
+        return FreeViewRender(image.astype(np.float32), alpha.reshape(h, w), used.reshape(h, w))
 
 
 def _face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
