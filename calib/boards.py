@@ -183,6 +183,11 @@ class Board:
         return (self.squares_x - 1) * (self.squares_y - 1)
 
     @property
+    def symmetric(self) -> bool:
+        """A chessboard of odd x odd squares: the same pattern after half a turn (corner numbering ambiguous)."""
+        return self.type == "chessboard" and self.squares_x % 2 == 1 and self.squares_y % 2 == 1
+
+    @property
     def pattern_size(self) -> tuple[int, int]:
         """Inner corners ``(columns, rows)``, as ``cv2.findChessboardCorners`` takes them."""
         return self.squares_x - 1, self.squares_y - 1

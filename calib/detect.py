@@ -2,10 +2,17 @@
 
 ChArUco boards go through OpenCV's ``cv2.aruco.CharucoDetector`` (partial views are
 used: every interpolated corner counts) with ``detectInvertedMarker`` on, so boards
-printed with inverted colours are found without a flag. Chessboards go through
-``cv2.findChessboardCorners`` and ``cv2.cornerSubPix`` (window 5 x 5, as OpenCV's own
-calibration test); when nothing is found the inverted image is tried. A chessboard
-must be seen whole.
+printed with inverted colours are found without a flag. A board seen from behind (a
+print on glass or thin paper, seen through) shows the pattern mirrored: when nothing is
+found the mirrored image is tried and the corners mapped back (as caliscope does).
+Chessboards go through ``cv2.findChessboardCorners`` and ``cv2.cornerSubPix`` (window
+5 x 5, as OpenCV's own calibration test), the inverted image, then the sector-based
+``cv2.findChessboardCornersSB`` and finally the classic detector on the image upscaled
+twice (small, distant boards). A chessboard must be seen whole.
+
+A chessboard of odd x odd squares looks the same turned by half a turn, so the
+detector may number its corners from either end; :func:`detect_cameras` gives them one
+numbering across the frames of a camera (each view numbered like the previous one).
 
 Detection of many cameras runs in threads (OpenCV releases the GIL), one task per
 camera; the result does not depend on the number of workers.
@@ -32,6 +39,7 @@ __all__ = [
     "CameraDetections",
     "Detection",
     "detect_board",
+    "consistent_numbering",
     "detect_cameras",
     "detection_counts",
     "list_camera_sources",
@@ -57,11 +65,14 @@ class Detection(NamedTuple):
         Pixel positions [px], pixel (0, 0) the centre of the top-left pixel.
     inverted : bool
         Whether the board was found with inverted colours.
+    mirrored : bool
+        Whether the board was found in the mirrored image (seen from behind).
     """
 
     ids: np.ndarray
     corners: np.ndarray
     inverted: bool
+    mirrored: bool = False
 
 
 class CameraDetections(NamedTuple):
@@ -116,6 +127,7 @@ def detect_board(
     *,
     min_corners: int = 6,
     detector: Any = None,
+    mirrored_first: bool = False,
 ) -> Detection | None:
     """Find the board's corners in one image.
 
@@ -127,6 +139,9 @@ def detect_board(
         Fewer corners (or corners on one line) count as not found.
     detector : cv2.aruco.CharucoDetector, optional
         A detector to reuse (built for ``board`` otherwise).
+    mirrored_first : bool, default False
+        ChArUco: look for the board seen from behind (mirrored) first, as a camera whose
+        previous view was mirrored (:func:`detect_cameras` keeps this per camera).
 
     Returns
     -------
@@ -141,34 +156,72 @@ def detect_board(
         raise TypeError(f"image must be uint8, got {gray.dtype}")
     if board.type == "charuco":
         det = detector if detector is not None else _charuco_detector(board)
-        corners, ids, marker_corners, _ = det.detectBoard(gray)
-        if ids is None or len(ids) < m:
-            return None
-        ids = ids.ravel().astype(np.int64)
-        order = np.argsort(ids)
-        ids = ids[order]
-        pts = corners.reshape(-1, 2).astype(np.float64)[order]
-        if not _spans_plane(ids, board):
-            return None
-        inverted = False
-        if marker_corners:
-            # An inverted print shows white marker borders: the ring just outside a
-            # marker is darker than its inside border cells in a normal print.
-            c = np.asarray(marker_corners[0]).reshape(4, 2)
-            centre = c.mean(axis=0)
-            edge = (c[0] + c[1]) / 2
-            inside = centre + 0.85 * (edge - centre)
-            x, y = np.clip(np.round(inside).astype(int), 0, [gray.shape[1] - 1, gray.shape[0] - 1])
-            inverted = bool(gray[y, x] > 127)
-        return Detection(ids=ids, corners=pts, inverted=inverted)
+        for mirrored in ((True, False) if mirrored_first else (False, True)):
+            found = _detect_charuco(gray, board, det, m, mirrored)
+            if found is not None:
+                return found
+        return None
+    return _detect_chessboard(gray, board)
+
+
+def _detect_charuco(gray: np.ndarray, board: Board, det: Any, m: int, mirrored: bool) -> Detection | None:
+    g = np.ascontiguousarray(gray[:, ::-1]) if mirrored else gray
+    corners, ids, marker_corners, _ = det.detectBoard(g)
+    if ids is None or len(ids) < m:
+        return None
+    ids = ids.ravel().astype(np.int64)
+    order = np.argsort(ids)
+    ids = ids[order]
+    pts = corners.reshape(-1, 2).astype(np.float64)[order]
+    if not _spans_plane(ids, board):
+        return None
+    inverted = False
+    if marker_corners:
+        # An inverted print shows white marker borders: the ring just outside a
+        # marker is darker than its inside border cells in a normal print.
+        c = np.asarray(marker_corners[0]).reshape(4, 2)
+        centre = c.mean(axis=0)
+        edge = (c[0] + c[1]) / 2
+        inside = centre + 0.85 * (edge - centre)
+        x, y = np.clip(np.round(inside).astype(int), 0, [g.shape[1] - 1, g.shape[0] - 1])
+        inverted = bool(g[y, x] > 127)
+    if mirrored:
+        pts[:, 0] = (gray.shape[1] - 1) - pts[:, 0]
+    return Detection(ids=ids, corners=pts, inverted=inverted, mirrored=mirrored)
+
+
+#: Images whose longer side is below this are also searched upscaled twice [px].
+UPSCALE_BELOW_PX = 1300
+
+
+def _detect_chessboard(gray: np.ndarray, board: Board) -> Detection | None:
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
+    ids = np.arange(board.n_corners, dtype=np.int64)
     for flipped in (False, True):
         g = 255 - gray if flipped else gray
         found, corners = cv2.findChessboardCorners(g, board.pattern_size, flags=flags)
         if found:
             corners = cv2.cornerSubPix(g, corners, SUBPIX_WINDOW, (-1, -1), SUBPIX_CRITERIA)
             pts, inverted = _orient_chessboard(gray, corners.reshape(-1, 2).astype(np.float64), board)
-            return Detection(ids=np.arange(board.n_corners, dtype=np.int64), corners=pts, inverted=inverted)
+            return Detection(ids=ids, corners=pts, inverted=inverted)
+    # The sector-based detector copes with blur, low contrast and perspective where the
+    # classic one gives up; its corners are already sub-pixel accurate.
+    sb_flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+    for flipped in (False, True):
+        g = 255 - gray if flipped else gray
+        found, corners = cv2.findChessboardCornersSB(g, board.pattern_size, flags=sb_flags)
+        if found:
+            pts, inverted = _orient_chessboard(gray, corners.reshape(-1, 2).astype(np.float64), board)
+            return Detection(ids=ids, corners=pts, inverted=inverted)
+    if max(gray.shape) < UPSCALE_BELOW_PX:
+        big = cv2.resize(gray, None, fx=2, fy=2, interpolation=cv2.INTER_CUBIC)
+        found, corners = cv2.findChessboardCorners(big, board.pattern_size, flags=flags)
+        if found:
+            # Pixel centres: x_big = 2 x + 0.5.
+            corners = cv2.cornerSubPix(big, corners, (2 * SUBPIX_WINDOW[0], 2 * SUBPIX_WINDOW[1]), (-1, -1), SUBPIX_CRITERIA)
+            pts = (corners.reshape(-1, 2).astype(np.float64) - 0.5) / 2
+            pts, inverted = _orient_chessboard(gray, pts, board)
+            return Detection(ids=ids, corners=pts, inverted=inverted)
     return None
 
 
@@ -299,9 +352,15 @@ def detect_cameras(
         detector = _charuco_detector(board) if board.type == "charuco" else None
         frames: list[Detection | None] = []
         size = (0, 0)
+        mirrored = False
         for img in read_frames(sources[name], grey=True):
             size = (img.shape[1], img.shape[0])
-            frames.append(detect_board(img, board, min_corners=min_corners, detector=detector))
+            d = detect_board(img, board, min_corners=min_corners, detector=detector, mirrored_first=mirrored)
+            if d is not None:
+                mirrored = d.mirrored
+            frames.append(d)
+        if board.symmetric:
+            frames = consistent_numbering(frames)
         if progress is not None:
             with lock:
                 done[0] += 1
@@ -318,6 +377,41 @@ def detect_cameras(
             return list(ex.map(one, names))
     finally:
         cv2.setNumThreads(threads_before)
+
+
+def consistent_numbering(frames: Sequence[Detection | None]) -> list[Detection | None]:
+    """One corner numbering for a symmetric chessboard over the frames of one camera.
+
+    A chessboard of odd x odd squares is the same pattern turned by half a turn, so a
+    detector numbers its corners from either end. Each view is numbered like the view
+    before it: of its corners in order or reversed, the one closer (mean distance) to
+    the previous view's corners. For a static camera this makes every view agree (a
+    board lying on the floor gets the same numbering in all frames); a board moved
+    between frames keeps the numbering of the frame before as long as it turns by less
+    than a quarter turn between views.
+
+    Parameters
+    ----------
+    frames : sequence of Detection or None
+        Whole-board detections (all ``n_corners`` corners, ids ``0..n-1``).
+
+    Returns
+    -------
+    list of Detection or None
+    """
+    out: list[Detection | None] = []
+    prev: np.ndarray | None = None
+    for d in frames:
+        if d is None:
+            out.append(None)
+            continue
+        if prev is not None and len(d.corners) == len(prev):
+            flipped = d.corners[::-1]
+            if np.linalg.norm(flipped - prev, axis=1).mean() < np.linalg.norm(d.corners - prev, axis=1).mean():
+                d = d._replace(corners=flipped.copy())
+        prev = d.corners
+        out.append(d)
+    return out
 
 
 def detection_counts(detections: Sequence[CameraDetections]) -> dict[str, tuple[int, int]]:

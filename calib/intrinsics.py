@@ -19,7 +19,7 @@ from toolkit.checks import check_array, check_nonnegative
 from .boards import Board
 from .detect import Detection
 
-__all__ = ["Intrinsics", "board_pose_pnp", "calibrate_intrinsics", "view_errors"]
+__all__ = ["Intrinsics", "board_pose_pnp", "calibrate_intrinsics", "calibration_flags", "view_errors"]
 
 
 class Intrinsics(NamedTuple):
@@ -41,6 +41,9 @@ class Intrinsics(NamedTuple):
         Board -> camera pose of each kept view (Rodrigues; [m]).
     rejected : (r,) int64
         Frames dropped as outliers.
+    std : (9,) float64 or None
+        Standard deviations of ``fx fy cx cy k1 k2 p1 p2 k3`` from the calibration's
+        covariance (0 for held parameters; ``None`` when locked).
     """
 
     K: np.ndarray
@@ -51,6 +54,7 @@ class Intrinsics(NamedTuple):
     rvecs: np.ndarray
     tvecs: np.ndarray
     rejected: np.ndarray
+    std: np.ndarray | None = None
 
 
 def view_errors(
@@ -78,6 +82,44 @@ def board_pose_pnp(det: Detection, board: Board, K: np.ndarray, dist: np.ndarray
     return rvec.ravel(), tvec.ravel()
 
 
+def calibration_flags(
+    obj: Sequence[np.ndarray],
+    img: Sequence[np.ndarray],
+    image_size: tuple[int, int],
+    *,
+    K: np.ndarray | None = None,
+    fix_k3: bool = False,
+    zero_tangent: bool = False,
+    fix_aspect: bool = False,
+    fix_principal_point: bool = False,
+) -> tuple[int, np.ndarray | None]:
+    """``cv2.calibrateCamera`` flags and initial matrix for a camera model.
+
+    Returns ``(flags, K0)``: ``K0`` is ``K``, or with ``fix_principal_point`` and no
+    ``K`` OpenCV's closed-form focal from the views' homographies with the centre of the
+    image and square pixels (the value the held centre keeps); ``None`` otherwise.
+    """
+    w, h = image_size
+    flags = 0
+    K0 = K
+    if K0 is not None:
+        flags |= cv2.CALIB_USE_INTRINSIC_GUESS
+    if fix_k3:
+        flags |= cv2.CALIB_FIX_K3
+    if zero_tangent:
+        flags |= cv2.CALIB_ZERO_TANGENT_DIST
+    if fix_aspect:
+        flags |= cv2.CALIB_FIX_ASPECT_RATIO
+    if fix_principal_point:
+        flags |= cv2.CALIB_FIX_PRINCIPAL_POINT
+    if K0 is None and fix_principal_point:
+        Ki = cv2.initCameraMatrix2D(list(obj), list(img), (w, h), aspectRatio=1.0)
+        f0 = float(np.sqrt(Ki[0, 0] * Ki[1, 1]))
+        K0 = np.array([[f0, 0.0, (w - 1) / 2], [0.0, f0, (h - 1) / 2], [0.0, 0.0, 1.0]])
+        flags |= cv2.CALIB_USE_INTRINSIC_GUESS
+    return flags, K0
+
+
 def calibrate_intrinsics(
     detections: Sequence[Detection | None],
     board: Board,
@@ -89,6 +131,7 @@ def calibrate_intrinsics(
     fix_k3: bool = False,
     zero_tangent: bool = False,
     fix_aspect: bool = False,
+    fix_principal_point: bool = False,
     reject_factor: float = 3.0,
     reject_floor_px: float = 1.0,
     max_views: int | None = None,
@@ -114,6 +157,8 @@ def calibrate_intrinsics(
     fix_aspect : bool, default False
         Estimate one focal length for both axes (square pixels: ``fy / fx`` kept at
         its initial ratio, 1 without ``K``).
+    fix_principal_point : bool, default False
+        Hold the principal point at its initial value (the image centre without ``K``).
     reject_factor, reject_floor_px : float
         A view is an outlier when its RMS exceeds both ``reject_factor`` times the
         median view RMS and ``reject_floor_px``; outliers are dropped and the camera
@@ -159,16 +204,11 @@ def calibrate_intrinsics(
         per, rms = view_errors(obj, img, rv, tv, Km, dm)
         return Intrinsics(Km, dm, rms, frames, per, rv, tv, np.zeros(0, dtype=np.int64))
 
-    flags = 0
-    if K0 is not None:
-        flags |= cv2.CALIB_USE_INTRINSIC_GUESS
-    if fix_k3:
-        flags |= cv2.CALIB_FIX_K3
-    if zero_tangent:
-        flags |= cv2.CALIB_ZERO_TANGENT_DIST
-    if fix_aspect:
-        flags |= cv2.CALIB_FIX_ASPECT_RATIO
+    flags, K0 = calibration_flags(obj, img, (w, h), K=K0, fix_k3=fix_k3, zero_tangent=zero_tangent,
+                                  fix_aspect=fix_aspect, fix_principal_point=fix_principal_point)
     criteria = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-12)
+
+    std = np.zeros(9)
 
     def run(sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         use = sel
@@ -176,9 +216,12 @@ def calibrate_intrinsics(
             use = sel[np.linspace(0, len(sel) - 1, max_views).round().astype(int)]
         Kin = np.array(K0 if K0 is not None else np.eye(3), dtype=np.float64)
         din = d0.copy().reshape(1, 5)
-        _, Km, dm, _, _ = cv2.calibrateCamera(
+        out = cv2.calibrateCameraExtended(
             [obj[i] for i in use], [img[i] for i in use], (w, h), Kin, din, flags=flags, criteria=criteria
         )
+        Km, dm, sd = out[1], out[2], np.asarray(out[5], dtype=np.float64).ravel()
+        # OpenCV orders fx fy cx cy k1 k2 p1 p2 k3 ...; p1 p2 come after k1 k2.
+        std[:] = np.nan_to_num(np.concatenate([sd, np.zeros(9)])[:9], nan=0.0)
         return Km, dm.ravel()[:5]
 
     keep = np.arange(len(frames))
@@ -198,4 +241,4 @@ def calibrate_intrinsics(
     rv = np.array([p[0] for p in poses])
     tv = np.array([p[1] for p in poses])
     per, rms = view_errors(obj_k, img_k, rv, tv, Km, dm)
-    return Intrinsics(Km, dm, rms, frames_k, per, rv, tv, rejected)
+    return Intrinsics(Km, dm, rms, frames_k, per, rv, tv, rejected, std.copy())

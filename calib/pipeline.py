@@ -4,12 +4,19 @@
 ``IMAGES/<cam>.mp4``: detection (threads across cameras), the geometric calibration
 (:func:`calib.solve.calibrate_rig`), then the colour transforms into the reference
 camera's colours (:mod:`calib.colour`) from frames seen by several cameras.
+
+Unsynchronized cameras: an ``IMAGES/timestamps.csv`` (caliscope's
+``sync_index,cam_id,frame_time``, FORMATS.md) says which frame of each camera belongs to
+which common instant; frames are then matched by it rather than by position.
+:func:`calibrate_intrinsics_images` calibrates intrinsics alone from per-camera photos
+that were not taken at the same instants (``studiocap calibrate --intrinsics-only``).
 """
 
 from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any, NamedTuple
@@ -21,10 +28,20 @@ from toolkit.camera import Camera, Rig
 
 from .boards import Board
 from .colour import ColorCalibration, estimate_color_transforms, sample_board_colors
-from .detect import CameraDetections, detect_cameras, list_camera_sources
+from .detect import CameraDetections, Detection, detect_cameras, list_camera_sources
 from .solve import RigCalibration, calibrate_rig
 
-__all__ = ["FolderCalibration", "calibrate_images", "frame_loader"]
+__all__ = [
+    "FolderCalibration",
+    "IntrinsicsCalibration",
+    "align_by_timestamps",
+    "calibrate_images",
+    "calibrate_intrinsics_images",
+    "frame_loader",
+    "read_timestamps",
+]
+
+TIMESTAMPS_FILE = "timestamps.csv"
 
 
 class FolderCalibration(NamedTuple):
@@ -71,6 +88,77 @@ def frame_loader(sources: dict[str, Any]) -> Callable[[str, int], np.ndarray]:
     return load
 
 
+def _camera_id_matches(name: str, cam_id: str) -> bool:
+    import re
+
+    if name == cam_id:
+        return True
+    m = re.search(r"(\d+)$", name)
+    return bool(m and cam_id.isdigit() and int(m.group(1)) == int(cam_id))
+
+
+def read_timestamps(path: str | os.PathLike, names: list[str]) -> dict[str, np.ndarray]:
+    """Common instant of each frame of each camera from a ``sync_index,cam_id,frame_time`` CSV.
+
+    A camera ``cam_id`` matches the camera named so, or whose name ends in that number
+    (``cam_0`` for id 0). The n-th frame of a camera is its n-th row in ``frame_time`` order.
+
+    Returns
+    -------
+    dict name -> (k,) int64
+        Sync index of each frame of the camera (cameras without rows are left out).
+
+    Raises
+    ------
+    ValueError
+        A missing column or a bad value (naming the file and the line).
+    """
+    import csv
+
+    rows: dict[str, list[tuple[float, int]]] = {}
+    with open(path, newline="") as fh:
+        reader = csv.DictReader(fh)
+        need = {"sync_index", "cam_id", "frame_time"}
+        if reader.fieldnames is None or not need <= set(reader.fieldnames):
+            raise ValueError(f"{path}: needs the columns sync_index,cam_id,frame_time, got {reader.fieldnames}")
+        for i, row in enumerate(reader, start=2):
+            try:
+                rows.setdefault(row["cam_id"].strip(), []).append((float(row["frame_time"]), int(row["sync_index"])))
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{path}: line {i}: bad value ({exc})") from None
+    out: dict[str, np.ndarray] = {}
+    for name in names:
+        ids = [k for k in rows if _camera_id_matches(name, k)]
+        if len(ids) == 1:
+            out[name] = np.array([s for _, s in sorted(rows[ids[0]])], dtype=np.int64)
+    return out
+
+
+def align_by_timestamps(dets: list[CameraDetections], sync: dict[str, np.ndarray], path: Any = TIMESTAMPS_FILE) -> tuple[list[CameraDetections], dict[str, dict[int, int]]]:
+    """Re-index each camera's detections by common instant (sync index minus the smallest).
+
+    Returns the detections and, per camera, instant -> frame of its footage.
+    """
+    missing = [d.name for d in dets if d.name not in sync]
+    if missing:
+        raise ValueError(f"{path}: has no rows for camera(s) {', '.join(missing)}")
+    for d in dets:
+        if len(sync[d.name]) != len(d.frames):
+            raise ValueError(f"{path}: {len(sync[d.name])} rows for camera {d.name}, its footage has {len(d.frames)} frames")
+    base = min(int(v.min()) for v in sync.values() if len(v))
+    out, back = [], {}
+    for d in dets:
+        idx = sync[d.name] - base
+        if len(np.unique(idx)) != len(idx):
+            raise ValueError(f"{path}: camera {d.name} has two frames at the same sync index")
+        frames: list[Detection | None] = [None] * (int(idx.max()) + 1 if len(idx) else 0)
+        for f, i in enumerate(idx):
+            frames[int(i)] = d.frames[f]
+        out.append(d._replace(frames=frames))
+        back[d.name] = {int(i): f for f, i in enumerate(idx)}
+    return out, back
+
+
 def calibrate_images(
     images_dir: str | os.PathLike,
     board: Board,
@@ -105,9 +193,15 @@ def calibrate_images(
     t0 = time.perf_counter()
 
     def det_progress(name: str, done: int, total: int) -> None:
-        say(f"  detected the board in camera {name} ({done}/{total})")
+        say(f"  searched the footage of camera {name} ({done}/{total} cameras)")
 
     dets = detect_cameras(sources, board, workers=workers, progress=det_progress)
+    _say_counts(dets, say)
+    back: dict[str, dict[int, int]] | None = None
+    stamps = Path(images_dir) / TIMESTAMPS_FILE
+    if stamps.is_file():
+        dets, back = align_by_timestamps(dets, read_timestamps(stamps, list(sources)), stamps)
+        say(f"frames matched by {stamps}: {max(len(d.frames) for d in dets)} common instants")
     t1 = time.perf_counter()
     cal = calibrate_rig(dets, board, workers=workers, progress=say, **solve_options)
     t2 = time.perf_counter()
@@ -121,8 +215,12 @@ def calibrate_images(
         shared = np.array([f for f in shared if int(f) in cal.board_poses], dtype=int)
         if len(shared) > max_colour_frames:
             shared = shared[np.linspace(0, len(shared) - 1, max_colour_frames).round().astype(int)]
-        load = frame_loader(sources)
+        load_frame = frame_loader(sources)
         names = rig.names
+
+        def load(name: str, f: int) -> np.ndarray:
+            return load_frame(name, back[name][f] if back is not None else f)
+
         say(f"colour: sampling board patches in {len(shared)} frames")
         samples = sample_board_colors(rig, board, cal.board_poses, lambda c, f: load(names[c], f), frames=shared.tolist(),
                                       workers=workers or 2)
@@ -138,3 +236,74 @@ def calibrate_images(
     return FolderCalibration(rig=rig, calibration=cal, colour=col, detections=dets,
                              timings_s={"detect": t1 - t0, "solve": t2 - t1, "colour": t3 - t2})
 
+
+
+def _say_counts(dets: list[CameraDetections], say: Callable[[str], None]) -> None:
+    for d in dets:
+        mirrored = sum(1 for f in d.frames if f is not None and f.mirrored)
+        extra = f" ({mirrored} seen from behind, mirrored)" if mirrored else ""
+        say(f"  {d.name}: board found in {d.n_detected} of {len(d.frames)} frames{extra}")
+
+
+class IntrinsicsCalibration(NamedTuple):
+    """The result of :func:`calibrate_intrinsics_images`.
+
+    Attributes
+    ----------
+    rig : Rig
+        One camera per folder with its intrinsics; poses are the identity (unknown).
+    models : list of ModelChoice
+        Per camera, what was estimated, held and why.
+    detections : list of CameraDetections
+    """
+
+    rig: Rig
+    models: list[Any]
+    detections: list[CameraDetections]
+
+
+def calibrate_intrinsics_images(
+    images_dir: str | os.PathLike,
+    board: Board,
+    *,
+    fix_k3: bool = False,
+    zero_tangent: bool = False,
+    fix_aspect: bool = False,
+    workers: int | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> IntrinsicsCalibration:
+    """Intrinsics alone, per camera, from board photos not taken at the same instants.
+
+    Each ``IMAGES/<cam>/`` folder (or video) is calibrated on its own: the views are
+    checked and the camera model chosen by held-out error
+    (:func:`calib.intrinsics_model.select_intrinsics`). The rig written from the result
+    then serves ``calibrate --intrinsics`` for the extrinsics.
+
+    Raises
+    ------
+    ValueError
+        A camera whose views cannot determine its intrinsics (named, with why).
+    """
+    from .intrinsics_model import select_intrinsics
+
+    say = progress or (lambda s: None)
+    sources = list_camera_sources(images_dir)
+    say(f"{len(sources)} cameras in {images_dir}: {', '.join(sources)} (intrinsics only)")
+    dets = detect_cameras(sources, board, workers=workers)
+    _say_counts(dets, say)
+    cams, models = [], []
+    for d in dets:
+        try:
+            ch = select_intrinsics(d.frames, board, d.image_size, fix_k3=fix_k3, zero_tangent=zero_tangent, fix_aspect=fix_aspect)
+        except ValueError as exc:
+            raise ValueError(f"camera {d.name}: {exc}") from None
+        r = ch.intrinsics
+        say(f"  {d.name}: {len(r.frames)} views, RMS {r.rms_px:.3f} px, fx {r.K[0, 0]:.1f} fy {r.K[1, 1]:.1f}; estimated "
+            f"{' '.join(ch.free)}; held: {', '.join(ch.held) or 'nothing'}; model '{ch.model}': {ch.reason}")
+        for wmsg in ch.support.warnings:
+            say(f"    warning: {d.name}: {wmsg}")
+        cams.append(Camera(name=d.name, size=d.image_size, K=r.K, dist=r.dist, R=np.eye(3), t=np.zeros(3)))
+        models.append(ch)
+    rms = float(np.sqrt(np.mean([m.intrinsics.rms_px**2 for m in models])))
+    rig = Rig(cameras=tuple(cams), error_px=rms, metadata={"intrinsics_only": "true"})
+    return IntrinsicsCalibration(rig=rig, models=models, detections=dets)

@@ -19,6 +19,7 @@ from toolkit.checks import check_int
 
 from .boards import Board
 from .detect import CameraDetections, Detection, require_detections
+from .bundle_adjustment import INTRINSIC_NAMES
 from .extrinsics import (
     BundleResult,
     Observations,
@@ -29,6 +30,7 @@ from .extrinsics import (
     require_connected,
 )
 from .intrinsics import Intrinsics, calibrate_intrinsics
+from .intrinsics_model import ModelChoice, assess_views, select_intrinsics
 from .world import WorldFrame, apply_world_frame, board_frame, floor_frame
 
 __all__ = ["RigCalibration", "calibrate_rig"]
@@ -56,6 +58,9 @@ class RigCalibration(NamedTuple):
         Per camera, the RMS reprojection error of each view after adjustment [px].
     observations : Observations
         The corners that went into the adjustment.
+    models : list of ModelChoice or None
+        Per camera, the camera model chosen from its views (what was estimated, held
+        and why); ``None`` for locked intrinsics or a model given by flags.
     """
 
     rig: Rig
@@ -66,6 +71,7 @@ class RigCalibration(NamedTuple):
     board_poses: dict[int, np.ndarray]
     view_errors_px: list[dict[int, float]]
     observations: Observations
+    models: list[ModelChoice | None] | None = None
 
 
 def _T(rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
@@ -75,6 +81,16 @@ def _T(rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
     T[:3, :3] = cv2.Rodrigues(np.asarray(rvec, float))[0]
     T[:3, 3] = tvec
     return T
+
+
+def _priors(r: Intrinsics, free: Sequence[str], scale: float) -> dict[str, float] | None:
+    """Standard deviations of a camera's free intrinsics from its own views (the bundle adjustment's prior)."""
+    if r.std is None:
+        return None
+    sd = dict(zip(INTRINSIC_NAMES, r.std))
+    if "fx" in free and "fy" not in free:
+        sd["fx"] = max(sd["fx"], sd["fy"])  # one focal length: OpenCV reports its deviation on fy
+    return {k: scale * float(sd[k]) for k in free if sd.get(k, 0.0) > 0}
 
 
 def calibrate_rig(
@@ -88,6 +104,8 @@ def calibrate_rig(
     zero_tangent: bool = False,
     fix_aspect: bool = False,
     refine_intrinsics: bool = True,
+    intrinsics_model: str = "auto",
+    intrinsics_prior: float | None = 1.0,
     min_views: int = 3,
     max_views_intrinsics: int | None = 40,
     reject_views_factor: float | None = 3.0,
@@ -116,6 +134,18 @@ def calibrate_rig(
         Square pixels: one focal length per camera.
     refine_intrinsics : bool
         Refine the (not locked) intrinsics in the bundle adjustment.
+    intrinsics_model : {'auto', 'given'}
+        ``'auto'`` (default): check each camera's views (a degenerate set is an error)
+        and choose its camera model by held-out reprojection error
+        (:func:`calib.intrinsics_model.select_intrinsics`, within what ``fix_k3``,
+        ``zero_tangent`` and ``fix_aspect`` allow); the bundle adjustment then refines
+        only that model's parameters, each kept near its single-camera value within
+        its standard deviation. ``'given'``: OpenCV's full model less what the three
+        flags hold, refined freely.
+    intrinsics_prior : float or None
+        With ``'auto'``: the prior's standard deviation in units of each parameter's
+        single-camera standard deviation; ``None``: no prior (only the model's
+        parameters are refined).
     min_views : int
         Fewest board views a camera needs.
     max_views_intrinsics : int or None
@@ -148,7 +178,7 @@ def calibrate_rig(
             raise TypeError(f"detections must be CameraDetections, got {type(d).__name__}")
     names = [d.name for d in dets]
     n = len(dets)
-    if board.type == "chessboard" and n > 1 and board.squares_x % 2 and board.squares_y % 2:
+    if board.symmetric and n > 1:
         msg = (f"a chessboard of {board.squares_x} x {board.squares_y} squares looks the same turned by 180 "
                "degrees, so cameras may number its corners from opposite ends and the extrinsics come out "
                "wrong; use a board with an even number of squares along one side, or ChArUco")
@@ -170,20 +200,41 @@ def calibrate_rig(
     require_detections(dets, min_views=min_views, board=board)
     say("detections (frames with the board / frames): " + ", ".join(f"{d.name} {d.n_detected}/{len(d.frames)}" for d in dets))
 
-    def intr(c: int) -> Intrinsics:
+    if intrinsics_model not in ("auto", "given"):
+        raise ValueError(f"intrinsics_model must be 'auto' or 'given', got {intrinsics_model!r}")
+    flags = dict(fix_k3=fix_k3, zero_tangent=zero_tangent, fix_aspect=fix_aspect)
+
+    def intr(c: int) -> tuple[Intrinsics, ModelChoice | None]:
         d = dets[c]
         kc = known.get(d.name)
         if kc is not None:
-            return calibrate_intrinsics(d.frames, board, d.image_size, K=kc.K, dist=kc.dist, lock=True)
-        return calibrate_intrinsics(d.frames, board, d.image_size, fix_k3=fix_k3, zero_tangent=zero_tangent,
-                                    fix_aspect=fix_aspect, max_views=max_views_intrinsics)
+            return calibrate_intrinsics(d.frames, board, d.image_size, K=kc.K, dist=kc.dist, lock=True), None
+        if intrinsics_model == "given":
+            return calibrate_intrinsics(d.frames, board, d.image_size, max_views=max_views_intrinsics, **flags), None
+        sup = assess_views(d.frames, board, d.image_size, min_views=min_views)
+        if sup.problems:
+            raise ValueError(f"camera {d.name}: its board views cannot determine its intrinsics: {'; '.join(sup.problems)} "
+                             "(give known intrinsics with --intrinsics, or record more views)")
+        ch = select_intrinsics(d.frames, board, d.image_size, max_views=max_views_intrinsics, support=sup, **flags)
+        return ch.intrinsics, ch
 
     n_workers = workers if workers is not None else min(2, os.cpu_count() or 1)
     with ThreadPoolExecutor(max(1, n_workers)) as ex:
-        intrinsics = list(ex.map(intr, range(n)))
-    for d, r in zip(dets, intrinsics):
+        solved = list(ex.map(intr, range(n)))
+    intrinsics = [r for r, _ in solved]
+    models = [m for _, m in solved]
+    for d, r, m in zip(dets, intrinsics, models):
         rej = f", {len(r.rejected)} outlier view(s) dropped" if len(r.rejected) else ""
         say(f"  {d.name}: intrinsics from {len(r.frames)} views, RMS {r.rms_px:.3f} px, fx {r.K[0, 0]:.1f}{rej}")
+        if m is not None:
+            s_ = m.support
+            say(f"    views: {s_.n_distinct} distinct poses, tilt up to {s_.max_tilt_deg:.0f} deg, corners over "
+                f"{100 * s_.coverage:.0f} % of the image; estimated {' '.join(m.free)}; held: "
+                f"{', '.join(m.held) or 'nothing'}; model '{m.model}': {m.reason}")
+            for wmsg in s_.warnings:
+                say(f"    warning: {d.name}: {wmsg}")
+        elif d.name in known:
+            say(f"    intrinsics held as given ({d.name} in the known rig)")
     per_cam: list[dict[int, Detection]] = []
     in_cam: list[dict[int, np.ndarray]] = []
     for d, r in zip(dets, intrinsics):
@@ -197,7 +248,12 @@ def calibrate_rig(
     obs = Observations.from_detections(per_cam, board)
     refine = [refine_intrinsics and names[c] not in known for c in range(n)]
     say(f"bundle adjustment: {n} cameras, {len(boards0)} board poses, {len(obs.camera)} corners")
-    ba_opts = dict(reference=ref, refine_intrinsics=refine, fix_k3=fix_k3, zero_tangent=zero_tangent, fix_aspect=fix_aspect)
+    ba_opts: dict = dict(reference=ref, refine_intrinsics=refine, fix_k3=fix_k3, zero_tangent=zero_tangent, fix_aspect=fix_aspect)
+    if intrinsics_model == "auto":
+        free = [list(m.free) if (m is not None and refine[c]) else [] for c, m in enumerate(models)]
+        ba_opts["free_intrinsics"] = free
+        if intrinsics_prior is not None:
+            ba_opts["priors"] = [_priors(r, f, intrinsics_prior) for r, f in zip(intrinsics, free)]
     ba = bundle_adjust(obs, cams0, [r.K for r in intrinsics], [r.dist for r in intrinsics], boards0, **ba_opts)
     if reject_views_factor is not None:
         # Drop views far worse than the rest (a mis-detection, a grazing view) and adjust again.
@@ -208,11 +264,23 @@ def calibrate_rig(
             view_rms = np.sqrt(np.bincount(inv, weights=np.nan_to_num(d2)) / np.bincount(inv))
         limit = max(reject_views_factor * float(np.median(view_rms)), 0.5)
         bad = view_rms > limit
+        # Never leave a camera with fewer than min_views views: keep all of such a camera's views.
+        cam_of_view = uniq // (n_frames + 1)
+        for c in range(n):
+            mine = cam_of_view == c
+            if bad[mine].any() and (~bad[mine]).sum() < min_views:
+                bad[mine] = False
+                say(f"  warning: camera {names[c]}: {int(mine.sum())} view(s), rejecting the poor ones would leave "
+                    f"fewer than {min_views}: all kept (camera RMS {float(np.sqrt(np.mean(view_rms[mine] ** 2))):.2f} px)")
         if bad.any():
             keep = ~bad[inv]
             obs = Observations(obs.camera[keep], obs.frame[keep], obs.points[keep], obs.uv[keep])
             say(f"  {int(bad.sum())} view(s) with RMS above {limit:.2f} px dropped; adjusting again")
             ba = bundle_adjust(obs, ba.cameras, list(ba.Ks), list(ba.dists), ba.boards, **ba_opts)
+    lost = [names[c] for c in range(n) if not np.isfinite(ba.camera_rms_px[c])]
+    if lost:
+        raise ValueError(f"camera(s) {', '.join(lost)} kept no board view in the adjustment: no pose can be given "
+                         "(check their detections, or leave them out)")
     if world == "floor":
         wf = floor_frame(ba.cameras, ba.boards, board, reference=ref)
     else:
@@ -234,5 +302,5 @@ def calibrate_rig(
         for f in np.unique(obs.frame[sel]):
             view_err[c][int(f)] = float(np.sqrt(d2[sel & (obs.frame == f)].mean()))
     return RigCalibration(rig=rig, intrinsics=intrinsics, bundle=ba, overlap=overlap, world=wf, board_poses=boards,
-                          view_errors_px=view_err, observations=obs)
+                          view_errors_px=view_err, observations=obs, models=models)
 

@@ -38,11 +38,16 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="define the world frame by the board lying on the floor in frame N "
                         "(default: the floor plane of all boards lying flat)")
     p.add_argument("--intrinsics", metavar="RIG_TOML", help="lock the intrinsics of the cameras found in this rig file")
+    p.add_argument("--intrinsics-only", action="store_true",
+                   help="calibrate each camera's intrinsics on its own from photos not taken at the same instants; "
+                        "the rig written (poses unknown, identity) then serves --intrinsics")
     p.add_argument("--fix-k3", action="store_true", help="hold the distortion coefficient k3 at 0")
-    p.add_argument("--model", choices=("full", "studio"), default="full",
-                   help="camera model: 'full' (default: fx fy cx cy, k1 k2 p1 p2 k3, OpenCV's) or 'studio' "
-                        "(square pixels, radial k1 k2 only, as machine-vision studio lenses: steadier with few "
-                        "or distant views)")
+    p.add_argument("--model", choices=("auto", "full", "studio"), default="auto",
+                   help="camera model: 'auto' (default: per camera, the simplest model whose held-out reprojection "
+                        "error is within 3 %% of the best, from square pixels with the principal point at the image "
+                        "centre and k1 k2 up to OpenCV's full model; degenerate views are refused), 'full' (fx fy cx "
+                        "cy, k1 k2 p1 p2 k3, OpenCV's) or 'studio' (square pixels, radial k1 k2 only, as "
+                        "machine-vision studio lenses)")
     p.add_argument("--no-colour", action="store_true", help="skip the colour calibration")
     p.add_argument("--easymocap", metavar="DIR", help="also write EasyMocap intri.yml / extri.yml into DIR")
     p.add_argument("--workers", type=int, default=None, metavar="N", help="threads for detection (default 2)")
@@ -63,8 +68,9 @@ def run(args: argparse.Namespace) -> int:
 
     board = read_board(args.board)
     out = Path(args.out)
-    if not out.parent.is_dir():
-        raise ValueError(f"{out}: the folder {out.parent} does not exist")
+    if out.parent.exists() and not out.parent.is_dir():
+        raise ValueError(f"{out}: {out.parent} is not a folder")
+    out.parent.mkdir(parents=True, exist_ok=True)
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
     known = None
@@ -76,7 +82,18 @@ def run(args: argparse.Namespace) -> int:
         if not known:
             raise ValueError(f"{args.intrinsics}: names none of the cameras in {args.images}")
     studio = args.model == "studio"
-    opts: dict = {"fix_k3": args.fix_k3 or studio, "zero_tangent": studio, "fix_aspect": studio}
+    if args.intrinsics_only:
+        from calib.pipeline import calibrate_intrinsics_images
+
+        if args.intrinsics:
+            raise ValueError("--intrinsics-only and --intrinsics exclude each other")
+        res = calibrate_intrinsics_images(args.images, board, fix_k3=args.fix_k3 or studio, zero_tangent=studio,
+                                          fix_aspect=studio, workers=args.workers, progress=say)
+        write_rig(res.rig, out)
+        say(f"wrote {out} ({len(res.rig)} cameras, intrinsics only: poses unknown; use it with --intrinsics)")
+        return 0
+    opts: dict = {"fix_k3": args.fix_k3 or studio, "zero_tangent": studio, "fix_aspect": studio,
+                  "intrinsics_model": "auto" if args.model == "auto" else "given"}
     if args.reference:
         opts["reference"] = args.reference
     if args.floor_frame is not None:

@@ -15,7 +15,9 @@ from studiocap.simulate.boards import write_calibration_footage
 from studiocap.simulate.rig import color_responses, studio_rig
 
 SIZE = 480  # the issue's figures are for 1004 px: bench/bench_calibrate.py measures those
-STUDIO = dict(fix_k3=True, zero_tangent=True, fix_aspect=True)
+# The README figures are for the studio model as given (intrinsics_model="given"); the automatic
+# model choice on this 480 px footage gives a camera centre error of 10 mm (issue 15 report).
+STUDIO = dict(fix_k3=True, zero_tangent=True, fix_aspect=True, intrinsics_model="given")
 
 
 @pytest.fixture(scope="module")
