@@ -17,7 +17,7 @@ from collections.abc import Sequence
 __all__ = ["main", "COMMANDS"]
 
 #: The fixed commands of docs/FORMATS.md, in the order ``--help`` lists them.
-COMMANDS = ("demo", "simulate", "calibrate", "record", "ingest", "reconstruct", "evaluate", "rig", "export", "view")
+COMMANDS = ("demo", "simulate", "calibrate", "record", "ingest", "reconstruct", "keypoints", "rig", "export", "view")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,58 @@
+"""``studiocap keypoints TAKE --out DIR``: the 2D body keypoints of a take (issue 14).
+
+Runs MediaPipe Pose (the optional extra ``keypoints``; its models are inside the wheel,
+nothing is downloaded) over every image of the take and writes the OpenPose-style folder
+of docs/FORMATS.md: ``DIR/<cam>/<frame>.json`` and ``DIR/names.json``. Pose2Sim and
+EasyMocap read the same layout; :class:`ingest.keypoints.OpenPoseFolder` reads it back.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from ._common import parse_frames
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "keypoints",
+        help="2D body keypoints of a take (MediaPipe Pose) as OpenPose-style JSON",
+        description=(
+            "Detect the 33 MediaPipe Pose landmarks in every image of a take and write "
+            "DIR/<cam>/<frame>.json ({\"people\": [{\"pose_keypoints_2d\": [x, y, c, ...]}]}, pixels, "
+            "(0, 0) the centre of the top-left pixel) and DIR/names.json. Needs the keypoints extra."
+        ),
+    )
+    p.add_argument("take", metavar="TAKE", help="the take folder")
+    p.add_argument("--out", required=True, metavar="DIR", help="keypoint folder to write (created)")
+    p.add_argument("--frames", type=parse_frames, default=None, metavar="A:B", help="half-open range of frames (default: all)")
+    p.add_argument("--cameras", default=None, metavar="C0,C1", help="comma-separated cameras (default: all)")
+    p.add_argument("--tracking", action="store_true",
+                   help="track the person from frame to frame within each camera (faster) instead of detecting in every image")
+    p.add_argument("--max-side", type=int, default=512, metavar="PX",
+                   help="downscale images to this longer side before detection (default 512)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+
+    from ingest.keypoints import MediaPipePose, detect_take
+    from ingest.take import Take
+
+    take = Take.open(args.take)
+    frames = None
+    if args.frames is not None:
+        a, b = args.frames
+        frames = range(take.frames)[slice(a, b)]
+    cams = None if args.cameras is None else [c for c in args.cameras.split(",") if c]
+    progress = None if args.quiet else (lambda msg: print(f"[keypoints] {msg}", file=sys.stderr, flush=True))
+    with MediaPipePose(tracking=args.tracking, max_side_px=args.max_side) as det:
+        s = detect_take(take, det, args.out, cameras=cams, frames=frames, progress=progress)
+    found = sum(s.found.values())
+    print(f"studiocap keypoints: a person in {found} of {s.images} images "
+          f"({s.seconds_per_image:.3f} s per image); wrote {s.out}")
+    return 0
