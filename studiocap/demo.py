@@ -12,12 +12,15 @@ from __future__ import annotations
 
 import os
 import shutil
-import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+from toolkit.checks import Progress
+
+if TYPE_CHECKING:
+    from studiocap.reconstruct import FitConfig
 
 
 __all__ = ["DemoConfig", "run_demo"]
@@ -35,7 +38,7 @@ class DemoConfig:
     resolution: int = 24
     seed: int = 0
     motion: str = "both"
-    fit: Any = None  # studiocap.reconstruct.FitConfig; None = its defaults
+    fit: FitConfig | None = None  # None = FitConfig's defaults
 
     @classmethod
     def default(cls) -> "DemoConfig":
@@ -49,15 +52,11 @@ class DemoConfig:
         return cls(frames=12, init_frames=4, size=(320, 320), calibration_frames=40, resolution=16, fit=fit)
 
 
-def _say(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
-
-
 def run_demo(
     out: str | os.PathLike,
     *,
     config: DemoConfig | None = None,
-    progress: Callable[[str], None] | None = _say,
+    progress: Progress | None = None,
 ) -> Path:
     """Run the demo into ``out``; returns the path of ``report.html``.
 
@@ -65,6 +64,7 @@ def run_demo(
     ``truth/``), ``out/rig.toml`` (the calibrated rig) and ``out/calibration/`` (its
     report), ``out/take/`` (the ingested take, with masks), ``out/recon/`` (the
     reconstruction output of FORMATS.md), ``out/report.html`` with ``out/figures/``.
+    ``progress`` receives one line per step (default: none).
     """
     from calib.boards import read_board
     from calib.pipeline import calibrate_images

@@ -1,35 +1,47 @@
 """The reconstruction pipeline over a take (Sect. 6, then Sect. 7 unless disabled).
 
-``reconstruct_take(take, out)`` runs, on a take folder (FORMATS.md):
+``reconstruct_take(take, out)`` runs, on a take folder (FORMATS.md), a short sequence
+of stage functions, each over the take and each a call a scheduler could make on its
+own (the per-frame ones frame by frame):
 
-1. silhouettes: the take's ``masks/``, or background subtraction against its clean
-   plates (:func:`ingest.background.subtract_background`) where masks are absent;
-2. initialization: visual hull of an init frame, position, height and facing
+1. silhouettes (per frame, :func:`frame_silhouettes`): the take's ``masks/``, or
+   background subtraction against its clean plates where masks are absent; computed
+   once per frame and cached;
+2. :func:`initialize_actor`: visual hull of an init frame, position, height and facing
    (:func:`toolkit.fit.skeleton_scale.initial_pose`);
-3. skeleton adaptation on the init frames (Sect. 6.1);
-4. pose tracking over the frames, each from a constant-velocity prediction;
-5. spatio-temporal FFD on K automatically chosen key frames, alternating with a
-   bone-scale refit and their re-posing (Sect. 6.2), then every frame re-posed with
-   the final shape;
-6. dynamic refinement (Sect. 7, :func:`toolkit.refine.refine.refine_sequence`) unless
-   ``refine=False``; then ``meshes/`` holds the silhouette-fit (STC) meshes unchanged;
-7. the output folder: ``body.json``, ``poses.json``, ``meshes_stc/``, ``meshes/``,
-   ``report.json`` (per-frame XOR pixels and IoU per camera at the cameras' full
-   resolution, timings per stage), and with ``overlays=True`` pictures
-   ``overlays/<cam>/<frame>.png`` (:mod:`studiocap.overlays`).
+3. :func:`adapt_skeleton_stage`: skeleton adaptation on the init frames (Sect. 6.1);
+4. :func:`tracking_stage`: pose tracking from the first init frame forward and
+   backward, each frame from a constant-velocity prediction
+   (:func:`toolkit.fit.tracking.track_from`);
+5. :func:`spatio_temporal_stage`: the spatio-temporal FFD on K automatically chosen key
+   frames, alternating with a bone-scale refit and their re-posing (Sect. 6.2);
+6. :func:`final_pose_stage`: every frame re-posed with the final shape
+   (:func:`toolkit.fit.tracking.repose_frames`);
+7. :func:`write_fit`: ``body.json``, ``poses.json``, ``meshes_stc/``;
+8. dynamic refinement (Sect. 7, :func:`toolkit.refine.refine.refine_sequence`) into
+   ``meshes/`` unless ``refine=False``; then ``meshes/`` holds the silhouette-fit (STC)
+   meshes unchanged;
+9. :func:`report_row` per frame and :func:`write_report`: ``report.json`` (per-frame XOR
+   pixels and IoU per camera at the cameras' full resolution, timings per stage; strict
+   JSON), and with ``overlays=True`` pictures ``overlays/<cam>/<frame>.png``
+   (:mod:`studiocap.overlays`).
 
 Tracking runs from the first init frame through the requested range (frames before
 the range are tracked but not written), because a pose can only be found from a
 neighbour's: the init pose is the only one located without a prediction.
+
+Vocabulary: ``frames`` is a list of frame indices, ``frame_range`` a half-open
+``(start, stop)``; ``camera`` a :class:`toolkit.camera.Camera`, ``camera_names`` their
+names.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import math
 import os
-import sys
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
@@ -48,39 +60,53 @@ from toolkit.body.model import (
     save_poses_json,
     write_posed_ply,
 )
-from toolkit.checks import check_array, check_int
+from toolkit.checks import Progress, check_int
 from toolkit.fit.energy import SilhouetteEnergy
-from toolkit.fit.pose import fit_pose, predict_pose, track_poses, turn_heading
-from toolkit.fit.skeleton_scale import adapt_skeleton, initial_pose
-from toolkit.fit.stc import spatio_temporal_fit
+from toolkit.fit.skeleton_scale import InitialPose, SkeletonFit, adapt_skeleton, initial_pose
+from toolkit.fit.spatio_temporal import SpatioTemporalFit, spatio_temporal_fit
+from toolkit.fit.tracking import PoseOptions, TrackResult, repose_frames, track_from
 from toolkit.render import rasterize_silhouette
 from toolkit.silhouette import pyramid_size, silhouette_iou, silhouette_xor
 
-__all__ = ["POSES_FORMAT", "REPORT_FORMAT", "FitConfig", "ReconstructionResult", "frame_silhouettes", "reconstruct_take"]
+__all__ = [
+    "POSES_FORMAT",
+    "REPORT_FORMAT",
+    "FitConfig",
+    "FitLevels",
+    "ReconstructionResult",
+    "adapt_skeleton_stage",
+    "final_pose_stage",
+    "fit_levels",
+    "frame_silhouettes",
+    "initialize_actor",
+    "reconstruct_take",
+    "report_row",
+    "spatio_temporal_stage",
+    "tracking_stage",
+    "write_fit",
+    "write_report",
+]
 
 REPORT_FORMAT = "studiocap-report/1"
+
+#: A frame's silhouette energy by frame index.
+EnergyOf = Callable[[int], SilhouetteEnergy]
 
 
 @dataclass(frozen=True)
 class FitConfig:
     """Settings of the silhouette fit (defaults balance accuracy and time on 2 cores).
 
-    The figures quoted below are from ``bench/bench_fit.py`` on simulated sessions (24
-    frames, 8 cameras, the project's 2-core VM): "IoU" is the lowest over the cameras
-    of each camera's silhouette IoU, mean over frames, at full resolution; "seed" is
-    the session's (``studiocap simulate --seed``, each a different actor). Where not
-    said otherwise, the other settings are the defaults, except that the comparisons
-    of the other options ran with ``final_sweeps`` 2, before it became 3. With all
-    defaults: 0.9754 (seed 0, 512 px), 0.9732 (seed 0, 1004 px), 0.9701 (seed 1,
+    The measurements behind the defaults, and the options tried and dropped, are in
+    ``docs/EXPERIMENTS.md``. With all defaults, ``bench/bench_fit.py`` (24 frames, 8
+    cameras, the project's 2-core VM; lowest per-camera silhouette IoU, mean over
+    frames): 0.9754 (seed 0, 512 px), 0.9732 (seed 0, 1004 px), 0.9701 (seed 1,
     512 px), 0.9716 (seed 1, 1004 px), 0.9706 (seed 2, 1004 px).
 
     Attributes
     ----------
     resolution : int
-        Body model resolution (:class:`toolkit.body.model.BodyModel`). 32 (3688
-        vertices): at 24 the template's faceting alone cost about 1 % of silhouette IoU
-        on the simulated studio at 512 px; finer resolutions cost time in every
-        rasterization.
+        Body model resolution (:class:`toolkit.body.model.BodyModel`; 32: 3688 vertices).
     fit_px : int
         The finest pyramid level used for fitting is the first whose images are at
         most this wide [px] (level 0 for 512 x 512 cameras, level 1 for 1004 x 1004).
@@ -92,70 +118,28 @@ class FitConfig:
     track_sweeps, final_sweeps : int
         Passes over the pose blocks per level in the first tracking pass, and at the
         finest level of the final per-frame fit (one pass at the level above it).
-        final_sweeps 3 against 2: IoU 0.9701 against 0.9686 (seed 1, 512 px) and
-        0.9706 against 0.9697 (seed 2, 1004 px), at 1.5 against 1.1 s per frame (CPU
-        time). Before the twist prior (seed 0, 512 px): 0.9660 against 0.9650.
-    init_frames : int
+    n_init_frames : int
         How many of the take's init frames the skeleton adaptation uses (spread over
         them; they all show the same pose).
     skeleton_iterations : int
         Rounds of (bone scales, poses) in Sect. 6.1: the first at the level above the
         finest fitting level, the others at the finest.
     skeleton_evals : int
-        Evaluation budget per bone-scale block in those rounds. 4 rounds of 200, the
-        first at the level above the finest, against the former 3 rounds of 60 at the
-        three coarsest levels: IoU 0.9714 against 0.9638 (seed 1, 1004 px), 0.9746
-        against 0.9738 (seed 0, 512 px), at 2.1-2.3 s against 1.7-1.8 s per round.
-    skeleton_starts, skeleton_keep : int
-        Starts of the skeleton adaptation (the uniform scales of the initialization and
-        random ones around them), and how many go on past its first round
-        (:func:`toolkit.fit.skeleton_scale.adapt_skeleton`). 8 starts always found
-        a lower EF on the init frames, but the init pose (straight limbs) does not
-        show where a knee or an elbow lies, and the lower EF did not carry over to the
-        take: IoU 0.9697 against 0.9746 with one start (seed 0, 512 px), 0.9679 against
-        0.9686 (seed 1, 512 px), 0.9700 against 0.9697 (seed 2, 1004 px). One start is
-        the default.
+        Evaluation budget per bone-scale block in those rounds.
     k : int
-        Key frames of the spatio-temporal FFD (the paper's 5).
+        Key frames of the spatio-temporal FFD (the paper's K = 5).
     stc_iterations : int
-        Rounds of (FFD fit, bone-scale refit on the key frames, re-posing). With 8
-        skeleton starts (seed 1, 512 px): IoU 0.9683 with 3 rounds against 0.9679 with
-        2, at 77 s against 57 s; ``k`` 8 gave 0.9657 at 112 s.
+        Rounds of the spatio-temporal FFD: (FFD fit, bone-scale refit on the key
+        frames, re-posing).
     method : str
         Optimizer for every stage ('bobyqa', 'sbplx', 'neldermead' or 'lbfgs').
     pose_evals : int
         Evaluation budget per pose block.
     ffd_evals : int
         Evaluation budget per segment of the FFD fit.
-    heading_ratio : float
-        A frame of the final pass whose EF exceeds this times the median EF of the
-        (2 to 5) frames fitted before it is refitted from heading hypotheses: the root
-        turned by each of ``heading_deltas`` [rad] over held hips
-        (:func:`toolkit.fit.pose.turn_heading`), one sweep at the finest level with the
-        pelvis twist; the lowest EF is kept. ``inf`` (the default) disables it.
-        Measured before the twist prior and the pyramid fix (seed 0, 512 px,
-        final_sweeps 2): off, IoU per camera min 0.9650 / mean
-        0.9714 at 1.63 s per frame; ratio 1.08 with deltas +-0.12 rad, 0.9657 /
-        0.9722 at 2.79 s; ratio 1.15 with +-0.05 rad, 0.9657 / 0.9721 at 2.01 s;
-        ratio 1.1, no deltas, 2 restarts, 0.9666 / 0.9728 at 3.06 s. Joint error
-        (7.9-8.1 mm) and surface distance (2.3-2.4 mm) about unchanged. The
-        heading hypotheses gained no more than a third sweep did (below); with
-        final_sweeps 3 plus ratio 1.1, 2 restarts: 0.9673 / 0.9732, 7.7 mm, 2.29 mm,
-        at 3.25 s per frame.
     twist_weight : float
-        Weight of the limb-twist prior in every pose fit
-        (:func:`toolkit.fit.pose.twist_penalty`, [1 / rad**2]); 0 fits EF alone.
-        Seed 0, 512 px, before the pyramid fix: IoU 0.9620 with 0, 0.9691 with 0.2,
-        0.9734 with 1, 0.9704 with 3; joint error 7.9, 7.0, 6.4, 7.4 mm.
-    pelvis_twist : bool
-        In the tracking and final pose fits, refit the root after its block with the
-        joints of ``pelvis_hold`` held in world orientation
-        (:func:`toolkit.fit.pose.fit_pose`). Off: with 8 skeleton starts it gave IoU
-        0.9685 against 0.9679 (seed 1, 512 px) and 0.9671 against 0.9700 (seed 2,
-        1004 px), at 0.3 s more per frame.
-    pelvis_hold : tuple of str
-    heading_restarts : int
-        Restarts per block (:func:`toolkit.fit.pose.fit_pose_block`) in those refits.
+        Weight of the limb-twist prior in the tracking, final and key-frame pose fits
+        (:func:`toolkit.fit.priors.twist_penalty`, [1 / rad**2]); 0 fits EF alone.
     seed : int
         Seed of the restarts' randomness.
     """
@@ -166,23 +150,20 @@ class FitConfig:
     track_coarse_only: bool = True
     track_sweeps: int = 1
     final_sweeps: int = 3
-    init_frames: int = 2
+    n_init_frames: int = 2
     skeleton_iterations: int = 4
     skeleton_evals: int = 200
-    skeleton_starts: int = 1
-    skeleton_keep: int = 2
     k: int = 5
     stc_iterations: int = 2
     method: str = "bobyqa"
     pose_evals: int = 80
     ffd_evals: int = 150
-    heading_ratio: float = math.inf
-    heading_deltas: tuple[float, ...] = (-0.12, 0.12)
-    heading_restarts: int = 0
     twist_weight: float = 1.0
-    pelvis_twist: bool = False
-    pelvis_hold: tuple[str, ...] = ("hip_l", "hip_r", "spine")
     seed: int = 0
+
+    def pose_options(self, sweeps: int) -> PoseOptions:
+        """The options of a pose pass with ``sweeps`` passes over the blocks."""
+        return PoseOptions(method=self.method, max_evals=self.pose_evals, sweeps=sweeps, twist_weight=self.twist_weight)
 
 
 class ReconstructionResult(NamedTuple):
@@ -197,7 +178,7 @@ class ReconstructionResult(NamedTuple):
     shape : BodyShape
     timings_s : dict of str to float
     mean_iou : dict of str to float
-        Per camera, mean over the frames written.
+        Per camera name, mean over the frames written.
     """
 
     out: Path
@@ -207,6 +188,8 @@ class ReconstructionResult(NamedTuple):
     timings_s: dict[str, float]
     mean_iou: dict[str, float]
 
+
+# 1. silhouettes ------------------------------------------------------------------
 
 def frame_silhouettes(take: Take, frame: int) -> tuple[list[str], list[np.ndarray]]:
     """Silhouettes of every camera that recorded ``frame``.
@@ -309,12 +292,32 @@ class _StageClock:
             self.cpu["silhouettes"] += dc
 
 
+# 2-6. the fit ---------------------------------------------------------------------
+
 #: Pyramid levels are not made smaller than this [px] (SilhouetteEnergy's coarsest_px).
 COARSEST_PX = 32
 
 
-def _levels_for(take: Take, cfg: FitConfig) -> tuple[int, int]:
-    """(number of pyramid levels, finest fitting level) for the take's cameras.
+class FitLevels(NamedTuple):
+    """The image pyramid of a take's fit (:func:`fit_levels`).
+
+    Attributes
+    ----------
+    n_levels : int
+        Pyramid levels of every frame's :class:`SilhouetteEnergy`.
+    fine : int
+        The finest fitting level.
+    levels : list of int
+        The fitting levels, coarse first (``n_levels - 1`` down to ``fine``).
+    """
+
+    n_levels: int
+    fine: int
+    levels: list[int]
+
+
+def fit_levels(take: Take, cfg: FitConfig) -> FitLevels:
+    """The pyramid levels of the fit for the take's cameras.
 
     The finest fitting level is the first at most ``cfg.fit_px`` wide; up to
     ``cfg.coarse_levels`` coarser ones follow, none below :data:`COARSEST_PX`.
@@ -326,27 +329,140 @@ def _levels_for(take: Take, cfg: FitConfig) -> tuple[int, int]:
     n = fine + 1
     while n <= fine + cfg.coarse_levels and min(pyramid_size((w, w), n)) >= COARSEST_PX:
         n += 1
-    return n, fine
+    return FitLevels(n, fine, list(range(n - 1, fine - 1, -1)))
 
 
-def _say(progress: Callable[[str], None] | None, msg: str) -> None:
+def frame_energy(take: Take, silhouettes: Callable[[int], tuple[list[str], list[np.ndarray]]], frame: int, *,
+                 n_levels: int) -> SilhouetteEnergy:
+    """The silhouette energy of one frame over the cameras that recorded it."""
+    camera_names, masks = silhouettes(frame)
+    if not camera_names:
+        raise ValueError(f"{take.path}: frame {frame} has no image in any camera")
+    by_name = {c.name: c for c in take.rig}
+    return SilhouetteEnergy(masks, [by_name[n] for n in camera_names], levels=n_levels, coarsest_px=COARSEST_PX)
+
+
+def init_frames_used(take: Take, start: int, cfg: FitConfig) -> list[int]:
+    """The init frames the skeleton adaptation uses: ``cfg.n_init_frames`` spread over
+    the take's init frames (``start`` if the take has none)."""
+    init = [i for i in take.init_frames if 0 <= i < take.frames] or [start]
+    n = max(1, min(cfg.n_init_frames, len(init)))
+    return sorted({init[int(round(j))] for j in np.linspace(0, len(init) - 1, n)})
+
+
+def initialize_actor(model: BodyModel, energy: SilhouetteEnergy, *, levels: FitLevels, cfg: FitConfig,
+                     progress: Progress | None = None) -> InitialPose:
+    """Position, height, facing and a first pose of the actor in an init frame."""
+    ip = initial_pose(model, energy, level=levels.levels[0], method=cfg.method)
+    _say(progress, f"init: actor at {np.round(ip.placement.position[:2], 3).tolist()} m, "
+                   f"height {ip.placement.height_m:.2f} m, "
+                   f"facing EF {ip.yaw_xor_px.tolist()} px -> yaw {math.degrees(ip.pose[5]):.0f} deg")
+    return ip
+
+
+def adapt_skeleton_stage(model: BodyModel, start: InitialPose, energies: Sequence[SilhouetteEnergy], *,
+                         levels: FitLevels, cfg: FitConfig, rng: np.random.Generator,
+                         progress: Progress | None = None) -> SkeletonFit:
+    """Skeleton adaptation (Sect. 6.1) on the init frames' energies, from ``start``: the
+    first round at the level above the finest, the others at the finest."""
+    lv = levels.levels
+    sk_levels = lv[-2:-1] + lv[-1:] * (cfg.skeleton_iterations - 1) if len(lv) >= 2 else lv
+    return adapt_skeleton(model, start.shape, [start.pose] * len(energies), energies,
+                          iterations=cfg.skeleton_iterations, levels=sk_levels, method=cfg.method,
+                          max_evals=cfg.skeleton_evals, rng=rng, progress=progress)
+
+
+def tracking_stage(model: BodyModel, shape: BodyShape, energy: EnergyOf, start_pose: np.ndarray, *,
+                   start_frame: int, frame_range: tuple[int, int], levels: FitLevels, cfg: FitConfig,
+                   rng: np.random.Generator, progress: Progress | None = None) -> TrackResult:
+    """The first tracking pass over ``frame_range`` from ``start_frame`` (Sect. 6.2)."""
+    lv = levels.levels
+    track_levels = lv[:-1] if cfg.track_coarse_only and len(lv) > 1 else lv
+    return track_from(model, shape, energy, start_pose, start_frame=start_frame, span=frame_range,
+                      levels=track_levels, options=cfg.pose_options(cfg.track_sweeps), rng=rng, progress=progress)
+
+
+def spatio_temporal_stage(model: BodyModel, shape: BodyShape, tracked: TrackResult, energy: EnergyOf, *,
+                          levels: FitLevels, cfg: FitConfig,
+                          progress: Progress | None = None) -> tuple[SpatioTemporalFit, list[int]]:
+    """The spatio-temporal FFD (Sect. 6.2) on K key frames chosen among the tracked ones.
+
+    Returns the fit and its key frames as frame indices.
+    """
+    frames = [int(f) for f in tracked.frames]
+    stc = spatio_temporal_fit(model, shape, tracked.poses, lambda row: energy(frames[row]), k=cfg.k,
+                              iterations=cfg.stc_iterations, level=levels.fine, pose_levels=[levels.fine],
+                              method=cfg.method, max_evals=cfg.ffd_evals, twist_weight=cfg.twist_weight,
+                              progress=progress)
+    key_frames = [frames[int(j)] for j in stc.key_frames]
+    _say(progress, f"key frames {key_frames}")
+    return stc, key_frames
+
+
+def final_pose_stage(model: BodyModel, shape: BodyShape, energy: EnergyOf, tracked: TrackResult, *,
+                     frames: Sequence[int], levels: FitLevels, cfg: FitConfig, rng: np.random.Generator,
+                     progress: Progress | None = None) -> TrackResult:
+    """Every frame of ``frames`` re-posed with the final shape (one sweep at the level
+    above the finest unless ``cfg.track_coarse_only`` is off, ``cfg.final_sweeps`` at
+    the finest)."""
+    final_levels = levels.levels[-2:] if cfg.track_coarse_only else [levels.fine]
+    first_pass = {int(f): p for f, p in zip(tracked.frames, tracked.poses)}
+    return repose_frames(model, shape, energy, first_pass, frames=frames, levels=final_levels,
+                         options=cfg.pose_options(cfg.final_sweeps), rng=rng, progress=progress)
+
+
+# 7. writing -----------------------------------------------------------------------
+
+def write_fit(out: Path, model: BodyModel, shape: BodyShape, poses: np.ndarray, frames: Sequence[int]) -> dict[int, Any]:
+    """``body.json``, ``poses.json`` and ``meshes_stc/<frame>.ply``; returns the posed
+    bodies by frame."""
+    (out / "meshes_stc").mkdir(exist_ok=True)
+    save_body_json(out / "body.json", model, shape)
+    posed = {f: model.evaluate(shape, p) for f, p in zip(frames, poses)}
+    for f in frames:
+        write_posed_ply(out / "meshes_stc" / f"{f:06d}.ply", posed[f], model)
+    save_poses_json(out / "poses.json", np.asarray(poses), np.array([posed[f].joints for f in frames]),
+                    frames=list(frames))
+    return posed
+
+
+def _strict(x: Any) -> Any:
+    """``x`` with every NaN or infinite float as None (strict JSON), tuples as lists."""
+    if isinstance(x, dict):
+        return {k: _strict(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_strict(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+def write_report(path: Path, doc: dict[str, Any]) -> None:
+    """Write ``doc`` as strict JSON (NaN and infinities as null), atomically."""
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(_strict(doc), fh, allow_nan=False)
+    os.replace(tmp, path)
+
+
+# the pipeline ---------------------------------------------------------------------
+
+def _say(progress: Progress | None, msg: str) -> None:
     if progress is not None:
         progress(msg)
-
-
-def _default_progress(msg: str) -> None:
-    print(f"[reconstruct] {msg}", file=sys.stderr, flush=True)
 
 
 def reconstruct_take(
     take: str | os.PathLike | Take,
     out: str | os.PathLike,
     *,
-    frames: tuple[int | None, int | None] | None = None,
+    frame_range: tuple[int | None, int | None] | None = None,
     refine: bool = True,
     overlays: bool = False,
     config: FitConfig | None = None,
-    progress: Callable[[str], None] | None = _default_progress,
+    progress: Progress | None = None,
 ) -> ReconstructionResult:
     """Reconstruct shape and motion of the actor of a take; write the output folder.
 
@@ -356,7 +472,7 @@ def reconstruct_take(
         The take folder (FORMATS.md).
     out : path
         Output folder (created; existing files of the same names are replaced).
-    frames : (start, stop) or None
+    frame_range : (start, stop) or None
         Half-open range of frames to write (either end None = open); default all.
     refine : bool
         Run the dynamic refinement of Sect. 7 (``meshes/``); False writes the
@@ -365,8 +481,8 @@ def reconstruct_take(
         Write ``overlays/<cam>/<frame>.png``: fitted silhouette over the image, XOR
         pixels coloured.
     config : FitConfig, optional
-    progress : callable ``str -> None`` or None
-        Receives one line per step (default: stderr).
+    progress : Progress, optional
+        Receives one line per step (default: none).
 
     Returns
     -------
@@ -375,14 +491,10 @@ def reconstruct_take(
     cfg = FitConfig() if config is None else config
     if not isinstance(cfg, FitConfig):
         raise TypeError(f"config must be a FitConfig, got {type(cfg).__name__}")
-    if not cfg.heading_ratio > 0:  # also rejects NaN; inf disables the heading retry
-        raise ValueError(f"config.heading_ratio must be > 0, got {cfg.heading_ratio!r}")
-    for d in cfg.heading_deltas:
-        check_array(d, name="config.heading_deltas", shape=())
     tk = take if isinstance(take, Take) else Take.open(take)
-    a, b = (None, None) if frames is None else frames
-    a = 0 if a is None else check_int(a, name="frames start", minimum=0)
-    b = tk.frames if b is None else min(check_int(b, name="frames stop", minimum=0), tk.frames)
+    a, b = (None, None) if frame_range is None else frame_range
+    a = 0 if a is None else check_int(a, name="frame_range start", minimum=0)
+    b = tk.frames if b is None else min(check_int(b, name="frame_range stop", minimum=0), tk.frames)
     if a >= b:
         raise ValueError(f"frames {a}:{b} select no frame of the take ({tk.frames} frames)")
     out = Path(out)
@@ -390,126 +502,35 @@ def reconstruct_take(
     sils = _SilhouetteCache(tk)
     clock = _StageClock(sils)
     timings, cpu = clock.timings, clock.cpu  # cpu: this process's CPU time, comparable on a loaded machine
-    n_levels, fine = _levels_for(tk, cfg)
-    levels = list(range(n_levels - 1, fine - 1, -1))
-    cam_by_name = {c.name: c for c in tk.rig}
+    levels = fit_levels(tk, cfg)
     rng = np.random.default_rng(cfg.seed)
 
     def energy(frame: int) -> SilhouetteEnergy:
-        names, masks = sils(frame)
-        if not names:
-            raise ValueError(f"{tk.path}: frame {frame} has no image in any camera")
-        return SilhouetteEnergy(masks, [cam_by_name[n] for n in names], levels=n_levels, coarsest_px=COARSEST_PX)
+        return frame_energy(tk, sils, frame, n_levels=levels.n_levels)
 
     model = BodyModel(resolution=cfg.resolution)
     _say(progress, f"take {tk.path}: {len(tk.cameras)} cameras, frames {a}:{b}, model {model.n_vertices} vertices, "
-                   f"fitting levels {levels}")
-
-    # 1-2. initialization and skeleton adaptation on the init frames.
+                   f"fitting levels {levels.levels}")
     with clock.stage("init"):
-        init = [i for i in tk.init_frames if 0 <= i < tk.frames] or [a]
-        pick = sorted({init[int(round(j))] for j in np.linspace(0, len(init) - 1, max(1, min(cfg.init_frames, len(init))))})
-        E_init = [energy(i) for i in pick]
-        ip = initial_pose(model, E_init[0], level=levels[0], method=cfg.method)
-    _say(progress, f"init: actor at {np.round(ip.placement.position[:2], 3).tolist()} m, height {ip.placement.height_m:.2f} m, "
-                   f"facing EF {ip.yaw_xor_px.tolist()} px -> yaw {math.degrees(ip.pose[5]):.0f} deg")
+        init_frames = init_frames_used(tk, a, cfg)
+        init_energies = [energy(i) for i in init_frames]
+        start = initialize_actor(model, init_energies[0], levels=levels, cfg=cfg, progress=progress)
     with clock.stage("skeleton_adaptation"):
-        sk_levels = levels[-2:-1] + levels[-1:] * (cfg.skeleton_iterations - 1) if len(levels) >= 2 else levels
-        sk = adapt_skeleton(model, ip.shape, [ip.pose] * len(pick), E_init, iterations=cfg.skeleton_iterations,
-                            levels=sk_levels, method=cfg.method, max_evals=cfg.skeleton_evals,
-                            n_starts=cfg.skeleton_starts, keep=cfg.skeleton_keep,
-                            rng=rng, progress=lambda it, x: _say(progress, f"skeleton adaptation iteration {it + 1}: EF {x:.0f} px"))
-    shape = sk.shape
-    start_pose = sk.poses[0]
-    i0 = pick[0]
-
-    # 3. tracking: forward from the first init frame to b - 1, backward to a.
+        sk = adapt_skeleton_stage(model, start, init_energies, levels=levels, cfg=cfg, rng=rng, progress=progress)
     with clock.stage("pose_tracking"):
-        track_levels = levels[:-1] if cfg.track_coarse_only and len(levels) > 1 else levels
-        fwd = list(range(i0, b))
-        bwd = list(range(i0 - 1, a - 1, -1))
-        poses: dict[int, np.ndarray] = {}
-        retried: list[int] = []
-
-        def tracked(order: list[int], start: np.ndarray) -> None:
-            if not order:
-                return
-            r = track_poses(model, shape, lambda j: energy(order[j]), start, n_frames=len(order), levels=track_levels,
-                            method=cfg.method, max_evals=cfg.pose_evals, sweeps=cfg.track_sweeps,
-                            twist_weight=cfg.twist_weight, pelvis_twist=cfg.pelvis_twist, pelvis_hold=cfg.pelvis_hold,
-                        rng=rng,
-                            progress=lambda j, fit: _say(progress, f"pose frame {order[j]}: EF {fit.xor_px} px"))
-            for f, p, again in zip(order, r.poses, r.retried):
-                poses[f] = p
-                if again:
-                    retried.append(f)
-
-        tracked(fwd, start_pose)
-        tracked(bwd, poses.get(i0, start_pose))
-
-    # 4. spatio-temporal FFD on K key frames of the written range (init frames included
-    # if tracked), alternating with re-posing; then every frame re-posed.
+        tracked = tracking_stage(model, sk.shape, energy, sk.poses[0], start_frame=init_frames[0], frame_range=(a, b),
+                                 levels=levels, cfg=cfg, rng=rng, progress=progress)
     with clock.stage("stc"):
-        cand = sorted(poses)
-        P = np.array([poses[f] for f in cand])
-        stc = spatio_temporal_fit(model, shape, P, lambda j: energy(cand[j]), k=cfg.k, iterations=cfg.stc_iterations,
-                                  level=fine, pose_levels=[fine], method=cfg.method, max_evals=cfg.ffd_evals,
-                                  twist_weight=cfg.twist_weight,
-                                  progress=lambda it, x: _say(progress, f"spatio-temporal FFD iteration {it + 1}: EF_R {x:.0f} px"))
-        shape = stc.shape
-        key_frames = [cand[int(j)] for j in stc.key_frames]
-    _say(progress, f"key frames {key_frames}")
+        stc, key_frames = spatio_temporal_stage(model, sk.shape, tracked, energy, levels=levels, cfg=cfg,
+                                                progress=progress)
+    shape = stc.shape
+    out_frames = list(range(a, b))
     with clock.stage("pose_final"):
-        out_frames = list(range(a, b))
-        final: dict[int, np.ndarray] = {}
-        final_ef: dict[int, int] = {}
-        heading_retried: list[int] = []
-        final_levels = levels[-2:] if cfg.track_coarse_only else [fine]
-        for f in out_frames:
-            e = energy(f)
-            # Two starts: the first pass's pose (fitted with the shape before the FFD) and
-            # the constant-velocity prediction from the final poses before; the one with the
-            # lower EF at the coarser level goes on.
-            starts = [poses[f]]
-            prev = [final[g] for g in (f - 2, f - 1) if g in final]
-            if prev:
-                starts.append(predict_pose(prev))
-            lv0 = final_levels[0]
-            ef = [e.xor(model.evaluate(shape, p).V, model.faces, level=lv0).total for p in starts]
-            p = starts[int(np.argmin(ef))]
-            if len(final_levels) > 1:  # one sweep at the coarser level, the full count at the finest
-                r = fit_pose(model, shape, p, e, levels=final_levels[:-1], method=cfg.method, max_evals=cfg.pose_evals,
-                             sweeps=1, twist_weight=cfg.twist_weight, pelvis_twist=cfg.pelvis_twist,
-                         pelvis_hold=cfg.pelvis_hold, rng=rng)
-                p = r.pose
-            r = fit_pose(model, shape, p, e, levels=final_levels[-1:], method=cfg.method, max_evals=cfg.pose_evals,
-                         sweeps=cfg.final_sweeps, twist_weight=cfg.twist_weight, pelvis_twist=cfg.pelvis_twist,
-                     pelvis_hold=cfg.pelvis_hold, rng=rng)
-            best, note = r, ""
-            before = [final_ef[g] for g in sorted(final_ef)[-5:]]
-            if len(before) >= 2 and r.xor_px > cfg.heading_ratio * float(np.median(before)):
-                for d in (0.0, *cfg.heading_deltas):
-                    h = fit_pose(model, shape, turn_heading(r.pose, d), e, levels=final_levels[-1:], method=cfg.method,
-                                 max_evals=cfg.pose_evals, sweeps=1, pelvis_twist=True, twist_weight=cfg.twist_weight,
-                                 n_restarts=cfg.heading_restarts, rng=rng)
-                    if h.xor_px < best.xor_px:
-                        best = h
-                heading_retried.append(f)
-                note = f" (heading retry from {r.xor_px} px)"
-            final[f] = best.pose
-            final_ef[f] = best.xor_px
-            _say(progress, f"final pose frame {f}: EF {best.xor_px} px{note}")
-
-    # 5-6. meshes, refinement, report.
+        final = final_pose_stage(model, shape, energy, tracked, frames=out_frames, levels=levels, cfg=cfg, rng=rng,
+                                 progress=progress)
     with clock.stage("write"):
-        (out / "meshes_stc").mkdir(exist_ok=True)
         (out / "meshes").mkdir(exist_ok=True)
-        save_body_json(out / "body.json", model, shape)
-        posed = {f: model.evaluate(shape, final[f]) for f in out_frames}
-        for f in out_frames:
-            write_posed_ply(out / "meshes_stc" / f"{f:06d}.ply", posed[f], model)
-        save_poses_json(out / "poses.json", np.array([final[f] for f in out_frames]),
-                        np.array([posed[f].joints for f in out_frames]), frames=out_frames)
+        posed = write_fit(out, model, shape, final.poses, out_frames)
     if refine:
         with clock.stage("refine"):
             _say(progress, "dynamic refinement (Sect. 7)")
@@ -519,7 +540,7 @@ def reconstruct_take(
             write_posed_ply(out / "meshes" / f"{f:06d}.ply", posed[f], model)
 
     with clock.stage("report"):
-        rows, ious = _report_rows(tk, model, posed, out_frames, out if overlays else None, silhouettes=sils)
+        rows, ious = _report_rows(tk, posed, out_frames, out if overlays else None, silhouettes=sils)
     report = {
         "format": REPORT_FORMAT,
         "frames": rows,
@@ -527,51 +548,54 @@ def reconstruct_take(
         "timings_cpu_s": {k: round(v, 3) for k, v in cpu.items()},
         "refined": bool(refine),
         "meshes_note": None if refine else "run with --no-refine: meshes/ holds the silhouette-fit (STC) meshes",
-        "init_frames_used": pick,
+        "init_frames_used": init_frames,
         "key_frames": key_frames,
-        "tracking_retried_frames": sorted(retried),
-        "heading_retried_frames": heading_retried,
+        "tracking_retried_frames": [int(f) for f in tracked.frames[tracked.retried]],
         "skeleton_adaptation_ef_px": sk.xor_px.tolist(),
         "stc_ef_r_px": stc.xor_px.tolist(),
-        "config": cfg.__dict__,
+        "config": dataclasses.asdict(cfg),
     }
-    _write_json(out / "report.json", report)
+    write_report(out / "report.json", report)
     mean_iou = {c: float(np.mean(v)) for c, v in ious.items() if v}
     _say(progress, "mean IoU per camera: " + ", ".join(f"{c} {v:.3f}" for c, v in mean_iou.items()))
     _say(progress, "timings: " + ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()))
-    return ReconstructionResult(out, out_frames, np.array([final[f] for f in out_frames]), shape, timings, mean_iou)
+    return ReconstructionResult(out, out_frames, final.poses, shape, timings, mean_iou)
 
 
-def _write_json(path: Path, doc: Any) -> None:
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(doc, fh)
-    os.replace(tmp, path)
+# 9. the report ----------------------------------------------------------------------
 
-
-def _report_rows(tk: Take, model: BodyModel, posed: dict[int, Any], frames: list[int],
-                 overlay_dir: Path | None, *, silhouettes: Callable[[int], tuple[list[str], list[np.ndarray]]]
-                 ) -> tuple[list[dict[str, Any]], dict[str, list[float]]]:
-    """Per frame, XOR pixels and IoU per camera at full resolution (and the overlays)."""
+def report_row(take: Take, posed: Any, frame: int, camera_names: Sequence[str], masks: Sequence[np.ndarray], *,
+               overlay_dir: Path | None = None) -> dict[str, Any]:
+    """One frame's row of ``report.json``: XOR pixels and IoU per camera at full
+    resolution of the posed body ``posed`` against the silhouettes (and its overlays
+    under ``overlay_dir/overlays/<cam>/``)."""
     from .overlays import silhouette_overlay, write_overlay
 
-    rows = []
-    ious: dict[str, list[float]] = {c: [] for c in tk.cameras}
-    cams = {c.name: c for c in tk.rig}
-    for f in frames:
-        names, masks = silhouettes(f)
-        xr, io = {}, {}
-        for n, m in zip(names, masks):
-            sil = rasterize_silhouette(posed[f].V, posed[f].F, cams[n])
-            xr[n] = int(silhouette_xor(sil, m))
-            io[n] = float(silhouette_iou(sil, m))
-            ious[n].append(io[n])
-            if overlay_dir is not None:
-                img = tk.image(n, f) if tk.has_image(n, f) else None
-                write_overlay(overlay_dir / "overlays" / n / f"{f:06d}.png", silhouette_overlay(img, sil, m))
-        rows.append({"frame": f, "silhouette_xor_px": xr, "silhouette_iou": io})
+    cameras = {c.name: c for c in take.rig}
+    xor_px, iou = {}, {}
+    for n, m in zip(camera_names, masks):
+        sil = rasterize_silhouette(posed.V, posed.F, cameras[n])
+        xor_px[n] = int(silhouette_xor(sil, m))
+        iou[n] = float(silhouette_iou(sil, m))
+        if overlay_dir is not None:
+            img = take.image(n, frame) if take.has_image(n, frame) else None
+            write_overlay(overlay_dir / "overlays" / n / f"{frame:06d}.png", silhouette_overlay(img, sil, m))
+    return {"frame": frame, "silhouette_xor_px": xor_px, "silhouette_iou": iou}
+
+
+def _report_rows(take: Take, posed: dict[int, Any], frames: list[int], overlay_dir: Path | None, *,
+                 silhouettes: Callable[[int], tuple[list[str], list[np.ndarray]]]
+                 ) -> tuple[list[dict[str, Any]], dict[str, list[float]]]:
+    """:func:`report_row` of every frame, and the IoU values per camera name."""
+    rows = [report_row(take, posed[f], f, *silhouettes(f), overlay_dir=overlay_dir) for f in frames]
+    ious: dict[str, list[float]] = {c: [] for c in take.cameras}
+    for row in rows:
+        for n, v in row["silhouette_iou"].items():
+            ious[n].append(v)
     return rows, ious
 
+
+# 8. refinement -------------------------------------------------------------------
 
 class _FrameViews(Sequence):
     """``views[t]``: the colour-corrected images (or masks) of every camera at frame

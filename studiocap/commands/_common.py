@@ -4,15 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["not_yet_available", "parse_size", "parse_frames"]
-
-
-def not_yet_available(args: argparse.Namespace) -> int:
-    """Placeholder for a command whose issue has not landed: one line, exit status 2."""
-    import sys
-
-    print(f"studiocap {args.command}: not yet available in this version", file=sys.stderr)
-    return 2
+__all__ = ["parse_size", "parse_frames"]
 
 
 def parse_size(text: str) -> tuple[int, int]:

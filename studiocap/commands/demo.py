@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from dataclasses import replace
 
 __all__ = ["add_parser", "run"]
@@ -35,5 +36,5 @@ def run(args: argparse.Namespace) -> int:
         if args.frames < 9:
             raise ValueError(f"--frames must be at least 9 (8 initialization frames and one more), got {args.frames}")
         cfg = replace(cfg, frames=args.frames)
-    run_demo(args.out, config=cfg)
+    run_demo(args.out, config=cfg, progress=lambda msg: print(msg, file=sys.stderr, flush=True))
     return 0

@@ -68,8 +68,8 @@ def run(args: argparse.Namespace) -> int:
     if args.method is not None:
         cfg = replace(cfg, method=args.method)
     progress = None if args.quiet else (lambda msg: print(f"[reconstruct] {msg}", file=sys.stderr, flush=True))
-    res = reconstruct_take(args.take, args.out, frames=args.frames, refine=not args.no_refine, overlays=args.overlays,
-                           config=cfg, progress=progress)
+    res = reconstruct_take(args.take, args.out, frame_range=args.frames, refine=not args.no_refine,
+                           overlays=args.overlays, config=cfg, progress=progress)
     n = len(res.frames)
     print(f"studiocap reconstruct: wrote {n} frame{'' if n == 1 else 's'} to {res.out}")
     return 0

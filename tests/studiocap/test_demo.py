@@ -13,7 +13,7 @@ from studiocap.reconstruct import FitConfig
 @pytest.mark.slow
 def test_demo_runs_every_stage_and_writes_the_report(tmp_path):
     fit = FitConfig(resolution=16, skeleton_iterations=1, stc_iterations=1, k=2, pose_evals=20, ffd_evals=20,
-                    final_sweeps=1, init_frames=1)
+                    final_sweeps=1, n_init_frames=1)
     cfg = DemoConfig(frames=5, init_frames=3, size=(320, 320), calibration_frames=40, resolution=12, fit=fit,
                      motion="walk")
     lines: list[str] = []

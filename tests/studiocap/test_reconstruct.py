@@ -1,5 +1,6 @@
 """Tests of studiocap.reconstruct and the ``studiocap reconstruct`` command on a tiny synthetic take."""
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from toolkit.body.skeleton import JOINT_NAMES, PARAM_NAMES
 from toolkit.render import rasterize_silhouette
 
 ROOT = Path(__file__).resolve().parents[2]
-TINY = FitConfig(resolution=12, fit_px=96, coarse_levels=1, init_frames=1, skeleton_iterations=1, k=2,
+TINY = FitConfig(resolution=12, fit_px=96, coarse_levels=1, n_init_frames=1, skeleton_iterations=1, k=2,
                  stc_iterations=1, pose_evals=25, ffd_evals=20, final_sweeps=1)
 
 
@@ -113,7 +114,7 @@ def test_frame_range_and_background_subtraction(tmp_path):
     names, masks = frame_silhouettes(Take.open(take), 1)
     assert "c3" not in names and len(names) == 7 and masks[0].any()
     out = tmp_path / "out"
-    res = reconstruct_take(take, out, frames=(1, 2), refine=False, config=TINY, progress=None)
+    res = reconstruct_take(take, out, frame_range=(1, 2), refine=False, config=TINY, progress=None)
     assert res.frames == [1]
     assert sorted(p.name for p in (out / "meshes_stc").iterdir()) == ["000001.ply"]
     rep = json.loads((out / "report.json").read_text())
@@ -180,31 +181,22 @@ def test_missing_take_and_missing_silhouettes(tmp_path, capsys):
 def test_config_is_checked(tiny_take, tmp_path):
     with pytest.raises(TypeError, match="config must be a FitConfig"):
         reconstruct_take(tiny_take[0], tmp_path / "o", refine=False, config={"k": 1})
-    for bad in (0.0, -1.0, float("nan")):
-        with pytest.raises(ValueError, match="config.heading_ratio must be > 0"):
-            reconstruct_take(tiny_take[0], tmp_path / "o", refine=False, config=FitConfig(heading_ratio=bad))
-    with pytest.raises(ValueError, match="config.heading_deltas must be finite"):
-        reconstruct_take(tiny_take[0], tmp_path / "o", refine=False, config=FitConfig(heading_deltas=(0.1, float("inf"))))
 
 
-def test_heading_retry_only_on_frames_above_the_ratio(tiny_take, tmp_path):
-    """A frame whose final EF is above heading_ratio x the median of the frames before it
-    (at least 2) is refitted from heading hypotheses, and never ends worse than its fit."""
-    import dataclasses
+def test_report_is_strict_json(tmp_path):
+    from studiocap.reconstruct import write_report
 
-    take = tiny_take[0]
-    always = dataclasses.replace(TINY, heading_ratio=1e-9, heading_deltas=(-0.1, 0.1))
-    lines = []
-    reconstruct_take(take, tmp_path / "a", refine=False, config=always, progress=lines.append)
-    rep = json.loads((tmp_path / "a" / "report.json").read_text())
-    assert rep["heading_retried_frames"] == [2]  # frames 0 and 1 have fewer than 2 before them
-    (line,) = [l for l in lines if l.startswith("final pose frame 2:")]
-    before = int(line.split("heading retry from ")[1].split(" px")[0])
-    after = int(line.split("EF ")[1].split(" px")[0])
-    assert after <= before
-    never = dataclasses.replace(TINY, heading_ratio=float("inf"))
-    reconstruct_take(take, tmp_path / "n", refine=False, config=never, progress=None)
-    assert json.loads((tmp_path / "n" / "report.json").read_text())["heading_retried_frames"] == []
+    path = tmp_path / "r.json"
+    write_report(path, {"a": float("inf"), "b": [float("nan"), 1.5, np.int64(2)], "c": (np.float32(0.25),)})
+    text = path.read_text()
+    assert "Infinity" not in text and "NaN" not in text
+    assert json.loads(text) == {"a": None, "b": [None, 1.5, 2], "c": [0.25]}
+
+
+def test_report_json_has_no_nan_or_infinity(tiny_output):
+    text = (tiny_output[0] / "report.json").read_text()
+    json.loads(text, parse_constant=lambda c: pytest.fail(f"report.json holds {c}"))
+    assert json.loads(text)["config"] == dataclasses.asdict(TINY)
 
 
 def test_overlay_colours_hand_worked():

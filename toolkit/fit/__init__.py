@@ -2,37 +2,37 @@
 
 - :mod:`.energy`: EF, the silhouette-XOR energy over an image pyramid (and a
   distance-weighted variant for gradient-based search);
-- :mod:`.optimize`: nlopt's L-BFGS (numerical gradients) and derivative-free methods,
-  with restarts;
-- :mod:`.init`: visual hull, the actor's position, height and candidate facings;
-- :mod:`.pose`: hierarchical pose fitting of one frame, tracking over frames;
+- :mod:`.optimize`: the nlopt wrapper (L-BFGS with numerical gradients, derivative-free
+  methods, restarts);
+- :mod:`.placement`: visual hull, the actor's position, height and candidate facings;
+- :mod:`.blocks`: the pose parameter blocks, the segments they move, their steps;
+- :mod:`.priors`: the limb-twist prior added to EF;
+- :mod:`.pose`: hierarchical pose fitting of one frame;
+- :mod:`.tracking`: tracking over frames and the final re-posing (Sect. 6.2);
+- :mod:`.shape_block`: the engine of shape values fitted over several frames;
 - :mod:`.skeleton_scale`: bone-scale fitting and the skeleton adaptation of Sect. 6.1;
-- :mod:`.stc`: key-frame selection and the spatio-temporal FFD of Sect. 6.2.
+- :mod:`.spatio_temporal`: key-frame selection and the spatio-temporal FFD of Sect. 6.2.
 """
 
+from .blocks import POSE_BLOCKS
 from .energy import SilhouetteEnergy
-from .init import ActorPlacement, VisualHull, locate_actor, visual_hull
-from .optimize import OptimizeResult, minimize, minimize_with_restarts
-from .pose import (
-    POSE_BLOCKS,
-    PoseFit,
-    TrackResult,
-    fit_pose,
-    fit_pose_block,
-    predict_pose,
-    track_poses,
-)
+from .optimize import OptimizeResult, minimize
+from .placement import ActorPlacement, VisualHull, locate_actor, visual_hull
+from .pose import PoseFit, fit_pose, fit_pose_block
+from .priors import twist_penalty
 from .skeleton_scale import SkeletonFit, adapt_skeleton, fit_bone_scales, initial_pose
-from .stc import StcResult, fit_ffd, select_key_frames, spatio_temporal_fit
+from .spatio_temporal import SpatioTemporalFit, fit_ffd, select_key_frames, spatio_temporal_fit
+from .tracking import PoseOptions, TrackResult, predict_pose, repose_frames, track_from, track_poses
 
 __all__ = [
     "POSE_BLOCKS",
     "ActorPlacement",
     "OptimizeResult",
     "PoseFit",
+    "PoseOptions",
     "SilhouetteEnergy",
     "SkeletonFit",
-    "StcResult",
+    "SpatioTemporalFit",
     "TrackResult",
     "VisualHull",
     "adapt_skeleton",
@@ -43,10 +43,12 @@ __all__ = [
     "initial_pose",
     "locate_actor",
     "minimize",
-    "minimize_with_restarts",
     "predict_pose",
+    "repose_frames",
     "select_key_frames",
     "spatio_temporal_fit",
+    "track_from",
     "track_poses",
+    "twist_penalty",
     "visual_hull",
 ]

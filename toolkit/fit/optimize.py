@@ -9,8 +9,9 @@ pixel's worth of motion (see :mod:`toolkit.fit.energy` for the smoothed energy u
 with the gradient method); the derivative-free methods get the same ``step`` as their
 initial trust-region radius.
 
-:func:`minimize_with_restarts` adds restarts against local minima: it perturbs the best
-point found so far and keeps a restart only if it lowers the energy.
+:func:`minimize` is the project's one nlopt wrapper; with ``n_restarts`` it adds
+restarts against local minima: it perturbs the best point found so far and keeps a
+restart only if it lowers the energy.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import numpy as np
 
 from ..checks import check_array, check_choice, check_int, check_rng
 
-__all__ = ["METHODS", "OptimizeResult", "central_gradient", "minimize", "minimize_with_restarts"]
+__all__ = ["METHODS", "OptimizeResult", "central_gradient", "minimize"]
 
 #: Method names accepted by :func:`minimize`, and the nlopt algorithm behind each.
 METHODS = {
@@ -108,11 +109,16 @@ def minimize(
     step: Any,
     method: str = "bobyqa",
     max_evals: int = 200,
-    xtol: Any = None,
-    ftol_abs: float = 0.0,
     stop_value: float | None = None,
+    n_restarts: int = 0,
+    perturbation: Any = None,
+    rng: np.random.Generator | int | None = None,
 ) -> OptimizeResult:
-    """Minimize ``fun`` over the box ``[lower, upper]`` from ``x0``.
+    """Minimize ``fun`` over the box ``[lower, upper]`` from ``x0``, with optional restarts.
+
+    The one nlopt wrapper of the project: a local search, then ``n_restarts`` more
+    from random perturbations of the best point so far (each kept only if it lowers
+    the objective).
 
     Parameters
     ----------
@@ -125,20 +131,64 @@ def minimize(
     step : (n,) float or float
         Per-coordinate scale (> 0): central-difference step for ``'lbfgs'``, initial
         step for the derivative-free methods. Match it to one pixel of image motion.
+        The parameter tolerance is ``step / 8``.
     method : {'lbfgs', 'bobyqa', 'sbplx', 'neldermead'}
     max_evals : int
-        Budget of objective evaluations (finite differences count).
-    xtol : (n,) float or float, optional
-        Absolute parameter tolerance; default ``step / 8``.
-    ftol_abs : float
-        Absolute objective tolerance (0 disables).
+        Budget of objective evaluations per local search (finite differences count).
     stop_value : float, optional
-        Stop as soon as the objective reaches this value (e.g. 0 XOR pixels).
+        Stop as soon as the objective reaches this value (e.g. 0 XOR pixels); no
+        restart runs once it is reached.
+    n_restarts : int
+        Extra local searches (each with ``max_evals``), from the best point so far
+        displaced uniformly within ``+-perturbation``.
+    perturbation : (n,) float or float, optional
+        Restart displacement; default ``8 * step``.
+    rng : Generator, int or None
+        Source of the restart displacements (unused without restarts).
 
     Returns
     -------
     OptimizeResult
+        The best over all runs; ``n_evals`` sums all runs.
     """
+    n_restarts = check_int(n_restarts, name="n_restarts", minimum=0)
+    gen = check_rng(rng) if n_restarts else None
+    res = _local_search(fun, x0, lower=lower, upper=upper, step=step, method=method, max_evals=max_evals,
+                        stop_value=stop_value)
+    if not n_restarts:
+        return res
+    n = len(res.x)
+    pert = np.broadcast_to(
+        8 * np.broadcast_to(np.asarray(step, float), (n,)) if perturbation is None else check_array(perturbation, name="perturbation"),
+        (n,),
+    )
+    lo = np.asarray(lower, float)
+    hi = np.asarray(upper, float)
+    total = res.n_evals
+    for _ in range(n_restarts):
+        if stop_value is not None and res.fun <= stop_value:
+            break
+        start = np.clip(res.x + gen.uniform(-1, 1, n) * pert, lo, hi)
+        r = _local_search(fun, start, lower=lo, upper=hi, step=step, method=method, max_evals=max_evals,
+                          stop_value=stop_value)
+        total += r.n_evals
+        if r.fun < res.fun:
+            res = r
+    return res._replace(n_evals=total)
+
+
+def _local_search(
+    fun: Callable[[np.ndarray], float],
+    x0: Any,
+    *,
+    lower: Any,
+    upper: Any,
+    step: Any,
+    method: str,
+    max_evals: int,
+    stop_value: float | None,
+) -> OptimizeResult:
+    """One nlopt run of :func:`minimize` (arguments checked here)."""
     method = check_choice(method, tuple(METHODS), name="method")
     x0 = check_array(x0, name="x0", shape=(None,))
     n = len(x0)
@@ -152,7 +202,7 @@ def minimize(
     if np.any(h <= 0):
         raise ValueError(f"step must be > 0 in every coordinate, got min {h.min()}")
     max_evals = check_int(max_evals, name="max_evals", minimum=1)
-    tol = h / 8 if xtol is None else np.broadcast_to(check_array(xtol, name="xtol"), (n,)).astype(float)
+    tol = h / 8
     x0 = np.clip(x0, lo, hi)
 
     best = {"x": x0.copy(), "f": np.inf}
@@ -197,8 +247,6 @@ def minimize(
     opt.set_upper_bounds(hi)
     opt.set_maxeval(max_evals + 1)
     opt.set_xtol_abs(tol)
-    if ftol_abs > 0:
-        opt.set_ftol_abs(float(ftol_abs))
     if method != "lbfgs":
         span = np.maximum(hi - lo, 1e-12)
         opt.set_initial_step(np.minimum(h, span / 2))
@@ -218,60 +266,3 @@ def minimize(
         best["f"] = float(fun(x0))
         count[0] += 1
     return OptimizeResult(x=best["x"], fun=float(best["f"]), n_evals=count[0], status=status)
-
-
-def minimize_with_restarts(
-    fun: Callable[[np.ndarray], float],
-    x0: Any,
-    *,
-    lower: Any,
-    upper: Any,
-    step: Any,
-    method: str = "bobyqa",
-    max_evals: int = 200,
-    n_restarts: int = 2,
-    perturbation: Any = None,
-    good_enough: float | None = None,
-    rng: np.random.Generator | int | None = None,
-) -> OptimizeResult:
-    """:func:`minimize`, then restarts from random perturbations of the best point.
-
-    Parameters
-    ----------
-    n_restarts : int
-        Extra local searches (each with ``max_evals``), from the best point so far
-        displaced uniformly within ``+-perturbation``.
-    perturbation : (n,) float or float, optional
-        Restart displacement; default ``8 * step``.
-    good_enough : float, optional
-        Skip the remaining restarts once the objective is at or below this value.
-    rng : Generator, int or None
-        Source of the restart displacements.
-
-    Other parameters are those of :func:`minimize`.
-
-    Returns
-    -------
-    OptimizeResult
-        The best over all runs; ``n_evals`` sums all runs.
-    """
-    n_restarts = check_int(n_restarts, name="n_restarts", minimum=0)
-    gen = check_rng(rng)
-    res = minimize(fun, x0, lower=lower, upper=upper, step=step, method=method, max_evals=max_evals, stop_value=good_enough)
-    n = len(res.x)
-    pert = np.broadcast_to(
-        8 * np.broadcast_to(np.asarray(step, float), (n,)) if perturbation is None else check_array(perturbation, name="perturbation"),
-        (n,),
-    )
-    lo = np.asarray(lower, float)
-    hi = np.asarray(upper, float)
-    total = res.n_evals
-    for _ in range(n_restarts):
-        if good_enough is not None and res.fun <= good_enough:
-            break
-        start = np.clip(res.x + gen.uniform(-1, 1, n) * pert, lo, hi)
-        r = minimize(fun, start, lower=lo, upper=hi, step=step, method=method, max_evals=max_evals, stop_value=good_enough)
-        total += r.n_evals
-        if r.fun < res.fun:
-            res = r
-    return res._replace(n_evals=total)

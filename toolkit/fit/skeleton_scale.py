@@ -10,56 +10,39 @@ for several iterations,
 2. pose fitting: every init frame's pose with the new scales (:func:`.pose.fit_pose`).
 
 :func:`initial_pose` finds the start without user input: the visual hull of the first
-init frame (:func:`.init.locate_actor`) gives position, height (a uniform first guess
-of the scales) and two candidate facings; both are fitted and the one with the lower
-EF is kept.
+init frame (:func:`.placement.locate_actor`) gives position, height (a uniform first
+guess of the scales) and two candidate facings; both are fitted and the one with the
+lower EF is kept.
 
-:func:`fit_shape_block` is the shared engine for shape parameters fitted over several
-frames at once (bone scales here, the spatio-temporal FFD in :mod:`.stc`): the energy
-is the sum of EF over the frames, rendering only the segments the block changes.
+Each block is fitted by :func:`.shape_block.fit_shape_block`, the engine shared with
+the spatio-temporal FFD (:mod:`.spatio_temporal`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import is_dataclass, replace
-from typing import Any, NamedTuple
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
-from ..body.skeleton import (
-    JOINT_NAMES,
-    JOINT_PARENTS,
-    SEGMENT_JOINT,
-    SEGMENT_MIRROR,
-    SEGMENT_NAMES,
-    check_pose,
-)
-from ..checks import check_int, check_positive, check_rng
+from ..body.model import BodyModel, BodyShape
+from ..body.skeleton import JOINT_NAMES, JOINT_PARENTS, SEGMENT_JOINT, SEGMENT_NAMES, check_pose
+from ..checks import Progress, check_int, check_positive, check_rng
+from .blocks import moved_segments, param_indices
 from .energy import SilhouetteEnergy
-from .init import ActorPlacement, locate_actor
-from .optimize import minimize
-from .pose import (
-    SegmentSplit,
-    evaluate_segments,
-    fit_pose,
-    fit_pose_block,
-    moved_segments,
-    param_indices,
-)
+from .placement import ActorPlacement, locate_actor
+from .pose import fit_pose, fit_pose_block
+from .shape_block import fit_shape_block, replace_shape
 
 __all__ = [
     "SCALE_BLOCKS",
     "SCALE_BOUNDS",
     "BoneScaleFit",
     "InitialPose",
-    "ShapeBlockFit",
     "SkeletonFit",
     "adapt_skeleton",
     "fit_bone_scales",
-    "fit_shape_block",
     "initial_pose",
-    "replace_shape",
 ]
 
 #: Bone-scale blocks in hierarchy order (segment names).
@@ -77,15 +60,6 @@ SCALE_BLOCKS: tuple[tuple[str, ...], ...] = (
 
 #: Allowed range of a bone scale relative to the template.
 SCALE_BOUNDS = (0.7, 1.4)
-
-
-def replace_shape(shape: Any, **changes: Any) -> Any:
-    """A copy of a ``BodyShape`` with some fields replaced (NamedTuple or dataclass)."""
-    if hasattr(shape, "_replace"):
-        return shape._replace(**changes)
-    if is_dataclass(shape):
-        return replace(shape, **changes)
-    raise TypeError(f"shape must be a BodyShape, got {type(shape).__name__}")
 
 
 #: Segments whose scale moves the feet relative to the root (fitted with the root height).
@@ -108,151 +82,15 @@ class BoneScaleFit(NamedTuple):
     n_evals : int
     """
 
-    shape: Any
+    shape: BodyShape
     poses: np.ndarray
     xor_px: float
     n_evals: int
 
 
-class ShapeBlockFit(NamedTuple):
-    """Result of :func:`fit_shape_block`.
-
-    Attributes
-    ----------
-    x : (k,) float64
-        The block's fitted values.
-    xor_px : float
-        Sum of EF over the frames at the level used [px].
-    n_evals : int
-    """
-
-    x: np.ndarray
-    xor_px: float
-    n_evals: int
-
-
-def fit_shape_block(
-    model: Any,
-    shape: Any,
-    poses: Sequence[np.ndarray],
-    energies: Sequence[SilhouetteEnergy],
-    x0: Any,
-    apply: Callable[[Any, np.ndarray], Any],
-    segments: Sequence[int],
-    *,
-    lower: Any,
-    upper: Any,
-    step: Any,
-    level: int = 0,
-    method: str = "bobyqa",
-    max_evals: int = 100,
-    pose_indices: Sequence[int] = (),
-    pose_step: Any = None,
-) -> ShapeBlockFit:
-    """Fit a block of shape values against the sum of EF over several frames.
-
-    Parameters
-    ----------
-    model : BodyModel
-    shape : BodyShape
-        The current shape; ``apply(shape, x)`` must return it with the block set to ``x``.
-    poses : sequence of (35,) float
-        One pose per frame, held.
-    energies : sequence of SilhouetteEnergy
-        The frames' energies, same order.
-    x0 : (k,) float
-        Start values of the block.
-    apply : callable ``(shape, x) -> shape``
-    segments : sequence of int
-        Segments whose geometry the block changes (only these are re-rendered).
-    lower, upper, step, method, max_evals
-        As :func:`toolkit.fit.optimize.minimize`; ``'lbfgs'`` uses the
-        distance-weighted XOR.
-    level : int
-        Pyramid level.
-    pose_indices : sequence of int
-        Pose parameters fitted together with the block, separately in every frame
-        (e.g. the root height with a leg's scale: a longer thigh with the root held
-        pushes the feet into the floor, so alternating alone stalls). Their values are
-        appended to ``x`` frame after frame.
-    pose_step : (len(pose_indices),) float, optional
-        Their steps (default one pixel-sized step of ``step[0]`` units).
-
-    Returns
-    -------
-    ShapeBlockFit
-        ``x`` holds the block's values, then the fitted pose values per frame.
-    """
-    if len(poses) != len(energies) or not energies:
-        raise ValueError(f"poses and energies must be non-empty and of equal length, got {len(poses)} and {len(energies)}")
-    pidx = np.asarray(pose_indices, dtype=np.int64)
-    nb = len(np.atleast_1d(np.asarray(x0, float)))
-    if pidx.size:
-        from ..body.skeleton import PARAM_BOUNDS, PARAM_NAMES
-
-        base_poses = [np.asarray(p, float) for p in poses]
-        ps = np.broadcast_to(np.asarray(step, float)[:1] if pose_step is None else np.asarray(pose_step, float), (pidx.size,))
-        x0 = np.concatenate([np.atleast_1d(np.asarray(x0, float))] + [p[pidx] for p in base_poses])
-        lower = np.concatenate([np.broadcast_to(np.asarray(lower, float), (nb,))]
-                               + [np.maximum(PARAM_BOUNDS[pidx, 0], p[pidx] - 0.2) for p in base_poses])
-        upper = np.concatenate([np.broadcast_to(np.asarray(upper, float), (nb,))]
-                               + [np.minimum(PARAM_BOUNDS[pidx, 1], p[pidx] + 0.2) for p in base_poses])
-        step = np.concatenate([np.broadcast_to(np.asarray(step, float), (nb,))] + [ps] * len(poses))
-        if pidx.min() < 6:
-            segments = list(range(len(SEGMENT_NAMES)))  # a root parameter moves everything
-        else:
-            joints = sorted({PARAM_NAMES[i].rsplit("_", 1)[0] for i in pidx})
-            segments = sorted(set(np.asarray(segments).tolist()) | set(moved_segments(joints).tolist()))
-
-        def frame_poses(x: np.ndarray) -> list[np.ndarray]:
-            out = []
-            for k, p in enumerate(base_poses):
-                q = p.copy()
-                q[pidx] = x[nb + k * pidx.size: nb + (k + 1) * pidx.size]
-                out.append(q)
-            return out
-    else:
-        def frame_poses(x: np.ndarray) -> list[np.ndarray]:
-            return list(poses)
-
-    inner_apply = apply
-
-    def apply_block(sh: Any, x: np.ndarray) -> Any:
-        return inner_apply(sh, x[:nb])
-
-    split = SegmentSplit(model.faces, model.vertex_segment, segments)
-    partial = np.asarray(segments) if len(segments) < len(SEGMENT_NAMES) else None
-    bases = []
-    for p, e in zip(poses, energies):
-        V = np.asarray(model.evaluate(shape, p).V)
-        bases.append(e.render(V, split.faces_fixed, level=level))
-    smooth = method == "lbfgs"
-
-    def f(x: np.ndarray) -> float:
-        s = apply_block(shape, x)
-        tot = 0.0
-        for p, e, b in zip(frame_poses(x), energies, bases):
-            V, F = evaluate_segments(model, s, p, partial)
-            tot += e.value(V, F, level=level, base=b, smooth=smooth)
-        return tot
-
-    res = minimize(f, x0, lower=lower, upper=upper, step=step, method=method, max_evals=max_evals, stop_value=0.0)
-    xor = res.fun
-    n = res.n_evals
-    if smooth:
-        s = apply_block(shape, res.x)
-        xor = float(sum(e.xor(model.evaluate(s, p).V, model.faces, level=level).total
-                        for p, e in zip(frame_poses(res.x), energies)))
-        s0 = float(sum(e.xor(model.evaluate(shape, p).V, model.faces, level=level).total for p, e in zip(poses, energies)))
-        n += 2
-        if s0 < xor:
-            return ShapeBlockFit(np.asarray(x0, float), s0, n)
-    return ShapeBlockFit(res.x, float(xor), n)
-
-
 def fit_bone_scales(
-    model: Any,
-    shape: Any,
+    model: BodyModel,
+    shape: BodyShape,
     poses: Sequence[np.ndarray],
     energies: Sequence[SilhouetteEnergy],
     *,
@@ -291,7 +129,7 @@ def fit_bone_scales(
         step = np.full(len(segs), max(px / 0.3, 0.01))
         x0 = np.asarray(shape.bone_scales, float)[segs]
 
-        def apply(s: Any, x: np.ndarray, segs: list[int] = segs) -> Any:
+        def apply(s: BodyShape, x: np.ndarray, segs: list[int] = segs) -> BodyShape:
             b = np.array(s.bone_scales, dtype=float)
             b[segs] = x
             return replace_shape(s, bone_scales=b)
@@ -345,22 +183,22 @@ class InitialPose(NamedTuple):
         EF of each candidate facing (``placement.yaw_candidates`` order).
     """
 
-    shape: Any
+    shape: BodyShape
     pose: np.ndarray
     xor_px: int
     placement: ActorPlacement
     yaw_xor_px: np.ndarray
 
 
-def _template_height(model: Any, shape: Any) -> float:
+def _template_height(model: BodyModel, shape: BodyShape) -> float:
     return float(np.asarray(model.evaluate(shape, model.rest_pose(shape)).V)[:, 2].max())
 
 
 def initial_pose(
-    model: Any,
+    model: BodyModel,
     energy: SilhouetteEnergy,
     *,
-    shape: Any = None,
+    shape: BodyShape | None = None,
     level: int | None = None,
     voxel_size: float = 0.03,
     scale_from_height: bool = True,
@@ -374,7 +212,7 @@ def initial_pose(
     energy : SilhouetteEnergy
         An init frame; its coarsest-but-one level carves the hull.
     shape : BodyShape, optional
-        Start shape; default ``BodyShape.identity(model)`` from ``model``'s module.
+        Start shape; default ``BodyShape.identity(model)``.
     level : int, optional
         Pyramid level of the facing test; default the coarsest.
     voxel_size : float
@@ -389,8 +227,6 @@ def initial_pose(
     if not isinstance(energy, SilhouetteEnergy):
         raise TypeError(f"energy must be a SilhouetteEnergy, got {type(energy).__name__}")
     if shape is None:
-        from ..body.model import BodyShape
-
         shape = BodyShape.identity(model)
     lev = energy.n_levels - 1 if level is None else check_int(level, name="level", minimum=0, maximum=energy.n_levels - 1)
     hull_level = energy.level(min(1, energy.n_levels - 1))
@@ -427,15 +263,15 @@ class SkeletonFit(NamedTuple):
     n_evals : int
     """
 
-    shape: Any
+    shape: BodyShape
     poses: np.ndarray
     xor_px: np.ndarray
     n_evals: int
 
 
 def adapt_skeleton(
-    model: Any,
-    shape: Any,
+    model: BodyModel,
+    shape: BodyShape,
     poses: Sequence[np.ndarray],
     energies: Sequence[SilhouetteEnergy],
     *,
@@ -444,18 +280,16 @@ def adapt_skeleton(
     method: str = "bobyqa",
     max_evals: int = 60,
     blocks: Sequence[Sequence[str]] = SCALE_BLOCKS,
-    n_starts: int = 1,
-    keep: int = 2,
-    start_spread: float = 0.05,
-    progress: Callable[[int, float], None] | None = None,
+    progress: Progress | None = None,
     rng: np.random.Generator | int | None = None,
 ) -> SkeletonFit:
     """Alternate bone-scale fitting and pose fitting on the init frames (Sect. 6.1).
 
     Parameters
     ----------
-    model, shape
-        Body model and start shape.
+    model : BodyModel
+    shape : BodyShape
+        The start shape.
     poses : sequence of (35,) float
         Start pose of every init frame (e.g. :func:`initial_pose` for each).
     energies : sequence of SilhouetteEnergy
@@ -470,32 +304,14 @@ def adapt_skeleton(
         As :func:`fit_bone_scales` / :func:`toolkit.fit.pose.fit_pose`.
     blocks : sequence of sequence of str
         Bone-scale blocks (:data:`SCALE_BLOCKS`).
-    n_starts : int
-        Starts of the alternation: ``shape`` itself and ``n_starts - 1`` random ones,
-        its bone scales each multiplied by ``1 + d``, ``d`` uniform in
-        ``[-start_spread, start_spread]`` and equal for a segment and its mirror
-        image. Every start runs the first iteration; the ``keep`` with the lowest EF
-        run the others, and the lowest EF at the end wins. The alternation is a local
-        search whose blocks trade against each other (a shorter thorax under longer
-        upper arms, a longer pelvis over shorter shanks), so from the uniform scales
-        of :func:`initial_pose` it can stop in the wrong trade; measured on a
-        simulated actor (init frames, 8 cameras at 512 px), four random starts ended
-        at EF 2696-4209 px where the uniform start ended at 2971 and the true scales
-        at 2433.
-    keep : int
-        Starts carried past the first iteration.
-    start_spread : float
-        Relative spread of the random starts.
-    progress : callable ``(iteration, xor_px)``, optional
-        After the first iteration of every start, then after every later iteration
-        (the lowest EF of the starts kept).
+    progress : Progress, optional
+        One line after every iteration.
     rng : Generator, int or None
-        For the pose fits and the random starts.
+        For the pose fits.
 
     Returns
     -------
     SkeletonFit
-        ``n_evals`` counts every start.
     """
     iterations = check_int(iterations, name="iterations", minimum=1)
     if len(poses) != len(energies) or not energies:
@@ -505,44 +321,16 @@ def adapt_skeleton(
     if levels is None:
         fine = min(1, n_lev - 1)
         levels = [n_lev - 1] + [max(fine, n_lev - 1 - i) for i in range(1, iterations)]
-    n_starts = check_int(n_starts, name="n_starts", minimum=1)
-    keep = check_int(keep, name="keep", minimum=1)
-    spread = float(start_spread)
-    if not 0 <= spread < 1:
-        raise ValueError(f"start_spread must be in [0, 1), got {start_spread!r}")
-    P0 = [check_pose(p, name=f"poses[{i}]") for i, p in enumerate(poses)]
-    mirror = np.asarray(SEGMENT_MIRROR)
-    b0 = np.asarray(shape.bone_scales, float)
-    starts = [shape]
-    for _ in range(n_starts - 1):
-        d = gen.uniform(-spread, spread, len(b0))
-        starts.append(replace_shape(shape, bone_scales=np.clip(b0 * (1 + 0.5 * (d + d[mirror])), *SCALE_BOUNDS)))
-    total = 0
-
-    def iteration(it: int, shape: Any, P: list[np.ndarray]) -> tuple[Any, list[np.ndarray], float]:
-        nonlocal total
+    P = [check_pose(p, name=f"poses[{i}]") for i, p in enumerate(poses)]
+    total, hist = 0, []
+    for it in range(iterations):
         lev = int(levels[min(it, len(levels) - 1)])
         bs = fit_bone_scales(model, shape, P, energies, level=lev, method=method, max_evals=max_evals, blocks=blocks)
         shape, P, total = bs.shape, list(bs.poses), total + bs.n_evals
         fits = [fit_pose(model, shape, p, e, levels=[lev], method=method, rng=gen) for p, e in zip(P, energies)]
         total += sum(f.n_evals for f in fits)
-        return shape, [f.pose for f in fits], float(sum(f.xor_px for f in fits))
-
-    runs = []
-    for sh in starts:
-        sh, P, x = iteration(0, sh, P0)
-        runs.append((x, sh, P, [x]))
+        P = [f.pose for f in fits]
+        hist.append(float(sum(f.xor_px for f in fits)))
         if progress is not None:
-            progress(0, x)
-    runs = sorted(runs, key=lambda r: r[0])[:keep]
-    for it in range(1, iterations):
-        nxt = []
-        for _, sh, P, hist in runs:
-            sh, P, x = iteration(it, sh, P)
-            nxt.append((x, sh, P, hist + [x]))
-        runs = nxt
-        if progress is not None:
-            progress(it, min(r[0] for r in runs))
-    _, shape, P, hist = min(runs, key=lambda r: r[0])
+            progress(f"skeleton adaptation iteration {it + 1}: EF {hist[-1]:.0f} px")
     return SkeletonFit(shape, np.array(P), np.array(hist), total)
-

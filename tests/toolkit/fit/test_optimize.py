@@ -1,4 +1,4 @@
-"""Tests of toolkit.fit.optimize: nlopt wrappers with numerical gradients and restarts."""
+"""Tests of toolkit.fit.optimize: the nlopt wrapper with numerical gradients and restarts."""
 
 import numpy as np
 import pytest
@@ -7,7 +7,6 @@ from toolkit.fit.optimize import (
     METHODS,
     central_gradient,
     minimize,
-    minimize_with_restarts,
 )
 
 TARGET = np.array([0.3, -0.2, 0.1])
@@ -79,16 +78,16 @@ def test_restarts_escape_a_local_minimum():
     f = lambda x: float(min((x[0]) ** 2 + 1.0, 4 * (x[0] - 2.0) ** 2))
     single = minimize(f, [0.0], lower=[-3], upper=[3], step=0.01, method="bobyqa", max_evals=100)
     assert single.fun == pytest.approx(1.0, abs=1e-3)
-    r = minimize_with_restarts(f, [0.0], lower=[-3], upper=[3], step=0.01, method="bobyqa", max_evals=100,
-                               n_restarts=20, perturbation=3.0, rng=0)
+    r = minimize(f, [0.0], lower=[-3], upper=[3], step=0.01, method="bobyqa", max_evals=100,
+                 n_restarts=20, perturbation=3.0, rng=0)
     assert r.fun < 1e-4
     assert r.n_evals > single.n_evals
 
 
 def test_restarts_are_reproducible_with_a_seed():
     f = lambda x: float(np.sin(5 * x[0]) + 0.1 * x[0] ** 2)
-    a = minimize_with_restarts(f, [0.0], lower=[-3], upper=[3], step=0.05, n_restarts=3, rng=1)
-    b = minimize_with_restarts(f, [0.0], lower=[-3], upper=[3], step=0.05, n_restarts=3, rng=1)
+    a = minimize(f, [0.0], lower=[-3], upper=[3], step=0.05, n_restarts=3, rng=1)
+    b = minimize(f, [0.0], lower=[-3], upper=[3], step=0.05, n_restarts=3, rng=1)
     assert a.x == pytest.approx(b.x) and a.n_evals == b.n_evals
 
 

@@ -1,17 +1,11 @@
-"""Tests of toolkit.fit.skeleton_scale: shape blocks over frames, bone scales, the first pose."""
+"""Tests of toolkit.fit.skeleton_scale and .shape_block: shape blocks over frames, bone scales, the first pose."""
 
 import numpy as np
 import pytest
 
 from toolkit.body.skeleton import SEGMENT_NAMES
-from toolkit.fit.skeleton_scale import (
-    SCALE_BLOCKS,
-    adapt_skeleton,
-    fit_bone_scales,
-    fit_shape_block,
-    initial_pose,
-    replace_shape,
-)
+from toolkit.fit.shape_block import fit_shape_block, replace_shape
+from toolkit.fit.skeleton_scale import SCALE_BLOCKS, adapt_skeleton, fit_bone_scales, initial_pose
 
 
 def scaled(scene, **scales):
@@ -117,39 +111,14 @@ def test_adapt_skeleton_lowers_the_energy(scene):
     e0 = E[0].xor(scene.model.evaluate(scene.shape, p).V, scene.model.faces, level=1).total
     seen = []
     r = adapt_skeleton(scene.model, scene.shape, [p], E, iterations=2, levels=[1, 1], max_evals=40,
-                       progress=lambda i, x: seen.append(i), rng=0)
-    assert seen == [0, 1]
+                       progress=seen.append, rng=0)
+    assert [l.split(":")[0] for l in seen] == ["skeleton adaptation iteration 1", "skeleton adaptation iteration 2"]
     assert r.xor_px[-1] < e0 / 2
     assert r.poses.shape == (1, 35)
     with pytest.raises(ValueError, match="iterations must be >= 1"):
         adapt_skeleton(scene.model, scene.shape, [p], E, iterations=0)
     with pytest.raises(ValueError, match="equal length"):
         adapt_skeleton(scene.model, scene.shape, [p, p], E)
-
-
-def test_adapt_skeleton_with_several_starts_keeps_the_best(scene):
-    # Every start runs the first round, the best `keep` go on; the result is not
-    # worse than the single start's.
-    true = scaled(scene, thigh_l=1.1, thigh_r=1.1, thorax=1.08)
-    p = scene.pose()
-    p_true = p.copy()
-    p_true[2] += 0.04
-    E = [scene.energy(p_true, true)]
-    one = adapt_skeleton(scene.model, scene.shape, [p], E, iterations=2, levels=[1, 1], max_evals=40, rng=0)
-    seen = []
-    many = adapt_skeleton(scene.model, scene.shape, [p], E, iterations=2, levels=[1, 1], max_evals=40, rng=0,
-                          n_starts=4, keep=2, progress=lambda i, x: seen.append(i))
-    assert seen == [0, 0, 0, 0, 1]
-    assert many.xor_px[-1] <= one.xor_px[-1] * 1.05
-    assert many.n_evals > one.n_evals
-    # One start is the plain alternation from the given shape.
-    again = adapt_skeleton(scene.model, scene.shape, [p], E, iterations=2, levels=[1, 1], max_evals=40, rng=0,
-                           n_starts=1)
-    np.testing.assert_array_equal(again.shape.bone_scales, one.shape.bone_scales)
-    with pytest.raises(ValueError, match="n_starts must be >= 1"):
-        adapt_skeleton(scene.model, scene.shape, [p], E, n_starts=0)
-    with pytest.raises(ValueError, match=r"start_spread must be in \[0, 1\)"):
-        adapt_skeleton(scene.model, scene.shape, [p], E, start_spread=1.5)
 
 
 def test_couple_joints_fits_angles_with_the_bone(scene):

@@ -1,9 +1,9 @@
-"""Tests of toolkit.fit.stc.select_key_frames (farthest-point sampling in pose space)."""
+"""Tests of toolkit.fit.spatio_temporal.select_key_frames (farthest-point sampling in pose space)."""
 
 import numpy as np
 import pytest
 
-from toolkit.fit.stc import select_key_frames
+from toolkit.fit.spatio_temporal import select_key_frames
 
 
 def test_hand_worked_points_on_a_line():

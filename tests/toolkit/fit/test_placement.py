@@ -1,4 +1,4 @@
-"""Tests of toolkit.fit.init: visual hull carving and actor placement in the init frames."""
+"""Tests of toolkit.fit.placement: visual hull carving and actor placement in the init frames."""
 
 import cv2
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 
 from studiocap.simulate.rig import studio_rig
 from toolkit.camera import look_at
-from toolkit.fit.init import locate_actor, visual_hull
+from toolkit.fit.placement import locate_actor, visual_hull
 
 
 def box_corners(lo, hi):

@@ -1,11 +1,11 @@
-"""Tests of toolkit.fit.stc: FFD fit against EF_R over key frames, and the alternation with re-posing."""
+"""Tests of toolkit.fit.spatio_temporal: FFD fit against EF_R over key frames, and the alternation with re-posing."""
 
 import numpy as np
 import pytest
 
 from toolkit.body.skeleton import PARAM_NAMES, SEGMENT_NAMES
-from toolkit.fit.skeleton_scale import replace_shape
-from toolkit.fit.stc import FFD_ORDER, fit_ffd, spatio_temporal_fit
+from toolkit.fit.shape_block import replace_shape
+from toolkit.fit.spatio_temporal import FFD_ORDER, fit_ffd, spatio_temporal_fit
 
 
 def test_ffd_order_covers_every_segment_once_torso_first():
@@ -45,12 +45,13 @@ def test_spatio_temporal_fit_picks_diverse_key_frames_and_lowers_ef_r(scene):
     E = [scene.energy(p, true) for p in P]
     seen = []
     r = spatio_temporal_fit(scene.model, scene.shape, np.array(P), E, k=2, level=0, max_evals=40,
-                            progress=lambda i, x: seen.append(x))
+                            progress=seen.append)
     # Farthest-point sampling over the joint angles: the two extremes of the elbow.
     assert sorted(r.key_frames.tolist()) == [0, 3]
     assert r.poses.shape == (2, 35)
     ef0 = sum(E[i].xor(scene.model.evaluate(scene.shape, P[i]).V, scene.model.faces, level=0).total for i in (0, 3))
-    assert seen and seen[-1] < ef0
+    assert seen and seen[0].startswith("spatio-temporal FFD iteration 1: EF_R ")
+    assert float(seen[-1].split("EF_R ")[1].split(" px")[0]) < ef0
     # Lazy energies and explicit key frames work the same way.
     r2 = spatio_temporal_fit(scene.model, scene.shape, np.array(P), lambda i: E[i], key_frames=[1], level=0, max_evals=10)
     assert r2.key_frames.tolist() == [1]

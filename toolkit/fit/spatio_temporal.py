@@ -15,14 +15,28 @@ farthest-point sampling in pose space (:func:`select_key_frames`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..checks import check_array, check_int
+from ..body.model import BodyModel, BodyShape
+from ..body.skeleton import SEGMENT_NAMES
+from ..checks import Progress, check_array, check_int
+from .energy import SilhouetteEnergy
+from .pose import fit_pose
+from .shape_block import fit_shape_block, replace_shape
+from .skeleton_scale import fit_bone_scales
 
-__all__ = ["FFD_BOUNDS", "FFD_ORDER", "StcResult", "fit_ffd", "select_key_frames", "spatio_temporal_fit"]
+__all__ = [
+    "FFD_BOUNDS",
+    "FFD_ORDER",
+    "STC_SCALE_BLOCKS",
+    "SpatioTemporalFit",
+    "fit_ffd",
+    "select_key_frames",
+    "spatio_temporal_fit",
+]
 
 #: Segment groups in the order the FFD is fitted (Sect. 6.2: torso, then upper arms and
 #: upper legs, and so on outwards).
@@ -95,7 +109,7 @@ STC_SCALE_BLOCKS: tuple[tuple[str, ...], ...] = (
 FFD_BOUNDS = (0.6, 1.7)
 
 
-class StcResult(NamedTuple):
+class SpatioTemporalFit(NamedTuple):
     """Result of :func:`spatio_temporal_fit`.
 
     Attributes
@@ -111,14 +125,14 @@ class StcResult(NamedTuple):
     n_evals : int
     """
 
-    shape: Any
+    shape: BodyShape
     key_frames: np.ndarray
     poses: np.ndarray
     xor_px: np.ndarray
     n_evals: int
 
 
-def _segment_radius(model: Any, shape: Any, pose: np.ndarray, segment: int) -> float:
+def _segment_radius(model: BodyModel, shape: BodyShape, pose: np.ndarray, segment: int) -> float:
     """Typical distance of a segment's vertices from its centroid axis [m] (for step sizes)."""
     V = np.asarray(model.evaluate(shape, pose).V)[np.asarray(model.vertex_segment) == segment]
     if len(V) < 3:
@@ -130,16 +144,16 @@ def _segment_radius(model: Any, shape: Any, pose: np.ndarray, segment: int) -> f
 
 
 def fit_ffd(
-    model: Any,
-    shape: Any,
+    model: BodyModel,
+    shape: BodyShape,
     poses: Sequence[np.ndarray],
-    energies: Sequence[Any],
+    energies: Sequence[SilhouetteEnergy],
     *,
     level: int = 1,
     order: Sequence[Sequence[str]] = FFD_ORDER,
     method: str = "bobyqa",
     max_evals: int = 150,
-) -> tuple[Any, float, int]:
+) -> tuple[BodyShape, float, int]:
     """Fit the 16 B-spline control values of each segment against EF_R, in ``order``.
 
     Parameters
@@ -165,9 +179,6 @@ def fit_ffd(
         EF_R after the last segment.
     n_evals : int
     """
-    from ..body.skeleton import SEGMENT_NAMES
-    from .skeleton_scale import fit_shape_block, replace_shape
-
     total, xor = 0, float("nan")
     px = energies[0].pixel_size_m(np.asarray(poses[0])[:3], level=level)
     for group in order:
@@ -179,7 +190,7 @@ def fit_ffd(
             step = np.full(16, float(np.clip(px / r_seg, 0.02, 0.3)))
             x0 = np.asarray(shape.ffd, float)[s].ravel()
 
-            def apply(sh: Any, x: np.ndarray, s: int = s) -> Any:
+            def apply(sh: BodyShape, x: np.ndarray, s: int = s) -> BodyShape:
                 f = np.array(sh.ffd, dtype=float)
                 f[s] = np.asarray(x).reshape(f.shape[1:])
                 return replace_shape(sh, ffd=f)
@@ -194,10 +205,10 @@ def fit_ffd(
 
 
 def spatio_temporal_fit(
-    model: Any,
-    shape: Any,
+    model: BodyModel,
+    shape: BodyShape,
     poses: Any,
-    energies: Sequence[Any] | Any,
+    energies: Sequence[SilhouetteEnergy] | Callable[[int], SilhouetteEnergy],
     *,
     k: int = 5,
     iterations: int = 1,
@@ -208,8 +219,8 @@ def spatio_temporal_fit(
     key_frames: Any = None,
     refit_scales: bool = True,
     twist_weight: float = 0.0,
-    progress: Any = None,
-) -> StcResult:
+    progress: Progress | None = None,
+) -> SpatioTemporalFit:
     """The spatio-temporal FFD of Sect. 6.2 on K automatically chosen frames.
 
     Parameters
@@ -218,8 +229,8 @@ def spatio_temporal_fit(
         Body model and shape (bone scales already adapted).
     poses : (m, 35) float
         Tracked poses of the take's frames.
-    energies : sequence of SilhouetteEnergy, or callable ``i -> SilhouetteEnergy``
-        Energies of the same frames (only the key frames' are used).
+    energies : sequence of SilhouetteEnergy, or callable ``row -> SilhouetteEnergy``
+        Energies of the same frames, by row of ``poses`` (only the key frames' are used).
     k : int
         Number of key frames (the paper uses 5).
     iterations : int
@@ -240,14 +251,13 @@ def spatio_temporal_fit(
         removes that bias. An extension of the paper's alternation.
     twist_weight : float
         The twist prior of the re-posing (:func:`toolkit.fit.pose.fit_pose`).
-    progress : callable ``(iteration, xor_px)``, optional
+    progress : Progress, optional
+        One line after every iteration.
 
     Returns
     -------
-    StcResult
+    SpatioTemporalFit
     """
-    from .pose import fit_pose
-
     P = check_array(poses, name="poses", shape=(None, 35))
     k = check_int(k, name="k", minimum=1)
     iterations = check_int(iterations, name="iterations", minimum=1)
@@ -266,8 +276,6 @@ def spatio_temporal_fit(
         shape, _, n = fit_ffd(model, shape, KP, E, level=level, method=method, max_evals=max_evals)
         total += n
         if refit_scales:
-            from .skeleton_scale import fit_bone_scales
-
             bs = fit_bone_scales(model, shape, KP, E, level=level, method=method, blocks=STC_SCALE_BLOCKS,
                                  couple_joints=True)
             shape, KP, total = bs.shape, list(bs.poses), total + bs.n_evals
@@ -277,5 +285,5 @@ def spatio_temporal_fit(
         xr = float(sum(e.xor(model.evaluate(shape, p).V, model.faces, level=level).total for p, e in zip(KP, E)))
         hist.append(xr)
         if progress is not None:
-            progress(it, xr)
-    return StcResult(shape, keys, np.array(KP), np.array(hist), total)
+            progress(f"spatio-temporal FFD iteration {it + 1}: EF_R {xr:.0f} px")
+    return SpatioTemporalFit(shape, keys, np.array(KP), np.array(hist), total)
