@@ -1,11 +1,12 @@
 """EasyMocap-style ``keypoints3d`` export of the joints of a performance.
 
 A folder with one ``<frame>.json`` (``%06d``) per frame in EasyMocap's layout
-``[{"id": 0, "keypoints3d": [[x, y, z, confidence] x 25]}]``, OpenPose BODY_25 order,
-studio frame (+Z up), metres. The 13 joints of FORMATS.md (the body model's joint
-centres, Sect. 5) get confidence 1; ``MidHip`` and ``Neck`` are the midpoints of the hips
-and of the shoulders (confidence 1); the face, toe and heel points do not exist in the
-model and are zeros with confidence 0, EasyMocap's convention for a missing point.
+``[{"id": 0, "keypoints3d": [[x, y, z, confidence] x 25]}]``, OpenPose BODY_25 order
+(:data:`ingest.keypoints.protocol.BODY25_NAMES`), studio frame (+Z up), metres. The 12
+limb joints of FORMATS.md (the body model's joint centres, Sect. 5) get confidence 1;
+``mid_hip`` and ``neck`` are the midpoints of the hips and of the shoulders (confidence
+1); the face, toe and heel points, and the head centre, which BODY_25 lacks, do not
+exist there: zeros with confidence 0, EasyMocap's convention for a missing point.
 """
 
 from __future__ import annotations
@@ -16,19 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ingest.keypoints.protocol import BODY25_NAMES
 from toolkit.body.skeleton import JOINT_NAMES
 
 from .performance import Performance
-from .trc import MARKER_JOINTS, TRC_NAMES
+from .trc import MARKER_JOINTS
 
 __all__ = ["BODY25_NAMES", "write_keypoints3d", "read_keypoints3d"]
-
-BODY25_NAMES: tuple[str, ...] = (
-    "Nose", "Neck", "RShoulder", "RElbow", "RWrist", "LShoulder", "LElbow", "LWrist", "MidHip",
-    "RHip", "RKnee", "RAnkle", "LHip", "LKnee", "LAnkle", "REye", "LEye", "REar", "LEar",
-    "LBigToe", "LSmallToe", "LHeel", "RBigToe", "RSmallToe", "RHeel",
-)  # fmt: skip
-"""OpenPose BODY_25 keypoint order (EasyMocap's ``body25``)."""
 
 
 def write_keypoints3d(perf: Performance, folder: str | os.PathLike) -> None:
@@ -38,15 +33,16 @@ def write_keypoints3d(perf: Performance, folder: str | os.PathLike) -> None:
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     J = {n: perf.joints[:, i] for i, n in enumerate(JOINT_NAMES)}
-    ours = dict(zip(TRC_NAMES, MARKER_JOINTS))
+    # BODY_25's names are "left_knee" where the body model's are "knee_l".
+    ours = {("left_" if j.endswith("_l") else "right_") + j[:-2]: j for j in MARKER_JOINTS if j[-2:] in ("_l", "_r")}
     for i, f in enumerate(perf.frames):
         pts = np.zeros((len(BODY25_NAMES), 4))
         for b, name in enumerate(BODY25_NAMES):
             if name in ours:
                 pts[b, :3] = J[ours[name]][i]
-            elif name == "MidHip":
+            elif name == "mid_hip":
                 pts[b, :3] = 0.5 * (J["hip_l"][i] + J["hip_r"][i])
-            elif name == "Neck":
+            elif name == "neck":
                 pts[b, :3] = 0.5 * (J["shoulder_l"][i] + J["shoulder_r"][i])
             else:
                 continue

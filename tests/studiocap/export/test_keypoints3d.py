@@ -18,13 +18,13 @@ def test_round_trip_and_body25_mapping(perf, tmp_path):
     frames, P = read_keypoints3d(tmp_path / "kp")
     assert frames.tolist() == list(range(FRAMES)) and P.shape == (FRAMES, 25, 4)
     J = perf.joints
-    for b25, ours in (("RShoulder", "shoulder_r"), ("LKnee", "knee_l"), ("LWrist", "wrist_l"), ("RAnkle", "ankle_r")):
+    for b25, ours in (("right_shoulder", "shoulder_r"), ("left_knee", "knee_l"), ("left_wrist", "wrist_l"), ("right_ankle", "ankle_r")):
         assert np.abs(P[:, BODY25_NAMES.index(b25), :3] - J[:, JOINT_NAMES.index(ours)]).max() < 1e-6
     mid = 0.5 * (J[:, JOINT_NAMES.index("hip_l")] + J[:, JOINT_NAMES.index("hip_r")])
-    assert np.abs(P[:, BODY25_NAMES.index("MidHip"), :3] - mid).max() < 1e-6
+    assert np.abs(P[:, BODY25_NAMES.index("mid_hip"), :3] - mid).max() < 1e-6
     conf = P[0, :, 3]
     assert conf.sum() == 14  # 12 limb joints + MidHip + Neck; the head centre is no BODY_25 point
-    assert np.all(P[:, BODY25_NAMES.index("Nose")] == 0)
+    assert np.all(P[:, BODY25_NAMES.index("nose")] == 0)
 
 
 def test_easymocap_layout(perf, tmp_path):
