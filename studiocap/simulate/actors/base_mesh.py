@@ -224,6 +224,7 @@ class BaseMeshActor:
         self.bone_names = mesh.bone_names
         self.bone_parents = mesh.bone_parents
         self._R = mesh.bone_rest[:, :3, :3].copy()  # bone frames (unchanged by scaling)
+        self._order_cache = self._order()  # parents before children
         heads, V = self._scale(mesh.bone_rest[:, :3, 3], V)
         self.bone_heads = heads
         self.rest_vertices = V
@@ -267,7 +268,6 @@ class BaseMeshActor:
                 girth[b] = pr.girth_torso
         S = np.einsum("bij,bj,bkj->bik", self._R, np.stack([girth, length, girth], axis=1), self._R)
         new = heads.copy()
-        self._order_cache = self._order()
         for b in self._order_cache:
             q = self.bone_parents[b]
             if q >= 0:
@@ -284,7 +284,7 @@ class BaseMeshActor:
         return (new - o) * s, (V2 - o) * s
 
     def _setup_retarget(self) -> None:
-        sk = Skeleton.default()
+        sk = self._model_skeleton = Skeleton.default()
         Jm = sk.joints
         h = self.bone_heads
         nb = len(self.bone_names)
@@ -457,8 +457,9 @@ class BaseMeshActor:
         d += 0.007 * wave * pa["trunk"] * _window(X[:, 2], self._belt[1], top)
         return d
 
-    def _bone_motion(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        kin = forward_kinematics(Skeleton.default(), pose)
+    def _bone_motion(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World rotation from rest (b, 3, 3) and posed head (b, 3) of every bone, and the root point (3,)."""
+        kin = forward_kinematics(self._model_skeleton, pose)
         Q = kin.rotations[self._driver].copy()
         if self._half.any():
             ch = kin.rotations[_J["chest"]]
@@ -472,12 +473,12 @@ class BaseMeshActor:
         for b in self._order_cache:
             q = self.bone_parents[b]
             P[b] = (root + Qr @ (h[b] - self.root_rest)) if q < 0 else P[q] + A[q] @ (h[b] - h[q])
-        return A, P
+        return A, P, root
 
     def frame(self, pose: Any, *, time_s: float = 0.0, detail: bool = True) -> ActorFrame:
         """Pose the actor: the surface with and without detail and the 17 truth joints."""
         p = check_pose(pose)
-        A, P = self._bone_motion(p)
+        A, P, root = self._bone_motion(p)
         nb = len(A)
         t = P - np.einsum("bij,bj->bi", A, self.bone_heads)
         B = self.weights @ np.concatenate([A.reshape(nb, 9), t], axis=1)
@@ -496,8 +497,7 @@ class BaseMeshActor:
                 J[_J[f"{j}_{m}"]] = bone[f"{b}.{s}"]
         hb = self._bone("spine.005")
         J[_J["head"]] = P[hb] + A[hb] @ (self.head_centre_rest - self.bone_heads[hb])
-        kin_root = forward_kinematics(Skeleton.default(), p).positions[0]
-        J[_J["root"]] = kin_root
+        J[_J["root"]] = root
         J[_J["spine"]] = bone["spine.001"]
         J[_J["chest"]] = bone["spine.003"]
         J[_J["neck"]] = bone["spine.004"]
