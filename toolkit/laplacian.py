@@ -336,6 +336,8 @@ class LaplaceInterpolator:
             rhs = self._lap_rhs.copy()
             np.add.at(rhs, self._held_local, self._bw2 * V[self.sets.held])
             np.add.at(rhs, self._con_local, self._w2[:, None] * targets)
+            if self._lu is None:  # pragma: no cover - set in __init__ whenever not hard
+                raise RuntimeError("LaplaceInterpolator: no factorization")
             x = self._lu.solve(rhs)
         out[dom] = x
         return out

@@ -468,10 +468,10 @@ def joint_rotations(pose: Any) -> np.ndarray:
         ``R_root = Rz Ry Rx``; other joints ``Rx Ry Rz`` (see the module docstring).
     """
     p = check_pose(pose)
-    angles = np.zeros(len(JOINT_NAMES) * 3)
-    angles[_ANGLE_SLOTS] = p[6:]
-    angles[0:3] = p[3:6]
-    angles = angles.reshape(-1, 3)
+    flat = np.zeros(len(JOINT_NAMES) * 3)
+    flat[_ANGLE_SLOTS] = p[6:]
+    flat[0:3] = p[3:6]
+    angles = flat.reshape(-1, 3)
     R = np.empty((len(JOINT_NAMES), 3, 3))
     R[0] = Rotation.from_euler("ZYX", angles[0, ::-1]).as_matrix()
     R[1:] = Rotation.from_euler("XYZ", angles[1:]).as_matrix()

@@ -136,7 +136,7 @@ def _polish(E: SeedEnergy, r0: np.ndarray, e0: np.ndarray, *, step: float, max_e
     hi = np.minimum(r0 + step, rmax)
     E.use_windows((lo + hi) / 2, max(float((hi - lo).max()) / 2, 1e-6))
     h = step * 1e-2
-    best = {"x": r0.copy(), "f": float(e0.sum())}
+    best: dict[str, Any] = {"x": r0.copy(), "f": float(e0.sum())}
 
     def objective(x: np.ndarray, grad: np.ndarray) -> float:
         x = np.clip(x, lo, hi)

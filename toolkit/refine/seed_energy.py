@@ -69,7 +69,7 @@ The search for the minimizing displacement is :mod:`toolkit.refine.displace`.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 import scipy.sparse as sp
@@ -343,7 +343,9 @@ class SeedEnergy:
         e_s = np.zeros(k)
         e_r = np.zeros(k)
         n_vis = np.zeros(k, dtype=np.int64)
-        mos = self._mosaic
+        if self._mosaic is None:  # no seeds: nothing was cut in __init__
+            self.use_windows(np.zeros(s), self.max_displacement_m)
+        mos = cast(_Mosaic, self._mosaic)  # set by use_windows
         for i, cam in enumerate(self.cameras):
             uv = cam.project(P)
             with np.errstate(invalid="ignore"):

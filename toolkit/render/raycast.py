@@ -187,11 +187,11 @@ class SilhouetteRenderer:
         o, d = cam.rays(np.stack([u, v], axis=1).astype(np.float64))
         return np.hstack([o, d]).astype(np.float32)
 
-    def _band_plan(self, V: np.ndarray, F: np.ndarray, k: int, out: np.ndarray) -> np.ndarray:
+    def _band_plan(self, V: np.ndarray, F: np.ndarray, k: int, out: np.ndarray, band_px: float) -> np.ndarray:
         """Fill ``out`` with the raster's sure hits; return the pixel indices to cast."""
         cam = self._cameras[k]
         raster = _rasterize(V, F, cam, False).view(np.uint8)
-        r = int(np.ceil(self._band))
+        r = int(np.ceil(band_px))
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
         box = _crop_box(V, cam, self._margin + r + 1) or (0, cam.width, 0, cam.height)
         u0, u1, v0, v1 = box
@@ -219,7 +219,7 @@ class SilhouetteRenderer:
         for k, cam in enumerate(self._cameras):
             box = _crop_box(V, cam, self._margin) if self._crop else None
             if not depth and self._band is not None and np.all(V @ cam.R[2] + cam.t[2] > 0):
-                idx = self._band_plan(V, F, k, out[k])
+                idx = self._band_plan(V, F, k, out[k], self._band)
                 plans.append(("idx", idx))
                 chunks.append(self._index_rays(k, idx))
                 continue
