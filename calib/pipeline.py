@@ -29,6 +29,7 @@ from toolkit.camera import Camera, Rig
 from .boards import Board
 from .colour import ColorCalibration, estimate_color_transforms, sample_board_colors
 from .detect import CameraDetections, Detection, detect_cameras, list_camera_sources
+from .points import ClickedPoints, PointsPose, pose_from_points
 from .solve import RigCalibration, calibrate_rig
 
 __all__ = [
@@ -167,6 +168,7 @@ def calibrate_images(
     max_colour_frames: int = 24,
     workers: int | None = None,
     progress: Callable[[str], None] | None = None,
+    points: ClickedPoints | None = None,
     **solve_options: Any,
 ) -> FolderCalibration:
     """Detect, calibrate and colour-calibrate the footage in ``images_dir``.
@@ -183,6 +185,12 @@ def calibrate_images(
     workers : int or None
         Threads for detection, intrinsics and colour sampling.
     progress : callable(str), optional
+    points : ClickedPoints, optional
+        Clicked pixels of known world points (:mod:`calib.points`): the cameras it names
+        that saw the board in fewer than ``min_views`` frames are left out of the board
+        calibration and posed from the points with their intrinsics held (``known``
+        must hold them); the points are in the rig's world frame. Colour transforms of
+        such cameras stay the identity.
     **solve_options
         Passed to :func:`calib.solve.calibrate_rig` (``reference``, ``world``, ``known``,
         ``fix_k3``, ...).
@@ -202,6 +210,13 @@ def calibrate_images(
     if stamps.is_file():
         dets, back = align_by_timestamps(dets, read_timestamps(stamps, list(sources)), stamps)
         say(f"frames matched by {stamps}: {max(len(d.frames) for d in dets)} common instants")
+    posed: dict[str, PointsPose] = {}
+    if points is not None:
+        dets, posed = _pose_point_cameras(dets, points, solve_options.get("known") or {},
+                                          solve_options.get("min_views", 3), say)
+        if posed:
+            solve_options = dict(solve_options, known={k: v for k, v in (solve_options.get("known") or {}).items()
+                                                      if k not in posed})
     t1 = time.perf_counter()
     cal = calibrate_rig(dets, board, workers=workers, progress=say, **solve_options)
     t2 = time.perf_counter()
@@ -232,6 +247,12 @@ def calibrate_images(
             say(f"  warning: no patch shared with the reference for {', '.join(unlinked)}: identity colour transform kept")
         cams: tuple[Camera, ...] = tuple(replace(c, color_transform=col.transforms[i]) for i, c in enumerate(rig))
         rig = replace(rig, cameras=cams)
+    if posed:
+        order = list(sources)
+        by_name = {c.name: c for c in rig}
+        by_name.update({k: v.camera for k, v in posed.items()})
+        rig = replace(rig, cameras=tuple(by_name[k] for k in order if k in by_name),
+                      metadata={**rig.metadata, "posed_from_points": ",".join(posed)})
     t3 = time.perf_counter()
     return FolderCalibration(rig=rig, calibration=cal, colour=col, detections=dets,
                              timings_s={"detect": t1 - t0, "solve": t2 - t1, "colour": t3 - t2})
@@ -307,3 +328,24 @@ def calibrate_intrinsics_images(
     rms = float(np.sqrt(np.mean([m.intrinsics.rms_px**2 for m in models])))
     rig = Rig(cameras=tuple(cams), error_px=rms, metadata={"intrinsics_only": "true"})
     return IntrinsicsCalibration(rig=rig, models=models, detections=dets)
+
+
+def _pose_point_cameras(
+    dets: list[CameraDetections], points: ClickedPoints, known: dict[str, Camera], min_views: int,
+    say: Callable[[str], None],
+) -> tuple[list[CameraDetections], dict[str, PointsPose]]:
+    names = [d.name for d in dets]
+    stray = sorted(set(points.cameras) - set(names))
+    if stray:
+        raise ValueError(f"the points file names camera(s) {stray} not in the footage (cameras: {names})")
+    todo = [d.name for d in dets if d.name in points.cameras and d.n_detected < min_views]
+    lacking = [nm for nm in todo if nm not in known]
+    if lacking:
+        raise ValueError(f"camera(s) {', '.join(lacking)} saw the board in fewer than {min_views} frames and are to be "
+                         "posed from the points file: their intrinsics must be given (--intrinsics RIG)")
+    posed = {}
+    for nm in todo:
+        pp = pose_from_points(known[nm], points.cameras[nm], points.points)
+        say(f"  {nm}: posed from {pp.n_points} clicked points (intrinsics held), RMS {pp.rms_px:.2f} px")
+        posed[nm] = pp
+    return [d for d in dets if d.name not in posed], posed

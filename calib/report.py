@@ -44,6 +44,14 @@ def calibration_summary(cal: RigCalibration, colour: ColorCalibration | None = N
             "centre_m": [float(v) for v in cam.centre],
             "view_errors_px": {str(f): e for f, e in sorted(cal.view_errors_px[c].items())},
         }
+        m = cal.models[c] if cal.models is not None else None
+        if m is not None:
+            out["cameras"][cam.name]["intrinsics_model"] = {
+                "model": m.model, "estimated": list(m.free), "held": list(m.held), "why": m.reason,
+                "heldout_px": {k: (float(v) if np.isfinite(v) else None) for k, v in m.heldout_px.items()},
+                "distinct_views": m.support.n_distinct, "max_tilt_deg": m.support.max_tilt_deg,
+                "coverage": m.support.coverage, "warnings": list(m.support.warnings),
+            }
     if colour is not None:
         out["colour"] = {
             "mean_difference_before": colour.before, "mean_difference_after": colour.after,
@@ -134,6 +142,16 @@ def write_report(folder: str | os.PathLike, cal: RigCalibration, colour: ColorCa
         f"<td>{' '.join(f'{v:.4f}' for v in d['dist'])}</td></tr>"
         for n, d in summary["cameras"].items()
     )
+    models = "".join(
+        f"<tr><td>{html.escape(n)}</td><td>{html.escape(' '.join(d['intrinsics_model']['estimated']))}</td>"
+        f"<td>{html.escape(', '.join(d['intrinsics_model']['held']) or 'nothing')}</td>"
+        f"<td>{html.escape(d['intrinsics_model']['why'])}</td>"
+        f"<td>{html.escape('; '.join(d['intrinsics_model']['warnings']))}</td></tr>"
+        for n, d in summary["cameras"].items() if "intrinsics_model" in d
+    )
+    if models:
+        models = ("<h2>Intrinsics: estimated, held and why</h2><table><tr><th>camera</th><th>estimated</th><th>held</th>"
+                  f"<th>why</th><th>warnings</th></tr>{models}</table>")
     col = ""
     if colour is not None:
         col = (f"<h2>Colour</h2><p>Mean colour difference between cameras on the same board patch: "
@@ -146,6 +164,7 @@ def write_report(folder: str | os.PathLike, cal: RigCalibration, colour: ColorCa
 <p>RMS reprojection error {summary['rms_px']:.3f} px over {len(cal.observations.camera)} corners.
 World frame: {html.escape(cal.world.description)}.</p>
 <table><tr><th>camera</th><th>RMS [px]</th><th>single-camera RMS</th><th>views</th><th>dropped</th><th>fx</th><th>fy</th><th>cx</th><th>cy</th><th>k1 k2 p1 p2 k3</th></tr>{rows}</table>
+{models}
 {col}
 <h2>Overlap matrix</h2><img src="overlap.png" alt="overlap matrix">
 <h2>Error per view</h2><img src="view_errors.png" alt="error per view">

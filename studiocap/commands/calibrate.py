@@ -41,6 +41,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--intrinsics-only", action="store_true",
                    help="calibrate each camera's intrinsics on its own from photos not taken at the same instants; "
                         "the rig written (poses unknown, identity) then serves --intrinsics")
+    p.add_argument("--points", metavar="POINTS_TOML",
+                   help="clicked pixels of known world points (FORMATS.md studiocap-points/1): cameras named there that "
+                        "detect no board are posed from them, intrinsics held from --intrinsics")
     p.add_argument("--fix-k3", action="store_true", help="hold the distortion coefficient k3 at 0")
     p.add_argument("--model", choices=("auto", "full", "studio"), default="auto",
                    help="camera model: 'auto' (default: per camera, the simplest model whose held-out reprojection "
@@ -100,7 +103,13 @@ def run(args: argparse.Namespace) -> int:
         opts["world"] = ("board", args.floor_frame)
     if known:
         opts["known"] = known
-    result = calibrate_images(args.images, board, colour=not args.no_colour, workers=args.workers, progress=say, **opts)
+    points = None
+    if args.points:
+        from calib.points import read_points
+
+        points = read_points(args.points)
+    result = calibrate_images(args.images, board, colour=not args.no_colour, workers=args.workers, progress=say,
+                              points=points, **opts)
     write_rig(result.rig, out)
     say(f"wrote {out} ({len(result.rig)} cameras, RMS {result.rig.error_px:.3f} px)")
     if args.easymocap:

@@ -161,3 +161,42 @@ def test_video_sources_are_read_frame_by_frame(tmp_path):
     assert frame_loader(src)("c0", 2).shape == (h, w, 3)
     with pytest.raises(ValueError, match="cannot read frame 7"):
         frame_loader(src)("c0", 7)
+
+
+def test_charuco_seen_from_behind_is_found_mirrored():
+    b = BOARDS["charuco"]
+    img = drawn(b)
+    back = np.ascontiguousarray(img[:, ::-1])  # the print seen through from behind
+    d = detect_board(back, b)
+    assert d is not None and d.mirrored
+    assert len(d.ids) == b.n_corners
+    # the same physical corners, at their pixels in the mirrored image
+    exp = expected(b, d.ids)
+    exp[:, 0] = (img.shape[1] - 1) - exp[:, 0]
+    np.testing.assert_allclose(d.corners, exp, atol=0.1)
+    assert not detect_board(img, b, mirrored_first=True).mirrored
+
+
+def test_symmetric_chessboard_numbered_alike_in_every_frame():
+    from calib.detect import consistent_numbering
+
+    b = Board("chessboard", 7, 5, 0.04)
+    assert b.symmetric and not Board("chessboard", 8, 5, 0.04).symmetric
+    d = detect_board(drawn(b), b)
+    flipped = d._replace(corners=d.corners[::-1].copy())
+    out = consistent_numbering([d, None, flipped, d])
+    assert out[1] is None
+    for o in (out[2], out[3]):
+        np.testing.assert_allclose(o.corners, d.corners)
+
+
+def test_sector_detector_finds_a_blurred_low_contrast_chessboard(monkeypatch):
+    import calib.detect as det
+
+    b = BOARDS["chessboard"]
+    img = drawn(b)
+    # the classic detector is made to fail: the sector-based one must take over
+    monkeypatch.setattr(det.cv2, "findChessboardCorners", lambda *a, **k: (False, None))
+    d = detect_board(img, b)
+    assert d is not None and len(d.ids) == b.n_corners
+    np.testing.assert_allclose(d.corners, expected(b, d.ids), atol=0.3)
