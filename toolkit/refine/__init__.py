@@ -17,7 +17,7 @@
 """
 
 from ..silhouette import signed_distance
-from .displace import SeedDisplacements, seed_displacements
+from .displace import SeedDisplacements, minimize_seed_energy, seed_displacements
 from .options import DEFAULT_T_LOD, DisplacementWeights, RefineOptions, refine_options
 from .pictures import consistency_pictures, render_vertex_colors, surface_pictures
 from .refine import RefineResult, SequenceResult, refine_sequence, refine_surface
@@ -35,6 +35,7 @@ __all__ = [
     "SeedEnergy",
     "SequenceResult",
     "consistency_pictures",
+    "minimize_seed_energy",
     "refine_options",
     "refine_sequence",
     "refine_surface",

@@ -23,18 +23,17 @@ importable from here.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import inspect
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..camera import Camera
-from ..silhouette import DistanceFields, signed_distance
-from .options import DisplacementWeights, RefineOptions, refine_options
+from ..silhouette import signed_distance
+from .options import DisplacementWeights, RefineOptions
 from .rim import RimCameras, rim_cameras
 from .seed_energy import EnergyTerms, SeedEnergy
 
-__all__ = ["SeedDisplacements", "seed_displacements"]
+__all__ = ["SeedDisplacements", "minimize_seed_energy", "seed_displacements"]
 
 # the former contents of this module, importable from here as before
 _MOVED = (DisplacementWeights, EnergyTerms, RimCameras, SeedEnergy, rim_cameras, signed_distance)
@@ -69,42 +68,27 @@ class SeedDisplacements(NamedTuple):
     n_rim_cameras: np.ndarray
 
 
-def seed_displacements(
-    V: Any,
-    F: Any,
-    seeds: Any,
-    images: Sequence[Any],
-    cameras: Sequence[Camera],
-    fields: Sequence[DistanceFields],
-    *,
-    normals: Any = None,
-    occlusion: Any = None,
-    model_fields: Sequence[DistanceFields] | None = None,
-    options: RefineOptions | None = None,
-    **changes: Any,
-) -> SeedDisplacements:
+def minimize_seed_energy(energy: SeedEnergy) -> SeedDisplacements:
     """The displacement along the normal of each seed vertex minimizing Eq. 3.
 
     Parameters
     ----------
-    V, F, seeds, images, cameras, fields, normals, occlusion, model_fields
-        As :class:`toolkit.refine.seed_energy.SeedEnergy`.
-    options : RefineOptions, optional
-        The options (default :class:`RefineOptions`); besides those of
-        :class:`~toolkit.refine.seed_energy.SeedEnergy` this uses ``n_scan`` (the coarse
-        scan over ``[-max, +max]``), ``polish`` (refine the scan's best value with
-        nlopt ``LD_LBFGS`` within one scan step) and ``max_polish_evaluations`` (each
-        evaluation covers every seed and is one batched energy evaluation of 3
-        displacements per seed, for the central difference).
-    **changes
-        Fields of :class:`RefineOptions` that replace those of ``options``.
+    energy : SeedEnergy
+        The energy of the seeds; the search reads its options
+        (:attr:`SeedEnergy.options`): ``n_scan`` (the coarse scan over ``[-max, +max]``),
+        ``polish`` (refine the scan's best value with nlopt ``LD_LBFGS`` within one scan
+        step) and ``max_polish_evaluations`` (each evaluation covers every seed and is
+        one batched energy evaluation of 3 displacements per seed, for the central
+        difference). It cuts new sampling windows (:meth:`SeedEnergy.use_windows`).
 
     Returns
     -------
     SeedDisplacements
     """
-    opt = refine_options(options, **changes)
-    E = SeedEnergy(V, F, seeds, images, cameras, fields, normals=normals, occlusion=occlusion, model_fields=model_fields, options=opt)
+    if not isinstance(energy, SeedEnergy):
+        raise TypeError(f"energy must be a SeedEnergy, got {type(energy).__name__}")
+    E = energy
+    opt = E.options
     s = len(E.seeds)
     if s == 0:
         z = np.zeros(0)
@@ -124,6 +108,29 @@ def seed_displacements(
     terms = E.evaluate(r)
     return SeedDisplacements(r=r, energy=terms.total, energy_zero=zero, terms=terms, n_evaluations=E.n_evaluations,
                              n_rim_cameras=E.rim_cameras.sum(axis=0).astype(np.int64))
+
+
+def seed_displacements(*args: Any, **kwargs: Any) -> SeedDisplacements:
+    """:func:`minimize_seed_energy` of ``SeedEnergy(*args, **kwargs)``.
+
+    Parameters
+    ----------
+    *args, **kwargs
+        As :class:`toolkit.refine.seed_energy.SeedEnergy`: ``V, F, seeds, images,
+        cameras, fields`` and the keywords ``normals``, ``occlusion``, ``model_fields``,
+        ``options`` and fields of :class:`RefineOptions` (the search's ``n_scan``,
+        ``polish`` and ``max_polish_evaluations`` among them).
+
+    Returns
+    -------
+    SeedDisplacements
+    """
+    return minimize_seed_energy(SeedEnergy(*args, **kwargs))
+
+
+# the parameters are SeedEnergy's (for help() and inspect.signature)
+seed_displacements.__signature__ = inspect.signature(SeedEnergy).replace(  # type: ignore[attr-defined]
+    return_annotation="SeedDisplacements")
 
 
 def _polish(E: SeedEnergy, r0: np.ndarray, e0: np.ndarray, *, step: float, max_evaluations: int) -> tuple[np.ndarray, np.ndarray]:

@@ -2,9 +2,13 @@
 
 import dataclasses
 import inspect
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
 
 from toolkit.refine import (
     DEFAULT_T_LOD,
@@ -76,3 +80,21 @@ def test_values_are_normalized():
     assert o.t_rim_px == float("inf") and o.polish is True and o.n_scan == 7 and type(o.n_scan) is int
     assert o.accept_rim is False
     assert not RefineOptions(t_rim_px=np.inf, accept_rim=False, weights=DisplacementWeights(rim=0.0)).uses_rim
+
+
+def test_seed_displacements_is_the_search_over_seed_energy():
+    from test_displace import flat_fan
+
+    from toolkit.refine import minimize_seed_energy
+    from toolkit.silhouette import DistanceFields
+
+    V, F, cam = flat_fan()
+    img = np.zeros((41, 41, 3), np.uint8)
+    img[:, 20:] = 200
+    args = ([0], [img, img[:, ::-1].copy()], [cam, cam], [DistanceFields(np.zeros((41, 41)), np.zeros((41, 41)))] * 2)
+    a = seed_displacements(V, F, *args, n_scan=7, polish=False)
+    b = minimize_seed_energy(SeedEnergy(V, F, *args, options=RefineOptions(n_scan=7, polish=False)))
+    np.testing.assert_array_equal(a.r, b.r)
+    np.testing.assert_array_equal(a.energy, b.energy)
+    with pytest.raises(TypeError, match="energy must be a SeedEnergy, got list"):
+        minimize_seed_energy([0.0])
