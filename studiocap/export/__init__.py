@@ -24,13 +24,26 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .performance import Z_UP_TO_Y_UP, Performance, load_performance
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .performance import Z_UP_TO_Y_UP, Performance, load_performance
 
 __all__ = ["FORMATS", "Performance", "Z_UP_TO_Y_UP", "export_performance", "load_performance"]
 
 FORMATS: tuple[str, ...] = ("glb", "usd", "abc", "bvh", "trc", "keypoints3d")
 """Formats of :func:`export_performance` (``usd`` writes ``.usda``, ``.usdc`` or ``.usd``
 as the target's suffix says; ``keypoints3d`` writes a folder)."""
+
+
+def __getattr__(name: str) -> Any:
+    # The body model (and SciPy) load on first use, not when the command line lists
+    # its subcommands (``studiocap --help`` imports this package for FORMATS).
+    if name in ("Performance", "Z_UP_TO_Y_UP", "load_performance"):
+        from . import performance
+
+        return getattr(performance, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def export_performance(perf: Performance, fmt: str, target: str | os.PathLike) -> Path:

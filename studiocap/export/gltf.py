@@ -17,8 +17,10 @@ applied to every position and rotation; metres):
   sequence of meshes, because the body stays one skinned object that the skeleton
   drives (Blender imports it as one armature-deformed mesh with a shape key per frame,
   three.js plays it with its animation mixer) and the file is smaller (no per-frame
-  indices or skin data). Where ``meshes/`` equals the model surface (``--no-refine``)
-  no targets are written;
+  indices or skin data). A target costs 12 bytes per vertex and frame (24 frames of
+  the default 3,688-vertex body: 1.25 MB in all; 1,000 frames of the 15,524-vertex
+  body would be ~190 MB, where a tool's per-frame cache, USD or Alembic, fits better).
+  Where ``meshes/`` equals the model surface (``--no-refine``) no targets are written;
 * ``COLOR_0`` where the meshes' PLY files carry vertex colours (those of the first frame).
 
 :func:`read_glb` reads such a file back (through pygltflib) and poses it, for the round
