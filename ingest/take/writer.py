@@ -18,8 +18,10 @@ it is stored as a single-channel PNG and read back as grey RGB); masks ``(h, w)`
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
+import shutil
 import threading
 import time
 from collections.abc import Iterable, Mapping, Sequence
@@ -33,7 +35,7 @@ from toolkit.camera import Rig, write_rig
 from toolkit.checks import check_camera_name, check_image_mask, check_int, check_positive
 from toolkit.fileio import atomic_write, replace_folder
 
-from .format import TAKE_FORMAT, TakeError, encode_mask, format_sync_rows, frame_file_name, toml_value
+from .format import TAKE_FORMAT, TakeError, encode_mask, format_sync_rows, frame_file_name, frame_index, toml_value
 
 __all__ = ["TakeWriter"]
 
@@ -124,6 +126,7 @@ class TakeWriter:
         self.metadata = dict(metadata or {})
         self.final_path = Path(os.fspath(path))
         self.path = self.final_path
+        self._created = not os.path.lexists(self.final_path)
         self._replacing: replace_folder | None = None
         if os.path.lexists(self.final_path / "take.toml"):
             if not overwrite:
@@ -383,6 +386,39 @@ class TakeWriter:
             if self._replacing is not None:  # the new take is whole: swap it in
                 self._replacing.commit()
                 self.path = self.final_path
+
+    def abort(self) -> None:
+        """Give the take up: delete what this writer wrote (a replaced take stays as it was).
+
+        For a recording that ended before its first frame set. A folder the writer
+        created is removed; in a folder that existed only the take's own files go.
+        """
+        if self._closed and self._replacing is None:
+            raise ValueError(f"{self.path}: the take is already closed")
+        with self._lock:
+            if self._sync_file is not None:
+                self._sync_file.close()
+                self._sync_file = None
+            self._closed = True
+            if self._replacing is not None:
+                self._replacing.abort()
+                self.path = self.final_path
+                return
+            if self._created:
+                shutil.rmtree(self.path, ignore_errors=True)
+                return
+            for name in ("take.toml", "rig.toml", "sync.csv"):
+                (self.path / name).unlink(missing_ok=True)
+            for sub in ("images", "masks"):
+                d = self.path / sub
+                for c in self.cameras:
+                    with contextlib.suppress(OSError):  # only if empty: nothing but this take's own files
+                        for f in (d / c).iterdir():
+                            if frame_index(f.name) is not None and not f.is_symlink():
+                                f.unlink()
+                        (d / c).rmdir()
+                with contextlib.suppress(OSError):
+                    d.rmdir()
 
     def __enter__(self) -> "TakeWriter":
         return self

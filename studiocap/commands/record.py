@@ -5,6 +5,9 @@ SOURCE is ``sim:N`` (N simulated cameras on a hardware trigger line),
 ``gentl:CTI_PATH`` (every device of a GenTL producer), ``v4l2:/dev/videoN[,...]`` or
 ``files:DIR``. See :func:`ingest.record.record`. Without ``--rig`` the take gets a
 placeholder rig (cameras on a circle, not a calibration; the rig's metadata says so).
+``--fps`` must lie in [0.1, 1000] and ``--size`` within 16384 px a side and 64 Mpx, checked
+before anything is allocated. Ctrl-C (SIGINT) or SIGTERM at any moment ends the take
+like the end of ``--seconds`` and says how many frame sets it kept (exit status 130).
 """
 
 from __future__ import annotations
@@ -52,19 +55,33 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ingest.record import open_source, record
+    from ingest.record import RecordInterrupted, open_source, record
+    from ingest.sources import MAX_FPS, MIN_FPS, check_image_size
     from toolkit.camera import read_rig
 
-    if not args.seconds > 0:
+    if not args.seconds > 0 or args.seconds != args.seconds or args.seconds == float("inf"):
         raise ValueError(f"--seconds must be > 0, got {args.seconds}")
     if args.fps is not None and not args.fps > 0:
         raise ValueError(f"--fps must be > 0, got {args.fps}")
+    if args.fps is not None and not MIN_FPS <= args.fps <= MAX_FPS:
+        raise ValueError(f"--fps must lie in [{MIN_FPS:g}, {MAX_FPS:g}] frames per second, got {args.fps:g}")
+    if args.size is not None:
+        try:
+            check_image_size(args.size)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"--size: {exc}") from None
     rig = read_rig(args.rig) if args.rig else None
     devices = open_source(args.source, fps=args.fps, size=args.size, software_trigger=args.software_trigger)
-    r = record(devices, args.out, seconds=args.seconds, fps=args.fps, rig=rig, by=args.sync, tolerance=args.tolerance,
-               image_ext="." + args.format, jpeg_quality=args.quality, n_writers=args.writers,
-               software_trigger=args.software_trigger, overwrite=args.overwrite, progress=not args.quiet,
-               shed_sets=not args.drop_single_frames)
+    try:
+        r = record(devices, args.out, seconds=args.seconds, fps=args.fps, rig=rig, by=args.sync,
+                   tolerance=args.tolerance, image_ext="." + args.format, jpeg_quality=args.quality,
+                   n_writers=args.writers, software_trigger=args.software_trigger, overwrite=args.overwrite,
+                   progress=not args.quiet, shed_sets=not args.drop_single_frames)
+    except RecordInterrupted as stop:
+        r = stop.result
+        print(f"studiocap record: interrupted: {args.out} finished with the {r.frames} frame sets recorded so far "
+              f"({r.written} images written, {sum(r.dropped.values())} dropped)", file=sys.stderr)
+        return 130
     dropped = sum(r.dropped.values())
     print(f"studiocap record: {args.out}: {r.frames} frame sets x {len(r.dropped)} cameras, {r.written} images written, "
           f"{dropped} dropped ({', '.join(f'{c} {n}' for c, n in r.dropped.items() if n) or 'none'}), "

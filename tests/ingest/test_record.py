@@ -1,4 +1,9 @@
-"""Tests of ingest.record: recording simulated (and fake Aravis) cameras into takes."""
+"""Tests of ingest.record: recording simulated (and fake Aravis) cameras into takes.
+
+The simulated rigs run on a virtual clock (the recorder polls them and moves the clock),
+so no test sleeps or depends on the machine's speed; a slow writer is one that moves the
+virtual clock while it writes.
+"""
 
 from __future__ import annotations
 
@@ -6,14 +11,13 @@ import os
 import signal
 import subprocess
 import sys
-import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from ingest.devices.simulated import Faults, RealClock, SimulatedRig, decode_frame_number
+from ingest.devices.clock import VirtualClock
+from ingest.devices.simulated import Faults, SimulatedRig, decode_frame_number
 from ingest.record import open_source, parse_source, placeholder_rig, record
 from ingest.take import Take, TakeWriter
 from toolkit.camera import read_rig, write_rig
@@ -25,7 +29,8 @@ SIZE = (48, 32)
 
 def sim_rig(n=3, **kw):
     kw.setdefault("trigger_jitter_ns", 1000.0)
-    return SimulatedRig(n, size=SIZE, fps=FPS, clock=RealClock(), rng=1, **kw)
+    kw.setdefault("clock", VirtualClock(10**12))
+    return SimulatedRig(n, size=SIZE, fps=FPS, rng=1, **kw)
 
 
 def test_record_sim_take_is_consistent(tmp_path, check_layout):
@@ -68,14 +73,15 @@ def test_injected_drops_are_all_recorded(tmp_path, check_layout):
 
 def test_back_pressure_drops_are_recorded(tmp_path, monkeypatch, check_layout):
     slow = TakeWriter.write_image
+    rig = sim_rig()
 
     def write_slowly(self, cam, frame, rgb):
-        time.sleep(0.03)  # a writer far slower than 3 cameras x 50 fps
+        rig.clock.sleep(0.03)  # a writer far slower than 3 cameras x 50 fps (30 ms of virtual time)
         return slow(self, cam, frame, rgb)
 
     monkeypatch.setattr(TakeWriter, "write_image", write_slowly)
     out = tmp_path / "take"
-    r = record(sim_rig().cameras, out, seconds=0.4, fps=FPS, n_writers=1, queue_frames=2)
+    r = record(rig.cameras, out, seconds=0.4, fps=FPS, n_writers=1, queue_frames=2)
     assert r.overflow > 0 and r.peak_queue <= 2
     t = Take.open(out)
     missing = sum(len(v) for v in t.dropped().values())
@@ -92,8 +98,9 @@ def test_back_pressure_drops_are_recorded(tmp_path, monkeypatch, check_layout):
 
 def test_overload_without_set_shedding_drops_single_frames(tmp_path, monkeypatch):
     slow = TakeWriter.write_image
-    monkeypatch.setattr(TakeWriter, "write_image", lambda self, *a: (time.sleep(0.03), slow(self, *a))[1])
-    r = record(sim_rig().cameras, tmp_path / "t", seconds=0.4, fps=FPS, n_writers=1, queue_frames=2, shed_sets=False,
+    rig = sim_rig()
+    monkeypatch.setattr(TakeWriter, "write_image", lambda self, *a: (rig.clock.sleep(0.03), slow(self, *a))[1])
+    r = record(rig.cameras, tmp_path / "t", seconds=0.4, fps=FPS, n_writers=1, queue_frames=2, shed_sets=False,
                plot=False)
     t = Take.open(tmp_path / "t")
     assert r.overflow > 0 and t.validate().images == r.written
@@ -106,7 +113,7 @@ def test_overload_without_set_shedding_drops_single_frames(tmp_path, monkeypatch
 def test_mono_and_rig_given(tmp_path):
     rig = placeholder_rig(["left", "right"], SIZE)
     write_rig(rig, tmp_path / "rig.toml")
-    devs = SimulatedRig(2, size=SIZE, fps=FPS, clock=RealClock(), rng=2, pixel_format="Mono8").cameras
+    devs = SimulatedRig(2, size=SIZE, fps=FPS, clock=VirtualClock(), rng=2, pixel_format="Mono8").cameras
     r = record(devs, tmp_path / "t", seconds=0.2, fps=FPS, rig=read_rig(tmp_path / "rig.toml"))
     t = Take.open(tmp_path / "t")
     assert t.cameras == ["left", "right"] and r.frames == 10  # devices taken in rig order
@@ -161,26 +168,31 @@ def test_placeholder_rig():
         placeholder_rig([], (10, 10))
 
 
+KILL_SCRIPT = """
+import os, signal, sys
+from ingest.devices.clock import VirtualClock
+from ingest.devices.simulated import SimulatedRig
+from ingest.record import record
+
+rig = SimulatedRig(2, size=(64, 48), fps=25.0, clock=VirtualClock(), rng=3)
+render = rig.cameras[1].source.render
+
+def render_then_die(index, out):
+    if index == 12:  # SIGKILL in the middle of the recording, at a fixed point of virtual time
+        os.kill(os.getpid(), signal.SIGKILL)
+    render(index, out)
+
+rig.cameras[1].source.render = render_then_die
+record(rig.cameras, sys.argv[1], seconds=30, fps=25.0, progress=False)
+"""
+
+
 def test_sigkill_leaves_a_readable_take(tmp_path, check_layout):
     out = tmp_path / "take"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, "-m", "studiocap", "record", "sim:2", "--out", str(out), "--seconds", "30",
-                             "--fps", "25", "--size", "64x48", "--quiet"], cwd=ROOT, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    try:
-        deadline = time.monotonic() + 30
-        frames = 0
-        while time.monotonic() < deadline and frames < 10:
-            time.sleep(0.1)
-            try:
-                frames = tomllib.loads((out / "take.toml").read_text())["take"]["frames"]
-            except (FileNotFoundError, tomllib.TOMLDecodeError, KeyError):
-                pass
-            assert proc.poll() is None, proc.stderr.read().decode()
-        assert frames >= 10, "the recording did not get going"
-    finally:
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
+    proc = subprocess.run([sys.executable, "-c", KILL_SCRIPT, str(out)], cwd=ROOT, env=env,
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, timeout=120)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()
     t = Take.open(out)
     assert t.frames >= 10
     t.validate()  # every image below `frames` readable, [sync] dropped = missing files
@@ -211,35 +223,59 @@ def test_record_from_image_folders(tmp_path):
         (tmp_path / "src" / cam).mkdir(parents=True)
         for i in range(6):
             cv2.imwrite(str(tmp_path / "src" / cam / f"{i:04d}.png"), np.full((8, 10, 3), 20 * i, np.uint8))
-    devs = open_source(f"files:{tmp_path / 'src'}", fps=FPS)
+    devs = open_source(f"files:{tmp_path / 'src'}", fps=FPS, clock=VirtualClock())
     r = record(devs, tmp_path / "t", seconds=5 / FPS, plot=False)  # fps from the devices
     t = Take.open(tmp_path / "t")
     assert t.cameras == ["a", "b"] and t.frames == 5 and t.fps == FPS and r.written == 10
     assert [int(t.image("b", i)[0, 0, 0]) for i in range(5)] == [0, 20, 40, 60, 80]
 
 
-def test_sigint_finishes_a_consistent_take(tmp_path, check_layout):
-    # Ctrl-C ends the take at the sets begun so far: complete [sync], no file past `frames`
+def _interrupt():
+    os.kill(os.getpid(), signal.SIGINT)
+
+
+@pytest.mark.parametrize("moment", ["open", "first frame", "frame 7", "writing", "closing"])
+def test_sigint_at_any_moment_finishes_a_consistent_take(tmp_path, monkeypatch, check_layout, moment):
+    # Ctrl-C ends the take at the sets begun so far, like the end of `seconds`: complete
+    # [sync], nothing past `frames`, and RecordInterrupted says how many sets it kept
+    from ingest.record import RecordInterrupted
+
+    rig = sim_rig(2)
+    cam = rig.cameras[0]
+    if moment == "open":
+        opened = cam.open
+        monkeypatch.setattr(cam, "open", lambda: (_interrupt(), opened())[1])
+    elif moment in ("first frame", "frame 7"):
+        at = 0 if moment == "first frame" else 7
+        render = cam.source.render
+        monkeypatch.setattr(cam.source, "render", lambda i, o: (i == at and _interrupt(), render(i, o))[1])
+    elif moment == "writing":
+        slow = TakeWriter.write_image
+        monkeypatch.setattr(TakeWriter, "write_image",
+                            lambda self, c, k, img: (k == 5 and c == "c1" and _interrupt(), slow(self, c, k, img))[1])
+    else:
+        close = TakeWriter.close
+        monkeypatch.setattr(TakeWriter, "close", lambda self, **kw: (_interrupt(), close(self, **kw))[1])
     out = tmp_path / "take"
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, "-m", "studiocap", "record", "sim:2", "--out", str(out), "--seconds", "30",
-                             "--fps", "25", "--size", "32x24", "--quiet"], cwd=ROOT, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 30
-    frames = 0
-    while time.monotonic() < deadline and frames < 5:
-        time.sleep(0.1)
-        try:
-            frames = tomllib.loads((out / "take.toml").read_text())["take"]["frames"]
-        except (FileNotFoundError, tomllib.TOMLDecodeError, KeyError):
-            pass
-    proc.send_signal(signal.SIGINT)
-    err = proc.communicate(timeout=30)[1].decode()
-    assert proc.returncode == 130 and "interrupted" in err
+    if moment in ("open", "first frame"):  # before the first frame set was complete: no take at all
+        with pytest.raises(RecordInterrupted, match="interrupted before the first frame set; no take written") as e:
+            record(rig.cameras, out, seconds=2.0, fps=FPS, plot=False)
+        assert e.value.result.frames == 0 and not out.exists()
+        return
+    with pytest.raises(RecordInterrupted, match=r"recording interrupted; the take holds \d+ frame sets") as e:
+        record(rig.cameras, out, seconds=2.0, fps=FPS, plot=False)
+    r = e.value.result
+    assert r.interrupted
     t = Take.open(out)
-    assert t.frames >= 5 and t.sync["complete"] is True
-    t.validate()
+    assert t.frames == r.frames and t.sync["complete"] is True
+    assert t.sync.get("interrupted") is (None if moment == "closing" else True)
+    assert t.validate().images == r.written
+    if moment == "frame 7":
+        assert 7 <= r.frames <= 9
+    elif moment == "closing":
+        assert r.frames == 100  # the signal came when the take was already whole
     check_layout("take", out)  # strict: nothing beyond `frames`, [sync] dropped = missing files
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is put back
 
 
 def test_device_error_stops_and_leaves_a_readable_take(tmp_path, check_layout):

@@ -1,13 +1,28 @@
-"""Tests of ``studiocap record`` (the command line over ingest.record)."""
+"""Tests of ``studiocap record`` (the command line over ingest.record).
+
+The sources run on a virtual clock (``open_source(clock=VirtualClock())``, which the
+recorder then uses too): no test sleeps or depends on the machine's speed.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import os
+import signal
 
 import pytest
 
+import ingest.record
+from ingest.devices.clock import VirtualClock
 from ingest.take import Take
 from studiocap.cli import main
+
+_open_source = ingest.record.open_source
+
+
+@pytest.fixture(autouse=True)
+def virtual_time(monkeypatch):
+    monkeypatch.setattr(ingest.record, "open_source", lambda *a, **kw: _open_source(*a, clock=VirtualClock(), **kw))
 
 
 def test_record_sim(tmp_path, capsys):
@@ -38,6 +53,11 @@ def test_record_png_and_overwrite(tmp_path, capsys):
         (["record", "sim:abc"], "needs a camera count"),
         (["record", "sim:1", "--seconds", "-1"], "--seconds must be > 0"),
         (["record", "sim:1", "--fps", "0"], "--fps must be > 0"),
+        (["record", "sim:1", "--fps", "1e-6"], "--fps must lie in [0.1, 1000] frames per second"),
+        (["record", "sim:1", "--fps", "5000"], "--fps must lie in [0.1, 1000] frames per second"),
+        (["record", "sim:1", "--size", "100000x100000"], "--size: size width must be <= 16384"),
+        (["record", "sim:1", "--size", "16000x16000"], "more than the 64 Mpx"),
+        (["record", "sim:64", "--size", "4000x4000"], "GiB of buffers"),
         (["record", "sim:1", "--rig", "/nonexistent/rig.toml"], "no such rig file"),
     ],
 )
@@ -80,3 +100,54 @@ def test_bad_options_leave_no_take(tmp_path, opt):
     with pytest.raises(SystemExit) if opt[0] == "--sync" else contextlib.nullcontext():
         assert main(["record", "sim:1", "--out", str(out), "--seconds", "0.1", "--size", "8x8", *opt]) == 2
     assert not out.exists()  # nothing to clean up before trying again
+
+
+def test_sigint_finishes_the_take_and_says_how_many_sets(tmp_path, capsys, monkeypatch, check_layout):
+    def source_interrupted_at_frame_6(*a, **kw):
+        devs = _open_source(*a, clock=VirtualClock(), **kw)
+        render = devs[0].source.render
+        devs[0].source.render = lambda i, o: (i == 6 and os.kill(os.getpid(), signal.SIGINT), render(i, o))[1]
+        return devs
+
+    monkeypatch.setattr(ingest.record, "open_source", source_interrupted_at_frame_6)
+    out = tmp_path / "take"
+    assert main(["record", "sim:2", "--out", str(out), "--seconds", "30", "--fps", "25", "--size", "32x24",
+                 "--quiet"]) == 130
+    err = capsys.readouterr().err
+    t = Take.open(out)
+    assert f"interrupted: {out} finished with the {t.frames} frame sets recorded so far" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert 6 <= t.frames <= 8 and t.sync["complete"] is True
+    t.validate()
+    check_layout("take", out)
+
+
+def test_overwrite_replaces_the_take_whole_and_never_follows_links(tmp_path, capsys):
+    out = tmp_path / "take"
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    (outside / "000000.jpg").write_bytes(b"precious")
+    base = ["--out", str(out), "--seconds", "0.1", "--fps", "50", "--size", "16x16", "--quiet"]
+    assert main(["record", "sim:3", *base]) == 0
+    (out / "images" / "c9").symlink_to(outside, target_is_directory=True)  # a link out of the take
+    (out / "notes.txt").write_text("stale")
+    assert main(["record", "sim:1", *base, "--overwrite"]) == 0
+    t = Take.open(out)
+    assert t.cameras == ["c0"] and sorted(os.listdir(out / "images")) == ["c0"]  # no stale camera survives
+    assert not (out / "notes.txt").exists()
+    assert (outside / "000000.jpg").read_bytes() == b"precious"  # the link was removed, not followed
+    assert sorted(os.listdir(tmp_path)) == ["outside", "take"]  # no staging folder left
+
+
+def test_camera_names_that_are_paths_are_refused(tmp_path, capsys):
+    from ingest.record import placeholder_rig
+    from toolkit.camera import write_rig
+
+    rig = placeholder_rig(["c0", "../../escape"], (16, 16))
+    write_rig(rig, tmp_path / "rig.toml")
+    out = tmp_path / "t" / "take"
+    assert main(["record", "sim:2", "--rig", str(tmp_path / "rig.toml"), "--out", str(out), "--seconds", "0.1",
+                 "--fps", "50", "--size", "16x16", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "'../../escape' is not a plain camera name" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "escape").exists() and not (tmp_path / "t" / "escape").exists()

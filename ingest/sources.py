@@ -1,0 +1,150 @@
+"""Camera sources of the recorder: ``KIND:ARG`` strings, the devices they open, a stand-in rig.
+
+Sources (:func:`open_source`): ``sim:N`` (simulated hardware-triggered rig),
+``aravis:ID[,ID...]``, ``gentl:CTI_PATH``, ``v4l2:/dev/videoN[,...]`` and ``files:DIR``
+(a folder per camera of images, or videos). Without a rig the take gets a placeholder
+rig (:func:`placeholder_rig`): cameras on a circle looking at the centre, *not* a
+calibration. Rates and image sizes are checked here (:func:`check_fps`,
+:func:`check_image_size`), before any buffer is allocated (paper Sect. 4, recording).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from toolkit.camera import Rig, look_at
+from toolkit.checks import check_int, check_positive
+
+from .devices.clock import Clock
+from .devices.protocol import Device
+
+__all__ = ["SOURCE_KINDS", "MIN_FPS", "MAX_FPS", "MAX_IMAGE_SIDE", "MAX_IMAGE_PIXELS", "check_fps", "check_image_size",
+           "parse_source", "open_source", "placeholder_rig"]
+
+SOURCE_KINDS = ("sim", "aravis", "gentl", "v4l2", "files")
+#: The frame rates the recorder accepts [1/s] (below 0.1 a take would wait minutes per frame).
+MIN_FPS = 0.1
+MAX_FPS = 1000.0
+#: The largest image side [px] and image area [px] the recorder accepts.
+MAX_IMAGE_SIDE = 16384
+MAX_IMAGE_PIXELS = 64 * 2**20
+#: The most memory the simulated cameras' buffer pools may take [bytes].
+MAX_SIM_POOL_BYTES = 4 * 2**30
+
+
+def check_fps(fps: Any, *, name: str = "fps") -> float:
+    """A frame rate in ``[MIN_FPS, MAX_FPS]`` [1/s] (a rate of 1e-6 would wait days for a frame)."""
+    v = check_positive(fps, name=name)
+    if not MIN_FPS <= v <= MAX_FPS:
+        raise ValueError(f"{name} must lie in [{MIN_FPS:g}, {MAX_FPS:g}] frames per second, got {fps!r}")
+    return v
+
+
+def check_image_size(size: Any, *, name: str = "size") -> tuple[int, int]:
+    """An image size ``(width, height)`` [px], each side in ``1 .. MAX_IMAGE_SIDE`` and at
+    most ``MAX_IMAGE_PIXELS`` pixels: refused before any allocation."""
+    try:
+        w, h = size
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be (width, height), got {size!r}") from None
+    w = check_int(w, name=f"{name} width", minimum=1, maximum=MAX_IMAGE_SIDE)
+    h = check_int(h, name=f"{name} height", minimum=1, maximum=MAX_IMAGE_SIDE)
+    if w * h > MAX_IMAGE_PIXELS:
+        raise ValueError(f"{name} {w}x{h} is {w * h / 2**20:.0f} Mpx, more than the {MAX_IMAGE_PIXELS // 2**20} Mpx "
+                         "the recorder accepts")
+    return w, h
+
+
+def placeholder_rig(names: Sequence[str], size: tuple[int, int], *, radius_m: float = 3.0,
+                    height_m: float = 1.5) -> Rig:
+    """A stand-in rig for a take recorded without calibration.
+
+    The cameras sit evenly on a circle of ``radius_m`` [m] at ``height_m`` [m], in the
+    given order, looking at ``(0, 0, 1)`` m, focal length = image width [px], no
+    distortion. The rig's metadata says ``placeholder = true``: calibrate the studio
+    (``studiocap calibrate``) and replace ``rig.toml`` before reconstructing.
+    """
+    names = list(names)
+    if not names:
+        raise ValueError("names must not be empty")
+    w, h = (check_int(int(s), name="size", minimum=1) for s in size)
+    cams = []
+    for i, n in enumerate(names):
+        a = 2 * math.pi * i / len(names)
+        cams.append(look_at(n, (radius_m * math.cos(a), radius_m * math.sin(a), height_m), (0.0, 0.0, 1.0),
+                            size=(w, h), focal_px=float(w)))
+    return Rig(tuple(cams), metadata={"placeholder": True,
+                                      "note": "placeholder geometry written by studiocap record: not a calibration"})
+
+
+def parse_source(spec: str) -> tuple[str, list[str]]:
+    """Split ``KIND:ARG[,ARG...]`` into ``(kind, args)``; ValueError with one clear line if bad."""
+    if not isinstance(spec, str) or ":" not in spec:
+        raise ValueError(f"SOURCE must be one of sim:N, aravis:ID[,ID...], gentl:CTI_PATH, v4l2:/dev/videoN[,...], "
+                         f"files:DIR; got {spec!r}")
+    kind, _, rest = spec.partition(":")
+    if kind not in SOURCE_KINDS:
+        raise ValueError(f"SOURCE kind must be one of {', '.join(SOURCE_KINDS)}; got {kind!r} in {spec!r}")
+    args = [a for a in rest.split(",") if a] if kind not in ("gentl", "files") else ([rest] if rest else [])
+    if not args:
+        raise ValueError(f"SOURCE {spec!r} names no device")
+    return kind, args
+
+
+def open_source(spec: str, *, fps: float | None = None, size: tuple[int, int] | None = None,
+                software_trigger: bool = False, rng: Any = None, clock: Clock | None = None) -> list[Device]:
+    """The devices of a SOURCE string (not yet opened).
+
+    ``sim:N``: N simulated cameras on a hardware trigger line (real clock), default
+    1004x1004 RGB8 at 25 fps; with ``software_trigger`` they wait for ``trigger()``
+    (ms-scale delays and jitter) instead. ``software_trigger`` also arms Aravis cameras
+    for it; the other back-ends have no software trigger. ``aravis:ID,...``: Aravis cameras (``fake:NAME`` for an
+    in-process fake camera). ``gentl:CTI_PATH``: every device of the GenTL producer.
+    ``v4l2:/dev/videoN,...``: V4L2 devices. ``files:DIR``: image sequences / videos.
+    ``clock`` (simulated and file sources): default the host's real clock; tests pass
+    a :class:`ingest.devices.clock.VirtualClock`. ``fps`` and ``size`` are checked
+    (:func:`check_fps`, :func:`check_image_size`) before anything is allocated.
+    """
+    kind, args = parse_source(spec)
+    if fps is not None:
+        check_fps(fps)
+    if size is not None:
+        check_image_size(size)
+    if kind == "sim":
+        from .devices.clock import RealClock
+        from .devices.simulated import SimulatedRig
+
+        try:
+            n = int(args[0])
+        except ValueError:
+            raise ValueError(f"SOURCE sim:N needs a camera count, got {spec!r}") from None
+        if n < 1 or len(args) != 1:
+            raise ValueError(f"SOURCE sim:N needs one camera count >= 1, got {spec!r}")
+        w, h = size or (1004, 1004)
+        if n * 8 * w * h * 3 > MAX_SIM_POOL_BYTES:
+            raise ValueError(f"SOURCE {spec!r}: {n} simulated cameras of {w}x{h} need "
+                             f"{n * 8 * w * h * 3 / 2**30:.1f} GiB of buffers (at most "
+                             f"{MAX_SIM_POOL_BYTES / 2**30:.0f} GiB); use fewer cameras or a smaller --size")
+        rig = SimulatedRig(n, size=(w, h), fps=fps or 25.0,
+                           trigger_mode="software" if software_trigger else "hardware",
+                           clock=clock if clock is not None else RealClock(), rng=rng, trigger_jitter_ns=2000.0, host_jitter_ns=200_000.0,
+                           timestamp_jitter_ns=1000.0, software_delay_ns=1_500_000.0, software_jitter_ns=500_000.0,
+                           n_buffers=8)
+        return list(rig.cameras)
+    if kind == "aravis":
+        from .devices.aravis import AravisCamera
+
+        return [AravisCamera(a, fps=fps, size=size, trigger="software" if software_trigger else "free") for a in args]
+    if kind == "gentl":
+        from .devices.gentl import open_gentl_devices
+
+        return open_gentl_devices(args[0], fps=fps, size=size)
+    if kind == "v4l2":
+        from .devices.v4l2 import V4L2Camera
+
+        return [V4L2Camera(a, fps=fps, size=size) for a in args]
+    from .devices.files import open_folder_devices
+
+    return open_folder_devices(args[0], fps=fps, clock=clock)
