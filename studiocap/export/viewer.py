@@ -17,8 +17,8 @@ The three.js files are copied from the npm install that ``scripts/setup.sh`` mak
 (``.venv/node/node_modules/three``; another folder through ``STUDIOCAP_NODE_MODULES``).
 
 The page reports its state for automated checks: ``<body data-status>`` is ``loading``,
-``ready`` (the model is in the scene and playing) or ``error`` (with the messages in
-``data-errors``). ``index.html#t=SECONDS`` holds the animation at that time.
+``ready`` (the model is in the scene and playing) or ``error`` (an uncaught error or a
+``console.error``, with the messages in ``data-errors``). ``index.html#t=SECONDS`` holds the animation at that time.
 """
 
 from __future__ import annotations
@@ -87,6 +87,10 @@ function studiocapFail(msg) {
   document.body.dataset.errors = window.studiocapErrors.join(" | ");
 }
 window.addEventListener("error", function (e) { studiocapFail(e.message || e); });
+(function () {
+  var original = console.error;
+  console.error = function () { studiocapFail(Array.prototype.join.call(arguments, " ")); original.apply(console, arguments); };
+})();
 window.addEventListener("unhandledrejection", function (e) { studiocapFail(e.reason); });
 </script>
 <script src="three/three.min.js"></script>

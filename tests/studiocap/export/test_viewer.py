@@ -59,8 +59,8 @@ def test_page_plays_in_headless_chromium(page, tmp_path):
     url = page.resolve().as_uri()
     res = _run(["--virtual-time-budget=1500", "--dump-dom"], url, tmp_path)
     assert 'data-status="ready"' in res.stdout, (res.stdout[-2000:], res.stderr[-2000:])
-    console_errors = [ln for ln in res.stderr.splitlines() if "CONSOLE" in ln and ("rror" in ln or "Uncaught" in ln)]
-    assert console_errors == []
+    console = [ln for ln in res.stderr.splitlines() if ":CONSOLE" in ln]  # any console message at all
+    assert console == []
     shots = []
     for k, budget in enumerate((1000, 1100)):  # 2.5 frames apart at 25 fps
         png = tmp_path / f"shot{k}.png"
@@ -75,3 +75,15 @@ def test_page_plays_in_headless_chromium(page, tmp_path):
         assert body.sum() > 100
     assert np.abs(shots[0] - shots[1]).max() > 50  # the body moved
     assert (np.abs(shots[0] - shots[1]).max(axis=2) > 30).sum() > 50
+
+
+@pytest.mark.slow
+def test_a_broken_page_reports_the_error(page, tmp_path):
+    # The checks above can fail: the same page with a corrupt .glb says so.
+    import shutil as sh
+
+    bad = tmp_path / "bad"
+    sh.copytree(page.parent, bad)
+    (bad / "performance.glb.js").write_text('window.STUDIOCAP_GLB = "bm90IGEgZ2xiIGF0IGFsbA==";\n')
+    res = _run(["--virtual-time-budget=1500", "--dump-dom"], (bad / "index.html").resolve().as_uri(), tmp_path)
+    assert 'data-status="error"' in res.stdout, res.stdout[-1500:]
