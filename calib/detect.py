@@ -192,6 +192,8 @@ def _detect_charuco(gray: np.ndarray, board: Board, det: Any, m: int, mirrored: 
 
 #: Images whose longer side is below this are also searched upscaled twice [px].
 UPSCALE_BELOW_PX = 1300
+#: The sector-based detector searches images scaled to at most this longer side [px].
+SB_MAX_SIDE_PX = 1280
 
 
 def _detect_chessboard(gray: np.ndarray, board: Board) -> Detection | None:
@@ -206,13 +208,20 @@ def _detect_chessboard(gray: np.ndarray, board: Board) -> Detection | None:
             return Detection(ids=ids, corners=pts, inverted=inverted)
     # The sector-based detector copes with blur, low contrast and perspective where the
     # classic one gives up; its corners are already sub-pixel accurate.
-    sb_flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
-    for flipped in (False, True):
-        g = 255 - gray if flipped else gray
-        found, corners = cv2.findChessboardCornersSB(g, board.pattern_size, flags=sb_flags)
-        if found:
-            pts, inverted = _orient_chessboard(gray, corners.reshape(-1, 2).astype(np.float64), board)
-            return Detection(ids=ids, corners=pts, inverted=inverted)
+    # It finds either polarity; large images are searched at SB_MAX_SIDE_PX (its cost
+    # grows with the pixels) and the corners refined at full resolution.
+    sb_flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_ACCURACY
+    scale = min(1.0, SB_MAX_SIDE_PX / max(gray.shape))
+    small = gray if scale == 1.0 else cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    found, corners = cv2.findChessboardCornersSB(small, board.pattern_size, flags=sb_flags)
+    if found:
+        pts = corners.reshape(-1, 2).astype(np.float64)
+        if scale != 1.0:
+            pts = (pts + 0.5) / scale - 0.5
+            pts = cv2.cornerSubPix(gray, pts.astype(np.float32).reshape(-1, 1, 2), SUBPIX_WINDOW, (-1, -1),
+                                   SUBPIX_CRITERIA).reshape(-1, 2).astype(np.float64)
+        pts, inverted = _orient_chessboard(gray, pts, board)
+        return Detection(ids=ids, corners=pts, inverted=inverted)
     if max(gray.shape) < UPSCALE_BELOW_PX:
         big = cv2.resize(gray, None, fx=2, fy=2, interpolation=cv2.INTER_CUBIC)
         found, corners = cv2.findChessboardCorners(big, board.pattern_size, flags=flags)

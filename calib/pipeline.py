@@ -52,7 +52,8 @@ class FolderCalibration(NamedTuple):
     ----------
     rig : Rig
         The calibrated rig, colour transforms included (when estimated).
-    calibration : RigCalibration
+    calibration : RigCalibration or None
+        ``None`` when every camera was posed from clicked points.
     colour : ColorCalibration or None
     detections : list of CameraDetections
     timings_s : dict
@@ -60,7 +61,7 @@ class FolderCalibration(NamedTuple):
     """
 
     rig: Rig
-    calibration: RigCalibration
+    calibration: RigCalibration | None
     colour: ColorCalibration | None
     detections: list[CameraDetections]
     timings_s: dict[str, float]
@@ -218,6 +219,12 @@ def calibrate_images(
             solve_options = dict(solve_options, known={k: v for k, v in (solve_options.get("known") or {}).items()
                                                       if k not in posed})
     t1 = time.perf_counter()
+    if not dets:  # every camera posed from the points (Pose2Sim's "scene" calibration)
+        rig = Rig(cameras=tuple(posed[k].camera for k in sources), error_px=float(np.sqrt(np.mean(
+            [p.rms_px**2 for p in posed.values()]))), metadata={"posed_from_points": ",".join(posed)})
+        t2 = time.perf_counter()
+        return FolderCalibration(rig=rig, calibration=None, colour=None, detections=[],
+                                 timings_s={"detect": t1 - t0, "solve": t2 - t1, "colour": 0.0})
     cal = calibrate_rig(dets, board, workers=workers, progress=say, **solve_options)
     t2 = time.perf_counter()
     rig = cal.rig

@@ -115,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
     if args.easymocap:
         pi, pe = write_easymocap(result.rig, args.easymocap)
         say(f"wrote {pi} and {pe}")
-    if not args.no_report:
+    if not args.no_report and result.calibration is not None:
         folder = Path(args.report) if args.report else out.with_name(out.stem + "_report")
         index = write_report(folder, result.calibration, result.colour)
         say(f"wrote the report {index}")

@@ -94,3 +94,44 @@ def test_help_lists_the_options(capsys):
     out = capsys.readouterr().out
     for opt in ("--board", "--out", "--floor-frame", "--reference", "--model", "--no-colour"):
         assert opt in out
+
+
+def test_intrinsics_only_creates_the_folder_and_reports_counts(footage, tmp_path, capsys):
+    rig, images = footage
+    out = tmp_path / "new" / "folder" / "intrinsics.toml"
+    code = main(["calibrate", str(images), "--board", str(images / "board.toml"), "--out", str(out), "--intrinsics-only"])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    got = read_rig(out)
+    assert got.names == rig.names
+    for c, t in zip(got, rig):
+        assert abs(c.K[0, 0] / t.K[0, 0] - 1) < 0.02  # 400 px, a dozen views per camera
+    for c in rig.names:  # the real counts, not "1/3"
+        assert f"{c}: board found in " in err
+    assert "estimated" in err and "held" in err
+
+
+def test_cameras_posed_from_clicked_points(footage, tmp_path, capsys):
+    from toolkit.camera import write_rig
+
+    rig, images = footage
+    blank = tmp_path / "scene"
+    for c in rig.names:
+        (blank / c).mkdir(parents=True)
+        cv2.imwrite(str(blank / c / "000000.png"), np.full((400, 400, 3), 120, np.uint8))
+    X = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0.2, 1.0], [0.2, 0.7, 0.6]], float)
+    lines = ['format = "studiocap-points/1"', "[points]"] + [f"p{i} = [{x}, {y}, {z}]" for i, (x, y, z) in enumerate(X)]
+    for cam in rig:
+        uv = cam.project(X)
+        lines += [f"[cameras.{cam.name}]"] + [f"p{i} = [{u}, {v}]" for i, (u, v) in enumerate(uv)]
+    (tmp_path / "points.toml").write_text("\n".join(lines) + "\n")
+    write_rig(rig, tmp_path / "intr.toml")
+    out = tmp_path / "rig.toml"
+    code = main(["calibrate", str(blank), "--board", str(images / "board.toml"), "--out", str(out),
+                 "--points", str(tmp_path / "points.toml"), "--intrinsics", str(tmp_path / "intr.toml")])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "posed from 6 clicked points" in err
+    got = read_rig(out)
+    for c, t in zip(got, rig):
+        assert np.linalg.norm(c.centre - t.centre) < 1e-3
