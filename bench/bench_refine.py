@@ -27,6 +27,7 @@ the pipeline's) are set with ``--option NAME=VALUE`` and the weights of Eq. 3 wi
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shutil
 import subprocess
@@ -41,7 +42,7 @@ import numpy as np
 from studiocap.evaluate import evaluate_output
 from toolkit.camera import read_rig
 from toolkit.mesh import read_mesh, read_vertex_labels, write_mesh
-from toolkit.refine import DisplacementWeights, RefineOptions, refine_sequence
+from toolkit.refine import RefineOptions, parse_refine_options, refine_sequence
 from toolkit.render import render_silhouette
 from toolkit.silhouette import silhouette_iou
 
@@ -58,15 +59,6 @@ def _mask(path: Path) -> np.ndarray:
     if m is None:
         raise SystemExit(f"{path}: cannot read mask")
     return m > 127
-
-
-def _number(v: str) -> float | int | str:
-    for kind in (int, float):
-        try:
-            return kind(v)
-        except ValueError:
-            pass
-    return v
 
 
 def main() -> None:
@@ -124,16 +116,10 @@ def main() -> None:
 
             masks.append([subtract_background(im, _rgb(session / "take" / "background" / f"{c.name}.png"))
                           for c, im in zip(cams, raw)])
-    opts: dict = {}
-    if args.t_lod is not None:
-        opts["t_lod"] = args.t_lod
-    for o in args.option:
-        k, _, v = o.partition("=")
-        opts[k] = _number(v)
-    if args.weight:
-        w = {k: float(v) for k, _, v in (o.partition("=") for o in args.weight)}
-        opts["weights"] = DisplacementWeights(**w)
-    options = RefineOptions(**opts)
+    texts = ([f"t_lod={args.t_lod}"] if args.t_lod is not None else []) + args.option + [f"weights.{w}" for w in args.weight]
+    options = parse_refine_options(texts)
+    opts = {f.name: getattr(options, f.name) for f in dataclasses.fields(options)
+            if getattr(options, f.name) != getattr(RefineOptions(), f.name)}
     t0 = time.perf_counter()
     res = refine_sequence(np.stack(stc), F, images, cams, masks, sigma_frames=args.sigma_frames,
                           vertex_segment=seg, options=options, rng=0)

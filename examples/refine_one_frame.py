@@ -20,22 +20,13 @@ import numpy as np
 
 from toolkit.camera import look_at
 from toolkit.mesh import icosphere, per_vertex_normals
-from toolkit.refine import DisplacementWeights, RefineOptions, refine_options, refine_surface
+from toolkit.refine import DisplacementWeights, RefineOptions, parse_refine_options, refine_surface
 from toolkit.scene import StudioRenderer
 
 CENTRE = np.array([0.0, 0.0, 1.0])
 #: The paper's Sect. 7: colour classification only, no rim term, M = 0.1 N seeds, E_I per pixel.
 PAPER = RefineOptions(t_rim_px=math.inf, accept_rim=False, seed_fraction=0.1, stencil_radius_m=0.0,
                       weights=DisplacementWeights(rim=0.0), t_lod=15.0)
-
-
-def _value(text: str) -> float | int | str:
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -48,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.size < 32:
         ap.error("--size must be >= 32")
     try:
-        options = refine_options(**{k: _value(v) for k, _, v in (o.partition("=") for o in args.option)})
+        options = parse_refine_options(args.option)
     except (TypeError, ValueError) as exc:
         ap.error(str(exc))
 

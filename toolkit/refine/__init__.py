@@ -18,7 +18,7 @@
 
 from ..silhouette import signed_distance
 from .displace import SeedDisplacements, minimize_seed_energy, seed_displacements
-from .options import DEFAULT_T_LOD, DisplacementWeights, RefineOptions, refine_options
+from .options import DEFAULT_T_LOD, DisplacementWeights, RefineOptions, parse_refine_options, refine_options
 from .pictures import consistency_pictures, render_vertex_colors, surface_pictures
 from .refine import RefineResult, SequenceResult, refine_sequence, refine_surface
 from .rim import RimCameras, rim_cameras
@@ -36,6 +36,7 @@ __all__ = [
     "SequenceResult",
     "consistency_pictures",
     "minimize_seed_energy",
+    "parse_refine_options",
     "refine_options",
     "refine_sequence",
     "refine_surface",

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -27,7 +28,7 @@ import numpy as np
 
 from ..checks import check_array, check_choice, check_int, check_nonnegative, check_positive
 
-__all__ = ["DEFAULT_T_LOD", "DisplacementWeights", "RefineOptions", "refine_options"]
+__all__ = ["DEFAULT_T_LOD", "DisplacementWeights", "RefineOptions", "parse_refine_options", "refine_options"]
 
 #: Default T_LOD [(intensity level)^2, summed over RGB; see :mod:`toolkit.consistency`].
 #: The paper's Fig. 5a sweeps 100..225 on its own scale. On the simulated studio (noise
@@ -242,3 +243,67 @@ def refine_options(options: RefineOptions | None = None, **changes: Any) -> Refi
     if unknown:
         raise TypeError(f"unknown refinement option(s) {', '.join(unknown)}; the fields of RefineOptions are {', '.join(sorted(names))}")
     return dataclasses.replace(options, **changes)
+
+
+_TRUE = ("1", "true", "yes", "on")
+_FALSE = ("0", "false", "no", "off")
+
+
+def _parse_value(text: str, kind: type, name: str) -> Any:
+    t = text.strip()
+    try:
+        if kind is bool:
+            if t.lower() in _TRUE + _FALSE:
+                return t.lower() in _TRUE
+            raise ValueError
+        return kind(t)
+    except ValueError:
+        raise ValueError(f"{name}: cannot read {text!r} as {kind.__name__}") from None
+
+
+def parse_refine_options(assignments: Sequence[str], options: RefineOptions | None = None) -> RefineOptions:
+    """``options`` with fields set from ``NAME=VALUE`` texts, as command lines give them.
+
+    Each value is read as the type of its field (``n_scan=31`` an int, ``t_rim_px=inf`` a
+    float, ``polish=false`` a bool); ``weights.NAME=VALUE`` sets one field of the
+    :class:`DisplacementWeights`.
+
+    Parameters
+    ----------
+    assignments : sequence of str
+        ``NAME=VALUE`` texts.
+    options : RefineOptions, optional
+        The options to change (default :class:`RefineOptions`).
+
+    Returns
+    -------
+    RefineOptions
+
+    Raises
+    ------
+    TypeError
+        An unknown option or weight (named).
+    ValueError
+        Text without ``=``, a value that is not of its field's type, or out of range.
+    """
+    base = refine_options(options)
+    kinds = {f.name: type(getattr(base, f.name)) for f in dataclasses.fields(RefineOptions)}
+    changes: dict[str, Any] = {}
+    weights: dict[str, float] = {}
+    for text in assignments:
+        name, sep, value = str(text).partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ValueError(f"option {text!r} must be NAME=VALUE")
+        if name.startswith("weights."):
+            w = name[len("weights."):]
+            if w not in DisplacementWeights._fields:
+                raise TypeError(f"unknown weight {w!r}; the fields of DisplacementWeights are {', '.join(DisplacementWeights._fields)}")
+            weights[w] = _parse_value(value, float, name)
+        elif name in kinds and name != "weights":
+            changes[name] = _parse_value(value, kinds[name], name)
+        else:
+            changes[name] = value  # refine_options names the unknown option
+    if weights:
+        changes["weights"] = base.weights._replace(**weights)
+    return refine_options(base, **changes)

@@ -98,3 +98,25 @@ def test_seed_displacements_is_the_search_over_seed_energy():
     np.testing.assert_array_equal(a.energy, b.energy)
     with pytest.raises(TypeError, match="energy must be a SeedEnergy, got list"):
         minimize_seed_energy([0.0])
+
+
+def test_parse_refine_options_reads_each_field_as_its_type():
+    from toolkit.refine import parse_refine_options
+
+    o = parse_refine_options(["n_scan=31", "t_rim_px=inf", "polish=false", "laplacian=cotangent", "weights.rim=300"])
+    assert o.n_scan == 31 and type(o.n_scan) is int
+    assert o.t_rim_px == float("inf") and o.polish is False and o.laplacian == "cotangent"
+    assert o.weights == DisplacementWeights(rim=300.0)
+    assert parse_refine_options([], RefineOptions(t_lod=9.0)) == RefineOptions(t_lod=9.0)
+    with pytest.raises(ValueError, match="n_scan: cannot read '3.5' as int"):
+        parse_refine_options(["n_scan=3.5"])
+    with pytest.raises(ValueError, match="polish: cannot read 'maybe' as bool"):
+        parse_refine_options(["polish=maybe"])
+    with pytest.raises(ValueError, match="must be NAME=VALUE"):
+        parse_refine_options(["n_scan"])
+    with pytest.raises(TypeError, match="unknown refinement option.*stencil"):
+        parse_refine_options(["stencil=1"])
+    with pytest.raises(TypeError, match="unknown weight 'colour'"):
+        parse_refine_options(["weights.colour=1"])
+    with pytest.raises(ValueError, match="n_scan must be >= 2"):
+        parse_refine_options(["n_scan=1"])
