@@ -292,6 +292,14 @@ def test_open_bad_toml(take_dir):
         ('"c1",', '"c0",', "repeat a name"),
         ('rig = "rig.toml"', 'rig = "other.toml"', "rig file is missing"),
         ("init_frames = [", "init_frames = [-1, ", "init_frames must be a list"),
+        ("fps = 25.0", "fps = true", "fps must be a number, got bool"),
+        ("fps = 25.0", 'fps = "25"', "fps must be a number, got str"),
+        ('rig = "rig.toml"', 'rig = "/etc/rig.toml"', "points outside the take"),
+        ('rig = "rig.toml"', 'rig = "../rig.toml"', "points outside the take"),
+        ('rig = "rig.toml"', 'rig = "sub/../../rig.toml"', "points outside the take"),
+        ('rig = "rig.toml"', 'rig = 3', "rig must be a file name inside the take"),
+        ('"c1",', '"../../c1",', r"'../../c1' is not a plain camera name"),
+        ('"c1",', '"/abs",', r"'/abs' is not a plain camera name"),
     ],
 )
 def test_open_bad_take_toml(take_dir, old, new, match):
@@ -421,3 +429,72 @@ def test_write_mask_into_existing_take(take_dir):
         write_mask(t, "c2", 5, m)
     with pytest.raises(TypeError, match="take must be a Take"):
         write_mask(str(take_dir), "c2", 0, m)
+
+
+def test_inputs_that_are_not_regular_files_are_refused(take_dir):
+    # a named pipe as take.toml must be refused at once, not block the reader forever
+    toml = (take_dir / "take.toml").read_bytes()
+    (take_dir / "take.toml").unlink()
+    os.mkfifo(take_dir / "take.toml")
+    with pytest.raises(TakeError, match="take.toml: cannot read: not a regular file"):
+        Take.open(take_dir)
+    (take_dir / "take.toml").unlink()
+    (take_dir / "take.toml").symlink_to("/dev/zero")
+    with pytest.raises(TakeError, match="take.toml: cannot read: not a regular file"):
+        Take.open(take_dir)
+    (take_dir / "take.toml").unlink()
+    (take_dir / "take.toml").write_bytes(toml)
+    (take_dir / "rig.toml").unlink()
+    os.mkfifo(take_dir / "rig.toml")
+    with pytest.raises(TakeError, match="rig.toml: cannot read: not a regular file"):
+        Take.open(take_dir)
+
+
+def test_rig_camera_names_that_are_paths_are_refused(tmp_path):
+    rig = Rig(tuple(look_at(n, (3.0, 0, 1.5), (0, 0, 1), size=(W, H), focal_px=10.0) for n in ("c0", "../../x")))
+    with pytest.raises(ValueError, match=r"rig camera name '../../x' is not a plain camera name"):
+        TakeWriter(tmp_path / "t", rig, fps=25)
+    assert not (tmp_path / "t").exists() and not (tmp_path / "x").exists()
+
+
+def test_sync_csv_goes_through_the_csv_module():
+    from ingest.take.format import format_sync_rows, parse_sync_csv
+
+    text = format_sync_rows([(0, "c1,999", 5, 6)], header=True)
+    assert text == 'frame,cam,timestamp_ns,device_frame_id\n0,"c1,999",5,6\n'
+
+
+def test_sync_csv_bad_rows_name_the_line(take_dir):
+    p = take_dir / "sync.csv"
+    p.write_text(p.read_text() + "1,c0,5\n2,c0,6,7\n")
+    with pytest.raises(TakeError, match=r"sync.csv: line \d+ is not frame,cam,timestamp_ns,device_frame_id"):
+        Take.open(take_dir).read_sync_csv()
+
+
+def test_overwrite_replaces_the_take_whole(take_dir, tmp_path):
+    # the old take had 3 cameras and a link to an outside folder: after the overwrite
+    # with 1 camera nothing of the old take is left, and the outside file survives
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    (outside / "000000.png").write_bytes(b"precious")
+    (take_dir / "images" / "c1" / "000009.png").symlink_to(outside / "000000.png")
+    (take_dir / "masks" / "c2").symlink_to(outside, target_is_directory=True)
+    one = make_rig(1)
+    with TakeWriter(take_dir, one, fps=25, overwrite=True) as w:
+        w.write_image("c0", 0, pattern(1, 0))
+        assert Take.open(take_dir).cameras == ["c0", "c1", "c2"]  # the old take stays until the new one is whole
+    t = Take.open(take_dir)
+    assert t.cameras == ["c0"] and sorted(os.listdir(take_dir / "images")) == ["c0"]
+    assert not (take_dir / "masks").exists() and not (take_dir / "background").exists()
+    assert (outside / "000000.png").read_bytes() == b"precious"
+    assert sorted(os.listdir(tmp_path)) == ["outside", "take"]
+
+
+def test_overwrite_that_fails_leaves_the_old_take(take_dir, tmp_path):
+    with pytest.raises(RuntimeError, match="crash"):
+        with TakeWriter(take_dir, make_rig(1), fps=25, overwrite=True) as w:
+            w.write_image("c0", 0, pattern(1, 0))
+            raise RuntimeError("crash")
+    t = Take.open(take_dir)
+    assert t.cameras == ["c0", "c1", "c2"] and t.frames == 5
+    assert sorted(os.listdir(tmp_path)) == ["take"]
