@@ -22,8 +22,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .checks import check_array, check_points, check_positive
-from .fileformat import check_format_tag, read_toml
+from .checks import check_array, check_camera_name, check_points, check_positive
+from .fileio import atomic_write, check_format_tag, read_toml
 
 __all__ = [
     "Camera",
@@ -491,7 +491,7 @@ def read_rig(path: str | os.PathLike) -> Rig:
         try:
             cams.append(
                 Camera(
-                    name=str(_need(s, "name", path, k)),
+                    name=check_camera_name(_need(s, "name", path, k), name="name"),
                     size=tuple(_need(s, "size", path, k)),
                     K=np.asarray(_need(s, "matrix", path, k), dtype=float),
                     dist=np.asarray(_need(s, "distortions", path, k), dtype=float),
@@ -539,12 +539,4 @@ def write_rig(rig: Rig, path: str | os.PathLike) -> None:
         if c.color_transform is not None:
             sec["color_transform"] = _floats(c.color_transform)
         doc[f"cam_{i}"] = sec
-    path = os.fspath(path)
-    tmp = f"{path}.tmp{os.getpid()}"
-    try:
-        with open(tmp, "wb") as f:
-            tomli_w.dump(doc, f)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    atomic_write(path, tomli_w.dumps(doc))

@@ -133,3 +133,15 @@ def test_camera_names_refused(name):
         check_camera_name(name)
     with pytest.raises(TypeError, match="must be a string"):
         check_camera_name(3)
+
+
+def test_read_rig_refuses_camera_names_that_are_paths(tmp_path):
+    from toolkit.camera import RigFileError, look_at, read_rig, write_rig, Rig
+
+    rig = Rig(tuple(look_at(n, (3.0, 0, 1.5), (0, 0, 1), size=(8, 6), focal_px=10.0) for n in ("c0", "c1")))
+    write_rig(rig, tmp_path / "rig.toml")
+    assert read_rig(tmp_path / "rig.toml").names == ["c0", "c1"] and os.listdir(tmp_path) == ["rig.toml"]
+    text = (tmp_path / "rig.toml").read_text().replace('name = "c1"', 'name = "../../../somewhere"')
+    (tmp_path / "rig.toml").write_text(text)
+    with pytest.raises(RigFileError, match=r"rig.toml: \[cam_1\] name '../../../somewhere' is not a plain camera name"):
+        read_rig(tmp_path / "rig.toml")
