@@ -8,6 +8,7 @@ import pytest
 
 from toolkit.body.skeleton import JOINT_NAMES, SEGMENT_NAMES, Skeleton
 from toolkit.body.template import DEFAULT_RESOLUTION, build_template, capsule_mesh, segment_frames
+from toolkit.render import raycasting_scene
 
 SK = Skeleton.default()
 
@@ -93,8 +94,7 @@ def test_body_dimensions_of_average_adult():
 
 
 def inside(V, F, points):
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.asarray(V, np.float32)), o3d.core.Tensor(np.asarray(F, np.uint32)))
+    scene = raycasting_scene(V, F)
     return scene.compute_occupancy(o3d.core.Tensor(np.asarray(points, np.float32))).numpy() > 0
 
 
