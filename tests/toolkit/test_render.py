@@ -438,3 +438,17 @@ def test_rasterize_into_out_ors_in_place():
         rasterize_silhouette(V, F, cam, out=np.zeros((48, 64), np.uint8))
     with pytest.raises(ValueError, match="out must be"):
         rasterize_silhouette(V, F, cam, out=np.zeros((64, 48), bool))
+
+
+def test_raycasting_scene_by_hand():
+    import open3d as o3d
+
+    from toolkit.render import raycasting_scene
+
+    # the triangle z = 2 over x, y in [0, 1]: a ray up the z axis from (0.25, 0.25, 0) hits at t = 2
+    V = np.array([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0], [0.0, 1.0, 2.0]])
+    rays = o3d.core.Tensor(np.array([[0.25, 0.25, 0.0, 0.0, 0.0, 1.0], [0.9, 0.9, 0.0, 0.0, 0.0, 1.0]], np.float32))
+    t = raycasting_scene(V, [[0, 1, 2]]).cast_rays(rays)["t_hit"].numpy()
+    np.testing.assert_allclose(t, [2.0, np.inf])
+    # no triangles: an empty scene that every ray misses
+    assert np.all(np.isinf(raycasting_scene(V, np.zeros((0, 3), int)).cast_rays(rays)["t_hit"].numpy()))
