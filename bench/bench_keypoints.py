@@ -2,10 +2,12 @@
 
 Three parts (``--part``, default all):
 
-- ``timing``: MediaPipe Pose per image and camera on a simulated 1004 x 1004 take
-  (``studiocap simulate --size 1004x1004``), per-image detection (``static``) and
-  tracking (``tracking``, one camera's frames in order); median over ``--runs`` runs of
-  the mean time per image. Target: <= 0.2 s per frame and camera on 2 cores.
+- ``timing``: MediaPipe Pose per image and camera at 1004 x 1004 (``--session-1004``
+  from ``studiocap simulate --size 1004x1004``, or the 512 px session upscaled),
+  per-image detection (``static``) and tracking (``tracking``, one camera's frames in
+  order); median over ``--runs`` runs of the mean wall and CPU time per image, with
+  the machine's load average (wall time means little on a busy machine). Target:
+  <= 0.2 s per frame and camera on 2 cores.
 - ``sim``: a simulated session (``--session DIR`` or one made at 512 px, 8 frames):
   MediaPipe in every camera and frame, triangulation through the take's rig, the 13
   joints from the landmarks (:func:`toolkit.fit.keypoint_pose.joints_from_landmarks`)
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -39,7 +42,13 @@ sys.path.insert(0, str(ROOT))
 from ingest.keypoints import MEDIAPIPE_NAMES, MediaPipePose
 from ingest.take import Take
 from toolkit.body.skeleton import JOINT_NAMES, Skeleton
-from toolkit.fit.keypoint_pose import KEYPOINT_JOINTS, joints_from_landmarks, pose_from_keypoints
+from toolkit.fit.keypoint_pose import (
+    KEYPOINT_JOINTS,
+    bone_scales_from_keypoints,
+    joints_from_landmarks,
+    mirror_pairs,
+    pose_from_keypoints,
+)
 from toolkit.fit.triangulate import reprojection_rms, triangulate_keypoints
 
 DEMO = ROOT.parent / "shared" / "data" / "pose2sim-demo"
@@ -56,23 +65,38 @@ def _simulate(out: Path, size: int, frames: int) -> Path:
 
 
 def part_timing(args: argparse.Namespace, tmp: Path) -> dict:
-    session = Path(args.session_1004) if args.session_1004 else _simulate(tmp / "sim1004", 1004, 4)
-    take = Take.open(session / "take")
-    images = [take.image(c, f) for c in take.cameras[:4] for f in range(take.frames)]
-    out = {"image_px": list(images[0].shape[:2]), "images": len(images)}
+    import cv2
+
+    if args.session_1004:
+        take = Take.open(Path(args.session_1004) / "take")
+        images = [take.image(c, f) for c in take.cameras[:4] for f in range(min(take.frames, 4))]
+        source = "simulated at 1004 px"
+    else:
+        # The 512 px session's images upscaled to 1004 px (simulating at 1004 px takes
+        # minutes; the detector's cost depends on the image size, not on its sharpness).
+        session = Path(args.session) if args.session else _simulate(tmp / "sim512", 512, 8)
+        take = Take.open(session / "take")
+        images = [cv2.resize(take.image(c, f), (1004, 1004), interpolation=cv2.INTER_CUBIC)
+                  for c in take.cameras[:4] for f in range(min(take.frames, 4))]
+        source = "simulated at 512 px, upscaled to 1004 px"
+    per_cam = len(images) // 4
+    out = {"image_px": list(images[0].shape[:2]), "images": len(images), "source": source,
+           "max_side_px": args.max_side, "load_average_1min": round(os.getloadavg()[0], 1)}
     for mode in ("static", "tracking"):
-        per_run = []
+        wall, cpu = [], []
         for _ in range(args.runs):
             with MediaPipePose(tracking=mode == "tracking", max_side_px=args.max_side) as det:
                 det.detect(images[0])  # graph warm-up outside the clock
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 for i, img in enumerate(images):
-                    if mode == "tracking" and i % take.frames == 0:
+                    if mode == "tracking" and i % per_cam == 0:
                         det.reset()
                     det.detect(img)
-                per_run.append((time.perf_counter() - t0) / len(images))
-        out[f"{mode}_s_per_image_median"] = float(np.median(per_run))
-        out[f"{mode}_s_per_image_runs"] = [round(x, 4) for x in per_run]
+                wall.append((time.perf_counter() - t0) / len(images))
+                cpu.append((time.process_time() - c0) / len(images))
+        out[f"{mode}_s_per_image_median"] = round(float(np.median(wall)), 4)
+        out[f"{mode}_cpu_s_per_image_median"] = round(float(np.median(cpu)), 4)
+        out[f"{mode}_s_per_image_runs"] = [round(x, 4) for x in wall]
     return out
 
 
@@ -88,8 +112,9 @@ def _detect_all(images_by_cam: list[list[np.ndarray]], max_side: int) -> tuple[n
     return uv, conf
 
 
-def _triangulate(cams, uv, conf, threshold_px):
-    return [triangulate_keypoints(cams, uv[i], conf[i], threshold_px=threshold_px) for i in range(len(uv))]
+def _triangulate(cams, uv, conf, threshold_px, names=MEDIAPIPE_NAMES):
+    pairs = mirror_pairs(names)
+    return [triangulate_keypoints(cams, uv[i], conf[i], threshold_px=threshold_px, mirror=pairs) for i in range(len(uv))]
 
 
 def part_sim(args: argparse.Namespace, tmp: Path) -> dict:
@@ -123,9 +148,10 @@ def part_sim(args: argparse.Namespace, tmp: Path) -> dict:
     good = np.all(np.isfinite(A), axis=1) & np.isfinite(b)
     best_hip = np.linalg.lstsq(A[good], b[good], rcond=None)[0]
     sk = Skeleton.default()
+    scales = bone_scales_from_keypoints(sk, J, Jc)  # one set of bone scales for the take
     pose_err = []
     for i in frames:
-        kp = pose_from_keypoints(sk, J[i], Jc[i])
+        kp = pose_from_keypoints(sk, J[i], Jc[i], bone_scales=scales)
         pose_err.append(np.linalg.norm(kp.positions[[JOINT_NAMES.index(n) for n in KEYPOINT_JOINTS]] - T[i], axis=1))
     pose_err = np.array(pose_err)
     return {
@@ -160,7 +186,7 @@ def part_real(args: argparse.Namespace, tmp: Path) -> dict:
     sizes = {cam.name: list(im[0].shape[1::-1]) for cam, im in zip(cams, imgs)}
     uv, conf = _detect_all(imgs, args.max_side)
     uvb, confb = uv[:, :, _BODY_LANDMARKS], conf[:, :, _BODY_LANDMARKS]
-    tris = _triangulate(cams, uvb, confb, args.threshold_px)
+    tris = _triangulate(cams, uvb, confb, args.threshold_px, [MEDIAPIPE_NAMES[i] for i in _BODY_LANDMARKS])
     per_frame = np.array([reprojection_rms(t) for t in tris])  # (f, c)
     sq = np.nansum(np.array([np.where(t.inliers, np.nan_to_num(t.reprojection_px) ** 2, 0) for t in tris]), axis=(0, 2))
     cnt = np.array([t.inliers.sum(axis=1) for t in tris]).sum(axis=0)
@@ -174,6 +200,7 @@ def part_real(args: argparse.Namespace, tmp: Path) -> dict:
         "worst_frame_rms_px": dict(zip(names, np.round(np.nanmax(per_frame, axis=0), 2).tolist())),
         "inlier_fraction": dict(zip(names, np.round(cnt / np.maximum(cnt_all, 1), 3).tolist())),
         "points_triangulated_fraction": float(np.mean([np.isfinite(t.points[:, 0]).mean() for t in tris])),
+        "frames_mirrored_per_camera": dict(zip(names, np.sum([t.swapped for t in tris], axis=0).tolist())),
     }
 
 

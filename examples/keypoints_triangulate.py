@@ -26,6 +26,7 @@ from toolkit.fit.keypoint_pose import (
     Keypoints3DFrame,
     bone_scales_from_keypoints,
     joints_from_landmarks,
+    mirror_pairs,
     pose_from_keypoints,
     write_keypoints3d,
 )
@@ -53,7 +54,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
     names = source.names
 
     # Triangulate the landmarks, then map them to the 13 joints of the body model.
-    tris = [triangulate_keypoints(cams, uv[i], conf[i]) for i in range(len(frames))]
+    # (left and right exchanged in a camera that sees the person from behind are mirrored back)
+    pairs = mirror_pairs(names)
+    tris = [triangulate_keypoints(cams, uv[i], conf[i], mirror=pairs) for i in range(len(frames))]
     L = np.array([t.points for t in tris])
     joints, jconf = joints_from_landmarks(L, np.array([t.confidence for t in tris]), names)
     skeleton = Skeleton.default()

@@ -58,6 +58,7 @@ __all__ = [
     "HIP_DROP",
     "landmark_joint_weights",
     "joints_from_landmarks",
+    "mirror_pairs",
     "bone_scales_from_keypoints",
     "KeypointPose",
     "pose_from_keypoints",
@@ -156,6 +157,23 @@ def landmark_joint_weights(names: Sequence[str], *, hip_inset: float = HIP_INSET
         for n in ("left_hip", "right_hip"):
             row[idx[n]] += 0.5 * b
     return W
+
+
+def mirror_pairs(names: Sequence[str]) -> np.ndarray:
+    """Index pairs of the left and right landmarks among ``names`` (``left_knee`` with
+    ``right_knee``; OpenPose's ``LKnee`` / ``RKnee`` too): the ``mirror`` argument of
+    :func:`toolkit.fit.triangulate.triangulate_keypoints`.
+
+    Returns
+    -------
+    (m, 2) int64
+        ``[left, right]`` per pair, in the order of the left names.
+    """
+    idx = {_norm_name(n): i for i, n in enumerate(names)}
+    out = [(i, idx["right" + n[4:]]) for n, i in idx.items() if n.startswith("left") and "right" + n[4:] in idx]
+    # MediaPipe's mouth corners are ``mouth_left`` / ``mouth_right``
+    out += [(i, idx[n[:-4] + "right"]) for n, i in idx.items() if n.endswith("_left") and n[:-4] + "right" in idx]
+    return np.array(out, dtype=np.int64).reshape(-1, 2)
 
 
 def joints_from_landmarks(points: Any, confidence: Any, names: Sequence[str], *, hip_inset: float = HIP_INSET,
@@ -339,10 +357,24 @@ _BONES = (
 )  # fmt: skip
 _BA = np.array([_K[a] for a, _ in _BONES])
 _BB = np.array([_K[b] for _, b in _BONES])
-_ANGLES = np.arange(6, len(PARAM_NAMES))
+# The wrists and ankles move none of the 13 joints: they stay where they start.
+_FREE = np.array([i for i, n in enumerate(PARAM_NAMES) if not n.startswith(("wrist", "ankle"))])
+
+
+def _block(params: Sequence[str], joints: Sequence[str], bones: Sequence[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    free = np.array([i for i, n in enumerate(PARAM_NAMES) if n.startswith(tuple(params))])
+    return free, np.array([_K[j] for j in joints]), np.array(bones, dtype=int)
+
+
+_BLOCKS = (
+    _block(("root", "spine", "chest", "neck"), ("head", "shoulder_l", "shoulder_r", "hip_l", "hip_r"), (8, 9)),
+    _block(("shoulder_l", "elbow_l"), ("elbow_l", "wrist_l"), (0, 1)),
+    _block(("shoulder_r", "elbow_r"), ("elbow_r", "wrist_r"), (2, 3)),
+    _block(("hip_l", "knee_l"), ("knee_l", "ankle_l"), (4, 5)),
+    _block(("hip_r", "knee_r"), ("knee_r", "ankle_r"), (6, 7)),
+)
 # Prior weights per angle: twists and the wrists (unseen by 13 points) are held harder.
-_PRIOR = np.array([0.3 if n.endswith("_rz") or n.startswith("wrist") or n.startswith("ankle") else 0.05
-                   for n in PARAM_NAMES[6:]])
+_PRIOR = np.array([0.3 if n.endswith("_rz") else 0.05 for n in PARAM_NAMES[6:]])
 
 
 def _trunk_points(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -428,21 +460,40 @@ def pose_from_keypoints(skeleton: Skeleton, joints: Any, confidence: Any = None,
     else:
         x0 = check_array(initial_pose, name="initial_pose", shape=(len(PARAM_NAMES),))
     lo, hi = PARAM_BOUNDS[:, 0], PARAM_BOUNDS[:, 1]
-    x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
+    # Away from the bounds: trf makes no progress from a start on one (a straight elbow at 0).
+    margin = np.minimum(0.05, 0.05 * (hi - lo))
+    x0 = np.clip(x0, lo + margin, hi - margin)
 
     w = np.sqrt(C)
     bw = np.sqrt(np.minimum(C[_BA], C[_BB])) * wdir
     obs_dir = _unit(Jz[_BB] - Jz[_BA])
     prior = _PRIOR * wprior * 0.1
 
-    def residuals(x: np.ndarray) -> np.ndarray:
-        P = forward_kinematics(skeleton, x, bone_scales=scales).positions[_KJ]
-        rp = ((P - Jz) * w[:, None]).ravel()
-        rd = ((_unit(P[_BB] - P[_BA]) - obs_dir) * bw[:, None]).ravel()
-        return np.concatenate([rp, rd, prior * x[_ANGLES]])
+    prior_all = np.concatenate([np.zeros(6), prior])
 
-    sol = least_squares(residuals, x0, bounds=(lo, hi), method="trf", x_scale=1.0, xtol=1e-6, ftol=1e-8, max_nfev=200)
-    pose = sol.x
+    def solve(x: np.ndarray, free: np.ndarray, joints: np.ndarray, bones: np.ndarray, nfev: int) -> np.ndarray:
+        """Least squares over the parameters ``free`` on the given joints and bones only."""
+        full = x.copy()
+
+        def residuals(xf: np.ndarray) -> np.ndarray:
+            full[free] = xf
+            P = forward_kinematics(skeleton, full, bone_scales=scales).positions[_KJ]
+            rp = ((P[joints] - Jz[joints]) * w[joints, None]).ravel()
+            rd = ((_unit(P[_BB[bones]] - P[_BA[bones]]) - obs_dir[bones]) * bw[bones, None]).ravel()
+            return np.concatenate([rp, rd, prior_all[free] * xf])
+
+        sol = least_squares(residuals, x[free], bounds=(lo[free], hi[free]), method="trf", xtol=1e-6, ftol=1e-7,
+                            max_nfev=nfev)
+        out = x.copy()
+        out[free] = sol.x
+        return out
+
+    # Block by block down the tree (the trunk, then each limb given the trunk: few
+    # parameters each, so few kinematics evaluations), then all free parameters together.
+    pose = x0
+    for free, joints, bones in _BLOCKS:
+        pose = solve(pose, free, joints, bones, 40)
+    pose = solve(pose, _FREE, np.arange(len(KEYPOINT_JOINTS)), np.arange(len(_BONES)), 8)
     kin = forward_kinematics(skeleton, pose, bone_scales=scales)
     err = np.linalg.norm(kin.positions[_KJ] - J, axis=1)
     err[C == 0] = np.nan

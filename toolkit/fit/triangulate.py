@@ -48,12 +48,16 @@ class Triangulation(NamedTuple):
     reprojection_px : (c, k) float64
         Distance between the reprojected point and the detection [px], in every camera
         that detected the keypoint (inlier or not); NaN where either is missing.
+    swapped : (c,) bool
+        Cameras whose left and right keypoints were exchanged before the final solve
+        (see ``mirror`` of :func:`triangulate_keypoints`); all False without ``mirror``.
     """
 
     points: np.ndarray
     confidence: np.ndarray
     inliers: np.ndarray
     reprojection_px: np.ndarray
+    swapped: np.ndarray
 
 
 def _projection_rows(P: np.ndarray, xy: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -108,6 +112,7 @@ def triangulate_keypoints(
     min_confidence: float = 0.3,
     threshold_px: float = 20.0,
     min_views: int = 2,
+    mirror: Any = None,
 ) -> Triangulation:
     """Triangulate one frame's keypoints, rejecting cameras that disagree.
 
@@ -126,6 +131,13 @@ def triangulate_keypoints(
         Inlier threshold of the reprojection error [px].
     min_views : int, default 2
         Least number of inlier cameras for a point to be kept.
+    mirror : (m, 2) int, optional
+        Index pairs of left/right keypoints (``left_knee``, ``right_knee``). A detector
+        looking at a person from behind often exchanges them in one camera; with
+        ``mirror`` each camera's detections are compared against the points triangulated
+        from all cameras, with and without the exchange, and a camera whose exchanged
+        detections agree at least twice as well (median over the pairs) is exchanged
+        before the final solve (at least 3 cameras and 2 pairs are needed to decide).
 
     Returns
     -------
@@ -147,6 +159,45 @@ def triangulate_keypoints(
     min_conf = check_nonnegative(min_confidence, name="min_confidence")
     thr = check_positive(threshold_px, name="threshold_px")
     min_views = check_int(min_views, name="min_views", minimum=2)
+    pairs = None
+    if mirror is not None:
+        pairs = check_array(mirror, name="mirror", shape=(None, 2), dtype=np.int64)
+        if pairs.size and (pairs.min() < 0 or pairs.max() >= k):
+            raise ValueError(f"mirror indices must lie in 0..{k - 1}, got {pairs.min()}..{pairs.max()}")
+    result = _triangulate(cams, uv, conf, min_conf, thr, min_views)
+    if pairs is None or len(pairs) < 2 or c < 3:
+        return Triangulation(*result[:5])
+    swapped = np.zeros(c, dtype=bool)
+    proj, _ = _project_all(cams, result.points)
+    a, b = pairs[:, 0], pairs[:, 1]
+    for i in range(c):
+        both = np.isfinite(result.points[a, 0]) & np.isfinite(result.points[b, 0]) & result.seen[i, a] & result.seen[i, b]
+        if both.sum() < 2:
+            continue
+        e_keep = np.linalg.norm(proj[i, a] - uv[i, a], axis=1) + np.linalg.norm(proj[i, b] - uv[i, b], axis=1)
+        e_swap = np.linalg.norm(proj[i, a] - uv[i, b], axis=1) + np.linalg.norm(proj[i, b] - uv[i, a], axis=1)
+        swapped[i] = np.median(e_swap[both]) < 0.5 * np.median(e_keep[both])
+    if not swapped.any():
+        return Triangulation(*result[:5])
+    uv2, conf2 = uv.copy(), conf.copy()
+    for i in np.flatnonzero(swapped):
+        uv2[i, np.r_[a, b]] = uv[i, np.r_[b, a]]
+        conf2[i, np.r_[a, b]] = conf[i, np.r_[b, a]]
+    return Triangulation(*_triangulate(cams, uv2, conf2, min_conf, thr, min_views)[:4], swapped)
+
+
+class _Core(NamedTuple):
+    points: np.ndarray
+    confidence: np.ndarray
+    inliers: np.ndarray
+    reprojection_px: np.ndarray
+    swapped: np.ndarray
+    seen: np.ndarray
+
+
+def _triangulate(cams: tuple[Camera, ...], uv: np.ndarray, conf: np.ndarray, min_conf: float, thr: float,
+                 min_views: int) -> _Core:
+    c, k = conf.shape
     seen = np.isfinite(conf) & (conf >= min_conf) & np.all(np.isfinite(uv), axis=2)
     conf = np.where(seen, np.clip(np.nan_to_num(conf), 0.0, 1.0), 0.0)
     # Confidence exactly 0 (allowed when min_confidence = 0) still takes part with a tiny weight.
@@ -203,7 +254,7 @@ def triangulate_keypoints(
     reproj[~seen] = np.nan
     n_in = inliers.sum(axis=0)
     pconf = np.divide(np.where(inliers, conf, 0.0).sum(axis=0), n_in, out=np.zeros(k), where=n_in > 0)
-    return Triangulation(points=points, confidence=pconf, inliers=inliers, reprojection_px=reproj)
+    return _Core(points, pconf, inliers, reproj, np.zeros(c, dtype=bool), seen)
 
 
 def reprojection_rms(result: Triangulation, *, inliers_only: bool = True) -> np.ndarray:

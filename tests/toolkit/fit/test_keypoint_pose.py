@@ -186,3 +186,13 @@ def test_keypoints3d_reader_names_the_file(tmp_path, text, match):
     p.write_text(text)
     with pytest.raises(ValueError, match=match):
         read_keypoints3d(p)
+
+
+def test_mirror_pairs():
+    from toolkit.fit.keypoint_pose import mirror_pairs
+
+    p = mirror_pairs(COCO)
+    assert len(p) == 8
+    assert [COCO.index("left_knee"), COCO.index("right_knee")] in p.tolist()
+    assert mirror_pairs(["LKnee", "RKnee", "Nose"]).tolist() == [[0, 1]]
+    assert mirror_pairs(["nose"]).shape == (0, 2)

@@ -124,3 +124,20 @@ def test_bad_cameras_and_result():
         triangulate_keypoints(["c0"], np.zeros((1, 1, 2)), np.ones((1, 1)))
     with pytest.raises(TypeError, match="result must be a Triangulation"):
         reprojection_rms((1, 2, 3, 4))
+
+
+def test_a_camera_with_left_and_right_exchanged_is_mirrored_back(rig, points):
+    uv = _project(rig, points)
+    pairs = np.array([[0, 1], [2, 3], [4, 5], [6, 7]])
+    uv[3, pairs.ravel()] = uv[3, pairs[:, ::-1].ravel()]  # camera 3 sees the person "from behind"
+    plain = triangulate_keypoints(rig, uv, np.ones((6, 15)))
+    assert not plain.inliers[3, :8].any() and not plain.swapped.any()
+    fixed = triangulate_keypoints(rig, uv, np.ones((6, 15)), mirror=pairs)
+    assert fixed.swapped.tolist() == [False, False, False, True, False, False]
+    assert fixed.inliers.all()
+    np.testing.assert_allclose(fixed.points, points, atol=1e-6)
+    # nothing exchanged: nothing changes
+    clean = triangulate_keypoints(rig, _project(rig, points), np.ones((6, 15)), mirror=pairs)
+    assert not clean.swapped.any()
+    with pytest.raises(ValueError, match="mirror indices"):
+        triangulate_keypoints(rig, uv, np.ones((6, 15)), mirror=[[0, 15]])
