@@ -1,5 +1,8 @@
 """Benchmark of the silhouette fit (issue 7, Sect. 6) on the simulated studio.
 
+The measured options behind ``FitConfig``'s defaults are in ``docs/EXPERIMENTS.md``;
+``--set NAME=VALUE`` reruns any of them.
+
 Simulates a session (or uses ``--session DIR`` from ``studiocap simulate``), runs
 ``studiocap reconstruct --no-refine`` on its take and prints, beside the paper's 2005
 figures and the issue's targets:
@@ -42,8 +45,6 @@ def _parse(default: object, value: str) -> object:
         if value.lower() not in ("true", "false", "1", "0"):
             raise SystemExit(f"bench_fit: expected true or false, got {value!r}")
         return value.lower() in ("true", "1")
-    if isinstance(default, tuple):
-        return tuple(float(v) for v in value.split(",") if v)
     return type(default)(value)
 
 

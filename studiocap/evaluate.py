@@ -30,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from toolkit.fileio import json_safe
+
 __all__ = [
     "REQUIRED_JOINTS",
     "SurfaceError",
@@ -253,19 +255,6 @@ _SURFACE_KEYS = (("mean", "mean"), ("detail", "mean_detail"), ("elsewhere", "mea
 _STAGES = (("stc", "meshes_stc"), ("refined", "meshes"))
 
 
-def _strict(x):
-    """``x`` with every non-finite float replaced by None (strict JSON)."""
-    if isinstance(x, dict):
-        return {k: _strict(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_strict(v) for v in x]
-    if isinstance(x, (float, np.floating)):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
-
-
 def _nanmean(values) -> float:
     v = np.asarray([x for x in values if x is not None], dtype=float)
     v = v[np.isfinite(v)]
@@ -309,7 +298,7 @@ class Evaluation:
 
     def as_dict(self) -> dict:
         """The figures as strict-JSON-ready data (non-finite values become None)."""
-        return _strict({
+        return json_safe({
             "format": "studiocap-evaluation/1",
             "frames": self.frames,
             "joint_error_mean_m": self.joint_error_mean_m,

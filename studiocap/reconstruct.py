@@ -39,11 +39,9 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import json
 import math
 import os
 import time
-from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,16 +54,20 @@ from toolkit.body.model import (
     POSES_FORMAT,
     BodyModel,
     BodyShape,
+    PosedBody,
     save_body_json,
     save_poses_json,
     write_posed_ply,
 )
 from toolkit.checks import Progress, check_int
+from toolkit.fileio import write_json
 from toolkit.fit.energy import SilhouetteEnergy
 from toolkit.fit.skeleton_scale import InitialPose, SkeletonFit, adapt_skeleton, initial_pose
 from toolkit.fit.spatio_temporal import SpatioTemporalFit, spatio_temporal_fit
 from toolkit.fit.tracking import PoseOptions, TrackResult, repose_frames, track_from
 from toolkit.render import rasterize_silhouette
+
+from .silhouettes import SilhouetteCache, frame_silhouettes
 from toolkit.silhouette import pyramid_size, silhouette_iou, silhouette_xor
 
 __all__ = [
@@ -189,81 +191,7 @@ class ReconstructionResult(NamedTuple):
     mean_iou: dict[str, float]
 
 
-# 1. silhouettes ------------------------------------------------------------------
-
-def frame_silhouettes(take: Take, frame: int) -> tuple[list[str], list[np.ndarray]]:
-    """Silhouettes of every camera that recorded ``frame``.
-
-    The take's mask where there is one, else background subtraction against the
-    camera's clean plate.
-
-    Returns
-    -------
-    cameras : list of str
-        Cameras with an image (or a mask) at ``frame``; dropped ones are left out.
-    masks : list of (h, w) bool
-
-    Raises
-    ------
-    ValueError
-        If a camera has neither a mask nor a clean plate for the frame.
-    """
-    from ingest.background import subtract_background
-
-    names, masks = [], []
-    for cam in take.cameras:
-        m = take.mask(cam, frame)
-        if m is None:
-            if not take.has_image(cam, frame):
-                continue
-            bg = take.background(cam)
-            if bg is None:
-                raise ValueError(
-                    f"{take.path}: camera {cam!r} frame {frame} has no mask and the take has no "
-                    f"background/{cam}.png to subtract"
-                )
-            m = subtract_background(take.image(cam, frame), bg)
-        names.append(cam)
-        masks.append(m)
-    return names, masks
-
-
-class _SilhouetteCache:
-    """``cache(frame)``: :func:`frame_silhouettes` of the take, computed once per frame.
-
-    Every stage asks for the same frames again (tracking, the key frames, the final
-    pass, the report, the refinement), and background subtraction costs about 0.13 s
-    per camera at 1004 x 1004 px. The masks are kept bit-packed (8 cameras at
-    1004 x 1004 px: 1 MB per frame), the least recently used dropped beyond
-    ``max_bytes`` (a longer take then computes some frames again, as without the
-    cache). ``seconds`` and ``cpu_seconds`` add up the time spent computing them.
-    """
-
-    def __init__(self, take: Take, *, max_bytes: int = 1 << 30) -> None:
-        self._take = take
-        self._packed: OrderedDict[int, tuple[list[str], list[tuple[np.ndarray, tuple[int, int]]]]] = OrderedDict()
-        self._bytes = 0
-        self._max_bytes = max_bytes
-        self.seconds = 0.0
-        self.cpu_seconds = 0.0
-
-    def __call__(self, frame: int) -> tuple[list[str], list[np.ndarray]]:
-        if frame in self._packed:
-            self._packed.move_to_end(frame)
-        else:
-            t0, c0 = time.perf_counter(), time.process_time()
-            names, masks = frame_silhouettes(self._take, frame)
-            entry = (names, [(np.packbits(m, axis=None), m.shape) for m in masks])
-            self._packed[frame] = entry
-            self._bytes += sum(b.nbytes for b, _ in entry[1])
-            while self._bytes > self._max_bytes and len(self._packed) > 1:
-                _, (_, old) = self._packed.popitem(last=False)
-                self._bytes -= sum(b.nbytes for b, _ in old)
-            self.seconds += time.perf_counter() - t0
-            self.cpu_seconds += time.process_time() - c0
-        names, packed = self._packed[frame]
-        return list(names), [np.unpackbits(b, count=h * w).reshape(h, w).view(bool) for b, (h, w) in packed]
-
+# 1. silhouettes: studiocap.silhouettes; their time is booked apart ---------------------
 
 class _StageClock:
     """Wall-clock and CPU time per pipeline stage, the silhouette extraction apart.
@@ -273,7 +201,7 @@ class _StageClock:
     ``'silhouettes'``: so ``pose_final`` is pose estimation only.
     """
 
-    def __init__(self, cache: _SilhouetteCache) -> None:
+    def __init__(self, cache: SilhouetteCache) -> None:
         self._cache = cache
         self.timings: dict[str, float] = {"silhouettes": 0.0}
         self.cpu: dict[str, float] = {"silhouettes": 0.0}
@@ -413,7 +341,8 @@ def final_pose_stage(model: BodyModel, shape: BodyShape, energy: EnergyOf, track
 
 # 7. writing -----------------------------------------------------------------------
 
-def write_fit(out: Path, model: BodyModel, shape: BodyShape, poses: np.ndarray, frames: Sequence[int]) -> dict[int, Any]:
+def write_fit(out: Path, model: BodyModel, shape: BodyShape, poses: np.ndarray,
+              frames: Sequence[int]) -> dict[int, PosedBody]:
     """``body.json``, ``poses.json`` and ``meshes_stc/<frame>.ply``; returns the posed
     bodies by frame."""
     (out / "meshes_stc").mkdir(exist_ok=True)
@@ -426,25 +355,9 @@ def write_fit(out: Path, model: BodyModel, shape: BodyShape, poses: np.ndarray, 
     return posed
 
 
-def _strict(x: Any) -> Any:
-    """``x`` with every NaN or infinite float as None (strict JSON), tuples as lists."""
-    if isinstance(x, dict):
-        return {k: _strict(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_strict(v) for v in x]
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
-
-
 def write_report(path: Path, doc: dict[str, Any]) -> None:
-    """Write ``doc`` as strict JSON (NaN and infinities as null), atomically."""
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(_strict(doc), fh, allow_nan=False)
-    os.replace(tmp, path)
+    """Write ``report.json``: strict JSON (NaN and infinities as null), atomically."""
+    write_json(path, doc)
 
 
 # the pipeline ---------------------------------------------------------------------
@@ -499,7 +412,7 @@ def reconstruct_take(
         raise ValueError(f"frames {a}:{b} select no frame of the take ({tk.frames} frames)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    sils = _SilhouetteCache(tk)
+    sils = SilhouetteCache(tk)
     clock = _StageClock(sils)
     timings, cpu = clock.timings, clock.cpu  # cpu: this process's CPU time, comparable on a loaded machine
     levels = fit_levels(tk, cfg)
@@ -564,7 +477,7 @@ def reconstruct_take(
 
 # 9. the report ----------------------------------------------------------------------
 
-def report_row(take: Take, posed: Any, frame: int, camera_names: Sequence[str], masks: Sequence[np.ndarray], *,
+def report_row(take: Take, posed: PosedBody, frame: int, camera_names: Sequence[str], masks: Sequence[np.ndarray], *,
                overlay_dir: Path | None = None) -> dict[str, Any]:
     """One frame's row of ``report.json``: XOR pixels and IoU per camera at full
     resolution of the posed body ``posed`` against the silhouettes (and its overlays
@@ -583,7 +496,7 @@ def report_row(take: Take, posed: Any, frame: int, camera_names: Sequence[str], 
     return {"frame": frame, "silhouette_xor_px": xor_px, "silhouette_iou": iou}
 
 
-def _report_rows(take: Take, posed: dict[int, Any], frames: list[int], overlay_dir: Path | None, *,
+def _report_rows(take: Take, posed: dict[int, PosedBody], frames: list[int], overlay_dir: Path | None, *,
                  silhouettes: Callable[[int], tuple[list[str], list[np.ndarray]]]
                  ) -> tuple[list[dict[str, Any]], dict[str, list[float]]]:
     """:func:`report_row` of every frame, and the IoU values per camera name."""

@@ -29,6 +29,7 @@ appears only at the cv2 call.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shutil
@@ -45,6 +46,8 @@ __all__ = [
     "IMAGE_EXTENSIONS",
     "VIDEO_EXTENSIONS",
     "atomic_write",
+    "json_safe",
+    "write_json",
     "read_bytes",
     "read_toml",
     "check_format_tag",
@@ -102,6 +105,25 @@ def atomic_write(path: str | os.PathLike, data: bytes | str, *, fsync: bool = Fa
         if os.path.lexists(tmp):
             os.remove(tmp)
     return p
+
+
+def json_safe(x: Any) -> Any:
+    """``x`` ready for strict JSON: NaN and infinite floats as None, tuples as lists,
+    numpy scalars as Python numbers (dicts and lists recursively)."""
+    if isinstance(x, dict):
+        return {k: json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+def write_json(path: str | os.PathLike, doc: Any, *, indent: int | None = None) -> Path:
+    """Write ``doc`` as strict JSON (:func:`json_safe`: no NaN or Infinity), atomically."""
+    return atomic_write(path, json.dumps(json_safe(doc), indent=indent, allow_nan=False))
 
 
 # -- reading ---------------------------------------------------------------------------

@@ -10,7 +10,8 @@ import pytest
 from ingest.take import Take, TakeWriter
 from studiocap.cli import main
 from studiocap.overlays import AGREE_RGB, IMAGE_ONLY_RGB, MODEL_ONLY_RGB, silhouette_overlay
-from studiocap.reconstruct import FitConfig, frame_silhouettes, reconstruct_take
+from studiocap.reconstruct import FitConfig, reconstruct_take
+from studiocap.silhouettes import frame_silhouettes
 from studiocap.simulate.rig import studio_rig
 from toolkit.body.model import BodyModel, BodyShape, load_body_json
 from toolkit.body.skeleton import JOINT_NAMES, PARAM_NAMES
@@ -124,7 +125,7 @@ def test_frame_range_and_background_subtraction(tmp_path):
 def test_silhouettes_are_extracted_once_per_frame(tmp_path, monkeypatch):
     # Background subtraction (no masks in the take) runs once per frame however many
     # stages read the frame; its time is the 'silhouettes' stage, not the others'.
-    import studiocap.reconstruct as rec
+    import studiocap.silhouettes as rec
 
     take = tmp_path / "take"
     write_take(take, n=3, masks=False)
@@ -220,7 +221,7 @@ def test_overlay_colours_hand_worked():
 
 
 def test_silhouette_cache_drops_the_least_recently_used_beyond_its_budget(tmp_path, monkeypatch):
-    import studiocap.reconstruct as rec
+    import studiocap.silhouettes as rec
 
     take = tmp_path / "take"
     write_take(take, n=3, masks=True)
@@ -228,7 +229,7 @@ def test_silhouette_cache_drops_the_least_recently_used_beyond_its_budget(tmp_pa
     real = rec.frame_silhouettes
     monkeypatch.setattr(rec, "frame_silhouettes", lambda tk, f: calls.append(f) or real(tk, f))
     per_frame = 8 * (96 * 96 // 8)  # bytes of one frame's packed masks
-    cache = rec._SilhouetteCache(Take.open(take), max_bytes=2 * per_frame)
+    cache = rec.SilhouetteCache(Take.open(take), max_bytes=2 * per_frame)
     for f in (0, 1, 0, 2, 0, 1):
         names, masks = cache(f)
         assert len(names) == 8 and masks[0].dtype == bool and masks[0].shape == (96, 96)
