@@ -41,7 +41,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..checks import check_array, check_int
-from ..fileio import atomic_write
+from ..fileio import atomic_write, check_format_tag
 from ..mesh import per_vertex_normals, write_mesh
 from .ffd import CURVE_NAMES, N_CONTROLS, N_CURVES, FFDFactors, _displacement, axis_coordinates, ffd_factors
 from .skeleton import (
@@ -445,9 +445,7 @@ def load_poses_json(path: str | os.PathLike) -> dict[str, Any]:
         raise ValueError(f"{p}: no such poses file") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"{p}: not valid JSON: {exc}") from None
-    fmt = str(doc.get("format", "")) if isinstance(doc, dict) else ""
-    if fmt.split("/")[0] != "studiocap-poses" or fmt.split("/")[-1].split(".")[0] != "1":
-        raise ValueError(f"{p}: format is {fmt!r}, expected {POSES_FORMAT}")
+    check_format_tag(doc.get("format") if isinstance(doc, dict) else None, POSES_FORMAT, path=p)
     for key in ("params", "joints", "frames"):
         if key not in doc:
             raise ValueError(f"{p}: lacks the key {key!r}")
@@ -478,11 +476,7 @@ def load_body_json(path: str | os.PathLike) -> tuple[BodyModel, BodyShape]:
         raise ValueError(f"{p}: not a JSON body file ({exc})") from None
     if not isinstance(doc, dict):
         raise ValueError(f"{p}: expected a JSON object")
-    fmt = doc.get("format")
-    if not isinstance(fmt, str) or not fmt.startswith("studiocap-body/"):
-        raise ValueError(f"{p}: format must be {BODY_FORMAT!r}, got {fmt!r}")
-    if fmt.split("/", 1)[1].split(".")[0] != BODY_FORMAT.split("/")[1]:
-        raise ValueError(f"{p}: unsupported body format version {fmt!r} (this reader knows {BODY_FORMAT!r})")
+    check_format_tag(doc.get("format"), BODY_FORMAT, path=p)
     try:
         if doc.get("segments", list(SEGMENT_NAMES)) != list(SEGMENT_NAMES):
             raise ValueError("segments do not match this version's segment names")

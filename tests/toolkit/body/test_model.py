@@ -314,8 +314,8 @@ def test_body_json_without_displacements(tmp_path, model, ident):
 
 @pytest.mark.parametrize(
     "edit, match",
-    [(lambda d: d.update(format="studiocap-body/2"), "unsupported body format version"),
-     (lambda d: d.update(format="other/1"), "format must be 'studiocap-body/1'"),
+    [(lambda d: d.update(format="studiocap-body/2"), "body format version 'studiocap-body/2' is not supported"),
+     (lambda d: d.update(format="other/1"), "format is 'other/1', not a studiocap-body"),
      (lambda d: d.pop("bone_scales"), "missing key 'bone_scales'"),
      (lambda d: d.update(ffd=[[1.0]]), r"shape.ffd must have shape"),
      (lambda d: d.update(n_vertices=3), "n_vertices 3 does not match"),
@@ -439,5 +439,5 @@ def test_poses_json_round_trip_and_shape_checks(tmp_path):
     assert len(doc["params"]) == 35 and "head" in doc["joints"]
     assert not list(tmp_path.glob("*.tmp*"))
     p.write_text(json.dumps({"format": "studiocap-poses/2"}))
-    with pytest.raises(ValueError, match="expected studiocap-poses/1"):
+    with pytest.raises(ValueError, match="this studiocap reads studiocap-poses/1"):
         load_poses_json(p)
