@@ -1,0 +1,329 @@
+"""Scale-out of the per-frame stages on Dask distributed.
+
+A studio records minutes, not 24 frames; the per-frame stages (silhouettes, the dynamic
+refinement of Sect. 7, free-viewpoint rendering) are independent from frame to frame
+and run as one task per frame on a Dask cluster: a :class:`distributed.LocalCluster` of
+worker processes on this machine (``--workers N``) or an existing cluster
+(``--scheduler ADDRESS``). Without either, the same task functions run in this process,
+one after the other (:class:`SerialRunner`), so a distributed run and a serial one
+compute exactly the same thing.
+
+Shared-filesystem assumption: tasks receive **paths** (the take, the output folder), not
+images. Every worker reads its frame's images, masks and meshes from the take and the
+output folder itself and writes its result there, atomically (a temporary file renamed
+over the target), so the scheduler never carries pixels and a worker lost mid-task loses
+no finished frame: the task is simply run again elsewhere (``retries``). On a cluster
+of several machines, the take and the output folder must therefore be on a filesystem
+every worker mounts at the same path (NFS, a cluster filesystem).
+
+Randomness: each frame's refinement draws its seeds from its own generator,
+``numpy.random.default_rng([seed, frame])``, never from a stream shared across frames,
+so a frame's result does not depend on which worker ran it, in which order, or which
+frames came before it.
+
+The temporal filter of Sect. 7.3 (a Gaussian over neighbouring frames' displacements)
+couples frames; it runs on the client once every frame's raw displacement is on disk,
+and is cheap (a few milliseconds per frame).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+import pickle
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, NamedTuple, Protocol
+
+import numpy as np
+
+from ingest.take import Take
+from toolkit.fileio import atomic_write
+from toolkit.mesh import displace_along_normals, per_vertex_normals, read_mesh, read_vertex_labels, write_mesh
+from toolkit.refine import RefineOptions
+from toolkit.temporal import gaussian_filter_time
+
+__all__ = ["Runner", "SerialRunner", "DaskRunner", "open_runner", "refine_frame_task",
+           "RefinedFrames", "refine_frames", "refinement_cameras", "WORK_DIR"]
+
+#: Per-frame intermediate results inside the output folder (kept for ``--resume``).
+WORK_DIR = ".work"
+
+
+class Runner(Protocol):
+    """Runs one task per item and yields ``(item, result)`` as tasks finish."""
+
+    workers: int
+
+    def map(self, fn: Callable[..., Any], items: Sequence[Any], *args: Any, key: str = "task") -> Iterator[tuple[Any, Any]]:
+        ...
+
+
+class SerialRunner:
+    """The tasks in this process, one after the other (the default run)."""
+
+    workers = 1
+
+    def map(self, fn: Callable[..., Any], items: Sequence[Any], *args: Any, key: str = "task") -> Iterator[tuple[Any, Any]]:
+        for item in items:
+            yield item, fn(item, *args)
+
+
+class DaskRunner:
+    """The tasks on a Dask cluster, each retried on another worker if its worker dies.
+
+    Parameters
+    ----------
+    client : distributed.Client
+    retries : int, default 3
+        How often a task whose worker died (or that raised) is run again.
+    """
+
+    def __init__(self, client: Any, *, retries: int = 3) -> None:
+        self.client = client
+        self.retries = int(retries)
+
+    @property
+    def workers(self) -> int:
+        return max(1, len(self.client.scheduler_info().get("workers", {})))
+
+    def map(self, fn: Callable[..., Any], items: Sequence[Any], *args: Any, key: str = "task") -> Iterator[tuple[Any, Any]]:
+        from distributed import as_completed
+
+        # the arguments (paths and small options) are scattered once, not once per task
+        shared = [self.client.scatter(a, broadcast=True) if _is_large(a) else a for a in args]
+        futures = {}
+        for item in items:
+            fut = self.client.submit(fn, item, *shared, key=f"{key}-{item}-{_token(fn, args)}",
+                                     retries=self.retries, pure=False)
+            futures[fut] = item
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()
+
+
+def _is_large(x: Any) -> bool:
+    return isinstance(x, (np.ndarray, list, tuple, dict)) and len(pickle.dumps(x)) > 100_000
+
+
+def _token(fn: Callable[..., Any], args: Sequence[Any]) -> str:
+    h = hashlib.sha1(fn.__name__.encode())
+    h.update(pickle.dumps(args))
+    return h.hexdigest()[:10]
+
+
+@contextmanager
+def open_runner(*, workers: int | None = None, scheduler: str | None = None,
+                memory_limit: str = "4GiB", retries: int = 3) -> Iterator[Runner]:
+    """A runner for the per-frame stages.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Start a :class:`distributed.LocalCluster` of this many worker processes (one
+        thread each: the numerics below are single-threaded or release the GIL poorly).
+    scheduler : str, optional
+        The address of an existing cluster's scheduler (``tcp://host:8786``).
+    memory_limit : str, default '4GiB'
+        Per-worker memory limit of a local cluster (Dask pauses, then restarts, a worker
+        beyond it).
+    retries : int, default 3
+        Task retries after a worker died.
+
+    Yields
+    ------
+    Runner
+        :class:`SerialRunner` when neither ``workers`` nor ``scheduler`` is given.
+    """
+    if workers is not None and scheduler is not None:
+        raise ValueError("give workers or scheduler, not both")
+    if workers is None and scheduler is None:
+        yield SerialRunner()
+        return
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:  # pragma: no cover - dask is a core dependency
+        raise ValueError("--workers and --scheduler need Dask: pip install 'dask[distributed]'") from None
+    if workers is not None:
+        if int(workers) < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                               memory_limit=memory_limit, dashboard_address=None)
+        client = Client(cluster)
+        try:
+            yield DaskRunner(client, retries=retries)
+        finally:
+            client.close()
+            cluster.close()
+    else:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except OSError as exc:
+            raise ValueError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+        try:
+            yield DaskRunner(client, retries=retries)
+        finally:
+            client.close()
+
+
+# -- the refinement of Sect. 7, per frame -----------------------------------------------
+def refinement_cameras(take: Take, frames: Sequence[int]) -> list[str]:
+    """Cameras that recorded every frame of ``frames`` (the refinement needs one camera
+    set for a whole sequence)."""
+    dropped = take.dropped()
+    lo, hi = min(frames), max(frames)
+    names = [c.name for c in take.rig if not any(lo <= f <= hi for f in dropped[c.name])]
+    if not names:
+        raise ValueError(f"{take.path}: no camera recorded every frame of {lo}:{hi + 1}; cannot refine")
+    return names
+
+
+def _options_key(options: RefineOptions, seed: int, cameras: Sequence[str]) -> str:
+    doc = repr((sorted(asdict(options).items()), int(seed), list(cameras))).encode()
+    return hashlib.sha1(doc).hexdigest()[:16]
+
+
+def _work_file(out_dir: Path, frame: int) -> Path:
+    return out_dir / WORK_DIR / "refine" / f"{frame:06d}.npz"
+
+
+def _read_work(path: Path, key: str, n: int) -> np.ndarray | None:
+    """The displacement in a finished work file, or None (missing, stale or damaged)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["key"]) != key or z["displacement"].shape != (n,):
+                return None
+            return np.array(z["displacement"])
+    except (OSError, ValueError, KeyError, EOFError):
+        return None
+
+
+def refine_frame_task(frame: int, take_path: str, out_dir: str, cameras: list[str],
+                      options: RefineOptions, seed: int) -> str:
+    """Refine one frame of a reconstruction, reading and writing files only.
+
+    Reads ``OUT/meshes_stc/<frame>.ply`` (the silhouette fit, with its ``segment``
+    labels) and the frame's colour-corrected images and silhouettes from the take;
+    writes the raw normal displacement to ``OUT/.work/refine/<frame>.npz``, atomically,
+    with a key of the options, seed and cameras (a resumed run reuses only matching
+    files). Returns that path.
+    """
+    from studiocap.reconstruct import frame_silhouettes
+    from toolkit.refine import refine_surface
+
+    take = Take.open(take_path)
+    out = Path(out_dir)
+    stc = out / "meshes_stc" / f"{frame:06d}.ply"
+    mesh = read_mesh(stc)
+    seg = read_vertex_labels(stc, name="segment")
+    by_name = {c.name: c for c in take.rig}
+    cams = [by_name[n] for n in cameras]
+    names, ms = frame_silhouettes(take, frame)
+    masks = dict(zip(names, ms))
+    missing = [n for n in cameras if n not in masks]
+    if missing:
+        raise ValueError(f"{take.path}: frame {frame} has no silhouette in camera(s) {missing}")
+    images = [c.apply_color_transform(take.image(c.name, frame)) for c in cams]
+    res = refine_surface(mesh.V, mesh.F, images, cams, [masks[n] for n in cameras], vertex_segment=seg,
+                         options=options, rng=np.random.default_rng([int(seed), int(frame)]))
+    buf = io.BytesIO()
+    np.savez(buf, displacement=res.displacement, key=np.array(_options_key(options, seed, cameras)),
+             n_seeds=np.array(res.stats.get("n_seeds", 0)))
+    path = _work_file(out, frame)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, buf.getvalue())
+    return str(path)
+
+
+class RefinedFrames(NamedTuple):
+    """What :func:`refine_frames` did."""
+
+    frames: list[int]
+    computed: list[int]  # frames refined in this run (the others were resumed)
+    displacement: np.ndarray  # (T, n) after the temporal filter [m]
+    raw_displacement: np.ndarray  # (T, n) [m]
+
+
+def refine_frames(
+    take: Take | str | os.PathLike,
+    out_dir: str | os.PathLike,
+    frames: Sequence[int],
+    *,
+    runner: Runner | None = None,
+    options: RefineOptions | None = None,
+    seed: int = 0,
+    sigma_frames: float = 1.0,
+    resume: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> RefinedFrames:
+    """The dynamic refinement (Sect. 7) of every frame of an output, one task per frame.
+
+    Each frame's silhouette-fit mesh in ``OUT/meshes_stc/`` is refined by
+    :func:`toolkit.refine.refine_surface` in a task (:func:`refine_frame_task`), on
+    ``runner`` (default: in this process). Then the raw displacements are filtered over
+    time (:func:`toolkit.temporal.gaussian_filter_time`, as
+    :func:`toolkit.refine.refine_sequence` does) and ``OUT/meshes/<frame>.ply`` written.
+
+    Parameters
+    ----------
+    take : Take or path-like
+    out_dir : path-like
+        The output folder, with ``meshes_stc/`` written.
+    frames : sequence of int
+        The frames to refine (every one must have a ``meshes_stc`` mesh).
+    runner : Runner, optional
+        :func:`open_runner`'s; default :class:`SerialRunner`.
+    options : RefineOptions, optional
+        Default :class:`toolkit.refine.RefineOptions` (the pipeline's).
+    seed : int, default 0
+        Frame ``f`` draws from ``default_rng([seed, f])``.
+    sigma_frames : float, default 1.0
+        Temporal Gaussian [frames]; 0 disables it.
+    resume : bool, default False
+        Reuse the raw displacements of frames already refined by an earlier run with
+        the same options, seed and cameras (``OUT/.work/refine/``).
+    progress : callable(str), optional
+
+    Returns
+    -------
+    RefinedFrames
+    """
+    tk = take if isinstance(take, Take) else Take.open(take)
+    out = Path(out_dir)
+    todo = sorted(int(f) for f in frames)
+    if not todo:
+        raise ValueError("no frames to refine")
+    opt = options if options is not None else RefineOptions()
+    run = runner if runner is not None else SerialRunner()
+    cams = refinement_cameras(tk, todo)
+    key = _options_key(opt, seed, cams)
+    first = read_mesh(out / "meshes_stc" / f"{todo[0]:06d}.ply")
+    n = len(first.V)
+    raw: dict[int, np.ndarray] = {}
+    if resume:
+        for f in todo:
+            d = _read_work(_work_file(out, f), key, n)
+            if d is not None:
+                raw[f] = d
+        if raw and progress is not None:
+            progress(f"resuming: {len(raw)} of {len(todo)} frames already refined")
+    pending = [f for f in todo if f not in raw]
+    for j, (f, path) in enumerate(run.map(refine_frame_task, pending, str(tk.path), str(out), cams, opt, int(seed),
+                                          key="refine"), start=1):
+        d = _read_work(Path(path), key, n)
+        if d is None:
+            raise ValueError(f"{path}: the refinement of frame {f} wrote no readable result")
+        raw[f] = d
+        if progress is not None:
+            progress(f"refined frame {f} ({j}/{len(pending)}, {run.workers} worker(s))")
+    R = np.stack([raw[f] for f in todo])
+    D = gaussian_filter_time(R, sigma_frames=sigma_frames, axis=0)
+    seg = read_vertex_labels(out / "meshes_stc" / f"{todo[0]:06d}.ply", name="segment")
+    (out / "meshes").mkdir(parents=True, exist_ok=True)
+    for t, f in enumerate(todo):
+        m = first if t == 0 else read_mesh(out / "meshes_stc" / f"{f:06d}.ply")
+        V = displace_along_normals(m.V, m.F, D[t], normals=per_vertex_normals(m.V, m.F, degenerate="zero"))
+        write_mesh(out / "meshes" / f"{f:06d}.ply", V, m.F, labels=seg, label_name="segment")
+    return RefinedFrames(todo, pending, D, R)
