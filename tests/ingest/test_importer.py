@@ -182,3 +182,16 @@ def test_bad_options(tmp_path):
     assert any("ignoring folders that are not cameras of the rig: ['stray']" in line for line in lines)
     with pytest.raises(ValueError, match="a take already exists"):
         import_footage(src, _rig(), tmp_path / "t", masks=False)
+
+
+def test_frames_are_matched_by_number_and_gaps_reported(tmp_path):
+    # a frame missing in the middle of one camera must not shift its later frames
+    src = tmp_path / "src"
+    truth = make_source(src)
+    (src / "c1" / "frame2.png").unlink()
+    s = import_footage(src, _rig(), tmp_path / "take", masks=False)
+    assert s.frames == N_FRAMES and s.dropped == {"c0": [], "c1": [1], "c2": []}
+    assert any("camera 'c1' has no frame 1 (no image numbered 2)" in p for p in s.problems)
+    t = Take.open(tmp_path / "take")
+    for f in (0, 2, 3):
+        np.testing.assert_array_equal(t.image("c1", f), truth["images"]["c1"][f])
