@@ -210,7 +210,7 @@ def refine_frame_task(frame: int, take_path: str, out_dir: str, cameras: list[st
     with a key of the options, seed and cameras (a resumed run reuses only matching
     files). Returns that path.
     """
-    from studiocap.reconstruct import frame_silhouettes
+    from studiocap.silhouettes import frame_silhouettes
     from toolkit.refine import refine_surface
 
     take = Take.open(take_path)
