@@ -9,7 +9,7 @@ camera centres (:func:`calib.compare.compare_rigs`): focal length [%], camera ce
 [mm], rotation [deg]; and the colour difference between cameras before / after.
 
 Run: ``.venv/bin/python bench/bench_calibrate.py [--frames 120] [--size 1004] [--out DIR]
-[--model full|studio]``. Figures to reach: focal < 0.5 %, centre < 5 mm, rotation
+[--model full|studio|auto|both|all]``. Figures to reach: focal < 0.5 %, centre < 5 mm, rotation
 < 0.1 deg, RMS < 0.3 px, colour difference reduced by >= 80 %, the calibration
 (detection + solve + colour) <= 60 s on 2 cores.
 """
@@ -30,7 +30,9 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=1004)
     ap.add_argument("--cameras", type=int, default=8)
     ap.add_argument("--out", default=None, help="footage folder (default: a temporary folder); reused if it exists")
-    ap.add_argument("--model", choices=("full", "studio", "both"), default="both")
+    ap.add_argument("--model", choices=("full", "studio", "auto", "both", "all"), default="both",
+                    help="'full' and 'studio' as given (the README figures), 'auto' chosen per camera by held-out "
+                         "error (calibrate's default), 'both' = full + studio, 'all' = the three")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--reuse", action="store_true", help="calibrate footage already rendered into --out with the same options")
     args = ap.parse_args()
@@ -57,8 +59,10 @@ def main() -> None:
         fo = write_calibration_footage(out, rig, n_frames=args.frames, color_responses=color_responses(args.cameras), rng=args.seed)
         board = fo.board
         print(f"render: {args.cameras} cameras x {args.frames} frames at {args.size}x{args.size}: {time.perf_counter() - t:.1f} s")
-    models = {"full": {}, "studio": dict(fix_k3=True, zero_tangent=True, fix_aspect=True)}
-    for name in (("full", "studio") if args.model == "both" else (args.model,)):
+    models = {"full": dict(intrinsics_model="given"),
+              "studio": dict(fix_k3=True, zero_tangent=True, fix_aspect=True, intrinsics_model="given"), "auto": {}}
+    chosen = {"both": ("full", "studio"), "all": ("full", "studio", "auto")}.get(args.model, (args.model,))
+    for name in chosen:
         t = time.perf_counter()
         res = calibrate_images(out, board, **models[name])
         total = time.perf_counter() - t

@@ -105,7 +105,7 @@ def calibrate_rig(
     fix_aspect: bool = False,
     refine_intrinsics: bool = True,
     intrinsics_model: str = "auto",
-    intrinsics_prior: float | None = 1.0,
+    intrinsics_prior: float | None = 3.0,
     min_views: int = 3,
     max_views_intrinsics: int | None = 40,
     reject_views_factor: float | None = 3.0,
@@ -140,11 +140,16 @@ def calibrate_rig(
         (:func:`calib.intrinsics_model.select_intrinsics`, within what ``fix_k3``,
         ``zero_tangent`` and ``fix_aspect`` allow); the bundle adjustment then refines
         only that model's parameters, each kept near its single-camera value within
-        its standard deviation. ``'given'``: OpenCV's full model less what the three
+        three standard deviations. ``'given'``: OpenCV's full model less what the three
         flags hold, refined freely.
     intrinsics_prior : float or None
         With ``'auto'``: the prior's standard deviation in units of each parameter's
-        single-camera standard deviation; ``None``: no prior (only the model's
+        single-camera standard deviation (default 3: the adjustment keeps each camera
+        within three standard deviations of what its own views say; the views count
+        in the adjustment too, so 1 would count them twice). Measured (issue 15): on
+        caliscope's webcams 1, 3 and no prior give 1.57, 1.78 and 2.44 degrees of
+        pairwise rotation error; on the simulated studio at 480 px a camera centre
+        error of 10.3, 7.3 and 6.9 mm. ``None``: no prior (only the model's
         parameters are refined).
     min_views : int
         Fewest board views a camera needs.

@@ -145,12 +145,18 @@ def test_real_stereo_pair_as_a_rig(opencv_chessboard_dir):
     assert res.rig[0].forward @ res.rig[1].forward > np.cos(np.radians(10))
 
 
-def test_full_camera_model_on_the_same_footage(studio, calibrated):
+def test_automatic_camera_model_on_the_same_footage(studio, calibrated):
+    # calibrate's default: the model chosen per camera by held-out error, the adjustment
+    # held within 3 standard deviations of each camera's own estimate
     rig, _, footage = studio
-    res = calibrate_rig(calibrated.detections, footage.board)  # fx fy cx cy k1 k2 p1 p2 k3
+    lines: list[str] = []
+    res = calibrate_rig(calibrated.detections, footage.board, progress=lines.append)
     e = compare_rigs(res.rig, rig)
-    assert e.focal_rel.max() < 0.005 and e.centre_m.max() < 0.005 and res.rig.error_px < 0.3
-    print(f"full model at {SIZE} px: rotation {e.rotation_deg.max():.3f} deg")  # 1004 px figures: bench
+    assert e.focal_rel.max() < 0.005 and res.rig.error_px < 0.3
+    assert e.centre_m.max() < 0.010  # 7.3 mm measured at 480 px (4.5 mm with the studio model given)
+    assert e.rotation_deg.max() < 0.1 * 1004 / SIZE
+    assert all(m is not None and "k3" not in m.free for m in res.models)  # the truth has no k3
+    assert "held: " in "\n".join(lines)
 
 
 def test_half_turn_symmetric_chessboard_is_warned_about():
