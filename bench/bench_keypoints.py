@@ -149,10 +149,15 @@ def part_sim(args: argparse.Namespace, tmp: Path) -> dict:
     best_hip = np.linalg.lstsq(A[good], b[good], rcond=None)[0]
     sk = Skeleton.default()
     scales = bone_scales_from_keypoints(sk, J, Jc)  # one set of bone scales for the take
-    pose_err = []
+    pose_err, facing_err = [], []
     for i in frames:
         kp = pose_from_keypoints(sk, J[i], Jc[i], bone_scales=scales)
-        pose_err.append(np.linalg.norm(kp.positions[[JOINT_NAMES.index(n) for n in KEYPOINT_JOINTS]] - T[i], axis=1))
+        fitted = kp.positions[[JOINT_NAMES.index(n) for n in KEYPOINT_JOINTS]]
+        pose_err.append(np.linalg.norm(fitted - T[i], axis=1))
+        # Facing: the angle between the fitted and the true hip lines, in the floor plane.
+        hl, hr = KEYPOINT_JOINTS.index("hip_l"), KEYPOINT_JOINTS.index("hip_r")
+        a, b = (fitted[hr] - fitted[hl])[:2], (T[i, hr] - T[i, hl])[:2]
+        facing_err.append(abs(np.degrees(np.arctan2(a[0] * b[1] - a[1] * b[0], a @ b))))
     pose_err = np.array(pose_err)
     return {
         "session": str(session), "frames": len(frames), "cameras": len(cams),
@@ -164,6 +169,7 @@ def part_sim(args: argparse.Namespace, tmp: Path) -> dict:
         "hip_error_uncorrected_mm": round(float(np.nanmean(err_raw_hip)) * 1000, 1),
         "best_hip_inset_drop": np.round(best_hip, 3).tolist(),
         "pose_from_keypoints_joint_error_mean_mm": round(float(np.nanmean(pose_err)) * 1000, 1),
+        "facing_error_deg_max": round(float(np.max(facing_err)), 1),
         "pose_from_keypoints_per_joint_mm": {n: round(float(np.nanmean(pose_err[:, k])) * 1000, 1)
                                              for k, n in enumerate(KEYPOINT_JOINTS)},
     }
