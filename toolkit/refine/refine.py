@@ -28,7 +28,7 @@ actor and the body model's edges are about 3 cm long):
 - **Silhouette classification and the rim term.** A vertex is also refined where it
   lies more than ``t_rim_px`` off the image outline in a camera that grazes it
   (relative to its offset from the surface's own outline), and its seed search adds
-  the rim term E_R (:mod:`toolkit.refine.displace`). With 8 cameras the outline
+  the rim term E_R (:mod:`toolkit.refine.seed_energy`). With 8 cameras the outline
   measures most of the body's vertices to a fraction of a pixel, which colour at
   this resolution does not. ``t_rim_px=inf, accept_rim=False,
   weights=DisplacementWeights(rim=0)`` is the paper's colour-only Sect. 7.
@@ -202,7 +202,7 @@ def refine_surface(
     t = time.perf_counter()
     fields = [distance_fields(m) for m in msks]
     # the surface's own silhouettes: E_R measures a rim vertex's offset from the image's
-    # outline against its offset from these (see toolkit.refine.displace.rim_cameras)
+    # outline against its offset from these (see toolkit.refine.rim.rim_cameras)
     use_rim = opt.uses_rim
     model_fields = [distance_fields(render_silhouette(V, F, c)) for c in cams] if use_rim else None
     timings["distance_fields"] = time.perf_counter() - t
