@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from toolkit.checks import check_choice, check_int, check_positive
-from toolkit.fileformat import check_format_tag, read_toml
+from toolkit.fileio import atomic_write, check_format_tag, read_toml
 
 __all__ = [
     "BOARD_FORMAT",
@@ -361,7 +361,7 @@ def read_board(path: str | os.PathLike) -> Board:
 
 
 def write_board(board: Board, path: str | os.PathLike) -> None:
-    """Write ``board`` as ``board.toml``; a chart is written as ``chart_*`` keys."""
+    """Write ``board`` as ``board.toml`` (atomically); a chart is written as ``chart_*`` keys."""
     import tomli_w
 
     if not isinstance(board, Board):
@@ -387,5 +387,4 @@ def write_board(board: Board, path: str | os.PathLike) -> None:
             chart_columns=int(board.chart.columns),
             chart_rows=int(board.chart.rows),
         )
-    with open(os.fspath(path), "wb") as f:
-        tomli_w.dump(doc, f)
+    atomic_write(path, tomli_w.dumps(doc))

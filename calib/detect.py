@@ -31,6 +31,7 @@ import cv2
 import numpy as np
 
 from toolkit.checks import check_int
+from toolkit.fileio import IMAGE_EXTENSIONS, align_footage, iter_video_frames, read_image, scan_footage
 
 from .boards import Board
 
@@ -47,7 +48,6 @@ __all__ = [
     "require_detections",
 ]
 
-IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 #: Corner refinement of OpenCV's calibration test (README of the real chessboard data).
 SUBPIX_WINDOW = (5, 5)
@@ -260,14 +260,20 @@ def _orient_chessboard(gray: np.ndarray, pts: np.ndarray, board: Board) -> tuple
     return pts, True
 
 
-def list_camera_sources(images_dir: str | os.PathLike) -> dict[str, list[Path] | Path]:
+def list_camera_sources(images_dir: str | os.PathLike) -> dict[str, list[Path | None] | Path]:
     """The cameras of an IMAGES folder: ``IMAGES/<cam>/`` image files or ``IMAGES/<cam>.mp4``.
+
+    Scanned by :func:`toolkit.fileio.scan_footage`: image frames are matched across the
+    cameras by the number in their file names (``left07.jpg`` is frame 7), not by
+    their position in a listing.
 
     Returns
     -------
     dict
-        Camera name -> sorted list of image paths (the n-th file is frame n), or the
-        path of its video. Cameras sorted by name (natural order: c2 before c10).
+        Camera name -> list of image paths, index ``i`` the file numbered ``first + i``
+        (``first`` the smallest number of any camera) and None where a camera has no
+        file of that number (a gap: a frame without a board); or the path of its video.
+        Cameras sorted by name (natural order: c2 before c10).
 
     Raises
     ------
@@ -275,51 +281,24 @@ def list_camera_sources(images_dir: str | os.PathLike) -> dict[str, list[Path] |
         If the folder does not exist or holds no camera.
     """
     root = Path(images_dir)
-    if not root.is_dir():
-        raise ValueError(f"{root}: no such folder of calibration images")
-    out: dict[str, list[Path] | Path] = {}
-    for p in root.iterdir():
-        if p.is_dir():
-            files = sorted(q for q in p.iterdir() if q.suffix.lower() in IMAGE_EXTENSIONS)
-            if files:
-                out[p.name] = files
-        elif p.suffix.lower() in (".mp4", ".avi", ".mkv", ".mov"):
-            out[p.stem] = p
-    if not out:
+    found = scan_footage(root, what="calibration images")
+    if not found:
         raise ValueError(f"{root}: holds no camera folders with images (expected {root}/<cam>/000000.png or {root}/<cam>.mp4)")
-
-    def natural(name: str) -> tuple:
-        import re
-
-        return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", name))
-
-    return {k: out[k] for k in sorted(out, key=natural)}
+    aligned = align_footage({k: v for k, v in found.items() if v.kind == "images"})
+    return {k: (aligned.frames[k] if v.kind == "images" else v.path) for k, v in found.items()}
 
 
-def read_frames(source: list[Path] | Path, *, grey: bool = False) -> Any:
+def read_frames(source: list[Path | None] | Path, *, grey: bool = False) -> Any:
     """Iterate over a camera's frames as RGB ``(h, w, 3)`` (or grey ``(h, w)``) uint8.
 
-    ``source`` is a list of image files or a video file. An unreadable file raises
-    ``ValueError`` naming it.
+    ``source`` is a list of image files (None for a gap, yielded as None) or a video
+    file. An unreadable file raises ``ValueError`` naming it.
     """
     if isinstance(source, (list, tuple)):
         for path in source:
-            img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE if grey else cv2.IMREAD_COLOR)
-            if img is None:
-                raise ValueError(f"{path}: cannot read the image")
-            yield img if grey else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+            yield None if path is None else read_image(path, grey=grey)
         return
-    cap = cv2.VideoCapture(str(source))
-    if not cap.isOpened():
-        raise ValueError(f"{source}: cannot open the video")
-    try:
-        while True:
-            ok, img = cap.read()
-            if not ok:
-                break
-            yield cv2.cvtColor(img, cv2.COLOR_BGR2GRAY if grey else cv2.COLOR_BGR2RGB)
-    finally:
-        cap.release()
+    yield from iter_video_frames(source, grey=grey, reader="opencv")
 
 
 def detect_cameras(
@@ -363,6 +342,9 @@ def detect_cameras(
         size = (0, 0)
         mirrored = False
         for img in read_frames(sources[name], grey=True):
+            if img is None:  # a gap in the camera's numbering: no board there
+                frames.append(None)
+                continue
             size = (img.shape[1], img.shape[0])
             d = detect_board(img, board, min_corners=min_corners, detector=detector, mirrored_first=mirrored)
             if d is not None:

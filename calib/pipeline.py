@@ -21,10 +21,10 @@ from collections.abc import Callable
 from dataclasses import replace
 from typing import Any, NamedTuple
 
-import cv2
 import numpy as np
 
 from toolkit.camera import Camera, Rig
+from toolkit.fileio import read_image, read_video_frame
 
 from .boards import Board
 from .colour import ColorCalibration, estimate_color_transforms, sample_board_colors
@@ -73,19 +73,10 @@ def frame_loader(sources: dict[str, Any]) -> Callable[[str, int], np.ndarray]:
     def load(name: str, frame: int) -> np.ndarray:
         src = sources[name]
         if isinstance(src, (list, tuple)):
-            img = cv2.imread(str(src[frame]), cv2.IMREAD_COLOR)
-            if img is None:
-                raise ValueError(f"{src[frame]}: cannot read the image")
-        else:
-            cap = cv2.VideoCapture(str(src))
-            try:
-                cap.set(cv2.CAP_PROP_POS_FRAMES, frame)
-                ok, img = cap.read()
-            finally:
-                cap.release()
-            if not ok:
-                raise ValueError(f"{src}: cannot read frame {frame}")
-        return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+            if src[frame] is None:
+                raise ValueError(f"camera {name!r} has no image of frame {frame} (a gap in its numbering)")
+            return read_image(src[frame])
+        return read_video_frame(src, frame)
 
     return load
 

@@ -145,3 +145,25 @@ def test_read_rig_refuses_camera_names_that_are_paths(tmp_path):
     (tmp_path / "rig.toml").write_text(text)
     with pytest.raises(RigFileError, match=r"rig.toml: \[cam_1\] name '../../../somewhere' is not a plain camera name"):
         read_rig(tmp_path / "rig.toml")
+
+
+def test_calibration_folders_match_frames_by_number(tmp_path):
+    from calib.detect import list_camera_sources, read_frames
+
+    for cam, numbers in (("c10", (1, 2, 3)), ("c2", (1, 3))):
+        (tmp_path / cam).mkdir()
+        for n in numbers:
+            _img(tmp_path / cam / f"left{n:02d}.jpg", 10 * n)
+    src = list_camera_sources(tmp_path)
+    assert list(src) == ["c2", "c10"]  # natural order
+    assert src["c2"][1] is None and src["c2"][2].name == "left03.jpg"  # the gap stays a gap
+    got = list(read_frames(src["c2"], grey=True))
+    assert got[1] is None and abs(int(got[2][0, 0]) - 30) <= 2
+
+
+def test_write_board_is_atomic(tmp_path):
+    from calib.boards import Board, read_board, write_board
+
+    b = Board(type="chessboard", squares_x=8, squares_y=5, square_length_m=0.03)
+    write_board(b, tmp_path / "board.toml")
+    assert read_board(tmp_path / "board.toml").squares_x == 8 and os.listdir(tmp_path) == ["board.toml"]
