@@ -21,7 +21,7 @@ from typing import Any, NamedTuple
 import cv2
 import numpy as np
 
-from toolkit.checks import check_choice, check_int, check_positive
+from toolkit.checks import check_array, check_choice, check_int, check_nonnegative, check_positive
 from toolkit.fileio import atomic_write, check_format_tag, read_toml
 
 __all__ = [
@@ -90,7 +90,7 @@ class ColorChart:
 
     def __post_init__(self) -> None:
         check_positive(self.patch_m, name="chart patch_m")
-        if self.gap_m < 0:
+        if not check_nonnegative(self.gap_m, name="chart gap_m") >= 0:
             raise ValueError(f"chart gap_m must be >= 0, got {self.gap_m}")
         check_int(self.columns, name="chart columns", minimum=1)
         check_int(self.rows, name="chart rows", minimum=1)
@@ -98,7 +98,8 @@ class ColorChart:
         if colors.shape != (self.columns * self.rows, 3):
             raise ValueError(f"chart colors must have shape ({self.columns * self.rows}, 3), got {colors.shape}")
         object.__setattr__(self, "colors", colors.astype(np.uint8))
-        object.__setattr__(self, "origin_m", (float(self.origin_m[0]), float(self.origin_m[1])))
+        origin = check_array(self.origin_m, name="chart origin_m", shape=(2,))
+        object.__setattr__(self, "origin_m", (float(origin[0]), float(origin[1])))
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, ColorChart):
@@ -170,7 +171,8 @@ class Board:
                 raise ValueError(
                     f"marker_length_m must be < square_length_m ({self.square_length_m}), got {self.marker_length_m}"
                 )
-            if not self.dictionary.startswith("DICT_") or not hasattr(cv2.aruco, self.dictionary):
+            if (not isinstance(self.dictionary, str) or not self.dictionary.startswith("DICT_")
+                    or not hasattr(cv2.aruco, self.dictionary)):
                 raise ValueError(f"dictionary must be an OpenCV predefined dictionary name like 'DICT_5X5_100', got {self.dictionary!r}")
             n_markers = (self.squares_x * self.squares_y) // 2
             if n_markers > self.aruco_dictionary().bytesList.shape[0]:

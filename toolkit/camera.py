@@ -473,7 +473,10 @@ def read_rig(path: str | os.PathLike) -> Rig:
     """
     path = os.fspath(path)
     data = read_toml(path, missing="no such rig file", error=RigFileError)
-    meta = dict(data.get("metadata", {}))
+    meta = data.get("metadata", {})
+    if not isinstance(meta, dict):
+        raise RigFileError(f"{path}: [metadata] must be a table, got {type(meta).__name__} {meta!r}")
+    meta = dict(meta)
     if meta.get("format") is not None:  # plain aniposelib files have no tag
         check_format_tag(meta["format"], RIG_FORMAT, path=path, key="metadata.format", error=RigFileError)
     keys = [k for k in data if k.startswith("cam_")]
@@ -488,6 +491,8 @@ def read_rig(path: str | os.PathLike) -> Rig:
     cams = []
     for k in keys:
         s = data[k]
+        if not isinstance(s, dict):
+            raise RigFileError(f"{path}: [{k}] must be a table, got {type(s).__name__}")
         try:
             cams.append(
                 Camera(
@@ -506,9 +511,12 @@ def read_rig(path: str | os.PathLike) -> Rig:
             raise RigFileError(f"{path}: [{k}] {exc}") from None
     error = meta.pop("error_px", None)
     meta.pop("format", None)
+    if error is not None and (isinstance(error, bool) or not isinstance(error, (int, float)) or not math.isfinite(error)
+                              or error < 0):
+        raise RigFileError(f"{path}: metadata.error_px must be a finite number >= 0, got {error!r}")
     try:
         return Rig(cameras=tuple(cams), error_px=None if error is None else float(error), metadata=meta)
-    except ValueError as exc:
+    except (ValueError, TypeError) as exc:
         raise RigFileError(f"{path}: {exc}") from None
 
 

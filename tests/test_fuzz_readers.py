@@ -1,0 +1,184 @@
+"""Property-based hardening of every file reader: mutated valid files give one clear error.
+
+Each reader gets a valid file written by its own writer, then hypothesis mutates it:
+a value replaced by a value of another type (integer, float, NaN, infinity, string,
+boolean, array, table), a key deleted, the bytes truncated, or garbage and non-UTF-8
+bytes inserted. The reader must either accept the file or raise ``ValueError`` or
+``OSError`` whose message names the file; never another exception, never a hang, and
+never a rig with NaN in it. This is the class of input that the command line turns
+into a one-line error with exit status 2.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tomli_w
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from calib.boards import Board, read_board, write_board
+from ingest.take import Take
+from toolkit.camera import Rig, look_at, read_rig, write_rig
+
+SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+#: Replacement values of every TOML type (and the floats that break strict readers).
+VALUES = st.one_of(
+    st.integers(-10**12, 10**12), st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=12),
+    st.booleans(), st.lists(st.integers(-5, 5), max_size=4), st.lists(st.floats(), max_size=4),
+    st.dictionaries(st.text(min_size=1, max_size=4), st.integers(), max_size=2), st.just([]),
+    st.just([[1.0, 2.0], [3.0]]), st.just(10**9), st.just(-1), st.just(0),
+)
+
+
+def _paths(doc, prefix=()):
+    """Every (path, value) in a nested TOML document (tables and arrays of scalars)."""
+    for k, v in doc.items():
+        p = prefix + (k,)
+        yield p
+        if isinstance(v, dict):
+            yield from _paths(v, p)
+
+
+def _set(doc, path, value):
+    d = doc
+    for k in path[:-1]:
+        d = d[k]
+    d[path[-1]] = value
+
+
+def _delete(doc, path):
+    d = doc
+    for k in path[:-1]:
+        d = d[k]
+    del d[path[-1]]
+
+
+def _dump(doc) -> bytes:
+    def clean(x):  # tomli_w cannot write NaN-keyed or None values; keep what TOML can hold
+        if isinstance(x, dict):
+            return {str(k): clean(v) for k, v in x.items()}
+        if isinstance(x, list):
+            return [clean(v) for v in x]
+        return x
+
+    return tomli_w.dumps(clean(doc)).encode()
+
+
+@st.composite
+def mutations(draw, doc_bytes: bytes):
+    doc = tomllib.loads(doc_bytes.decode())
+    kind = draw(st.sampled_from(["replace", "delete", "truncate", "garbage", "non-utf8"]))
+    paths = list(_paths(doc))
+    if kind == "replace":
+        _set(doc, draw(st.sampled_from(paths)), draw(VALUES))
+        return _dump(doc)
+    if kind == "delete":
+        _delete(doc, draw(st.sampled_from(paths)))
+        return _dump(doc)
+    if kind == "truncate":
+        return doc_bytes[: draw(st.integers(0, len(doc_bytes) - 1))]
+    at = draw(st.integers(0, len(doc_bytes)))
+    junk = draw(st.binary(min_size=1, max_size=8)) if kind == "garbage" else b"\xff\xfe\x80"
+    return doc_bytes[:at] + junk + doc_bytes[at:]
+
+
+def _accepts_or_names_the_file(read, path: Path):
+    try:
+        return read(path)
+    except (ValueError, OSError) as exc:
+        msg = str(exc)
+        assert str(path) in msg or path.name in msg, f"the error does not name the file: {msg!r}"
+        assert "\n" not in msg.strip(), f"not one line: {msg!r}"
+        return None
+
+
+def _valid_rig() -> Rig:
+    return Rig(error_px=0.21, cameras=tuple(look_at(f"c{i}", [3 * math.cos(a), 3 * math.sin(a), 1.5], [0, 0, 1], size=(64, 48), focal_px=60)
+                     for i, a in enumerate(np.linspace(0, 2 * math.pi, 3, endpoint=False))))
+
+
+@pytest.fixture(scope="module")
+def rig_bytes(tmp_path_factory) -> bytes:
+    p = tmp_path_factory.mktemp("rig") / "rig.toml"
+    write_rig(_valid_rig(), p)
+    return p.read_bytes()
+
+
+@pytest.fixture(scope="module")
+def board_bytes(tmp_path_factory) -> bytes:
+    p = tmp_path_factory.mktemp("board") / "board.toml"
+    write_board(Board("charuco", 5, 7, 0.04, marker_length_m=0.03, dictionary="DICT_5X5_100"), p)
+    return p.read_bytes()
+
+
+@SETTINGS
+@given(data=st.data())
+def test_mutated_rig_files(rig_bytes, tmp_path, data):
+    p = tmp_path / "rig.toml"
+    p.write_bytes(data.draw(mutations(rig_bytes)))
+    rig = _accepts_or_names_the_file(read_rig, p)
+    if rig is not None:  # what is accepted is a usable rig
+        for cam in rig:
+            assert np.all(np.isfinite(cam.K)) and np.all(np.isfinite(cam.R)) and np.all(np.isfinite(cam.t))
+            assert cam.width > 0 and cam.height > 0
+
+
+@SETTINGS
+@given(data=st.data())
+def test_mutated_board_files(board_bytes, tmp_path, data):
+    p = tmp_path / "board.toml"
+    p.write_bytes(data.draw(mutations(board_bytes)))
+    board = _accepts_or_names_the_file(read_board, p)
+    if board is not None:
+        assert board.squares_x >= 2 and board.squares_y >= 2 and board.square_length_m > 0
+
+
+@pytest.fixture(scope="module")
+def take_dir(tmp_path_factory) -> Path:
+    from ingest.take import TakeWriter
+
+    root = tmp_path_factory.mktemp("take") / "take"
+    rig = _valid_rig()
+    with TakeWriter(root, rig, fps=25.0, init_frames=[0]) as w:
+        for f in range(2):
+            for cam in rig:
+                w.write_image(cam.name, f, np.full((48, 64, 3), 40 * f, np.uint8))
+    return root
+
+
+@SETTINGS
+@given(data=st.data())
+def test_mutated_take_files(take_dir, tmp_path, data):
+    import shutil
+
+    root = tmp_path / "t"
+    if root.exists():
+        shutil.rmtree(root)
+    shutil.copytree(take_dir, root)
+    toml = root / "take.toml"
+    toml.write_bytes(data.draw(mutations(toml.read_bytes())))
+
+    def open_and_validate(p):
+        take = Take.open(p.parent)
+        take.validate()
+        assert take.frames >= 0 and take.fps > 0
+        assert all(0 <= f < take.frames for f in take.init_frames)
+        return take
+
+    _accepts_or_names_the_file(open_and_validate, toml)
+
+
+def test_readers_refuse_a_named_pipe_without_blocking(tmp_path):
+    import os
+
+    fifo = tmp_path / "rig.toml"
+    os.mkfifo(fifo)
+    for read in (read_rig, read_board):
+        with pytest.raises((ValueError, OSError), match="rig.toml"):
+            read(fifo)
