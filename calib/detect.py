@@ -210,7 +210,7 @@ def _detect_chessboard(gray: np.ndarray, board: Board) -> Detection | None:
     # classic one gives up; its corners are already sub-pixel accurate.
     # It finds either polarity; large images are searched at SB_MAX_SIDE_PX (its cost
     # grows with the pixels) and the corners refined at full resolution.
-    sb_flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_ACCURACY
+    sb_flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
     scale = min(1.0, SB_MAX_SIDE_PX / max(gray.shape))
     small = gray if scale == 1.0 else cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
     found, corners = cv2.findChessboardCornersSB(small, board.pattern_size, flags=sb_flags)
