@@ -6,11 +6,12 @@ The keypoint branch of the fit (issue 14), beside the silhouette energy of Sect.
   (by name: MediaPipe, BODY_25 or COCO, 2D or 3D) to the 13 joints of FORMATS.md
   (:data:`KEYPOINT_JOINTS`) as fixed affine combinations, so that the same map serves
   pixels and metres. The head centre is the midpoint of the ears. A detector's *hip*
-  landmark is not the femoral head (the joint centre of the body model): it sits
-  higher and further out, on the lateral contour of the pelvis, so each hip joint is
+  landmark is not the femoral head (the joint centre of the body model): annotators
+  place it on the body's contour, often higher and further out, so each hip joint is
   moved towards the other hip by ``hip_inset`` of the hip-to-hip vector and down along
-  the trunk by ``hip_drop`` of the hip-to-shoulder distance (defaults measured on the
-  simulated studio, see the parameters).
+  the trunk by ``hip_drop`` of the hip-to-shoulder distance (both 0 by default: on the
+  simulated studio MediaPipe's hip landmark already lies within 14-16 mm of the model's
+  hip joint, see :data:`HIP_INSET`).
 - :func:`bone_scales_from_keypoints`: bone lengths to a first set of bone scales
   (Sect. 5's per-segment scales), medians over frames.
 - :func:`pose_from_keypoints`: the actor's position, facing and all 35 pose parameters
@@ -18,7 +19,9 @@ The keypoint branch of the fit (issue 14), beside the silhouette energy of Sect.
   right-left axis, the trunk the up axis), then bounded least squares over the pose
   matches the model's bone *directions* to the observed ones (bone lengths being the
   scales' business) plus the joint positions, with a weak prior towards the rest pose
-  for the twists the directions cannot see.
+  for the twists the directions cannot see. It is solved block by block down the tree
+  (the trunk, then each arm and leg given the trunk; a few parameters each, so a few
+  hundred kinematics evaluations), then over all parameters for a few steps.
 - :class:`KeypointTerm` / :func:`keypoint_energy`: the robust, confidence-weighted
   reprojection error of the model's joints against 2D keypoints (Huber or
   Geman-McClure), a term the pose fit can add to the XOR energy.
@@ -81,10 +84,14 @@ KEYPOINTS3D_FORMAT = "studiocap-keypoints3d/1"
 
 HIP_INSET = 0.0
 """Default fraction of the hip-to-hip vector by which a detector's hip landmark moves
-inwards to the femoral head."""
+inwards to the femoral head. 0: on the simulated studio MediaPipe's hip landmarks lie
+within 14-16 mm of the body model's hip joints, and the best-fitting correction is
+-0.02..-0.04 (bench/bench_keypoints.py --part sim); set it for a detector or subjects
+whose hip landmark sits on the pelvis contour (0.1-0.2)."""
 HIP_DROP = 0.0
 """Default fraction of the mid-hip to mid-shoulder distance by which a detector's hip
-landmark moves down (along the trunk) to the femoral head."""
+landmark moves down (along the trunk) to the femoral head (measured best fit on the
+simulated studio: 0.02, i.e. about 1 cm; left at 0)."""
 
 _J = {n: JOINT_NAMES.index(n) for n in JOINT_NAMES}
 _KJ = np.array([_J[n] for n in KEYPOINT_JOINTS])
