@@ -18,11 +18,12 @@ from __future__ import annotations
 
 import json
 import os
-import re
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
+from toolkit.fileio import atomic_write, frame_number
 
 from .protocol import Keypoints2D, check_keypoints, names_for_count
 
@@ -39,11 +40,9 @@ __all__ = [
 NAMES_FORMAT = "studiocap-keypoint-names/1"
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
+def _write_text(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    atomic_write(path, text)
 
 
 def write_openpose_frame(path: str | os.PathLike, people: Sequence[Keypoints2D]) -> None:
@@ -63,7 +62,7 @@ def write_openpose_frame(path: str | os.PathLike, people: Sequence[Keypoints2D])
         arr[kp.confidence <= 0] = 0.0
         out.append({"person_id": [-1], "pose_keypoints_2d": [round(float(v), 3) for v in arr.ravel()],
                     "face_keypoints_2d": [], "hand_left_keypoints_2d": [], "hand_right_keypoints_2d": []})
-    _atomic_write_text(Path(path), json.dumps({"version": 1.3, "people": out}, allow_nan=False))
+    _write_text(Path(path), json.dumps({"version": 1.3, "people": out}, allow_nan=False))
 
 
 def read_openpose_frame(path: str | os.PathLike, *, n_keypoints: int | None = None) -> list[Keypoints2D]:
@@ -113,7 +112,7 @@ def write_names(folder: str | os.PathLike, names: Sequence[str]) -> Path:
     """Write ``folder/names.json``; returns its path."""
     names = [str(n) for n in names]
     path = Path(folder) / "names.json"
-    _atomic_write_text(path, json.dumps({"format": NAMES_FORMAT, "names": names}, indent=1))
+    _write_text(path, json.dumps({"format": NAMES_FORMAT, "names": names}, indent=1))
     return path
 
 
@@ -135,9 +134,6 @@ def read_names(folder: str | os.PathLike) -> tuple[str, ...] | None:
     if not isinstance(data, list) or not data or not all(isinstance(n, str) and n for n in data):
         raise ValueError(f"{path}: names must be a non-empty list of strings")
     return tuple(data)
-
-
-_DIGITS = re.compile(r"(\d+)(?!.*\d)")
 
 
 class OpenPoseFolder:
@@ -165,10 +161,9 @@ class OpenPoseFolder:
         for cam_dir in sorted(p for p in self.folder.iterdir() if p.is_dir()):
             files: dict[int, Path] = {}
             for f in sorted(cam_dir.glob("*.json")):
-                m = _DIGITS.search(f.stem)
-                if m is None:
+                i = frame_number(f.name)
+                if i is None:
                     continue
-                i = int(m.group(1))
                 if i in files:
                     raise ValueError(f"{f}: frame {i} already read from {files[i].name}")
                 files[i] = f

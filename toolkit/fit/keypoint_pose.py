@@ -53,6 +53,7 @@ from ..body.skeleton import (
 )
 from ..camera import Camera, check_cameras
 from ..checks import check_array, check_choice, check_nonnegative, check_positive
+from ..fileio import write_json
 
 __all__ = [
     "KEYPOINT_JOINTS",
@@ -669,10 +670,7 @@ def write_keypoints3d(path: str | os.PathLike, names: Sequence[str], frames: Seq
     doc = {"format": KEYPOINTS3D_FORMAT, "names": names, "frames": out}
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(json.dumps(doc, allow_nan=False))
-    os.replace(tmp, p)
-    return p
+    return write_json(p, doc)
 
 
 def read_keypoints3d(path: str | os.PathLike) -> Keypoints3D:
