@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ..camera import Camera
+from ..camera import Camera, check_camera
 from ..checks import (
     check_array,
     check_int,
@@ -129,8 +129,7 @@ def consistency_pictures(
     ts = [check_nonnegative(t, name="t_lods") for t in t_lods]
     if not ts:
         raise ValueError("t_lods must not be empty")
-    if not isinstance(camera, Camera):
-        raise TypeError(f"camera must be a Camera, got {type(camera).__name__}")
+    check_camera(camera)
     pics = []
     for t in ts:
         C = np.tile(np.array(CONSISTENT_RGB), (len(V), 1))
