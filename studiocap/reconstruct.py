@@ -67,6 +67,7 @@ from toolkit.fit.spatio_temporal import SpatioTemporalFit, spatio_temporal_fit
 from toolkit.fit.tracking import PoseOptions, TrackResult, repose_frames, track_from
 from toolkit.render import rasterize_silhouette
 
+from .scaleout import WORK_DIR, refine_frames, write_frame_silhouettes
 from .silhouettes import SilhouetteCache, frame_silhouettes
 from toolkit.silhouette import pyramid_size, silhouette_iou, silhouette_xor
 
@@ -191,7 +192,7 @@ class ReconstructionResult(NamedTuple):
     mean_iou: dict[str, float]
 
 
-# 1. silhouettes: studiocap.silhouettes; their time is booked apart ---------------------
+# stage timing (1. silhouettes live in studiocap.silhouettes; their time is booked apart) --
 
 class _StageClock:
     """Wall-clock and CPU time per pipeline stage, the silhouette extraction apart.
@@ -376,6 +377,8 @@ def reconstruct_take(
     overlays: bool = False,
     config: FitConfig | None = None,
     progress: Progress | None = None,
+    runner: Any = None,
+    resume: bool = False,
 ) -> ReconstructionResult:
     """Reconstruct shape and motion of the actor of a take; write the output folder.
 
@@ -396,6 +399,14 @@ def reconstruct_take(
     config : FitConfig, optional
     progress : Progress, optional
         Receives one line per step (default: none).
+    runner : studiocap.scaleout.Runner, optional
+        Where the per-frame refinement tasks run (:func:`studiocap.scaleout.open_runner`:
+        a Dask cluster); default in this process. The results are the same either way.
+    resume : bool
+        Continue an interrupted run in ``out`` with the same take, frames and options:
+        a finished silhouette fit (``.work/fit.json``) is read back instead of being
+        fitted again, and frames already refined are kept. An interrupted run is
+        refused without it. Without anything to resume, the run starts afresh.
 
     Returns
     -------
@@ -412,6 +423,8 @@ def reconstruct_take(
         raise ValueError(f"frames {a}:{b} select no frame of the take ({tk.frames} frames)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    key = _run_key(tk, cfg, a, b, refine)
+    fit_done = _begin_run(out, key, resume=resume)
     sils = SilhouetteCache(tk)
     clock = _StageClock(sils)
     timings, cpu = clock.timings, clock.cpu  # cpu: this process's CPU time, comparable on a loaded machine
@@ -424,30 +437,47 @@ def reconstruct_take(
     model = BodyModel(resolution=cfg.resolution)
     _say(progress, f"take {tk.path}: {len(tk.cameras)} cameras, frames {a}:{b}, model {model.n_vertices} vertices, "
                    f"fitting levels {levels.levels}")
-    with clock.stage("init"):
-        init_frames = init_frames_used(tk, a, cfg)
-        init_energies = [energy(i) for i in init_frames]
-        start = initialize_actor(model, init_energies[0], levels=levels, cfg=cfg, progress=progress)
-    with clock.stage("skeleton_adaptation"):
-        sk = adapt_skeleton_stage(model, start, init_energies, levels=levels, cfg=cfg, rng=rng, progress=progress)
-    with clock.stage("pose_tracking"):
-        tracked = tracking_stage(model, sk.shape, energy, sk.poses[0], start_frame=init_frames[0], frame_range=(a, b),
-                                 levels=levels, cfg=cfg, rng=rng, progress=progress)
-    with clock.stage("stc"):
-        stc, key_frames = spatio_temporal_stage(model, sk.shape, tracked, energy, levels=levels, cfg=cfg,
-                                                progress=progress)
-    shape = stc.shape
     out_frames = list(range(a, b))
-    with clock.stage("pose_final"):
-        final = final_pose_stage(model, shape, energy, tracked, frames=out_frames, levels=levels, cfg=cfg, rng=rng,
-                                 progress=progress)
-    with clock.stage("write"):
-        (out / "meshes").mkdir(exist_ok=True)
-        posed = write_fit(out, model, shape, final.poses, out_frames)
+    if fit_done is not None:
+        _say(progress, f"resuming: the silhouette fit of {out} is complete; reading it back")
+        shape, posed, fit_info = _read_fit(out, model, out_frames, fit_done)
+        final_poses = np.array(fit_info.pop("poses"))
+    else:
+        with clock.stage("init"):
+            init_frames = init_frames_used(tk, a, cfg)
+            init_energies = [energy(i) for i in init_frames]
+            start = initialize_actor(model, init_energies[0], levels=levels, cfg=cfg, progress=progress)
+        with clock.stage("skeleton_adaptation"):
+            sk = adapt_skeleton_stage(model, start, init_energies, levels=levels, cfg=cfg, rng=rng, progress=progress)
+        with clock.stage("pose_tracking"):
+            tracked = tracking_stage(model, sk.shape, energy, sk.poses[0], start_frame=init_frames[0],
+                                     frame_range=(a, b), levels=levels, cfg=cfg, rng=rng, progress=progress)
+        with clock.stage("stc"):
+            stc, key_frames = spatio_temporal_stage(model, sk.shape, tracked, energy, levels=levels, cfg=cfg,
+                                                    progress=progress)
+        shape = stc.shape
+        with clock.stage("pose_final"):
+            final = final_pose_stage(model, shape, energy, tracked, frames=out_frames, levels=levels, cfg=cfg,
+                                     rng=rng, progress=progress)
+        with clock.stage("write"):
+            (out / "meshes").mkdir(exist_ok=True)
+            posed = write_fit(out, model, shape, final.poses, out_frames)
+        final_poses = final.poses
+        fit_info = {
+            "init_frames_used": init_frames,
+            "key_frames": key_frames,
+            "tracking_retried_frames": [int(f) for f in tracked.frames[tracked.retried]],
+            "skeleton_adaptation_ef_px": sk.xor_px.tolist(),
+            "stc_ef_r_px": stc.xor_px.tolist(),
+        }
+        write_json(out / WORK_DIR / "fit.json", {"key": key, **fit_info})
+    (out / "meshes").mkdir(exist_ok=True)
     if refine:
         with clock.stage("refine"):
             _say(progress, "dynamic refinement (Sect. 7)")
-            _run_refinement(tk, model, posed, out, out_frames, seed=cfg.seed, silhouettes=sils)
+            for f in out_frames:  # the silhouettes computed above, kept for the refinement tasks
+                write_frame_silhouettes(out, f, *sils(f))
+            refine_frames(tk, out, out_frames, runner=runner, seed=cfg.seed, resume=resume, progress=progress)
     else:
         for f in out_frames:
             write_posed_ply(out / "meshes" / f"{f:06d}.ply", posed[f], model)
@@ -461,18 +491,97 @@ def reconstruct_take(
         "timings_cpu_s": {k: round(v, 3) for k, v in cpu.items()},
         "refined": bool(refine),
         "meshes_note": None if refine else "run with --no-refine: meshes/ holds the silhouette-fit (STC) meshes",
-        "init_frames_used": init_frames,
-        "key_frames": key_frames,
-        "tracking_retried_frames": [int(f) for f in tracked.frames[tracked.retried]],
-        "skeleton_adaptation_ef_px": sk.xor_px.tolist(),
-        "stc_ef_r_px": stc.xor_px.tolist(),
+        **fit_info,
+        "resumed_fit": fit_done is not None,
+        "workers": 1 if runner is None else int(runner.workers),
         "config": dataclasses.asdict(cfg),
     }
     write_report(out / "report.json", report)
+    _finish_run(out, key, out_frames)
     mean_iou = {c: float(np.mean(v)) for c, v in ious.items() if v}
     _say(progress, "mean IoU per camera: " + ", ".join(f"{c} {v:.3f}" for c, v in mean_iou.items()))
     _say(progress, "timings: " + ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()))
-    return ReconstructionResult(out, out_frames, final.poses, shape, timings, mean_iou)
+    return ReconstructionResult(out, out_frames, final_poses, shape, timings, mean_iou)
+
+
+# 8. interrupted runs: the marker, the finished fit, stale files ----------------------
+
+def _run_key(take: Take, cfg: FitConfig, a: int, b: int, refine: bool) -> str:
+    """What makes two runs the same run: the take (its take.toml and rig), the frames,
+    the options."""
+    import hashlib
+
+    h = hashlib.sha1()
+    for name in ("take.toml", "rig.toml"):
+        p = take.path / name
+        h.update(p.read_bytes() if p.is_file() else b"")
+    h.update(repr((str(take.path.resolve()), a, b, bool(refine), sorted(dataclasses.asdict(cfg).items()))).encode())
+    return h.hexdigest()[:16]
+
+
+def _begin_run(out: Path, key: str, *, resume: bool) -> dict[str, Any] | None:
+    """Mark ``out`` as holding a run in progress; return the finished fit to resume, if any.
+
+    Raises
+    ------
+    ValueError
+        ``out`` holds an interrupted run and ``resume`` is off, or ``resume`` is on and
+        the interrupted run was another (other take, frames or options).
+    """
+    import json
+
+    marker = out / WORK_DIR / "run.json"
+    marker.parent.mkdir(parents=True, exist_ok=True)
+    state = None
+    if marker.is_file():
+        try:
+            state = json.loads(marker.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            state = {"state": "running", "key": None}
+    if state is not None and state.get("state") == "running" and not resume:
+        raise ValueError(f"{out}: holds an interrupted reconstruction (.work/run.json); rerun with --resume to "
+                         f"continue it, or write to another folder")
+    if resume and state is not None and state.get("key") not in (None, key):
+        raise ValueError(f"{out}: the run there used another take, frames or options; --resume cannot continue it")
+    write_json(marker, {"state": "running", "key": key})
+    if not resume:
+        return None
+    fit = out / WORK_DIR / "fit.json"
+    try:
+        doc = json.loads(fit.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return doc if doc.get("key") == key else None
+
+
+def _read_fit(out: Path, model: BodyModel, frames: list[int], fit: dict[str, Any]) -> tuple[BodyShape, dict[int, PosedBody], dict[str, Any]]:
+    """The silhouette fit a run finished: the shape, the posed bodies, the report's fit figures."""
+    from toolkit.body.model import load_body_json, load_poses_json
+
+    _, shape = load_body_json(out / "body.json")
+    doc = load_poses_json(out / "poses.json")
+    by_frame = {int(r["frame"]): np.asarray(r["values"], dtype=float) for r in doc["frames"]}
+    missing = [f for f in frames if f not in by_frame]
+    if missing:
+        raise ValueError(f"{out / 'poses.json'}: lacks frames {missing[:5]} of the run to resume")
+    poses = np.array([by_frame[f] for f in frames])
+    posed = {f: model.evaluate(shape, p) for f, p in zip(frames, poses)}
+    info = {k: v for k, v in fit.items() if k != "key"}
+    info["poses"] = poses
+    return shape, posed, info
+
+
+def _finish_run(out: Path, key: str, frames: list[int]) -> None:
+    """Remove meshes of frames this run did not write (an earlier, longer run's), then
+    mark the run done."""
+    keep = {f"{f:06d}.ply" for f in frames}
+    for sub in ("meshes", "meshes_stc"):
+        d = out / sub
+        if d.is_dir():
+            for p in d.glob("*.ply"):
+                if p.name not in keep and not p.is_symlink():
+                    p.unlink()
+    write_json(out / WORK_DIR / "run.json", {"state": "done", "key": key})
 
 
 # 9. the report ----------------------------------------------------------------------
@@ -506,51 +615,3 @@ def _report_rows(take: Take, posed: dict[int, PosedBody], frames: list[int], ove
         for n, v in row["silhouette_iou"].items():
             ious[n].append(v)
     return rows, ious
-
-
-# 8. refinement -------------------------------------------------------------------
-
-class _FrameViews(Sequence):
-    """``views[t]``: the colour-corrected images (or masks) of every camera at frame
-    ``frames[t]``, read from the take when asked for, so a whole take never sits in memory."""
-
-    def __init__(self, take: Take, cameras: list, frames: list[int], *,
-                 masks: Callable[[int], tuple[list[str], list[np.ndarray]]] | None) -> None:
-        self._take, self._cams, self._frames, self._masks = take, cameras, frames, masks
-
-    def __len__(self) -> int:
-        return len(self._frames)
-
-    def __getitem__(self, t: int) -> list[np.ndarray]:  # type: ignore[override]
-        f = self._frames[t]
-        if self._masks is not None:
-            names, ms = self._masks(f)
-            by = dict(zip(names, ms))
-            return [by[c.name] for c in self._cams]
-        return [c.apply_color_transform(self._take.image(c.name, f)) for c in self._cams]
-
-
-def _run_refinement(tk: Take, model: BodyModel, posed: dict[int, Any], out: Path, frames: list[int], *,
-                    seed: int = 0, silhouettes: Callable[[int], tuple[list[str], list[np.ndarray]]]) -> None:
-    """Hand the STC meshes to the Sect. 7 refinement (``refine_sequence``: per frame, then
-    the temporal filter) and write its meshes to ``meshes/``.
-
-    Images and masks are read frame by frame as the refinement asks for them. Cameras
-    that dropped any frame of the range are left out (the refinement needs one camera
-    set for all frames).
-    """
-    from toolkit.mesh import write_mesh
-    from toolkit.refine.refine import refine_sequence
-
-    dropped = tk.dropped()
-    cams = [c for c in tk.rig if not any(frames[0] <= f <= frames[-1] for f in dropped[c.name])]
-    if not cams:
-        raise ValueError(f"{tk.path}: no camera recorded every frame of {frames[0]}:{frames[-1] + 1}; cannot refine")
-    res = refine_sequence(np.array([posed[f].V for f in frames]), model.faces,
-                          _FrameViews(tk, cams, frames, masks=None), cams, _FrameViews(tk, cams, frames, masks=silhouettes),
-                          vertex_segment=model.vertex_segment, rng=np.random.default_rng(seed))
-    for j, f in enumerate(frames):
-        write_mesh(out / "meshes" / f"{f:06d}.ply", res.V[j], model.faces, labels=model.vertex_segment,
-                   label_name="segment")
-
-
