@@ -134,6 +134,7 @@ def calibrate_intrinsics(
     fix_principal_point: bool = False,
     reject_factor: float = 3.0,
     reject_floor_px: float = 1.0,
+    reject_min_views: int = 8,
     max_views: int | None = None,
 ) -> Intrinsics:
     """Calibrate one camera from its board detections.
@@ -163,6 +164,10 @@ def calibrate_intrinsics(
         A view is an outlier when its RMS exceeds both ``reject_factor`` times the
         median view RMS and ``reject_floor_px``; outliers are dropped and the camera
         recalibrated (once).
+    reject_min_views : int, default 8
+        With fewer views nothing is rejected: the median of a handful of view errors
+        is no yardstick (pose2sim's 7 photos of cam03: the view dropped at 1.8 px took
+        the focal length from 0.1 % to 0.5 % off the Qualisys reference).
     max_views : int, optional
         Use at most this many views (evenly spaced over the frames) in
         ``cv2.calibrateCamera``; the others are posed by PnP with the result.
@@ -230,7 +235,7 @@ def calibrate_intrinsics(
     per, _ = view_errors(obj, img, rv, tv, Km, dm)
     thresh = max(reject_factor * float(np.median(per)), reject_floor_px)
     bad = per > thresh
-    if bad.any() and (~bad).sum() >= 3:
+    if bad.any() and (~bad).sum() >= 3 and len(frames) >= reject_min_views:
         keep = np.flatnonzero(~bad)
         Km, dm = run(keep)
     rejected = frames[np.setdiff1d(np.arange(len(frames)), keep)]

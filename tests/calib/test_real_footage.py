@@ -72,5 +72,5 @@ def test_pose2sim_intrinsics_only(tmp_path):
     res = calibrate_intrinsics_images(tmp_path, Board("chessboard", 5, 8, 0.06))
     ref = read_qca_focals(src / "calibration" / "Calib.qca.txt")
     err = [abs(c.K[0, 0] / ref[c.name][0] - 1) for c in res.rig]
-    assert sorted(err)[2] < 0.005  # three of four within 0.5 % (cam04: 1.1 %, plain OpenCV 0.9 %)
+    assert sorted(err)[2] < 0.005  # three of four within 0.5 % (measured 0.10-0.21 %; cam04 1.06 %, plain OpenCV 0.92 %)
     assert max(err) < 0.015
