@@ -85,9 +85,9 @@ def bench_caliscope(data: Path) -> None:
                   marker_length_m=s * cb["aruco_scale"], dictionary=cb["dictionary"])
     ref = read_caliscope_rotations(src / "camera_array.toml")
     lines: list[str] = []
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     res = calibrate_images(src, board, colour=False, progress=lines.append)
-    wall = time.perf_counter() - t
+    wall, cpu = time.perf_counter() - t, time.process_time() - cpu
     print("\n".join("  | " + ln for ln in lines))
     rig = res.rig
     names = [n for n in rig.names if n in ref]
@@ -99,7 +99,7 @@ def bench_caliscope(data: Path) -> None:
             errs.append(rot_angle_deg((Rj @ Ri.T).T @ (Qj @ Qi.T)))
     rms, n_pts = triangulated_rms(rig, res.calibration.observations)
     print(f"caliscope-4cam-charuco: wall {wall:.1f} s (detect {res.timings_s['detect']:.1f} s, solve {res.timings_s['solve']:.1f} s), "
-          f"load average {os.getloadavg()[0]:.1f}")
+          f"CPU {cpu:.1f} s (all threads), load average {os.getloadavg()[0]:.1f}")
     print(f"  pairwise relative rotation vs caliscope: median {np.median(errs):.2f} deg, max {np.max(errs):.2f} deg "
           f"({len(errs)} pairs: {np.round(errs, 2).tolist()})")
     print(f"  triangulated-corner reprojection RMS {rms:.3f} px over {n_pts} corners; bundle RMS {rig.error_px:.3f} px")
