@@ -59,3 +59,14 @@ def test_model_choice_holds_what_the_views_do_not_need():
     # flags leave out the candidates that estimate what they hold
     ch2 = select_intrinsics(vs, BOARD, CAM.size, fix_aspect=True, zero_tangent=True, fix_k3=True)
     assert set(ch2.heldout_px) == {"f k1 k2", "f c k1 k2"}
+
+
+def test_rig_calibration_names_the_camera_with_degenerate_views():
+    from calib.detect import CameraDetections
+    from calib.solve import calibrate_rig
+
+    good = views(12, np.random.default_rng(3))
+    static = [views(1, np.random.default_rng(4))[0]] * 12
+    dets = [CameraDetections("c0", CAM.size, good), CameraDetections("c1", CAM.size, static)]
+    with pytest.raises(ValueError, match="camera c1: its board views cannot determine its intrinsics: one static view"):
+        calibrate_rig(dets, BOARD)
