@@ -13,11 +13,12 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 __all__ = ["main", "COMMANDS"]
 
 #: The fixed commands of docs/FORMATS.md, in the order ``--help`` lists them.
-COMMANDS = ("demo", "simulate", "calibrate", "record", "ingest", "reconstruct", "keypoints", "rig", "export", "view")
+COMMANDS = ("demo", "simulate", "calibrate", "record", "ingest", "reconstruct", "keypoints", "evaluate", "render", "rig", "export", "view")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -40,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = _terminate_as_interrupt()
     try:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:
@@ -49,6 +51,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         msg = " ".join(str(exc).split()) or type(exc).__name__
         print(f"studiocap {args.command}: error: {msg}", file=sys.stderr)
         return 2
+    finally:
+        if previous is not None:
+            import signal
+
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _terminate_as_interrupt() -> Any:
+    """SIGTERM ends a command as Ctrl-C does (KeyboardInterrupt): what it finished is
+    kept and said, and the output stays resumable. Only in the main thread, and only
+    where nobody else handles SIGTERM; returns the handler to restore (None: untouched)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    previous = signal.getsignal(signal.SIGTERM)
+    if previous not in (signal.SIG_DFL, None):
+        return None
+
+    def handler(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+    return previous
 
 
 if __name__ == "__main__":  # pragma: no cover

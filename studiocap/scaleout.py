@@ -47,6 +47,7 @@ from toolkit.refine import RefineOptions
 from toolkit.temporal import gaussian_filter_time
 
 __all__ = ["Runner", "SerialRunner", "DaskRunner", "open_runner", "refine_frame_task",
+           "write_frame_silhouettes", "read_frame_silhouettes",
            "RefinedFrames", "refine_frames", "refinement_cameras", "WORK_DIR"]
 
 #: Per-frame intermediate results inside the output folder (kept for ``--resume``).
@@ -200,12 +201,44 @@ def _read_work(path: Path, key: str, n: int) -> np.ndarray | None:
         return None
 
 
+def _silhouette_file(out_dir: Path, frame: int) -> Path:
+    return out_dir / WORK_DIR / "silhouettes" / f"{frame:06d}.npz"
+
+
+def write_frame_silhouettes(out_dir: str | os.PathLike, frame: int, names: Sequence[str],
+                            masks: Sequence[np.ndarray]) -> Path:
+    """Keep one frame's silhouettes in ``OUT/.work/silhouettes/<frame>.npz`` (bit-packed),
+    so later per-frame tasks read them instead of subtracting the background again."""
+    buf = io.BytesIO()
+    shapes = np.array([m.shape for m in masks], dtype=np.int64).reshape(-1, 2)
+    np.savez(buf, names=np.array(list(names), dtype=str), shapes=shapes,
+             **{f"m{i}": np.packbits(np.asarray(m, dtype=bool), axis=None) for i, m in enumerate(masks)})
+    path = _silhouette_file(Path(out_dir), frame)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return atomic_write(path, buf.getvalue())
+
+
+def read_frame_silhouettes(out_dir: str | os.PathLike, frame: int) -> tuple[list[str], list[np.ndarray]] | None:
+    """The silhouettes :func:`write_frame_silhouettes` kept, or None."""
+    path = _silhouette_file(Path(out_dir), frame)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            names = [str(n) for n in z["names"]]
+            masks = [np.unpackbits(z[f"m{i}"], count=int(h * w)).reshape(h, w).astype(bool)
+                     for i, (h, w) in enumerate(z["shapes"])]
+    except (OSError, ValueError, KeyError, EOFError):
+        return None
+    return names, masks
+
+
 def refine_frame_task(frame: int, take_path: str, out_dir: str, cameras: list[str],
                       options: RefineOptions, seed: int) -> str:
     """Refine one frame of a reconstruction, reading and writing files only.
 
     Reads ``OUT/meshes_stc/<frame>.ply`` (the silhouette fit, with its ``segment``
-    labels) and the frame's colour-corrected images and silhouettes from the take;
+    labels), the frame's colour-corrected images from the take, and its silhouettes
+    (those the pipeline kept in ``OUT/.work/silhouettes/``, else the take's masks or
+    background subtraction);
     writes the raw normal displacement to ``OUT/.work/refine/<frame>.npz``, atomically,
     with a key of the options, seed and cameras (a resumed run reuses only matching
     files). Returns that path.
@@ -220,7 +253,8 @@ def refine_frame_task(frame: int, take_path: str, out_dir: str, cameras: list[st
     seg = read_vertex_labels(stc, name="segment")
     by_name = {c.name: c for c in take.rig}
     cams = [by_name[n] for n in cameras]
-    names, ms = frame_silhouettes(take, frame)
+    kept = read_frame_silhouettes(out, frame)
+    names, ms = kept if kept is not None else frame_silhouettes(take, frame)
     masks = dict(zip(names, ms))
     missing = [n for n in cameras if n not in masks]
     if missing:

@@ -42,6 +42,14 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--skeleton-iterations", type=int, default=None, help="rounds of the skeleton adaptation (default 3)")
     p.add_argument("--method", choices=("bobyqa", "sbplx", "neldermead", "lbfgs"), default=None,
                    help="optimizer (default bobyqa; lbfgs uses numerical gradients of the distance-weighted XOR)")
+    dist = p.add_mutually_exclusive_group()
+    dist.add_argument("--workers", type=int, default=None, metavar="N",
+                      help="run the per-frame stages on a local Dask cluster of N worker processes")
+    dist.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                      help="run the per-frame stages on an existing Dask cluster (tcp://host:8786); "
+                           "the take and OUT must be on a filesystem every worker sees at the same path")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run in OUT (same take, frames and options)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
@@ -68,8 +76,15 @@ def run(args: argparse.Namespace) -> int:
     if args.method is not None:
         cfg = replace(cfg, method=args.method)
     progress = None if args.quiet else (lambda msg: print(f"[reconstruct] {msg}", file=sys.stderr, flush=True))
-    res = reconstruct_take(args.take, args.out, frame_range=args.frames, refine=not args.no_refine,
-                           overlays=args.overlays, config=cfg, progress=progress)
+    from ..scaleout import open_runner
+
+    if args.workers is not None and not 1 <= args.workers <= 512:
+        raise ValueError(f"--workers must be between 1 and 512, got {args.workers}")
+    with open_runner(workers=args.workers, scheduler=args.scheduler) as runner:
+        res = reconstruct_take(args.take, args.out, frame_range=args.frames, refine=not args.no_refine,
+                               overlays=args.overlays, config=cfg, progress=progress,
+                               runner=None if args.workers is None and args.scheduler is None else runner,
+                               resume=args.resume)
     n = len(res.frames)
     print(f"studiocap reconstruct: wrote {n} frame{'' if n == 1 else 's'} to {res.out}")
     return 0
