@@ -91,11 +91,12 @@ def read_abc(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarra
     ts = schema.getTimeSampling()
     n = schema.getNumSamples()
     times = np.array([ts.getSampleTime(i) for i in range(n)])
-    V, F = [], None
+    if n < 1:
+        raise ValueError(f"{p}: the mesh /body has no samples")
+    V = []
     for i in range(n):
         # By time: the bindings resolve ISampleSelector(int) to the time overload.
         s = schema.getValue(Abc.ISampleSelector(float(times[i])))
         V.append(np.array(s.getPositions(), dtype=np.float64) @ _C)
-        if F is None:
-            F = np.array(s.getFaceIndices(), dtype=np.int64).reshape(-1, 3)[:, ::-1].copy()
+    F = np.array(s.getFaceIndices(), dtype=np.int64).reshape(-1, 3)[:, ::-1].copy()
     return times, np.stack(V), F

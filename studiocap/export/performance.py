@@ -208,7 +208,8 @@ def load_performance(out: str | os.PathLike, *, fps: float = 25.0, surface: str 
             raise ValueError(f"{mp}: {len(Vf)} vertices, the body model of body.json has {n}")
         V[i] = Vf
         colours.append(cf)
-    cols = np.stack(colours) if all(c is not None and len(c) == n for c in colours) else None
+    have = [c for c in colours if c is not None and len(c) == n]
+    cols = np.stack(have) if len(have) == len(colours) else None
 
     rest = model.rest_pose(shape)
     bind = model.evaluate(shape, rest)
