@@ -416,6 +416,7 @@ def reconstruct_take(
     if not isinstance(cfg, FitConfig):
         raise TypeError(f"config must be a FitConfig, got {type(cfg).__name__}")
     tk = take if isinstance(take, Take) else Take.open(take)
+    _check_world_frame(tk, progress)
     a, b = (None, None) if frame_range is None else frame_range
     a = 0 if a is None else check_int(a, name="frame_range start", minimum=0)
     b = tk.frames if b is None else min(check_int(b, name="frame_range stop", minimum=0), tk.frames)
@@ -505,6 +506,18 @@ def reconstruct_take(
 
 
 # 8. interrupted runs: the marker, the finished fit, stale files ----------------------
+
+def _check_world_frame(take: Take, progress: Progress | None) -> None:
+    """Refuse a rig whose +Z points down (the body would be fitted under the floor);
+    say what else looks doubtful (millimetres, a world that is one camera's frame)."""
+    from calib.formats import check_rig_axes
+
+    for problem in check_rig_axes(take.rig):
+        if problem.kind == "z_down":
+            raise ValueError(f"{take.path / 'rig.toml'}: {problem.message}; studiocap's world has +Z up "
+                             f"(convert the rig with 'studiocap rig convert' or flip its world frame)")
+        _say(progress, f"warning: {take.path / 'rig.toml'}: {problem.message}")
+
 
 def _run_key(take: Take, cfg: FitConfig, a: int, b: int, refine: bool) -> str:
     """What makes two runs the same run: the take (its take.toml and rig), the frames,

@@ -105,3 +105,18 @@ def test_resume_of_another_run_is_refused(take, uninterrupted, tmp_path):
     (out / ".work" / "run.json").write_text(json.dumps({"state": "running", "key": "someone-else"}))
     with pytest.raises(ValueError, match="another take, frames or options"):
         reconstruct_take(take, out, config=TINY, resume=True)
+
+
+def test_a_rig_with_z_down_is_refused_before_any_fit(take, tmp_path):
+    import shutil
+    from dataclasses import replace
+
+    from toolkit.camera import Rig, read_rig, write_rig
+
+    flipped = tmp_path / "take"
+    shutil.copytree(take, flipped)
+    rig = read_rig(flipped / "rig.toml")
+    F = np.diag([1.0, -1.0, -1.0])  # the same cameras in a world turned upside down
+    write_rig(Rig(tuple(replace(c, R=c.R @ F) for c in rig)), flipped / "rig.toml")
+    with pytest.raises(ValueError, match=r"rig.toml: .*\+Z up"):
+        reconstruct_take(flipped, tmp_path / "out", config=TINY)
