@@ -285,6 +285,12 @@ class Evaluation:
         Mean of ``OUT/report.json``'s ``silhouette_iou`` (the fit's own figure against
         the take's masks), NaN without it.
     per_frame : list of dict
+    free_viewpoint : dict
+        ``free_viewpoint[stage] = {"mean": {...}, "per_camera": {cam: {...}}}``: the
+        reconstruction textured from the take and rendered in the hidden cameras
+        (:func:`studiocap.freeview.evaluate_hidden_views`): ``psnr_box_db``,
+        ``ssim_box``, ``psnr_image_db``, ``ssim_image``, ``mask_iou``. Empty without
+        hidden cameras or a take.
     """
 
     frames: list[int] = field(default_factory=list)
@@ -295,6 +301,7 @@ class Evaluation:
     silhouette: dict[str, dict] = field(default_factory=dict)
     report_iou_mean: float = float("nan")
     per_frame: list[dict] = field(default_factory=list)
+    free_viewpoint: dict[str, dict] = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         """The figures as strict-JSON-ready data (non-finite values become None)."""
@@ -308,6 +315,7 @@ class Evaluation:
             "silhouette": self.silhouette,
             "report_iou_mean": self.report_iou_mean,
             "per_frame": self.per_frame,
+            "free_viewpoint": self.free_viewpoint,
         })
 
 
@@ -348,6 +356,8 @@ def evaluate_output(
     frames: Iterable[int] | None = None,
     detail_threshold_m: float = 0.002,
     silhouettes: bool = True,
+    take: str | os.PathLike | None = None,
+    renders: bool = True,
 ) -> Evaluation:
     """Compare a reconstruction output folder with a simulated session's ``truth/``.
 
@@ -363,6 +373,13 @@ def evaluate_output(
         See :func:`surface_error` [m].
     silhouettes : bool
         Measure the silhouette IoU in the input and hidden cameras.
+    take : path, optional
+        The take the output was reconstructed from, for the free-viewpoint renders in
+        the hidden cameras (default: ``truth_dir/../take``, a simulated session's).
+        Its images are blended through its rig's colour transforms, or through the
+        truth's where the take has none (a simulated take before colour calibration).
+    renders : bool
+        Render the output in the hidden cameras and compare (PSNR, SSIM, mask IoU).
 
     Returns
     -------
@@ -430,4 +447,31 @@ def evaluate_output(
             d[f"{kind}_mean"] = _nanmean([x for v in per.values() for x in v])
             d[f"{kind}_min"] = float(min(cams.values())) if cams else float("nan")
         ev.silhouette[stage] = d
+    take_dir = Path(take) if take is not None else truth_dir.parent / "take"
+    if renders and (truth_dir / "hidden" / "rig.toml").is_file() and (take_dir / "take.toml").is_file():
+        ev.free_viewpoint = _free_viewpoint(out_dir, truth_dir, take_dir, wanted)
     return ev
+
+
+def _free_viewpoint(out_dir: Path, truth_dir: Path, take_dir: Path, frames: list[int]) -> dict[str, dict]:
+    from ingest.take import Take
+    from toolkit.camera import Rig, read_rig
+
+    from .freeview import evaluate_hidden_views
+
+    tk = Take.open(take_dir)
+    rig = None
+    if all(c.color_transform is None for c in tk.rig) and (truth_dir / "rig.toml").is_file():
+        truth = read_rig(truth_dir / "rig.toml")
+        if set(tk.rig.names) <= set(truth.names):
+            rig = Rig(tuple(truth[n] for n in tk.rig.names))
+    out: dict[str, dict] = {}
+    if not frames:
+        return out
+    span = (min(frames), max(frames) + 1)
+    for stage, sub in _STAGES:
+        if not (out_dir / sub).is_dir():
+            continue
+        figs = evaluate_hidden_views(out_dir, tk, truth_dir, frames=span, mesh_dir=sub, rig=rig)
+        out[stage] = {"mean": figs.mean, "per_camera": figs.per_camera}
+    return out

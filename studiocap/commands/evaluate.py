@@ -31,6 +31,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--json", default=None, metavar="FILE", help="also write the figures as JSON to FILE")
     p.add_argument("--frames", type=parse_frames, default=None, metavar="A:B", help="only these frames")
     p.add_argument("--no-silhouettes", action="store_true", help="skip the silhouette IoU (faster)")
+    p.add_argument("--take", default=None, metavar="TAKE",
+                   help="the take OUT was made from, for renders in the hidden cameras (default: TRUTH_DIR/../take)")
+    p.add_argument("--no-renders", action="store_true", help="skip the free-viewpoint renders in the hidden cameras")
     return p
 
 
@@ -61,6 +64,18 @@ def format_evaluation(doc: dict) -> str:
             lines.append(f"  surface both ways: mean {mm(sur['both_mean'])} mm, p95 {mm(sur['both_p95'])} mm "
                          f"(truth->recon mean {mm(sur['mean'])}, p95 {mm(sur['p95'])}; recon->truth mean "
                          f"{mm(sur['recon_to_truth'])}, p95 {mm(sur['recon_to_truth_p95'])})")
+    for stage, name in (("stc", "silhouette fit"), ("refined", "refined")):
+        fv = doc.get("free_viewpoint", {}).get(stage)
+        if fv:
+            m = fv["mean"]
+
+            def num(x, fmt):
+                return "-" if x is None else format(x, fmt)
+
+            lines.append(f"free viewpoint, {name}, hidden cameras: PSNR {num(m['psnr_box_db'], '.2f')} dB and SSIM "
+                         f"{num(m['ssim_box'], '.4f')} in the person's box; whole image PSNR "
+                         f"{num(m['psnr_image_db'], '.2f')} dB, SSIM {num(m['ssim_image'], '.4f')}; "
+                         f"mask IoU {num(m['mask_iou'], '.4f')}")
     lines.append(f"joints: mean {mm(doc['joint_error_mean_m'])} mm")
     for j, e in doc["joint_error_per_joint_m"].items():
         lines.append(f"  {j:11s} mean {mm(e)} mm, max {mm(doc['joint_error_max_m'].get(j))} mm")
@@ -79,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
     if args.frames is not None:
         a, b = args.frames
         frames = range(a or 0, b if b is not None else 10**9)
-    ev = evaluate_output(out, truth, frames=frames, silhouettes=not args.no_silhouettes)
+    ev = evaluate_output(out, truth, frames=frames, silhouettes=not args.no_silhouettes, take=args.take,
+                         renders=not args.no_renders)
     doc = ev.as_dict()
     print(format_evaluation(doc))
     if args.json:

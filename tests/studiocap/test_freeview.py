@@ -80,3 +80,17 @@ def test_bad_input_is_one_line(session, tmp_path, capsys):
         output_frames(tmp_path / "nothing")
     with pytest.raises(ValueError, match="no meshes in frames 5:9"):
         output_frames(out, frames=(5, 9))
+
+
+def test_evaluate_command_reports_the_hidden_camera_renders(session, tmp_path, capsys):
+    import json
+
+    sim, out = session
+    shutil.copy(sim / "truth" / "poses.json", out / "poses.json")
+    rc = main(["evaluate", str(out), "--truth", str(sim / "truth"), "--json", str(tmp_path / "e.json"),
+               "--no-silhouettes"])
+    assert rc == 0, capsys.readouterr().err
+    assert "free viewpoint, refined, hidden cameras: PSNR" in capsys.readouterr().out
+    doc = json.loads((tmp_path / "e.json").read_text())
+    fv = doc["free_viewpoint"]["refined"]["mean"]
+    assert fv["mask_iou"] > 0.97 and fv["psnr_box_db"] > 24.0
