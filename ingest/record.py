@@ -301,10 +301,15 @@ class Recorder:
             self.interrupted = True
             self.stop.set()
 
-        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        sigs = (signal.SIGINT, signal.SIGTERM)
+        old = {s: signal.signal(s, on_signal) for s in sigs}
+        # a library may have left the signals blocked in this thread: they must reach us
+        mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, sigs) if hasattr(signal, "pthread_sigmask") else None
         try:
             yield
         finally:
+            if mask is not None:
+                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
             for s, h in old.items():
                 signal.signal(s, h)
 

@@ -240,6 +240,7 @@ def test_sigint_at_any_moment_finishes_a_consistent_take(tmp_path, monkeypatch, 
     # [sync], nothing past `frames`, and RecordInterrupted says how many sets it kept
     from ingest.record import RecordInterrupted
 
+    before = signal.getsignal(signal.SIGINT)  # (another library's, or Python's own)
     rig = sim_rig(2)
     cam = rig.cameras[0]
     if moment == "open":
@@ -275,7 +276,7 @@ def test_sigint_at_any_moment_finishes_a_consistent_take(tmp_path, monkeypatch, 
     elif moment == "closing":
         assert r.frames == 100  # the signal came when the take was already whole
     check_layout("take", out)  # strict: nothing beyond `frames`, [sync] dropped = missing files
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is put back
+    assert signal.getsignal(signal.SIGINT) is before  # the handler is put back
 
 
 def test_device_error_stops_and_leaves_a_readable_take(tmp_path, check_layout):
