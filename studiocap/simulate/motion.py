@@ -102,7 +102,7 @@ def _squats(p: np.ndarray, w: np.ndarray, t: np.ndarray, heading: np.ndarray, th
     p[:, _I["root_ty"]] -= back * np.cos(heading)
     p[:, _I["spine_rx"]] -= 25.0 * _D * bend  # lean forward for balance
     # arms: raised in front, crossing the body and opening again
-    lift = w * _smoothstep(t / 0.8)
+    lift = w * _smoothstep(t / 1.5)  # arms rise over 1.5 s
     cross = 0.5 * (1.0 - np.cos(2 * np.pi * t / 2.0))
     p[:, _I["shoulder_r_rx"]] += lift * 85.0 * _D
     p[:, _I["shoulder_l_rx"]] += lift * 70.0 * _D
