@@ -12,6 +12,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from .report import PAPER_TIMINGS_S, Report, plot_rig
@@ -193,7 +194,7 @@ def write_demo_report(
 
     # -- accuracy against the truth -------------------------------------------------
     rep.heading("Accuracy against the ground truth")
-    ev = evaluate_output(recon, truth)
+    ev = evaluate_output(recon, truth, take=imported.take)
     rep.mapping({"mean joint error [mm]": 1000 * ev.joint_error_mean_m,
                  **{f"  {j} [mm]": 1000 * e for j, e in ev.joint_error_per_joint_m.items()}},
                 header=("joints", ""))
@@ -242,6 +243,8 @@ def write_demo_report(
                       caption=f"frame {f}: colour consistency E_I of the silhouette fit for T_LOD = "
                               f"{', '.join(str(int(t)) for t in T_LOD_SWEEP)} (as the paper's Fig. 5a): "
                               "red consistent, black inconsistent, grey seen by fewer than two cameras")
+    _free_viewpoint_section(rep, recon, truth, Path(imported.take), ev)
+    _viewer_section(rep, recon, out)
     report_json = out / "demo.json"
     report_json.write_text(json.dumps({"timings_s": timings_s, "mask_iou": ious, "fit_iou": mean_iou,
                                        "evaluation": ev.as_dict(),
@@ -251,3 +254,61 @@ def write_demo_report(
                                                        "rotation_deg_max": float(errs.rotation_deg.max())}},
                                       indent=1, default=float))
     return rep.write()
+
+
+def _free_viewpoint_section(rep: Report, recon: Path, truth: Path, take_dir: Path, ev: Any) -> None:
+    """The reconstruction rendered in a hidden camera beside that camera's true image."""
+    from studiocap.freeview import evaluate_hidden_views
+
+    if not ev.free_viewpoint or not ev.frames:
+        return
+    rep.heading("Free viewpoint: a camera the reconstruction never saw")
+    rows = []
+    for stage, name in (("stc", "silhouette fit"), ("refined", "refined")):
+        m = ev.free_viewpoint.get(stage, {}).get("mean")
+        if m:
+            rows.append((name, m["psnr_box_db"], m["ssim_box"], m["psnr_image_db"], m["ssim_image"], m["mask_iou"]))
+    rep.table(rows, header=("meshes", "PSNR in the box [dB]", "SSIM in the box", "PSNR whole image [dB]",
+                            "SSIM whole image", "mask IoU"))
+    f = ev.frames[len(ev.frames) // 2]
+    shots = rep.figures / "hidden_views"
+    evaluate_hidden_views(recon, take_dir, truth, frames=(f, f + 1), write_dir=shots)
+    hidden = truth / "hidden"
+    for cam_dir in sorted(p for p in (hidden / "images").iterdir() if p.is_dir()):
+        cam = cam_dir.name
+        render_p = shots / cam / f"{f:06d}.png"
+        if not render_p.is_file():
+            continue
+        true_rgb = _read_rgb(cam_dir / f"{f:06d}.png").astype(np.float32)
+        mask = _read_rgb(hidden / "masks" / cam / f"{f:06d}.png")[..., 0] > 127
+        rgba = cv2.cvtColor(cv2.imread(str(render_p), cv2.IMREAD_UNCHANGED), cv2.COLOR_BGRA2RGBA).astype(np.float32)
+        shown = rgba[..., :3] * (rgba[..., 3:] / 255.0)
+        truth_shown = true_rgb * mask[..., None]
+        err = np.clip(np.abs(shown - truth_shown).mean(axis=2) * 4, 0, 255)
+        ys, xs = np.nonzero(mask | (rgba[..., 3] > 0))
+        if ys.size == 0:
+            continue
+        m = 8  # the person's box, a margin around it
+        y0, y1 = max(0, ys.min() - m), min(mask.shape[0], ys.max() + 1 + m)
+        x0, x1 = max(0, xs.min() - m), min(mask.shape[1], xs.max() + 1 + m)
+        panel = np.hstack([a[y0:y1, x0:x1] for a in (truth_shown, shown, np.repeat(err[..., None], 3, axis=2))])
+        panel = panel.astype(np.uint8)
+        rep.image(f"hidden_{cam}_{f:06d}", panel,
+                  caption=f"hidden camera {cam}, frame {f}: true image, the refined reconstruction textured from "
+                          "the input cameras and rendered there (studiocap render), and 4x the absolute error")
+
+
+def _viewer_section(rep: Report, recon: Path, out: Path) -> None:
+    """The animated performance in an offline three.js page next to the report."""
+    from studiocap.export import load_performance
+    from studiocap.export.viewer import write_viewer
+
+    try:
+        page = write_viewer(load_performance(recon), out / "viewer", title="studiocap demo performance")
+    except OSError as exc:  # three.js missing (no npm at set-up): say so in the report
+        rep.paragraph(f"The performance viewer is not available here: {exc}")
+        return
+    rep.heading("The performance in 3D")
+    rep.link(page.relative_to(out).as_posix(), "Open the animated performance",
+             after=" (glTF, orbit with the mouse; works offline from this folder).")
+

@@ -102,6 +102,11 @@ class Report:
     def paragraph(self, text: str) -> None:
         self._parts.append(f"<p>{html.escape(text)}</p>")
 
+    def link(self, href: str, text: str, *, after: str = "") -> None:
+        """A paragraph holding a link to ``href`` (relative to the report), then ``after``."""
+        self._parts.append(f'<p><a href="{html.escape(href, quote=True)}">{html.escape(text)}</a>'
+                           f"{html.escape(after)}</p>")
+
     def table(self, rows: Sequence[Sequence[Any]], *, header: Sequence[str]) -> None:
         def cell(v: Any) -> str:
             if isinstance(v, float):
