@@ -309,6 +309,7 @@ def _viewer_section(rep: Report, recon: Path, out: Path) -> None:
         rep.paragraph(f"The performance viewer is not available here: {exc}")
         return
     rep.heading("The performance in 3D")
+    rep.embed(page.relative_to(out).as_posix(), title="the animated performance")
     rep.link(page.relative_to(out).as_posix(), "Open the animated performance",
              after=" (glTF, orbit with the mouse; works offline from this folder).")
 

@@ -102,6 +102,11 @@ class Report:
     def paragraph(self, text: str) -> None:
         self._parts.append(f"<p>{html.escape(text)}</p>")
 
+    def embed(self, href: str, *, height_px: int = 480, title: str = "") -> None:
+        """Another page of the report folder (``href``, relative), shown inline in a frame."""
+        self._parts.append(f'<iframe src="{html.escape(href, quote=True)}" title="{html.escape(title, quote=True)}" '
+                           f'style="width:100%;height:{int(height_px)}px;border:0"></iframe>')
+
     def link(self, href: str, text: str, *, after: str = "") -> None:
         """A paragraph holding a link to ``href`` (relative to the report), then ``after``."""
         self._parts.append(f'<p><a href="{html.escape(href, quote=True)}">{html.escape(text)}</a>'
