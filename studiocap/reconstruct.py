@@ -424,6 +424,7 @@ def reconstruct_take(
         raise ValueError(f"frames {a}:{b} select no frame of the take ({tk.frames} frames)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    model = BodyModel(resolution=cfg.resolution)  # a bad resolution is refused before anything is written
     key = _run_key(tk, cfg, a, b, refine)
     fit_done = _begin_run(out, key, resume=resume)
     sils = SilhouetteCache(tk)
@@ -435,7 +436,6 @@ def reconstruct_take(
     def energy(frame: int) -> SilhouetteEnergy:
         return frame_energy(tk, sils, frame, n_levels=levels.n_levels)
 
-    model = BodyModel(resolution=cfg.resolution)
     _say(progress, f"take {tk.path}: {len(tk.cameras)} cameras, frames {a}:{b}, model {model.n_vertices} vertices, "
                    f"fitting levels {levels.levels}")
     out_frames = list(range(a, b))

@@ -218,9 +218,13 @@ def simulate_session(
     n = check_int(n_frames, name="n_frames", minimum=1)
     seed = check_int(seed, name="seed", minimum=0)
     n_cam = check_int(n_cameras, name="n_cameras", minimum=1)
-    w_px, h_px = (int(s) for s in size)
+    from ingest.sources import check_image_size
+
+    w_px, h_px = check_image_size(size)  # bounded before anything is allocated
     if w_px < 16 or h_px < 16:
         raise ValueError(f"size must be at least 16x16 px, got {w_px}x{h_px}")
+    if not 1.0 <= float(fov_deg) <= 150.0:
+        raise ValueError(f"fov_deg must lie in [1, 150] degrees (a pinhole camera sees less than 180), got {fov_deg!r}")
     if motion not in MOTIONS:
         raise ValueError(f"motion must be one of {{{', '.join(map(repr, MOTIONS))}}}, got {motion!r}")
     rate = check_positive(fps, name="fps")

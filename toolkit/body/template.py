@@ -33,10 +33,12 @@ from scipy.interpolate import PchipInterpolator
 from ..checks import check_int
 from .skeleton import SEGMENT_JOINT, SEGMENT_NAMES, Skeleton
 
-__all__ = ["SEGMENT_PROFILES", "DEFAULT_RESOLUTION", "MIN_RESOLUTION", "Template", "segment_frames", "capsule_mesh", "build_template"]
+__all__ = ["SEGMENT_PROFILES", "DEFAULT_RESOLUTION", "MIN_RESOLUTION", "MAX_RESOLUTION", "Template", "segment_frames", "capsule_mesh", "build_template"]
 
 DEFAULT_RESOLUTION = 64
 MIN_RESOLUTION = 8
+#: Above this the mesh (about 4 x resolution**2 vertices) outgrows any fit's memory and time.
+MAX_RESOLUTION = 256
 
 # Profile keypoints per segment: (h, half_width, half_depth, front_offset, lateral_offset)
 # [m], h along the bone axis from the segment's joint; a lateral offset moves the
@@ -251,7 +253,7 @@ def build_template(skeleton: Skeleton, *, resolution: int = DEFAULT_RESOLUTION) 
     """
     if not isinstance(skeleton, Skeleton):
         raise TypeError(f"skeleton must be a Skeleton, got {type(skeleton).__name__}")
-    res = check_int(resolution, name="resolution", minimum=MIN_RESOLUTION)
+    res = check_int(resolution, name="resolution", minimum=MIN_RESOLUTION, maximum=MAX_RESOLUTION)
     thorax = np.asarray(SEGMENT_PROFILES["thorax"][0])
     edge = float(_ellipse_perimeter(thorax[:, 1], thorax[:, 2]).max()) / res
     frames = segment_frames(skeleton)
