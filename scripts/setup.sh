@@ -33,6 +33,9 @@ if [ "$(uname -s)" = Linux ] && command -v dpkg-query >/dev/null 2>&1; then
   missing=(); missing_required=()
   for line in "${sys_pkgs[@]}"; do
     read -r p kind why <<<"$line"
+    # node and npm often come from elsewhere (nodesource, nvm: their nodejs conflicts
+    # with Debian's npm package); the command is what counts
+    case "$p" in nodejs) command -v node >/dev/null 2>&1 && continue ;; npm) command -v npm >/dev/null 2>&1 && continue ;; esac
     if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
       missing+=("$p"); [ "$kind" = required ] && missing_required+=("$p")
       log "system package $p ($kind): $why"
