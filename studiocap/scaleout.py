@@ -260,8 +260,14 @@ def refine_frame_task(frame: int, take_path: str, out_dir: str, cameras: list[st
     if missing:
         raise ValueError(f"{take.path}: frame {frame} has no silhouette in camera(s) {missing}")
     images = [c.apply_color_transform(take.image(c.name, frame)) for c in cams]
-    res = refine_surface(mesh.V, mesh.F, images, cams, [masks[n] for n in cameras], vertex_segment=seg,
-                         options=options, rng=np.random.default_rng([int(seed), int(frame)]))
+    from threadpoolctl import threadpool_limits
+
+    # One BLAS thread: the refinement's small dense products gain nothing from more, and
+    # threads fighting over two cores made a frame 1.5x slower (34 s -> 22 s for 4 frames
+    # at 512 px, measured); several workers then share the cores without oversubscription.
+    with threadpool_limits(limits=1, user_api="blas"):
+        res = refine_surface(mesh.V, mesh.F, images, cams, [masks[n] for n in cameras], vertex_segment=seg,
+                             options=options, rng=np.random.default_rng([int(seed), int(frame)]))
     buf = io.BytesIO()
     np.savez(buf, displacement=res.displacement, key=np.array(_options_key(options, seed, cameras)),
              n_seeds=np.array(res.stats.get("n_seeds", 0)))
