@@ -50,8 +50,7 @@ import numpy as np
 
 from .camera import Camera, check_cameras, check_camera
 from .checks import check_image, check_image_mask, check_int, check_mesh, check_nonnegative, check_positive
-from .render import SilhouetteRenderer, raycasting_scene
-from .render.raycast import _crop_box as projected_box
+from .render import SilhouetteRenderer, projected_box, raycasting_scene
 
 __all__ = ["FreeViewRender", "ViewTexturer", "render_free_view", "to_camera_colors", "rgba_image"]
 

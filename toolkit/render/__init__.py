@@ -14,6 +14,6 @@ see a vertex). Two silhouette paths, both sampling at pixel centres:
 
 from . import raster, raycast
 from .raster import rasterize_silhouette
-from .raycast import SilhouetteRenderer, raycasting_scene, render_depth, render_silhouette, vertex_visibility
+from .raycast import SilhouetteRenderer, projected_box, raycasting_scene, render_depth, render_silhouette, vertex_visibility
 
 __all__ = [*raycast.__all__, *raster.__all__]

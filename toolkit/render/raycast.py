@@ -37,6 +37,7 @@ __all__ = [
     "render_silhouette",
     "render_depth",
     "vertex_visibility",
+    "projected_box",
 ]
 
 
@@ -80,10 +81,11 @@ def _pixel_rays(camera: Camera, box: tuple[int, int, int, int]) -> tuple[np.ndar
     return rays, cos
 
 
-def _crop_box(V: np.ndarray, camera: Camera, margin_px: float) -> tuple[int, int, int, int] | None:
+def projected_box(V: np.ndarray, camera: Camera, margin_px: float) -> tuple[int, int, int, int] | None:
     """Pixel box ``(u0, u1, v0, v1)`` (half-open) holding the projected mesh, or None.
 
-    None means no crop is safe (a vertex at or behind the camera plane): cast every
+    ``V`` ``(n, 3)`` float [m]; the box is widened by ``margin_px`` [px] and clipped to
+    the image. None means no crop is safe (a vertex at or behind the camera plane): cast every
     pixel. An empty box ``u0 == u1`` means the mesh misses the image.
     """
     if len(V) == 0:
@@ -193,7 +195,7 @@ class SilhouetteRenderer:
         raster = _rasterize(V, F, cam, False).view(np.uint8)
         r = int(np.ceil(band_px))
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-        box = _crop_box(V, cam, self._margin + r + 1) or (0, cam.width, 0, cam.height)
+        box = projected_box(V, cam, self._margin + r + 1) or (0, cam.width, 0, cam.height)
         u0, u1, v0, v1 = box
         if u1 <= u0 or v1 <= v0:
             return np.zeros(0, dtype=np.int64)
@@ -217,7 +219,7 @@ class SilhouetteRenderer:
         plans: list[tuple] = []
         chunks: list[np.ndarray] = []
         for k, cam in enumerate(self._cameras):
-            box = _crop_box(V, cam, self._margin) if self._crop else None
+            box = projected_box(V, cam, self._margin) if self._crop else None
             if not depth and self._band is not None and np.all(V @ cam.R[2] + cam.t[2] > 0):
                 idx = self._band_plan(V, F, k, out[k], self._band)
                 plans.append(("idx", idx))
