@@ -94,19 +94,15 @@ class DaskRunner:
     def map(self, fn: Callable[..., Any], items: Sequence[Any], *args: Any, key: str = "task") -> Iterator[tuple[Any, Any]]:
         from distributed import as_completed
 
-        # the arguments (paths and small options) are scattered once, not once per task
-        shared = [self.client.scatter(a, broadcast=True) if _is_large(a) else a for a in args]
+        # tasks take paths and small options, never images: nothing large to scatter
         futures = {}
+        token = _token(fn, args)
         for item in items:
-            fut = self.client.submit(fn, item, *shared, key=f"{key}-{item}-{_token(fn, args)}",
+            fut = self.client.submit(fn, item, *args, key=f"{key}-{item}-{token}",
                                      retries=self.retries, pure=False)
             futures[fut] = item
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
-
-
-def _is_large(x: Any) -> bool:
-    return isinstance(x, (np.ndarray, list, tuple, dict)) and len(pickle.dumps(x)) > 100_000
 
 
 def _token(fn: Callable[..., Any], args: Sequence[Any]) -> str:
