@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from studiocap.export import export_performance, load_performance
+from studiocap.export import export_performance, read_performance
 from studiocap.export.alembic import have_alembic
 from studiocap.export.sample import write_sample_output
 from studiocap.export.viewer import node_modules_dir
@@ -75,12 +75,12 @@ def validate(p: Path) -> str:
 
 
 def main(repeats: int = 3, resolutions: tuple[int, ...] = (24, 32, 64)) -> None:
-    print(f"{FRAMES} frames; median of {repeats} runs of load_performance + write; machine: this VM")
+    print(f"{FRAMES} frames; median of {repeats} runs of read_performance + write; machine: this VM")
     for res in resolutions:
         with tempfile.TemporaryDirectory(prefix="bench_export_") as tmp:
             recon = write_sample_output(Path(tmp) / "recon", frames=FRAMES, resolution=res)
             t0 = time.perf_counter()
-            perf = load_performance(recon)
+            perf = read_performance(recon)
             load_s = time.perf_counter() - t0
             print(f"\nresolution {res}: {perf.model.n_vertices} vertices, {len(perf.faces)} triangles; load {load_s:.2f} s")
             for fmt, name in TARGETS.items():
@@ -93,7 +93,7 @@ def main(repeats: int = 3, resolutions: tuple[int, ...] = (24, 32, 64)) -> None:
                     if target.is_dir():
                         shutil.rmtree(target)
                     t0 = time.perf_counter()
-                    export_performance(load_performance(recon), fmt, target)
+                    export_performance(read_performance(recon), fmt, target)
                     ts.append(time.perf_counter() - t0)
                 ve, je = round_trip(fmt, target, perf)
                 med = float(np.median(ts))

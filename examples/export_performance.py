@@ -19,7 +19,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from studiocap.export import export_performance, load_performance
+from studiocap.export import export_performance, read_performance
 from studiocap.export.alembic import have_alembic
 
 __all__ = ["TARGETS", "export_all", "main"]
@@ -30,7 +30,7 @@ TARGETS = {"glb": "performance.glb", "usd": "performance.usda", "abc": "performa
 
 def export_all(recon: Path, out: Path, *, fps: float = 25.0) -> dict[str, Path]:
     """Export ``recon`` in every available format into ``out``; returns ``{format: path}``."""
-    perf = load_performance(recon, fps=fps)
+    perf = read_performance(recon, fps=fps)
     written = {}
     for fmt, name in TARGETS.items():
         if fmt == "abc" and not have_alembic():

@@ -300,11 +300,11 @@ def _free_viewpoint_section(rep: Report, recon: Path, truth: Path, take_dir: Pat
 
 def _viewer_section(rep: Report, recon: Path, out: Path) -> None:
     """The animated performance in an offline three.js page next to the report."""
-    from studiocap.export import load_performance
+    from studiocap.export import read_performance
     from studiocap.export.viewer import write_viewer
 
     try:
-        page = write_viewer(load_performance(recon), out / "viewer", title="studiocap demo performance")
+        page = write_viewer(read_performance(recon), out / "viewer", title="studiocap demo performance")
     except OSError as exc:  # three.js missing (no npm at set-up): say so in the report
         rep.paragraph(f"The performance viewer is not available here: {exc}")
         return

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from toolkit.body.model import read_poses_json
 from toolkit.fileio import json_safe
 
 __all__ = [
@@ -226,13 +227,6 @@ def silhouette_ious(V: np.ndarray, F: np.ndarray, cameras, masks) -> list[float]
         m = np.asarray(m)
         out.append(silhouette_iou(render_silhouette(V, F, cam), m > 127 if m.dtype != bool else m))
     return out
-
-
-def read_poses_json(path: str | os.PathLike) -> dict:
-    """Read ``poses.json`` (:func:`toolkit.body.model.load_poses_json`)."""
-    from toolkit.body.model import load_poses_json
-
-    return load_poses_json(path)
 
 
 def joint_errors(rec_poses: dict, true_poses: dict, *, joints: Iterable[str] = REQUIRED_JOINTS) -> dict[int, np.ndarray]:

@@ -55,8 +55,8 @@ from toolkit.body.model import (
     BodyModel,
     BodyShape,
     PosedBody,
-    save_body_json,
-    save_poses_json,
+    write_body_json,
+    write_poses_json,
     write_posed_ply,
 )
 from toolkit.checks import Progress, check_int
@@ -347,11 +347,11 @@ def write_fit(out: Path, model: BodyModel, shape: BodyShape, poses: np.ndarray,
     """``body.json``, ``poses.json`` and ``meshes_stc/<frame>.ply``; returns the posed
     bodies by frame."""
     (out / "meshes_stc").mkdir(exist_ok=True)
-    save_body_json(out / "body.json", model, shape)
+    write_body_json(out / "body.json", model, shape)
     posed = {f: model.evaluate(shape, p) for f, p in zip(frames, poses)}
     for f in frames:
         write_posed_ply(out / "meshes_stc" / f"{f:06d}.ply", posed[f], model)
-    save_poses_json(out / "poses.json", np.asarray(poses), np.array([posed[f].joints for f in frames]),
+    write_poses_json(out / "poses.json", np.asarray(poses), np.array([posed[f].joints for f in frames]),
                     frames=list(frames))
     return posed
 
@@ -569,10 +569,10 @@ def _begin_run(out: Path, key: str, *, resume: bool) -> dict[str, Any] | None:
 
 def _read_fit(out: Path, model: BodyModel, frames: list[int], fit: dict[str, Any]) -> tuple[BodyShape, dict[int, PosedBody], dict[str, Any]]:
     """The silhouette fit a run finished: the shape, the posed bodies, the report's fit figures."""
-    from toolkit.body.model import load_body_json, load_poses_json
+    from toolkit.body.model import read_body_json, read_poses_json
 
-    _, shape = load_body_json(out / "body.json")
-    doc = load_poses_json(out / "poses.json")
+    _, shape = read_body_json(out / "body.json")
+    doc = read_poses_json(out / "poses.json")
     by_frame = {int(r["frame"]): np.asarray(r["values"], dtype=float) for r in doc["frames"]}
     missing = [f for f in frames if f not in by_frame]
     if missing:

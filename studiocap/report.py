@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Report", "save_png", "plot_rig", "PAPER_TIMINGS_S"]
+__all__ = ["Report", "write_png", "plot_rig", "PAPER_TIMINGS_S"]
 
 #: The paper's runtimes (Sect. 8; Pentium 4 + GeForce 6800, 2005) [s].
 PAPER_TIMINGS_S = {
@@ -26,7 +26,7 @@ PAPER_TIMINGS_S = {
 }
 
 
-def save_png(path: str | os.PathLike, image: np.ndarray) -> Path:
+def write_png(path: str | os.PathLike, image: np.ndarray) -> Path:
     """Write an RGB ``(h, w, 3)`` or grey ``(h, w)`` uint8 image as PNG; returns the path."""
     import cv2
 
@@ -135,7 +135,7 @@ class Report:
 
     def image(self, name: str, image: np.ndarray, *, caption: str = "", width: int | None = None) -> Path:
         """Save ``image`` as ``figures/<name>.png`` and add it."""
-        p = save_png(self.figures / f"{name}.png", image)
+        p = write_png(self.figures / f"{name}.png", image)
         self.figure(p, caption=caption, width=width)
         return p
 

@@ -51,10 +51,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from ..export import export_performance, load_performance
+    from ..export import export_performance, read_performance
 
     fmt = args.fmt or guess_format(args.out)
-    perf = load_performance(args.recon, fps=args.fps, surface=args.surface)
+    perf = read_performance(args.recon, fps=args.fps, surface=args.surface)
     path = export_performance(perf, fmt, args.out)
     print(f"studiocap export: {fmt}, {len(perf.frames)} frames -> {path}", file=sys.stderr)
     return 0

@@ -34,11 +34,11 @@ def run(args: argparse.Namespace) -> int:
     import webbrowser
     from pathlib import Path
 
-    from ..export import load_performance
+    from ..export import read_performance
     from ..export.viewer import write_viewer
 
     folder = Path(args.out) if args.out else Path(args.recon) / "view"
-    page = write_viewer(load_performance(args.recon, fps=args.fps), folder, title=f"studiocap: {Path(args.recon).resolve().name}")
+    page = write_viewer(read_performance(args.recon, fps=args.fps), folder, title=f"studiocap: {Path(args.recon).resolve().name}")
     print(page)
     if not args.no_open and not webbrowser.open(page.resolve().as_uri()):
         print(f"studiocap view: no browser to open; open {page} by hand", file=sys.stderr)

@@ -2,7 +2,7 @@
 
 A reconstruction output folder (FORMATS.md; the body model of Sect. 5, the refined
 surface of Sect. 7) is read once into a :class:`Performance`
-(:func:`load_performance`) and written by one module per format:
+(:func:`read_performance`) and written by one module per format:
 
 ========== ================ ===========================================================
 format     module           contents
@@ -27,9 +27,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from .performance import Z_UP_TO_Y_UP, Performance, load_performance
+    from .performance import Z_UP_TO_Y_UP, Performance, read_performance
 
-__all__ = ["FORMATS", "Performance", "Z_UP_TO_Y_UP", "export_performance", "load_performance"]
+__all__ = ["FORMATS", "Performance", "Z_UP_TO_Y_UP", "export_performance", "read_performance"]
 
 FORMATS: tuple[str, ...] = ("glb", "usd", "abc", "bvh", "trc", "keypoints3d")
 """Formats of :func:`export_performance` (``usd`` writes ``.usda``, ``.usdc`` or ``.usd``
@@ -39,7 +39,7 @@ as the target's suffix says; ``keypoints3d`` writes a folder)."""
 def __getattr__(name: str) -> Any:
     # The body model (and SciPy) load on first use, not when the command line lists
     # its subcommands (``studiocap --help`` imports this package for FORMATS).
-    if name in ("Performance", "Z_UP_TO_Y_UP", "load_performance"):
+    if name in ("Performance", "Z_UP_TO_Y_UP", "read_performance"):
         from . import performance
 
         return getattr(performance, name)
@@ -52,7 +52,7 @@ def export_performance(perf: Performance, fmt: str, target: str | os.PathLike) -
     Parameters
     ----------
     perf : Performance
-        From :func:`load_performance`.
+        From :func:`read_performance`.
     fmt : {'glb', 'usd', 'abc', 'bvh', 'trc', 'keypoints3d'}
     target : path
         The file to write (a folder for ``keypoints3d``); its parent is created.

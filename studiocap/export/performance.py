@@ -1,6 +1,6 @@
 """A reconstruction output folder as one in-memory performance, the input of every exporter.
 
-:func:`load_performance` reads ``body.json``, ``poses.json`` and ``meshes/<frame>.ply``
+:func:`read_performance` reads ``body.json``, ``poses.json`` and ``meshes/<frame>.ply``
 (FORMATS.md "Reconstruction output") and derives what the animation formats need from
 the body model of Sect. 5 (:mod:`toolkit.body`):
 
@@ -24,11 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from toolkit.body.model import BodyModel, BodyShape, load_body_json, load_poses_json
+from toolkit.body.model import BodyModel, BodyShape, read_body_json, read_poses_json
 from toolkit.body.skeleton import JOINT_NAMES, JOINT_PARENTS, PARAM_NAMES, SEGMENT_JOINT, forward_kinematics
 from toolkit.checks import check_positive
 
-__all__ = ["Performance", "load_performance", "read_ply_vertices", "Z_UP_TO_Y_UP"]
+__all__ = ["Performance", "read_performance", "read_ply_vertices", "Z_UP_TO_Y_UP"]
 
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 """(3, 3) rotation from the studio world (+Z up) to the +Y-up frame of glTF, Alembic and
@@ -152,7 +152,7 @@ def read_ply_vertices(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray |
     return V, cols
 
 
-def load_performance(out: str | os.PathLike, *, fps: float = 25.0, surface: str = "meshes") -> Performance:
+def read_performance(out: str | os.PathLike, *, fps: float = 25.0, surface: str = "meshes") -> Performance:
     """Read a reconstruction output folder.
 
     Parameters
@@ -180,8 +180,8 @@ def load_performance(out: str | os.PathLike, *, fps: float = 25.0, surface: str 
     if surface not in ("meshes", "meshes_stc"):
         raise ValueError(f"surface must be 'meshes' or 'meshes_stc', got {surface!r}")
     fps = check_positive(fps, name="fps")
-    model, shape = load_body_json(root / "body.json")
-    doc = load_poses_json(root / "poses.json")
+    model, shape = read_body_json(root / "body.json")
+    doc = read_poses_json(root / "poses.json")
     pj = root / "poses.json"
     if list(doc["params"]) != list(PARAM_NAMES) or list(doc["joints"]) != list(JOINT_NAMES):
         raise ValueError(f"{pj}: params or joints differ from this version's body model")

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from toolkit.body.model import BodyModel, BodyShape, save_body_json, save_poses_json, write_posed_ply
+from toolkit.body.model import BodyModel, BodyShape, write_body_json, write_poses_json, write_posed_ply
 from toolkit.body.skeleton import PARAM_BOUNDS, clip_to_limits
 from toolkit.checks import check_int, check_rng
 from toolkit.mesh import write_mesh
@@ -82,6 +82,6 @@ def write_sample_output(
         wave = np.sin(7.0 * posed.V[:, 2] + 3.0 * t[i]) * np.cos(5.0 * posed.V[:, 0])
         V = posed.V + detail_m * wave[:, None] * model.rest_normals
         write_mesh(root / "meshes" / f"{i:06d}.ply", V, posed.F, labels=model.vertex_segment, label_name="segment")
-    save_body_json(root / "body.json", model, shape)
-    save_poses_json(root / "poses.json", poses, joints)
+    write_body_json(root / "body.json", model, shape)
+    write_poses_json(root / "poses.json", poses, joints)
     return root

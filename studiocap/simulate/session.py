@@ -38,7 +38,7 @@ import cv2
 import numpy as np
 
 from ingest.take import TakeWriter
-from toolkit.body.model import save_poses_json
+from toolkit.body.model import write_poses_json
 from toolkit.body.skeleton import JOINT_NAMES
 from toolkit.camera import Camera, Rig, look_at, write_rig
 from toolkit.checks import check_choice, check_int, check_nonnegative, check_positive, check_progress
@@ -306,7 +306,7 @@ def simulate_session(
             timings["write"] += t3 - t2
             if f == n - 1 or (f + 1) % max(1, n // 10) == 0:
                 say(f"  frame {f + 1}/{n}: {1000 * (t2 - t1):.0f} ms render, {1000 * (t3 - t2):.0f} ms write")
-    save_poses_json(truth_dir / "poses.json", mo.poses, joints)
+    write_poses_json(truth_dir / "poses.json", mo.poses, joints)
     if n_calib:
         t4 = time.perf_counter()
         boards = {"charuco": [("charuco", calib_dir)], "chessboard": [("chessboard", calib_dir)],

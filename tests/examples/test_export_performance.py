@@ -26,10 +26,10 @@ def test_exports_every_format(example, tmp_path, capsys):
     for name in ("performance.glb", "performance.usda", "performance.bvh", "performance.trc"):
         assert (tmp_path / name).is_file() and name in out
     assert len(list((tmp_path / "keypoints3d").glob("*.json"))) == 3
-    from studiocap.export import load_performance
+    from studiocap.export import read_performance
     from studiocap.export.gltf import read_glb
 
-    perf = load_performance(tmp_path / "recon")
+    perf = read_performance(tmp_path / "recon")
     assert np.abs(read_glb(tmp_path / "performance.glb").vertices - perf.vertices).max() < 1e-6
 
 

@@ -13,7 +13,7 @@ from studiocap.overlays import AGREE_RGB, IMAGE_ONLY_RGB, MODEL_ONLY_RGB, silhou
 from studiocap.reconstruct import FitConfig, reconstruct_take
 from studiocap.silhouettes import frame_silhouettes
 from studiocap.simulate.rig import studio_rig
-from toolkit.body.model import BodyModel, BodyShape, load_body_json
+from toolkit.body.model import BodyModel, BodyShape, read_body_json
 from toolkit.body.skeleton import JOINT_NAMES, PARAM_NAMES
 from toolkit.render import rasterize_silhouette
 
@@ -101,7 +101,7 @@ def test_output_contents(tiny_output, tiny_take):
         Vs, Fs = read_mesh(out / "meshes_stc" / f"{f:06d}.ply")[:2]
         assert Vr.shape == Vs.shape and np.array_equal(Fr, Fs)
         assert np.abs(Vr - Vs).max() < 0.05
-    m2, shape = load_body_json(out / "body.json")
+    m2, shape = read_body_json(out / "body.json")
     assert m2.n_vertices == BodyModel(12).n_vertices
     np.testing.assert_allclose(shape.bone_scales, res.shape.bone_scales)
     assert (out / "overlays" / "c0" / "000002.png").is_file()

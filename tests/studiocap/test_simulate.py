@@ -18,7 +18,7 @@ from studiocap.simulate.actor import REGIONS, actor_albedo, axial_coordinate, dy
 from studiocap.simulate.motion import actor_motion
 from studiocap.simulate.rig import color_responses, invert_color_response
 from studiocap.simulate.session import simulate_session
-from toolkit.body.model import BodyModel, BodyShape, load_body_json
+from toolkit.body.model import BodyModel, BodyShape, read_body_json
 from toolkit.body.skeleton import PARAM_NAMES, SEGMENT_NAMES, Skeleton, forward_kinematics, within_limits
 from toolkit.camera import read_rig
 from toolkit.mesh import read_mesh, vertex_adjacency
@@ -240,7 +240,7 @@ def test_session_truth_is_consistent(session):
     poses = json.loads((truth / "poses.json").read_text())
     assert poses["format"] == "studiocap-poses/1" and poses["params"] == list(PARAM_NAMES)
     assert len(poses["frames"]) == 12 and len(poses["frames"][0]["positions"]) == 17
-    model, shape = load_body_json(truth / "body.json")
+    model, shape = read_body_json(truth / "body.json")
     assert np.abs(shape.bone_scales - 1).max() > 0.01  # not the template
     for f in (0, 11):
         fr = poses["frames"][f]

@@ -13,10 +13,10 @@ from .model import (
     BodyModel,
     BodyShape,
     PosedBody,
-    load_body_json,
-    save_body_json,
+    read_body_json,
     shape_from_dict,
     shape_to_dict,
+    write_body_json,
     write_posed_ply,
 )
 from .skeleton import (
@@ -39,7 +39,7 @@ from .skeleton import (
 from .template import Template, build_template
 
 __all__ = [
-    "BODY_FORMAT", "BONE_SCALE_NAMES", "FFD_NAMES", "shape_from_dict", "shape_to_dict", "BodyModel", "BodyShape", "PosedBody", "load_body_json", "save_body_json", "write_posed_ply",
+    "BODY_FORMAT", "BONE_SCALE_NAMES", "FFD_NAMES", "shape_from_dict", "shape_to_dict", "BodyModel", "BodyShape", "PosedBody", "read_body_json", "write_body_json", "write_posed_ply",
     "JOINT_NAMES", "JOINT_PARENTS", "N_PARAMS", "PARAM_BOUNDS", "PARAM_NAMES", "SEGMENT_JOINT", "SEGMENT_NAMES",
     "Kinematics", "Skeleton", "check_pose", "clip_to_limits", "forward_kinematics", "pose_from_dict", "pose_to_dict",
     "within_limits", "CURVE_NAMES", "bspline_basis", "ffd_deform", "ffd_displacement", "ffd_factors", "FFDFactors", "Template", "build_template",

@@ -65,11 +65,11 @@ __all__ = [
     "BodyModel",
     "shape_to_dict",
     "shape_from_dict",
-    "save_body_json",
-    "load_body_json",
+    "write_body_json",
+    "read_body_json",
     "POSES_FORMAT",
-    "save_poses_json",
-    "load_poses_json",
+    "write_poses_json",
+    "read_poses_json",
     "write_posed_ply",
 ]
 
@@ -375,10 +375,10 @@ def shape_from_dict(values: Any, *, default: BodyShape | None = None) -> BodySha
     )
 
 
-def save_body_json(path: str | os.PathLike, model: BodyModel, shape: BodyShape) -> None:
+def write_body_json(path: str | os.PathLike, model: BodyModel, shape: BodyShape) -> None:
     """Write ``body.json`` (format ``studiocap-body/1``): enough to rebuild the shaped model.
 
-    Floats are written with full precision (``repr``), so :func:`load_body_json` gives
+    Floats are written with full precision (``repr``), so :func:`read_body_json` gives
     back the same arrays bit for bit.
     """
     if not isinstance(model, BodyModel):
@@ -402,7 +402,7 @@ def save_body_json(path: str | os.PathLike, model: BodyModel, shape: BodyShape) 
     atomic_write(path, json.dumps(doc))
 
 
-def save_poses_json(path: str | os.PathLike, poses: Any, joints: Any, *, frames: Any = None) -> None:
+def write_poses_json(path: str | os.PathLike, poses: Any, joints: Any, *, frames: Any = None) -> None:
     """Write ``poses.json`` (FORMATS.md, ``studiocap-poses/1``), atomically.
 
     Parameters
@@ -429,7 +429,7 @@ def save_poses_json(path: str | os.PathLike, poses: Any, joints: Any, *, frames:
     atomic_write(path, json.dumps(doc))
 
 
-def load_poses_json(path: str | os.PathLike) -> dict[str, Any]:
+def read_poses_json(path: str | os.PathLike) -> dict[str, Any]:
     """Read ``poses.json``; the document as written (``params``, ``joints``, ``frames``).
 
     Raises
@@ -452,7 +452,7 @@ def load_poses_json(path: str | os.PathLike) -> dict[str, Any]:
     return doc
 
 
-def load_body_json(path: str | os.PathLike) -> tuple[BodyModel, BodyShape]:
+def read_body_json(path: str | os.PathLike) -> tuple[BodyModel, BodyShape]:
     """Read ``body.json`` and rebuild the model and its shape.
 
     Returns

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from toolkit.body.model import BodyModel, BodyShape, save_body_json
+from toolkit.body.model import BodyModel, BodyShape, write_body_json
 from toolkit.body.skeleton import check_pose
 from toolkit.mesh import write_mesh
 
@@ -80,7 +80,7 @@ class TemplateActor:
 
     def write_truth(self, truth_dir: Path) -> None:
         """``truth/body.json``: the actor's true shape parameters."""
-        save_body_json(Path(truth_dir) / "body.json", self.model, self.shape)
+        write_body_json(Path(truth_dir) / "body.json", self.model, self.shape)
 
     def description(self) -> dict:
         return {"actor": self.name, "vertices": self.n_vertices, "faces": int(len(self.F))}

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from studiocap.export import load_performance
+from studiocap.export import read_performance
 from studiocap.export.sample import write_sample_output
 from studiocap.export.viewer import node_modules_dir
 
@@ -25,7 +25,7 @@ def recon(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def perf(recon):
-    return load_performance(recon)
+    return read_performance(recon)
 
 
 @pytest.fixture(scope="session")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from studiocap.export import load_performance
+from studiocap.export import read_performance
 from studiocap.export.gltf import glb_bytes, read_glb, write_glb
 
 from .conftest import FRAMES
@@ -74,19 +74,19 @@ def test_y_up(perf, glb):
 
 
 def test_no_refinement_writes_no_targets(recon, glb):
-    perf = load_performance(recon, surface="meshes_stc")
+    perf = read_performance(recon, surface="meshes_stc")
     import pygltflib
 
     gl = pygltflib.GLTF2.load_from_bytes(glb_bytes(perf))
     assert not gl.meshes[0].primitives[0].targets
-    assert len(glb_bytes(perf)) < 0.5 * len(glb_bytes(load_performance(recon)))
+    assert len(glb_bytes(perf)) < 0.5 * len(glb_bytes(read_performance(recon)))
     back_path = recon.parent / "stc.glb"
     write_glb(perf, back_path)
     assert np.abs(read_glb(back_path).vertices - perf.vertices).max() < 1e-6
 
 
 def test_vertex_colours(recon_coloured, gltf_validator, tmp_path):
-    perf = load_performance(recon_coloured)
+    perf = read_performance(recon_coloured)
     assert perf.colours is not None
     p = tmp_path / "c.glb"
     write_glb(perf, p)

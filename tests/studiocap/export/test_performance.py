@@ -8,7 +8,7 @@ import shutil
 import numpy as np
 import pytest
 
-from studiocap.export import Z_UP_TO_Y_UP, load_performance
+from studiocap.export import Z_UP_TO_Y_UP, read_performance
 from toolkit.body import JOINT_NAMES
 
 from .conftest import FRAMES
@@ -56,27 +56,27 @@ def test_axis_conversion_is_a_proper_rotation():
 
 
 def test_stc_surface_is_the_model_surface(recon):
-    p = load_performance(recon, surface="meshes_stc")
+    p = read_performance(recon, surface="meshes_stc")
     np.testing.assert_allclose(p.vertices, p.model_vertices, atol=1e-9)
 
 
 @pytest.mark.parametrize("kw, match", [({"fps": 0.0}, "fps"), ({"surface": "other"}, "surface")])
 def test_bad_options(recon, kw, match):
     with pytest.raises(ValueError, match=match):
-        load_performance(recon, **kw)
+        read_performance(recon, **kw)
 
 
 def test_missing_folder_and_files(recon, tmp_path):
     with pytest.raises(ValueError, match="no such reconstruction output folder"):
-        load_performance(tmp_path / "absent")
+        read_performance(tmp_path / "absent")
     broken = tmp_path / "out"
     shutil.copytree(recon, broken)
     (broken / "meshes" / "000002.ply").unlink()
     with pytest.raises(ValueError, match=r"000002\.ply: no mesh for frame 2"):
-        load_performance(broken)
+        read_performance(broken)
     (broken / "poses.json").write_text(json.dumps({"format": "studiocap-poses/1", "params": [], "joints": [], "frames": []}))
     with pytest.raises(ValueError, match="poses.json: params or joints differ"):
-        load_performance(broken)
+        read_performance(broken)
 
 
 def test_mesh_of_another_model_is_refused(recon, tmp_path):
@@ -87,7 +87,7 @@ def test_mesh_of_another_model_is_refused(recon, tmp_path):
     s = icosphere(1)
     write_mesh(broken / "meshes" / "000000.ply", s.V, s.F)
     with pytest.raises(ValueError, match=r"000000\.ply: 42 vertices, the body model of body.json has"):
-        load_performance(broken)
+        read_performance(broken)
 
 
 def test_read_ply_vertices_colours_and_errors(recon, recon_coloured, tmp_path):

@@ -9,7 +9,7 @@ import open3d as o3d
 import pytest
 
 from toolkit.body.ffd import ffd_deform
-from toolkit.body.model import BODY_FORMAT, BodyModel, BodyShape, PosedBody, load_body_json, save_body_json, write_posed_ply
+from toolkit.body.model import BODY_FORMAT, BodyModel, BodyShape, PosedBody, read_body_json, write_body_json, write_posed_ply
 from toolkit.body.skeleton import JOINT_NAMES, N_PARAMS, PARAM_BOUNDS, PARAM_NAMES, SEGMENT_JOINT, SEGMENT_NAMES
 from toolkit.mesh import read_mesh, read_vertex_labels
 
@@ -273,10 +273,10 @@ def test_bad_pose_and_segments_rejected(model, ident):
 def test_body_json_round_trip_bit_for_bit(tmp_path, model):
     shape = random_shape(model, seed=11)
     path = tmp_path / "body.json"
-    save_body_json(path, model, shape)
+    write_body_json(path, model, shape)
     doc = json.loads(path.read_text())
     assert doc["format"] == BODY_FORMAT and doc["resolution"] == 12 and len(doc["bone_scales"]) == 16
-    m2, s2 = load_body_json(path)
+    m2, s2 = read_body_json(path)
     assert m2.resolution == model.resolution and m2.n_vertices == model.n_vertices
     for a, b in zip(s2, shape):
         np.testing.assert_array_equal(a, b)
@@ -294,20 +294,20 @@ def test_body_json_custom_skeleton_and_missing_skeleton(tmp_path):
     ends[:, 2] *= 1.1
     m = BodyModel(8, skeleton=Skeleton(joints=joints, frames=sk.frames, end_points=ends))
     shape = BodyShape.identity(m)
-    save_body_json(tmp_path / "b.json", m, shape)
-    m2, _ = load_body_json(tmp_path / "b.json")
+    write_body_json(tmp_path / "b.json", m, shape)
+    m2, _ = read_body_json(tmp_path / "b.json")
     np.testing.assert_array_equal(m2.skeleton.joints, joints)
     np.testing.assert_array_equal(m2.rest_vertices, m.rest_vertices)
     doc = json.loads((tmp_path / "b.json").read_text())
     del doc["skeleton"]  # absent: the default skeleton
     (tmp_path / "c.json").write_text(json.dumps(doc))
-    m3, _ = load_body_json(tmp_path / "c.json")
+    m3, _ = read_body_json(tmp_path / "c.json")
     np.testing.assert_array_equal(m3.skeleton.joints, sk.joints)
 
 
 def test_body_json_without_displacements(tmp_path, model, ident):
-    save_body_json(tmp_path / "b.json", model, ident)
-    m2, s2 = load_body_json(tmp_path / "b.json")
+    write_body_json(tmp_path / "b.json", model, ident)
+    m2, s2 = read_body_json(tmp_path / "b.json")
     assert s2.displacements is None
     np.testing.assert_array_equal(m2.rest_vertices, model.rest_vertices)
 
@@ -325,21 +325,21 @@ def test_body_json_without_displacements(tmp_path, model, ident):
 )  # fmt: skip
 def test_load_body_json_errors(tmp_path, model, ident, edit, match):
     path = tmp_path / "body.json"
-    save_body_json(path, model, ident)
+    write_body_json(path, model, ident)
     doc = json.loads(path.read_text())
     edit(doc)
     path.write_text(json.dumps(doc))
     with pytest.raises(ValueError, match=match) as info:
-        load_body_json(path)
+        read_body_json(path)
     assert str(path) in str(info.value)
 
 
 def test_load_body_json_missing_or_garbage(tmp_path):
     with pytest.raises(ValueError, match="no such body file"):
-        load_body_json(tmp_path / "nope.json")
+        read_body_json(tmp_path / "nope.json")
     (tmp_path / "g.json").write_text("{not json")
     with pytest.raises(ValueError, match="not a JSON body file"):
-        load_body_json(tmp_path / "g.json")
+        read_body_json(tmp_path / "g.json")
 
 
 def test_write_posed_ply_with_segment_labels(tmp_path, model):
@@ -424,20 +424,20 @@ def test_segment_indices_forms(model):
 def test_poses_json_round_trip_and_shape_checks(tmp_path):
     import json
 
-    from toolkit.body.model import load_poses_json, save_poses_json
+    from toolkit.body.model import read_poses_json, write_poses_json
 
     p = tmp_path / "p.json"
     with pytest.raises(ValueError, match=r"poses must have shape \(k, 35\)"):
-        save_poses_json(p, np.zeros((2, 3)), np.zeros((2, 17, 3)))
+        write_poses_json(p, np.zeros((2, 3)), np.zeros((2, 17, 3)))
     with pytest.raises(ValueError, match=r"joints must have shape \(2, 17, 3\)"):
-        save_poses_json(p, np.zeros((2, 35)), np.zeros((2, 16, 3)))
+        write_poses_json(p, np.zeros((2, 35)), np.zeros((2, 16, 3)))
     with pytest.raises(ValueError, match="frames must have 1 entries"):
-        save_poses_json(p, np.ones((1, 35)), np.zeros((1, 17, 3)), frames=[1, 2])
-    save_poses_json(p, np.ones((1, 35)), np.zeros((1, 17, 3)), frames=[7])
-    doc = load_poses_json(p)
+        write_poses_json(p, np.ones((1, 35)), np.zeros((1, 17, 3)), frames=[1, 2])
+    write_poses_json(p, np.ones((1, 35)), np.zeros((1, 17, 3)), frames=[7])
+    doc = read_poses_json(p)
     assert doc["frames"] == [{"frame": 7, "values": [1.0] * 35, "positions": [[0.0, 0.0, 0.0]] * 17}]
     assert len(doc["params"]) == 35 and "head" in doc["joints"]
     assert not list(tmp_path.glob("*.tmp*"))
     p.write_text(json.dumps({"format": "studiocap-poses/2"}))
     with pytest.raises(ValueError, match="this studiocap reads studiocap-poses/1"):
-        load_poses_json(p)
+        read_poses_json(p)
