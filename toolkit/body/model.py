@@ -15,6 +15,11 @@ Evaluation, per segment ``s`` driven by joint ``j`` (rest offsets ``X = V_rest -
 4. rigid transform of the posed joint: ``V = P[j] + Q[j] @ X'''`` (forward kinematics,
    :func:`~.skeleton.forward_kinematics`).
 
+With joint offsets ``o`` (``BodyShape.joint_offsets``, beyond the paper) the pivot of joint
+``j`` is ``J_rest[j] + o[j]``: step 2 scales about it (``s * (X' - o[j])``) and the forward
+kinematics chains the moved pivots, so the rest surface stays put (scales one) and only the
+centres the segments turn about move.
+
 Everything is linear per segment, so one evaluation is a handful of small matrix
 products per segment (``bench/bench_body.py`` measures it).
 
@@ -24,7 +29,8 @@ File format ``body.json``::
      "skeleton": {"joints": [17 x 3], "frames": [17 x 3 x 3], "end_points": [16 x 3]},
      "segments": [16 names], "bone_scales": [16 floats],
      "ffd": [16 x 4 x 4 floats], "ffd_curves": [4 names],
-     "displacements": [n floats] or null}
+     "displacements": [n floats] or null,
+     "joint_offsets": [17 x 3 floats]}   (optional; absent = zeros)
 
 ``skeleton`` is the rest skeleton (:class:`~.skeleton.Skeleton`, [m]); a reader takes
 the default skeleton where it is absent. The template geometry is rebuilt from the
@@ -99,11 +105,18 @@ class BodyShape(NamedTuple):
         identity.
     displacements : (n,) float or None
         Per-vertex displacement along the template's outward normal [m]; None = zeros.
+    joint_offsets : (17, 3) float or None
+        Where each joint's pivot lies relative to the skeleton's rest joint, in the world
+        at rest [m] (:data:`~.skeleton.JOINT_NAMES` order); None = zeros. The template's
+        geometry stays where it is: only the centres the segments turn about (and the
+        joint positions reported) move. With all bone scales one the rest surface is
+        unchanged; a bone scale scales its segment about the moved pivot.
     """
 
     bone_scales: np.ndarray
     ffd: np.ndarray
     displacements: np.ndarray | None = None
+    joint_offsets: np.ndarray | None = None
 
     @classmethod
     def identity(cls, model: "BodyModel | None" = None) -> "BodyShape":
@@ -220,7 +233,10 @@ class BodyModel:
         disp = None
         if shape.displacements is not None:
             disp = check_array(shape.displacements, name=f"{name}.displacements", shape=(self.n_vertices,))
-        return BodyShape(scales, ffd, disp)
+        offsets = None
+        if shape.joint_offsets is not None:
+            offsets = check_array(shape.joint_offsets, name=f"{name}.joint_offsets", shape=(len(JOINT_NAMES), 3))
+        return BodyShape(scales, ffd, disp, offsets)
 
     def segment_indices(self, segments: Sequence[str | int]) -> np.ndarray:
         """Sorted unique segment indices of names or indices, (k,) int64."""
@@ -265,6 +281,9 @@ class BodyModel:
         if shape.displacements is not None:
             sl = self._slices[s]
             V += shape.displacements[sl, None] * (self.rest_normals[sl] @ Q.T)
+        if shape.joint_offsets is not None:
+            # the offsets are from the moved pivot: (X - o) scaled and turned
+            P = P - M @ shape.joint_offsets[SEGMENT_JOINT[s]]
         V += P
         return V
 
@@ -287,7 +306,7 @@ class BodyModel:
         PosedBody
         """
         shape = self.check_shape(shape)
-        kin = forward_kinematics(self.skeleton, pose, bone_scales=shape.bone_scales)
+        kin = forward_kinematics(self.skeleton, pose, bone_scales=shape.bone_scales, joint_offsets=shape.joint_offsets)
         seg_idx = range(N_SEGMENTS) if segments is None else self.segment_indices(segments)
         T = np.zeros((N_SEGMENTS, 4, 4))
         T[:, 3, 3] = 1.0
@@ -312,7 +331,7 @@ class BodyModel:
     def joint_positions(self, shape: BodyShape, pose: Any) -> dict[str, np.ndarray]:
         """World position of every joint by name, ``{name: (3,)}`` [m]."""
         shape = self.check_shape(shape)
-        P = forward_kinematics(self.skeleton, pose, bone_scales=shape.bone_scales).positions
+        P = forward_kinematics(self.skeleton, pose, bone_scales=shape.bone_scales, joint_offsets=shape.joint_offsets).positions
         return {n: P[i].copy() for i, n in enumerate(JOINT_NAMES)}
 
     def rest_pose(self, shape: BodyShape) -> np.ndarray:
@@ -372,6 +391,7 @@ def shape_from_dict(values: Any, *, default: BodyShape | None = None) -> BodySha
         bone_scales=check_bone_scales(flat[:N_SEGMENTS], name="values (bone scales)"),
         ffd=flat[N_SEGMENTS:].reshape(N_SEGMENTS, N_CURVES, N_CONTROLS),
         displacements=None if base.displacements is None else np.array(base.displacements, dtype=np.float64),
+        joint_offsets=None if base.joint_offsets is None else np.array(base.joint_offsets, dtype=np.float64),
     )
 
 
@@ -399,6 +419,8 @@ def write_body_json(path: str | os.PathLike, model: BodyModel, shape: BodyShape)
         "ffd": shape.ffd.tolist(),
         "displacements": None if shape.displacements is None else shape.displacements.tolist(),
     }
+    if shape.joint_offsets is not None:
+        doc["joint_offsets"] = shape.joint_offsets.tolist()
     atomic_write(path, json.dumps(doc))
 
 
@@ -495,11 +517,13 @@ def read_body_json(path: str | os.PathLike) -> tuple[BodyModel, BodyShape]:
         if "n_vertices" in doc and doc["n_vertices"] != model.n_vertices:
             raise ValueError(f"n_vertices {doc['n_vertices']} does not match the rebuilt model's {model.n_vertices}")
         disp = doc.get("displacements")
+        offs = doc.get("joint_offsets")
         shape = model.check_shape(
             BodyShape(
                 bone_scales=np.array(doc["bone_scales"], dtype=np.float64),
                 ffd=np.array(doc["ffd"], dtype=np.float64),
                 displacements=None if disp is None else np.array(disp, dtype=np.float64),
+                joint_offsets=None if offs is None else np.array(offs, dtype=np.float64),
             )
         )
     except KeyError as exc:

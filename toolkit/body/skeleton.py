@@ -478,7 +478,7 @@ def joint_rotations(pose: Any) -> np.ndarray:
     return R
 
 
-def forward_kinematics(skeleton: Skeleton, pose: Any, *, bone_scales: Any = None) -> Kinematics:
+def forward_kinematics(skeleton: Skeleton, pose: Any, *, bone_scales: Any = None, joint_offsets: Any = None) -> Kinematics:
     """Joint positions and rotations of a posed, scaled skeleton.
 
     Parameters
@@ -490,6 +490,10 @@ def forward_kinematics(skeleton: Skeleton, pose: Any, *, bone_scales: Any = None
     bone_scales : (16,) float, optional
         Uniform scale per segment (> 0), default all ones. A segment's scale multiplies
         the rest offsets of the joints it carries (module docstring).
+    joint_offsets : (17, 3) float, optional
+        Rest-pose offsets of the joint pivots from ``skeleton.joints`` [m]
+        (:class:`toolkit.body.model.BodyShape`); default none. The chain runs through
+        the moved pivots: ``positions`` are theirs.
 
     Returns
     -------
@@ -505,7 +509,10 @@ def forward_kinematics(skeleton: Skeleton, pose: Any, *, bone_scales: Any = None
     L = A @ R @ A.transpose(0, 2, 1)
     # Each joint's rest offset from its parent, scaled by the segment its parent drives.
     parent_scale = np.where(_PARENT_SEGMENT >= 0, scales[_PARENT_SEGMENT], 1.0)
-    offsets = (skeleton.joints[1:] - skeleton.joints[_PARENTS_1]) * parent_scale[:, None]
+    J = skeleton.joints
+    if joint_offsets is not None:
+        J = J + check_array(joint_offsets, name="joint_offsets", shape=(len(JOINT_NAMES), 3))
+    offsets = (J[1:] - J[_PARENTS_1]) * parent_scale[:, None]
     Q = np.empty((len(JOINT_NAMES), 3, 3))
     P = np.empty((len(JOINT_NAMES), 3))
     Q[0] = L[0]

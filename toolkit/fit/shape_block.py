@@ -64,6 +64,7 @@ def fit_shape_block(
     max_evals: int = 100,
     pose_indices: Sequence[int] = (),
     pose_step: Any = None,
+    penalty: Callable[[np.ndarray], float] | None = None,
 ) -> ShapeBlockFit:
     """Fit a block of shape values against the sum of EF over several frames.
 
@@ -93,6 +94,9 @@ def fit_shape_block(
         appended to ``x`` frame after frame.
     pose_step : (len(pose_indices),) float, optional
         Their steps (default one pixel-sized step of ``step[0]`` units).
+    penalty : callable ``x_block -> float``, optional
+        A prior on the block's values [px], added to the sum of EF (e.g. keeping joint
+        offsets small); ``xor_px`` of the result leaves it out.
 
     Returns
     -------
@@ -148,10 +152,11 @@ def fit_shape_block(
         for p, e, b in zip(frame_poses(x), energies, bases):
             V, F = evaluate_segments(model, s, p, partial)
             tot += e.value(V, F, level=level, base=b, smooth=smooth)
-        return tot
+        return tot if penalty is None else tot + float(penalty(np.asarray(x[:nb])))
 
-    res = minimize(f, x0, lower=lower, upper=upper, step=step, method=method, max_evals=max_evals, stop_value=0.0)
-    xor = res.fun
+    res = minimize(f, x0, lower=lower, upper=upper, step=step, method=method, max_evals=max_evals,
+                   stop_value=0.0 if penalty is None else None)
+    xor = res.fun if penalty is None else res.fun - float(penalty(np.asarray(res.x[:nb])))
     n = res.n_evals
     if smooth:
         s = apply_block(shape, res.x)

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..body.model import BodyModel, BodyShape
 from ..body.skeleton import JOINT_NAMES, JOINT_PARENTS, SEGMENT_JOINT, SEGMENT_NAMES, check_pose
-from ..checks import Progress, check_int, check_positive, check_rng
+from ..checks import Progress, check_int, check_nonnegative, check_positive, check_rng
 from .blocks import moved_segments, param_indices
 from .energy import SilhouetteEnergy
 from .placement import ActorPlacement, locate_actor
@@ -37,11 +37,15 @@ from .shape_block import fit_shape_block, replace_shape
 __all__ = [
     "SCALE_BLOCKS",
     "SCALE_BOUNDS",
+    "OFFSET_BLOCKS",
+    "OFFSET_BOUND_M",
+    "OFFSET_SIGMA_M",
     "BoneScaleFit",
     "InitialPose",
     "SkeletonFit",
     "adapt_skeleton",
     "fit_bone_scales",
+    "fit_joint_offsets",
     "initial_pose",
 ]
 
@@ -162,6 +166,89 @@ def fit_bone_scales(
                 q[pidx] = r.x[len(segs) + k * len(pidx): len(segs) + (k + 1) * len(pidx)]
                 new_poses.append(q)
             poses = new_poses
+        total += r.n_evals
+        xor = r.xor_px
+    return BoneScaleFit(shape, np.array(poses), float(xor), total)
+
+
+#: Joint pairs whose pivots :func:`fit_joint_offsets` moves, in this order; the two sides
+#: of a pair share one offset (mirrored in x).
+OFFSET_BLOCKS: tuple[tuple[str, str], ...] = (
+    ("knee_l", "knee_r"),
+    ("hip_l", "hip_r"),
+    ("shoulder_l", "shoulder_r"),
+    ("elbow_l", "elbow_r"),
+)
+
+#: Largest joint offset per axis [m] and the prior's scale [m] (:func:`fit_joint_offsets`).
+OFFSET_BOUND_M = 0.08
+OFFSET_SIGMA_M = 0.03
+
+
+def fit_joint_offsets(
+    model: BodyModel,
+    shape: BodyShape,
+    poses: Sequence[np.ndarray],
+    energies: Sequence[SilhouetteEnergy],
+    *,
+    level: int = 1,
+    blocks: Sequence[Sequence[str]] = OFFSET_BLOCKS,
+    method: str = "bobyqa",
+    max_evals: int = 40,
+    sigma_m: float = OFFSET_SIGMA_M,
+    prior_px: float = 0.5,
+) -> BoneScaleFit:
+    """Fit the pivots of joint pairs (``BodyShape.joint_offsets``), poses held but for the
+    pair's own angles (beyond the paper).
+
+    A pivot moved by ``o`` leaves the rest surface as it is and moves the segments it
+    drives by ``(Q_parent - Q_joint) o`` in a frame: only bent joints show it, so fit on
+    frames with bent limbs (the key frames of :mod:`.spatio_temporal`, not the init
+    frames). Each pair (:data:`OFFSET_BLOCKS`) has three unknowns, the right side's
+    offset in the world at rest (the left side's is its mirror image, x negated), within
+    ``+-OFFSET_BOUND_M``; they are fitted together with, in every frame, the two joints'
+    angles (which trade against the pivot) against the sum of EF over the frames plus
+    the prior ``prior_px * n_frames * n_cameras * |o / sigma_m|^2`` [px].
+
+    Returns
+    -------
+    BoneScaleFit
+        ``shape`` with new ``joint_offsets``, the ``poses`` (the pairs' angles updated),
+        ``xor_px`` (sum of EF after the last block, the prior left out) and ``n_evals``.
+    """
+    poses = [check_pose(p, name="poses") for p in poses]
+    sigma = check_positive(sigma_m, name="sigma_m")
+    weight = check_nonnegative(prior_px, name="prior_px") * len(energies) * energies[0].n_cameras
+    total, xor = 0, float("nan")
+    mirror = np.array([-1.0, 1.0, 1.0])
+    for blk in blocks:
+        jl, jr = (JOINT_NAMES.index(j) for j in blk)
+        moved = moved_segments(list(blk)).tolist()
+        px = energies[0].pixel_size_m(model.evaluate(shape, poses[0]).joints[0], level=level)
+        base = np.zeros((len(JOINT_NAMES), 3)) if shape.joint_offsets is None else np.array(shape.joint_offsets, float)
+        x0 = base[jr].copy()
+
+        def apply(s: BodyShape, x: np.ndarray, jl: int = jl, jr: int = jr, base: np.ndarray = base) -> BodyShape:
+            o = base.copy()
+            o[jr] = x
+            o[jl] = x * mirror
+            return replace_shape(s, joint_offsets=o)
+
+        def prior(x: np.ndarray) -> float:
+            return weight * float(np.sum((x / sigma) ** 2))
+
+        pidx = [int(i) for i in param_indices(list(blk))]
+        r = fit_shape_block(model, shape, poses, energies, x0, apply, moved, lower=np.full(3, -OFFSET_BOUND_M),
+                            upper=np.full(3, OFFSET_BOUND_M), step=np.full(3, max(px, 0.002)), level=level,
+                            method=method, max_evals=max_evals + 4 * len(pidx) * len(poses), pose_indices=pidx,
+                            pose_step=[px / 0.3] * len(pidx), penalty=prior)
+        shape = apply(shape, r.x[:3])
+        new_poses = []
+        for k, p in enumerate(poses):
+            q = p.copy()
+            q[pidx] = r.x[3 + k * len(pidx): 3 + (k + 1) * len(pidx)]
+            new_poses.append(q)
+        poses = new_poses
         total += r.n_evals
         xor = r.xor_px
     return BoneScaleFit(shape, np.array(poses), float(xor), total)

@@ -26,7 +26,8 @@ from ..checks import Progress, check_array, check_int
 from .energy import SilhouetteEnergy
 from .pose import fit_pose
 from .shape_block import fit_shape_block, replace_shape
-from .skeleton_scale import fit_bone_scales
+from .skeleton_scale import fit_bone_scales, fit_joint_offsets
+from .surface_offsets import fit_surface_offsets
 
 __all__ = [
     "FFD_BOUNDS",
@@ -218,6 +219,8 @@ def spatio_temporal_fit(
     max_evals: int = 150,
     key_frames: Any = None,
     refit_scales: bool = True,
+    joint_offsets: bool = False,
+    surface_offsets: bool = False,
     twist_weight: float = 0.0,
     progress: Progress | None = None,
 ) -> SpatioTemporalFit:
@@ -249,6 +252,14 @@ def spatio_temporal_fit(
         fitted before any FFD (Sect. 6.1) trade length for width (a thinner true shank
         came out shorter, its thigh longer); refitting them once the widths are free
         removes that bias. An extension of the paper's alternation.
+    joint_offsets : bool
+        Then fit the pivots of the knees, hips, shoulders and elbows on the key frames
+        (:func:`.skeleton_scale.fit_joint_offsets`; their bent limbs show where a joint
+        turns, the init pose does not). Beyond the paper: on a body the template was not
+        made from, the template's joint centres sit centimetres off.
+    surface_offsets : bool
+        Then fit the static normal-displacement layer to the key frames' outlines
+        (:func:`.surface_offsets.fit_surface_offsets`). Beyond the paper.
     twist_weight : float
         The twist prior of the re-posing (:func:`toolkit.fit.pose.fit_pose`).
     progress : Progress, optional
@@ -279,6 +290,11 @@ def spatio_temporal_fit(
             bs = fit_bone_scales(model, shape, KP, E, level=level, method=method, blocks=STC_SCALE_BLOCKS,
                                  couple_joints=True)
             shape, KP, total = bs.shape, list(bs.poses), total + bs.n_evals
+        if joint_offsets:
+            jo = fit_joint_offsets(model, shape, KP, E, level=level, method=method)
+            shape, KP, total = jo.shape, list(jo.poses), total + jo.n_evals
+        if surface_offsets:
+            shape = fit_surface_offsets(model, shape, KP, E, level=level).shape
         fits = [fit_pose(model, shape, p, e, levels=lv, method=method, twist_weight=twist_weight) for p, e in zip(KP, E)]
         KP = [f.pose for f in fits]
         total += sum(f.n_evals for f in fits)
