@@ -16,9 +16,11 @@ pipeline does), or the exact ``truth/masks`` with ``--true-masks``.
 Prints seconds per frame (and per stage), the surface errors before and after, the
 change against the goals of issue 8 (detail -30 %, elsewhere at most +5 %) and the
 silhouette IoU against the exact masks before and after (mean, and the (frame, camera)
-pairs where it fell). Fields of :class:`toolkit.refine.RefineOptions` (whose defaults are
-the pipeline's) are set with ``--option NAME=VALUE`` and the weights of Eq. 3 with
-``--weight NAME=VALUE``. Run::
+pairs where it fell). Frame ``f`` draws its seeds from ``default_rng([0, f])``, as the
+pipeline does (``--one-stream``: one generator through all frames, as before #18).
+Fields of :class:`toolkit.refine.RefineOptions` (whose defaults are the pipeline's) are
+set with ``--option NAME=VALUE`` and the weights of Eq. 3 with ``--weight NAME=VALUE``.
+Run::
 
     .venv/bin/python bench/bench_refine.py --session /tmp/devF/sim512 --stc /tmp/devF/out512c --frames 0:24
     .venv/bin/python bench/bench_refine.py --session DIR --stc OUT --option t_rim_px=inf --weight rim=0
@@ -75,6 +77,9 @@ def main() -> None:
                     help="a field of toolkit.refine.RefineOptions, e.g. stencil_radius_m=0.004")
     ap.add_argument("--weight", action="append", default=[], metavar="NAME=VALUE",
                     help="a field of toolkit.refine.DisplacementWeights, e.g. rim=1000")
+    ap.add_argument("--one-stream", action="store_true",
+                    help="draw every frame's seeds from one generator (before #18) instead of the pipeline's "
+                         "default_rng([0, frame]) per frame")
     ap.add_argument("--keep", type=Path, help="write the output folder here instead of a temporary one")
     args = ap.parse_args()
     a, b = (int(x) for x in args.frames.split(":"))
@@ -122,7 +127,8 @@ def main() -> None:
             if getattr(options, f.name) != getattr(RefineOptions(), f.name)}
     t0 = time.perf_counter()
     res = refine_sequence(np.stack(stc), F, images, cams, masks, sigma_frames=args.sigma_frames,
-                          vertex_segment=seg, options=options, rng=0)
+                          vertex_segment=seg, options=options,
+                          rng=0 if args.one_stream else [np.random.default_rng([0, f]) for f in frames])
     wall = time.perf_counter() - t0
     for t, f in enumerate(frames):
         write_mesh(out / "meshes" / f"{f:06d}.ply", res.V[t], F, labels=seg, label_name="segment")

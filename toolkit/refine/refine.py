@@ -295,7 +295,7 @@ def refine_sequence(
     vertex_segment: Any = None,
     options: RefineOptions | None = None,
     sigma_frames: float = 1.0,
-    rng: np.random.Generator | int | None = None,
+    rng: np.random.Generator | int | Sequence[np.random.Generator] | None = None,
     **changes: Any,
 ) -> SequenceResult:
     """Refine every frame of a sequence, then filter the displacements over time.
@@ -326,8 +326,11 @@ def refine_sequence(
         :class:`RefineOptions`).
     sigma_frames : float, default 1.0
         Standard deviation of the temporal Gaussian [frames]; 0 disables the filter.
-    rng : numpy Generator, int or None
-        Draws the seeds of all frames (one generator, used frame after frame).
+    rng : numpy Generator, int, None, or a sequence of T numpy Generators
+        Draws the seeds: one generator used frame after frame, or one generator per
+        frame (the pipeline gives frame ``f`` ``numpy.random.default_rng([seed, f])``,
+        so that a frame's result does not depend on the others; see
+        :mod:`studiocap.scaleout`).
     **changes
         Fields of :class:`RefineOptions` that replace those of ``options``
         (``t_lod``, ``seed_fraction``, ``weights``, ...).
@@ -353,9 +356,16 @@ def refine_sequence(
     if len(masks) != T:
         raise ValueError(f"masks must hold one list of masks per frame ({T}), got {len(masks)}")
     sigma = check_nonnegative(sigma_frames, name="sigma_frames")
-    gen = check_rng(rng)
+    if isinstance(rng, Sequence):
+        gens = list(rng)
+        if not all(isinstance(g, np.random.Generator) for g in gens):
+            raise TypeError("rng must be a numpy Generator, an int seed, None or one numpy Generator per frame")
+        if len(gens) != T:
+            raise ValueError(f"rng must hold one generator per frame ({T}), got {len(gens)}")
+    else:
+        gens = [check_rng(rng)] * T
     opt = refine_options(options, **changes)
-    frames = [refine_surface(Vs[t], F, images[t], cameras, masks[t], vertex_segment=vertex_segment, options=opt, rng=gen)
+    frames = [refine_surface(Vs[t], F, images[t], cameras, masks[t], vertex_segment=vertex_segment, options=opt, rng=gens[t])
               for t in range(T)]
     raw = np.stack([f.displacement for f in frames])
     filt = gaussian_filter_time(raw, sigma_frames=sigma, axis=0)

@@ -133,6 +133,18 @@ def test_sequence_filters_displacements(scene):
     np.testing.assert_array_equal(flat.displacement, flat.raw_displacement)
 
 
+def test_sequence_with_one_generator_per_frame(scene):
+    # frame t draws from its own generator, as the pipeline's default_rng([seed, frame])
+    s = scene
+    V = np.stack([s["V0"], s["V0"]])
+    gens = [np.random.default_rng([0, f]) for f in (0, 1)]
+    res = refine_sequence(V, s["F"], [s["imgs"]] * 2, s["cams"], [s["masks"]] * 2, sigma_frames=0.0, t_lod=T_LOD, **PAPER,
+                          rng=gens, polish=False)
+    alone = refine_surface(s["V0"], s["F"], s["imgs"], s["cams"], s["masks"], t_lod=T_LOD, **PAPER,
+                           rng=np.random.default_rng([0, 1]), polish=False)
+    np.testing.assert_array_equal(res.raw_displacement[1], alone.displacement)
+
+
 def test_pictures(scene, refined):
     s = scene
     cam = s["cams"][0]
@@ -200,6 +212,11 @@ def test_sequence_bad_input(scene):
         refine_sequence(s["V0"], s["F"], [s["imgs"]], s["cams"], [s["masks"]])
     with pytest.raises(ValueError, match="sigma_frames must be >= 0"):
         refine_sequence(np.stack([s["V0"]]), s["F"], [s["imgs"]], s["cams"], [s["masks"]], sigma_frames=-1)
+    with pytest.raises(ValueError, match=r"rng must hold one generator per frame \(1\), got 2"):
+        refine_sequence(np.stack([s["V0"]]), s["F"], [s["imgs"]], s["cams"], [s["masks"]],
+                        rng=[np.random.default_rng(0), np.random.default_rng(1)])
+    with pytest.raises(TypeError, match="one numpy Generator per frame"):
+        refine_sequence(np.stack([s["V0"]]), s["F"], [s["imgs"]], s["cams"], [s["masks"]], rng=[0])
 
 
 def test_min_relative_gain_rejects_seeds(scene):
