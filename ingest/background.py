@@ -23,6 +23,12 @@ fraction of the largest are removed, and holes smaller than ``max_hole_px`` are 
 (true holes of a silhouette, between an arm and the body, are larger and kept). No
 morphological opening by default: at small image sizes it would erase thin limbs.
 
+Compressed footage (JPEG, MJPG, H.264) blurs colour: 4:2:0 chroma subsampling bleeds the
+person's colour a pixel into the background and the background's into thin limbs.
+:func:`subtract_background` has two remedies, both off by default and switched on by
+the importer for lossy footage (:data:`LOSSY_OPTIONS`): hysteresis (``weak_fraction``)
+and the removal of boundary pixels that differ by colour only (``chroma_ring``).
+
 :func:`extract_masks` runs this over a whole take and writes ``masks/``.
 """
 
@@ -46,7 +52,12 @@ __all__ = [
     "median_background",
     "MaskSummary",
     "extract_masks",
+    "LOSSY_OPTIONS",
 ]
+
+#: Options of :func:`subtract_background` for footage from a lossy codec (measured on the
+#: simulated studio, bench/bench_background.py).
+LOSSY_OPTIONS = {"weak_fraction": 0.5, "chroma_ring": True}
 
 
 class PixelClass:
@@ -259,6 +270,8 @@ def subtract_background(
     max_hole_px: int = 200,
     max_hole_fraction: float = 0.01,
     open_radius_px: int = 0,
+    weak_fraction: float = 1.0,
+    chroma_ring: bool = False,
 ) -> np.ndarray:
     """The person's silhouette in ``image``: colour test against the plate, then clean-up.
 
@@ -270,17 +283,42 @@ def subtract_background(
         See :func:`classify_pixels`.
     min_blob_px, min_blob_fraction, max_hole_px, max_hole_fraction, open_radius_px
         See :func:`clean_mask`.
+    weak_fraction : float
+        Hysteresis: pixels that pass the test at ``weak_fraction * noise_sigma`` are
+        person too when connected to pixels that pass it at ``noise_sigma`` (thin limbs
+        whose colour a codec blurred towards the background's). 1 (default) is off.
+    chroma_ring : bool
+        Remove boundary pixels of the mask whose brightness (luma) matches the plate
+        within noise: person only by their colour, i.e. the colour that 4:2:0 chroma
+        subsampling (JPEG, MJPG, H.264) bleeds one pixel into the background. Default
+        off (lossless footage).
 
     Returns
     -------
     (h, w) bool
         True where the person is; shadows, highlights and noise are background.
     """
-    labels = classify_pixels(
-        image, background, noise_sigma=noise_sigma, k_sigma=k_sigma, chroma_tol=chroma_tol,
-        shadow_alpha=shadow_alpha, highlight_alpha=highlight_alpha, dark_level=dark_level,
-    )
-    return clean_mask(labels == PixelClass.FOREGROUND, min_blob_px=min_blob_px, min_blob_fraction=min_blob_fraction,
+    test = dict(k_sigma=k_sigma, chroma_tol=chroma_tol, shadow_alpha=shadow_alpha, highlight_alpha=highlight_alpha,
+                dark_level=dark_level)
+    fg = classify_pixels(image, background, noise_sigma=noise_sigma, **test) == PixelClass.FOREGROUND
+    weak = check_positive(weak_fraction, name="weak_fraction")
+    if weak > 1:
+        raise ValueError(f"weak_fraction must lie in (0, 1], got {weak_fraction!r}")
+    if weak < 1:
+        low = classify_pixels(image, background, noise_sigma=np.asarray(noise_sigma, np.float64) * weak,
+                              **test) == PixelClass.FOREGROUND
+        n, lab = cv2.connectedComponents(low.astype(np.uint8), connectivity=8)
+        keep = np.zeros(n, bool)
+        keep[np.unique(lab[fg & low])] = True
+        keep[0] = False
+        fg |= keep[lab]
+    if chroma_ring:
+        I, E = _pair(image, background)
+        luma = np.array([0.299, 0.587, 0.114])
+        dy = np.abs((I - E) @ luma)
+        inner = cv2.erode(fg.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        fg &= ~(~inner & (dy < k_sigma * np.asarray(noise_sigma, np.float64) * np.sqrt(2.0)))
+    return clean_mask(fg, min_blob_px=min_blob_px, min_blob_fraction=min_blob_fraction,
                       max_hole_px=max_hole_px, max_hole_fraction=max_hole_fraction, open_radius_px=open_radius_px)
 
 

@@ -9,7 +9,19 @@ elsewhere: ``SOURCE_DIR`` holds, for every camera of the rig,
   as dropped and reported), or ``<cam>.mp4`` (also ``.avi``, ``.mov``, ``.mkv``,
   ``.webm``; the n-th decoded frame is frame n);
 - ``background/<cam>.png`` (or ``.jpg``), a clean plate of the empty studio, or
-  ``background/<cam>/`` with several images of it, whose per-pixel median is the plate.
+  ``background/<cam>/`` with several images of it, or ``background/<cam>.mp4`` (any
+  video extension) filming it, whose per-pixel median is the plate (of at most
+  :data:`PLATE_FRAMES` frames spread over the video).
+
+Without clean plates, ``background='take'`` estimates each camera's plate from the take
+itself (:func:`ingest.background_model.background_from_frames`, the person moving) and
+``background='segment'`` takes MediaPipe's person segmentation
+(:mod:`ingest.segmentation`, keypoint extra). ``frames=(A, B)`` imports source frames
+A..B-1 only (video frames before A are skipped without conversion, none after B is
+decoded). The frame rate is the videos' own unless ``fps`` is given (a differing
+``fps`` or videos disagreeing among themselves is warned of). Masks are cleaned to the
+person afterwards (:mod:`ingest.mask_cleanup`: components consistent across cameras
+through the rig, by default).
 
 :func:`import_footage` writes a take (``ingest.take.TakeWriter``): images, clean plates,
 optionally the rig's colour transforms applied (then the take's rig carries none, its
@@ -31,7 +43,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from toolkit.camera import Camera, Rig, read_rig
-from toolkit.checks import check_camera_name, check_positive, check_progress
+from toolkit.checks import check_camera_name, check_int, check_positive, check_progress
 from toolkit.fileio import (
     IMAGE_EXTENSIONS,
     VIDEO_EXTENSIONS,
@@ -41,10 +53,18 @@ from toolkit.fileio import (
     scan_image_folder,
 )
 
-from .background import median_background, subtract_background
+from .background import LOSSY_OPTIONS, median_background, subtract_background
+from .background_model import background_from_frames
+from .mask_cleanup import PERSON_MODES, clean_take_masks
 from .take import TakeWriter
 
-__all__ = ["ImportSummary", "FootageError", "find_footage", "import_footage", "IMAGE_EXTENSIONS", "VIDEO_EXTENSIONS"]
+__all__ = ["ImportSummary", "FootageError", "find_footage", "import_footage", "IMAGE_EXTENSIONS", "VIDEO_EXTENSIONS",
+           "BACKGROUND_MODES", "PLATE_FRAMES", "parse_frame_range"]
+
+#: Where silhouettes come from: clean plates, a plate estimated from the take, a person segmentation.
+BACKGROUND_MODES = ("plate", "take", "segment")
+#: Frames of a clean-plate video (or of a take, for ``background='take'``) the median is taken over.
+PLATE_FRAMES = 48
 
 
 
@@ -68,6 +88,11 @@ class ImportSummary(NamedTuple):
         One line per frame that could not be imported, naming the file and the problem.
     masks : int
         Silhouettes written.
+    warnings : list of str
+        Doubtful but imported: frame rates that disagree, plates estimated where the
+        person never moved away.
+    fps : float
+        The take's frame rate [1/s].
     """
 
     take: Path
@@ -76,6 +101,36 @@ class ImportSummary(NamedTuple):
     dropped: dict[str, list[int]]
     problems: list[str]
     masks: int
+    warnings: list[str] = []
+    fps: float = 25.0
+
+
+def parse_frame_range(text: Any) -> tuple[int, int | None]:
+    """``'A:B'`` (half-open, either end may be left out) or a pair to ``(A, B or None)``.
+
+    Raises
+    ------
+    ValueError
+        If it is not a range of frame numbers with ``0 <= A < B``.
+    """
+    if isinstance(text, str):
+        if ":" not in text:
+            raise ValueError(f"frames must be A:B (source frames A to B-1), got {text!r}")
+        a_s, b_s = text.split(":", 1)
+        try:
+            a, b = int(a_s) if a_s.strip() else 0, (int(b_s) if b_s.strip() else None)
+        except ValueError:
+            raise ValueError(f"frames must be A:B with whole numbers, got {text!r}") from None
+    else:
+        try:
+            a, b = text
+        except (TypeError, ValueError):
+            raise ValueError(f"frames must be 'A:B' or a pair (A, B), got {text!r}") from None
+        a = check_int(a, name="frames[0]", minimum=0)
+        b = None if b is None else check_int(b, name="frames[1]", minimum=0)
+    if a < 0 or (b is not None and b <= a):
+        raise ValueError(f"frames must satisfy 0 <= A < B, got {text!r}")
+    return a, b
 
 
 def _image_files(folder: Path) -> dict[int, Path]:
@@ -104,7 +159,8 @@ def find_footage(source_dir: str | os.PathLike, rig: Rig) -> dict[str, _Footage]
     ------
     FootageError
         If ``source_dir`` is missing or a camera has no footage (or an empty folder, or
-        an unreadable video), naming the folder or file.
+        an unreadable video, or a video of another size than the rig's camera), naming
+        the folder or file.
     """
     root = Path(os.fspath(source_dir))
     if not root.is_dir():
@@ -124,9 +180,15 @@ def find_footage(source_dir: str | os.PathLike, rig: Rig) -> dict[str, _Footage]
             out[cam] = _Footage(cam, "images", folder, list(numbers.values()), len(numbers), numbers)
         elif videos:
             try:
-                n = VideoReader(videos[0], reader="opencv", error=FootageError).frame_count
+                vr = VideoReader(videos[0], reader="opencv", error=FootageError)
             except FootageError:
                 raise FootageError(f"{videos[0]}: cannot open the video of camera {cam!r}") from None
+            n = vr.frame_count
+            cam_size = tuple(rig[cam].size)
+            if vr.size[0] > 0 and tuple(vr.size) != cam_size:
+                raise FootageError(f"{videos[0]}: size {vr.size[0]}x{vr.size[1]} differs from the rig's size "
+                                   f"{cam_size[0]}x{cam_size[1]} of camera {cam!r} (a rig for another video "
+                                   "window, or a cropped or scaled video)")
             out[cam] = _Footage(cam, "video", videos[0], [], n)
         else:
             raise FootageError(
@@ -143,15 +205,42 @@ def _read_rgb(path: Path) -> np.ndarray | None:
         return None
 
 
+def _video_frames(path: Path, start: int, stop: int | None, step: int = 1) -> Iterator[tuple[int, np.ndarray]]:
+    """Yield ``(n, rgb)`` for decoded frames ``start <= n < stop`` (every ``step``-th) of a video.
+
+    OpenCV, as the frame count of :func:`find_footage`: the two agree on what is a frame.
+    Frames before ``start`` and between steps are grabbed (demuxed and decoded) but not
+    converted; nothing after ``stop`` is read.
+    """
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    try:
+        n = 0
+        while stop is None or n < stop:
+            if n < start or (n - start) % step:
+                if not cap.grab():
+                    return
+            else:
+                ok, bgr = cap.read()
+                if not ok:
+                    return
+                yield n, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+            n += 1
+    finally:
+        cap.release()
+
+
 def _frames(f: _Footage, problems: list[str], files: list[Path | None] | None = None,
-            first: int = 0) -> Iterator[tuple[np.ndarray | None, str]]:
-    """Yield ``(rgb or None, where)`` per frame of one camera's footage.
+            first: int = 0, start: int = 0, stop: int | None = None) -> Iterator[tuple[np.ndarray | None, str]]:
+    """Yield ``(rgb or None, where)`` per frame of one camera's footage, source frames ``start..stop-1``.
 
     ``files`` are the camera's images on the common numbering (None for a gap, see
     :func:`toolkit.fileio.align_footage`), ``first`` the number of frame 0.
     """
     if f.kind == "images":
-        for i, p in enumerate(f.files if files is None else files):
+        every = f.files if files is None else files
+        for i, p in enumerate(every[start:stop], start=start):
             if p is None:
                 problems.append(f"{f.path}: camera {f.cam!r} has no frame {i} (no image numbered {first + i})")
                 yield None, f"{f.path} frame {i}"
@@ -161,18 +250,42 @@ def _frames(f: _Footage, problems: list[str], files: list[Path | None] | None = 
                 problems.append(f"{p}: unreadable image (not a valid image file)")
             yield img, str(p)
         return
-    # OpenCV here, as the frame count of find_footage: the two agree on what is a frame
-    i = 0
-    for img, _ in VideoReader(f.path, reader="opencv", error=FootageError).frames():
-        yield img, f"{f.path} frame {i}"
-        i += 1
-    for j in range(i, f.n_frames):  # the container announced more frames than decode
+    i = start
+    for n, img in _video_frames(f.path, start, stop):
+        yield img, f"{f.path} frame {n}"
+        i = n + 1
+    end = f.n_frames if stop is None else min(stop, f.n_frames)
+    for j in range(i, end):  # the container announced more frames than decode
         problems.append(f"{f.path}: frame {j} cannot be decoded")
         yield None, f"{f.path} frame {j}"
 
 
+def _sample_frames(f: _Footage, files: list[Path | None] | None, start: int, stop: int | None,
+                   count: int) -> list[np.ndarray]:
+    """About ``count`` readable frames of one camera spread evenly over source frames ``start..stop-1``."""
+    if f.kind == "images":
+        every = [p for p in (f.files if files is None else files)[start:stop] if p is not None]
+        idx = np.unique(np.linspace(0, len(every) - 1, min(count, len(every))).round().astype(int)) if every else []
+        return [img for img in (_read_rgb(every[i]) for i in idx) if img is not None]
+    end = f.n_frames if stop is None else (min(stop, f.n_frames) if f.n_frames else stop)
+    step = max(1, (end - start) // count) if end else 1
+    return [img for _, img in _video_frames(f.path, start, stop, step)]
+
+
 def _plate(root: Path, cam: Camera) -> np.ndarray | None:
     d = root / "background"
+    for ext in VIDEO_EXTENSIONS:
+        p = d / f"{cam.name}{ext}"
+        if p.is_file():
+            try:
+                n = VideoReader(p, reader="opencv", error=FootageError).frame_count
+            except FootageError:
+                raise FootageError(f"{p}: cannot open the clean-plate video of camera {cam.name!r}") from None
+            imgs = [img for _, img in _video_frames(p, 0, None, max(1, n // PLATE_FRAMES))]
+            if not imgs:
+                raise FootageError(f"{p}: no frame of the clean-plate video of camera {cam.name!r} can be decoded")
+            _check_size(imgs[0], cam, p)
+            return median_background(imgs)
     for ext in IMAGE_EXTENSIONS:
         p = d / f"{cam.name}{ext}"
         if p.is_file():
@@ -205,6 +318,34 @@ def _check_size(img: np.ndarray, cam: Camera, where: Any) -> None:
 
 
 
+def _container_rate(footage: Mapping[str, _Footage], given: float | None, warnings: list[str]) -> float:
+    """The take's frame rate: ``given``, else the videos' own (25 for image folders)."""
+    rates = {}
+    for c, f in footage.items():
+        if f.kind == "video":
+            try:
+                r = VideoReader(f.path, reader="opencv", error=FootageError).fps
+            except FootageError:
+                r = 0.0
+            if r > 0:
+                rates[c] = r
+    if rates:
+        lo, hi = min(rates.values()), max(rates.values())
+        if hi > lo * 1.001:
+            warnings.append(f"the videos' frame rates differ: {', '.join(f'{c} {r:g}' for c, r in rates.items())} "
+                            "(frames are matched by number, not by time)")
+    if given is not None:
+        rate = check_positive(given, name="fps")
+        off = {c: r for c, r in rates.items() if abs(r - rate) > 0.001 * rate}
+        if off:
+            warnings.append(f"fps {rate:g} differs from the frame rate of the video(s) "
+                            f"{', '.join(f'{c} ({r:g})' for c, r in off.items())}: the take says {rate:g}")
+        return rate
+    if rates:
+        return float(np.median(list(rates.values())))
+    return 25.0
+
+
 def import_footage(
     source_dir: str | os.PathLike,
     rig: Rig | str | os.PathLike,
@@ -212,9 +353,12 @@ def import_footage(
     *,
     apply_color: bool = False,
     masks: bool = True,
-    fps: float = 25.0,
+    fps: float | None = None,
+    frames: Any = None,
     init_frames: Any = (),
     overwrite: bool = False,
+    background: str = "plate",
+    person: str = "auto",
     background_options: Mapping[str, Any] | None = None,
     progress: bool | Callable[[str], None] = False,
 ) -> ImportSummary:
@@ -224,7 +368,8 @@ def import_footage(
     ----------
     source_dir : path
         ``<cam>/`` image folders or ``<cam>.mp4`` videos per rig camera, and
-        ``background/<cam>.png`` or ``background/<cam>/`` clean plates.
+        ``background/<cam>.png``, ``background/<cam>/`` or ``background/<cam>.mp4``
+        clean plates.
     rig : Rig or path of a ``rig.toml``
         The cameras; the take gets their names, sizes and geometry.
     out : path
@@ -234,15 +379,31 @@ def import_footage(
         reference colour space of a colour-calibrated rig, Sect. 4); the take's rig then
         has no colour transforms. An error if the rig has none.
     masks : bool
-        Extract silhouettes by background subtraction (needs every camera's plate).
-    fps : float
-        Frame rate of the footage [1/s] (written to ``take.toml``).
+        Extract silhouettes (see ``background``).
+    fps : float, optional
+        Frame rate of the footage [1/s] (written to ``take.toml``). Default: the videos'
+        own rate (their median), 25 for image folders. A given rate that differs from
+        the videos' is used, with a warning.
+    frames : 'A:B' or (A, B), optional
+        Import only source frames ``A <= n < B`` (B None: to the end); they become the
+        take's frames 0..B-A-1 (``take.toml`` records ``source_frames = [A, B]``).
+        ``init_frames`` count in the take's numbering.
     init_frames : sequence of int
         Frames that show the initialization pose.
     overwrite : bool
         Replace an existing take at ``out``.
+    background : {'plate', 'take', 'segment'}
+        Where silhouettes come from: background subtraction against every camera's
+        clean plate ('plate', default: an error if one is missing); against the plate
+        where given, else a plate estimated from the take's frames ('take'); MediaPipe's
+        person segmentation ('segment', keypoint extra).
+    person : {'auto', 'hull', 'largest', 'keypoints', 'none'}
+        How masks are cleaned to the person (:func:`ingest.mask_cleanup.clean_take_masks`);
+        'auto' is 'hull' (components consistent across cameras) with 2 or more
+        cameras, else 'largest'. 'keypoints' detects MediaPipe keypoints in every image.
     background_options : mapping, optional
-        Keyword options of :func:`ingest.background.subtract_background`.
+        Keyword options of :func:`ingest.background.subtract_background`; for video
+        and JPEG footage they default to :data:`ingest.background.LOSSY_OPTIONS`.
     progress : bool or callable
         True prints progress lines to stderr; a callable receives them.
 
@@ -254,13 +415,24 @@ def import_footage(
     ------
     FootageError
         Naming the folder or file: missing footage for a camera, missing or unreadable
-        plates (with ``masks``), ``apply_color`` without colour transforms in the rig.
+        plates (with ``masks`` and ``background='plate'``), ``apply_color`` without
+        colour transforms in the rig, a range with no frame in it.
     """
     rig_obj = rig if isinstance(rig, Rig) else read_rig(rig)
-    rate = check_positive(fps, name="fps")
+    if fps is not None:
+        check_positive(fps, name="fps")
+    if background not in BACKGROUND_MODES:
+        raise ValueError(f"background must be one of {BACKGROUND_MODES}, got {background!r}")
+    if person != "auto" and person not in PERSON_MODES:
+        raise ValueError(f"person must be 'auto' or one of {PERSON_MODES}, got {person!r}")
+    start, stop = (0, None) if frames is None else parse_frame_range(frames)
     say = check_progress(progress)
     root = Path(os.fspath(source_dir))
     footage = find_footage(root, rig_obj)
+    warnings: list[str] = []
+    rate = _container_rate(footage, fps, warnings)
+    for line in warnings:
+        say(f"warning: {line}")
     known = set(rig_obj.names) | {"background"}
     extra = sorted(p.name for p in root.iterdir() if p.is_dir() and p.name not in known)
     if extra:
@@ -271,13 +443,40 @@ def import_footage(
             raise FootageError(f"apply_color: the rig has no color_transform for camera(s) {lacking}; "
                                "calibrate the rig's colours first or import without --apply-color")
     plates: dict[str, np.ndarray | None] = {c.name: _plate(root, c) for c in rig_obj}
-    if masks:
+    if masks and background == "plate":
         missing = [c for c, p in plates.items() if p is None]
         if missing:
             raise FootageError(
-                f"{root / 'background'}: no clean plate for camera(s) {missing} (expected background/<cam>.png "
-                "or background/<cam>/ images of the empty studio); silhouettes need one"
+                f"{root / 'background'}: no clean plate for camera(s) {missing} (expected background/<cam>.png, "
+                "background/<cam>/ images or background/<cam>.mp4 of the empty studio); silhouettes need one, "
+                "or a plate estimated from the take (--background take) or a person segmentation (--background segment)"
             )
+    aligned = align_footage({c: f.numbers for c, f in footage.items() if f.kind == "images"})
+    announced = max(len(aligned.frames[c]) if f.kind == "images" else f.n_frames for c, f in footage.items())
+    if announced and start >= announced:
+        raise FootageError(f"{root}: frames {start}:{'' if stop is None else stop} start after the footage's "
+                           f"{announced} frames")
+    segmenter = None
+    if masks and background == "segment":
+        from .segmentation import PersonSegmenter
+
+        segmenter = PersonSegmenter()
+    if masks and background == "take":
+        for c in rig_obj:
+            if plates[c.name] is not None:
+                continue
+            f = footage[c.name]
+            samples = _sample_frames(f, aligned.frames.get(c.name), start, stop, PLATE_FRAMES)
+            samples = [im for im in samples if tuple(im.shape[1::-1]) == tuple(c.size)]
+            if not samples:
+                raise FootageError(f"{f.path}: no readable frame of camera {c.name!r} to estimate its background from")
+            est = background_from_frames(samples)
+            plates[c.name] = est.plate
+            note = est.report(c.name)
+            say(f"{c.name}: background estimated from {est.samples} frames of the take")
+            if note:
+                warnings.append(note)
+                say(f"warning: {note}")
 
     def colour(cam: Camera, img: np.ndarray) -> np.ndarray:
         return cam.apply_color_transform(img) if apply_color else img
@@ -286,47 +485,80 @@ def import_footage(
                   metadata=dict(rig_obj.metadata)) if apply_color else rig_obj
     plates_ref = {c.name: (None if plates[c.name] is None else colour(c, plates[c.name])) for c in rig_obj}
     opts = dict(background_options or {})
-    aligned = align_footage({c: f.numbers for c, f in footage.items() if f.kind == "images"})
-    announced = max(len(aligned.frames[c]) if f.kind == "images" else f.n_frames for c, f in footage.items())
     problems: list[str] = []
     n_masks = 0
     got: dict[str, int] = {}
-    say(f"importing {len(rig_obj)} cameras, {announced} frames from {root} into {out}")
-    with TakeWriter(out, out_rig, fps=rate, init_frames=init_frames, overwrite=overwrite) as w:
-        for c in rig_obj:
-            if plates_ref[c.name] is not None:
-                w.write_background(c.name, plates_ref[c.name])
-        for c in rig_obj:
-            f = footage[c.name]
-            n_here = 0
-            for i, (img, where) in enumerate(_frames(f, problems, aligned.frames.get(c.name), aligned.first)):
-                n_here = i + 1
-                if img is not None and tuple(img.shape[1::-1]) != tuple(c.size):
-                    problems.append(f"{where}: size {img.shape[1]}x{img.shape[0]} differs from the rig's size "
-                                    f"{c.width}x{c.height} of camera {c.name!r}")
-                    img = None
-                if img is None:
-                    say(f"{problems[-1]}: frame {i} of camera {c.name!r} written as dropped")
+    span = f" (source frames {start}:{'' if stop is None else stop})" if frames is not None else ""
+    say(f"importing {len(rig_obj)} cameras, {announced} frames{span} from {root} into {out}")
+    meta = {"source_frames": [start, -1 if stop is None else stop]} if frames is not None else None
+    try:
+        with TakeWriter(out, out_rig, fps=rate, init_frames=init_frames, overwrite=overwrite, metadata=meta) as w:
+            for c in rig_obj:
+                if plates_ref[c.name] is not None:
+                    w.write_background(c.name, plates_ref[c.name])
+            for c in rig_obj:
+                f = footage[c.name]
+                n_here = 0
+                if segmenter is not None:
+                    segmenter.reset()
+                # lossy footage blurs colour at the person's border (ingest.background)
+                lossy = f.kind == "video" or any(p.suffix.lower() in (".jpg", ".jpeg") for p in f.files[:1])
+                opts_c = {**LOSSY_OPTIONS, **opts} if lossy else opts
+                src = _frames(f, problems, aligned.frames.get(c.name), aligned.first, start, stop)
+                for i, (img, where) in enumerate(src):
+                    n_here = i + 1
+                    if img is not None and tuple(img.shape[1::-1]) != tuple(c.size):
+                        problems.append(f"{where}: size {img.shape[1]}x{img.shape[0]} differs from the rig's size "
+                                        f"{c.width}x{c.height} of camera {c.name!r}")
+                        img = None
+                    if img is None:
+                        say(f"{problems[-1]}: frame {i} of camera {c.name!r} written as dropped")
+                        w.mark_dropped(c.name, i)
+                        continue
+                    w.write_image(c.name, i, colour(c, img))
+                    if masks:
+                        # on the camera's own colours: a colour transform can clip, and
+                        # subtraction compares a camera only with its own plate
+                        if segmenter is not None:
+                            m = segmenter.mask(img)
+                        else:
+                            m = subtract_background(img, plates[c.name], **opts_c)
+                        w.write_mask(c.name, i, m)
+                        n_masks += 1
+                got[c.name] = n_here
+                say(f"{c.name}: {n_here} frames from {f.path}" + (f", {n_masks} masks so far" if masks else ""))
+            # a video may hold more (or fewer) frames than its container announced: the take
+            # spans the longest footage, shorter cameras get their missing frames as dropped
+            n_frames = max(got.values())
+            if n_frames == 0:
+                raise FootageError(f"{root}: no frame of the footage lies in frames {start}:"
+                                   f"{'' if stop is None else stop}")
+            for c in rig_obj:
+                for i in range(got[c.name], n_frames):
+                    problems.append(f"{footage[c.name].path}: camera {c.name!r} has no frame {i} "
+                                    f"(its footage has {got[c.name]} frames)")
                     w.mark_dropped(c.name, i)
-                    continue
-                w.write_image(c.name, i, colour(c, img))
-                if masks:
-                    # on the camera's own colours: a colour transform can clip, and
-                    # subtraction compares a camera only with its own plate
-                    w.write_mask(c.name, i, subtract_background(img, plates[c.name], **opts))
-                    n_masks += 1
-            got[c.name] = n_here
-            say(f"{c.name}: {n_here} frames from {f.path}" + (f", {n_masks} masks so far" if masks else ""))
-        # a video may hold more (or fewer) frames than its container announced: the take
-        # spans the longest footage, shorter cameras get their missing frames as dropped
-        n_frames = max(got.values())
-        for c in rig_obj:
-            for i in range(got[c.name], n_frames):
-                problems.append(f"{footage[c.name].path}: camera {c.name!r} has no frame {i} "
-                                f"(its footage has {got[c.name]} frames)")
-                w.mark_dropped(c.name, i)
-        w.close(frames=n_frames)
-        dropped = w.dropped()
+            w.close(frames=n_frames)
+            dropped = w.dropped()
+            warnings.extend(w.content_warnings())  # black or saturated images, empty or full masks
+    finally:
+        if segmenter is not None:
+            segmenter.close()
+    if masks and n_masks:
+        mode = person if person != "auto" else ("hull" if len(rig_obj) >= 2 else "largest")
+        kp = None
+        if mode == "keypoints":
+            kp = _keypoint_source(out, say)
+        clean_take_masks(out, mode=mode, keypoints=kp, progress=say)
     say(f"done: {n_frames} frames, {sum(map(len, dropped.values()))} dropped, {n_masks} masks")
     return ImportSummary(take=Path(os.fspath(out)), frames=n_frames, cameras=rig_obj.names, dropped=dropped,
-                         problems=problems, masks=n_masks)
+                         problems=problems, masks=n_masks, warnings=warnings, fps=rate)
+
+
+def _keypoint_source(take: Any, say: Callable[[str], None]) -> Any:
+    """MediaPipe keypoints of every image of ``take``, detected on demand."""
+    from .keypoints import DetectingSource, MediaPipePose
+    from .take import Take
+
+    say("detecting body keypoints (MediaPipe) to clean the masks")
+    return DetectingSource(Take.open(take), MediaPipePose())

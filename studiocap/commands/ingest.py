@@ -26,10 +26,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser(
         "ingest",
         help="import footage into a take, with silhouettes by background subtraction",
-        description="Import SOURCE_DIR into the take TAKE. SOURCE_DIR holds <cam>/ (images, the n-th file in "
-        "name order is frame n) or <cam>.mp4 for every camera of the rig, and background/<cam>.png (or "
-        "background/<cam>/ images of the empty studio, whose median is taken) for the clean plates. A frame "
-        "that cannot be read is reported and written as dropped.",
+        description="Import SOURCE_DIR into the take TAKE. SOURCE_DIR holds <cam>/ (images, matched by the "
+        "number in the file name) or <cam>.mp4 for every camera of the rig, and background/<cam>.png, "
+        "background/<cam>/ images or a background/<cam>.mp4 video of the empty studio (whose median is "
+        "taken) for the clean plates. A frame that cannot be read is reported and written as dropped. "
+        "Masks are cleaned to the person (--person).",
     )
     p.add_argument("source", metavar="SOURCE_DIR", help="footage folder")
     p.add_argument("--rig", required=True, metavar="rig.toml", help="the cameras (names, sizes, geometry)")
@@ -37,7 +38,19 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--apply-color", action="store_true",
                    help="map the images through the rig's colour transforms (the take's rig then has none)")
     p.add_argument("--no-masks", action="store_true", help="do not extract silhouettes")
-    p.add_argument("--fps", type=float, default=25.0, help="frame rate of the footage [1/s] (default 25)")
+    p.add_argument("--fps", type=float, default=None,
+                   help="frame rate of the footage [1/s] (default: the videos' own, 25 for image folders; "
+                   "a rate that differs from the videos' is warned of)")
+    p.add_argument("--frames", default=None, metavar="A:B",
+                   help="import only source frames A to B-1 (take frames 0..B-A-1; either end may be left out)")
+    p.add_argument("--background", choices=("plate", "take", "segment"), default="plate",
+                   help="silhouettes from the clean plates (default), from a plate estimated from the take where "
+                   "background/ has none (the person must move), or from MediaPipe's person segmentation "
+                   "(keypoints extra)")
+    p.add_argument("--person", choices=("auto", "hull", "largest", "keypoints", "none"), default="auto",
+                   help="clean masks to the person: components consistent across the cameras through the rig "
+                   "(hull; auto with 2+ cameras), the largest component and those near it, the components at "
+                   "MediaPipe keypoints, or none")
     p.add_argument("--init-frames", type=parse_init_frames, default=[], metavar="A:B",
                    help="frames that show the initialization pose, e.g. 0:8 (default none)")
     p.add_argument("--noise-sigma", type=float, default=2.5, metavar="S",
@@ -52,16 +65,20 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from ingest.importer import import_footage
+    from ingest.importer import import_footage, parse_frame_range
 
     s = import_footage(
         args.source, args.rig, args.out, apply_color=args.apply_color, masks=not args.no_masks, fps=args.fps,
-        init_frames=args.init_frames, overwrite=args.overwrite,
+        frames=None if args.frames is None else parse_frame_range(args.frames),
+        init_frames=args.init_frames, overwrite=args.overwrite, background=args.background, person=args.person,
         background_options={"noise_sigma": args.noise_sigma, "shadow_alpha": args.shadow_alpha},
         progress=not args.quiet,
     )
     n_drop = sum(map(len, s.dropped.values()))
-    print(f"wrote {s.take}: {s.frames} frames, {len(s.cameras)} cameras, {n_drop} dropped, {s.masks} masks")
+    print(f"wrote {s.take}: {s.frames} frames at {s.fps:g} fps, {len(s.cameras)} cameras, {n_drop} dropped, "
+          f"{s.masks} masks")
+    for line in s.warnings:
+        print(f"studiocap ingest: warning: {line}", file=sys.stderr)
     if s.problems:
         print(f"studiocap ingest: {len(s.problems)} frame(s) could not be imported (written as dropped):",
               file=sys.stderr)

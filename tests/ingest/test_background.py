@@ -251,3 +251,83 @@ def test_extract_masks_needs_plates(tmp_path):
         extract_masks(tmp_path / "t")
     with pytest.raises(ValueError, match="cameras must be cameras of the take"):
         extract_masks(tmp_path / "t", cameras=["c9"])
+
+
+# -- issue 15: lossy footage, backgrounds from the take, masks cleaned to the person ------
+
+
+def _rendered(n_frames: int = 1, size: int = 96, seed: int = 10):
+    cams = [look_at(f"c{i}", [3.5 * np.cos(a), 3.5 * np.sin(a), 2.0], [0, 0, 0.9], size=(size, size), focal_px=110.0)
+            for i, a in enumerate([0.3, 2.4, 4.4])]
+    r = StudioRenderer(cams)
+    albedo = lambda a, f: np.where((a[:, 2] > 0.8)[:, None], [[0.75, 0.15, 0.12]], [[0.12, 0.15, 0.4]])  # noqa: E731
+    frames = []
+    for k in range(n_frames):
+        body = icosphere(3, 0.3, centre=(0.9 * np.cos(1.3 * k), 0.9 * np.sin(1.3 * k), 0.8))
+        outs = r.render(body.V, body.F, albedo=albedo)
+        frames.append([(sensor_image(o.radiance, noise_sigma=2.0, rng=seed + 10 * k + i), o.mask)
+                       for i, o in enumerate(outs)])
+    plates = [sensor_image(r.clean_plate(i), noise_sigma=2.0, rng=99 + i) for i in range(len(cams))]
+    return cams, frames, plates
+
+
+def _jpeg(img: np.ndarray, quality: int = 80) -> np.ndarray:
+    import cv2
+
+    ok, buf = cv2.imencode(".jpg", img[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
+    return cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1]
+
+
+def test_lossy_options_recover_jpeg_silhouettes():
+    from ingest.background import LOSSY_OPTIONS
+
+    _, frames, plates = _rendered()
+    plain, lossy = [], []
+    for (img, truth), plate in zip(frames[0], plates):
+        img_j, plate_j = _jpeg(img), _jpeg(plate)
+        plain.append(iou(subtract_background(img_j, plate_j), truth))
+        lossy.append(iou(subtract_background(img_j, plate_j, **LOSSY_OPTIONS), truth))
+    # JPEG at quality 80 of a 96 px image: every camera gains
+    assert all(b >= a for a, b in zip(plain, lossy)) and np.mean(lossy) > np.mean(plain) + 0.01, (plain, lossy)
+    with pytest.raises(ValueError, match="weak_fraction"):
+        subtract_background(plates[0], plates[0], weak_fraction=1.5)
+
+
+def test_background_from_frames_where_the_person_moves():
+    from ingest.background_model import background_from_frames
+
+    _, frames, plates = _rendered(n_frames=5)
+    for i, plate in enumerate(plates):
+        est = background_from_frames([fr[i][0] for fr in frames])
+        assert est.samples == 5 and est.uncovered.all()
+        assert np.abs(est.plate.astype(float) - plate).mean() < 3.0
+        # masks against the estimated plate are as good as against the real one
+        for img, truth in (fr[i] for fr in frames):
+            assert iou(subtract_background(img, est.plate), truth) > 0.9
+    # a person standing still is in every sample: with person masks it is reported
+    still = [frames[0][0][0]] * 3
+    est = background_from_frames(still, person_masks=[frames[0][0][1]] * 3)
+    assert (~est.uncovered).sum() == frames[0][0][1].sum()
+    assert "never moved off" in est.report("c0")
+
+
+def test_mask_cleanup_selections():
+    from ingest.mask_cleanup import keep_consistent_components, keep_largest_and_near, keep_near_keypoints
+
+    cams, frames, _ = _rendered()
+    truths = [t for _, t in frames[0]]
+    dirty = [t.copy() for t in truths]
+    dirty[0][2:12, 2:14] = True  # a blob only camera 0 sees
+    clean = keep_consistent_components(dirty, cams)
+    for c, t in zip(clean, truths):
+        assert iou(c, t) > 0.99
+    near = np.zeros((40, 40), bool)
+    near[5:25, 5:15] = True   # the body
+    near[5:10, 17:20] = True  # a hand 2 px away
+    near[35:38, 35:38] = True  # a speck far away
+    kept = keep_largest_and_near(near, near_px=3, min_px=5)
+    assert kept[5:10, 17:20].all() and not kept[35:38, 35:38].any()
+    at_kp = keep_near_keypoints(near, [[36.0, 36.0]], [0.9], near_px=1, min_px=5)
+    assert at_kp[35:38, 35:38].all() and not at_kp[5:25, 5:15].any()
+    # no confident keypoint: the largest component and those near it
+    assert (keep_near_keypoints(near, [[np.nan, np.nan]], [0.0], min_px=5) == keep_largest_and_near(near, min_px=5)).all()

@@ -195,3 +195,83 @@ def test_frames_are_matched_by_number_and_gaps_reported(tmp_path):
     t = Take.open(tmp_path / "take")
     for f in (0, 2, 3):
         np.testing.assert_array_equal(t.image("c1", f), truth["images"]["c1"][f])
+
+
+# -- issue 15: video plates, frame ranges, the container's rate, masks cleaned to the person
+
+
+def _video(path: Path, images: list[np.ndarray], fps: float = 25.0) -> None:
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (W, H))
+    for img in images:
+        vw.write(_bgr(img))
+    vw.release()
+
+
+def test_clean_plate_as_video_frame_range_and_container_rate(tmp_path):
+    src = tmp_path / "src"
+    truth = make_source(src, video_cam="c1")
+    _video(src / "c1.mp4", truth["images"]["c1"], fps=30.0)  # MJPG in .mp4 is what OpenCV writes here
+    plate_png = src / "background" / "c2.png"
+    plate = cv2.imread(str(plate_png))
+    plate_png.unlink()
+    rng = np.random.default_rng(1)
+    _video(src / "background" / "c2.avi",
+           [cv2.cvtColor(np.clip(plate + rng.normal(0, 1, plate.shape), 0, 255).astype(np.uint8), cv2.COLOR_BGR2RGB)
+            for _ in range(5)])
+    lines: list[str] = []
+    s = import_footage(src, truth["rig"], tmp_path / "take", frames="1:3", progress=lines.append)
+    assert s.frames == 2 and s.fps == 30.0 and not s.problems
+    t = Take.open(tmp_path / "take")
+    assert t.fps == 30.0 and t.frames == 2 and t.metadata["source_frames"] == [1, 3]
+    # take frame 0 is source frame 1, in a folder camera and in the video camera
+    np.testing.assert_array_equal(t.image("c0", 0), truth["images"]["c0"][1])
+    assert np.abs(t.image("c1", 1).astype(float) - truth["images"]["c1"][2]).mean() < 6.0
+    assert np.abs(t.background("c2").astype(float) - cv2.cvtColor(plate, cv2.COLOR_BGR2RGB)).mean() < 4.0
+    for c in t.cameras:
+        for f in range(2):
+            assert iou(t.mask(c, f), truth["masks"][c][f + 1]) > 0.75
+    # a given rate that differs from the video's is used, and warned of
+    s2 = import_footage(src, truth["rig"], tmp_path / "take2", frames=(0, 1), fps=25, masks=False)
+    assert s2.fps == 25.0 and any("differs from the frame rate of the video(s) c1 (30)" in w for w in s2.warnings)
+    with pytest.raises(ValueError, match="frames must satisfy 0 <= A < B"):
+        import_footage(src, truth["rig"], tmp_path / "take3", frames="3:1")
+    with pytest.raises(FootageError, match="start after the footage's 4 frames"):
+        import_footage(src, truth["rig"], tmp_path / "take3", frames="9:")
+
+
+def test_stray_blob_seen_by_one_camera_is_removed(tmp_path):
+    src = tmp_path / "src"
+    truth = make_source(src)
+    # a red patch in one corner of c0's frame 2, far from the ball: only c0 sees it
+    p = src / "c0" / "frame3.png"
+    img = cv2.imread(str(p))
+    img[2:10, 2:12] = (20, 20, 230)
+    cv2.imwrite(str(p), img)
+    raw = import_footage(src, truth["rig"], tmp_path / "raw", person="none")
+    assert raw.masks == 3 * N_FRAMES
+    assert Take.open(tmp_path / "raw").mask("c0", 2)[2:10, 2:12].mean() > 0.9
+    import_footage(src, truth["rig"], tmp_path / "take")
+    t = Take.open(tmp_path / "take")
+    m = t.mask("c0", 2)
+    assert not m[2:10, 2:12].any()
+    for c in t.cameras:
+        for f in range(N_FRAMES):
+            assert iou(t.mask(c, f), truth["masks"][c][f]) > 0.9
+
+
+def test_background_estimated_from_the_take(tmp_path):
+    src = tmp_path / "src"
+    truth = make_source(src)
+    for p in (src / "background").iterdir():
+        p.unlink()
+    with pytest.raises(FootageError, match=r"--background take"):
+        import_footage(src, truth["rig"], tmp_path / "t0")
+    lines: list[str] = []
+    s = import_footage(src, truth["rig"], tmp_path / "take", background="take", progress=lines.append)
+    assert s.masks == 3 * N_FRAMES
+    assert any("background estimated from 4 frames" in line for line in lines)
+    t = Take.open(tmp_path / "take")
+    assert t.background("c0") is not None
+    # the ball overlaps itself in 3 of 4 frames: the median of 4 breaks down there, and
+    # the importer says so (the estimate is tested in test_background.py)
+    assert any("may have stood there" in w or "never moved" in w for w in s.warnings)
