@@ -39,9 +39,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    previous = _terminate_as_interrupt()
+    previous = None
+    try:
+        previous = _terminate_as_interrupt()
+        parser = build_parser()  # imports every command: a Ctrl-C may come in the middle
+        args = parser.parse_args(argv)
+    except KeyboardInterrupt:
+        _restore_terminate(previous)
+        print("studiocap: interrupted before the command started; nothing was written", file=sys.stderr)
+        return 130
     try:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:
@@ -52,10 +58,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"studiocap {args.command}: error: {msg}", file=sys.stderr)
         return 2
     finally:
-        if previous is not None:
-            import signal
+        _restore_terminate(previous)
 
-            signal.signal(signal.SIGTERM, previous)
+
+def _restore_terminate(previous: Any) -> None:
+    if previous is not None:
+        import signal
+
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _terminate_as_interrupt() -> Any:

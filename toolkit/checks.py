@@ -16,7 +16,7 @@ from __future__ import annotations
 import re
 import sys
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -38,6 +38,12 @@ __all__ = [
     "check_progress",
     "check_camera_name",
     "CAMERA_NAME_PATTERN",
+    "check_finite_number",
+    "image_content_problem",
+    "mask_content_problem",
+    "SilhouetteAgreement",
+    "silhouette_agreement",
+    "silhouette_problems",
     "Progress",
 ]
 
@@ -274,6 +280,231 @@ def check_camera_name(x: Any, *, name: str = "camera name") -> str:
         raise ValueError(f"{name} {x!r} is not a plain camera name (1 to 64 of the characters A-Z a-z 0-9 _ . -, "
                          "not starting with '.' or '-')")
     return x
+
+
+def check_finite_number(x: Any, *, name: str, minimum: float | None = None, maximum: float | None = None) -> float:
+    """Check a finite real number (an int or a float; bools and strings are refused)
+    within ``[minimum, maximum]``; returned as float."""
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a number, got {type(x).__name__} {x!r}")
+    v = float(x)
+    if not np.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {x!r}")
+    if minimum is not None and v < minimum:
+        raise ValueError(f"{name} must be >= {minimum:g}, got {v:g}")
+    if maximum is not None and v > maximum:
+        raise ValueError(f"{name} must be <= {maximum:g}, got {v:g}")
+    return v
+
+
+# -- content: what a user would want told about images and silhouettes (issue 19) ------
+def image_content_problem(image: Any, *, dark: float = 8.0, bright: float = 247.0, flat: float = 1.0) -> str | None:
+    """What is wrong with an image's content, or None: ``"empty"``, ``"all black"``,
+    ``"saturated"`` (all white) or ``"uniform"`` (one grey, no structure).
+
+    Parameters
+    ----------
+    image : (h, w) or (h, w, 3) uint8 array
+    dark, bright : float
+        Mean levels [0..255] below / above which a flat image is all black / saturated.
+    flat : float
+        Standard deviation [levels] below which the image has no structure.
+    """
+    a = np.asarray(image)
+    if a.size == 0:
+        return "empty"
+    step = max(1, int(np.sqrt(a.shape[0] * a.shape[1] / 4096)))  # a subsample is enough
+    v = a[::step, ::step].astype(np.float32)
+    mean, std = float(v.mean()), float(v.std())
+    if mean <= dark and std <= max(flat, 2.0):
+        return "all black"
+    if mean >= bright and std <= max(flat, 2.0):
+        return "saturated"
+    if std < flat:
+        return "uniform"
+    return None
+
+
+def mask_content_problem(mask: Any, *, low: float = 1e-4, high: float = 0.98) -> str | None:
+    """``"all background"`` (no person: foreground fraction below ``low``), ``"all
+    foreground"`` (above ``high``) or None, for a ``(h, w)`` bool silhouette."""
+    m = np.asarray(mask, dtype=bool)
+    frac = float(m.mean()) if m.size else 0.0
+    if frac < low:
+        return "all background"
+    if frac > high:
+        return "all foreground"
+    return None
+
+
+class SilhouetteAgreement(NamedTuple):
+    """How far each camera's silhouette agrees with the others (:func:`silhouette_agreement`).
+
+    Attributes
+    ----------
+    agreement : (n,) float64
+        Per camera, the fraction of the voxels that every *other* camera sees as person
+        (and camera ``i`` sees in its image) which fall inside camera ``i``'s silhouette:
+        near 1 for consistent cameras, low for a camera whose silhouette is shifted, of
+        another frame or another camera. NaN where fewer than two other cameras constrain
+        it or nothing projects into it.
+    hull_voxels : int
+        Voxels inside every camera's silhouette (the visual hull); 0 means the
+        silhouettes agree on no point in space.
+    voxel_m : float
+        Edge of the voxels of the fine grid [m].
+    """
+
+    agreement: np.ndarray
+    hull_voxels: int
+    voxel_m: float
+
+
+def silhouette_agreement(masks: Sequence[Any], cameras: Sequence[Any], *, bounds: Any = None,
+                         n: int = 40) -> SilhouetteAgreement:
+    """Voxel-carving consistency of one frame's silhouettes through the rig.
+
+    A coarse grid over ``bounds`` is carved by the silhouettes, tolerating one camera
+    that disagrees (a voxel stays if all cameras but at most one see it as person, or
+    it lies outside their image); a fine ``n``-cubed grid is placed on what remains and
+    carved again, for each camera ``i`` by all the others. The share of that hull that
+    camera ``i`` sees inside its silhouette is its agreement.
+
+    Parameters
+    ----------
+    masks : sequence of (h, w) bool
+        One silhouette per camera.
+    cameras : sequence of toolkit.camera.Camera
+    bounds : (2, 3) float, optional
+        World box [m] to carve; default the box of the camera centres, from the floor
+        (z = 0) up to the highest camera.
+    n : int
+        Voxels along the longest side of the fine grid.
+
+    Returns
+    -------
+    SilhouetteAgreement
+    """
+    cams = list(cameras)
+    ms = [check_image_mask(m, name=f"masks[{i}]", shape=(c.height, c.width), copy=False)
+          for i, (m, c) in enumerate(zip(masks, cams))]
+    if len(ms) != len(cams) or not cams:
+        raise ValueError(f"masks and cameras must be as many and not none, got {len(ms)} and {len(cams)}")
+    n = check_int(n, name="n", minimum=4, maximum=256)
+    if bounds is None:
+        C = np.array([c.centre for c in cams])
+        lo = np.array([C[:, 0].min(), C[:, 1].min(), min(0.0, C[:, 2].min())])
+        hi = np.array([C[:, 0].max(), C[:, 1].max(), max(C[:, 2].max(), 0.5)])
+    else:
+        lo, hi = check_array(bounds, name="bounds", shape=(2, 3))
+    k = len(cams)
+
+    def votes(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        inside = np.zeros((k, len(X)), bool)   # projects inside camera's image and its silhouette
+        seen = np.zeros((k, len(X)), bool)     # projects inside camera's image, in front of it
+        for j, (c, m) in enumerate(zip(cams, ms)):
+            uvf = c.project(X)
+            ok = (c.depth(X) > 0) & np.all(np.abs(uvf) < 1e7, axis=1)  # False for NaN too
+            uv = np.zeros(uvf.shape, np.int64)
+            uv[ok] = np.rint(uvf[ok])
+            ok &= (uv[:, 0] >= 0) & (uv[:, 1] >= 0) & (uv[:, 0] < c.width) & (uv[:, 1] < c.height)
+            seen[j] = ok
+            inside[j, ok] = m[uv[ok, 1], uv[ok, 0]]
+        return inside, seen
+
+    def grid(lo_: np.ndarray, hi_: np.ndarray, steps: int) -> tuple[np.ndarray, float]:
+        size = float(np.max(hi_ - lo_))
+        h = size / steps if size > 0 else 1.0
+        axes = [np.arange(a + h / 2, b, h) if b - a > h else np.array([(a + b) / 2]) for a, b in zip(lo_, hi_)]
+        X = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        return X, h
+
+    X, h = grid(lo, hi, 48)
+    inside, seen = votes(X)
+    against = (seen & ~inside).sum(axis=0)
+    keep = (seen.sum(axis=0) >= max(2, k - 1)) & (against <= 1) & (inside.sum(axis=0) >= 2)
+    if not keep.any():
+        return SilhouetteAgreement(np.full(k, np.nan), 0, h)
+    lo2, hi2 = X[keep].min(axis=0) - 2 * h, X[keep].max(axis=0) + 2 * h
+    X, h = grid(lo2, hi2, n)
+    inside, seen = votes(X)
+    against = seen & ~inside
+    hull = int(np.count_nonzero(~against.any(axis=0) & inside.any(axis=0) & (seen.sum(axis=0) >= 2)))
+    agreement = np.full(k, np.nan)
+    for i in range(k):
+        others = [j for j in range(k) if j != i]
+        # leave one more camera out too (it may be the one that disagrees): the best agreement counts
+        subsets = [others] if len(others) < 3 else [[j for j in others if j != x] for x in others]
+        best = np.nan
+        for sub in subsets:
+            h_i = ~against[sub].any(axis=0) & (inside[sub].sum(axis=0) >= 2) & seen[i]
+            if h_i.any():
+                a = float(inside[i, h_i].mean())
+                best = a if not best >= a else best
+        agreement[i] = best
+    return SilhouetteAgreement(agreement, hull, h)
+
+
+def silhouette_problems(frames: Any, cameras: Any, *, min_agreement: float = 0.4) -> tuple[list[str], str | None]:
+    """What a user should be told about a take's silhouettes before fitting to them.
+
+    Parameters
+    ----------
+    frames : mapping of int to (names, masks)
+        Per frame checked, the camera names and their ``(h, w)`` bool silhouettes (as
+        ``studiocap.silhouettes.frame_silhouettes`` gives them).
+    cameras : mapping of str to toolkit.camera.Camera (e.g. a Rig)
+    min_agreement : float
+        A camera whose :func:`silhouette_agreement` stays below this, and below half the
+        median of the others, in most frames checked is said to disagree.
+
+    Returns
+    -------
+    warnings : list of str
+        One line per camera: masks all foreground, all background, or silhouettes that
+        disagree with the other cameras' (a voxel-carving test through the rig).
+    refusal : str or None
+        Set when nothing sensible can be fitted: every mask of every frame checked is
+        all background (no person anywhere), or all foreground.
+    """
+    per_cam: dict[str, dict[str, list[int]]] = {}
+    low: dict[str, list[int]] = {}
+    all_kinds: set[str | None] = set()
+    checked = sorted(frames)
+    for f in checked:
+        names, masks = frames[f]
+        kinds = []
+        for c, m in zip(names, masks):
+            k = mask_content_problem(m)
+            kinds.append(k)
+            all_kinds.add(k)
+            if k is not None:
+                per_cam.setdefault(c, {}).setdefault(k, []).append(int(f))
+        usable = [i for i, k in enumerate(kinds) if k is None]
+        if len(usable) >= 4:  # with fewer, two cameras facing each other cannot be told apart
+            cams = [cameras[names[i]] for i in usable]
+            agr = silhouette_agreement([masks[i] for i in usable], cams).agreement
+            for j, i in enumerate(usable):
+                rest = np.delete(agr, j)
+                rest = rest[np.isfinite(rest)]
+                if np.isfinite(agr[j]) and rest.size and agr[j] < min_agreement and agr[j] < 0.5 * float(np.median(rest)):
+                    low.setdefault(names[i], []).append(int(f))
+    if checked and all_kinds == {"all background"}:
+        return [], (f"every camera's silhouette is empty (all background) in the frames checked {checked[:6]}: no "
+                    "person to reconstruct (check the masks or the clean plates)")
+    if checked and all_kinds == {"all foreground"}:
+        return [], (f"every camera's silhouette covers the whole image (all foreground) in the frames checked "
+                    f"{checked[:6]} (check the masks or the clean plates)")
+    out = []
+    for c, kinds in per_cam.items():
+        for k, fr in kinds.items():
+            out.append(f"camera {c!r}: masks {k} in {len(fr)} of the {len(checked)} frames checked ({fr[:5]})")
+    for c, fr in low.items():
+        if 2 * len(fr) >= len(checked):
+            out.append(f"camera {c!r}: silhouettes disagree with the other cameras' in {len(fr)} of the {len(checked)} "
+                       f"frames checked ({fr[:5]}; voxel carving through the rig): a wrong camera in rig.toml, "
+                       "masks of another camera or frame, or a moved camera")
+    return out, None
 
 
 def _scalar(x: Any, name: str) -> float:

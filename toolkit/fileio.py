@@ -5,7 +5,7 @@ copy of each piece of logic"; issue 19, hardening):
 
 - :func:`atomic_write`: a file written whole or not at all (a temporary file in the same
   folder renamed over the target), so a crash never leaves half a file.
-- :func:`read_bytes` and :func:`read_toml`: inputs are read only when they are
+- :func:`read_bytes`, :func:`read_toml` and :func:`read_json`: inputs are read only when they are
   *regular files* (a named pipe, ``/dev/zero`` or a link to one is refused at once,
   never read), every failure an error naming the file.
 - :func:`check_format_tag`: the ``format = "kind/major"`` tag of every file format
@@ -22,6 +22,9 @@ copy of each piece of logic"; issue 19, hardening):
 - :func:`replace_folder`: write a new folder beside an old one, then swap them (an
   ``--overwrite`` that leaves no stale file and survives a crash with the old folder
   intact; links inside the old folder are removed, never followed).
+- :class:`OutputLock`: one writer per output folder (a lock file ``.NAME.lock`` beside
+  it, held with ``fcntl.flock``): a second command into the same folder refuses while the
+  first runs; the lock of a process that died is free again (the kernel drops it).
 
 Images in memory are RGB ``(h, w, 3)`` uint8 or grey ``(h, w)`` uint8; OpenCV's BGR
 appears only at the cv2 call.
@@ -50,6 +53,7 @@ __all__ = [
     "write_json",
     "read_bytes",
     "read_toml",
+    "read_json",
     "check_format_tag",
     "natural_key",
     "frame_number",
@@ -63,6 +67,8 @@ __all__ = [
     "iter_video_frames",
     "read_video_frame",
     "replace_folder",
+    "OutputLock",
+    "OutputLocked",
 ]
 
 #: Image files a footage folder may hold (lower case; matched case-insensitively).
@@ -177,6 +183,37 @@ def read_toml(path: str | os.PathLike, *, missing: str, error: type[ValueError] 
         raise error(f"{p}: not valid TOML: not UTF-8 text (byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{p}: not valid TOML: {exc}") from None
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a number of strict JSON")
+
+
+def read_json(path: str | os.PathLike, *, missing: str = "no such file", error: type[ValueError] = ValueError,
+              max_bytes: int = 1 << 30) -> Any:
+    """Load a strict JSON file (a regular file only, UTF-8, no ``NaN`` or ``Infinity``).
+
+    Every failure is ``error("<path>: <problem>")``: missing (``missing``), not a
+    regular file, larger than ``max_bytes`` (checked before reading), not UTF-8, not
+    JSON, or holding ``NaN``/``Infinity`` (which strict parsers refuse; studiocap never
+    writes them, :func:`write_json`).
+    """
+    p = os.fspath(path)
+    try:
+        size = os.stat(p).st_size
+    except OSError:
+        size = 0
+    if size > max_bytes:
+        raise error(f"{p}: {size} bytes, more than the {max_bytes} a JSON file of studiocap may have")
+    data = read_bytes(p, missing=missing, error=error)
+    try:
+        return json.loads(data.decode("utf-8"), parse_constant=_no_constant)
+    except UnicodeDecodeError as exc:
+        raise error(f"{p}: not valid JSON: not UTF-8 text (byte {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise error(f"{p}: not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})") from None
+    except (ValueError, RecursionError) as exc:
+        raise error(f"{p}: not valid JSON: {exc}") from None
 
 
 def check_format_tag(tag: Any, expected: str, *, path: str | os.PathLike, key: str = "format",
@@ -523,3 +560,102 @@ def _remove_tree(p: Path) -> None:
         p.unlink(missing_ok=True)
     else:
         shutil.rmtree(p)
+
+
+# -- one writer per output folder ------------------------------------------------------
+class OutputLocked(OSError):
+    """Another process holds the lock of an output folder (:class:`OutputLock`)."""
+
+
+class OutputLock:
+    """An exclusive lock on the output folder ``path``, held while a command writes it.
+
+    The lock is ``fcntl.flock`` on the file ``.NAME.lock`` beside the folder (in its
+    parent, so that a folder swapped in by :class:`replace_folder` keeps it). A second
+    lock of the same folder, from any process, raises :class:`OutputLocked` naming the
+    folder and the holder's pid at once (it does not wait). The kernel drops the lock of
+    a process that dies, even by SIGKILL, so a stale lock file of a dead process never
+    blocks: it is simply locked again. The file is opened without following a link.
+    Reentrant within one process (nested writers of the same folder, e.g. a session
+    and its take, share it).
+
+    Use as a context manager, or :meth:`acquire` and :meth:`release`.
+    """
+
+    _held: dict[str, list[Any]] = {}
+    _guard = threading.Lock()
+
+    def __init__(self, path: str | os.PathLike, *, what: str = "output folder") -> None:
+        self.path = Path(os.path.abspath(os.fspath(path)))
+        self.lock_path = self.path.with_name(f".{self.path.name}.lock")
+        self.what = what
+        self._mine = False
+
+    def acquire(self) -> "OutputLock":
+        import fcntl
+
+        key = str(self.lock_path)
+        with OutputLock._guard:
+            held = OutputLock._held.get(key)
+            if held is not None:  # this process holds it already
+                held[1] += 1
+                self._mine = True
+                return self
+            self.lock_path.parent.mkdir(parents=True, exist_ok=True)
+            for _ in range(5):
+                try:
+                    fd = os.open(key, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0), 0o644)
+                except OSError as exc:
+                    raise OSError(f"{self.path}: cannot lock the {self.what} ({self.lock_path.name}: "
+                                  f"{exc.strerror or exc})") from None
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:
+                    try:
+                        pid = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
+                    except OSError:
+                        pid = "?"
+                    os.close(fd)
+                    raise OutputLocked(f"{self.path}: another studiocap process (pid {pid}) is writing this "
+                                       f"{self.what}; wait for it to end (or stop it) and try again") from None
+                except OSError as exc:
+                    os.close(fd)
+                    raise OSError(f"{self.path}: cannot lock the {self.what}: {exc.strerror or exc}") from None
+                # the holder before us may have removed the file after we opened it: lock the file on disk
+                try:
+                    same = os.stat(key, follow_symlinks=False).st_ino == os.fstat(fd).st_ino
+                except FileNotFoundError:
+                    same = False
+                if same:
+                    os.ftruncate(fd, 0)
+                    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+                    OutputLock._held[key] = [fd, 1]
+                    self._mine = True
+                    return self
+                os.close(fd)
+            raise OutputLocked(f"{self.path}: cannot lock the {self.what} (its lock file keeps changing)")
+
+    def release(self) -> None:
+        if not self._mine:
+            return
+        key = str(self.lock_path)
+        with OutputLock._guard:
+            self._mine = False
+            held = OutputLock._held.get(key)
+            if held is None:
+                return
+            held[1] -= 1
+            if held[1] > 0:
+                return
+            del OutputLock._held[key]
+            try:
+                os.unlink(key)  # while still holding it: a waiter re-checks the inode
+            except OSError:
+                pass
+            os.close(held[0])
+
+    def __enter__(self) -> "OutputLock":
+        return self.acquire()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.release()

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from toolkit.fileio import atomic_write, frame_number
+from toolkit.fileio import atomic_write, frame_number, read_json
 
 from .protocol import Keypoints2D, check_keypoints, names_for_count
 
@@ -86,10 +86,7 @@ def read_openpose_frame(path: str | os.PathLike, *, n_keypoints: int | None = No
         length is not a multiple of 3 or not ``3 * n_keypoints``.
     """
     p = Path(path)
-    try:
-        data = json.loads(p.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{p}: not a JSON file ({exc.msg}, line {exc.lineno})") from None
+    data = read_json(p, missing="no such keypoint file")
     people = data.get("people") if isinstance(data, dict) else None
     if not isinstance(people, list):
         raise ValueError(f"{p}: no 'people' list (an OpenPose keypoint file has {{\"people\": [...]}})")
@@ -122,10 +119,7 @@ def read_names(folder: str | os.PathLike) -> tuple[str, ...] | None:
     path = Path(folder) / "names.json"
     if not path.is_file():
         return None
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not a JSON file ({exc.msg}, line {exc.lineno})") from None
+    data = read_json(path, missing="no such names file")
     if isinstance(data, dict):
         fmt = data.get("format", NAMES_FORMAT)
         if not isinstance(fmt, str) or fmt.split("/")[0] != NAMES_FORMAT.split("/")[0] or fmt.split("/")[-1] != "1":

@@ -35,7 +35,7 @@ from .format import (
     frame_file_name,
 )
 from .reader import Take, write_mask
-from .writer import TakeWriter
+from .writer import TakeWriter, interrupted_take_note
 
 __all__ = [
     "TAKE_FORMAT",
@@ -44,6 +44,7 @@ __all__ = [
     "DroppedFrameError",
     "Take",
     "TakeWriter",
+    "interrupted_take_note",
     "TakeSummary",
     "frame_file_name",
     "write_mask",

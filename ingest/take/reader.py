@@ -118,11 +118,18 @@ class Take:
         init = take.get("init_frames", [])
         if not isinstance(init, list) or not all(isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in init):
             raise TakeError(f"{toml_path}: [take] init_frames must be a list of frame indices >= 0, got {init!r}")
+        if any(b <= a for a, b in zip(init, init[1:])):
+            raise TakeError(f"{toml_path}: [take] init_frames must be increasing frame indices, got {init!r}")
+        if init and init[-1] >= int(take["frames"]):
+            raise TakeError(f"{toml_path}: [take] init_frames {init!r} go beyond the take's "
+                            f"{int(take['frames'])} frames (0 .. {int(take['frames']) - 1})")
+        if "rig" in take and not isinstance(take["rig"], str):
+            raise TakeError(f"{toml_path}: [take] rig must be a file name inside the take, got {take['rig']!r}")
         if "sync" in meta and not isinstance(meta["sync"], dict):
             raise TakeError(f"{toml_path}: sync must be a table")
         rig_path = check_rig_reference(take.get("rig", "rig.toml"), root=root, toml_path=toml_path)
         if not os.path.lexists(rig_path):
-            raise TakeError(f"{rig_path}: the take's rig file is missing")
+            raise TakeError(f"{rig_path}: the take's rig file is missing ({toml_path.name}: rig = {take.get('rig', 'rig.toml')!r})")
         try:
             rig = read_rig(rig_path)
         except RigFileError as exc:
@@ -138,6 +145,13 @@ class Take:
             absent = [c for c in cams if not (images / c).is_dir()]
             if absent:
                 raise TakeError(f"{images}: no folder for the rig's camera(s) {absent}")
+            # frames counts complete frame sets, the last one with at least one image: a
+            # count beyond the files on disk is a damaged take.toml (checked before any
+            # per-frame list is allocated)
+            top = max((i for c in cams for i in map(frame_index, os.listdir(images / c)) if i is not None), default=-1)
+            if int(take["frames"]) > top + 1:
+                raise TakeError(f"{toml_path}: [take] frames = {int(take['frames'])} but the last image in "
+                                f"{images} is of frame {top} (at most {top + 1} frames)")
         return cls(root, _meta=meta, _rig=rig)
 
     def __repr__(self) -> str:
@@ -159,9 +173,21 @@ class Take:
     def _find(self, folder: Path, frame: int) -> Path | None:
         for ext in TAKE_IMAGE_EXTENSIONS:
             p = folder / f"{frame:06d}{ext}"
-            if p.is_file():
-                return p
+            if os.path.lexists(p):
+                return self._inside(p)
         return None
+
+    def _inside(self, p: Path) -> Path:
+        """``p`` if it is a file of the take: a link is followed only to a file inside the
+        take folder (a take references nothing outside itself); a pipe or device is
+        refused when read (:func:`toolkit.fileio.read_bytes`)."""
+        if p.is_symlink():
+            target = Path(os.path.realpath(p))
+            root = Path(os.path.realpath(self.path))
+            if root != target and root not in target.parents:
+                raise TakeError(f"{p}: a link to {target}, outside the take; a take's files must be inside its folder "
+                                "(copy the file in)")
+        return p
 
     def image_path(self, cam: str, frame: int) -> Path | None:
         """Path of the image of ``cam`` at ``frame``, or None if the camera dropped it."""
@@ -225,8 +251,8 @@ class Take:
         self._check_cam(cam)
         for ext in TAKE_IMAGE_EXTENSIONS:
             p = self.path / "background" / f"{cam}{ext}"
-            if p.is_file():
-                return self._sized(read_image(p, error=TakeError), cam, p)
+            if os.path.lexists(p):
+                return self._sized(read_image(self._inside(p), error=TakeError), cam, p)
         return None
 
     # -- drops and iteration ------------------------------------------------------

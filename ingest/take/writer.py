@@ -32,12 +32,41 @@ import cv2
 import numpy as np
 
 from toolkit.camera import Rig, write_rig
-from toolkit.checks import check_camera_name, check_image_mask, check_int, check_positive
-from toolkit.fileio import atomic_write, replace_folder
+from toolkit.checks import (
+    check_camera_name,
+    check_image_mask,
+    check_int,
+    check_positive,
+    image_content_problem,
+    mask_content_problem,
+)
+from toolkit.fileio import OutputLock, atomic_write, replace_folder
 
 from .format import TAKE_FORMAT, TakeError, encode_mask, format_sync_rows, frame_file_name, frame_index, toml_value
 
-__all__ = ["TakeWriter"]
+__all__ = ["TakeWriter", "interrupted_take_note"]
+
+
+def interrupted_take_note(path: str | os.PathLike, *, had_take: bool = False) -> str:
+    """One line saying what a writer interrupted by Ctrl-C or SIGTERM left at ``path``.
+
+    A new take keeps its complete frame sets (``take.toml``'s ``frames``); with none
+    complete nothing is kept. A take being replaced (``had_take``: one was there before
+    an ``--overwrite``) stays as it was: the new one is discarded.
+    """
+    import tomllib
+
+    p = Path(os.fspath(path))
+    toml = p / "take.toml"
+    if had_take:
+        return f"{p}: the take that was there is unchanged (the new one was discarded)"
+    if not toml.is_file():
+        return f"{p}: nothing was kept (no frame set was complete)"
+    try:
+        frames = int(tomllib.loads(toml.read_text("utf-8"))["take"]["frames"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return f"{p}: what was finished is there (see its take.toml)"
+    return f"{p} keeps the {frames} complete frame set(s) imported so far (take.toml)"
 
 
 class TakeWriter:
@@ -126,17 +155,25 @@ class TakeWriter:
         self.metadata = dict(metadata or {})
         self.final_path = Path(os.fspath(path))
         self.path = self.final_path
-        self._created = not os.path.lexists(self.final_path)
-        self._replacing: replace_folder | None = None
-        if os.path.lexists(self.final_path / "take.toml"):
-            if not overwrite:
-                raise TakeError(f"{self.path}: a take already exists there (replace it with overwrite=True, or --overwrite)")
-            # the new take is written beside the old one and swapped in at close()
-            self._replacing = replace_folder(self.final_path)
-            self.path = self._replacing.staging
-        for c in self.cameras:
-            (self.path / "images" / c).mkdir(parents=True, exist_ok=True)
-        write_rig(rig, self.path / "rig.toml")
+        if self.final_path.is_symlink():
+            raise TakeError(f"{self.path}: is a symbolic link; give the real folder of the take")
+        # one writer per take: a second recorder or importer into this folder refuses
+        self._output_lock = OutputLock(self.final_path, what="take").acquire()
+        try:
+            self._created = not os.path.lexists(self.final_path)
+            self._replacing: replace_folder | None = None
+            if os.path.lexists(self.final_path / "take.toml"):
+                if not overwrite:
+                    raise TakeError(f"{self.path}: a take already exists there (replace it with overwrite=True, or --overwrite)")
+                # the new take is written beside the old one and swapped in at close()
+                self._replacing = replace_folder(self.final_path)
+                self.path = self._replacing.staging
+            for c in self.cameras:
+                (self.path / "images" / c).mkdir(parents=True, exist_ok=True)
+            write_rig(rig, self.path / "rig.toml")
+        except BaseException:
+            self._output_lock.release()
+            raise
         self._lock = threading.RLock()
         self._resolved: dict[str, set[int]] = {c: set() for c in self.cameras}  # written or dropped, >= _frames
         self._written: dict[str, set[int]] = {c: set() for c in self.cameras}
@@ -147,6 +184,10 @@ class TakeWriter:
         self._sync: dict[str, Any] | None = None
         self._sync_file: io.TextIOWrapper | None = None
         self._closed = False
+        # per camera and problem ("all black", "saturated", ...), the frames whose image or
+        # mask has it: what the user is told at the end (content_warnings)
+        self._content: dict[str, dict[str, list[int]]] = {c: {} for c in self.cameras}
+        self._masks_written: dict[str, int] = {c: 0 for c in self.cameras}
         self.flush()
 
     # -- state --------------------------------------------------------------------
@@ -226,8 +267,11 @@ class TakeWriter:
         data = self.encode_image(rgb, cam)
         path = self.path / "images" / cam / frame_file_name(frame, self.image_ext)
         atomic_write(path, data, fsync=self.fsync)
+        problem = image_content_problem(rgb)
         with self._lock:
             self._resolve(cam, frame, "written")
+            if problem is not None:
+                self._content[cam].setdefault(f"images {problem}", []).append(frame)
             self._advance()
         return path
 
@@ -261,7 +305,27 @@ class TakeWriter:
         d.mkdir(parents=True, exist_ok=True)
         path = d / frame_file_name(frame, ".png")
         atomic_write(path, encode_mask(m), fsync=self.fsync)
+        problem = mask_content_problem(m)
+        with self._lock:
+            self._masks_written[cam] += 1
+            if problem is not None:
+                self._content[cam].setdefault(f"masks {problem}", []).append(frame)
         return path
+
+    def content_warnings(self) -> list[str]:
+        """What a user should be told about the content written so far, one line per
+        camera and problem: images all black, saturated or uniform, masks all
+        foreground or all background, in at least half of the camera's frames."""
+        out = []
+        with self._lock:
+            for c in self.cameras:
+                for what, frames in self._content[c].items():
+                    n = self._masks_written[c] if what.startswith("masks") else len(self._written[c])
+                    if frames and 2 * len(frames) >= n:
+                        fr = sorted(frames)
+                        out.append(f"camera {c!r}: {what} in {len(fr)} of its {n} frames "
+                                   f"({', '.join(map(str, fr[:5]))}{', ...' if len(fr) > 5 else ''})")
+        return out
 
     def write_background(self, cam: str, rgb: Any) -> Path:
         """Write the clean plate of ``cam`` (``(h, w, 3)`` uint8 RGB) as ``background/<cam>.png``."""
@@ -383,9 +447,12 @@ class TakeWriter:
                 self._sync_file.close()
                 self._sync_file = None
             self._closed = True
-            if self._replacing is not None:  # the new take is whole: swap it in
-                self._replacing.commit()
-                self.path = self.final_path
+            try:
+                if self._replacing is not None:  # the new take is whole: swap it in
+                    self._replacing.commit()
+                    self.path = self.final_path
+            finally:
+                self._output_lock.release()
 
     def abort(self) -> None:
         """Give the take up: delete what this writer wrote (a replaced take stays as it was).
@@ -400,25 +467,32 @@ class TakeWriter:
                 self._sync_file.close()
                 self._sync_file = None
             self._closed = True
-            if self._replacing is not None:
-                self._replacing.abort()
-                self.path = self.final_path
-                return
-            if self._created:
-                shutil.rmtree(self.path, ignore_errors=True)
-                return
-            for name in ("take.toml", "rig.toml", "sync.csv"):
-                (self.path / name).unlink(missing_ok=True)
-            for sub in ("images", "masks"):
-                d = self.path / sub
-                for c in self.cameras:
-                    with contextlib.suppress(OSError):  # only if empty: nothing but this take's own files
-                        for f in (d / c).iterdir():
-                            if frame_index(f.name) is not None and not f.is_symlink():
-                                f.unlink()
-                        (d / c).rmdir()
-                with contextlib.suppress(OSError):
-                    d.rmdir()
+            try:
+                self._abort_files()
+            finally:
+                self._output_lock.release()
+
+    def _abort_files(self) -> None:
+        """Delete this writer's files (the lock is held; see :meth:`abort`)."""
+        if self._replacing is not None:
+            self._replacing.abort()
+            self.path = self.final_path
+            return
+        if self._created:
+            shutil.rmtree(self.path, ignore_errors=True)
+            return
+        for name in ("take.toml", "rig.toml", "sync.csv"):
+            (self.path / name).unlink(missing_ok=True)
+        for sub in ("images", "masks"):
+            d = self.path / sub
+            for c in self.cameras:
+                with contextlib.suppress(OSError):  # only if empty: nothing but this take's own files
+                    for f in (d / c).iterdir():
+                        if frame_index(f.name) is not None and not f.is_symlink():
+                            f.unlink()
+                    (d / c).rmdir()
+            with contextlib.suppress(OSError):
+                d.rmdir()
 
     def __enter__(self) -> "TakeWriter":
         return self
@@ -426,6 +500,8 @@ class TakeWriter:
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
         if exc_type is None:
             self.close()
+        elif issubclass(exc_type, KeyboardInterrupt) and self._frames == 0 and not self._closed:
+            self.abort()  # Ctrl-C before the first complete frame set: nothing worth keeping
         else:
             # keep what was written readable, without raising over the original error
             with self._lock:
@@ -436,6 +512,9 @@ class TakeWriter:
                         self._sync_file.close()
                         self._sync_file = None
                     self._closed = True
-                    if self._replacing is not None:  # replacing failed: the old take stays
-                        self._replacing.abort()
-                        self.path = self.final_path
+                    try:
+                        if self._replacing is not None:  # replacing failed: the old take stays
+                            self._replacing.abort()
+                            self.path = self.final_path
+                    finally:
+                        self._output_lock.release()

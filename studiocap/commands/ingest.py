@@ -67,13 +67,22 @@ def run(args: argparse.Namespace) -> int:
 
     from ingest.importer import import_footage, parse_frame_range
 
-    s = import_footage(
-        args.source, args.rig, args.out, apply_color=args.apply_color, masks=not args.no_masks, fps=args.fps,
-        frames=None if args.frames is None else parse_frame_range(args.frames),
-        init_frames=args.init_frames, overwrite=args.overwrite, background=args.background, person=args.person,
-        background_options={"noise_sigma": args.noise_sigma, "shadow_alpha": args.shadow_alpha},
-        progress=not args.quiet,
-    )
+    from pathlib import Path
+
+    had_take = args.overwrite and (Path(args.out) / "take.toml").is_file()
+    try:
+        s = import_footage(
+            args.source, args.rig, args.out, apply_color=args.apply_color, masks=not args.no_masks, fps=args.fps,
+            frames=None if args.frames is None else parse_frame_range(args.frames),
+            init_frames=args.init_frames, overwrite=args.overwrite, background=args.background, person=args.person,
+            background_options={"noise_sigma": args.noise_sigma, "shadow_alpha": args.shadow_alpha},
+            progress=not args.quiet,
+        )
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: say what is left at TAKE
+        from ingest.take import interrupted_take_note
+
+        print(f"studiocap ingest: interrupted: {interrupted_take_note(args.out, had_take=had_take)}", file=sys.stderr)
+        return 130
     n_drop = sum(map(len, s.dropped.values()))
     print(f"wrote {s.take}: {s.frames} frames at {s.fps:g} fps, {len(s.cameras)} cameras, {n_drop} dropped, "
           f"{s.masks} masks")

@@ -137,7 +137,43 @@ def hidden_rig(rig: Rig, n_hidden: int = 1, *, height_m: float = 1.75, target: A
     return Rig(cameras=tuple(cams))
 
 
-def simulate_session(
+def simulate_session(out_dir: str | os.PathLike, *, overwrite: bool = False, **options: Any) -> SessionSummary:
+    """Simulate a studio session into ``out_dir``: see :func:`_simulate_session` for the options.
+
+    An existing session in ``out_dir`` is refused before anything is written, unless
+    ``overwrite``: then the new session is written into a hidden sibling folder and
+    swapped in whole (:class:`toolkit.fileio.replace_folder`), so no file of the old
+    session (e.g. of a camera it had more) survives, and a failure leaves the old one as
+    it was. A folder holding anything but a session is never replaced. The session is
+    locked while it is written (:class:`toolkit.fileio.OutputLock`).
+    """
+    from toolkit.fileio import OutputLock, replace_folder
+
+    out = Path(os.fspath(out_dir))
+    with OutputLock(out, what="session"):
+        entries = [p.name for p in out.iterdir()] if out.is_dir() else []
+        session = [n for n in entries if n in _SESSION_PARTS]
+        if session and not overwrite:
+            raise ValueError(f"{out}: a simulated session already exists there (replace it with --overwrite)")
+        if entries and not session:
+            raise ValueError(f"{out}: the folder is not empty and holds no simulated session; not writing into it")
+        if not entries:
+            return _simulate_session(out, **options)
+        swap = replace_folder(out)
+        try:
+            s = _simulate_session(swap.staging, **options)
+        except BaseException:
+            swap.abort()
+            raise
+        swap.commit()
+        return s._replace(out=out, take=out / s.take.name, calibration=out / s.calibration.name, truth=out / s.truth.name)
+
+
+#: What a folder holding a simulated session has (one of them is enough).
+_SESSION_PARTS = ("take", "truth", "calibration", "calibration_chessboard")
+
+
+def _simulate_session(
     out_dir: str | os.PathLike,
     *,
     n_frames: int = 30,
@@ -157,7 +193,6 @@ def simulate_session(
     detail: bool = True,
     calibration_frames: int = 30,
     board: str = "charuco",
-    overwrite: bool = False,
     progress: bool | Callable[[str], None] = False,
 ) -> SessionSummary:
     """Simulate a studio session into ``out_dir`` (``take/``, ``calibration/``, ``truth/``).
@@ -206,8 +241,6 @@ def simulate_session(
     board : {'charuco', 'chessboard', 'both'}
         The board of ``calibration/``; 'both' is ChArUco there and a chessboard in
         ``calibration_chessboard/``.
-    overwrite : bool
-        Replace an existing take in ``out_dir/take``.
     progress : bool or callable
         True prints progress lines to stderr; a callable receives them.
 
@@ -279,7 +312,7 @@ def simulate_session(
     say(f"simulate: {n_cam} cameras {w_px}x{h_px} (+{len(hidden)} hidden), {n} frames ({motion}), "
         f"{actor} actor of {who.n_vertices} vertices -> {out}")
     joints = np.empty((n, len(JOINT_NAMES), 3))
-    with TakeWriter(take_dir, rig, fps=rate, init_frames=mo.init_frames, overwrite=overwrite,
+    with TakeWriter(take_dir, rig, fps=rate, init_frames=mo.init_frames,
                     metadata={"simulated": True, "seed": seed, "motion": motion, "actor": actor}) as writer:
         for i, c in enumerate(rig):
             writer.write_background(c.name, sensor_image(renderer.clean_plate(i), response=A[i], noise_sigma=sigma,

@@ -352,10 +352,36 @@ def test_validate_sync_mismatch(take_dir):
         t.validate()
 
 
-def test_validate_init_frames_range(take_dir):
+def test_init_frames_beyond_the_take_or_reversed(take_dir):
+    text = (take_dir / "take.toml").read_text()
     _edit_toml(take_dir, "init_frames = [", "init_frames = [9, ")
-    with pytest.raises(TakeError, match="init frame 9 >= frames 5"):
-        Take.open(take_dir).validate()
+    with pytest.raises(TakeError, match=r"take.toml: \[take\] init_frames .*(increasing|beyond)"):
+        Take.open(take_dir)
+    import re
+
+    for init, what in (("[7, 8]", "beyond the take's 5 frames"), ("[3, 1]", "increasing")):
+        (take_dir / "take.toml").write_text(re.sub(r"init_frames = \[[^\]]*\]", f"init_frames = {init}", text, flags=re.S))
+        with pytest.raises(TakeError, match=what):
+            Take.open(take_dir)
+
+
+def test_frames_beyond_the_files_and_links_out_of_the_take(take_dir, tmp_path):
+    text = (take_dir / "take.toml").read_text()
+    (take_dir / "take.toml").write_text(text.replace("frames = 5", "frames = 1000000000"))
+    with pytest.raises(TakeError, match=r"take.toml: \[take\] frames = 1000000000 but the last image"):
+        Take.open(take_dir)
+    (take_dir / "take.toml").write_text(text)
+    outside = tmp_path / "outside.png"
+    img = take_dir / "images" / "c0" / "000002.png"
+    outside.write_bytes(img.read_bytes())
+    img.unlink()
+    img.symlink_to(outside)
+    t = Take.open(take_dir)
+    with pytest.raises(TakeError, match=r"000002.png: a link to .*outside the take"):
+        t.image("c0", 2)
+    img.unlink()
+    img.symlink_to(take_dir / "images" / "c0" / "000001.png")  # a link inside the take is read
+    assert t.image("c0", 2).shape[2] == 3
 
 
 def test_reader_bad_arguments(take_dir):

@@ -242,3 +242,59 @@ def test_check_progress_true_prints_to_stderr(capsys):
 
     check_progress(True)("hello")
     assert capsys.readouterr().err == "hello\n"
+
+
+def test_content_checks():
+    from toolkit.checks import image_content_problem, mask_content_problem
+
+    rng = np.random.default_rng(0)
+    assert image_content_problem(np.zeros((40, 50, 3), np.uint8)) == "all black"
+    assert image_content_problem(np.full((40, 50, 3), 255, np.uint8)) == "saturated"
+    assert image_content_problem(np.full((40, 50), 128, np.uint8)) == "uniform"
+    assert image_content_problem(np.zeros((0, 5, 3), np.uint8)) == "empty"
+    assert image_content_problem(rng.integers(0, 255, (40, 50, 3), dtype=np.uint8)) is None
+    m = np.zeros((30, 30), bool)
+    assert mask_content_problem(m) == "all background"
+    assert mask_content_problem(~m) == "all foreground"
+    m[10:20, 12:18] = True
+    assert mask_content_problem(m) is None
+
+
+def test_silhouette_problems_find_the_camera_that_disagrees():
+    from toolkit.camera import look_at
+    from toolkit.checks import silhouette_agreement, silhouette_problems
+
+    # six cameras around a box-shaped "person"; their silhouettes by projecting its points
+    cams = [look_at(f"c{i}", [3 * np.cos(a), 3 * np.sin(a), 1.5], [0, 0, 1.0], size=(64, 64), focal_px=60)
+            for i, a in enumerate(np.linspace(0, 2 * np.pi, 6, endpoint=False))]
+    g = np.stack(np.meshgrid(np.linspace(-0.2, 0.2, 12), np.linspace(-0.15, 0.15, 10), np.linspace(0.1, 1.8, 40),
+                             indexing="ij"), -1).reshape(-1, 3)
+    masks = []
+    for c in cams:
+        m = np.zeros((64, 64), bool)
+        uv = np.rint(c.project(g)).astype(int)
+        m[uv[:, 1], uv[:, 0]] = True
+        masks.append(m)
+    agr = silhouette_agreement(masks, cams)
+    assert agr.hull_voxels > 0 and np.all(agr.agreement > 0.6)
+    names = [c.name for c in cams]
+    rig = dict(zip(names, cams))
+    assert silhouette_problems({0: (names, masks)}, rig) == ([], None)
+    bad = [np.roll(m, 20, axis=1) if i == 3 else m for i, m in enumerate(masks)]
+    warnings, refusal = silhouette_problems({0: (names, bad)}, rig)
+    assert refusal is None and len(warnings) == 1 and "camera 'c3': silhouettes disagree" in warnings[0]
+    full = [np.ones_like(m) if i == 2 else m for i, m in enumerate(masks)]
+    assert "camera 'c2': masks all foreground" in silhouette_problems({0: (names, full)}, rig)[0][0]
+    empty = [np.zeros_like(m) for m in masks]
+    assert "no person to reconstruct" in silhouette_problems({0: (names, empty), 1: (names, empty)}, rig)[1]
+
+
+def test_check_finite_number():
+    from toolkit.checks import check_finite_number
+
+    assert check_finite_number(3, name="x") == 3.0
+    for bad, exc in ((True, TypeError), ("25", TypeError), (float("nan"), ValueError), ([1], TypeError)):
+        with pytest.raises(exc, match="x must be"):
+            check_finite_number(bad, name="x")
+    with pytest.raises(ValueError, match="x must be <= 2"):
+        check_finite_number(3, name="x", maximum=2)

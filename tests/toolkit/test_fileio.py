@@ -167,3 +167,58 @@ def test_write_board_is_atomic(tmp_path):
     b = Board(type="chessboard", squares_x=8, squares_y=5, square_length_m=0.03)
     write_board(b, tmp_path / "board.toml")
     assert read_board(tmp_path / "board.toml").squares_x == 8 and os.listdir(tmp_path) == ["board.toml"]
+
+
+# -- one writer per output folder (issue 19) ------------------------------------------
+_HOLD = """
+import sys, time
+from toolkit.fileio import OutputLock
+lock = OutputLock(sys.argv[1]).acquire()
+print("held", flush=True)
+time.sleep(60)
+"""
+
+
+def test_output_lock_refuses_a_second_writer_and_frees_on_death(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    from toolkit.fileio import OutputLock, OutputLocked
+
+    out = tmp_path / "take"
+    p = subprocess.Popen([sys.executable, "-c", _HOLD, str(out)], stdout=subprocess.PIPE, text=True,
+                         cwd=os.path.dirname(os.path.dirname(os.path.dirname(__file__))))
+    try:
+        assert p.stdout.readline().strip() == "held"
+        with pytest.raises(OutputLocked, match=rf"take: another studiocap process \(pid {p.pid}\) is writing"):
+            OutputLock(out).acquire()
+    finally:
+        p.send_signal(signal.SIGKILL)  # a holder that dies leaves its lock file behind
+        p.wait()
+    assert (tmp_path / ".take.lock").exists()
+    with OutputLock(out) as lock:  # the stale lock of a dead process does not block
+        with OutputLock(out):  # reentrant within a process
+            pass
+        assert (tmp_path / ".take.lock").read_text().strip() == str(os.getpid())
+        del lock
+    assert not (tmp_path / ".take.lock").exists()
+
+
+def test_read_json_is_strict_and_names_the_file(tmp_path):
+    from toolkit.fileio import read_json, write_json
+
+    p = tmp_path / "a.json"
+    write_json(p, {"x": float("nan"), "y": [1.0, float("inf")]})
+    assert read_json(p) == {"x": None, "y": [1.0, None]}
+    for text, match in ((b'{"x": NaN}', "NaN is not a number of strict JSON"), (b"[1,", "not valid JSON"),
+                        (b"\xff\xfe", "not UTF-8")):
+        p.write_bytes(text)
+        with pytest.raises(ValueError, match=rf"a.json: .*{match}"):
+            read_json(p)
+    p.write_bytes(b"[1, 2, 3]")
+    with pytest.raises(ValueError, match="a.json: 9 bytes, more than the 4"):
+        read_json(p, max_bytes=4)
+    os.mkfifo(tmp_path / "pipe.json")
+    with pytest.raises(ValueError, match="pipe.json: cannot read: not a regular file"):
+        read_json(tmp_path / "pipe.json")

@@ -39,7 +39,6 @@ skeleton and ``resolution``, so the file stays small apart from the displacement
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Sequence
 from typing import Any, NamedTuple
@@ -47,7 +46,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..checks import check_array, check_int
-from ..fileio import atomic_write, check_format_tag
+from ..fileio import check_format_tag, read_json, write_json
 from ..mesh import per_vertex_normals, write_mesh
 from .ffd import CURVE_NAMES, N_CONTROLS, N_CURVES, FFDFactors, _displacement, axis_coordinates, ffd_factors
 from .skeleton import (
@@ -421,7 +420,7 @@ def write_body_json(path: str | os.PathLike, model: BodyModel, shape: BodyShape)
     }
     if shape.joint_offsets is not None:
         doc["joint_offsets"] = shape.joint_offsets.tolist()
-    atomic_write(path, json.dumps(doc))
+    write_json(path, doc)  # strict JSON: no NaN or Infinity
 
 
 def write_poses_json(path: str | os.PathLike, poses: Any, joints: Any, *, frames: Any = None) -> None:
@@ -448,7 +447,7 @@ def write_poses_json(path: str | os.PathLike, poses: Any, joints: Any, *, frames
         "joints": list(JOINT_NAMES),
         "frames": [{"frame": f, "values": P[i].tolist(), "positions": J[i].tolist()} for i, f in enumerate(idx)],
     }
-    atomic_write(path, json.dumps(doc))
+    write_json(path, doc)  # strict JSON: no NaN or Infinity
 
 
 def read_poses_json(path: str | os.PathLike) -> dict[str, Any]:
@@ -460,13 +459,7 @@ def read_poses_json(path: str | os.PathLike) -> dict[str, Any]:
         Naming the file: missing, not JSON, another format or major version.
     """
     p = os.fspath(path)
-    try:
-        with open(p, encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except FileNotFoundError:
-        raise ValueError(f"{p}: no such poses file") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{p}: not valid JSON: {exc}") from None
+    doc = read_json(p, missing="no such poses file")
     check_format_tag(doc.get("format") if isinstance(doc, dict) else None, POSES_FORMAT, path=p)
     for key in ("params", "joints", "frames"):
         if key not in doc:
@@ -489,13 +482,7 @@ def read_body_json(path: str | os.PathLike) -> tuple[BodyModel, BodyShape]:
         inconsistent arrays.
     """
     p = os.fspath(path)
-    if not os.path.isfile(p):
-        raise ValueError(f"{p}: no such body file")
-    try:
-        with open(p, encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{p}: not a JSON body file ({exc})") from None
+    doc = read_json(p, missing="no such body file")
     if not isinstance(doc, dict):
         raise ValueError(f"{p}: expected a JSON object")
     check_format_tag(doc.get("format"), BODY_FORMAT, path=p)

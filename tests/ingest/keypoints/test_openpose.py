@@ -74,7 +74,7 @@ def test_names_file(tmp_path):
         names_for_count(5)
 
 
-@pytest.mark.parametrize("text, match", [("[", "not a JSON file"), ('{"x": 1}', "no 'people' list"),
+@pytest.mark.parametrize("text, match", [("[", "not valid JSON"), ('{"x": 1}', "no 'people' list"),
                                          ('{"people": [{"pose_keypoints_2d": [1, 2]}]}', "list of numbers")])
 def test_bad_files_name_the_file(tmp_path, text, match):
     p = tmp_path / "000000.json"

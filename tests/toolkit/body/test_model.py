@@ -338,7 +338,7 @@ def test_load_body_json_missing_or_garbage(tmp_path):
     with pytest.raises(ValueError, match="no such body file"):
         read_body_json(tmp_path / "nope.json")
     (tmp_path / "g.json").write_text("{not json")
-    with pytest.raises(ValueError, match="not a JSON body file"):
+    with pytest.raises(ValueError, match="g.json: not valid JSON"):
         read_body_json(tmp_path / "g.json")
 
 
