@@ -15,7 +15,10 @@ Compares a reconstruction output folder (FORMATS.md ``out/``) with a ``truth/`` 
   vertex weighs a third of its faces' area), :func:`surface_error`;
 - silhouette IoU of the reconstruction's rendered silhouette (ray cast, distortion
   respected) against the exact masks of the input cameras (``truth/masks``) and of the
-  hidden cameras that no take contains (``truth/hidden/``), :func:`silhouette_ious`.
+  hidden cameras that no take contains (``truth/hidden/``), :func:`silhouette_ious`;
+- a picture of the surface error on the body (:func:`write_surface_error_picture`): the
+  true surface of one frame seen from four sides, each point coloured by its distance
+  to the reconstruction.
 
 The same numbers serve the tests, the benchmarks, the demo's report and the closing
 notes, so that every figure quoted is computed one way.
@@ -42,7 +45,9 @@ __all__ = [
     "evaluate_output",
     "read_poses_json",
     "silhouette_ious",
+    "surface_error_picture",
     "weighted_percentile",
+    "write_surface_error_picture",
 ]
 
 REQUIRED_JOINTS = (
@@ -469,3 +474,98 @@ def _free_viewpoint(out_dir: Path, truth_dir: Path, take_dir: Path, frames: list
         figs = evaluate_hidden_views(out_dir, tk, truth_dir, frames=span, mesh_dir=sub, rig=rig)
         out[stage] = {"mean": figs.mean, "per_camera": figs.per_camera}
     return out
+
+
+def surface_error_picture(V_true: np.ndarray, F_true: np.ndarray, distance_m: np.ndarray, *, max_mm: float = 20.0,
+                          size: int = 320) -> np.ndarray:
+    """The true surface seen from four sides, coloured by its distance to the reconstruction.
+
+    Parameters
+    ----------
+    V_true, F_true : (n, 3) float, (m, 3) int
+        The true surface of one frame [m] (world, +Z up).
+    distance_m : (n,) float
+        Per true vertex its distance to the reconstructed surface [m]
+        (:attr:`SurfaceError.to_recon`).
+    max_mm : float
+        Distance of the top of the colour scale [mm] (blue 0, red ``max_mm`` and above).
+    size : int
+        Height of each view [px].
+
+    Returns
+    -------
+    (size + 40, 4 * size * 3 // 4, 3) uint8
+        RGB: four views 90 degrees apart around the body (the first square to the line of
+        its widest horizontal extent, front or back) and a colour bar.
+    """
+    import cv2
+
+    from toolkit.camera import look_at
+    from toolkit.checks import check_mesh, check_positive
+    from toolkit.refine.pictures import render_vertex_colors
+
+    V, F = check_mesh(V_true, F_true)
+    d = np.asarray(distance_m, dtype=np.float64)
+    if d.shape != (len(V),):
+        raise ValueError(f"distance_m must have shape ({len(V)},), got {d.shape}")
+    top = check_positive(max_mm, name="max_mm")
+    x = np.clip(np.nan_to_num(d * 1000.0 / top, nan=1.0), 0.0, 1.0)
+    lut = cv2.applyColorMap(np.arange(256, dtype=np.uint8)[:, None], cv2.COLORMAP_TURBO)[:, 0, ::-1] / 255.0
+    colors = lut[np.round(x * 255).astype(int)]
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    height = float(hi[2] - lo[2])
+    w = size * 3 // 4
+    focal = size / (1.25 * height / 4.0)  # the body fills 80 % of the height at 4 m
+    # the widest horizontal axis (shoulders, hips) and the one square to it
+    XY = V[:, :2] - centre[:2]
+    _, _, vt = np.linalg.svd(XY - XY.mean(axis=0), full_matrices=False)
+    side = np.array([vt[0, 0], vt[0, 1], 0.0])
+    front = np.array([-side[1], side[0], 0.0])
+    cams = []
+    for k, direction in enumerate((front, side, -front, -side)):
+        cams.append(look_at(f"v{k}", centre + 4.0 * direction, centre, size=(w, size), focal_px=focal))
+    views = render_vertex_colors(V, F, colors, cams)
+    bar = np.zeros((40, 4 * w, 3), np.uint8) + 255
+    ramp = (lut[np.linspace(0, 255, 4 * w - 40).astype(int)] * 255).astype(np.uint8)
+    bar[6:18, 20:20 + len(ramp)] = ramp[None]
+    cv2.putText(bar, "0 mm", (20, 34), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    label = f">= {top:g} mm"
+    cv2.putText(bar, label, (4 * w - 20 - 8 * len(label), 34), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    return np.concatenate([np.concatenate(views, axis=1), bar], axis=0)
+
+
+def write_surface_error_picture(path: str | os.PathLike, out_dir: str | os.PathLike, truth_dir: str | os.PathLike, *,
+                                frame: int | None = None, stage: str = "stc", max_mm: float = 20.0) -> int:
+    """Write :func:`surface_error_picture` of one frame as PNG; returns the frame used.
+
+    Parameters
+    ----------
+    path : path
+        The PNG to write.
+    out_dir, truth_dir : path
+        As :func:`evaluate_output`.
+    frame : int, optional
+        Default: the middle one of the frames both folders have.
+    stage : {'stc', 'refined'}
+        The silhouette fit (``meshes_stc/``) or the refined meshes (``meshes/``).
+    max_mm : float
+        Top of the colour scale [mm].
+    """
+    from .report import write_png
+
+    subs = dict(_STAGES)
+    if stage not in subs:
+        raise ValueError(f"stage must be one of {', '.join(subs)}, got {stage!r}")
+    out_dir, truth_dir = Path(out_dir), Path(truth_dir)
+    have = sorted(int(p.stem) for p in (out_dir / subs[stage]).glob("*.ply")
+                  if p.stem.isdigit() and (truth_dir / "meshes" / p.name).is_file())
+    if not have:
+        raise ValueError(f"{out_dir / subs[stage]}: no mesh with a true surface in {truth_dir / 'meshes'}")
+    f = have[len(have) // 2] if frame is None else int(frame)
+    if f not in have:
+        raise ValueError(f"{out_dir / subs[stage]}: frame {f} has no mesh with a true surface")
+    Vt, Ft = _read_mesh(truth_dir / "meshes" / f"{f:06d}.ply")
+    Vr, Fr = _read_mesh(out_dir / subs[stage] / f"{f:06d}.ply")
+    write_png(path, surface_error_picture(Vt, Ft, _distance_to(Vt, Vr, Fr), max_mm=max_mm))
+    return f

@@ -4,7 +4,7 @@
 silhouette IoU in the input and hidden cameras, the surface distance both ways (mean and
 95th percentile), and the per-joint errors (:func:`studiocap.evaluate.evaluate_output`);
 ``--json`` writes them as strict JSON (``studiocap-evaluation/1``, non-finite values as
-``null``).
+``null``); ``--picture PNG`` a picture of the surface error on the body.
 """
 
 from __future__ import annotations
@@ -34,6 +34,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--take", default=None, metavar="TAKE",
                    help="the take OUT was made from, for renders in the hidden cameras (default: TRUTH_DIR/../take)")
     p.add_argument("--no-renders", action="store_true", help="skip the free-viewpoint renders in the hidden cameras")
+    p.add_argument("--picture", default=None, metavar="PNG",
+                   help="also write a picture of the surface error on the body (the middle frame's true surface from "
+                   "four sides, coloured by its distance to the silhouette fit and, where present, to the refined "
+                   "meshes: PNG and PNG's stem + '_refined.png')")
     return p
 
 
@@ -100,4 +104,14 @@ def run(args: argparse.Namespace) -> int:
     print(format_evaluation(doc))
     if args.json:
         Path(args.json).write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    if args.picture:
+        from studiocap.evaluate import write_surface_error_picture
+
+        pic = Path(args.picture)
+        f = write_surface_error_picture(pic, out, truth, stage="stc")
+        print(f"surface error picture (silhouette fit, frame {f}): {pic}")
+        if (out / "meshes").is_dir() and any((out / "meshes").glob("*.ply")):
+            ref = pic.with_name(pic.stem + "_refined.png")
+            write_surface_error_picture(ref, out, truth, frame=f, stage="refined")
+            print(f"surface error picture (refined, frame {f}): {ref}")
     return 0

@@ -137,3 +137,29 @@ def test_cli_evaluate_prints_and_writes_strict_json(perfect, tmp_path, capsys):
     assert doc["silhouette"]["stc"]["hidden"]["h0"] > 0.99
     assert main(["evaluate", str(tmp_path / "nothing"), "--truth", str(truth)]) == 2
     assert "no such reconstruction output folder" in capsys.readouterr().err
+
+
+def test_surface_error_picture_of_spheres():
+    from studiocap.evaluate import surface_error_picture
+
+    s = icosphere(3, 0.5)
+    V = s.V + [0.0, 0.0, 1.0]
+    d = np.where(V[:, 0] > 0, 0.03, 0.0)
+    img = surface_error_picture(V, s.F, d, max_mm=20.0, size=64)
+    assert img.shape == (64 + 40, 4 * 48, 3) and img.dtype == np.uint8
+    with pytest.raises(ValueError, match="distance_m"):
+        surface_error_picture(V, s.F, d[:-1])
+
+
+def test_cli_evaluate_writes_the_surface_error_picture(perfect, tmp_path, capsys):
+    import cv2
+
+    from studiocap.cli import main
+
+    out, truth = perfect
+    pic = tmp_path / "err.png"
+    assert main(["evaluate", str(out), "--truth", str(truth), "--no-silhouettes", "--no-renders",
+                 "--picture", str(pic)]) == 0
+    assert "surface error picture (silhouette fit, frame 1)" in capsys.readouterr().out
+    img = cv2.imread(str(pic))
+    assert img is not None and img.shape[0] == 360
