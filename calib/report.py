@@ -8,13 +8,14 @@ coloured by their reprojection error), ``view_errors.png`` and ``overlap.png``.
 from __future__ import annotations
 
 import html
-import json
 import os
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
+
+from toolkit.fileio import write_json
 
 from .colour import ColorCalibration
 from .solve import RigCalibration
@@ -131,7 +132,7 @@ def write_report(folder: str | os.PathLike, cal: RigCalibration, colour: ColorCa
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     summary = calibration_summary(cal, colour)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    write_json(out / "summary.json", summary, indent=1)  # strict JSON: NaN as null
     for c, cam in enumerate(cal.rig):
         cv2.imwrite(str(out / f"coverage_{cam.name}.png"), cv2.cvtColor(coverage_image(cal, c), cv2.COLOR_RGB2BGR))
     _plot_view_errors(cal, out / "view_errors.png")

@@ -246,13 +246,14 @@ def write_demo_report(
     _free_viewpoint_section(rep, recon, truth, Path(imported.take), ev)
     _viewer_section(rep, recon, out)
     report_json = out / "demo.json"
-    report_json.write_text(json.dumps({"timings_s": timings_s, "mask_iou": ious, "fit_iou": mean_iou,
-                                       "evaluation": ev.as_dict(),
-                                       "calibration": {"rms_px": rig.error_px,
-                                                       "focal_rel_max": float(errs.focal_rel.max()),
-                                                       "centre_m_max": float(errs.centre_m.max()),
-                                                       "rotation_deg_max": float(errs.rotation_deg.max())}},
-                                      indent=1, default=float))
+    from toolkit.fileio import write_json  # strict JSON: a NaN figure is written as null
+
+    write_json(report_json, {"timings_s": timings_s, "mask_iou": ious, "fit_iou": mean_iou,
+                             "evaluation": ev.as_dict(),
+                             "calibration": {"rms_px": rig.error_px,
+                                             "focal_rel_max": float(errs.focal_rel.max()),
+                                             "centre_m_max": float(errs.centre_m.max()),
+                                             "rotation_deg_max": float(errs.rotation_deg.max())}}, indent=1)
     return rep.write()
 
 

@@ -1,5 +1,8 @@
 """Property-based hardening of every file reader: mutated valid files give one clear error.
 
+Readers: rig.toml (and the anipose and caliscope rig files), board.toml, take.toml,
+sync.csv, the points file, body.json, poses.json and OpenPose keypoint JSON.
+
 Each reader gets a valid file written by its own writer, then hypothesis mutates it:
 a value replaced by a value of another type (integer, float, NaN, infinity, string,
 boolean, array, table), a key deleted, the bytes truncated, or garbage and non-UTF-8
@@ -182,3 +185,154 @@ def test_readers_refuse_a_named_pipe_without_blocking(tmp_path):
     for read in (read_rig, read_board):
         with pytest.raises((ValueError, OSError), match="rig.toml"):
             read(fifo)
+
+
+# -- JSON readers, the points file, sync.csv and the rig formats of other tools ----------
+JSON_VALUES = st.one_of(
+    st.integers(-10**12, 10**12), st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8), st.booleans(),
+    st.none(), st.lists(st.integers(-3, 3), max_size=4), st.just([[1.0, 2.0], [3.0]]), st.just({"a": 1}), st.just([]),
+    st.just(10**9), st.just(-1),
+)
+
+
+def _json_paths(x, prefix=()):
+    """Every path (keys and list indices) into a JSON document, lists sampled (at most 3 items)."""
+    if isinstance(x, dict):
+        for k, v in x.items():
+            yield prefix + (k,)
+            yield from _json_paths(v, prefix + (k,))
+    elif isinstance(x, list):
+        for i in sorted({0, len(x) // 2, len(x) - 1}) if x else []:
+            yield prefix + (i,)
+            yield from _json_paths(x[i], prefix + (i,))
+
+
+@st.composite
+def json_mutations(draw, doc_bytes: bytes):
+    import json
+
+    doc = json.loads(doc_bytes)
+    kind = draw(st.sampled_from(["replace", "delete", "truncate", "garbage", "non-utf8"]))
+    paths = list(_json_paths(doc))
+    if kind in ("replace", "delete") and paths:
+        path = draw(st.sampled_from(paths))
+        parent = doc
+        for k in path[:-1]:
+            parent = parent[k]
+        if kind == "replace":
+            parent[path[-1]] = draw(JSON_VALUES)
+        else:
+            del parent[path[-1]]
+        return json.dumps(doc).encode()  # NaN and Infinity as the non-strict tokens
+    if kind == "truncate":
+        return doc_bytes[: draw(st.integers(0, len(doc_bytes) - 1))]
+    at = draw(st.integers(0, len(doc_bytes)))
+    junk = draw(st.binary(min_size=1, max_size=8)) if kind == "garbage" else b"\xff\xfe\x80"
+    return doc_bytes[:at] + junk + doc_bytes[at:]
+
+
+@pytest.fixture(scope="module")
+def json_files(tmp_path_factory) -> dict[str, bytes]:
+    from ingest.keypoints.openpose import write_openpose_frame
+    from ingest.keypoints.protocol import Keypoints2D
+    from toolkit.body.model import PARAM_NAMES, BodyModel, BodyShape, write_body_json, write_poses_json
+    from toolkit.body.skeleton import JOINT_NAMES
+
+    d = tmp_path_factory.mktemp("json")
+    model = BodyModel(resolution=8)
+    write_body_json(d / "body.json", model, BodyShape.identity(model))
+    write_poses_json(d / "poses.json", np.zeros((2, len(PARAM_NAMES))), np.zeros((2, len(JOINT_NAMES), 3)))
+    uv = np.array([[10.0, 20.0], [np.nan, np.nan], [30.5, 40.0]])
+    write_openpose_frame(d / "kp.json", [Keypoints2D(uv, np.array([0.9, 0.0, 0.5]))])
+    return {n: (d / n).read_bytes() for n in ("body.json", "poses.json", "kp.json")}
+
+
+def _json_reader(name):
+    from ingest.keypoints.openpose import read_openpose_frame
+    from toolkit.body.model import read_body_json, read_poses_json
+
+    return {"body.json": read_body_json, "poses.json": read_poses_json, "kp.json": read_openpose_frame}[name]
+
+
+@SETTINGS
+@given(data=st.data(), name=st.sampled_from(["body.json", "poses.json", "kp.json"]))
+def test_mutated_json_files(json_files, tmp_path, data, name):
+    p = tmp_path / name
+    p.write_bytes(data.draw(json_mutations(json_files[name])))
+    got = _accepts_or_names_the_file(_json_reader(name), p)
+    if got is not None and name == "kp.json":
+        for kp in got:
+            ok = np.isfinite(kp.uv).all(axis=1)
+            assert np.all(np.isfinite(kp.confidence)) and np.all(kp.confidence[~ok] == 0)
+
+
+POINTS_TOML = b"""format = "studiocap-points/1"
+
+[points]
+a = [0.0, 0.0, 0.0]
+b = [1.0, 0.0, 0.0]
+c = [0.0, 1.0, 0.5]
+
+[cameras.c0]
+a = [10.0, 20.0]
+b = [30.0, 21.0]
+
+[cameras.c1]
+c = [5.0, 6.0]
+"""
+
+
+@SETTINGS
+@given(data=st.data())
+def test_mutated_points_files(tmp_path, data):
+    from calib.points import read_points
+
+    p = tmp_path / "points.toml"
+    p.write_bytes(data.draw(mutations(POINTS_TOML)))
+    pts = _accepts_or_names_the_file(read_points, p)
+    if pts is not None:
+        assert all(np.all(np.isfinite(v)) and v.shape == (3,) for v in pts.points.values())
+        assert all(np.all(np.isfinite(v)) and v.shape == (2,) for c in pts.cameras.values() for v in c.values())
+
+
+@SETTINGS
+@given(data=st.data())
+def test_mutated_sync_csv(tmp_path, data):
+    from ingest.take.format import format_sync_rows, parse_sync_csv
+
+    text = format_sync_rows([(0, "c0", 1000, 7), (0, "c,1", 1001, 7), (1, "c0", 41000, 8)], header=True).encode()
+    at = data.draw(st.integers(0, len(text)))
+    junk = data.draw(st.one_of(st.binary(min_size=1, max_size=6), st.just(b"\xff\xfe"), st.just(b"\n1,c0,x,2\n"),
+                               st.just(b'"'), st.just(b",,,,")))
+    mutated = data.draw(st.sampled_from([text[:at], text[:at] + junk + text[at:]]))
+    p = tmp_path / "sync.csv"
+    p.write_bytes(mutated)
+    rows = _accepts_or_names_the_file(lambda q: parse_sync_csv(q, frames=2), p)
+    if rows is not None:
+        assert all(isinstance(r[1], str) and isinstance(r[2], int) for r in rows)
+
+
+@pytest.fixture(scope="module")
+def other_rig_files(tmp_path_factory) -> dict[str, tuple[str, bytes]]:
+    from calib.formats import write_rig_any
+
+    d = tmp_path_factory.mktemp("formats")
+    got = {}
+    for fmt, name in (("anipose", "calibration.toml"), ("caliscope", "camera_array.toml")):
+        write_rig_any(_valid_rig(), d / name, fmt)
+        got[fmt] = (name, (d / name).read_bytes())
+    return got
+
+
+@SETTINGS
+@given(data=st.data(), fmt=st.sampled_from(["anipose", "caliscope"]))
+def test_mutated_rig_files_of_other_tools(other_rig_files, tmp_path, data, fmt):
+    from calib.formats import read_rig_any
+
+    name, raw = other_rig_files[fmt]
+    p = tmp_path / name
+    p.write_bytes(data.draw(mutations(raw)))
+    rig = _accepts_or_names_the_file(lambda q: read_rig_any(q, fmt), p)
+    if rig is not None:
+        for cam in rig:
+            assert np.all(np.isfinite(cam.K)) and np.all(np.isfinite(cam.R)) and np.all(np.isfinite(cam.t))

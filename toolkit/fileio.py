@@ -114,8 +114,8 @@ def atomic_write(path: str | os.PathLike, data: bytes | str, *, fsync: bool = Fa
 
 
 def json_safe(x: Any) -> Any:
-    """``x`` ready for strict JSON: NaN and infinite floats as None, tuples as lists,
-    numpy scalars as Python numbers (dicts and lists recursively)."""
+    """``x`` ready for strict JSON: NaN and infinite floats as None, tuples and numpy
+    arrays as lists, numpy scalars as Python numbers (dicts and lists recursively)."""
     if isinstance(x, dict):
         return {k: json_safe(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
@@ -124,6 +124,10 @@ def json_safe(x: Any) -> Any:
         return float(x) if np.isfinite(x) else None
     if isinstance(x, np.integer):
         return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, np.ndarray):
+        return json_safe(x.tolist())
     return x
 
 

@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from toolkit.camera import Camera, Rig
+from toolkit.fileio import read_bytes
 
 __all__ = ["read_qualisys", "write_qualisys", "looks_like_qualisys"]
 
@@ -118,10 +119,9 @@ def read_qualisys(path: str | os.PathLike, *, binning_factor: int = 1, pose2sim_
     p = Path(path)
     if binning_factor not in (1, 2, 4):
         raise ValueError(f"binning_factor must be 1, 2 or 4, got {binning_factor!r}")
-    if not p.is_file():
-        raise ValueError(f"{p}: no such Qualisys calibration file")
+    data = read_bytes(p, missing="no such Qualisys calibration file")  # a regular file only
     try:
-        root = ET.parse(p).getroot()
+        root = ET.fromstring(data)
     except ET.ParseError as exc:
         raise ValueError(f"{p}: not a Qualisys calibration (XML): {exc}") from None
     except OSError as exc:

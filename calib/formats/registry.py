@@ -9,12 +9,12 @@ A rig import, not a paper method (the paper assumes a calibrated rig, Sect. 4).
 from __future__ import annotations
 
 import os
-import tomllib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from toolkit.camera import Rig
+from toolkit.fileio import read_toml
 
 from . import anipose, caliscope, easymocap, opencv, qualisys, studiocap
 
@@ -52,11 +52,7 @@ def _check_name(fmt: str, *, name: str) -> str:
 
 
 def _toml_kind(path: Path) -> str:
-    try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, missing="no such rig file")  # a regular file, UTF-8: a one-line error naming it
     if studiocap.looks_like_studiocap(data):
         return "studiocap"
     if isinstance(data.get("cameras"), dict):

@@ -138,7 +138,7 @@ def parse_sync_csv(path: Path, *, frames: int) -> list[tuple[int, str, int, int]
     if header is None:
         return []
     if tuple(header) != SYNC_CSV_HEADER:
-        raise TakeError(f"{path}: header must be {','.join(SYNC_CSV_HEADER)}, got {','.join(header)}")
+        raise TakeError(f"{path}: header must be {','.join(SYNC_CSV_HEADER)}, got {','.join(header)[:80]!r}")
     rows = []
     n_lines = len(lines)
     for r in reader:

@@ -19,6 +19,7 @@ import numpy as np
 
 from ingest.keypoints.protocol import BODY25_NAMES
 from toolkit.body.skeleton import JOINT_NAMES
+from toolkit.fileio import write_json
 
 from .performance import Performance
 from .trc import MARKER_JOINTS
@@ -48,7 +49,7 @@ def write_keypoints3d(perf: Performance, folder: str | os.PathLike) -> None:
                 continue
             pts[b, 3] = 1.0
         doc = [{"id": 0, "keypoints3d": [[round(float(x), 7) for x in row] for row in pts]}]
-        (out / f"{int(f):06d}.json").write_text(json.dumps(doc), encoding="utf-8")
+        write_json(out / f"{int(f):06d}.json", doc)  # strict JSON
 
 
 def read_keypoints3d(folder: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
