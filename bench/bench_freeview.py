@@ -3,6 +3,7 @@
 Usage::
 
     .venv/bin/python bench/bench_freeview.py --session SIM [--output OUT] [--frames A:B]
+        [--timing-frames N] [--no-silhouettes]
 
 ``SIM`` is a simulated session (``studiocap simulate``, with ``truth/hidden/``). With
 ``--output`` the reconstruction in OUT is rendered (its refined meshes and its
@@ -10,7 +11,8 @@ silhouette-fit meshes, side by side); without it, the true surfaces of ``truth/m
 (the texturing's upper bound: exact geometry). Prints PSNR and SSIM in the person's box
 and over the whole image, the hidden mask IoU, and the median render time of one frame
 in one view (the per-frame texturing set-up included, as when one view is rendered; and
-without it, as when many views share it).
+without it, as when many views share it), wall and CPU time (the machine may be loaded
+by other jobs: CPU time is then the comparable figure).
 """
 
 from __future__ import annotations
@@ -29,29 +31,43 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ingest.take import Take  # noqa: E402
 from studiocap.commands._common import parse_frames  # noqa: E402
-from studiocap.freeview import evaluate_hidden_views, output_frames  # noqa: E402
+from studiocap.freeview import FrameRenderer, evaluate_hidden_views, output_frames  # noqa: E402
 from toolkit.camera import Rig, read_rig  # noqa: E402
-from toolkit.freeview import ViewTexturer  # noqa: E402
 from toolkit.mesh import read_mesh  # noqa: E402
 
 
-def timing(out: Path, take: Take, hidden_rig, frames: list[int], mesh_dir: str, rig, repeats: int = 3) -> tuple[float, float]:
-    setups, renders = [], []
+def timing(out: Path, take: Take, hidden_rig, frames: list[int], mesh_dir: str, rig, repeats: int = 2) -> dict[str, float]:
+    """Median wall and CPU time [s] of one frame in one view, the frame's set-up (silhouettes
+    in the mesh's box, input depth maps) included, and of a view that shares the set-up.
+
+    CPU time is the process's (every thread's); on a machine other jobs load, it is the
+    figure to compare: wall time then counts the waiting too.
+    """
+    state = FrameRenderer(take, rig, list(hidden_rig))
+    cam = hidden_rig[0]
+    state.render(state.texturer(*_mesh(out, mesh_dir, frames[0]), frames[0]), cam)  # view rays, once
+    one_w, one_c, view_w, view_c = [], [], [], []
     for f in frames:
-        m = read_mesh(out / mesh_dir / f"{f:06d}.ply")
-        cams = list(rig)
-        images = [take.image(c.name, f) for c in cams]
-        masks = [take.mask(c.name, f) for c in cams]
-        masks = None if any(x is None for x in masks) else masks
+        V, F = _mesh(out, mesh_dir, f)
         for _ in range(repeats):
-            t0 = time.perf_counter()
-            tx = ViewTexturer(m.V, m.F, cams, images, masks=masks)
-            t1 = time.perf_counter()
-            tx.render(hidden_rig[0])
-            t2 = time.perf_counter()
-            setups.append(t1 - t0)
-            renders.append(t2 - t1)
-    return statistics.median(s + r for s, r in zip(setups, renders)), statistics.median(renders)
+            w0, c0 = time.perf_counter(), time.process_time()
+            tex = state.texturer(V, F, f)
+            state.render(tex, cam)
+            w1, c1 = time.perf_counter(), time.process_time()
+            state.render(tex, cam)
+            w2, c2 = time.perf_counter(), time.process_time()
+            one_w.append(w1 - w0)
+            one_c.append(c1 - c0)
+            view_w.append(w2 - w1)
+            view_c.append(c2 - c1)
+    med = statistics.median
+    return {"one_wall": med(one_w), "one_cpu": med(one_c), "view_wall": med(view_w), "view_cpu": med(view_c),
+            "n": len(one_w)}
+
+
+def _mesh(out: Path, mesh_dir: str, f: int):
+    m = read_mesh(out / mesh_dir / f"{f:06d}.ply")
+    return m.V, m.F
 
 
 def main() -> int:
@@ -59,6 +75,8 @@ def main() -> int:
     ap.add_argument("--session", required=True, type=Path)
     ap.add_argument("--output", type=Path, default=None)
     ap.add_argument("--frames", type=parse_frames, default=None)
+    ap.add_argument("--timing-frames", type=int, default=4, help="frames timed (evenly spread; default 4)")
+    ap.add_argument("--no-silhouettes", action="store_true", help="texture without the input silhouettes")
     args = ap.parse_args()
     sim = args.session
     take = Take.open(sim / "take")
@@ -80,18 +98,22 @@ def main() -> int:
         truth_rig = read_rig(sim / "truth" / "rig.toml")
         rig = Rig(tuple(truth_rig[c.name] for c in take.rig))
         print("input colours: the true colour transforms of truth/rig.toml (the take has none)")
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+          f"load average {os.getloadavg()[0]:.1f} at the start")
     print(f"session {sim}: {len(take.rig)} input cameras, hidden {hidden.names} at {cam.width}x{cam.height} px")
     try:
         for label, mesh_dir in kinds:
             frames = output_frames(out, mesh_dir=mesh_dir, frames=args.frames)
-            figs = evaluate_hidden_views(out, take, sim / "truth", frames=args.frames, mesh_dir=mesh_dir, rig=rig)
+            figs = evaluate_hidden_views(out, take, sim / "truth", frames=args.frames, mesh_dir=mesh_dir, rig=rig,
+                                         silhouettes=not args.no_silhouettes)
             m = figs.mean
             print(f"{label:15s} ({len(frames)} frames): PSNR box {m['psnr_box_db']:.2f} dB, SSIM box {m['ssim_box']:.4f}; "
                   f"whole image PSNR {m['psnr_image_db']:.2f} dB, SSIM {m['ssim_image']:.4f}; mask IoU {m['mask_iou']:.4f}")
-            one, shared = timing(out, take, hidden, frames[:3], mesh_dir, rig or take.rig)
-            print(f"{'':15s} time per frame and view: {one:.3f} s with the frame's set-up, "
-                  f"{shared:.3f} s when views share it (median of {3 * len(frames[:3])})")
+            step = max(1, len(frames) // max(1, args.timing_frames))
+            t = timing(out, take, hidden, frames[::step][: args.timing_frames], mesh_dir, rig or take.rig)
+            print(f"{'':15s} one frame in one view, set-up included: median {t['one_wall']:.3f} s wall, "
+                  f"{t['one_cpu']:.3f} s CPU; a further view of the frame: {t['view_wall']:.3f} s wall, "
+                  f"{t['view_cpu']:.3f} s CPU (medians of {t['n']}; load average now {os.getloadavg()[0]:.1f})")
     finally:
         if tmp is not None:
             shutil.rmtree(tmp)

@@ -27,13 +27,13 @@ import numpy as np
 from ingest.take import Take
 from toolkit.camera import Camera, Rig, look_at, read_rig
 from toolkit.fileio import atomic_write, read_image
-from toolkit.freeview import ViewTexturer, rgba_image, to_camera_colors
+from toolkit.freeview import FreeViewRender, ViewRays, ViewTexturer, rgba_image, to_camera_colors
 from toolkit.image_quality import compare_views
 from toolkit.mesh import read_mesh
 from toolkit.render import SilhouetteRenderer
 
-__all__ = ["RenderSummary", "output_frames", "orbit_cameras", "render_output", "write_video",
-           "HiddenViewFigures", "evaluate_hidden_views"]
+__all__ = ["RenderSummary", "output_frames", "orbit_cameras", "frame_views", "FrameRenderer", "render_frame",
+           "render_output", "write_video", "HiddenViewFigures", "evaluate_hidden_views"]
 
 #: Where the meshes of each kind of result sit in a reconstruction output folder.
 MESH_DIRS = {"refined": "meshes", "stc": "meshes_stc"}
@@ -112,18 +112,53 @@ def _input_rig(take: Take, rig: Rig | None) -> Rig:
     return rig
 
 
-def _take_views(take: Take, frame: int, rig: Rig) -> tuple[list[Camera], list[np.ndarray], list[np.ndarray | None]]:
+def _crop_silhouette(image: np.ndarray, background: np.ndarray, cam: Camera, V: np.ndarray) -> np.ndarray:
+    """Background subtraction inside the box of the projected mesh (plus a margin that
+    holds any silhouette the texturer compares the mesh with): about a quarter of the
+    image's cost."""
+    from ingest.background import subtract_background
+
+    from toolkit.render import projected_box
+
+    mask = np.zeros(image.shape[:2], dtype=bool)
+    box = projected_box(V, cam, max(16.0, 0.05 * max(cam.size))) or (0, cam.width, 0, cam.height)
+    u0, u1, v0, v1 = box
+    if u1 - u0 >= 8 and v1 - v0 >= 8:
+        mask[v0:v1, u0:u1] = subtract_background(image[v0:v1, u0:u1], background[v0:v1, u0:u1])
+    return mask
+
+
+def frame_views(take: Take, frame: int, rig: Rig, V: Any | None = None, *, silhouettes: bool = True
+                ) -> tuple[list[Camera], list[np.ndarray], list[np.ndarray] | None]:
+    """The input cameras, images and silhouettes of one frame for :class:`toolkit.freeview.ViewTexturer`.
+
+    Cameras without an image at ``frame`` (dropped frames) are left out. Silhouettes
+    (with ``silhouettes``): the take's masks, else background subtraction against its
+    clean plates inside the box of the projected mesh ``V`` (the whole image without
+    ``V``); None if some camera has neither.
+    """
     cams, images, masks = [], [], []
     for cam in rig:
         if not take.has_image(cam.name, frame):
             continue  # a dropped frame: that camera does not texture it
         cams.append(cam)
         images.append(take.image(cam.name, frame))
-        masks.append(take.mask(cam.name, frame))
+        masks.append(take.mask(cam.name, frame) if silhouettes else None)
     if not cams:
         raise ValueError(f"{take.path}: frame {frame} has no image in any camera")
-    if any(m is None for m in masks):
-        masks = [None] * len(cams)
+    if not silhouettes:
+        return cams, images, None
+    for i, cam in enumerate(cams):
+        if masks[i] is None:
+            bg = take.background(cam.name)
+            if bg is None:
+                return cams, images, None
+            if V is None:
+                from ingest.background import subtract_background
+
+                masks[i] = subtract_background(images[i], bg)
+            else:
+                masks[i] = _crop_silhouette(images[i], bg, cam, np.asarray(V, dtype=np.float64))
     return cams, images, masks
 
 
@@ -182,6 +217,85 @@ def write_video(images: Sequence[np.ndarray], path: str | os.PathLike, *, fps: f
     return p
 
 
+class FrameRenderer:
+    """The per-frame state shared by every frame of one rendering run: the input cameras'
+    pixel rays (:class:`toolkit.render.SilhouetteRenderer`) and each view's
+    (:class:`toolkit.freeview.ViewRays`), undistorted once.
+
+    Parameters
+    ----------
+    take : Take
+    rig : Rig
+        The input cameras (the take's rig or one with colour transforms).
+    views : sequence of Camera
+        The cameras to render.
+    """
+
+    def __init__(self, take: Take, rig: Rig, views: Sequence[Camera]) -> None:
+        self.take = take
+        self.rig = rig
+        self.views = list(views)
+        self._renderer = SilhouetteRenderer(list(rig))
+        self._rays = {c.name: ViewRays(c) for c in self.views}
+
+    def texturer(self, V: Any, F: Any, frame: int, *, silhouettes: bool = True, **texture_options: Any) -> ViewTexturer:
+        """The :class:`toolkit.freeview.ViewTexturer` of one frame's mesh (:func:`frame_views`)."""
+        in_cams, images, masks = frame_views(self.take, frame, self.rig, V, silhouettes=silhouettes)
+        full = len(in_cams) == len(self.rig)
+        return ViewTexturer(V, F, in_cams, images, masks=masks, renderer=self._renderer if full else None,
+                            **texture_options)
+
+    def render(self, tex: ViewTexturer, view: Camera, *, supersample: int = 1) -> FreeViewRender:
+        """One view of a frame (the view's cached rays when it is one of ``views``)."""
+        rays = self._rays.get(view.name)
+        if rays is not None and rays.camera != view:
+            rays = None
+        return tex.render(view, supersample=supersample, rays=rays)
+
+
+def render_frame(
+    out_dir: str | os.PathLike,
+    frame: int,
+    dest: str | os.PathLike,
+    state: FrameRenderer,
+    *,
+    mesh_dir: str = "meshes",
+    supersample: int = 1,
+    silhouettes: bool = True,
+    **texture_options: Any,
+) -> dict[str, np.ndarray]:
+    """Render one frame of a reconstruction in every view of ``state`` into
+    ``dest/<cam>/<frame>.png`` (RGBA, alpha = coverage, ``%06d``).
+
+    Parameters
+    ----------
+    out_dir : path-like
+        The reconstruction output folder (``mesh_dir/<frame>.ply``).
+    frame : int
+    dest : path-like
+        Where the ``<cam>/`` folders are (created).
+    state : FrameRenderer
+        The take, input rig and views, kept across frames.
+    mesh_dir, supersample, silhouettes, **texture_options
+        As :func:`render_output`.
+
+    Returns
+    -------
+    dict of str to (h, w, 4) uint8
+        The RGBA image written for each view, by camera name.
+    """
+    mesh = read_mesh(Path(out_dir) / mesh_dir / f"{int(frame):06d}.ply")
+    tex = state.texturer(mesh.V, mesh.F, int(frame), silhouettes=silhouettes, **texture_options)
+    out = {}
+    for c in state.views:
+        r = state.render(tex, c, supersample=supersample)
+        rgba = rgba_image(r, rgb=to_camera_colors(r.rgb, c))
+        (Path(dest) / c.name).mkdir(parents=True, exist_ok=True)
+        atomic_write(Path(dest) / c.name / f"{int(frame):06d}.png", _png_rgba(rgba))
+        out[c.name] = rgba
+    return out
+
+
 def render_output(
     out_dir: str | os.PathLike,
     take: Take | str | os.PathLike,
@@ -193,6 +307,7 @@ def render_output(
     supersample: int = 1,
     video: bool = True,
     rig: Rig | None = None,
+    silhouettes: bool = True,
     progress: Callable[[str], None] | None = None,
     **texture_options: Any,
 ) -> RenderSummary:
@@ -219,6 +334,10 @@ def render_output(
     rig : Rig, optional
         The input cameras to texture from, e.g. with colour transforms from a colour
         calibration (default: the take's rig).
+    silhouettes : bool, default True
+        Give the texturer the input silhouettes (the take's masks, else background
+        subtraction against its clean plates; :func:`frame_views`): a camera textures
+        only points inside its own, and the outline is trimmed to their visual hull.
     progress : callable(str), optional
         Receives one line per frame.
     **texture_options
@@ -246,22 +365,17 @@ def render_output(
     for c in cams:
         (dest / c.name).mkdir(parents=True, exist_ok=True)
     seq: dict[str, list[np.ndarray]] = {c.name: [] for c in cams}
-    renderer = SilhouetteRenderer(list(in_rig))  # the input cameras' pixel rays, undistorted once
+    state = FrameRenderer(tk, in_rig, cams)
     spent, n = 0.0, 0
     for j, f in enumerate(todo):
-        mesh = read_mesh(Path(out_dir) / mesh_dir / f"{f:06d}.ply")
-        in_cams, images, masks = _take_views(tk, f, in_rig)
         t0 = time.perf_counter()
-        tex = ViewTexturer(mesh.V, mesh.F, in_cams, images, masks=None if masks[0] is None else masks,
-                           renderer=renderer if len(in_cams) == len(tk.rig) else None, **texture_options)
-        for c in cams:
-            r = tex.render(c, supersample=supersample)
-            rgba = rgba_image(r, rgb=to_camera_colors(r.rgb, c))
-            atomic_write(dest / c.name / f"{f:06d}.png", _png_rgba(rgba))
-            if video:
-                seq[c.name].append(rgba)
+        shots = render_frame(out_dir, f, dest, state, mesh_dir=mesh_dir, supersample=supersample,
+                             silhouettes=silhouettes, **texture_options)
         spent += time.perf_counter() - t0
         n += len(cams)
+        if video:
+            for c in cams:
+                seq[c.name].append(shots[c.name])
         if progress is not None:
             progress(f"rendered frame {f} in {len(cams)} view(s) ({j + 1}/{len(todo)})")
     videos = []
@@ -293,7 +407,9 @@ def evaluate_hidden_views(
     supersample: int = 1,
     write_dir: str | os.PathLike | None = None,
     rig: Rig | None = None,
+    silhouettes: bool = True,
     progress: Callable[[str], None] | None = None,
+    **texture_options: Any,
 ) -> HiddenViewFigures:
     """Render a reconstruction in the hidden cameras of a simulated session and compare.
 
@@ -302,8 +418,9 @@ def evaluate_hidden_views(
     person's bounding box and over the whole image (background removed alike from
     both, :func:`toolkit.image_quality.compare_views`), and the IoU of the render's
     coverage (alpha >= 0.5) with the true mask. With ``write_dir``, the renders are
-    written there as ``<cam>/<frame>.png`` too. ``rig`` overrides the take's rig as the
-    input cameras (as in :func:`render_output`).
+    written there as ``<cam>/<frame>.png`` too. ``rig``, ``silhouettes`` and
+    ``texture_options`` are as in :func:`render_output`; the hidden cameras' own images
+    and masks are never used for texturing.
 
     Returns
     -------
@@ -318,21 +435,21 @@ def evaluate_hidden_views(
     tk = take if isinstance(take, Take) else Take.open(take)
     in_rig = _input_rig(tk, rig)
     todo = output_frames(out_dir, mesh_dir=mesh_dir, frames=frames)
-    renderer = SilhouetteRenderer(list(in_rig))
+    state = FrameRenderer(tk, in_rig, list(hrig))
     rows: list[dict[str, Any]] = []
     for f in todo:
         mesh = read_mesh(Path(out_dir) / mesh_dir / f"{f:06d}.ply")
-        in_cams, images, masks = _take_views(tk, f, in_rig)
-        tex = ViewTexturer(mesh.V, mesh.F, in_cams, images, masks=None if masks[0] is None else masks,
-                           renderer=renderer if len(in_cams) == len(tk.rig) else None)
+        tex = None
         for cam in hrig:
             img_p = hidden / "images" / cam.name / f"{f:06d}.png"
             mask_p = hidden / "masks" / cam.name / f"{f:06d}.png"
             if not img_p.is_file() or not mask_p.is_file():
                 continue
+            if tex is None:
+                tex = state.texturer(mesh.V, mesh.F, f, silhouettes=silhouettes, **texture_options)
             image = read_image(img_p)
             mask = read_image(mask_p, grey=True) > 127
-            r = tex.render(cam, supersample=supersample)
+            r = state.render(tex, cam, supersample=supersample)
             rgb = to_camera_colors(r.rgb, cam)
             q = compare_views(rgb, r.alpha, image, mask)
             cover = r.alpha >= 0.5

@@ -49,14 +49,20 @@ import cv2
 import numpy as np
 
 from .camera import Camera, check_cameras, check_camera
-from .checks import check_image, check_image_mask, check_int, check_mesh, check_nonnegative, check_positive
+from .checks import check_image, check_image_mask, check_int, check_mesh, check_nonnegative
 from .render import SilhouetteRenderer, projected_box, raycasting_scene
 
-__all__ = ["FreeViewRender", "ViewTexturer", "render_free_view", "to_camera_colors", "rgba_image"]
+__all__ = ["FreeViewRender", "ViewRays", "ViewTexturer", "render_free_view", "to_camera_colors", "rgba_image"]
 
 #: A relative depth jump between 4-neighbours of an input camera's depth map above which
 #: the pixel is a depth discontinuity (an arm in front of the torso).
 _DISCONTINUITY_REL = 0.03
+
+#: cv2.remap takes maps narrower than SHRT_MAX: point lists are sampled in rows of this.
+_REMAP_COLS = 4096
+
+#: Step [m] of the search along a view ray for the visual hull behind the mesh.
+_HULL_STEP_M = 0.004
 
 
 class FreeViewRender(NamedTuple):
@@ -67,7 +73,7 @@ class FreeViewRender(NamedTuple):
     rgb : (h, w, 3) float32
         Colour in the rig's reference colour space, 0..255; 0 where alpha is 0.
     alpha : (h, w) float32
-        Coverage in [0, 1]: the fraction of the pixel's sample rays that hit the mesh.
+        Coverage in [0, 1]: the fraction of the pixel's sample rays that hit the surface.
     cameras_used : (h, w) uint8
         Number of input cameras blended at the pixel. 0 where no input camera sees the
         surface point: those pixels are filled from the rendered pixels around them
@@ -79,12 +85,44 @@ class FreeViewRender(NamedTuple):
     cameras_used: np.ndarray
 
 
+class ViewRays:
+    """The undistorted unit rays of every pixel of one camera, computed once.
+
+    Undistorting a 1004 x 1004 image's pixels (``cv2.undistortPoints`` to convergence)
+    costs more than texturing a view: keep one ``ViewRays`` per output camera across
+    frames and pass it to :meth:`ViewTexturer.render`.
+
+    Parameters
+    ----------
+    camera : Camera
+
+    Notes
+    -----
+    Memory: 12 bytes per pixel (12 MB at 1004 x 1004 px), allocated at the first use.
+    """
+
+    def __init__(self, camera: Camera) -> None:
+        self.camera = check_camera(camera)
+        self._dirs: np.ndarray | None = None
+
+    def box(self, box: tuple[int, int, int, int]) -> np.ndarray:
+        """Directions ``(hb * wb, 3)`` float32 of the pixels of ``box`` ``(u0, u1, v0, v1)``, row-major."""
+        u0, u1, v0, v1 = box
+        if self._dirs is None:
+            cam = self.camera
+            _, d = cam.rays(cam.pixel_grid())
+            self._dirs = d.astype(np.float32).reshape(cam.height, cam.width, 3)
+        return self._dirs[v0:v1, u0:u1].reshape(-1, 3)
+
+
 class _InputView(NamedTuple):
     camera: Camera
-    image: np.ndarray  # (h, w, 3) float32, reference colours
-    depth: np.ndarray  # (h, w) float32 z-depth [m], inf off the mesh
-    edge_px: np.ndarray  # (h, w) float32 distance to the nearest rim or discontinuity [px]
-    mask: np.ndarray | None  # (h, w) bool observed silhouette
+    offset: np.ndarray  # (2,) float: (u0, v0) of the crop in the camera's image [px]
+    image: np.ndarray  # (hb, wb, 3) float32, reference colours, the crop
+    depth: np.ndarray  # (hb, wb) float32 z-depth [m], inf off the mesh
+    edge_px: np.ndarray  # (hb, wb) float32 distance to the nearest rim or discontinuity [px]
+    mask: np.ndarray | None  # (hb, wb) bool observed silhouette
+    outside_px: np.ndarray | None  # (hb, wb) float32 distance [px] outside the silhouette (0 inside)
 
 
 def _edge_distance(depth: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
@@ -111,11 +149,29 @@ def _edge_distance(depth: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
     return cv2.distanceTransform((~edge).astype(np.uint8), cv2.DIST_L2, 3).astype(np.float32)
 
 
+def _signed_distance(mask: np.ndarray) -> np.ndarray:
+    """Signed distance [px] from a mask's outline, positive outside, about 0 half-way
+    between a person pixel and a background pixel (for bilinear sampling)."""
+    m = np.ascontiguousarray(mask, dtype=np.uint8)
+    d_out = cv2.distanceTransform(1 - m, cv2.DIST_L2, 3)
+    d_in = cv2.distanceTransform(m, cv2.DIST_L2, 3)
+    return np.where(m > 0, 0.5 - d_in, d_out - 0.5).astype(np.float32)
+
+
+def _remap(image: np.ndarray, uv: np.ndarray, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
+    """Sample ``image`` at ``uv`` ``(k, 2)`` [px] (borders replicated): ``(k,)`` or ``(k, c)``."""
+    n = len(uv)
+    rows = max(1, -(-n // _REMAP_COLS))
+    m = np.zeros((rows * _REMAP_COLS, 2), np.float32)
+    m[:n] = uv
+    m = m.reshape(rows, _REMAP_COLS, 2)
+    out = cv2.remap(image, m[..., 0], m[..., 1], interpolation, borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape(rows * _REMAP_COLS, -1)[:n] if out.ndim == 3 else out.reshape(-1)[:n]
+
+
 def _bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """Sample ``image`` at ``uv`` ``(k, 2)`` [px] bilinearly (borders replicated)."""
-    m = uv.astype(np.float32).reshape(-1, 1, 2)
-    out = cv2.remap(image, m[..., 0], m[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return out.reshape(len(uv), -1) if out.ndim == 3 else out.reshape(len(uv))
+    return _remap(image, uv, cv2.INTER_LINEAR)
 
 
 def _depth_aware_sample(image: np.ndarray, depth: np.ndarray, uv: np.ndarray, z: np.ndarray,
@@ -128,36 +184,65 @@ def _depth_aware_sample(image: np.ndarray, depth: np.ndarray, uv: np.ndarray, z:
 
     Returns
     -------
-    colour : (k, c) float
-    support : (k,) float
+    colour : (k, c) float32
+    support : (k,) float32
         The bilinear weight of the agreeing pixels, in [0, 1]; 0 = occluded.
     """
     h, w = depth.shape
-    x = np.clip(uv[:, 0], 0.0, w - 1.0)
-    y = np.clip(uv[:, 1], 0.0, h - 1.0)
-    u0 = np.minimum(np.floor(x).astype(np.int64), w - 2 if w > 1 else 0)
-    v0 = np.minimum(np.floor(y).astype(np.int64), h - 2 if h > 1 else 0)
+    x = np.clip(uv[:, 0], 0.0, w - 1.0).astype(np.float32)
+    y = np.clip(uv[:, 1], 0.0, h - 1.0).astype(np.float32)
+    u0 = np.minimum(x.astype(np.int64), max(w - 2, 0))
+    v0 = np.minimum(y.astype(np.int64), max(h - 2, 0))
     fx, fy = x - u0, y - v0
-    corners = ((v0, u0, (1 - fx) * (1 - fy)), (v0, np.minimum(u0 + 1, w - 1), fx * (1 - fy)),
-               (np.minimum(v0 + 1, h - 1), u0, (1 - fx) * fy),
-               (np.minimum(v0 + 1, h - 1), np.minimum(u0 + 1, w - 1), fx * fy))
-    img = image.reshape(h, w, -1)
-    col = np.zeros((len(uv), img.shape[2]))
-    support = np.zeros(len(uv))
-    for vv, uu, wt in corners:
-        agree = np.abs(depth[vv, uu] - z) <= tol
-        ww = np.where(agree, wt, 0.0)
-        col += ww[:, None] * img[vv, uu]
+    du = 1 if w > 1 else 0
+    dv = w if h > 1 else 0
+    i00 = v0 * w + u0
+    img = image.reshape(h * w, -1)
+    dep = depth.reshape(-1)
+    z = np.asarray(z, np.float32)
+    tol = np.asarray(tol, np.float32)
+    col = np.zeros((len(uv), img.shape[1]), np.float32)
+    support = np.zeros(len(uv), np.float32)
+    for idx, wt in ((i00, (1 - fx) * (1 - fy)), (i00 + du, fx * (1 - fy)),
+                    (i00 + dv, (1 - fx) * fy), (i00 + dv + du, fx * fy)):
+        ww = np.where(np.abs(dep[idx] - z) <= tol, wt, np.float32(0.0))
+        col += ww[:, None] * img[idx]
         support += ww
     col /= np.maximum(support, 1e-12)[:, None]
     return col, support
 
 
-def _nearest(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
+def _project(cam: Camera, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel positions ``(k, 2)`` (distortion applied, as :meth:`Camera.project`) and
+    camera z ``(k,)`` of world points ``(k, 3)``, written out for the hot path: no checks,
+    no threaded BLAS (several times slower on a busy machine)."""
+    R, t = cam.R.tolist(), cam.t.tolist()  # python floats keep float32 points float32
+    x, y, z = (X[:, 0] * R[r][0] + X[:, 1] * R[r][1] + X[:, 2] * R[r][2] + t[r] for r in range(3))
+    iz = 1.0 / np.where(z != 0, z, 1.0)
+    x, y = x * iz, y * iz
+    if cam.has_distortion:
+        k1, k2, p1, p2, k3 = (float(c) for c in cam.dist)
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        xy2 = 2.0 * x * y
+        x, y = x * radial + p1 * xy2 + p2 * (r2 + 2.0 * x * x), y * radial + p1 * (r2 + 2.0 * y * y) + p2 * xy2
+    K = cam.K.tolist()
+    return np.stack([K[0][0] * x + K[0][2], K[1][1] * y + K[1][2]], axis=1), z
+
+
+def _in_image(cam: Camera, uv: np.ndarray) -> np.ndarray:
+    return (uv[:, 0] >= -0.5) & (uv[:, 0] <= cam.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= cam.height - 0.5)
+
+
+def _lookup(image: np.ndarray, uv: np.ndarray, outside: Any) -> np.ndarray:
+    """Nearest-pixel values of ``image`` at ``uv`` ``(k, 2)``; ``outside`` beyond its borders."""
     h, w = image.shape[:2]
-    u = np.clip(np.rint(uv[:, 0]).astype(np.int64), 0, w - 1)
-    v = np.clip(np.rint(uv[:, 1]).astype(np.int64), 0, h - 1)
-    return image[v, u]
+    u = np.rint(uv[:, 0]).astype(np.int64)
+    v = np.rint(uv[:, 1]).astype(np.int64)
+    inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    out = np.full(len(uv), outside, dtype=image.dtype)
+    out[inside] = image[v[inside], u[inside]]
+    return out
 
 
 class ViewTexturer:
@@ -175,8 +260,9 @@ class ViewTexturer:
     images : sequence of (h, w, 3) uint8 or float
         One sRGB image per camera, at that camera's size.
     masks : sequence of (h, w) bool or None, optional
-        The observed silhouettes; a camera only textures points inside its own.
-    k : int, default 3
+        The observed silhouettes; a camera only textures points inside its own, and
+        (``hull_px``) the rendered outline is trimmed to their visual hull.
+    k : int, default 4
         Number of cameras blended per pixel (ULR's k), >= 1.
     resolution_weight : float, default 0.2
         Weight of the resolution penalty against the angle penalty [rad per unit], >= 0.
@@ -185,6 +271,14 @@ class ViewTexturer:
         (0 turns the ramp off).
     depth_tol_m : float, default 0.01
         Tolerance of the depth test [m], plus 0.5 % of the depth.
+    hull_px : float or None, default 1.5
+        With ``masks``: a surface point that projects farther than ``hull_px`` [px]
+        outside the observed silhouette of any camera it projects into lies outside the
+        visual hull; the view ray is followed up to ``hull_depth_m`` deeper for the first
+        point inside it, and the pixel is left empty if there is none (image-based
+        visual hull, Matusik et al. 2000, applied to the mesh). None turns it off.
+    hull_depth_m : float, default 0.04
+        How far behind the mesh the visual hull is searched along a view ray [m].
     renderer : SilhouetteRenderer, optional
         A renderer of exactly ``cameras``, kept across frames (its pixel rays are
         undistorted once); by default one is made for this frame.
@@ -193,7 +287,7 @@ class ViewTexturer:
     -----
     The set-up casts one ray per pixel of each input camera inside the box of the
     projected mesh (the depth maps, :meth:`toolkit.render.SilhouetteRenderer.render_depth`,
-    all cameras in one cast).
+    all cameras in one cast) and keeps only that box (plus a margin) of every image.
     """
 
     def __init__(
@@ -204,10 +298,13 @@ class ViewTexturer:
         images: Sequence[Any],
         *,
         masks: Sequence[Any] | None = None,
-        k: int = 3,
+        k: int = 4,
         resolution_weight: float = 0.2,
         edge_px: float = 3.0,
         depth_tol_m: float = 0.01,
+        hull_px: float | None = 0.3,
+        hull_depth_m: float = 0.05,
+        align: bool = False,
         renderer: SilhouetteRenderer | None = None,
     ) -> None:
         self.V, self.F = check_mesh(V, F)
@@ -220,8 +317,11 @@ class ViewTexturer:
         self.resolution_weight = check_nonnegative(resolution_weight, name="resolution_weight")
         self.edge_px = check_nonnegative(edge_px, name="edge_px")
         self.depth_tol_m = check_nonnegative(depth_tol_m, name="depth_tol_m")
+        self.hull_px = None if hull_px is None else check_nonnegative(hull_px, name="hull_px")
+        self.hull_depth_m = check_nonnegative(hull_depth_m, name="hull_depth_m")
+        self.align = bool(align)
         self._scene = raycasting_scene(self.V, self.F)
-        self._face_normals = _face_normals(self.V, self.F)
+        self._face_normals = _face_normals(self.V, self.F).astype(np.float32)
         if renderer is None:
             renderer = SilhouetteRenderer(cams, precompute=False)
         elif renderer.cameras != cams:
@@ -229,17 +329,30 @@ class ViewTexturer:
         depths = renderer.render_depth(self.V, self.F)  # one scene, one cast for every camera
         views = []
         for i, cam in enumerate(cams):
-            img = check_image(images[i], name=f"images[{i}]")
-            if img.shape[:2] != (cam.height, cam.width):
+            raw = np.asarray(images[i])
+            if raw.ndim != 3 or raw.shape[2] != 3:
+                raise ValueError(f"images[{i}] must have shape (h, w, 3), got {raw.shape}")
+            if raw.shape[:2] != (cam.height, cam.width):
                 raise ValueError(f"images[{i}] must be {cam.width}x{cam.height} px (camera {cam.name!r}), "
-                                 f"got {img.shape[1]}x{img.shape[0]}")
-            ref = cam.apply_color_transform(img) if cam.color_transform is not None else img
-            mask = None
+                                 f"got {raw.shape[1]}x{raw.shape[0]}")
+            margin = max(8.0, 0.025 * max(cam.width, cam.height))
+            box = projected_box(self.V, cam, margin) or (0, cam.width, 0, cam.height)
+            u0, u1, v0, v1 = box
+            if u1 - u0 < 2 or v1 - v0 < 2:  # the mesh misses this camera: a 2 x 2 crop of nothing
+                u0, v0 = min(u0, cam.width - 2), min(v0, cam.height - 2)
+                u1, v1 = u0 + 2, v0 + 2
+            crop = check_image(raw[v0:v1, u0:u1], name=f"images[{i}]").astype(np.float32)
+            if cam.color_transform is not None:
+                crop = cv2.transform(crop, np.asarray(cam.color_transform, dtype=np.float32))
+            mask = outside = None
             if masks is not None and masks[i] is not None:
-                mask = check_image_mask(masks[i], name=f"masks[{i}]", shape=(cam.height, cam.width))
-            depth = depths[i].astype(np.float32)
-            views.append(_InputView(cam, np.ascontiguousarray(ref, dtype=np.float32), depth,
-                                    _edge_distance(depth, mask), mask))
+                mask = check_image_mask(masks[i], name=f"masks[{i}]", shape=(cam.height, cam.width),
+                                        copy=False)[v0:v1, u0:u1]
+                if self.hull_px is not None:
+                    outside = _signed_distance(mask)
+            depth = np.ascontiguousarray(depths[i][v0:v1, u0:u1], dtype=np.float32)
+            views.append(_InputView(cam, np.array([u0, v0], dtype=np.float64), np.ascontiguousarray(crop), depth,
+                                    _edge_distance(depth, mask), mask, outside))
         self._views = tuple(views)
 
     @property
@@ -248,67 +361,125 @@ class ViewTexturer:
         return tuple(v.camera for v in self._views)
 
     # -- the steps ------------------------------------------------------------------
-    def _surface_points(self, view: Camera, supersample: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Pixel index, hit points, face normals and hit counts of the view's sample rays."""
+    def _surface_points(self, view: Camera, supersample: int, rays: ViewRays | None
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple[int, int, int, int]]:
+        """Sample pixel (flat index), ray origin, direction, ray distance [m] (inf = miss) and
+        face id of every sample ray of the view's box, and the box."""
         box = projected_box(self.V, view, 2.0)
         if box is None:
             box = (0, view.width, 0, view.height)
         u0, u1, v0, v1 = box
         if u1 <= u0 or v1 <= v0:
-            return (np.zeros(0, np.int64),) + (np.zeros((0, 3)),) * 2 + (np.zeros(0),)
+            e = np.zeros(0)
+            return np.zeros(0, np.int64), np.zeros(3), np.zeros((0, 3), np.float32), e, np.zeros(0, np.int64), box
         s = supersample
-        offs = (np.arange(s) + 0.5) / s - 0.5
-        uu, vv = np.meshgrid(np.arange(u0, u1, dtype=np.float64), np.arange(v0, v1, dtype=np.float64))
-        pix = (vv.astype(np.int64) * view.width + uu.astype(np.int64)).ravel()
-        ou, ov = np.meshgrid(offs, offs)
-        uv = np.stack([(uu.ravel()[:, None] + ou.ravel()[None]).ravel(),
-                       (vv.ravel()[:, None] + ov.ravel()[None]).ravel()], axis=1)
-        o, d = view.rays(uv)
-        rays = np.hstack([o, d]).astype(np.float32)
+        uu, vv = np.meshgrid(np.arange(u0, u1), np.arange(v0, v1))
+        pix = (vv * view.width + uu).ravel()
+        if s == 1 and rays is not None:
+            d = rays.box(box)
+        else:
+            offs = (np.arange(s) + 0.5) / s - 0.5
+            ou, ov = np.meshgrid(offs, offs)
+            uv = np.stack([(uu.ravel()[:, None] + ou.ravel()[None]).ravel(),
+                           (vv.ravel()[:, None] + ov.ravel()[None]).ravel()], axis=1)
+            d = view.rays(uv)[1].astype(np.float32)
+            pix = np.repeat(pix, s * s)
         import open3d as o3d
 
-        hit = self._scene.cast_rays(o3d.core.Tensor.from_numpy(rays))
-        t = hit["t_hit"].numpy().astype(np.float64)
-        ok = np.isfinite(t)
-        X = o[ok] + d[ok] * t[ok, None]
-        N = self._face_normals[hit["primitive_ids"].numpy()[ok].astype(np.int64)]
-        sample_pix = np.repeat(pix, s * s)[ok]
-        counts = np.bincount(np.repeat(np.arange(len(pix)), s * s)[ok], minlength=len(pix))
-        return sample_pix, X, N, np.stack([pix, counts], axis=1)
+        o = np.asarray(view.centre, dtype=np.float64)
+        r = np.empty((len(d), 6), np.float32)
+        r[:, :3] = o
+        r[:, 3:] = d
+        hit = self._scene.cast_rays(o3d.core.Tensor.from_numpy(r))
+        t = hit["t_hit"].numpy()
+        prim = hit["primitive_ids"].numpy()
+        return pix, o, d, t, prim, box
 
-    def _weights(self, X: np.ndarray, N: np.ndarray, view: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Penalties ``(n, n_cam)`` (inf = not visible), rim ramps ``(n, n_cam)`` and the
-        depth-aware colour samples ``(n_cam, n, 3)``."""
-        n, m = len(X), len(self._views)
-        pen = np.full((n, m), np.inf)
-        edge = np.ones((n, m))
-        cols = np.zeros((m, n, 3))
-        to_view = view.centre - X
-        d_view = np.linalg.norm(to_view, axis=1)
-        to_view /= d_view[:, None]
-        foot_view = d_view / view.K[0, 0]
-        for i, iv in enumerate(self._views):
+    def _projections(self, X: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per input camera: pixel positions ``(n, 2)`` in its image and camera z ``(n,)``."""
+        return [_project(iv.camera, X) for iv in self._views]
+
+    def _outside_hull(self, proj: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+        """Largest distance [px] outside an observed silhouette over the cameras the points
+        project into (``-inf`` if none); ``proj`` from :meth:`_projections`."""
+        worst = None
+        for iv, (uv, z) in zip(self._views, proj):
+            if iv.outside_px is None:
+                continue
             cam = iv.camera
-            uv = cam.project(X)
-            to_cam = cam.centre - X
-            d_cam = np.linalg.norm(to_cam, axis=1)
+            local = uv - iv.offset.astype(uv.dtype)
+            hb, wb = iv.outside_px.shape
+            in_crop = (local[:, 0] >= 0) & (local[:, 0] <= wb - 1) & (local[:, 1] >= 0) & (local[:, 1] <= hb - 1)
+            d = np.where(in_crop, _bilinear(iv.outside_px, local), np.float32(np.inf))
+            d = np.where(_in_image(cam, uv) & (z > 0), d, np.float32(-np.inf))
+            worst = d if worst is None else np.maximum(worst, d)
+        return np.full(len(proj[0][1]), -np.inf, np.float32) if worst is None else worst
+
+    def _hull_trim(self, o: np.ndarray, d: np.ndarray, t: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+        """Visual-hull trim of the hits ``o + t d``.
+
+        Returns which hits survive, their points ``(n', 3)`` float32, how far each moved
+        along its ray [m] and their projections in every input camera.
+        """
+        X = (o + d * t[:, None]).astype(np.float32)
+        proj = self._projections(X)
+        keep = np.ones(len(t), bool)
+        moved = np.zeros(len(t), np.float32)
+        if self.hull_px is None or not any(iv.outside_px is not None for iv in self._views):
+            return keep, X, moved, proj
+        bad = np.flatnonzero(self._outside_hull(proj) > self.hull_px)
+        if bad.size == 0:
+            return keep, X, moved, proj
+        n_steps = max(1, int(np.ceil(self.hull_depth_m / _HULL_STEP_M)))
+        steps = np.linspace(self.hull_depth_m / n_steps, self.hull_depth_m, n_steps, dtype=np.float32)
+        Xs = (X[bad, None, :] + d[bad, None, :] * steps[None, :, None]).reshape(-1, 3)
+        ok = (self._outside_hull(self._projections(Xs)) <= self.hull_px).reshape(len(bad), n_steps)
+        found = ok.any(axis=1)
+        first = np.argmax(ok, axis=1)
+        keep[bad] = found
+        fb = bad[found]
+        X[fb] = Xs.reshape(len(bad), n_steps, 3)[np.flatnonzero(found), first[found]]
+        moved[fb] = steps[first[found]]
+        if fb.size:
+            for (uv, z), (uv2, z2) in zip(proj, self._projections(X[fb])):
+                uv[fb], z[fb] = uv2, z2
+        return keep, X[keep], moved[keep], [(uv[keep], z[keep]) for uv, z in proj]
+
+    def _weights(self, X: np.ndarray, N: np.ndarray, view: Camera, moved: np.ndarray,
+                 proj: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Penalties ``(n, n_cam)`` (inf = not visible), rim ramps ``(n, n_cam)`` and the
+        depth-aware colour samples ``(n_cam, n, 3)`` of the points ``X`` (float32)."""
+        n, m = len(X), len(self._views)
+        pen = np.full((n, m), np.inf, np.float32)
+        edge = np.ones((n, m), np.float32)
+        cols = np.zeros((m, n, 3), np.float32)
+        to_view = view.centre.astype(np.float32) - X
+        d_view = np.sqrt(np.einsum("ij,ij->i", to_view, to_view))
+        to_view /= d_view[:, None]
+        foot_view = d_view / np.float32(view.K[0, 0])
+        for i, (iv, (uv_full, z)) in enumerate(zip(self._views, proj)):
+            cam = iv.camera
+            f = np.float32(cam.K[0, 0])
+            uv = uv_full - iv.offset.astype(uv_full.dtype)
+            to_cam = cam.centre.astype(np.float32) - X
+            d_cam = np.sqrt(np.einsum("ij,ij->i", to_cam, to_cam))
             to_cam /= d_cam[:, None]
-            ok = cam.in_image(uv) & (np.einsum("ij,ij->i", N, to_cam) > 0)
-            z = cam.depth(X)
             cos = np.einsum("ij,ij->i", N, to_cam)
+            ok = _in_image(cam, uv_full) & (cos > 0) & (z > 0)
             # the depth of a surface seen at a grazing angle changes fast from pixel to
             # pixel: allow one and a half pixel footprints of it on top of the tolerance
-            tol = self.depth_tol_m + 0.005 * z + 1.5 * z / cam.K[0, 0] / np.maximum(cos, 0.1)
+            tol = np.float32(self.depth_tol_m) + np.float32(0.005) * z + 1.5 * z / f / np.maximum(cos, 0.1) + moved
             col, support = _depth_aware_sample(iv.image, iv.depth, uv, z, tol)
             cols[i] = col
             ok &= support >= 0.25
             if iv.mask is not None:
-                ok &= _nearest(iv.mask, uv)
+                ok &= _lookup(iv.mask, uv, False)
             ang = np.arccos(np.clip(np.einsum("ij,ij->i", to_view, to_cam), -1.0, 1.0))
-            res = np.maximum(0.0, d_cam / cam.K[0, 0] - foot_view) / foot_view
-            pen[ok, i] = ang[ok] + self.resolution_weight * res[ok]
+            res = np.maximum(0.0, d_cam / f - foot_view) / foot_view
+            pen[ok, i] = ang[ok] + np.float32(self.resolution_weight) * res[ok]
             if self.edge_px > 0:
-                edge[:, i] = np.minimum(1.0, _bilinear(iv.edge_px, uv) / self.edge_px)
+                edge[:, i] = np.minimum(1.0, _bilinear(iv.edge_px, uv) / np.float32(self.edge_px))
         return pen, edge, cols
 
     def _blend(self, pen: np.ndarray, edge: np.ndarray) -> np.ndarray:
@@ -336,7 +507,7 @@ class ViewTexturer:
         s = w.sum(axis=1, keepdims=True)
         return np.divide(w, s, out=np.zeros_like(w), where=s > 0)
 
-    def render(self, view: Camera, *, supersample: int = 1) -> FreeViewRender:
+    def render(self, view: Camera, *, supersample: int = 1, rays: ViewRays | None = None) -> FreeViewRender:
         """Render the mesh in ``view``.
 
         Parameters
@@ -345,6 +516,8 @@ class ViewTexturer:
             The new camera (any intrinsics, size and distortion).
         supersample : int, default 1
             ``s``: ``s x s`` sample rays per pixel; colour and alpha are their averages.
+        rays : ViewRays, optional
+            The view's pixel rays, kept across frames (used when ``supersample`` is 1).
 
         Returns
         -------
@@ -352,36 +525,100 @@ class ViewTexturer:
         """
         view = check_camera(view, name="view")
         s = check_int(supersample, name="supersample", minimum=1)
+        if rays is not None and rays.camera != view:
+            raise ValueError(f"rays must be those of the view {view.name!r}, got {rays.camera.name!r}'s")
         h, w = view.height, view.width
-        rgb = np.zeros((h * w, 3), dtype=np.float64)
+        rgb = np.zeros((h * w, 3), dtype=np.float32)
         used = np.zeros(h * w, dtype=np.uint8)
         alpha = np.zeros(h * w, dtype=np.float32)
-        spix, X, N, counts = self._surface_points(view, s)
-        if len(counts):
-            alpha[counts[:, 0]] = counts[:, 1] / float(s * s)
-        if len(X):
-            pen, edge, cols = self._weights(X, N, view)
-            W = self._blend(pen, edge)
+        pix, o, d, t, prim, box = self._surface_points(view, s, rays)
+        hitm = np.isfinite(t)
+        if hitm.any():
+            sel = np.flatnonzero(hitm)
+            keep, X, moved, proj = self._hull_trim(o, d[sel], t[sel])
+            sel = sel[keep]
+            N = self._face_normals[prim[sel].astype(np.int64)]
+            spix = pix[sel]
+            pen, edge, cols = self._weights(X, N, view, moved, proj)
+            W = self._blend(pen, edge).astype(np.float32)
             col = np.einsum("nm,mnc->nc", W, cols)
-            n_used = (W > 0).sum(axis=1)
-            np.add.at(rgb, spix, col)
-            hits = np.maximum(np.bincount(spix, minlength=h * w), 1)
-            rgb /= hits[:, None]
-            np.maximum.at(used, spix, n_used.astype(np.uint8))
+            if s == 1 and self.align:
+                col = _floating_textures(cols, W, col, spix, box, view.width)
+            n_used = (W > 0).sum(axis=1).astype(np.uint8)
+            if s == 1:
+                rgb[spix] = col
+                alpha[spix] = 1.0
+                used[spix] = n_used
+            else:
+                cnt = np.bincount(spix, minlength=h * w)
+                for c in range(3):
+                    rgb[:, c] = np.bincount(spix, weights=col[:, c], minlength=h * w)
+                rgb /= np.maximum(cnt, 1)[:, None]
+                alpha[:] = cnt / float(s * s)
+                np.maximum.at(used, spix, n_used)
         image = rgb.reshape(h, w, 3)
+        u0, u1, v0, v1 = box
         holes = (alpha.reshape(h, w) > 0) & (used.reshape(h, w) == 0)
         if holes.any() and (used > 0).any():
             # surface no input camera sees: filled from the rendered pixels around it
-            filled = cv2.inpaint(np.clip(np.rint(image), 0, 255).astype(np.uint8), holes.astype(np.uint8),
+            ib = np.ascontiguousarray(image[v0:v1, u0:u1])
+            hb = holes[v0:v1, u0:u1]
+            filled = cv2.inpaint(np.clip(np.rint(ib), 0, 255).astype(np.uint8), hb.astype(np.uint8),
                                  3, cv2.INPAINT_TELEA)
-            image[holes] = filled[holes]
-        return FreeViewRender(image.astype(np.float32), alpha.reshape(h, w), used.reshape(h, w))
+            ib[hb] = filled[hb]
+            image[v0:v1, u0:u1] = ib
+        return FreeViewRender(image, alpha.reshape(h, w), used.reshape(h, w))
+
+
+def _floating_textures(cols: np.ndarray, W: np.ndarray, col: np.ndarray, spix: np.ndarray,
+                       box: tuple[int, int, int, int], width: int, *, max_cameras: int = 4,
+                       min_share: float = 0.02) -> np.ndarray:
+    """Floating Textures (Eisemann et al. 2008): each camera's projected texture is warped
+    by the weighted mean of its optical flows to the others before blending."""
+    u0, u1, v0, v1 = box
+    hb, wb = v1 - v0, u1 - u0
+    vy, ux = np.divmod(spix, width)
+    ly, lx = vy - v0, ux - u0
+    share = W.sum(axis=0) / max(len(W), 1)
+    order = [i for i in np.argsort(-share)[:max_cameras] if share[i] >= min_share]
+    if len(order) < 2:
+        return col
+    base = np.zeros((hb, wb, 3), np.float32)
+    base[ly, lx] = col
+    tex, wimg, grey = {}, {}, {}
+    for i in order:
+        t = base.copy()
+        vis = W[:, i] > 0
+        t[ly[vis], lx[vis]] = cols[i][vis]
+        tex[i] = t
+        wm = np.zeros((hb, wb), np.float32)
+        wm[ly, lx] = W[:, i]
+        wimg[i] = wm
+        grey[i] = cv2.cvtColor(np.clip(t, 0, 255).astype(np.uint8), cv2.COLOR_RGB2GRAY)
+    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+    gx, gy = np.meshgrid(np.arange(wb, dtype=np.float32), np.arange(hb, dtype=np.float32))
+    out = np.zeros_like(col)
+    wsum = np.zeros(len(col), np.float32)
+    for i in order:
+        D = np.zeros((hb, wb, 2), np.float32)
+        for j in order:
+            if j != i:
+                D += wimg[j][..., None] * dis.calc(grey[i], grey[j], None)
+        warped = cv2.remap(tex[i], gx - D[..., 0], gy - D[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        out += W[:, i, None] * warped[ly, lx]
+        wsum += W[:, i]
+    rest = np.ones(len(col), np.float32) - wsum  # weight of the cameras left out: unwarped
+    others = [i for i in range(W.shape[1]) if i not in order]
+    for i in others:
+        out += W[:, i, None] * cols[i]
+    return out
 
 
 def _face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
     ln = np.linalg.norm(n, axis=1, keepdims=True)
     return np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+
 
 
 def render_free_view(
