@@ -54,6 +54,7 @@ __all__ = [
     "read_bytes",
     "read_toml",
     "read_json",
+    "check_ply_header",
     "check_format_tag",
     "natural_key",
     "frame_number",
@@ -218,6 +219,52 @@ def read_json(path: str | os.PathLike, *, missing: str = "no such file", error: 
         raise error(f"{p}: not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})") from None
     except (ValueError, RecursionError) as exc:
         raise error(f"{p}: not valid JSON: {exc}") from None
+
+
+def check_ply_header(path: str | os.PathLike, *, error: type[ValueError] = ValueError,
+                     what: str = "not a readable mesh file") -> dict[str, int]:
+    """Check a PLY file's header before a reader allocates for it; returns element -> count.
+
+    The file must be a regular file starting with ``ply``, with a header ending in
+    ``end_header`` within 64 KiB, and element counts the file can hold: every element
+    takes at least one byte, so a header that announces more elements than the file
+    has bytes (``element vertex 100000000000`` in a small file) is refused before a
+    reader sizes its arrays by it. Raises ``error`` naming the file (``what`` says what a
+    file that is not PLY at all is not).
+    """
+    p = os.fspath(path)
+    fd = None
+    try:
+        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise error(f"{p}: cannot read: not a regular file (a pipe, socket or device is not read)")
+        head = os.pread(fd, 65536, 0)
+    except FileNotFoundError:
+        raise error(f"{p}: no such mesh file") from None
+    except IsADirectoryError:
+        raise error(f"{p}: cannot read: is a folder, not a file") from None
+    except OSError as exc:
+        raise error(f"{p}: cannot read: {exc.strerror or exc}") from None
+    finally:
+        if fd is not None:
+            os.close(fd)
+    end = head.find(b"end_header")
+    if not head.startswith(b"ply") or end < 0:
+        raise error(f"{p}: {what} (no 'ply' ... 'end_header' header in its first 64 KiB)")
+    counts: dict[str, int] = {}
+    for line in head[:end].decode("ascii", "replace").splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[0] == "element":
+            try:
+                n = int(parts[2])
+            except ValueError:
+                raise error(f"{p}: PLY header: element {parts[1]!r} has no count ({parts[2]!r})") from None
+            if n < 0 or n > st.st_size:
+                raise error(f"{p}: PLY header announces {n} {parts[1]} elements, more than the file's "
+                            f"{st.st_size} bytes can hold (a damaged or truncated file)")
+            counts[parts[1]] = n
+    return counts
 
 
 def check_format_tag(tag: Any, expected: str, *, path: str | os.PathLike, key: str = "format",

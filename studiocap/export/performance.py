@@ -27,6 +27,7 @@ import numpy as np
 from toolkit.body.model import BodyModel, BodyShape, read_body_json, read_poses_json
 from toolkit.body.skeleton import JOINT_NAMES, JOINT_PARENTS, PARAM_NAMES, SEGMENT_JOINT, forward_kinematics
 from toolkit.checks import check_positive
+from toolkit.fileio import check_ply_header
 
 __all__ = ["Performance", "read_performance", "read_ply_vertices", "Z_UP_TO_Y_UP"]
 
@@ -132,6 +133,7 @@ def read_ply_vertices(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray |
     from plyfile import PlyData, PlyElementParseError, PlyHeaderParseError
 
     p = os.fspath(path)
+    check_ply_header(p, what="not a PLY mesh with vertices")  # a regular file whose element counts fit its size, before plyfile allocates
     try:
         # Triangles: the known list length lets plyfile read the faces in one block
         # (element by element it takes ~0.4 s per mesh of 3,688 vertices).

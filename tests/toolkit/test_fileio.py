@@ -222,3 +222,17 @@ def test_read_json_is_strict_and_names_the_file(tmp_path):
     os.mkfifo(tmp_path / "pipe.json")
     with pytest.raises(ValueError, match="pipe.json: cannot read: not a regular file"):
         read_json(tmp_path / "pipe.json")
+
+
+def test_check_ply_header_bounds_element_counts(tmp_path):
+    from toolkit.fileio import check_ply_header
+
+    p = tmp_path / "m.ply"
+    p.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\n0\n")
+    assert check_ply_header(p) == {"vertex": 1}
+    p.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 100000000000\nproperty float x\nend_header\n0\n")
+    with pytest.raises(ValueError, match=r"m.ply: PLY header announces 100000000000 vertex elements"):
+        check_ply_header(p)
+    p.write_bytes(b"not a mesh")
+    with pytest.raises(ValueError, match=r"m.ply: not a readable mesh file"):
+        check_ply_header(p)

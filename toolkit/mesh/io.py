@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..checks import check_array, check_mesh
-from ..fileio import atomic_write
+from ..fileio import atomic_write, check_ply_header
 from .quantities import Mesh
 
 __all__ = ["read_mesh", "read_vertex_labels", "write_mesh"]
@@ -44,7 +44,9 @@ def read_mesh(path: str | os.PathLike) -> Mesh:
     import open3d as o3d
 
     p = os.fspath(path)
-    if not os.path.isfile(p):
+    if p.lower().endswith(".ply"):
+        check_ply_header(p)  # a regular file whose element counts fit its size, before Open3D allocates
+    elif not os.path.isfile(p):
         raise ValueError(f"{p}: no such mesh file")
     m = o3d.io.read_triangle_mesh(p)
     V = np.asarray(m.vertices, dtype=np.float64).copy()
