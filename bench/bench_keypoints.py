@@ -19,13 +19,21 @@ Three parts (``--part``, default all):
   triangulation; the RMS reprojection error per camera over the 13 joints' landmarks.
   Target: <= 10 px in every camera.
 
-Run: ``.venv/bin/python bench/bench_keypoints.py [--part timing|sim|real] [--session DIR]``.
+- ``fit``: the figures of a reconstruction with keypoints against a simulated session's
+  truth (``--out OUT --session DIR``; OUT from ``studiocap reconstruct``): mean joint
+  error over the 13 joints, the facing error per frame (angle between the fitted and the
+  true hip lines in the floor plane; target <= 30 deg in every frame), the drift (mean
+  joint error of the last 5 frames over that of the first 5 after the init frames;
+  target <= 1.2) and the input-view IoU (``report.json``; target >= 0.96).
+
+Run: ``.venv/bin/python bench/bench_keypoints.py [--part timing|sim|real|fit] [--session DIR] [--out OUT]``.
 Times are wall-clock on whatever machine runs it; say which when quoting them.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import subprocess
@@ -49,7 +57,12 @@ from toolkit.fit.keypoint_pose import (
     mirror_pairs,
     pose_from_keypoints,
 )
-from toolkit.fit.triangulate import reprojection_rms, triangulate_keypoints
+from toolkit.fit.triangulate import (
+    estimate_frame_offsets,
+    estimate_image_offsets,
+    reprojection_rms,
+    triangulate_keypoints,
+)
 
 DEMO = ROOT.parent / "shared" / "data" / "pose2sim-demo"
 # The landmarks behind the 13 joints (for the reprojection figure of the real footage).
@@ -199,7 +212,33 @@ def part_real(args: argparse.Namespace, tmp: Path) -> dict:
     sq_all = np.nansum(np.array([np.where(np.isfinite(t.reprojection_px), t.reprojection_px ** 2, 0) for t in tris]), axis=(0, 2))
     cnt_all = np.array([np.isfinite(t.reprojection_px).sum(axis=1) for t in tris]).sum(axis=0)
     names = [c.name for c in cams]
+    # The fixes tried for the camera that misses: per-camera sync offsets from keypoint
+    # motion (on every frame, not every n-th), then a constant image offset per camera
+    # (principal point) from the other cameras' points; the RMS after each.
+    fixes = {}
+    if args.real_step == 1:
+        offs, cost = estimate_frame_offsets(cams, uvb, confb, max_offset=4)
+        fixes["sync_offsets_frames"] = dict(zip(names, offs.tolist()))
+        fixes["sync_cost_px"] = {nm: np.round(row, 2).tolist() for nm, row in zip(names, cost)}
+        m = int(np.max(np.abs(offs)))
+        idx = [np.arange(m, n - m) + o for o in offs]
+        uvs = np.stack([uvb[idx[j], j] for j in range(len(cams))], axis=1)
+        cfs = np.stack([confb[idx[j], j] for j in range(len(cams))], axis=1)
+        fixes["rms_px_inliers_synced"] = _rms_inliers(cams, uvs, cfs, args.threshold_px, names)
+    else:
+        uvs, cfs = uvb, confb
+    img_off = estimate_image_offsets(cams, uvs, cfs)
+    fixes["image_offsets_px"] = {nm: np.round(o, 2).tolist() for nm, o in zip(names, img_off)}
+    shifted = []
+    for cam, o in zip(cams, img_off):
+        K = cam.K.copy()
+        if np.all(np.isfinite(o)):
+            K[0, 2] += o[0]
+            K[1, 2] += o[1]
+        shifted.append(dataclasses.replace(cam, K=K))
+    fixes["rms_px_inliers_synced_and_offset"] = _rms_inliers(shifted, uvs, cfs, args.threshold_px, names)
     return {
+        **fixes,
         "frames": n, "frame_step": args.real_step, "video_sizes": sizes, "rig_sizes": {c.name: list(c.size) for c in cams},
         "rms_px_inliers": dict(zip(names, np.round(np.sqrt(sq / np.maximum(cnt, 1)), 2).tolist())),
         "rms_px_all_detections": dict(zip(names, np.round(np.sqrt(sq_all / np.maximum(cnt_all, 1)), 2).tolist())),
@@ -210,9 +249,52 @@ def part_real(args: argparse.Namespace, tmp: Path) -> dict:
     }
 
 
+def part_fit(args: argparse.Namespace, tmp: Path) -> dict:
+    out, session = Path(args.out), Path(args.session)
+    truth = json.loads((session / "truth" / "poses.json").read_text())
+    fit = json.loads((out / "poses.json").read_text())
+    rep = json.loads((out / "report.json").read_text())
+    ti = [truth["joints"].index(j) for j in KEYPOINT_JOINTS]
+    fi = [fit["joints"].index(j) for j in KEYPOINT_JOINTS]
+    T = {fr["frame"]: np.asarray(fr["positions"])[ti] for fr in truth["frames"]}
+    frames = [fr["frame"] for fr in fit["frames"]]
+    F = np.array([np.asarray(fr["positions"])[fi] for fr in fit["frames"]])
+    Tm = np.array([T[f] for f in frames])
+    err = np.linalg.norm(F - Tm, axis=2).mean(axis=1)
+    hl, hr = KEYPOINT_JOINTS.index("hip_l"), KEYPOINT_JOINTS.index("hip_r")
+    a, b = (F[:, hr] - F[:, hl])[:, :2], (Tm[:, hr] - Tm[:, hl])[:, :2]
+    facing = np.abs(np.degrees(np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.sum(a * b, axis=1))))
+    init = set(Take.open(session / "take").init_frames)
+    after = [i for i, f in enumerate(frames) if f not in init]
+    drift = (float(np.mean(err[after[-5:]]) / np.mean(err[after[:5]])) if len(after) >= 10 else None)
+    iou = [min(r["silhouette_iou"].values()) for r in rep["frames"]]
+    iou_mean = [float(np.mean(list(r["silhouette_iou"].values()))) for r in rep["frames"]]
+    return {
+        "out": str(out), "frames": len(frames), "fit_to": rep.get("fit_to"),
+        "joint_error_mean_mm": round(float(err.mean()) * 1000, 1),
+        "joint_error_per_frame_mm": np.round(err * 1000, 1).tolist(),
+        "facing_error_deg_max": round(float(facing.max()), 1),
+        "facing_error_deg_per_frame": np.round(facing, 1).tolist(),
+        "drift_last5_over_first5": None if drift is None else round(drift, 3),
+        "iou_mean": round(float(np.mean(iou_mean)), 4), "iou_lowest_camera_mean": round(float(np.mean(iou)), 4),
+        "warnings": rep.get("warnings", []),
+        "reinitialized_frames": rep.get("tracking_reinitialized_frames"),
+        "start_frame": rep.get("tracking_start_frame"), "init_pose_detected": rep.get("init_pose_detected"),
+        "timings_cpu_s": rep.get("timings_cpu_s"),
+    }
+
+
+def _rms_inliers(cams, uv, conf, threshold_px, names) -> dict:
+    tris = _triangulate(cams, uv, conf, threshold_px, [MEDIAPIPE_NAMES[i] for i in _BODY_LANDMARKS])
+    sq = np.nansum(np.array([np.where(t.inliers, np.nan_to_num(t.reprojection_px) ** 2, 0) for t in tris]), axis=(0, 2))
+    cnt = np.array([t.inliers.sum(axis=1) for t in tris]).sum(axis=0)
+    return dict(zip(names, np.round(np.sqrt(sq / np.maximum(cnt, 1)), 2).tolist()))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", choices=("all", "timing", "sim", "real"), default="all")
+    ap.add_argument("--part", choices=("all", "timing", "sim", "real", "fit"), default="all")
+    ap.add_argument("--out", help="a reconstruction output folder for the fit part (with --session)")
     ap.add_argument("--session", help="a simulated session (studiocap simulate --out DIR) for the sim part")
     ap.add_argument("--session-1004", help="a simulated session at 1004 px for the timing part")
     ap.add_argument("--runs", type=int, default=3)
@@ -222,8 +304,8 @@ def main() -> None:
     args = ap.parse_args()
     res = {}
     with tempfile.TemporaryDirectory() as d:
-        for part, fn in (("timing", part_timing), ("sim", part_sim), ("real", part_real)):
-            if args.part in ("all", part):
+        for part, fn in (("timing", part_timing), ("sim", part_sim), ("real", part_real), ("fit", part_fit)):
+            if args.part == part or (args.part == "all" and part != "fit"):
                 res[part] = fn(args, Path(d))
                 print(json.dumps({part: res[part]}, indent=1), flush=True)
 

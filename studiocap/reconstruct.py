@@ -30,6 +30,27 @@ Tracking runs from the first init frame through the requested range (frames befo
 the range are tracked but not written), because a pose can only be found from a
 neighbour's: the init pose is the only one located without a prediction.
 
+With 2D body keypoints (``keypoints=``: an OpenPose-style folder, or ``'auto'``:
+MediaPipe Pose when the ``keypoints`` extra is installed; :mod:`studiocap.take_keypoints`,
+issue 14) the pipeline changes in four places:
+
+- the keypoints are triangulated with the rig (``keypoints3d.json``) and every frame's
+  energy adds the keypoint reprojection term to EF (:mod:`toolkit.fit.energy`);
+- the take's init frames are used only if their keypoints show the init pose
+  (:func:`toolkit.fit.keypoint_pose.check_init_pose`): detected, not assumed;
+- without them, tracking starts in the frame with the best keypoints, from the pose of
+  its 3D keypoints (position, facing, joint angles; bone scales from the bone lengths,
+  :func:`toolkit.fit.keypoint_pose.pose_from_keypoints`) refined by the silhouette
+  energy, and the skeleton is adapted on frames chosen for pose diversity
+  (:func:`toolkit.fit.keypoint_pose.diverse_frames`);
+- a tracked frame whose energy jumps is re-initialized from its own keypoints
+  (``reinit`` of :func:`toolkit.fit.tracking.track_poses`).
+
+Without keypoints the silhouette-only pipeline above runs unchanged. Warnings a user
+can act on (a facing decided by a near tie, frames with too few keypoints, a camera whose
+keypoints disagree with the others) go to ``progress`` and to ``report.json``
+(``warnings``).
+
 Vocabulary: ``frames`` is a list of frame indices, ``frame_range`` a half-open
 ``(start, stop)``; ``camera`` a :class:`toolkit.camera.Camera`, ``camera_names`` their
 names.
@@ -59,16 +80,19 @@ from toolkit.body.model import (
     write_poses_json,
     write_posed_ply,
 )
-from toolkit.checks import Progress, check_int
+from toolkit.body.skeleton import JOINT_NAMES
+from toolkit.checks import Progress, check_int, silhouette_problems
 from toolkit.fileio import write_json
 from toolkit.fit.energy import SilhouetteEnergy
-from toolkit.fit.skeleton_scale import InitialPose, SkeletonFit, adapt_skeleton, initial_pose
+from toolkit.fit.pose import fit_pose
+from toolkit.fit.skeleton_scale import SCALE_BOUNDS, InitialPose, SkeletonFit, adapt_skeleton, initial_pose
 from toolkit.fit.spatio_temporal import SpatioTemporalFit, spatio_temporal_fit
 from toolkit.fit.tracking import PoseOptions, TrackResult, repose_frames, track_from
 from toolkit.render import rasterize_silhouette
 
 from .scaleout import WORK_DIR, refine_frames, write_frame_silhouettes
 from .silhouettes import SilhouetteCache, frame_silhouettes
+from .take_keypoints import TakeKeypoints, gather_keypoints, keypoint_warnings, open_keypoint_source, write_take_keypoints3d
 from toolkit.silhouette import pyramid_size, silhouette_iou, silhouette_xor
 
 __all__ = [
@@ -91,6 +115,8 @@ __all__ = [
 ]
 
 REPORT_FORMAT = "studiocap-report/1"
+
+JOINT_INDEX = {n: i for i, n in enumerate(JOINT_NAMES)}
 
 #: A frame's silhouette energy by frame index.
 EnergyOf = Callable[[int], SilhouetteEnergy]
@@ -145,6 +171,16 @@ class FitConfig:
         (:func:`toolkit.fit.priors.twist_penalty`, [1 / rad**2]); 0 fits EF alone.
     seed : int
         Seed of the restarts' randomness.
+    keypoint_weight : float
+        Weight of the keypoint term in the pose energy (:mod:`toolkit.fit.energy`) when
+        keypoints are used; 0 uses them for the initialization and re-initialization only.
+    keypoint_scale_px : float
+        Scale of the robust loss of the keypoint term [px at the cameras' resolution].
+    keypoint_threshold_px : float
+        Inlier threshold of the keypoint triangulation [px].
+    diverse_frames : int
+        Frames of the skeleton adaptation when the take shows no init pose (chosen
+        for pose diversity from the keypoints).
     """
 
     resolution: int = 32
@@ -163,6 +199,10 @@ class FitConfig:
     ffd_evals: int = 150
     twist_weight: float = 1.0
     seed: int = 0
+    keypoint_weight: float = 0.5
+    keypoint_scale_px: float = 10.0
+    keypoint_threshold_px: float = 20.0
+    diverse_frames: int = 3
 
     def pose_options(self, sweeps: int) -> PoseOptions:
         """The options of a pose pass with ``sweeps`` passes over the blocks."""
@@ -182,6 +222,9 @@ class ReconstructionResult(NamedTuple):
     timings_s : dict of str to float
     mean_iou : dict of str to float
         Per camera name, mean over the frames written.
+    fit_to : str
+        What the fit used (silhouettes alone, or with keypoints from where).
+    warnings : list of str
     """
 
     out: Path
@@ -190,6 +233,8 @@ class ReconstructionResult(NamedTuple):
     shape: BodyShape
     timings_s: dict[str, float]
     mean_iou: dict[str, float]
+    fit_to: str = "silhouettes alone"
+    warnings: list[str] = []
 
 
 # stage timing (1. silhouettes live in studiocap.silhouettes; their time is booked apart) --
@@ -262,13 +307,30 @@ def fit_levels(take: Take, cfg: FitConfig) -> FitLevels:
 
 
 def frame_energy(take: Take, silhouettes: Callable[[int], tuple[list[str], list[np.ndarray]]], frame: int, *,
-                 n_levels: int) -> SilhouetteEnergy:
-    """The silhouette energy of one frame over the cameras that recorded it."""
+                 n_levels: int, keypoints: TakeKeypoints | None = None,
+                 config: FitConfig | None = None) -> SilhouetteEnergy:
+    """The silhouette energy of one frame over the cameras that recorded it (with the
+    frame's keypoint term when ``keypoints`` are given; weights from ``config``)."""
     camera_names, masks = silhouettes(frame)
     if not camera_names:
         raise ValueError(f"{take.path}: frame {frame} has no image in any camera")
     by_name = {c.name: c for c in take.rig}
-    return SilhouetteEnergy(masks, [by_name[n] for n in camera_names], levels=n_levels, coarsest_px=COARSEST_PX)
+    cams = [by_name[n] for n in camera_names]
+    term, weight = None, 0.0
+    if keypoints is not None:
+        cfg = FitConfig() if config is None else config
+        term = keypoints.term(frame, cams, scale_px=cfg.keypoint_scale_px)
+        weight = cfg.keypoint_weight
+    return SilhouetteEnergy(masks, cams, levels=n_levels, coarsest_px=COARSEST_PX, keypoints=term,
+                            keypoint_weight=weight)
+
+
+def _spread(frames: Sequence[int], n: int) -> list[int]:
+    """``n`` of ``frames`` spread evenly over them (all if fewer)."""
+    if not frames:
+        return []
+    n = max(1, min(n, len(frames)))
+    return sorted({int(frames[int(round(j))]) for j in np.linspace(0, len(frames) - 1, n)})
 
 
 def init_frames_used(take: Take, start: int, cfg: FitConfig) -> list[int]:
@@ -279,36 +341,173 @@ def init_frames_used(take: Take, start: int, cfg: FitConfig) -> list[int]:
     return sorted({init[int(round(j))] for j in np.linspace(0, len(init) - 1, n)})
 
 
+#: Two facings whose EF differ by less than this fraction are a near tie (a warning).
+FACING_TIE = 0.05
+
+
 def initialize_actor(model: BodyModel, energy: SilhouetteEnergy, *, levels: FitLevels, cfg: FitConfig,
-                     progress: Progress | None = None) -> InitialPose:
-    """Position, height, facing and a first pose of the actor in an init frame."""
+                     progress: Progress | None = None, warnings: list[str] | None = None) -> InitialPose:
+    """Position, height, facing and a first pose of the actor in an init frame (from the
+    silhouettes alone); a facing decided by a near tie is added to ``warnings``."""
     ip = initial_pose(model, energy, level=levels.levels[0], method=cfg.method)
     _say(progress, f"init: actor at {np.round(ip.placement.position[:2], 3).tolist()} m, "
                    f"height {ip.placement.height_m:.2f} m, "
                    f"facing EF {ip.yaw_xor_px.tolist()} px -> yaw {math.degrees(ip.pose[5]):.0f} deg")
+    ef = np.sort(np.asarray(ip.yaw_xor_px, dtype=float))
+    if len(ef) == 2 and ef[1] > 0 and (ef[1] - ef[0]) / ef[1] < FACING_TIE:
+        _warn(progress, warnings, f"the facing was decided by a near tie ({100 * (ef[1] - ef[0]) / ef[1]:.1f} % "
+                                  f"difference in EF between the two facings): it may be 180 degrees off; give 2D "
+                                  f"keypoints (--keypoints DIR, or install the keypoints extra) to decide it")
     return ip
 
 
-def adapt_skeleton_stage(model: BodyModel, start: InitialPose, energies: Sequence[SilhouetteEnergy], *,
+class KeypointStart(NamedTuple):
+    """Where and how a fit with keypoints starts (:func:`keypoint_start`).
+
+    Attributes
+    ----------
+    shape : BodyShape
+        The template with bone scales from the keypoints' bone lengths.
+    start_frame : int
+        The frame tracking starts from.
+    frames : list of int
+        The skeleton adaptation's frames (``start_frame`` among them).
+    poses : (n, 35) float64
+        Their poses from the keypoints, refined by the silhouette energy.
+    init_pose_detected : bool
+        Whether the take's init frames show the init pose (then ``frames`` are init frames).
+    """
+
+    shape: BodyShape
+    start_frame: int
+    frames: list[int]
+    poses: np.ndarray
+    init_pose_detected: bool
+
+
+def init_pose_frames(take: Take, kps: TakeKeypoints, *, progress: Progress | None = None,
+                     warnings: list[str] | None = None) -> list[int]:
+    """The take's init frames whose keypoints show the init pose; [] (with a warning)
+    unless most of them do."""
+    from toolkit.fit.keypoint_pose import check_init_pose
+
+    listed = [i for i in take.init_frames if kps.row(i) is not None]
+    if not listed:
+        return []
+    checks = {i: check_init_pose(kps.points[kps.row(i)], kps.point_conf[kps.row(i)]) for i in listed}
+    shown = [i for i in listed if checks[i].shows]
+    if 2 * len(shown) > len(listed):
+        _say(progress, f"init pose: shown in {len(shown)} of the {len(listed)} init frames listed by take.toml")
+        return shown
+    why = next((c.reason for c in checks.values() if not c.shows), "")
+    _warn(progress, warnings, f"take.toml lists init frames {listed[:3]}{'...' if len(listed) > 3 else ''} but their "
+                              f"keypoints do not show the init pose ({why}); starting from the keypoints instead")
+    return []
+
+
+def keypoint_start(model: BodyModel, kps: TakeKeypoints, energy: EnergyOf, *, candidates: Sequence[int],
+                   init_frames: Sequence[int], levels: FitLevels, cfg: FitConfig, rng: np.random.Generator,
+                   progress: Progress | None = None, warnings: list[str] | None = None) -> KeypointStart:
+    """Initialization from 3D keypoints in any frame.
+
+    Bone scales from the bone lengths (medians over ``candidates``); the start frame is
+    the first init frame that shows the init pose, else the candidate frame with the
+    most confident keypoints; the adaptation frames are those init frames, else
+    ``cfg.diverse_frames`` candidates chosen for pose diversity. Each adaptation frame's
+    pose comes from its keypoints and is refined by the frame's energy (silhouettes and
+    keypoints) at the coarse levels.
+    """
+    from toolkit.fit.keypoint_pose import bone_scales_from_keypoints, diverse_frames, pose_from_keypoints
+
+    rows = [kps.row(f) for f in candidates]
+    use = [r for r in rows if r is not None]
+    scales = bone_scales_from_keypoints(model.skeleton, kps.points[use], kps.point_conf[use])
+    scales = np.clip(scales, *SCALE_BOUNDS)
+    shape = BodyShape.identity(model)._replace(bone_scales=scales)
+    poses: dict[int, np.ndarray] = {}
+    for f in sorted(set(candidates) | set(init_frames)):
+        r = kps.row(f)
+        if r is None or kps.n_joints(f) < 6:
+            continue
+        try:
+            kp = pose_from_keypoints(model.skeleton, kps.points[r], kps.point_conf[r], bone_scales=scales)
+        except ValueError:
+            continue
+        poses[f] = kp.pose
+    if not poses:
+        raise ValueError("no frame has keypoints enough to place the actor (both hips and a shoulder "
+                         "triangulated); run without keypoints (--no-keypoints)")
+    if init_frames:
+        frames = [f for f in init_frames if f in poses][: max(1, cfg.n_init_frames)] or [min(poses)]
+        start = frames[0]
+    else:
+        cand = [f for f in candidates if f in poses]
+        score = [float(kps.point_conf[kps.row(f)].sum()) for f in cand]
+        start = cand[int(np.argmax(score))]
+        P = np.array([poses[f] for f in cand])
+        frames = [cand[int(i)] for i in diverse_frames(P, cfg.diverse_frames, first=cand.index(start))]
+    facing = []
+    refined = []
+    coarse = levels.levels[:-1] or levels.levels
+    for f in frames:
+        r = fit_pose(model, shape, poses[f], energy(f), levels=coarse, method=cfg.method, max_evals=cfg.pose_evals,
+                     sweeps=1, twist_weight=cfg.twist_weight, rng=rng)
+        refined.append(r.pose)
+        facing.append(math.degrees(r.pose[5]))
+    r0 = kps.row(start)
+    agree = pose_from_keypoints(model.skeleton, kps.points[r0], kps.point_conf[r0], bone_scales=scales).facing_agreement
+    if np.isfinite(agree) and agree < 0.5:
+        _warn(progress, warnings, f"frame {start}: the hip and shoulder lines of the keypoints disagree on the facing "
+                                  f"(cosine {agree:.2f}): the facing may be wrong")
+    _say(progress, f"init from keypoints: start frame {start}, adaptation frames {frames}, yaw "
+                   f"{np.round(facing, 0).tolist()} deg, bone scales {np.round(scales, 2).tolist()}")
+    return KeypointStart(shape, int(start), [int(f) for f in frames], np.array(refined), bool(init_frames))
+
+
+def adapt_skeleton_stage(model: BodyModel, start: InitialPose | KeypointStart, energies: Sequence[SilhouetteEnergy], *,
                          levels: FitLevels, cfg: FitConfig, rng: np.random.Generator,
                          progress: Progress | None = None) -> SkeletonFit:
     """Skeleton adaptation (Sect. 6.1) on the init frames' energies, from ``start``: the
-    first round at the level above the finest, the others at the finest."""
+    first round at the level above the finest, the others at the finest. From an
+    :class:`InitialPose` every frame starts from its pose; from a :class:`KeypointStart`
+    each frame from its own."""
     lv = levels.levels
     sk_levels = lv[-2:-1] + lv[-1:] * (cfg.skeleton_iterations - 1) if len(lv) >= 2 else lv
-    return adapt_skeleton(model, start.shape, [start.pose] * len(energies), energies,
+    starts = list(start.poses) if isinstance(start, KeypointStart) else [start.pose] * len(energies)
+    return adapt_skeleton(model, start.shape, starts, energies,
                           iterations=cfg.skeleton_iterations, levels=sk_levels, method=cfg.method,
                           max_evals=cfg.skeleton_evals, rng=rng, progress=progress)
 
 
 def tracking_stage(model: BodyModel, shape: BodyShape, energy: EnergyOf, start_pose: np.ndarray, *,
                    start_frame: int, frame_range: tuple[int, int], levels: FitLevels, cfg: FitConfig,
-                   rng: np.random.Generator, progress: Progress | None = None) -> TrackResult:
-    """The first tracking pass over ``frame_range`` from ``start_frame`` (Sect. 6.2)."""
+                   rng: np.random.Generator, progress: Progress | None = None,
+                   keypoints: TakeKeypoints | None = None) -> TrackResult:
+    """The first tracking pass over ``frame_range`` from ``start_frame`` (Sect. 6.2);
+    with ``keypoints`` a frame whose energy jumps is re-initialized from its own."""
     lv = levels.levels
     track_levels = lv[:-1] if cfg.track_coarse_only and len(lv) > 1 else lv
+    reinit = None if keypoints is None else _reinit_from(model, shape, keypoints)
     return track_from(model, shape, energy, start_pose, start_frame=start_frame, span=frame_range,
-                      levels=track_levels, options=cfg.pose_options(cfg.track_sweeps), rng=rng, progress=progress)
+                      levels=track_levels, options=cfg.pose_options(cfg.track_sweeps), reinit=reinit, rng=rng,
+                      progress=progress)
+
+
+def _reinit_from(model: BodyModel, shape: BodyShape, kps: TakeKeypoints) -> Callable[[int], np.ndarray | None]:
+    """A frame's pose from its own 3D keypoints with the shape's bone scales (None if too few)."""
+    from toolkit.fit.keypoint_pose import pose_from_keypoints
+
+    def reinit(frame: int) -> np.ndarray | None:
+        r = kps.row(frame)
+        if r is None or kps.n_joints(frame) < 6:
+            return None
+        try:
+            return pose_from_keypoints(model.skeleton, kps.points[r], kps.point_conf[r],
+                                       bone_scales=shape.bone_scales).pose
+        except ValueError:
+            return None
+
+    return reinit
 
 
 def spatio_temporal_stage(model: BodyModel, shape: BodyShape, tracked: TrackResult, energy: EnergyOf, *,
@@ -368,6 +567,13 @@ def _say(progress: Progress | None, msg: str) -> None:
         progress(msg)
 
 
+def _warn(progress: Progress | None, warnings: list[str] | None, msg: str) -> None:
+    """Say a warning and keep it for ``report.json``."""
+    _say(progress, f"warning: {msg}")
+    if warnings is not None:
+        warnings.append(msg)
+
+
 def reconstruct_take(
     take: str | os.PathLike | Take,
     out: str | os.PathLike,
@@ -379,6 +585,7 @@ def reconstruct_take(
     progress: Progress | None = None,
     runner: Any = None,
     resume: bool = False,
+    keypoints: str | os.PathLike | bool | None = None,
 ) -> ReconstructionResult:
     """Reconstruct shape and motion of the actor of a take; write the output folder.
 
@@ -407,6 +614,13 @@ def reconstruct_take(
         a finished silhouette fit (``.work/fit.json``) is read back instead of being
         fitted again, and frames already refined are kept. An interrupted run is
         refused without it. Without anything to resume, the run starts afresh.
+    keypoints : path, 'auto', True, False or None
+        2D body keypoints: a folder of OpenPose-style JSON (``DIR/<cam>/<frame>.json``);
+        ``'auto'`` (or True): MediaPipe Pose over the take when the ``keypoints`` extra is
+        installed (into ``out/keypoints2d/``), silhouettes alone otherwise; None / False
+        (default): silhouettes alone. ``studiocap reconstruct`` passes ``'auto'``
+        unless ``--keypoints DIR`` or ``--no-keypoints``. With keypoints,
+        ``keypoints3d.json`` is written (see the module docstring for what changes).
 
     Returns
     -------
@@ -421,11 +635,12 @@ def reconstruct_take(
     a = 0 if a is None else check_int(a, name="frame_range start", minimum=0)
     b = tk.frames if b is None else min(check_int(b, name="frame_range stop", minimum=0), tk.frames)
     if a >= b:
-        raise ValueError(f"frames {a}:{b} select no frame of the take ({tk.frames} frames)")
+        raise ValueError(f"{tk.path}: frames {a}:{b} (frame_range, --frames) select no frame of the take "
+                         f"({tk.frames} frames: 0:{tk.frames})")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     model = BodyModel(resolution=cfg.resolution)  # a bad resolution is refused before anything is written
-    key = _run_key(tk, cfg, a, b, refine)
+    key = _run_key(tk, cfg, a, b, refine, keypoints)
     fit_done = _begin_run(out, key, resume=resume)
     sils = SilhouetteCache(tk)
     clock = _StageClock(sils)
@@ -433,26 +648,63 @@ def reconstruct_take(
     levels = fit_levels(tk, cfg)
     rng = np.random.default_rng(cfg.seed)
 
-    def energy(frame: int) -> SilhouetteEnergy:
-        return frame_energy(tk, sils, frame, n_levels=levels.n_levels)
-
     _say(progress, f"take {tk.path}: {len(tk.cameras)} cameras, frames {a}:{b}, model {model.n_vertices} vertices, "
                    f"fitting levels {levels.levels}")
     out_frames = list(range(a, b))
+    warnings: list[str] = []
+    listed_init = [i for i in tk.init_frames if 0 <= i < tk.frames]
+    # what a user should be told about the silhouettes before fitting (toolkit.checks):
+    # empty or full masks, a camera that disagrees with the others; none at all is refused
+    checked = sorted({*out_frames[:: max(1, len(out_frames) // 4)], *[i for i in listed_init if a <= i < b][:2]})
+    sil_warnings, refusal = silhouette_problems({f: sils(f) for f in checked}, tk.rig)
+    if refusal is not None:
+        raise ValueError(f"{tk.path}: {refusal}")
+    for w in sil_warnings:
+        _warn(progress, warnings, w)
+    with clock.stage("keypoints"):
+        kp_frames = list(range(min([a, *listed_init]), b))
+        source = open_keypoint_source(tk, keypoints, out, frames=kp_frames, progress=progress)
+        _say(progress, f"fitting to {source.description}")
+        kps = None
+        if source.source is not None:
+            kps = gather_keypoints(tk, source.source, kp_frames, threshold_px=cfg.keypoint_threshold_px)
+            for w in keypoint_warnings(kps):
+                _warn(progress, warnings, w)
+            write_take_keypoints3d(out / "keypoints3d.json", kps, out_frames)
+
+    def energy(frame: int) -> SilhouetteEnergy:
+        return frame_energy(tk, sils, frame, n_levels=levels.n_levels, keypoints=kps, config=cfg)
+
     if fit_done is not None:
         _say(progress, f"resuming: the silhouette fit of {out} is complete; reading it back")
         shape, posed, fit_info = _read_fit(out, model, out_frames, fit_done)
         final_poses = np.array(fit_info.pop("poses"))
     else:
+        init_detected = None
         with clock.stage("init"):
-            init_frames = init_frames_used(tk, a, cfg)
-            init_energies = [energy(i) for i in init_frames]
-            start = initialize_actor(model, init_energies[0], levels=levels, cfg=cfg, progress=progress)
+            if kps is None:
+                if not listed_init:
+                    _warn(progress, warnings, f"take.toml lists no init frames: frame {a} is taken to show the init "
+                                              f"pose (standing, arms raised sideways); give 2D keypoints "
+                                              f"(--keypoints DIR, or install the keypoints extra) to start from any pose")
+                init_frames = init_frames_used(tk, a, cfg)
+                init_energies = [energy(i) for i in init_frames]
+                start: InitialPose | KeypointStart = initialize_actor(model, init_energies[0], levels=levels, cfg=cfg,
+                                                                      progress=progress, warnings=warnings)
+            else:
+                shown = init_pose_frames(tk, kps, progress=progress, warnings=warnings)
+                init_detected = bool(shown)
+                start = keypoint_start(model, kps, energy, candidates=out_frames, init_frames=_spread(shown, cfg.n_init_frames),
+                                       levels=levels, cfg=cfg, rng=rng, progress=progress, warnings=warnings)
+                init_frames = start.frames
+                init_energies = [energy(i) for i in init_frames]
+            start_frame = start.start_frame if isinstance(start, KeypointStart) else init_frames[0]
         with clock.stage("skeleton_adaptation"):
             sk = adapt_skeleton_stage(model, start, init_energies, levels=levels, cfg=cfg, rng=rng, progress=progress)
         with clock.stage("pose_tracking"):
-            tracked = tracking_stage(model, sk.shape, energy, sk.poses[0], start_frame=init_frames[0],
-                                     frame_range=(a, b), levels=levels, cfg=cfg, rng=rng, progress=progress)
+            tracked = tracking_stage(model, sk.shape, energy, sk.poses[init_frames.index(start_frame)],
+                                     start_frame=start_frame, frame_range=(a, b), levels=levels, cfg=cfg, rng=rng,
+                                     progress=progress, keypoints=kps)
         with clock.stage("stc"):
             stc, key_frames = spatio_temporal_stage(model, sk.shape, tracked, energy, levels=levels, cfg=cfg,
                                                     progress=progress)
@@ -468,6 +720,11 @@ def reconstruct_take(
             "init_frames_used": init_frames,
             "key_frames": key_frames,
             "tracking_retried_frames": [int(f) for f in tracked.frames[tracked.retried]],
+            "tracking_start_frame": int(start_frame),
+            "tracking_reinitialized_frames": ([] if tracked.reinitialized is None else
+                                              [int(f) for f in tracked.frames[tracked.reinitialized]]),
+            "init_pose_detected": init_detected,
+            "fit_warnings": list(warnings),
             "skeleton_adaptation_ef_px": sk.xor_px.tolist(),
             "stc_ef_r_px": stc.xor_px.tolist(),
         }
@@ -485,6 +742,11 @@ def reconstruct_take(
 
     with clock.stage("report"):
         rows, ious = _report_rows(tk, posed, out_frames, out if overlays else None, silhouettes=sils)
+        if kps is not None:
+            kp_rows = keypoint_rows(tk, kps, posed, out_frames, out if overlays else None)
+            for row, extra in zip(rows, kp_rows):
+                row.update(extra)
+    all_warnings = list(dict.fromkeys(list(fit_info.pop("fit_warnings", [])) + warnings))
     report = {
         "format": REPORT_FORMAT,
         "frames": rows,
@@ -495,6 +757,9 @@ def reconstruct_take(
         **fit_info,
         "resumed_fit": fit_done is not None,
         "workers": 1 if runner is None else int(runner.workers),
+        "fit_to": source.description,
+        "keypoints_used": kps is not None,
+        "warnings": all_warnings,
         "config": dataclasses.asdict(cfg),
     }
     write_report(out / "report.json", report)
@@ -502,7 +767,8 @@ def reconstruct_take(
     mean_iou = {c: float(np.mean(v)) for c, v in ious.items() if v}
     _say(progress, "mean IoU per camera: " + ", ".join(f"{c} {v:.3f}" for c, v in mean_iou.items()))
     _say(progress, "timings: " + ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()))
-    return ReconstructionResult(out, out_frames, final_poses, shape, timings, mean_iou)
+    return ReconstructionResult(out, out_frames, final_poses, shape, timings, mean_iou, source.description,
+                                all_warnings)
 
 
 # 8. interrupted runs: the marker, the finished fit, stale files ----------------------
@@ -519,16 +785,19 @@ def _check_world_frame(take: Take, progress: Progress | None) -> None:
         _say(progress, f"warning: {take.path / 'rig.toml'}: {problem.message}")
 
 
-def _run_key(take: Take, cfg: FitConfig, a: int, b: int, refine: bool) -> str:
+def _run_key(take: Take, cfg: FitConfig, a: int, b: int, refine: bool, keypoints: Any = None) -> str:
     """What makes two runs the same run: the take (its take.toml and rig), the frames,
-    the options."""
+    the options (the keypoints among them)."""
     import hashlib
 
     h = hashlib.sha1()
     for name in ("take.toml", "rig.toml"):
         p = take.path / name
         h.update(p.read_bytes() if p.is_file() else b"")
+    kp = keypoints if keypoints in (None, False, True, "auto") else str(Path(keypoints).resolve())
     h.update(repr((str(take.path.resolve()), a, b, bool(refine), sorted(dataclasses.asdict(cfg).items()))).encode())
+    if kp not in (None, False):
+        h.update(repr(("keypoints", kp)).encode())
     return h.hexdigest()[:16]
 
 
@@ -628,3 +897,44 @@ def _report_rows(take: Take, posed: dict[int, PosedBody], frames: list[int], ove
         for n, v in row["silhouette_iou"].items():
             ious[n].append(v)
     return rows, ious
+
+
+def keypoint_rows(take: Take, kps: TakeKeypoints, posed: dict[int, PosedBody], frames: list[int],
+                  overlay_dir: Path | None) -> list[dict[str, Any]]:
+    """Per frame: the RMS distance between the fitted model's joints and the 2D keypoints
+    used, per camera [px] (``keypoint_model_px``), and the triangulated keypoints'
+    reprojection error (``keypoint_reprojection_px``); with ``overlay_dir`` the
+    pictures ``overlays/keypoints/<cam>/<frame>.png`` (:func:`studiocap.overlays.keypoint_overlay`:
+    detections, reprojected 3D keypoints, the model's joints)."""
+    from toolkit.fit.keypoint_pose import KEYPOINT_JOINTS
+
+    from .overlays import keypoint_overlay, write_overlay
+
+    kj = [JOINT_INDEX[n] for n in KEYPOINT_JOINTS]
+    cams = list(take.rig)
+    rows = []
+    for f in frames:
+        i = kps.row(f)
+        if i is None:
+            rows.append({})
+            continue
+        model_px, rep_px = {}, {}
+        P = kps.points[i]
+        good = np.all(np.isfinite(P), axis=1)
+        for j, cam in enumerate(cams):
+            X = posed[f].joints[kj]
+            uvm = cam.project(X)
+            w = kps.conf[i, j] > 0
+            if w.any():
+                model_px[cam.name] = round(float(np.sqrt(np.mean(np.sum((uvm[w] - kps.uv[i, j, w]) ** 2, axis=1)))), 2)
+            if np.isfinite(kps.reprojection_px[i, j]):
+                rep_px[cam.name] = round(float(kps.reprojection_px[i, j]), 2)
+            if overlay_dir is not None and take.has_image(cam.name, f):
+                reproj = np.full((len(P), 2), np.nan)
+                if good.any():
+                    reproj[good] = cam.project(P[good])
+                pic = keypoint_overlay(take.image(cam.name, f), kps.detected_uv[i, j], kps.detected_conf[i, j], reproj,
+                                       model_joints=uvm)
+                write_overlay(overlay_dir / "overlays" / "keypoints" / cam.name / f"{f:06d}.png", pic)
+        rows.append({"keypoint_model_px": model_px, "keypoint_reprojection_px": rep_px})
+    return rows

@@ -5,6 +5,12 @@ dynamic refinement (Sect. 7) unless ``--no-refine``; writes the reconstruction o
 folder of FORMATS.md (``body.json``, ``poses.json``, ``meshes_stc/``, ``meshes/``,
 ``report.json``). With ``--no-refine`` ``meshes/`` holds the silhouette-fit (STC)
 meshes, the same as ``meshes_stc/``, and ``report.json`` says so.
+
+2D body keypoints (issue 14): with ``--keypoints DIR`` (OpenPose-style JSON, e.g. from
+``studiocap keypoints``, Pose2Sim or EasyMocap) or, by default, MediaPipe Pose when the
+``keypoints`` extra is installed, the fit also uses keypoints (start from any pose, the
+facing kept right, ``keypoints3d.json``); ``--no-keypoints`` fits silhouettes alone. The
+first progress line and ``report.json`` (``fit_to``) say which.
 """
 
 from __future__ import annotations
@@ -48,6 +54,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     dist.add_argument("--scheduler", default=None, metavar="ADDRESS",
                       help="run the per-frame stages on an existing Dask cluster (tcp://host:8786); "
                            "the take and OUT must be on a filesystem every worker sees at the same path")
+    kp = p.add_mutually_exclusive_group()
+    kp.add_argument("--keypoints", default=None, metavar="DIR",
+                    help="2D keypoints to fit to as well: DIR/<cam>/<frame>.json, OpenPose style (default: MediaPipe "
+                         "Pose over the take when the keypoints extra is installed, else silhouettes alone)")
+    kp.add_argument("--no-keypoints", action="store_true", help="fit the silhouettes alone")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted run in OUT (same take, frames and options)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -80,11 +91,27 @@ def run(args: argparse.Namespace) -> int:
 
     if args.workers is not None and not 1 <= args.workers <= 512:
         raise ValueError(f"--workers must be between 1 and 512, got {args.workers}")
-    with open_runner(workers=args.workers, scheduler=args.scheduler) as runner:
-        res = reconstruct_take(args.take, args.out, frame_range=args.frames, refine=not args.no_refine,
-                               overlays=args.overlays, config=cfg, progress=progress,
-                               runner=None if args.workers is None and args.scheduler is None else runner,
-                               resume=args.resume)
+    from toolkit.fileio import OutputLock
+
+    try:  # one run per output folder: a second one into OUT refuses while this one runs
+        with OutputLock(args.out, what="reconstruction output"), \
+                open_runner(workers=args.workers, scheduler=args.scheduler) as runner:
+            res = reconstruct_take(args.take, args.out, frame_range=args.frames, refine=not args.no_refine,
+                                   overlays=args.overlays, config=cfg, progress=progress,
+                                   runner=None if args.workers is None and args.scheduler is None else runner,
+                                   resume=args.resume,
+                                   keypoints=False if args.no_keypoints else (args.keypoints or "auto"))
+    except KeyboardInterrupt:
+        import os
+
+        done = [f for f in sorted(os.listdir(os.path.join(args.out, "meshes"))) if f.endswith(".ply")] \
+            if os.path.isdir(os.path.join(args.out, "meshes")) else []
+        print(f"studiocap reconstruct: interrupted: {args.out} keeps what was finished ({len(done)} mesh(es) in meshes/); "
+              f"continue with the same command and --resume", file=sys.stderr)
+        return 130
+    if args.quiet:  # warnings are said even without progress lines
+        for w in res.warnings:
+            print(f"studiocap reconstruct: warning: {w}", file=sys.stderr)
     n = len(res.frames)
-    print(f"studiocap reconstruct: wrote {n} frame{'' if n == 1 else 's'} to {res.out}")
+    print(f"studiocap reconstruct: wrote {n} frame{'' if n == 1 else 's'} to {res.out} ({res.fit_to})")
     return 0

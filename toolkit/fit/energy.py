@@ -21,6 +21,15 @@ Speed: the model is rasterized with :func:`toolkit.render.rasterize_silhouette`.
 While a fit moves only some segments (a limb), the silhouettes of the fixed rest are
 rendered once (:meth:`SilhouetteEnergy.render`) and passed as ``base``; each
 evaluation then rasterizes only the moving triangles and ORs them in.
+
+Keypoints (issue 14): a frame's energy may also hold the frame's 2D body keypoints
+(:class:`toolkit.fit.keypoint_pose.KeypointTerm`, ``keypoints=``). The pose fit
+(:mod:`.pose`) then adds :meth:`SilhouetteEnergy.keypoint_cost` to EF: the robust
+reprojection error of the model's joints, expressed in pixels of EF at the level
+(``weight * outline_px * factor * rho / scale``: with every joint ``r`` pixels off,
+``r`` well below the loss scale ``s``, the term costs ``weight * r / s`` times what
+moving every outline by ``r`` pixels costs in EF). A silhouette cannot tell a body
+seen from the front from one seen from behind, nor which leg is which; keypoints can.
 """
 
 from __future__ import annotations
@@ -31,8 +40,9 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..camera import Camera, check_cameras
-from ..checks import check_image_mask, check_int, check_mesh
+from ..checks import check_image_mask, check_int, check_mesh, check_nonnegative
 from ..render import rasterize_silhouette
+from .keypoint_pose import KeypointTerm
 from ..silhouette import (
     XorEnergy,
     distance_fields,
@@ -103,9 +113,15 @@ class SilhouetteEnergy:
         Number of pyramid levels (1 = full resolution only).
     coarsest_px : int
         Levels are not made smaller than this many pixels across.
+    keypoints : KeypointTerm, optional
+        The frame's 2D keypoints for the same cameras (:mod:`toolkit.fit.keypoint_pose`);
+        the pose fit adds :meth:`keypoint_cost` to EF. Default: none (EF alone).
+    keypoint_weight : float, default 1
+        Weight of that term (module docstring); 0 switches it off.
     """
 
-    def __init__(self, masks: Sequence[Any], cameras: Sequence[Camera], *, levels: int = 3, coarsest_px: int = 32) -> None:
+    def __init__(self, masks: Sequence[Any], cameras: Sequence[Camera], *, levels: int = 3, coarsest_px: int = 32,
+                 keypoints: Any = None, keypoint_weight: float = 1.0) -> None:
         if len(masks) != len(cameras):
             raise ValueError(f"masks and cameras must have the same length, got {len(masks)} and {len(cameras)}")
         cameras = check_cameras(cameras)
@@ -122,6 +138,33 @@ class SilhouetteEnergy:
             self._levels.append(PyramidLevel(0.5**lev, cams, tuple(p[lev] for p in pyramids)))
         self._weights: dict[int, tuple[list[np.ndarray], float]] = {}
         self._outline: dict[int, int] = {}
+        if keypoints is not None and not isinstance(keypoints, KeypointTerm):
+            raise TypeError(f"keypoints must be a KeypointTerm, got {type(keypoints).__name__}")
+        if keypoints is not None and len(keypoints.cameras) != len(cameras):
+            raise ValueError(f"keypoints must hold the same {len(cameras)} cameras, got {len(keypoints.cameras)}")
+        self.keypoints = keypoints
+        self.keypoint_weight = check_nonnegative(keypoint_weight, name="keypoint_weight")
+
+    @property
+    def has_keypoints(self) -> bool:
+        """Whether the pose fit adds a keypoint term (keypoints given, weight > 0, something seen)."""
+        return self.keypoints is not None and self.keypoint_weight > 0 and self.keypoints.n_observed > 0
+
+    def keypoint_cost(self, positions: Any, *, level: int = 0) -> float:
+        """The keypoint term of a skeleton's joints at ``level`` [px of EF] (0 without keypoints).
+
+        Parameters
+        ----------
+        positions : (17, 3) float
+            The posed skeleton's joints [m] (:data:`~toolkit.body.skeleton.JOINT_NAMES` order).
+        level : int
+        """
+        if not self.has_keypoints:
+            return 0.0
+        lev = self.level(level)
+        term = self.keypoints
+        return float(self.keypoint_weight * self.outline_px(level) * lev.factor * term.of_positions(positions)
+                     / term.scale_px)
 
     # -- pyramid --------------------------------------------------------------------
     @property

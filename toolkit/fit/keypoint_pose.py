@@ -27,6 +27,9 @@ The keypoint branch of the fit (issue 14), beside the silhouette energy of Sect.
   Geman-McClure), a term the pose fit can add to the XOR energy.
 - :func:`write_keypoints3d` / :func:`read_keypoints3d`: ``OUT/keypoints3d.json``
   (``studiocap-keypoints3d/1``, FORMATS.md).
+- :func:`check_init_pose`: whether a frame's 3D keypoints show the init pose of
+  Sect. 6.1 (the protocol is detected, not assumed); :func:`diverse_frames`: frames
+  for the skeleton adaptation when the take has no init-pose frames.
 """
 
 from __future__ import annotations
@@ -52,7 +55,7 @@ from ..body.skeleton import (
     forward_kinematics,
 )
 from ..camera import Camera, check_cameras
-from ..checks import check_array, check_choice, check_nonnegative, check_positive
+from ..checks import check_array, check_choice, check_int, check_nonnegative, check_positive
 from ..fileio import write_json
 
 __all__ = [
@@ -73,6 +76,9 @@ __all__ = [
     "Keypoints3D",
     "write_keypoints3d",
     "read_keypoints3d",
+    "InitPoseCheck",
+    "check_init_pose",
+    "diverse_frames",
 ]
 
 KEYPOINT_JOINTS: tuple[str, ...] = (
@@ -576,6 +582,11 @@ class KeypointTerm:
         self.scale_px = check_positive(scale_px, name="scale_px")
         self._total = float(self.weights.sum())
 
+    @property
+    def n_observed(self) -> int:
+        """Number of (camera, joint) detections that count."""
+        return int(np.count_nonzero(self.weights))
+
     def residuals_px(self, joints: Any) -> np.ndarray:
         """Reprojection distance [px] of ``joints (13, 3)`` [m] in every camera: (c, 13), NaN where unseen."""
         X = check_array(joints, name="joints", shape=(len(KEYPOINT_JOINTS), 3))
@@ -711,3 +722,127 @@ def read_keypoints3d(path: str | os.PathLike) -> Keypoints3D:
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise ValueError(f"{p}: frames[{i}] is malformed ({exc})") from None
     return Keypoints3D(tuple(names), frames)
+
+
+# -- the init-pose protocol, frames for pose diversity ----------------------------------------
+
+
+class InitPoseCheck(NamedTuple):
+    """Result of :func:`check_init_pose`: does a frame show the initialization pose?
+
+    Attributes
+    ----------
+    shows : bool
+    reason : str
+        What is off when ``shows`` is False ('' otherwise), e.g. ``'arms at 5/8 deg'``.
+    arm_deg : (2,) float64
+        Angle of each upper arm (left, right) from the trunk's downward direction [deg]
+        (0: hanging, 90: horizontal); NaN where unseen.
+    knee_deg : (2,) float64
+        Flexion of each knee (angle between thigh and shank) [deg]; NaN where unseen.
+    tilt_deg : float
+        Angle of the trunk (mid-hip to mid-shoulder) from +Z [deg].
+    """
+
+    shows: bool
+    reason: str
+    arm_deg: np.ndarray
+    knee_deg: np.ndarray
+    tilt_deg: float
+
+
+def _angle_deg(u: np.ndarray, v: np.ndarray) -> float:
+    nu, nv = float(np.linalg.norm(u)), float(np.linalg.norm(v))
+    if not (nu > 1e-9 and nv > 1e-9) or not (np.isfinite(nu) and np.isfinite(nv)):
+        return math.nan
+    return math.degrees(math.acos(float(np.clip(np.dot(u, v) / (nu * nv), -1.0, 1.0))))
+
+
+def check_init_pose(joints: Any, confidence: Any = None, *, arm_deg: tuple[float, float] = (20.0, 105.0),
+                    max_knee_deg: float = 25.0, max_tilt_deg: float = 20.0, min_confidence: float = 0.3) -> InitPoseCheck:
+    """Whether 3D keypoints show the initialization pose of FORMATS.md.
+
+    The init pose: standing upright, legs straight, both arms raised sideways between
+    30 and 90 degrees from the body. Tested with margins for keypoint noise: each upper
+    arm within ``arm_deg`` of the trunk's downward direction, each knee bent less than
+    ``max_knee_deg``, the trunk within ``max_tilt_deg`` of vertical.
+
+    Parameters
+    ----------
+    joints : (13, 3) float
+        :data:`KEYPOINT_JOINTS` [m], world (+Z up); NaN where missing.
+    confidence : (13,) float, optional
+    arm_deg : (lo, hi) float
+    max_knee_deg, max_tilt_deg, min_confidence : float
+
+    Returns
+    -------
+    InitPoseCheck
+        ``shows`` is False when a needed joint is missing (``reason`` says which).
+    """
+    J, C = _check_joints(joints, confidence)
+    if J.shape != (len(KEYPOINT_JOINTS), 3):
+        raise ValueError(f"joints must have shape ({len(KEYPOINT_JOINTS)}, 3), got {J.shape}")
+    ok = C >= check_nonnegative(min_confidence, name="min_confidence")
+    missing = [n for n in KEYPOINT_JOINTS if n != "head" and not ok[_K[n]]]
+    nan2 = np.full(2, np.nan)
+    if missing:
+        return InitPoseCheck(False, f"not seen: {', '.join(missing)}", nan2, nan2.copy(), math.nan)
+    mh, ms = _trunk_points(J)
+    down = mh - ms
+    tilt = _angle_deg(ms - mh, np.array([0.0, 0.0, 1.0]))
+    arms = np.array([_angle_deg(J[_K[f"elbow_{s}"]] - J[_K[f"shoulder_{s}"]], down) for s in ("l", "r")])
+    knees = np.array([_angle_deg(J[_K[f"knee_{s}"]] - J[_K[f"hip_{s}"]], J[_K[f"ankle_{s}"]] - J[_K[f"knee_{s}"]])
+                      for s in ("l", "r")])
+    why = []
+    if not tilt <= max_tilt_deg:
+        why.append(f"trunk {tilt:.0f} deg from vertical")
+    if not np.all((arms >= arm_deg[0]) & (arms <= arm_deg[1])):
+        why.append(f"arms at {arms[0]:.0f}/{arms[1]:.0f} deg from the body")
+    if not np.all(knees <= max_knee_deg):
+        why.append(f"knees bent {knees[0]:.0f}/{knees[1]:.0f} deg")
+    return InitPoseCheck(not why, "; ".join(why), arms, knees, float(tilt))
+
+
+def diverse_frames(poses: Any, n: int, *, first: int | None = None) -> np.ndarray:
+    """``n`` rows of ``poses`` chosen for pose diversity (farthest-point sampling).
+
+    The distance between two poses is the Euclidean distance of their joint angles
+    (the root's translation and rotation left out: where the actor stands and faces
+    tells nothing about the bone lengths). Skeleton adaptation on such frames sees every
+    bone bent in some frame and straight in another.
+
+    Parameters
+    ----------
+    poses : (m, 35) float
+        One pose per candidate frame; rows with NaN are never chosen.
+    n : int
+        How many to choose (at most the number of valid rows).
+    first : int, optional
+        The row chosen first (e.g. the start frame of tracking); default the valid
+        row farthest from the mean pose.
+
+    Returns
+    -------
+    (k,) int64
+        Row indices, sorted, ``k = min(n, valid rows)``.
+    """
+    P = check_array(poses, name="poses", shape=(None, len(PARAM_NAMES)), finite=False)
+    n = check_int(n, name="n", minimum=1)
+    valid = np.all(np.isfinite(P), axis=1)
+    if not valid.any():
+        return np.zeros(0, dtype=np.int64)
+    A = np.where(valid[:, None], P[:, 6:], 0.0)
+    if first is None or not valid[first]:
+        mean = A[valid].mean(axis=0)
+        first = int(np.argmax(np.where(valid, np.linalg.norm(A - mean, axis=1), -1.0)))
+    chosen = [int(first)]
+    d = np.where(valid, np.linalg.norm(A - A[first], axis=1), -1.0)
+    while len(chosen) < min(n, int(valid.sum())):
+        j = int(np.argmax(d))
+        if d[j] < 0:
+            break
+        chosen.append(j)
+        d = np.minimum(d, np.where(valid, np.linalg.norm(A - A[j], axis=1), -1.0))
+        d[chosen] = -1.0
+    return np.array(sorted(chosen), dtype=np.int64)

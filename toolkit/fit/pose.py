@@ -19,6 +19,13 @@ is the default).
 The limb-twist prior (:func:`.priors.twist_penalty`) is added to EF in every block
 that moves a twist (``twist_weight``); ``xor_px`` stays EF itself. Tracking over
 frames is :mod:`.tracking`.
+
+Keypoints (issue 14): when the frame's energy holds 2D keypoints
+(:attr:`SilhouetteEnergy.keypoints`), every block that moves one of the 13 keypoint
+joints also minimizes :meth:`SilhouetteEnergy.keypoint_cost`, the weighted, robust
+reprojection error of the model's joints, in pixels of EF; ``keypoint_px`` of the
+result is that term. It keeps the fit off the silhouette's blind spots: a body seen
+from behind, legs exchanged, an arm in front of the trunk.
 """
 
 from __future__ import annotations
@@ -29,7 +36,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..body.model import BodyModel, BodyShape
-from ..body.skeleton import SEGMENT_NAMES, check_pose
+from ..body.skeleton import SEGMENT_NAMES, check_pose, forward_kinematics
 from ..checks import check_array, check_int, check_rng
 from .blocks import POSE_BLOCKS, SegmentSplit, block_bounds, block_steps, evaluate_segments, moved_segments, param_indices
 from .energy import SilhouetteEnergy
@@ -37,6 +44,9 @@ from .optimize import minimize
 from .priors import TWIST_INDICES, twist_penalty
 
 __all__ = ["PoseFit", "fit_pose", "fit_pose_block"]
+
+#: Blocks of these joints move none of the 13 keypoint joints (the keypoint term is a constant there).
+_NO_KEYPOINT_JOINTS = frozenset({"wrist_l", "wrist_r", "ankle_l", "ankle_r"})
 
 
 class PoseFit(NamedTuple):
@@ -50,11 +60,20 @@ class PoseFit(NamedTuple):
         EF at the finest level used [px], summed over cameras.
     n_evals : int
         Energy evaluations spent.
+    keypoint_px : float
+        The keypoint term at that level [px of EF] (:meth:`SilhouetteEnergy.keypoint_cost`;
+        0 without keypoints).
     """
 
     pose: np.ndarray
     xor_px: int
     n_evals: int
+    keypoint_px: float = 0.0
+
+    @property
+    def objective(self) -> float:
+        """EF plus the keypoint term [px]: what a fit with keypoints minimizes (priors aside)."""
+        return float(self.xor_px) + float(self.keypoint_px)
 
 
 def fit_pose_block(
@@ -116,12 +135,27 @@ def fit_pose_block(
         raise ValueError(f"twist_weight must be >= 0, got {twist_weight!r}")
     if not np.isin(idx, TWIST_INDICES).any():
         tw = 0.0  # the block holds every twist: the prior is a constant
+    kp = energy.has_keypoints and not set(joints) <= _NO_KEYPOINT_JOINTS
+
+    def kp_cost(p: np.ndarray, positions: np.ndarray | None = None) -> float:
+        if not energy.has_keypoints:
+            return 0.0
+        if positions is None:
+            positions = forward_kinematics(model.skeleton, p, bone_scales=shape.bone_scales).positions
+        return energy.keypoint_cost(positions, level=level)
 
     def f(x: np.ndarray) -> float:
         p = p0.copy()
         p[idx] = x
-        V, F = evaluate_segments(model, shape, p, partial)
-        return energy.value(V, F, level=level, base=base, smooth=smooth) + twist_penalty(p, energy, level=level, weight=tw)
+        if kp:
+            body = model.evaluate(shape, p) if partial is None else model.evaluate(shape, p, segments=partial)
+            V, F = np.asarray(body.V), np.asarray(body.F)
+            extra = energy.keypoint_cost(body.joints, level=level)
+        else:
+            V, F = evaluate_segments(model, shape, p, partial)
+            extra = 0.0
+        return (energy.value(V, F, level=level, base=base, smooth=smooth) + twist_penalty(p, energy, level=level, weight=tw)
+                + extra)
 
     lo, hi = block_bounds(idx, p0[idx])
     res = minimize(f, p0[idx], lower=lo, upper=hi, step=steps, method=method, max_evals=max_evals, stop_value=0.0,
@@ -133,10 +167,13 @@ def fit_pose_block(
         n = res.n_evals + 1
         # Keep the start if the block made things worse (possible with the smoothed energy).
         x0 = int(energy.xor(V0, model.faces, level=level).total)
-        if x0 < xor:
-            return PoseFit(p0, x0, n + 1)
-        return PoseFit(out, xor, n)
-    return PoseFit(out, int(round(res.fun - twist_penalty(out, energy, level=level, weight=tw))), res.n_evals)
+        k_out, k0 = kp_cost(out), kp_cost(p0, J0)
+        if x0 + k0 < xor + k_out:
+            return PoseFit(p0, x0, n + 1, k0)
+        return PoseFit(out, xor, n, k_out)
+    k_out = kp_cost(out)
+    return PoseFit(out, int(round(res.fun - twist_penalty(out, energy, level=level, weight=tw) - k_out)), res.n_evals,
+                   k_out)
 
 
 def fit_pose(
@@ -190,15 +227,18 @@ def fit_pose(
     pose = check_pose(pose0, name="pose0")
     total = 0
     xor = -1
+    kp = 0.0
     sweeps = check_int(sweeps, name="sweeps", minimum=1)
     for lev in levels:
         for _ in range(sweeps):
             for blk in blocks:
                 r = fit_pose_block(model, shape, pose, energy, blk, level=lev, method=method, max_evals=max_evals,
                                    n_restarts=n_restarts, twist_weight=twist_weight, rng=gen)
-                pose, xor, total = r.pose, r.xor_px, total + r.n_evals
-            if xor == 0:
+                pose, xor, total, kp = r.pose, r.xor_px, total + r.n_evals, r.keypoint_px
+            if xor == 0 and not energy.has_keypoints:
                 break
     if xor < 0:
-        xor = int(energy.xor(model.evaluate(shape, pose).V, model.faces, level=levels[-1]).total)
-    return PoseFit(pose, xor, total)
+        body = model.evaluate(shape, pose)
+        xor = int(energy.xor(body.V, model.faces, level=levels[-1]).total)
+        kp = energy.keypoint_cost(body.joints, level=levels[-1])
+    return PoseFit(pose, xor, total, kp)

@@ -5,10 +5,13 @@ from its neighbour's, and after the spatio-temporal FFD fits every frame again w
 the final shape. This module is that one home:
 
 - :func:`predict_pose`: the constant-velocity start of a frame;
-- :func:`track_poses`: the fit frame after frame in one direction; a frame whose XOR
-  stays above ``retry_ratio`` of the silhouette area is refitted from other
-  hypotheses (the previous pose, the first result with random restarts) and the best
-  result is kept;
+- :func:`track_poses`: the fit frame after frame in one direction; a frame whose
+  energy jumps (above ``retry_ratio`` of the silhouette area and ``retry_factor``
+  times the frames before) is refitted from other hypotheses (the previous pose, the
+  first result with random restarts, and with keypoints the pose re-initialized from
+  the frame's own 3D keypoints, ``reinit``) and the best result is kept. With
+  keypoints in the frames' energies (:class:`~toolkit.fit.energy.SilhouetteEnergy`)
+  the energy compared is EF plus the keypoint term (:attr:`~.pose.PoseFit.objective`);
 - :func:`track_from`: forward from a start frame to the end of a span, then backward
   to its beginning (the start frame is the init frame, the only pose located without a
   prediction);
@@ -37,6 +40,9 @@ __all__ = ["PoseOptions", "TrackResult", "predict_pose", "repose_frames", "track
 
 #: A frame's energy, looked up by frame index (read lazily, e.g. through a cache).
 EnergyOf = Callable[[int], SilhouetteEnergy]
+
+#: A frame's pose re-initialized from its own keypoints, by frame index (None: none).
+ReinitOf = Callable[[int], "np.ndarray | None"]
 
 
 @dataclass(frozen=True)
@@ -84,6 +90,9 @@ class TrackResult(NamedTuple):
     n_evals : int
     frames : (m,) int64
         The frame indices of the rows.
+    reinitialized : (m,) bool or None
+        Frames whose kept pose came from the re-initialization from their own
+        keypoints (None where the pass had no ``reinit``).
     """
 
     poses: np.ndarray
@@ -91,6 +100,7 @@ class TrackResult(NamedTuple):
     retried: np.ndarray
     n_evals: int
     frames: np.ndarray
+    reinitialized: np.ndarray | None = None
 
 
 def predict_pose(previous: Sequence[np.ndarray]) -> np.ndarray:
@@ -106,6 +116,12 @@ def predict_pose(previous: Sequence[np.ndarray]) -> np.ndarray:
         return p1
     p2 = check_pose(previous[-2], name="previous[-2]")
     return np.clip(2 * p1 - p2, PARAM_BOUNDS[:, 0], PARAM_BOUNDS[:, 1])
+
+
+def _objective(model: BodyModel, shape: BodyShape, pose: np.ndarray, energy: SilhouetteEnergy, level: int) -> float:
+    """EF of a pose plus its keypoint term (none without keypoints) at ``level``."""
+    body = model.evaluate(shape, pose)
+    return float(energy.xor(body.V, model.faces, level=level).total) + energy.keypoint_cost(body.joints, level=level)
 
 
 def _silhouette_area(energy: SilhouetteEnergy, level: int) -> int:
@@ -128,6 +144,7 @@ def track_poses(
     options: PoseOptions = PoseOptions(),
     retry_ratio: float = 0.05,
     retry_factor: float = 1.5,
+    reinit: ReinitOf | None = None,
     rng: np.random.Generator | int | None = None,
     progress: Progress | None = None,
 ) -> TrackResult:
@@ -153,7 +170,12 @@ def track_poses(
         result refitted with random restarts of every block) when its XOR exceeds both
         ``retry_ratio`` times its silhouette area and ``retry_factor`` times the median
         XOR of the frames before it (what this scene and model reach when tracking
-        goes well; the first frame compares with the area only).
+        goes well; the first frame compares with the area only). With keypoints in the
+        energies, EF plus the keypoint term is compared instead of EF.
+    reinit : callable ``frame -> (35,) float or None``, optional
+        The frame's pose from its own keypoints (e.g.
+        :func:`toolkit.fit.keypoint_pose.pose_from_keypoints`): one more hypothesis of
+        a retried frame, the re-initialization. Called only for retried frames.
     rng : Generator, int or None
         For the restarts.
     progress : Progress, optional
@@ -178,7 +200,9 @@ def track_poses(
     m = len(order)
     poses: list[np.ndarray] = []
     xors = np.zeros(m, dtype=np.int64)
+    objectives = np.zeros(m)
     retried = np.zeros(m, dtype=bool)
+    reinitialized = np.zeros(m, dtype=bool)
     total = 0
     start = check_pose(start_pose, name="start_pose")
     for i, frame in enumerate(order):
@@ -188,21 +212,31 @@ def track_poses(
         r = options.fit(model, shape, pred, e, levels=lv, rng=gen)
         total += r.n_evals
         area = max(_silhouette_area(e, lv[-1]), 1)
-        typical = float(np.median(xors[:i])) if i else 0.0
-        if r.xor_px > retry_ratio * area and r.xor_px > retry_factor * typical:
+        typical = float(np.median(objectives[:i])) if i else 0.0
+        if r.objective > retry_ratio * area and r.objective > retry_factor * typical:
             retried[i] = True
-            hyps = [poses[-1]] if poses else []
-            hyps.append(r.pose)  # the first result itself, refitted with restarts
-            for h in hyps:
-                r2 = options.fit(model, shape, h, e, levels=lv, n_restarts=2, rng=gen)
+            hyps = [(poses[-1], 2)] if poses else []
+            hyps.append((r.pose, 2))  # the first result itself, refitted with restarts
+            p_kp = reinit(frame) if reinit is not None else None
+            if p_kp is not None:
+                hyps.append((check_pose(p_kp, name=f"reinit({frame})"), 0))
+            for j, (h, restarts) in enumerate(hyps):
+                r2 = options.fit(model, shape, h, e, levels=lv, n_restarts=restarts, rng=gen)
                 total += r2.n_evals
-                if r2.xor_px < r.xor_px:
+                if r2.objective < r.objective:
                     r = r2
+                    reinitialized[i] = p_kp is not None and j == len(hyps) - 1
+            if reinitialized[i]:
+                _say(progress, f"frame {frame}: re-initialized from its keypoints (energy {typical:.0f} -> "
+                               f"{r.objective:.0f} px)")
         poses.append(r.pose)
         xors[i] = r.xor_px
-        _say(progress, f"pose frame {frame}: EF {r.xor_px} px")
+        objectives[i] = r.objective
+        _say(progress, f"pose frame {frame}: EF {r.xor_px} px" + (f", keypoints {r.keypoint_px:.0f} px"
+                                                                  if e.has_keypoints else ""))
     P = np.array(poses) if poses else np.zeros((0, len(PARAM_NAMES)))
-    return TrackResult(P, xors, retried, total, np.asarray(order, dtype=np.int64))
+    return TrackResult(P, xors, retried, total, np.asarray(order, dtype=np.int64),
+                       reinitialized if reinit is not None else None)
 
 
 def track_from(
@@ -215,14 +249,19 @@ def track_from(
     span: tuple[int, int],
     levels: Sequence[int] | None = None,
     options: PoseOptions = PoseOptions(),
+    reinit: ReinitOf | None = None,
     rng: np.random.Generator | int | None = None,
     progress: Progress | None = None,
 ) -> TrackResult:
     """Track forward from ``start_frame`` to the end of ``span``, then backward to its start.
 
+    Callable on a chunk of a take: ``start_frame`` and ``start_pose`` may be any frame
+    and its pose (an init frame's fit, a pose from keypoints, a neighbouring chunk's
+    last pose), ``span`` the chunk's frames.
+
     Parameters
     ----------
-    model, shape, energies, levels, options, rng, progress
+    model, shape, energies, levels, options, reinit, rng, progress
         As :func:`track_poses` (``energies`` by frame index).
     start_pose : (35,) float
         The pose of ``start_frame`` before tracking (the init-frame fit).
@@ -245,18 +284,19 @@ def track_from(
     parts = []
     if fwd:
         parts.append(track_poses(model, shape, energies, start_pose, frames=fwd, levels=levels, options=options,
-                                 rng=gen, progress=progress))
+                                 reinit=reinit, rng=gen, progress=progress))
     if bwd:
         back_start = parts[0].poses[0] if parts else start_pose
         parts.append(track_poses(model, shape, energies, back_start, frames=bwd, levels=levels, options=options,
-                                 rng=gen, progress=progress))
+                                 reinit=reinit, rng=gen, progress=progress))
     if not parts:
         return TrackResult(np.zeros((0, len(PARAM_NAMES))), np.zeros(0, np.int64), np.zeros(0, bool), 0,
                            np.zeros(0, np.int64))
     frames = np.concatenate([p.frames for p in parts])
     o = np.argsort(frames, kind="stable")
+    re = None if reinit is None else np.concatenate([p.reinitialized for p in parts])[o]
     return TrackResult(np.concatenate([p.poses for p in parts])[o], np.concatenate([p.xor_px for p in parts])[o],
-                       np.concatenate([p.retried for p in parts])[o], sum(p.n_evals for p in parts), frames[o])
+                       np.concatenate([p.retried for p in parts])[o], sum(p.n_evals for p in parts), frames[o], re)
 
 
 def repose_frames(
@@ -307,7 +347,7 @@ def repose_frames(
         prev = [final[g] for g in (f - 2, f - 1) if g in final]
         if prev:
             starts.append(predict_pose(prev))
-        ef = [e.xor(model.evaluate(shape, p).V, model.faces, level=levels[0]).total for p in starts]
+        ef = [_objective(model, shape, p, e, levels[0]) for p in starts]
         p = starts[int(np.argmin(ef))]
         if len(levels) > 1:  # one sweep at the coarser levels, the full count at the finest
             r = options.fit(model, shape, p, e, levels=levels[:-1], sweeps=1, rng=gen)

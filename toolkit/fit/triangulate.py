@@ -30,7 +30,8 @@ import numpy as np
 from ..camera import Camera, check_cameras
 from ..checks import check_array, check_int, check_nonnegative, check_positive
 
-__all__ = ["Triangulation", "triangulate_keypoints", "reprojection_rms"]
+__all__ = ["Triangulation", "camera_outlier_fraction", "estimate_frame_offsets", "estimate_image_offsets",
+           "triangulate_keypoints", "reprojection_rms"]
 
 
 class Triangulation(NamedTuple):
@@ -281,3 +282,172 @@ def reprojection_rms(result: Triangulation, *, inliers_only: bool = True) -> np.
     sq = np.where(use, np.nan_to_num(e) ** 2, 0.0).sum(axis=1)
     n = use.sum(axis=1)
     return np.sqrt(np.divide(sq, n, out=np.full(len(n), np.nan), where=n > 0))
+
+
+def camera_outlier_fraction(results: Sequence[Triangulation]) -> tuple[np.ndarray, np.ndarray]:
+    """How often each camera's detections disagree with the other cameras.
+
+    Parameters
+    ----------
+    results : sequence of Triangulation
+        One per frame, same cameras.
+
+    Returns
+    -------
+    fraction : (c,) float64
+        Over every detection of a triangulated keypoint, the share the camera was
+        rejected for (an outlier of the RANSAC over cameras); NaN without detections.
+        A camera far above the others points at its calibration (or its sync).
+    detections : (c,) int64
+        The number of such detections.
+    """
+    if not results:
+        raise ValueError("results must hold at least one Triangulation")
+    for i, r in enumerate(results):
+        if not isinstance(r, Triangulation):
+            raise TypeError(f"results[{i}] must be a Triangulation, got {type(r).__name__}")
+    seen = np.stack([np.isfinite(r.reprojection_px) for r in results])
+    out = np.stack([np.isfinite(r.reprojection_px) & ~r.inliers for r in results])
+    n = seen.sum(axis=(0, 2))
+    frac = np.divide(out.sum(axis=(0, 2)), n, out=np.full(len(n), np.nan), where=n > 0)
+    return frac, n.astype(np.int64)
+
+
+def _leave_one_out(cams: Sequence[Camera], uv: np.ndarray, conf: np.ndarray, j: int, min_confidence: float,
+                   threshold_px: float) -> np.ndarray:
+    """Points of every frame triangulated without camera ``j``: (f, k, 3), NaN where too few views."""
+    c2 = conf.copy()
+    c2[:, j] = 0.0
+    return np.stack([triangulate_keypoints(cams, uv[i], c2[i], min_confidence=min_confidence,
+                                           threshold_px=threshold_px).points for i in range(len(uv))])
+
+
+def estimate_frame_offsets(cameras: Sequence[Camera], uv: Any, confidence: Any, *, max_offset: int = 5,
+                           min_confidence: float = 0.3, threshold_px: float = 20.0) -> tuple[np.ndarray, np.ndarray]:
+    """Per-camera sync offsets [frames] from keypoint motion.
+
+    For each camera, the points triangulated from the *other* cameras at instant ``t``
+    are projected into it and compared with its detections at frame ``t + d`` for
+    ``|d| <= max_offset``; the ``d`` of the smallest median distance is the camera's
+    offset (its frame ``t + d`` shows the instant the others show at ``t``). The camera
+    that stands out most is shifted and the estimate repeated, since a late camera also
+    pulls the points the others are compared with. A moving person is needed: a still
+    one gives every ``d`` the same cost.
+
+    Parameters
+    ----------
+    cameras : sequence of Camera, length c (at least 3)
+    uv : (f, c, k, 2) float
+        Detections per frame [px]; NaN where missing.
+    confidence : (f, c, k) float
+    max_offset : int, default 5
+    min_confidence, threshold_px : float
+        As :func:`triangulate_keypoints`.
+
+    Returns
+    -------
+    offsets : (c,) int64
+        Relative to the median camera's (the median offset is removed).
+    cost : (c, 2 * max_offset + 1) float64
+        Median distance [px] for each candidate ``d = -max_offset .. max_offset``, after
+        the offsets found are applied (each camera's minimum then at ``d = 0``).
+    """
+    cams = check_cameras(cameras)
+    c = len(cams)
+    if c < 3:
+        raise ValueError(f"cameras must hold at least 3 cameras to estimate sync offsets, got {c}")
+    U = check_array(uv, name="uv", shape=(None, c, None, 2), finite=False)
+    C = check_array(confidence, name="confidence", shape=U.shape[:3], finite=False)
+    m = check_int(max_offset, name="max_offset", minimum=0)
+    f = len(U)
+    if f <= 2 * m:
+        raise ValueError(f"uv must hold more than 2 * max_offset = {2 * m} frames, got {f}")
+    thr = check_nonnegative(min_confidence, name="min_confidence")
+    # A late camera pulls the points the others are compared with: fix the camera that
+    # stands out most, shift its frames, and estimate again (at most once per camera).
+    total = np.zeros(c, dtype=np.int64)
+    U, C = U.copy(), np.where(np.isfinite(C), C, 0.0)
+    cost = np.full((c, 2 * m + 1), np.nan)
+    for _ in range(c):
+        cost = _offset_costs(cams, U, C, m, thr, threshold_px)
+        best = np.array([int(np.nanargmin(row)) - m if np.isfinite(row).any() else 0 for row in cost], dtype=np.int64)
+        rel = best - int(np.round(np.median(best)))
+        if not rel.any():
+            break
+        j = int(np.argmax(np.abs(rel)))
+        d = int(best[j])
+        total[j] += d
+        U[:, j], C[:, j] = _shift(U[:, j], d, np.nan), _shift(C[:, j], d, 0.0)
+    return total - int(np.round(np.median(total))), cost
+
+
+def _shift(a: np.ndarray, d: int, fill: float) -> np.ndarray:
+    """``out[t] = a[t + d]`` (``fill`` outside)."""
+    out = np.full_like(a, fill)
+    f = len(a)
+    if d >= 0:
+        out[: f - d] = a[d:]
+    else:
+        out[-d:] = a[: f + d]
+    return out
+
+
+def _offset_costs(cams: Sequence[Camera], U: np.ndarray, C: np.ndarray, m: int, thr: float,
+                  threshold_px: float) -> np.ndarray:
+    """Median distance [px] of each camera's detections at ``t + d`` to the others' points at ``t``: (c, 2m + 1)."""
+    c, f = len(cams), len(U)
+    cost = np.full((c, 2 * m + 1), np.nan)
+    for j in range(c):
+        X = _leave_one_out(cams, U, C, j, thr, threshold_px)
+        for di, d in enumerate(range(-m, m + 1)):
+            t = np.arange(max(0, -d), min(f, f - d))
+            P = X[t].reshape(-1, 3)
+            ok = np.all(np.isfinite(P), axis=1)
+            det = U[t + d, j].reshape(-1, 2)
+            w = C[t + d, j].reshape(-1) >= thr
+            use = ok & w & np.all(np.isfinite(det), axis=1)
+            if use.sum() < 5:
+                continue
+            cost[j, di] = float(np.median(np.linalg.norm(cams[j].project(P[use]) - det[use], axis=1)))
+    return cost
+
+
+def estimate_image_offsets(cameras: Sequence[Camera], uv: Any, confidence: Any, *, min_confidence: float = 0.3,
+                           threshold_px: float = 20.0) -> np.ndarray:
+    """Per-camera constant image offsets [px] between the detections and the other cameras' points.
+
+    For each camera, the median over frames and keypoints of ``detection - projection``
+    of the points triangulated from the other cameras. A camera whose offset stands out
+    (several pixels where the others have one or two) has a principal point, a crop or an
+    image window that disagrees with its calibration; adding the offset to its
+    principal point (``K[0, 2], K[1, 2]``) removes it.
+
+    Parameters
+    ----------
+    cameras, uv, confidence, min_confidence, threshold_px
+        As :func:`estimate_frame_offsets`.
+
+    Returns
+    -------
+    (c, 2) float64
+        ``(du, dv)`` per camera; NaN where nothing could be compared.
+    """
+    cams = check_cameras(cameras)
+    c = len(cams)
+    if c < 3:
+        raise ValueError(f"cameras must hold at least 3 cameras to estimate image offsets, got {c}")
+    U = check_array(uv, name="uv", shape=(None, c, None, 2), finite=False)
+    C = check_array(confidence, name="confidence", shape=U.shape[:3], finite=False)
+    thr = check_nonnegative(min_confidence, name="min_confidence")
+    out = np.full((c, 2), np.nan)
+    for j in range(c):
+        X = _leave_one_out(cams, U, C, j, thr, threshold_px).reshape(-1, 3)
+        det = U[:, j].reshape(-1, 2)
+        use = np.all(np.isfinite(X), axis=1) & (C[:, j].reshape(-1) >= thr) & np.all(np.isfinite(det), axis=1)
+        if use.sum() < 5:
+            continue
+        r = det[use] - cams[j].project(X[use])
+        r = r[np.linalg.norm(r, axis=1) < threshold_px]
+        if len(r) >= 5:
+            out[j] = np.median(r, axis=0)
+    return out

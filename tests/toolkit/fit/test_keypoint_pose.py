@@ -196,3 +196,31 @@ def test_mirror_pairs():
     assert [COCO.index("left_knee"), COCO.index("right_knee")] in p.tolist()
     assert mirror_pairs(["LKnee", "RKnee", "Nose"]).tolist() == [[0, 1]]
     assert mirror_pairs(["nose"]).shape == (0, 2)
+
+
+def test_the_rest_pose_shows_the_init_pose_and_a_seated_one_does_not(skeleton):
+    from toolkit.fit.keypoint_pose import check_init_pose
+
+    rest = np.zeros(len(PARAM_NAMES))
+    rest[2] = 0.95
+    J = forward_kinematics(skeleton, rest).positions[KJ]
+    c = check_init_pose(J)
+    assert c.shows and c.reason == "" and np.all((c.arm_deg > 30) & (c.arm_deg < 90))
+    seated = forward_kinematics(skeleton, _pose(seated=True)).positions[KJ]
+    c2 = check_init_pose(seated)
+    assert not c2.shows and "knees" in c2.reason
+    J[KEYPOINT_JOINTS.index("knee_l")] = np.nan
+    assert "knee_l" in check_init_pose(J).reason
+
+
+def test_diverse_frames_pick_different_poses():
+    from toolkit.fit.keypoint_pose import diverse_frames
+
+    poses = np.zeros((6, len(PARAM_NAMES)))
+    poses[3, 10] = 1.0
+    poses[5, 20] = -1.0
+    poses[:, 0] = np.arange(6)  # where the actor stands does not count
+    poses[1] = np.nan
+    got = diverse_frames(poses, 3, first=0)
+    assert got.tolist() == [0, 3, 5]
+    assert diverse_frames(poses, 10).size == 5

@@ -141,3 +141,39 @@ def test_a_camera_with_left_and_right_exchanged_is_mirrored_back(rig, points):
     assert not clean.swapped.any()
     with pytest.raises(ValueError, match="mirror indices"):
         triangulate_keypoints(rig, uv, np.ones((6, 15)), mirror=[[0, 15]])
+
+
+def _moving(points, n=24):
+    """The points moving on a smooth path over ``n`` frames: (n, k, 3)."""
+    t = np.arange(n)[:, None, None]
+    return points[None] + 0.05 * np.concatenate([np.sin(0.4 * t), np.cos(0.3 * t), 0 * t], axis=2)
+
+
+def test_a_late_camera_is_found_by_its_sync_offset(rig, points):
+    from toolkit.fit.triangulate import estimate_frame_offsets
+
+    X = _moving(points)
+    uv = np.stack([_project(rig, x) for x in X])  # (f, c, k, 2)
+    late = uv.copy()
+    late[:, 2] = np.roll(uv[:, 2], 2, axis=0)  # camera 2 shows frame t at t + 2
+    offs, cost = estimate_frame_offsets(rig, late, np.ones(late.shape[:3]), max_offset=3)
+    assert offs.tolist() == [0, 0, 2, 0, 0, 0]
+    assert cost.shape == (6, 7)
+    with pytest.raises(ValueError, match="3 cameras"):
+        estimate_frame_offsets(rig[:2], late[:, :2], np.ones(late[:, :2].shape[:3]))
+
+
+def test_a_shifted_principal_point_is_found_and_outliers_counted(rig, points):
+    from toolkit.fit.triangulate import camera_outlier_fraction, estimate_image_offsets
+
+    X = _moving(points, 6)
+    uv = np.stack([_project(rig, x) for x in X])
+    uv[:, 4] += [3.0, -5.0]
+    off = estimate_image_offsets(rig, uv, np.ones(uv.shape[:3]))
+    np.testing.assert_allclose(off[4], [3.0, -5.0], atol=0.3)
+    assert np.all(np.abs(off[[0, 1, 2, 3, 5]]) < 1.5)
+    bad = uv.copy()
+    bad[:, 1] += 60.0
+    tris = [triangulate_keypoints(rig, b, np.ones(b.shape[:2])) for b in bad]
+    frac, n = camera_outlier_fraction(tris)
+    assert frac[1] == 1.0 and np.all(frac[[0, 2, 3, 4, 5]] == 0) and n.tolist() == [90] * 6

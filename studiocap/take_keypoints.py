@@ -1,0 +1,274 @@
+"""The keypoint branch of ``reconstruct`` (issue 14): a take's 2D keypoints in, 3D keypoints out.
+
+``reconstruct`` fits the body model to silhouettes (Sect. 6). With 2D body keypoints it
+also starts from any frame and keeps the facing right; this module gathers them:
+
+- :func:`open_keypoint_source`: where the 2D keypoints come from: an OpenPose-style
+  folder given by the user (``--keypoints DIR``), MediaPipe Pose run over the take when
+  the ``keypoints`` extra is installed (written to ``OUT/keypoints2d/``, the same
+  layout), or none (silhouettes alone), with the sentence ``reconstruct`` prints;
+- :func:`gather_keypoints`: the 13 joints of FORMATS.md per camera and frame
+  (:func:`toolkit.fit.keypoint_pose.joints_from_landmarks`), triangulated with the rig
+  (:func:`toolkit.fit.triangulate.triangulate_keypoints`: confidence weights, RANSAC
+  over cameras, left/right repair); the 2D joints the pose fit compares with are the
+  inlier detections, exchanged where the triangulation found a camera's left and right
+  exchanged;
+- :func:`keypoint_warnings`: what a user can act on: frames with too few keypoints, a
+  camera whose keypoints disagree with the others (its calibration or sync);
+- :func:`write_take_keypoints3d`: ``OUT/keypoints3d.json`` (FORMATS.md).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from toolkit.fit.keypoint_pose import (
+    KEYPOINT_JOINTS,
+    Keypoints3DFrame,
+    KeypointTerm,
+    joints_from_landmarks,
+    write_keypoints3d,
+)
+from toolkit.fit.triangulate import camera_outlier_fraction, reprojection_rms, triangulate_keypoints
+
+__all__ = [
+    "KeypointSource",
+    "TakeKeypoints",
+    "gather_keypoints",
+    "keypoint_warnings",
+    "open_keypoint_source",
+    "write_take_keypoints3d",
+    "MIN_JOINTS",
+]
+
+#: A frame with fewer triangulated joints (of the 13) is reported: the fit there rests on
+#: the silhouettes.
+MIN_JOINTS = 9
+
+_K = {n: i for i, n in enumerate(KEYPOINT_JOINTS)}
+#: Left/right pairs among the 13 joints (the triangulation's mirror repair).
+MIRROR_PAIRS = np.array([(_K[f"{n}_l"], _K[f"{n}_r"]) for n in
+                         ("shoulder", "elbow", "wrist", "hip", "knee", "ankle")], dtype=np.int64)
+
+
+class KeypointSource(NamedTuple):
+    """Where a reconstruction's 2D keypoints come from (:func:`open_keypoint_source`).
+
+    Attributes
+    ----------
+    source : ingest.keypoints.KeypointSource or None
+        None: silhouettes alone.
+    description : str
+        One sentence for the user (which mode, and why).
+    """
+
+    source: Any
+    description: str
+
+
+def open_keypoint_source(take: Any, keypoints: str | os.PathLike | bool | None, out: Path, *,
+                         frames: Sequence[int], progress: Callable[[str], None] | None = None) -> KeypointSource:
+    """The 2D keypoints of a reconstruction.
+
+    Parameters
+    ----------
+    take : ingest.take.Take
+    keypoints : path, 'auto', True, False or None
+        A folder of OpenPose-style JSON (``DIR/<cam>/<frame>.json``, FORMATS.md) to read;
+        ``'auto'`` / True: MediaPipe Pose over the take's images if the ``keypoints``
+        extra is installed (written to ``out/keypoints2d/``, reused when complete),
+        silhouettes alone otherwise; False / None: silhouettes alone.
+    out : Path
+        The reconstruction's output folder.
+    frames : sequence of int
+        The frames to detect in.
+    progress : callable, optional
+
+    Raises
+    ------
+    ValueError
+        The folder does not exist, or holds none of the take's cameras.
+    """
+    from ingest.keypoints import OpenPoseFolder, mediapipe_available
+
+    if keypoints is None or keypoints is False:
+        return KeypointSource(None, "silhouettes alone (keypoints switched off)")
+    if keypoints is True or keypoints == "auto":
+        if not mediapipe_available():
+            return KeypointSource(None, "silhouettes alone: the keypoints extra (MediaPipe) is not installed and no "
+                                        "keypoint folder was given (--keypoints DIR)")
+        from ingest.keypoints import MediaPipePose, detect_take
+        from ingest.keypoints.openpose import frame_path
+
+        folder = out / "keypoints2d"
+        todo = [f for f in frames for c in take.cameras
+                if take.has_image(c, f) and not frame_path(folder, c, f).is_file()]
+        if todo or not (folder / "names.json").is_file():
+            with MediaPipePose() as det:
+                s = detect_take(take, det, folder, frames=list(frames), progress=progress)
+            how = f"detected with MediaPipe Pose ({s.seconds_per_image:.2f} s per image)"
+        else:
+            how = "detected with MediaPipe Pose earlier"
+        return KeypointSource(OpenPoseFolder(folder), f"silhouettes and 2D keypoints {how}, written to {folder}")
+    folder = Path(keypoints)
+    src = OpenPoseFolder(folder)
+    have = set(getattr(src, "cameras", take.cameras))
+    if not have & set(take.cameras):
+        raise ValueError(f"{folder}: holds keypoints of none of the take's cameras {list(take.cameras)}")
+    return KeypointSource(src, f"silhouettes and 2D keypoints read from {folder}")
+
+
+@dataclass(frozen=True)
+class TakeKeypoints:
+    """A take's keypoints, 2D per camera and triangulated, for the frames gathered.
+
+    Attributes
+    ----------
+    camera_names : tuple of str, length c
+        The rig's cameras, in the rig's order (the rows of the per-camera arrays).
+    frames : (f,) int64
+    detected_uv, detected_conf : (f, c, 13, 2), (f, c, 13) float64
+        The 13 joints as detected [px] (NaN / 0 where missing).
+    uv, conf : (f, c, 13, 2), (f, c, 13) float64
+        The detections the pose fit uses: exchanged where a camera's left and right were
+        exchanged, confidence 0 where the camera was an outlier of the triangulation.
+    points, point_conf : (f, 13, 3), (f, 13) float64
+        Triangulated joints [m] (NaN where not triangulated) and their confidence.
+    reprojection_px : (f, c) float64
+        RMS reprojection error of each camera's inlier detections [px] (NaN: none).
+    swapped : (f, c) bool
+        Cameras whose left and right were exchanged.
+    outlier_fraction : (c,) float64
+        Per camera, the share of its detections the triangulation rejected.
+    """
+
+    camera_names: tuple[str, ...]
+    frames: np.ndarray
+    detected_uv: np.ndarray
+    detected_conf: np.ndarray
+    uv: np.ndarray
+    conf: np.ndarray
+    points: np.ndarray
+    point_conf: np.ndarray
+    reprojection_px: np.ndarray
+    swapped: np.ndarray
+    outlier_fraction: np.ndarray
+
+    def row(self, frame: int) -> int | None:
+        """The row of ``frame`` (None if not gathered)."""
+        hit = np.flatnonzero(self.frames == int(frame))
+        return int(hit[0]) if len(hit) else None
+
+    def n_joints(self, frame: int) -> int:
+        """Triangulated joints in ``frame`` (0 if not gathered)."""
+        i = self.row(frame)
+        return 0 if i is None else int(np.isfinite(self.points[i, :, 0]).sum())
+
+    def term(self, frame: int, cameras: Sequence[Any], **options: Any) -> KeypointTerm | None:
+        """The keypoint term of ``frame`` for ``cameras`` (:class:`toolkit.camera.Camera`,
+        any subset of the rig, in the energy's order); None if the frame has none.
+        ``options`` go to :class:`~toolkit.fit.keypoint_pose.KeypointTerm`."""
+        i = self.row(frame)
+        if i is None:
+            return None
+        idx = [self.camera_names.index(c.name) for c in cameras]
+        t = KeypointTerm(cameras, self.uv[i, idx], self.conf[i, idx], **options)
+        return t if t.n_observed else None
+
+
+def gather_keypoints(take: Any, source: Any, frames: Sequence[int], *, threshold_px: float = 20.0,
+                     min_confidence: float = 0.3) -> TakeKeypoints:
+    """The 13 joints of every camera and frame, triangulated with the take's rig.
+
+    Parameters
+    ----------
+    take : ingest.take.Take
+    source : ingest.keypoints.KeypointSource
+    frames : sequence of int
+    threshold_px : float, default 20
+        Inlier threshold of the RANSAC over cameras [px] at the cameras' resolution.
+    min_confidence : float, default 0.3
+
+    Returns
+    -------
+    TakeKeypoints
+    """
+    from ingest.keypoints import keypoint_arrays
+
+    cams = list(take.rig)
+    names = tuple(c.name for c in cams)
+    frs = np.asarray([int(f) for f in frames], dtype=np.int64)
+    uvL, confL = keypoint_arrays(source, names, frs.tolist())
+    J2, C2 = joints_from_landmarks(uvL, confL, source.names)
+    f, c, k = C2.shape
+    uv, conf = J2.copy(), C2.copy()
+    P = np.full((f, k, 3), np.nan)
+    Pc = np.zeros((f, k))
+    rms = np.full((f, c), np.nan)
+    swapped = np.zeros((f, c), dtype=bool)
+    tris = []
+    a, b = MIRROR_PAIRS[:, 0], MIRROR_PAIRS[:, 1]
+    for i in range(f):
+        tri = triangulate_keypoints(cams, J2[i], C2[i], min_confidence=min_confidence, threshold_px=threshold_px,
+                                    mirror=MIRROR_PAIRS)
+        tris.append(tri)
+        for j in np.flatnonzero(tri.swapped):
+            uv[i, j, np.r_[a, b]] = J2[i, j, np.r_[b, a]]
+            conf[i, j, np.r_[a, b]] = C2[i, j, np.r_[b, a]]
+        conf[i] = np.where(tri.inliers, conf[i], 0.0)
+        P[i], Pc[i] = tri.points, tri.confidence
+        rms[i] = reprojection_rms(tri)
+        swapped[i] = tri.swapped
+    frac = camera_outlier_fraction(tris)[0] if tris else np.full(c, np.nan)
+    return TakeKeypoints(names, frs, J2, C2, uv, conf, P, Pc, rms, swapped, frac)
+
+
+def keypoint_warnings(kps: TakeKeypoints, *, min_joints: int = MIN_JOINTS, outlier_fraction: float = 0.25,
+                      reprojection_ratio: float = 2.0) -> list[str]:
+    """Warnings a user can act on, one sentence each.
+
+    - frames where fewer than ``min_joints`` of the 13 joints could be triangulated (the
+      person hidden, out of the picture, or too few cameras agree);
+    - a camera whose detections the triangulation rejected more often than
+      ``outlier_fraction`` and twice as often as the median camera, or whose median
+      reprojection error is ``reprojection_ratio`` times the others' (its calibration,
+      its sync, or its image size).
+    """
+    out = []
+    few = [int(fr) for fr in kps.frames if kps.n_joints(int(fr)) < min_joints]
+    if few:
+        shown = ", ".join(str(x) for x in few[:10]) + (" ..." if len(few) > 10 else "")
+        out.append(f"{len(few)} frame(s) with fewer than {min_joints} of 13 keypoints triangulated ({shown}): "
+                   f"the fit there rests on the silhouettes")
+    frac = kps.outlier_fraction
+    med_rms = np.array([np.nanmedian(col) if np.isfinite(col).any() else np.nan for col in kps.reprojection_px.T])
+    for j, cam in enumerate(kps.camera_names):
+        others = np.delete(np.arange(len(kps.camera_names)), j)
+        f_o = np.nanmedian(frac[others]) if len(others) and np.isfinite(frac[others]).any() else np.nan
+        r_o = np.nanmedian(med_rms[others]) if len(others) and np.isfinite(med_rms[others]).any() else np.nan
+        bad_frac = frac[j] > outlier_fraction and (not np.isfinite(f_o) or frac[j] > 2 * f_o)
+        bad_rms = np.isfinite(r_o) and med_rms[j] > reprojection_ratio * max(r_o, 3.0)
+        if bad_frac or bad_rms:
+            out.append(f"camera {cam}: its keypoints disagree with the other cameras ({100 * frac[j]:.0f} % of its "
+                       f"detections rejected, median reprojection {med_rms[j]:.1f} px against {r_o:.1f} px): check "
+                       f"its calibration, its sync and its image size")
+    return out
+
+
+def write_take_keypoints3d(path: Path, kps: TakeKeypoints, frames: Sequence[int] | None = None) -> Path:
+    """``keypoints3d.json`` of the frames (default all gathered): the 13 joints, world [m],
+    with the per-camera RMS reprojection error."""
+    rows = []
+    for fr in (kps.frames if frames is None else frames):
+        i = kps.row(int(fr))
+        if i is None:
+            continue
+        rep = {c: float(v) for c, v in zip(kps.camera_names, kps.reprojection_px[i]) if np.isfinite(v)}
+        rows.append(Keypoints3DFrame(int(fr), kps.points[i], kps.point_conf[i], rep))
+    return write_keypoints3d(path, KEYPOINT_JOINTS, rows)
