@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from toolkit.camera import Rig, look_at
-from toolkit.checks import check_int, check_positive
+from toolkit.checks import MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, check_image_size, check_int, check_positive
 
 from .devices.clock import Clock
 from .devices.protocol import Device
@@ -28,8 +28,7 @@ SOURCE_KINDS = ("sim", "aravis", "gentl", "v4l2", "files")
 MIN_FPS = 0.1
 MAX_FPS = 1000.0
 #: The largest image side [px] and image area [px] the recorder accepts.
-MAX_IMAGE_SIDE = 16384
-MAX_IMAGE_PIXELS = 64 * 2**20
+# the image-size bounds of every reader and writer (toolkit.checks.check_image_size)
 #: The most memory the simulated cameras' buffer pools may take [bytes].
 MAX_SIM_POOL_BYTES = 4 * 2**30
 
@@ -40,21 +39,6 @@ def check_fps(fps: Any, *, name: str = "fps") -> float:
     if not MIN_FPS <= v <= MAX_FPS:
         raise ValueError(f"{name} must lie in [{MIN_FPS:g}, {MAX_FPS:g}] frames per second, got {fps!r}")
     return v
-
-
-def check_image_size(size: Any, *, name: str = "size") -> tuple[int, int]:
-    """An image size ``(width, height)`` [px], each side in ``1 .. MAX_IMAGE_SIDE`` and at
-    most ``MAX_IMAGE_PIXELS`` pixels: refused before any allocation."""
-    try:
-        w, h = size
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be (width, height), got {size!r}") from None
-    w = check_int(w, name=f"{name} width", minimum=1, maximum=MAX_IMAGE_SIDE)
-    h = check_int(h, name=f"{name} height", minimum=1, maximum=MAX_IMAGE_SIDE)
-    if w * h > MAX_IMAGE_PIXELS:
-        raise ValueError(f"{name} {w}x{h} is {w * h / 2**20:.0f} Mpx, more than the {MAX_IMAGE_PIXELS // 2**20} Mpx "
-                         "the recorder accepts")
-    return w, h
 
 
 def placeholder_rig(names: Sequence[str], size: tuple[int, int], *, radius_m: float = 3.0,

@@ -22,7 +22,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .checks import check_array, check_camera_name, check_points, check_positive
+from .checks import check_array, check_camera_name, check_image_size, check_points, check_positive
 from .fileio import atomic_write, check_format_tag, read_toml
 
 __all__ = [
@@ -505,6 +505,7 @@ def read_rig(path: str | os.PathLike) -> Rig:
                     color_transform=None if "color_transform" not in s else np.asarray(s["color_transform"], dtype=float),
                 )
             )
+            check_image_size(cams[-1].size, name=f"camera {cams[-1].name!r} size")  # before any image is allocated
         except RigFileError:
             raise
         except (ValueError, TypeError) as exc:

@@ -39,6 +39,9 @@ __all__ = [
     "check_camera_name",
     "CAMERA_NAME_PATTERN",
     "check_finite_number",
+    "check_image_size",
+    "MAX_IMAGE_SIDE",
+    "MAX_IMAGE_PIXELS",
     "image_content_problem",
     "mask_content_problem",
     "SilhouetteAgreement",
@@ -295,6 +298,27 @@ def check_finite_number(x: Any, *, name: str, minimum: float | None = None, maxi
     if maximum is not None and v > maximum:
         raise ValueError(f"{name} must be <= {maximum:g}, got {v:g}")
     return v
+
+
+#: The largest image side [px] and image area [px] studiocap reads, records or renders:
+#: an image size is checked against them before anything is allocated (issue 19).
+MAX_IMAGE_SIDE = 16384
+MAX_IMAGE_PIXELS = 64 * 2**20
+
+
+def check_image_size(size: Any, *, name: str = "size") -> tuple[int, int]:
+    """An image size ``(width, height)`` [px], each side in ``1 .. MAX_IMAGE_SIDE`` and at
+    most ``MAX_IMAGE_PIXELS`` pixels: refused before any allocation."""
+    try:
+        w, h = size
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be (width, height), got {size!r}") from None
+    w = check_int(w, name=f"{name} width", minimum=1, maximum=MAX_IMAGE_SIDE)
+    h = check_int(h, name=f"{name} height", minimum=1, maximum=MAX_IMAGE_SIDE)
+    if w * h > MAX_IMAGE_PIXELS:
+        raise ValueError(f"{name} {w}x{h} is {w * h / 2**20:.0f} Mpx, more than the {MAX_IMAGE_PIXELS // 2**20} Mpx "
+                         "studiocap accepts")
+    return w, h
 
 
 # -- content: what a user would want told about images and silhouettes (issue 19) ------

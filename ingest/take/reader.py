@@ -145,13 +145,20 @@ class Take:
             absent = [c for c in cams if not (images / c).is_dir()]
             if absent:
                 raise TakeError(f"{images}: no folder for the rig's camera(s) {absent}")
-            # frames counts complete frame sets, the last one with at least one image: a
-            # count beyond the files on disk is a damaged take.toml (checked before any
-            # per-frame list is allocated)
+            # frames counts frame sets up to the last image, and beyond it only the sets
+            # every camera dropped, which a recorded take counts in [sync] dropped: a count
+            # beyond that is a damaged take.toml (checked before any per-frame list is
+            # allocated)
             top = max((i for c in cams for i in map(frame_index, os.listdir(images / c)) if i is not None), default=-1)
-            if int(take["frames"]) > top + 1:
+            sync = meta.get("sync")
+            dropped = sync.get("dropped") if isinstance(sync, dict) else None
+            counts = [v for v in dropped.values() if isinstance(v, int) and not isinstance(v, bool) and v >= 0] \
+                if isinstance(dropped, dict) else []
+            limit = top + 1 + max(counts, default=0)
+            if int(take["frames"]) > limit:
                 raise TakeError(f"{toml_path}: [take] frames = {int(take['frames'])} but the last image in "
-                                f"{images} is of frame {top} (at most {top + 1} frames)")
+                                f"{images} is of frame {top}" + (f" and [sync] drops at most {max(counts)} per camera"
+                                                                  if counts else "") + f" (at most {limit} frames)")
         return cls(root, _meta=meta, _rig=rig)
 
     def __repr__(self) -> str:
