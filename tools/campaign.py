@@ -307,7 +307,7 @@ def tb_rig_files(d: Path, base: Base) -> list[Case]:
         p.parent.mkdir(parents=True, exist_ok=True)
         p.write_bytes(text)
         out.append(Case("malformed rig.toml", f"rig convert from a malformed {fmt} file",
-                        ["rig", "convert", str(p), "--from", fmt, "--out", str(p.parent / "out.toml")], "error", name,
+                        ["rig", "convert", str(p), str(p.parent / "out.toml"), "--from", fmt, "--quiet"], "error", name,
                         outputs=[f"fmt_{fmt}/out.toml"]))
     return out
 
@@ -420,12 +420,14 @@ def tb_other_files(d: Path, base: Base) -> list[Case]:
         shutil.copytree(base.recon, o, symlinks=True)
         (o / fname).write_bytes(data)
         needle = Path(fname).name
+        # evaluate compares meshes and poses: it needs no body.json (a broken one may be ignored)
         out.append(Case("malformed outputs", f"evaluate: malformed {tag}", ["evaluate", str(o), "--truth", str(base.truth),
-                        "--no-silhouettes", "--no-renders"], "error", needle, outputs=[], fast=tag == "body"))
+                        "--no-silhouettes", "--no-renders"], "okerr" if fname == "body.json" else "error", needle,
+                        outputs=[], fast=tag == "body"))
         out.append(Case("malformed outputs", f"export glb: malformed {tag}", ["export", str(o), "--format", "glb", "--out", str(o / "x.glb")],
                         "error", needle, outputs=[o.name + "/x.glb"]))
         out.append(Case("malformed outputs", f"render: malformed {tag}", ["render", str(o), "--take", str(base.take), "--out", str(o / "r"),
-                        "--no-video", "--frames", "0:1", "--quiet"], "error", needle, outputs=[o.name + "/r"]))
+                        "--no-video", "--frames", "0:1", "--orbit", "1", "--quiet"], "error", needle, outputs=[o.name + "/r"]))
     # truth files for evaluate
     tr = d / "truth"
     shutil.copytree(base.truth, tr, symlinks=True)

@@ -136,6 +136,11 @@ class Take:
             raise TakeError(str(exc)) from None
         if rig.names != cams:
             raise TakeError(f"{toml_path}: [take] cameras {cams} do not match the rig's cameras {rig.names} ({rig_path})")
+        dropped = meta.get("sync", {}).get("dropped")
+        if dropped is not None and not (isinstance(dropped, dict) and all(
+                c in cams and isinstance(n, int) and not isinstance(n, bool) and n >= 0 for c, n in dropped.items())):
+            raise TakeError(f"{toml_path}: [sync] dropped must be a table of the take's cameras and frame counts >= 0, "
+                            f"got {dropped!r}"[:300])
         images = root / "images"
         if images.is_dir():
             extra = sorted(p.name for p in images.iterdir() if p.is_dir() and p.name not in cams)
