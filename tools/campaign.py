@@ -424,10 +424,12 @@ def tb_other_files(d: Path, base: Base) -> list[Case]:
         out.append(Case("malformed outputs", f"evaluate: malformed {tag}", ["evaluate", str(o), "--truth", str(base.truth),
                         "--no-silhouettes", "--no-renders"], "okerr" if fname == "body.json" else "error", needle,
                         outputs=[], fast=tag == "body"))
+        # export and render read no report.json
         out.append(Case("malformed outputs", f"export glb: malformed {tag}", ["export", str(o), "--format", "glb", "--out", str(o / "x.glb")],
-                        "error", needle, outputs=[o.name + "/x.glb"]))
+                        "okerr" if fname == "report.json" else "error", needle, outputs=[o.name + "/x.glb"]))
         out.append(Case("malformed outputs", f"render: malformed {tag}", ["render", str(o), "--take", str(base.take), "--out", str(o / "r"),
-                        "--no-video", "--frames", "0:1", "--orbit", "1", "--quiet"], "error", needle, outputs=[o.name + "/r"]))
+                        "--no-video", "--frames", "0:1", "--orbit", "1", "--quiet"], "okerr" if fname == "report.json" else "error", needle,
+                        outputs=[o.name + "/r"]))
     # truth files for evaluate
     tr = d / "truth"
     shutil.copytree(base.truth, tr, symlinks=True)

@@ -76,12 +76,12 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     from studiocap.simulate.session import simulate_session
 
-    if args.frames < 1:
-        raise ValueError(f"--frames must be >= 1, got {args.frames}")
+    if not 1 <= args.frames <= 100_000:  # bounded before the motion arrays are allocated
+        raise ValueError(f"--frames must lie in [1, 100000], got {args.frames}")
     if args.seed < 0:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
-    if args.cameras < 1:
-        raise ValueError(f"--cameras must be >= 1, got {args.cameras}")
+    if not 1 <= args.cameras <= 256:
+        raise ValueError(f"--cameras must lie in [1, 256], got {args.cameras}")
     if args.hidden_cameras < 0:
         raise ValueError(f"--hidden-cameras must be >= 0, got {args.hidden_cameras}")
     s = simulate_session(

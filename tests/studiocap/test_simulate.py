@@ -321,7 +321,7 @@ def test_cli_simulate_user_errors_exit_2(tmp_path):
     r = subprocess.run([sys.executable, "-m", "studiocap", "simulate", "--out", str(tmp_path / "s"), "--frames", "0"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert r.stderr.strip().splitlines() == ["studiocap simulate: error: --frames must be >= 1, got 0"]
+    assert r.stderr.strip().splitlines() == ["studiocap simulate: error: --frames must lie in [1, 100000], got 0"]
     r = subprocess.run([sys.executable, "-m", "studiocap", "simulate", "--out", str(tmp_path / "s"), "--size", "big"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "size must be WxH" in r.stderr
