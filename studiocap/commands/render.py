@@ -57,6 +57,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--orbit must be between 1 and 3600 views, got {args.orbit}")
     if not 1 <= args.supersample <= 8:
         raise ValueError(f"--supersample must be between 1 and 8, got {args.supersample}")
+    if args.orbit_size is not None:  # bounded before any image is allocated
+        from toolkit.checks import check_image_size
+
+        check_image_size(args.orbit_size, name="--orbit-size")
     take = Take.open(args.take)
     mesh_dir = MESH_DIRS[args.meshes]
     frames = output_frames(args.output, mesh_dir=mesh_dir, frames=args.frames)
