@@ -520,13 +520,13 @@ def silhouette_problems(frames: Any, cameras: Any, *, min_agreement: float = 0.4
         return [], (f"every camera's silhouette covers the whole image (all foreground) in the frames checked "
                     f"{checked[:6]} (check the masks or the clean plates)")
     out = []
-    for c, kinds in per_cam.items():
-        for k, fr in kinds.items():
-            out.append(f"camera {c!r}: masks {k} in {len(fr)} of the {len(checked)} frames checked ({fr[:5]})")
-    for c, fr in low.items():
-        if 2 * len(fr) >= len(checked):
-            out.append(f"camera {c!r}: silhouettes disagree with the other cameras' in {len(fr)} of the {len(checked)} "
-                       f"frames checked ({fr[:5]}; voxel carving through the rig): a wrong camera in rig.toml, "
+    for c, by_kind in per_cam.items():
+        for k, frs in by_kind.items():
+            out.append(f"camera {c!r}: masks {k} in {len(frs)} of the {len(checked)} frames checked ({frs[:5]})")
+    for c, frs in low.items():
+        if 2 * len(frs) >= len(checked):
+            out.append(f"camera {c!r}: silhouettes disagree with the other cameras' in {len(frs)} of the {len(checked)} "
+                       f"frames checked ({frs[:5]}; voxel carving through the rig): a wrong camera in rig.toml, "
                        "masks of another camera or frame, or a moved camera")
     return out, None
 
