@@ -1,4 +1,5 @@
-"""Shared fixtures: paths to ../shared data (skipped, saying why, where it is absent)."""
+"""Shared fixtures: paths to ../shared data (skipped, saying why, where it is absent), and
+small simulated footage that several test modules read (written once per session)."""
 
 from __future__ import annotations
 
@@ -45,3 +46,20 @@ def check_layout():
         return r.stdout
 
     return run
+
+
+@pytest.fixture(scope="session")
+def small_calibration_footage(tmp_path_factory):
+    """Board footage of three neighbouring studio cameras at 400 px, 36 frames, with colour
+    responses (``studiocap.simulate.boards.write_calibration_footage``), written once.
+
+    Returns ``(true_rig, folder)``; ``folder`` holds ``<cam>/`` image folders and
+    ``board.toml``. Tests read it and never write into it (copy it to change it).
+    """
+    from studiocap.simulate.boards import write_calibration_footage
+    from studiocap.simulate.rig import color_responses, studio_rig
+
+    rig = studio_rig(size=(400, 400)).subset(["c0", "c1", "c2"])
+    out = tmp_path_factory.mktemp("calibration_footage") / "calibration"
+    write_calibration_footage(out, rig, n_frames=36, color_responses=color_responses(3), rng=2)
+    return rig, out

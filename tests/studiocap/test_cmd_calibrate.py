@@ -10,17 +10,12 @@ import numpy as np
 import pytest
 
 from studiocap.cli import main
-from studiocap.simulate.boards import write_calibration_footage
-from studiocap.simulate.rig import color_responses, studio_rig
 from toolkit.camera import read_rig
 
 
 @pytest.fixture(scope="module")
-def footage(tmp_path_factory):
-    rig = studio_rig(size=(400, 400)).subset(["c0", "c1", "c2"])
-    out = tmp_path_factory.mktemp("cmd_calibrate") / "calibration"
-    write_calibration_footage(out, rig, n_frames=36, color_responses=color_responses(3), rng=2)
-    return rig, out
+def footage(small_calibration_footage):
+    return small_calibration_footage  # tests/conftest.py: 3 cameras at 400 px, 36 frames
 
 
 def test_calibrate_writes_rig_and_report(footage, tmp_path, capsys):
