@@ -352,13 +352,17 @@ def scan_image_folder(folder: str | os.PathLike, *, error: type[ValueError] = Va
     """The image files of ``folder`` by frame number (:func:`frame_number`), in increasing number.
 
     Hidden files are ignored. Raises ``error`` naming the folder and the files when an
-    image has no number or two images share one (``7.png`` and ``007.png``).
+    image has no number or two images share one (``7.png`` and ``007.png``), and naming
+    the entry when an image name is not a regular file (a named pipe, a device, a
+    broken link): it is never opened.
     """
     d = Path(os.fspath(folder))
     got: dict[int, Path] = {}
     for p in d.iterdir():
-        if not (_visible(p) and p.suffix.lower() in IMAGE_EXTENSIONS and p.is_file()):
+        if not (_visible(p) and p.suffix.lower() in IMAGE_EXTENSIONS) or p.is_dir():
             continue
+        if not p.is_file():  # a named pipe, socket or device (or a link to one, or a broken link)
+            raise error(f"{p}: not a regular file (a pipe, socket, device or broken link is not read as an image)")
         n = frame_number(p.name)
         if n is None:
             raise error(f"{p}: an image without a frame number in its name (expected e.g. 000000.png)")

@@ -574,17 +574,15 @@ def silent_frames(d: Path, base: Base) -> list[Case]:
     # 10.png should not slot between 1 and 2
     shutil.copy(src / "c1" / "2.png", src / "c1" / "10.png")
 
-    def unpadded_post(cd: Path, p) -> str | None:
+    def unpadded_post(cd: Path, p, src: Path = src) -> str | None:
         t = cd / "unp_take"
         if not (t / "take.toml").is_file():
             return None if p.returncode == 2 else "no take"
-        a = (src / "c1" / "2.png").read_bytes()
         import cv2
         import numpy as np
 
         img_src = cv2.imread(str(src / "c1" / "2.png"))
         img_take = cv2.imread(str(t / "images" / "c1" / "000002.png"))
-        del a
         return None if img_take is not None and np.array_equal(img_src, img_take) else "frame 2 of c1 is not 2.png"
 
     out.append(Case("silent", "ingest: unpadded frame names (1, 10, 2)", ingest_argv(src, base.take / "rig.toml", d / "unp_take"), "warn",

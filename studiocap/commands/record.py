@@ -17,7 +17,10 @@ import sys
 
 from ._common import parse_size
 
-__all__ = ["add_parser", "run"]
+__all__ = ["add_parser", "run", "MAX_SECONDS"]
+
+#: The longest take ``record`` starts [s]: 24 hours (Ctrl-C ends a take at any moment).
+MAX_SECONDS = 86400.0
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -59,8 +62,8 @@ def run(args: argparse.Namespace) -> int:
     from ingest.sources import MAX_FPS, MIN_FPS, check_image_size
     from toolkit.camera import read_rig
 
-    if not args.seconds > 0 or args.seconds != args.seconds or args.seconds == float("inf"):
-        raise ValueError(f"--seconds must be > 0, got {args.seconds}")
+    if not 0 < args.seconds <= MAX_SECONDS:  # NaN too
+        raise ValueError(f"--seconds must lie in (0, {MAX_SECONDS:g}] (24 hours), got {args.seconds:g}")
     if args.fps is not None and not args.fps > 0:
         raise ValueError(f"--fps must be > 0, got {args.fps}")
     if args.fps is not None and not MIN_FPS <= args.fps <= MAX_FPS:

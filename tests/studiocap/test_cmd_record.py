@@ -51,7 +51,7 @@ def test_record_png_and_overwrite(tmp_path, capsys):
     [
         (["record", "nope:1"], "SOURCE kind must be one of"),
         (["record", "sim:abc"], "needs a camera count"),
-        (["record", "sim:1", "--seconds", "-1"], "--seconds must be > 0"),
+        (["record", "sim:1", "--seconds", "-1"], "--seconds must lie in (0, 86400]"),
         (["record", "sim:1", "--fps", "0"], "--fps must be > 0"),
         (["record", "sim:1", "--fps", "1e-6"], "--fps must lie in [0.1, 1000] frames per second"),
         (["record", "sim:1", "--fps", "5000"], "--fps must lie in [0.1, 1000] frames per second"),
