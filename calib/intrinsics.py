@@ -135,6 +135,7 @@ def calibrate_intrinsics(
     reject_factor: float = 3.0,
     reject_floor_px: float = 1.0,
     reject_min_views: int = 8,
+    reject_corner_factor: float | None = 3.0,
     max_views: int | None = None,
 ) -> Intrinsics:
     """Calibrate one camera from its board detections.
@@ -168,6 +169,14 @@ def calibrate_intrinsics(
         With fewer views nothing is rejected: the median of a handful of view errors
         is no yardstick (pose2sim's 7 photos of cam03: the view dropped at 1.8 px took
         the focal length from 0.1 % to 0.5 % off the Qualisys reference).
+    reject_corner_factor : float or None, default 3.0
+        Corners whose reprojection error exceeds both this factor times the robust
+        spread of all corners' errors (1.4826 x their median) and ``reject_floor_px``
+        are left out and the camera recalibrated (once), as long as every view keeps 4
+        corners. A corner the lens model cannot follow at the very edge of the image,
+        or a misplaced one, then no longer drags the focal length (pose2sim's cam04:
+        8 of 168 corners at 6-10 px took its focal length from 1.06 % to 0.22 % of the
+        Qualisys reference). None: off.
     max_views : int, optional
         Use at most this many views (evenly spaced over the frames) in
         ``cv2.calibrateCamera``; the others are posed by PnP with the result.
@@ -215,14 +224,14 @@ def calibrate_intrinsics(
 
     std = np.zeros(9)
 
-    def run(sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def run(sel: np.ndarray, objs: list[np.ndarray] = obj, imgs: list[np.ndarray] = img) -> tuple[np.ndarray, np.ndarray]:
         use = sel
         if max_views is not None and len(sel) > max_views:
             use = sel[np.linspace(0, len(sel) - 1, max_views).round().astype(int)]
         Kin = np.array(K0 if K0 is not None else np.eye(3), dtype=np.float64)
         din = d0.copy().reshape(1, 5)
         out = cv2.calibrateCameraExtended(
-            [obj[i] for i in use], [img[i] for i in use], (w, h), Kin, din, flags=flags, criteria=criteria
+            [objs[i] for i in use], [imgs[i] for i in use], (w, h), Kin, din, flags=flags, criteria=criteria
         )
         Km, dm, sd = out[1], out[2], np.asarray(out[5], dtype=np.float64).ravel()
         # OpenCV orders fx fy cx cy k1 k2 p1 p2 k3 ...; p1 p2 come after k1 k2.
@@ -238,6 +247,21 @@ def calibrate_intrinsics(
     if bad.any() and (~bad).sum() >= 3 and len(frames) >= reject_min_views:
         keep = np.flatnonzero(~bad)
         Km, dm = run(keep)
+    if reject_corner_factor is not None:
+        rv, tv = pnp_all(Km, dm)
+        res = []
+        for i in keep:
+            proj, _ = cv2.projectPoints(obj[i], rv[i], tv[i], Km, dm)
+            res.append(np.linalg.norm(proj.reshape(-1, 2) - img[i].reshape(-1, 2), axis=1))
+        every = np.concatenate(res)
+        cut = max(check_nonnegative(reject_corner_factor, name="reject_corner_factor") * 1.4826 * float(np.median(every)),
+                  reject_floor_px)
+        ok = [r <= cut for r in res]
+        if (every > cut).any() and all(m.sum() >= 4 for m in ok):
+            objs, imgs = list(obj), list(img)
+            for i, m in zip(keep, ok):
+                objs[i], imgs[i] = obj[i][m], img[i][m]
+            Km, dm = run(keep, objs, imgs)
     rejected = frames[np.setdiff1d(np.arange(len(frames)), keep)]
     frames_k = frames[keep]
     obj_k = [obj[i] for i in keep]

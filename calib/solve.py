@@ -29,6 +29,7 @@ from .extrinsics import (
     overlap_matrix,
     require_connected,
 )
+from .initial_poses import align_symmetric_numbering
 from .intrinsics import Intrinsics, calibrate_intrinsics
 from .intrinsics_model import ModelChoice, assess_views, select_intrinsics
 from .world import WorldFrame, apply_world_frame, board_frame, floor_frame
@@ -183,12 +184,6 @@ def calibrate_rig(
             raise TypeError(f"detections must be CameraDetections, got {type(d).__name__}")
     names = [d.name for d in dets]
     n = len(dets)
-    if board.symmetric and n > 1:
-        msg = (f"a chessboard of {board.squares_x} x {board.squares_y} squares looks the same turned by 180 "
-               "degrees, so cameras may number its corners from opposite ends and the extrinsics come out "
-               "wrong; use a board with an even number of squares along one side, or ChArUco")
-        warnings.warn(msg, stacklevel=2)
-        say(f"warning: {msg}")
     if isinstance(reference, str):
         if reference not in names:
             raise ValueError(f"reference must name a camera of {names}, got {reference!r}")
@@ -249,6 +244,22 @@ def calibrate_rig(
     overlap = overlap_matrix([r.frames for r in intrinsics], n_frames=n_frames)
     say("overlap matrix (board views shared by each pair of cameras):\n" + format_overlap(overlap, names))
     require_connected(overlap, names, reference=ref)
+    if board.symmetric and n > 1:
+        ch = align_symmetric_numbering(in_cam, per_cam, board, [r.K for r in intrinsics], [r.dist for r in intrinsics],
+                                       overlap, reference=ref)
+        in_cam, per_cam = ch.board_in_camera, ch.per_camera
+        if ch.reversed:
+            say("symmetric board: corner numbering reversed in " + ", ".join(names[c] for c in ch.reversed)
+                + " (the shared views agree only that way)")
+        if ch.ambiguous:
+            pairs = ", ".join(f"{names[a]}-{names[b]}" for a, b in ch.ambiguous)
+            msg = (f"a chessboard of {board.squares_x} x {board.squares_y} squares looks the same turned by 180 "
+                   f"degrees, and the views shared by {pairs} do not tell which end each camera numbers first "
+                   "(the board did not move between them): their relative pose may be a half turn wrong; move "
+                   "the board through views both cameras see, use a board with an even number of squares along "
+                   "one side, or ChArUco")
+            warnings.warn(msg, stacklevel=2)
+            say(f"warning: {msg}")
     cams0, boards0 = initial_poses(in_cam, per_cam, board, [r.K for r in intrinsics], [r.dist for r in intrinsics], overlap, reference=ref)
     obs = Observations.from_detections(per_cam, board)
     refine = [refine_intrinsics and names[c] not in known for c in range(n)]

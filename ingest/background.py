@@ -57,7 +57,8 @@ __all__ = [
 
 #: Options of :func:`subtract_background` for footage from a lossy codec (measured on the
 #: simulated studio, bench/bench_background.py).
-LOSSY_OPTIONS = {"weak_fraction": 0.5, "chroma_ring": True}
+#: A codec also closes the gap between two limbs that nearly touch: smaller holes are filled.
+LOSSY_OPTIONS = {"weak_fraction": 0.5, "chroma_ring": True, "max_hole_px": 60}
 
 
 class PixelClass:

@@ -20,6 +20,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
+import cv2
 import numpy as np
 
 from toolkit.checks import check_image, check_image_mask, check_nonnegative
@@ -64,10 +65,13 @@ class TakeBackground(NamedTuple):
                          f"x {xs.min()}..{xs.max()}, y {ys.min()}..{ys.max()}): the plate there is a guess")
         amb = self.ambiguous & self.uncovered
         if amb.mean() > 0.001:
-            ys, xs = np.nonzero(amb)
-            parts.append(f"{int(amb.sum())} px (x {xs.min()}..{xs.max()}, y {ys.min()}..{ys.max()}) differ from the "
-                         f"estimated plate in {100 * AMBIGUOUS_FRACTION:.0f}%+ of {self.samples} frames: the person "
-                         "may have stood there half the take")
+            n, lab, stats, _ = cv2.connectedComponentsWithStats(amb.astype(np.uint8), connectivity=8)
+            big = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+            x, y, bw, bh, area = (int(v) for v in stats[big])
+            parts.append(f"{int(amb.sum())} px ({100 * amb.mean():.1f}% of the image; the largest region "
+                         f"{area} px at x {x}..{x + bw - 1}, y {y}..{y + bh - 1}) differ from the estimated plate in "
+                         f"{100 * AMBIGUOUS_FRACTION:.0f}%+ of {self.samples} frames: the person may have stood there "
+                         "about half the take (or the scene changed)")
         return f"camera {cam!r}: " + "; ".join(parts) if parts else None
 
 

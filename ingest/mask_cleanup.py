@@ -64,6 +64,15 @@ def components(mask: Any, *, min_px: int = 1) -> tuple[int, np.ndarray, np.ndarr
     return n, lab, areas
 
 
+def _grow(mask: np.ndarray, r: float) -> np.ndarray:
+    """``mask`` dilated by a disc of radius ``r`` [px] (a distance transform: linear in the pixels)."""
+    m = np.asarray(mask, bool)
+    if r < 0.5 or not m.any():
+        return m.copy()
+    d = cv2.distanceTransform((~m).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    return d <= r
+
+
 def _select(lab: np.ndarray, keep: np.ndarray) -> np.ndarray:
     keep = np.asarray(keep, bool).copy()
     keep[0] = False
@@ -93,11 +102,7 @@ def keep_largest_and_near(mask: Any, *, near_px: float | None = None, min_px: in
     h, w = m.shape
     r = float(0.02 * np.hypot(h, w) if near_px is None else check_nonnegative(near_px, name="near_px"))
     big = int(np.argmax(areas))
-    main = (lab == big).astype(np.uint8)
-    if r >= 1:
-        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * int(r) + 1, 2 * int(r) + 1))
-        main = cv2.dilate(main, k)
-    touching = np.unique(lab[main.astype(bool)])
+    touching = np.unique(lab[_grow(lab == big, r)])
     keep = np.zeros(n, bool)
     keep[touching] = True
     keep &= areas > 0
@@ -222,7 +227,9 @@ def keep_consistent_components(
     miss = (1 if len(cams) >= 4 else 0) if misses is None else check_int(misses, name="misses", minimum=0)
     sup = check_nonnegative(min_support, name="min_support")
     comps = [components(m, min_px=max(1, int(min_px))) for m in ms]
-    fallback = [keep_largest_and_near(m, min_px=min_px) for m in ms]
+
+    def fallback_all() -> list[np.ndarray]:
+        return [keep_largest_and_near(m, min_px=min_px) for m in ms]
     centres: list[np.ndarray | None] = []
     for n, lab, areas in comps:
         if n <= 1 or areas.max() == 0:
@@ -232,7 +239,7 @@ def keep_consistent_components(
         centres.append(np.array([uu.mean(), vv.mean()]))
     X0 = _meeting_point(cams, centres)
     if X0 is None or len(cams) < 2:
-        return fallback
+        return fallback_all()
     axes = [np.arange(X0[k] - ext + s / 2, X0[k] + ext, s) for k in range(3)]
     X = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     bad = np.zeros(len(X), np.int32)
@@ -241,8 +248,7 @@ def keep_consistent_components(
     for m, cam in zip(ms, cams):
         z0 = float(cam.depth(X0[None])[0])
         r = int(np.ceil(0.87 * s * float(cam.K[0, 0]) / max(z0, 1e-6)))  # half diagonal of a voxel
-        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-        dil.append((cv2.dilate(m.astype(np.uint8), k).astype(bool), r))
+        dil.append((_grow(m, r), r))
     for (d, _), cam in zip(dil, cams):
         idx = np.flatnonzero(bad <= miss)
         P = X[idx]
@@ -257,11 +263,11 @@ def keep_consistent_components(
         seen[idx[inside]] += 1
     hull = X[(bad <= miss) & (seen - bad >= 2)]
     if len(hull) == 0:
-        return fallback
+        return fallback_all()
     out = []
-    for (n, lab, areas), cam, (_, r), fb in zip(comps, cams, dil, fallback):
+    for (n, lab, areas), cam, (_, r), m in zip(comps, cams, dil, ms):
         if n <= 1 or areas.max() == 0:
-            out.append(fb)
+            out.append(np.zeros(m.shape, bool))
             continue
         uv = cam.project(hull)
         z = cam.depth(hull)
@@ -270,14 +276,13 @@ def keep_consistent_components(
         ok = (z > 0) & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
         region = np.zeros((cam.height, cam.width), np.uint8)
         region[v[ok], u[ok]] = 1
-        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-        region = cv2.dilate(region, k).astype(bool)
+        region = _grow(region.astype(bool), r)
         inside = np.bincount(lab[region], minlength=n)[:n]
         total = np.bincount(lab.ravel(), minlength=n)[:n]
         frac = inside / np.maximum(total, 1)
         keep = (frac >= sup) & (areas > 0)
         if not keep[1:].any():
-            out.append(fb)
+            out.append(keep_largest_and_near(m, min_px=min_px))
             continue
         out.append(_select(lab, keep))
     return out

@@ -160,12 +160,57 @@ def test_automatic_camera_model_on_the_same_footage(studio, calibrated):
 
 
 def test_half_turn_symmetric_chessboard_is_warned_about():
-    from calib.boards import Board
-    from calib.detect import CameraDetections
+    # a board that never moves: the shared views cannot tell the two numberings apart
     from calib.solve import calibrate_rig
+    from toolkit.camera import Camera
+
+    board, cams, dets = _symmetric_rig_detections(moving=False)
+    known = {c.name: Camera(c.name, c.size, c.K) for c in cams}
+    with pytest.warns(UserWarning, match="looks the same turned by 180 degrees, and the views shared by"):
+        calibrate_rig(dets, board, known=known)
+
+
+def _symmetric_rig_detections(moving: bool, reverse_cam: int = 1):
+    """Three cameras around a 7 x 5-square chessboard (half-turn symmetric), exact corners."""
+    from calib.boards import Board
+    from calib.detect import CameraDetections, Detection
+    from toolkit.camera import look_at
 
     board = Board("chessboard", 7, 5, 0.1)
-    dets = [CameraDetections(name=f"c{i}", image_size=(100, 100), frames=[None] * 3) for i in range(2)]
-    with pytest.warns(UserWarning, match="looks the same turned by 180 degrees"):
-        with pytest.raises(ValueError):
-            calibrate_rig(dets, board)
+    cams = [look_at(f"c{i}", [2.5 * np.cos(a), 2.5 * np.sin(a), 1.8], [0, 0, 0.6], size=(640, 480), focal_px=500.0)
+            for i, a in enumerate([0.2, 1.6, 3.3])]
+    rng = np.random.default_rng(3)
+    pts = board.corner_points() - board.corner_points().mean(axis=0)
+    frames: list[list] = [[] for _ in cams]
+    for f in range(12):
+        ang = rng.normal(0, 0.35, 3) if moving else np.array([0.3, 0.2, 0.1])
+        R = cv2.Rodrigues(ang + np.array([np.pi / 2, 0, 0]))[0]  # board standing up, facing the cameras
+        X = pts @ R.T + (np.r_[rng.normal(0, 0.15, 2), 0.6] if moving else np.array([0, 0, 0.6]))
+        for c, cam in enumerate(cams):
+            uv = cam.project(X) + rng.normal(0, 0.1, (len(X), 2))
+            ok = np.all(uv > 0) and np.all(uv < [639, 479]) and np.all(cam.depth(X) > 0)
+            if c == reverse_cam:
+                uv = uv[::-1]
+            frames[c].append(Detection(np.arange(len(X)), uv, False) if ok else None)
+    dets = [CameraDetections(cam.name, (640, 480), fr) for cam, fr in zip(cams, frames)]
+    return board, cams, dets
+
+
+def _relative_angle_deg(a, b, A, B):
+    R_true = B.R @ A.R.T
+    R_est = b.R @ a.R.T
+    return np.degrees(np.arccos(np.clip((np.trace(R_true.T @ R_est) - 1) / 2, -1, 1)))
+
+
+def test_symmetric_board_numbering_made_consistent_across_cameras():
+    from calib.solve import calibrate_rig
+    from toolkit.camera import Camera
+
+    board, cams, dets = _symmetric_rig_detections(moving=True)
+    known = {c.name: Camera(c.name, c.size, c.K) for c in cams}
+    lines: list[str] = []
+    res = calibrate_rig(dets, board, known=known, progress=lines.append)
+    assert any("numbering reversed in c1" in line for line in lines)
+    rig = res.rig
+    for i in (1, 2):
+        assert _relative_angle_deg(rig[0], rig[i], cams[0], cams[i]) < 1.0

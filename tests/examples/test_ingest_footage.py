@@ -44,3 +44,14 @@ def test_make_footage_layout(example, tmp_path):
     assert cams == ["c0", "c1"]
     assert sorted(p.name for p in (tmp_path / "f" / "c1").iterdir()) == ["img_1.png", "img_2.png"]
     assert sorted(p.name for p in (tmp_path / "f" / "background").iterdir()) == ["c0.png", "c1.png"]
+
+
+def test_example_with_plate_videos_and_a_frame_range(example, tmp_path, capsys):
+    assert example.main(["--out", str(tmp_path), "--size", "96", "--frames", "5", "--cameras", "3",
+                         "--plates", "video", "--range", "1:4"]) == 0
+    out = capsys.readouterr().out
+    assert (tmp_path / "footage" / "background" / "c1.avi").is_file()
+    t = Take.open(tmp_path / "take")
+    assert t.frames == 3 and t.metadata["source_frames"] == [1, 4] and t.init_frames == [0, 1, 2]
+    ious = {m[0]: float(m[1]) for m in re.findall(r"(c\d): mean silhouette IoU ([0-9.]+)", out)}
+    assert set(ious) == {"c0", "c1", "c2"} and min(ious.values()) > 0.8, ious
