@@ -1,12 +1,22 @@
 """Scale-out of the per-frame stages on Dask distributed.
 
-A studio records minutes, not 24 frames; the per-frame stages (silhouettes, the dynamic
-refinement of Sect. 7, free-viewpoint rendering) are independent from frame to frame
-and run as one task per frame on a Dask cluster: a :class:`distributed.LocalCluster` of
+A studio records minutes, not 24 frames; the per-frame stages (silhouettes and chunked
+tracking in :mod:`studiocap.chunks`; here 2D keypoints, the dynamic refinement of
+Sect. 7, free-viewpoint rendering) are independent from frame to frame and run as one
+task per frame on a Dask cluster: a :class:`distributed.LocalCluster` of
 worker processes on this machine (``--workers N``) or an existing cluster
 (``--scheduler ADDRESS``). Without either, the same task functions run in this process,
 one after the other (:class:`SerialRunner`), so a distributed run and a serial one
 compute exactly the same thing.
+
+Workers: a local cluster's workers are processes with one thread each; every worker of
+a cluster (also one restarted after a crash) limits OpenCV and BLAS to one thread and
+imports the heavy modules before its first task (a worker plugin: :func:`limit_threads`,
+:func:`warm_up`). Measured on the project's 2-core VM, the serial refinement is
+single-threaded already (the main thread does 98-99 % of its CPU time: the seed search
+of Sect. 7.2, NumPy and SciPy's ``map_coordinates``; Open3D's ray casting threads add
+about 1 %), so 2 workers could approach 2x on 2 free cores; the figures, with the other
+jobs of the machine, are in ``docs/EXPERIMENTS.md``.
 
 Shared-filesystem assumption: tasks receive **paths** (the take, the output folder), not
 images. Every worker reads its frame's images, masks and meshes from the take and the
@@ -46,20 +56,31 @@ from toolkit.mesh import displace_along_normals, per_vertex_normals, read_mesh, 
 from toolkit.refine import RefineOptions
 from toolkit.temporal import gaussian_filter_time
 
-__all__ = ["Runner", "SerialRunner", "DaskRunner", "open_runner", "refine_frame_task",
+__all__ = ["Runner", "SerialRunner", "DaskRunner", "open_runner", "limit_threads", "warm_up", "refine_frame_task",
            "write_frame_silhouettes", "read_frame_silhouettes",
-           "RefinedFrames", "refine_frames", "refinement_cameras", "WORK_DIR"]
+           "RefinedFrames", "refine_frames", "refinement_cameras", "WORK_DIR",
+           "render_frame_task", "render_frames", "keypoint_frame_task", "keypoint_frames"]
 
 #: Per-frame intermediate results inside the output folder (kept for ``--resume``).
 WORK_DIR = ".work"
 
 
 class Runner(Protocol):
-    """Runs one task per item and yields ``(item, result)`` as tasks finish."""
+    """Runs tasks: one per item (:meth:`map`), or single ones depending on others' results
+    (:meth:`submit`, whose handles may be arguments of later submits; :meth:`result`)."""
 
     workers: int
 
     def map(self, fn: Callable[..., Any], items: Sequence[Any], *args: Any, key: str = "task") -> Iterator[tuple[Any, Any]]:
+        ...
+
+    def submit(self, fn: Callable[..., Any], *args: Any, key: str) -> Any:
+        ...
+
+    def result(self, handle: Any) -> Any:
+        ...
+
+    def broadcast(self, value: Any) -> Any:
         ...
 
 
@@ -71,6 +92,17 @@ class SerialRunner:
     def map(self, fn: Callable[..., Any], items: Sequence[Any], *args: Any, key: str = "task") -> Iterator[tuple[Any, Any]]:
         for item in items:
             yield item, fn(item, *args)
+
+    def submit(self, fn: Callable[..., Any], *args: Any, key: str) -> Any:
+        """Run ``fn(*args)`` now; the handle is the result itself."""
+        return fn(*args)
+
+    def result(self, handle: Any) -> Any:
+        return handle
+
+    def broadcast(self, value: Any) -> Any:
+        """``value`` itself (every task of this process shares it)."""
+        return value
 
 
 class DaskRunner:
@@ -103,6 +135,23 @@ class DaskRunner:
             futures[fut] = item
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
+
+    def submit(self, fn: Callable[..., Any], *args: Any, key: str) -> Any:
+        """A future of ``fn(*args)``; futures among ``args`` are dependencies (Dask waits
+        for them and passes their results)."""
+        return self.client.submit(fn, *args, key=f"{key}-{_token(fn, [a for a in args if not _is_future(a)])}",
+                                  retries=self.retries, pure=False)
+
+    def result(self, handle: Any) -> Any:
+        return handle.result()
+
+    def broadcast(self, value: Any) -> Any:
+        """A future of ``value`` held by every worker (sent once, not with each task)."""
+        return self.client.scatter(value, broadcast=True)
+
+
+def _is_future(x: Any) -> bool:
+    return type(x).__name__ == "Future"
 
 
 def _token(fn: Callable[..., Any], args: Sequence[Any]) -> str:
@@ -150,6 +199,7 @@ def open_runner(*, workers: int | None = None, scheduler: str | None = None,
                                memory_limit=memory_limit, dashboard_address=None)
         client = Client(cluster)
         try:
+            _set_up_workers(client)
             yield DaskRunner(client, retries=retries)
         finally:
             client.close()
@@ -160,9 +210,49 @@ def open_runner(*, workers: int | None = None, scheduler: str | None = None,
         except OSError as exc:
             raise ValueError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
         try:
+            _set_up_workers(client)
             yield DaskRunner(client, retries=retries)
         finally:
             client.close()
+
+
+def limit_threads() -> None:
+    """One thread for OpenCV and for BLAS in this process (a worker of a cluster whose
+    workers share the cores; the refinement's numerics gain nothing from more, measured
+    in ``docs/EXPERIMENTS.md``)."""
+    import cv2
+    from threadpoolctl import threadpool_limits
+
+    cv2.setNumThreads(1)
+    threadpool_limits(limits=1, user_api="blas")
+
+
+def warm_up() -> None:
+    """Import what the per-frame tasks need (Open3D alone takes 1-4 s) so that a worker's
+    first task is not slower than the others."""
+    import open3d  # noqa: F401
+
+    import studiocap.silhouettes  # noqa: F401
+    import toolkit.refine  # noqa: F401
+    import toolkit.render  # noqa: F401
+
+
+class _WorkerSetUp:
+    """A Dask worker plugin: :func:`limit_threads` and :func:`warm_up` on every worker,
+    including those started later (a restarted worker after a crash)."""
+
+    name = "studiocap-set-up"
+
+    def setup(self, worker: Any) -> None:
+        limit_threads()
+        warm_up()
+
+
+def _set_up_workers(client: Any) -> None:
+    from distributed import WorkerPlugin
+
+    plugin = type("StudiocapSetUp", (_WorkerSetUp, WorkerPlugin), {})()
+    client.register_plugin(plugin, name=_WorkerSetUp.name)
 
 
 # -- the refinement of Sect. 7, per frame -----------------------------------------------
@@ -363,3 +453,111 @@ def refine_frames(
         V = displace_along_normals(m.V, m.F, D[t], normals=per_vertex_normals(m.V, m.F, degenerate="zero"))
         write_mesh(out / "meshes" / f"{f:06d}.ply", V, m.F, labels=seg, label_name="segment")
     return RefinedFrames(todo, pending, D, R)
+
+
+# -- free-viewpoint rendering and keypoints, per frame -------------------------------------
+def render_frame_task(frame: int, out_dir: str, take_path: str, views_path: str, dest: str, mesh_dir: str) -> list[str]:
+    """Render one frame of a reconstruction in every camera of the rig file
+    ``views_path`` (:func:`studiocap.freeview.render_output` of that frame; each PNG
+    written atomically). Returns the PNG paths."""
+    from toolkit.camera import read_rig
+
+    from .freeview import render_output
+
+    views = read_rig(views_path)
+    render_output(out_dir, take_path, views, dest, frames=(int(frame), int(frame) + 1), mesh_dir=mesh_dir, video=False)
+    return [str(Path(dest) / c.name / f"{int(frame):06d}.png") for c in views]
+
+
+def render_frames(out_dir: str | os.PathLike, take: Take | str | os.PathLike, views_path: str | os.PathLike,
+                  dest: str | os.PathLike, *, frames: Sequence[int] | None = None, mesh_dir: str = "meshes",
+                  video: bool = True, resume: bool = False, runner: Runner | None = None,
+                  progress: Callable[[str], None] | None = None) -> list[int]:
+    """Free-viewpoint renders of a reconstruction, one task per frame.
+
+    Every frame of ``out_dir/mesh_dir`` (or ``frames``) is rendered by
+    :func:`render_frame_task` into ``dest/<cam>/<frame>.png`` on ``runner``; then, on
+    the client, one MP4 per camera from those PNGs
+    (:func:`studiocap.freeview.write_video`). With ``resume`` frames whose PNGs are all
+    there are not rendered again. Returns the frames rendered in this call.
+    """
+    from toolkit.camera import read_rig
+
+    from .freeview import output_frames, write_video
+
+    tk = take if isinstance(take, Take) else Take.open(take)
+    views = read_rig(views_path)
+    todo = sorted(int(f) for f in frames) if frames is not None else output_frames(out_dir, mesh_dir=mesh_dir)
+    if not todo:
+        raise ValueError(f"{Path(out_dir) / mesh_dir}: no meshes to render")
+    pending = [f for f in todo if not (resume and all((Path(dest) / c.name / f"{f:06d}.png").is_file() for c in views))]
+    run = runner if runner is not None else SerialRunner()
+    for j, (f, _) in enumerate(run.map(render_frame_task, pending, str(out_dir), str(tk.path), str(views_path),
+                                       str(dest), mesh_dir, key="render"), start=1):
+        if progress is not None:
+            progress(f"rendered frame {f} in {len(views)} view(s) ({j}/{len(pending)})")
+    if video:
+        import cv2
+
+        for c in views:
+            images = [cv2.cvtColor(cv2.imread(str(Path(dest) / c.name / f"{f:06d}.png"), cv2.IMREAD_UNCHANGED),
+                                   cv2.COLOR_BGRA2RGBA) for f in todo]
+            write_video(images, Path(dest) / f"{c.name}.mp4", fps=tk.fps)
+    return pending
+
+
+def keypoint_frame_task(frame: int, take_path: str, keypoint_dir: str) -> int:
+    """Detect the keypoints of one frame in every camera (MediaPipe Pose, single-image
+    mode; :func:`ingest.keypoints.take.detect_take` of that frame), one JSON per image
+    written atomically. The detector is built once per worker. Returns the frame."""
+    from ingest.keypoints.take import detect_take
+
+    detect_take(Take.open(take_path), _worker_detector(), keypoint_dir, frames=[int(frame)])
+    return int(frame)
+
+
+def _worker_detector() -> Any:
+    """This worker's MediaPipe Pose (built on its first keypoint task, kept on the worker)."""
+    from distributed import get_worker
+
+    from ingest.keypoints.mediapipe_pose import MediaPipePose
+
+    w = get_worker()
+    det = getattr(w, "_studiocap_pose", None)
+    if det is None:
+        det = MediaPipePose(tracking=False)
+        setattr(w, "_studiocap_pose", det)
+    return det
+
+
+def keypoint_frames(take: Take | str | os.PathLike, keypoint_dir: str | os.PathLike, frames: Sequence[int], *,
+                    runner: Runner | None = None, progress: Callable[[str], None] | None = None) -> list[int]:
+    """2D keypoints of ``frames`` into the OpenPose-style folder ``keypoint_dir``
+    (``studiocap keypoints``' format), where MediaPipe is installed.
+
+    In this process (no runner, or the serial one) one detector runs over the frames,
+    camera by camera (:func:`ingest.keypoints.take.detect_take`); on a Dask runner one
+    task per frame (:func:`keypoint_frame_task`), each worker with its own detector, in
+    single-image mode (a tracking detector needs a camera's frames in order).
+
+    Raises
+    ------
+    ValueError
+        If MediaPipe is not installed (the message says how to install it).
+    """
+    from ingest.keypoints.mediapipe_pose import MediaPipePose, mediapipe_available
+    from ingest.keypoints.take import detect_take
+
+    if not mediapipe_available():
+        MediaPipePose()  # raises the ValueError that says how to install it
+    tk = take if isinstance(take, Take) else Take.open(take)
+    todo = [int(f) for f in frames]
+    if runner is None or isinstance(runner, SerialRunner):
+        with MediaPipePose(tracking=False) as det:
+            detect_take(tk, det, keypoint_dir, frames=todo, progress=progress)
+        return todo
+    for j, (f, _) in enumerate(runner.map(keypoint_frame_task, todo, str(tk.path), str(keypoint_dir), key="keypoints"),
+                               start=1):
+        if progress is not None:
+            progress(f"keypoints of frame {f} ({j}/{len(todo)})")
+    return todo

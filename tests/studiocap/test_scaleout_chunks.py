@@ -1,0 +1,111 @@
+"""Tests of the per-frame stages as tasks: silhouettes, chunked tracking (studiocap.chunks),
+rendering and keypoints (studiocap.scaleout), serially and on one Dask LocalCluster.
+
+A tiny simulated session (4 cameras at 64 px, a coarse actor); the true shape and the
+true pose of the first frame stand in for the fitted ones: the point is the machinery
+(the same result in this process and on workers, chains and keypoint starts, the
+stitching), not the tracking's accuracy (``bench/bench_scaleout.py --tracking``).
+"""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from studiocap.chunks import KeptSilhouetteEnergy, silhouette_frames, track_chunked
+from studiocap.scaleout import keypoint_frames, open_runner, read_frame_silhouettes, render_frames
+from studiocap.simulate.session import simulate_session
+from toolkit.body.model import read_body_json, read_poses_json
+from toolkit.fit.tracking import PoseOptions
+
+N = 6
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory):
+    root = tmp_path_factory.mktemp("chunks")
+    simulate_session(root / "sim", n_frames=N, size=(64, 64), n_cameras=4, init_frames=1,
+                     calibration_frames=0, hidden_cameras=0, resolution=12, seed=3)
+    model, shape = read_body_json(root / "sim" / "truth" / "body.json")
+    doc = read_poses_json(root / "sim" / "truth" / "poses.json")
+    poses = {int(fr["frame"]): np.asarray(fr["values"], dtype=float) for fr in doc["frames"]}
+    out = root / "out"
+    silhouette_frames(root / "sim" / "take", out, range(N))
+    return root, model, shape, poses, out
+
+
+@pytest.fixture(scope="module")
+def runner():
+    with open_runner(workers=2) as r:
+        yield r
+
+
+def _track(sim, runner=None, start_pose_of=None):
+    root, model, shape, poses, out = sim
+    energy = KeptSilhouetteEnergy(str(root / "sim" / "take"), str(out), 2)
+    return track_chunked(energy, model.resolution, shape, poses[0], start_frame=0, span=(0, N), length=3, overlap=2,
+                         levels=[1, 0], options=PoseOptions(max_evals=20, sweeps=1), runner=runner,
+                         start_pose_of=start_pose_of)
+
+
+def test_silhouettes_are_kept_per_frame(sim):
+    root, _, _, _, out = sim
+    names, masks = read_frame_silhouettes(out, 2)
+    assert len(names) == 4 and masks[0].shape == (64, 64) and masks[0].any()
+    assert silhouette_frames(root / "sim" / "take", out, range(N), resume=True) == []
+
+
+def test_chain_of_chunks_in_process_and_on_two_workers(sim, runner):
+    serial = _track(sim)
+    assert serial.track.frames.tolist() == list(range(N))
+    assert [r.started_from for r in serial.chunks] == ["given", "previous chunk"]
+    assert len(serial.stitched.overlaps) == 1 and serial.overlap_report()[0]["frames"] == [3, 4]
+    lines = []
+    dask = track_chunked(*_args(sim), **_kw(sim), runner=runner, progress=lines.append)
+    np.testing.assert_array_equal(dask.track.poses, serial.track.poses)
+    assert len(lines) == 2 and "chunk" in lines[0]
+
+
+def _args(sim):
+    root, model, shape, poses, out = sim
+    return KeptSilhouetteEnergy(str(root / "sim" / "take"), str(out), 2), model.resolution, shape, poses[0]
+
+
+def _kw(sim):
+    return dict(start_frame=0, span=(0, N), length=3, overlap=2, levels=[1, 0],
+                options=PoseOptions(max_evals=20, sweeps=1))
+
+
+def test_keypoint_starts_make_chunks_independent(sim):
+    _, _, _, poses, _ = sim
+    res = _track(sim, start_pose_of=lambda f: poses[f])
+    assert [r.started_from for r in res.chunks] == ["given", "keypoints"]
+    d = res.overlap_report()[0]["switch_disagreement_m"]
+    assert 0.0 <= d < 0.05
+
+
+def test_render_per_frame_tasks_match_the_serial_renders(sim, runner):
+    root, _, _, _, _ = sim
+    out = root / "render_out"
+    shutil.rmtree(out, ignore_errors=True)
+    shutil.copytree(root / "sim" / "truth" / "meshes", out / "meshes")
+    take, views = root / "sim" / "take", root / "sim" / "take" / "rig.toml"
+    assert render_frames(out, take, views, out / "serial", frames=[0, 1]) == [0, 1]
+    assert render_frames(out, take, views, out / "dask", frames=[0, 1], runner=runner) == [0, 1]
+    pngs = sorted(p.relative_to(out / "serial") for p in (out / "serial").rglob("*.png"))
+    assert len(pngs) == 8 and (out / "dask" / "c0.mp4").is_file()
+    for p in pngs:
+        assert (out / "serial" / p).read_bytes() == (out / "dask" / p).read_bytes()
+    assert render_frames(out, take, views, out / "dask", frames=[0, 1], resume=True, video=False) == []
+
+
+def test_keypoints_per_frame_tasks(sim, runner, tmp_path):
+    from ingest.keypoints.mediapipe_pose import mediapipe_available
+
+    if not mediapipe_available():
+        pytest.skip("mediapipe is not installed (the keypoints extra)")
+    root = sim[0]
+    assert keypoint_frames(root / "sim" / "take", tmp_path / "kp", [0, 1], runner=runner) == [0, 1]
+    assert len(list((tmp_path / "kp").rglob("*.json"))) >= 8  # one per camera and frame (+ names.json)
