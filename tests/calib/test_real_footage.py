@@ -72,5 +72,6 @@ def test_pose2sim_intrinsics_only(tmp_path):
     res = calibrate_intrinsics_images(tmp_path, Board("chessboard", 5, 8, 0.06))
     ref = read_qca_focals(src / "calibration" / "Calib.qca.txt")
     err = [abs(c.K[0, 0] / ref[c.name][0] - 1) for c in res.rig]
-    assert sorted(err)[2] < 0.005  # three of four within 0.5 % (measured 0.10-0.21 %; cam04 1.06 %, plain OpenCV 0.92 %)
-    assert max(err) < 0.015
+    # measured 0.06 / 0.17 / 0.14 / 0.22 % (cam04 was 1.06 % before outlier corners were left out;
+    # plain OpenCV on the same photos 0.92 %)
+    assert max(err) < 0.005
