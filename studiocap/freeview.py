@@ -121,44 +121,59 @@ def _crop_silhouette(image: np.ndarray, background: np.ndarray, cam: Camera, V: 
     from toolkit.render import projected_box
 
     mask = np.zeros(image.shape[:2], dtype=bool)
-    box = projected_box(V, cam, max(16.0, 0.05 * max(cam.size))) or (0, cam.width, 0, cam.height)
+    box = projected_box(V, cam, max(12.0, 0.03 * max(cam.size))) or (0, cam.width, 0, cam.height)
     u0, u1, v0, v1 = box
     if u1 - u0 >= 8 and v1 - v0 >= 8:
         mask[v0:v1, u0:u1] = subtract_background(image[v0:v1, u0:u1], background[v0:v1, u0:u1])
     return mask
 
 
-def frame_views(take: Take, frame: int, rig: Rig, V: Any | None = None, *, silhouettes: bool = True
+def frame_views(take: Take, frame: int, rig: Rig, V: Any | None = None, *, silhouettes: bool = True,
+                plates: dict[str, np.ndarray | None] | None = None
                 ) -> tuple[list[Camera], list[np.ndarray], list[np.ndarray] | None]:
     """The input cameras, images and silhouettes of one frame for :class:`toolkit.freeview.ViewTexturer`.
 
     Cameras without an image at ``frame`` (dropped frames) are left out. Silhouettes
     (with ``silhouettes``): the take's masks, else background subtraction against its
     clean plates inside the box of the projected mesh ``V`` (the whole image without
-    ``V``); None if some camera has neither.
+    ``V``); None if some camera has neither. ``plates`` is a dict that keeps the clean
+    plates read (by camera name) for the next frames.
     """
-    cams, images, masks = [], [], []
-    for cam in rig:
-        if not take.has_image(cam.name, frame):
-            continue  # a dropped frame: that camera does not texture it
-        cams.append(cam)
-        images.append(take.image(cam.name, frame))
-        masks.append(take.mask(cam.name, frame) if silhouettes else None)
+    from concurrent.futures import ThreadPoolExecutor
+
+    cams = [cam for cam in rig if take.has_image(cam.name, frame)]  # a dropped frame: no texture from it
     if not cams:
         raise ValueError(f"{take.path}: frame {frame} has no image in any camera")
-    if not silhouettes:
-        return cams, images, None
-    for i, cam in enumerate(cams):
-        if masks[i] is None:
-            bg = take.background(cam.name)
-            if bg is None:
-                return cams, images, None
-            if V is None:
+    if plates is None:
+        plates = {}
+    if silhouettes:
+        for cam in cams:
+            if cam.name not in plates:
+                plates[cam.name] = take.background(cam.name)
+    Vm = None if V is None else np.asarray(V, dtype=np.float64)
+
+    def one(cam: Camera) -> tuple[np.ndarray, np.ndarray | None]:
+        image = take.image(cam.name, frame)
+        if not silhouettes:
+            return image, None
+        mask = take.mask(cam.name, frame)
+        bg = plates.get(cam.name)
+        if mask is None and bg is not None:
+            if Vm is None:
                 from ingest.background import subtract_background
 
-                masks[i] = subtract_background(images[i], bg)
+                mask = subtract_background(image, bg)
             else:
-                masks[i] = _crop_silhouette(images[i], bg, cam, np.asarray(V, dtype=np.float64))
+                mask = _crop_silhouette(image, bg, cam, Vm)
+        return image, mask
+
+    # PNG decoding and the background test release the GIL: two cameras at a time
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        got = list(pool.map(one, cams))
+    images = [g[0] for g in got]
+    masks = [g[1] for g in got]
+    if not silhouettes or any(m is None for m in masks):
+        return cams, images, None
     return cams, images, masks
 
 
@@ -218,9 +233,9 @@ def write_video(images: Sequence[np.ndarray], path: str | os.PathLike, *, fps: f
 
 
 class FrameRenderer:
-    """The per-frame state shared by every frame of one rendering run: the input cameras'
-    pixel rays (:class:`toolkit.render.SilhouetteRenderer`) and each view's
-    (:class:`toolkit.freeview.ViewRays`), undistorted once.
+    """The state shared by every frame of one rendering run: the input cameras' pixel rays
+    (:class:`toolkit.render.SilhouetteRenderer`) and each view's
+    (:class:`toolkit.freeview.ViewRays`), undistorted once, and the take's clean plates.
 
     Parameters
     ----------
@@ -237,10 +252,12 @@ class FrameRenderer:
         self.views = list(views)
         self._renderer = SilhouetteRenderer(list(rig))
         self._rays = {c.name: ViewRays(c) for c in self.views}
+        self._plates: dict[str, np.ndarray | None] = {}
 
     def texturer(self, V: Any, F: Any, frame: int, *, silhouettes: bool = True, **texture_options: Any) -> ViewTexturer:
         """The :class:`toolkit.freeview.ViewTexturer` of one frame's mesh (:func:`frame_views`)."""
-        in_cams, images, masks = frame_views(self.take, frame, self.rig, V, silhouettes=silhouettes)
+        in_cams, images, masks = frame_views(self.take, frame, self.rig, V, silhouettes=silhouettes,
+                                             plates=self._plates)
         full = len(in_cams) == len(self.rig)
         return ViewTexturer(V, F, in_cams, images, masks=masks, renderer=self._renderer if full else None,
                             **texture_options)

@@ -9,20 +9,27 @@ Rendering (Buehler et al. 2001):
 1. **Surface points.** Every pixel of the new view casts a ray (Open3D ray casting,
    distortion respected) and the first hit ``X`` on the mesh is the surface point; the
    alpha channel is the fraction of the pixel's sample rays that hit (``supersample``).
-2. **Visibility.** An input camera sees ``X`` when ``X`` projects inside its image, faces
+2. **Visual hull.** With the input silhouettes, a hit ``X`` that projects outside the
+   observed silhouette of a camera (by more than ``hull_px``, on a sub-pixel signed
+   distance) is not on the person: the ray is followed deeper (up to ``hull_depth_m``)
+   to the first point inside every silhouette, and the pixel is left empty if there is
+   none. This is the image-based visual hull (Matusik et al. 2000) applied to the mesh:
+   where a fitted model is fatter than the person, its outline is trimmed to what the
+   cameras saw.
+3. **Visibility.** An input camera sees ``X`` when ``X`` projects inside its image, faces
    it (``n . (c - X) > 0``), and passes a depth test against the mesh's own depth map in
    that camera (a shadow-map test with ``depth_tol_m``): no texture is taken from an
    occluded camera. Where the input silhouettes are given, ``X`` must also project into
    the camera's observed silhouette, so a model slightly fatter than the person never
    samples the backdrop.
-3. **Blending weights** (ULR). Each visible camera gets the penalty
+4. **Blending weights** (ULR). Each visible camera gets the penalty
    ``p = angle(X -> view centre, X -> camera centre) + resolution_weight * r`` where
    ``r`` is how much coarser that camera samples ``X`` than the new view does
    (``max(0, d_i / f_i - d_v / f_v) / (d_v / f_v)``, distances ``d`` [m], focal lengths
    ``f`` [px]). The ``k`` best cameras are blended with ``w = (1 - p / p_k+1) / p``, so
    the weights fall smoothly to zero as a camera leaves the k best, and a view that
    coincides with an input camera reproduces that camera's image.
-4. **No ghosting at the rims.** Each weight is multiplied by a ramp ``min(1, e / edge_px)``
+5. **No ghosting at the rims.** Each weight is multiplied by a ramp ``min(1, e / edge_px)``
    of the distance ``e`` [px], in that input image, from the nearest depth discontinuity
    or silhouette edge (of the mesh's depth map and of the observed silhouette). Samples
    right at an input view's rim are where a small geometric error picks up background or
@@ -32,12 +39,22 @@ Rendering (Buehler et al. 2001):
 The weights depend on the geometry and the cameras only, so they change smoothly from
 frame to frame with the mesh: the blending is consistent between frames. Colours are
 blended in the rig's reference colour space (each input image passed through its
-camera's ``color_transform``, :meth:`toolkit.camera.Camera.apply_color_transform`);
+camera's ``color_transform``, the affine map of
+:meth:`toolkit.camera.Camera.apply_color_transform` without its rounding to 8 bits);
 :func:`to_camera_colors` maps a render into a given camera's own colour response.
 
-:class:`ViewTexturer` holds the per-frame set-up (the ray-casting scene, the depth and
-edge-distance maps of every input camera, the colour-corrected images) and renders any
-number of views; :func:`render_free_view` is the one-shot function.
+:class:`ViewTexturer` holds the per-frame set-up (the ray-casting scene, and in the box
+of the projected mesh of every input camera the depth, rim-distance and silhouette
+distance maps and the colour-corrected image) and renders any number of views;
+:class:`ViewRays` keeps a view's undistorted pixel rays across frames;
+:func:`render_free_view` is the one-shot function.
+
+Measured on the simulated studio (docs/EXPERIMENTS.md, bench/bench_freeview.py): bicubic
+instead of bilinear sampling and an optical-flow alignment of the projected textures
+(Floating Textures, Eisemann et al. 2008, with OpenCV's DIS flow) did not raise PSNR in
+a hidden camera (-0.3 dB and +0.02 dB), so neither is here: the interior of a render
+of the fitted mesh is already within 10 % of the true surface's error, and the outline
+(where the fitted silhouette misses the person's by a pixel) dominates.
 """
 
 from __future__ import annotations
@@ -162,9 +179,9 @@ def _remap(image: np.ndarray, uv: np.ndarray, interpolation: int = cv2.INTER_LIN
     """Sample ``image`` at ``uv`` ``(k, 2)`` [px] (borders replicated): ``(k,)`` or ``(k, c)``."""
     n = len(uv)
     rows = max(1, -(-n // _REMAP_COLS))
-    m = np.zeros((rows * _REMAP_COLS, 2), np.float32)
-    m[:n] = uv
-    m = m.reshape(rows, _REMAP_COLS, 2)
+    flat = np.zeros((rows * _REMAP_COLS, 2), np.float32)
+    flat[:n] = uv
+    m = flat.reshape(rows, _REMAP_COLS, 2)
     out = cv2.remap(image, m[..., 0], m[..., 1], interpolation, borderMode=cv2.BORDER_REPLICATE)
     return out.reshape(rows * _REMAP_COLS, -1)[:n] if out.ndim == 3 else out.reshape(-1)[:n]
 
@@ -277,7 +294,7 @@ class ViewTexturer:
         visual hull; the view ray is followed up to ``hull_depth_m`` deeper for the first
         point inside it, and the pixel is left empty if there is none (image-based
         visual hull, Matusik et al. 2000, applied to the mesh). None turns it off.
-    hull_depth_m : float, default 0.04
+    hull_depth_m : float, default 0.15
         How far behind the mesh the visual hull is searched along a view ray [m].
     renderer : SilhouetteRenderer, optional
         A renderer of exactly ``cameras``, kept across frames (its pixel rays are
@@ -303,8 +320,7 @@ class ViewTexturer:
         edge_px: float = 3.0,
         depth_tol_m: float = 0.01,
         hull_px: float | None = 0.3,
-        hull_depth_m: float = 0.05,
-        align: bool = False,
+        hull_depth_m: float = 0.15,
         renderer: SilhouetteRenderer | None = None,
     ) -> None:
         self.V, self.F = check_mesh(V, F)
@@ -319,7 +335,6 @@ class ViewTexturer:
         self.depth_tol_m = check_nonnegative(depth_tol_m, name="depth_tol_m")
         self.hull_px = None if hull_px is None else check_nonnegative(hull_px, name="hull_px")
         self.hull_depth_m = check_nonnegative(hull_depth_m, name="hull_depth_m")
-        self.align = bool(align)
         self._scene = raycasting_scene(self.V, self.F)
         self._face_normals = _face_normals(self.V, self.F).astype(np.float32)
         if renderer is None:
@@ -341,9 +356,9 @@ class ViewTexturer:
             if u1 - u0 < 2 or v1 - v0 < 2:  # the mesh misses this camera: a 2 x 2 crop of nothing
                 u0, v0 = min(u0, cam.width - 2), min(v0, cam.height - 2)
                 u1, v1 = u0 + 2, v0 + 2
-            crop = check_image(raw[v0:v1, u0:u1], name=f"images[{i}]").astype(np.float32)
+            crop: np.ndarray = check_image(raw[v0:v1, u0:u1], name=f"images[{i}]").astype(np.float32)
             if cam.color_transform is not None:
-                crop = cv2.transform(crop, np.asarray(cam.color_transform, dtype=np.float32))
+                crop = np.asarray(cv2.transform(crop, np.asarray(cam.color_transform, dtype=np.float32)))
             mask = outside = None
             if masks is not None and masks[i] is not None:
                 mask = check_image_mask(masks[i], name=f"masks[{i}]", shape=(cam.height, cam.width),
@@ -542,8 +557,6 @@ class ViewTexturer:
             pen, edge, cols = self._weights(X, N, view, moved, proj)
             W = self._blend(pen, edge).astype(np.float32)
             col = np.einsum("nm,mnc->nc", W, cols)
-            if s == 1 and self.align:
-                col = _floating_textures(cols, W, col, spix, box, view.width)
             n_used = (W > 0).sum(axis=1).astype(np.uint8)
             if s == 1:
                 rgb[spix] = col
@@ -568,50 +581,6 @@ class ViewTexturer:
             ib[hb] = filled[hb]
             image[v0:v1, u0:u1] = ib
         return FreeViewRender(image, alpha.reshape(h, w), used.reshape(h, w))
-
-
-def _floating_textures(cols: np.ndarray, W: np.ndarray, col: np.ndarray, spix: np.ndarray,
-                       box: tuple[int, int, int, int], width: int, *, max_cameras: int = 4,
-                       min_share: float = 0.02) -> np.ndarray:
-    """Floating Textures (Eisemann et al. 2008): each camera's projected texture is warped
-    by the weighted mean of its optical flows to the others before blending."""
-    u0, u1, v0, v1 = box
-    hb, wb = v1 - v0, u1 - u0
-    vy, ux = np.divmod(spix, width)
-    ly, lx = vy - v0, ux - u0
-    share = W.sum(axis=0) / max(len(W), 1)
-    order = [i for i in np.argsort(-share)[:max_cameras] if share[i] >= min_share]
-    if len(order) < 2:
-        return col
-    base = np.zeros((hb, wb, 3), np.float32)
-    base[ly, lx] = col
-    tex, wimg, grey = {}, {}, {}
-    for i in order:
-        t = base.copy()
-        vis = W[:, i] > 0
-        t[ly[vis], lx[vis]] = cols[i][vis]
-        tex[i] = t
-        wm = np.zeros((hb, wb), np.float32)
-        wm[ly, lx] = W[:, i]
-        wimg[i] = wm
-        grey[i] = cv2.cvtColor(np.clip(t, 0, 255).astype(np.uint8), cv2.COLOR_RGB2GRAY)
-    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
-    gx, gy = np.meshgrid(np.arange(wb, dtype=np.float32), np.arange(hb, dtype=np.float32))
-    out = np.zeros_like(col)
-    wsum = np.zeros(len(col), np.float32)
-    for i in order:
-        D = np.zeros((hb, wb, 2), np.float32)
-        for j in order:
-            if j != i:
-                D += wimg[j][..., None] * dis.calc(grey[i], grey[j], None)
-        warped = cv2.remap(tex[i], gx - D[..., 0], gy - D[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        out += W[:, i, None] * warped[ly, lx]
-        wsum += W[:, i]
-    rest = np.ones(len(col), np.float32) - wsum  # weight of the cameras left out: unwarped
-    others = [i for i in range(W.shape[1]) if i not in order]
-    for i in others:
-        out += W[:, i, None] * cols[i]
-    return out
 
 
 def _face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:

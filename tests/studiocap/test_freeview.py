@@ -94,3 +94,20 @@ def test_evaluate_command_reports_the_hidden_camera_renders(session, tmp_path, c
     doc = json.loads((tmp_path / "e.json").read_text())
     fv = doc["free_viewpoint"]["refined"]["mean"]
     assert fv["mask_iou"] > 0.97 and fv["psnr_box_db"] > 24.0
+
+
+def test_frame_views_subtract_the_background_where_the_take_has_no_masks(session):
+    from ingest.take import Take
+    from studiocap.freeview import frame_views
+    from toolkit.fileio import read_image
+    from toolkit.mesh import read_mesh
+
+    sim, out = session
+    take = Take.open(sim / "take")
+    mesh = read_mesh(out / "meshes" / "000000.ply")
+    cams, images, masks = frame_views(take, 0, take.rig, mesh.V)
+    assert [c.name for c in cams] == take.rig.names and masks is not None
+    for c, m in zip(cams, masks):
+        true = read_image(sim / "truth" / "masks" / c.name / "000000.png", grey=True) > 127
+        assert (m & true).sum() / (m | true).sum() > 0.9
+    assert frame_views(take, 0, take.rig, silhouettes=False)[2] is None

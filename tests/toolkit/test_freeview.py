@@ -127,3 +127,47 @@ def test_a_view_that_misses_the_mesh_is_empty(scene):
     away = look_at("away", [3, 0, 1], [6, 0, 1], size=(32, 32), focal_px=30)
     r = ViewTexturer(V, F, cams, images).render(away)
     assert r.alpha.max() == 0 and r.rgb.max() == 0
+
+
+def test_the_visual_hull_trims_a_mesh_fatter_than_the_person(scene):
+    V, F, cams, images, masks = scene
+    fat = V.copy()
+    centre = np.array([0.0, 0.0, 1.0])
+    big = np.linalg.norm(V - centre, axis=1) < 0.31  # the main sphere, 4 cm (about 3 px) too fat
+    fat[big] = centre + (V[big] - centre) * (0.34 / 0.3)
+    a = np.pi / 8
+    view = look_at("v", [3 * np.cos(a), 3 * np.sin(a), 1.2], [0, 0, 1], size=(128, 128), focal_px=250)
+    _, gm = exact_image(V, F, view)
+
+    def iou(r):
+        c = r.alpha > 0.5
+        return (c & gm).sum() / (c | gm).sum()
+
+    plain = ViewTexturer(fat, F, cams, images, masks=masks, hull_px=None).render(view)
+    trimmed = ViewTexturer(fat, F, cams, images, masks=masks).render(view)
+    assert iou(plain) < 0.9
+    assert iou(trimmed) > iou(plain) + 0.05
+    # without silhouettes there is nothing to trim by
+    assert np.array_equal(ViewTexturer(fat, F, cams, images).render(view).alpha, plain.alpha)
+
+
+def test_cached_view_rays_give_the_same_render(scene):
+    from toolkit.freeview import ViewRays
+
+    V, F, cams, images, masks = scene
+    tx = ViewTexturer(V, F, cams, images, masks=masks)
+    view = look_at("v", [2.5, 1.0, 1.3], [0, 0, 1], size=(96, 80), focal_px=200)
+    a = tx.render(view)
+    b = tx.render(view, rays=ViewRays(view))
+    np.testing.assert_allclose(a.rgb, b.rgb, atol=1e-3)
+    assert np.array_equal(a.alpha, b.alpha)
+    with pytest.raises(ValueError, match="rays must be those of the view"):
+        tx.render(view, rays=ViewRays(cams[0]))
+
+
+def test_bilinear_sampling_of_more_points_than_a_remap_row_holds():
+    from toolkit.freeview import _bilinear
+
+    img = np.arange(40 * 50, dtype=np.float32).reshape(40, 50)  # linear in u and v: bilinear is exact
+    uv = np.random.default_rng(1).uniform([0, 0], [49, 39], (70000, 2))
+    np.testing.assert_allclose(_bilinear(img, uv), uv[:, 1] * 50 + uv[:, 0], rtol=1e-4, atol=0.02)
