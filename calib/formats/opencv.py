@@ -68,7 +68,10 @@ def _values(node: cv2.FileNode, key: str, path: Path) -> np.ndarray:
         return np.asarray(vals, dtype=np.float64)
     if node.isReal() or node.isInt():
         return np.asarray([node.real()])
-    m = node.mat()
+    try:
+        m = node.mat()
+    except cv2.error:  # e.g. an opencv-matrix whose data do not fill rows x cols
+        raise ValueError(f"{path}: {key} is a malformed matrix (its data do not match its rows and cols)") from None
     if m is None:
         raise ValueError(f"{path}: {key} is neither a matrix nor a list of numbers")
     return np.asarray(m, dtype=np.float64)
