@@ -656,7 +656,8 @@ def reconstruct_take(
     # what a user should be told about the silhouettes before fitting (toolkit.checks):
     # empty or full masks, a camera that disagrees with the others; none at all is refused
     checked = sorted({*out_frames[:: max(1, len(out_frames) // 4)], *[i for i in listed_init if a <= i < b][:2]})
-    sil_warnings, refusal = silhouette_problems({f: sils(f) for f in checked}, tk.rig)
+    with clock.stage("checks"):  # the silhouettes read here are booked to 'silhouettes'
+        sil_warnings, refusal = silhouette_problems({f: sils(f) for f in checked}, tk.rig)
     if refusal is not None:
         raise ValueError(f"{tk.path}: {refusal}")
     for w in sil_warnings:
@@ -763,6 +764,10 @@ def reconstruct_take(
         "config": dataclasses.asdict(cfg),
     }
     write_report(out / "report.json", report)
+    if overlays:
+        from .report import write_fit_report
+
+        write_fit_report(out, report, cameras=tk.cameras, title=f"studiocap reconstruct: {tk.path.name}")
     _finish_run(out, key, out_frames)
     mean_iou = {c: float(np.mean(v)) for c, v in ious.items() if v}
     _say(progress, "mean IoU per camera: " + ", ".join(f"{c} {v:.3f}" for c, v in mean_iou.items()))

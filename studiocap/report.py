@@ -4,6 +4,11 @@ A :class:`Report` collects headings, paragraphs, tables and PNG figures and writ
 self-contained folder (``report.html`` beside its ``figures/``). The picture helpers
 here draw what the other layers do not: the rig seen from above and from the side,
 and the table of timings beside the paper's 2005 figures.
+
+:func:`write_fit_report` is ``reconstruct --overlays``'s ``OUT/report.html``: what the
+fit used, its warnings, per camera the mean IoU and the distance of the model's joints
+to the 2D keypoints, and per camera the pictures of a few frames (the silhouette
+overlay; with keypoints the 2D and the reprojected 3D keypoints, issue 14).
 """
 
 from __future__ import annotations
@@ -155,3 +160,55 @@ class Report:
         out = self.folder / "report.html"
         out.write_text(doc)
         return out
+
+
+def write_fit_report(out: str | os.PathLike, doc: Mapping[str, Any], *, cameras: Sequence[str],
+                     frames: Sequence[int] | None = None, title: str = "studiocap reconstruct") -> Path:
+    """``OUT/report.html`` of a reconstruction from its ``report.json`` document and overlays.
+
+    Parameters
+    ----------
+    out : path
+        The reconstruction output folder (its ``overlays/`` pictures are linked, not copied).
+    doc : mapping
+        The ``report.json`` document.
+    cameras : sequence of str
+    frames : sequence of int, optional
+        Frames whose pictures are shown; default the first, middle and last written.
+    title : str
+
+    Returns
+    -------
+    Path
+    """
+    out = Path(out)
+    rows = list(doc.get("frames", []))
+    written = [int(r["frame"]) for r in rows]
+    if frames is None:
+        frames = sorted({written[0], written[len(written) // 2], written[-1]}) if written else []
+    rep = Report(out, title=title)
+    rep.paragraph(f"Fitted to {doc.get('fit_to', 'silhouettes')}; {len(written)} frames.")
+    warnings = list(doc.get("warnings", []))
+    if warnings:
+        rep.heading("Warnings")
+        for w in warnings:
+            rep.paragraph(w)
+    table = []
+    for c in cameras:
+        iou = [r["silhouette_iou"][c] for r in rows if c in r.get("silhouette_iou", {})]
+        kp = [r["keypoint_model_px"][c] for r in rows if c in r.get("keypoint_model_px", {})]
+        table.append((c, float(np.mean(iou)) if iou else "", float(np.mean(kp)) if kp else ""))
+    rep.heading("Per camera")
+    rep.table(table, header=("camera", "mean IoU", "model joints to 2D keypoints, RMS [px]"))
+    for c in cameras:
+        pics = []
+        for f in frames:
+            for sub, what in ((Path("overlays") / c, "silhouettes"), (Path("overlays") / "keypoints" / c, "keypoints")):
+                p = out / sub / f"{int(f):06d}.png"
+                if p.is_file():
+                    pics.append((p, f"{c} frame {f}: {what}"))
+        if pics:
+            rep.heading(f"Camera {c}", level=3)
+            for p, cap in pics:
+                rep.figure(p, caption=cap, width=360)
+    return rep.write()

@@ -60,6 +60,8 @@ def test_reconstruct_with_keypoints_writes_keypoints3d_and_detects_the_init_pose
     assert rep["init_frames_used"] == [0]
     assert rep["frames"][0]["keypoint_model_px"]["c0"] < 10
     assert (out / "overlays" / "keypoints" / "c0" / "000000.png").is_file()
+    html = (out / "report.html").read_text()
+    assert "overlays/keypoints/c0/000000.png" in html and "keypoints read from" in html
     fitted = json.loads((out / "poses.json").read_text())
     P = np.array([f["positions"] for f in fitted["frames"]])
     assert np.mean(np.linalg.norm(P - truth, axis=2)) < 0.05

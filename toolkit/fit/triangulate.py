@@ -181,7 +181,7 @@ def triangulate_keypoints(
     if not swapped.any():
         return Triangulation(*result[:5])
     uv2, conf2 = uv.copy(), conf.copy()
-    for i in np.flatnonzero(swapped):
+    for i in np.flatnonzero(swapped).tolist():
         uv2[i, np.r_[a, b]] = uv[i, np.r_[b, a]]
         conf2[i, np.r_[a, b]] = conf[i, np.r_[b, a]]
     return Triangulation(*_triangulate(cams, uv2, conf2, min_conf, thr, min_views)[:4], swapped)
@@ -313,6 +313,17 @@ def camera_outlier_fraction(results: Sequence[Triangulation]) -> tuple[np.ndarra
     return frac, n.astype(np.int64)
 
 
+def _check_sequence(cameras: Sequence[Camera], uv: Any, confidence: Any,
+                    what: str) -> tuple[tuple[Camera, ...], np.ndarray, np.ndarray]:
+    """The cameras (at least 3) and the ``(f, c, k, 2)`` / ``(f, c, k)`` detections of a sequence."""
+    cams = check_cameras(cameras)
+    c = len(cams)
+    if c < 3:
+        raise ValueError(f"cameras must hold at least 3 cameras to estimate {what}, got {c}")
+    U = check_array(uv, name="uv", shape=(None, c, None, 2), finite=False)
+    return cams, U, check_array(confidence, name="confidence", shape=U.shape[:3], finite=False)
+
+
 def _leave_one_out(cams: Sequence[Camera], uv: np.ndarray, conf: np.ndarray, j: int, min_confidence: float,
                    threshold_px: float) -> np.ndarray:
     """Points of every frame triangulated without camera ``j``: (f, k, 3), NaN where too few views."""
@@ -352,12 +363,8 @@ def estimate_frame_offsets(cameras: Sequence[Camera], uv: Any, confidence: Any, 
         Median distance [px] for each candidate ``d = -max_offset .. max_offset``, after
         the offsets found are applied (each camera's minimum then at ``d = 0``).
     """
-    cams = check_cameras(cameras)
+    cams, U, C = _check_sequence(cameras, uv, confidence, "sync offsets")
     c = len(cams)
-    if c < 3:
-        raise ValueError(f"cameras must hold at least 3 cameras to estimate sync offsets, got {c}")
-    U = check_array(uv, name="uv", shape=(None, c, None, 2), finite=False)
-    C = check_array(confidence, name="confidence", shape=U.shape[:3], finite=False)
     m = check_int(max_offset, name="max_offset", minimum=0)
     f = len(U)
     if f <= 2 * m:
@@ -432,12 +439,8 @@ def estimate_image_offsets(cameras: Sequence[Camera], uv: Any, confidence: Any, 
     (c, 2) float64
         ``(du, dv)`` per camera; NaN where nothing could be compared.
     """
-    cams = check_cameras(cameras)
+    cams, U, C = _check_sequence(cameras, uv, confidence, "image offsets")
     c = len(cams)
-    if c < 3:
-        raise ValueError(f"cameras must hold at least 3 cameras to estimate image offsets, got {c}")
-    U = check_array(uv, name="uv", shape=(None, c, None, 2), finite=False)
-    C = check_array(confidence, name="confidence", shape=U.shape[:3], finite=False)
     thr = check_nonnegative(min_confidence, name="min_confidence")
     out = np.full((c, 2), np.nan)
     for j in range(c):
