@@ -237,7 +237,7 @@ class BodyModel:
             offsets = check_array(shape.joint_offsets, name=f"{name}.joint_offsets", shape=(len(JOINT_NAMES), 3))
         return BodyShape(scales, ffd, disp, offsets)
 
-    def segment_indices(self, segments: Sequence[str | int]) -> np.ndarray:
+    def segment_indices(self, segments: Sequence[str | int] | np.ndarray) -> np.ndarray:
         """Sorted unique segment indices of names or indices, (k,) int64."""
         if isinstance(segments, (str, int, np.integer)):
             segments = [segments]
@@ -251,7 +251,7 @@ class BodyModel:
                 out.append(check_int(s, name="segments", minimum=0, maximum=N_SEGMENTS - 1))
         return np.unique(np.array(out, dtype=np.int64))
 
-    def vertex_indices(self, segments: Sequence[str | int]) -> np.ndarray:
+    def vertex_indices(self, segments: Sequence[str | int] | np.ndarray) -> np.ndarray:
         """Indices into the full vertex array of the given segments' vertices, in the
         order :meth:`evaluate` returns them with ``segments=``, (k,) int64."""
         idx = self.segment_indices(segments)
@@ -286,7 +286,7 @@ class BodyModel:
         V += P
         return V
 
-    def evaluate(self, shape: BodyShape, pose: Any, *, segments: Sequence[str | int] | None = None) -> PosedBody:
+    def evaluate(self, shape: BodyShape, pose: Any, *, segments: Sequence[str | int] | np.ndarray | None = None) -> PosedBody:
         """Pose the shaped body.
 
         Parameters

@@ -110,7 +110,7 @@ class SegmentSplit:
         The other triangles, indexing the full ``V``.
     """
 
-    def __init__(self, faces: Any, vertex_segment: Any, segments: Sequence[int]) -> None:
+    def __init__(self, faces: Any, vertex_segment: Any, segments: Sequence[int] | np.ndarray) -> None:
         F = np.asarray(faces, dtype=np.int64)
         seg = np.asarray(vertex_segment, dtype=np.int64)
         moving_v = np.isin(seg, np.asarray(segments, dtype=np.int64))

@@ -49,7 +49,7 @@ class Chunk(NamedTuple):
         beforehand); None for the first forward chunk, which starts from the given pose.
     """
 
-    index: int
+    index: int  # type: ignore[assignment]  # a field, shadowing tuple.index (mypy)
     frames: tuple[int, ...]
     anchor: int
     previous: int | None

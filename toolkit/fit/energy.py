@@ -159,10 +159,10 @@ class SilhouetteEnergy:
             The posed skeleton's joints [m] (:data:`~toolkit.body.skeleton.JOINT_NAMES` order).
         level : int
         """
-        if not self.has_keypoints:
+        term = self.keypoints
+        if term is None or not self.has_keypoints:
             return 0.0
         lev = self.level(level)
-        term = self.keypoints
         return float(self.keypoint_weight * self.outline_px(level) * lev.factor * term.of_positions(positions)
                      / term.scale_px)
 

@@ -300,7 +300,7 @@ def bone_scales_from_keypoints(skeleton: Skeleton, joints: Any, confidence: Any 
     for seg, (a, b) in _LIMBS.items():
         vals = {side: jr(f"{a}_{side}", f"{b}_{side}") for side in ("l", "r")}
         if symmetric:
-            v = np.nanmean([vals["l"], vals["r"]]) if np.isfinite(list(vals.values())).any() else math.nan
+            v = float(np.nanmean([vals["l"], vals["r"]])) if np.isfinite(list(vals.values())).any() else math.nan
             vals = {"l": v, "r": v}
         for side in ("l", "r"):
             s[f"{seg}_{side}"] = vals[side]
@@ -313,8 +313,8 @@ def bone_scales_from_keypoints(skeleton: Skeleton, joints: Any, confidence: Any 
     head_ok = ok[:, _K["head"]] & ok[:, _K["shoulder_l"]] & ok[:, _K["shoulder_r"]]
     s["head"] = ratio("", "", J[:, _K["head"]], ms, rest["head"], rms, head_ok)
     for side in ("l", "r"):
-        s[f"hand_{side}"] = np.nanmean([s[f"forearm_{side}"], s[f"upper_arm_{side}"]])
-        s[f"foot_{side}"] = np.nanmean([s[f"shank_{side}"], s[f"thigh_{side}"]])
+        s[f"hand_{side}"] = float(np.nanmean([s[f"forearm_{side}"], s[f"upper_arm_{side}"]]))
+        s[f"foot_{side}"] = float(np.nanmean([s[f"shank_{side}"], s[f"thigh_{side}"]]))
     out = np.array([s[n] for n in SEGMENT_NAMES], dtype=np.float64)
     known = np.isfinite(out)
     fill = float(np.median(out[known])) if known.any() else 1.0

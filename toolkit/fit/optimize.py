@@ -155,7 +155,7 @@ def minimize(
     gen = check_rng(rng) if n_restarts else None
     res = _local_search(fun, x0, lower=lower, upper=upper, step=step, method=method, max_evals=max_evals,
                         stop_value=stop_value)
-    if not n_restarts:
+    if gen is None:  # no restarts
         return res
     n = len(res.x)
     pert = np.broadcast_to(
