@@ -1,7 +1,7 @@
 """The typed toolkit package (it ships ``py.typed``) passes mypy with the project's config.
 
 The config is ``[tool.mypy]`` in ``pyproject.toml``: lenient (no strict mode, untyped
-third-party packages are Any); the folders it excludes are listed there.
+third-party packages are Any); every module of toolkit is checked, toolkit/fit included.
 """
 
 import subprocess
