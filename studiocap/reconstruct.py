@@ -169,6 +169,11 @@ class FitConfig:
     twist_weight : float
         Weight of the limb-twist prior in the tracking, final and key-frame pose fits
         (:func:`toolkit.fit.priors.twist_penalty`, [1 / rad**2]); 0 fits EF alone.
+    joint_offsets, surface_offsets : bool
+        Fit, in every round of the spatio-temporal FFD, the pivots of the knees, hips,
+        shoulders and elbows and a static normal-displacement layer on the key frames
+        (:func:`toolkit.fit.spatio_temporal.spatio_temporal_fit`; beyond the paper, for
+        bodies the template was not made from: ``docs/EXPERIMENTS.md``).
     seed : int
         Seed of the restarts' randomness.
     keypoint_weight : float
@@ -198,6 +203,8 @@ class FitConfig:
     pose_evals: int = 80
     ffd_evals: int = 150
     twist_weight: float = 1.0
+    joint_offsets: bool = False
+    surface_offsets: bool = False
     seed: int = 0
     keypoint_weight: float = 0.5
     keypoint_scale_px: float = 10.0
@@ -521,6 +528,7 @@ def spatio_temporal_stage(model: BodyModel, shape: BodyShape, tracked: TrackResu
     stc = spatio_temporal_fit(model, shape, tracked.poses, lambda row: energy(frames[row]), k=cfg.k,
                               iterations=cfg.stc_iterations, level=levels.fine, pose_levels=[levels.fine],
                               method=cfg.method, max_evals=cfg.ffd_evals, twist_weight=cfg.twist_weight,
+                              joint_offsets=cfg.joint_offsets, surface_offsets=cfg.surface_offsets,
                               progress=progress)
     key_frames = [frames[int(j)] for j in stc.key_frames]
     _say(progress, f"key frames {key_frames}")
