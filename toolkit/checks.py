@@ -373,8 +373,8 @@ class SilhouetteAgreement(NamedTuple):
         another frame or another camera. NaN where fewer than two other cameras constrain
         it or nothing projects into it.
     hull_voxels : int
-        Voxels inside every camera's silhouette (the visual hull); 0 means the
-        silhouettes agree on no point in space.
+        Voxels that every camera sees inside its silhouette (the visual hull of the
+        volume all cameras see); 0 means the silhouettes agree on no point there.
     voxel_m : float
         Edge of the voxels of the fine grid [m].
     """
@@ -453,7 +453,7 @@ def silhouette_agreement(masks: Sequence[Any], cameras: Sequence[Any], *, bounds
     X, h = grid(lo2, hi2, n)
     inside, seen = votes(X)
     against = seen & ~inside
-    hull = int(np.count_nonzero(~against.any(axis=0) & inside.any(axis=0) & (seen.sum(axis=0) >= 2)))
+    hull = int(np.count_nonzero(inside.all(axis=0)))  # seen by every camera, inside every silhouette
     agreement = np.full(k, np.nan)
     for i in range(k):
         others = [j for j in range(k) if j != i]
@@ -489,10 +489,14 @@ def silhouette_problems(frames: Any, cameras: Any, *, min_agreement: float = 0.4
         disagree with the other cameras' (a voxel-carving test through the rig).
     refusal : str or None
         Set when nothing sensible can be fitted: every mask of every frame checked is
-        all background (no person anywhere), or all foreground.
+        all background (no person anywhere) or all foreground, or in most frames checked
+        the silhouettes agree on no point in space (an empty visual hull), naming the
+        cameras without which they would.
     """
     per_cam: dict[str, dict[str, list[int]]] = {}
     low: dict[str, list[int]] = {}
+    empty_hull: list[int] = []  # frames whose silhouettes agree on no point in space
+    blamed: dict[str, list[int]] = {}  # cameras without which they would
     all_kinds: set[str | None] = set()
     checked = sorted(frames)
     for f in checked:
@@ -505,6 +509,12 @@ def silhouette_problems(frames: Any, cameras: Any, *, min_agreement: float = 0.4
             if k is not None:
                 per_cam.setdefault(c, {}).setdefault(k, []).append(int(f))
         usable = [i for i, k in enumerate(kinds) if k is None]
+        if len(usable) >= 2 and silhouette_agreement(masks, [cameras[c] for c in names]).hull_voxels == 0:
+            empty_hull.append(int(f))
+            for i, c in enumerate(names):
+                kept = [j for j in range(len(names)) if j != i]
+                if silhouette_agreement([masks[j] for j in kept], [cameras[names[j]] for j in kept]).hull_voxels > 0:
+                    blamed.setdefault(c, []).append(int(f))
         if len(usable) >= 4:  # with fewer, two cameras facing each other cannot be told apart
             cams = [cameras[names[i]] for i in usable]
             agr = silhouette_agreement([masks[i] for i in usable], cams).agreement
@@ -519,6 +529,12 @@ def silhouette_problems(frames: Any, cameras: Any, *, min_agreement: float = 0.4
     if checked and all_kinds == {"all foreground"}:
         return [], (f"every camera's silhouette covers the whole image (all foreground) in the frames checked "
                     f"{checked[:6]} (check the masks or the clean plates)")
+    if checked and 2 * len(empty_hull) >= len(checked):
+        why = "; ".join(f"without camera {c!r} they do in {len(fr)} of them" for c, fr in blamed.items())
+        return [], (f"the silhouettes agree on no point in space (an empty visual hull through rig.toml) in "
+                    f"{len(empty_hull)} of the {len(checked)} frames checked ({empty_hull[:5]})"
+                    + (f"; {why} (check that camera's masks, clean plate and calibration)" if why else
+                       " (check rig.toml and the masks)"))
     out = []
     for c, by_kind in per_cam.items():
         for k, frs in by_kind.items():

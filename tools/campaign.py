@@ -428,8 +428,8 @@ def tb_other_files(d: Path, base: Base) -> list[Case]:
         out.append(Case("malformed outputs", f"export glb: malformed {tag}", ["export", str(o), "--format", "glb", "--out", str(o / "x.glb")],
                         "okerr" if fname == "report.json" else "error", needle, outputs=[o.name + "/x.glb"]))
         out.append(Case("malformed outputs", f"render: malformed {tag}", ["render", str(o), "--take", str(base.take), "--out", str(o / "r"),
-                        "--no-video", "--frames", "0:1", "--orbit", "1", "--quiet"], "okerr" if fname == "report.json" else "error", needle,
-                        outputs=[o.name + "/r"]))
+                        "--no-video", "--frames", "0:1", "--orbit", "1", "--quiet"], "error" if fname.endswith(".ply") else "okerr",
+                        needle, outputs=[o.name + "/r"]))  # render reads the meshes (and the take) only
     # truth files for evaluate
     tr = d / "truth"
     shutil.copytree(base.truth, tr, symlinks=True)
@@ -844,7 +844,10 @@ def run_case(c: Case, cd: Path, watch: list[Path]) -> tuple[str, str]:
     err_lines = [ln for ln in stderr.strip().splitlines() if ln.strip()]
     last = err_lines[-1] if err_lines else ""
     needle = c.needle.lower()
-    post = c.post(cd, p) if c.post is not None else None
+    try:
+        post = c.post(cd, p) if c.post is not None else None
+    except Exception as exc:  # noqa: BLE001 - a check of the campaign itself failed: say so, go on
+        return "other", f"the case's check failed: {type(exc).__name__}: {exc}"
     info = f"exit {rc}, {dt:.1f} s: {last[:150]}"
     if c.expect == "lock":
         rcs = sorted([rc, o_rc])
@@ -946,7 +949,10 @@ def main(argv: list[str] | None = None) -> int:
     for c, cd in cases:
         if c.needle == "" and c.expect == "error":
             c.needle = ""
-        verdict, info = run_case(c, cd, [canary, base.root, cd])
+        try:
+            verdict, info = run_case(c, cd, [canary, base.root, cd])
+        except Exception as exc:  # noqa: BLE001 - the campaign goes on
+            verdict, info = "other", f"campaign error: {type(exc).__name__}: {exc}"
         results.append((c, verdict, info))
         print(f"{verdict:9s} [{c.cls}] {c.name}: {info}", flush=True)
     verdicts = ("pass", "traceback", "hang", "silent", "unnamed", "outside", "other")

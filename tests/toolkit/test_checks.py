@@ -280,9 +280,12 @@ def test_silhouette_problems_find_the_camera_that_disagrees():
     names = [c.name for c in cams]
     rig = dict(zip(names, cams))
     assert silhouette_problems({0: (names, masks)}, rig) == ([], None)
-    bad = [np.roll(m, 20, axis=1) if i == 3 else m for i, m in enumerate(masks)]
+    bad = [np.roll(m, 6, axis=1) if i == 3 else m for i, m in enumerate(masks)]  # off: told
     warnings, refusal = silhouette_problems({0: (names, bad)}, rig)
-    assert refusal is None and len(warnings) == 1 and "camera 'c3': silhouettes disagree" in warnings[0]
+    assert refusal is None and len(warnings) == 1 and "camera 'c3': silhouettes disagree" in warnings[0], warnings
+    bad = [np.roll(m, 20, axis=1) if i == 3 else m for i, m in enumerate(masks)]  # far off: the hull is empty
+    warnings, refusal = silhouette_problems({0: (names, bad)}, rig)
+    assert "empty visual hull" in refusal and "without camera 'c3' they do" in refusal
     full = [np.ones_like(m) if i == 2 else m for i, m in enumerate(masks)]
     assert "camera 'c2': masks all foreground" in silhouette_problems({0: (names, full)}, rig)[0][0]
     empty = [np.zeros_like(m) for m in masks]
