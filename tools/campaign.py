@@ -609,7 +609,8 @@ def silent_frames(d: Path, base: Base) -> list[Case]:
         if p.returncode == 2:
             return None
         t = cd / "files_take"
-        img = cv2.imread(str(t / "images" / "cam2" / "000000.png"))
+        got = sorted((t / "images" / "cam2").glob("000000.*"))  # record writes .jpg by default
+        img = cv2.imread(str(got[0])) if got else None
         if img is None:
             return "no image for cam2"
         return None if abs(int(img.mean()) - 20) <= 2 else f"cam2 recorded the footage of another folder (mean {img.mean():.0f})"
