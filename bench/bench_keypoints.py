@@ -266,7 +266,8 @@ def part_fit(args: argparse.Namespace, tmp: Path) -> dict:
     facing = np.abs(np.degrees(np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.sum(a * b, axis=1))))
     init = set(Take.open(session / "take").init_frames)
     after = [i for i, f in enumerate(frames) if f not in init]
-    drift = (float(np.mean(err[after[-5:]]) / np.mean(err[after[:5]])) if len(after) >= 10 else None)
+    # (with fewer than 10 frames after the init frames the two windows overlap)
+    drift = (float(np.mean(err[after[-5:]]) / np.mean(err[after[:5]])) if len(after) >= 6 else None)
     iou = [min(r["silhouette_iou"].values()) for r in rep["frames"]]
     iou_mean = [float(np.mean(list(r["silhouette_iou"].values()))) for r in rep["frames"]]
     return {
