@@ -64,6 +64,19 @@ __all__ = ["Runner", "SerialRunner", "DaskRunner", "open_runner", "limit_threads
 #: Per-frame intermediate results inside the output folder (kept for ``--resume``).
 WORK_DIR = ".work"
 
+#: Dask settings of a local cluster's workers. Dask starts workers with
+#: ``MALLOC_TRIM_THRESHOLD_=65536``, which turns off glibc's adaptive mmap threshold: every
+#: array above 128 kB is then a fresh ``mmap`` (page faults, zeroed pages), and a
+#: refinement frame cost a worker 2.6x the CPU time it costs in this process (14.4 s
+#: against 5.5 s, measured on the project's VM, docs/EXPERIMENTS.md). Workers here keep
+#: glibc's defaults (and one OpenMP/BLAS thread), have no statistical profiler (a stack
+#: sample every 10 ms), and a system monitor every 5 s instead of every 0.5 s.
+WORKER_CONFIG = {
+    "distributed.nanny.pre-spawn-environ": {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1},
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.system-monitor.interval": "5s",
+}
+
 
 class Runner(Protocol):
     """Runs tasks: one per item (:meth:`map`), or single ones depending on others' results
@@ -147,7 +160,8 @@ class DaskRunner:
 
     def broadcast(self, value: Any) -> Any:
         """A future of ``value`` held by every worker (sent once, not with each task)."""
-        return self.client.scatter(value, broadcast=True)
+        # in a list: a tuple (a NamedTuple such as BodyShape) would be scattered field by field
+        return self.client.scatter([value], broadcast=True, hash=False)[0]
 
 
 def _is_future(x: Any) -> bool:
@@ -195,8 +209,13 @@ def open_runner(*, workers: int | None = None, scheduler: str | None = None,
     if workers is not None:
         if int(workers) < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
-        cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                               memory_limit=memory_limit, dashboard_address=None)
+        import dask
+
+        # the workers' statistical profiler (a stack sample every 10 ms) and a system monitor
+        # at 2 Hz cost an idle worker 1.7 % of a core (measured, docs/EXPERIMENTS.md): off / slower
+        with dask.config.set(WORKER_CONFIG):
+            cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                                   memory_limit=memory_limit, dashboard_address=None)
         client = Client(cluster)
         try:
             _set_up_workers(client)
