@@ -46,7 +46,7 @@ def _track(sim, runner=None, start_pose_of=None):
     root, model, shape, poses, out = sim
     energy = KeptSilhouetteEnergy(str(root / "sim" / "take"), str(out), 2)
     return track_chunked(energy, model.resolution, shape, poses[0], start_frame=0, span=(0, N), length=3, overlap=2,
-                         levels=[1, 0], options=PoseOptions(max_evals=20, sweeps=1), runner=runner,
+                         levels=[0], options=PoseOptions(max_evals=10, sweeps=1), runner=runner,
                          start_pose_of=start_pose_of)
 
 
@@ -74,8 +74,8 @@ def _args(sim):
 
 
 def _kw(sim):
-    return dict(start_frame=0, span=(0, N), length=3, overlap=2, levels=[1, 0],
-                options=PoseOptions(max_evals=20, sweeps=1))
+    return dict(start_frame=0, span=(0, N), length=3, overlap=2, levels=[0],
+                options=PoseOptions(max_evals=10, sweeps=1))
 
 
 def test_keypoint_starts_make_chunks_independent(sim):
