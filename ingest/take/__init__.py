@@ -35,7 +35,7 @@ from .format import (
     frame_file_name,
 )
 from .reader import Take, write_mask
-from .writer import TakeWriter, interrupted_take_note
+from .writer import TakeWriter, interrupted_take_note, trim_to_complete_frames
 
 __all__ = [
     "TAKE_FORMAT",
@@ -45,6 +45,7 @@ __all__ = [
     "Take",
     "TakeWriter",
     "interrupted_take_note",
+    "trim_to_complete_frames",
     "TakeSummary",
     "frame_file_name",
     "write_mask",

@@ -44,7 +44,49 @@ from toolkit.fileio import OutputLock, atomic_write, replace_folder
 
 from .format import TAKE_FORMAT, TakeError, encode_mask, format_sync_rows, frame_file_name, frame_index, toml_value
 
-__all__ = ["TakeWriter", "interrupted_take_note"]
+__all__ = ["TakeWriter", "interrupted_take_note", "trim_to_complete_frames"]
+
+
+def trim_to_complete_frames(path: str | os.PathLike) -> int:
+    """Remove a cut-short take's image and mask files of frames beyond its ``take.toml``.
+
+    An import interrupted by Ctrl-C or SIGTERM writes camera by camera, so earlier cameras
+    hold frames that later ones never reached; ``take.toml``'s ``frames`` counts the frame
+    sets complete in every camera. Removing the files beyond it leaves a take that reads
+    (and passes the layout check) as those complete sets. Only regular files and links
+    directly inside ``images/<cam>/`` and ``masks/<cam>/`` are removed; no link is followed.
+
+    Parameters
+    ----------
+    path : path-like
+        The take folder.
+
+    Returns
+    -------
+    int
+        The number of files removed (0 when there is no readable ``take.toml``).
+    """
+    import tomllib
+
+    p = Path(os.fspath(path))
+    try:
+        frames = int(tomllib.loads((p / "take.toml").read_text("utf-8"))["take"]["frames"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
+    removed = 0
+    for kind in ("images", "masks"):
+        top = p / kind
+        if top.is_symlink() or not top.is_dir():
+            continue
+        for cam in top.iterdir():
+            if cam.is_symlink() or not cam.is_dir():
+                continue
+            for f in cam.iterdir():
+                k = frame_index(f.name)
+                if k is not None and k >= frames and (f.is_symlink() or f.is_file()):
+                    f.unlink()
+                    removed += 1
+    return removed
 
 
 def interrupted_take_note(path: str | os.PathLike, *, had_take: bool = False) -> str:

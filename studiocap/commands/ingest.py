@@ -79,8 +79,10 @@ def run(args: argparse.Namespace) -> int:
             progress=not args.quiet,
         )
     except KeyboardInterrupt:  # Ctrl-C or SIGTERM: say what is left at TAKE
-        from ingest.take import interrupted_take_note
+        from ingest.take import interrupted_take_note, trim_to_complete_frames
 
+        if not had_take:  # earlier cameras hold frames later ones never reached
+            trim_to_complete_frames(args.out)
         print(f"studiocap ingest: interrupted: {interrupted_take_note(args.out, had_take=had_take)}", file=sys.stderr)
         return 130
     n_drop = sum(map(len, s.dropped.values()))

@@ -69,7 +69,12 @@ def run(args: argparse.Namespace) -> int:
     import sys
     from dataclasses import replace
 
-    from ..reconstruct import FitConfig, reconstruct_take
+    try:  # the pipeline's imports take seconds: a Ctrl-C in them has written nothing yet
+        from ..reconstruct import FitConfig, reconstruct_take
+        from ..scaleout import open_runner
+    except KeyboardInterrupt:
+        print(f"studiocap reconstruct: interrupted while loading; nothing was written to {args.out}", file=sys.stderr)
+        return 130
 
     cfg = FitConfig()
     numbers = (
@@ -87,7 +92,6 @@ def run(args: argparse.Namespace) -> int:
     if args.method is not None:
         cfg = replace(cfg, method=args.method)
     progress = None if args.quiet else (lambda msg: print(f"[reconstruct] {msg}", file=sys.stderr, flush=True))
-    from ..scaleout import open_runner
 
     if args.workers is not None and not 1 <= args.workers <= 512:
         raise ValueError(f"--workers must be between 1 and 512, got {args.workers}")

@@ -524,3 +524,21 @@ def test_overwrite_that_fails_leaves_the_old_take(take_dir, tmp_path):
     t = Take.open(take_dir)
     assert t.cameras == ["c0", "c1", "c2"] and t.frames == 5
     assert sorted(os.listdir(tmp_path)) == ["take"]
+
+
+def test_a_cut_short_import_is_trimmed_to_its_complete_frame_sets(tmp_path, rig, check_layout):
+    # an import interrupted camera by camera: c0 has 4 frames, c1 2, c2 1 (plus masks)
+    from ingest.take import trim_to_complete_frames
+
+    d = tmp_path / "take"
+    w = TakeWriter(d, rig, fps=25.0, flush_interval_s=0.0)
+    for i, (c, n) in enumerate(zip(rig.names, (4, 2, 1))):
+        for f in range(n):
+            w.write_image(c, f, pattern(f, i))
+            w.write_mask(c, f, np.ones((H, W), bool))
+    assert w.frames == 1 and tomllib.loads((d / "take.toml").read_text())["take"]["frames"] == 1
+    assert trim_to_complete_frames(d) == 2 * (3 + 1)  # images and masks of c0 frames 1-3, c1 frame 1
+    assert sorted(p.name for p in (d / "images" / "c0").iterdir()) == [frame_file_name(0)]
+    assert Take.open(d).validate().images == 3
+    check_layout("take", d)
+    assert trim_to_complete_frames(tmp_path / "absent") == 0
