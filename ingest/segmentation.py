@@ -13,7 +13,6 @@ prominent person only, which is what a single-actor take needs.
 
 from __future__ import annotations
 
-import warnings
 from typing import Any
 
 import cv2
@@ -87,17 +86,9 @@ class PersonSegmenter:
         (h, w) float32
             In [0, 1]; all zero when no person is found.
         """
-        img = np.asarray(image)
-        if img.ndim != 3 or img.shape[2] != 3:
-            raise ValueError(f"image must have shape (h, w, 3), got {img.shape}")
-        if img.dtype != np.uint8:
-            raise TypeError(f"image must be uint8 RGB, got dtype {img.dtype}")
-        h, w = img.shape[:2]
-        s = self.max_side_px / max(h, w)
-        small = cv2.resize(img, (max(1, round(w * s)), max(1, round(h * s))), interpolation=cv2.INTER_AREA) if s < 1 else img
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="SymbolDatabase.GetPrototype", category=UserWarning)
-            res = self._pose.process(np.ascontiguousarray(small))
+        from .keypoints.mediapipe_pose import run_pose_graph
+
+        res, (h, w) = run_pose_graph(self._pose, image, max_side_px=self.max_side_px)
         m = res.segmentation_mask
         if m is None:
             return np.zeros((h, w), np.float32)

@@ -25,7 +25,7 @@ from toolkit.checks import check_int, check_positive
 
 from .protocol import MEDIAPIPE_NAMES, Keypoints2D
 
-__all__ = ["MediaPipePose", "mediapipe_available"]
+__all__ = ["MediaPipePose", "mediapipe_available", "run_pose_graph"]
 
 _INSTALL_HINT = (
     "MediaPipe is not installed: install the keypoints extra "
@@ -40,6 +40,42 @@ def mediapipe_available() -> bool:
     except Exception:
         return False
     return True
+
+
+def run_pose_graph(pose: Any, image: Any, *, max_side_px: int) -> tuple[Any, tuple[int, int]]:
+    """Run a mediapipe Pose graph on one RGB image, downscaled to ``max_side_px`` first.
+
+    The one place that prepares images for MediaPipe (used by the keypoint detector and
+    by :class:`ingest.segmentation.PersonSegmenter`).
+
+    Parameters
+    ----------
+    pose : mediapipe.python.solutions.pose.Pose
+        An open graph.
+    image : (h, w, 3) uint8
+        RGB.
+    max_side_px : int
+        Longest side given to the network [px]; larger images are shrunk (area averaging).
+
+    Returns
+    -------
+    result : mediapipe's result (``pose_landmarks``, ``segmentation_mask``)
+    (h, w) : tuple of int
+        The input's size [px] (landmarks are normalized to it).
+    """
+    img = np.asarray(image)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"image must have shape (h, w, 3), got {img.shape}")
+    if img.dtype != np.uint8:
+        raise TypeError(f"image must be uint8 RGB, got dtype {img.dtype}")
+    h, w = img.shape[:2]
+    s = max_side_px / max(h, w)
+    small = cv2.resize(img, (max(1, round(w * s)), max(1, round(h * s))), interpolation=cv2.INTER_AREA) if s < 1 else img
+    with warnings.catch_warnings():
+        # protobuf 4.25 deprecates an API that mediapipe 0.10.14 calls on every image.
+        warnings.filterwarnings("ignore", message="SymbolDatabase.GetPrototype", category=UserWarning)
+        res = pose.process(np.ascontiguousarray(small))
+    return res, (h, w)
 
 
 class MediaPipePose:
@@ -104,18 +140,7 @@ class MediaPipePose:
             ``uv (33, 2)`` [px] at the input's resolution, ``confidence (33,)``; all
             missing (NaN, 0) when no person is found.
         """
-        img = np.asarray(image)
-        if img.ndim != 3 or img.shape[2] != 3:
-            raise ValueError(f"image must have shape (h, w, 3), got {img.shape}")
-        if img.dtype != np.uint8:
-            raise TypeError(f"image must be uint8 RGB, got dtype {img.dtype}")
-        h, w = img.shape[:2]
-        s = self.max_side_px / max(h, w)
-        small = cv2.resize(img, (max(1, round(w * s)), max(1, round(h * s))), interpolation=cv2.INTER_AREA) if s < 1 else img
-        with warnings.catch_warnings():
-            # protobuf 4.25 deprecates an API that mediapipe 0.10.14 calls on every image.
-            warnings.filterwarnings("ignore", message="SymbolDatabase.GetPrototype", category=UserWarning)
-            res = self._pose.process(np.ascontiguousarray(small))
+        res, (h, w) = run_pose_graph(self._pose, image, max_side_px=self.max_side_px)
         if res.pose_landmarks is None:
             return Keypoints2D.missing(len(MEDIAPIPE_NAMES))
         lm = res.pose_landmarks.landmark

@@ -62,3 +62,21 @@ def test_empty_image_finds_nobody_and_bad_input():
             det.detect(np.zeros((8, 8, 3)))
     with pytest.raises(ValueError, match="max_side_px"):
         MediaPipePose(max_side_px=4)
+
+
+def test_person_segmentation_shares_the_image_preparation(rendered, tmp_path):
+    # ingest.segmentation runs the same graph preparation (run_pose_graph) as the detector
+    from ingest.segmentation import PersonSegmenter
+
+    take, _, _ = rendered
+    cam = take.rig[0].name
+    img = take.image(cam, 0)
+    truth = take.mask(cam, 0)  # None where the take has no masks
+    with PersonSegmenter() as seg:
+        m = seg.mask(img)
+    assert m.shape == img.shape[:2] and m.dtype == bool and 0.005 < m.mean() < 0.5
+    if truth is not None:
+        assert (m & truth).sum() / (m | truth).sum() > 0.8
+    with pytest.raises(ValueError, match="image must have shape"):
+        with PersonSegmenter() as seg:
+            seg.mask(img[..., 0])
