@@ -30,6 +30,7 @@ import numpy as np
 
 from toolkit.camera import Camera, check_cameras
 from toolkit.checks import check_image_mask, check_int, check_nonnegative, check_positive, check_progress
+from toolkit.silhouette import mask_at_points
 
 __all__ = [
     "components",
@@ -251,14 +252,7 @@ def keep_consistent_components(
         dil.append((_grow(m, r), r))
     for (d, _), cam in zip(dil, cams):
         idx = np.flatnonzero(bad <= miss)
-        P = X[idx]
-        uv = cam.project(P)
-        z = cam.depth(P)
-        u = np.rint(uv[:, 0])
-        v = np.rint(uv[:, 1])
-        inside = (z > 0) & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
-        hit = np.zeros(len(idx), bool)
-        hit[inside] = d[v[inside].astype(np.int64), u[inside].astype(np.int64)]
+        inside, hit = mask_at_points(d, cam, X[idx])
         bad[idx[inside & ~hit]] += 1
         seen[idx[inside]] += 1
     hull = X[(bad <= miss) & (seen - bad >= 2)]

@@ -35,6 +35,7 @@ __all__ = [
     "distance_fields",
     "signed_distance",
     "sample_image",
+    "mask_at_points",
     "mask_pyramid",
     "pyramid_size",
 ]
@@ -321,3 +322,35 @@ def mask_pyramid(mask: Any, levels: int) -> list[np.ndarray]:
         mx, my = np.meshgrid(xs, ys)
         out.append(cv2.remap(blur, mx, my, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE) >= 0.5)
     return out
+
+
+def mask_at_points(mask: np.ndarray, camera: Any, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Whether 3D points project into a camera's image and onto its mask (voxel carving).
+
+    A point counts as seen when it lies in front of the camera and its projection rounds
+    to a pixel of the image; a seen point hits when that pixel is set in ``mask``.
+
+    Parameters
+    ----------
+    mask : (h, w) bool
+        The camera's silhouette, at the camera's image size.
+    camera : toolkit.camera.Camera
+        Any object with ``project``, ``depth``, ``width`` and ``height``.
+    points : (k, 3) float
+        World points [m].
+
+    Returns
+    -------
+    seen : (k,) bool
+        In front of the camera and inside its image.
+    hit : (k,) bool
+        Seen and on the mask.
+    """
+    uv = camera.project(points)
+    z = camera.depth(points)
+    u = np.rint(uv[:, 0])
+    v = np.rint(uv[:, 1])
+    seen = (z > 0) & (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
+    hit = np.zeros(len(points), dtype=bool)
+    hit[seen] = mask[v[seen].astype(np.int64), u[seen].astype(np.int64)]
+    return seen, hit

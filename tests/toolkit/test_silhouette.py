@@ -279,3 +279,16 @@ def test_mask_pyramid_bad_input():
         pyramid_size((0, 3), 1)
     with pytest.raises(ValueError, match="level must be >= 0"):
         pyramid_size((4, 3), -1)
+
+
+def test_mask_at_points_sees_and_hits():
+    from toolkit.camera import look_at
+    from toolkit.silhouette import mask_at_points
+
+    cam = look_at("c", (0.0, -3.0, 1.0), (0.0, 0.0, 1.0), size=(40, 30), focal_px=40.0)
+    mask = np.zeros((30, 40), bool)
+    mask[:, 20:] = True  # the right half of the image
+    X = np.array([[0.5, 0.0, 1.0], [-0.5, 0.0, 1.0], [0.0, -6.0, 1.0], [30.0, 0.0, 1.0]])
+    seen, hit = mask_at_points(mask, cam, X)
+    assert seen.tolist() == [True, True, False, False]  # behind the camera; outside the image
+    assert hit.tolist() == [True, False, False, False]

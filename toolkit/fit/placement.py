@@ -28,6 +28,7 @@ import numpy as np
 
 from ..camera import Camera, check_cameras
 from ..checks import check_array, check_image_mask, check_int, check_positive
+from ..silhouette import mask_at_points
 
 __all__ = ["DEFAULT_VOLUME", "ActorPlacement", "VisualHull", "locate_actor", "visual_hull"]
 
@@ -119,14 +120,7 @@ def visual_hull(
         idx = np.flatnonzero(keep)
         if idx.size == 0:
             break
-        P = X[idx]
-        uv = cam.project(P)
-        z = cam.depth(P)
-        u = np.rint(uv[:, 0])
-        v = np.rint(uv[:, 1])
-        inside = (z > 0) & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
-        hit = np.zeros(len(idx), dtype=bool)
-        hit[inside] = m[v[inside].astype(np.int64), u[inside].astype(np.int64)]
+        inside, hit = mask_at_points(m, cam, X[idx])
         keep[idx[inside & ~hit]] = False
         seen[idx[inside]] += 1
     keep &= seen >= min_views
