@@ -119,7 +119,6 @@ def align_symmetric_numbering(
     -------
     NumberingChoice
     """
-    n = len(board_in_camera)
     in_cam = [dict(b) for b in board_in_camera]
     dets = [dict(d) for d in per_camera]
     pts3 = board.corner_points()
@@ -130,11 +129,10 @@ def align_symmetric_numbering(
         shared = sorted(set(in_cam[child]) & set(in_cam[parent]))
         if not shared:
             continue
+        if not all(len(d.ids) == len(pts3) for d in dets[child].values()):
+            continue  # a partial chessboard detection has no reversed counterpart
         flipped_T = {f: T @ F for f, T in in_cam[child].items()}
         flipped_d = {f: d._replace(corners=d.corners[::-1].copy()) for f, d in dets[child].items()}
-        full = all(len(d.ids) == len(pts3) for d in dets[child].values())
-        if not full:  # a partial chessboard detection has no reversed counterpart
-            continue
         e_as = _best_relative(in_cam[child], dets[child], in_cam[parent], shared, pts3, Ks[child], dists[child])[1]
         e_rev = _best_relative(flipped_T, flipped_d, in_cam[parent], shared, pts3, Ks[child], dists[child])[1]
         if e_rev < margin * e_as:
