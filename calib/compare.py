@@ -41,6 +41,11 @@ class RigErrors(NamedTuple):
     scale: float
     up_deg: float
 
+    def summary(self) -> str:
+        """One line with the worst camera's errors (focal [%], centre [mm], rotation [deg])."""
+        return (f"focal {100 * self.focal_rel.max():.3f} %, centre {1000 * self.centre_m.max():.2f} mm, "
+                f"rotation {self.rotation_deg.max():.3f} deg (worst camera)")
+
 
 def compare_rigs(rig: Rig, reference: Rig) -> RigErrors:
     """Errors of ``rig`` against ``reference`` (same camera names, any order)."""

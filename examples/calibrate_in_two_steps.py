@@ -64,8 +64,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"wrote {out / 'intrinsics.toml'} and {out / 'rig.toml'} (RMS {res.rig.error_px:.3f} px)")
     if truth is not None:
         e = compare_rigs(res.rig, truth)
-        print(f"against the true rig: focal {100 * e.focal_rel.max():.3f} %, centre {1000 * e.centre_m.max():.2f} mm, "
-              f"rotation {e.rotation_deg.max():.3f} deg (worst camera)")
+        print(f"against the true rig: {e.summary()}")
     return 0
 
 
