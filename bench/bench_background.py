@@ -239,7 +239,7 @@ def main() -> None:
 
             t0 = time.perf_counter()
             session = Path(tmp) / "session"
-            simulate_session(session, n_frames=a.frames, size=(a.size, a.size), seed=a.seed, init_frames=2,
+            simulate_session(session, actor="template", n_frames=a.frames, size=(a.size, a.size), seed=a.seed, init_frames=2,
                              calibration_frames=0, overwrite=True)
             print(f"simulated 8 cameras at {a.size}x{a.size}, {a.frames} frames in {time.perf_counter() - t0:.1f} s")
         take = Take.open(session / "take")

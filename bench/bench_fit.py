@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
 
         session = work / "session"
         t = time.perf_counter()
-        simulate_session(session, n_frames=args.frames, size=(args.size, args.size), seed=args.seed,
+        simulate_session(session, actor="template", n_frames=args.frames, size=(args.size, args.size), seed=args.seed,
                          calibration_frames=0)
         print(f"simulated {args.frames} frames at {args.size}x{args.size} in {time.perf_counter() - t:.1f} s")
     out = args.out or (work / "out")

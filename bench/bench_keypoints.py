@@ -72,7 +72,7 @@ _BODY_LANDMARKS = [MEDIAPIPE_NAMES.index(n) for n in (
 
 
 def _simulate(out: Path, size: int, frames: int) -> Path:
-    cmd = [sys.executable, "-m", "studiocap", "simulate", "--out", str(out), "--frames", str(frames), "--size", f"{size}x{size}"]
+    cmd = [sys.executable, "-m", "studiocap", "simulate", "--actor", "template", "--out", str(out), "--frames", str(frames), "--size", f"{size}x{size}"]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     return out
 

@@ -89,7 +89,7 @@ def main() -> None:
         session = Path(tmp.name) / "sim"
         print(f"simulating {b} frames at {args.size} into {session} ...", flush=True)
         exe = Path(sys.executable).with_name("studiocap")
-        subprocess.run([str(exe), "simulate", "--out", str(session), "--frames", str(b), "--size", args.size,
+        subprocess.run([str(exe), "simulate", "--actor", "template", "--out", str(session), "--frames", str(b), "--size", args.size,
                         "--calibration-frames", "0", "--quiet"], check=True)
     truth = session / "truth"
     rig = read_rig(truth / "rig.toml")

@@ -304,7 +304,7 @@ def main() -> int:
 
             tmp = Path(tempfile.mkdtemp(prefix="bench_scaleout_sim_"))
             sim = tmp / "sim"
-            simulate_session(sim, n_frames=args.frames, size=(args.size, args.size), init_frames=1,
+            simulate_session(sim, actor="template", n_frames=args.frames, size=(args.size, args.size), init_frames=1,
                              calibration_frames=0, hidden_cameras=0)
         try:
             refine_s = refine_side_by_side(sim, list(range(args.frames)), repeats=args.repeats)["refine_s"]

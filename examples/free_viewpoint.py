@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
         print("free_viewpoint: --size must be >= 64 and --views >= 1", file=sys.stderr)
         return 2
     sim = args.out / "session"
-    simulate_session(sim, n_frames=1, size=(args.size, args.size), init_frames=1, calibration_frames=0,
+    simulate_session(sim, actor="template", n_frames=1, size=(args.size, args.size), init_frames=1, calibration_frames=0,
                      hidden_cameras=1, overwrite=True)
     take = Take.open(sim / "take")
     mesh = read_mesh(sim / "truth" / "meshes" / "000000.ply")

@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--range", default=None, metavar="A:B", help="import source frames A..B-1 only")
     a = ap.parse_args(argv)
     session, footage, take = a.out / "session", a.out / "footage", a.out / "take"
-    simulate_session(session, n_frames=a.frames, size=(a.size, a.size), n_cameras=a.cameras, init_frames=4,
+    simulate_session(session, actor="template", n_frames=a.frames, size=(a.size, a.size), n_cameras=a.cameras, init_frames=4,
                      calibration_frames=0, overwrite=True)
     make_footage(session, footage, video_camera=a.video_camera or None, plates=a.plates)
     first = int(a.range.split(":")[0] or 0) if a.range else 0

@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         sim = args.out / "sim"
         if not (sim / "take").is_dir():
-            simulate_session(sim, n_frames=args.frames, size=(args.size, args.size), n_cameras=4, init_frames=1,
+            simulate_session(sim, actor="template", n_frames=args.frames, size=(args.size, args.size), n_cameras=4, init_frames=1,
                              calibration_frames=0, hidden_cameras=0, resolution=12)
         model, shape = read_body_json(sim / "truth" / "body.json")
         truth = read_poses_json(sim / "truth" / "poses.json")

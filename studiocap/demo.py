@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from studiocap.reconstruct import FitConfig
 
 
-__all__ = ["DemoConfig", "run_demo"]
+__all__ = ["DemoConfig", "demo_actor", "run_demo"]
 
 
 @dataclass(frozen=True)
@@ -38,6 +38,7 @@ class DemoConfig:
     resolution: int = 24
     seed: int = 0
     motion: str = "both"
+    actor: str = "base-mesh"  # the independent actor; the template where its mesh is absent
     fit: FitConfig | None = None  # None = FitConfig's defaults
 
     @classmethod
@@ -82,10 +83,12 @@ def run_demo(
 
     # 1. the simulated studio session ------------------------------------------
     t = time.perf_counter()
-    say(f"demo [1/5] simulating a studio session: {cfg.cameras} cameras {cfg.size[0]}x{cfg.size[1]}, {cfg.frames} frames")
+    actor = demo_actor(cfg.actor, say=say)
+    say(f"demo [1/5] simulating a studio session: {cfg.cameras} cameras {cfg.size[0]}x{cfg.size[1]}, "
+        f"{cfg.frames} frames, the {actor} actor")
     session = simulate_session(
         out / "session", n_frames=cfg.frames, size=cfg.size, seed=cfg.seed, n_cameras=cfg.cameras,
-        motion=cfg.motion, resolution=cfg.resolution, calibration_frames=cfg.calibration_frames,
+        motion=cfg.motion, actor=actor, resolution=cfg.resolution, calibration_frames=cfg.calibration_frames,
         init_frames=cfg.init_frames, board="charuco",
         overwrite=True, progress=say,
     )
@@ -125,6 +128,20 @@ def run_demo(
                                result=result, timings_s=timings)
     say(f"demo: done in {timings['total']:.0f} s; report: {report}")
     return report
+
+
+def demo_actor(name: str, *, say: Progress | None = None) -> str:
+    """The actor the demo films: ``name``, or ``'template'`` when ``name`` is
+    ``'base-mesh'`` and its mesh (``../shared/data/actors``, or ``$STUDIOCAP_ACTORS_DIR``)
+    is absent, which ``say`` is told (the demo runs anywhere; ``simulate`` refuses instead)."""
+    from studiocap.simulate.actors.base_mesh import BASE_MESH_FILE, actors_dir
+
+    if name == "base-mesh" and not (actors_dir() / BASE_MESH_FILE).is_file():
+        if say is not None:
+            say(f"demo: the base-mesh actor's mesh {actors_dir() / BASE_MESH_FILE} is absent; "
+                "filming the body model's own template actor instead (an identity test)")
+        return "template"
+    return name
 
 
 def _footage_folder(take: Path, dst: Path) -> Path:

@@ -92,7 +92,7 @@ class Base:
     def build(self, *, recon: bool) -> None:
         self.root.mkdir(parents=True, exist_ok=True)
         if not (self.take / "take.toml").is_file():
-            run_cli(["simulate", "--out", str(self.session), "--frames", "3", "--size", "64x64", "--cameras", "4",
+            run_cli(["simulate", "--actor", "template", "--out", str(self.session), "--frames", "3", "--size", "64x64", "--cameras", "4",
                      "--init-frames", "2", "--resolution", "8", "--calibration-frames", "4", "--board", "charuco",
                      "--hidden-cameras", "1", "--quiet", "--overwrite"], check=True)
         if not self.footage.is_dir():  # footage folder for ingest: <cam>/ images and background/<cam>.png
@@ -213,7 +213,7 @@ def sec_overwrite_links(d: Path, base: Base) -> list[Case]:
             continue
         dst = d / cmd
         if cmd == "simulate":
-            run_cli(["simulate", "--out", str(dst), "--frames", "1", "--size", "32x32", "--cameras", "2", "--init-frames", "1",
+            run_cli(["simulate", "--actor", "template", "--out", str(dst), "--frames", "1", "--size", "32x32", "--cameras", "2", "--init-frames", "1",
                      "--resolution", "8", "--calibration-frames", "0", "--hidden-cameras", "0", "--quiet"], check=True)
             inside = dst / "take" / "images"
         elif cmd == "reconstruct":
@@ -229,7 +229,7 @@ def sec_overwrite_links(d: Path, base: Base) -> list[Case]:
         elif cmd == "ingest":
             argv = ingest_argv(base.footage, base.take / "rig.toml", dst, "--overwrite")
         elif cmd == "simulate":
-            argv = ["simulate", "--out", str(dst), "--frames", "1", "--size", "32x32", "--cameras", "2", "--init-frames", "1",
+            argv = ["simulate", "--actor", "template", "--out", str(dst), "--frames", "1", "--size", "32x32", "--cameras", "2", "--init-frames", "1",
                     "--resolution", "8", "--calibration-frames", "0", "--hidden-cameras", "0", "--quiet", "--overwrite"]
         else:
             argv = recon_argv(base.take, dst, "--frames", "0:1")
@@ -640,7 +640,7 @@ def silent_overwrite_fewer(d: Path, base: Base) -> list[Case]:
     out.append(Case("silent", "ingest --overwrite with fewer cameras", ingest_argv(base.footage, rig2, i, "--overwrite"), "ok", "",
                     outputs=["ing"], post=stale("ing", ["c3", "c2"])))
     s = d / "sim"
-    sim = ["simulate", "--out", str(s), "--frames", "1", "--size", "32x32", "--init-frames", "1", "--resolution", "8",
+    sim = ["simulate", "--actor", "template", "--out", str(s), "--frames", "1", "--size", "32x32", "--init-frames", "1", "--resolution", "8",
            "--calibration-frames", "1", "--board", "charuco", "--hidden-cameras", "0", "--quiet"]
     run_cli([*sim, "--cameras", "4"], check=True)
     out.append(Case("silent", "simulate --overwrite with fewer cameras", [*sim, "--cameras", "2", "--overwrite"], "ok", "",
@@ -729,7 +729,7 @@ def faults_lock(d: Path, base: Base) -> list[Case]:
     out.append(Case("concurrency", "two ingest into one take", ingest_argv(base.footage, base.take / "rig.toml", d / "ing"),
                     "lock", "ing", outputs=["ing"], timeout=60,
                     concurrent=ingest_argv(base.footage, base.take / "rig.toml", d / "ing", "--overwrite")))
-    sim = ["simulate", "--out", str(d / "sim"), "--frames", "4", "--size", "48x48", "--cameras", "3", "--init-frames", "1",
+    sim = ["simulate", "--actor", "template", "--out", str(d / "sim"), "--frames", "4", "--size", "48x48", "--cameras", "3", "--init-frames", "1",
            "--resolution", "8", "--calibration-frames", "0", "--hidden-cameras", "0", "--quiet", "--overwrite"]
     out.append(Case("concurrency", "two simulate --overwrite into one session", sim, "lock", "sim", outputs=["sim"], timeout=90,
                     concurrent=sim))

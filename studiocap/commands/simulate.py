@@ -48,10 +48,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="OpenCV distortion of the cameras (default -0.08,0.02,0,0,0; 0,0,0,0,0 for none)")
     p.add_argument("--motion", choices=MOTIONS, default="both",
                    help="what follows the initialization pose: a walk with a turn, Tai Chi, both (default), still")
-    p.add_argument("--actor", choices=ACTORS, default="template",
-                   help="who is filmed: 'template' (default; the body model's own template, reshaped by seed) or "
-                        "'base-mesh' (an independent rigged CC0 body from ../shared/data/actors, or "
-                        "$STUDIOCAP_ACTORS_DIR; proportions by seed)")
+    p.add_argument("--actor", choices=ACTORS, default="base-mesh",
+                   help="who is filmed: 'base-mesh' (default; an independent rigged CC0 body from "
+                        "../shared/data/actors, or $STUDIOCAP_ACTORS_DIR; proportions by seed) or 'template' "
+                        "(the body model's own template, reshaped by seed: an identity test that needs no data)")
     p.add_argument("--hidden-cameras", type=int, default=1, metavar="N",
                    help="cameras the take does not contain, for evaluation: truth/hidden/ (default 1; at most half the cameras)")
     p.add_argument("--fps", type=float, default=25.0, help="frame rate [1/s] (default 25)")

@@ -183,7 +183,7 @@ def _simulate_session(
     fov_deg: float = 52.0,
     distortion: Any = None,
     motion: str = "both",
-    actor: str = "template",
+    actor: str = "base-mesh",
     hidden_cameras: int = 1,
     fps: float = 25.0,
     init_frames: int = 8,
@@ -216,10 +216,12 @@ def _simulate_session(
         of :func:`.rig.studio_rig`.
     motion : {'both', 'walk', 'taichi', 'squat', 'still'}
         See :func:`.motion.actor_motion`.
-    actor : {'template', 'base-mesh'}
-        Who is filmed (:mod:`.actors`): the body model's own template, or the
-        independent rigged mesh of ``../shared/data/actors`` (``truth/body.json`` is
-        then absent, ``truth/actor.json`` describes it).
+    actor : {'base-mesh', 'template'}, default 'base-mesh'
+        Who is filmed (:mod:`.actors`): the independent rigged mesh of
+        ``../shared/data/actors`` (or ``$STUDIOCAP_ACTORS_DIR``; an ``OSError`` naming
+        the file where it is absent; ``truth/body.json`` is then absent and
+        ``truth/actor.json`` describes it), or the body model's own template (an
+        identity test: the fit can represent it exactly; needs no data).
     hidden_cameras : int
         Cameras of ``truth/hidden/`` (:func:`hidden_rig`): images (true colours, no
         noise) and exact masks in views that the take does not contain; at most half

@@ -38,7 +38,7 @@ def test_example_imports_footage_with_good_silhouettes_and_aligned_colours(examp
 def test_make_footage_layout(example, tmp_path):
     from studiocap.simulate.session import simulate_session
 
-    simulate_session(tmp_path / "s", n_frames=2, size=(40, 32), n_cameras=2, init_frames=1, calibration_frames=0,
+    simulate_session(tmp_path / "s", actor="template", n_frames=2, size=(40, 32), n_cameras=2, init_frames=1, calibration_frames=0,
                      resolution=12)
     cams = example.make_footage(tmp_path / "s", tmp_path / "f", video_camera=None)
     assert cams == ["c0", "c1"]

@@ -26,7 +26,7 @@ def _example():
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
     d = tmp_path_factory.mktemp("kp_session")
-    subprocess.run([sys.executable, "-m", "studiocap", "simulate", "--out", str(d), "--frames", "2", "--size", "384x384"],
+    subprocess.run([sys.executable, "-m", "studiocap", "simulate", "--actor", "template", "--out", str(d), "--frames", "2", "--size", "384x384"],
                    check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return d
 

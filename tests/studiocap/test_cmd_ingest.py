@@ -23,7 +23,7 @@ from studiocap.simulate.session import simulate_session
 def footage(tmp_path_factory) -> Path:
     """A simulated session turned into a footage folder: <cam>/ images + background/<cam>.png."""
     root = tmp_path_factory.mktemp("ingest")
-    simulate_session(root / "sim", n_frames=3, size=(96, 80), n_cameras=3, init_frames=1, calibration_frames=0,
+    simulate_session(root / "sim", actor="template", n_frames=3, size=(96, 80), n_cameras=3, init_frames=1, calibration_frames=0,
                      resolution=12)
     src = root / "footage"
     take = root / "sim" / "take"

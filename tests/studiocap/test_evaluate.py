@@ -100,7 +100,7 @@ def perfect(tmp_path_factory):
     from studiocap.simulate.session import simulate_session
 
     root = tmp_path_factory.mktemp("ev")
-    simulate_session(root / "s", n_frames=2, size=(96, 96), calibration_frames=0, init_frames=1, resolution=16)
+    simulate_session(root / "s", actor="template", n_frames=2, size=(96, 96), calibration_frames=0, init_frames=1, resolution=16)
     truth = root / "s" / "truth"
     out = root / "out"
     out.mkdir()

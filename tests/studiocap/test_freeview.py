@@ -22,7 +22,7 @@ from toolkit.camera import read_rig
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
     root = tmp_path_factory.mktemp("freeview")
-    simulate_session(root / "sim", n_frames=2, size=(128, 128), init_frames=1, calibration_frames=0,
+    simulate_session(root / "sim", actor="template", n_frames=2, size=(128, 128), init_frames=1, calibration_frames=0,
                      hidden_cameras=1, seed=3)
     out = root / "out"
     shutil.copytree(root / "sim" / "truth" / "meshes", out / "meshes")

@@ -14,7 +14,7 @@ import pytest
 from studiocap.cli import main
 
 REPO = Path(__file__).resolve().parents[2]
-SIM = ["--frames", "1", "--size", "32x32", "--init-frames", "1", "--resolution", "8", "--calibration-frames", "0",
+SIM = ["--actor", "template", "--frames", "1", "--size", "32x32", "--init-frames", "1", "--resolution", "8", "--calibration-frames", "0",
        "--hidden-cameras", "0", "--quiet"]
 
 

@@ -25,7 +25,7 @@ FRAMES = [0, 1, 2]
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
     root = tmp_path_factory.mktemp("scaleout")
-    simulate_session(root / "sim", n_frames=len(FRAMES), size=(64, 64), n_cameras=4, init_frames=1,
+    simulate_session(root / "sim", actor="template", n_frames=len(FRAMES), size=(64, 64), n_cameras=4, init_frames=1,
                      calibration_frames=0, hidden_cameras=0, resolution=12, seed=2)
     return root
 

@@ -26,7 +26,7 @@ N = 6
 @pytest.fixture(scope="module")
 def sim(tmp_path_factory):
     root = tmp_path_factory.mktemp("chunks")
-    simulate_session(root / "sim", n_frames=N, size=(64, 64), n_cameras=4, init_frames=1,
+    simulate_session(root / "sim", actor="template", n_frames=N, size=(64, 64), n_cameras=4, init_frames=1,
                      calibration_frames=0, hidden_cameras=0, resolution=12, seed=3)
     model, shape = read_body_json(root / "sim" / "truth" / "body.json")
     doc = read_poses_json(root / "sim" / "truth" / "poses.json")

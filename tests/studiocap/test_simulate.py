@@ -34,7 +34,7 @@ def model() -> BodyModel:
 @pytest.fixture(scope="module")
 def session(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("sim") / "session"
-    simulate_session(out, n_frames=12, size=(160, 160), init_frames=4, calibration_frames=3, seed=0)
+    simulate_session(out, actor="template", n_frames=12, size=(160, 160), init_frames=4, calibration_frames=3, seed=0)
     return out
 
 
@@ -272,9 +272,9 @@ def test_background_subtraction_reaches_iou_097_in_every_camera(session):
 
 def test_session_is_reproducible_and_seed_dependent(tmp_path):
     kw = dict(n_frames=2, size=(48, 40), n_cameras=2, init_frames=1, calibration_frames=0, resolution=12)
-    simulate_session(tmp_path / "a", seed=4, **kw)
-    simulate_session(tmp_path / "b", seed=4, **kw)
-    simulate_session(tmp_path / "c", seed=5, **kw)
+    simulate_session(tmp_path / "a", actor="template", seed=4, **kw)
+    simulate_session(tmp_path / "b", actor="template", seed=4, **kw)
+    simulate_session(tmp_path / "c", actor="template", seed=5, **kw)
     a = (tmp_path / "a" / "take" / "images" / "c1" / "000001.png").read_bytes()
     assert a == (tmp_path / "b" / "take" / "images" / "c1" / "000001.png").read_bytes()
     assert a != (tmp_path / "c" / "take" / "images" / "c1" / "000001.png").read_bytes()
@@ -282,25 +282,25 @@ def test_session_is_reproducible_and_seed_dependent(tmp_path):
 
 
 def test_session_rig_options(tmp_path):
-    simulate_session(tmp_path / "s", n_frames=1, size=(48, 40), n_cameras=3, init_frames=1, calibration_frames=0,
+    simulate_session(tmp_path / "s", actor="template", n_frames=1, size=(48, 40), n_cameras=3, init_frames=1, calibration_frames=0,
                      resolution=12, fov_deg=40.0, distortion=(0, 0, 0, 0, 0))
     rig = read_rig(tmp_path / "s" / "truth" / "rig.toml")
     assert len(rig) == 3 and all(not c.has_distortion for c in rig)
     for c in rig:  # 40 degrees across 48 px, focal jittered by 1 %
         assert c.K[0, 0] == pytest.approx(24 / np.tan(np.radians(20)), rel=0.011)
     with pytest.raises(ValueError, match="distortion must have 5 values"):
-        simulate_session(tmp_path / "t", distortion=(0.1, 0.0))
+        simulate_session(tmp_path / "t", actor="template", distortion=(0.1, 0.0))
 
 
 def test_session_bad_input(tmp_path):
     with pytest.raises(ValueError, match="n_frames must be >= 1"):
-        simulate_session(tmp_path, n_frames=0)
+        simulate_session(tmp_path, actor="template", n_frames=0)
     with pytest.raises(ValueError, match="size must be at least 16x16"):
-        simulate_session(tmp_path, size=(8, 8))
+        simulate_session(tmp_path, actor="template", size=(8, 8))
     with pytest.raises(ValueError, match="motion must be one of"):
-        simulate_session(tmp_path, motion="jump")
+        simulate_session(tmp_path, actor="template", motion="jump")
     with pytest.raises(ValueError, match="noise_sigma must be >= 0"):
-        simulate_session(tmp_path, noise_sigma=-1)
+        simulate_session(tmp_path, actor="template", noise_sigma=-1)
 
 
 # -- command line ---------------------------------------------------------------------
@@ -308,7 +308,7 @@ def test_session_bad_input(tmp_path):
 
 def test_cli_simulate_writes_a_session(tmp_path, capsys):
     out = tmp_path / "s"
-    rc = main(["simulate", "--out", str(out), "--frames", "2", "--size", "48x40", "--cameras", "2",
+    rc = main(["simulate", "--actor", "template", "--out", str(out), "--frames", "2", "--size", "48x40", "--cameras", "2",
                "--calibration-frames", "0", "--resolution", "12", "--init-frames", "1", "--seed", "3"])
     assert rc == 0
     cap = capsys.readouterr()
@@ -318,26 +318,26 @@ def test_cli_simulate_writes_a_session(tmp_path, capsys):
 
 
 def test_cli_simulate_user_errors_exit_2(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "studiocap", "simulate", "--out", str(tmp_path / "s"), "--frames", "0"],
+    r = subprocess.run([sys.executable, "-m", "studiocap", "simulate", "--actor", "template", "--out", str(tmp_path / "s"), "--frames", "0"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert r.stderr.strip().splitlines() == ["studiocap simulate: error: --frames must lie in [1, 100000], got 0"]
-    r = subprocess.run([sys.executable, "-m", "studiocap", "simulate", "--out", str(tmp_path / "s"), "--size", "big"],
+    r = subprocess.run([sys.executable, "-m", "studiocap", "simulate", "--actor", "template", "--out", str(tmp_path / "s"), "--size", "big"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "size must be WxH" in r.stderr
     with pytest.raises(SystemExit) as exc:
-        main(["simulate", "--out", str(tmp_path / "s"), "--distortion", "0.1,0"])
+        main(["simulate", "--actor", "template", "--out", str(tmp_path / "s"), "--distortion", "0.1,0"])
     assert exc.value.code == 2
 
 
 def test_both_boards_write_charuco_and_chessboard_footage(tmp_path):
     import tomllib
 
-    simulate_session(tmp_path, n_frames=1, size=(64, 64), n_cameras=2, resolution=12, calibration_frames=2,
+    simulate_session(tmp_path, actor="template", n_frames=1, size=(64, 64), n_cameras=2, resolution=12, calibration_frames=2,
                      board="both")
     charuco = tomllib.loads((tmp_path / "calibration" / "board.toml").read_text())
     chess = tomllib.loads((tmp_path / "calibration_chessboard" / "board.toml").read_text())
     assert charuco["type"] == "charuco" and chess["type"] == "chessboard"
     assert len(list((tmp_path / "calibration_chessboard" / "c1").glob("*.png"))) == 2
     with pytest.raises(ValueError, match="board must be one of"):
-        simulate_session(tmp_path / "x", board="dots")
+        simulate_session(tmp_path / "x", actor="template", board="dots")

@@ -20,7 +20,7 @@ def rendered(tmp_path_factory):
     from ingest.take import Take
 
     d = tmp_path_factory.mktemp("mp_sim")
-    subprocess.run([sys.executable, "-m", "studiocap", "simulate", "--out", str(d), "--frames", "1", "--size", "384x384"],
+    subprocess.run([sys.executable, "-m", "studiocap", "simulate", "--actor", "template", "--out", str(d), "--frames", "1", "--size", "384x384"],
                    check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     take = Take.open(d / "take")
     truth = json.loads((d / "truth" / "poses.json").read_text())
