@@ -33,9 +33,9 @@ SIGINT (Ctrl-C) or SIGTERM at any moment ends the recording like the end of
 Time comes from an injectable clock (:mod:`ingest.devices.clock`; by default the
 devices' own clock when they share one, else the host's). On a
 :class:`~ingest.devices.clock.VirtualClock` the recorder polls the devices from its own
-thread and moves the clock itself, waiting for the writers before each step, so tests
-record on virtual time: they never sleep and the take does not depend on the machine's
-speed.
+thread and moves the clock itself; the writers write only while it waits for them,
+after each device's poll, so tests record on virtual time: they never sleep and the take
+depends neither on the machine's speed nor on how its threads are scheduled.
 
 Sources are parsed and opened by :mod:`ingest.sources` (re-exported here).
 """
@@ -364,6 +364,11 @@ class Recorder:
         self.writer.set_sync_summary({"complete": False, "max_skew_ms": 0.0})
         self.lock = threading.Lock()
         self.q: queue.Queue = queue.Queue(maxsize=self.qmax)
+        # The writers' queue. On virtual time the writers get the frames only while the
+        # recording thread waits for them (_drain): which frame finds the queue full then
+        # depends on the frames alone, never on how the OS schedules the writer threads
+        # (a test on virtual time gives the same take under any load).
+        self.wq: queue.Queue = queue.Queue() if self.virtual else self.q
         self.state = dict(written=0, dropped=0, overflow=0, incomplete=0, peak=0, max_set=-1)
         self.rejected: dict[str, int] = {}
         self.cam_max = {c: -1 for c in cam_names}
@@ -427,9 +432,9 @@ class Recorder:
                     self.progress(RecordProgress(now - self.t_start, self.state["max_set"] + 1, self.writer.frames,
                                                  self.state["written"], self.state["dropped"], self.q.qsize()))
             if self.virtual:
-                for d in self.devices:
+                for d in self.devices:  # writers take no virtual time unless they move the clock themselves
                     self._poll(d)
-                self._drain()  # writers take no virtual time unless they move the clock themselves
+                    self._drain()
             self.clock.sleep_until(self.clock.now_ns() + int(round(step * 1e9)))
 
     def _stop_acquisition(self) -> None:
@@ -458,10 +463,11 @@ class Recorder:
             for fr, _ in self.pending.values():  # frames still waiting for a timeline (none normally)
                 fr.release()
             self.pending.clear()
+        self._hand_over()
         for item in late:
-            self.q.put(item)
+            self.wq.put(item)
         for _ in self.writers:
-            self.q.put(None)
+            self.wq.put(None)
         for t in self.writers:
             t.join()
         # The figures (skew, jitter) on device clocks mapped to the host's where every
@@ -622,11 +628,24 @@ class Recorder:
             self.stop.set()
 
     def _drain(self) -> None:
-        self.q.join()
+        """Virtual time: let the writers write everything queued so far, and wait for them."""
+        self._hand_over()
+        if not self.stop.is_set():  # (a failed writer has stopped the recording: nobody would finish them)
+            self.wq.join()
+
+    def _hand_over(self) -> None:
+        """Virtual time: the queued frames to the writers' queue (nothing to do on real time)."""
+        while self.wq is not self.q:
+            try:
+                item = self.q.get_nowait()
+            except queue.Empty:
+                return
+            self.wq.put(item)
+            self.q.task_done()
 
     def _write(self) -> None:
         """Writer thread: encode and write queued frames, skipping sets shed meanwhile."""
-        q, state = self.q, self.state
+        q, state = self.wq, self.state
         try:
             while True:
                 item = q.get()

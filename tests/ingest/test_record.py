@@ -71,17 +71,30 @@ def test_injected_drops_are_all_recorded(tmp_path, check_layout):
     check_layout("take", out)
 
 
-def test_back_pressure_drops_are_recorded(tmp_path, monkeypatch, check_layout):
+def _slow_record(monkeypatch, out, *, n_writers=1, switch_s=None):
+    """Record 0.4 s of 3 cameras with a writer far slower than 3 cameras x 50 fps (30 ms of
+    virtual time per image); ``switch_s``: the interpreter's thread switch interval meanwhile."""
     slow = TakeWriter.write_image
     rig = sim_rig()
 
     def write_slowly(self, cam, frame, rgb):
-        rig.clock.sleep(0.03)  # a writer far slower than 3 cameras x 50 fps (30 ms of virtual time)
+        rig.clock.sleep(0.03)
         return slow(self, cam, frame, rgb)
 
     monkeypatch.setattr(TakeWriter, "write_image", write_slowly)
+    if switch_s is not None:
+        old = sys.getswitchinterval()
+        sys.setswitchinterval(switch_s)
+    try:
+        return record(rig.cameras, out, seconds=0.4, fps=FPS, n_writers=n_writers, queue_frames=2)
+    finally:
+        if switch_s is not None:
+            sys.setswitchinterval(old)
+
+
+def test_back_pressure_drops_are_recorded(tmp_path, monkeypatch, check_layout):
     out = tmp_path / "take"
-    r = record(rig.cameras, out, seconds=0.4, fps=FPS, n_writers=1, queue_frames=2)
+    r = _slow_record(monkeypatch, out)
     assert r.overflow > 0 and r.peak_queue <= 2
     t = Take.open(out)
     missing = sum(len(v) for v in t.dropped().values())
@@ -94,6 +107,18 @@ def test_back_pressure_drops_are_recorded(tmp_path, monkeypatch, check_layout):
     hit = t.frames - len(t.complete_frames())
     assert hit > 0 and len(partial) <= max(2, hit // 4)  # without shedding nearly all would be partial
     check_layout("take", out)
+
+
+def test_back_pressure_on_virtual_time_does_not_depend_on_thread_scheduling(tmp_path, monkeypatch):
+    # the writers write only while the recorder waits for them: the same take whatever
+    # the threads' interleaving (a switch interval of 1 us or 50 ms, one or two writers)
+    got = []
+    for i, (switch_s, n_writers) in enumerate(((1e-6, 1), (0.05, 1), (1e-6, 2))):
+        r = _slow_record(monkeypatch, tmp_path / f"t{i}", n_writers=n_writers, switch_s=switch_s)
+        t = Take.open(tmp_path / f"t{i}")
+        got.append((r.overflow, r.written, r.dropped, t.complete_frames()))
+    assert got[0][0] > 0 and got[0][1] > 0
+    assert got[1] == got[0] and got[2] == got[0]
 
 
 def test_overload_without_set_shedding_drops_single_frames(tmp_path, monkeypatch):
