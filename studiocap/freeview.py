@@ -129,26 +129,35 @@ def _crop_silhouette(image: np.ndarray, background: np.ndarray, cam: Camera, V: 
 
 
 def frame_views(take: Take, frame: int, rig: Rig, V: Any | None = None, *, silhouettes: bool = True,
-                plates: dict[str, np.ndarray | None] | None = None
+                plates: dict[str, np.ndarray | None] | None = None, out_dir: str | os.PathLike | None = None
                 ) -> tuple[list[Camera], list[np.ndarray], list[np.ndarray] | None]:
     """The input cameras, images and silhouettes of one frame for :class:`toolkit.freeview.ViewTexturer`.
 
     Cameras without an image at ``frame`` (dropped frames) are left out. Silhouettes
-    (with ``silhouettes``): the take's masks, else background subtraction against its
-    clean plates inside the box of the projected mesh ``V`` (the whole image without
-    ``V``); None if some camera has neither. ``plates`` is a dict that keeps the clean
-    plates read (by camera name) for the next frames.
+    (with ``silhouettes``): those the reconstruction in ``out_dir`` kept in
+    ``OUT/.work/silhouettes/<frame>.npz`` (:func:`studiocap.scaleout.read_frame_silhouettes`,
+    the ones the fit and the refinement used), else the take's masks, else background
+    subtraction against its clean plates inside the box of the projected mesh ``V``
+    (the whole image without ``V``); None if some camera has none of these. ``plates``
+    is a dict that keeps the clean plates read (by camera name) for the next frames.
     """
     from concurrent.futures import ThreadPoolExecutor
+
+    from .scaleout import read_frame_silhouettes
 
     cams = [cam for cam in rig if take.has_image(cam.name, frame)]  # a dropped frame: no texture from it
     if not cams:
         raise ValueError(f"{take.path}: frame {frame} has no image in any camera")
     if plates is None:
         plates = {}
+    kept: dict[str, np.ndarray] = {}
+    if silhouettes and out_dir is not None:
+        got = read_frame_silhouettes(out_dir, int(frame))
+        if got is not None:
+            kept = {n: m for n, m in zip(*got)}
     if silhouettes:
         for cam in cams:
-            if cam.name not in plates:
+            if cam.name not in plates and _kept_mask(kept, cam) is None:
                 plates[cam.name] = take.background(cam.name)
     Vm = None if V is None else np.asarray(V, dtype=np.float64)
 
@@ -156,7 +165,9 @@ def frame_views(take: Take, frame: int, rig: Rig, V: Any | None = None, *, silho
         image = take.image(cam.name, frame)
         if not silhouettes:
             return image, None
-        mask = take.mask(cam.name, frame)
+        mask = _kept_mask(kept, cam)
+        if mask is None:
+            mask = take.mask(cam.name, frame)
         bg = plates.get(cam.name)
         if mask is None and bg is not None:
             if Vm is None:
@@ -175,6 +186,12 @@ def frame_views(take: Take, frame: int, rig: Rig, V: Any | None = None, *, silho
     if not silhouettes or any(m is None for m in masks):
         return cams, images, None
     return cams, images, masks
+
+
+def _kept_mask(kept: dict[str, np.ndarray], cam: Camera) -> np.ndarray | None:
+    """The kept silhouette of ``cam`` if it has the camera's image size."""
+    m = kept.get(cam.name)
+    return m if m is not None and m.shape == (cam.height, cam.width) else None
 
 
 def _png_rgba(rgba: np.ndarray) -> bytes:
@@ -244,12 +261,18 @@ class FrameRenderer:
         The input cameras (the take's rig or one with colour transforms).
     views : sequence of Camera
         The cameras to render.
+    out_dir : path-like, optional
+        The reconstruction output folder: the silhouettes it kept in
+        ``OUT/.work/silhouettes/`` are read instead of subtracting the background again
+        (:func:`frame_views`).
     """
 
-    def __init__(self, take: Take, rig: Rig, views: Sequence[Camera]) -> None:
+    def __init__(self, take: Take, rig: Rig, views: Sequence[Camera], *,
+                 out_dir: str | os.PathLike | None = None) -> None:
         self.take = take
         self.rig = rig
         self.views = list(views)
+        self.out_dir = None if out_dir is None else Path(out_dir)
         self._renderer = SilhouetteRenderer(list(rig))
         self._rays = {c.name: ViewRays(c) for c in self.views}
         self._plates: dict[str, np.ndarray | None] = {}
@@ -257,7 +280,7 @@ class FrameRenderer:
     def texturer(self, V: Any, F: Any, frame: int, *, silhouettes: bool = True, **texture_options: Any) -> ViewTexturer:
         """The :class:`toolkit.freeview.ViewTexturer` of one frame's mesh (:func:`frame_views`)."""
         in_cams, images, masks = frame_views(self.take, frame, self.rig, V, silhouettes=silhouettes,
-                                             plates=self._plates)
+                                             plates=self._plates, out_dir=self.out_dir)
         full = len(in_cams) == len(self.rig)
         return ViewTexturer(V, F, in_cams, images, masks=masks, renderer=self._renderer if full else None,
                             **texture_options)
@@ -352,8 +375,9 @@ def render_output(
         The input cameras to texture from, e.g. with colour transforms from a colour
         calibration (default: the take's rig).
     silhouettes : bool, default True
-        Give the texturer the input silhouettes (the take's masks, else background
-        subtraction against its clean plates; :func:`frame_views`): a camera textures
+        Give the texturer the input silhouettes (those the reconstruction kept in
+        ``OUT/.work/silhouettes/``, else the take's masks, else background subtraction
+        against its clean plates; :func:`frame_views`): a camera textures
         only points inside its own, and the outline is trimmed to their visual hull.
     progress : callable(str), optional
         Receives one line per frame.
@@ -382,7 +406,7 @@ def render_output(
     for c in cams:
         (dest / c.name).mkdir(parents=True, exist_ok=True)
     seq: dict[str, list[np.ndarray]] = {c.name: [] for c in cams}
-    state = FrameRenderer(tk, in_rig, cams)
+    state = FrameRenderer(tk, in_rig, cams, out_dir=out_dir)
     spent, n = 0.0, 0
     for j, f in enumerate(todo):
         t0 = time.perf_counter()
@@ -452,7 +476,7 @@ def evaluate_hidden_views(
     tk = take if isinstance(take, Take) else Take.open(take)
     in_rig = _input_rig(tk, rig)
     todo = output_frames(out_dir, mesh_dir=mesh_dir, frames=frames)
-    state = FrameRenderer(tk, in_rig, list(hrig))
+    state = FrameRenderer(tk, in_rig, list(hrig), out_dir=out_dir)
     rows: list[dict[str, Any]] = []
     for f in todo:
         mesh = read_mesh(Path(out_dir) / mesh_dir / f"{f:06d}.ply")

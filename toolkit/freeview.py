@@ -142,6 +142,29 @@ class _InputView(NamedTuple):
     outside_px: np.ndarray | None  # (hb, wb) float32 distance [px] outside the silhouette (0 inside)
 
 
+class _Samples(NamedTuple):
+    """Sample rays of a view that hit the surface (inside the visual hull)."""
+
+    pix: np.ndarray  # (n,) int flat pixel index in the view
+    X: np.ndarray  # (n, 3) float32 surface points [m]
+    N: np.ndarray  # (n, 3) float32 face normals
+    moved: np.ndarray  # (n,) float32 how far the hull trim moved the point along its ray [m]
+    proj: list[tuple[np.ndarray, np.ndarray]]  # per input camera: (n, 2) pixel positions, (n,) z
+    weight: np.ndarray  # (n,) float32 the sample's share of its pixel (1 / samples per pixel)
+
+    def without(self, drop: np.ndarray) -> "_Samples":
+        k = ~drop
+        return _Samples(self.pix[k], self.X[k], self.N[k], self.moved[k],
+                        [(uv[k], z[k]) for uv, z in self.proj], self.weight[k])
+
+    def joined(self, other: "_Samples") -> "_Samples":
+        cat = np.concatenate
+        return _Samples(cat([self.pix, other.pix]), cat([self.X, other.X]), cat([self.N, other.N]),
+                        cat([self.moved, other.moved]),
+                        [(cat([a[0], b[0]]), cat([a[1], b[1]])) for a, b in zip(self.proj, other.proj)],
+                        cat([self.weight, other.weight]))
+
+
 def _edge_distance(depth: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
     """Distance [px] of every pixel from the nearest silhouette edge or depth jump."""
     hit = np.isfinite(depth)
@@ -296,6 +319,12 @@ class ViewTexturer:
         visual hull, Matusik et al. 2000, applied to the mesh). None turns it off.
     hull_depth_m : float, default 0.15
         How far behind the mesh the visual hull is searched along a view ray [m].
+    edge_supersample : int, default 3
+        ``e``: the pixels on the rendered outline (whose coverage differs from a
+        neighbour's) cast ``e x e`` sample rays, and their alpha is the fraction that
+        hits inside the visual hull (1 turns it off). The truth of a hidden camera is
+        one ray per pixel; the fitted outline misses it by about a pixel, and a
+        coverage alpha there halves the error of a binary one.
     renderer : SilhouetteRenderer, optional
         A renderer of exactly ``cameras``, kept across frames (its pixel rays are
         undistorted once); by default one is made for this frame.
@@ -321,6 +350,7 @@ class ViewTexturer:
         depth_tol_m: float = 0.01,
         hull_px: float | None = 0.3,
         hull_depth_m: float = 0.15,
+        edge_supersample: int = 3,
         renderer: SilhouetteRenderer | None = None,
     ) -> None:
         self.V, self.F = check_mesh(V, F)
@@ -335,6 +365,7 @@ class ViewTexturer:
         self.depth_tol_m = check_nonnegative(depth_tol_m, name="depth_tol_m")
         self.hull_px = None if hull_px is None else check_nonnegative(hull_px, name="hull_px")
         self.hull_depth_m = check_nonnegative(hull_depth_m, name="hull_depth_m")
+        self.edge_supersample = check_int(edge_supersample, name="edge_supersample", minimum=1)
         self._scene = raycasting_scene(self.V, self.F)
         self._face_normals = _face_normals(self.V, self.F).astype(np.float32)
         if renderer is None:
@@ -376,39 +407,51 @@ class ViewTexturer:
         return tuple(v.camera for v in self._views)
 
     # -- the steps ------------------------------------------------------------------
-    def _surface_points(self, view: Camera, supersample: int, rays: ViewRays | None
-                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple[int, int, int, int]]:
-        """Sample pixel (flat index), ray origin, direction, ray distance [m] (inf = miss) and
-        face id of every sample ray of the view's box, and the box."""
+    def _view_box(self, view: Camera) -> tuple[int, int, int, int]:
+        """The box ``(u0, u1, v0, v1)`` of the projected mesh in ``view`` (plus 2 px)."""
         box = projected_box(self.V, view, 2.0)
-        if box is None:
-            box = (0, view.width, 0, view.height)
-        u0, u1, v0, v1 = box
-        if u1 <= u0 or v1 <= v0:
-            e = np.zeros(0)
-            return np.zeros(0, np.int64), np.zeros(3), np.zeros((0, 3), np.float32), e, np.zeros(0, np.int64), box
-        s = supersample
-        uu, vv = np.meshgrid(np.arange(u0, u1), np.arange(v0, v1))
-        pix = (vv * view.width + uu).ravel()
-        if s == 1 and rays is not None:
-            d = rays.box(box)
-        else:
-            offs = (np.arange(s) + 0.5) / s - 0.5
-            ou, ov = np.meshgrid(offs, offs)
-            uv = np.stack([(uu.ravel()[:, None] + ou.ravel()[None]).ravel(),
-                           (vv.ravel()[:, None] + ov.ravel()[None]).ravel()], axis=1)
-            d = view.rays(uv)[1].astype(np.float32)
-            pix = np.repeat(pix, s * s)
+        return (0, view.width, 0, view.height) if box is None else box
+
+    def _surface_points(self, view: Camera, pix: np.ndarray, supersample: int, rays: ViewRays | None,
+                        box: tuple[int, int, int, int] | None = None
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Sample pixel (flat index), ray origin, direction, ray distance [m] (inf = miss) and
+        face id of the ``s x s`` sample rays of each pixel of ``pix`` (flat indices); with
+        ``box``, ``pix`` is every pixel of that box, row-major (``rays`` then apply)."""
         import open3d as o3d
 
+        s = supersample
+        if s == 1 and rays is not None and box is not None:
+            d = rays.box(box)
+        else:
+            uu, vv = (pix % view.width).astype(np.float64), (pix // view.width).astype(np.float64)
+            if s == 1:
+                uv = np.stack([uu, vv], axis=1)
+            else:
+                offs = (np.arange(s) + 0.5) / s - 0.5
+                ou, ov = np.meshgrid(offs, offs)
+                uv = np.stack([(uu[:, None] + ou.ravel()[None]).ravel(),
+                               (vv[:, None] + ov.ravel()[None]).ravel()], axis=1)
+                pix = np.repeat(pix, s * s)
+            d = view.rays(uv)[1].astype(np.float32) if len(uv) else np.zeros((0, 3), np.float32)
         o = np.asarray(view.centre, dtype=np.float64)
+        if len(d) == 0:
+            return pix, o, d, np.zeros(0, np.float32), np.zeros(0, np.int64)
         r = np.empty((len(d), 6), np.float32)
         r[:, :3] = o
         r[:, 3:] = d
         hit = self._scene.cast_rays(o3d.core.Tensor.from_numpy(r))
-        t = hit["t_hit"].numpy()
-        prim = hit["primitive_ids"].numpy()
-        return pix, o, d, t, prim, box
+        return pix, o, d, hit["t_hit"].numpy(), hit["primitive_ids"].numpy()
+
+    def _trimmed_hits(self, view: Camera, pix: np.ndarray, supersample: int, rays: ViewRays | None,
+                      box: tuple[int, int, int, int] | None = None) -> _Samples:
+        """The sample rays of ``pix`` that hit the surface inside the visual hull."""
+        spix, o, d, t, prim = self._surface_points(view, pix, supersample, rays, box)
+        sel = np.flatnonzero(np.isfinite(t))
+        keep, X, moved, proj = self._hull_trim(o, d[sel], t[sel])
+        sel = sel[keep]
+        w = np.full(len(sel), 1.0 / (supersample * supersample), np.float32)
+        return _Samples(spix[sel], X, self._face_normals[prim[sel].astype(np.int64)], moved, proj, w)
 
     def _projections(self, X: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per input camera: pixel positions ``(n, 2)`` in its image and camera z ``(n,)``."""
@@ -531,6 +574,8 @@ class ViewTexturer:
             The new camera (any intrinsics, size and distortion).
         supersample : int, default 1
             ``s``: ``s x s`` sample rays per pixel; colour and alpha are their averages.
+            The pixels on the rendered outline get ``edge_supersample`` (of the
+            constructor) when that is larger.
         rays : ViewRays, optional
             The view's pixel rays, kept across frames (used when ``supersample`` is 1).
 
@@ -546,31 +591,42 @@ class ViewTexturer:
         rgb = np.zeros((h * w, 3), dtype=np.float32)
         used = np.zeros(h * w, dtype=np.uint8)
         alpha = np.zeros(h * w, dtype=np.float32)
-        pix, o, d, t, prim, box = self._surface_points(view, s, rays)
-        hitm = np.isfinite(t)
-        if hitm.any():
-            sel = np.flatnonzero(hitm)
-            keep, X, moved, proj = self._hull_trim(o, d[sel], t[sel])
-            sel = sel[keep]
-            N = self._face_normals[prim[sel].astype(np.int64)]
-            spix = pix[sel]
-            pen, edge, cols = self._weights(X, N, view, moved, proj)
-            W = self._blend(pen, edge).astype(np.float32)
-            col = np.einsum("nm,mnc->nc", W, cols)
-            n_used = (W > 0).sum(axis=1).astype(np.uint8)
-            if s == 1:
-                rgb[spix] = col
-                alpha[spix] = 1.0
-                used[spix] = n_used
-            else:
-                cnt = np.bincount(spix, minlength=h * w)
-                for c in range(3):
-                    rgb[:, c] = np.bincount(spix, weights=col[:, c], minlength=h * w)
-                rgb /= np.maximum(cnt, 1)[:, None]
-                alpha[:] = cnt / float(s * s)
-                np.maximum.at(used, spix, n_used)
-        image = rgb.reshape(h, w, 3)
+        box = self._view_box(view)
         u0, u1, v0, v1 = box
+        if u1 > u0 and v1 > v0:
+            uu, vv = np.meshgrid(np.arange(u0, u1), np.arange(v0, v1))
+            smp = self._trimmed_hits(view, (vv * w + uu).ravel(), s, rays, box)
+            e = self.edge_supersample
+            if e > s and len(smp.pix):
+                # the outline: pixels whose coverage differs from a neighbour's, sampled
+                # e x e (alpha = the fraction of their rays that hit, inside the hull)
+                cov = np.zeros((v1 - v0, u1 - u0), np.uint8)
+                cov.flat[(smp.pix // w - v0) * (u1 - u0) + smp.pix % w - u0] = 1
+                k3 = np.ones((3, 3), np.uint8)
+                band = cv2.dilate(cov, k3) != cv2.erode(cov, k3)
+                bv, bu = np.nonzero(band)
+                bpix = (bv + v0) * w + bu + u0
+                inb = np.zeros(h * w, bool)
+                inb[bpix] = True
+                smp = smp.without(inb[smp.pix]).joined(self._trimmed_hits(view, bpix, e, None))
+            if len(smp.pix):
+                pen, edge, cols = self._weights(smp.X, smp.N, view, smp.moved, smp.proj)
+                W = self._blend(pen, edge).astype(np.float32)
+                col = np.einsum("nm,mnc->nc", W, cols)
+                n_used = (W > 0).sum(axis=1).astype(np.uint8)
+                if s == 1 and len(np.unique(smp.weight)) == 1 and smp.weight[0] == 1.0:
+                    rgb[smp.pix] = col
+                    alpha[smp.pix] = 1.0
+                    used[smp.pix] = n_used
+                else:
+                    wt = smp.weight.astype(np.float64)
+                    alpha[:] = np.bincount(smp.pix, weights=wt, minlength=h * w)
+                    for c in range(3):
+                        rgb[:, c] = np.bincount(smp.pix, weights=wt * col[:, c], minlength=h * w)
+                    rgb /= np.maximum(alpha, 1e-12)[:, None]
+                    np.clip(alpha, 0.0, 1.0, out=alpha)
+                    np.maximum.at(used, smp.pix, n_used)
+        image = rgb.reshape(h, w, 3)
         holes = (alpha.reshape(h, w) > 0) & (used.reshape(h, w) == 0)
         if holes.any() and (used > 0).any():
             # surface no input camera sees: filled from the rendered pixels around it

@@ -111,3 +111,21 @@ def test_frame_views_subtract_the_background_where_the_take_has_no_masks(session
         true = read_image(sim / "truth" / "masks" / c.name / "000000.png", grey=True) > 127
         assert (m & true).sum() / (m | true).sum() > 0.9
     assert frame_views(take, 0, take.rig, silhouettes=False)[2] is None
+
+
+def test_frame_views_read_the_silhouettes_the_reconstruction_kept(session, tmp_path):
+    from ingest.take import Take
+    from studiocap.freeview import frame_views
+    from studiocap.scaleout import write_frame_silhouettes
+
+    sim, out = session
+    take = Take.open(sim / "take")
+    kept = [np.zeros((c.height, c.width), bool) for c in take.rig]
+    for i, m in enumerate(kept):
+        m[10 + i:60, 20:70] = True
+    write_frame_silhouettes(tmp_path, 1, take.rig.names, kept)
+    cams, _, masks = frame_views(take, 1, take.rig, out_dir=tmp_path)
+    assert masks is not None and all(np.array_equal(a, b) for a, b in zip(masks, kept))
+    # a frame without kept silhouettes: background subtraction, as without out_dir
+    _, _, other = frame_views(take, 0, take.rig, out_dir=tmp_path)
+    assert other is not None and not any(np.array_equal(a, b) for a, b in zip(other, kept))

@@ -49,7 +49,7 @@ def test_a_view_between_cameras_matches_the_true_image(scene):
     view = look_at("v", [3 * np.cos(a), 3 * np.sin(a), 1.2], [0, 0, 1], size=(128, 128), focal_px=250)
     r = render_free_view(V, F, cams, images, view, masks=masks)
     gt, gm = exact_image(V, F, view)
-    cover = r.alpha > 0
+    cover = r.alpha >= 0.5
     assert (cover == gm).mean() > 0.999
     assert psnr(r.rgb[gm], gt[gm]) > 30.0
 
@@ -64,10 +64,29 @@ def test_a_view_that_is_an_input_camera_reproduces_its_image(scene):
 
 def test_supersampled_alpha_is_fractional_at_the_rim_only(scene):
     V, F, cams, images, masks = scene
-    r = ViewTexturer(V, F, cams, images).render(cams[0], supersample=2)
+    r = ViewTexturer(V, F, cams, images, edge_supersample=1).render(cams[0], supersample=2)
     assert set(np.unique(r.alpha)) <= {0.0, 0.25, 0.5, 0.75, 1.0}
     inner = r.alpha == 1.0
     assert inner.sum() > 0.8 * (r.alpha > 0).sum()
+
+
+def test_outline_pixels_alone_are_supersampled(scene):
+    V, F, cams, images, masks = scene
+    a = np.pi / 8
+    view = look_at("v", [3 * np.cos(a), 3 * np.sin(a), 1.2], [0, 0, 1], size=(128, 128), focal_px=250)
+    edge = ViewTexturer(V, F, cams, images, masks=masks).render(view)  # edge_supersample 3
+    full = ViewTexturer(V, F, cams, images, masks=masks, edge_supersample=1).render(view, supersample=3)
+    binary = ViewTexturer(V, F, cams, images, masks=masks, edge_supersample=1).render(view)
+    assert set(np.unique(binary.alpha)) == {0.0, 1.0}
+    frac = (edge.alpha > 0) & (edge.alpha < 1)
+    assert frac.sum() > 50 and np.allclose(edge.alpha * 9, np.rint(edge.alpha * 9), atol=1e-4)
+    # the same coverage as supersampling every pixel 3 x 3, and the same colours inside
+    assert np.abs(edge.alpha - full.alpha).max() < 1e-4
+    import cv2
+
+    inner = cv2.erode(binary.alpha.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    same = np.abs(edge.rgb - binary.rgb).max(axis=2) < 1e-3  # unseen holes inpainted from their rims differ
+    assert inner.sum() > 1000 and same[inner].mean() > 0.99
 
 
 def test_ulr_weights_by_hand():
@@ -110,7 +129,7 @@ def test_colour_transform_round_trip():
 
 def test_rgba_image_and_bad_input(scene):
     V, F, cams, images, masks = scene
-    r = ViewTexturer(V, F, cams[:2], images[:2]).render(cams[0])
+    r = ViewTexturer(V, F, cams[:2], images[:2], edge_supersample=1).render(cams[0])
     rgba = rgba_image(r)
     assert rgba.dtype == np.uint8 and rgba.shape == (128, 128, 4)
     assert set(np.unique(rgba[..., 3])) <= {0, 255}
@@ -120,6 +139,8 @@ def test_rgba_image_and_bad_input(scene):
         ViewTexturer(V, F, cams[:1], [np.zeros((10, 10, 3))])
     with pytest.raises(ValueError, match="k must be >= 1"):
         ViewTexturer(V, F, cams[:1], images[:1], k=0)
+    with pytest.raises(ValueError, match="edge_supersample must be >= 1"):
+        ViewTexturer(V, F, cams[:1], images[:1], edge_supersample=0)
 
 
 def test_a_view_that_misses_the_mesh_is_empty(scene):
