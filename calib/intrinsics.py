@@ -32,7 +32,8 @@ class Intrinsics(NamedTuple):
     dist : (5,) float64
         ``k1 k2 p1 p2 k3``.
     rms_px : float
-        RMS reprojection error over all corners of the kept views [px].
+        RMS reprojection error over the corners the calibration used: those of the kept
+        views, without the outlier corners left out (``corners_left_out``) [px].
     frames : (n,) int64
         Frames of the kept views, increasing.
     view_errors_px : (n,) float64
@@ -44,6 +45,8 @@ class Intrinsics(NamedTuple):
     std : (9,) float64 or None
         Standard deviations of ``fx fy cx cy k1 k2 p1 p2 k3`` from the calibration's
         covariance (0 for held parameters; ``None`` when locked).
+    corners_left_out : int
+        Outlier corners of the kept views that the calibration left out (0 when none).
     """
 
     K: np.ndarray
@@ -55,6 +58,7 @@ class Intrinsics(NamedTuple):
     tvecs: np.ndarray
     rejected: np.ndarray
     std: np.ndarray | None = None
+    corners_left_out: int = 0
 
 
 def view_errors(
@@ -239,6 +243,8 @@ def calibrate_intrinsics(
         return Km, dm.ravel()[:5]
 
     keep = np.arange(len(frames))
+    used: dict[int, np.ndarray] = {}  # kept view -> its corners used, when outlier corners were left out
+    left_out = 0
     Km, dm = run(keep)
     rv, tv = pnp_all(Km, dm)
     per, _ = view_errors(obj, img, rv, tv, Km, dm)
@@ -258,16 +264,23 @@ def calibrate_intrinsics(
                   reject_floor_px)
         ok = [r <= cut for r in res]
         if (every > cut).any() and all(m.sum() >= 4 for m in ok):
+            used = dict(zip(keep.tolist(), ok))
+            left_out = int(sum(int((~m).sum()) for m in ok))
             objs, imgs = list(obj), list(img)
             for i, m in zip(keep, ok):
                 objs[i], imgs[i] = obj[i][m], img[i][m]
             Km, dm = run(keep, objs, imgs)
     rejected = frames[np.setdiff1d(np.arange(len(frames)), keep)]
     frames_k = frames[keep]
-    obj_k = [obj[i] for i in keep]
-    img_k = [img[i] for i in keep]
-    poses = [board_pose_pnp(detections[f], board, Km, dm) for f in frames_k]  # type: ignore[arg-type]
+    # The poses and the error from the corners the calibration used.
+    obj_k = [obj[i][used[i]] if used else obj[i] for i in keep]
+    img_k = [img[i][used[i]] if used else img[i] for i in keep]
+    views = [detections[f] for f in frames_k]
+    if used:
+        views = [v._replace(ids=v.ids[used[i]], corners=v.corners[used[i]])  # type: ignore[union-attr]
+                 for v, i in zip(views, keep)]
+    poses = [board_pose_pnp(v, board, Km, dm) for v in views]  # type: ignore[arg-type]
     rv = np.array([p[0] for p in poses])
     tv = np.array([p[1] for p in poses])
     per, rms = view_errors(obj_k, img_k, rv, tv, Km, dm)
-    return Intrinsics(Km, dm, rms, frames_k, per, rv, tv, rejected, std.copy())
+    return Intrinsics(Km, dm, rms, frames_k, per, rv, tv, rejected, std.copy(), left_out)

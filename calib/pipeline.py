@@ -317,7 +317,8 @@ def calibrate_intrinsics_images(
         except ValueError as exc:
             raise ValueError(f"camera {d.name}: {exc}") from None
         r = ch.intrinsics
-        say(f"  {d.name}: {len(r.frames)} views, RMS {r.rms_px:.3f} px, fx {r.K[0, 0]:.1f} fy {r.K[1, 1]:.1f}; estimated "
+        out_s = f" ({r.corners_left_out} outlier corners left out)" if r.corners_left_out else ""
+        say(f"  {d.name}: {len(r.frames)} views, RMS {r.rms_px:.3f} px{out_s}, fx {r.K[0, 0]:.1f} fy {r.K[1, 1]:.1f}; estimated "
             f"{' '.join(ch.free)}; held: {', '.join(ch.held) or 'nothing'}; model '{ch.model}': {ch.reason}")
         for wmsg in ch.support.warnings:
             say(f"    warning: {d.name}: {wmsg}")

@@ -62,6 +62,20 @@ def test_outlier_view_is_dropped():
     assert r.rms_px < 0.2
 
 
+def test_outlier_corners_are_left_out_of_the_fit_and_of_its_rms():
+    rng = np.random.default_rng(4)
+    dets = synthetic_views(CAM, 12, rng, noise_px=0.1)
+    for i in (1, 4, 7):  # one corner of three views, 3 px off (the views stay below the view cut)
+        d = dets[i]
+        c = d.corners.copy()
+        c[0] += 3.0
+        dets[i] = d._replace(corners=c)
+    r = calibrate_intrinsics(dets, BOARD, CAM.size, fix_k3=True)
+    assert r.corners_left_out == 3 and len(r.rejected) == 0
+    assert r.rms_px < 0.2  # the noise alone: the three corners are not in it
+    np.testing.assert_allclose(r.K[0, 0], 600.0, rtol=5e-3)
+
+
 def test_lock_keeps_the_given_intrinsics():
     dets = synthetic_views(CAM, 5, np.random.default_rng(3))
     r = calibrate_intrinsics(dets, BOARD, CAM.size, K=CAM.K, dist=CAM.dist, lock=True)
