@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from toolkit.checks import check_array, check_choice, check_int, check_nonnegative, check_positive
-from toolkit.fileio import atomic_write, check_format_tag, read_toml
+from toolkit.fileio import check_format_tag, read_toml, write_toml
 
 __all__ = [
     "BOARD_FORMAT",
@@ -364,8 +364,6 @@ def read_board(path: str | os.PathLike) -> Board:
 
 def write_board(board: Board, path: str | os.PathLike) -> None:
     """Write ``board`` as ``board.toml`` (atomically); a chart is written as ``chart_*`` keys."""
-    import tomli_w
-
     if not isinstance(board, Board):
         raise TypeError(f"board must be a Board, got {type(board).__name__}")
     doc: dict[str, Any] = {
@@ -389,4 +387,4 @@ def write_board(board: Board, path: str | os.PathLike) -> None:
             chart_columns=int(board.chart.columns),
             chart_rows=int(board.chart.rows),
         )
-    atomic_write(path, tomli_w.dumps(doc))
+    write_toml(path, doc)

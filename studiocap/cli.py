@@ -48,6 +48,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         _restore_terminate(previous)
         print("studiocap: interrupted before the command started; nothing was written", file=sys.stderr)
         return 130
+    _interrupt_as_keyboard_interrupt()
     try:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:
@@ -59,6 +60,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     finally:
         _restore_terminate(previous)
+
+
+def _interrupt_as_keyboard_interrupt() -> None:
+    """From here on a Ctrl-C is Python's KeyboardInterrupt again, which every command
+    handles (what it finished is kept and said): undo the loading-time handler that
+    ``studiocap/__init__.py`` installs for the command line."""
+    import signal
+
+    from . import _interrupted_while_loading
+
+    if signal.getsignal(signal.SIGINT) is _interrupted_while_loading:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _restore_terminate(previous: Any) -> None:

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from toolkit.body.model import read_poses_json
-from toolkit.fileio import json_safe
+from toolkit.fileio import json_safe, read_json
 
 __all__ = [
     "REQUIRED_JOINTS",
@@ -334,17 +334,22 @@ def _masks_of(folder: Path, cameras, frame: int) -> list | None:
 
 
 def _report_iou(out_dir: Path, frames: set[int]) -> float:
-    import json
-
     p = out_dir / "report.json"
-    if not p.is_file():
+    if not os.path.lexists(p):
         return float("nan")
-    try:
-        doc = json.loads(p.read_text())
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{p}: not valid JSON ({exc})") from None
-    vals = [v for fr in doc.get("frames", []) if fr.get("frame") in frames
-            for v in (fr.get("silhouette_iou") or {}).values()]
+    doc = read_json(p, missing="no such report file")  # strict: regular file, no NaN, named errors
+    rows = doc.get("frames", []) if isinstance(doc, dict) else None
+    if not isinstance(rows, list) or not all(isinstance(fr, dict) for fr in rows):
+        raise ValueError(f"{p}: not a reconstruction report (no list of frames)")
+    vals = []
+    for fr in rows:
+        if fr.get("frame") not in frames:
+            continue
+        iou = fr.get("silhouette_iou") or {}
+        if not isinstance(iou, dict) or not all(v is None or isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                for v in iou.values()):
+            raise ValueError(f"{p}: frame {fr.get('frame')}: silhouette_iou is not a table of numbers")
+        vals += list(iou.values())
     return _nanmean(vals)
 
 

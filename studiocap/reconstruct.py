@@ -82,7 +82,7 @@ from toolkit.body.model import (
 )
 from toolkit.body.skeleton import JOINT_NAMES
 from toolkit.checks import Progress, check_int, silhouette_problems
-from toolkit.fileio import write_json
+from toolkit.fileio import OutputLock, write_json
 from toolkit.fit.energy import SilhouetteEnergy
 from toolkit.fit.pose import fit_pose
 from toolkit.fit.skeleton_scale import SCALE_BOUNDS, InitialPose, SkeletonFit, adapt_skeleton, initial_pose
@@ -633,7 +633,23 @@ def reconstruct_take(
     Returns
     -------
     ReconstructionResult
+
+    Raises
+    ------
+    toolkit.fileio.OutputLocked
+        Another process is writing ``out`` (one run per output folder, for library
+        users as for the command line, which holds the same lock: it is reentrant).
     """
+    with OutputLock(out, what="reconstruction output"):
+        return _reconstruct_take(take, out, frame_range=frame_range, refine=refine, overlays=overlays, config=config,
+                                 progress=progress, runner=runner, resume=resume, keypoints=keypoints)
+
+
+def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
+                      frame_range: tuple[int | None, int | None] | None, refine: bool, overlays: bool,
+                      config: FitConfig | None, progress: Progress | None, runner: Any, resume: bool,
+                      keypoints: str | os.PathLike | bool | None) -> ReconstructionResult:
+    """:func:`reconstruct_take` with the lock of ``out`` held."""
     cfg = FitConfig() if config is None else config
     if not isinstance(cfg, FitConfig):
         raise TypeError(f"config must be a FitConfig, got {type(cfg).__name__}")
@@ -698,13 +714,16 @@ def reconstruct_take(
                                               f"(--keypoints DIR, or install the keypoints extra) to start from any pose")
                 init_frames = init_frames_used(tk, a, cfg)
                 init_energies = [energy(i) for i in init_frames]
-                start: InitialPose | KeypointStart = initialize_actor(model, init_energies[0], levels=levels, cfg=cfg,
-                                                                      progress=progress, warnings=warnings)
+                with _in_take(tk, f"init frame {init_frames[0]}"):
+                    start: InitialPose | KeypointStart = initialize_actor(model, init_energies[0], levels=levels, cfg=cfg,
+                                                                          progress=progress, warnings=warnings)
             else:
                 shown = init_pose_frames(tk, kps, progress=progress, warnings=warnings)
                 init_detected = bool(shown)
-                start = keypoint_start(model, kps, energy, candidates=out_frames, init_frames=_spread(shown, cfg.n_init_frames),
-                                       levels=levels, cfg=cfg, rng=rng, progress=progress, warnings=warnings)
+                with _in_take(tk, f"placing the actor from the keypoints of frames {a}:{b}"):
+                    start = keypoint_start(model, kps, energy, candidates=out_frames,
+                                           init_frames=_spread(shown, cfg.n_init_frames), levels=levels, cfg=cfg,
+                                           rng=rng, progress=progress, warnings=warnings)
                 init_frames = start.frames
                 init_energies = [energy(i) for i in init_frames]
             start_frame = start.start_frame if isinstance(start, KeypointStart) else init_frames[0]
@@ -782,6 +801,19 @@ def reconstruct_take(
     _say(progress, "timings: " + ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()))
     return ReconstructionResult(out, out_frames, final_poses, shape, timings, mean_iou, source.description,
                                 all_warnings)
+
+
+@contextlib.contextmanager
+def _in_take(take: Take, what: str) -> Iterator[None]:
+    """A ValueError of the fit (toolkit names no file: "masks: the visual hull holds 0
+    voxels") gets the take, the step and the cameras, so the one-line error says where."""
+    try:
+        yield
+    except ValueError as exc:
+        msg = str(exc)
+        if str(take.path) in msg:
+            raise
+        raise ValueError(f"{take.path}: {what} (cameras {', '.join(take.cameras)}): {msg}") from exc
 
 
 # 8. interrupted runs: the marker, the finished fit, stale files ----------------------

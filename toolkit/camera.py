@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from .checks import check_array, check_camera_name, check_image_size, check_points, check_positive
-from .fileio import atomic_write, check_format_tag, read_toml
+from .fileio import check_format_tag, read_toml, write_toml
 
 __all__ = [
     "Camera",
@@ -527,8 +527,6 @@ def _floats(a: np.ndarray) -> Any:
 
 def write_rig(rig: Rig, path: str | os.PathLike) -> None:
     """Write ``rig`` as ``rig.toml`` (atomically: a temporary file renamed into place)."""
-    import tomli_w
-
     if not isinstance(rig, Rig):
         raise TypeError(f"rig must be a Rig, got {type(rig).__name__}")
     meta: dict[str, Any] = {"format": RIG_FORMAT, "units": "m", "up": "+z"}
@@ -548,4 +546,4 @@ def write_rig(rig: Rig, path: str | os.PathLike) -> None:
         if c.color_transform is not None:
             sec["color_transform"] = _floats(c.color_transform)
         doc[f"cam_{i}"] = sec
-    atomic_write(path, tomli_w.dumps(doc))
+    write_toml(path, doc)

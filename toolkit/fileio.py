@@ -5,6 +5,7 @@ copy of each piece of logic"; issue 19, hardening):
 
 - :func:`atomic_write`: a file written whole or not at all (a temporary file in the same
   folder renamed over the target), so a crash never leaves half a file.
+- :func:`write_json` and :func:`write_toml`: the one strict JSON writer and TOML writer.
 - :func:`read_bytes`, :func:`read_toml` and :func:`read_json`: inputs are read only when they are
   *regular files* (a named pipe, ``/dev/zero`` or a link to one is refused at once,
   never read), every failure an error naming the file.
@@ -51,6 +52,7 @@ __all__ = [
     "atomic_write",
     "json_safe",
     "write_json",
+    "write_toml",
     "read_bytes",
     "read_toml",
     "read_json",
@@ -135,6 +137,14 @@ def json_safe(x: Any) -> Any:
 def write_json(path: str | os.PathLike, doc: Any, *, indent: int | None = None) -> Path:
     """Write ``doc`` as strict JSON (:func:`json_safe`: no NaN or Infinity), atomically."""
     return atomic_write(path, json.dumps(json_safe(doc), indent=indent, allow_nan=False))
+
+
+def write_toml(path: str | os.PathLike, doc: Mapping[str, Any], *, fsync: bool = False) -> Path:
+    """Write the table ``doc`` as a TOML file (UTF-8), atomically (:func:`atomic_write`);
+    the one TOML writer, as :func:`read_toml` is the one reader."""
+    import tomli_w
+
+    return atomic_write(path, tomli_w.dumps(doc), fsync=fsync)
 
 
 # -- reading ---------------------------------------------------------------------------

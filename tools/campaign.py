@@ -16,8 +16,8 @@ simulated session and classifies what happened:
 
 Usage::
 
-    nice -n 5 .venv/bin/python tools/campaign.py [--work /tmp/h19/campaign] [--only SUBSTRING]
-        [--class NAME] [--fast] [--list]
+    nice -n 19 .venv/bin/python tools/campaign.py [--work /tmp/h19/campaign] [--only SUBSTRING]
+        [--class NAME] [--fast] [--list] [--timeout-factor F]
 
 It prints one line per case and a table of counts per class of input. ``--fast`` runs
 the quick cases only (the ones :mod:`tests/test_campaign.py` runs too). Exit status 1 if
@@ -35,15 +35,16 @@ import subprocess
 import sys
 import threading
 import time
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import tomli_w
-
 REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # run as a script from anywhere: the project's own readers and writers
+    sys.path.insert(0, str(REPO))
+
+from toolkit.fileio import read_toml, write_toml  # noqa: E402 - after the path
 PY = sys.executable
 CHECK_LAYOUT = REPO.parent / "shared" / "tools" / "check_layout.py"
 
@@ -133,13 +134,12 @@ def copy_take(base: Base, dst: Path) -> Path:
 
 
 def load_toml(p: Path) -> dict[str, Any]:
-    return tomllib.loads(p.read_text())
+    return read_toml(p, missing="no such file")
 
 
 def dump_toml(p: Path, doc: dict[str, Any]) -> Path:
     p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_bytes(tomli_w.dumps(doc).encode())
-    return p
+    return write_toml(p, doc)
 
 
 def mutated_rig(base: Base, dst: Path, fn: Callable[[dict], Any]) -> Path:
@@ -697,6 +697,13 @@ def _layout_ok(take: Path) -> str | None:
 @case
 def faults_signals(d: Path, base: Base) -> list[Case]:
     out = []
+    # the first moments: Python starting, then loading studiocap (one line, nothing written)
+    for t in (0.05, 0.1, 0.2, 0.3):
+        name = f"early{t}"
+        out.append(Case("signals", f"record: SIGINT at {t} s (while loading)",
+                        record_argv(d / name, seconds="5", source="sim:2"), "interrupt", "frame sets", outputs=[name],
+                        signal_after=t, timeout=60, post=lambda cd, p, name=name: _layout_ok(cd / name),
+                        fast=t == 0.3))
     # from the process's start: under load the first second or two are Python loading
     # studiocap (a Ctrl-C there must end it cleanly too, with nothing written)
     for i, t in enumerate((0.5, 1.0, 2.0, 3.0, 4.0, 5.5)):
@@ -790,7 +797,11 @@ def _default_signals() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
-def run_case(c: Case, cd: Path, watch: list[Path]) -> tuple[str, str]:
+def run_case(c: Case, cd: Path, watch: list[Path], *, timeout_factor: float = 1.0) -> tuple[str, str]:
+    """Run one case in the folder ``cd``; ``watch``: folders nothing may change in outside
+    the case's outputs. ``timeout_factor`` stretches the case's timeout (a machine under
+    heavy load: a hang is then a command that does not end in that much longer)."""
+    timeout = c.timeout * timeout_factor
     skip = [cd / o for o in c.outputs]
     before = {str(w): fingerprint(w, skip) for w in watch}
     env = _env()
@@ -811,18 +822,18 @@ def run_case(c: Case, cd: Path, watch: list[Path]) -> tuple[str, str]:
                 os.kill(proc.pid, c.signum)
         threading.Thread(target=send, daemon=True).start()
     try:
-        stdout, stderr = proc.communicate(timeout=c.timeout)
+        stdout, stderr = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.communicate()
         if other is not None:
             os.killpg(other.pid, signal.SIGKILL)
             other.communicate()
-        return "hang", f"no end within {c.timeout:.0f} s"
+        return "hang", f"no end within {timeout:.0f} s"
     o_out, o_err, o_rc = "", "", None
     if other is not None:
         try:
-            o_out, o_err = other.communicate(timeout=c.timeout)
+            o_out, o_err = other.communicate(timeout=timeout)
             o_rc = other.returncode
         except subprocess.TimeoutExpired:
             os.killpg(other.pid, signal.SIGKILL)
@@ -839,6 +850,9 @@ def run_case(c: Case, cd: Path, watch: list[Path]) -> tuple[str, str]:
         changed += [f"~{k}" for k in b.keys() & a.keys() if b[k] != a[k]]
     if "Traceback" in stderr or "Traceback" in o_err:
         tb = (stderr if "Traceback" in stderr else o_err).strip().splitlines()
+        if "/studiocap/" not in "\n".join(tb):  # no frame of the package: Python's own start-up (site, runpy)
+            where = next((ln.strip() for ln in reversed(tb) if ln.strip().startswith("File ")), "?")
+            return "traceback", f"in Python's own start-up, before studiocap's first line ({where[:100]}): {tb[-1][:60]}"
         return "traceback", tb[-1][:160]
     if changed:
         return "outside", f"{len(changed)} change(s) outside the output: {changed[:3]}"
@@ -917,11 +931,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--class", dest="cls", default=None, help="run only this class of cases")
     ap.add_argument("--fast", action="store_true", help="the quick cases only (no reconstruction output needed)")
     ap.add_argument("--list", action="store_true", help="list the cases and exit")
+    ap.add_argument("--timeout-factor", type=float, default=1.0,
+                    help="stretch every case's timeout by this factor (a heavily loaded machine)")
     args = ap.parse_args(argv)
     work = Path(args.work)
     base = Base(work / "base")
     base.build(recon=not args.fast)
-    runs = work / "runs"
+    # --list builds the cases in a folder of its own: never under a campaign that is running
+    runs = work / ("runs-list" if args.list else "runs")
     shutil.rmtree(runs, ignore_errors=True)
     runs.mkdir(parents=True)
     canary = runs / "canary"
@@ -945,13 +962,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.list:
         for c, _ in cases:
             print(f"{c.cls:24s} {c.name}")
+        shutil.rmtree(runs, ignore_errors=True)
         return 0
     results: list[tuple[Case, str, str]] = []
     for c, cd in cases:
         if c.needle == "" and c.expect == "error":
             c.needle = ""
         try:
-            verdict, info = run_case(c, cd, [canary, base.root, cd])
+            verdict, info = run_case(c, cd, [canary, base.root, cd], timeout_factor=args.timeout_factor)
         except Exception as exc:  # noqa: BLE001 - the campaign goes on
             verdict, info = "other", f"campaign error: {type(exc).__name__}: {exc}"
         results.append((c, verdict, info))

@@ -40,7 +40,7 @@ from toolkit.checks import (
     image_content_problem,
     mask_content_problem,
 )
-from toolkit.fileio import OutputLock, atomic_write, replace_folder
+from toolkit.fileio import OutputLock, atomic_write, replace_folder, write_toml
 
 from .format import TAKE_FORMAT, TakeError, encode_mask, format_sync_rows, frame_file_name, frame_index, toml_value
 
@@ -444,13 +444,11 @@ class TakeWriter:
         return doc
 
     def _flush_locked(self) -> None:
-        import tomli_w
-
         if self._sync_file is not None:
             self._sync_file.flush()
             if self.fsync:
                 os.fsync(self._sync_file.fileno())
-        atomic_write(self.path / "take.toml", tomli_w.dumps(self._document()).encode(), fsync=self.fsync)
+        write_toml(self.path / "take.toml", self._document(), fsync=self.fsync)
         self._flushed_frames = self._frames
         self._last_flush = time.monotonic()
 

@@ -11,7 +11,6 @@ exist there: zeros with confidence 0, EasyMocap's convention for a missing point
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -19,7 +18,7 @@ import numpy as np
 
 from ingest.keypoints.protocol import BODY25_NAMES
 from toolkit.body.skeleton import JOINT_NAMES
-from toolkit.fileio import write_json
+from toolkit.fileio import read_json, write_json
 
 from .performance import Performance
 from .trc import MARKER_JOINTS
@@ -60,10 +59,15 @@ def read_keypoints3d(folder: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]
         raise ValueError(f"{out}: no keypoints3d JSON files")
     frames, pts = [], []
     for fp in files:
+        doc = read_json(fp, missing="no such keypoints3d file")  # strict: regular file, no NaN
         try:
-            doc = json.loads(fp.read_text(encoding="utf-8"))
-            pts.append(np.array(doc[0]["keypoints3d"], dtype=np.float64))
-        except (json.JSONDecodeError, KeyError, IndexError, TypeError) as exc:
+            p = np.array(doc[0]["keypoints3d"], dtype=np.float64)
+            frame = int(fp.stem)
+        except (KeyError, IndexError, TypeError, ValueError) as exc:
             raise ValueError(f"{fp}: not an EasyMocap keypoints3d file ({exc})") from None
-        frames.append(int(fp.stem))
+        if p.shape != (len(BODY25_NAMES), 4):
+            raise ValueError(f"{fp}: not an EasyMocap keypoints3d file (points of shape {p.shape}, expected "
+                             f"({len(BODY25_NAMES)}, 4))")
+        pts.append(p)
+        frames.append(frame)
     return np.array(frames), np.stack(pts)

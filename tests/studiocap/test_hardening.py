@@ -1,12 +1,16 @@
 """Issue 19 at the command line: an existing session is refused before anything is
-written, an overwrite replaces a session whole, one writer per take."""
+written, an overwrite replaces a session whole, one writer per take (and per
+reconstruction output, from Python too); a Ctrl-C while the command line loads is one
+line; outputs are read back strictly; a fit error that names no file gets the take."""
 
 from __future__ import annotations
 
 import hashlib
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -62,3 +66,136 @@ def test_a_second_record_into_a_take_being_written_refuses(tmp_path, capsys):
         p.wait()
     assert rc == 2 and f"another studiocap process (pid {p.pid}) is writing this take" in err
     assert len(err.strip().splitlines()) == 1
+
+
+# -- a Ctrl-C while the command line loads ---------------------------------------------
+_LOADING = """
+import os, signal, sys, time
+sys.argv[0] = "studiocap"  # as the console script
+import studiocap  # installs the loading-time handler first
+os.kill(os.getpid(), signal.SIGINT)
+time.sleep(30)
+"""
+
+
+def test_sigint_while_the_command_line_loads_is_one_line(tmp_path):
+    p = subprocess.run([sys.executable, "-c", _LOADING], capture_output=True, text=True, cwd=REPO, timeout=60)
+    assert p.returncode == 130
+    assert p.stderr.strip().splitlines() == ["studiocap: interrupted before the command started; nothing was written"]
+
+
+def test_importing_studiocap_leaves_sigint_alone():
+    code = "import signal, studiocap, studiocap.cli; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)"
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert p.stdout.strip() == "True", p.stderr
+
+
+def _before_studiocap(err: str) -> bool:
+    """A traceback of Python's own start-up (site, the editable-install finder, runpy),
+    printed before the first line of studiocap runs: outside the package's reach."""
+    return "Traceback" in err and "/studiocap/" not in err
+
+
+@pytest.mark.parametrize("after_s", [0.05, 0.1, 0.2, 0.3])
+def test_sigint_in_the_first_moments_of_record(tmp_path, after_s):
+    out = tmp_path / "take"
+    p = subprocess.Popen([sys.executable, "-m", "studiocap", "record", "sim:2", "--out", str(out), "--seconds", "5",
+                          "--size", "32x24", "--quiet"], stderr=subprocess.PIPE, text=True, cwd=REPO,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(after_s)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    if _before_studiocap(err):
+        pytest.skip(f"the signal came during Python's own start-up, before studiocap's first line: {err.splitlines()[-1]}")
+    assert "Traceback" not in err, err
+    lines = err.strip().splitlines()
+    assert p.returncode in (130, -signal.SIGINT) and len(lines) <= 1, err
+    if lines:
+        assert "before the command started; nothing was written" in lines[0] or "frame sets" in lines[0]
+    if "nothing was written" in err:
+        assert not os.path.lexists(out)
+
+
+# -- strict reads of outputs, the reconstruction's lock and its named fit errors ------------
+def test_evaluate_reads_report_json_strictly(tmp_path):
+    from studiocap.evaluate import _report_iou
+
+    (tmp_path / "report.json").write_text('{"frames": [{"frame": 0, "silhouette_iou": {"c0": NaN}}]}')
+    with pytest.raises(ValueError, match="report.json: not valid JSON"):
+        _report_iou(tmp_path, {0})
+    (tmp_path / "report.json").write_text('{"frames": [{"frame": 0, "silhouette_iou": {"c0": "x"}}]}')
+    with pytest.raises(ValueError, match="report.json: frame 0: silhouette_iou"):
+        _report_iou(tmp_path, {0})
+    (tmp_path / "report.json").unlink()
+    os.mkfifo(tmp_path / "report.json")
+    with pytest.raises(ValueError, match="report.json: cannot read: not a regular file"):
+        _report_iou(tmp_path, {0})
+
+
+def test_keypoints3d_readers_are_strict(tmp_path):
+    from studiocap.export.keypoints3d import read_keypoints3d as read_easymocap
+    from toolkit.fit.keypoint_pose import read_keypoints3d
+
+    p = tmp_path / "keypoints3d.json"
+    p.write_text('{"format": "studiocap-keypoints3d/1", "names": ["a"], "frames": [{"frame": 0, "points": [[Infinity, 0, 0]]}]}')
+    with pytest.raises(ValueError, match="keypoints3d.json: not valid JSON"):
+        read_keypoints3d(p)
+    p.write_text('{"format": "studiocap-keypoints3d/1", "names": ["a"], "frames": 3}')
+    with pytest.raises(ValueError, match="keypoints3d.json: frames must be a list"):
+        read_keypoints3d(p)
+    d = tmp_path / "easymocap"
+    d.mkdir()
+    (d / "000000.json").write_text('[{"id": 0, "keypoints3d": [[NaN, 0, 0, 1]]}]')
+    with pytest.raises(ValueError, match="000000.json: not valid JSON"):
+        read_easymocap(d)
+    (d / "000000.json").write_text('[{"id": 0, "keypoints3d": [[0, 0, 0, 1]]}]')
+    with pytest.raises(ValueError, match=r"000000.json: not an EasyMocap keypoints3d file \(points of shape"):
+        read_easymocap(d)
+
+
+_HOLD_OUT = """
+import sys, time
+from toolkit.fileio import OutputLock
+OutputLock(sys.argv[1]).acquire()
+print("holding", flush=True)
+time.sleep(60)
+"""
+
+
+def test_reconstruct_take_from_python_takes_the_output_lock(tmp_path):
+    from studiocap.reconstruct import reconstruct_take
+    from toolkit.fileio import OutputLock, OutputLocked
+
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-c", _HOLD_OUT, str(out)], stdout=subprocess.PIPE, text=True, cwd=REPO)
+    try:
+        assert p.stdout.readline().strip() == "holding"
+        with pytest.raises(OutputLocked, match=f"another studiocap process \\(pid {p.pid}\\)"):
+            reconstruct_take(tmp_path / "no_take", out)
+    finally:
+        p.kill()
+        p.wait()
+    with OutputLock(out):  # reentrant: the command line holds it around reconstruct_take
+        with pytest.raises(ValueError, match="no_take"):
+            reconstruct_take(tmp_path / "no_take", out)
+
+
+def test_a_fit_error_that_names_no_file_gets_the_take(tmp_path, monkeypatch):
+    import importlib.util
+
+    import studiocap.reconstruct as rec
+
+    spec = importlib.util.spec_from_file_location("_tiny", Path(__file__).with_name("test_reconstruct.py"))
+    tiny = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tiny)
+    take = tmp_path / "take"
+    tiny.write_take(take, n=2, size=64)
+
+    def no_actor(*a, **k):
+        raise ValueError("masks: the visual hull holds 0 voxels; no actor found in the capture volume")
+
+    monkeypatch.setattr(rec, "initialize_actor", no_actor)
+    with pytest.raises(ValueError) as info:
+        rec.reconstruct_take(take, tmp_path / "out", config=tiny.TINY, refine=False)
+    msg = str(info.value)
+    assert msg.startswith(f"{take}: init frame ") and "cameras " in msg and "holds 0 voxels" in msg

@@ -34,7 +34,6 @@ The keypoint branch of the fit (issue 14), beside the silhouette energy of Sect.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Sequence
@@ -56,7 +55,7 @@ from ..body.skeleton import (
 )
 from ..camera import Camera, check_cameras
 from ..checks import check_array, check_choice, check_int, check_nonnegative, check_positive
-from ..fileio import write_json
+from ..fileio import read_json, write_json
 
 __all__ = [
     "KEYPOINT_JOINTS",
@@ -693,10 +692,7 @@ def read_keypoints3d(path: str | os.PathLike) -> Keypoints3D:
         Naming the file: not JSON, an unknown format tag, or a malformed frame.
     """
     p = Path(path)
-    try:
-        doc = json.loads(p.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{p}: not a JSON file ({exc.msg}, line {exc.lineno})") from None
+    doc = read_json(p, missing="no such keypoints3d file")  # strict: regular file, UTF-8, no NaN
     fmt = doc.get("format") if isinstance(doc, dict) else None
     if not isinstance(fmt, str) or fmt.rsplit("/", 1)[0] != KEYPOINTS3D_FORMAT.rsplit("/", 1)[0]:
         raise ValueError(f"{p}: not a keypoints3d file (format {fmt!r}, expected {KEYPOINTS3D_FORMAT!r})")
@@ -705,8 +701,11 @@ def read_keypoints3d(path: str | os.PathLike) -> Keypoints3D:
     names = doc.get("names")
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
         raise ValueError(f"{p}: names must be a list of strings")
+    rows = doc.get("frames", [])
+    if not isinstance(rows, list):
+        raise ValueError(f"{p}: frames must be a list")
     frames = []
-    for i, fr in enumerate(doc.get("frames", [])):
+    for i, fr in enumerate(rows):
         try:
             pts = fr["points"]
             if len(pts) != len(names):

@@ -177,7 +177,7 @@ def test_keypoints3d_round_trip_is_strict_json(tmp_path):
     assert np.isnan(back.frames[1].points).all()
 
 
-@pytest.mark.parametrize("text, match", [("{", "not a JSON file"), ('{"format": "studiocap-poses/1"}', "not a keypoints3d"),
+@pytest.mark.parametrize("text, match", [("{", "k.json: not valid JSON"), ('{"format": "studiocap-poses/1"}', "not a keypoints3d"),
                                          ('{"format": "studiocap-keypoints3d/2", "names": []}', "unknown version"),
                                          ('{"format": "studiocap-keypoints3d/1", "names": ["a"], "frames": [{"frame": 0, "points": []}]}',
                                           "malformed")])
