@@ -81,6 +81,9 @@ _REMAP_COLS = 4096
 #: Step [m] of the search along a view ray for the visual hull behind the mesh.
 _HULL_STEP_M = 0.004
 
+#: Steps of that search tested at once (a ray stops at the first block with a point inside).
+_HULL_BLOCK = 8
+
 
 class FreeViewRender(NamedTuple):
     """One rendered view.
@@ -228,6 +231,14 @@ def _depth_aware_sample(image: np.ndarray, depth: np.ndarray, uv: np.ndarray, z:
     support : (k,) float32
         The bilinear weight of the agreeing pixels, in [0, 1]; 0 = occluded.
     """
+    taps, support = _footprint(depth, uv, z, tol)
+    return _gather(image, taps, support), support
+
+
+def _footprint(depth: np.ndarray, uv: np.ndarray, z: np.ndarray, tol: np.ndarray
+               ) -> tuple[list[tuple[np.ndarray, np.ndarray]], np.ndarray]:
+    """The depth test of :func:`_depth_aware_sample`: the 4 bilinear taps ``(flat index,
+    weight)`` with the weights of disagreeing pixels set to 0, and the support."""
     h, w = depth.shape
     x = np.clip(uv[:, 0], 0.0, w - 1.0).astype(np.float32)
     y = np.clip(uv[:, 1], 0.0, h - 1.0).astype(np.float32)
@@ -237,19 +248,27 @@ def _depth_aware_sample(image: np.ndarray, depth: np.ndarray, uv: np.ndarray, z:
     du = 1 if w > 1 else 0
     dv = w if h > 1 else 0
     i00 = v0 * w + u0
-    img = image.reshape(h * w, -1)
     dep = depth.reshape(-1)
     z = np.asarray(z, np.float32)
     tol = np.asarray(tol, np.float32)
-    col = np.zeros((len(uv), img.shape[1]), np.float32)
     support = np.zeros(len(uv), np.float32)
+    taps = []
     for idx, wt in ((i00, (1 - fx) * (1 - fy)), (i00 + du, fx * (1 - fy)),
                     (i00 + dv, (1 - fx) * fy), (i00 + dv + du, fx * fy)):
         ww = np.where(np.abs(dep[idx] - z) <= tol, wt, np.float32(0.0))
-        col += ww[:, None] * img[idx]
+        taps.append((idx, ww))
         support += ww
+    return taps, support
+
+
+def _gather(image: np.ndarray, taps: list[tuple[np.ndarray, np.ndarray]], support: np.ndarray) -> np.ndarray:
+    """Colours ``(k, c)`` float32 of :func:`_footprint`'s taps in ``image`` ``(h, w, c)``."""
+    img = image.reshape(image.shape[0] * image.shape[1], -1)
+    col = np.zeros((len(support), img.shape[1]), np.float32)
+    for idx, ww in taps:
+        col += ww[:, None] * img[idx]
     col /= np.maximum(support, 1e-12)[:, None]
-    return col, support
+    return col
 
 
 def _project(cam: Camera, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -325,6 +344,8 @@ class ViewTexturer:
         hits inside the visual hull (1 turns it off). The truth of a hidden camera is
         one ray per pixel; the fitted outline misses it by about a pixel, and a
         coverage alpha there halves the error of a binary one.
+    threads : int, default 2
+        Threads for the per-camera work of the set-up and of each view (1 = none).
     renderer : SilhouetteRenderer, optional
         A renderer of exactly ``cameras``, kept across frames (its pixel rays are
         undistorted once); by default one is made for this frame.
@@ -351,6 +372,7 @@ class ViewTexturer:
         hull_px: float | None = 0.3,
         hull_depth_m: float = 0.15,
         edge_supersample: int = 3,
+        threads: int = 2,
         renderer: SilhouetteRenderer | None = None,
     ) -> None:
         self.V, self.F = check_mesh(V, F)
@@ -366,6 +388,7 @@ class ViewTexturer:
         self.hull_px = None if hull_px is None else check_nonnegative(hull_px, name="hull_px")
         self.hull_depth_m = check_nonnegative(hull_depth_m, name="hull_depth_m")
         self.edge_supersample = check_int(edge_supersample, name="edge_supersample", minimum=1)
+        self.threads = check_int(threads, name="threads", minimum=1)
         self._scene = raycasting_scene(self.V, self.F)
         self._face_normals = _face_normals(self.V, self.F).astype(np.float32)
         if renderer is None:
@@ -373,8 +396,9 @@ class ViewTexturer:
         elif renderer.cameras != cams:
             raise ValueError("renderer must render exactly the input cameras, in order")
         depths = renderer.render_depth(self.V, self.F)  # one scene, one cast for every camera
-        views = []
-        for i, cam in enumerate(cams):
+
+        def one(i: int) -> _InputView:
+            cam = cams[i]
             raw = np.asarray(images[i])
             if raw.ndim != 3 or raw.shape[2] != 3:
                 raise ValueError(f"images[{i}] must have shape (h, w, 3), got {raw.shape}")
@@ -397,9 +421,22 @@ class ViewTexturer:
                 if self.hull_px is not None:
                     outside = _signed_distance(mask)
             depth = np.ascontiguousarray(depths[i][v0:v1, u0:u1], dtype=np.float32)
-            views.append(_InputView(cam, np.array([u0, v0], dtype=np.float64), np.ascontiguousarray(crop), depth,
-                                    _edge_distance(depth, mask), mask, outside))
+            return _InputView(cam, np.array([u0, v0], dtype=np.float64), np.ascontiguousarray(crop), depth,
+                              _edge_distance(depth, mask), mask, outside)
+
+        views = self._map(one, range(len(cams)))
         self._views = tuple(views)
+
+    def _map(self, fn: Any, items: Any) -> list[Any]:
+        """``[fn(x) for x in items]``, on ``threads`` threads (OpenCV and NumPy release the
+        GIL in the per-camera work)."""
+        items = list(items)
+        if self.threads <= 1 or len(items) <= 1:
+            return [fn(x) for x in items]
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=min(self.threads, len(items))) as pool:
+            return list(pool.map(fn, items))
 
     @property
     def cameras(self) -> tuple[Camera, ...]:
@@ -457,21 +494,19 @@ class ViewTexturer:
         """Per input camera: pixel positions ``(n, 2)`` in its image and camera z ``(n,)``."""
         return [_project(iv.camera, X) for iv in self._views]
 
-    def _outside_hull(self, proj: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
-        """Largest distance [px] outside an observed silhouette over the cameras the points
-        project into (``-inf`` if none); ``proj`` from :meth:`_projections`."""
-        worst = None
-        for iv, (uv, z) in zip(self._views, proj):
-            if iv.outside_px is None:
-                continue
-            cam = iv.camera
-            local = uv - iv.offset.astype(uv.dtype)
-            hb, wb = iv.outside_px.shape
-            in_crop = (local[:, 0] >= 0) & (local[:, 0] <= wb - 1) & (local[:, 1] >= 0) & (local[:, 1] <= hb - 1)
-            d = np.where(in_crop, _bilinear(iv.outside_px, local), np.float32(np.inf))
-            d = np.where(_in_image(cam, uv) & (z > 0), d, np.float32(-np.inf))
-            worst = d if worst is None else np.maximum(worst, d)
-        return np.full(len(proj[0][1]), -np.inf, np.float32) if worst is None else worst
+    def _outside(self, i: int, uv: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Which points, at pixel positions ``uv`` and depths ``z`` in input camera ``i``,
+        lie more than ``hull_px`` outside its observed silhouette (a point that projects
+        outside the image or behind the camera is not constrained by it)."""
+        iv = self._views[i]
+        assert iv.outside_px is not None and self.hull_px is not None
+        local = uv - iv.offset.astype(uv.dtype)
+        hb, wb = iv.outside_px.shape
+        in_crop = (local[:, 0] >= 0) & (local[:, 0] <= wb - 1) & (local[:, 1] >= 0) & (local[:, 1] <= hb - 1)
+        out = _in_image(iv.camera, uv) & (z > 0) & ~in_crop
+        sel = np.flatnonzero(in_crop)
+        out[sel] = _bilinear(iv.outside_px, local[sel]) > np.float32(self.hull_px)
+        return out
 
     def _hull_trim(self, o: np.ndarray, d: np.ndarray, t: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
@@ -479,25 +514,54 @@ class ViewTexturer:
 
         Returns which hits survive, their points ``(n', 3)`` float32, how far each moved
         along its ray [m] and their projections in every input camera.
+
+        A point is tested camera by camera, and only against the cameras that have not
+        yet put it outside; the search behind the mesh tests the cameras that rejected
+        the most hits first, and steps along each ray only until it is inside.
         """
         X = (o + d * t[:, None]).astype(np.float32)
         proj = self._projections(X)
         keep = np.ones(len(t), bool)
         moved = np.zeros(len(t), np.float32)
-        if self.hull_px is None or not any(iv.outside_px is not None for iv in self._views):
+        hull = [i for i, iv in enumerate(self._views) if iv.outside_px is not None]
+        if self.hull_px is None or not hull:
             return keep, X, moved, proj
-        bad = np.flatnonzero(self._outside_hull(proj) > self.hull_px)
+        bad = np.zeros(len(t), bool)
+        rejected = {}
+        for i in hull:
+            uv, z = proj[i]
+            rest = np.flatnonzero(~bad)
+            hit = rest[self._outside(i, uv[rest], z[rest])]
+            bad[hit] = True
+            rejected[i] = len(hit)
+        bad = np.flatnonzero(bad)
         if bad.size == 0:
             return keep, X, moved, proj
+        order = sorted(hull, key=lambda i: -rejected[i])
         n_steps = max(1, int(np.ceil(self.hull_depth_m / _HULL_STEP_M)))
         steps = np.linspace(self.hull_depth_m / n_steps, self.hull_depth_m, n_steps, dtype=np.float32)
-        Xs = (X[bad, None, :] + d[bad, None, :] * steps[None, :, None]).reshape(-1, 3)
-        ok = (self._outside_hull(self._projections(Xs)) <= self.hull_px).reshape(len(bad), n_steps)
-        found = ok.any(axis=1)
-        first = np.argmax(ok, axis=1)
+        Xb, db = X[bad], d[bad].astype(np.float32)
+        first = np.full(len(bad), -1)
+        for j0 in range(0, n_steps, _HULL_BLOCK):
+            todo = np.flatnonzero(first < 0)
+            if todo.size == 0:
+                break
+            blk = steps[j0:j0 + _HULL_BLOCK]
+            P = (Xb[todo, None, :] + db[todo, None, :] * blk[None, :, None]).reshape(-1, 3)
+            inside = np.ones(len(P), bool)
+            for i in order:
+                rest = np.flatnonzero(inside)
+                if rest.size == 0:
+                    break
+                uv, z = _project(self._views[i].camera, P[rest])
+                inside[rest[self._outside(i, uv, z)]] = False
+            inside = inside.reshape(len(todo), len(blk))
+            got = inside.any(axis=1)
+            first[todo[got]] = j0 + np.argmax(inside[got], axis=1)
+        found = first >= 0
         keep[bad] = found
         fb = bad[found]
-        X[fb] = Xs.reshape(len(bad), n_steps, 3)[np.flatnonzero(found), first[found]]
+        X[fb] = Xb[found] + db[found] * steps[first[found]][:, None]
         moved[fb] = steps[first[found]]
         if fb.size:
             for (uv, z), (uv2, z2) in zip(proj, self._projections(X[fb])):
@@ -505,40 +569,74 @@ class ViewTexturer:
         return keep, X[keep], moved[keep], [(uv[keep], z[keep]) for uv, z in proj]
 
     def _weights(self, X: np.ndarray, N: np.ndarray, view: Camera, moved: np.ndarray,
-                 proj: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Penalties ``(n, n_cam)`` (inf = not visible), rim ramps ``(n, n_cam)`` and the
-        depth-aware colour samples ``(n_cam, n, 3)`` of the points ``X`` (float32)."""
+                 proj: list[tuple[np.ndarray, np.ndarray]]
+                 ) -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]], np.ndarray]]]:
+        """Penalties ``(n, n_cam)`` (inf = not visible) and rim ramps ``(n, n_cam)`` of the
+        points ``X`` (float32), and per camera the points it sees with their depth-tested
+        bilinear taps (``(sel, taps, support)``, for :meth:`_colours`)."""
         n, m = len(X), len(self._views)
         pen = np.full((n, m), np.inf, np.float32)
         edge = np.ones((n, m), np.float32)
-        cols = np.zeros((m, n, 3), np.float32)
+        seen = []
         to_view = view.centre.astype(np.float32) - X
         d_view = np.sqrt(np.einsum("ij,ij->i", to_view, to_view))
         to_view /= d_view[:, None]
         foot_view = d_view / np.float32(view.K[0, 0])
-        for i, (iv, (uv_full, z)) in enumerate(zip(self._views, proj)):
+
+        def one(i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, list[tuple[np.ndarray, np.ndarray]],
+                                 np.ndarray]:
+            iv, (uv_full, z) = self._views[i], proj[i]
             cam = iv.camera
             f = np.float32(cam.K[0, 0])
-            uv = uv_full - iv.offset.astype(uv_full.dtype)
             to_cam = cam.centre.astype(np.float32) - X
-            d_cam = np.sqrt(np.einsum("ij,ij->i", to_cam, to_cam))
-            to_cam /= d_cam[:, None]
-            cos = np.einsum("ij,ij->i", N, to_cam)
-            ok = _in_image(cam, uv_full) & (cos > 0) & (z > 0)
+            cos = np.einsum("ij,ij->i", N, to_cam)  # unnormalised: only its sign here
+            sel = np.flatnonzero(_in_image(cam, uv_full) & (cos > 0) & (z > 0))
+            uv = uv_full[sel] - iv.offset.astype(uv_full.dtype)
+            if iv.mask is not None:
+                inside = _lookup(iv.mask, uv, False)
+                sel, uv = sel[inside], uv[inside]
+            tc = to_cam[sel]
+            d_cam = np.sqrt(np.einsum("ij,ij->i", tc, tc))
+            tc /= d_cam[:, None]
+            zs = z[sel]
+            c = np.maximum(cos[sel] / d_cam, 0.1)
             # the depth of a surface seen at a grazing angle changes fast from pixel to
             # pixel: allow one and a half pixel footprints of it on top of the tolerance
-            tol = np.float32(self.depth_tol_m) + np.float32(0.005) * z + 1.5 * z / f / np.maximum(cos, 0.1) + moved
-            col, support = _depth_aware_sample(iv.image, iv.depth, uv, z, tol)
-            cols[i] = col
-            ok &= support >= 0.25
-            if iv.mask is not None:
-                ok &= _lookup(iv.mask, uv, False)
-            ang = np.arccos(np.clip(np.einsum("ij,ij->i", to_view, to_cam), -1.0, 1.0))
-            res = np.maximum(0.0, d_cam / f - foot_view) / foot_view
-            pen[ok, i] = ang[ok] + np.float32(self.resolution_weight) * res[ok]
-            if self.edge_px > 0:
-                edge[:, i] = np.minimum(1.0, _bilinear(iv.edge_px, uv) / np.float32(self.edge_px))
-        return pen, edge, cols
+            tol = np.float32(self.depth_tol_m) + np.float32(0.005) * zs + 1.5 * zs / f / c + moved[sel]
+            taps, support = _footprint(iv.depth, uv, zs, tol)
+            good = support >= 0.25
+            sel, uv, tc, d_cam = sel[good], uv[good], tc[good], d_cam[good]
+            taps, support = [(a[good], b[good]) for a, b in taps], support[good]
+            ang = np.arccos(np.clip(np.einsum("ij,ij->i", to_view[sel], tc), -1.0, 1.0))
+            res = np.maximum(0.0, d_cam / f - foot_view[sel]) / foot_view[sel]
+            p = ang + np.float32(self.resolution_weight) * res
+            e = np.minimum(1.0, _bilinear(iv.edge_px, uv) / np.float32(self.edge_px)) if self.edge_px > 0 else None
+            return sel, p, e, taps, support
+
+        for i, (sel, p, e, taps, support) in enumerate(self._map(one, range(m))):
+            pen[sel, i] = p
+            if e is not None:
+                edge[sel, i] = e
+            seen.append((sel, taps, support))
+        return pen, edge, seen
+
+    def _colours(self, W: np.ndarray, seen: list[tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]], np.ndarray]]
+                 ) -> np.ndarray:
+        """Blended colours ``(n, 3)``: each camera's depth-aware samples where its weight
+        in ``W`` ``(n, n_cam)`` is not 0 (no image is read where it is not blended)."""
+        def one(i: int) -> tuple[np.ndarray, np.ndarray]:
+            sel, taps, support = seen[i]
+            wi = W[sel, i]
+            use = np.flatnonzero(wi > 0)
+            if use.size == 0:
+                return use, np.zeros((0, 3), np.float32)
+            c = _gather(self._views[i].image, [(a[use], b[use]) for a, b in taps], support[use])
+            return sel[use], wi[use, None] * c
+
+        col = np.zeros((len(W), 3), np.float32)
+        for rows, c in self._map(one, range(len(seen))):
+            col[rows] += c
+        return col
 
     def _blend(self, pen: np.ndarray, edge: np.ndarray) -> np.ndarray:
         """ULR weights from penalties (inf = invisible), normalised per row."""
@@ -610,9 +708,9 @@ class ViewTexturer:
                 inb[bpix] = True
                 smp = smp.without(inb[smp.pix]).joined(self._trimmed_hits(view, bpix, e, None))
             if len(smp.pix):
-                pen, edge, cols = self._weights(smp.X, smp.N, view, smp.moved, smp.proj)
+                pen, edge, seen = self._weights(smp.X, smp.N, view, smp.moved, smp.proj)
                 W = self._blend(pen, edge).astype(np.float32)
-                col = np.einsum("nm,mnc->nc", W, cols)
+                col = self._colours(W, seen)
                 n_used = (W > 0).sum(axis=1).astype(np.uint8)
                 if s == 1 and len(np.unique(smp.weight)) == 1 and smp.weight[0] == 1.0:
                     rgb[smp.pix] = col
