@@ -268,6 +268,10 @@ def _simulate_session(
     n_calib = check_int(calibration_frames, name="calibration_frames", minimum=0)
     check_choice(board, ("charuco", "chessboard", "both"), name="board")
     check_choice(actor, ACTORS, name="actor")
+    from toolkit.body.template import MAX_RESOLUTION, MIN_RESOLUTION
+
+    # checked for every actor (the base-mesh actor has no template): refused, never ignored
+    check_int(resolution, name="resolution", minimum=MIN_RESOLUTION, maximum=MAX_RESOLUTION)
     n_hidden = min(check_int(hidden_cameras, name="hidden_cameras", minimum=0), n_cam // 2)
     say = check_progress(progress)
     t0 = time.perf_counter()
