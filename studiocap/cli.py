@@ -48,7 +48,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         _restore_terminate(previous)
         print("studiocap: interrupted before the command started; nothing was written", file=sys.stderr)
         return 130
-    _interrupt_as_keyboard_interrupt()
+    previous = _end_of_loading(previous)
     try:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:
@@ -62,16 +62,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         _restore_terminate(previous)
 
 
-def _interrupt_as_keyboard_interrupt() -> None:
-    """From here on a Ctrl-C is Python's KeyboardInterrupt again, which every command
-    handles (what it finished is kept and said): undo the loading-time handler that
-    ``studiocap/__init__.py`` installs for the command line."""
+def _end_of_loading(previous: Any) -> Any:
+    """From here on SIGINT (and SIGTERM, :func:`_terminate_as_interrupt`) is Python's
+    KeyboardInterrupt again, which every command handles (what it finished is kept and
+    said): undo the loading-time handler that ``studiocap/__init__.py`` installs for the
+    command line. Returns the SIGTERM handler to restore at the end."""
     import signal
 
     from . import _interrupted_while_loading
 
     if signal.getsignal(signal.SIGINT) is _interrupted_while_loading:
         signal.signal(signal.SIGINT, signal.default_int_handler)
+    if signal.getsignal(signal.SIGTERM) is _interrupted_while_loading:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        previous = _terminate_as_interrupt()
+    return previous
 
 
 def _restore_terminate(previous: Any) -> None:

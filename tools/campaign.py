@@ -65,6 +65,7 @@ class Case:
     timeout: float = 60.0
     signal_after: float | None = None  # send SIGINT (or signum) after this many seconds
     signum: int = signal.SIGINT
+    signal_when: str | None = None  # send the signal when this path (relative to the case folder) appears
     fast: bool = False
     cwd_env: dict[str, str] = field(default_factory=dict)
     concurrent: list[str] | None = None  # a second command started at the same time (the lock)
@@ -726,6 +727,58 @@ def faults_signals(d: Path, base: Base) -> list[Case]:
     return out
 
 
+def _same_output(a: Path, b: Path) -> str | None:
+    """Why the reconstruction outputs ``a`` and ``b`` differ (meshes, poses, body), or None."""
+    import json
+
+    import numpy as np
+
+    from toolkit.mesh import read_mesh
+
+    for sub in ("meshes", "meshes_stc"):
+        na = sorted(p.name for p in (a / sub).glob("*.ply"))
+        nb = sorted(p.name for p in (b / sub).glob("*.ply"))
+        if na != nb:
+            return f"{sub}/: {nb} where the uninterrupted run has {na}"
+        for n in na:
+            va, vb = read_mesh(a / sub / n).V, read_mesh(b / sub / n).V
+            if va.shape != vb.shape or not np.allclose(va, vb, atol=1e-9, rtol=0):
+                return f"{sub}/{n} differs from the uninterrupted run's"
+    for name in ("poses.json", "body.json"):
+        if not (b / name).is_file():
+            return f"no {name}"
+        if json.loads((a / name).read_text()) != json.loads((b / name).read_text()):
+            return f"{name} differs from the uninterrupted run's"
+    return None
+
+
+def _resume_check(base: Base, name: str) -> Callable:
+    def post(cd: Path, p) -> str | None:
+        out = cd / name
+        if p.returncode == 0:  # finished before the kill
+            return _same_output(base.recon, out)
+        r = run_cli(recon_argv(base.take, out, "--resume"), timeout=1800)
+        if r.returncode != 0:
+            return f"--resume: exit {r.returncode}: {r.stderr.strip().splitlines()[-1:] if r.stderr.strip() else ''}"
+        return _same_output(base.recon, out)
+    return post
+
+
+@case
+def faults_kill_resume(d: Path, base: Base) -> list[Case]:
+    """SIGKILL of reconstruct (mid-fit, and once the fit is written), then --resume: the
+    output equals the uninterrupted run's (``base.recon``, same take and options)."""
+    if not base.has_recon:
+        return []
+    out = []
+    for tag, after, when in (("mid-fit (10 s)", 10.0, None), ("after the fit (.work/fit.json)", None, "k2/.work/fit.json")):
+        name = "k1" if when is None else "k2"
+        out.append(Case("signals", f"reconstruct: SIGKILL {tag}, then --resume", recon_argv(base.take, d / name), "killed", "",
+                        outputs=[name], signal_after=after, signal_when=when, signum=signal.SIGKILL, timeout=900,
+                        post=_resume_check(base, name)))
+    return out
+
+
 @case
 def faults_lock(d: Path, base: Base) -> list[Case]:
     out = []
@@ -814,10 +867,13 @@ def run_case(c: Case, cd: Path, watch: list[Path], *, timeout_factor: float = 1.
         time.sleep(0.0)
         other = subprocess.Popen([PY, "-m", "studiocap", *c.concurrent], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                  text=True, cwd=cd, env=env, start_new_session=True, preexec_fn=_default_signals)
-    if c.signal_after is not None:
+    if c.signal_after is not None or c.signal_when is not None:
         def send() -> None:
-            # the delay counts from the command's start of work: wait for the interpreter first
-            time.sleep(c.signal_after)
+            if c.signal_when is not None:  # at a moment of the run: when its file appears
+                while proc.poll() is None and not os.path.lexists(cd / c.signal_when):
+                    time.sleep(0.02)
+            else:  # the delay counts from the process's start
+                time.sleep(c.signal_after)
             if proc.poll() is None:
                 os.kill(proc.pid, c.signum)
         threading.Thread(target=send, daemon=True).start()
@@ -910,6 +966,10 @@ def run_case(c: Case, cd: Path, watch: list[Path], *, timeout_factor: float = 1.
         if not warned:
             return "silent", f"exit 0 without a word ({stdout.strip()[-80:]!r})"
         return "pass", "warned: " + warned[0][:150]
+    if c.expect == "killed":  # SIGKILL: no word is possible; the case's check judges what is left
+        if rc not in (0, -signal.SIGKILL):
+            return "other", info
+        return ("silent", post) if post else ("pass", ("finished before the kill; " if rc == 0 else "killed; ") + "check passed")
     if c.expect == "interrupt":
         if rc == 0 and c.signal_after is not None and dt < c.signal_after:
             return ("silent", post) if post else ("pass", f"finished before the signal ({dt:.1f} s)")

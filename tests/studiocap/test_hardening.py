@@ -72,22 +72,45 @@ def test_a_second_record_into_a_take_being_written_refuses(tmp_path, capsys):
 _LOADING = """
 import os, signal, sys, time
 sys.argv[0] = "studiocap"  # as the console script
-import studiocap  # installs the loading-time handler first
-os.kill(os.getpid(), signal.SIGINT)
+import studiocap  # installs the loading-time handlers first
+os.kill(os.getpid(), getattr(signal, sys.argv[1]))
 time.sleep(30)
 """
 
 
-def test_sigint_while_the_command_line_loads_is_one_line(tmp_path):
-    p = subprocess.run([sys.executable, "-c", _LOADING], capture_output=True, text=True, cwd=REPO, timeout=60)
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_while_the_command_line_loads_is_one_line(tmp_path, sig):
+    p = subprocess.run([sys.executable, "-c", _LOADING, sig], capture_output=True, text=True, cwd=REPO, timeout=60)
     assert p.returncode == 130
     assert p.stderr.strip().splitlines() == ["studiocap: interrupted before the command started; nothing was written"]
 
 
-def test_importing_studiocap_leaves_sigint_alone():
-    code = "import signal, studiocap, studiocap.cli; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)"
+def test_importing_studiocap_leaves_the_signals_alone():
+    code = ("import signal, studiocap, studiocap.cli; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler, "
+            "signal.getsignal(signal.SIGTERM) is signal.SIG_DFL)")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=120)
-    assert p.stdout.strip() == "True", p.stderr
+    assert p.stdout.strip() == "True True", p.stderr
+
+
+_COMMAND_HANDLERS = """
+import signal, sys
+sys.argv[0] = "studiocap"
+import studiocap.cli
+seen = []
+studiocap.cli.COMMANDS = ("rig",)  # one command is enough to load
+import studiocap.commands.rig as rig
+rig.run = lambda args: seen.append((signal.getsignal(signal.SIGINT) is signal.default_int_handler,
+                                    signal.getsignal(signal.SIGTERM) not in (signal.SIG_DFL, studiocap._interrupted_while_loading)))
+studiocap.cli.main(["rig", "check", "x"])
+print(seen, signal.getsignal(signal.SIGTERM) is signal.SIG_DFL)
+"""
+
+
+def test_the_command_runs_with_keyboard_interrupt_handlers():
+    # while the command runs, SIGINT and SIGTERM raise KeyboardInterrupt (what it finished
+    # is kept and said); the loading-time handlers are gone, SIGTERM's default is back after
+    p = subprocess.run([sys.executable, "-c", _COMMAND_HANDLERS], capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert p.stdout.strip() == "[(True, True)] True", p.stdout + p.stderr
 
 
 def _before_studiocap(err: str) -> bool:
