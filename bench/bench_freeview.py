@@ -3,7 +3,7 @@
 Usage::
 
     .venv/bin/python bench/bench_freeview.py --session SIM [--output OUT] [--frames A:B]
-        [--timing-frames N] [--no-silhouettes]
+        [--timing-frames N] [--no-silhouettes] [--option NAME=VALUE ...]
 
 ``SIM`` is a simulated session (``studiocap simulate``, with ``truth/hidden/``). With
 ``--output`` the reconstruction in OUT is rendered (its refined meshes and its
@@ -36,22 +36,23 @@ from toolkit.camera import Rig, read_rig  # noqa: E402
 from toolkit.mesh import read_mesh  # noqa: E402
 
 
-def timing(out: Path, take: Take, hidden_rig, frames: list[int], mesh_dir: str, rig, repeats: int = 2) -> dict[str, float]:
+def timing(out: Path, take: Take, hidden_rig, frames: list[int], mesh_dir: str, rig, repeats: int = 2,
+           **options) -> dict[str, float]:
     """Median wall and CPU time [s] of one frame in one view, the frame's set-up (silhouettes
     in the mesh's box, input depth maps) included, and of a view that shares the set-up.
 
     CPU time is the process's (every thread's); on a machine other jobs load, it is the
     figure to compare: wall time then counts the waiting too.
     """
-    state = FrameRenderer(take, rig, list(hidden_rig))
+    state = FrameRenderer(take, rig, list(hidden_rig), out_dir=out)
     cam = hidden_rig[0]
-    state.render(state.texturer(*_mesh(out, mesh_dir, frames[0]), frames[0]), cam)  # view rays, once
+    state.render(state.texturer(*_mesh(out, mesh_dir, frames[0]), frames[0], **options), cam)  # view rays, once
     one_w, one_c, view_w, view_c = [], [], [], []
     for f in frames:
         V, F = _mesh(out, mesh_dir, f)
         for _ in range(repeats):
             w0, c0 = time.perf_counter(), time.process_time()
-            tex = state.texturer(V, F, f)
+            tex = state.texturer(V, F, f, **options)
             state.render(tex, cam)
             w1, c1 = time.perf_counter(), time.process_time()
             state.render(tex, cam)
@@ -77,7 +78,13 @@ def main() -> int:
     ap.add_argument("--frames", type=parse_frames, default=None)
     ap.add_argument("--timing-frames", type=int, default=4, help="frames timed (evenly spread; default 4)")
     ap.add_argument("--no-silhouettes", action="store_true", help="texture without the input silhouettes")
+    ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
+                    help="a ViewTexturer option (e.g. edge_supersample=1, k=3), repeatable")
     args = ap.parse_args()
+    options = {}
+    for o in args.option:
+        name, _, value = o.partition("=")
+        options[name] = float(value) if "." in value else int(value)
     sim = args.session
     take = Take.open(sim / "take")
     hidden = read_rig(sim / "truth" / "hidden" / "rig.toml")
@@ -100,17 +107,18 @@ def main() -> int:
         print("input colours: the true colour transforms of truth/rig.toml (the take has none)")
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
           f"load average {os.getloadavg()[0]:.1f} at the start")
-    print(f"session {sim}: {len(take.rig)} input cameras, hidden {hidden.names} at {cam.width}x{cam.height} px")
+    print(f"session {sim}: {len(take.rig)} input cameras, hidden {hidden.names} at {cam.width}x{cam.height} px"
+          + (f"; options {options}" if options else ""))
     try:
         for label, mesh_dir in kinds:
             frames = output_frames(out, mesh_dir=mesh_dir, frames=args.frames)
             figs = evaluate_hidden_views(out, take, sim / "truth", frames=args.frames, mesh_dir=mesh_dir, rig=rig,
-                                         silhouettes=not args.no_silhouettes)
+                                         silhouettes=not args.no_silhouettes, **options)
             m = figs.mean
             print(f"{label:15s} ({len(frames)} frames): PSNR box {m['psnr_box_db']:.2f} dB, SSIM box {m['ssim_box']:.4f}; "
                   f"whole image PSNR {m['psnr_image_db']:.2f} dB, SSIM {m['ssim_image']:.4f}; mask IoU {m['mask_iou']:.4f}")
             step = max(1, len(frames) // max(1, args.timing_frames))
-            t = timing(out, take, hidden, frames[::step][: args.timing_frames], mesh_dir, rig or take.rig)
+            t = timing(out, take, hidden, frames[::step][: args.timing_frames], mesh_dir, rig or take.rig, **options)
             print(f"{'':15s} one frame in one view, set-up included: median {t['one_wall']:.3f} s wall, "
                   f"{t['one_cpu']:.3f} s CPU; a further view of the frame: {t['view_wall']:.3f} s wall, "
                   f"{t['view_cpu']:.3f} s CPU (medians of {t['n']}; load average now {os.getloadavg()[0]:.1f})")

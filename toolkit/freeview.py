@@ -9,6 +9,9 @@ Rendering (Buehler et al. 2001):
 1. **Surface points.** Every pixel of the new view casts a ray (Open3D ray casting,
    distortion respected) and the first hit ``X`` on the mesh is the surface point; the
    alpha channel is the fraction of the pixel's sample rays that hit (``supersample``).
+   The pixels on the rendered outline cast ``edge_supersample`` x ``edge_supersample``
+   rays (3 x 3 by default), each trimmed to the visual hull (step 2): their alpha is the
+   coverage, and their colour the mean of the rays that hit.
 2. **Visual hull.** With the input silhouettes, a hit ``X`` that projects outside the
    observed silhouette of a camera (by more than ``hull_px``, on a sub-pixel signed
    distance) is not on the person: the ray is followed deeper (up to ``hull_depth_m``)
@@ -54,7 +57,8 @@ instead of bilinear sampling and an optical-flow alignment of the projected text
 (Floating Textures, Eisemann et al. 2008, with OpenCV's DIS flow) did not raise PSNR in
 a hidden camera (-0.3 dB and +0.02 dB), so neither is here: the interior of a render
 of the fitted mesh is already within 10 % of the true surface's error, and the outline
-(where the fitted silhouette misses the person's by a pixel) dominates.
+(where the fitted silhouette misses the person's by a pixel) dominates. The coverage
+alpha of the supersampled outline is what gained there (+0.6 dB in the box).
 """
 
 from __future__ import annotations
