@@ -345,9 +345,12 @@ class ViewTexturer:
     edge_supersample : int, default 3
         ``e``: the pixels on the rendered outline (whose coverage differs from a
         neighbour's) cast ``e x e`` sample rays, and their alpha is the fraction that
-        hits inside the visual hull (1 turns it off). The truth of a hidden camera is
-        one ray per pixel; the fitted outline misses it by about a pixel, and a
-        coverage alpha there halves the error of a binary one.
+        hits inside the visual hull (1 turns it off). A real camera integrates over
+        the pixel, and where a fitted outline misses the person's by about a pixel the
+        coverage is the better guess: on the simulated studio it lowers the error on
+        the outline by a third (+0.5 dB in a hidden camera's box). Against the
+        simulator's point-sampled truth, exact geometry does better with 1
+        (docs/EXPERIMENTS.md).
     threads : int, default 2
         Threads for the per-camera work of the set-up and of each view (1 = none).
     renderer : SilhouetteRenderer, optional
