@@ -47,6 +47,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         _restore_terminate(previous)
         print("studiocap: interrupted before the command started; nothing was written", file=sys.stderr)
+        _ending()
         return 130
     previous = _end_of_loading(previous)
     try:
@@ -60,6 +61,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     finally:
         _restore_terminate(previous)
+        _ending()
+
+
+def _ending() -> None:
+    """The command line's process ends (its status is decided): a second Ctrl-C while
+    Python exits must not turn it into a traceback or a death by SIGINT. Only for the
+    ``studiocap`` console script and ``python -m studiocap``, in the main thread."""
+    import signal
+    import threading
+
+    from . import _started_as_command
+
+    if _started_as_command() and threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _end_of_loading(previous: Any) -> Any:

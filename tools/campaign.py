@@ -72,11 +72,17 @@ class Case:
 
 
 CASES: list[Callable[[Path, "Base"], Case | list[Case]]] = []
+#: builder name -> the classes of its cases (``--class`` builds only the builders it needs)
+CLASSES: dict[str, tuple[str, ...]] = {}
 
 
-def case(fn: Callable[[Path, "Base"], Case | list[Case]]) -> Callable:
-    CASES.append(fn)
-    return fn
+def case(*classes: str) -> Callable:
+    """Register a builder of cases of these classes."""
+    def register(fn: Callable[[Path, "Base"], Case | list[Case]]) -> Callable:
+        CASES.append(fn)
+        CLASSES[fn.__name__] = classes
+        return fn
+    return register
 
 
 class Base:
@@ -183,7 +189,7 @@ def canary_root(d: Path) -> Path:
 
 
 # -- security: writes and deletes outside the output ------------------------------------
-@case
+@case("security")
 def sec_camera_names(d: Path, base: Base) -> list[Case]:
     out = []
     canary = canary_root(d)
@@ -205,7 +211,7 @@ def sec_camera_names(d: Path, base: Base) -> list[Case]:
     return out
 
 
-@case
+@case("security")
 def sec_overwrite_links(d: Path, base: Base) -> list[Case]:
     canary = canary_root(d)
     out = []
@@ -243,7 +249,7 @@ def sec_overwrite_links(d: Path, base: Base) -> list[Case]:
     return out
 
 
-@case
+@case("security")
 def sec_take_refs(d: Path, base: Base) -> list[Case]:
     canary = canary_root(d)
     out = []
@@ -283,7 +289,7 @@ RIG_MUTATIONS: dict[str, Callable[[dict], Any]] = {
 }
 
 
-@case
+@case("malformed rig.toml")
 def tb_rig_files(d: Path, base: Base) -> list[Case]:
     out = []
     for i, (tag, fn) in enumerate(RIG_MUTATIONS.items()):
@@ -325,7 +331,7 @@ BOARD_MUTATIONS: dict[str, Callable[[dict], Any]] = {
 }
 
 
-@case
+@case("malformed board.toml")
 def tb_board_files(d: Path, base: Base) -> list[Case]:
     out = []
     for i, (tag, fn) in enumerate(BOARD_MUTATIONS.items()):
@@ -357,7 +363,7 @@ TAKE_MUTATIONS: dict[str, tuple[Callable[[dict], Any], str]] = {
 }
 
 
-@case
+@case("malformed take.toml")
 def tb_take_files(d: Path, base: Base) -> list[Case]:
     out = []
     for i, (tag, (fn, needle)) in enumerate(TAKE_MUTATIONS.items()):
@@ -367,7 +373,7 @@ def tb_take_files(d: Path, base: Base) -> list[Case]:
     return out
 
 
-@case
+@case("malformed data files", "malformed outputs")
 def tb_other_files(d: Path, base: Base) -> list[Case]:
     """sync.csv, images, masks, keypoints, points files, truth and reconstruction outputs."""
     out = []
@@ -440,7 +446,7 @@ def tb_other_files(d: Path, base: Base) -> list[Case]:
     return out
 
 
-@case
+@case("non-UTF-8 and empty")
 def tb_non_utf8(d: Path, base: Base) -> list[Case]:
     out = []
     t = copy_take(base, d / "take")
@@ -475,7 +481,7 @@ def tb_non_utf8(d: Path, base: Base) -> list[Case]:
     return out
 
 
-@case
+@case("sizes")
 def tb_sizes(d: Path, base: Base) -> list[Case]:
     cases = [
         Case("sizes", "record --size 100000x100000", record_argv(d / "r1", "--size", "100000x100000"), "error", "--size", outputs=["r1"], fast=True),
@@ -501,7 +507,7 @@ def tb_sizes(d: Path, base: Base) -> list[Case]:
     return [c for c in cases if base.has_recon or str(base.recon) not in c.argv]
 
 
-@case
+@case("pipes and devices")
 def tb_devices(d: Path, base: Base) -> list[Case]:
     out = []
     fifo = d / "pipe.toml"
@@ -549,7 +555,7 @@ def _take_frames(p: Path) -> int:
     return int(load_toml(p / "take.toml")["take"]["frames"])
 
 
-@case
+@case("silent")
 def silent_frames(d: Path, base: Base) -> list[Case]:
     out = []
     src = d / "gap"
@@ -621,7 +627,7 @@ def silent_frames(d: Path, base: Base) -> list[Case]:
     return out
 
 
-@case
+@case("silent")
 def silent_overwrite_fewer(d: Path, base: Base) -> list[Case]:
     out = []
 
@@ -652,7 +658,7 @@ def silent_overwrite_fewer(d: Path, base: Base) -> list[Case]:
     return out
 
 
-@case
+@case("content")
 def silent_content(d: Path, base: Base) -> list[Case]:
     import cv2
     import numpy as np
@@ -695,7 +701,7 @@ def _layout_ok(take: Path) -> str | None:
     return None if p.returncode == 0 else "check_layout: " + " | ".join(p.stdout.strip().splitlines()[-3:])
 
 
-@case
+@case("signals")
 def faults_signals(d: Path, base: Base) -> list[Case]:
     out = []
     # the first moments: Python starting, then loading studiocap (one line, nothing written)
@@ -764,7 +770,7 @@ def _resume_check(base: Base, name: str) -> Callable:
     return post
 
 
-@case
+@case("signals")
 def faults_kill_resume(d: Path, base: Base) -> list[Case]:
     """SIGKILL of reconstruct (mid-fit, and once the fit is written), then --resume: the
     output equals the uninterrupted run's (``base.recon``, same take and options)."""
@@ -779,7 +785,7 @@ def faults_kill_resume(d: Path, base: Base) -> list[Case]:
     return out
 
 
-@case
+@case("concurrency")
 def faults_lock(d: Path, base: Base) -> list[Case]:
     out = []
     run_cli(record_argv(d / "rec", source="sim:2"), check=True)
@@ -973,9 +979,13 @@ def run_case(c: Case, cd: Path, watch: list[Path], *, timeout_factor: float = 1.
     if c.expect == "interrupt":
         if rc == 0 and c.signal_after is not None and dt < c.signal_after:
             return ("silent", post) if post else ("pass", f"finished before the signal ({dt:.1f} s)")
+        if rc == -c.signum and not stderr.strip():  # before Python had installed any handler
+            left = [o for o in c.outputs if os.path.lexists(cd / o)]
+            return ("outside", f"wrote {left}") if left else ("pass", f"ended by the signal before Python ran ({dt:.2f} s); "
+                                                                      "nothing written, nothing printed")
         if rc != 130:
             return "other", info
-        if "before the command started; nothing was written" in stderr:
+        if "nothing was written" in stderr:  # interrupted while loading or before its work began
             left = [o for o in c.outputs if os.path.lexists(cd / o)]
             return ("outside", f"wrote {left} before it started") if left else ("pass", "interrupted while loading: " + info)
         if needle and needle.lower() not in stderr.lower():
@@ -1008,6 +1018,8 @@ def main(argv: list[str] | None = None) -> int:
     (canary / "sub" / "data.bin").write_bytes(os.urandom(64))
     cases: list[tuple[Case, Path]] = []
     for fn in CASES:
+        if args.cls and args.cls.lower() not in (c.lower() for c in CLASSES[fn.__name__]):
+            continue  # its set-up (simulations, recordings) is not needed
         cd = runs / fn.__name__
         cd.mkdir()
         got = fn(cd, base)

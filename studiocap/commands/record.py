@@ -58,24 +58,29 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ingest.record import RecordInterrupted, open_source, record
-    from ingest.sources import MAX_FPS, MIN_FPS, check_image_size
-    from toolkit.camera import read_rig
+    try:  # a Ctrl-C before the recording starts (loading, checking, opening the source): nothing written
+        from ingest.record import RecordInterrupted, open_source, record
+        from ingest.sources import MAX_FPS, MIN_FPS, check_image_size
+        from toolkit.camera import read_rig
 
-    if not 0 < args.seconds <= MAX_SECONDS:  # NaN too
-        raise ValueError(f"--seconds must lie in (0, {MAX_SECONDS:g}] (24 hours), got {args.seconds:g}")
-    if args.fps is not None and not args.fps > 0:
-        raise ValueError(f"--fps must be > 0, got {args.fps}")
-    if args.fps is not None and not MIN_FPS <= args.fps <= MAX_FPS:
-        raise ValueError(f"--fps must lie in [{MIN_FPS:g}, {MAX_FPS:g}] frames per second, got {args.fps:g}")
-    if args.size is not None:
-        try:
-            check_image_size(args.size)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"--size: {exc}") from None
-    rig = read_rig(args.rig) if args.rig else None
-    devices = open_source(args.source, fps=args.fps, size=args.size, software_trigger=args.software_trigger)
-    try:
+        if not 0 < args.seconds <= MAX_SECONDS:  # NaN too
+            raise ValueError(f"--seconds must lie in (0, {MAX_SECONDS:g}] (24 hours), got {args.seconds:g}")
+        if args.fps is not None and not args.fps > 0:
+            raise ValueError(f"--fps must be > 0, got {args.fps}")
+        if args.fps is not None and not MIN_FPS <= args.fps <= MAX_FPS:
+            raise ValueError(f"--fps must lie in [{MIN_FPS:g}, {MAX_FPS:g}] frames per second, got {args.fps:g}")
+        if args.size is not None:
+            try:
+                check_image_size(args.size)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"--size: {exc}") from None
+        rig = read_rig(args.rig) if args.rig else None
+        devices = open_source(args.source, fps=args.fps, size=args.size, software_trigger=args.software_trigger)
+    except KeyboardInterrupt:
+        print(f"studiocap record: interrupted before the recording started; nothing was written to {args.out}",
+              file=sys.stderr)
+        return 130
+    try:  # from here on the recorder handles SIGINT and SIGTERM itself (RecordInterrupted)
         r = record(devices, args.out, seconds=args.seconds, fps=args.fps, rig=rig, by=args.sync,
                    tolerance=args.tolerance, image_ext="." + args.format, jpeg_quality=args.quality,
                    n_writers=args.writers, software_trigger=args.software_trigger, overwrite=args.overwrite,
