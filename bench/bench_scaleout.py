@@ -43,86 +43,149 @@ def _spin(n: int) -> int:
     return x
 
 
+def _stream(n: int) -> float:
+    """A memory-bound NumPy loop (the second control): ``n`` passes over 64 MB arrays, far
+    beyond the caches, as the refinement's image and vertex arrays are."""
+    import numpy as np
+
+    a = np.ones(8 << 20)
+    b = np.empty_like(a)
+    for _ in range(n):
+        np.multiply(a, 1.0000001, out=b)
+        np.add(b, 1e-9, out=a)
+    return float(a[0])
+
+
 def _cpu_now() -> float:
     return time.process_time()
 
 
-def _cpu_of_workers(client) -> float:
-    return float(sum(client.run(_cpu_now).values()))
+def _children_cpu() -> float:
+    """CPU seconds (user + system) of this process's children so far: the worker
+    processes of a local Dask cluster or of a process pool."""
+    import psutil
+
+    total = 0.0
+    for c in psutil.Process().children(recursive=True):
+        try:
+            t = c.cpu_times()
+            total += t.user + t.system
+        except psutil.Error:
+            pass
+    return total
 
 
-def refine_side_by_side(sim: Path, frames: list[int], *, repeats: int = 3) -> dict:
-    """Serial and 2-worker refinement of ``frames``, interleaved ``repeats`` times (the
-    order alternating), with a CPU-bound control measured the same way in between: on a
-    machine other jobs load, the control says what 2 processes could gain at that moment.
+def _pool_set_up() -> None:
+    from studiocap.scaleout import limit_threads, warm_up
+
+    limit_threads()
+    warm_up()
+
+
+class PoolRunner:
+    """The control runner: :func:`studiocap.scaleout.refine_frames`' tasks on a plain
+    :class:`concurrent.futures.ProcessPoolExecutor` (the same task functions, no Dask)."""
+
+    def __init__(self, pool, workers: int) -> None:
+        self.pool, self.workers = pool, workers
+
+    def map(self, fn, items, *args, key: str = "task"):
+        from concurrent.futures import as_completed
+
+        futures = {self.pool.submit(fn, item, *args): item for item in items}
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()
+
+
+def _controls(submit_one, submit_two, rows: dict, spin: int, passes: int) -> None:
+    """The same work once in one process, then split over two processes side by side."""
+    for name, fn, n in (("spin", _spin, spin), ("stream", _stream, passes)):
+        t0 = time.perf_counter()
+        submit_one(fn, 2 * n)
+        rows[f"{name}1"].append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        submit_two(fn, n)
+        rows[f"{name}2"].append(time.perf_counter() - t0)
+
+
+def refine_side_by_side(sim: Path, frames: list[int], *, repeats: int = 3, modes: tuple[str, ...] = ("serial", "dask", "pool")) -> dict:
+    """Serial refinement of ``frames`` against 2 Dask workers and 2 plain processes,
+    interleaved ``repeats`` times (the order rotating), with two controls measured in
+    the same 2 pool processes in between: a pure-Python loop (what 2 processes gain on
+    2 cores at that moment) and a memory-bound NumPy loop (what they gain when both
+    stream memory, as the refinement does).
 
     Returns the medians: wall and CPU seconds of each mode, the speed-ups.
     """
+    import multiprocessing as mp
     import statistics
+    from concurrent.futures import ProcessPoolExecutor
 
     import numpy as np
 
     from studiocap.scaleout import open_runner, refine_frames
 
     root = Path(tempfile.mkdtemp(prefix="bench_scaleout_", dir=os.environ.get("BENCH_TMP")))
-    rows: dict[str, list[float]] = {k: [] for k in ("serial", "dask", "serial_cpu", "dask_cpu", "ctl1", "ctl2")}
-    spin = 6_000_000
+    keys = [*modes, *(f"{m}_cpu" for m in modes), "spin1", "spin2", "stream1", "stream2"]
+    rows: dict[str, list[float]] = {k: [] for k in keys}
+    spin, passes = 6_000_000, 60
     diff = 0.0
     try:
-        with open_runner(workers=2) as runner:
+        with open_runner(workers=2) as runner, \
+                ProcessPoolExecutor(2, mp_context=mp.get_context("spawn"), initializer=_pool_set_up) as pool:
             client = runner.client
             client.wait_for_workers(2)
+            list(pool.map(_spin, [1, 1]))  # both pool processes started and set up
+            pool_runner = PoolRunner(pool, 2)
             for rep in range(repeats):
-                order = ("serial", "dask") if rep % 2 == 0 else ("dask", "serial")
+                k = rep % len(modes)
+                order = modes[k:] + modes[:k]
+                results = {}
                 for name in order:
                     out = root / f"{name}{rep}"
                     shutil.copytree(sim / "truth" / "meshes_nodetail", out / "meshes_stc")
-                    if name == "serial":
-                        t0, c0 = time.perf_counter(), time.process_time()
-                        a = refine_frames(sim / "take", out, frames)
-                        rows["serial"].append(time.perf_counter() - t0)
-                        rows["serial_cpu"].append(time.process_time() - c0)
-                    else:
-                        c0 = _cpu_of_workers(client)
-                        t0 = time.perf_counter()
-                        b = refine_frames(sim / "take", out, frames, runner=runner)
-                        rows["dask"].append(time.perf_counter() - t0)
-                        rows["dask_cpu"].append(_cpu_of_workers(client) - c0)
+                    run = {"serial": None, "dask": runner, "pool": pool_runner}[name]
+                    c0 = time.process_time() if name == "serial" else _children_cpu()
+                    t0 = time.perf_counter()
+                    results[name] = refine_frames(sim / "take", out, frames, runner=run)
+                    rows[name].append(time.perf_counter() - t0)
+                    rows[f"{name}_cpu"].append((time.process_time() if name == "serial" else _children_cpu()) - c0)
                     shutil.rmtree(out, ignore_errors=True)
-                diff = max(diff, float(np.abs(a.displacement - b.displacement).max()))
-                # the control: the same pure-Python work once in this process, then split over the 2 workers
-                t0 = time.perf_counter()
-                _spin(2 * spin)
-                rows["ctl1"].append(time.perf_counter() - t0)
-                t0 = time.perf_counter()
-                client.gather(client.map(_spin, [spin, spin], pure=False))
-                rows["ctl2"].append(time.perf_counter() - t0)
-                print(f"  repeat {rep + 1}: serial {rows['serial'][-1]:.1f} s (CPU {rows['serial_cpu'][-1]:.1f} s), "
-                      f"2 workers {rows['dask'][-1]:.1f} s (CPU {rows['dask_cpu'][-1]:.1f} s): "
-                      f"{rows['serial'][-1] / rows['dask'][-1]:.2f}x; control {rows['ctl1'][-1] / rows['ctl2'][-1]:.2f}x; "
-                      f"load {os.getloadavg()[0]:.1f}", flush=True)
+                base = results[modes[0]].displacement
+                diff = max([diff, *(float(np.abs(r.displacement - base).max()) for r in results.values())])
+                _controls(lambda fn, n: pool.submit(fn, n).result(), lambda fn, n: list(pool.map(fn, [n, n])),
+                          rows, spin, passes)
+                line = ", ".join(f"{m} {rows[m][-1]:.1f} s (CPU {rows[f'{m}_cpu'][-1]:.1f} s)" for m in modes)
+                sp = ", ".join(f"{m} {rows['serial'][-1] / rows[m][-1]:.2f}x" for m in modes if m != "serial")
+                print(f"  repeat {rep + 1}: {line}: {sp}; controls: pure Python {rows['spin1'][-1] / rows['spin2'][-1]:.2f}x, "
+                      f"memory-bound {rows['stream1'][-1] / rows['stream2'][-1]:.2f}x; load {os.getloadavg()[0]:.1f}",
+                      flush=True)
     finally:
         shutil.rmtree(root, ignore_errors=True)
     med = {k: statistics.median(v) for k, v in rows.items()}
-    speed = statistics.median(s / d for s, d in zip(rows["serial"], rows["dask"]))
-    control = statistics.median(a / b for a, b in zip(rows["ctl1"], rows["ctl2"]))
-    print(f"refinement of {len(frames)} frames, medians of {repeats} interleaved runs: serial {med['serial']:.1f} s "
-          f"(CPU {med['serial_cpu']:.1f} s: {med['serial_cpu'] / med['serial']:.2f} cores), 2 workers {med['dask']:.1f} s "
-          f"(workers' CPU {med['dask_cpu']:.1f} s: {med['dask_cpu'] / med['dask']:.2f} cores): {speed:.2f}x "
-          f"(cluster start excluded); pure-Python control on the same 2 processes {control:.2f}x; "
-          f"largest displacement difference {diff:.1e} m")
+    speed = {m: statistics.median(s / d for s, d in zip(rows["serial"], rows[m])) for m in modes if m != "serial"}
+    control = {c: statistics.median(a / b for a, b in zip(rows[f"{c}1"], rows[f"{c}2"])) for c in ("spin", "stream")}
+    parts = [f"{m} {med[m]:.1f} s (CPU {med[f'{m}_cpu']:.1f} s: {med[f'{m}_cpu'] / med[m]:.2f} cores"
+             + (f", {speed[m]:.2f}x)" if m in speed else ")") for m in modes]
+    print(f"refinement of {len(frames)} frames, medians of {repeats} interleaved runs: " + "; ".join(parts)
+          + f" (cluster and pool start excluded); controls on the same 2 processes: pure Python {control['spin']:.2f}x, "
+          f"memory-bound NumPy {control['stream']:.2f}x; largest displacement difference {diff:.1e} m")
     # per frame: the serial run's CPU time (what a frame costs one core, whatever else loads the machine)
-    return {"refine_s": med["serial_cpu"] / len(frames), "speedup": speed, "control": control, **med}
+    return {"refine_s": med["serial_cpu"] / len(frames), "speedup": speed.get("dask"), "control": control, **med}
 
 
-def tracking_side_by_side(sim: Path, *, length: int, overlap: int, noise_m: float = 0.015, seed: int = 0) -> dict:
+def tracking_side_by_side(sim: Path, *, length: int, overlap: int, noise_m: float = 0.015, seed: int = 0,
+                          fit: Path | None = None) -> dict:
     """Serial tracking against chunked tracking on 2 workers, on a simulated session.
 
     The true shape and the true pose of frame 0 stand in for the fitted ones (the shape
-    is fitted once either way; what differs is how the poses are tracked). Three runs:
-    serial (:func:`toolkit.fit.tracking.track_from`, as ``reconstruct`` does), chunks as
-    a chain (each started from the previous chunk's pose, a Dask future dependency) and
-    chunks started from keypoints (a perfect detector's joints with ``noise_m`` Gaussian
+    is fitted once either way; what differs is how the poses are tracked); with ``fit``
+    (a ``studiocap reconstruct`` output of the session: an actor the body model cannot
+    represent exactly, ``--actor base-mesh``) its fitted shape and its pose of the
+    tracking start frame do. Four runs: serial (:func:`toolkit.fit.tracking.track_from`,
+    as ``reconstruct`` does), chunks as a chain (each started from the previous chunk's
+    track, a Dask future dependency: continuing it, and for comparison restarted from
+    the pose of its first frame alone) and chunks started from keypoints (a perfect detector's joints with ``noise_m`` Gaussian
     noise per coordinate, through :func:`toolkit.fit.keypoint_pose.pose_from_keypoints`
     with the shape's bone scales), independent. Prints each run's mean joint error
     against the truth (:func:`studiocap.evaluate.joint_errors`, the 13 joints of
@@ -142,9 +205,18 @@ def tracking_side_by_side(sim: Path, *, length: int, overlap: int, noise_m: floa
     from toolkit.fit.tracking import track_from
 
     take = Take.open(sim / "take")
-    model, shape = read_body_json(sim / "truth" / "body.json")
     truth = read_poses_json(sim / "truth" / "poses.json")
-    true_pose = {int(fr["frame"]): np.asarray(fr["values"], dtype=float) for fr in truth["frames"]}
+    if fit is None:
+        model, shape = read_body_json(sim / "truth" / "body.json")
+        start_frame = 0
+        start_pose = np.asarray(truth["frames"][0]["values"], dtype=float)
+    else:
+        import json
+
+        model, shape = read_body_json(fit / "body.json")
+        start_frame = int(json.loads((fit / "report.json").read_text())["tracking_start_frame"])
+        fitted = read_poses_json(fit / "poses.json")
+        start_pose = next(np.asarray(fr["values"], dtype=float) for fr in fitted["frames"] if fr["frame"] == start_frame)
     true_joints = {int(fr["frame"]): np.asarray(fr["positions"], dtype=float) for fr in truth["frames"]}
     T = take.frames
     cfg = FitConfig()
@@ -152,7 +224,8 @@ def tracking_side_by_side(sim: Path, *, length: int, overlap: int, noise_m: floa
     levels = lv.levels[:-1] if cfg.track_coarse_only and len(lv.levels) > 1 else lv.levels
     options = cfg.pose_options(cfg.track_sweeps)
     rng = np.random.default_rng(seed)
-    kp_index = [truth["joints"].index(j) for j in KEYPOINT_JOINTS]
+    have = all(j in truth["joints"] for j in KEYPOINT_JOINTS)
+    kp_index = [truth["joints"].index(j) for j in KEYPOINT_JOINTS] if have else []
     noisy = {f: true_joints[f][kp_index] + rng.normal(0.0, noise_m, (len(kp_index), 3)) for f in range(T)}
 
     def from_keypoints(f: int):
@@ -168,14 +241,17 @@ def tracking_side_by_side(sim: Path, *, length: int, overlap: int, noise_m: floa
             t_sil = time.perf_counter() - t0
             energy = KeptSilhouetteEnergy(str(take.path), str(out), lv.n_levels)
             t0 = time.perf_counter()
-            ser = track_from(model, shape, energy, true_pose[0], start_frame=0, span=(0, T), levels=levels,
+            ser = track_from(model, shape, energy, start_pose, start_frame=start_frame, span=(0, T), levels=levels,
                              options=options, rng=np.random.default_rng(seed))
             runs["serial"] = (ser.poses, time.perf_counter() - t0, [])
-            for name, start_of in (("chunks, chain", None), ("chunks, keypoint starts", from_keypoints)):
+            variants = [("chunks, chain", None, True), ("chunks, chain restarted", None, False)]
+            if have:
+                variants.append(("chunks, keypoint starts", from_keypoints, True))
+            for name, start_of, cont in variants:
                 t0 = time.perf_counter()
-                ch = track_chunked(energy, model.resolution, shape, true_pose[0], start_frame=0, span=(0, T),
+                ch = track_chunked(energy, model.resolution, shape, start_pose, start_frame=start_frame, span=(0, T),
                                    length=length, overlap=overlap, levels=levels, options=options, seed=seed,
-                                   start_pose_of=start_of, runner=runner)
+                                   start_pose_of=start_of, runner=runner, continue_track=cont)
                 runs[name] = (ch.track.poses, time.perf_counter() - t0, ch.overlap_report())
     finally:
         shutil.rmtree(root, ignore_errors=True)
@@ -198,8 +274,9 @@ def tracking_side_by_side(sim: Path, *, length: int, overlap: int, noise_m: floa
         figures[name] = (mean_err, to_serial)
         ov = "; ".join(f"frames {r['frames'][0]}-{r['frames'][-1]}: mean {1000 * r['mean_disagreement_m']:.1f} mm, "
                        f"at the switch {1000 * r['switch_disagreement_m']:.1f} mm" for r in report)
-        print(f"  {name:24s} {wall:6.1f} s  mean joint error {1000 * mean_err:5.1f} mm, "
-              f"to the serial run {1000 * to_serial:5.1f} mm" + (f"; overlaps: {ov}" if ov else ""))
+        d_err = mean_err - figures["serial"][0]
+        print(f"  {name:24s} {wall:6.1f} s  mean joint error {1000 * mean_err:5.1f} mm ({1000 * d_err:+5.1f} mm against "
+              f"the serial run's), to the serial run {1000 * to_serial:5.1f} mm" + (f"; overlaps: {ov}" if ov else ""))
     return figures
 
 
@@ -286,14 +363,19 @@ def main() -> int:
     ap.add_argument("--size", type=int, default=512)
     ap.add_argument("--tracking", type=Path, default=None, metavar="SIM",
                     help="also compare serial and chunked tracking on this simulated session")
+    ap.add_argument("--fit", type=Path, default=None, metavar="OUT",
+                    help="with --tracking: the shape and start pose from this reconstruction of SIM (not the truth)")
     ap.add_argument("--chunk", type=int, default=8, help="frames per tracking chunk (with --tracking)")
     ap.add_argument("--overlap", type=int, default=3, help="frames shared by consecutive chunks (with --tracking)")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved serial / 2-worker runs (medians)")
+    ap.add_argument("--modes", default="serial,dask,pool",
+                    help="refinement runs to compare, the first the reference (serial, dask, pool)")
     ap.add_argument("--skip-measure", action="store_true", help="part 2 only, with --refine-s")
     ap.add_argument("--refine-s", type=float, default=4.65,
                     help="refinement per frame when not measured [s] (default: 111.6 s for 24 frames at 512 px, serial)")
     args = ap.parse_args()
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
+          f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} at the start")
 
     refine_s = args.refine_s
     if not args.skip_measure:
@@ -307,13 +389,14 @@ def main() -> int:
             simulate_session(sim, actor="template", n_frames=args.frames, size=(args.size, args.size), init_frames=1,
                              calibration_frames=0, hidden_cameras=0)
         try:
-            refine_s = refine_side_by_side(sim, list(range(args.frames)), repeats=args.repeats)["refine_s"]
+            refine_s = refine_side_by_side(sim, list(range(args.frames)), repeats=args.repeats,
+                                           modes=tuple(args.modes.split(",")))["refine_s"]
         finally:
             if tmp is not None:
                 shutil.rmtree(tmp, ignore_errors=True)
 
     if args.tracking is not None:
-        tracking_side_by_side(args.tracking, length=args.chunk, overlap=args.overlap)
+        tracking_side_by_side(args.tracking, length=args.chunk, overlap=args.overlap, fit=args.fit)
 
     # per-task times [s]: the refinement as measured above (serial, per frame), the rest the
     # README's figures at 1004 px on this machine (pose per frame, skeleton adaptation
