@@ -343,7 +343,7 @@ class ViewTexturer:
     hull_depth_m : float, default 0.15
         How far behind the mesh the visual hull is searched along a view ray [m].
     edge_supersample : int, default 3
-        ``e``: the pixels on the rendered outline (whose coverage differs from a
+        ``e``: the pixels on the rendered outline (whose coverage differs from a 4-
         neighbour's) cast ``e x e`` sample rays, and their alpha is the fraction that
         hits inside the visual hull (1 turns it off). A real camera integrates over
         the pixel, and where a fitted outline misses the person's by about a pixel the
@@ -703,11 +703,11 @@ class ViewTexturer:
             smp = self._trimmed_hits(view, (vv * w + uu).ravel(), s, rays, box)
             e = self.edge_supersample
             if e > s and len(smp.pix):
-                # the outline: pixels whose coverage differs from a neighbour's, sampled
+                # the outline: pixels whose coverage differs from a 4-neighbour's, sampled
                 # e x e (alpha = the fraction of their rays that hit, inside the hull)
                 cov = np.zeros((v1 - v0, u1 - u0), np.uint8)
                 cov.flat[(smp.pix // w - v0) * (u1 - u0) + smp.pix % w - u0] = 1
-                k3 = np.ones((3, 3), np.uint8)
+                k3 = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
                 band = cv2.dilate(cov, k3) != cv2.erode(cov, k3)
                 bv, bu = np.nonzero(band)
                 bpix = (bv + v0) * w + bu + u0
