@@ -43,10 +43,10 @@ from toolkit.fit.chunks import Chunk, StitchedTrack, plan_chunks, stitch_chunks
 from toolkit.fit.energy import SilhouetteEnergy
 from toolkit.fit.tracking import PoseOptions, TrackResult, track_poses
 
-from .scaleout import Runner, SerialRunner, read_frame_silhouettes, write_frame_silhouettes
+from .scaleout import Runner, SerialRunner, count_tasks, read_frame_silhouettes, tally, write_frame_silhouettes
 
-__all__ = ["KeptSilhouetteEnergy", "ChunkResult", "ChunkedTracking", "silhouette_task", "silhouette_frames",
-           "track_chunk_task", "track_chunked"]
+__all__ = ["KeptSilhouetteEnergy", "KeptSilhouettes", "ChunkResult", "ChunkedTracking", "silhouette_task",
+           "silhouette_frames", "track_chunk_task", "track_chunked"]
 
 
 # -- silhouettes, one task per frame ----------------------------------------------------
@@ -70,13 +70,46 @@ def silhouette_frames(take: Take | str | os.PathLike, out_dir: str | os.PathLike
     """
     tk = take if isinstance(take, Take) else Take.open(take)
     todo = [int(f) for f in frames]
+    run = runner if runner is not None else SerialRunner()
     if resume:
         todo = [f for f in todo if read_frame_silhouettes(out_dir, f) is None]
-    run = runner if runner is not None else SerialRunner()
+        count_tasks(run, len(frames) - len(todo))
     for j, (f, _) in enumerate(run.map(silhouette_task, todo, str(tk.path), str(out_dir), key="silhouettes"), start=1):
         if progress is not None:
-            progress(f"silhouettes of frame {f} ({j}/{len(todo)})")
+            progress(f"silhouettes of frame {f} ({j}/{len(todo)}{tally(run)})")
     return todo
+
+
+class KeptSilhouettes:
+    """``compute(take, frame)`` of a :class:`studiocap.silhouettes.SilhouetteCache` in a
+    distributed run: the silhouettes this run's per-frame tasks kept in
+    ``OUT/.work/silhouettes/`` (:meth:`make`), else :func:`studiocap.silhouettes.frame_silhouettes`
+    on the spot. The kept files hold the masks exactly (bit-packed), so every stage
+    reads what a serial run computes.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        The output folder.
+    """
+
+    def __init__(self, out_dir: str | os.PathLike) -> None:
+        self.out_dir = Path(out_dir)
+        self.frames: set[int] = set()  # only this run's frames: OUT may hold an earlier run's files
+
+    def make(self, take: Take, frames: Sequence[int], *, runner: Runner, resume: bool = False,
+             progress: Progress | None = None) -> list[int]:
+        """The silhouettes of ``frames`` as one task per frame on ``runner``
+        (:func:`silhouette_frames`); returns the frames computed."""
+        done = silhouette_frames(take, self.out_dir, frames, runner=runner, resume=resume, progress=progress)
+        self.frames.update(int(f) for f in frames)
+        return done
+
+    def __call__(self, take: Take, frame: int) -> tuple[list[str], list[np.ndarray]]:
+        from .silhouettes import frame_silhouettes
+
+        kept = read_frame_silhouettes(self.out_dir, frame) if int(frame) in self.frames else None
+        return kept if kept is not None else frame_silhouettes(take, frame)
 
 
 class KeptSilhouetteEnergy:
@@ -125,20 +158,31 @@ class ChunkResult(NamedTuple):
 
 def track_chunk_task(chunk: Chunk, start: Any, energy: Callable[[int], SilhouetteEnergy], resolution: int,
                      shape: BodyShape, levels: list[int] | None, options: PoseOptions, seed: int,
-                     started_from: str) -> ChunkResult:
-    """Track one chunk forward over its frames from ``start``.
+                     started_from: str, continue_track: bool = True) -> ChunkResult:
+    """Track one chunk over its frames (in its tracking order) from ``start``.
 
     ``start`` is a pose ``(35,)``, or the previous chunk's :class:`ChunkResult` (a Dask
-    future's result), whose pose at ``chunk.anchor`` is the start.
+    future's result). A chunk continuing the previous one's track (its first frame is
+    its anchor, inside the previous chunk's overlap) takes that chunk's poses of the
+    two frames before the anchor as its history: its first frames are predicted as in
+    one unbroken track (:func:`toolkit.fit.tracking.track_poses` ``history``), so a
+    chain of chunks tracks what the serial run tracks. The first backward chunk starts
+    from the pose at ``chunk.anchor`` (the start frame), as the serial backward pass does.
+    With ``continue_track`` False every chunk starts from the pose at its anchor alone
+    (no history: its first frames are predicted without velocity).
     """
+    history = None
     if isinstance(start, ChunkResult):
         rows = {int(f): i for i, f in enumerate(start.track.frames)}
-        pose0 = start.track.poses[rows[chunk.anchor]]
+        k = rows[chunk.anchor]
+        pose0 = start.track.poses[k]
+        if continue_track and chunk.anchor == chunk.frames[0] and k > 0:
+            history = list(start.track.poses[max(0, k - 2):k])
     else:
         pose0 = np.asarray(start, dtype=np.float64)
     model = BodyModel(resolution=resolution)
     tr = track_poses(model, shape, energy, pose0, frames=list(chunk.frames), levels=levels, options=options,
-                     rng=np.random.default_rng([int(seed), int(chunk.frames[0])]))
+                     rng=np.random.default_rng([int(seed), int(chunk.frames[0])]), history=history)
     joints = np.array([model.evaluate(shape, p).joints for p in tr.poses])
     return ChunkResult(chunk, tr, joints, started_from)
 
@@ -185,6 +229,7 @@ def track_chunked(
     start_pose_of: Callable[[int], np.ndarray | None] | None = None,
     runner: Runner | None = None,
     progress: Progress | None = None,
+    continue_track: bool = True,
 ) -> ChunkedTracking:
     """Pose tracking over ``span`` in overlapping chunks, one task per chunk.
 
@@ -213,6 +258,10 @@ def track_chunked(
     runner : Runner, optional
         Default in this process.
     progress : Progress, optional
+    continue_track : bool, default True
+        A chunk started from the previous chunk continues its track (the two poses
+        before its first frame predict it, :func:`track_chunk_task`); False starts it
+        from the pose at its first frame alone.
 
     Returns
     -------
@@ -236,14 +285,14 @@ def track_chunked(
             else:
                 start, how = handles[c.previous], "previous chunk"
         handles.append(run.submit(track_chunk_task, c, start, energy, int(resolution), shared, lv, options,
-                                  int(seed), how, key=f"track-chunk-{c.index}-{c.frames[0]}"))
+                                  int(seed), how, bool(continue_track), key=f"track-chunk-{c.index}-{c.frames[0]}"))
     results: list[ChunkResult] = []
     for j, h in enumerate(handles, start=1):
         r = run.result(h)
         results.append(r)
         if progress is not None:
             progress(f"tracked chunk {r.chunk.index} (frames {min(r.chunk.frames)}-{max(r.chunk.frames)}, "
-                     f"from {r.started_from}; {j}/{len(plan)})")
+                     f"from {r.started_from}; {j}/{len(plan)}{tally(run)})")
     st = stitch_chunks(plan, [r.track.poses for r in results], [r.joints for r in results])
     where = {(r.chunk.index, int(f)): i for r in results for i, f in enumerate(r.track.frames)}
     by_index = {r.chunk.index: r for r in results}

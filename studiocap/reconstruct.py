@@ -90,6 +90,7 @@ from toolkit.fit.spatio_temporal import SpatioTemporalFit, spatio_temporal_fit
 from toolkit.fit.tracking import PoseOptions, TrackResult, repose_frames, track_from
 from toolkit.render import rasterize_silhouette
 
+from .chunks import KeptSilhouettes
 from .scaleout import WORK_DIR, refine_frames, write_frame_silhouettes
 from .silhouettes import SilhouetteCache, frame_silhouettes
 from .take_keypoints import TakeKeypoints, gather_keypoints, keypoint_warnings, open_keypoint_source, write_take_keypoints3d
@@ -615,8 +616,10 @@ def reconstruct_take(
     progress : Progress, optional
         Receives one line per step (default: none).
     runner : studiocap.scaleout.Runner, optional
-        Where the per-frame refinement tasks run (:func:`studiocap.scaleout.open_runner`:
-        a Dask cluster); default in this process. The results are the same either way.
+        Where the per-frame tasks run (:func:`studiocap.scaleout.open_runner`: a Dask
+        cluster): the silhouettes (kept in ``OUT/.work/silhouettes/`` for every stage)
+        and the refinement; the progress lines then count the run's tasks. Default in
+        this process. The results are the same either way.
     resume : bool
         Continue an interrupted run in ``out`` with the same take, frames and options:
         a finished silhouette fit (``.work/fit.json``) is read back instead of being
@@ -666,7 +669,8 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
     model = BodyModel(resolution=cfg.resolution)  # a bad resolution is refused before anything is written
     key = _run_key(tk, cfg, a, b, refine, keypoints)
     fit_done = _begin_run(out, key, resume=resume)
-    sils = SilhouetteCache(tk)
+    kept = None if runner is None else KeptSilhouettes(out)  # a distributed run: silhouettes as per-frame tasks
+    sils = SilhouetteCache(tk, compute=kept)
     clock = _StageClock(sils)
     timings, cpu = clock.timings, clock.cpu  # cpu: this process's CPU time, comparable on a loaded machine
     levels = fit_levels(tk, cfg)
@@ -677,6 +681,11 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
     out_frames = list(range(a, b))
     warnings: list[str] = []
     listed_init = [i for i in tk.init_frames if 0 <= i < tk.frames]
+    if kept is not None:  # every later stage reads them from OUT/.work/silhouettes/; one task total for the run
+        sil_frames = sorted({*out_frames, *listed_init})
+        runner.plan(len(sil_frames) + (len(out_frames) if refine else 0))
+        with clock.stage("silhouettes"):
+            kept.make(tk, sil_frames, runner=runner, resume=resume, progress=progress)
     # what a user should be told about the silhouettes before fitting (toolkit.checks):
     # empty or full masks, a camera that disagrees with the others; none at all is refused
     checked = sorted({*out_frames[:: max(1, len(out_frames) // 4)], *[i for i in listed_init if a <= i < b][:2]})
@@ -762,7 +771,8 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
         with clock.stage("refine"):
             _say(progress, "dynamic refinement (Sect. 7)")
             for f in out_frames:  # the silhouettes computed above, kept for the refinement tasks
-                write_frame_silhouettes(out, f, *sils(f))
+                if kept is None or f not in kept.frames:
+                    write_frame_silhouettes(out, f, *sils(f))
             refine_frames(tk, out, out_frames, runner=runner, seed=cfg.seed, resume=resume, progress=progress)
     else:
         for f in out_frames:

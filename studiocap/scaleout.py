@@ -56,7 +56,7 @@ from toolkit.mesh import displace_along_normals, per_vertex_normals, read_mesh, 
 from toolkit.refine import RefineOptions
 from toolkit.temporal import gaussian_filter_time
 
-__all__ = ["Runner", "SerialRunner", "DaskRunner", "open_runner", "limit_threads", "warm_up", "refine_frame_task",
+__all__ = ["Runner", "SerialRunner", "DaskRunner", "open_runner", "count_tasks", "tally", "limit_threads", "warm_up", "refine_frame_task",
            "write_frame_silhouettes", "read_frame_silhouettes",
            "RefinedFrames", "refine_frames", "refinement_cameras", "WORK_DIR",
            "render_frame_task", "render_frames", "keypoint_frame_task", "keypoint_frames"]
@@ -96,21 +96,40 @@ class Runner(Protocol):
     def broadcast(self, value: Any) -> Any:
         ...
 
+    def plan(self, n: int) -> None:
+        ...
 
-class SerialRunner:
+
+class _Tally:
+    """The run's task count for the client's progress lines: :meth:`plan` adds the tasks
+    a stage will run (or skip, resuming) to the run's total; each finished task counts
+    (:func:`count_tasks`, :func:`tally`)."""
+
+    planned = 0
+    finished = 0
+
+    def plan(self, n: int) -> None:
+        """Add ``n`` tasks to the run's total."""
+        self.planned += int(n)
+
+
+class SerialRunner(_Tally):
     """The tasks in this process, one after the other (the default run)."""
 
     workers = 1
 
     def map(self, fn: Callable[..., Any], items: Sequence[Any], *args: Any, key: str = "task") -> Iterator[tuple[Any, Any]]:
         for item in items:
-            yield item, fn(item, *args)
+            r = fn(item, *args)
+            self.finished += 1
+            yield item, r
 
     def submit(self, fn: Callable[..., Any], *args: Any, key: str) -> Any:
         """Run ``fn(*args)`` now; the handle is the result itself."""
         return fn(*args)
 
     def result(self, handle: Any) -> Any:
+        self.finished += 1
         return handle
 
     def broadcast(self, value: Any) -> Any:
@@ -118,7 +137,7 @@ class SerialRunner:
         return value
 
 
-class DaskRunner:
+class DaskRunner(_Tally):
     """The tasks on a Dask cluster, each retried on another worker if its worker dies.
 
     Parameters
@@ -147,7 +166,9 @@ class DaskRunner:
                                      retries=self.retries, pure=False)
             futures[fut] = item
         for fut in as_completed(futures):
-            yield futures[fut], fut.result()
+            r = fut.result()
+            self.finished += 1
+            yield futures[fut], r
 
     def submit(self, fn: Callable[..., Any], *args: Any, key: str) -> Any:
         """A future of ``fn(*args)``; futures among ``args`` are dependencies (Dask waits
@@ -156,12 +177,30 @@ class DaskRunner:
                                   retries=self.retries, pure=False)
 
     def result(self, handle: Any) -> Any:
-        return handle.result()
+        r = handle.result()
+        self.finished += 1
+        return r
 
     def broadcast(self, value: Any) -> Any:
         """A future of ``value`` held by every worker (sent once, not with each task)."""
         # in a list: a tuple (a NamedTuple such as BodyShape) would be scattered field by field
         return self.client.scatter([value], broadcast=True, hash=False)[0]
+
+
+def count_tasks(runner: Any, n: int = 1) -> None:
+    """Count ``n`` tasks of the run as done without running them (frames a resumed run
+    skips), so the run's progress total stays right."""
+    if isinstance(runner, _Tally):
+        runner.finished += int(n)
+
+
+def tally(runner: Any) -> str:
+    """``'; 12/48 tasks of the run'`` when the run planned its total
+    (:meth:`DaskRunner.plan`), else ``''``: appended to each stage's progress line so the
+    client shows one count for the whole run."""
+    if not isinstance(runner, _Tally) or runner.planned <= 0:
+        return ""
+    return f"; {runner.finished}/{runner.planned} tasks of the run"
 
 
 def _is_future(x: Any) -> bool:
@@ -214,8 +253,12 @@ def open_runner(*, workers: int | None = None, scheduler: str | None = None,
         # the workers' statistical profiler (a stack sample every 10 ms) and a system monitor
         # at 2 Hz cost an idle worker 1.7 % of a core (measured, docs/EXPERIMENTS.md): off / slower
         with dask.config.set(WORKER_CONFIG):
+            # no dashboard; the scheduler's HTTP server (health, metrics) still starts, on a free
+            # port of this host rather than 8787 (which warned "Port 8787 is already in use"
+            # whenever another cluster or a second run had it)
             cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                                   memory_limit=memory_limit, dashboard_address=None)
+                                   memory_limit=memory_limit, dashboard_address=None,
+                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
         client = Client(cluster)
         try:
             _set_up_workers(client)
@@ -452,6 +495,7 @@ def refine_frames(
             d = _read_work(_work_file(out, f), key, n)
             if d is not None:
                 raw[f] = d
+        count_tasks(run, len(raw))
         if raw and progress is not None:
             progress(f"resuming: {len(raw)} of {len(todo)} frames already refined")
     pending = [f for f in todo if f not in raw]
@@ -462,7 +506,7 @@ def refine_frames(
             raise ValueError(f"{path}: the refinement of frame {f} wrote no readable result")
         raw[f] = d
         if progress is not None:
-            progress(f"refined frame {f} ({j}/{len(pending)}, {run.workers} worker(s))")
+            progress(f"refined frame {f} ({j}/{len(pending)}, {run.workers} worker(s){tally(run)})")
     R = np.stack([raw[f] for f in todo])
     D = gaussian_filter_time(R, sigma_frames=sigma_frames, axis=0)
     seg = read_vertex_labels(out / "meshes_stc" / f"{todo[0]:06d}.ply", name="segment")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 
 import numpy as np
 
@@ -64,10 +65,14 @@ class SilhouetteCache:
     1004 x 1004 px: 1 MB per frame), the least recently used dropped beyond
     ``max_bytes`` (a longer take then computes some frames again, as without the
     cache). ``seconds`` and ``cpu_seconds`` add up the time spent computing them.
+    ``compute(take, frame)`` makes a frame's silhouettes (default :func:`frame_silhouettes`;
+    a distributed run reads those its per-frame tasks kept, :mod:`studiocap.chunks`).
     """
 
-    def __init__(self, take: Take, *, max_bytes: int = 1 << 30) -> None:
+    def __init__(self, take: Take, *, max_bytes: int = 1 << 30,
+                 compute: Callable[[Take, int], tuple[list[str], list[np.ndarray]]] | None = None) -> None:
         self._take = take
+        self._compute = frame_silhouettes if compute is None else compute
         self._packed: OrderedDict[int, tuple[list[str], list[tuple[np.ndarray, tuple[int, int]]]]] = OrderedDict()
         self._bytes = 0
         self._max_bytes = max_bytes
@@ -79,7 +84,7 @@ class SilhouetteCache:
             self._packed.move_to_end(frame)
         else:
             t0, c0 = time.perf_counter(), time.process_time()
-            names, masks = frame_silhouettes(self._take, frame)
+            names, masks = self._compute(self._take, frame)
             entry = (names, [(np.packbits(m, axis=None), m.shape) for m in masks])
             self._packed[frame] = entry
             self._bytes += sum(b.nbytes for b, _ in entry[1])

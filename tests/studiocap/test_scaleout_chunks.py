@@ -68,6 +68,29 @@ def test_chain_of_chunks_in_process_and_on_two_workers(sim, runner):
     assert len(lines) == 2 and "chunk" in lines[0]
 
 
+def test_a_chain_of_chunks_continues_the_serial_track(sim):
+    from toolkit.fit.tracking import track_from
+
+    root, model, shape, poses, out = sim
+    energy = KeptSilhouetteEnergy(str(root / "sim" / "take"), str(out), 2)
+    ser = track_from(model, shape, energy, poses[0], start_frame=0, span=(0, N), levels=[0],
+                     options=PoseOptions(max_evals=10, sweeps=1), rng=0)
+    chain = _track(sim)
+    # a retried frame draws random restarts (another generator per chunk): compare up to the first
+    retried = ser.retried.copy()
+    for r in chain.chunks:
+        retried[r.track.frames[r.track.retried]] = True
+    first = int(np.argmax(retried)) if retried.any() else N
+    assert first > 3  # into the second chunk, which starts at frame 3 from the first one's track
+    np.testing.assert_array_equal(chain.track.poses[:first], ser.poses[:first])
+    # the second chunk's own track (not only the stitched one) is the serial one
+    own = chain.chunks[1].track
+    k = own.frames < first
+    np.testing.assert_array_equal(own.poses[k], ser.poses[own.frames[k]])
+    restarted = track_chunked(*_args(sim), **_kw(sim), continue_track=False)
+    assert restarted.chunks[1].track.frames.tolist() == own.frames.tolist()
+
+
 def _args(sim):
     root, model, shape, poses, out = sim
     return KeptSilhouetteEnergy(str(root / "sim" / "take"), str(out), 2), model.resolution, shape, poses[0]

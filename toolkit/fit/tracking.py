@@ -147,6 +147,7 @@ def track_poses(
     reinit: ReinitOf | None = None,
     rng: np.random.Generator | int | None = None,
     progress: Progress | None = None,
+    history: Sequence[np.ndarray] | None = None,
 ) -> TrackResult:
     """Fit a pose to every frame in turn, each starting from a prediction.
 
@@ -180,12 +181,18 @@ def track_poses(
         For the restarts.
     progress : Progress, optional
         One line per frame.
+    history : sequence of (35,) float, optional
+        The poses of the frames tracked just before ``frames`` (tracking order, last one
+        last; a chunk continuing another's track, :mod:`toolkit.fit.chunks`): the first
+        frames are then predicted from them as in one unbroken track, and
+        ``start_pose`` is not used.
 
     Returns
     -------
     TrackResult
     """
     gen = check_rng(rng)
+    past = [] if history is None else [check_pose(p, name="history") for p in history][-2:]
     if callable(energies) and not isinstance(energies, Sequence):
         if frames is None:
             raise ValueError("frames is required when energies is a callable")
@@ -208,14 +215,14 @@ def track_poses(
     for i, frame in enumerate(order):
         e = get(frame)
         lv = (list(range(e.n_levels - 1, 0, -1)) or [0]) if levels is None else list(levels)
-        pred = predict_pose(poses[-2:]) if poses else start
+        pred = predict_pose((past + poses)[-2:]) if past or poses else start
         r = options.fit(model, shape, pred, e, levels=lv, rng=gen)
         total += r.n_evals
         area = max(_silhouette_area(e, lv[-1]), 1)
         typical = float(np.median(objectives[:i])) if i else 0.0
         if r.objective > retry_ratio * area and r.objective > retry_factor * typical:
             retried[i] = True
-            hyps = [(poses[-1], 2)] if poses else []
+            hyps = [((past + poses)[-1], 2)] if past or poses else []
             hyps.append((r.pose, 2))  # the first result itself, refitted with restarts
             p_kp = reinit(frame) if reinit is not None else None
             if p_kp is not None:
