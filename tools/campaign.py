@@ -718,6 +718,13 @@ def faults_signals(d: Path, base: Base) -> list[Case]:
         out.append(Case("signals", f"record: SIGINT at {t} s", record_argv(d / name, "--writers", "2", seconds="5", source="sim:3"),
                         "interrupt", "frame sets", outputs=[name], signal_after=t, timeout=60,
                         post=lambda cd, p, name=name: _layout_ok(cd / name), fast=i in (0, 2)))
+    # at moments of the recording itself, however long loading takes on a loaded machine
+    for i, t in enumerate((0.0, 0.7, 2.0)):
+        name = f"recw{i}"
+        out.append(Case("signals", f"record: SIGINT {t} s after its first frame set is on disk",
+                        record_argv(d / name, "--writers", "2", seconds="5", source="sim:3"), "interrupt", "frame sets",
+                        outputs=[name], signal_after=t, signal_when=f"{name}/take.toml", timeout=90,
+                        post=lambda cd, p, name=name: _layout_ok(cd / name)))
     out.append(Case("signals", "record: SIGTERM at 1.5 s", record_argv(d / "recT", seconds="5"), "interrupt", "frame sets",
                     outputs=["recT"], signal_after=1.5, signum=signal.SIGTERM, timeout=60, post=lambda cd, p: _layout_ok(cd / "recT")))
     for t in (1.5, 4.0):
@@ -792,9 +799,18 @@ def faults_lock(d: Path, base: Base) -> list[Case]:
     out.append(Case("concurrency", "two record --overwrite into one take", record_argv(d / "rec", "--overwrite", seconds="3", source="sim:2"),
                     "lock", "rec", outputs=["rec"], timeout=60, fast=True,
                     concurrent=record_argv(d / "rec", "--overwrite", seconds="3", source="sim:2")))
-    out.append(Case("concurrency", "two ingest into one take", ingest_argv(base.footage, base.take / "rig.toml", d / "ing"),
-                    "lock", "ing", outputs=["ing"], timeout=60,
-                    concurrent=ingest_argv(base.footage, base.take / "rig.toml", d / "ing", "--overwrite")))
+    # footage long enough (120 frames) that the first ingest still holds the take when the
+    # second has loaded Python
+    long = d / "footage_long"
+    shutil.copytree(base.footage / "background", long / "background")
+    for cam_dir in sorted(p for p in base.footage.iterdir() if p.is_dir() and p.name != "background"):
+        (long / cam_dir.name).mkdir(parents=True)
+        frames = sorted(cam_dir.glob("*.png"))
+        for k in range(120):
+            os.link(frames[k % len(frames)], long / cam_dir.name / f"{k:06d}.png")
+    out.append(Case("concurrency", "two ingest into one take", ingest_argv(long, base.take / "rig.toml", d / "ing"),
+                    "lock", "ing", outputs=["ing"], timeout=120,
+                    concurrent=ingest_argv(long, base.take / "rig.toml", d / "ing", "--overwrite")))
     sim = ["simulate", "--actor", "template", "--out", str(d / "sim"), "--frames", "4", "--size", "48x48", "--cameras", "3", "--init-frames", "1",
            "--resolution", "8", "--calibration-frames", "0", "--hidden-cameras", "0", "--quiet", "--overwrite"]
     out.append(Case("concurrency", "two simulate --overwrite into one session", sim, "lock", "sim", outputs=["sim"], timeout=90,
@@ -870,16 +886,26 @@ def run_case(c: Case, cd: Path, watch: list[Path], *, timeout_factor: float = 1.
                             start_new_session=True, preexec_fn=_default_signals)
     other = None
     if c.concurrent is not None:
-        time.sleep(0.0)
+        # the second command starts once the first holds the output's lock (.NAME.lock with
+        # its pid beside the output): truly concurrent however loaded the machine is
+        out0 = cd / c.outputs[0]
+        lock = out0.with_name(f".{out0.name}.lock")
+        t_end = time.monotonic() + timeout
+        while proc.poll() is None and time.monotonic() < t_end:
+            try:
+                if lock.read_text().strip() == str(proc.pid):
+                    break
+            except OSError:
+                pass
+            time.sleep(0.01)
         other = subprocess.Popen([PY, "-m", "studiocap", *c.concurrent], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                  text=True, cwd=cd, env=env, start_new_session=True, preexec_fn=_default_signals)
     if c.signal_after is not None or c.signal_when is not None:
         def send() -> None:
-            if c.signal_when is not None:  # at a moment of the run: when its file appears
+            if c.signal_when is not None:  # at a moment of the run: when its file appears (then signal_after later)
                 while proc.poll() is None and not os.path.lexists(cd / c.signal_when):
                     time.sleep(0.02)
-            else:  # the delay counts from the process's start
-                time.sleep(c.signal_after)
+            time.sleep(c.signal_after or 0.0)  # without signal_when: from the process's start
             if proc.poll() is None:
                 os.kill(proc.pid, c.signum)
         threading.Thread(target=send, daemon=True).start()
