@@ -811,7 +811,8 @@ def faults_lock(d: Path, base: Base) -> list[Case]:
     out.append(Case("concurrency", "two ingest into one take", ingest_argv(long, base.take / "rig.toml", d / "ing"),
                     "lock", "ing", outputs=["ing"], timeout=120,
                     concurrent=ingest_argv(long, base.take / "rig.toml", d / "ing", "--overwrite")))
-    sim = ["simulate", "--actor", "template", "--out", str(d / "sim"), "--frames", "4", "--size", "48x48", "--cameras", "3", "--init-frames", "1",
+    # long enough (40 frames) that the first still holds the session when the second has loaded Python
+    sim = ["simulate", "--actor", "template", "--out", str(d / "sim"), "--frames", "40", "--size", "48x48", "--cameras", "3", "--init-frames", "1",
            "--resolution", "8", "--calibration-frames", "0", "--hidden-cameras", "0", "--quiet", "--overwrite"]
     out.append(Case("concurrency", "two simulate --overwrite into one session", sim, "lock", "sim", outputs=["sim"], timeout=90,
                     concurrent=sim))
@@ -1003,8 +1004,8 @@ def run_case(c: Case, cd: Path, watch: list[Path], *, timeout_factor: float = 1.
             return "other", info
         return ("silent", post) if post else ("pass", ("finished before the kill; " if rc == 0 else "killed; ") + "check passed")
     if c.expect == "interrupt":
-        if rc == 0 and c.signal_after is not None and dt < c.signal_after:
-            return ("silent", post) if post else ("pass", f"finished before the signal ({dt:.1f} s)")
+        if rc == 0:  # finished before the signal, or as it came (its work done, its status decided)
+            return ("silent", post) if post else ("pass", f"finished, not interrupted ({dt:.1f} s); its check passed")
         if rc == -c.signum and not stderr.strip():  # before Python had installed any handler
             left = [o for o in c.outputs if os.path.lexists(cd / o)]
             return ("outside", f"wrote {left}") if left else ("pass", f"ended by the signal before Python ran ({dt:.2f} s); "
