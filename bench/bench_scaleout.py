@@ -197,7 +197,8 @@ def tracking_side_by_side(sim: Path, *, length: int, overlap: int, noise_m: floa
     from ingest.take import Take
     from studiocap.chunks import KeptSilhouetteEnergy, silhouette_frames, track_chunked
     from studiocap.evaluate import REQUIRED_JOINTS, joint_errors
-    from studiocap.reconstruct import FitConfig, fit_levels
+    from studiocap.fit_stages import fit_levels
+    from studiocap.reconstruct import FitConfig
     from studiocap.scaleout import open_runner
     from toolkit.body.model import read_body_json, read_poses_json
     from toolkit.body.skeleton import JOINT_NAMES

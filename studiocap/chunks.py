@@ -121,7 +121,7 @@ class KeptSilhouetteEnergy:
     ----------
     take_path, out_dir : str
     n_levels : int
-        Pyramid levels (:func:`studiocap.reconstruct.fit_levels`).
+        Pyramid levels (:func:`studiocap.fit_stages.fit_levels`).
     coarsest_px : int, default 32
     """
 

@@ -60,10 +60,9 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import math
 import os
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -71,56 +70,47 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ingest.take import Take
-from toolkit.body.model import (
-    POSES_FORMAT,
-    BodyModel,
-    BodyShape,
-    PosedBody,
-    write_body_json,
-    write_poses_json,
-    write_posed_ply,
-)
-from toolkit.body.skeleton import JOINT_NAMES
-from toolkit.checks import Progress, check_int, silhouette_problems
+from toolkit.body.model import POSES_FORMAT, BodyModel, BodyShape, write_posed_ply
+from toolkit.checks import Progress, check_int, say, silhouette_problems
 from toolkit.fileio import OutputLock, write_json
 from toolkit.fit.energy import SilhouetteEnergy
-from toolkit.fit.pose import fit_pose
-from toolkit.fit.skeleton_scale import SCALE_BOUNDS, InitialPose, SkeletonFit, adapt_skeleton, initial_pose
-from toolkit.fit.spatio_temporal import SpatioTemporalFit, spatio_temporal_fit
-from toolkit.fit.tracking import PoseOptions, TrackResult, repose_frames, track_from
-from toolkit.render import rasterize_silhouette
+from toolkit.fit.skeleton_scale import InitialPose
+from toolkit.fit.tracking import PoseOptions
 
+from .fit_report import keypoint_rows, report_rows, say_warning, write_report
+from .fit_stages import (
+    KeypointStart,
+    adapt_skeleton_stage,
+    final_pose_stage,
+    fit_levels,
+    frame_energy,
+    init_frames_used,
+    init_pose_frames,
+    initialize_actor,
+    keypoint_start,
+    spatio_temporal_stage,
+    spread_frames,
+    tracking_stage,
+    write_fit,
+)
+from .run_state import begin_run, finish_run, read_finished_fit, run_key
 from .chunks import KeptSilhouettes
 from .scaleout import WORK_DIR, refine_frames, write_frame_silhouettes
 from .silhouettes import SilhouetteCache, frame_silhouettes
-from .take_keypoints import TakeKeypoints, gather_keypoints, keypoint_warnings, open_keypoint_source, write_take_keypoints3d
-from toolkit.silhouette import pyramid_size, silhouette_iou, silhouette_xor
+from .take_keypoints import gather_keypoints, keypoint_warnings, open_keypoint_source, write_take_keypoints3d
 
 __all__ = [
     "POSES_FORMAT",
     "REPORT_FORMAT",
     "FitConfig",
-    "FitLevels",
     "ReconstructionResult",
-    "adapt_skeleton_stage",
-    "final_pose_stage",
-    "fit_levels",
     "frame_silhouettes",
-    "initialize_actor",
     "reconstruct_take",
-    "report_row",
-    "spatio_temporal_stage",
-    "tracking_stage",
-    "write_fit",
-    "write_report",
 ]
 
 REPORT_FORMAT = "studiocap-report/1"
 
-JOINT_INDEX = {n: i for i, n in enumerate(JOINT_NAMES)}
 
-#: A frame's silhouette energy by frame index.
-EnergyOf = Callable[[int], SilhouetteEnergy]
 
 
 @dataclass(frozen=True)
@@ -274,314 +264,7 @@ class _StageClock:
             self.cpu["silhouettes"] += dc
 
 
-# 2-6. the fit ---------------------------------------------------------------------
-
-#: Pyramid levels are not made smaller than this [px] (SilhouetteEnergy's coarsest_px).
-COARSEST_PX = 32
-
-
-class FitLevels(NamedTuple):
-    """The image pyramid of a take's fit (:func:`fit_levels`).
-
-    Attributes
-    ----------
-    n_levels : int
-        Pyramid levels of every frame's :class:`SilhouetteEnergy`.
-    fine : int
-        The finest fitting level.
-    levels : list of int
-        The fitting levels, coarse first (``n_levels - 1`` down to ``fine``).
-    """
-
-    n_levels: int
-    fine: int
-    levels: list[int]
-
-
-def fit_levels(take: Take, cfg: FitConfig) -> FitLevels:
-    """The pyramid levels of the fit for the take's cameras.
-
-    The finest fitting level is the first at most ``cfg.fit_px`` wide; up to
-    ``cfg.coarse_levels`` coarser ones follow, none below :data:`COARSEST_PX`.
-    """
-    w = min(min(c.size) for c in take.rig)
-    fine = 0
-    while w * 0.5**fine > cfg.fit_px and w * 0.5 ** (fine + 1) >= COARSEST_PX:
-        fine += 1
-    n = fine + 1
-    while n <= fine + cfg.coarse_levels and min(pyramid_size((w, w), n)) >= COARSEST_PX:
-        n += 1
-    return FitLevels(n, fine, list(range(n - 1, fine - 1, -1)))
-
-
-def frame_energy(take: Take, silhouettes: Callable[[int], tuple[list[str], list[np.ndarray]]], frame: int, *,
-                 n_levels: int, keypoints: TakeKeypoints | None = None,
-                 config: FitConfig | None = None) -> SilhouetteEnergy:
-    """The silhouette energy of one frame over the cameras that recorded it (with the
-    frame's keypoint term when ``keypoints`` are given; weights from ``config``)."""
-    camera_names, masks = silhouettes(frame)
-    if not camera_names:
-        raise ValueError(f"{take.path}: frame {frame} has no image in any camera")
-    by_name = {c.name: c for c in take.rig}
-    cams = [by_name[n] for n in camera_names]
-    term, weight = None, 0.0
-    if keypoints is not None:
-        cfg = FitConfig() if config is None else config
-        term = keypoints.term(frame, cams, scale_px=cfg.keypoint_scale_px)
-        weight = cfg.keypoint_weight
-    return SilhouetteEnergy(masks, cams, levels=n_levels, coarsest_px=COARSEST_PX, keypoints=term,
-                            keypoint_weight=weight)
-
-
-def _spread(frames: Sequence[int], n: int) -> list[int]:
-    """``n`` of ``frames`` spread evenly over them (all if fewer)."""
-    if not frames:
-        return []
-    n = max(1, min(n, len(frames)))
-    return sorted({int(frames[int(round(j))]) for j in np.linspace(0, len(frames) - 1, n)})
-
-
-def init_frames_used(take: Take, start: int, cfg: FitConfig) -> list[int]:
-    """The init frames the skeleton adaptation uses: ``cfg.n_init_frames`` spread over
-    the take's init frames (``start`` if the take has none)."""
-    init = [i for i in take.init_frames if 0 <= i < take.frames] or [start]
-    n = max(1, min(cfg.n_init_frames, len(init)))
-    return sorted({init[int(round(j))] for j in np.linspace(0, len(init) - 1, n)})
-
-
-#: Two facings whose EF differ by less than this fraction are a near tie (a warning).
-FACING_TIE = 0.05
-
-
-def initialize_actor(model: BodyModel, energy: SilhouetteEnergy, *, levels: FitLevels, cfg: FitConfig,
-                     progress: Progress | None = None, warnings: list[str] | None = None) -> InitialPose:
-    """Position, height, facing and a first pose of the actor in an init frame (from the
-    silhouettes alone); a facing decided by a near tie is added to ``warnings``."""
-    ip = initial_pose(model, energy, level=levels.levels[0], method=cfg.method)
-    _say(progress, f"init: actor at {np.round(ip.placement.position[:2], 3).tolist()} m, "
-                   f"height {ip.placement.height_m:.2f} m, "
-                   f"facing EF {ip.yaw_xor_px.tolist()} px -> yaw {math.degrees(ip.pose[5]):.0f} deg")
-    ef = np.sort(np.asarray(ip.yaw_xor_px, dtype=float))
-    if len(ef) == 2 and ef[1] > 0 and (ef[1] - ef[0]) / ef[1] < FACING_TIE:
-        _warn(progress, warnings, f"the facing was decided by a near tie ({100 * (ef[1] - ef[0]) / ef[1]:.1f} % "
-                                  f"difference in EF between the two facings): it may be 180 degrees off; give 2D "
-                                  f"keypoints (--keypoints DIR, or install the keypoints extra) to decide it")
-    return ip
-
-
-class KeypointStart(NamedTuple):
-    """Where and how a fit with keypoints starts (:func:`keypoint_start`).
-
-    Attributes
-    ----------
-    shape : BodyShape
-        The template with bone scales from the keypoints' bone lengths.
-    start_frame : int
-        The frame tracking starts from.
-    frames : list of int
-        The skeleton adaptation's frames (``start_frame`` among them).
-    poses : (n, 35) float64
-        Their poses from the keypoints, refined by the silhouette energy.
-    init_pose_detected : bool
-        Whether the take's init frames show the init pose (then ``frames`` are init frames).
-    """
-
-    shape: BodyShape
-    start_frame: int
-    frames: list[int]
-    poses: np.ndarray
-    init_pose_detected: bool
-
-
-def init_pose_frames(take: Take, kps: TakeKeypoints, *, progress: Progress | None = None,
-                     warnings: list[str] | None = None) -> list[int]:
-    """The take's init frames whose keypoints show the init pose; [] (with a warning)
-    unless most of them do."""
-    from toolkit.fit.keypoint_pose import check_init_pose
-
-    listed = [i for i in take.init_frames if kps.row(i) is not None]
-    if not listed:
-        return []
-    checks = {i: check_init_pose(kps.points[kps.row(i)], kps.point_conf[kps.row(i)]) for i in listed}
-    shown = [i for i in listed if checks[i].shows]
-    if 2 * len(shown) > len(listed):
-        _say(progress, f"init pose: shown in {len(shown)} of the {len(listed)} init frames listed by take.toml")
-        return shown
-    why = next((c.reason for c in checks.values() if not c.shows), "")
-    _warn(progress, warnings, f"take.toml lists init frames {listed[:3]}{'...' if len(listed) > 3 else ''} but their "
-                              f"keypoints do not show the init pose ({why}); starting from the keypoints instead")
-    return []
-
-
-def keypoint_start(model: BodyModel, kps: TakeKeypoints, energy: EnergyOf, *, candidates: Sequence[int],
-                   init_frames: Sequence[int], levels: FitLevels, cfg: FitConfig, rng: np.random.Generator,
-                   progress: Progress | None = None, warnings: list[str] | None = None) -> KeypointStart:
-    """Initialization from 3D keypoints in any frame.
-
-    Bone scales from the bone lengths (medians over ``candidates``); the start frame is
-    the first init frame that shows the init pose, else the candidate frame with the
-    most confident keypoints; the adaptation frames are those init frames, else
-    ``cfg.diverse_frames`` candidates chosen for pose diversity. Each adaptation frame's
-    pose comes from its keypoints and is refined by the frame's energy (silhouettes and
-    keypoints) at the coarse levels.
-    """
-    from toolkit.fit.keypoint_pose import bone_scales_from_keypoints, diverse_frames, pose_from_keypoints
-
-    rows = [kps.row(f) for f in candidates]
-    use = [r for r in rows if r is not None]
-    scales = bone_scales_from_keypoints(model.skeleton, kps.points[use], kps.point_conf[use])
-    scales = np.clip(scales, *SCALE_BOUNDS)
-    shape = BodyShape.identity(model)._replace(bone_scales=scales)
-    poses: dict[int, np.ndarray] = {}
-    for f in sorted(set(candidates) | set(init_frames)):
-        r = kps.row(f)
-        if r is None or kps.n_joints(f) < 6:
-            continue
-        try:
-            kp = pose_from_keypoints(model.skeleton, kps.points[r], kps.point_conf[r], bone_scales=scales)
-        except ValueError:
-            continue
-        poses[f] = kp.pose
-    if not poses:
-        raise ValueError("no frame has keypoints enough to place the actor (both hips and a shoulder "
-                         "triangulated); run without keypoints (--no-keypoints)")
-    if init_frames:
-        frames = [f for f in init_frames if f in poses][: max(1, cfg.n_init_frames)] or [min(poses)]
-        start = frames[0]
-    else:
-        cand = [f for f in candidates if f in poses]
-        score = [float(kps.point_conf[kps.row(f)].sum()) for f in cand]
-        start = cand[int(np.argmax(score))]
-        P = np.array([poses[f] for f in cand])
-        frames = [cand[int(i)] for i in diverse_frames(P, cfg.diverse_frames, first=cand.index(start))]
-    facing = []
-    refined = []
-    coarse = levels.levels[:-1] or levels.levels
-    for f in frames:
-        r = fit_pose(model, shape, poses[f], energy(f), levels=coarse, method=cfg.method, max_evals=cfg.pose_evals,
-                     sweeps=1, twist_weight=cfg.twist_weight, rng=rng)
-        refined.append(r.pose)
-        facing.append(math.degrees(r.pose[5]))
-    r0 = kps.row(start)
-    agree = pose_from_keypoints(model.skeleton, kps.points[r0], kps.point_conf[r0], bone_scales=scales).facing_agreement
-    if np.isfinite(agree) and agree < 0.5:
-        _warn(progress, warnings, f"frame {start}: the hip and shoulder lines of the keypoints disagree on the facing "
-                                  f"(cosine {agree:.2f}): the facing may be wrong")
-    _say(progress, f"init from keypoints: start frame {start}, adaptation frames {frames}, yaw "
-                   f"{np.round(facing, 0).tolist()} deg, bone scales {np.round(scales, 2).tolist()}")
-    return KeypointStart(shape, int(start), [int(f) for f in frames], np.array(refined), bool(init_frames))
-
-
-def adapt_skeleton_stage(model: BodyModel, start: InitialPose | KeypointStart, energies: Sequence[SilhouetteEnergy], *,
-                         levels: FitLevels, cfg: FitConfig, rng: np.random.Generator,
-                         progress: Progress | None = None) -> SkeletonFit:
-    """Skeleton adaptation (Sect. 6.1) on the init frames' energies, from ``start``: the
-    first round at the level above the finest, the others at the finest. From an
-    :class:`InitialPose` every frame starts from its pose; from a :class:`KeypointStart`
-    each frame from its own."""
-    lv = levels.levels
-    sk_levels = lv[-2:-1] + lv[-1:] * (cfg.skeleton_iterations - 1) if len(lv) >= 2 else lv
-    starts = list(start.poses) if isinstance(start, KeypointStart) else [start.pose] * len(energies)
-    return adapt_skeleton(model, start.shape, starts, energies,
-                          iterations=cfg.skeleton_iterations, levels=sk_levels, method=cfg.method,
-                          max_evals=cfg.skeleton_evals, rng=rng, progress=progress)
-
-
-def tracking_stage(model: BodyModel, shape: BodyShape, energy: EnergyOf, start_pose: np.ndarray, *,
-                   start_frame: int, frame_range: tuple[int, int], levels: FitLevels, cfg: FitConfig,
-                   rng: np.random.Generator, progress: Progress | None = None,
-                   keypoints: TakeKeypoints | None = None) -> TrackResult:
-    """The first tracking pass over ``frame_range`` from ``start_frame`` (Sect. 6.2);
-    with ``keypoints`` a frame whose energy jumps is re-initialized from its own."""
-    lv = levels.levels
-    track_levels = lv[:-1] if cfg.track_coarse_only and len(lv) > 1 else lv
-    reinit = None if keypoints is None else _reinit_from(model, shape, keypoints)
-    return track_from(model, shape, energy, start_pose, start_frame=start_frame, span=frame_range,
-                      levels=track_levels, options=cfg.pose_options(cfg.track_sweeps), reinit=reinit, rng=rng,
-                      progress=progress)
-
-
-def _reinit_from(model: BodyModel, shape: BodyShape, kps: TakeKeypoints) -> Callable[[int], np.ndarray | None]:
-    """A frame's pose from its own 3D keypoints with the shape's bone scales (None if too few)."""
-    from toolkit.fit.keypoint_pose import pose_from_keypoints
-
-    def reinit(frame: int) -> np.ndarray | None:
-        r = kps.row(frame)
-        if r is None or kps.n_joints(frame) < 6:
-            return None
-        try:
-            return pose_from_keypoints(model.skeleton, kps.points[r], kps.point_conf[r],
-                                       bone_scales=shape.bone_scales).pose
-        except ValueError:
-            return None
-
-    return reinit
-
-
-def spatio_temporal_stage(model: BodyModel, shape: BodyShape, tracked: TrackResult, energy: EnergyOf, *,
-                          levels: FitLevels, cfg: FitConfig,
-                          progress: Progress | None = None) -> tuple[SpatioTemporalFit, list[int]]:
-    """The spatio-temporal FFD (Sect. 6.2) on K key frames chosen among the tracked ones.
-
-    Returns the fit and its key frames as frame indices.
-    """
-    frames = [int(f) for f in tracked.frames]
-    stc = spatio_temporal_fit(model, shape, tracked.poses, lambda row: energy(frames[row]), k=cfg.k,
-                              iterations=cfg.stc_iterations, level=levels.fine, pose_levels=[levels.fine],
-                              method=cfg.method, max_evals=cfg.ffd_evals, twist_weight=cfg.twist_weight,
-                              joint_offsets=cfg.joint_offsets, surface_offsets=cfg.surface_offsets,
-                              progress=progress)
-    key_frames = [frames[int(j)] for j in stc.key_frames]
-    _say(progress, f"key frames {key_frames}")
-    return stc, key_frames
-
-
-def final_pose_stage(model: BodyModel, shape: BodyShape, energy: EnergyOf, tracked: TrackResult, *,
-                     frames: Sequence[int], levels: FitLevels, cfg: FitConfig, rng: np.random.Generator,
-                     progress: Progress | None = None) -> TrackResult:
-    """Every frame of ``frames`` re-posed with the final shape (one sweep at the level
-    above the finest unless ``cfg.track_coarse_only`` is off, ``cfg.final_sweeps`` at
-    the finest)."""
-    final_levels = levels.levels[-2:] if cfg.track_coarse_only else [levels.fine]
-    first_pass = {int(f): p for f, p in zip(tracked.frames, tracked.poses)}
-    return repose_frames(model, shape, energy, first_pass, frames=frames, levels=final_levels,
-                         options=cfg.pose_options(cfg.final_sweeps), rng=rng, progress=progress)
-
-
-# 7. writing -----------------------------------------------------------------------
-
-def write_fit(out: Path, model: BodyModel, shape: BodyShape, poses: np.ndarray,
-              frames: Sequence[int]) -> dict[int, PosedBody]:
-    """``body.json``, ``poses.json`` and ``meshes_stc/<frame>.ply``; returns the posed
-    bodies by frame."""
-    (out / "meshes_stc").mkdir(exist_ok=True)
-    write_body_json(out / "body.json", model, shape)
-    posed = {f: model.evaluate(shape, p) for f, p in zip(frames, poses)}
-    for f in frames:
-        write_posed_ply(out / "meshes_stc" / f"{f:06d}.ply", posed[f], model)
-    write_poses_json(out / "poses.json", np.asarray(poses), np.array([posed[f].joints for f in frames]),
-                    frames=list(frames))
-    return posed
-
-
-def write_report(path: Path, doc: dict[str, Any]) -> None:
-    """Write ``report.json``: strict JSON (NaN and infinities as null), atomically."""
-    write_json(path, doc)
-
-
 # the pipeline ---------------------------------------------------------------------
-
-def _say(progress: Progress | None, msg: str) -> None:
-    if progress is not None:
-        progress(msg)
-
-
-def _warn(progress: Progress | None, warnings: list[str] | None, msg: str) -> None:
-    """Say a warning and keep it for ``report.json``."""
-    _say(progress, f"warning: {msg}")
-    if warnings is not None:
-        warnings.append(msg)
-
 
 def reconstruct_take(
     take: str | os.PathLike | Take,
@@ -667,8 +350,8 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     model = BodyModel(resolution=cfg.resolution)  # a bad resolution is refused before anything is written
-    key = _run_key(tk, cfg, a, b, refine, keypoints)
-    fit_done = _begin_run(out, key, resume=resume)
+    key = run_key(tk, cfg, a, b, refine, keypoints)
+    fit_done = begin_run(out, key, resume=resume)
     kept = None if runner is None else KeptSilhouettes(out)  # a distributed run: silhouettes as per-frame tasks
     sils = SilhouetteCache(tk, compute=kept)
     clock = _StageClock(sils)
@@ -676,7 +359,7 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
     levels = fit_levels(tk, cfg)
     rng = np.random.default_rng(cfg.seed)
 
-    _say(progress, f"take {tk.path}: {len(tk.cameras)} cameras, frames {a}:{b}, model {model.n_vertices} vertices, "
+    say(progress, f"take {tk.path}: {len(tk.cameras)} cameras, frames {a}:{b}, model {model.n_vertices} vertices, "
                    f"fitting levels {levels.levels}")
     out_frames = list(range(a, b))
     warnings: list[str] = []
@@ -694,31 +377,31 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
     if refusal is not None:
         raise ValueError(f"{tk.path}: {refusal}")
     for w in sil_warnings:
-        _warn(progress, warnings, w)
+        say_warning(progress, warnings, w)
     with clock.stage("keypoints"):
         kp_frames = list(range(min([a, *listed_init]), b))
         source = open_keypoint_source(tk, keypoints, out, frames=kp_frames, progress=progress)
-        _say(progress, f"fitting to {source.description}")
+        say(progress, f"fitting to {source.description}")
         kps = None
         if source.source is not None:
             kps = gather_keypoints(tk, source.source, kp_frames, threshold_px=cfg.keypoint_threshold_px)
             for w in keypoint_warnings(kps):
-                _warn(progress, warnings, w)
+                say_warning(progress, warnings, w)
             write_take_keypoints3d(out / "keypoints3d.json", kps, out_frames)
 
     def energy(frame: int) -> SilhouetteEnergy:
         return frame_energy(tk, sils, frame, n_levels=levels.n_levels, keypoints=kps, config=cfg)
 
     if fit_done is not None:
-        _say(progress, f"resuming: the silhouette fit of {out} is complete; reading it back")
-        shape, posed, fit_info = _read_fit(out, model, out_frames, fit_done)
+        say(progress, f"resuming: the silhouette fit of {out} is complete; reading it back")
+        shape, posed, fit_info = read_finished_fit(out, model, out_frames, fit_done)
         final_poses = np.array(fit_info.pop("poses"))
     else:
         init_detected = None
         with clock.stage("init"):
             if kps is None:
                 if not listed_init:
-                    _warn(progress, warnings, f"take.toml lists no init frames: frame {a} is taken to show the init "
+                    say_warning(progress, warnings, f"take.toml lists no init frames: frame {a} is taken to show the init "
                                               f"pose (standing, arms raised sideways); give 2D keypoints "
                                               f"(--keypoints DIR, or install the keypoints extra) to start from any pose")
                 init_frames = init_frames_used(tk, a, cfg)
@@ -731,7 +414,7 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
                 init_detected = bool(shown)
                 with _in_take(tk, f"placing the actor from the keypoints of frames {a}:{b}"):
                     start = keypoint_start(model, kps, energy, candidates=out_frames,
-                                           init_frames=_spread(shown, cfg.n_init_frames), levels=levels, cfg=cfg,
+                                           init_frames=spread_frames(shown, cfg.n_init_frames), levels=levels, cfg=cfg,
                                            rng=rng, progress=progress, warnings=warnings)
                 init_frames = start.frames
                 init_energies = [energy(i) for i in init_frames]
@@ -769,7 +452,7 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
     (out / "meshes").mkdir(exist_ok=True)
     if refine:
         with clock.stage("refine"):
-            _say(progress, "dynamic refinement (Sect. 7)")
+            say(progress, "dynamic refinement (Sect. 7)")
             for f in out_frames:  # the silhouettes computed above, kept for the refinement tasks
                 if kept is None or f not in kept.frames:
                     write_frame_silhouettes(out, f, *sils(f))
@@ -779,7 +462,7 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
             write_posed_ply(out / "meshes" / f"{f:06d}.ply", posed[f], model)
 
     with clock.stage("report"):
-        rows, ious = _report_rows(tk, posed, out_frames, out if overlays else None, silhouettes=sils)
+        rows, ious = report_rows(tk, posed, out_frames, out if overlays else None, silhouettes=sils)
         if kps is not None:
             kp_rows = keypoint_rows(tk, kps, posed, out_frames, out if overlays else None)
             for row, extra in zip(rows, kp_rows):
@@ -805,10 +488,10 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
         from .report import write_fit_report
 
         write_fit_report(out, report, cameras=tk.cameras, title=f"studiocap reconstruct: {tk.path.name}")
-    _finish_run(out, key, out_frames)
+    finish_run(out, key, out_frames)
     mean_iou = {c: float(np.mean(v)) for c, v in ious.items() if v}
-    _say(progress, "mean IoU per camera: " + ", ".join(f"{c} {v:.3f}" for c, v in mean_iou.items()))
-    _say(progress, "timings: " + ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()))
+    say(progress, "mean IoU per camera: " + ", ".join(f"{c} {v:.3f}" for c, v in mean_iou.items()))
+    say(progress, "timings: " + ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()))
     return ReconstructionResult(out, out_frames, final_poses, shape, timings, mean_iou, source.description,
                                 all_warnings)
 
@@ -837,159 +520,4 @@ def _check_world_frame(take: Take, progress: Progress | None) -> None:
         if problem.kind == "z_down":
             raise ValueError(f"{take.path / 'rig.toml'}: {problem.message}; studiocap's world has +Z up "
                              f"(convert the rig with 'studiocap rig convert' or flip its world frame)")
-        _say(progress, f"warning: {take.path / 'rig.toml'}: {problem.message}")
-
-
-def _run_key(take: Take, cfg: FitConfig, a: int, b: int, refine: bool, keypoints: Any = None) -> str:
-    """What makes two runs the same run: the take (its take.toml and rig), the frames,
-    the options (the keypoints among them)."""
-    import hashlib
-
-    h = hashlib.sha1()
-    for name in ("take.toml", "rig.toml"):
-        p = take.path / name
-        h.update(p.read_bytes() if p.is_file() else b"")
-    kp = keypoints if keypoints in (None, False, True, "auto") else str(Path(keypoints).resolve())
-    h.update(repr((str(take.path.resolve()), a, b, bool(refine), sorted(dataclasses.asdict(cfg).items()))).encode())
-    if kp not in (None, False):
-        h.update(repr(("keypoints", kp)).encode())
-    return h.hexdigest()[:16]
-
-
-def _begin_run(out: Path, key: str, *, resume: bool) -> dict[str, Any] | None:
-    """Mark ``out`` as holding a run in progress; return the finished fit to resume, if any.
-
-    Raises
-    ------
-    ValueError
-        ``out`` holds an interrupted run and ``resume`` is off, or ``resume`` is on and
-        the interrupted run was another (other take, frames or options).
-    """
-    import json
-
-    marker = out / WORK_DIR / "run.json"
-    marker.parent.mkdir(parents=True, exist_ok=True)
-    state = None
-    if marker.is_file():
-        try:
-            state = json.loads(marker.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            state = {"state": "running", "key": None}
-    if state is not None and state.get("state") == "running" and not resume:
-        raise ValueError(f"{out}: holds an interrupted reconstruction (.work/run.json); rerun with --resume to "
-                         f"continue it, or write to another folder")
-    if resume and state is not None and state.get("key") not in (None, key):
-        raise ValueError(f"{out}: the run there used another take, frames or options; --resume cannot continue it")
-    write_json(marker, {"state": "running", "key": key})
-    if not resume:
-        return None
-    fit = out / WORK_DIR / "fit.json"
-    try:
-        doc = json.loads(fit.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    return doc if doc.get("key") == key else None
-
-
-def _read_fit(out: Path, model: BodyModel, frames: list[int], fit: dict[str, Any]) -> tuple[BodyShape, dict[int, PosedBody], dict[str, Any]]:
-    """The silhouette fit a run finished: the shape, the posed bodies, the report's fit figures."""
-    from toolkit.body.model import read_body_json, read_poses_json
-
-    _, shape = read_body_json(out / "body.json")
-    doc = read_poses_json(out / "poses.json")
-    by_frame = {int(r["frame"]): np.asarray(r["values"], dtype=float) for r in doc["frames"]}
-    missing = [f for f in frames if f not in by_frame]
-    if missing:
-        raise ValueError(f"{out / 'poses.json'}: lacks frames {missing[:5]} of the run to resume")
-    poses = np.array([by_frame[f] for f in frames])
-    posed = {f: model.evaluate(shape, p) for f, p in zip(frames, poses)}
-    info = {k: v for k, v in fit.items() if k != "key"}
-    info["poses"] = poses
-    return shape, posed, info
-
-
-def _finish_run(out: Path, key: str, frames: list[int]) -> None:
-    """Remove meshes of frames this run did not write (an earlier, longer run's), then
-    mark the run done."""
-    keep = {f"{f:06d}.ply" for f in frames}
-    for sub in ("meshes", "meshes_stc"):
-        d = out / sub
-        if d.is_dir():
-            for p in d.glob("*.ply"):
-                if p.name not in keep and not p.is_symlink():
-                    p.unlink()
-    write_json(out / WORK_DIR / "run.json", {"state": "done", "key": key})
-
-
-# 9. the report ----------------------------------------------------------------------
-
-def report_row(take: Take, posed: PosedBody, frame: int, camera_names: Sequence[str], masks: Sequence[np.ndarray], *,
-               overlay_dir: Path | None = None) -> dict[str, Any]:
-    """One frame's row of ``report.json``: XOR pixels and IoU per camera at full
-    resolution of the posed body ``posed`` against the silhouettes (and its overlays
-    under ``overlay_dir/overlays/<cam>/``)."""
-    from .overlays import silhouette_overlay, write_overlay
-
-    cameras = {c.name: c for c in take.rig}
-    xor_px, iou = {}, {}
-    for n, m in zip(camera_names, masks):
-        sil = rasterize_silhouette(posed.V, posed.F, cameras[n])
-        xor_px[n] = int(silhouette_xor(sil, m))
-        iou[n] = float(silhouette_iou(sil, m))
-        if overlay_dir is not None:
-            img = take.image(n, frame) if take.has_image(n, frame) else None
-            write_overlay(overlay_dir / "overlays" / n / f"{frame:06d}.png", silhouette_overlay(img, sil, m))
-    return {"frame": frame, "silhouette_xor_px": xor_px, "silhouette_iou": iou}
-
-
-def _report_rows(take: Take, posed: dict[int, PosedBody], frames: list[int], overlay_dir: Path | None, *,
-                 silhouettes: Callable[[int], tuple[list[str], list[np.ndarray]]]
-                 ) -> tuple[list[dict[str, Any]], dict[str, list[float]]]:
-    """:func:`report_row` of every frame, and the IoU values per camera name."""
-    rows = [report_row(take, posed[f], f, *silhouettes(f), overlay_dir=overlay_dir) for f in frames]
-    ious: dict[str, list[float]] = {c: [] for c in take.cameras}
-    for row in rows:
-        for n, v in row["silhouette_iou"].items():
-            ious[n].append(v)
-    return rows, ious
-
-
-def keypoint_rows(take: Take, kps: TakeKeypoints, posed: dict[int, PosedBody], frames: list[int],
-                  overlay_dir: Path | None) -> list[dict[str, Any]]:
-    """Per frame: the RMS distance between the fitted model's joints and the 2D keypoints
-    used, per camera [px] (``keypoint_model_px``), and the triangulated keypoints'
-    reprojection error (``keypoint_reprojection_px``); with ``overlay_dir`` the
-    pictures ``overlays/keypoints/<cam>/<frame>.png`` (:func:`studiocap.overlays.keypoint_overlay`:
-    detections, reprojected 3D keypoints, the model's joints)."""
-    from toolkit.fit.keypoint_pose import KEYPOINT_JOINTS
-
-    from .overlays import keypoint_overlay, write_overlay
-
-    kj = [JOINT_INDEX[n] for n in KEYPOINT_JOINTS]
-    cams = list(take.rig)
-    rows = []
-    for f in frames:
-        i = kps.row(f)
-        if i is None:
-            rows.append({})
-            continue
-        model_px, rep_px = {}, {}
-        P = kps.points[i]
-        good = np.all(np.isfinite(P), axis=1)
-        for j, cam in enumerate(cams):
-            X = posed[f].joints[kj]
-            uvm = cam.project(X)
-            w = kps.conf[i, j] > 0
-            if w.any():
-                model_px[cam.name] = round(float(np.sqrt(np.mean(np.sum((uvm[w] - kps.uv[i, j, w]) ** 2, axis=1)))), 2)
-            if np.isfinite(kps.reprojection_px[i, j]):
-                rep_px[cam.name] = round(float(kps.reprojection_px[i, j]), 2)
-            if overlay_dir is not None and take.has_image(cam.name, f):
-                reproj = np.full((len(P), 2), np.nan)
-                if good.any():
-                    reproj[good] = cam.project(P[good])
-                pic = keypoint_overlay(take.image(cam.name, f), kps.detected_uv[i, j], kps.detected_conf[i, j], reproj,
-                                       model_joints=uvm)
-                write_overlay(overlay_dir / "overlays" / "keypoints" / cam.name / f"{f:06d}.png", pic)
-        rows.append({"keypoint_model_px": model_px, "keypoint_reprojection_px": rep_px})
-    return rows
+        say(progress, f"warning: {take.path / 'rig.toml'}: {problem.message}")

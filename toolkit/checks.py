@@ -48,6 +48,7 @@ __all__ = [
     "silhouette_agreement",
     "silhouette_problems",
     "Progress",
+    "say",
 ]
 
 #: The one progress callback of every long operation (fit, refine, calib, ingest,
@@ -250,6 +251,12 @@ def check_rng(rng: np.random.Generator | int | None) -> np.random.Generator:
     if rng is None or (isinstance(rng, (int, np.integer)) and not isinstance(rng, bool)):
         return np.random.default_rng(rng)
     raise TypeError(f"rng must be a numpy Generator, an int seed or None, got {type(rng).__name__}")
+
+
+def say(progress: Progress | None, msg: str) -> None:
+    """Send the line ``msg`` to ``progress`` (nothing when it is None)."""
+    if progress is not None:
+        progress(msg)
 
 
 def check_progress(progress: Any) -> Progress:

@@ -185,7 +185,7 @@ def test_config_is_checked(tiny_take, tmp_path):
 
 
 def test_report_is_strict_json(tmp_path):
-    from studiocap.reconstruct import write_report
+    from studiocap.fit_report import write_report
 
     path = tmp_path / "r.json"
     write_report(path, {"a": float("inf"), "b": [float("nan"), 1.5, np.int64(2)], "c": (np.float32(0.25),)})

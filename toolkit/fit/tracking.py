@@ -32,7 +32,7 @@ import numpy as np
 
 from ..body.model import BodyModel, BodyShape
 from ..body.skeleton import PARAM_BOUNDS, PARAM_NAMES, check_pose
-from ..checks import Progress, check_int, check_rng
+from ..checks import Progress, check_int, check_rng, say
 from .energy import SilhouetteEnergy
 from .pose import PoseFit, fit_pose
 
@@ -126,11 +126,6 @@ def _objective(model: BodyModel, shape: BodyShape, pose: np.ndarray, energy: Sil
 
 def _silhouette_area(energy: SilhouetteEnergy, level: int) -> int:
     return int(sum(int(m.sum()) for m in energy.level(level).masks))
-
-
-def _say(progress: Progress | None, msg: str) -> None:
-    if progress is not None:
-        progress(msg)
 
 
 def track_poses(
@@ -234,12 +229,12 @@ def track_poses(
                     r = r2
                     reinitialized[i] = p_kp is not None and j == len(hyps) - 1
             if reinitialized[i]:
-                _say(progress, f"frame {frame}: re-initialized from its keypoints (energy {typical:.0f} -> "
+                say(progress, f"frame {frame}: re-initialized from its keypoints (energy {typical:.0f} -> "
                                f"{r.objective:.0f} px)")
         poses.append(r.pose)
         xors[i] = r.xor_px
         objectives[i] = r.objective
-        _say(progress, f"pose frame {frame}: EF {r.xor_px} px" + (f", keypoints {r.keypoint_px:.0f} px"
+        say(progress, f"pose frame {frame}: EF {r.xor_px} px" + (f", keypoints {r.keypoint_px:.0f} px"
                                                                   if e.has_keypoints else ""))
     P = np.array(poses) if poses else np.zeros((0, len(PARAM_NAMES)))
     return TrackResult(P, xors, retried, total, np.asarray(order, dtype=np.int64),
@@ -363,7 +358,7 @@ def repose_frames(
         total += r.n_evals
         final[f] = r.pose
         xors.append(r.xor_px)
-        _say(progress, f"final pose frame {f}: EF {r.xor_px} px")
+        say(progress, f"final pose frame {f}: EF {r.xor_px} px")
     m = len(final)
     P = np.array([final[f] for f in frames]) if m else np.zeros((0, len(PARAM_NAMES)))
     return TrackResult(P, np.asarray(xors, dtype=np.int64), np.zeros(m, bool), total, np.asarray(list(frames), np.int64))
