@@ -380,7 +380,7 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
         say_warning(progress, warnings, w)
     with clock.stage("keypoints"):
         kp_frames = list(range(min([a, *listed_init]), b))
-        source = open_keypoint_source(tk, keypoints, out, frames=kp_frames, progress=progress)
+        source = open_keypoint_source(tk, keypoints, out, frames=kp_frames, progress=progress, runner=runner)
         say(progress, f"fitting to {source.description}")
         kps = None
         if source.source is not None:

@@ -519,7 +519,8 @@ def refine_frames(
 
 
 # -- free-viewpoint rendering and keypoints, per frame -------------------------------------
-def render_frame_task(frame: int, out_dir: str, take_path: str, views_path: str, dest: str, mesh_dir: str) -> list[str]:
+def render_frame_task(frame: int, out_dir: str, take_path: str, views_path: str, dest: str, mesh_dir: str,
+                      supersample: int = 1) -> list[str]:
     """Render one frame of a reconstruction in every camera of the rig file
     ``views_path`` (:func:`studiocap.freeview.render_output` of that frame; each PNG
     written atomically). Returns the PNG paths."""
@@ -528,13 +529,14 @@ def render_frame_task(frame: int, out_dir: str, take_path: str, views_path: str,
     from .freeview import render_output
 
     views = read_rig(views_path)
-    render_output(out_dir, take_path, views, dest, frames=(int(frame), int(frame) + 1), mesh_dir=mesh_dir, video=False)
+    render_output(out_dir, take_path, views, dest, frames=(int(frame), int(frame) + 1), mesh_dir=mesh_dir, video=False,
+                  supersample=supersample)
     return [str(Path(dest) / c.name / f"{int(frame):06d}.png") for c in views]
 
 
 def render_frames(out_dir: str | os.PathLike, take: Take | str | os.PathLike, views_path: str | os.PathLike,
                   dest: str | os.PathLike, *, frames: Sequence[int] | None = None, mesh_dir: str = "meshes",
-                  video: bool = True, resume: bool = False, runner: Runner | None = None,
+                  supersample: int = 1, video: bool = True, resume: bool = False, runner: Runner | None = None,
                   progress: Callable[[str], None] | None = None) -> list[int]:
     """Free-viewpoint renders of a reconstruction, one task per frame.
 
@@ -556,7 +558,7 @@ def render_frames(out_dir: str | os.PathLike, take: Take | str | os.PathLike, vi
     pending = [f for f in todo if not (resume and all((Path(dest) / c.name / f"{f:06d}.png").is_file() for c in views))]
     run = runner if runner is not None else SerialRunner()
     for j, (f, _) in enumerate(run.map(render_frame_task, pending, str(out_dir), str(tk.path), str(views_path),
-                                       str(dest), mesh_dir, key="render"), start=1):
+                                       str(dest), mesh_dir, int(supersample), key="render"), start=1):
         if progress is not None:
             progress(f"rendered frame {f} in {len(views)} view(s) ({j}/{len(pending)})")
     if video:

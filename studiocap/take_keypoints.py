@@ -73,7 +73,8 @@ class KeypointSource(NamedTuple):
 
 
 def open_keypoint_source(take: Any, keypoints: str | os.PathLike | bool | None, out: Path, *,
-                         frames: Sequence[int], progress: Callable[[str], None] | None = None) -> KeypointSource:
+                         frames: Sequence[int], progress: Callable[[str], None] | None = None,
+                         runner: Any = None) -> KeypointSource:
     """The 2D keypoints of a reconstruction.
 
     Parameters
@@ -89,6 +90,11 @@ def open_keypoint_source(take: Any, keypoints: str | os.PathLike | bool | None, 
     frames : sequence of int
         The frames to detect in.
     progress : callable, optional
+    runner : studiocap.scaleout.Runner, optional
+        Where MediaPipe runs: one task per frame on a Dask runner
+        (:func:`studiocap.scaleout.keypoint_frames`, every worker with its own detector);
+        default one detector in this process. Both detect in single-image mode, so the
+        keypoints are the same.
 
     Raises
     ------
@@ -109,7 +115,12 @@ def open_keypoint_source(take: Any, keypoints: str | os.PathLike | bool | None, 
         folder = out / "keypoints2d"
         todo = [f for f in frames for c in take.cameras
                 if take.has_image(c, f) and not frame_path(folder, c, f).is_file()]
-        if todo or not (folder / "names.json").is_file():
+        from .scaleout import SerialRunner, keypoint_frames
+
+        if (todo or not (folder / "names.json").is_file()) and runner is not None and not isinstance(runner, SerialRunner):
+            keypoint_frames(take, folder, sorted(set(todo)) or list(frames), runner=runner, progress=progress)
+            how = f"detected with MediaPipe Pose, one task per frame on {runner.workers} worker(s)"
+        elif todo or not (folder / "names.json").is_file():
             with MediaPipePose() as det:
                 s = detect_take(take, det, folder, frames=list(frames), progress=progress)
             how = f"detected with MediaPipe Pose ({s.seconds_per_image:.2f} s per image)"

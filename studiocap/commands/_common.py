@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["parse_size", "parse_frames"]
+__all__ = ["add_cluster_options", "open_cluster", "parse_frames", "parse_size"]
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -28,3 +28,27 @@ def parse_frames(text: str) -> tuple[int | None, int | None]:
         return (int(a) if a else None), (int(b) if b else None)
     except ValueError:
         raise argparse.ArgumentTypeError(f"frames must be A:B, got {text!r}") from None
+
+
+def add_cluster_options(p: argparse.ArgumentParser, *, what: str) -> None:
+    """``--workers N`` / ``--scheduler ADDRESS`` (one of them): where ``what`` runs."""
+    dist = p.add_mutually_exclusive_group()
+    dist.add_argument("--workers", type=int, default=None, metavar="N",
+                      help=f"run {what} on a local Dask cluster of N worker processes")
+    dist.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                      help=f"run {what} on an existing Dask cluster (tcp://host:8786); "
+                           "the take and the outputs must be on a filesystem every worker sees at the same path")
+
+
+def open_cluster(args: argparse.Namespace):  # -> contextlib.AbstractContextManager[Runner | None]
+    """The runner of ``--workers`` / ``--scheduler`` as a context manager, yielding None
+    without either (the run stays in this process, unchanged)."""
+    import contextlib
+
+    from ..scaleout import open_runner
+
+    if args.workers is not None and not 1 <= args.workers <= 512:
+        raise ValueError(f"--workers must be between 1 and 512, got {args.workers}")
+    if args.workers is None and args.scheduler is None:
+        return contextlib.nullcontext(None)
+    return open_runner(workers=args.workers, scheduler=args.scheduler)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import parse_frames
+from ._common import add_cluster_options, open_cluster, parse_frames
 
 __all__ = ["add_parser", "run"]
 
@@ -48,12 +48,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--skeleton-iterations", type=int, default=None, help="rounds of the skeleton adaptation (default 3)")
     p.add_argument("--method", choices=("bobyqa", "sbplx", "neldermead", "lbfgs"), default=None,
                    help="optimizer (default bobyqa; lbfgs uses numerical gradients of the distance-weighted XOR)")
-    dist = p.add_mutually_exclusive_group()
-    dist.add_argument("--workers", type=int, default=None, metavar="N",
-                      help="run the per-frame stages on a local Dask cluster of N worker processes")
-    dist.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                      help="run the per-frame stages on an existing Dask cluster (tcp://host:8786); "
-                           "the take and OUT must be on a filesystem every worker sees at the same path")
+    add_cluster_options(p, what="the per-frame stages (silhouettes, keypoints, refinement)")
     kp = p.add_mutually_exclusive_group()
     kp.add_argument("--keypoints", default=None, metavar="DIR",
                     help="2D keypoints to fit to as well: DIR/<cam>/<frame>.json, OpenPose style (default: MediaPipe "
@@ -71,7 +66,6 @@ def run(args: argparse.Namespace) -> int:
 
     try:  # the pipeline's imports take seconds: a Ctrl-C in them has written nothing yet
         from ..reconstruct import FitConfig, reconstruct_take
-        from ..scaleout import open_runner
     except KeyboardInterrupt:
         print(f"studiocap reconstruct: interrupted while loading; nothing was written to {args.out}", file=sys.stderr)
         return 130
@@ -93,16 +87,12 @@ def run(args: argparse.Namespace) -> int:
         cfg = replace(cfg, method=args.method)
     progress = None if args.quiet else (lambda msg: print(f"[reconstruct] {msg}", file=sys.stderr, flush=True))
 
-    if args.workers is not None and not 1 <= args.workers <= 512:
-        raise ValueError(f"--workers must be between 1 and 512, got {args.workers}")
     from toolkit.fileio import OutputLock
 
     try:  # one run per output folder: a second one into OUT refuses while this one runs
-        with OutputLock(args.out, what="reconstruction output"), \
-                open_runner(workers=args.workers, scheduler=args.scheduler) as runner:
+        with OutputLock(args.out, what="reconstruction output"), open_cluster(args) as runner:
             res = reconstruct_take(args.take, args.out, frame_range=args.frames, refine=not args.no_refine,
-                                   overlays=args.overlays, config=cfg, progress=progress,
-                                   runner=None if args.workers is None and args.scheduler is None else runner,
+                                   overlays=args.overlays, config=cfg, progress=progress, runner=runner,
                                    resume=args.resume,
                                    keypoints=False if args.no_keypoints else (args.keypoints or "auto"))
     except KeyboardInterrupt:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import parse_frames, parse_size
+from ._common import add_cluster_options, open_cluster, parse_frames, parse_size
 
 __all__ = ["add_parser", "run"]
 
@@ -38,6 +38,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="render the refined meshes (default) or the silhouette fit's (meshes_stc/)")
     p.add_argument("--supersample", type=int, default=1, metavar="S", help="S x S rays per pixel (default 1)")
     p.add_argument("--no-video", action="store_true", help="images only, no MP4")
+    add_cluster_options(p, what="one task per frame")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
@@ -79,17 +80,38 @@ def run(args: argparse.Namespace) -> int:
     if len(set(names)) != len(names):
         raise ValueError(f"camera names must be unique, got {names}")
     say = None if args.quiet else (lambda msg: print(f"render: {msg}", file=sys.stderr, flush=True))
-    summary = render_output(args.output, take, views, args.out, frames=args.frames, mesh_dir=mesh_dir,
-                            supersample=args.supersample, video=not args.no_video, progress=say)
+    with open_cluster(args) as runner:
+        if runner is None:
+            summary = render_output(args.output, take, views, args.out, frames=args.frames, mesh_dir=mesh_dir,
+                                    supersample=args.supersample, video=not args.no_video, progress=say)
+        else:  # one task per frame; the workers read the views from a rig file beside the images
+            from toolkit.camera import Rig, write_rig
+
+            from ..scaleout import render_frames
+
+            Path(args.out).mkdir(parents=True, exist_ok=True)
+            views_file = Path(args.out) / ".views.toml"
+            write_rig(Rig(cameras=tuple(views)), views_file)
+            try:
+                render_frames(args.output, take, views_file, args.out, frames=frames, mesh_dir=mesh_dir,
+                              supersample=args.supersample, video=not args.no_video, runner=runner, progress=say)
+            finally:
+                views_file.unlink(missing_ok=True)
+            print(f"render: {len(frames) * len(views)} images of {len(frames)} frame(s) in {len(views)} view(s) "
+                  f"under {args.out} on {runner.workers} worker(s)")
+            summary = None
     if orbit and not args.no_video:
         import cv2
 
+        frames_done = summary.frames if summary is not None else frames
         steps = []
         for j, cam in enumerate(orbit):
-            f = summary.frames[j % len(summary.frames)]
+            f = frames_done[j % len(frames_done)]
             im = cv2.imread(str(Path(args.out) / cam.name / f"{f:06d}.png"), cv2.IMREAD_UNCHANGED)
             steps.append(cv2.cvtColor(im, cv2.COLOR_BGRA2RGBA))
         write_video(steps, Path(args.out) / "turntable.mp4", fps=take.fps)
+    if summary is None:
+        return 0
     print(f"render: {summary.images} images of {len(summary.frames)} frame(s) in {len(views)} view(s) "
           f"under {summary.folder}, {summary.seconds_per_view:.2f} s per frame and view"
           + (f", {len(summary.videos)} video(s)" if summary.videos else ""))

@@ -47,6 +47,24 @@ def test_render_command_writes_rgba_images_and_videos(session, tmp_path, capsys)
     assert "2 frame(s) in 4 view(s)" in capsys.readouterr().out
 
 
+def test_render_on_workers_writes_the_same_images(session, tmp_path, capsys):
+    """``render --workers 2``: one task per frame on a LocalCluster, the same PNGs as in
+    this process, the turntable too, and no rig file left behind."""
+    sim, out = session
+    args = [str(out), "--take", str(sim / "take"), "--rig", str(sim / "truth" / "hidden" / "rig.toml"), "--orbit", "2",
+            "--quiet"]
+    assert main(["render", *args, "--out", str(tmp_path / "one")]) == 0
+    assert main(["render", *args, "--out", str(tmp_path / "two"), "--workers", "2"]) == 0, capsys.readouterr().err
+    assert "on 2 worker(s)" in capsys.readouterr().out
+    pngs = sorted(p.relative_to(tmp_path / "one") for p in (tmp_path / "one").rglob("*.png"))
+    assert len(pngs) == 2 * 3
+    for rel in pngs:
+        a = cv2.imread(str(tmp_path / "one" / rel), cv2.IMREAD_UNCHANGED)
+        b = cv2.imread(str(tmp_path / "two" / rel), cv2.IMREAD_UNCHANGED)
+        assert np.array_equal(a, b), rel
+    assert (tmp_path / "two" / "turntable.mp4").is_file() and not (tmp_path / "two" / ".views.toml").exists()
+
+
 def test_hidden_camera_figures_on_the_true_surface(session):
     sim, out = session
     figs = evaluate_hidden_views(out, sim / "take", sim / "truth")

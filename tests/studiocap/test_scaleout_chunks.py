@@ -132,3 +132,22 @@ def test_keypoints_per_frame_tasks(sim, runner, tmp_path):
     root = sim[0]
     assert keypoint_frames(root / "sim" / "take", tmp_path / "kp", [0, 1], runner=runner) == [0, 1]
     assert len(list((tmp_path / "kp").rglob("*.json"))) >= 8  # one per camera and frame (+ names.json)
+
+
+def test_reconstruct_keypoints_as_tasks_equal_the_serial_detection(sim, runner, tmp_path):
+    """``reconstruct --workers``: MediaPipe as one task per frame writes the keypoints a
+    detector in this process writes (both in single-image mode)."""
+    from ingest.keypoints.mediapipe_pose import mediapipe_available
+    from ingest.take import Take
+    from studiocap.take_keypoints import open_keypoint_source
+
+    if not mediapipe_available():
+        pytest.skip("mediapipe is not installed (the keypoints extra)")
+    tk = Take.open(sim[0] / "sim" / "take")
+    a = open_keypoint_source(tk, "auto", tmp_path / "serial", frames=[0, 1])
+    b = open_keypoint_source(tk, "auto", tmp_path / "dask", frames=[0, 1], runner=runner)
+    assert "task per frame" in b.description and "task" not in a.description
+    files = sorted(p.relative_to(tmp_path / "serial") for p in (tmp_path / "serial" / "keypoints2d").rglob("*.json"))
+    assert len(files) >= 8
+    for rel in files:
+        assert (tmp_path / "dask" / rel).read_bytes() == (tmp_path / "serial" / rel).read_bytes(), rel
