@@ -562,9 +562,9 @@ class ViewTexturer:
                     break
                 uv, z = _project(self._views[i].camera, P[rest])
                 inside[rest[self._outside(i, uv, z)]] = False
-            inside = inside.reshape(len(todo), len(blk))
-            got = inside.any(axis=1)
-            first[todo[got]] = j0 + np.argmax(inside[got], axis=1)
+            hits = inside.reshape(len(todo), len(blk))
+            got = hits.any(axis=1)
+            first[todo[got]] = j0 + np.argmax(hits[got], axis=1)
         found = first >= 0
         keep[bad] = found
         fb = bad[found]
