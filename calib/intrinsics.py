@@ -244,7 +244,6 @@ def calibrate_intrinsics(
 
     keep = np.arange(len(frames))
     used: dict[int, np.ndarray] = {}  # kept view -> its corners used, when outlier corners were left out
-    left_out = 0
     Km, dm = run(keep)
     rv, tv = pnp_all(Km, dm)
     per, _ = view_errors(obj, img, rv, tv, Km, dm)
@@ -265,7 +264,6 @@ def calibrate_intrinsics(
         ok = [r <= cut for r in res]
         if (every > cut).any() and all(m.sum() >= 4 for m in ok):
             used = dict(zip(keep.tolist(), ok))
-            left_out = int(sum(int((~m).sum()) for m in ok))
             objs, imgs = list(obj), list(img)
             for i, m in zip(keep, ok):
                 objs[i], imgs[i] = obj[i][m], img[i][m]
@@ -283,4 +281,5 @@ def calibrate_intrinsics(
     rv = np.array([p[0] for p in poses])
     tv = np.array([p[1] for p in poses])
     per, rms = view_errors(obj_k, img_k, rv, tv, Km, dm)
+    left_out = sum(int((~m).sum()) for m in used.values())
     return Intrinsics(Km, dm, rms, frames_k, per, rv, tv, rejected, std.copy(), left_out)

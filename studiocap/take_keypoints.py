@@ -117,15 +117,15 @@ def open_keypoint_source(take: Any, keypoints: str | os.PathLike | bool | None, 
                 if take.has_image(c, f) and not frame_path(folder, c, f).is_file()]
         from .scaleout import SerialRunner, keypoint_frames
 
-        if (todo or not (folder / "names.json").is_file()) and runner is not None and not isinstance(runner, SerialRunner):
+        if not todo and (folder / "names.json").is_file():
+            how = "detected with MediaPipe Pose earlier"
+        elif runner is not None and not isinstance(runner, SerialRunner):
             keypoint_frames(take, folder, sorted(set(todo)) or list(frames), runner=runner, progress=progress)
             how = f"detected with MediaPipe Pose, one task per frame on {runner.workers} worker(s)"
-        elif todo or not (folder / "names.json").is_file():
+        else:
             with MediaPipePose() as det:
                 s = detect_take(take, det, folder, frames=list(frames), progress=progress)
             how = f"detected with MediaPipe Pose ({s.seconds_per_image:.2f} s per image)"
-        else:
-            how = "detected with MediaPipe Pose earlier"
         return KeypointSource(OpenPoseFolder(folder), f"silhouettes and 2D keypoints {how}, written to {folder}")
     folder = Path(keypoints)
     src = OpenPoseFolder(folder)
