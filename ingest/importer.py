@@ -35,7 +35,7 @@ import carries on.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -59,7 +59,8 @@ from .mask_cleanup import PERSON_MODES, clean_take_masks
 from .take import TakeWriter
 
 __all__ = ["ImportSummary", "FootageError", "find_footage", "import_footage", "IMAGE_EXTENSIONS", "VIDEO_EXTENSIONS",
-           "BACKGROUND_MODES", "PLATE_FRAMES", "parse_frame_range"]
+           "BACKGROUND_MODES", "PLATE_FRAMES", "parse_frame_range", "parse_frame_offsets",
+           "check_frame_offsets"]
 
 #: Where silhouettes come from: clean plates, a plate estimated from the take, a person segmentation.
 BACKGROUND_MODES = ("plate", "take", "segment")
@@ -231,6 +232,49 @@ def _video_frames(path: Path, start: int, stop: int | None, step: int = 1) -> It
         cap.release()
 
 
+def check_frame_offsets(offsets: Mapping[str, Any] | None, cameras: Sequence[str]) -> dict[str, int]:
+    """Per-camera frame offsets (see :func:`import_footage`), checked against the rig's cameras.
+
+    Returns
+    -------
+    dict of str to int
+        Every camera of ``cameras``, 0 where ``offsets`` does not name it.
+
+    Raises
+    ------
+    ValueError
+        A camera the rig does not have, or an offset that is not a whole number.
+    """
+    out = {c: 0 for c in cameras}
+    for name, d in (offsets or {}).items():
+        if name not in out:
+            raise ValueError(f"frame_offsets: the rig has no camera {name!r} (cameras: {list(cameras)})")
+        out[name] = check_int(d, name=f"frame_offsets[{name!r}]")
+    return out
+
+
+def parse_frame_offsets(text: str) -> dict[str, int]:
+    """``'cam03=3,cam01=-1'`` to ``{'cam03': 3, 'cam01': -1}``.
+
+    Raises
+    ------
+    ValueError
+        If an item is not ``CAM=D`` with a whole number ``D``.
+    """
+    out: dict[str, int] = {}
+    for item in (x.strip() for x in str(text).split(",")):
+        if not item:
+            continue
+        name, sep, d = item.partition("=")
+        try:
+            if not sep or not name.strip():
+                raise ValueError
+            out[name.strip()] = int(d)
+        except ValueError:
+            raise ValueError(f"frame offsets must be CAM=D[,CAM=D...] with whole numbers D, got {item!r}") from None
+    return out
+
+
 def _frames(f: _Footage, problems: list[str], files: list[Path | None] | None = None,
             first: int = 0, start: int = 0, stop: int | None = None) -> Iterator[tuple[np.ndarray | None, str]]:
     """Yield ``(rgb or None, where)`` per frame of one camera's footage, source frames ``start..stop-1``.
@@ -355,6 +399,7 @@ def import_footage(
     masks: bool = True,
     fps: float | None = None,
     frames: Any = None,
+    frame_offsets: Mapping[str, int] | None = None,
     init_frames: Any = (),
     overwrite: bool = False,
     background: str = "plate",
@@ -388,6 +433,14 @@ def import_footage(
         Import only source frames ``A <= n < B`` (B None: to the end); they become the
         take's frames 0..B-A-1 (``take.toml`` records ``source_frames = [A, B]``).
         ``init_frames`` count in the take's numbering.
+    frame_offsets : mapping of str to int, optional
+        Per camera, by how many frames its footage is late: its source frame ``n + d``
+        shows the instant the other cameras show at ``n`` (negative: early; cameras not
+        named: 0). Unsynchronized cameras need it; ``studiocap keypoints`` estimates it
+        from the person's motion (:func:`toolkit.fit.triangulate.estimate_frame_offsets`).
+        Camera ``c`` contributes source frames ``A + d_c`` onward; ``A`` is raised to
+        ``-min(d)`` where an early camera has no frame at ``A + d_c`` (said in the
+        progress), and ``take.toml`` records ``frame_offsets``.
     init_frames : sequence of int
         Frames that show the initialization pose.
     overwrite : bool
@@ -426,7 +479,15 @@ def import_footage(
     if person != "auto" and person not in PERSON_MODES:
         raise ValueError(f"person must be 'auto' or one of {PERSON_MODES}, got {person!r}")
     start, stop = (0, None) if frames is None else parse_frame_range(frames)
+    offsets = check_frame_offsets(frame_offsets, rig_obj.names)
+    lead = max(0, -min(offsets.values(), default=0))
     say = check_progress(progress)
+    if start < lead:
+        say(f"frame offsets {offsets}: the take starts at source frame {lead}, the first instant every camera has")
+        if stop is not None and stop <= lead:
+            raise FootageError(f"frames {start}:{stop}: with frame offsets {offsets} no instant in that range is "
+                               f"filmed by every camera (the first is source frame {lead})")
+        start = lead
     root = Path(os.fspath(source_dir))
     footage = find_footage(root, rig_obj)
     warnings: list[str] = []
@@ -466,7 +527,9 @@ def import_footage(
             if plates[c.name] is not None:
                 continue
             f = footage[c.name]
-            samples = _sample_frames(f, aligned.frames.get(c.name), start, stop, PLATE_FRAMES)
+            d = offsets.get(c.name, 0)
+            samples = _sample_frames(f, aligned.frames.get(c.name), start + d, None if stop is None else stop + d,
+                                     PLATE_FRAMES)
             samples = [im for im in samples if tuple(im.shape[1::-1]) == tuple(c.size)]
             if not samples:
                 raise FootageError(f"{f.path}: no readable frame of camera {c.name!r} to estimate its background from")
@@ -490,7 +553,12 @@ def import_footage(
     got: dict[str, int] = {}
     span = f" (source frames {start}:{'' if stop is None else stop})" if frames is not None else ""
     say(f"importing {len(rig_obj)} cameras, {announced} frames{span} from {root} into {out}")
-    meta = {"source_frames": [start, -1 if stop is None else stop]} if frames is not None else None
+    meta: dict[str, Any] = {}
+    if frames is not None or lead:
+        meta["source_frames"] = [start, -1 if stop is None else stop]
+    if any(offsets.values()):
+        meta["frame_offsets"] = {c: d for c, d in offsets.items() if d}
+        say(f"frame offsets: {', '.join(f'{c} {d:+d}' for c, d in meta['frame_offsets'].items())} frames")
     try:
         with TakeWriter(out, out_rig, fps=rate, init_frames=init_frames, overwrite=overwrite, metadata=meta) as w:
             for c in rig_obj:
@@ -504,7 +572,9 @@ def import_footage(
                 # lossy footage blurs colour at the person's border (ingest.background)
                 lossy = f.kind == "video" or any(p.suffix.lower() in (".jpg", ".jpeg") for p in f.files[:1])
                 opts_c = {**LOSSY_OPTIONS, **opts} if lossy else opts
-                src = _frames(f, problems, aligned.frames.get(c.name), aligned.first, start, stop)
+                d = offsets.get(c.name, 0)
+                src = _frames(f, problems, aligned.frames.get(c.name), aligned.first, start + d,
+                              None if stop is None else stop + d)
                 for i, (img, where) in enumerate(src):
                     n_here = i + 1
                     if img is not None and tuple(img.shape[1::-1]) != tuple(c.size):
@@ -534,9 +604,11 @@ def import_footage(
                 raise FootageError(f"{root}: no frame of the footage lies in frames {start}:"
                                    f"{'' if stop is None else stop}")
             for c in rig_obj:
+                d = offsets.get(c.name, 0)
+                why = (f"its footage has {got[c.name]} frames" if not d else
+                       f"with its frame offset {d:+d} its footage gives {got[c.name]} frames")
                 for i in range(got[c.name], n_frames):
-                    problems.append(f"{footage[c.name].path}: camera {c.name!r} has no frame {i} "
-                                    f"(its footage has {got[c.name]} frames)")
+                    problems.append(f"{footage[c.name].path}: camera {c.name!r} has no frame {i} ({why})")
                     w.mark_dropped(c.name, i)
             w.close(frames=n_frames)
             dropped = w.dropped()

@@ -97,7 +97,13 @@ from .run_state import begin_run, finish_run, read_finished_fit, run_key
 from .chunks import KeptSilhouettes
 from .scaleout import WORK_DIR, refine_frames, write_frame_silhouettes
 from .silhouettes import SilhouetteCache, frame_silhouettes
-from .take_keypoints import gather_keypoints, keypoint_warnings, open_keypoint_source, write_take_keypoints3d
+from .take_keypoints import (
+    estimate_take_sync,
+    gather_keypoints,
+    keypoint_warnings,
+    open_keypoint_source,
+    write_take_keypoints3d,
+)
 
 __all__ = [
     "POSES_FORMAT",
@@ -385,7 +391,8 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
         kps = None
         if source.source is not None:
             kps = gather_keypoints(tk, source.source, kp_frames, threshold_px=cfg.keypoint_threshold_px)
-            for w in keypoint_warnings(kps):
+            sync = estimate_take_sync(kps, [tk.rig[c] for c in kps.camera_names])
+            for w in keypoint_warnings(kps, sync=sync):
                 say_warning(progress, warnings, w)
             write_take_keypoints3d(out / "keypoints3d.json", kps, out_frames)
 

@@ -15,6 +15,8 @@ also starts from any frame and keeps the facing right; this module gathers them:
   exchanged;
 - :func:`keypoint_warnings`: what a user can act on: frames with too few keypoints, a
   camera whose keypoints disagree with the others (its calibration or sync);
+- :func:`estimate_take_sync`: per-camera frame offsets from the person's motion (for
+  unsynchronized cameras; ``studiocap ingest --frame-offsets`` applies them);
 - :func:`write_take_keypoints3d`: ``OUT/keypoints3d.json`` (FORMATS.md).
 """
 
@@ -35,11 +37,18 @@ from toolkit.fit.keypoint_pose import (
     joints_from_landmarks,
     write_keypoints3d,
 )
-from toolkit.fit.triangulate import camera_outlier_fraction, reprojection_rms, triangulate_keypoints
+from toolkit.fit.triangulate import (
+    camera_outlier_fraction,
+    estimate_frame_offsets,
+    reprojection_rms,
+    triangulate_keypoints,
+)
 
 __all__ = [
     "KeypointSource",
+    "SyncEstimate",
     "TakeKeypoints",
+    "estimate_take_sync",
     "gather_keypoints",
     "keypoint_warnings",
     "open_keypoint_source",
@@ -240,8 +249,84 @@ def gather_keypoints(take: Any, source: Any, frames: Sequence[int], *, threshold
     return TakeKeypoints(names, frs, J2, C2, uv, conf, P, Pc, rms, swapped, frac)
 
 
+class SyncEstimate(NamedTuple):
+    """Per-camera frame offsets of a take from the person's motion (:func:`estimate_take_sync`).
+
+    Attributes
+    ----------
+    offsets : dict of str to int
+        Every camera: by how many frames its images are late (its frame ``t + d`` shows
+        the instant the others show at ``t``), relative to the median camera; 0 where the
+        motion does not show an offset clearly.
+    cost_px : (c, 2 * max_offset + 1) float64
+        Median distance [px] of each camera's detections to the other cameras' points for
+        each candidate offset ``-max_offset .. max_offset``, the offsets applied.
+    gain : dict of str to float
+        Per camera, the median distance at the take's own alignment over the one at the
+        offset found (1: no better).
+    """
+
+    offsets: dict[str, int]
+    cost_px: np.ndarray
+    gain: dict[str, float]
+
+    def late(self) -> dict[str, int]:
+        """The cameras with an offset (name -> frames)."""
+        return {c: d for c, d in self.offsets.items() if d}
+
+    def sentence(self) -> str | None:
+        """What a user should do about it, or None when the cameras look synchronized."""
+        late = self.late()
+        if not late:
+            return None
+        parts = ", ".join(f"{c} {d:+d} ({self.gain[c]:.2f}x closer)" for c, d in late.items())
+        arg = ",".join(f"{c}={d}" for c, d in late.items())
+        return (f"the person's motion says the cameras are not synchronized: frames late {parts}; "
+                f"import the footage again with 'studiocap ingest ... --frame-offsets {arg}'")
+
+
+def estimate_take_sync(kps: TakeKeypoints, cameras: Sequence[Any], *, max_offset: int = 5,
+                       min_gain: float = 1.15) -> SyncEstimate | None:
+    """Frame offsets between the cameras of a take from its 2D keypoints.
+
+    :func:`toolkit.fit.triangulate.estimate_frame_offsets` on the detected joints; an
+    offset is kept only where it brings the camera's detections ``min_gain`` times closer
+    to the other cameras' points than the take's own alignment (a person standing still
+    gives every offset the same cost).
+
+    Parameters
+    ----------
+    kps : TakeKeypoints
+        Gathered over consecutive frames.
+    cameras : sequence of toolkit.camera.Camera
+        The take's rig, in ``kps.camera_names`` order.
+    max_offset : int, default 5
+        Largest offset tried [frames].
+    min_gain : float, default 1.15
+
+    Returns
+    -------
+    SyncEstimate or None
+        None where it cannot be told: fewer than 3 cameras, frames not consecutive, or
+        fewer than ``4 * max_offset + 1`` of them.
+    """
+    fr = np.asarray(kps.frames)
+    if len(kps.camera_names) < 3 or len(fr) < 4 * max_offset + 1 or np.any(np.diff(fr) != 1):
+        return None
+    offs, cost = estimate_frame_offsets(cameras, kps.detected_uv, kps.detected_conf, max_offset=max_offset)
+    m = max_offset
+    out, gain = {}, {}
+    for j, name in enumerate(kps.camera_names):
+        d = int(offs[j])
+        here, there = cost[j, m], (cost[j, m - d] if abs(d) <= m else np.nan)
+        g = float(there / here) if np.isfinite(here) and np.isfinite(there) and here > 0 else 1.0
+        gain[name] = round(g, 3)
+        out[name] = d if d and g >= min_gain else 0
+    return SyncEstimate(out, cost, gain)
+
+
 def keypoint_warnings(kps: TakeKeypoints, *, min_joints: int = MIN_JOINTS, outlier_fraction: float = 0.25,
-                      reprojection_ratio: float = 2.0) -> list[str]:
+                      reprojection_ratio: float = 2.0, sync: SyncEstimate | None = None) -> list[str]:
     """Warnings a user can act on, one sentence each.
 
     - frames where fewer than ``min_joints`` of the 13 joints could be triangulated (the
@@ -249,7 +334,8 @@ def keypoint_warnings(kps: TakeKeypoints, *, min_joints: int = MIN_JOINTS, outli
     - a camera whose detections the triangulation rejected more often than
       ``outlier_fraction`` and twice as often as the median camera, or whose median
       reprojection error is ``reprojection_ratio`` times the others' (its calibration,
-      its sync, or its image size).
+      its sync, or its image size);
+    - cameras whose frames are late or early (``sync``, from :func:`estimate_take_sync`).
     """
     out = []
     few = [int(fr) for fr in kps.frames if kps.n_joints(int(fr)) < min_joints]
@@ -269,6 +355,9 @@ def keypoint_warnings(kps: TakeKeypoints, *, min_joints: int = MIN_JOINTS, outli
             out.append(f"camera {cam}: its keypoints disagree with the other cameras ({100 * frac[j]:.0f} % of its "
                        f"detections rejected, median reprojection {med_rms[j]:.1f} px against {r_o:.1f} px): check "
                        f"its calibration, its sync and its image size")
+    said = None if sync is None else sync.sentence()
+    if said:
+        out.append(said)
     return out
 
 

@@ -43,6 +43,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    "a rate that differs from the videos' is warned of)")
     p.add_argument("--frames", default=None, metavar="A:B",
                    help="import only source frames A to B-1 (take frames 0..B-A-1; either end may be left out)")
+    p.add_argument("--frame-offsets", type=_offsets, default=None, metavar="CAM=D,...",
+                   help="per camera, by how many frames its footage is late (its frame n+D shows the instant the "
+                        "others show at n; negative: early), e.g. cam03=3; 'studiocap keypoints' estimates them "
+                        "from the person's motion")
     p.add_argument("--background", choices=("plate", "take", "segment"), default="plate",
                    help="silhouettes from the clean plates (default), from a plate estimated from the take where "
                    "background/ has none (the person must move), or from MediaPipe's person segmentation "
@@ -62,6 +66,15 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
+def _offsets(text: str) -> dict[str, int]:
+    from ingest.importer import parse_frame_offsets
+
+    try:
+        return parse_frame_offsets(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def run(args: argparse.Namespace) -> int:
     import sys
 
@@ -73,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         s = import_footage(
             args.source, args.rig, args.out, apply_color=args.apply_color, masks=not args.no_masks, fps=args.fps,
-            frames=None if args.frames is None else parse_frame_range(args.frames),
+            frames=None if args.frames is None else parse_frame_range(args.frames), frame_offsets=args.frame_offsets,
             init_frames=args.init_frames, overwrite=args.overwrite, background=args.background, person=args.person,
             background_options={"noise_sigma": args.noise_sigma, "shadow_alpha": args.shadow_alpha},
             progress=not args.quiet,

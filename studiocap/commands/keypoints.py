@@ -9,6 +9,7 @@ EasyMocap read the same layout; :class:`ingest.keypoints.OpenPoseFolder` reads i
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 from ._common import parse_frames
 
@@ -55,4 +56,25 @@ def run(args: argparse.Namespace) -> int:
     found = sum(s.found.values())
     print(f"studiocap keypoints: a person in {found} of {s.images} images "
           f"({s.seconds_per_image:.3f} s per image); wrote {s.out}")
+    if cams is None:
+        _say_sync(take, s.out, list(range(take.frames)) if frames is None else list(frames))
     return 0
+
+
+def _say_sync(take: Any, folder: Any, frames: list[int]) -> None:
+    """Print whether the person's motion shows the cameras out of sync (and the fix)."""
+    import sys
+
+    from ingest.keypoints import OpenPoseFolder
+    from studiocap.take_keypoints import estimate_take_sync, gather_keypoints
+
+    kps = gather_keypoints(take, OpenPoseFolder(folder), frames)
+    sync = estimate_take_sync(kps, list(take.rig))
+    if sync is None:
+        print("studiocap keypoints: sync not checked (it needs 3 or more cameras and 21 or more consecutive frames)")
+        return
+    said = sync.sentence()
+    if said:
+        print(f"studiocap keypoints: warning: {said}", file=sys.stderr)
+    else:
+        print("studiocap keypoints: the person's motion shows the cameras in sync (no camera late by 1 to 5 frames)")
