@@ -180,6 +180,14 @@ class TakeKeypoints:
     swapped: np.ndarray
     outlier_fraction: np.ndarray
 
+    def camera_rms(self) -> np.ndarray:
+        """(c,) float64: per camera, RMS reprojection error over all its inlier detections [px] (NaN: none)."""
+        n = (self.conf > 0).sum(axis=2)
+        r = np.where(np.isfinite(self.reprojection_px), self.reprojection_px, 0.0)
+        tot = n.sum(axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(tot > 0, np.sqrt((r ** 2 * n).sum(axis=0) / np.maximum(tot, 1)), np.nan)
+
     def row(self, frame: int) -> int | None:
         """The row of ``frame`` (None if not gathered)."""
         hit = np.flatnonzero(self.frames == int(frame))
@@ -203,7 +211,7 @@ class TakeKeypoints:
 
 
 def gather_keypoints(take: Any, source: Any, frames: Sequence[int], *, threshold_px: float = 20.0,
-                     min_confidence: float = 0.3) -> TakeKeypoints:
+                     min_confidence: float = 0.3, rig: Any = None) -> TakeKeypoints:
     """The 13 joints of every camera and frame, triangulated with the take's rig.
 
     Parameters
@@ -214,6 +222,9 @@ def gather_keypoints(take: Any, source: Any, frames: Sequence[int], *, threshold
     threshold_px : float, default 20
         Inlier threshold of the RANSAC over cameras [px] at the cameras' resolution.
     min_confidence : float, default 0.3
+    rig : toolkit.camera.Rig, optional
+        The cameras to triangulate with (the take's cameras, in its order); default the
+        take's rig.
 
     Returns
     -------
@@ -221,7 +232,7 @@ def gather_keypoints(take: Any, source: Any, frames: Sequence[int], *, threshold
     """
     from ingest.keypoints import keypoint_arrays
 
-    cams = list(take.rig)
+    cams = list(take.rig if rig is None else rig)
     names = tuple(c.name for c in cams)
     frs = np.asarray([int(f) for f in frames], dtype=np.int64)
     uvL, confL = keypoint_arrays(source, names, frs.tolist())
@@ -354,7 +365,7 @@ def keypoint_warnings(kps: TakeKeypoints, *, min_joints: int = MIN_JOINTS, outli
         if bad_frac or bad_rms:
             out.append(f"camera {cam}: its keypoints disagree with the other cameras ({100 * frac[j]:.0f} % of its "
                        f"detections rejected, median reprojection {med_rms[j]:.1f} px against {r_o:.1f} px): check "
-                       f"its calibration, its sync and its image size")
+                       f"its sync (studiocap keypoints), its calibration (studiocap rig refine) and its image size")
     said = None if sync is None else sync.sentence()
     if said:
         out.append(said)

@@ -1,9 +1,13 @@
-"""``studiocap rig convert IN OUT [--from FMT] [--to FMT]`` and ``studiocap rig check RIG``.
+"""``studiocap rig convert IN OUT [--from FMT] [--to FMT]``, ``studiocap rig check RIG`` and
+``studiocap rig refine TAKE --keypoints DIR --out RIG``.
 
 Rig files of other tools in and out through :mod:`calib.formats` (formats and their
 conventions: docs/FORMATS.md, "Rig formats"). Both commands check the rig's units and
 axes (:func:`calib.formats.check_rig_axes`) and print one warning line per doubt
-(millimetres, +Z down, +Z not up); ``rig check`` exits 1 when there is one.
+(millimetres, +Z down, +Z not up); ``rig check`` exits 1 when there is one. ``rig refine``
+moves the principal points of a take's rig by its cameras' constant keypoint offsets
+(:func:`studiocap.rig_refine.refine_principal_points`) and prints the reprojection error
+before and after on frames the offsets were not estimated on.
 """
 
 from __future__ import annotations
@@ -11,6 +15,8 @@ from __future__ import annotations
 import argparse
 import sys
 import warnings
+
+from ._common import parse_frames
 
 __all__ = ["add_parser", "run"]
 
@@ -38,7 +44,43 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         description="Read RIG in any format and check that it is in metres with +Z up.")
     k.add_argument("input", metavar="RIG", help="rig file or folder")
     k.add_argument("--from", dest="from_fmt", choices=names, metavar="FMT", help="format of RIG")
+    r = rsub.add_parser("refine", help="move a take's principal points by the offsets its person's keypoints show",
+                        description="Estimate per camera the constant offset between its 2D keypoints and the "
+                        "points triangulated from the other cameras (a principal point or video window that "
+                        "disagrees with the calibration), on the first half of the take; write the take's rig "
+                        "with the principal points moved to OUT and print each camera's RMS reprojection error "
+                        "before and after on the second half. The cameras must be synchronized (studiocap "
+                        "keypoints says when they are not).")
+    r.add_argument("take", metavar="TAKE", help="the take (its rig.toml is the rig refined)")
+    r.add_argument("--keypoints", required=True, metavar="DIR", help="its 2D keypoints (studiocap keypoints TAKE --out DIR)")
+    r.add_argument("--out", required=True, metavar="RIG", help="rig file to write (format from the name, or --to)")
+    r.add_argument("--to", dest="to_fmt", choices=names, metavar="FMT", help="format of RIG")
+    r.add_argument("--fit-frames", type=parse_frames, default=None, metavar="A:B",
+                   help="frames the offsets are estimated on (default: the first half)")
+    r.add_argument("--check-frames", type=parse_frames, default=None, metavar="A:B",
+                   help="frames scored before and after (default: the second half)")
     return p
+
+
+def _refine(args: argparse.Namespace) -> int:
+    from calib.formats import guess_output_format, write_rig_any
+    from ingest.keypoints import OpenPoseFolder
+    from ingest.take import Take
+    from studiocap.rig_refine import refine_principal_points
+
+    take = Take.open(args.take)
+    span = lambda fr: None if fr is None else list(range(take.frames)[slice(*fr)])  # noqa: E731
+    res = refine_principal_points(take, OpenPoseFolder(args.keypoints), fit_frames=span(args.fit_frames),
+                                  check_frames=span(args.check_frames))
+    out = write_rig_any(res.rig, args.out, args.to_fmt or guess_output_format(args.out))
+    fr = lambda f: f"{f[0]}-{f[-1]}"  # noqa: E731
+    print(f"principal points from the keypoints of frames {fr(res.fit_frames)}, "
+          f"RMS reprojection on frames {fr(res.check_frames)}:")
+    for c in take.rig.names:
+        du, dv = res.shift_px[c]
+        print(f"  {c}: shifted ({du:+.1f}, {dv:+.1f}) px, RMS {res.rms_before_px[c]:.2f} -> {res.rms_after_px[c]:.2f} px")
+    print(f"wrote {out}")
+    return 0
 
 
 def _read(args: argparse.Namespace):
@@ -65,6 +107,8 @@ def _warn_axes(rig, path: str) -> int:
 def run(args: argparse.Namespace) -> int:
     from calib.formats import guess_output_format, write_rig_any
 
+    if args.rig_command == "refine":
+        return _refine(args)
     rig, fmt_in = _read(args)
     if args.rig_command == "check":
         n = _warn_axes(rig, args.input)
