@@ -60,7 +60,7 @@ from .take import TakeWriter
 
 __all__ = ["ImportSummary", "FootageError", "find_footage", "import_footage", "IMAGE_EXTENSIONS", "VIDEO_EXTENSIONS",
            "BACKGROUND_MODES", "PLATE_FRAMES", "parse_frame_range", "parse_frame_offsets",
-           "check_frame_offsets"]
+           "check_frame_offsets", "footage_sizes"]
 
 #: Where silhouettes come from: clean plates, a plate estimated from the take, a person segmentation.
 BACKGROUND_MODES = ("plate", "take", "segment")
@@ -147,6 +147,43 @@ class _Footage(NamedTuple):
     numbers: dict[int, Path] = {}  # images only: frame number -> file
 
 
+def _camera_videos(root: Path, cam: str) -> list[Path]:
+    """``root/<cam>.<ext>`` videos that exist, in :data:`VIDEO_EXTENSIONS` order."""
+    return [root / f"{cam}{ext}" for ext in VIDEO_EXTENSIONS if (root / f"{cam}{ext}").is_file()]
+
+
+def footage_sizes(source_dir: str | os.PathLike, cameras: Sequence[str]) -> dict[str, tuple[int, int]]:
+    """The image size ``(width, height)`` [px] of each camera's footage in ``source_dir``.
+
+    The layout of :func:`find_footage` (``<cam>/`` images or ``<cam>.mp4`` videos); the
+    first image of a folder, the video's own size.
+
+    Raises
+    ------
+    FootageError
+        A camera without footage or whose footage cannot be read, naming the file.
+    """
+    root = Path(os.fspath(source_dir))
+    if not root.is_dir():
+        raise FootageError(f"{root}: no such footage folder")
+    out = {}
+    for cam in cameras:
+        check_camera_name(cam, name="camera name")
+        folder, videos = root / cam, _camera_videos(root, cam)
+        if folder.is_dir() and _image_files(folder):
+            first = next(iter(_image_files(folder).values()))
+            img = _read_rgb(first)
+            if img is None:
+                raise FootageError(f"{first}: unreadable image (not a valid image file)")
+            out[cam] = (int(img.shape[1]), int(img.shape[0]))
+        elif videos:
+            vr = VideoReader(videos[0], reader="opencv", error=FootageError)
+            out[cam] = (int(vr.size[0]), int(vr.size[1]))
+        else:
+            raise FootageError(f"{root}: no footage for camera {cam!r} (expected the folder {cam}/ or the video {cam}.mp4)")
+    return out
+
+
 def find_footage(source_dir: str | os.PathLike, rig: Rig) -> dict[str, _Footage]:
     """Locate every rig camera's footage in ``source_dir``.
 
@@ -173,7 +210,7 @@ def find_footage(source_dir: str | os.PathLike, rig: Rig) -> dict[str, _Footage]
         except ValueError as exc:
             raise FootageError(str(exc)) from None
         folder = root / cam
-        videos = [root / f"{cam}{ext}" for ext in VIDEO_EXTENSIONS if (root / f"{cam}{ext}").is_file()]
+        videos = _camera_videos(root, cam)
         if folder.is_dir():
             numbers = _image_files(folder)
             if not numbers:
@@ -189,7 +226,8 @@ def find_footage(source_dir: str | os.PathLike, rig: Rig) -> dict[str, _Footage]
             if vr.size[0] > 0 and tuple(vr.size) != cam_size:
                 raise FootageError(f"{videos[0]}: size {vr.size[0]}x{vr.size[1]} differs from the rig's size "
                                    f"{cam_size[0]}x{cam_size[1]} of camera {cam!r} (a rig for another video "
-                                   "window, or a cropped or scaled video)")
+                                   "window, or a cropped or scaled video; 'studiocap rig convert RIG NEW.toml "
+                                   "--sizes-from FOOTAGE_DIR' takes the footage's sizes)")
             out[cam] = _Footage(cam, "video", videos[0], [], n)
         else:
             raise FootageError(

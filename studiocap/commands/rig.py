@@ -39,6 +39,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     c.add_argument("output", metavar="OUT", help="rig file or folder to write")
     c.add_argument("--from", dest="from_fmt", choices=names, metavar="FMT", help=f"format of IN ({', '.join(names)})")
     c.add_argument("--to", dest="to_fmt", choices=names, metavar="FMT", help=f"format of OUT ({', '.join(names)})")
+    c.add_argument("--sizes-from", metavar="FOOTAGE_DIR", default=None,
+                   help="set each camera's image size to that of its footage in FOOTAGE_DIR (<cam>/ images or "
+                        "<cam>.mp4), keeping its intrinsics (the footage's window taken to start at the "
+                        "calibration window's top-left corner); a warning per camera changed")
     c.add_argument("--quiet", action="store_true", help="print only errors and warnings")
     k = rsub.add_parser("check", help="read a rig and report doubtful units or axes (exit 1 if any)",
                         description="Read RIG in any format and check that it is in metres with +Z up.")
@@ -60,6 +64,25 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     r.add_argument("--check-frames", type=parse_frames, default=None, metavar="A:B",
                    help="frames scored before and after (default: the second half)")
     return p
+
+
+def _sizes_from(rig, footage: str):
+    """``rig`` with each camera's size set to its footage's (a warning line per change)."""
+    from dataclasses import replace
+
+    from ingest.importer import footage_sizes
+    from toolkit.camera import Rig
+
+    sizes = footage_sizes(footage, rig.names)
+    cams = []
+    for c in rig:
+        w, h = sizes[c.name]
+        if (w, h) != tuple(c.size):
+            print(f"studiocap rig: warning: camera {c.name}: image size {c.width}x{c.height} -> {w}x{h} from its "
+                  f"footage in {footage}; intrinsics kept (the footage's window is taken to start at the "
+                  f"calibration window's top-left corner: check with 'studiocap rig refine')", file=sys.stderr)
+        cams.append(replace(c, size=(w, h)))
+    return Rig(tuple(cams), error_px=rig.error_px, metadata=dict(rig.metadata))
 
 
 def _refine(args: argparse.Namespace) -> int:
@@ -117,6 +140,8 @@ def run(args: argparse.Namespace) -> int:
         return 1 if n else 0
     fmt_out = args.to_fmt or guess_output_format(args.output)
     _warn_axes(rig, args.input)
+    if args.sizes_from is not None:
+        rig = _sizes_from(rig, args.sizes_from)
     out = write_rig_any(rig, args.output, fmt_out)
     if not args.quiet:
         print(f"wrote {out} ({fmt_out}, {len(rig)} cameras) from {args.input} ({fmt_in})")

@@ -66,3 +66,29 @@ def test_the_command_writes_the_refined_rig_and_refuses_two_cameras(take_and_kp,
         refine_principal_points(two, OpenPoseFolder(root / "kp"))
     with pytest.raises(ValueError, match="within the take's 12 frames"):
         refine_principal_points(Take.open(root / "take"), OpenPoseFolder(root / "kp"), fit_frames=[20])
+
+
+def test_convert_takes_the_image_sizes_from_the_footage_and_says_which_changed(tmp_path, capsys):
+    import cv2
+
+    from studiocap.cli import main
+    from toolkit.camera import write_rig
+
+    rig = Rig(tuple(look_at(f"c{i}", [3.0, 0.5 * i, 1.5], [0, 0, 1.0], size=(W, H), focal_px=150.0) for i in range(2)))
+    write_rig(rig, tmp_path / "rig.toml")
+    (tmp_path / "src" / "c0").mkdir(parents=True)
+    cv2.imwrite(str(tmp_path / "src" / "c0" / "0.png"), np.zeros((H, W - 8, 3), np.uint8))
+    vw = cv2.VideoWriter(str(tmp_path / "src" / "c1.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 25, (W, H))
+    vw.write(np.zeros((H, W, 3), np.uint8))
+    vw.release()
+    assert main(["rig", "convert", str(tmp_path / "rig.toml"), str(tmp_path / "new.toml"),
+                 "--sizes-from", str(tmp_path / "src")]) == 0
+    err = capsys.readouterr().err
+    assert f"camera c0: image size {W}x{H} -> {W - 8}x{H}" in err and "camera c1" not in err
+    new = read_rig(tmp_path / "new.toml")
+    assert new["c0"].size == (W - 8, H) and new["c1"].size == (W, H)
+    np.testing.assert_array_equal(new["c0"].K, rig["c0"].K)
+    (tmp_path / "src" / "c0" / "0.png").unlink()
+    assert main(["rig", "convert", str(tmp_path / "rig.toml"), str(tmp_path / "n2.toml"),
+                 "--sizes-from", str(tmp_path / "src")]) == 2
+    assert "no footage for camera 'c0'" in capsys.readouterr().err
