@@ -92,3 +92,18 @@ def test_convert_takes_the_image_sizes_from_the_footage_and_says_which_changed(t
     assert main(["rig", "convert", str(tmp_path / "rig.toml"), str(tmp_path / "n2.toml"),
                  "--sizes-from", str(tmp_path / "src")]) == 2
     assert "no footage for camera 'c0'" in capsys.readouterr().err
+
+
+def test_the_example_checks_sync_and_writes_the_refined_rig(take_and_kp, tmp_path, capsys):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "examples" / "sync_and_refine.py"
+    spec = importlib.util.spec_from_file_location("sync_and_refine", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    root = take_and_kp
+    assert mod.main([str(root / "take"), str(root / "kp"), "--out", str(tmp_path / "rig.toml")]) == 0
+    out = capsys.readouterr().out
+    assert "sync not checked" in out and "c2: principal point moved by (" in out  # 12 frames: too few for sync
+    assert read_rig(tmp_path / "rig.toml")["c2"].K[0, 2] > Take.open(root / "take").rig["c2"].K[0, 2] + 3
