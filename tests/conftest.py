@@ -54,12 +54,53 @@ def small_calibration_footage(tmp_path_factory):
     responses (``studiocap.simulate.boards.write_calibration_footage``), written once.
 
     Returns ``(true_rig, folder)``; ``folder`` holds ``<cam>/`` image folders and
-    ``board.toml``. Tests read it and never write into it (copy it to change it).
+    ``board.toml``. Tests read it and never write into it (copy it to change it). Written
+    once for all workers (``shared_once``).
     """
     from studiocap.simulate.boards import write_calibration_footage
     from studiocap.simulate.rig import color_responses, studio_rig
 
     rig = studio_rig(size=(400, 400)).subset(["c0", "c1", "c2"])
-    out = tmp_path_factory.mktemp("calibration_footage") / "calibration"
-    write_calibration_footage(out, rig, n_frames=36, color_responses=color_responses(3), rng=2)
-    return rig, out
+
+    def make(d: Path) -> None:
+        write_calibration_footage(d / "calibration", rig, n_frames=36, color_responses=color_responses(3), rng=2)
+
+    return rig, shared_once(tmp_path_factory, "calibration_footage", make) / "calibration"
+
+
+def shared_once(tmp_path_factory, name: str, make) -> Path:
+    """Build ``make(folder)`` once for the whole run, across the pytest-xdist workers.
+
+    Every worker builds session fixtures on its own; this one writes into the base
+    temporary folder that all workers share, under a file lock (the pattern of the
+    pytest-xdist docs), so the first worker to ask builds it and the others read it.
+    Returns the folder. Tests read it and never write into it.
+    """
+    from filelock import FileLock
+
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # shared by the workers of this run
+    folder = root / name
+    with FileLock(str(root / f"{name}.lock")):
+        if not (folder / ".complete").is_file():
+            import shutil
+
+            shutil.rmtree(folder, ignore_errors=True)
+            make(folder)
+            (folder / ".complete").touch()
+    return folder
+
+
+@pytest.fixture(scope="session")
+def keypoint_session(tmp_path_factory) -> Path:
+    """A simulated session of the template actor for 2D keypoint detection: 8 cameras at
+    384 px, 2 frames, no calibration footage and no hidden camera (``studiocap simulate``),
+    written once for all workers. Returns the session folder (``take/``, ``truth/``)."""
+    from studiocap.cli import main
+
+    def make(d: Path) -> None:
+        assert main(["simulate", "--actor", "template", "--out", str(d), "--frames", "2", "--size", "384x384",
+                     "--calibration-frames", "0", "--hidden-cameras", "0", "--quiet"]) == 0
+
+    return shared_once(tmp_path_factory, "keypoint_session", make)

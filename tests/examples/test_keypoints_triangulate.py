@@ -3,8 +3,6 @@ the truth (always) and from MediaPipe (when the keypoints extra is installed).""
 
 import importlib.util
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -24,11 +22,8 @@ def _example():
 
 
 @pytest.fixture(scope="module")
-def session(tmp_path_factory):
-    d = tmp_path_factory.mktemp("kp_session")
-    subprocess.run([sys.executable, "-m", "studiocap", "simulate", "--actor", "template", "--out", str(d), "--frames", "2", "--size", "384x384"],
-                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return d
+def session(keypoint_session):
+    return keypoint_session  # tests/conftest.py: the template actor, 8 cameras at 384 px, 2 frames
 
 
 def test_example_from_a_keypoint_folder(session, tmp_path):

@@ -23,9 +23,8 @@ def test_bad_take_is_one_line_exit_2(tmp_path):
 
 
 @pytest.mark.skipif(not mediapipe_available(), reason="mediapipe (the keypoints extra) is not installed")
-def test_writes_the_keypoint_folder(tmp_path, capsys):
-    sim = tmp_path / "sim"
-    assert main(["simulate", "--actor", "template", "--out", str(sim), "--frames", "2", "--size", "320x320"]) == 0
+def test_writes_the_keypoint_folder(keypoint_session, tmp_path, capsys):
+    sim = keypoint_session  # tests/conftest.py: the template actor, 8 cameras at 384 px, 2 frames
     out = tmp_path / "kp"
     assert main(["keypoints", str(sim / "take"), "--out", str(out), "--cameras", "c0,c1", "--frames", "0:2", "--tracking"]) == 0
     assert "a person in" in capsys.readouterr().out

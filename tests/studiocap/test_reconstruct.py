@@ -59,20 +59,34 @@ def tiny_take(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def tiny_output(tiny_take, tmp_path_factory):
+def tiny_output(tmp_path_factory):
+    """One refined reconstruction of a 3-frame take without masks (background subtraction),
+    shared by the tests of its outputs; ``calls`` lists the frames whose silhouettes were
+    extracted (``studiocap.silhouettes.frame_silhouettes``, counted)."""
+    import studiocap.silhouettes as rec
+
+    take = tmp_path_factory.mktemp("take_nomask") / "take"
+    model, shape, poses = write_take(take, n=3, masks=False)
     out = tmp_path_factory.mktemp("out") / "out"
-    lines = []
-    res = reconstruct_take(tiny_take[0], out, refine=True, overlays=True, config=TINY, progress=lines.append)
-    return out, res, lines
+    lines, calls = [], []
+    real = rec.frame_silhouettes
+
+    def counted(tk, f):
+        calls.append(f)
+        return real(tk, f)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(rec, "frame_silhouettes", counted)
+        res = reconstruct_take(take, out, refine=True, overlays=True, config=TINY, progress=lines.append)
+    return out, res, lines, calls, (take, model, shape, poses)
 
 
 def test_output_passes_the_layout_check(tiny_output, check_layout):
     assert "0 problems" in check_layout("output", tiny_output[0])
 
 
-def test_output_contents(tiny_output, tiny_take):
-    out, res, lines = tiny_output
-    _, model, true_shape, true_poses = tiny_take
+def test_output_contents(tiny_output):
+    out, res, lines, _, (_, model, true_shape, true_poses) = tiny_output
     poses = json.loads((out / "poses.json").read_text())
     assert poses["format"] == "studiocap-poses/1"
     assert poses["params"] == list(PARAM_NAMES) and poses["joints"] == list(JOINT_NAMES)
@@ -122,28 +136,31 @@ def test_frame_range_and_background_subtraction(tmp_path):
     assert "c3" not in rep["frames"][0]["silhouette_iou"] and "c2" in rep["frames"][0]["silhouette_iou"]
 
 
-def test_silhouettes_are_extracted_once_per_frame(tmp_path, monkeypatch):
+def test_silhouettes_are_extracted_once_per_frame(tiny_output):
     # Background subtraction (no masks in the take) runs once per frame however many
     # stages read the frame; its time is the 'silhouettes' stage, not the others'.
-    import studiocap.silhouettes as rec
-
-    take = tmp_path / "take"
-    write_take(take, n=3, masks=False)
-    calls = []
-    real = rec.frame_silhouettes
-
-    def counted(tk, f):
-        calls.append(f)
-        return real(tk, f)
-
-    monkeypatch.setattr(rec, "frame_silhouettes", counted)
-    reconstruct_take(take, tmp_path / "out", refine=True, config=TINY, progress=None)
+    out, _, _, calls, _ = tiny_output
     assert sorted(calls) == [0, 1, 2]
-    rep = json.loads((tmp_path / "out" / "report.json").read_text())
+    rep = json.loads((out / "report.json").read_text())
     assert rep["timings_s"]["silhouettes"] > 0
 
 
-def test_command_line(tiny_take, tmp_path, capsys):
+@dataclasses.dataclass(frozen=True)
+class _QuickDefaults(FitConfig):
+    """The command's FitConfig with TINY's evaluation budgets as defaults (the flags the
+    command line sets still override them): the CLI test checks the wiring, not the fit."""
+
+    coarse_levels: int = TINY.coarse_levels
+    n_init_frames: int = TINY.n_init_frames
+    pose_evals: int = TINY.pose_evals
+    ffd_evals: int = TINY.ffd_evals
+    final_sweeps: int = TINY.final_sweeps
+
+
+def test_command_line(tiny_take, tmp_path, capsys, monkeypatch):
+    import studiocap.reconstruct
+
+    monkeypatch.setattr(studiocap.reconstruct, "FitConfig", _QuickDefaults)
     out = tmp_path / "cli"
     rc = main(["reconstruct", str(tiny_take[0]), "--out", str(out), "--frames", "0:1", "--no-refine", "--quiet",
                "--resolution", "12", "--fit-px", "96", "--key-frames", "1", "--skeleton-iterations", "1",

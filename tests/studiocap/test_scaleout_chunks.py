@@ -50,6 +50,12 @@ def _track(sim, runner=None, start_pose_of=None):
                          start_pose_of=start_pose_of)
 
 
+@pytest.fixture(scope="module")
+def chain(sim):
+    """The chain of two chunks tracked in this process (read by the tests, never changed)."""
+    return _track(sim)
+
+
 def test_silhouettes_are_kept_per_frame(sim):
     root, _, _, _, out = sim
     names, masks = read_frame_silhouettes(out, 2)
@@ -57,8 +63,8 @@ def test_silhouettes_are_kept_per_frame(sim):
     assert silhouette_frames(root / "sim" / "take", out, range(N), resume=True) == []
 
 
-def test_chain_of_chunks_in_process_and_on_two_workers(sim, runner):
-    serial = _track(sim)
+def test_chain_of_chunks_in_process_and_on_two_workers(sim, runner, chain):
+    serial = chain
     assert serial.track.frames.tolist() == list(range(N))
     assert [r.started_from for r in serial.chunks] == ["given", "previous chunk"]
     assert len(serial.stitched.overlaps) == 1 and serial.overlap_report()[0]["frames"] == [3, 4]
@@ -68,14 +74,13 @@ def test_chain_of_chunks_in_process_and_on_two_workers(sim, runner):
     assert len(lines) == 2 and "chunk" in lines[0]
 
 
-def test_a_chain_of_chunks_continues_the_serial_track(sim):
+def test_a_chain_of_chunks_continues_the_serial_track(sim, chain):
     from toolkit.fit.tracking import track_from
 
     root, model, shape, poses, out = sim
     energy = KeptSilhouetteEnergy(str(root / "sim" / "take"), str(out), 2)
     ser = track_from(model, shape, energy, poses[0], start_frame=0, span=(0, N), levels=[0],
                      options=PoseOptions(max_evals=10, sweeps=1), rng=0)
-    chain = _track(sim)
     # a retried frame draws random restarts (another generator per chunk): compare up to the first
     retried = ser.retried.copy()
     for r in chain.chunks:

@@ -12,16 +12,12 @@ pytestmark = pytest.mark.skipif(not mediapipe_available(), reason="mediapipe (th
 
 
 @pytest.fixture(scope="module")
-def rendered(tmp_path_factory):
+def rendered(keypoint_session):
     import json
-    import subprocess
-    import sys
 
     from ingest.take import Take
 
-    d = tmp_path_factory.mktemp("mp_sim")
-    subprocess.run([sys.executable, "-m", "studiocap", "simulate", "--actor", "template", "--out", str(d), "--frames", "1", "--size", "384x384"],
-                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    d = keypoint_session  # tests/conftest.py: the template actor, 8 cameras at 384 px
     take = Take.open(d / "take")
     truth = json.loads((d / "truth" / "poses.json").read_text())
     return take, np.asarray(truth["frames"][0]["positions"]), truth["joints"]
