@@ -17,7 +17,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
             "Simulate a studio session (board footage and a take of a moving actor, 8 cameras), calibrate the "
             "rig, ingest the footage with background subtraction, fit the body model to the silhouettes, refine "
             "the surface by colour consistency and write DIR/report.html with pictures and the accuracy against "
-            "the simulation's ground truth. About 10 minutes on 2 cores; --quick about 2."
+            "the simulation's ground truth. About 15 minutes on 2 cores; --quick about 2."
         ),
     )
     p.add_argument("--out", required=True, help="output folder")
