@@ -25,9 +25,13 @@ morphological opening by default: at small image sizes it would erase thin limbs
 
 Compressed footage (JPEG, MJPG, H.264) blurs colour: 4:2:0 chroma subsampling bleeds the
 person's colour a pixel into the background and the background's into thin limbs.
-:func:`subtract_background` has two remedies, both off by default and switched on by
-the importer for lossy footage (:data:`LOSSY_OPTIONS`): hysteresis (``weak_fraction``)
-and the removal of boundary pixels that differ by colour only (``chroma_ring``).
+:func:`subtract_background` has three remedies, all off by default and switched on by
+the importer for lossy footage (:data:`LOSSY_OPTIONS`): hysteresis (``weak_fraction``),
+the removal of boundary pixels that differ by colour only (``chroma_ring``), and an
+edge-aware refinement of the outline (``edge_radius_px``, :func:`refine_mask_edges`): a
+guided filter (He, Sun and Tang 2013) of the binary mask with the image's difference to
+the plate as the guide, thresholded at one half, which moves the outline onto the edges
+of that difference and smooths away the codec's one-pixel noise along it.
 
 :func:`extract_masks` runs this over a whole take and writes ``masks/``.
 """
@@ -48,6 +52,7 @@ __all__ = [
     "background_distortion",
     "classify_pixels",
     "clean_mask",
+    "refine_mask_edges",
     "subtract_background",
     "median_background",
     "MaskSummary",
@@ -58,7 +63,8 @@ __all__ = [
 #: Options of :func:`subtract_background` for footage from a lossy codec (measured on the
 #: simulated studio, bench/bench_background.py).
 #: A codec also closes the gap between two limbs that nearly touch: smaller holes are filled.
-LOSSY_OPTIONS = {"weak_fraction": 0.5, "chroma_ring": True, "max_hole_px": 60}
+#: The outline is refined along the difference to the plate (guided filter, radius 2 px).
+LOSSY_OPTIONS = {"weak_fraction": 0.5, "chroma_ring": True, "max_hole_px": 60, "edge_radius_px": 2}
 
 
 class PixelClass:
@@ -256,6 +262,53 @@ def clean_mask(
     return m.astype(bool)
 
 
+def refine_mask_edges(
+    mask: Any,
+    image: Any,
+    background: Any,
+    *,
+    radius_px: int = 2,
+    eps: float = 50.0,
+) -> np.ndarray:
+    """Move a mask's outline onto the edges of the image's difference to its clean plate.
+
+    A guided filter (He, Sun and Tang, "Guided image filtering", 2013;
+    ``cv2.ximgproc.guidedFilter``) of the mask, with ``|image - background|`` per channel
+    as the guide, thresholded at 0.5. Within each window the filtered mask is an affine
+    function of the guide: where the difference has an edge the outline follows it, where
+    the difference is flat (the person's interior, the studio) the mask is averaged, so
+    single-pixel notches and spurs along the outline, as a lossy codec's quantization
+    leaves them, are smoothed away. Structures thinner than about ``radius_px`` without
+    an edge in the difference are lost: meant for lossy footage, whose codec has blurred
+    such detail already.
+
+    Parameters
+    ----------
+    mask : (h, w) bool or uint8
+        The raw foreground mask (e.g. of :func:`classify_pixels`).
+    image, background : (h, w, 3) uint8 or float
+        RGB (0..255) of one camera and its clean plate.
+    radius_px : int
+        Radius of the filter's windows [px], >= 1.
+    eps : float
+        Regularization of the filter [levels squared of the guide]: edges of the
+        difference much weaker than ``sqrt(eps)`` levels are smoothed over.
+
+    Returns
+    -------
+    (h, w) bool
+    """
+    I, E = _pair(image, background)
+    m = check_image_mask(mask, name="mask", shape=I.shape[:2])
+    r = check_int(radius_px, name="radius_px", minimum=1)
+    e = check_positive(eps, name="eps")
+    if m.size == 0:
+        return m.astype(bool)
+    guide = np.abs(I - E).astype(np.float32)
+    soft = cv2.ximgproc.guidedFilter(guide, m.astype(np.float32), r, float(e))
+    return soft > 0.5
+
+
 def subtract_background(
     image: Any,
     background: Any,
@@ -273,6 +326,8 @@ def subtract_background(
     open_radius_px: int = 0,
     weak_fraction: float = 1.0,
     chroma_ring: bool = False,
+    edge_radius_px: int = 0,
+    edge_eps: float = 50.0,
 ) -> np.ndarray:
     """The person's silhouette in ``image``: colour test against the plate, then clean-up.
 
@@ -293,6 +348,10 @@ def subtract_background(
         within noise: person only by their colour, i.e. the colour that 4:2:0 chroma
         subsampling (JPEG, MJPG, H.264) bleeds one pixel into the background. Default
         off (lossless footage).
+    edge_radius_px, edge_eps
+        Refine the outline with :func:`refine_mask_edges` (``radius_px``, ``eps``)
+        before the clean-up; 0 (default) skips it (lossless footage, where it would
+        round off fingers).
 
     Returns
     -------
@@ -319,6 +378,8 @@ def subtract_background(
         dy = np.abs((I - E) @ luma)
         inner = cv2.erode(fg.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
         fg &= ~(~inner & (dy < k_sigma * np.asarray(noise_sigma, np.float64) * np.sqrt(2.0)))
+    if check_int(edge_radius_px, name="edge_radius_px", minimum=0):
+        fg = refine_mask_edges(fg, image, background, radius_px=edge_radius_px, eps=edge_eps)
     return clean_mask(fg, min_blob_px=min_blob_px, min_blob_fraction=min_blob_fraction,
                       max_hole_px=max_hole_px, max_hole_fraction=max_hole_fraction, open_radius_px=open_radius_px)
 
