@@ -28,6 +28,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--chunk", type=int, default=4)
     ap.add_argument("--size", type=int, default=96, help="image size [px]")
+    ap.add_argument("--evals", type=int, default=30, help="pose evaluations per frame and level")
     args = ap.parse_args(argv)
 
     from studiocap.chunks import KeptSilhouetteEnergy, silhouette_frames, track_chunked
@@ -49,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
             energy = KeptSilhouetteEnergy(str(sim / "take"), str(args.out / "recon"), 2)
             res = track_chunked(energy, model.resolution, shape, start, start_frame=0, span=(0, args.frames),
                                 length=args.chunk, overlap=2, levels=[1, 0],
-                                options=PoseOptions(max_evals=30, sweeps=1), runner=runner, progress=print)
+                                options=PoseOptions(max_evals=args.evals, sweeps=1), runner=runner, progress=print)
     except (OSError, ValueError) as exc:
         print(f"scaleout_tracking: {exc}", file=sys.stderr)
         return 2

@@ -104,3 +104,38 @@ def keypoint_session(tmp_path_factory) -> Path:
                      "--calibration-frames", "0", "--hidden-cameras", "0", "--quiet"]) == 0
 
     return shared_once(tmp_path_factory, "keypoint_session", make)
+
+
+@pytest.fixture(scope="session")
+def tiny_reconstruction(tmp_path_factory):
+    """One refined reconstruction (with overlays) of the tiny 3-frame take without masks of
+    ``tests/studiocap/test_reconstruct.py`` (``write_take(n=3, masks=False)``, ``TINY``),
+    built once for all workers and read by the tests of its outputs and of resuming.
+
+    Returns ``(folder, result, lines, calls, true_poses)``: ``folder/take`` and
+    ``folder/out``, the :class:`ReconstructResult`, the progress lines, the frames whose
+    silhouettes were extracted (``studiocap.silhouettes.frame_silhouettes``, counted) and
+    the true poses. Tests read the folders and never write into them (copy them to change them).
+    """
+    import pickle
+
+    def make(d: Path) -> None:
+        import studiocap.silhouettes as rec
+        from studiocap.reconstruct import reconstruct_take
+        from tests.studiocap.test_reconstruct import TINY, write_take
+
+        _, _, poses = write_take(d / "take", n=3, masks=False)
+        lines, calls = [], []
+        real = rec.frame_silhouettes
+
+        def counted(tk, f):
+            calls.append(f)
+            return real(tk, f)
+
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(rec, "frame_silhouettes", counted)
+            res = reconstruct_take(d / "take", d / "out", refine=True, overlays=True, config=TINY, progress=lines.append)
+        (d / "result.pickle").write_bytes(pickle.dumps((res, lines, calls, poses)))
+
+    d = shared_once(tmp_path_factory, "tiny_reconstruction", make)
+    return (d, *pickle.loads((d / "result.pickle").read_bytes()))

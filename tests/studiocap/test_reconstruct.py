@@ -59,26 +59,11 @@ def tiny_take(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def tiny_output(tmp_path_factory):
-    """One refined reconstruction of a 3-frame take without masks (background subtraction),
-    shared by the tests of its outputs; ``calls`` lists the frames whose silhouettes were
-    extracted (``studiocap.silhouettes.frame_silhouettes``, counted)."""
-    import studiocap.silhouettes as rec
-
-    take = tmp_path_factory.mktemp("take_nomask") / "take"
-    model, shape, poses = write_take(take, n=3, masks=False)
-    out = tmp_path_factory.mktemp("out") / "out"
-    lines, calls = [], []
-    real = rec.frame_silhouettes
-
-    def counted(tk, f):
-        calls.append(f)
-        return real(tk, f)
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(rec, "frame_silhouettes", counted)
-        res = reconstruct_take(take, out, refine=True, overlays=True, config=TINY, progress=lines.append)
-    return out, res, lines, calls, (take, model, shape, poses)
+def tiny_output(tiny_reconstruction):
+    """The refined reconstruction of a 3-frame take without masks (background subtraction)
+    that tests/conftest.py builds once (``tiny_reconstruction``; shared with test_resume.py)."""
+    d, res, lines, calls, poses = tiny_reconstruction
+    return d / "out", res, lines, calls, poses
 
 
 def test_output_passes_the_layout_check(tiny_output, check_layout):
@@ -86,7 +71,7 @@ def test_output_passes_the_layout_check(tiny_output, check_layout):
 
 
 def test_output_contents(tiny_output):
-    out, res, lines, _, (_, model, true_shape, true_poses) = tiny_output
+    out, res, lines, _, true_poses = tiny_output
     poses = json.loads((out / "poses.json").read_text())
     assert poses["format"] == "studiocap-poses/1"
     assert poses["params"] == list(PARAM_NAMES) and poses["joints"] == list(JOINT_NAMES)

@@ -26,21 +26,17 @@ from toolkit.mesh import read_mesh
 _spec = importlib.util.spec_from_file_location("_tiny", Path(__file__).with_name("test_reconstruct.py"))
 _tiny = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_tiny)
-TINY, write_take = _tiny.TINY, _tiny.write_take
+TINY = _tiny.TINY
 
 
 @pytest.fixture(scope="module")
-def take(tmp_path_factory):
-    d = tmp_path_factory.mktemp("resume") / "take"
-    write_take(d, n=3, masks=False)
-    return d
+def take(tiny_reconstruction):
+    return tiny_reconstruction[0] / "take"  # tests/conftest.py: write_take(n=3, masks=False)
 
 
 @pytest.fixture(scope="module")
-def uninterrupted(take, tmp_path_factory):
-    out = tmp_path_factory.mktemp("resume") / "full"
-    reconstruct_take(take, out, config=TINY)
-    return out
+def uninterrupted(tiny_reconstruction):
+    return tiny_reconstruction[0] / "out"  # the same take reconstructed with TINY, refined
 
 
 def _same_output(a: Path, b: Path) -> None:
