@@ -170,8 +170,9 @@ def footage_sizes(source_dir: str | os.PathLike, cameras: Sequence[str]) -> dict
     for cam in cameras:
         check_camera_name(cam, name="camera name")
         folder, videos = root / cam, _camera_videos(root, cam)
-        if folder.is_dir() and _image_files(folder):
-            first = next(iter(_image_files(folder).values()))
+        numbers = _image_files(folder) if folder.is_dir() else {}
+        if numbers:
+            first = next(iter(numbers.values()))
             img = _read_rgb(first)
             if img is None:
                 raise FootageError(f"{first}: unreadable image (not a valid image file)")
