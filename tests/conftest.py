@@ -12,6 +12,18 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("STUDIOCAP_SHARED", ROOT.parent / "shared"))
 
 
+def pytest_collection_modifyitems(config, items):
+    """Files holding a test marked ``slow`` first, the rest after, each in collection order.
+
+    With ``-n 2 --dist loadfile --no-loadscope-reorder`` (pyproject.toml) the workers take
+    whole files in this order: the long end-to-end files start at once and the many short
+    ones fill in behind them, so both workers end at about the same time (xdist's own
+    reordering by number of tests put single-test files of minutes at the very end).
+    """
+    slow = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow)  # stable: the order within stays
+
+
 @pytest.fixture(scope="session")
 def repo_root() -> Path:
     return ROOT

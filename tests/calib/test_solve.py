@@ -14,6 +14,8 @@ from calib.solve import calibrate_rig
 from studiocap.simulate.boards import write_calibration_footage
 from studiocap.simulate.rig import color_responses, studio_rig
 
+pytestmark = pytest.mark.slow  # a long end-to-end file: scheduled first (tests/conftest.py)
+
 SIZE = 480  # the issue's figures are for 1004 px: bench/bench_calibrate.py measures those
 # The README figures are for the studio model as given (intrinsics_model="given"); the automatic
 # model choice on this 480 px footage gives a camera centre error of 10 mm (issue 15 report).

@@ -3,8 +3,12 @@
 import importlib.util
 from pathlib import Path
 
+import pytest
+
 from tests.studiocap.test_reconstruct import write_take
 from tests.studiocap.test_reconstruct_keypoints import write_keypoints
+
+pytestmark = pytest.mark.slow  # a long end-to-end file: scheduled first (tests/conftest.py)
 
 ROOT = Path(__file__).resolve().parents[2]
 

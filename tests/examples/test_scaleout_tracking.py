@@ -5,6 +5,10 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow  # a long end-to-end file: scheduled first (tests/conftest.py)
+
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "scaleout_tracking.py"
 
 

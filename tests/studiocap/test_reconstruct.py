@@ -17,6 +17,8 @@ from toolkit.body.model import BodyModel, BodyShape, read_body_json
 from toolkit.body.skeleton import JOINT_NAMES, PARAM_NAMES
 from toolkit.render import rasterize_silhouette
 
+pytestmark = pytest.mark.slow  # a long end-to-end file: scheduled first (tests/conftest.py)
+
 ROOT = Path(__file__).resolve().parents[2]
 TINY = FitConfig(resolution=12, fit_px=96, coarse_levels=1, n_init_frames=1, skeleton_iterations=1, k=2,
                  stc_iterations=1, pose_evals=25, ffd_evals=20, final_sweeps=1)

@@ -23,6 +23,8 @@ import pytest
 from studiocap.reconstruct import reconstruct_take
 from toolkit.mesh import read_mesh
 
+pytestmark = pytest.mark.slow  # a long end-to-end file: scheduled first (tests/conftest.py)
+
 _spec = importlib.util.spec_from_file_location("_tiny", Path(__file__).with_name("test_reconstruct.py"))
 _tiny = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_tiny)

@@ -19,6 +19,8 @@ from studiocap.scaleout import SerialRunner, open_runner, refine_frames
 from studiocap.simulate.session import simulate_session
 from toolkit.mesh import read_mesh
 
+pytestmark = pytest.mark.slow  # a long end-to-end file: scheduled first (tests/conftest.py)
+
 FRAMES = [0, 1, 2]
 
 

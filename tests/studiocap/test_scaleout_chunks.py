@@ -20,6 +20,8 @@ from studiocap.simulate.session import simulate_session
 from toolkit.body.model import read_body_json, read_poses_json
 from toolkit.fit.tracking import PoseOptions
 
+pytestmark = pytest.mark.slow  # a long end-to-end file: scheduled first (tests/conftest.py)
+
 N = 6
 
 

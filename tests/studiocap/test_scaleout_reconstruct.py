@@ -21,6 +21,8 @@ from studiocap.scaleout import open_runner, read_frame_silhouettes
 from studiocap.simulate.session import simulate_session
 from toolkit.mesh import read_mesh
 
+pytestmark = pytest.mark.slow  # a long end-to-end file: scheduled first (tests/conftest.py)
+
 TINY = FitConfig(resolution=12, fit_px=64, coarse_levels=1, n_init_frames=1, skeleton_iterations=1, k=2,
                  stc_iterations=1, pose_evals=15, ffd_evals=10, final_sweeps=1, skeleton_evals=30)
 N = 3
