@@ -163,7 +163,14 @@ def classify_pixels(
     (h, w) uint8
         :class:`PixelClass` labels.
     """
-    test = background_distortion(image, background)
+    return _labels(background_distortion(image, background), noise_sigma=noise_sigma, k_sigma=k_sigma,
+                   chroma_tol=chroma_tol, shadow_alpha=shadow_alpha, highlight_alpha=highlight_alpha,
+                   dark_level=dark_level)
+
+
+def _labels(test: BackgroundTest, *, noise_sigma: Any, k_sigma: float, chroma_tol: float, shadow_alpha: float,
+            highlight_alpha: float, dark_level: float) -> np.ndarray:
+    """:func:`classify_pixels` from distortions computed already (hysteresis tests twice)."""
     h, w = test.alpha.shape
     sig = np.asarray(noise_sigma, dtype=np.float64)
     if sig.ndim == 0:
@@ -302,11 +309,19 @@ def refine_mask_edges(
     m = check_image_mask(mask, name="mask", shape=I.shape[:2])
     r = check_int(radius_px, name="radius_px", minimum=1)
     e = check_positive(eps, name="eps")
-    if m.size == 0:
-        return m.astype(bool)
-    guide = np.abs(I - E).astype(np.float32)
-    soft = cv2.ximgproc.guidedFilter(guide, m.astype(np.float32), r, float(e))
-    return soft > 0.5
+    out = np.zeros(m.shape, bool)
+    if not m.any():
+        return out
+    # windows without a mask pixel filter to 0: only the mask's bounding box (with a
+    # margin of two radii) is filtered, with the same result
+    ys, xs = np.nonzero(m.any(axis=1))[0], np.nonzero(m.any(axis=0))[0]
+    h, w = m.shape
+    y0, y1 = max(int(ys[0]) - 2 * r - 1, 0), min(int(ys[-1]) + 2 * r + 2, h)
+    x0, x1 = max(int(xs[0]) - 2 * r - 1, 0), min(int(xs[-1]) + 2 * r + 2, w)
+    guide = np.abs(I[y0:y1, x0:x1] - E[y0:y1, x0:x1]).astype(np.float32)
+    soft = cv2.ximgproc.guidedFilter(guide, m[y0:y1, x0:x1].astype(np.float32), r, float(e))
+    out[y0:y1, x0:x1] = soft > 0.5
+    return out
 
 
 def subtract_background(
@@ -360,13 +375,13 @@ def subtract_background(
     """
     test = dict(k_sigma=k_sigma, chroma_tol=chroma_tol, shadow_alpha=shadow_alpha, highlight_alpha=highlight_alpha,
                 dark_level=dark_level)
-    fg = classify_pixels(image, background, noise_sigma=noise_sigma, **test) == PixelClass.FOREGROUND
+    dist = background_distortion(image, background)
+    fg = _labels(dist, noise_sigma=noise_sigma, **test) == PixelClass.FOREGROUND
     weak = check_positive(weak_fraction, name="weak_fraction")
     if weak > 1:
         raise ValueError(f"weak_fraction must lie in (0, 1], got {weak_fraction!r}")
     if weak < 1:
-        low = classify_pixels(image, background, noise_sigma=np.asarray(noise_sigma, np.float64) * weak,
-                              **test) == PixelClass.FOREGROUND
+        low = _labels(dist, noise_sigma=np.asarray(noise_sigma, np.float64) * weak, **test) == PixelClass.FOREGROUND
         n, lab = cv2.connectedComponents(low.astype(np.uint8), connectivity=8)
         keep = np.zeros(n, bool)
         keep[np.unique(lab[fg & low])] = True
