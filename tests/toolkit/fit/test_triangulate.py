@@ -152,7 +152,7 @@ def _moving(points, n=24):
 def test_a_late_camera_is_found_by_its_sync_offset(rig, points):
     from toolkit.fit.triangulate import estimate_frame_offsets
 
-    X = _moving(points)
+    X = _moving(points, 12)  # 12 frames suffice for offsets up to 3 (and take half the time of 24)
     uv = np.stack([_project(rig, x) for x in X])  # (f, c, k, 2)
     late = uv.copy()
     late[:, 2] = np.roll(uv[:, 2], 2, axis=0)  # camera 2 shows frame t at t + 2
