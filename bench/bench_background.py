@@ -17,7 +17,9 @@ per-camera colour responses, cast shadows), or reuses ``--session DIR`` (written
 Each is imported with ``ingest.importer.import_footage`` (its defaults, or the given
 ``--person`` and ``--option`` background options) and every mask is compared with the
 exact silhouettes of ``truth/masks``: per camera the worst and mean IoU (goal: IoU >= 0.97
-in every camera and frame) and the import time.
+in every camera and frame) and the import time. Video footage gets
+``ingest.background.LOSSY_OPTIONS``; ``--option edge_radius_px=0`` measures them without the
+edge refinement (docs/EXPERIMENTS.md, issue 15, session 4).
 
 ``--pose2sim DIR`` (``../shared/data/pose2sim-demo``) runs the real footage instead: 4
 cameras, no clean plate. The Qualisys rig is read with ``calib.formats`` (its
