@@ -327,10 +327,14 @@ def _check_sequence(cameras: Sequence[Camera], uv: Any, confidence: Any,
 def _leave_one_out(cams: Sequence[Camera], uv: np.ndarray, conf: np.ndarray, j: int, min_confidence: float,
                    threshold_px: float) -> np.ndarray:
     """Points of every frame triangulated without camera ``j``: (f, k, 3), NaN where too few views."""
+    f, c, k = conf.shape
     c2 = conf.copy()
     c2[:, j] = 0.0
-    return np.stack([triangulate_keypoints(cams, uv[i], c2[i], min_confidence=min_confidence,
-                                           threshold_px=threshold_px).points for i in range(len(uv))])
+    # Every keypoint is triangulated on its own: all frames in one call, as (c, f * k) keypoints.
+    U = uv.transpose(1, 0, 2, 3).reshape(c, f * k, 2)
+    C = c2.transpose(1, 0, 2).reshape(c, f * k)
+    tri = triangulate_keypoints(cams, U, C, min_confidence=min_confidence, threshold_px=threshold_px)
+    return tri.points.reshape(f, k, 3)
 
 
 def estimate_frame_offsets(cameras: Sequence[Camera], uv: Any, confidence: Any, *, max_offset: int = 5,
