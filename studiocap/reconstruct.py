@@ -170,7 +170,11 @@ class FitConfig:
         Fit, in every round of the spatio-temporal FFD, the pivots of the knees, hips,
         shoulders and elbows and a static normal-displacement layer on the key frames
         (:func:`toolkit.fit.spatio_temporal.spatio_temporal_fit`; beyond the paper, for
-        bodies the template was not made from: ``docs/EXPERIMENTS.md``).
+        bodies the template was not made from). On by default: on three seeds of the
+        independent base-mesh actor they raise every IoU and lower the surface and joint
+        errors, on the template actor they change nothing beyond noise, for 24-33 % more
+        spatio-temporal time (``docs/EXPERIMENTS.md``, issue 13); False, False is the
+        paper's fit.
     seed : int
         Seed of the restarts' randomness.
     keypoint_weight : float
@@ -200,8 +204,8 @@ class FitConfig:
     pose_evals: int = 80
     ffd_evals: int = 150
     twist_weight: float = 1.0
-    joint_offsets: bool = False
-    surface_offsets: bool = False
+    joint_offsets: bool = True
+    surface_offsets: bool = True
     seed: int = 0
     keypoint_weight: float = 0.5
     keypoint_scale_px: float = 10.0
