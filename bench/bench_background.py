@@ -63,18 +63,9 @@ def write_mjpg(path: Path, images: list[np.ndarray], fps: float) -> None:
 
 
 def write_h264(path: Path, images: list[np.ndarray], fps: float, crf: int = 23) -> None:
-    import av
+    from studiocap.freeview import write_video
 
-    h, w = images[0].shape[:2]
-    with av.open(str(path), "w") as c:
-        s = c.add_stream("libx264", rate=int(round(fps)))
-        s.width, s.height, s.pix_fmt = w, h, "yuv420p"
-        s.options = {"crf": str(crf), "preset": "medium"}
-        for im in images:
-            for pkt in s.encode(av.VideoFrame.from_ndarray(im, format="rgb24")):
-                c.mux(pkt)
-        for pkt in s.encode():
-            c.mux(pkt)
+    write_video(images, path, fps=fps, crf=crf)
 
 
 def make_source(take: Take, out: Path, codec: str, *, plate_frames: int = 8, noise: float = 2.0, crf: int = 23) -> None:

@@ -201,10 +201,12 @@ def _png_rgba(rgba: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
-def write_video(images: Sequence[np.ndarray], path: str | os.PathLike, *, fps: float = 25.0) -> Path:
-    """Write RGB(A) frames to an MP4 (H.264 through PyAV where installed, else OpenCV's
-    MPEG-4 part 2); alpha is composited over black. Written to a temporary file first,
-    then renamed: a crash leaves no half video."""
+def write_video(images: Sequence[np.ndarray], path: str | os.PathLike, *, fps: float = 25.0, crf: int = 18) -> Path:
+    """Write RGB(A) frames to an MP4 (H.264, yuv420p, through PyAV where installed, else
+    OpenCV's MPEG-4 part 2); alpha is composited over black. ``crf`` is libx264's constant
+    rate factor (18: visually lossless; 23: libx264's default, what cameras and web video
+    often use). Written to a temporary file first, then renamed: a crash leaves no half
+    video."""
     p = Path(path)
     if not images:
         raise ValueError(f"{p}: no frames to write")
@@ -229,7 +231,7 @@ def write_video(images: Sequence[np.ndarray], path: str | os.PathLike, *, fps: f
             with av.open(str(tmp), "w", format="mp4") as box:
                 stream = box.add_stream("libx264", rate=max(1, int(round(fps))))
                 stream.width, stream.height, stream.pix_fmt = W, H, "yuv420p"
-                stream.options = {"crf": "18"}
+                stream.options = {"crf": str(int(crf))}
                 for im in images:
                     for pkt in stream.encode(av.VideoFrame.from_ndarray(rgb_of(im), format="rgb24")):
                         box.mux(pkt)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -26,24 +28,16 @@ def _scene(h: int = 96, w: int = 96, seed: int = 0) -> tuple[np.ndarray, np.ndar
 
 
 def _h264(frames: list[np.ndarray], crf: int = 30) -> list[np.ndarray]:
-    """Encode and decode RGB frames through libx264 (yuv420p) with PyAV, in memory."""
+    """Encode and decode RGB frames through libx264 (yuv420p) with PyAV."""
     av = pytest.importorskip("av")
-    import io
+    import tempfile
 
-    buf = io.BytesIO()
-    h, w = frames[0].shape[:2]
-    with av.open(buf, "w", format="mp4") as c:
-        s = c.add_stream("libx264", rate=25)
-        s.width, s.height, s.pix_fmt = w, h, "yuv420p"
-        s.options = {"crf": str(crf), "preset": "medium"}
-        for im in frames:
-            for pkt in s.encode(av.VideoFrame.from_ndarray(im, format="rgb24")):
-                c.mux(pkt)
-        for pkt in s.encode():
-            c.mux(pkt)
-    buf.seek(0)
-    with av.open(buf) as c:
-        return [f.to_ndarray(format="rgb24") for f in c.decode(video=0)]
+    from studiocap.freeview import write_video
+
+    with tempfile.TemporaryDirectory() as d:
+        path = write_video(frames, Path(d) / "clip.mp4", fps=25, crf=crf)
+        with av.open(str(path)) as c:
+            return [f.to_ndarray(format="rgb24") for f in c.decode(video=0)]
 
 
 def test_refine_mask_edges_keeps_a_clean_outline_and_smooths_notches():
