@@ -69,6 +69,12 @@ def test_a_second_record_into_a_take_being_written_refuses(tmp_path, capsys):
 
 
 # -- a Ctrl-C while the command line loads ---------------------------------------------
+#: A child inherits an ignored SIGINT (a run started as a background job of a shell without
+#: job control), and Python then installs no KeyboardInterrupt handler: nothing to test.
+needs_sigint = pytest.mark.skipif(signal.getsignal(signal.SIGINT) is signal.SIG_IGN,
+                                  reason="SIGINT is ignored in this process (started as a background job), "
+                                         "so its children get no KeyboardInterrupt handler to check")
+
 _LOADING = """
 import os, signal, sys, time
 sys.argv[0] = "studiocap"  # as the console script
@@ -78,13 +84,14 @@ time.sleep(30)
 """
 
 
-@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("sig", [pytest.param("SIGINT", marks=needs_sigint), "SIGTERM"])
 def test_a_signal_while_the_command_line_loads_is_one_line(tmp_path, sig):
     p = subprocess.run([sys.executable, "-c", _LOADING, sig], capture_output=True, text=True, cwd=REPO, timeout=60)
     assert p.returncode == 130
     assert p.stderr.strip().splitlines() == ["studiocap: interrupted before the command started; nothing was written"]
 
 
+@needs_sigint
 def test_importing_studiocap_leaves_the_signals_alone():
     code = ("import signal, studiocap, studiocap.cli; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler, "
             "signal.getsignal(signal.SIGTERM) is signal.SIG_DFL)")
@@ -106,6 +113,7 @@ print(seen, signal.getsignal(signal.SIGTERM) is signal.SIG_DFL)
 """
 
 
+@needs_sigint
 def test_the_command_runs_with_keyboard_interrupt_handlers():
     # while the command runs, SIGINT and SIGTERM raise KeyboardInterrupt (what it finished
     # is kept and said); the loading-time handlers are gone, SIGTERM's default is back after
