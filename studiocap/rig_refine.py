@@ -25,7 +25,7 @@ import numpy as np
 from toolkit.camera import Rig
 from toolkit.fit.triangulate import estimate_image_offsets
 
-from .take_keypoints import gather_keypoints
+from .take_keypoints import gather_keypoints, triangulate_take_keypoints
 
 __all__ = ["RigRefinement", "refine_principal_points"]
 
@@ -118,8 +118,10 @@ def refine_principal_points(take: Any, source: Any, *, fit_frames: Sequence[int]
     meta = dict(rig.metadata)
     meta["principal_point_shift_px"] = {k: list(v) for k, v in shift.items()}
     new = Rig(tuple(cams), error_px=rig.error_px, metadata=meta)
-    before = gather_keypoints(take, source, check, threshold_px=threshold_px).camera_rms()
-    after = gather_keypoints(take, source, check, threshold_px=threshold_px, rig=new).camera_rms()
+    kc = gather_keypoints(take, source, check, threshold_px=threshold_px)  # the detections read once
+    before = kc.camera_rms()
+    after = triangulate_take_keypoints(list(new), check, kc.detected_uv, kc.detected_conf,
+                                       threshold_px=threshold_px).camera_rms()
     names = rig.names
     return RigRefinement(new, shift, dict(zip(names, before.tolist())), dict(zip(names, after.tolist())), fit, check)
 

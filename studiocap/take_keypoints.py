@@ -52,6 +52,7 @@ __all__ = [
     "gather_keypoints",
     "keypoint_warnings",
     "open_keypoint_source",
+    "triangulate_take_keypoints",
     "write_take_keypoints3d",
     "MIN_JOINTS",
 ]
@@ -211,7 +212,7 @@ class TakeKeypoints:
 
 
 def gather_keypoints(take: Any, source: Any, frames: Sequence[int], *, threshold_px: float = 20.0,
-                     min_confidence: float = 0.3, rig: Any = None) -> TakeKeypoints:
+                     min_confidence: float = 0.3) -> TakeKeypoints:
     """The 13 joints of every camera and frame, triangulated with the take's rig.
 
     Parameters
@@ -222,9 +223,6 @@ def gather_keypoints(take: Any, source: Any, frames: Sequence[int], *, threshold
     threshold_px : float, default 20
         Inlier threshold of the RANSAC over cameras [px] at the cameras' resolution.
     min_confidence : float, default 0.3
-    rig : toolkit.camera.Rig, optional
-        The cameras to triangulate with (the take's cameras, in its order); default the
-        take's rig.
 
     Returns
     -------
@@ -232,11 +230,35 @@ def gather_keypoints(take: Any, source: Any, frames: Sequence[int], *, threshold
     """
     from ingest.keypoints import keypoint_arrays
 
-    cams = list(take.rig if rig is None else rig)
+    cams = list(take.rig)
+    frs = [int(f) for f in frames]
+    uvL, confL = keypoint_arrays(source, [c.name for c in cams], frs)
+    J2, C2 = joints_from_landmarks(uvL, confL, source.names)
+    return triangulate_take_keypoints(cams, frs, J2, C2, threshold_px=threshold_px, min_confidence=min_confidence)
+
+
+def triangulate_take_keypoints(cameras: Sequence[Any], frames: Sequence[int], uv: np.ndarray, confidence: np.ndarray, *,
+                               threshold_px: float = 20.0, min_confidence: float = 0.3) -> TakeKeypoints:
+    """The 13 detected joints of every camera and frame triangulated with ``cameras``.
+
+    Parameters
+    ----------
+    cameras : sequence of toolkit.camera.Camera, length c
+    frames : sequence of int, length f
+    uv, confidence : (f, c, 13, 2), (f, c, 13) float
+        The detected joints [px] (NaN / 0 where missing), e.g. a :class:`TakeKeypoints`'
+        ``detected_uv`` and ``detected_conf``.
+    threshold_px, min_confidence : float
+        As :func:`gather_keypoints`.
+
+    Returns
+    -------
+    TakeKeypoints
+    """
+    cams = list(cameras)
     names = tuple(c.name for c in cams)
     frs = np.asarray([int(f) for f in frames], dtype=np.int64)
-    uvL, confL = keypoint_arrays(source, names, frs.tolist())
-    J2, C2 = joints_from_landmarks(uvL, confL, source.names)
+    J2, C2 = np.asarray(uv, dtype=np.float64), np.asarray(confidence, dtype=np.float64)
     f, c, k = C2.shape
     uv, conf = J2.copy(), C2.copy()
     P = np.full((f, k, 3), np.nan)
