@@ -181,13 +181,29 @@ class TakeKeypoints:
     swapped: np.ndarray
     outlier_fraction: np.ndarray
 
-    def camera_rms(self) -> np.ndarray:
-        """(c,) float64: per camera, RMS reprojection error over all its inlier detections [px] (NaN: none)."""
+    def _squared_errors(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per camera, the sum of squared reprojection errors [px^2] and the number of inlier detections."""
         n = (self.conf > 0).sum(axis=2)
         r = np.where(np.isfinite(self.reprojection_px), self.reprojection_px, 0.0)
-        tot = n.sum(axis=0)
+        return (r ** 2 * n).sum(axis=0), n.sum(axis=0)
+
+    def camera_rms(self) -> np.ndarray:
+        """(c,) float64: per camera, RMS reprojection error over all its inlier detections [px] (NaN: none)."""
+        sq, tot = self._squared_errors()
         with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(tot > 0, np.sqrt((r ** 2 * n).sum(axis=0) / np.maximum(tot, 1)), np.nan)
+            return np.where(tot > 0, np.sqrt(sq / np.maximum(tot, 1)), np.nan)
+
+    def rms(self) -> float:
+        """RMS reprojection error over every inlier detection of every camera [px] (NaN: none).
+
+        The single figure a triangulation reports (Pose2Sim's "reprojection error for all
+        points on all frames"); :meth:`camera_rms` gives it per camera."""
+        sq, tot = self._squared_errors()
+        return float(np.sqrt(sq.sum() / tot.sum())) if tot.sum() else float("nan")
+
+    def detections(self) -> int:
+        """The number of inlier detections (joint, camera, frame) the triangulation kept."""
+        return int(self._squared_errors()[1].sum())
 
     def row(self, frame: int) -> int | None:
         """The row of ``frame`` (None if not gathered)."""

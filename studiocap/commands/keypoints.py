@@ -57,18 +57,23 @@ def run(args: argparse.Namespace) -> int:
     print(f"studiocap keypoints: a person in {found} of {s.images} images "
           f"({s.seconds_per_image:.3f} s per image); wrote {s.out}")
     if cams is None:
-        _say_sync(take, s.out, list(range(take.frames)) if frames is None else list(frames))
+        _say_triangulation(take, s.out, list(range(take.frames)) if frames is None else list(frames))
     return 0
 
 
-def _say_sync(take: Any, folder: Any, frames: list[int]) -> None:
-    """Print whether the person's motion shows the cameras out of sync (and the fix)."""
+def _say_triangulation(take: Any, folder: Any, frames: list[int]) -> None:
+    """Print how well the keypoints triangulate through the take's rig, and whether the
+    person's motion shows the cameras out of sync (and the fix)."""
     import sys
 
     from ingest.keypoints import OpenPoseFolder
     from studiocap.take_keypoints import estimate_take_sync, gather_keypoints
 
     kps = gather_keypoints(take, OpenPoseFolder(folder), frames)
+    per_cam = ", ".join(f"{c} {r:.2f}" for c, r in zip(kps.camera_names, kps.camera_rms()))
+    rejected = ", ".join(f"{c} {100 * f:.0f} %" for c, f in zip(kps.camera_names, kps.outlier_fraction))
+    print(f"studiocap keypoints: through the take's rig the 13 joints triangulate with {kps.rms():.2f} px RMS "
+          f"reprojection over {kps.detections()} detections ({per_cam}); rejected as outliers: {rejected}")
     sync = estimate_take_sync(kps, list(take.rig))
     if sync is None:
         print("studiocap keypoints: sync not checked (it needs 3 or more cameras and 21 or more consecutive frames)")
