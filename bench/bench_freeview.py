@@ -84,7 +84,8 @@ def main() -> int:
     options = {}
     for o in args.option:
         name, _, value = o.partition("=")
-        options[name] = float(value) if "." in value else int(value)
+        low = value.lower()
+        options[name] = low == "true" if low in ("true", "false") else float(value) if "." in value else int(value)
     sim = args.session
     take = Take.open(sim / "take")
     hidden = read_rig(sim / "truth" / "hidden" / "rig.toml")

@@ -52,13 +52,17 @@ distance maps and the colour-corrected image) and renders any number of views;
 :class:`ViewRays` keeps a view's undistorted pixel rays across frames;
 :func:`render_free_view` is the one-shot function.
 
-Measured on the simulated studio (docs/EXPERIMENTS.md, bench/bench_freeview.py): bicubic
-instead of bilinear sampling and an optical-flow alignment of the projected textures
-(Floating Textures, Eisemann et al. 2008, with OpenCV's DIS flow) did not raise PSNR in
-a hidden camera (-0.3 dB and +0.02 dB), so neither is here: the interior of a render
-of the fitted mesh is already within 10 % of the true surface's error, and the outline
-(where the fitted silhouette misses the person's by a pixel) dominates. The coverage
-alpha of the supersampled outline is what gained there (+0.6 dB in the box).
+Optionally (``float_textures``), the projected textures of the main cameras are aligned
+to their weighted consensus by optical flow before blending (Floating Textures, Eisemann
+et al. 2008, with OpenCV's DIS flow): it undoes misregistered textures, but on the
+simulated studio the fitted meshes gain < 0.05 dB in a hidden camera for 0.1-0.3 s more
+per view, so it is off by default. Measured there (docs/EXPERIMENTS.md,
+bench/bench_freeview.py): the interior of a render of the fitted mesh is within 10 % of
+the true surface's error, and most of that error is the shirt's 1.7 mm lines, a quarter
+of a pixel at 512 px, which the simulator point-samples (aliased: no resampling kernel,
+bicubic or a sharper Gaussian, reproduces them); the outline (where the fitted
+silhouette misses the person's by a pixel) is the rest. The coverage alpha of the
+supersampled outline is what gained there (+0.6 dB in the box).
 """
 
 from __future__ import annotations
@@ -353,6 +357,17 @@ class ViewTexturer:
         (docs/EXPERIMENTS.md).
     threads : int, default 2
         Threads for the per-camera work of the set-up and of each view (1 = none).
+    float_textures : bool, default False
+        Floating Textures (Eisemann et al. 2008): the projective textures of the
+        ``float_cameras`` cameras with the largest share of the view are aligned to
+        their weighted consensus by optical flow (OpenCV's DIS) before blending. It
+        undoes misregistration of the textures (on the simulated studio it recovers 60 %
+        of the interior error a 2 px shift of two input images causes), but with the
+        fitted meshes the interior is within 10 % of the exact geometry's error and the
+        figures move by < 0.05 dB, for about 0.1 s more per view at 512 px
+        (docs/EXPERIMENTS.md): off by default.
+    float_cameras : int, default 3
+        How many cameras Floating Textures aligns (>= 2); the others keep their share unwarped.
     renderer : SilhouetteRenderer, optional
         A renderer of exactly ``cameras``, kept across frames (its pixel rays are
         undistorted once); by default one is made for this frame.
@@ -380,6 +395,8 @@ class ViewTexturer:
         hull_depth_m: float = 0.15,
         edge_supersample: int = 3,
         threads: int = 2,
+        float_textures: bool = False,
+        float_cameras: int = 3,
         renderer: SilhouetteRenderer | None = None,
     ) -> None:
         self.V, self.F = check_mesh(V, F)
@@ -396,6 +413,10 @@ class ViewTexturer:
         self.hull_depth_m = check_nonnegative(hull_depth_m, name="hull_depth_m")
         self.edge_supersample = check_int(edge_supersample, name="edge_supersample", minimum=1)
         self.threads = check_int(threads, name="threads", minimum=1)
+        if not isinstance(float_textures, (bool, np.bool_)):
+            raise TypeError(f"float_textures must be a bool, got {type(float_textures).__name__}")
+        self.float_textures = bool(float_textures)
+        self.float_cameras = check_int(float_cameras, name="float_cameras", minimum=2)
         self._scene = raycasting_scene(self.V, self.F)
         self._face_normals = _face_normals(self.V, self.F).astype(np.float32)
         if renderer is None:
@@ -627,22 +648,29 @@ class ViewTexturer:
             seen.append((sel, taps, support))
         return pen, edge, seen
 
-    def _colours(self, W: np.ndarray, seen: list[tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]], np.ndarray]]
-                 ) -> np.ndarray:
-        """Blended colours ``(n, 3)``: each camera's depth-aware samples where its weight
-        in ``W`` ``(n, n_cam)`` is not 0 (no image is read where it is not blended)."""
-        def one(i: int) -> tuple[np.ndarray, np.ndarray]:
+    def _camera_colours(self, W: np.ndarray,
+                        seen: list[tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]], np.ndarray]]
+                        ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Per input camera, the samples it is blended at (rows of ``W`` ``(n, n_cam)``),
+        its depth-aware colours ``(r, 3)`` there and its weights ``(r,)`` (no image is
+        read where a camera is not blended)."""
+        def one(i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             sel, taps, support = seen[i]
             wi = W[sel, i]
             use = np.flatnonzero(wi > 0)
             if use.size == 0:
-                return use, np.zeros((0, 3), np.float32)
+                return use, np.zeros((0, 3), np.float32), np.zeros(0, np.float32)
             c = _gather(self._views[i].image, [(a[use], b[use]) for a, b in taps], support[use])
-            return sel[use], wi[use, None] * c
+            return sel[use], c, wi[use]
 
-        col = np.zeros((len(W), 3), np.float32)
-        for rows, c in self._map(one, range(len(seen))):
-            col[rows] += c
+        return self._map(one, range(len(seen)))
+
+    @staticmethod
+    def _colours(n: int, per_camera: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> np.ndarray:
+        """Blended colours ``(n, 3)`` of :meth:`_camera_colours`' samples."""
+        col = np.zeros((n, 3), np.float32)
+        for rows, c, wi in per_camera:
+            col[rows] += wi[:, None] * c
         return col
 
     def _blend(self, pen: np.ndarray, edge: np.ndarray) -> np.ndarray:
@@ -717,7 +745,8 @@ class ViewTexturer:
             if len(smp.pix):
                 pen, edge, seen = self._weights(smp.X, smp.N, view, smp.moved, smp.proj)
                 W = self._blend(pen, edge).astype(np.float32)
-                col = self._colours(W, seen)
+                per_camera = self._camera_colours(W, seen)
+                col = self._colours(len(W), per_camera)
                 n_used = (W > 0).sum(axis=1).astype(np.uint8)
                 if s == 1 and len(np.unique(smp.weight)) == 1 and smp.weight[0] == 1.0:
                     rgb[smp.pix] = col
@@ -732,6 +761,9 @@ class ViewTexturer:
                     np.clip(alpha, 0.0, 1.0, out=alpha)
                     np.maximum.at(used, smp.pix, n_used)
         image = rgb.reshape(h, w, 3)
+        if self.float_textures and u1 > u0 and v1 > v0 and len(smp.pix):
+            image[v0:v1, u0:u1] = _floating_textures(image[v0:v1, u0:u1], smp, per_camera, box, w,
+                                                     max_cameras=self.float_cameras)
         holes = (alpha.reshape(h, w) > 0) & (used.reshape(h, w) == 0)
         if holes.any() and (used > 0).any():
             # surface no input camera sees: filled from the rendered pixels around it
@@ -742,6 +774,84 @@ class ViewTexturer:
             ib[hb] = filled[hb]
             image[v0:v1, u0:u1] = ib
         return FreeViewRender(image, alpha.reshape(h, w), used.reshape(h, w))
+
+
+def _floating_textures(image: np.ndarray, smp: _Samples, per_camera: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+                       box: tuple[int, int, int, int], width: int, *, max_cameras: int = 3,
+                       min_share: float = 0.02) -> np.ndarray:
+    """Floating Textures (Eisemann et al. 2008): the projective texture of each of the
+    ``max_cameras`` cameras with the largest share of the box is warped towards the
+    weighted consensus of all of them before blending.
+
+    ``T_i`` is camera ``i``'s texture alone in the view (its colours where it is blended,
+    the blended ``image`` elsewhere, so the flow sees no holes), ``w_j(x)`` the blending
+    weights renormalised over these cameras, and ``f_ij`` the optical flow (OpenCV's DIS)
+    with ``T_j(x) ~ T_i(x + f_ij(x))``. The warped texture is
+    ``T_i'(x) = T_i(x + sum_j w_j(x) f_ij(x))`` and the result
+    ``image + sum_i W_i(x) (T_i' - T_i)``: cameras left out keep their unwarped share.
+
+    Parameters
+    ----------
+    image : (hb, wb, 3) float32
+        The blended render inside ``box``.
+    smp, per_camera
+        The view's samples and :meth:`ViewTexturer._camera_colours` of them.
+    box : (u0, u1, v0, v1)
+    width : int
+        The view's width [px] (``smp.pix`` are flat indices in it).
+
+    Returns
+    -------
+    (hb, wb, 3) float32
+    """
+    u0, u1, v0, v1 = box
+    hb, wb = v1 - v0, u1 - u0
+    vy, ux = np.divmod(smp.pix, width)
+    local = (vy - v0) * wb + (ux - u0)
+    cover = np.bincount(local, weights=smp.weight, minlength=hb * wb)
+    share: list[float] = []
+    tex: list[np.ndarray | None] = []
+    wimg: list[np.ndarray | None] = []
+    for rows, c, wi in per_camera:
+        if rows.size == 0:
+            share.append(0.0)
+            tex.append(None)
+            wimg.append(None)
+            continue
+        lw = smp.weight[rows] * wi
+        pix = local[rows]
+        wsum = np.bincount(pix, weights=lw, minlength=hb * wb)
+        t = np.stack([np.bincount(pix, weights=lw * c[:, ch], minlength=hb * wb) for ch in range(3)],
+                     axis=1).astype(np.float64)
+        has = wsum > 0
+        t[has] /= wsum[has, None]
+        t[~has] = image.reshape(-1, 3)[~has]
+        tex.append(t.reshape(hb, wb, 3).astype(np.float32))
+        wimg.append(np.divide(wsum, cover, out=np.zeros_like(wsum), where=cover > 0).reshape(hb, wb).astype(np.float32))
+        share.append(float(lw.sum()))
+    total = sum(share)
+    order = [i for i in np.argsort(share)[::-1][:max_cameras] if total > 0 and share[i] >= min_share * total]
+    if len(order) < 2:
+        return image
+    grey = {i: cv2.cvtColor(np.clip(np.rint(tex[i]), 0, 255).astype(np.uint8), cv2.COLOR_RGB2GRAY) for i in order}
+    wsel = sum(wimg[i] for i in order)
+    norm = {i: np.divide(wimg[i], wsel, out=np.zeros_like(wsel), where=wsel > 0) for i in order}
+    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)  # type: ignore[attr-defined]
+    flows = {}
+    for i in order:
+        for j in order:
+            if i != j:
+                flows[i, j] = dis.calc(grey[j], grey[i], None)  # T_j(x) ~ T_i(x + f_ij(x))
+    gx, gy = np.meshgrid(np.arange(wb, dtype=np.float32), np.arange(hb, dtype=np.float32))
+    out = image.copy()
+    for i in order:
+        D = np.zeros((hb, wb, 2), np.float32)
+        for j in order:
+            if j != i:
+                D += norm[j][..., None] * flows[i, j]
+        warped = cv2.remap(tex[i], gx + D[..., 0], gy + D[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        out += wimg[i][..., None] * (warped - tex[i])
+    return out
 
 
 def _face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:

@@ -192,3 +192,48 @@ def test_bilinear_sampling_of_more_points_than_a_remap_row_holds():
     img = np.arange(40 * 50, dtype=np.float32).reshape(40, 50)  # linear in u and v: bilinear is exact
     uv = np.random.default_rng(1).uniform([0, 0], [49, 39], (70000, 2))
     np.testing.assert_allclose(_bilinear(img, uv), uv[:, 1] * 50 + uv[:, 0], rtol=1e-4, atol=0.02)
+
+
+def test_floating_textures_realign_shifted_input_images(scene):
+    """Two input images shifted 2 px apart (a calibration error): the flow alignment of
+    the projected textures brings the view between them closer to the truth; with
+    registered images it changes the render by little."""
+    V, F, cams, _, masks = scene
+    import open3d as o3d
+
+    def fine_image(cam):
+        o, d = cam.rays(cam.pixel_grid())
+        t = raycasting_scene(V, F).cast_rays(o3d.core.Tensor(np.hstack([o, d]).astype(np.float32)))["t_hit"].numpy()
+        ok = np.isfinite(t)
+        X = o[ok] + d[ok] * t[ok, None]
+        img = np.zeros((len(o), 3))
+        img[ok] = 127.5 + 90 * np.stack([np.sin(40 * X[:, 0] + 30 * X[:, 2]), np.sin(45 * X[:, 1]),
+                                         np.cos(35 * X[:, 2] - 20 * X[:, 0])], 1)
+        return img.reshape(cam.height, cam.width, 3), ok.reshape(cam.height, cam.width)
+
+    images = [fine_image(c)[0] for c in cams]
+    a = np.pi / 8
+    view = look_at("v", [3 * np.cos(a), 3 * np.sin(a), 1.0], [0, 0, 1], size=(128, 128), focal_px=250)
+    gt, gm = fine_image(view)
+    import cv2
+
+    inner = cv2.erode(gm.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
+    shifted = list(images)
+    shifted[0], shifted[1] = np.roll(images[0], 2, axis=1), np.roll(images[1], -2, axis=1)
+    kw = dict(masks=masks, k=2)
+    plain = ViewTexturer(V, F, cams, shifted, **kw).render(view)
+    floated = ViewTexturer(V, F, cams, shifted, float_textures=True, **kw).render(view)
+    assert psnr(floated.rgb[inner], gt[inner]) > psnr(plain.rgb[inner], gt[inner]) + 1.0
+    # nothing to align: within a small fraction of a dB of the plain blend
+    reg = ViewTexturer(V, F, cams, images, **kw).render(view)
+    reg_f = ViewTexturer(V, F, cams, images, float_textures=True, **kw).render(view)
+    assert abs(psnr(reg_f.rgb[inner], gt[inner]) - psnr(reg.rgb[inner], gt[inner])) < 0.5
+    assert np.array_equal(reg_f.alpha, reg.alpha)
+
+
+def test_floating_textures_bad_options(scene):
+    V, F, cams, images, masks = scene
+    with pytest.raises(TypeError, match="float_textures"):
+        ViewTexturer(V, F, cams, images, float_textures=1)
+    with pytest.raises(ValueError, match="float_cameras"):
+        ViewTexturer(V, F, cams, images, float_cameras=1)
