@@ -151,3 +151,30 @@ def tiny_reconstruction(tmp_path_factory):
 
     d = shared_once(tmp_path_factory, "tiny_reconstruction", make)
     return (d, *pickle.loads((d / "result.pickle").read_bytes()))
+
+
+@pytest.fixture(scope="session")
+def scaleout_example_run(tmp_path_factory):
+    """``examples/scaleout_reconstruct.py --workers 2 --frames 3`` run once for all workers:
+    a tiny session (4 cameras at 64 px) reconstructed serially and as tasks on a two-worker
+    LocalCluster, read by the example's test and by tests/studiocap/test_scaleout_reconstruct.py.
+
+    Returns ``(folder, exit_code, stdout)``: ``folder/sim``, ``folder/serial`` and
+    ``folder/tasks`` (the cluster's output). Tests read it and never write into it.
+    """
+    import contextlib
+    import importlib.util
+    import io
+
+    def make(d: Path) -> None:
+        spec = importlib.util.spec_from_file_location("scaleout_reconstruct", ROOT / "examples" / "scaleout_reconstruct.py")
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            rc = mod.main(["--out", str(d), "--workers", "2", "--frames", "3"])
+        (d / "run.txt").write_text(f"{rc}\n{buf.getvalue()}")
+
+    d = shared_once(tmp_path_factory, "scaleout_example", make)
+    rc, out = (d / "run.txt").read_text().split("\n", 1)
+    return d, int(rc), out

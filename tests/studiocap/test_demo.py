@@ -12,9 +12,11 @@ from studiocap.reconstruct import FitConfig
 
 @pytest.mark.slow
 def test_demo_runs_every_stage_and_writes_the_report(tmp_path):
-    fit = FitConfig(resolution=16, skeleton_iterations=1, stc_iterations=1, k=2, pose_evals=20, ffd_evals=20,
-                    final_sweeps=1, n_init_frames=1)
-    cfg = DemoConfig(frames=5, init_frames=3, size=(320, 320), calibration_frames=40, resolution=12, fit=fit,
+    # the smallest session whose every stage still has something to do: 3 frames (2 holding
+    # the init pose, 1 walking), 256 px, a one-level fit at 128 px with small budgets
+    fit = FitConfig(resolution=16, fit_px=128, coarse_levels=1, skeleton_iterations=1, skeleton_evals=50,
+                    stc_iterations=1, k=2, pose_evals=20, ffd_evals=20, final_sweeps=1, n_init_frames=1)
+    cfg = DemoConfig(frames=3, init_frames=2, size=(256, 256), calibration_frames=40, resolution=12, fit=fit,
                      motion="walk")
     lines: list[str] = []
     report = run_demo(tmp_path, config=cfg, progress=lines.append)
