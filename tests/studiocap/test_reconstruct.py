@@ -110,16 +110,15 @@ def test_output_contents(tiny_output):
     assert set(res.mean_iou) == {f"c{i}" for i in range(8)}
 
 
-def test_frame_range_and_background_subtraction(tmp_path):
-    take = tmp_path / "take"
-    write_take(take, n=2, masks=False, drop=("c3", 1))
+def test_frame_range_and_background_subtraction(frame_range_run):
+    take, out, _ = frame_range_run
     names, masks = frame_silhouettes(Take.open(take), 1)
     assert "c3" not in names and len(names) == 7 and masks[0].any()
-    out = tmp_path / "out"
-    res = reconstruct_take(take, out, frame_range=(1, 2), refine=False, config=TINY, progress=None)
-    assert res.frames == [1]
+    poses = json.loads((out / "poses.json").read_text())
+    assert [f["frame"] for f in poses["frames"]] == [1]
     assert sorted(p.name for p in (out / "meshes_stc").iterdir()) == ["000001.ply"]
     rep = json.loads((out / "report.json").read_text())
+    assert [row["frame"] for row in rep["frames"]] == [1]
     assert "c3" not in rep["frames"][0]["silhouette_iou"] and "c2" in rep["frames"][0]["silhouette_iou"]
 
 
@@ -144,18 +143,34 @@ class _QuickDefaults(FitConfig):
     final_sweeps: int = TINY.final_sweeps
 
 
-def test_command_line(tiny_take, tmp_path, capsys, monkeypatch):
+@pytest.fixture(scope="module")
+def frame_range_run(tmp_path_factory):
+    """``studiocap reconstruct --frames 1:2 --no-refine`` (TINY's budgets) on a 2-frame take
+    without masks (background subtraction) whose camera c3 dropped frame 1: one fit read by
+    the tests of the command line and of the frame range. Returns ``(take, out, stdout)``."""
+    import contextlib
+    import io
+
     import studiocap.reconstruct
 
-    monkeypatch.setattr(studiocap.reconstruct, "FitConfig", _QuickDefaults)
-    out = tmp_path / "cli"
-    rc = main(["reconstruct", str(tiny_take[0]), "--out", str(out), "--frames", "0:1", "--no-refine", "--quiet",
-               "--resolution", "12", "--fit-px", "96", "--key-frames", "1", "--skeleton-iterations", "1",
-               "--stc-iterations", "1"])
+    root = tmp_path_factory.mktemp("frame_range")
+    take, out = root / "take", root / "cli"
+    write_take(take, n=2, masks=False, drop=("c3", 1))
+    buf = io.StringIO()
+    with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(buf):
+        mp.setattr(studiocap.reconstruct, "FitConfig", _QuickDefaults)
+        rc = main(["reconstruct", str(take), "--out", str(out), "--frames", "1:2", "--no-refine", "--quiet",
+                   "--resolution", "12", "--fit-px", "96", "--key-frames", "1", "--skeleton-iterations", "1",
+                   "--stc-iterations", "1"])
     assert rc == 0
-    assert "wrote 1 frame to" in capsys.readouterr().out
+    return take, out, buf.getvalue()
+
+
+def test_command_line(frame_range_run):
+    _, out, stdout = frame_range_run
+    assert "wrote 1 frame to" in stdout
     # --no-refine: meshes/ holds the STC meshes, and the report says so.
-    assert (out / "meshes" / "000000.ply").read_bytes() == (out / "meshes_stc" / "000000.ply").read_bytes()
+    assert (out / "meshes" / "000001.ply").read_bytes() == (out / "meshes_stc" / "000001.ply").read_bytes()
     rep = json.loads((out / "report.json").read_text())
     assert rep["refined"] is False and "STC" in rep["meshes_note"]
 

@@ -90,9 +90,9 @@ def test_a_shorter_rerun_leaves_no_stale_meshes(take, uninterrupted, tmp_path):
 
     out = tmp_path / "rerun"
     shutil.copytree(uninterrupted, out)
-    reconstruct_take(take, out, config=TINY, frame_range=(0, 2), refine=False)
-    assert sorted(p.name for p in (out / "meshes").glob("*.ply")) == ["000000.ply", "000001.ply"]
-    assert sorted(p.name for p in (out / "meshes_stc").glob("*.ply")) == ["000000.ply", "000001.ply"]
+    reconstruct_take(take, out, config=TINY, frame_range=(0, 1), refine=False)  # 1 of the 3 frames
+    assert sorted(p.name for p in (out / "meshes").glob("*.ply")) == ["000000.ply"]
+    assert sorted(p.name for p in (out / "meshes_stc").glob("*.ply")) == ["000000.ply"]
 
 
 def test_resume_of_another_run_is_refused(take, uninterrupted, tmp_path):
