@@ -600,16 +600,23 @@ class ViewTexturer:
                  proj: list[tuple[np.ndarray, np.ndarray]]
                  ) -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]], np.ndarray]]]:
         """Penalties ``(n, n_cam)`` (inf = not visible) and rim ramps ``(n, n_cam)`` of the
-        points ``X`` (float32), and per camera the points it sees with their depth-tested
-        bilinear taps (``(sel, taps, support)``, for :meth:`_colours`)."""
+        points ``X`` (float32) seen from ``view``, and per camera the points it sees with
+        their depth-tested bilinear taps (``(sel, taps, support)``, for :meth:`_colours`)."""
+        to_view = view.centre.astype(np.float32) - X
+        d_view = np.sqrt(np.einsum("ij,ij->i", to_view, to_view))
+        to_view /= d_view[:, None]
+        return self._weights_towards(X, N, to_view, d_view / np.float32(view.K[0, 0]), moved, proj)
+
+    def _weights_towards(self, X: np.ndarray, N: np.ndarray, to_view: np.ndarray, foot_view: np.ndarray,
+                         moved: np.ndarray, proj: list[tuple[np.ndarray, np.ndarray]]
+                         ) -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]], np.ndarray]]]:
+        """:meth:`_weights` for unit directions ``to_view`` ``(n, 3)`` from each point
+        towards its viewer and the viewer's pixel footprint ``foot_view`` ``(n,)`` [m/px
+        at unit distance times distance]."""
         n, m = len(X), len(self._views)
         pen = np.full((n, m), np.inf, np.float32)
         edge = np.ones((n, m), np.float32)
         seen = []
-        to_view = view.centre.astype(np.float32) - X
-        d_view = np.sqrt(np.einsum("ij,ij->i", to_view, to_view))
-        to_view /= d_view[:, None]
-        foot_view = d_view / np.float32(view.K[0, 0])
 
         def one(i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, list[tuple[np.ndarray, np.ndarray]],
                                  np.ndarray]:
@@ -697,6 +704,43 @@ class ViewTexturer:
         w = np.where(keep[:, None], we, w)
         s = w.sum(axis=1, keepdims=True)
         return np.divide(w, s, out=np.zeros_like(w), where=s > 0)
+
+    def surface_colours(self, X: Any, N: Any) -> tuple[np.ndarray, np.ndarray]:
+        """View-independent colours of surface points, for a texture atlas.
+
+        Each point is textured as if seen along its normal, from the distance of the
+        nearest input camera: the blending of :meth:`render` (visibility by the depth
+        test, ULR weights on the angle to the normal and the resolution, rim ramps) with
+        the point's normal as the viewing direction.
+
+        Parameters
+        ----------
+        X : (n, 3) float
+            Points on the mesh [m].
+        N : (n, 3) float
+            Their unit outward normals.
+
+        Returns
+        -------
+        colours : (n, 3) float32
+            In the rig's reference colour space, 0..255; 0 where no camera sees the point.
+        seen : (n,) bool
+            Whether some input camera sees the point.
+        """
+        Xf = np.asarray(X, dtype=np.float32).reshape(-1, 3)
+        Nf = np.asarray(N, dtype=np.float32).reshape(-1, 3)
+        if Nf.shape != Xf.shape:
+            raise ValueError(f"N must have the shape of X {Xf.shape}, got {Nf.shape}")
+        if len(Xf) == 0:
+            return np.zeros((0, 3), np.float32), np.zeros(0, bool)
+        foot = np.full(len(Xf), np.inf, np.float32)
+        for iv in self._views:
+            d = np.linalg.norm(iv.camera.centre.astype(np.float32) - Xf, axis=1)
+            foot = np.minimum(foot, d / np.float32(iv.camera.K[0, 0]))
+        pen, edge, seen = self._weights_towards(Xf, Nf, Nf, foot, np.zeros(len(Xf), np.float32),
+                                                self._projections(Xf))
+        W = self._blend(pen, edge).astype(np.float32)
+        return self._colours(len(W), self._camera_colours(W, seen)), np.asarray((W > 0).any(axis=1))
 
     def render(self, view: Camera, *, supersample: int = 1, rays: ViewRays | None = None) -> FreeViewRender:
         """Render the mesh in ``view``.

@@ -5,6 +5,8 @@ take's images (:mod:`toolkit.freeview`), rendered in every camera of VIEWS.toml 
 file) into ``DIR/<cam>/<frame>.png`` (RGBA, alpha = coverage) plus ``DIR/<cam>.mp4``.
 ``--orbit N`` adds N views on a circle around the actor (a turntable; their frames are
 also stitched into ``DIR/turntable.mp4``, the camera moving one step per frame).
+``--atlas`` also bakes a per-frame texture atlas for export (:mod:`studiocap.export.atlas`):
+``DIR/atlas/<frame>.obj`` + ``.mtl`` + ``.png`` and ``DIR/atlas/<frame>.glb``.
 """
 
 from __future__ import annotations
@@ -38,6 +40,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="render the refined meshes (default) or the silhouette fit's (meshes_stc/)")
     p.add_argument("--supersample", type=int, default=1, metavar="S", help="S x S rays per pixel (default 1)")
     p.add_argument("--no-video", action="store_true", help="images only, no MP4")
+    p.add_argument("--atlas", action="store_true",
+                   help="also bake a texture atlas per frame: DIR/atlas/<frame>.obj/.mtl/.png and .glb (needs xatlas)")
+    p.add_argument("--atlas-size", type=int, default=1024, metavar="TEXELS",
+                   help="atlas resolution (default 1024)")
     add_cluster_options(p, what="one task per frame")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
@@ -52,8 +58,10 @@ def run(args: argparse.Namespace) -> int:
 
     from ..freeview import MESH_DIRS, orbit_cameras, output_frames, render_output, write_video
 
-    if args.rig is None and args.orbit <= 0:
-        raise ValueError("give --rig VIEWS.toml, --orbit N, or both")
+    if args.rig is None and args.orbit <= 0 and not args.atlas:
+        raise ValueError("give --rig VIEWS.toml, --orbit N, --atlas, or several")
+    if args.atlas and not 64 <= args.atlas_size <= 8192:
+        raise ValueError(f"--atlas-size must be between 64 and 8192 texels, got {args.atlas_size}")
     if args.orbit < 0 or args.orbit > 3600:
         raise ValueError(f"--orbit must be between 1 and 3600 views, got {args.orbit}")
     if not 1 <= args.supersample <= 8:
@@ -80,6 +88,14 @@ def run(args: argparse.Namespace) -> int:
     if len(set(names)) != len(names):
         raise ValueError(f"camera names must be unique, got {names}")
     say = None if args.quiet else (lambda msg: print(f"render: {msg}", file=sys.stderr, flush=True))
+    if args.atlas:
+        from ..export.atlas import write_frame_atlases
+
+        glbs = write_frame_atlases(args.output, take, Path(args.out) / "atlas", frames=args.frames, mesh_dir=mesh_dir,
+                                   size=args.atlas_size, progress=say)
+        print(f"render: {len(glbs)} texture atlas(es) under {Path(args.out) / 'atlas'}")
+        if not views:
+            return 0
     with open_cluster(args) as runner:
         if runner is None:
             summary = render_output(args.output, take, views, args.out, frames=args.frames, mesh_dir=mesh_dir,

@@ -147,3 +147,20 @@ def test_frame_views_read_the_silhouettes_the_reconstruction_kept(session, tmp_p
     # a frame without kept silhouettes: background subtraction, as without out_dir
     _, _, other = frame_views(take, 0, take.rig, out_dir=tmp_path)
     assert other is not None and not any(np.array_equal(a, b) for a, b in zip(other, kept))
+
+
+def test_render_atlas_writes_textured_meshes_per_frame(session, tmp_path, capsys):
+    pytest.importorskip("xatlas", reason="texture atlases need xatlas (the export extra)")
+    sim, out = session
+    dest = tmp_path / "views"
+    rc = main(["render", str(out), "--take", str(sim / "take"), "--out", str(dest), "--atlas", "--atlas-size", "128",
+               "--frames", "1:2", "--quiet"])
+    assert rc == 0, capsys.readouterr().err
+    assert sorted(p.name for p in (dest / "atlas").iterdir()) == ["000001.glb", "000001.mtl", "000001.obj",
+                                                                   "000001.png"]
+    im = cv2.imread(str(dest / "atlas" / "000001.png"))
+    assert im.shape[2] == 3 and (im.max(axis=2) > 0).mean() > 0.3  # colours baked into the charts
+    assert "1 texture atlas(es)" in capsys.readouterr().out
+    assert main(["render", str(out), "--take", str(sim / "take"), "--out", str(dest), "--atlas",
+                 "--atlas-size", "8"]) == 2
+    assert "--atlas-size must be between 64 and 8192" in capsys.readouterr().err
