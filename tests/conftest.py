@@ -178,3 +178,41 @@ def scaleout_example_run(tmp_path_factory):
     d = shared_once(tmp_path_factory, "scaleout_example", make)
     rc, out = (d / "run.txt").read_text().split("\n", 1)
     return d, int(rc), out
+
+
+@pytest.fixture(scope="session")
+def keypoint_take_run(tmp_path_factory):
+    """The 3-frame take of tests/studiocap/test_reconstruct.py (``write_take()``, masks) with
+    COCO keypoints projected from the true joints (``write_keypoints`` of
+    test_reconstruct_keypoints.py), reconstructed from them once for all workers by
+    ``examples/reconstruct_from_any_pose.py --quick`` (no refinement, overlays).
+
+    Returns ``(folder, model, shape, true_poses, stdout)``: ``folder/take``, ``folder/kp``
+    and ``folder/out``. Read by that example's test and by test_reconstruct_keypoints.py;
+    tests never write into it.
+    """
+    import contextlib
+    import importlib.util
+    import io
+    import pickle
+
+    def make(d: Path) -> None:
+        from tests.studiocap.test_reconstruct import write_take
+        from tests.studiocap.test_reconstruct_keypoints import write_keypoints
+
+        model, shape, poses = write_take(d / "take")
+        write_keypoints(d / "kp", d / "take", model, shape, poses)
+        spec = importlib.util.spec_from_file_location("reconstruct_from_any_pose",
+                                                      ROOT / "examples" / "reconstruct_from_any_pose.py")
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            mod.main([str(d / "take"), "--out", str(d / "out"), "--keypoints", str(d / "kp"), "--quick"])
+        (d / "run.pickle").write_bytes(pickle.dumps((model.resolution, shape, poses, buf.getvalue())))
+
+    from toolkit.body.model import BodyModel
+
+    d = shared_once(tmp_path_factory, "keypoint_take_run", make)
+    resolution, shape, poses, out = pickle.loads((d / "run.pickle").read_bytes())
+    return d, BodyModel(resolution=resolution), shape, poses, out

@@ -40,18 +40,19 @@ def write_keypoints(folder, take_dir, model, shape, poses, *, bad_camera=None):
 
 
 @pytest.fixture(scope="module")
-def kp_take(tmp_path_factory):
-    root = tmp_path_factory.mktemp("kp")
-    model, shape, poses = write_take(root / "take")
-    write_keypoints(root / "kp", root / "take", model, shape, poses)
+def kp_take(keypoint_take_run):
+    """The 3-frame take with keypoints from its true joints (tests/conftest.py), and its
+    reconstruction from them (``out/``, no refinement, overlays) with the quick fit of
+    examples/reconstruct_from_any_pose.py (that example's run, once for the suite)."""
+    root, model, shape, poses, _ = keypoint_take_run
     return root, model, shape, poses
 
 
-def test_reconstruct_with_keypoints_writes_keypoints3d_and_detects_the_init_pose(kp_take):
-    root, model, shape, poses = kp_take
+def test_reconstruct_with_keypoints_writes_keypoints3d_and_detects_the_init_pose(keypoint_take_run):
+    root, model, shape, poses, stdout = keypoint_take_run
     out = root / "out"
-    res = reconstruct_take(root / "take", out, refine=False, overlays=True, config=TINY, keypoints=root / "kp")
-    assert "keypoints read from" in res.fit_to
+    fit_to = next(line for line in stdout.splitlines() if line.startswith("fitted to "))  # res.fit_to
+    assert "keypoints read from" in fit_to
     doc = read_keypoints3d(out / "keypoints3d.json")
     assert [f.frame for f in doc.frames] == [0, 1, 2] and len(doc.names) == 13
     truth = np.array([model.evaluate(shape, p).joints for p in poses])
