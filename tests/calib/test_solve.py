@@ -86,7 +86,9 @@ def test_world_from_one_floor_board(studio, calibrated):
 def test_locked_intrinsics_are_kept(studio, calibrated):
     rig, _, footage = studio
     known = {"c1": rig["c1"]}
-    res = calibrate_rig(calibrated.detections, footage.board, known=known, **STUDIO)
+    # three neighbouring cameras (a connected rig) are enough to see the lock hold
+    res = calibrate_rig(calibrated.detections[:3], footage.board, known=known, **STUDIO)
+    assert res.rig.names == ["c0", "c1", "c2"]
     np.testing.assert_array_equal(res.rig["c1"].K, rig["c1"].K)
     np.testing.assert_array_equal(res.rig["c1"].dist, rig["c1"].dist)
     with pytest.raises(ValueError, match="known names cameras not in the detections"):
