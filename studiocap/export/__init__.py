@@ -17,6 +17,7 @@ keypoints3d :mod:`.keypoints3d` EasyMocap-style per-frame 3D keypoints
 ========== ================ ===========================================================
 
 :mod:`.viewer` writes an HTML page (three.js, offline) that plays the ``.glb``.
+:mod:`.atlas` bakes a per-frame texture atlas (textured OBJ and ``.glb``; ``studiocap render --atlas``).
 """
 
 from __future__ import annotations
