@@ -611,8 +611,8 @@ class ViewTexturer:
                          moved: np.ndarray, proj: list[tuple[np.ndarray, np.ndarray]]
                          ) -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]], np.ndarray]]]:
         """:meth:`_weights` for unit directions ``to_view`` ``(n, 3)`` from each point
-        towards its viewer and the viewer's pixel footprint ``foot_view`` ``(n,)`` [m/px
-        at unit distance times distance]."""
+        towards its viewer, and the viewer's pixel footprint at each point ``foot_view``
+        ``(n,)`` (distance over focal length [m per px])."""
         n, m = len(X), len(self._views)
         pen = np.full((n, m), np.inf, np.float32)
         edge = np.ones((n, m), np.float32)

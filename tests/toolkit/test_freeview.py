@@ -237,3 +237,19 @@ def test_floating_textures_bad_options(scene):
         ViewTexturer(V, F, cams, images, float_textures=1)
     with pytest.raises(ValueError, match="float_cameras"):
         ViewTexturer(V, F, cams, images, float_cameras=1)
+
+
+def test_surface_colours_are_the_surface_texture(scene):
+    """The big sphere's vertices textured along their normals (for an atlas): the true
+    colour field wherever a camera sees them, and nearly all of them are seen."""
+    V, F, cams, images, masks = scene
+    n1 = 10 * 4**4 + 2  # the big sphere's vertices
+    X, N = V[:n1], (V[:n1] - [0, 0, 1]) / 0.3
+    col, seen = ViewTexturer(V, F, cams, images, masks=masks).surface_colours(X, N)
+    assert col.shape == (n1, 3) and seen.dtype == bool
+    assert seen.mean() > 0.8
+    assert psnr(col[seen], solid_texture(X[seen])) > 35.0
+    empty, none = ViewTexturer(V, F, cams, images).surface_colours(np.zeros((0, 3)), np.zeros((0, 3)))
+    assert empty.shape == (0, 3) and none.shape == (0,)
+    with pytest.raises(ValueError, match="N must have the shape of X"):
+        ViewTexturer(V, F, cams, images).surface_colours(X, N[:5])
