@@ -35,6 +35,7 @@ import numpy as np
 from toolkit.checks import check_int, check_mesh
 from toolkit.fileio import atomic_write
 
+from .gltf import _ARRAY, _ELEMENTS, _FLOAT, _UINT, GlbBuffer
 from .performance import Z_UP_TO_Y_UP
 
 __all__ = ["TextureAtlas", "layout_atlas", "bake_atlas", "write_atlas_obj", "atlas_glb_bytes", "write_atlas_glb",
@@ -208,35 +209,17 @@ def atlas_glb_bytes(atlas: TextureAtlas, *, name: str = "frame") -> bytes:
     """The ``.glb`` of a baked atlas as bytes (see :func:`write_atlas_glb`)."""
     import pygltflib as g
 
-    _F, _UI, _ARRAY, _ELEMENTS = 5126, 5125, 34962, 34963
-    blob = bytearray()
     gl = g.GLTF2(asset=g.Asset(version="2.0", generator="studiocap render --atlas"))
-
-    def view(data: bytes, target: int | None) -> int:
-        while len(blob) % 4:
-            blob.append(0)
-        gl.bufferViews.append(g.BufferView(buffer=0, byteOffset=len(blob), byteLength=len(data), target=target))
-        blob.extend(data)
-        return len(gl.bufferViews) - 1
-
-    def accessor(arr: np.ndarray, ctype: int, atype: str, target: int, minmax: bool = False) -> int:
-        data = np.ascontiguousarray(arr)
-        acc = g.Accessor(bufferView=view(data.tobytes(), target), componentType=ctype, count=len(data), type=atype)
-        if minmax:
-            rows = data.reshape(len(data), -1)
-            acc.min = rows.min(axis=0).astype(float).tolist()
-            acc.max = rows.max(axis=0).astype(float).tolist()
-        gl.accessors.append(acc)
-        return len(gl.accessors) - 1
+    buf = GlbBuffer(gl)
 
     pos = (atlas.V @ Z_UP_TO_Y_UP.T).astype(np.float32)
-    attrs = g.Attributes(POSITION=accessor(pos, _F, "VEC3", _ARRAY, minmax=True),
-                         TEXCOORD_0=accessor(atlas.uv.astype(np.float32), _F, "VEC2", _ARRAY))
-    ind = accessor(atlas.F.reshape(-1).astype(np.uint32), _UI, "SCALAR", _ELEMENTS, minmax=False)
+    attrs = g.Attributes(POSITION=buf.accessor(pos, _FLOAT, "VEC3", target=_ARRAY, minmax=True),
+                         TEXCOORD_0=buf.accessor(atlas.uv.astype(np.float32), _FLOAT, "VEC2", target=_ARRAY))
+    ind = buf.accessor(atlas.F.reshape(-1).astype(np.uint32), _UINT, "SCALAR", target=_ELEMENTS)
     ok, png = cv2.imencode(".png", cv2.cvtColor(atlas.image, cv2.COLOR_RGB2BGR))
     if not ok:  # pragma: no cover
         raise OSError("could not encode the atlas PNG")
-    gl.images.append(g.Image(bufferView=view(png.tobytes(), None), mimeType="image/png"))
+    gl.images.append(g.Image(bufferView=buf.view(png.tobytes()), mimeType="image/png"))
     gl.samplers.append(g.Sampler(magFilter=9729, minFilter=9729, wrapS=33071, wrapT=33071))
     gl.textures.append(g.Texture(source=0, sampler=0))
     gl.materials.append(g.Material(name="atlas", pbrMetallicRoughness=g.PbrMetallicRoughness(
@@ -245,11 +228,7 @@ def atlas_glb_bytes(atlas: TextureAtlas, *, name: str = "frame") -> bytes:
     gl.nodes.append(g.Node(name=name, mesh=0))
     gl.scenes.append(g.Scene(nodes=[0]))
     gl.scene = 0
-    while len(blob) % 4:
-        blob.append(0)
-    gl.buffers.append(g.Buffer(byteLength=len(blob)))
-    gl.set_binary_blob(bytes(blob))
-    return b"".join(gl.save_to_bytes())
+    return buf.finish()
 
 
 def write_atlas_glb(atlas: TextureAtlas, path: str | os.PathLike, *, name: str = "frame") -> Path:

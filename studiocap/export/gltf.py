@@ -30,7 +30,7 @@ trip tests.
 from __future__ import annotations
 
 import os
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -39,13 +39,61 @@ from toolkit.body.skeleton import JOINT_NAMES, JOINT_PARENTS
 
 from .performance import Z_UP_TO_Y_UP, Performance
 
-__all__ = ["write_glb", "glb_bytes", "read_glb", "GlbPerformance"]
+__all__ = ["write_glb", "glb_bytes", "read_glb", "GlbPerformance", "GlbBuffer"]
 
 _C = Z_UP_TO_Y_UP
 _FLOAT, _USHORT, _UINT, _UBYTE = 5126, 5123, 5125, 5121
 _ARRAY, _ELEMENTS = 34962, 34963
 # Morph offsets below this [m] everywhere count as "no refinement": no targets written.
 _NO_DETAIL_M = 1e-9
+
+
+class GlbBuffer:
+    """The one binary buffer of a ``.glb`` being built: buffer views and accessors appended
+    to a :class:`pygltflib.GLTF2`, 4-byte aligned as glTF requires; :meth:`finish` writes
+    the buffer and returns the file's bytes. Shared by every ``.glb`` writer of the
+    package (:func:`glb_bytes`, :func:`~.atlas.atlas_glb_bytes`)."""
+
+    def __init__(self, gltf: object) -> None:
+        self.gltf: Any = gltf
+        self.blob = bytearray()
+
+    def view(self, data: bytes, *, target: int | None = None) -> int:
+        """Append ``data`` as a buffer view; returns its index."""
+        import pygltflib as g
+
+        while len(self.blob) % 4:
+            self.blob.append(0)
+        self.gltf.bufferViews.append(g.BufferView(buffer=0, byteOffset=len(self.blob), byteLength=len(data),
+                                                  target=target))
+        self.blob.extend(data)
+        return len(self.gltf.bufferViews) - 1
+
+    def accessor(self, arr: np.ndarray, ctype: int, atype: str, *, target: int | None = None,
+                 minmax: bool = False) -> int:
+        """Append the rows of ``arr`` as an accessor of component type ``ctype`` and type
+        ``atype`` ('SCALAR', 'VEC3', ...), with their bounds where ``minmax``; returns its index."""
+        import pygltflib as g
+
+        data = np.ascontiguousarray(arr)
+        acc = g.Accessor(bufferView=self.view(data.tobytes(), target=target), componentType=ctype,
+                         count=len(data), type=atype)
+        if minmax:
+            rows = data.reshape(len(data), -1)
+            acc.min = rows.min(axis=0).astype(float).tolist()
+            acc.max = rows.max(axis=0).astype(float).tolist()
+        self.gltf.accessors.append(acc)
+        return len(self.gltf.accessors) - 1
+
+    def finish(self) -> bytes:
+        """Write the buffer into the glTF and return the ``.glb`` bytes."""
+        import pygltflib as g
+
+        while len(self.blob) % 4:
+            self.blob.append(0)
+        self.gltf.buffers.append(g.Buffer(byteLength=len(self.blob)))
+        self.gltf.set_binary_blob(bytes(self.blob))
+        return b"".join(self.gltf.save_to_bytes())
 
 
 def _continuous_quaternions(q: np.ndarray) -> np.ndarray:
@@ -65,22 +113,9 @@ def glb_bytes(perf: Performance, *, name: str = "performance") -> bytes:
     if not isinstance(perf, Performance):
         raise TypeError(f"perf must be a Performance, got {type(perf).__name__}")
     k, n = perf.vertices.shape[:2]
-    blob = bytearray()
     gl = g.GLTF2(asset=g.Asset(version="2.0", generator="studiocap export"))
-
-    def add(arr: np.ndarray, ctype: int, atype: str, *, target: int | None = None, minmax: bool = False) -> int:
-        data = np.ascontiguousarray(arr)
-        while len(blob) % 4:
-            blob.append(0)
-        gl.bufferViews.append(g.BufferView(buffer=0, byteOffset=len(blob), byteLength=data.nbytes, target=target))
-        blob.extend(data.tobytes())
-        rows = data.reshape(len(data), -1)
-        acc = g.Accessor(bufferView=len(gl.bufferViews) - 1, componentType=ctype, count=len(data), type=atype)
-        if minmax:
-            acc.min = rows.min(axis=0).astype(float).tolist()
-            acc.max = rows.max(axis=0).astype(float).tolist()
-        gl.accessors.append(acc)
-        return len(gl.accessors) - 1
+    buf = GlbBuffer(gl)
+    add = buf.accessor
 
     pos = (perf.bind_vertices @ _C.T).astype(np.float32)
     attrs = g.Attributes(POSITION=add(pos, _FLOAT, "VEC3", target=_ARRAY, minmax=True))
@@ -146,11 +181,7 @@ def glb_bytes(perf: Performance, *, name: str = "performance") -> bytes:
         samplers.append(g.AnimationSampler(input=t_acc, output=add(w, _FLOAT, "SCALAR"), interpolation="STEP"))
         channels.append(g.AnimationChannel(sampler=len(samplers) - 1, target=g.AnimationChannelTarget(node=0, path="weights")))
     gl.animations.append(g.Animation(name=name, samplers=samplers, channels=channels))
-    while len(blob) % 4:
-        blob.append(0)
-    gl.buffers.append(g.Buffer(byteLength=len(blob)))
-    gl.set_binary_blob(bytes(blob))
-    return b"".join(gl.save_to_bytes())
+    return buf.finish()
 
 
 def write_glb(perf: Performance, path: str | os.PathLike, *, name: str = "performance") -> None:
