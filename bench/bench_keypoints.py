@@ -24,7 +24,12 @@ Three parts (``--part``, default all):
   error over the 13 joints, the facing error per frame (angle between the fitted and the
   true hip lines in the floor plane; target <= 30 deg in every frame), the drift (mean
   joint error of the last 5 frames over that of the first 5 after the init frames;
-  target <= 1.2) and the input-view IoU (``report.json``; target >= 0.96).
+  target <= 1.2) and the input-view IoU (``report.json``; target >= 0.96). Also, per
+  joint, where the fitted joints and the triangulated keypoints (``keypoints3d.json``)
+  lie from the true joints in the true body frame (medians over frames [mm], right /
+  forward / up of the actor, from the true hip line and trunk), and the virtual-marker
+  offsets of the fit when it estimated them (``report.json``
+  ``keypoint_marker_offsets_mm``, ``reconstruct --keypoint-markers``).
 
 Run: ``.venv/bin/python bench/bench_keypoints.py [--part timing|sim|real|fit] [--session DIR] [--out OUT]``.
 Times are wall-clock on whatever machine runs it; say which when quoting them.
@@ -282,7 +287,37 @@ def part_fit(args: argparse.Namespace, tmp: Path) -> dict:
         "reinitialized_frames": rep.get("tracking_reinitialized_frames"),
         "start_frame": rep.get("tracking_start_frame"), "init_pose_detected": rep.get("init_pose_detected"),
         "timings_cpu_s": rep.get("timings_cpu_s"),
+        "joint_error_per_joint_mm": dict(zip(KEYPOINT_JOINTS, np.round(np.linalg.norm(F - Tm, axis=2).mean(axis=0)
+                                                                      * 1000, 1).tolist())),
+        "body_frame_bias_mm": _body_frame_bias(out, F, Tm, frames),
+        "keypoint_marker_offsets_mm": rep.get("keypoint_marker_offsets_mm"),
     }
+
+
+def _body_frame_bias(out: Path, F: np.ndarray, Tm: np.ndarray, frames: list[int]) -> dict:
+    """Per joint the median of (fitted - true) and (keypoint - true) in the true body
+    frame [mm]: [right, forward, up] of the actor (right from the true hip line, up the
+    true trunk orthogonalized to it)."""
+    from toolkit.fit.keypoint_pose import read_keypoints3d
+
+    K = {fr.frame: fr.points for fr in read_keypoints3d(out / "keypoints3d.json").frames}
+    hl, hr = KEYPOINT_JOINTS.index("hip_l"), KEYPOINT_JOINTS.index("hip_r")
+    sl, sr = KEYPOINT_JOINTS.index("shoulder_l"), KEYPOINT_JOINTS.index("shoulder_r")
+    fit_d, kp_d = [], []
+    for f, Fj, Tj in zip(frames, F, Tm):
+        x = Tj[hr] - Tj[hl]
+        x /= np.linalg.norm(x)
+        up = (Tj[sl] + Tj[sr] - Tj[hl] - Tj[hr]) / 2
+        up -= (up @ x) * x
+        up /= np.linalg.norm(up)
+        R = np.array([x, np.cross(up, x), up])
+        fit_d.append((Fj - Tj) @ R.T)
+        kp_d.append((K[f] - Tj) @ R.T if f in K else np.full_like(Tj, np.nan))
+    a = np.round(1000 * np.median(np.array(fit_d), axis=0)).astype(int)
+    with np.errstate(invalid="ignore"):
+        b = 1000 * np.nanmedian(np.array(kp_d), axis=0)
+    return {n: {"fit": a[i].tolist(), "keypoints": None if np.isnan(b[i]).any() else np.round(b[i]).astype(int).tolist()}
+            for i, n in enumerate(KEYPOINT_JOINTS)}
 
 
 def _rms_inliers(cams, uv, conf, threshold_px, names) -> dict:

@@ -4,7 +4,8 @@
 :func:`fit_levels` (the image pyramid), :func:`frame_energy` (a frame's silhouette
 energy, with the keypoint term where keypoints are given), :func:`initialize_actor`
 or :func:`keypoint_start` (the start pose: visual hull and facing, or 3D keypoints),
-:func:`adapt_skeleton_stage` (Sect. 6.1), :func:`tracking_stage` (pose tracking),
+:func:`adapt_skeleton_stage` (Sect. 6.1), :func:`keypoint_markers_stage` (where the
+keypoints sit on this actor's bones, with keypoints), :func:`tracking_stage` (pose tracking),
 :func:`spatio_temporal_stage` (the spatio-temporal FFD on K key frames, Sect. 6.2),
 :func:`final_pose_stage` (every frame re-posed with the final shape) and
 :func:`write_fit` (``body.json``, ``poses.json``, ``meshes_stc/``). The options are
@@ -24,6 +25,7 @@ from ingest.take import Take
 from toolkit.body.model import BodyModel, BodyShape, PosedBody, write_body_json, write_poses_json, write_posed_ply
 from toolkit.checks import Progress, say
 from toolkit.fit.energy import SilhouetteEnergy
+from toolkit.fit.keypoint_pose import KEYPOINT_SEGMENTS
 from toolkit.fit.pose import fit_pose
 from toolkit.fit.skeleton_scale import SCALE_BOUNDS, InitialPose, SkeletonFit, adapt_skeleton, initial_pose
 from toolkit.fit.spatio_temporal import SpatioTemporalFit, spatio_temporal_fit
@@ -48,6 +50,7 @@ __all__ = [
     "init_frames_used",
     "init_pose_frames",
     "initialize_actor",
+    "keypoint_markers_stage",
     "keypoint_start",
     "spread_frames",
     "spatio_temporal_stage",
@@ -99,9 +102,11 @@ def fit_levels(take: Take, cfg: FitConfig) -> FitLevels:
 
 def frame_energy(take: Take, silhouettes: Callable[[int], tuple[list[str], list[np.ndarray]]], frame: int, *,
                  n_levels: int, keypoints: TakeKeypoints | None = None,
-                 config: FitConfig | None = None) -> SilhouetteEnergy:
+                 config: FitConfig | None = None, markers: np.ndarray | None = None) -> SilhouetteEnergy:
     """The silhouette energy of one frame over the cameras that recorded it (with the
-    frame's keypoint term when ``keypoints`` are given; weights from ``config``)."""
+    frame's keypoint term when ``keypoints`` are given; weights from ``config``; the
+    keypoints compared with virtual markers of offsets ``markers (13, 3)`` [m] when
+    given, :func:`keypoint_markers_stage`)."""
     camera_names, masks = silhouettes(frame)
     if not camera_names:
         raise ValueError(f"{take.path}: frame {frame} has no image in any camera")
@@ -114,7 +119,7 @@ def frame_energy(take: Take, silhouettes: Callable[[int], tuple[list[str], list[
 
             config = FitConfig()
         cfg = config
-        term = keypoints.term(frame, cams, scale_px=cfg.keypoint_scale_px)
+        term = keypoints.term(frame, cams, scale_px=cfg.keypoint_scale_px, offsets=markers)
         weight = cfg.keypoint_weight
     return SilhouetteEnergy(masks, cams, levels=n_levels, coarsest_px=COARSEST_PX, keypoints=term,
                             keypoint_weight=weight)
@@ -277,32 +282,80 @@ def adapt_skeleton_stage(model: BodyModel, start: InitialPose | KeypointStart, e
 def tracking_stage(model: BodyModel, shape: BodyShape, energy: EnergyOf, start_pose: np.ndarray, *,
                    start_frame: int, frame_range: tuple[int, int], levels: FitLevels, cfg: FitConfig,
                    rng: np.random.Generator, progress: Progress | None = None,
-                   keypoints: TakeKeypoints | None = None) -> TrackResult:
+                   keypoints: TakeKeypoints | None = None, markers: np.ndarray | None = None) -> TrackResult:
     """The first tracking pass over ``frame_range`` from ``start_frame`` (Sect. 6.2);
-    with ``keypoints`` a frame whose energy jumps is re-initialized from its own."""
+    with ``keypoints`` a frame whose energy jumps is re-initialized from its own (moved
+    from the markers to the joints when ``markers`` are given)."""
     lv = levels.levels
     track_levels = lv[:-1] if cfg.track_coarse_only and len(lv) > 1 else lv
-    reinit = None if keypoints is None else _reinit_from(model, shape, keypoints)
+    reinit = None if keypoints is None else _reinit_from(model, shape, keypoints, markers)
     return track_from(model, shape, energy, start_pose, start_frame=start_frame, span=frame_range,
                       levels=track_levels, options=cfg.pose_options(cfg.track_sweeps), reinit=reinit, rng=rng,
                       progress=progress)
 
 
-def _reinit_from(model: BodyModel, shape: BodyShape, kps: TakeKeypoints) -> Callable[[int], np.ndarray | None]:
-    """A frame's pose from its own 3D keypoints with the shape's bone scales (None if too few)."""
+def _reinit_from(model: BodyModel, shape: BodyShape, kps: TakeKeypoints,
+                 markers: np.ndarray | None = None) -> Callable[[int], np.ndarray | None]:
+    """A frame's pose from its own 3D keypoints with the shape's bone scales (None if too
+    few). With ``markers`` the keypoints are moved from the markers to the joints with the
+    bones' rotations of a first solve, then solved again."""
+    from toolkit.body.skeleton import SEGMENT_JOINT, forward_kinematics
     from toolkit.fit.keypoint_pose import pose_from_keypoints
 
     def reinit(frame: int) -> np.ndarray | None:
         r = kps.row(frame)
         if r is None or kps.n_joints(frame) < 6:
             return None
+        X, conf = kps.points[r], kps.point_conf[r]
         try:
-            return pose_from_keypoints(model.skeleton, kps.points[r], kps.point_conf[r],
-                                       bone_scales=shape.bone_scales).pose
+            pose = pose_from_keypoints(model.skeleton, X, conf, bone_scales=shape.bone_scales).pose
+            if markers is not None and np.any(markers):
+                Q = forward_kinematics(model.skeleton, pose, bone_scales=shape.bone_scales).rotations[list(SEGMENT_JOINT)]
+                X = X - np.einsum("kij,kj->ki", Q[list(KEYPOINT_SEGMENTS)], markers)
+                pose = pose_from_keypoints(model.skeleton, X, conf, bone_scales=shape.bone_scales).pose
+            return pose
         except ValueError:
             return None
 
     return reinit
+
+
+def keypoint_markers_stage(model: BodyModel, fit: SkeletonFit, frames: Sequence[int], kps: TakeKeypoints, *,
+                           silhouettes_only: EnergyOf | None = None, levels: FitLevels | None = None,
+                           cfg: FitConfig | None = None, rng: np.random.Generator | None = None,
+                           progress: Progress | None = None) -> np.ndarray | None:
+    """Where the keypoints sit on this actor's bones: virtual-marker offsets (13, 3) [m]
+    from the skeleton adaptation's frames (:func:`toolkit.fit.keypoint_markers.estimate_marker_offsets`);
+    None if none of ``frames`` has 3D keypoints.
+
+    The adaptation's poses were fitted with the keypoint term on the joint centres, which
+    pulls them towards the keypoints and would hide part of the offsets; with
+    ``silhouettes_only`` (a frame's energy without keypoints; ``levels``, ``cfg`` and
+    ``rng`` then needed) each pose is first re-fitted to the silhouettes alone at the
+    finest level, so that the silhouettes fix the body the offsets are measured on."""
+    from toolkit.fit.keypoint_markers import estimate_marker_offsets
+    from toolkit.fit.keypoint_pose import KEYPOINT_JOINTS
+
+    rows = [(int(f), kps.row(f), p) for f, p in zip(frames, fit.poses)]
+    rows = [(f, r, p) for f, r, p in rows if r is not None]
+    if not rows:
+        return None
+    if silhouettes_only is not None:
+        if levels is None or cfg is None:
+            raise ValueError("silhouettes_only needs levels and cfg")
+        rows = [(f, r, fit_pose(model, fit.shape, p, silhouettes_only(f), levels=[levels.fine], method=cfg.method,
+                                max_evals=cfg.pose_evals, twist_weight=cfg.twist_weight, rng=rng).pose)
+                for f, r, p in rows]
+    bodies = [model.evaluate(fit.shape, p) for _, _, p in rows]
+    use = [r for _, r, _ in rows]
+    est = estimate_marker_offsets(kps.points[use], kps.point_conf[use], np.array([b.joints for b in bodies]),
+                                  np.array([b.segment_transforms[:, :3, :3] for b in bodies]))
+    mm = ", ".join(f"{n} {np.round(1000 * o).astype(int).tolist()}" for n, o in zip(KEYPOINT_JOINTS, est.offsets)
+                   if n[-2:] != "_r")
+    say(progress, f"keypoint markers from frames {[f for f, _, _ in rows]}"
+                  f"{' (poses re-fitted to the silhouettes alone)' if silhouettes_only is not None else ''} "
+                  f"(offsets [right, forward, up] in mm, the right side mirrored): {mm}")
+    return est.offsets
 
 
 def spatio_temporal_stage(model: BodyModel, shape: BodyShape, tracked: TrackResult, energy: EnergyOf, *,

@@ -87,6 +87,7 @@ from .fit_stages import (
     init_frames_used,
     init_pose_frames,
     initialize_actor,
+    keypoint_markers_stage,
     keypoint_start,
     spatio_temporal_stage,
     spread_frames,
@@ -187,6 +188,14 @@ class FitConfig:
     diverse_frames : int
         Frames of the skeleton adaptation when the take shows no init pose (chosen
         for pose diversity from the keypoints).
+    keypoint_markers : bool
+        After the skeleton adaptation, estimate where each keypoint sits on this actor's
+        bone (a virtual marker: an offset per keypoint in its bone's frame,
+        :mod:`toolkit.fit.keypoint_markers`) on the adaptation frames, their poses first
+        re-fitted to the silhouettes alone (:func:`.fit_stages.keypoint_markers_stage`), and compare the
+        keypoints with those markers instead of the joint centres in tracking,
+        re-initialization, the spatio-temporal stage and the final poses (the start and
+        the adaptation use the joint centres: no silhouette-fixed pose exists yet).
     """
 
     resolution: int = 32
@@ -211,6 +220,7 @@ class FitConfig:
     keypoint_scale_px: float = 10.0
     keypoint_threshold_px: float = 20.0
     diverse_frames: int = 3
+    keypoint_markers: bool = False
 
     def pose_options(self, sweeps: int) -> PoseOptions:
         """The options of a pose pass with ``sweeps`` passes over the blocks."""
@@ -400,8 +410,10 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
                 say_warning(progress, warnings, w)
             write_take_keypoints3d(out / "keypoints3d.json", kps, out_frames)
 
+    markers: np.ndarray | None = None  # virtual-marker offsets, set after the skeleton adaptation
+
     def energy(frame: int) -> SilhouetteEnergy:
-        return frame_energy(tk, sils, frame, n_levels=levels.n_levels, keypoints=kps, config=cfg)
+        return frame_energy(tk, sils, frame, n_levels=levels.n_levels, keypoints=kps, config=cfg, markers=markers)
 
     if fit_done is not None:
         say(progress, f"resuming: the silhouette fit of {out} is complete; reading it back")
@@ -432,10 +444,14 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
             start_frame = start.start_frame if isinstance(start, KeypointStart) else init_frames[0]
         with clock.stage("skeleton_adaptation"):
             sk = adapt_skeleton_stage(model, start, init_energies, levels=levels, cfg=cfg, rng=rng, progress=progress)
+            if kps is not None and cfg.keypoint_markers:
+                markers = keypoint_markers_stage(
+                    model, sk, init_frames, kps, levels=levels, cfg=cfg, rng=rng, progress=progress,
+                    silhouettes_only=lambda f: frame_energy(tk, sils, f, n_levels=levels.n_levels, config=cfg))
         with clock.stage("pose_tracking"):
             tracked = tracking_stage(model, sk.shape, energy, sk.poses[init_frames.index(start_frame)],
                                      start_frame=start_frame, frame_range=(a, b), levels=levels, cfg=cfg, rng=rng,
-                                     progress=progress, keypoints=kps)
+                                     progress=progress, keypoints=kps, markers=markers)
         with clock.stage("stc"):
             stc, key_frames = spatio_temporal_stage(model, sk.shape, tracked, energy, levels=levels, cfg=cfg,
                                                     progress=progress)
@@ -458,6 +474,7 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
             "fit_warnings": list(warnings),
             "skeleton_adaptation_ef_px": sk.xor_px.tolist(),
             "stc_ef_r_px": stc.xor_px.tolist(),
+            "keypoint_marker_offsets_mm": None if markers is None else np.round(1000 * markers, 1).tolist(),
         }
         write_json(out / WORK_DIR / "fit.json", {"key": key, **fit_info})
     (out / "meshes").mkdir(exist_ok=True)

@@ -54,6 +54,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                     help="2D keypoints to fit to as well: DIR/<cam>/<frame>.json, OpenPose style (default: MediaPipe "
                          "Pose over the take when the keypoints extra is installed, else silhouettes alone)")
     kp.add_argument("--no-keypoints", action="store_true", help="fit the silhouettes alone")
+    p.add_argument("--keypoint-markers", action=argparse.BooleanOptionalAction, default=None,
+                   help="with keypoints: after the skeleton adaptation, estimate where each keypoint sits on this "
+                        "actor's bone (virtual markers) and fit the keypoints to those points instead of the joint "
+                        "centres (default: off)")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted run in OUT (same take, frames and options)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -85,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
             cfg = replace(cfg, **{key: v})
     if args.method is not None:
         cfg = replace(cfg, method=args.method)
+    if args.keypoint_markers is not None:
+        cfg = replace(cfg, keypoint_markers=args.keypoint_markers)
     progress = None if args.quiet else (lambda msg: print(f"[reconstruct] {msg}", file=sys.stderr, flush=True))
 
     from toolkit.fileio import OutputLock

@@ -150,20 +150,24 @@ class SilhouetteEnergy:
         """Whether the pose fit adds a keypoint term (keypoints given, weight > 0, something seen)."""
         return self.keypoints is not None and self.keypoint_weight > 0 and self.keypoints.n_observed > 0
 
-    def keypoint_cost(self, positions: Any, *, level: int = 0) -> float:
+    def keypoint_cost(self, positions: Any, *, rotations: Any = None, level: int = 0) -> float:
         """The keypoint term of a skeleton's joints at ``level`` [px of EF] (0 without keypoints).
 
         Parameters
         ----------
         positions : (17, 3) float
             The posed skeleton's joints [m] (:data:`~toolkit.body.skeleton.JOINT_NAMES` order).
+        rotations : (16, 3, 3) float, optional
+            The segments' world rotations (``PosedBody.segment_transforms[:, :3, :3]``);
+            required when the term compares the keypoints with virtual markers
+            (:meth:`~toolkit.fit.keypoint_pose.KeypointTerm.points`).
         level : int
         """
         term = self.keypoints
         if term is None or not self.has_keypoints:
             return 0.0
         lev = self.level(level)
-        return float(self.keypoint_weight * self.outline_px(level) * lev.factor * term.of_positions(positions)
+        return float(self.keypoint_weight * self.outline_px(level) * lev.factor * term.of_positions(positions, rotations=rotations)
                      / term.scale_px)
 
     # -- pyramid --------------------------------------------------------------------

@@ -24,7 +24,11 @@ The keypoint branch of the fit (issue 14), beside the silhouette energy of Sect.
   hundred kinematics evaluations), then over all parameters for a few steps.
 - :class:`KeypointTerm` / :func:`keypoint_energy`: the robust, confidence-weighted
   reprojection error of the model's joints against 2D keypoints (Huber or
-  Geman-McClure), a term the pose fit can add to the XOR energy.
+  Geman-McClure), a term the pose fit can add to the XOR energy. With ``offsets`` the
+  term compares each keypoint with a *virtual marker* instead of the joint centre: a
+  point rigidly attached to the keypoint's bone (:data:`KEYPOINT_SEGMENTS`,
+  :func:`marker_positions`), the way marker-based motion capture registers markers to
+  a skeleton; :mod:`.keypoint_markers` estimates the offsets per actor.
 - :func:`write_keypoints3d` / :func:`read_keypoints3d`: ``OUT/keypoints3d.json``
   (``studiocap-keypoints3d/1``, FORMATS.md).
 - :func:`check_init_pose`: whether a frame's 3D keypoints show the init pose of
@@ -46,8 +50,10 @@ from scipy.spatial.transform import Rotation
 
 from ..body.skeleton import (
     JOINT_NAMES,
+    JOINT_PARENTS,
     PARAM_BOUNDS,
     PARAM_NAMES,
+    SEGMENT_JOINT,
     SEGMENT_NAMES,
     Skeleton,
     check_bone_scales,
@@ -68,6 +74,8 @@ __all__ = [
     "bone_scales_from_keypoints",
     "KeypointPose",
     "pose_from_keypoints",
+    "KEYPOINT_SEGMENTS",
+    "marker_positions",
     "KeypointTerm",
     "keypoint_energy",
     "robust_loss",
@@ -102,6 +110,13 @@ simulated studio: 0.02, i.e. about 1 cm; left at 0)."""
 _J = {n: JOINT_NAMES.index(n) for n in JOINT_NAMES}
 _KJ = np.array([_J[n] for n in KEYPOINT_JOINTS])
 _K = {n: i for i, n in enumerate(KEYPOINT_JOINTS)}
+
+KEYPOINT_SEGMENTS: tuple[int, ...] = tuple(SEGMENT_JOINT.index(JOINT_PARENTS[_J[n]]) for n in KEYPOINT_JOINTS)
+"""The segment (:data:`~toolkit.body.skeleton.SEGMENT_NAMES` index) each of
+:data:`KEYPOINT_JOINTS` is attached to as a virtual marker: the segment ending at the
+joint (the one its parent joint drives), e.g. the thigh for the knee, the pelvis for the
+hips, the thorax for the shoulders, the head for the head."""
+_KS = np.array(KEYPOINT_SEGMENTS)
 
 # Direct landmark for each joint (the head and hips are combinations, below).
 _DIRECT = {
@@ -548,13 +563,43 @@ def robust_loss(r: Any, *, loss: str = "geman_mcclure", scale: float = 10.0) -> 
     return s * s * r * r / (r * r + s * s)
 
 
+def marker_positions(positions: Any, rotations: Any, offsets: Any) -> np.ndarray:
+    """Where the virtual markers of :data:`KEYPOINT_JOINTS` are on a posed skeleton.
+
+    Marker ``k`` is the joint plus its offset carried rigidly by its bone
+    (:data:`KEYPOINT_SEGMENTS`): ``X_k = P[joint_k] + Q[segment_k] @ offsets[k]``.
+
+    Parameters
+    ----------
+    positions : (17, 3) float
+        The posed skeleton's joints [m] (:data:`~toolkit.body.skeleton.JOINT_NAMES` order).
+    rotations : (16, 3, 3) float
+        Each segment's world rotation relative to its rest orientation
+        (:data:`~toolkit.body.skeleton.SEGMENT_NAMES` order; ``PosedBody.segment_transforms[:, :3, :3]``,
+        or ``Kinematics.rotations[SEGMENT_JOINT]``).
+    offsets : (13, 3) float
+        Each marker's offset from its joint in its bone's frame [m]: the world axes at the
+        rest pose (+X the actor's right, +Y forward, +Z up).
+
+    Returns
+    -------
+    (13, 3) float64
+        The markers' world positions [m].
+    """
+    P = check_array(positions, name="positions", shape=(len(JOINT_NAMES), 3))
+    Q = check_array(rotations, name="rotations", shape=(len(SEGMENT_NAMES), 3, 3))
+    o = check_array(offsets, name="offsets", shape=(len(KEYPOINT_JOINTS), 3))
+    return P[_KJ] + np.einsum("kij,kj->ki", Q[_KS], o)
+
+
 class KeypointTerm:
     """The keypoint reprojection energy of one frame, for the pose fit.
 
     ``E(joints) = sum_c sum_k w_ck rho(|pi_c(X_k) - u_ck|) / sum w_ck`` over the
     :data:`KEYPOINT_JOINTS` seen by each camera, ``w`` the detection confidence and
     ``rho`` :func:`robust_loss`; a mean penalty [px^2], so its weight against the XOR
-    energy does not depend on the number of cameras or keypoints.
+    energy does not depend on the number of cameras or keypoints. ``X_k`` is the joint,
+    or with ``offsets`` the joint's virtual marker (:func:`marker_positions`).
 
     Parameters
     ----------
@@ -566,10 +611,14 @@ class KeypointTerm:
     loss : {'geman_mcclure', 'huber', 'l2'}, default 'geman_mcclure'
     scale_px : float, default 10
     min_confidence : float, default 0.3
+    offsets : (13, 3) float, optional
+        Virtual-marker offsets [m] in the bones' frames (:func:`marker_positions`;
+        estimated by :func:`toolkit.fit.keypoint_markers.estimate_marker_offsets`).
+        Default: none (every keypoint compared with its joint centre).
     """
 
     def __init__(self, cameras: Sequence[Camera], uv: Any, confidence: Any, *, loss: str = "geman_mcclure",
-                 scale_px: float = 10.0, min_confidence: float = 0.3) -> None:
+                 scale_px: float = 10.0, min_confidence: float = 0.3, offsets: Any = None) -> None:
         self.cameras = check_cameras(cameras)
         c, k = len(self.cameras), len(KEYPOINT_JOINTS)
         self.uv = check_array(uv, name="uv", shape=(c, k, 2), finite=False)
@@ -579,6 +628,8 @@ class KeypointTerm:
         self.weights = np.where(ok, np.clip(np.nan_to_num(conf), 0.0, 1.0), 0.0)
         self.loss = check_choice(loss, ("geman_mcclure", "huber", "l2"), name="loss")
         self.scale_px = check_positive(scale_px, name="scale_px")
+        o = None if offsets is None else check_array(offsets, name="offsets", shape=(k, 3))
+        self.offsets: np.ndarray | None = None if o is None or not o.any() else o
         self._total = float(self.weights.sum())
 
     @property
@@ -593,16 +644,28 @@ class KeypointTerm:
         return np.where(self.weights > 0, d, np.nan)
 
     def __call__(self, joints: Any) -> float:
-        """The energy [px^2] of the model's 13 joint positions ``(13, 3)`` [m] (0 if nothing is seen)."""
+        """The energy [px^2] of 13 points ``(13, 3)`` [m] compared as they are (0 if nothing is seen)."""
         if self._total == 0:
             return 0.0
         d = np.nan_to_num(self.residuals_px(joints))
         return float((self.weights * robust_loss(d, loss=self.loss, scale=self.scale_px)).sum() / self._total)
 
-    def of_positions(self, positions: Any) -> float:
-        """The energy of a full skeleton ``(17, 3)`` (:data:`~toolkit.body.skeleton.JOINT_NAMES` order)."""
+    def points(self, positions: Any, *, rotations: Any = None) -> np.ndarray:
+        """The 13 points the keypoints are compared with on a skeleton ``(17, 3)`` [m]: its
+        joints, or with ``offsets`` its markers (then ``rotations (16, 3, 3)``, the
+        segments' rotations, are required; :func:`marker_positions`)."""
         P = check_array(positions, name="positions", shape=(len(JOINT_NAMES), 3))
-        return self(P[_KJ])
+        if self.offsets is None:
+            return P[_KJ]
+        if rotations is None:
+            raise ValueError("rotations are required: this keypoint term compares the keypoints with virtual "
+                             "markers (offsets), which turn with their bones")
+        return marker_positions(P, rotations, self.offsets)
+
+    def of_positions(self, positions: Any, *, rotations: Any = None) -> float:
+        """The energy of a full skeleton ``(17, 3)`` (:data:`~toolkit.body.skeleton.JOINT_NAMES`
+        order); ``rotations (16, 3, 3)`` as :meth:`points` (required with ``offsets``)."""
+        return self(self.points(positions, rotations=rotations))
 
 
 def keypoint_energy(joints: Any, cameras: Sequence[Camera], uv: Any, confidence: Any, *,

@@ -36,7 +36,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..body.model import BodyModel, BodyShape
-from ..body.skeleton import SEGMENT_NAMES, check_pose, forward_kinematics
+from ..body.skeleton import SEGMENT_JOINT, SEGMENT_NAMES, check_pose, forward_kinematics
 from ..checks import check_array, check_int, check_rng
 from .blocks import POSE_BLOCKS, SegmentSplit, block_bounds, block_steps, evaluate_segments, moved_segments, param_indices
 from .energy import SilhouetteEnergy
@@ -137,12 +137,13 @@ def fit_pose_block(
         tw = 0.0  # the block holds every twist: the prior is a constant
     kp = energy.has_keypoints and not set(joints) <= _NO_KEYPOINT_JOINTS
 
-    def kp_cost(p: np.ndarray, positions: np.ndarray | None = None) -> float:
+    def kp_cost(p: np.ndarray, positions: np.ndarray | None = None, rotations: np.ndarray | None = None) -> float:
         if not energy.has_keypoints:
             return 0.0
-        if positions is None:
-            positions = forward_kinematics(model.skeleton, p, bone_scales=shape.bone_scales).positions
-        return energy.keypoint_cost(positions, level=level)
+        if positions is None or rotations is None:
+            kin = forward_kinematics(model.skeleton, p, bone_scales=shape.bone_scales, joint_offsets=shape.joint_offsets)
+            positions, rotations = kin.positions, kin.rotations[list(SEGMENT_JOINT)]
+        return energy.keypoint_cost(positions, rotations=rotations, level=level)
 
     def f(x: np.ndarray) -> float:
         p = p0.copy()
@@ -150,7 +151,7 @@ def fit_pose_block(
         if kp:
             body = model.evaluate(shape, p) if partial is None else model.evaluate(shape, p, segments=partial)
             V, F = np.asarray(body.V), np.asarray(body.F)
-            extra = energy.keypoint_cost(body.joints, level=level)
+            extra = energy.keypoint_cost(body.joints, rotations=body.segment_transforms[:, :3, :3], level=level)
         else:
             V, F = evaluate_segments(model, shape, p, partial)
             extra = 0.0
@@ -167,7 +168,7 @@ def fit_pose_block(
         n = res.n_evals + 1
         # Keep the start if the block made things worse (possible with the smoothed energy).
         x0 = int(energy.xor(V0, model.faces, level=level).total)
-        k_out, k0 = kp_cost(out), kp_cost(p0, J0)
+        k_out, k0 = kp_cost(out), kp_cost(p0, J0, np.asarray(body.segment_transforms)[:, :3, :3])
         if x0 + k0 < xor + k_out:
             return PoseFit(p0, x0, n + 1, k0)
         return PoseFit(out, xor, n, k_out)
@@ -240,5 +241,5 @@ def fit_pose(
     if xor < 0:
         body = model.evaluate(shape, pose)
         xor = int(energy.xor(body.V, model.faces, level=levels[-1]).total)
-        kp = energy.keypoint_cost(body.joints, level=levels[-1])
+        kp = energy.keypoint_cost(body.joints, rotations=body.segment_transforms[:, :3, :3], level=levels[-1])
     return PoseFit(pose, xor, total, kp)

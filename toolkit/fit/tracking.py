@@ -121,7 +121,8 @@ def predict_pose(previous: Sequence[np.ndarray]) -> np.ndarray:
 def _objective(model: BodyModel, shape: BodyShape, pose: np.ndarray, energy: SilhouetteEnergy, level: int) -> float:
     """EF of a pose plus its keypoint term (none without keypoints) at ``level``."""
     body = model.evaluate(shape, pose)
-    return float(energy.xor(body.V, model.faces, level=level).total) + energy.keypoint_cost(body.joints, level=level)
+    kp = energy.keypoint_cost(body.joints, rotations=body.segment_transforms[:, :3, :3], level=level)
+    return float(energy.xor(body.V, model.faces, level=level).total) + kp
 
 
 def _silhouette_area(energy: SilhouetteEnergy, level: int) -> int:
