@@ -75,9 +75,9 @@ import numpy as np
 
 from .camera import Camera, check_cameras, check_camera
 from .checks import check_image, check_image_mask, check_int, check_mesh, check_nonnegative
-from .render import SilhouetteRenderer, projected_box, raycasting_scene
+from .render import SilhouetteRenderer, projected_box, rasterize_silhouette, raycasting_scene
 
-__all__ = ["FreeViewRender", "ViewRays", "ViewTexturer", "render_free_view", "to_camera_colors", "rgba_image"]
+__all__ = ["DEPTH_BAND_PX", "FreeViewRender", "ViewRays", "ViewTexturer", "render_free_view", "to_camera_colors", "rgba_image"]
 
 #: A relative depth jump between 4-neighbours of an input camera's depth map above which
 #: the pixel is a depth discontinuity (an arm in front of the torso).
@@ -91,6 +91,11 @@ _HULL_STEP_M = 0.004
 
 #: Steps of that search tested at once (a ray stops at the first block with a point inside).
 _HULL_BLOCK = 8
+
+#: The input depth maps cast only the rasterized silhouette and this band [px] around it
+#: (:class:`toolkit.render.SilhouetteRenderer`'s ``band_px``): the same depth maps as
+#: casting the whole box, without the rays that miss.
+DEPTH_BAND_PX = 2.0
 
 
 class FreeViewRender(NamedTuple):
@@ -136,11 +141,18 @@ class ViewRays:
     def box(self, box: tuple[int, int, int, int]) -> np.ndarray:
         """Directions ``(hb * wb, 3)`` float32 of the pixels of ``box`` ``(u0, u1, v0, v1)``, row-major."""
         u0, u1, v0, v1 = box
+        return self._directions()[v0:v1, u0:u1].reshape(-1, 3)
+
+    def pixels(self, pix: np.ndarray) -> np.ndarray:
+        """Directions ``(k, 3)`` float32 of the pixels with flat (row-major) indices ``pix`` ``(k,)``."""
+        return self._directions().reshape(-1, 3)[pix]
+
+    def _directions(self) -> np.ndarray:
         if self._dirs is None:
             cam = self.camera
             _, d = cam.rays(cam.pixel_grid())
             self._dirs = d.astype(np.float32).reshape(cam.height, cam.width, 3)
-        return self._dirs[v0:v1, u0:u1].reshape(-1, 3)
+        return self._dirs
 
 
 class _InputView(NamedTuple):
@@ -370,13 +382,16 @@ class ViewTexturer:
         How many cameras Floating Textures aligns (>= 2); the others keep their share unwarped.
     renderer : SilhouetteRenderer, optional
         A renderer of exactly ``cameras``, kept across frames (its pixel rays are
-        undistorted once); by default one is made for this frame.
+        undistorted once; ``band_px=DEPTH_BAND_PX`` casts only the pixels near the
+        rasterized mesh, the same depth maps for fewer rays); by default one is made
+        for this frame, with that band.
 
     Notes
     -----
-    The set-up casts one ray per pixel of each input camera inside the box of the
-    projected mesh (the depth maps, :meth:`toolkit.render.SilhouetteRenderer.render_depth`,
-    all cameras in one cast) and keeps only that box (plus a margin) of every image.
+    The set-up casts one ray per pixel of each input camera that the mesh may cover
+    (the depth maps, :meth:`toolkit.render.SilhouetteRenderer.render_depth`, all cameras
+    in one cast) and keeps only the box of the projected mesh (plus a margin) of every
+    image.
     """
 
     def __init__(
@@ -420,7 +435,7 @@ class ViewTexturer:
         self._scene = raycasting_scene(self.V, self.F)
         self._face_normals = _face_normals(self.V, self.F).astype(np.float32)
         if renderer is None:
-            renderer = SilhouetteRenderer(cams, precompute=False)
+            renderer = SilhouetteRenderer(cams, precompute=False, band_px=DEPTH_BAND_PX)
         elif renderer.cameras != cams:
             raise ValueError("renderer must render exactly the input cameras, in order")
         depths = renderer.render_depth(self.V, self.F)  # one scene, one cast for every camera
@@ -477,17 +492,34 @@ class ViewTexturer:
         box = projected_box(self.V, view, 2.0)
         return (0, view.width, 0, view.height) if box is None else box
 
+    def _view_pixels(self, view: Camera, box: tuple[int, int, int, int]) -> np.ndarray | None:
+        """The pixels (flat indices, row-major) of ``box`` in ``view`` whose centre ray may
+        hit the mesh: the rasterized silhouette (:func:`toolkit.render.rasterize_silhouette`,
+        which samples pixel centres as the ray caster does) and ``DEPTH_BAND_PX`` around
+        it. None when that is not safe (a vertex at or behind the view's plane): every
+        pixel of the box."""
+        if projected_box(self.V, view, 0.0) is None:
+            return None
+        u0, u1, v0, v1 = box
+        raster = rasterize_silhouette(self.V, self.F, view)[v0:v1, u0:u1].view(np.uint8)
+        r = int(np.ceil(DEPTH_BAND_PX))
+        near = cv2.dilate(raster, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)),
+                          borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        vb, ub = np.nonzero(near)
+        return (vb + v0) * view.width + ub + u0
+
     def _surface_points(self, view: Camera, pix: np.ndarray, supersample: int, rays: ViewRays | None,
                         box: tuple[int, int, int, int] | None = None
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Sample pixel (flat index), ray origin, direction, ray distance [m] (inf = miss) and
         face id of the ``s x s`` sample rays of each pixel of ``pix`` (flat indices); with
-        ``box``, ``pix`` is every pixel of that box, row-major (``rays`` then apply)."""
+        ``box``, ``pix`` is every pixel of that box, row-major. The view's cached ``rays``
+        serve when ``s`` is 1."""
         import open3d as o3d
 
         s = supersample
-        if s == 1 and rays is not None and box is not None:
-            d = rays.box(box)
+        if s == 1 and rays is not None:
+            d = rays.box(box) if box is not None else rays.pixels(pix)
         else:
             uu, vv = (pix % view.width).astype(np.float64), (pix // view.width).astype(np.float64)
             if s == 1:
@@ -771,8 +803,12 @@ class ViewTexturer:
         box = self._view_box(view)
         u0, u1, v0, v1 = box
         if u1 > u0 and v1 > v0:
-            uu, vv = np.meshgrid(np.arange(u0, u1), np.arange(v0, v1))
-            smp = self._trimmed_hits(view, (vv * w + uu).ravel(), s, rays, box)
+            pix = self._view_pixels(view, box) if s == 1 else None
+            if pix is None:
+                uu, vv = np.meshgrid(np.arange(u0, u1), np.arange(v0, v1))
+                smp = self._trimmed_hits(view, (vv * w + uu).ravel(), s, rays, box)
+            else:  # supersampled rays could hit slivers between pixel centres: s == 1 only
+                smp = self._trimmed_hits(view, pix, s, rays)
             e = self.edge_supersample
             if e > s and len(smp.pix):
                 # the outline: pixels whose coverage differs from a 4-neighbour's, sampled

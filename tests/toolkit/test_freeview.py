@@ -253,3 +253,34 @@ def test_surface_colours_are_the_surface_texture(scene):
     assert empty.shape == (0, 3) and none.shape == (0,)
     with pytest.raises(ValueError, match="N must have the shape of X"):
         ViewTexturer(V, F, cams, images).surface_colours(X, N[:5])
+
+
+def test_the_view_casts_every_pixel_the_full_cast_hits(scene):
+    # the rasterized silhouette and its band hold every pixel centre a ray cast hits,
+    # in a distorted view too, and far fewer pixels than the box
+    V, F, cams, images, masks = scene
+    a = np.pi / 8
+    view = look_at("v", [3 * np.cos(a), 3 * np.sin(a), 1.2], [0, 0, 1], size=(128, 128), focal_px=250,
+                   dist=[-0.2, 0.05, 0.0, 0.0, 0.0])
+    tex = ViewTexturer(V, F, cams, images, masks=masks)
+    box = tex._view_box(view)
+    pix = tex._view_pixels(view, box)
+    _, hit = exact_image(V, F, view)
+    cast = np.zeros(hit.size, bool)
+    cast[pix] = True
+    assert hit.any() and not (hit.ravel() & ~cast).any()
+    assert len(pix) < 0.8 * (box[1] - box[0]) * (box[3] - box[2])
+    behind = look_at("b", [0.0, 0.0, 1.0], [1.0, 0.0, 1.0], size=(64, 64), focal_px=60)  # inside the sphere
+    assert tex._view_pixels(behind, tex._view_box(behind)) is None
+
+
+def test_banded_depth_maps_give_the_same_render(scene):
+    from toolkit.render import SilhouetteRenderer
+
+    V, F, cams, images, masks = scene
+    a = np.pi / 8
+    view = look_at("v", [3 * np.cos(a), 3 * np.sin(a), 1.2], [0, 0, 1], size=(128, 128), focal_px=250)
+    banded = ViewTexturer(V, F, cams, images, masks=masks).render(view)  # DEPTH_BAND_PX
+    full = ViewTexturer(V, F, cams, images, masks=masks, renderer=SilhouetteRenderer(cams)).render(view)
+    for x, y in zip(banded, full):
+        np.testing.assert_array_equal(x, y)

@@ -381,8 +381,12 @@ def test_band_cast_equals_full_ray_cast(precompute):
     Vx = np.array([[-1.0, -0.05, -1.0], [1.0, -0.05, -1.0], [0.0, 0.05, 3.0]])
     Fx = np.array([[0, 1, 2]])
     np.testing.assert_array_equal(SilhouetteRenderer([cam0], band_px=1.0).render(Vx, Fx)[0], render_silhouette(Vx, Fx, cam0))
-    # depth ignores the band
-    np.testing.assert_array_equal(band.render_depth(V, F)[0], plain.render_depth(V, F)[0])
+    # depth casts the raster and its band only: the same depth maps
+    for a, b in zip(plain.render_depth(V, F), band.render_depth(V, F)):
+        assert np.isfinite(a).any()
+        np.testing.assert_array_equal(b, a)
+    np.testing.assert_array_equal(SilhouetteRenderer([cam0], band_px=1.0).render_depth(Vs, Fs)[0], render_depth(Vs, Fs, cam0))
+    np.testing.assert_array_equal(SilhouetteRenderer([cam0], band_px=1.0).render_depth(Vx, Fx)[0], render_depth(Vx, Fx, cam0))
 
 
 def test_band_px_must_be_positive():

@@ -127,13 +127,14 @@ class SilhouetteRenderer:
         Undistort every pixel's ray once here. False computes only the rays needed,
         at each call: for one-shot renders.
     band_px : float or None, default None
-        Silhouettes only (not depth). If set, rasterize first
-        (:func:`rasterize_silhouette`) and cast rays only at pixels within ``band_px``
-        of the rasterized outline; pixels farther inside are taken as hits, farther
-        outside as misses. Exact when straight and curved (distorted) triangle edges
-        differ by less than ``band_px`` (always, for body meshes: they differ by
-        hundredths of a pixel) and about 10x fewer rays; cameras with a vertex at or
-        behind their plane fall back to the full cast. Must be > 0.
+        If set, rasterize first (:func:`rasterize_silhouette`). Silhouettes: cast rays
+        only at pixels within ``band_px`` of the rasterized outline; pixels farther
+        inside are taken as hits, farther outside as misses (about 10x fewer rays).
+        Depth: cast only the rasterized silhouette and the pixels within ``band_px``
+        outside it; pixels farther outside are misses (inf). Exact when straight and
+        curved (distorted) triangle edges differ by less than ``band_px`` (always, for
+        body meshes: they differ by hundredths of a pixel); cameras with a vertex at
+        or behind their plane fall back to the full cast. Must be > 0.
 
     Notes
     -----
@@ -180,17 +181,19 @@ class SilhouetteRenderer:
             return _pixel_rays(self._cameras[k], box)
         return self._rays[k][v0:v1, u0:u1], self._cos[k][v0:v1, u0:u1]
 
-    def _index_rays(self, k: int, idx: np.ndarray) -> np.ndarray:
-        """Rays ``(len(idx), 6)`` float32 of the pixels with row-major indices ``idx``."""
+    def _index_rays(self, k: int, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rays ``(len(idx), 6)`` float32 of the pixels with row-major indices ``idx``,
+        and their cosines ``(len(idx),)`` float32 to the optical axis."""
         cam = self._cameras[k]
-        if self._rays is not None:
-            return self._rays[k].reshape(-1, 6)[idx]
+        if self._rays is not None and self._cos is not None:
+            return self._rays[k].reshape(-1, 6)[idx], self._cos[k].reshape(-1)[idx]
         v, u = np.divmod(idx, cam.width)
         o, d = cam.rays(np.stack([u, v], axis=1).astype(np.float64))
-        return np.hstack([o, d]).astype(np.float32)
+        return np.hstack([o, d]).astype(np.float32), (d @ cam.forward).astype(np.float32)
 
     def _band_plan(self, V: np.ndarray, F: np.ndarray, k: int, out: np.ndarray, band_px: float) -> np.ndarray:
-        """Fill ``out`` with the raster's sure hits; return the pixel indices to cast."""
+        """Fill ``out`` with the raster's sure hits; return the pixel indices to cast (for
+        a depth map, ``out`` float: every pixel of the raster and its band is cast)."""
         cam = self._cameras[k]
         raster = _rasterize(V, F, cam, False).view(np.uint8)
         r = int(np.ceil(band_px))
@@ -203,8 +206,11 @@ class SilhouetteRenderer:
         # the image border is no boundary: erosion pads with 1s, dilation with 0s
         sure = cv2.erode(roi, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=1)
         near = cv2.dilate(roi, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0)
-        out[v0:v1, u0:u1] = sure.view(bool)
-        vb, ub = np.nonzero(near != sure)
+        if out.dtype == bool:
+            out[v0:v1, u0:u1] = sure.view(bool)
+            vb, ub = np.nonzero(near != sure)
+        else:
+            vb, ub = np.nonzero(near)
         return (vb + v0) * cam.width + (ub + u0)
 
     def _cast(self, V: Any, F: Any, *, depth: bool) -> list[np.ndarray]:
@@ -220,10 +226,11 @@ class SilhouetteRenderer:
         chunks: list[np.ndarray] = []
         for k, cam in enumerate(self._cameras):
             box = projected_box(V, cam, self._margin) if self._crop else None
-            if not depth and self._band is not None and np.all(V @ cam.R[2] + cam.t[2] > 0):
+            if self._band is not None and np.all(V @ cam.R[2] + cam.t[2] > 0):
                 idx = self._band_plan(V, F, k, out[k], self._band)
-                plans.append(("idx", idx))
-                chunks.append(self._index_rays(k, idx))
+                r, cos = self._index_rays(k, idx)
+                plans.append(("idx", idx, cos))
+                chunks.append(r)
                 continue
             u0, u1, v0, v1 = (0, cam.width, 0, cam.height) if box is None else box
             if u1 <= u0 or v1 <= v0:
@@ -250,7 +257,7 @@ class SilhouetteRenderer:
                 at += n
             elif plan[0] == "idx":
                 n = len(plan[1])
-                img.reshape(-1)[plan[1]] = hits[at : at + n]
+                img.reshape(-1)[plan[1]] = hits[at : at + n] * plan[2] if depth else hits[at : at + n]
                 at += n
         return out
 
@@ -272,7 +279,7 @@ class SilhouetteRenderer:
         return self._cast(V, F, depth=False)
 
     def render_depth(self, V: Any, F: Any) -> list[np.ndarray]:
-        """Depth maps of the mesh in every camera; see :func:`render_depth` (``band_px`` does not apply)."""
+        """Depth maps of the mesh in every camera; see :func:`render_depth` (and ``band_px``)."""
         return self._cast(V, F, depth=True)
 
     def rasterize(self, V: Any, F: Any, *, cull_back_faces: bool = False) -> list[np.ndarray]:
