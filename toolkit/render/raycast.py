@@ -204,9 +204,9 @@ class SilhouetteRenderer:
             return np.zeros(0, dtype=np.int64)
         roi = np.ascontiguousarray(raster[v0:v1, u0:u1])
         # the image border is no boundary: erosion pads with 1s, dilation with 0s
-        sure = cv2.erode(roi, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=1)
         near = cv2.dilate(roi, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0)
         if out.dtype == bool:
+            sure = cv2.erode(roi, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=1)
             out[v0:v1, u0:u1] = sure.view(bool)
             vb, ub = np.nonzero(near != sure)
         else:
@@ -225,13 +225,13 @@ class SilhouetteRenderer:
         plans: list[tuple] = []
         chunks: list[np.ndarray] = []
         for k, cam in enumerate(self._cameras):
-            box = projected_box(V, cam, self._margin) if self._crop else None
             if self._band is not None and np.all(V @ cam.R[2] + cam.t[2] > 0):
                 idx = self._band_plan(V, F, k, out[k], self._band)
                 r, cos = self._index_rays(k, idx)
                 plans.append(("idx", idx, cos))
                 chunks.append(r)
                 continue
+            box = projected_box(V, cam, self._margin) if self._crop else None
             u0, u1, v0, v1 = (0, cam.width, 0, cam.height) if box is None else box
             if u1 <= u0 or v1 <= v0:
                 plans.append(("none",))
