@@ -153,6 +153,22 @@ def tiny_reconstruction(tmp_path_factory):
     return (d, *pickle.loads((d / "result.pickle").read_bytes()))
 
 
+def run_example(name: str, argv: list[str]):
+    """``main(argv)`` of ``examples/<name>.py`` in this process; returns ``(what main
+    returned, what it printed)``."""
+    import contextlib
+    import importlib.util
+    import io
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        result = mod.main(argv)
+    return result, buf.getvalue()
+
+
 @pytest.fixture(scope="session")
 def scaleout_example_run(tmp_path_factory):
     """``examples/scaleout_reconstruct.py --workers 2 --frames 3`` run once for all workers:
@@ -162,18 +178,10 @@ def scaleout_example_run(tmp_path_factory):
     Returns ``(folder, exit_code, stdout)``: ``folder/sim``, ``folder/serial`` and
     ``folder/tasks`` (the cluster's output). Tests read it and never write into it.
     """
-    import contextlib
-    import importlib.util
-    import io
 
     def make(d: Path) -> None:
-        spec = importlib.util.spec_from_file_location("scaleout_reconstruct", ROOT / "examples" / "scaleout_reconstruct.py")
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-        buf = io.StringIO()
-        with contextlib.redirect_stdout(buf):
-            rc = mod.main(["--out", str(d), "--workers", "2", "--frames", "3"])
-        (d / "run.txt").write_text(f"{rc}\n{buf.getvalue()}")
+        rc, out = run_example("scaleout_reconstruct", ["--out", str(d), "--workers", "2", "--frames", "3"])
+        (d / "run.txt").write_text(f"{rc}\n{out}")
 
     d = shared_once(tmp_path_factory, "scaleout_example", make)
     rc, out = (d / "run.txt").read_text().split("\n", 1)
@@ -191,9 +199,6 @@ def keypoint_take_run(tmp_path_factory):
     and ``folder/out``. Read by that example's test and by test_reconstruct_keypoints.py;
     tests never write into it.
     """
-    import contextlib
-    import importlib.util
-    import io
     import pickle
 
     def make(d: Path) -> None:
@@ -202,14 +207,9 @@ def keypoint_take_run(tmp_path_factory):
 
         model, shape, poses = write_take(d / "take")
         write_keypoints(d / "kp", d / "take", model, shape, poses)
-        spec = importlib.util.spec_from_file_location("reconstruct_from_any_pose",
-                                                      ROOT / "examples" / "reconstruct_from_any_pose.py")
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-        buf = io.StringIO()
-        with contextlib.redirect_stdout(buf):
-            mod.main([str(d / "take"), "--out", str(d / "out"), "--keypoints", str(d / "kp"), "--quick"])
-        (d / "run.pickle").write_bytes(pickle.dumps((model.resolution, shape, poses, buf.getvalue())))
+        _, out = run_example("reconstruct_from_any_pose",
+                             [str(d / "take"), "--out", str(d / "out"), "--keypoints", str(d / "kp"), "--quick"])
+        (d / "run.pickle").write_bytes(pickle.dumps((model.resolution, shape, poses, out)))
 
     from toolkit.body.model import BodyModel
 
