@@ -321,18 +321,15 @@ def _reinit_from(model: BodyModel, shape: BodyShape, kps: TakeKeypoints,
 
 
 def keypoint_markers_stage(model: BodyModel, fit: SkeletonFit, frames: Sequence[int], kps: TakeKeypoints, *,
-                           silhouettes_only: EnergyOf | None = None, levels: FitLevels | None = None,
-                           cfg: FitConfig | None = None, rng: np.random.Generator | None = None,
                            progress: Progress | None = None) -> np.ndarray | None:
     """Where the keypoints sit on this actor's bones: virtual-marker offsets (13, 3) [m]
-    from the skeleton adaptation's frames (:func:`toolkit.fit.keypoint_markers.estimate_marker_offsets`);
-    None if none of ``frames`` has 3D keypoints.
+    from the skeleton adaptation's frames and poses, where the silhouettes fix the body
+    (:func:`toolkit.fit.keypoint_markers.estimate_marker_offsets`); None if none of
+    ``frames`` has 3D keypoints.
 
-    The adaptation's poses were fitted with the keypoint term on the joint centres, which
-    pulls them towards the keypoints and would hide part of the offsets; with
-    ``silhouettes_only`` (a frame's energy without keypoints; ``levels``, ``cfg`` and
-    ``rng`` then needed) each pose is first re-fitted to the silhouettes alone at the
-    finest level, so that the silhouettes fix the body the offsets are measured on."""
+    Those poses were fitted with the keypoint term on the joint centres, which pulls them
+    towards the keypoints; re-fitting them to the silhouettes alone first was tried and
+    moved no offset by more than 3 mm at 256 px (``docs/EXPERIMENTS.md``), so it is not done."""
     from toolkit.fit.keypoint_markers import estimate_marker_offsets
     from toolkit.fit.keypoint_pose import KEYPOINT_JOINTS
 
@@ -340,21 +337,14 @@ def keypoint_markers_stage(model: BodyModel, fit: SkeletonFit, frames: Sequence[
     rows = [(f, r, p) for f, r, p in rows if r is not None]
     if not rows:
         return None
-    if silhouettes_only is not None:
-        if levels is None or cfg is None:
-            raise ValueError("silhouettes_only needs levels and cfg")
-        rows = [(f, r, fit_pose(model, fit.shape, p, silhouettes_only(f), levels=[levels.fine], method=cfg.method,
-                                max_evals=cfg.pose_evals, twist_weight=cfg.twist_weight, rng=rng).pose)
-                for f, r, p in rows]
     bodies = [model.evaluate(fit.shape, p) for _, _, p in rows]
     use = [r for _, r, _ in rows]
     est = estimate_marker_offsets(kps.points[use], kps.point_conf[use], np.array([b.joints for b in bodies]),
                                   np.array([b.segment_transforms[:, :3, :3] for b in bodies]))
     mm = ", ".join(f"{n} {np.round(1000 * o).astype(int).tolist()}" for n, o in zip(KEYPOINT_JOINTS, est.offsets)
                    if n[-2:] != "_r")
-    say(progress, f"keypoint markers from frames {[f for f, _, _ in rows]}"
-                  f"{' (poses re-fitted to the silhouettes alone)' if silhouettes_only is not None else ''} "
-                  f"(offsets [right, forward, up] in mm, the right side mirrored): {mm}")
+    say(progress, f"keypoint markers from frames {[f for f, _, _ in rows]} (offsets [right, forward, up] in mm, "
+                  f"the right side mirrored): {mm}")
     return est.offsets
 
 

@@ -191,11 +191,13 @@ class FitConfig:
     keypoint_markers : bool
         After the skeleton adaptation, estimate where each keypoint sits on this actor's
         bone (a virtual marker: an offset per keypoint in its bone's frame,
-        :mod:`toolkit.fit.keypoint_markers`) on the adaptation frames, their poses first
-        re-fitted to the silhouettes alone (:func:`.fit_stages.keypoint_markers_stage`), and compare the
+        :mod:`toolkit.fit.keypoint_markers`) on the adaptation frames
+        (:func:`.fit_stages.keypoint_markers_stage`), and compare the
         keypoints with those markers instead of the joint centres in tracking,
         re-initialization, the spatio-temporal stage and the final poses (the start and
-        the adaptation use the joint centres: no silhouette-fixed pose exists yet).
+        the adaptation use the joint centres: no silhouette-fixed pose exists yet). Off
+        by default: on the cut-down fits of ``docs/EXPERIMENTS.md`` (issue 14, session 5)
+        its gains are within the run-to-run variation of the fit.
     """
 
     resolution: int = 32
@@ -445,9 +447,7 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
         with clock.stage("skeleton_adaptation"):
             sk = adapt_skeleton_stage(model, start, init_energies, levels=levels, cfg=cfg, rng=rng, progress=progress)
             if kps is not None and cfg.keypoint_markers:
-                markers = keypoint_markers_stage(
-                    model, sk, init_frames, kps, levels=levels, cfg=cfg, rng=rng, progress=progress,
-                    silhouettes_only=lambda f: frame_energy(tk, sils, f, n_levels=levels.n_levels, config=cfg))
+                markers = keypoint_markers_stage(model, sk, init_frames, kps, progress=progress)
         with clock.stage("pose_tracking"):
             tracked = tracking_stage(model, sk.shape, energy, sk.poses[init_frames.index(start_frame)],
                                      start_frame=start_frame, frame_range=(a, b), levels=levels, cfg=cfg, rng=rng,
