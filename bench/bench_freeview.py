@@ -12,7 +12,9 @@ silhouette-fit meshes, side by side); without it, the true surfaces of ``truth/m
 and over the whole image, the hidden mask IoU, and the median render time of one frame
 in one view (the per-frame texturing set-up included, as when one view is rendered; and
 without it, as when many views share it), wall and CPU time (the machine may be loaded
-by other jobs: CPU time is then the comparable figure).
+by other jobs: CPU time is then the comparable figure), and the CPU time of the set-up
+and of its reading part (decoding the take's images, the kept silhouettes:
+:func:`studiocap.freeview.frame_views`), the rest being the input depth and rim maps.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ingest.take import Take  # noqa: E402
 from studiocap.commands._common import parse_frames  # noqa: E402
-from studiocap.freeview import FrameRenderer, evaluate_hidden_views, output_frames  # noqa: E402
+from studiocap.freeview import FrameRenderer, evaluate_hidden_views, frame_views, output_frames  # noqa: E402
 from toolkit.camera import Rig, read_rig  # noqa: E402
 from toolkit.mesh import read_mesh  # noqa: E402
 
@@ -47,23 +49,29 @@ def timing(out: Path, take: Take, hidden_rig, frames: list[int], mesh_dir: str, 
     state = FrameRenderer(take, rig, list(hidden_rig), out_dir=out)
     cam = hidden_rig[0]
     state.render(state.texturer(*_mesh(out, mesh_dir, frames[0]), frames[0], **options), cam)  # view rays, once
-    one_w, one_c, view_w, view_c = [], [], [], []
+    one_w, one_c, view_w, view_c, setup_c, read_c = [], [], [], [], [], []
+    plates: dict = {}  # the clean plates frame_views reads once (when no silhouettes were kept)
     for f in frames:
         V, F = _mesh(out, mesh_dir, f)
         for _ in range(repeats):
             w0, c0 = time.perf_counter(), time.process_time()
             tex = state.texturer(V, F, f, **options)
+            cs = time.process_time()
             state.render(tex, cam)
             w1, c1 = time.perf_counter(), time.process_time()
             state.render(tex, cam)
             w2, c2 = time.perf_counter(), time.process_time()
             one_w.append(w1 - w0)
             one_c.append(c1 - c0)
+            setup_c.append(cs - c0)
             view_w.append(w2 - w1)
             view_c.append(c2 - c1)
+            c3 = time.process_time()
+            frame_views(take, f, rig, V, plates=plates, out_dir=out)  # the set-up's reading alone
+            read_c.append(time.process_time() - c3)
     med = statistics.median
     return {"one_wall": med(one_w), "one_cpu": med(one_c), "view_wall": med(view_w), "view_cpu": med(view_c),
-            "n": len(one_w)}
+            "setup_cpu": med(setup_c), "read_cpu": med(read_c), "n": len(one_w)}
 
 
 def _mesh(out: Path, mesh_dir: str, f: int):
@@ -123,6 +131,8 @@ def main() -> int:
             print(f"{'':15s} one frame in one view, set-up included: median {t['one_wall']:.3f} s wall, "
                   f"{t['one_cpu']:.3f} s CPU; a further view of the frame: {t['view_wall']:.3f} s wall, "
                   f"{t['view_cpu']:.3f} s CPU (medians of {t['n']}; load average now {os.getloadavg()[0]:.1f})")
+            print(f"{'':15s} CPU of the first view's set-up: {t['setup_cpu']:.3f} s, of which reading the images "
+                  f"and silhouettes {t['read_cpu']:.3f} s (the rest: depth and rim maps)")
     finally:
         if tmp is not None:
             shutil.rmtree(tmp)

@@ -27,7 +27,7 @@ import numpy as np
 from ingest.take import Take
 from toolkit.camera import Camera, Rig, look_at, read_rig
 from toolkit.fileio import atomic_write, read_image
-from toolkit.freeview import DEPTH_BAND_PX, FreeViewRender, ViewRays, ViewTexturer, rgba_image, to_camera_colors
+from toolkit.freeview import FreeViewRender, ViewRays, ViewTexturer, rgba_image, to_camera_colors
 from toolkit.image_quality import compare_views
 from toolkit.mesh import read_mesh
 from toolkit.render import SilhouetteRenderer
@@ -275,7 +275,7 @@ class FrameRenderer:
         self.rig = rig
         self.views = list(views)
         self.out_dir = None if out_dir is None else Path(out_dir)
-        self._renderer = SilhouetteRenderer(list(rig), band_px=DEPTH_BAND_PX)
+        self._renderer = SilhouetteRenderer(list(rig))
         self._rays = {c.name: ViewRays(c) for c in self.views}
         self._plates: dict[str, np.ndarray | None] = {}
 

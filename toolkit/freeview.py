@@ -77,7 +77,7 @@ from .camera import Camera, check_cameras, check_camera
 from .checks import check_image, check_image_mask, check_int, check_mesh, check_nonnegative
 from .render import SilhouetteRenderer, projected_box, rasterize_silhouette, raycasting_scene
 
-__all__ = ["DEPTH_BAND_PX", "FreeViewRender", "ViewRays", "ViewTexturer", "render_free_view", "to_camera_colors", "rgba_image"]
+__all__ = ["FreeViewRender", "ViewRays", "ViewTexturer", "render_free_view", "to_camera_colors", "rgba_image"]
 
 #: A relative depth jump between 4-neighbours of an input camera's depth map above which
 #: the pixel is a depth discontinuity (an arm in front of the torso).
@@ -92,10 +92,9 @@ _HULL_STEP_M = 0.004
 #: Steps of that search tested at once (a ray stops at the first block with a point inside).
 _HULL_BLOCK = 8
 
-#: The input depth maps cast only the rasterized silhouette and this band [px] around it
-#: (:class:`toolkit.render.SilhouetteRenderer`'s ``band_px``): the same depth maps as
-#: casting the whole box, without the rays that miss.
-DEPTH_BAND_PX = 2.0
+#: A view casts rays only at the pixels of the rasterized mesh and this band [px] around
+#: it: the pixels whose centre ray may hit it.
+_RASTER_BAND_PX = 2.0
 
 
 class FreeViewRender(NamedTuple):
@@ -382,16 +381,15 @@ class ViewTexturer:
         How many cameras Floating Textures aligns (>= 2); the others keep their share unwarped.
     renderer : SilhouetteRenderer, optional
         A renderer of exactly ``cameras``, kept across frames (its pixel rays are
-        undistorted once; ``band_px=DEPTH_BAND_PX`` casts only the pixels near the
-        rasterized mesh, the same depth maps for fewer rays); by default one is made
-        for this frame, with that band.
+        undistorted once); by default one is made for this frame.
 
     Notes
     -----
-    The set-up casts one ray per pixel of each input camera that the mesh may cover
-    (the depth maps, :meth:`toolkit.render.SilhouetteRenderer.render_depth`, all cameras
-    in one cast) and keeps only the box of the projected mesh (plus a margin) of every
-    image.
+    The set-up rasterizes the mesh's depth map in each input camera inside the box of
+    the projected mesh (a z-buffer with each pixel's depth exact along its ray,
+    :meth:`toolkit.render.SilhouetteRenderer.rasterize_depth`: the ray-cast depth maps
+    but for a pixel or two of the outline, several times faster) and keeps only that
+    box (plus a margin) of every image.
     """
 
     def __init__(
@@ -435,10 +433,10 @@ class ViewTexturer:
         self._scene = raycasting_scene(self.V, self.F)
         self._face_normals = _face_normals(self.V, self.F).astype(np.float32)
         if renderer is None:
-            renderer = SilhouetteRenderer(cams, precompute=False, band_px=DEPTH_BAND_PX)
+            renderer = SilhouetteRenderer(cams, precompute=False)
         elif renderer.cameras != cams:
             raise ValueError("renderer must render exactly the input cameras, in order")
-        depths = renderer.render_depth(self.V, self.F)  # one scene, one cast for every camera
+        depths = renderer.rasterize_depth(self.V, self.F)
 
         def one(i: int) -> _InputView:
             cam = cams[i]
@@ -495,14 +493,14 @@ class ViewTexturer:
     def _view_pixels(self, view: Camera, box: tuple[int, int, int, int]) -> np.ndarray | None:
         """The pixels (flat indices, row-major) of ``box`` in ``view`` whose centre ray may
         hit the mesh: the rasterized silhouette (:func:`toolkit.render.rasterize_silhouette`,
-        which samples pixel centres as the ray caster does) and ``DEPTH_BAND_PX`` around
-        it. None when that is not safe (a vertex at or behind the view's plane): every
+        which samples pixel centres as the ray caster does) and ``_RASTER_BAND_PX``
+        around it. None when that is not safe (a vertex at or behind the view's plane): every
         pixel of the box."""
         if projected_box(self.V, view, 0.0) is None:
             return None
         u0, u1, v0, v1 = box
         raster = rasterize_silhouette(self.V, self.F, view)[v0:v1, u0:u1].view(np.uint8)
-        r = int(np.ceil(DEPTH_BAND_PX))
+        r = int(np.ceil(_RASTER_BAND_PX))
         near = cv2.dilate(raster, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)),
                           borderType=cv2.BORDER_CONSTANT, borderValue=0)
         vb, ub = np.nonzero(near)

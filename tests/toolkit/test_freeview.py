@@ -273,14 +273,3 @@ def test_the_view_casts_every_pixel_the_full_cast_hits(scene):
     behind = look_at("b", [0.0, 0.0, 1.0], [1.0, 0.0, 1.0], size=(64, 64), focal_px=60)  # inside the sphere
     assert tex._view_pixels(behind, tex._view_box(behind)) is None
 
-
-def test_banded_depth_maps_give_the_same_render(scene):
-    from toolkit.render import SilhouetteRenderer
-
-    V, F, cams, images, masks = scene
-    a = np.pi / 8
-    view = look_at("v", [3 * np.cos(a), 3 * np.sin(a), 1.2], [0, 0, 1], size=(128, 128), focal_px=250)
-    banded = ViewTexturer(V, F, cams, images, masks=masks).render(view)  # DEPTH_BAND_PX
-    full = ViewTexturer(V, F, cams, images, masks=masks, renderer=SilhouetteRenderer(cams)).render(view)
-    for x, y in zip(banded, full):
-        np.testing.assert_array_equal(x, y)

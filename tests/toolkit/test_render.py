@@ -217,6 +217,46 @@ def test_depth_of_tilted_plane_by_hand():
     np.testing.assert_allclose(D, expected, rtol=1e-5)
 
 
+def test_rasterized_depth_of_tilted_plane_by_hand():
+    # the same plane as above: each lit pixel's depth is exact along its own ray
+    cam = origin_camera(9, 9, 4.0)
+    V = np.array([[-1.0, -10, 1.0], [7.0, -10, 9.0], [7.0, 10, 9.0], [-1.0, 10, 1.0]])
+    D = SilhouetteRenderer([cam]).rasterize_depth(V, np.array([[0, 1, 2], [0, 2, 3]]))[0]
+    x = (np.arange(9) - 4.0) / 4.0
+    expected = np.full((9, 9), np.inf)
+    expected[:, :8] = 2.0 / (1.0 - x[:8])
+    np.testing.assert_allclose(D, expected, rtol=1e-6)
+
+
+@pytest.mark.parametrize("precompute", [True, False])
+def test_rasterized_depth_equals_ray_cast_depth(precompute):
+    # a distorted sphere (curved outline: a pixel or two may differ), two overlapping
+    # squares in either order (the nearer wins), an empty mesh, and a mesh crossing the
+    # camera plane (ray cast instead)
+    V, F = icosphere(3, 0.5)
+    cams = [look_at("a", [0.4, -2.5, 0.3], [0.3, 0.0, -0.2], size=(96, 80), focal_px=90.0, dist=DIST),
+            sphere_camera(48, name="b")]
+    r = SilhouetteRenderer(cams, precompute=precompute)
+    for A, B in zip(r.rasterize_depth(V, F), r.render_depth(V, F)):
+        assert A.dtype == np.float64 and np.isfinite(B).sum() > 400
+        assert (np.isfinite(A) != np.isfinite(B)).sum() <= 2
+        both = np.isfinite(A) & np.isfinite(B)
+        np.testing.assert_allclose(A[both], B[both], rtol=1e-5)
+    cam0 = origin_camera(20, 20, 20.0)
+    V1, F1 = square(0.2, 1.0, cx=-0.1)
+    V2, F2 = square(0.2, 2.0, cx=0.2)
+    for Vs, Fs in ((np.vstack([V1, V2]), np.vstack([F1, F2 + 4])), (np.vstack([V2, V1]), np.vstack([F2, F1 + 4]))):
+        A = SilhouetteRenderer([cam0]).rasterize_depth(Vs, Fs)[0]
+        B = render_depth(Vs, Fs, cam0)
+        np.testing.assert_array_equal(np.isfinite(A), np.isfinite(B))
+        np.testing.assert_allclose(A[np.isfinite(A)], B[np.isfinite(B)], rtol=1e-6)
+        assert set(np.unique(A[np.isfinite(A)]).round(6)) == {1.0, 2.0}
+    assert np.isinf(SilhouetteRenderer([cam0]).rasterize_depth(V1, np.zeros((0, 3), int))[0]).all()
+    Vx = np.array([[-1.0, -0.05, -1.0], [1.0, -0.05, -1.0], [0.0, 0.05, 3.0]])
+    Fx = np.array([[0, 1, 2]])
+    np.testing.assert_array_equal(SilhouetteRenderer([cam0]).rasterize_depth(Vx, Fx)[0], render_depth(Vx, Fx, cam0))
+
+
 def test_sphere_depth_and_silhouette_agree():
     r, d = 0.5, 3.0
     V, F = icosphere(4, r)

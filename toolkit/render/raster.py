@@ -59,35 +59,86 @@ def _fill_triangles_loop(uv: np.ndarray, z: np.ndarray, F: np.ndarray, mask: np.
         if xmin > xmax or ymin > ymax:
             continue
         for yi in range(int(ymin), int(ymax) + 1):
-            y = float(yi)
-            # each edge function is linear in x: find the lit span of this row
-            lo = xmin
-            hi = xmax
-            empty = False
-            for e in range(3):
-                if e == 0:
-                    ax, ay, bx, by = x0, y0, x1, y1
-                elif e == 1:
-                    ax, ay, bx, by = x1, y1, x2, y2
-                else:
-                    ax, ay, bx, by = x2, y2, x0, y0
-                # s * ((bx - ax) * (y - ay) - (by - ay) * (x - ax)) >= 0
-                coef = -s * (by - ay)
-                const = s * ((bx - ax) * (y - ay) + (by - ay) * ax)
-                if coef > 0:
-                    lo = max(lo, np.ceil(-const / coef - 1e-9))
-                elif coef < 0:
-                    hi = min(hi, np.floor(-const / coef + 1e-9))
-                elif const < 0:
-                    empty = True
-            if empty or lo > hi:
-                continue
+            lo, hi = _row_span(x0, y0, x1, y1, x2, y2, s, float(yi), xmin, xmax)
             for xi in range(int(lo), int(hi) + 1):
                 mask[yi, xi] = 1
 
 
-#: The compiled fill (numba is a core dependency).
+def _row_span_loop(x0: float, y0: float, x1: float, y1: float, x2: float, y2: float, s: float, y: float,
+                   xmin: float, xmax: float) -> tuple[float, float]:
+    """The lit pixel centres ``lo..hi`` (empty if ``lo > hi``) of row ``y`` within
+    ``xmin..xmax`` of the triangle with corners ``(x0, y0), (x1, y1), (x2, y2)`` [px] and
+    orientation ``s`` (the sign of its area)."""
+    # each edge function is linear in x: find the lit span of this row
+    lo = xmin
+    hi = xmax
+    for e in range(3):
+        if e == 0:
+            ax, ay, bx, by = x0, y0, x1, y1
+        elif e == 1:
+            ax, ay, bx, by = x1, y1, x2, y2
+        else:
+            ax, ay, bx, by = x2, y2, x0, y0
+        # s * ((bx - ax) * (y - ay) - (by - ay) * (x - ax)) >= 0
+        coef = -s * (by - ay)
+        const = s * ((bx - ax) * (y - ay) + (by - ay) * ax)
+        if coef > 0:
+            lo = max(lo, np.ceil(-const / coef - 1e-9))
+        elif coef < 0:
+            hi = min(hi, np.floor(-const / coef + 1e-9))
+        elif const < 0:
+            return 1.0, 0.0
+    return lo, hi
+
+
+def _fill_depth_loop(uv: np.ndarray, z: np.ndarray, F: np.ndarray, V: np.ndarray, centre: np.ndarray,
+                     rays: np.ndarray, cos: np.ndarray, u0: int, v0: int, depth: np.ndarray) -> None:
+    """Z-buffer: at every pixel centre of the box ``depth`` ``(hb, wb)`` (whose top-left
+    pixel is ``(u0, v0)``) inside a projected triangle, the z-depth where the pixel's
+    ray ``rays`` ``(hb, wb, 6)`` (origin, unit direction) meets the triangle's plane,
+    ``cos`` ``(hb, wb)`` the ray's cosine to the optical axis; the nearest is kept.
+
+    The pixels are those :func:`_fill_triangles_loop` lights; the depth is exact along
+    the true (undistorted) ray, as a ray caster's.
+    """
+    hb, wb = depth.shape
+    for k in range(F.shape[0]):
+        a, b, c = F[k, 0], F[k, 1], F[k, 2]
+        if not (z[a] > 0.0 and z[b] > 0.0 and z[c] > 0.0):
+            continue
+        x0, y0 = uv[a, 0] - u0, uv[a, 1] - v0
+        x1, y1 = uv[b, 0] - u0, uv[b, 1] - v0
+        x2, y2 = uv[c, 0] - u0, uv[c, 1] - v0
+        area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+        if not np.isfinite(area) or area == 0.0:
+            continue
+        s = 1.0 if area > 0 else -1.0
+        xmin = max(np.ceil(min(x0, min(x1, x2))), 0.0)
+        xmax = min(np.floor(max(x0, max(x1, x2))), wb - 1.0)
+        ymin = max(np.ceil(min(y0, min(y1, y2))), 0.0)
+        ymax = min(np.floor(max(y0, max(y1, y2))), hb - 1.0)
+        if xmin > xmax or ymin > ymax:
+            continue
+        # the plane n . (X - A) = 0; a ray C + t d meets it at t = n . (A - C) / n . d
+        e1x, e1y, e1z = V[b, 0] - V[a, 0], V[b, 1] - V[a, 1], V[b, 2] - V[a, 2]
+        e2x, e2y, e2z = V[c, 0] - V[a, 0], V[c, 1] - V[a, 1], V[c, 2] - V[a, 2]
+        nx, ny, nz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
+        num = nx * (V[a, 0] - centre[0]) + ny * (V[a, 1] - centre[1]) + nz * (V[a, 2] - centre[2])
+        for yi in range(int(ymin), int(ymax) + 1):
+            lo, hi = _row_span(x0, y0, x1, y1, x2, y2, s, float(yi), xmin, xmax)
+            for xi in range(int(lo), int(hi) + 1):
+                den = nx * rays[yi, xi, 3] + ny * rays[yi, xi, 4] + nz * rays[yi, xi, 5]
+                if den == 0.0:
+                    continue
+                d = np.float32(num / den) * cos[yi, xi]
+                if d > 0.0 and d < depth[yi, xi]:
+                    depth[yi, xi] = d
+
+
+#: The compiled kernels (numba is a core dependency).
+_row_span = numba.njit(cache=True, nogil=True)(_row_span_loop)
 _fill_triangles = numba.njit(cache=True, nogil=True)(_fill_triangles_loop)
+_fill_depth = numba.njit(cache=True, nogil=True)(_fill_depth_loop)
 
 
 def rasterize_silhouette(V: Any, F: Any, camera: Camera, *, cull_back_faces: bool = False,

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..camera import Camera, check_camera, check_cameras
 from ..checks import check_mesh, check_nonnegative, check_positive, check_vertex_values
-from .raster import _rasterize
+from .raster import _fill_depth, _rasterize
 
 __all__ = [
     "SilhouetteRenderer",
@@ -281,6 +281,47 @@ class SilhouetteRenderer:
     def render_depth(self, V: Any, F: Any) -> list[np.ndarray]:
         """Depth maps of the mesh in every camera; see :func:`render_depth` (and ``band_px``)."""
         return self._cast(V, F, depth=True)
+
+    def rasterize_depth(self, V: Any, F: Any) -> list[np.ndarray]:
+        """Depth maps in every camera by the fast path: a z-buffer.
+
+        The triangles are filled with straight edges in the distorted image, lighting the
+        pixel centres :func:`rasterize_silhouette` lights, and each lit pixel gets the
+        z-depth where its own ray (distortion undone, as :meth:`render_depth`'s) meets
+        the triangle's plane; the nearest triangle wins. It differs from
+        :meth:`render_depth` only at pixels where straight and curved edges disagree
+        (for body meshes a pixel or two in a 1004 x 1004 image) and by float rounding
+        (about 1e-6 of the depth); several times faster. Cameras with a vertex at or
+        behind their plane are ray cast.
+
+        Returns
+        -------
+        list of (h, w) float64
+            z-depth [m]; ``inf`` where no triangle covers the pixel centre.
+        """
+        V, F = check_mesh(V, F, allow_empty=True)
+        out = [np.full((c.height, c.width), np.inf) for c in self._cameras]
+        if len(F) == 0:
+            return out
+        cast = False
+        for k, cam in enumerate(self._cameras):
+            box = projected_box(V, cam, self._margin)
+            if box is None:
+                cast = True
+                continue
+            u0, u1, v0, v1 = box
+            if u1 <= u0 or v1 <= v0:
+                continue
+            rays, cos = self._box_rays(k, box)
+            D = np.full((v1 - v0, u1 - u0), np.inf, dtype=np.float32)
+            _fill_depth(cam.project(V), V @ cam.R[2] + cam.t[2], F, V, cam.centre, rays, cos, u0, v0, D)
+            out[k][v0:v1, u0:u1] = D
+        if cast:  # rare (a camera inside the mesh's extent): ray cast those cameras
+            ray_cast = self._cast(V, F, depth=True)
+            for k, cam in enumerate(self._cameras):
+                if projected_box(V, cam, self._margin) is None:
+                    out[k] = ray_cast[k]
+        return out
 
     def rasterize(self, V: Any, F: Any, *, cull_back_faces: bool = False) -> list[np.ndarray]:
         """Silhouettes in every camera by the fast path, :func:`rasterize_silhouette`."""
