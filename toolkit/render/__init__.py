@@ -9,7 +9,8 @@ see a vertex). Two silhouette paths, both sampling at pixel centres:
   :func:`raycasting_scene`, the one builder of Open3D ray-casting scenes), distortion
   respected exactly;
 - :mod:`toolkit.render.raster`: rasterizing with straight edges in the distorted image
-  (:func:`rasterize_silhouette`), the fast path for the fitting energy.
+  (:func:`rasterize_silhouette`), the fast path for the fitting energy, and a depth
+  z-buffer (:meth:`SilhouetteRenderer.rasterize_depth`) for the free-viewpoint renderer.
 """
 
 from . import raster, raycast

@@ -1,4 +1,5 @@
-"""Rasterized silhouettes: the fast path of the silhouette-XOR energy (Sect. 6).
+"""Rasterized silhouettes and depth: the fast path of the silhouette-XOR energy (Sect. 6)
+and of the free-viewpoint renderer's input depth maps.
 
 Vertices are projected with distortion (:meth:`toolkit.camera.Camera.project`) and
 every triangle is filled with straight edges in the distorted image, sampling pixel
@@ -6,7 +7,9 @@ centres as the ray caster (:mod:`toolkit.render.raycast`) does: pixel ``(u, v)``
 iff its centre lies inside or on the edge of a projected triangle; pixel (0, 0) is the
 centre of the top-left pixel. Exact for triangles small against the distortion's
 curvature (the body meshes), where it agrees with ray casting to well under a pixel
-along the outline.
+along the outline. The depth z-buffer (``_fill_depth``, behind
+:meth:`toolkit.render.SilhouetteRenderer.rasterize_depth`) lights the same pixels and
+gives each the depth where its own undistorted ray meets the triangle's plane.
 
 Mesh data form: ``V`` ``(n, 3)`` float [m] in the world frame, ``F`` ``(m, 3)`` int,
 counter-clockwise seen from outside (which matters only for back-face culling).
