@@ -34,8 +34,6 @@ def _fill_triangles_loop(uv: np.ndarray, z: np.ndarray, F: np.ndarray, mask: np.
     Compiled by numba (below, :data:`_fill_triangles`); the plain Python function is
     kept for the tests, which run it on small cases worked by hand.
     """
-    # (It keeps the row-span code of _pixel_bounds_loop and _row_span_loop inline: the
-    # fitting's hot path, 12 % slower through the helpers.)
     # Hand-written because OpenCV's fillPoly fills many polygons with the even-odd
     # rule (overlapping triangles of a folded body cancel out) and rounds edges
     # outwards by half a pixel; fillConvexPoly per triangle costs a Python call
@@ -57,36 +55,11 @@ def _fill_triangles_loop(uv: np.ndarray, z: np.ndarray, F: np.ndarray, mask: np.
             # (v grows downwards) when the outside faces the camera
             continue
         s = 1.0 if area > 0 else -1.0
-        xmin = max(np.ceil(min(x0, min(x1, x2))), 0.0)
-        xmax = min(np.floor(max(x0, max(x1, x2))), w - 1.0)
-        ymin = max(np.ceil(min(y0, min(y1, y2))), 0.0)
-        ymax = min(np.floor(max(y0, max(y1, y2))), h - 1.0)
+        xmin, xmax, ymin, ymax = _pixel_bounds(x0, y0, x1, y1, x2, y2, w, h)
         if xmin > xmax or ymin > ymax:
             continue
         for yi in range(int(ymin), int(ymax) + 1):
-            y = float(yi)
-            # each edge function is linear in x: find the lit span of this row
-            lo = xmin
-            hi = xmax
-            empty = False
-            for e in range(3):
-                if e == 0:
-                    ax, ay, bx, by = x0, y0, x1, y1
-                elif e == 1:
-                    ax, ay, bx, by = x1, y1, x2, y2
-                else:
-                    ax, ay, bx, by = x2, y2, x0, y0
-                # s * ((bx - ax) * (y - ay) - (by - ay) * (x - ax)) >= 0
-                coef = -s * (by - ay)
-                const = s * ((bx - ax) * (y - ay) + (by - ay) * ax)
-                if coef > 0:
-                    lo = max(lo, np.ceil(-const / coef - 1e-9))
-                elif coef < 0:
-                    hi = min(hi, np.floor(-const / coef + 1e-9))
-                elif const < 0:
-                    empty = True
-            if empty or lo > hi:
-                continue
+            lo, hi = _row_span(x0, y0, x1, y1, x2, y2, s, float(yi), xmin, xmax)
             for xi in range(int(lo), int(hi) + 1):
                 mask[yi, xi] = 1
 
@@ -172,8 +145,10 @@ def _fill_depth_loop(uv: np.ndarray, z: np.ndarray, F: np.ndarray, V: np.ndarray
 
 
 #: The compiled kernels (numba is a core dependency).
-_pixel_bounds = numba.njit(cache=True, nogil=True)(_pixel_bounds_loop)
-_row_span = numba.njit(cache=True, nogil=True)(_row_span_loop)
+#: The two helpers are inlined into the kernels at numba's IR level (a call per row
+#: costs the silhouette fill, the fitting's hot path, about 12 %).
+_pixel_bounds = numba.njit(cache=True, nogil=True, inline="always")(_pixel_bounds_loop)
+_row_span = numba.njit(cache=True, nogil=True, inline="always")(_row_span_loop)
 _fill_triangles = numba.njit(cache=True, nogil=True)(_fill_triangles_loop)
 _fill_depth = numba.njit(cache=True, nogil=True)(_fill_depth_loop)
 
