@@ -281,11 +281,16 @@ class FrameRenderer:
 
     def texturer(self, V: Any, F: Any, frame: int, *, silhouettes: bool = True, **texture_options: Any) -> ViewTexturer:
         """The :class:`toolkit.freeview.ViewTexturer` of one frame's mesh (:func:`frame_views`)."""
-        in_cams, images, masks = frame_views(self.take, frame, self.rig, V, silhouettes=silhouettes,
-                                             plates=self._plates, out_dir=self.out_dir)
-        full = len(in_cams) == len(self.rig)
-        return ViewTexturer(V, F, in_cams, images, masks=masks, renderer=self._renderer if full else None,
-                            **texture_options)
+        from concurrent.futures import ThreadPoolExecutor
+
+        full = all(self.take.has_image(cam.name, frame) for cam in self.rig)
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            # the input depth maps (numba, the GIL released) while the images are decoded
+            depths = pool.submit(self._renderer.rasterize_depth, V, F) if full else None
+            in_cams, images, masks = frame_views(self.take, frame, self.rig, V, silhouettes=silhouettes,
+                                                 plates=self._plates, out_dir=self.out_dir)
+            return ViewTexturer(V, F, in_cams, images, masks=masks, renderer=self._renderer if full else None,
+                                depths=None if depths is None else depths.result(), **texture_options)
 
     def render(self, tex: ViewTexturer, view: Camera, *, supersample: int = 1) -> FreeViewRender:
         """One view of a frame (the view's cached rays when it is one of ``views``)."""

@@ -382,6 +382,10 @@ class ViewTexturer:
     renderer : SilhouetteRenderer, optional
         A renderer of exactly ``cameras``, kept across frames (its pixel rays are
         undistorted once); by default one is made for this frame.
+    depths : sequence of (h, w) float, optional
+        The mesh's depth maps in ``cameras``, ``renderer.rasterize_depth(V, F)``, when
+        made beforehand (e.g. on a thread while the images are decoded); by default
+        they are made here.
 
     Notes
     -----
@@ -411,6 +415,7 @@ class ViewTexturer:
         float_textures: bool = False,
         float_cameras: int = 3,
         renderer: SilhouetteRenderer | None = None,
+        depths: Sequence[np.ndarray] | None = None,
     ) -> None:
         self.V, self.F = check_mesh(V, F)
         cams = check_cameras(cameras)
@@ -432,11 +437,14 @@ class ViewTexturer:
         self.float_cameras = check_int(float_cameras, name="float_cameras", minimum=2)
         self._scene = raycasting_scene(self.V, self.F)
         self._face_normals = _face_normals(self.V, self.F).astype(np.float32)
-        if renderer is None:
-            renderer = SilhouetteRenderer(cams, precompute=False)
-        elif renderer.cameras != cams:
-            raise ValueError("renderer must render exactly the input cameras, in order")
-        depths = renderer.rasterize_depth(self.V, self.F)
+        if depths is None:
+            if renderer is None:
+                renderer = SilhouetteRenderer(cams, precompute=False)
+            elif renderer.cameras != cams:
+                raise ValueError("renderer must render exactly the input cameras, in order")
+            depths = renderer.rasterize_depth(self.V, self.F)
+        elif len(depths) != len(cams) or any(np.shape(d) != (c.height, c.width) for d, c in zip(depths, cams)):
+            raise ValueError("depths must hold one depth map per camera, at that camera's size")
 
         def one(i: int) -> _InputView:
             cam = cams[i]

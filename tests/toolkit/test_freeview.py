@@ -186,6 +186,19 @@ def test_cached_view_rays_give_the_same_render(scene):
         tx.render(view, rays=ViewRays(cams[0]))
 
 
+def test_depth_maps_made_beforehand_give_the_same_render(scene):
+    from toolkit.render import SilhouetteRenderer
+
+    V, F, cams, images, masks = scene
+    view = look_at("v", [2.5, 1.0, 1.3], [0, 0, 1], size=(96, 80), focal_px=200)
+    depths = SilhouetteRenderer(cams, precompute=False).rasterize_depth(V, F)
+    a = ViewTexturer(V, F, cams, images, masks=masks).render(view)
+    b = ViewTexturer(V, F, cams, images, masks=masks, depths=depths).render(view)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    with pytest.raises(ValueError, match="depths must hold one depth map per camera"):
+        ViewTexturer(V, F, cams, images, masks=masks, depths=depths[:-1])
+
+
 def test_bilinear_sampling_of_more_points_than_a_remap_row_holds():
     from toolkit.freeview import _bilinear
 
