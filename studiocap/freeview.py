@@ -27,7 +27,7 @@ import numpy as np
 from ingest.take import Take
 from toolkit.camera import Camera, Rig, look_at, read_rig
 from toolkit.fileio import atomic_write, read_image
-from toolkit.freeview import FreeViewRender, ViewRays, ViewTexturer, rgba_image, to_camera_colors
+from toolkit.freeview import FreeViewRender, ViewRays, ViewTexturer, default_threads, rgba_image, to_camera_colors
 from toolkit.image_quality import compare_views
 from toolkit.mesh import read_mesh
 from toolkit.render import SilhouetteRenderer
@@ -284,9 +284,11 @@ class FrameRenderer:
         from concurrent.futures import ThreadPoolExecutor
 
         full = all(self.take.has_image(cam.name, frame) for cam in self.rig)
+        threads = texture_options.get("threads")
         with ThreadPoolExecutor(max_workers=1) as pool:
             # the input depth maps (numba, the GIL released) while the images are decoded
-            depths = pool.submit(self._renderer.rasterize_depth, V, F) if full else None
+            overlap = full and (default_threads() if threads is None else threads) != 1
+            depths = pool.submit(self._renderer.rasterize_depth, V, F) if overlap else None
             in_cams, images, masks = frame_views(self.take, frame, self.rig, V, silhouettes=silhouettes,
                                                  plates=self._plates, out_dir=self.out_dir)
             return ViewTexturer(V, F, in_cams, images, masks=masks, renderer=self._renderer if full else None,

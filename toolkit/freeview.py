@@ -67,6 +67,7 @@ supersampled outline is what gained there (+0.6 dB in the box).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
@@ -77,7 +78,7 @@ from .camera import Camera, check_cameras, check_camera
 from .checks import check_image, check_image_mask, check_int, check_mesh, check_nonnegative
 from .render import SilhouetteRenderer, projected_box, rasterize_silhouette, raycasting_scene
 
-__all__ = ["FreeViewRender", "ViewRays", "ViewTexturer", "render_free_view", "to_camera_colors", "rgba_image"]
+__all__ = ["FreeViewRender", "ViewRays", "ViewTexturer", "render_free_view", "to_camera_colors", "rgba_image", "default_threads"]
 
 #: A relative depth jump between 4-neighbours of an input camera's depth map above which
 #: the pixel is a depth discontinuity (an arm in front of the torso).
@@ -366,8 +367,9 @@ class ViewTexturer:
         the outline by a third (+0.5 dB in a hidden camera's box). Against the
         simulator's point-sampled truth, exact geometry does better with 1
         (docs/EXPERIMENTS.md).
-    threads : int, default 2
-        Threads for the per-camera work of the set-up and of each view (1 = none).
+    threads : int, optional
+        Threads for the per-camera work of the set-up and of each view (1 = none);
+        default ``min(2, os.cpu_count())``. The renders do not depend on it.
     float_textures : bool, default False
         Floating Textures (Eisemann et al. 2008): the projective textures of the
         ``float_cameras`` cameras with the largest share of the view are aligned to
@@ -411,7 +413,7 @@ class ViewTexturer:
         hull_px: float | None = 0.3,
         hull_depth_m: float = 0.15,
         edge_supersample: int = 3,
-        threads: int = 2,
+        threads: int | None = None,
         float_textures: bool = False,
         float_cameras: int = 3,
         renderer: SilhouetteRenderer | None = None,
@@ -430,7 +432,7 @@ class ViewTexturer:
         self.hull_px = None if hull_px is None else check_nonnegative(hull_px, name="hull_px")
         self.hull_depth_m = check_nonnegative(hull_depth_m, name="hull_depth_m")
         self.edge_supersample = check_int(edge_supersample, name="edge_supersample", minimum=1)
-        self.threads = check_int(threads, name="threads", minimum=1)
+        self.threads = default_threads() if threads is None else check_int(threads, name="threads", minimum=1)
         if not isinstance(float_textures, (bool, np.bool_)):
             raise TypeError(f"float_textures must be a bool, got {type(float_textures).__name__}")
         self.float_textures = bool(float_textures)
@@ -938,6 +940,11 @@ def _floating_textures(image: np.ndarray, smp: _Samples, per_camera: list[tuple[
         warped = cv2.remap(tex[i], gx + D[..., 0], gy + D[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         out += wimg[i][..., None] * (warped - tex[i])
     return out
+
+
+def default_threads() -> int:
+    """The default thread count of :class:`ViewTexturer`: ``min(2, os.cpu_count())``."""
+    return min(2, os.cpu_count() or 1)
 
 
 def _face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
