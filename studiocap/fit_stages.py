@@ -25,7 +25,6 @@ from ingest.take import Take
 from toolkit.body.model import BodyModel, BodyShape, PosedBody, write_body_json, write_poses_json, write_posed_ply
 from toolkit.checks import Progress, say
 from toolkit.fit.energy import SilhouetteEnergy
-from toolkit.fit.keypoint_pose import KEYPOINT_SEGMENTS
 from toolkit.fit.pose import fit_pose
 from toolkit.fit.skeleton_scale import SCALE_BOUNDS, InitialPose, SkeletonFit, adapt_skeleton, initial_pose
 from toolkit.fit.spatio_temporal import SpatioTemporalFit, spatio_temporal_fit
@@ -300,7 +299,7 @@ def _reinit_from(model: BodyModel, shape: BodyShape, kps: TakeKeypoints,
     few). With ``markers`` the keypoints are moved from the markers to the joints with the
     bones' rotations of a first solve, then solved again."""
     from toolkit.body.skeleton import SEGMENT_JOINT, forward_kinematics
-    from toolkit.fit.keypoint_pose import pose_from_keypoints
+    from toolkit.fit.keypoint_pose import marker_displacements, pose_from_keypoints
 
     def reinit(frame: int) -> np.ndarray | None:
         r = kps.row(frame)
@@ -311,7 +310,7 @@ def _reinit_from(model: BodyModel, shape: BodyShape, kps: TakeKeypoints,
             pose = pose_from_keypoints(model.skeleton, X, conf, bone_scales=shape.bone_scales).pose
             if markers is not None and np.any(markers):
                 Q = forward_kinematics(model.skeleton, pose, bone_scales=shape.bone_scales).rotations[list(SEGMENT_JOINT)]
-                X = X - np.einsum("kij,kj->ki", Q[list(KEYPOINT_SEGMENTS)], markers)
+                X = X - marker_displacements(Q, markers)
                 pose = pose_from_keypoints(model.skeleton, X, conf, bone_scales=shape.bone_scales).pose
             return pose
         except ValueError:

@@ -128,6 +128,11 @@ def _crop_silhouette(image: np.ndarray, background: np.ndarray, cam: Camera, V: 
     return mask
 
 
+def _recorded_cameras(take: Take, frame: int, rig: Rig) -> list[Camera]:
+    """The cameras of ``rig`` with an image at ``frame`` (a dropped frame gives no texture)."""
+    return [cam for cam in rig if take.has_image(cam.name, frame)]
+
+
 def frame_views(take: Take, frame: int, rig: Rig, V: Any | None = None, *, silhouettes: bool = True,
                 plates: dict[str, np.ndarray | None] | None = None, out_dir: str | os.PathLike | None = None
                 ) -> tuple[list[Camera], list[np.ndarray], list[np.ndarray] | None]:
@@ -145,7 +150,7 @@ def frame_views(take: Take, frame: int, rig: Rig, V: Any | None = None, *, silho
 
     from .scaleout import read_frame_silhouettes
 
-    cams = [cam for cam in rig if take.has_image(cam.name, frame)]  # a dropped frame: no texture from it
+    cams = _recorded_cameras(take, frame, rig)
     if not cams:
         raise ValueError(f"{take.path}: frame {frame} has no image in any camera")
     if plates is None:
@@ -283,7 +288,7 @@ class FrameRenderer:
         """The :class:`toolkit.freeview.ViewTexturer` of one frame's mesh (:func:`frame_views`)."""
         from concurrent.futures import ThreadPoolExecutor
 
-        full = all(self.take.has_image(cam.name, frame) for cam in self.rig)
+        full = len(_recorded_cameras(self.take, frame, self.rig)) == len(self.rig)
         threads = texture_options.get("threads")
         with ThreadPoolExecutor(max_workers=1) as pool:
             # the input depth maps (numba, the GIL released) while the images are decoded

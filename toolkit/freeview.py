@@ -76,7 +76,9 @@ import numpy as np
 
 from .camera import Camera, check_cameras, check_camera
 from .checks import check_image, check_image_mask, check_int, check_mesh, check_nonnegative
-from .render import SilhouetteRenderer, projected_box, rasterize_silhouette, raycasting_scene
+from .mesh import face_normals
+from .render import SilhouetteRenderer, projected_box, raycasting_scene
+from .render.raster import _raster_band
 
 __all__ = ["FreeViewRender", "ViewRays", "ViewTexturer", "render_free_view", "to_camera_colors", "rgba_image", "default_threads"]
 
@@ -438,7 +440,7 @@ class ViewTexturer:
         self.float_textures = bool(float_textures)
         self.float_cameras = check_int(float_cameras, name="float_cameras", minimum=2)
         self._scene = raycasting_scene(self.V, self.F)
-        self._face_normals = _face_normals(self.V, self.F).astype(np.float32)
+        self._face_normals = face_normals(self.V, self.F).astype(np.float32)
         if depths is None:
             if renderer is None:
                 renderer = SilhouetteRenderer(cams, precompute=False)
@@ -504,15 +506,12 @@ class ViewTexturer:
         """The pixels (flat indices, row-major) of ``box`` in ``view`` whose centre ray may
         hit the mesh: the rasterized silhouette (:func:`toolkit.render.rasterize_silhouette`,
         which samples pixel centres as the ray caster does) and ``_RASTER_BAND_PX``
-        around it. None when that is not safe (a vertex at or behind the view's plane): every
-        pixel of the box."""
+        around it, as the band of :class:`toolkit.render.SilhouetteRenderer`. None when
+        that is not safe (a vertex at or behind the view's plane): every pixel of the box."""
         if projected_box(self.V, view, 0.0) is None:
             return None
         u0, u1, v0, v1 = box
-        raster = rasterize_silhouette(self.V, self.F, view)[v0:v1, u0:u1].view(np.uint8)
-        r = int(np.ceil(_RASTER_BAND_PX))
-        near = cv2.dilate(raster, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)),
-                          borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        _, near = _raster_band(self.V, self.F, view, _RASTER_BAND_PX, box)
         vb, ub = np.nonzero(near)
         return (vb + v0) * view.width + ub + u0
 
@@ -945,12 +944,6 @@ def _floating_textures(image: np.ndarray, smp: _Samples, per_camera: list[tuple[
 def default_threads() -> int:
     """The default thread count of :class:`ViewTexturer`: ``min(2, os.cpu_count())``."""
     return min(2, os.cpu_count() or 1)
-
-
-def _face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    ln = np.linalg.norm(n, axis=1, keepdims=True)
-    return np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
 
 
 

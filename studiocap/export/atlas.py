@@ -34,6 +34,7 @@ import numpy as np
 
 from toolkit.checks import check_int, check_mesh
 from toolkit.fileio import atomic_write
+from toolkit.mesh import face_normals
 
 from .gltf import _ARRAY, _ELEMENTS, _FLOAT, _UINT, GlbBuffer
 from .performance import Z_UP_TO_Y_UP
@@ -161,9 +162,7 @@ def bake_atlas(atlas: TextureAtlas, texturer: Any, *, fill_px: int = 3) -> Textu
     l0 = 1.0 - l1 - l2
     T = atlas.V[atlas.F[fid]]  # (k, 3, 3)
     X = l0[:, None] * T[:, 0] + l1[:, None] * T[:, 1] + l2[:, None] * T[:, 2]
-    n = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
-    ln = np.linalg.norm(n, axis=1, keepdims=True)
-    N = np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+    N = face_normals(atlas.V, atlas.F)[fid]
     col, seen = texturer.surface_colours(X, N)
     image = np.zeros((h, w, 3), np.uint8)
     image[ty[seen], tx[seen]] = np.clip(np.rint(col[seen]), 0, 255).astype(np.uint8)
@@ -179,6 +178,14 @@ def bake_atlas(atlas: TextureAtlas, texturer: Any, *, fill_px: int = 3) -> Textu
     return atlas._replace(image=image, coverage=coverage)
 
 
+def _atlas_png(atlas: TextureAtlas) -> bytes:
+    """The atlas image as PNG bytes (for the OBJ's ``.png`` and the ``.glb``)."""
+    ok, png = cv2.imencode(".png", cv2.cvtColor(atlas.image, cv2.COLOR_RGB2BGR))
+    if not ok:  # pragma: no cover - cv2 encodes any uint8 image
+        raise OSError("could not encode the atlas PNG")
+    return png.tobytes()
+
+
 def write_atlas_obj(atlas: TextureAtlas, path: str | os.PathLike) -> Path:
     """Write ``path`` (``.obj``) with its ``.mtl`` and ``.png`` beside it (same stem).
 
@@ -189,10 +196,7 @@ def write_atlas_obj(atlas: TextureAtlas, path: str | os.PathLike) -> Path:
     if p.suffix.lower() != ".obj":
         raise ValueError(f"{p}: an atlas OBJ must end in .obj")
     stem = p.stem
-    ok, png = cv2.imencode(".png", cv2.cvtColor(atlas.image, cv2.COLOR_RGB2BGR))
-    if not ok:  # pragma: no cover - cv2 encodes any uint8 image
-        raise OSError(f"{p}: could not encode the atlas PNG")
-    atomic_write(p.with_suffix(".png"), png.tobytes())
+    atomic_write(p.with_suffix(".png"), _atlas_png(atlas))
     mtl = (f"# studiocap texture atlas\nnewmtl atlas\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nd 1\nillum 1\n"
            f"map_Kd {stem}.png\n")
     atomic_write(p.with_suffix(".mtl"), mtl.encode())
@@ -216,10 +220,7 @@ def atlas_glb_bytes(atlas: TextureAtlas, *, name: str = "frame") -> bytes:
     attrs = g.Attributes(POSITION=buf.accessor(pos, _FLOAT, "VEC3", target=_ARRAY, minmax=True),
                          TEXCOORD_0=buf.accessor(atlas.uv.astype(np.float32), _FLOAT, "VEC2", target=_ARRAY))
     ind = buf.accessor(atlas.F.reshape(-1).astype(np.uint32), _UINT, "SCALAR", target=_ELEMENTS)
-    ok, png = cv2.imencode(".png", cv2.cvtColor(atlas.image, cv2.COLOR_RGB2BGR))
-    if not ok:  # pragma: no cover
-        raise OSError("could not encode the atlas PNG")
-    gl.images.append(g.Image(bufferView=buf.view(png.tobytes()), mimeType="image/png"))
+    gl.images.append(g.Image(bufferView=buf.view(_atlas_png(atlas)), mimeType="image/png"))
     gl.samplers.append(g.Sampler(magFilter=9729, minFilter=9729, wrapS=33071, wrapT=33071))
     gl.textures.append(g.Texture(source=0, sampler=0))
     gl.materials.append(g.Material(name="atlas", pbrMetallicRoughness=g.PbrMetallicRoughness(

@@ -76,6 +76,7 @@ __all__ = [
     "pose_from_keypoints",
     "KEYPOINT_SEGMENTS",
     "marker_positions",
+    "marker_displacements",
     "KeypointTerm",
     "keypoint_energy",
     "robust_loss",
@@ -587,9 +588,27 @@ def marker_positions(positions: Any, rotations: Any, offsets: Any) -> np.ndarray
         The markers' world positions [m].
     """
     P = check_array(positions, name="positions", shape=(len(JOINT_NAMES), 3))
+    return P[_KJ] + marker_displacements(rotations, offsets)
+
+
+def marker_displacements(rotations: Any, offsets: Any) -> np.ndarray:
+    """Each virtual marker's displacement from its joint on a posed skeleton, ``Q[segment_k] @ offsets[k]``.
+
+    Parameters
+    ----------
+    rotations : (16, 3, 3) float
+        Each segment's world rotation relative to its rest orientation (as :func:`marker_positions`).
+    offsets : (13, 3) float
+        The markers' offsets in their bones' frames [m].
+
+    Returns
+    -------
+    (13, 3) float64
+        World displacements [m]: :func:`marker_positions` minus the joints.
+    """
     Q = check_array(rotations, name="rotations", shape=(len(SEGMENT_NAMES), 3, 3))
     o = check_array(offsets, name="offsets", shape=(len(KEYPOINT_JOINTS), 3))
-    return P[_KJ] + np.einsum("kij,kj->ki", Q[_KS], o)
+    return np.einsum("kij,kj->ki", Q[_KS], o)
 
 
 class KeypointTerm:

@@ -22,6 +22,7 @@ from .quantities import (
     displace_along_normals,
     exposed_vertices,
     face_areas,
+    face_normals,
     icosphere,
     per_vertex_normals,
     subset_boundary,

@@ -32,6 +32,7 @@ __all__ = [
     "exposed_vertices",
     "Mesh",
     "per_vertex_normals",
+    "face_normals",
     "face_areas",
     "degenerate_faces",
     "vertex_adjacency",
@@ -68,6 +69,27 @@ def _cross(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 def _double_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Twice the area of each face ``(m,)`` (checked input)."""
     return np.linalg.norm(_cross(V, F), axis=1)
+
+
+def face_normals(V: Any, F: Any) -> np.ndarray:
+    """Unit outward normal of each triangle (the right-hand normal of its winding).
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions [m].
+    F : (m, 3) int
+        Triangle indices, counter-clockwise seen from outside.
+
+    Returns
+    -------
+    (m, 3) float64
+        Unit normals; zero for a degenerate face (zero area).
+    """
+    V, F = check_mesh(V, F, allow_empty=True)
+    n = _cross(V, F)
+    ln = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
 
 
 def face_areas(V: Any, F: Any) -> np.ndarray:

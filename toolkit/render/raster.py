@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import cv2
 import numba
 import numpy as np
 
@@ -210,3 +211,22 @@ def _rasterize(V: np.ndarray, F: np.ndarray, cam: Camera, cull: bool, out: np.nd
     z = V @ cam.R[2] + cam.t[2]
     _fill_triangles(cam.project(V), z, F, mask, cull)
     return mask.view(bool)
+
+
+def _band_kernel(band_px: float) -> np.ndarray:
+    """The disc of radius ``ceil(band_px)`` [px] that grows or shrinks a raster by its band."""
+    r = int(np.ceil(band_px))
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+
+
+def _raster_band(V: np.ndarray, F: np.ndarray, cam: Camera, band_px: float, box: tuple[int, int, int, int]
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The rasterized silhouette (checked input) inside ``box`` ``(u0, u1, v0, v1)`` and
+    that raster grown by ``band_px`` [px]: both ``(v1 - v0, u1 - u0)`` uint8 (0/1). The
+    grown raster holds every pixel whose centre ray may hit the mesh where straight and
+    curved triangle edges differ by less than ``band_px``; the box's border is no
+    boundary (the growth pads with 0s)."""
+    u0, u1, v0, v1 = box
+    roi = np.ascontiguousarray(_rasterize(V, F, cam, False).view(np.uint8)[v0:v1, u0:u1])
+    near = cv2.dilate(roi, _band_kernel(band_px), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return roi, near

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..camera import Camera, check_camera, check_cameras
 from ..checks import check_mesh, check_nonnegative, check_positive, check_vertex_values
-from .raster import _fill_depth, _rasterize
+from .raster import _band_kernel, _fill_depth, _raster_band, _rasterize
 
 __all__ = [
     "SilhouetteRenderer",
@@ -195,18 +195,14 @@ class SilhouetteRenderer:
         """Fill ``out`` with the raster's sure hits; return the pixel indices to cast (for
         a depth map, ``out`` float: every pixel of the raster and its band is cast)."""
         cam = self._cameras[k]
-        raster = _rasterize(V, F, cam, False).view(np.uint8)
-        r = int(np.ceil(band_px))
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-        box = projected_box(V, cam, self._margin + r + 1) or (0, cam.width, 0, cam.height)
+        box = projected_box(V, cam, self._margin + int(np.ceil(band_px)) + 1) or (0, cam.width, 0, cam.height)
         u0, u1, v0, v1 = box
         if u1 <= u0 or v1 <= v0:
             return np.zeros(0, dtype=np.int64)
-        roi = np.ascontiguousarray(raster[v0:v1, u0:u1])
-        # the image border is no boundary: erosion pads with 1s, dilation with 0s
-        near = cv2.dilate(roi, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        roi, near = _raster_band(V, F, cam, band_px, box)
         if out.dtype == bool:
-            sure = cv2.erode(roi, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=1)
+            # the image border is no boundary: erosion pads with 1s (as the growth with 0s)
+            sure = cv2.erode(roi, _band_kernel(band_px), borderType=cv2.BORDER_CONSTANT, borderValue=1)
             out[v0:v1, u0:u1] = sure.view(bool)
             vb, ub = np.nonzero(near != sure)
         else:
@@ -303,11 +299,11 @@ class SilhouetteRenderer:
         out = [np.full((c.height, c.width), np.inf) for c in self._cameras]
         if len(F) == 0:
             return out
-        cast = False
+        cast = []  # cameras with a vertex at or behind their plane
         for k, cam in enumerate(self._cameras):
             box = projected_box(V, cam, self._margin)
             if box is None:
-                cast = True
+                cast.append(k)
                 continue
             u0, u1, v0, v1 = box
             if u1 <= u0 or v1 <= v0:
@@ -318,9 +314,8 @@ class SilhouetteRenderer:
             out[k][v0:v1, u0:u1] = D
         if cast:  # rare (a camera inside the mesh's extent): ray cast those cameras
             ray_cast = self._cast(V, F, depth=True)
-            for k, cam in enumerate(self._cameras):
-                if projected_box(V, cam, self._margin) is None:
-                    out[k] = ray_cast[k]
+            for k in cast:
+                out[k] = ray_cast[k]
         return out
 
     def rasterize(self, V: Any, F: Any, *, cull_back_faces: bool = False) -> list[np.ndarray]:
