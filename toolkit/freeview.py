@@ -72,6 +72,7 @@ from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import cv2
+import numba
 import numpy as np
 
 from .camera import Camera, check_cameras, check_camera
@@ -86,14 +87,8 @@ __all__ = ["FreeViewRender", "ViewRays", "ViewTexturer", "render_free_view", "to
 #: the pixel is a depth discontinuity (an arm in front of the torso).
 _DISCONTINUITY_REL = 0.03
 
-#: cv2.remap takes maps narrower than SHRT_MAX: point lists are sampled in rows of this.
-_REMAP_COLS = 4096
-
 #: Step [m] of the search along a view ray for the visual hull behind the mesh.
 _HULL_STEP_M = 0.004
-
-#: Steps of that search tested at once (a ray stops at the first block with a point inside).
-_HULL_BLOCK = 8
 
 #: A view casts rays only at the pixels of the rasterized mesh and this band [px] around
 #: it: the pixels whose centre ray may hit it.
@@ -174,20 +169,20 @@ class _Samples(NamedTuple):
     X: np.ndarray  # (n, 3) float32 surface points [m]
     N: np.ndarray  # (n, 3) float32 face normals
     moved: np.ndarray  # (n,) float32 how far the hull trim moved the point along its ray [m]
-    proj: list[tuple[np.ndarray, np.ndarray]]  # per input camera: (n, 2) pixel positions, (n,) z
+    uv: np.ndarray  # (n_cam, n, 2) float32 pixel positions in every input camera
+    z: np.ndarray  # (n_cam, n) float32 depths in every input camera [m]
     weight: np.ndarray  # (n,) float32 the sample's share of its pixel (1 / samples per pixel)
 
     def without(self, drop: np.ndarray) -> "_Samples":
         k = ~drop
-        return _Samples(self.pix[k], self.X[k], self.N[k], self.moved[k],
-                        [(uv[k], z[k]) for uv, z in self.proj], self.weight[k])
+        return _Samples(self.pix[k], self.X[k], self.N[k], self.moved[k], self.uv[:, k], self.z[:, k],
+                        self.weight[k])
 
     def joined(self, other: "_Samples") -> "_Samples":
         cat = np.concatenate
         return _Samples(cat([self.pix, other.pix]), cat([self.X, other.X]), cat([self.N, other.N]),
-                        cat([self.moved, other.moved]),
-                        [(cat([a[0], b[0]]), cat([a[1], b[1]])) for a, b in zip(self.proj, other.proj)],
-                        cat([self.weight, other.weight]))
+                        cat([self.moved, other.moved]), cat([self.uv, other.uv], axis=1),
+                        cat([self.z, other.z], axis=1), cat([self.weight, other.weight]))
 
 
 def _edge_distance(depth: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
@@ -223,25 +218,11 @@ def _signed_distance(mask: np.ndarray) -> np.ndarray:
     return np.where(m > 0, 0.5 - d_in, d_out - 0.5).astype(np.float32)
 
 
-def _remap(image: np.ndarray, uv: np.ndarray, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
-    """Sample ``image`` at ``uv`` ``(k, 2)`` [px] (borders replicated): ``(k,)`` or ``(k, c)``."""
-    n = len(uv)
-    rows = max(1, -(-n // _REMAP_COLS))
-    flat = np.zeros((rows * _REMAP_COLS, 2), np.float32)
-    flat[:n] = uv
-    m = flat.reshape(rows, _REMAP_COLS, 2)
-    out = cv2.remap(image, m[..., 0], m[..., 1], interpolation, borderMode=cv2.BORDER_REPLICATE)
-    return out.reshape(rows * _REMAP_COLS, -1)[:n] if out.ndim == 3 else out.reshape(-1)[:n]
-
-
-def _bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """Sample ``image`` at ``uv`` ``(k, 2)`` [px] bilinearly (borders replicated)."""
-    return _remap(image, uv, cv2.INTER_LINEAR)
-
-
 def _depth_aware_sample(image: np.ndarray, depth: np.ndarray, uv: np.ndarray, z: np.ndarray,
                         tol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Bilinear colour at ``uv`` from the footprint pixels whose depth agrees with ``z``.
+    """Bilinear colour at ``uv`` ``(k, 2)`` [px] from the footprint pixels whose depth
+    agrees with ``z`` ``(k,)``: what the texturer samples (:func:`_footprint_at_loop`,
+    :func:`_gather_at_loop`), one point at a time.
 
     Of the 2 x 2 pixels a bilinear sample interpolates, only those whose mesh depth is
     within ``tol`` of the point's own depth ``z`` contribute (renormalised): an
@@ -253,44 +234,17 @@ def _depth_aware_sample(image: np.ndarray, depth: np.ndarray, uv: np.ndarray, z:
     support : (k,) float32
         The bilinear weight of the agreeing pixels, in [0, 1]; 0 = occluded.
     """
-    taps, support = _footprint(depth, uv, z, tol)
-    return _gather(image, taps, support), support
-
-
-def _footprint(depth: np.ndarray, uv: np.ndarray, z: np.ndarray, tol: np.ndarray
-               ) -> tuple[list[tuple[np.ndarray, np.ndarray]], np.ndarray]:
-    """The depth test of :func:`_depth_aware_sample`: the 4 bilinear taps ``(flat index,
-    weight)`` with the weights of disagreeing pixels set to 0, and the support."""
-    h, w = depth.shape
-    x = np.clip(uv[:, 0], 0.0, w - 1.0).astype(np.float32)
-    y = np.clip(uv[:, 1], 0.0, h - 1.0).astype(np.float32)
-    u0 = np.minimum(x.astype(np.int64), max(w - 2, 0))
-    v0 = np.minimum(y.astype(np.int64), max(h - 2, 0))
-    fx, fy = x - u0, y - v0
-    du = 1 if w > 1 else 0
-    dv = w if h > 1 else 0
-    i00 = v0 * w + u0
-    dep = depth.reshape(-1)
-    z = np.asarray(z, np.float32)
-    tol = np.asarray(tol, np.float32)
+    hb, wb = depth.shape
+    img = np.ascontiguousarray(image, np.float32).reshape(hb * wb, -1)
+    dep = np.ascontiguousarray(depth, np.float32).reshape(-1)
+    f4 = np.float32
+    col = np.zeros((len(uv), img.shape[1]), np.float32)
     support = np.zeros(len(uv), np.float32)
-    taps = []
-    for idx, wt in ((i00, (1 - fx) * (1 - fy)), (i00 + du, fx * (1 - fy)),
-                    (i00 + dv, (1 - fx) * fy), (i00 + dv + du, fx * fy)):
-        ww = np.where(np.abs(dep[idx] - z) <= tol, wt, np.float32(0.0))
-        taps.append((idx, ww))
-        support += ww
-    return taps, support
-
-
-def _gather(image: np.ndarray, taps: list[tuple[np.ndarray, np.ndarray]], support: np.ndarray) -> np.ndarray:
-    """Colours ``(k, c)`` float32 of :func:`_footprint`'s taps in ``image`` ``(h, w, c)``."""
-    img = image.reshape(image.shape[0] * image.shape[1], -1)
-    col = np.zeros((len(support), img.shape[1]), np.float32)
-    for idx, ww in taps:
-        col += ww[:, None] * img[idx]
-    col /= np.maximum(support, 1e-12)[:, None]
-    return col
+    for k, ((x, y), zk, tk) in enumerate(zip(np.asarray(uv, np.float32), np.asarray(z, np.float32),
+                                             np.asarray(tol, np.float32))):
+        i00, fx, fy, bits, support[k] = _footprint_at(dep, hb, wb, f4(x), f4(y), f4(zk), f4(tk))
+        _gather_at(img, hb, wb, i00, fx, fy, bits, support[k], col[k])
+    return col, support
 
 
 def _project(cam: Camera, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -311,19 +265,364 @@ def _project(cam: Camera, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([K[0][0] * x + K[0][2], K[1][1] * y + K[1][2]], axis=1), z
 
 
-def _in_image(cam: Camera, uv: np.ndarray) -> np.ndarray:
-    return (uv[:, 0] >= -0.5) & (uv[:, 0] <= cam.width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= cam.height - 0.5)
+# -- compiled per-sample kernels ---------------------------------------------------------
+# The visual-hull trim is a handful of arithmetic per sample and input camera; as NumPy
+# passes it was about a hundred short calls per view (20-60 k elements each), bound by
+# the interpreter and the GIL. The loops below do the same float32 arithmetic in the
+# same order (the projection as :func:`_project`, the bilinear sample as OpenCV's
+# ``remap``: each lerp one fused multiply-add), so the renders are those of the NumPy
+# passes; numba compiles them (plain functions kept for the tests, as in
+# :mod:`toolkit.render.raster`).
+
+def _camera_rows(cams: Sequence[Camera]) -> np.ndarray:
+    """``(m, 24)`` float32 per camera: R (row-major, 9), t (3), distortion k1 k2 p1 p2 k3,
+    fx, cx, fy, cy, ``width - 0.5``, ``height - 0.5``, 1 if it has distortion else 0: the
+    values :func:`_project` rounds to float32, for :func:`_project_point_loop`."""
+    rows = np.zeros((len(cams), 24), np.float64)
+    for i, cam in enumerate(cams):
+        rows[i, :9] = cam.R.ravel()
+        rows[i, 9:12] = cam.t
+        if cam.has_distortion:
+            rows[i, 12:17] = np.asarray(cam.dist, np.float64).ravel()[:5]
+            rows[i, 23] = 1.0
+        rows[i, 17:21] = cam.K[0, 0], cam.K[0, 2], cam.K[1, 1], cam.K[1, 2]
+        rows[i, 21:23] = cam.width - 0.5, cam.height - 0.5
+    return rows.astype(np.float32)
 
 
-def _lookup(image: np.ndarray, uv: np.ndarray, outside: Any) -> np.ndarray:
-    """Nearest-pixel values of ``image`` at ``uv`` ``(k, 2)``; ``outside`` beyond its borders."""
-    h, w = image.shape[:2]
-    u = np.rint(uv[:, 0]).astype(np.int64)
-    v = np.rint(uv[:, 1]).astype(np.int64)
-    inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
-    out = np.full(len(uv), outside, dtype=image.dtype)
-    out[inside] = image[v[inside], u[inside]]
-    return out
+def _crop_rows(views: Sequence[_InputView]) -> np.ndarray:
+    """``(m, 9)`` float32 per input view: ``u0, v0`` of its crop [px], 1 if it has a
+    silhouette else 0, the camera centre (3) [m], its focal length ``fx`` [px], the crop's
+    height and width [px]."""
+    return np.array([[*iv.offset, iv.mask is not None, *iv.camera.centre.astype(np.float32),
+                      np.float32(iv.camera.K[0, 0]), *iv.depth.shape] for iv in views], np.float64).astype(np.float32)
+
+
+def _project_point_loop(c: np.ndarray, i: int, x: Any, y: Any, z: Any) -> tuple[Any, Any, Any]:
+    """:func:`_project` of one float32 point ``(x, y, z)`` in the camera of row ``i`` of
+    ``c`` (:func:`_camera_rows`): pixel ``(u, v)`` and camera z, float32."""
+    xc = x * c[i, 0] + y * c[i, 1] + z * c[i, 2] + c[i, 9]
+    yc = x * c[i, 3] + y * c[i, 4] + z * c[i, 5] + c[i, 10]
+    zc = x * c[i, 6] + y * c[i, 7] + z * c[i, 8] + c[i, 11]
+    one = np.float32(1.0)
+    iz = one / (zc if zc != 0 else one)
+    xn, yn = xc * iz, yc * iz
+    if c[i, 23] != 0:
+        two = np.float32(2.0)
+        r2 = xn * xn + yn * yn
+        radial = one + r2 * (c[i, 12] + r2 * (c[i, 13] + r2 * c[i, 16]))
+        xy2 = two * xn * yn
+        xd = xn * radial + c[i, 14] * xy2 + c[i, 15] * (r2 + two * xn * xn)
+        yd = yn * radial + c[i, 14] * (r2 + two * yn * yn) + c[i, 15] * xy2
+        xn, yn = xd, yd
+    return c[i, 17] * xn + c[i, 18], c[i, 19] * yn + c[i, 20], zc
+
+
+def _lerp_loop(a: Any, b: Any, f: Any) -> Any:
+    """``a + f (b - a)`` in float32 with one rounding of ``f (b - a) + a`` (a fused
+    multiply-add, as OpenCV's remap computes it; exact products in float64)."""
+    return np.float32(np.float64(f) * np.float64(np.float32(b - a)) + np.float64(a))
+
+
+def _bilinear_at_loop(img: np.ndarray, start: int, hb: int, wb: int, x: Any, y: Any) -> Any:
+    """``cv2.remap`` (bilinear, borders replicated) of the ``(hb, wb)`` float32 image stored
+    flat (row-major) from ``img[start]`` at ``(x, y)`` [px], float32."""
+    fx, fy = np.floor(x), np.floor(y)
+    ax, ay = x - fx, y - fy
+    ix, iy = int(fx), int(fy)
+    x0, x1 = min(max(ix, 0), wb - 1), min(max(ix + 1, 0), wb - 1)
+    y0, y1 = min(max(iy, 0), hb - 1), min(max(iy + 1, 0), hb - 1)
+    r0, r1 = start + y0 * wb, start + y1 * wb
+    top = _lerp(img[r0 + x0], img[r0 + x1], ax)
+    bottom = _lerp(img[r1 + x0], img[r1 + x1], ax)
+    return _lerp(top, bottom, ay)
+
+
+def _outside_loop(c: np.ndarray, crops: np.ndarray, i: int, maps: np.ndarray, starts: np.ndarray, hull_px: Any,
+                  u: Any, v: Any, z: Any) -> bool:
+    """Whether a point at ``(u, v)`` [px], depth ``z`` in camera ``i`` (rows of
+    :func:`_camera_rows` and :func:`_crop_rows`) lies more than ``hull_px`` outside its
+    observed silhouette, whose signed distances are stored flat in ``maps`` from
+    ``starts[i]`` (a point that projects outside the image or behind the camera is not
+    constrained by it)."""
+    hb, wb = int(crops[i, 7]), int(crops[i, 8])
+    lu = u - crops[i, 0]
+    lv = v - crops[i, 1]
+    if lu >= 0 and lu <= wb - 1 and lv >= 0 and lv <= hb - 1:
+        return _bilinear_at(maps, starts[i], hb, wb, lu, lv) > hull_px
+    return u >= -0.5 and u <= c[i, 21] and v >= -0.5 and v <= c[i, 22] and z > 0
+
+
+def _hull_trim_loop(o: np.ndarray, d: np.ndarray, t: np.ndarray, cams: np.ndarray, crops: np.ndarray,
+                    hull: np.ndarray, maps: np.ndarray, starts: np.ndarray, hull_px: Any, steps: np.ndarray,
+                    lo: int, hi: int, X: np.ndarray, uv: np.ndarray, z: np.ndarray, moved: np.ndarray,
+                    keep: np.ndarray) -> None:
+    """The visual-hull trim of :meth:`ViewTexturer._hull_trim` for the hits ``lo..hi - 1``
+    of ``o + t d``: fills their points ``X`` ``(n, 3)``, projections ``uv`` ``(m, n, 2)``
+    and ``z`` ``(m, n)`` in every camera, ``moved`` ``(n,)`` and ``keep`` ``(n,)``.
+    ``hull`` ``(m,)`` marks the cameras with a silhouette to trim by (:func:`_outside_loop`)."""
+    m = cams.shape[0]
+    for k in range(lo, hi):
+        for a in range(3):
+            X[k, a] = np.float32(o[a] + np.float64(d[k, a] * t[k]))
+        out = -1  # the camera that puts the point outside
+        for i in range(m):
+            pu, pv, pz = _project_point(cams, i, X[k, 0], X[k, 1], X[k, 2])
+            uv[i, k, 0], uv[i, k, 1], z[i, k] = pu, pv, pz
+            if hull[i] and out < 0 and _outside(cams, crops, i, maps, starts, hull_px, pu, pv, pz):
+                out = i
+        moved[k] = 0
+        keep[k] = True
+        if out < 0:
+            continue
+        found = -1
+        for j in range(steps.shape[0]):
+            px, py, pz = X[k, 0] + d[k, 0] * steps[j], X[k, 1] + d[k, 1] * steps[j], X[k, 2] + d[k, 2] * steps[j]
+            inside = True
+            # the camera that rejected the last step first: it mostly rejects the next too
+            for q in range(m):
+                i = out if q == 0 else (q - 1 if q - 1 < out else q)
+                if hull[i]:
+                    qu, qv, qz = _project_point(cams, i, px, py, pz)
+                    if _outside(cams, crops, i, maps, starts, hull_px, qu, qv, qz):
+                        inside = False
+                        out = i
+                        break
+            if inside:
+                found = j
+                X[k, 0], X[k, 1], X[k, 2] = px, py, pz
+                break
+        if found < 0:
+            keep[k] = False
+            continue
+        moved[k] = steps[found]
+        for i in range(m):
+            pu, pv, pz = _project_point(cams, i, X[k, 0], X[k, 1], X[k, 2])
+            uv[i, k, 0], uv[i, k, 1], z[i, k] = pu, pv, pz
+
+
+def _pairwise_sum_loop(a: np.ndarray, lo: int, n: int) -> Any:
+    """``a[lo:lo + n].sum()`` in float32 in NumPy's order (pairwise, 8 accumulators) for
+    ``n <= 128``."""
+    if n < 8:
+        r = np.float32(0.0)
+        for i in range(lo, lo + n):
+            r += a[i]
+        return r
+    if n <= 128:
+        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+        i = 8
+        while i < n - n % 8:
+            r0 += a[lo + i]
+            r1 += a[lo + i + 1]
+            r2 += a[lo + i + 2]
+            r3 += a[lo + i + 3]
+            r4 += a[lo + i + 4]
+            r5 += a[lo + i + 5]
+            r6 += a[lo + i + 6]
+            r7 += a[lo + i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += a[lo + i]
+            i += 1
+        return res
+    # NumPy splits longer sums in halves; no rig has more than 128 cameras: a plain sum
+    r = np.float32(0.0)
+    for i in range(lo, lo + n):
+        r += a[i]
+    return r
+
+
+def _footprint_at_loop(depth: np.ndarray, hb: int, wb: int, x: Any, y: Any, z: Any, tol: Any
+                       ) -> tuple[int, float, float, int, Any]:
+    """:func:`_footprint` of one point at ``(x, y)`` [px] of the ``(hb, wb)`` depth map
+    ``depth`` (flat), at depth ``z`` with tolerance ``tol`` (float32): the flat index of
+    the top-left tap, the fractions ``fx, fy`` (float64), a bit per tap whose depth
+    agrees (:func:`_tap_weight_loop`) and the support (float32)."""
+    x = min(max(x, np.float32(0.0)), np.float32(wb - 1))
+    y = min(max(y, np.float32(0.0)), np.float32(hb - 1))
+    u0 = min(int(x), max(wb - 2, 0))
+    v0 = min(int(y), max(hb - 2, 0))
+    fx = np.float64(x) - u0
+    fy = np.float64(y) - v0
+    i00 = v0 * wb + u0
+    bits = 0
+    support = np.float32(0.0)
+    for j in range(4):
+        if abs(depth[_tap_index(i00, j, hb, wb)] - z) <= tol:
+            bits |= 1 << j
+            support = np.float32(np.float64(support) + _tap_weight(fx, fy, j))
+        else:
+            support = np.float32(np.float64(support) + 0.0)
+    return i00, fx, fy, bits, support
+
+
+def _tap_index_loop(i00: int, j: int, hb: int, wb: int) -> int:
+    """The flat index of bilinear tap ``j`` (0 top-left, 1 top-right, 2 bottom-left, 3
+    bottom-right) of :func:`_footprint_at_loop`."""
+    du = 1 if wb > 1 else 0
+    dv = wb if hb > 1 else 0
+    return i00 + (du if j & 1 else 0) + (dv if j & 2 else 0)
+
+
+def _tap_weight_loop(fx: float, fy: float, j: int) -> float:
+    """The bilinear weight (float64) of tap ``j`` at fractions ``fx, fy``."""
+    wx = fx if j & 1 else 1 - fx
+    wy = fy if j & 2 else 1 - fy
+    return wx * wy
+
+
+def _gather_at_loop(img: np.ndarray, hb: int, wb: int, i00: int, fx: float, fy: float, bits: int, support: Any,
+                    out: np.ndarray) -> None:
+    """The depth-aware colour ``out`` ``(c,)`` float32 of the taps of
+    :func:`_footprint_at_loop` in ``img`` ``(hb * wb, c)`` float32: the agreeing taps'
+    bilinear weights, renormalised by ``support``."""
+    div = max(support, np.float32(1e-12))
+    for ch in range(img.shape[1]):
+        c = np.float32(0.0)
+        for j in range(4):
+            wj = _tap_weight(fx, fy, j) if bits & (1 << j) else 0.0
+            c = np.float32(np.float64(c) + wj * np.float64(img[_tap_index(i00, j, hb, wb), ch]))
+        out[ch] = c / div
+
+
+def _blend_row_loop(pen: np.ndarray, edge: np.ndarray, k: int, w: np.ndarray, scratch: np.ndarray) -> None:
+    """:meth:`ViewTexturer._blend` of one sample: the ULR weights ``w`` ``(m,)`` float32
+    from the penalties ``pen`` ``(m,)`` (inf = not visible) and rim ramps ``edge``;
+    ``scratch`` is ``(m,)`` float32 work space."""
+    m = pen.shape[0]
+    kk = min(k, m)
+    thresh = np.float32(np.inf)
+    if kk < m:
+        scratch[:] = pen
+        scratch.sort()
+        thresh = scratch[kk]
+    one = np.float32(1.0)
+    for i in range(m):
+        p = pen[i]
+        if np.isfinite(p):
+            ramp = one - p / thresh if np.isfinite(thresh) else one
+            w[i] = max(ramp, np.float32(0.0)) / (p + np.float32(1e-6))
+        else:
+            w[i] = 0.0
+    if not _pairwise_sum(w, 0, m) > 0:
+        # the (k+1)-th itself gets 0; a tie at the threshold would give an all-zero row
+        best = 0
+        for i in range(1, m):
+            if pen[i] < pen[best]:
+                best = i
+        w[best] = 1.0 if np.isfinite(pen[best]) else 0.0
+    for i in range(m):
+        scratch[i] = w[i] * edge[i]
+    if _pairwise_sum(scratch, 0, m) > np.float32(1e-9) * max(_pairwise_sum(w, 0, m), np.float32(1e-30)):
+        w[:] = scratch
+    s = _pairwise_sum(w, 0, m)
+    for i in range(m):
+        w[i] = w[i] / s if s > 0 else np.float32(0.0)
+
+
+def _blend_loop(pen: np.ndarray, edge: np.ndarray, k: int, W: np.ndarray) -> None:
+    """:func:`_blend_row_loop` of every row of ``pen``, ``edge`` ``(n, m)`` into ``W``."""
+    scratch = np.empty(pen.shape[1], np.float32)
+    for r in range(pen.shape[0]):
+        _blend_row(pen[r], edge[r], k, W[r], scratch)
+
+
+def _texture_loop(X: np.ndarray, N: np.ndarray, to_view: np.ndarray, foot: np.ndarray, moved: np.ndarray,
+                  uv: np.ndarray, z: np.ndarray, cams: np.ndarray, crops: np.ndarray, depths: Any, edges: Any,
+                  masks: Any, images: Any, params: np.ndarray, k: int, lo: int, hi: int,
+                  W: np.ndarray, col: np.ndarray, colours: np.ndarray, keep_colours: bool) -> None:
+    """Visibility, ULR weights and blended colour of the samples ``lo..hi - 1``
+    (:meth:`ViewTexturer._texture`): fills ``W`` ``(n, m)``, ``col`` ``(n, 3)`` and, with
+    ``keep_colours``, each camera's colour ``colours`` ``(n, m, 3)`` where it is blended.
+
+    ``cams``, ``crops`` are :func:`_camera_rows`, :func:`_crop_rows`; ``depths``, ``edges``,
+    ``masks`` (tuples) each camera's crops of the depth, rim distance and silhouette, flat,
+    ``images`` its colours ``(hb * wb, 3)``; ``params``: depth tolerance [m], resolution
+    weight, rim ramp width [px] (0: off). Camera by camera (each crop fetched once), then
+    sample by sample for the weights, then camera by camera for the colours (summed in
+    camera order, as NumPy's per-camera passes did)."""
+    m = cams.shape[0]
+    n = hi - lo
+    pen = np.full((n, m), np.inf, np.float32)
+    edge = np.ones((n, m), np.float32)
+    sup = np.zeros((n, m), np.float32)
+    tap = np.zeros((n, m), np.int64)
+    frac = np.zeros((n, m, 2), np.float64)
+    bits = np.zeros((n, m), np.uint8)
+    dtol, resw, ramp_px = params[0], params[1], params[2]
+    for i in range(m):
+        depth, ed, msk = depths[i], edges[i], masks[i]
+        hb, wb = int(crops[i, 7]), int(crops[i, 8])
+        cx, cy, cz, f = crops[i, 3], crops[i, 4], crops[i, 5], crops[i, 6]
+        umax, vmax = cams[i, 21], cams[i, 22]
+        u0, v0, has_mask = crops[i, 0], crops[i, 1], crops[i, 2] != 0
+        for s in range(lo, hi):
+            r = s - lo
+            tx, ty, tz = cx - X[s, 0], cy - X[s, 1], cz - X[s, 2]
+            cos = N[s, 0] * tx + N[s, 1] * ty + N[s, 2] * tz
+            u, v, zz = uv[i, s, 0], uv[i, s, 1], z[i, s]
+            if not (u >= -0.5 and u <= umax and v >= -0.5 and v <= vmax and cos > 0 and zz > 0):
+                continue
+            lu = u - u0
+            lv = v - v0
+            if has_mask:
+                ru, rv = int(np.rint(lu)), int(np.rint(lv))
+                if not (ru >= 0 and ru < wb and rv >= 0 and rv < hb and msk[rv * wb + ru]):
+                    continue
+            dc = np.sqrt(tx * tx + ty * ty + tz * tz)
+            tx, ty, tz = tx / dc, ty / dc, tz / dc
+            cc = max(cos / dc, np.float32(0.1))
+            tol = dtol + np.float32(0.005) * zz + np.float32(1.5) * zz / f / cc + moved[s]
+            i00, fx, fy, b, support = _footprint_at(depth, hb, wb, lu, lv, zz, tol)
+            if not support >= 0.25:
+                continue
+            dot = to_view[s, 0] * tx + to_view[s, 1] * ty + to_view[s, 2] * tz
+            ang = np.arccos(min(max(dot, np.float32(-1.0)), np.float32(1.0)))
+            res = max(np.float32(0.0), dc / f - foot[s]) / foot[s]
+            pen[r, i] = ang + resw * res
+            if ramp_px > 0:
+                edge[r, i] = min(np.float32(1.0), _bilinear_at(ed, 0, hb, wb, lu, lv) / ramp_px)
+            sup[r, i] = support
+            tap[r, i] = i00
+            frac[r, i, 0], frac[r, i, 1] = fx, fy
+            bits[r, i] = b
+    scratch = np.empty(m, np.float32)
+    c3 = np.empty(3, np.float32)
+    for s in range(lo, hi):
+        _blend_row(pen[s - lo], edge[s - lo], k, W[s], scratch)
+        col[s, 0] = col[s, 1] = col[s, 2] = 0.0
+    for i in range(m):
+        img = images[i]
+        hb, wb = int(crops[i, 7]), int(crops[i, 8])
+        for s in range(lo, hi):
+            wi = W[s, i]
+            if not wi > 0:
+                continue
+            r = s - lo
+            _gather_at(img, hb, wb, tap[r, i], frac[r, i, 0], frac[r, i, 1], bits[r, i], sup[r, i], c3)
+            for ch in range(3):
+                col[s, ch] += wi * c3[ch]
+                if keep_colours:
+                    colours[s, i, ch] = c3[ch]
+
+
+#: The compiled kernels; the small helpers are inlined into them at numba's IR level.
+_project_point = numba.njit(cache=True, nogil=True, inline="always")(_project_point_loop)
+_lerp = numba.njit(cache=True, nogil=True, inline="always")(_lerp_loop)
+_bilinear_at = numba.njit(cache=True, nogil=True, inline="always")(_bilinear_at_loop)
+_outside = numba.njit(cache=True, nogil=True, inline="always")(_outside_loop)
+_footprint_at = numba.njit(cache=True, nogil=True, inline="always")(_footprint_at_loop)
+_tap_index = numba.njit(cache=True, nogil=True, inline="always")(_tap_index_loop)
+_tap_weight = numba.njit(cache=True, nogil=True, inline="always")(_tap_weight_loop)
+_gather_at = numba.njit(cache=True, nogil=True, inline="always")(_gather_at_loop)
+_pairwise_sum = numba.njit(cache=True, nogil=True)(_pairwise_sum_loop)
+_blend_row = numba.njit(cache=True, nogil=True)(_blend_row_loop)
+_blend_kernel = numba.njit(cache=True, nogil=True)(_blend_loop)
+_hull_trim_kernel = numba.njit(cache=True, nogil=True)(_hull_trim_loop)
+_texture_kernel = numba.njit(cache=True, nogil=True)(_texture_loop)
 
 
 class ViewTexturer:
@@ -479,6 +778,19 @@ class ViewTexturer:
 
         views = self._map(one, range(len(cams)))
         self._views = tuple(views)
+        self._cam_rows = _camera_rows(cams)
+        self._crops = _crop_rows(views)
+        # each camera's crops, flat, as tuples for the compiled kernels (no mask: 1 element)
+        none = np.zeros(1, np.float32)
+        self._flat = (tuple(iv.depth.reshape(-1) for iv in views),
+                      tuple(np.ascontiguousarray(iv.edge_px, np.float32).reshape(-1) for iv in views),
+                      tuple(np.zeros(1, bool) if iv.mask is None else np.ascontiguousarray(iv.mask).reshape(-1)
+                            for iv in views),
+                      tuple(iv.image.reshape(-1, 3) for iv in views))
+        # the silhouettes' signed distances, flat, and where each camera's start
+        outside = [none[:0] if iv.outside_px is None else iv.outside_px.reshape(-1) for iv in views]
+        self._hull_maps = (np.concatenate(outside + [none]),
+                           np.cumsum([0] + [len(a) for a in outside[:-1]]).astype(np.int64))
 
     def _map(self, fn: Any, items: Any) -> list[Any]:
         """``[fn(x) for x in items]``, on ``threads`` threads (OpenCV and NumPy release the
@@ -552,197 +864,97 @@ class ViewTexturer:
         """The sample rays of ``pix`` that hit the surface inside the visual hull."""
         spix, o, d, t, prim = self._surface_points(view, pix, supersample, rays, box)
         sel = np.flatnonzero(np.isfinite(t))
-        keep, X, moved, proj = self._hull_trim(o, d[sel], t[sel])
+        keep, X, moved, uv, z = self._hull_trim(o, d[sel], t[sel])
         sel = sel[keep]
         w = np.full(len(sel), 1.0 / (supersample * supersample), np.float32)
-        return _Samples(spix[sel], X, self._face_normals[prim[sel].astype(np.int64)], moved, proj, w)
+        return _Samples(spix[sel], X, self._face_normals[prim[sel].astype(np.int64)], moved, uv, z, w)
 
-    def _projections(self, X: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Per input camera: pixel positions ``(n, 2)`` in its image and camera z ``(n,)``."""
-        return [_project(iv.camera, X) for iv in self._views]
-
-    def _outside(self, i: int, uv: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """Which points, at pixel positions ``uv`` and depths ``z`` in input camera ``i``,
-        lie more than ``hull_px`` outside its observed silhouette (a point that projects
-        outside the image or behind the camera is not constrained by it)."""
-        iv = self._views[i]
-        assert iv.outside_px is not None and self.hull_px is not None
-        local = uv - iv.offset.astype(uv.dtype)
-        hb, wb = iv.outside_px.shape
-        in_crop = (local[:, 0] >= 0) & (local[:, 0] <= wb - 1) & (local[:, 1] >= 0) & (local[:, 1] <= hb - 1)
-        out = _in_image(iv.camera, uv) & (z > 0) & ~in_crop
-        sel = np.flatnonzero(in_crop)
-        out[sel] = _bilinear(iv.outside_px, local[sel]) > np.float32(self.hull_px)
-        return out
+    def _projections(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel positions ``(n_cam, n, 2)`` of float32 points ``X`` ``(n, 3)`` in every input
+        camera and their depths ``(n_cam, n)``."""
+        got = [_project(iv.camera, X) for iv in self._views]
+        return (np.stack([g[0] for g in got]).astype(np.float32, copy=False),
+                np.stack([g[1] for g in got]).astype(np.float32, copy=False))
 
     def _hull_trim(self, o: np.ndarray, d: np.ndarray, t: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Visual-hull trim of the hits ``o + t d``.
 
         Returns which hits survive, their points ``(n', 3)`` float32, how far each moved
-        along its ray [m] and their projections in every input camera.
+        along its ray [m] and their projections in every input camera (pixel positions
+        ``(n_cam, n', 2)``, depths ``(n_cam, n')``).
 
-        A point is tested camera by camera, and only against the cameras that have not
-        yet put it outside; the search behind the mesh tests the cameras that rejected
-        the most hits first, and steps along each ray only until it is inside.
+        A hit outside the silhouette of some camera (:meth:`_outside`) is followed along
+        its ray in steps of ``_HULL_STEP_M`` up to ``hull_depth_m`` to the first point
+        inside every silhouette (:func:`_hull_trim_loop`, on ``threads`` threads).
         """
-        X = (o + d * t[:, None]).astype(np.float32)
-        proj = self._projections(X)
-        keep = np.ones(len(t), bool)
-        moved = np.zeros(len(t), np.float32)
-        hull = [i for i, iv in enumerate(self._views) if iv.outside_px is not None]
-        if self.hull_px is None or not hull:
-            return keep, X, moved, proj
-        bad = np.zeros(len(t), bool)
-        rejected = {}
-        for i in hull:
-            uv, z = proj[i]
-            rest = np.flatnonzero(~bad)
-            hit = rest[self._outside(i, uv[rest], z[rest])]
-            bad[hit] = True
-            rejected[i] = len(hit)
-        bad = np.flatnonzero(bad)
-        if bad.size == 0:
-            return keep, X, moved, proj
-        order = sorted(hull, key=lambda i: -rejected[i])
+        n, m = len(t), len(self._views)
+        X = np.empty((n, 3), np.float32)
+        uv = np.empty((m, n, 2), np.float32)
+        z = np.empty((m, n), np.float32)
+        moved = np.empty(n, np.float32)
+        keep = np.empty(n, bool)
+        hull = np.array([iv.outside_px is not None and self.hull_px is not None for iv in self._views], bool)
         n_steps = max(1, int(np.ceil(self.hull_depth_m / _HULL_STEP_M)))
         steps = np.linspace(self.hull_depth_m / n_steps, self.hull_depth_m, n_steps, dtype=np.float32)
-        Xb, db = X[bad], d[bad].astype(np.float32)
-        first = np.full(len(bad), -1)
-        for j0 in range(0, n_steps, _HULL_BLOCK):
-            todo = np.flatnonzero(first < 0)
-            if todo.size == 0:
-                break
-            blk = steps[j0:j0 + _HULL_BLOCK]
-            P = (Xb[todo, None, :] + db[todo, None, :] * blk[None, :, None]).reshape(-1, 3)
-            inside = np.ones(len(P), bool)
-            for i in order:
-                rest = np.flatnonzero(inside)
-                if rest.size == 0:
-                    break
-                uv, z = _project(self._views[i].camera, P[rest])
-                inside[rest[self._outside(i, uv, z)]] = False
-            hits = inside.reshape(len(todo), len(blk))
-            got = hits.any(axis=1)
-            first[todo[got]] = j0 + np.argmax(hits[got], axis=1)
-        found = first >= 0
-        keep[bad] = found
-        fb = bad[found]
-        X[fb] = Xb[found] + db[found] * steps[first[found]][:, None]
-        moved[fb] = steps[first[found]]
-        if fb.size:
-            for (uv, z), (uv2, z2) in zip(proj, self._projections(X[fb])):
-                uv[fb], z[fb] = uv2, z2
-        return keep, X[keep], moved[keep], [(uv[keep], z[keep]) for uv, z in proj]
+        hull_px = np.float32(self.hull_px if self.hull_px is not None else np.inf)
+        o64 = np.asarray(o, np.float64)
+        d32 = np.ascontiguousarray(d, np.float32)
+        t32 = np.ascontiguousarray(t, np.float32)
 
-    def _weights(self, X: np.ndarray, N: np.ndarray, view: Camera, moved: np.ndarray,
-                 proj: list[tuple[np.ndarray, np.ndarray]]
-                 ) -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]], np.ndarray]]]:
-        """Penalties ``(n, n_cam)`` (inf = not visible) and rim ramps ``(n, n_cam)`` of the
-        points ``X`` (float32) seen from ``view``, and per camera the points it sees with
-        their depth-tested bilinear taps (``(sel, taps, support)``, for :meth:`_colours`)."""
-        to_view = view.centre.astype(np.float32) - X
-        d_view = np.sqrt(np.einsum("ij,ij->i", to_view, to_view))
-        to_view /= d_view[:, None]
-        return self._weights_towards(X, N, to_view, d_view / np.float32(view.K[0, 0]), moved, proj)
+        def part(r: tuple[int, int]) -> None:
+            _hull_trim_kernel(o64, d32, t32, self._cam_rows, self._crops, hull, *self._hull_maps, hull_px, steps,
+                              r[0], r[1], X, uv, z, moved, keep)
 
-    def _weights_towards(self, X: np.ndarray, N: np.ndarray, to_view: np.ndarray, foot_view: np.ndarray,
-                         moved: np.ndarray, proj: list[tuple[np.ndarray, np.ndarray]]
-                         ) -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]], np.ndarray]]]:
-        """:meth:`_weights` for unit directions ``to_view`` ``(n, 3)`` from each point
-        towards its viewer, and the viewer's pixel footprint at each point ``foot_view``
-        ``(n,)`` (distance over focal length [m per px])."""
+        self._map(part, _chunks(n, self.threads))
+        if keep.all():
+            return keep, X, moved, uv, z
+        return keep, X[keep], moved[keep], uv[:, keep], z[:, keep]
+
+    def _texture(self, X: np.ndarray, N: np.ndarray, to_view: np.ndarray, foot_view: np.ndarray,
+                 moved: np.ndarray, uv: np.ndarray, z: np.ndarray, *, keep_colours: bool = False
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Visibility (steps 3 and 5 of the module docstring), ULR weights (step 4) and the
+        blended colour of the float32 points ``X`` ``(n, 3)`` with normals ``N``, seen
+        along the unit directions ``to_view`` ``(n, 3)`` (from each point towards its
+        viewer) by a viewer whose pixel footprint at each point is ``foot_view`` ``(n,)``
+        (distance over focal length [m per px]); ``moved`` ``(n,)`` is how far the hull
+        trim moved each point [m], ``uv``, ``z`` its projections (:meth:`_projections`).
+
+        Returns
+        -------
+        W : (n, n_cam) float32
+            The blending weights, rows summing to 1 (0 where no camera sees the point).
+        colours : (n, 3) float32
+            The blended colours.
+        per_camera : (n, n_cam, 3) float32 or None
+            With ``keep_colours``, each camera's depth-aware colour where it is blended.
+        """
         n, m = len(X), len(self._views)
-        pen = np.full((n, m), np.inf, np.float32)
-        edge = np.ones((n, m), np.float32)
-        seen = []
-
-        def one(i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, list[tuple[np.ndarray, np.ndarray]],
-                                 np.ndarray]:
-            iv, (uv_full, z) = self._views[i], proj[i]
-            cam = iv.camera
-            f = np.float32(cam.K[0, 0])
-            to_cam = cam.centre.astype(np.float32) - X
-            cos = np.einsum("ij,ij->i", N, to_cam)  # unnormalised: only its sign here
-            sel = np.flatnonzero(_in_image(cam, uv_full) & (cos > 0) & (z > 0))
-            uv = uv_full[sel] - iv.offset.astype(uv_full.dtype)
-            if iv.mask is not None:
-                inside = _lookup(iv.mask, uv, False)
-                sel, uv = sel[inside], uv[inside]
-            tc = to_cam[sel]
-            d_cam = np.sqrt(np.einsum("ij,ij->i", tc, tc))
-            tc /= d_cam[:, None]
-            zs = z[sel]
-            c = np.maximum(cos[sel] / d_cam, 0.1)
-            # the depth of a surface seen at a grazing angle changes fast from pixel to
-            # pixel: allow one and a half pixel footprints of it on top of the tolerance
-            tol = np.float32(self.depth_tol_m) + np.float32(0.005) * zs + 1.5 * zs / f / c + moved[sel]
-            taps, support = _footprint(iv.depth, uv, zs, tol)
-            good = support >= 0.25
-            sel, uv, tc, d_cam = sel[good], uv[good], tc[good], d_cam[good]
-            taps, support = [(a[good], b[good]) for a, b in taps], support[good]
-            ang = np.arccos(np.clip(np.einsum("ij,ij->i", to_view[sel], tc), -1.0, 1.0))
-            res = np.maximum(0.0, d_cam / f - foot_view[sel]) / foot_view[sel]
-            p = ang + np.float32(self.resolution_weight) * res
-            e = np.minimum(1.0, _bilinear(iv.edge_px, uv) / np.float32(self.edge_px)) if self.edge_px > 0 else None
-            return sel, p, e, taps, support
-
-        for i, (sel, p, e, taps, support) in enumerate(self._map(one, range(m))):
-            pen[sel, i] = p
-            if e is not None:
-                edge[sel, i] = e
-            seen.append((sel, taps, support))
-        return pen, edge, seen
-
-    def _camera_colours(self, W: np.ndarray,
-                        seen: list[tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]], np.ndarray]]
-                        ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """Per input camera, the samples it is blended at (rows of ``W`` ``(n, n_cam)``),
-        its depth-aware colours ``(r, 3)`` there and its weights ``(r,)`` (no image is
-        read where a camera is not blended)."""
-        def one(i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-            sel, taps, support = seen[i]
-            wi = W[sel, i]
-            use = np.flatnonzero(wi > 0)
-            if use.size == 0:
-                return use, np.zeros((0, 3), np.float32), np.zeros(0, np.float32)
-            c = _gather(self._views[i].image, [(a[use], b[use]) for a, b in taps], support[use])
-            return sel[use], c, wi[use]
-
-        return self._map(one, range(len(seen)))
-
-    @staticmethod
-    def _colours(n: int, per_camera: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> np.ndarray:
-        """Blended colours ``(n, 3)`` of :meth:`_camera_colours`' samples."""
+        W = np.zeros((n, m), np.float32)
         col = np.zeros((n, 3), np.float32)
-        for rows, c, wi in per_camera:
-            col[rows] += wi[:, None] * c
-        return col
+        per_camera = np.zeros((n, m, 3) if keep_colours else (0, m, 3), np.float32)
+        params = np.array([self.depth_tol_m, self.resolution_weight, self.edge_px], np.float32)
+        depths, edges, masks, images = self._flat
+        X, N = np.ascontiguousarray(X, np.float32), np.ascontiguousarray(N, np.float32)
+        to_view = np.ascontiguousarray(to_view, np.float32)
+        foot_view, moved = np.ascontiguousarray(foot_view, np.float32), np.ascontiguousarray(moved, np.float32)
+        uv, z = np.ascontiguousarray(uv, np.float32), np.ascontiguousarray(z, np.float32)
+
+        def part(r: tuple[int, int]) -> None:
+            _texture_kernel(X, N, to_view, foot_view, moved, uv, z, self._cam_rows, self._crops, depths, edges,
+                            masks, images, params, self.k, r[0], r[1], W, col, per_camera, keep_colours)
+
+        self._map(part, _chunks(n, self.threads))
+        return W, col, per_camera if keep_colours else None
 
     def _blend(self, pen: np.ndarray, edge: np.ndarray) -> np.ndarray:
-        """ULR weights from penalties (inf = invisible), normalised per row."""
-        n, m = pen.shape
-        eps = 1e-6
-        k = min(self.k, m)
-        if k < m:
-            thresh = np.partition(pen, k, axis=1)[:, k]
-        else:
-            thresh = np.full(n, np.inf)
-        # where fewer than k+1 cameras are visible the threshold is inf: then blend the
-        # visible ones with weights 1 / p alone
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ramp = np.where(np.isfinite(thresh)[:, None], 1.0 - pen / thresh[:, None], 1.0)
-            w = np.where(np.isfinite(pen), np.clip(ramp, 0.0, None) / (pen + eps), 0.0)
-        # the (k+1)-th itself gets 0; a tie at the threshold would give all-zero rows
-        zero = w.sum(axis=1) <= 0
-        if zero.any():
-            best = np.argmin(pen[zero], axis=1)
-            w[np.flatnonzero(zero), best] = np.isfinite(pen[zero, best]).astype(float)
-        we = w * edge
-        keep = we.sum(axis=1) > 1e-9 * w.sum(axis=1).clip(min=1e-30)
-        w = np.where(keep[:, None], we, w)
-        s = w.sum(axis=1, keepdims=True)
-        return np.divide(w, s, out=np.zeros_like(w), where=s > 0)
+        """ULR weights ``(n, n_cam)`` float32 from penalties (inf = invisible) and rim ramps
+        ``(n, n_cam)``, normalised per row (:func:`_blend_row_loop`)."""
+        pen = np.ascontiguousarray(pen, np.float32)
+        W = np.zeros(pen.shape, np.float32)
+        _blend_kernel(pen, np.ascontiguousarray(edge, np.float32), self.k, W)
+        return W
 
     def surface_colours(self, X: Any, N: Any) -> tuple[np.ndarray, np.ndarray]:
         """View-independent colours of surface points, for a texture atlas.
@@ -776,10 +988,8 @@ class ViewTexturer:
         for iv in self._views:
             d = np.linalg.norm(iv.camera.centre.astype(np.float32) - Xf, axis=1)
             foot = np.minimum(foot, d / np.float32(iv.camera.K[0, 0]))
-        pen, edge, seen = self._weights_towards(Xf, Nf, Nf, foot, np.zeros(len(Xf), np.float32),
-                                                self._projections(Xf))
-        W = self._blend(pen, edge).astype(np.float32)
-        return self._colours(len(W), self._camera_colours(W, seen)), np.asarray((W > 0).any(axis=1))
+        W, col, _ = self._texture(Xf, Nf, Nf, foot, np.zeros(len(Xf), np.float32), *self._projections(Xf))
+        return col, np.asarray((W > 0).any(axis=1))
 
     def render(self, view: Camera, *, supersample: int = 1, rays: ViewRays | None = None) -> FreeViewRender:
         """Render the mesh in ``view``.
@@ -830,10 +1040,16 @@ class ViewTexturer:
                 inb[bpix] = True
                 smp = smp.without(inb[smp.pix]).joined(self._trimmed_hits(view, bpix, e, None))
             if len(smp.pix):
-                pen, edge, seen = self._weights(smp.X, smp.N, view, smp.moved, smp.proj)
-                W = self._blend(pen, edge).astype(np.float32)
-                per_camera = self._camera_colours(W, seen)
-                col = self._colours(len(W), per_camera)
+                to_view = view.centre.astype(np.float32) - smp.X
+                d_view = np.sqrt(np.einsum("ij,ij->i", to_view, to_view))
+                to_view /= d_view[:, None]
+                W, col, colours = self._texture(smp.X, smp.N, to_view, d_view / np.float32(view.K[0, 0]), smp.moved,
+                                                smp.uv, smp.z, keep_colours=self.float_textures)
+                if colours is not None:
+                    per_camera = []
+                    for i in range(W.shape[1]):
+                        rows = np.flatnonzero(W[:, i] > 0)
+                        per_camera.append((rows, colours[rows, i], W[rows, i]))
                 n_used = (W > 0).sum(axis=1).astype(np.uint8)
                 if s == 1 and len(np.unique(smp.weight)) == 1 and smp.weight[0] == 1.0:
                     rgb[smp.pix] = col
@@ -882,7 +1098,8 @@ def _floating_textures(image: np.ndarray, smp: _Samples, per_camera: list[tuple[
     image : (hb, wb, 3) float32
         The blended render inside ``box``.
     smp, per_camera
-        The view's samples and :meth:`ViewTexturer._camera_colours` of them.
+        The view's samples and, per input camera, the samples it is blended at, its colours
+        ``(r, 3)`` and weights ``(r,)`` there.
     box : (u0, u1, v0, v1)
     width : int
         The view's width [px] (``smp.pix`` are flat indices in it).
@@ -939,6 +1156,13 @@ def _floating_textures(image: np.ndarray, smp: _Samples, per_camera: list[tuple[
         warped = cv2.remap(tex[i], gx + D[..., 0], gy + D[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         out += wimg[i][..., None] * (warped - tex[i])
     return out
+
+
+def _chunks(n: int, parts: int) -> list[tuple[int, int]]:
+    """``parts`` (at most) contiguous ranges ``(lo, hi)`` covering ``0 .. n - 1``."""
+    parts = max(1, min(int(parts), n))
+    edges = np.linspace(0, n, parts + 1).astype(int)
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
 def default_threads() -> int:

@@ -199,14 +199,6 @@ def test_depth_maps_made_beforehand_give_the_same_render(scene):
         ViewTexturer(V, F, cams, images, masks=masks, depths=depths[:-1])
 
 
-def test_bilinear_sampling_of_more_points_than_a_remap_row_holds():
-    from toolkit.freeview import _bilinear
-
-    img = np.arange(40 * 50, dtype=np.float32).reshape(40, 50)  # linear in u and v: bilinear is exact
-    uv = np.random.default_rng(1).uniform([0, 0], [49, 39], (70000, 2))
-    np.testing.assert_allclose(_bilinear(img, uv), uv[:, 1] * 50 + uv[:, 0], rtol=1e-4, atol=0.02)
-
-
 def test_floating_textures_realign_shifted_input_images(scene):
     """Two input images shifted 2 px apart (a calibration error): the flow alignment of
     the projected textures brings the view between them closer to the truth; with
@@ -286,3 +278,58 @@ def test_the_view_casts_every_pixel_the_full_cast_hits(scene):
     behind = look_at("b", [0.0, 0.0, 1.0], [1.0, 0.0, 1.0], size=(64, 64), focal_px=60)  # inside the sphere
     assert tex._view_pixels(behind, tex._view_box(behind)) is None
 
+
+
+def test_compiled_bilinear_sample_is_opencvs_remap():
+    """The compiled trim and weights sample as ``cv2.remap`` does, to the bit (the renders
+    do not depend on which of the two samples)."""
+    import cv2
+
+    from toolkit.freeview import _bilinear_at, _bilinear_at_loop
+
+    rng = np.random.default_rng(2)
+    img = rng.uniform(-20, 40, (30, 20)).astype(np.float32)
+    uv = rng.uniform([-2, -2], [22, 32], (5000, 2)).astype(np.float32)  # borders replicated
+    flat = np.concatenate([np.zeros(7, np.float32), img.ravel()])  # stored from an offset
+    got = np.array([_bilinear_at(flat, 7, 30, 20, u, v) for u, v in uv], np.float32)
+    m = uv.reshape(50, 100, 2)
+    want = cv2.remap(img, m[..., 0], m[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()
+    assert np.array_equal(got, want)
+    # the plain function (what numba compiles) by hand: a quarter of the way in both axes
+    assert _bilinear_at_loop(np.array([0, 4, 8, 12], np.float32), 0, 2, 2, np.float32(0.25),
+                             np.float32(0.25)) == np.float32(3.0)
+
+
+def test_compiled_projection_is_the_vectorised_one():
+    from dataclasses import replace
+
+    from toolkit.freeview import _camera_rows, _project, _project_point
+
+    cams = [look_at("a", [3, 0.5, 1.5], [0, 0, 1], size=(64, 48), focal_px=70),
+            replace(look_at("b", [0.2, 3, 1.2], [0, 0, 1], size=(64, 48), focal_px=70),
+                    dist=np.array([-0.08, 0.02, 0.001, -0.002, 0.003]))]
+    rows = _camera_rows(cams)
+    X = np.random.default_rng(3).uniform(-0.5, 0.5, (500, 3)).astype(np.float32) + np.float32([0, 0, 1])
+    for i, cam in enumerate(cams):
+        uv, z = _project(cam, X)
+        got = np.array([_project_point(rows, i, *x) for x in X], np.float32)
+        assert np.array_equal(got[:, :2], uv) and np.array_equal(got[:, 2], z)
+        np.testing.assert_allclose(uv, cam.project(X.astype(np.float64)), atol=1e-3)
+
+
+@pytest.mark.parametrize("m", [1, 3, 7, 8, 9, 16, 21])
+def test_compiled_row_sum_is_numpys(m):
+    from toolkit.freeview import _pairwise_sum
+
+    a = (np.random.default_rng(m).random((400, m)) ** 3 * 10).astype(np.float32)
+    got = np.array([_pairwise_sum(row, 0, m) for row in a], np.float32)
+    assert np.array_equal(got, a.sum(axis=1))
+
+
+def test_renders_do_not_depend_on_threads(scene):
+    V, F, cams, images, masks = scene
+    view = look_at("v", [3 * np.cos(0.4), 3 * np.sin(0.4), 1.2], [0, 0, 1], size=(96, 96), focal_px=190)
+    a = ViewTexturer(V, F, cams, images, masks=masks, threads=1).render(view)
+    b = ViewTexturer(V, F, cams, images, masks=masks, threads=2).render(view)
+    assert a.alpha.max() == 1.0
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
