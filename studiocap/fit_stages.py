@@ -359,7 +359,7 @@ def spatio_temporal_stage(model: BodyModel, shape: BodyShape, tracked: TrackResu
                               iterations=cfg.stc_iterations, level=levels.fine, pose_levels=[levels.fine],
                               method=cfg.method, max_evals=cfg.ffd_evals, twist_weight=cfg.twist_weight,
                               joint_offsets=cfg.joint_offsets, surface_offsets=cfg.surface_offsets,
-                              progress=progress)
+                              budgets=cfg.spatio_temporal_budgets, progress=progress)
     key_frames = [frames[int(j)] for j in stc.key_frames]
     say(progress, f"key frames {key_frames}")
     return stc, key_frames

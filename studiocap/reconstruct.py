@@ -75,6 +75,7 @@ from toolkit.checks import Progress, check_int, say, silhouette_problems
 from toolkit.fileio import OutputLock, write_json
 from toolkit.fit.energy import SilhouetteEnergy
 from toolkit.fit.skeleton_scale import InitialPose
+from toolkit.fit.spatio_temporal import SpatioTemporalBudgets
 from toolkit.fit.tracking import PoseOptions
 
 from .fit_report import keypoint_rows, report_rows, say_warning, write_report
@@ -164,6 +165,10 @@ class FitConfig:
         Evaluation budget per pose block.
     ffd_evals : int
         Evaluation budget per segment of the FFD fit.
+    spatio_temporal_budgets : SpatioTemporalBudgets
+        Budgets of the other fits in each spatio-temporal round (bone-scale refit,
+        pivots, surface offsets, key-frame re-posing); the default leaves those
+        functions' own (:class:`toolkit.fit.spatio_temporal.SpatioTemporalBudgets`).
     twist_weight : float
         Weight of the limb-twist prior in the tracking, final and key-frame pose fits
         (:func:`toolkit.fit.priors.twist_penalty`, [1 / rad**2]); 0 fits EF alone.
@@ -214,6 +219,7 @@ class FitConfig:
     method: str = "bobyqa"
     pose_evals: int = 80
     ffd_evals: int = 150
+    spatio_temporal_budgets: SpatioTemporalBudgets = SpatioTemporalBudgets()
     twist_weight: float = 1.0
     joint_offsets: bool = True
     surface_offsets: bool = True

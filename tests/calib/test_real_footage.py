@@ -25,6 +25,9 @@ def need(name: str) -> Path:
     return p
 
 
+pytestmark = pytest.mark.slow  # two calibrations of real footage: scheduled first (tests/conftest.py)
+
+
 @pytest.fixture(scope="session")
 def caliscope():
     from calib.boards import Board

@@ -8,6 +8,7 @@ import pytest
 
 from studiocap.demo import DemoConfig, run_demo
 from studiocap.reconstruct import FitConfig
+from toolkit.fit.spatio_temporal import SpatioTemporalBudgets
 
 
 @pytest.mark.slow
@@ -15,7 +16,9 @@ def test_demo_runs_every_stage_and_writes_the_report(tmp_path):
     # the smallest session whose every stage still has something to do: 3 frames (2 holding
     # the init pose, 1 walking), 256 px, a one-level fit at 128 px with small budgets
     fit = FitConfig(resolution=16, fit_px=128, coarse_levels=1, skeleton_iterations=1, skeleton_evals=50,
-                    stc_iterations=1, k=2, pose_evals=20, ffd_evals=20, final_sweeps=1, n_init_frames=1)
+                    stc_iterations=1, k=2, pose_evals=20, ffd_evals=20, final_sweeps=1, n_init_frames=1,
+                    spatio_temporal_budgets=SpatioTemporalBudgets(scale_evals=10, offset_evals=10, surface_rounds=1,
+                                                                  pose_evals=15, pose_sweeps=1))
     cfg = DemoConfig(frames=3, init_frames=2, size=(256, 256), calibration_frames=40, resolution=12, fit=fit,
                      motion="walk")
     lines: list[str] = []

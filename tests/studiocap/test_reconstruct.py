@@ -15,13 +15,18 @@ from studiocap.silhouettes import frame_silhouettes
 from studiocap.simulate.rig import studio_rig
 from toolkit.body.model import BodyModel, BodyShape, read_body_json
 from toolkit.body.skeleton import JOINT_NAMES, PARAM_NAMES
+from toolkit.fit.spatio_temporal import SpatioTemporalBudgets
 from toolkit.render import rasterize_silhouette
 
 pytestmark = pytest.mark.slow  # a long end-to-end file: scheduled first (tests/conftest.py)
 
 ROOT = Path(__file__).resolve().parents[2]
+# small budgets throughout, the spatio-temporal stage's inner fits too (the tests check what
+# is written and how the stages fit together, not the pipeline's accuracy)
 TINY = FitConfig(resolution=12, fit_px=96, coarse_levels=1, n_init_frames=1, skeleton_iterations=1, k=2,
-                 stc_iterations=1, pose_evals=25, ffd_evals=20, final_sweeps=1)
+                 stc_iterations=1, pose_evals=25, ffd_evals=20, final_sweeps=1,
+                 spatio_temporal_budgets=SpatioTemporalBudgets(scale_evals=10, offset_evals=10, surface_rounds=1,
+                                                               pose_evals=15, pose_sweeps=1))
 
 
 def write_take(path, *, n=3, size=96, masks=True, background=True, drop=None):
@@ -201,6 +206,13 @@ def test_missing_take_and_missing_silhouettes(tmp_path, capsys):
 def test_config_is_checked(tiny_take, tmp_path):
     with pytest.raises(TypeError, match="config must be a FitConfig"):
         reconstruct_take(tiny_take[0], tmp_path / "o", refine=False, config={"k": 1})
+
+
+def test_default_config_leaves_the_spatio_temporal_budgets_to_the_inner_fits():
+    # the pipeline's own budgets (the README figures) are the inner functions' defaults;
+    # only small configs like TINY set them
+    assert dataclasses.asdict(FitConfig().spatio_temporal_budgets) == dict.fromkeys(
+        ("scale_evals", "offset_evals", "surface_rounds", "pose_evals", "pose_sweeps"))
 
 
 def test_report_is_strict_json(tmp_path):

@@ -12,6 +12,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 
+pytestmark = pytest.mark.slow  # mypy over toolkit takes a minute without its cache: scheduled first (tests/conftest.py)
+
 
 def test_toolkit_passes_mypy():
     pytest.importorskip("mypy", reason="mypy is in the test extra: pip install -e '.[test]'")

@@ -16,6 +16,7 @@ farthest-point sampling in pose space (:func:`select_key_frames`).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -33,6 +34,7 @@ __all__ = [
     "FFD_BOUNDS",
     "FFD_ORDER",
     "STC_SCALE_BLOCKS",
+    "SpatioTemporalBudgets",
     "SpatioTemporalFit",
     "fit_ffd",
     "select_key_frames",
@@ -108,6 +110,46 @@ STC_SCALE_BLOCKS: tuple[tuple[str, ...], ...] = (
 
 #: Allowed range of an FFD control value (1 = the template's own width).
 FFD_BOUNDS = (0.6, 1.7)
+
+
+@dataclass(frozen=True)
+class SpatioTemporalBudgets:
+    """Budgets of the fits inside each round of :func:`spatio_temporal_fit` (the FFD's own
+    budget is its ``max_evals``). ``None``, the default of each, leaves the inner
+    function's own default, which is what the pipeline uses; small budgets serve tests
+    and quick previews.
+
+    Attributes
+    ----------
+    scale_evals : int or None
+        Evaluation budget per block of the bone-scale refit
+        (:func:`.skeleton_scale.fit_bone_scales`, ``max_evals``).
+    offset_evals : int or None
+        Evaluation budget per joint pair of the pivot fit
+        (:func:`.skeleton_scale.fit_joint_offsets`, ``max_evals``).
+    surface_rounds : int or None
+        Measure-and-solve rounds of the surface offsets
+        (:func:`.surface_offsets.fit_surface_offsets`, ``rounds``).
+    pose_evals, pose_sweeps : int or None
+        Evaluation budget per pose block and passes over the blocks of the key frames'
+        re-posing (:func:`.pose.fit_pose`, ``max_evals`` and ``sweeps``).
+    """
+
+    scale_evals: int | None = None
+    offset_evals: int | None = None
+    surface_rounds: int | None = None
+    pose_evals: int | None = None
+    pose_sweeps: int | None = None
+
+    def given(self, **names: str) -> dict[str, Any]:
+        """The budgets that are set, as keyword arguments: ``given(max_evals="scale_evals")``
+        is ``{"max_evals": self.scale_evals}`` if that is set, else ``{}``."""
+        out: dict[str, Any] = {}
+        for arg, field in names.items():
+            v = getattr(self, field)
+            if v is not None:
+                out[arg] = check_int(v, name=field, minimum=1)
+        return out
 
 
 class SpatioTemporalFit(NamedTuple):
@@ -222,6 +264,7 @@ def spatio_temporal_fit(
     joint_offsets: bool = False,
     surface_offsets: bool = False,
     twist_weight: float = 0.0,
+    budgets: SpatioTemporalBudgets | None = None,
     progress: Progress | None = None,
 ) -> SpatioTemporalFit:
     """The spatio-temporal FFD of Sect. 6.2 on K automatically chosen frames.
@@ -262,6 +305,9 @@ def spatio_temporal_fit(
         (:func:`.surface_offsets.fit_surface_offsets`). Beyond the paper.
     twist_weight : float
         The twist prior of the re-posing (:func:`toolkit.fit.pose.fit_pose`).
+    budgets : SpatioTemporalBudgets, optional
+        Budgets of the bone-scale refit, the pivot fit, the surface offsets and the
+        re-posing; default the inner functions' own.
     progress : Progress, optional
         One line after every iteration.
 
@@ -283,19 +329,23 @@ def spatio_temporal_fit(
     KP = [P[int(i)].copy() for i in keys]
     hist, total = [], 0
     lv = [level] if pose_levels is None else list(pose_levels)
+    b = SpatioTemporalBudgets() if budgets is None else budgets
+    scale_kw, offset_kw = b.given(max_evals="scale_evals"), b.given(max_evals="offset_evals")
+    surface_kw, pose_kw = b.given(rounds="surface_rounds"), b.given(max_evals="pose_evals", sweeps="pose_sweeps")
     for it in range(iterations):
         shape, _, n = fit_ffd(model, shape, KP, E, level=level, method=method, max_evals=max_evals)
         total += n
         if refit_scales:
             bs = fit_bone_scales(model, shape, KP, E, level=level, method=method, blocks=STC_SCALE_BLOCKS,
-                                 couple_joints=True)
+                                 couple_joints=True, **scale_kw)
             shape, KP, total = bs.shape, list(bs.poses), total + bs.n_evals
         if joint_offsets:
-            jo = fit_joint_offsets(model, shape, KP, E, level=level, method=method)
+            jo = fit_joint_offsets(model, shape, KP, E, level=level, method=method, **offset_kw)
             shape, KP, total = jo.shape, list(jo.poses), total + jo.n_evals
         if surface_offsets:
-            shape = fit_surface_offsets(model, shape, KP, E, level=level).shape
-        fits = [fit_pose(model, shape, p, e, levels=lv, method=method, twist_weight=twist_weight) for p, e in zip(KP, E)]
+            shape = fit_surface_offsets(model, shape, KP, E, level=level, **surface_kw).shape
+        fits = [fit_pose(model, shape, p, e, levels=lv, method=method, twist_weight=twist_weight, **pose_kw)
+                for p, e in zip(KP, E)]
         KP = [f.pose for f in fits]
         total += sum(f.n_evals for f in fits)
         xr = float(sum(e.xor(model.evaluate(shape, p).V, model.faces, level=level).total for p, e in zip(KP, E)))

@@ -58,6 +58,7 @@ def test_block_fit_recovers_an_elbow_and_renders_only_the_arm(scene):
     assert d.tolist() == [i]
 
 
+@pytest.mark.slow  # lbfgs with finite differences: its file is scheduled first (tests/conftest.py)
 @pytest.mark.parametrize("method", ["bobyqa", "lbfgs"])
 def test_fit_pose_recovers_a_known_perturbation(scene, method):
     true = scene.pose()

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from toolkit.body.skeleton import PARAM_NAMES, SEGMENT_NAMES
+from toolkit.fit.blocks import POSE_BLOCKS
 from toolkit.fit.shape_block import replace_shape
-from toolkit.fit.spatio_temporal import FFD_ORDER, fit_ffd, spatio_temporal_fit
+from toolkit.fit.spatio_temporal import FFD_ORDER, SpatioTemporalBudgets, fit_ffd, spatio_temporal_fit
 
 
 def test_ffd_order_covers_every_segment_once_torso_first():
@@ -44,7 +45,8 @@ def test_spatio_temporal_fit_picks_diverse_key_frames_and_lowers_ef_r(scene):
         P.append(p)
     E = [scene.energy(p, true) for p in P]
     seen = []
-    r = spatio_temporal_fit(scene.model, scene.shape, np.array(P), E, k=2, level=0, max_evals=40,
+    small = SpatioTemporalBudgets(scale_evals=10, pose_evals=20, pose_sweeps=1)  # the inner fits' budgets
+    r = spatio_temporal_fit(scene.model, scene.shape, np.array(P), E, k=2, level=0, max_evals=20, budgets=small,
                             progress=seen.append)
     # Farthest-point sampling over the joint angles: the two extremes of the elbow.
     assert sorted(r.key_frames.tolist()) == [0, 3]
@@ -53,9 +55,25 @@ def test_spatio_temporal_fit_picks_diverse_key_frames_and_lowers_ef_r(scene):
     assert seen and seen[0].startswith("spatio-temporal FFD iteration 1: EF_R ")
     assert float(seen[-1].split("EF_R ")[1].split(" px")[0]) < ef0
     # Lazy energies and explicit key frames work the same way.
-    r2 = spatio_temporal_fit(scene.model, scene.shape, np.array(P), lambda i: E[i], key_frames=[1], level=0, max_evals=10)
+    r2 = spatio_temporal_fit(scene.model, scene.shape, np.array(P), lambda i: E[i], key_frames=[1], level=0, max_evals=2,
+                             budgets=small)
     assert r2.key_frames.tolist() == [1]
     with pytest.raises(ValueError, match="key_frames must index"):
         spatio_temporal_fit(scene.model, scene.shape, np.array(P), E, key_frames=[7])
     with pytest.raises(ValueError, match=r"poses must have shape \(k, 35\)"):
         spatio_temporal_fit(scene.model, scene.shape, np.zeros((3, 4)), E)
+
+
+def test_budgets_reach_the_inner_fits_and_default_to_theirs(scene):
+    none = SpatioTemporalBudgets()
+    assert none.given(max_evals="scale_evals", rounds="surface_rounds") == {}
+    assert SpatioTemporalBudgets(pose_evals=7).given(max_evals="pose_evals", sweeps="pose_sweeps") == {"max_evals": 7}
+    with pytest.raises(ValueError, match="offset_evals"):
+        SpatioTemporalBudgets(offset_evals=0).given(max_evals="offset_evals")
+    # the re-posing of one key frame with 1 evaluation per block and one sweep: no more
+    # evaluations than the FFD's (16 segments x 1) plus one per pose block
+    p = scene.pose()
+    one = SpatioTemporalBudgets(scale_evals=1, pose_evals=1, pose_sweeps=1)
+    r = spatio_temporal_fit(scene.model, scene.shape, p[None], [scene.energy(p)], key_frames=[0], level=0, max_evals=1,
+                            refit_scales=False, budgets=one)
+    assert r.n_evals <= 16 + len(POSE_BLOCKS)
