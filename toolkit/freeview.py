@@ -50,7 +50,10 @@ camera's ``color_transform``, the affine map of
 of the projected mesh of every input camera the depth, rim-distance and silhouette
 distance maps and the colour-corrected image) and renders any number of views;
 :class:`ViewRays` keeps a view's undistorted pixel rays across frames;
-:func:`render_free_view` is the one-shot function.
+:func:`render_free_view` is the one-shot function. Steps 2 to 5 run per sample ray in
+compiled kernels (numba, on ``threads`` threads) that repeat the float32 arithmetic of
+the NumPy formulation step for step (OpenCV's bilinear sampling, NumPy's row sums), so
+the renders do not depend on the thread count.
 
 Optionally (``float_textures``), the projected textures of the main cameras are aligned
 to their weighted consensus by optical flow before blending (Floating Textures, Eisemann
