@@ -4,8 +4,8 @@ Run:  .venv/bin/python bench/bench_background.py [--size 512] [--frames 12] [--c
       [--session DIR] [--person auto] [--work DIR] [--option key=value ...]
 
 Simulates a session (``simulate_session``, default settings: 8 cameras, noise 2 levels,
-per-camera colour responses, cast shadows), or reuses ``--session DIR`` (written by
-``studiocap simulate``), then per codec:
+per-camera colour responses, cast shadows; ``--actor``, default the independent base-mesh
+actor), or reuses ``--session DIR`` (written by ``studiocap simulate``), then per codec:
 
 - ``png``: the take's images as they are (lossless);
 - ``mjpg``: every camera's frames encoded to ``<cam>.avi`` (Motion-JPEG, OpenCV's
@@ -17,7 +17,9 @@ per-camera colour responses, cast shadows), or reuses ``--session DIR`` (written
 Each is imported with ``ingest.importer.import_footage`` (its defaults, or the given
 ``--person`` and ``--option`` background options) and every mask is compared with the
 exact silhouettes of ``truth/masks``: per camera the worst and mean IoU (goal: IoU >= 0.97
-in every camera and frame) and the import time. Video footage gets
+in every camera and frame) and the import time, and where the wrong pixels lie
+(:func:`error_budget`: next to the true outline, false positives, false negatives that
+look like shadow). Video footage gets
 ``ingest.background.LOSSY_OPTIONS``; ``--option edge_radius_px=0`` measures them without the
 edge refinement (docs/EXPERIMENTS.md, issue 15, session 4).
 
@@ -104,6 +106,36 @@ def mask_iou(take_dir: Path, truth: Path) -> dict[str, list[float]]:
             vals.append(float((m & tr).sum() / max((m | tr).sum(), 1)))
         out[cam] = vals
     return out
+
+
+def error_budget(take_dir: Path, truth: Path) -> dict[str, float]:
+    """Where the wrong pixels of a take's masks lie, over all cameras and frames.
+
+    ``outline``: the share of the wrong pixels (false positives and negatives) within
+    1 px of the true outline (8-neighbours of the other side); ``fp``: the share that are
+    false positives; ``fn_shadow``: the share of the false negatives that the colour test
+    (``classify_pixels`` at its defaults, against the take's plate) calls shadow.
+    """
+    from ingest.background import PixelClass, classify_pixels
+
+    t = Take.open(take_dir)
+    k = np.ones((3, 3), np.uint8)
+    wrong = near = fp = fn = fn_shadow = 0
+    for cam in t.cameras:
+        plate = t.background(cam)
+        for f in range(t.frames):
+            m = t.mask(cam, f)
+            tr = cv2.imread(str(truth / "masks" / cam / f"{f:06d}.png"), cv2.IMREAD_GRAYSCALE) > 127
+            m = np.zeros_like(tr) if m is None else m
+            edge = (cv2.dilate(tr.astype(np.uint8), k) > 0) & (cv2.erode(tr.astype(np.uint8), k) == 0)
+            bad_fp, bad_fn = m & ~tr, tr & ~m
+            wrong += int(bad_fp.sum() + bad_fn.sum())
+            near += int(((bad_fp | bad_fn) & edge).sum())
+            fp += int(bad_fp.sum())
+            fn += int(bad_fn.sum())
+            if plate is not None and bad_fn.any():
+                fn_shadow += int((classify_pixels(t.image(cam, f), plate)[bad_fn] == PixelClass.SHADOW).sum())
+    return {"outline": near / max(wrong, 1), "fp": fp / max(wrong, 1), "fn_shadow": fn_shadow / max(fn, 1)}
 
 
 def pose2sim_rig(data: Path):
@@ -207,6 +239,8 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=12)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--codec", default="png,mjpg,h264")
+    ap.add_argument("--actor", default="base-mesh", choices=("base-mesh", "template"),
+                    help="who the simulated session films (default base-mesh, as studiocap simulate)")
     ap.add_argument("--person", default="auto")
     ap.add_argument("--crf", type=int, default=23, help="H.264 constant rate factor (lower: better; default 23)")
     ap.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
@@ -232,7 +266,7 @@ def main() -> None:
 
             t0 = time.perf_counter()
             session = Path(tmp) / "session"
-            simulate_session(session, actor="template", n_frames=a.frames, size=(a.size, a.size), seed=a.seed, init_frames=2,
+            simulate_session(session, actor=a.actor, n_frames=a.frames, size=(a.size, a.size), seed=a.seed, init_frames=2,
                              calibration_frames=0, overwrite=True)
             print(f"simulated 8 cameras at {a.size}x{a.size}, {a.frames} frames in {time.perf_counter() - t0:.1f} s")
         take = Take.open(session / "take")
@@ -251,6 +285,10 @@ def main() -> None:
                   f"worst IoU {worst:.4f} ({'met' if worst >= 0.97 else 'NOT met'}, goal >= 0.97), "
                   f"mean {np.mean([np.mean(v) for v in ious.values()]):.4f}")
             print("   " + "  ".join(f"{c} {min(v):.3f}/{np.mean(v):.3f}" for c, v in ious.items()))
+            b = error_budget(out, session / "truth")
+            print(f"   wrong pixels: {100 * b['outline']:.0f}% within 1 px of the true outline, "
+                  f"{100 * b['fp']:.0f}% false positives; {100 * b['fn_shadow']:.0f}% of the false negatives "
+                  "look like shadow to the colour test")
     finally:
         if a.work is None:
             shutil.rmtree(tmp, ignore_errors=True)
