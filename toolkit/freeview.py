@@ -549,12 +549,13 @@ def _texture_loop(X: np.ndarray, N: np.ndarray, to_view: np.ndarray, foot: np.nd
     camera order, as NumPy's per-camera passes did)."""
     m = cams.shape[0]
     n = hi - lo
-    pen = np.full((n, m), np.inf, np.float32)
-    edge = np.ones((n, m), np.float32)
-    sup = np.zeros((n, m), np.float32)
-    tap = np.zeros((n, m), np.int64)
-    frac = np.zeros((n, m, 2), np.float64)
-    bits = np.zeros((n, m), np.uint8)
+    # per camera and sample (camera-major: the first pass writes rows)
+    pen = np.full((m, n), np.inf, np.float32)
+    edge = np.ones((m, n), np.float32)
+    sup = np.zeros((m, n), np.float32)
+    tap = np.zeros((m, n), np.int64)
+    frac = np.zeros((m, n, 2), np.float64)
+    bits = np.zeros((m, n), np.uint8)
     dtol, resw, ramp_px = params[0], params[1], params[2]
     for i in range(m):
         depth, ed, msk = depths[i], edges[i], masks[i]
@@ -585,17 +586,21 @@ def _texture_loop(X: np.ndarray, N: np.ndarray, to_view: np.ndarray, foot: np.nd
             dot = to_view[s, 0] * tx + to_view[s, 1] * ty + to_view[s, 2] * tz
             ang = np.arccos(min(max(dot, np.float32(-1.0)), np.float32(1.0)))
             res = max(np.float32(0.0), dc / f - foot[s]) / foot[s]
-            pen[r, i] = ang + resw * res
+            pen[i, r] = ang + resw * res
             if ramp_px > 0:
-                edge[r, i] = min(np.float32(1.0), _bilinear_at(ed, 0, hb, wb, lu, lv) / ramp_px)
-            sup[r, i] = support
-            tap[r, i] = i00
-            frac[r, i, 0], frac[r, i, 1] = fx, fy
-            bits[r, i] = b
+                edge[i, r] = min(np.float32(1.0), _bilinear_at(ed, 0, hb, wb, lu, lv) / ramp_px)
+            sup[i, r] = support
+            tap[i, r] = i00
+            frac[i, r, 0], frac[i, r, 1] = fx, fy
+            bits[i, r] = b
     scratch = np.empty(m, np.float32)
+    p_row = np.empty(m, np.float32)
+    e_row = np.empty(m, np.float32)
     c3 = np.empty(3, np.float32)
     for s in range(lo, hi):
-        _blend_row(pen[s - lo], edge[s - lo], k, W[s], scratch)
+        for i in range(m):
+            p_row[i], e_row[i] = pen[i, s - lo], edge[i, s - lo]
+        _blend_row(p_row, e_row, k, W[s], scratch)
         col[s, 0] = col[s, 1] = col[s, 2] = 0.0
     for i in range(m):
         img = images[i]
@@ -605,7 +610,7 @@ def _texture_loop(X: np.ndarray, N: np.ndarray, to_view: np.ndarray, foot: np.nd
             if not wi > 0:
                 continue
             r = s - lo
-            _gather_at(img, hb, wb, tap[r, i], frac[r, i, 0], frac[r, i, 1], bits[r, i], sup[r, i], c3)
+            _gather_at(img, hb, wb, tap[i, r], frac[i, r, 0], frac[i, r, 1], bits[i, r], sup[i, r], c3)
             for ch in range(3):
                 col[s, ch] += wi * c3[ch]
                 if keep_colours:
