@@ -677,7 +677,7 @@ class ViewTexturer:
         simulator's point-sampled truth, exact geometry does better with 1
         (docs/EXPERIMENTS.md).
     threads : int, optional
-        Threads for the per-camera work of the set-up and of each view (1 = none);
+        Threads for the per-camera work of the set-up and for the samples of each view (1 = none);
         default ``min(2, os.cpu_count())``. The renders do not depend on it.
     float_textures : bool, default False
         Floating Textures (Eisemann et al. 2008): the projective textures of the
