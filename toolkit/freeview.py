@@ -771,7 +771,10 @@ class ViewTexturer:
             if u1 - u0 < 2 or v1 - v0 < 2:  # the mesh misses this camera: a 2 x 2 crop of nothing
                 u0, v0 = min(u0, cam.width - 2), min(v0, cam.height - 2)
                 u1, v1 = u0 + 2, v0 + 2
-            crop: np.ndarray = check_image(raw[v0:v1, u0:u1], name=f"images[{i}]").astype(np.float32)
+            if raw.dtype == np.uint8:  # the take's images: exact in float32, nothing to check
+                crop: np.ndarray = raw[v0:v1, u0:u1].astype(np.float32)
+            else:
+                crop = check_image(raw[v0:v1, u0:u1], name=f"images[{i}]").astype(np.float32)
             if cam.color_transform is not None:
                 crop = np.asarray(cv2.transform(crop, np.asarray(cam.color_transform, dtype=np.float32)))
             mask = outside = None
