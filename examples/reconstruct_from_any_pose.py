@@ -19,10 +19,13 @@ import math
 from pathlib import Path
 
 from studiocap.reconstruct import FitConfig, reconstruct_take
+from toolkit.fit.spatio_temporal import SpatioTemporalBudgets
 
 #: A fast configuration for a first look (a coarse model, few iterations).
 QUICK = FitConfig(resolution=16, fit_px=128, coarse_levels=1, n_init_frames=1, skeleton_iterations=1, k=2,
-                  stc_iterations=1, pose_evals=30, ffd_evals=30, final_sweeps=1)
+                  stc_iterations=1, pose_evals=30, ffd_evals=30, final_sweeps=1,
+                  spatio_temporal_budgets=SpatioTemporalBudgets(scale_evals=10, offset_evals=10, surface_rounds=1,
+                                                                pose_evals=15, pose_sweeps=1))
 
 
 def main(argv: list[str] | None = None) -> dict:

@@ -29,6 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     from studiocap.reconstruct import FitConfig, reconstruct_take
     from studiocap.scaleout import SerialRunner, open_runner
     from studiocap.simulate.session import simulate_session
+    from toolkit.fit.spatio_temporal import SpatioTemporalBudgets
 
     sim = args.out / "sim"
     if not (sim / "take").is_dir():
@@ -36,7 +37,9 @@ def main(argv: list[str] | None = None) -> int:
                          calibration_frames=0, hidden_cameras=0, resolution=12, seed=4)
     # a small fit (the point is the scale-out, not the accuracy)
     cfg = FitConfig(resolution=12, fit_px=64, coarse_levels=1, n_init_frames=1, skeleton_iterations=1, k=2,
-                    stc_iterations=1, pose_evals=15, ffd_evals=10, final_sweeps=1, skeleton_evals=30)
+                    stc_iterations=1, pose_evals=15, ffd_evals=10, final_sweeps=1, skeleton_evals=30,
+                    spatio_temporal_budgets=SpatioTemporalBudgets(scale_evals=10, offset_evals=10, surface_rounds=1,
+                                                                  pose_evals=15, pose_sweeps=1))
     reconstruct_take(sim / "take", args.out / "serial", config=cfg, keypoints=False)
 
     def say(msg: str) -> None:

@@ -37,7 +37,12 @@ issue 14) the pipeline changes in four places:
 - the keypoints are triangulated with the rig (``keypoints3d.json``) and every frame's
   energy adds the keypoint reprojection term to EF (:mod:`toolkit.fit.energy`);
 - the take's init frames are used only if their keypoints show the init pose
-  (:func:`toolkit.fit.keypoint_pose.check_init_pose`): detected, not assumed;
+  (:func:`toolkit.fit.keypoint_pose.check_init_pose`): detected, not assumed; where they
+  do, the actor is placed and its skeleton adapted on their silhouettes alone, as without
+  keypoints, and the keypoints join from tracking on: a detector's keypoints are not the
+  anatomical joint centres (MediaPipe's hips and ankles sit 3-4 cm above the joints of an
+  independent actor's rig), and bone lengths taken from them put the hips 4-6 cm too high,
+  where the silhouettes do not move them (docs/EXPERIMENTS.md, session 6);
 - without them, tracking starts in the frame with the best keypoints, from the pose of
   its 3D keypoints (position, facing, joint angles; bone scales from the bone lengths,
   :func:`toolkit.fit.keypoint_pose.pose_from_keypoints`) refined by the silhouette
@@ -443,12 +448,19 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
             else:
                 shown = init_pose_frames(tk, kps, progress=progress, warnings=warnings)
                 init_detected = bool(shown)
-                with _in_take(tk, f"placing the actor from the keypoints of frames {a}:{b}"):
-                    start = keypoint_start(model, kps, energy, candidates=out_frames,
-                                           init_frames=spread_frames(shown, cfg.n_init_frames), levels=levels, cfg=cfg,
-                                           rng=rng, progress=progress, warnings=warnings)
-                init_frames = start.frames
-                init_energies = [energy(i) for i in init_frames]
+                if shown:  # the silhouette start on the frames that show the init pose (module docstring)
+                    init_frames = spread_frames(shown, cfg.n_init_frames)
+                    init_energies = [frame_energy(tk, sils, i, n_levels=levels.n_levels, config=cfg) for i in init_frames]
+                    with _in_take(tk, f"init frame {init_frames[0]}"):
+                        start = initialize_actor(model, init_energies[0], levels=levels, cfg=cfg,
+                                                 progress=progress, warnings=warnings)
+                else:
+                    with _in_take(tk, f"placing the actor from the keypoints of frames {a}:{b}"):
+                        start = keypoint_start(model, kps, energy, candidates=out_frames,
+                                               init_frames=spread_frames(shown, cfg.n_init_frames), levels=levels, cfg=cfg,
+                                               rng=rng, progress=progress, warnings=warnings)
+                    init_frames = start.frames
+                    init_energies = [energy(i) for i in init_frames]
             start_frame = start.start_frame if isinstance(start, KeypointStart) else init_frames[0]
         with clock.stage("skeleton_adaptation"):
             sk = adapt_skeleton_stage(model, start, init_energies, levels=levels, cfg=cfg, rng=rng, progress=progress)

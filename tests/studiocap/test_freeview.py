@@ -47,6 +47,7 @@ def test_render_command_writes_rgba_images_and_videos(session, tmp_path, capsys)
     assert "2 frame(s) in 4 view(s)" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # a Dask cluster of two workers: its file is scheduled first
 def test_render_on_workers_writes_the_same_images(session, tmp_path, capsys):
     """``render --workers 2``: one task per frame on a LocalCluster, the same PNGs as in
     this process, the turntable too, and no rig file left behind."""
