@@ -135,9 +135,7 @@ def spread_frames(frames: Sequence[int], n: int) -> list[int]:
 def init_frames_used(take: Take, start: int, cfg: FitConfig) -> list[int]:
     """The init frames the skeleton adaptation uses: ``cfg.n_init_frames`` spread over
     the take's init frames (``start`` if the take has none)."""
-    init = [i for i in take.init_frames if 0 <= i < take.frames] or [start]
-    n = max(1, min(cfg.n_init_frames, len(init)))
-    return sorted({init[int(round(j))] for j in np.linspace(0, len(init) - 1, n)})
+    return spread_frames([i for i in take.init_frames if 0 <= i < take.frames] or [start], cfg.n_init_frames)
 
 
 #: Two facings whose EF differ by less than this fraction are a near tie (a warning).

@@ -433,34 +433,26 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
         shape, posed, fit_info = read_finished_fit(out, model, out_frames, fit_done)
         final_poses = np.array(fit_info.pop("poses"))
     else:
-        init_detected = None
         with clock.stage("init"):
-            if kps is None:
-                if not listed_init:
+            # with keypoints the take's init frames count only where the keypoints show the init pose
+            shown = None if kps is None else init_pose_frames(tk, kps, progress=progress, warnings=warnings)
+            init_detected = None if shown is None else bool(shown)
+            if shown is None or shown:  # the silhouette start (module docstring), the keypoints from tracking on
+                if shown is None and not listed_init:
                     say_warning(progress, warnings, f"take.toml lists no init frames: frame {a} is taken to show the init "
                                               f"pose (standing, arms raised sideways); give 2D keypoints "
                                               f"(--keypoints DIR, or install the keypoints extra) to start from any pose")
-                init_frames = init_frames_used(tk, a, cfg)
-                init_energies = [energy(i) for i in init_frames]
+                init_frames = init_frames_used(tk, a, cfg) if shown is None else spread_frames(shown, cfg.n_init_frames)
+                init_energies = [frame_energy(tk, sils, i, n_levels=levels.n_levels, config=cfg) for i in init_frames]
                 with _in_take(tk, f"init frame {init_frames[0]}"):
                     start: InitialPose | KeypointStart = initialize_actor(model, init_energies[0], levels=levels, cfg=cfg,
                                                                           progress=progress, warnings=warnings)
             else:
-                shown = init_pose_frames(tk, kps, progress=progress, warnings=warnings)
-                init_detected = bool(shown)
-                if shown:  # the silhouette start on the frames that show the init pose (module docstring)
-                    init_frames = spread_frames(shown, cfg.n_init_frames)
-                    init_energies = [frame_energy(tk, sils, i, n_levels=levels.n_levels, config=cfg) for i in init_frames]
-                    with _in_take(tk, f"init frame {init_frames[0]}"):
-                        start = initialize_actor(model, init_energies[0], levels=levels, cfg=cfg,
-                                                 progress=progress, warnings=warnings)
-                else:
-                    with _in_take(tk, f"placing the actor from the keypoints of frames {a}:{b}"):
-                        start = keypoint_start(model, kps, energy, candidates=out_frames,
-                                               init_frames=spread_frames(shown, cfg.n_init_frames), levels=levels, cfg=cfg,
-                                               rng=rng, progress=progress, warnings=warnings)
-                    init_frames = start.frames
-                    init_energies = [energy(i) for i in init_frames]
+                with _in_take(tk, f"placing the actor from the keypoints of frames {a}:{b}"):
+                    start = keypoint_start(model, kps, energy, candidates=out_frames, init_frames=[], levels=levels,
+                                           cfg=cfg, rng=rng, progress=progress, warnings=warnings)
+                init_frames = start.frames
+                init_energies = [energy(i) for i in init_frames]
             start_frame = start.start_frame if isinstance(start, KeypointStart) else init_frames[0]
         with clock.stage("skeleton_adaptation"):
             sk = adapt_skeleton_stage(model, start, init_energies, levels=levels, cfg=cfg, rng=rng, progress=progress)
