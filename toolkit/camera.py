@@ -149,7 +149,7 @@ class Camera:
 
     @property
     def has_distortion(self) -> bool:
-        return bool(np.any(self.dist != 0))
+        return bool((self.dist != 0).any())
 
     # -- geometry -----------------------------------------------------------------
     def world_to_camera(self, X: Any) -> np.ndarray:
@@ -185,7 +185,7 @@ class Camera:
         x = Xc[:, 0] * iz
         y = Xc[:, 1] * iz
         if self.has_distortion:
-            k1, k2, p1, p2, k3 = self.dist
+            k1, k2, p1, p2, k3 = self.dist.tolist()  # Python floats: the same products, less overhead
             r2 = x * x + y * y
             radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
             xy2 = 2.0 * x * y

@@ -59,6 +59,11 @@ __all__ = [
 Progress = Callable[[str], None]
 
 
+#: ``dtype.kind`` of bool and of the subclasses of ``np.number``; of ``np.integer``.
+_NUMERIC_KINDS = frozenset("biufcm")
+_INTEGER_KINDS = frozenset("ium")
+
+
 def _shape_str(shape: Sequence[int | None]) -> str:
     return "(" + ", ".join("k" if s is None else str(s) for s in shape) + (",)" if len(shape) == 1 else ")")
 
@@ -107,13 +112,16 @@ def check_array(
         raw = np.asarray(x)
     except Exception as exc:  # ragged lists and the like
         raise TypeError(f"{name} must be a numeric array: {exc}") from None
-    if raw.dtype == object or not (np.issubdtype(raw.dtype, np.number) or raw.dtype == bool):
+    # dtype kinds rather than np.issubdtype (the same classes, a tenth of the cost on the
+    # fitting's hot path): bool, np.number (timedelta64 is a signed integer), complex
+    kind = raw.dtype.kind
+    if kind not in _NUMERIC_KINDS:
         raise TypeError(f"{name} must be a numeric array, got dtype {raw.dtype}")
-    if np.issubdtype(raw.dtype, np.complexfloating):  # numpy would drop the imaginary part
+    if kind == "c":  # numpy would drop the imaginary part
         raise TypeError(f"{name} must be real, got dtype {raw.dtype}")
     target = np.dtype(dtype)
-    if np.issubdtype(target, np.integer) and np.issubdtype(raw.dtype, np.floating):
-        if raw.size and (not np.all(np.isfinite(raw)) or np.any(raw != np.round(raw))):
+    if target.kind in _INTEGER_KINDS and kind == "f":
+        if raw.size and (not np.isfinite(raw).all() or (raw != np.round(raw)).any()):
             raise TypeError(f"{name} must hold integers, got non-integral values of dtype {raw.dtype}")
     arr = np.array(raw, dtype=target, copy=True)
     if shape is not None:
@@ -121,7 +129,7 @@ def check_array(
             raise ValueError(f"{name} must have shape {_shape_str(shape)}, got {arr.shape}")
     if not allow_empty and arr.size == 0:
         raise ValueError(f"{name} must not be empty, got shape {arr.shape}")
-    if finite and np.issubdtype(target, np.floating) and arr.size and not np.all(np.isfinite(arr)):
+    if finite and target.kind == "f" and arr.size and not np.isfinite(arr).all():
         bad = int(np.count_nonzero(~np.isfinite(arr)))
         raise ValueError(f"{name} must be finite, got {bad} NaN or infinite value(s)")
     return arr
