@@ -18,7 +18,15 @@ Rendering (Buehler et al. 2001):
    to the first point inside every silhouette, and the pixel is left empty if there is
    none. This is the image-based visual hull (Matusik et al. 2000) applied to the mesh:
    where a fitted model is fatter than the person, its outline is trimmed to what the
-   cameras saw.
+   cameras saw. Where it is thinner (a thumb, the hair the body model lacks), the
+   silhouettes show person the mesh does not cover: each input camera's *residual*, its
+   silhouette farther than ``hull_residual_px`` from the mesh's projection. The view's
+   pixels around the rendered outline (within ``hull_grow_m``) that miss the mesh follow
+   their ray, within ``hull_grow_m`` of the nearest rendered depth, to the first point
+   inside every silhouette that lies on some camera's residual; those points are
+   coloured from the cameras whose residual holds them (ULR weights on the angle, taps
+   on the silhouette only), their outline supersampled as the mesh's. A mesh that
+   explains every silhouette has no residual, and its render does not change.
 3. **Visibility.** An input camera sees ``X`` when ``X`` projects inside its image, faces
    it (``n . (c - X) > 0``), and passes a depth test against the mesh's own depth map in
    that camera (a shadow-map test with ``depth_tol_m``): no texture is taken from an
@@ -163,6 +171,7 @@ class _InputView(NamedTuple):
     edge_px: np.ndarray  # (hb, wb) float32 distance to the nearest rim or discontinuity [px]
     mask: np.ndarray | None  # (hb, wb) bool observed silhouette
     outside_px: np.ndarray | None  # (hb, wb) float32 distance [px] outside the silhouette (0 inside)
+    residual: np.ndarray | None  # (hb, wb) uint8 silhouette farther than hull_residual_px from the mesh's coverage
 
 
 class _Samples(NamedTuple):
@@ -404,6 +413,83 @@ def _hull_trim_loop(o: np.ndarray, d: np.ndarray, t: np.ndarray, cams: np.ndarra
             uv[i, k, 0], uv[i, k, 1], z[i, k] = pu, pv, pz
 
 
+def _hull_grow_loop(o: np.ndarray, d: np.ndarray, t0: np.ndarray, steps: np.ndarray, cams: np.ndarray,
+                    crops: np.ndarray, hull: np.ndarray, maps: np.ndarray, starts: np.ndarray, residual: np.ndarray,
+                    inside_px: Any, masks: Any, images: Any, k: int, lo: int, hi: int, t_out: np.ndarray,
+                    col: np.ndarray) -> None:
+    """The visual-hull growth of :meth:`ViewTexturer._grow` for the rays ``lo..hi - 1`` of
+    ``o + t d``: ``t_out[r]`` is the first ``t = t0[r] + steps[j]`` whose point lies at
+    least ``inside_px`` inside every silhouette (of the cameras ``hull`` marks) and, to the
+    nearest pixel, on the ``residual`` of at least one of them (stored flat as ``maps``,
+    from ``starts``), inf if none; ``col[r]`` its colour ``(3,)``: the ULR blend
+    (:func:`_blend_row_loop`, ``k`` cameras, the angle penalty alone) of the cameras whose
+    residual holds the point, each sampled bilinearly from the taps on its silhouette."""
+    m = cams.shape[0]
+    pen = np.empty(m, np.float32)
+    ones = np.ones(m, np.float32)
+    w = np.empty(m, np.float32)
+    scratch = np.empty(m, np.float32)
+    cc = np.zeros((m, 3), np.float32)
+    for r in range(lo, hi):
+        t_out[r] = np.inf
+        col[r, 0] = col[r, 1] = col[r, 2] = 0.0
+        for j in range(steps.shape[0]):
+            t = t0[r] + steps[j]
+            if not t > 0:
+                continue
+            px = np.float32(o[0] + np.float64(d[r, 0] * t))
+            py = np.float32(o[1] + np.float64(d[r, 1] * t))
+            pz = np.float32(o[2] + np.float64(d[r, 2] * t))
+            inside = True
+            seen = False  # on some camera's residual
+            for i in range(m):
+                pen[i] = np.inf
+                if not hull[i]:
+                    continue
+                qu, qv, qz = _project_point(cams, i, px, py, pz)
+                if _outside(cams, crops, i, maps, starts, -inside_px, qu, qv, qz):
+                    inside = False
+                    break
+                hb, wb = int(crops[i, 7]), int(crops[i, 8])
+                lu, lv = qu - crops[i, 0], qv - crops[i, 1]
+                ru, rv = int(np.rint(lu)), int(np.rint(lv))
+                if not (ru >= 0 and ru < wb and rv >= 0 and rv < hb and residual[starts[i] + rv * wb + ru]):
+                    continue
+                # the silhouette's taps of the bilinear sample, renormalised
+                x = min(max(lu, np.float32(0.0)), np.float32(wb - 1))
+                y = min(max(lv, np.float32(0.0)), np.float32(hb - 1))
+                i00 = min(int(y), max(hb - 2, 0)) * wb + min(int(x), max(wb - 2, 0))
+                fx, fy = np.float64(x) - min(int(x), max(wb - 2, 0)), np.float64(y) - min(int(y), max(hb - 2, 0))
+                msk, img = masks[i], images[i]
+                sw = 0.0
+                c0 = c1 = c2 = 0.0
+                for q in range(4):
+                    ti = _tap_index(i00, q, hb, wb)
+                    if msk[ti]:
+                        wq = _tap_weight(fx, fy, q)
+                        sw += wq
+                        c0 += wq * img[ti, 0]
+                        c1 += wq * img[ti, 1]
+                        c2 += wq * img[ti, 2]
+                if not sw > 0:
+                    continue
+                cc[i, 0], cc[i, 1], cc[i, 2] = c0 / sw, c1 / sw, c2 / sw
+                tx, ty, tz = crops[i, 3] - px, crops[i, 4] - py, crops[i, 5] - pz
+                dc = np.sqrt(tx * tx + ty * ty + tz * tz)
+                dot = -(d[r, 0] * tx + d[r, 1] * ty + d[r, 2] * tz) / dc
+                pen[i] = np.arccos(min(max(dot, np.float32(-1.0)), np.float32(1.0)))
+                seen = True
+            if not (inside and seen):
+                continue
+            t_out[r] = t
+            _blend_row(pen, ones, k, w, scratch)
+            for i in range(m):
+                if w[i] > 0:
+                    for ch in range(3):
+                        col[r, ch] += w[i] * cc[i, ch]
+            break
+
+
 def _pairwise_sum_loop(a: np.ndarray, lo: int, n: int) -> Any:
     """``a[lo:lo + n].sum()`` in float32 in NumPy's order (pairwise, 8 accumulators) for
     ``n <= 128``."""
@@ -631,6 +717,7 @@ _blend_row = numba.njit(cache=True, nogil=True)(_blend_row_loop)
 _blend_kernel = numba.njit(cache=True, nogil=True)(_blend_loop)
 _hull_trim_kernel = numba.njit(cache=True, nogil=True)(_hull_trim_loop)
 _texture_kernel = numba.njit(cache=True, nogil=True)(_texture_loop)
+_hull_grow_kernel = numba.njit(cache=True, nogil=True)(_hull_grow_loop)
 
 
 class ViewTexturer:
@@ -667,6 +754,17 @@ class ViewTexturer:
         visual hull, Matusik et al. 2000, applied to the mesh). None turns it off.
     hull_depth_m : float, default 0.15
         How far behind the mesh the visual hull is searched along a view ray [m].
+    hull_grow_m : float, default 0.03
+        With ``masks`` and ``hull_px``: how far [m] the rendered outline may grow into the
+        visual hull where the mesh is thinner than the person (step 2 of the module
+        docstring): the view's pixels within this distance of the outline that miss the
+        mesh are searched within this distance of the nearest rendered depth, in steps
+        of 4 mm (0 turns it off). On the simulated studio it fills the fitted mesh's
+        missing thumbs and hair (+0.5 dB in a hidden camera's box at 1004 px) and leaves
+        the true surface's render as it is (docs/EXPERIMENTS.md).
+    hull_residual_px : float, default 1.0
+        The residual of an input camera is its silhouette farther than this [px] from the
+        mesh's projection: 1 px keeps a rasterized outline's own error out of it.
     edge_supersample : int, default 3
         ``e``: the pixels on the rendered outline (whose coverage differs from a 4-
         neighbour's) cast ``e x e`` sample rays, and their alpha is the fraction that
@@ -727,6 +825,8 @@ class ViewTexturer:
         float_cameras: int = 3,
         renderer: SilhouetteRenderer | None = None,
         depths: Sequence[np.ndarray] | None = None,
+        hull_grow_m: float = 0.03,
+        hull_residual_px: float = 1.0,
     ) -> None:
         self.V, self.F = check_mesh(V, F)
         cams = check_cameras(cameras)
@@ -740,6 +840,8 @@ class ViewTexturer:
         self.depth_tol_m = check_nonnegative(depth_tol_m, name="depth_tol_m")
         self.hull_px = None if hull_px is None else check_nonnegative(hull_px, name="hull_px")
         self.hull_depth_m = check_nonnegative(hull_depth_m, name="hull_depth_m")
+        self.hull_grow_m = check_nonnegative(hull_grow_m, name="hull_grow_m")
+        self.hull_residual_px = check_nonnegative(hull_residual_px, name="hull_residual_px")
         self.edge_supersample = check_int(edge_supersample, name="edge_supersample", minimum=1)
         self.threads = default_threads() if threads is None else check_int(threads, name="threads", minimum=1)
         if not isinstance(float_textures, (bool, np.bool_)):
@@ -784,8 +886,13 @@ class ViewTexturer:
                 if self.hull_px is not None:
                     outside = _signed_distance(mask)
             depth = np.ascontiguousarray(depths[i][v0:v1, u0:u1], dtype=np.float32)
+            residual = None
+            if outside is not None and mask is not None and self.hull_grow_m > 0:
+                cover = np.isfinite(depth).astype(np.uint8)
+                far = cv2.distanceTransform(1 - cover, cv2.DIST_L2, 3) if cover.any() else np.inf
+                residual = (mask & (far > self.hull_residual_px)).astype(np.uint8)
             return _InputView(cam, np.array([u0, v0], dtype=np.float64), np.ascontiguousarray(crop), depth,
-                              _edge_distance(depth, mask), mask, outside)
+                              _edge_distance(depth, mask), mask, outside, residual)
 
         views = self._map(one, range(len(cams)))
         self._views = tuple(views)
@@ -802,6 +909,10 @@ class ViewTexturer:
         outside = [none[:0] if iv.outside_px is None else iv.outside_px.reshape(-1) for iv in views]
         self._hull_maps = (np.concatenate(outside + [none]),
                            np.cumsum([0] + [len(a) for a in outside[:-1]]).astype(np.int64))
+        # each camera's residual, flat, from the same starts (zeros where there is none)
+        residual = [np.zeros(len(a), np.uint8) if iv.residual is None else iv.residual.reshape(-1)
+                    for a, iv in zip(outside, views)]
+        self._residual = np.concatenate(residual + [np.zeros(1, np.uint8)])
 
     def _map(self, fn: Any, items: Any) -> list[Any]:
         """``[fn(x) for x in items]``, on ``threads`` threads (OpenCV and NumPy release the
@@ -851,15 +962,7 @@ class ViewTexturer:
         if s == 1 and rays is not None:
             d = rays.box(box) if box is not None else rays.pixels(pix)
         else:
-            uu, vv = (pix % view.width).astype(np.float64), (pix // view.width).astype(np.float64)
-            if s == 1:
-                uv = np.stack([uu, vv], axis=1)
-            else:
-                offs = (np.arange(s) + 0.5) / s - 0.5
-                ou, ov = np.meshgrid(offs, offs)
-                uv = np.stack([(uu[:, None] + ou.ravel()[None]).ravel(),
-                               (vv[:, None] + ov.ravel()[None]).ravel()], axis=1)
-                pix = np.repeat(pix, s * s)
+            uv, pix = _sample_positions(pix, view.width, s)
             d = view.rays(uv)[1].astype(np.float32) if len(uv) else np.zeros((0, 3), np.float32)
         o = np.asarray(view.centre, dtype=np.float64)
         if len(d) == 0:
@@ -879,6 +982,71 @@ class ViewTexturer:
         sel = sel[keep]
         w = np.full(len(sel), 1.0 / (supersample * supersample), np.float32)
         return _Samples(spix[sel], X, self._face_normals[prim[sel].astype(np.int64)], moved, uv, z, w)
+
+    def _grow(self, view: Camera, smp: _Samples, box: tuple[int, int, int, int], e: int, rays: ViewRays | None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The view's samples that grow the rendered outline into the visual hull (step 2
+        of the module docstring): pixel (flat index) ``(g,)``, weight ``(g,)`` (1 / e^2) and
+        colour ``(g, 3)`` of the ``e x e`` sample rays that meet it.
+
+        The candidates are the pixels of ``box`` within ``hull_grow_m`` (at the samples'
+        median distance) of the pixels the samples ``smp`` cover, that no sample covers;
+        each is searched within ``hull_grow_m`` of the ray distance at its nearest
+        covered pixel (:func:`_hull_grow_loop`), first along its centre ray, then the
+        pixels found and their candidate neighbours along ``e x e`` rays (the view's
+        cached ``rays`` serve the centre rays).
+        """
+        u0, u1, v0, v1 = box
+        w = view.width
+        hb, wb = v1 - v0, u1 - u0
+        o = np.asarray(view.centre, dtype=np.float64)
+        t = np.linalg.norm(smp.X.astype(np.float64) - o, axis=1)
+        local = (smp.pix // w - v0) * wb + smp.pix % w - u0
+        n_hit = np.bincount(local, minlength=hb * wb)
+        covered = (n_hit > 0).reshape(hb, wb)
+        t_pix = (np.bincount(local, weights=t, minlength=hb * wb) / np.maximum(n_hit, 1)).reshape(hb, wb)
+        reach_px = self.hull_grow_m * float(view.K[0, 0]) / float(np.median(t))
+        dist, labels = cv2.distanceTransformWithLabels((~covered).astype(np.uint8), cv2.DIST_L2, 5,
+                                                       labelType=cv2.DIST_LABEL_PIXEL)
+        lab = np.asarray(labels, np.int64)
+        t_label = np.zeros(int(lab.max()) + 1, np.float64)
+        t_label[lab[covered]] = t_pix[covered]
+        t_near = t_label[lab]  # the ray distance at the nearest covered pixel
+        candidate = ~covered & (dist <= reach_px)
+        n_steps = max(1, int(np.ceil(2 * self.hull_grow_m / _HULL_STEP_M)))
+        steps = np.linspace(-self.hull_grow_m, self.hull_grow_m, n_steps + 1, dtype=np.float32)
+        hull = np.array([iv.outside_px is not None for iv in self._views], bool)
+        _, _, masks, images = self._flat
+        empty = (np.zeros(0, np.int64), np.zeros(0, np.float32), np.zeros((0, 3), np.float32))
+
+        def search(pix: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            uv, spix = _sample_positions(pix, w, s)
+            if len(uv) == 0:
+                return empty
+            d = rays.pixels(spix) if s == 1 and rays is not None else view.rays(uv)[1].astype(np.float32)
+            lp = (spix // w - v0) * wb + spix % w - u0
+            t0 = np.ascontiguousarray(t_near.reshape(-1)[lp], np.float32)
+            t_out = np.empty(len(uv), np.float32)
+            col = np.empty((len(uv), 3), np.float32)
+
+            def part(r: tuple[int, int]) -> None:
+                _hull_grow_kernel(o, d, t0, steps, self._cam_rows, self._crops, hull, self._hull_maps[0],
+                                  self._hull_maps[1], self._residual, np.float32(self.hull_px), masks, images,
+                                  self.k, r[0], r[1], t_out, col)
+
+            self._map(part, _chunks(len(uv), self.threads))
+            hit = np.isfinite(t_out)
+            return spix[hit], np.full(int(hit.sum()), 1.0 / (s * s), np.float32), col[hit]
+
+        cv_, cu_ = np.nonzero(candidate)
+        centre_pix, _, _ = search((cv_ + v0) * w + cu_ + u0, 1)
+        if len(centre_pix) == 0:
+            return empty
+        found = np.zeros((hb, wb), np.uint8)
+        found.flat[(centre_pix // w - v0) * wb + centre_pix % w - u0] = 1
+        near = (cv2.dilate(found, np.ones((3, 3), np.uint8)) > 0) & candidate
+        bv, bu = np.nonzero(near)
+        return search((bv + v0) * w + bu + u0, e)
 
     def _projections(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pixel positions ``(n_cam, n, 2)`` of float32 points ``X`` ``(n, 3)`` in every input
@@ -1050,6 +1218,9 @@ class ViewTexturer:
                 inb = np.zeros(h * w, bool)
                 inb[bpix] = True
                 smp = smp.without(inb[smp.pix]).joined(self._trimmed_hits(view, bpix, e, None))
+            grown = None
+            if self.hull_grow_m > 0 and self.hull_px is not None and len(smp.pix) and self._residual.any():
+                grown = self._grow(view, smp, box, max(e, s), rays)
             if len(smp.pix):
                 to_view = view.centre.astype(np.float32) - smp.X
                 d_view = np.sqrt(np.einsum("ij,ij->i", to_view, to_view))
@@ -1062,18 +1233,23 @@ class ViewTexturer:
                         rows = np.flatnonzero(W[:, i] > 0)
                         per_camera.append((rows, colours[rows, i], W[rows, i]))
                 n_used = (W > 0).sum(axis=1).astype(np.uint8)
-                if s == 1 and len(np.unique(smp.weight)) == 1 and smp.weight[0] == 1.0:
-                    rgb[smp.pix] = col
-                    alpha[smp.pix] = 1.0
-                    used[smp.pix] = n_used
+                spix, sweight = smp.pix, smp.weight
+                if grown is not None and len(grown[0]):  # the grown samples, one camera's colour or more
+                    spix, sweight = np.concatenate([spix, grown[0]]), np.concatenate([sweight, grown[1]])
+                    col = np.concatenate([col, grown[2]])
+                    n_used = np.concatenate([n_used, np.ones(len(grown[0]), np.uint8)])
+                if s == 1 and len(np.unique(sweight)) == 1 and sweight[0] == 1.0:
+                    rgb[spix] = col
+                    alpha[spix] = 1.0
+                    used[spix] = n_used
                 else:
-                    wt = smp.weight.astype(np.float64)
-                    alpha[:] = np.bincount(smp.pix, weights=wt, minlength=h * w)
+                    wt = sweight.astype(np.float64)
+                    alpha[:] = np.bincount(spix, weights=wt, minlength=h * w)
                     for c in range(3):
-                        rgb[:, c] = np.bincount(smp.pix, weights=wt * col[:, c], minlength=h * w)
+                        rgb[:, c] = np.bincount(spix, weights=wt * col[:, c], minlength=h * w)
                     rgb /= np.maximum(alpha, 1e-12)[:, None]
                     np.clip(alpha, 0.0, 1.0, out=alpha)
-                    np.maximum.at(used, smp.pix, n_used)
+                    np.maximum.at(used, spix, n_used)
         image = rgb.reshape(h, w, 3)
         if self.float_textures and u1 > u0 and v1 > v0 and len(smp.pix):
             image[v0:v1, u0:u1] = _floating_textures(image[v0:v1, u0:u1], smp, per_camera, box, w,
@@ -1167,6 +1343,18 @@ def _floating_textures(image: np.ndarray, smp: _Samples, per_camera: list[tuple[
         warped = cv2.remap(tex[i], gx + D[..., 0], gy + D[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         out += wimg[i][..., None] * (warped - tex[i])
     return out
+
+
+def _sample_positions(pix: np.ndarray, width: int, s: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``s x s`` sample positions ``(k s^2, 2)`` [px] of the pixels ``pix`` ``(k,)`` (flat
+    indices, row-major, in an image ``width`` wide) and the pixel of each ``(k s^2,)``."""
+    uu, vv = (pix % width).astype(np.float64), (pix // width).astype(np.float64)
+    if s == 1:
+        return np.stack([uu, vv], axis=1), pix
+    offs = (np.arange(s) + 0.5) / s - 0.5
+    ou, ov = np.meshgrid(offs, offs)
+    uv = np.stack([(uu[:, None] + ou.ravel()[None]).ravel(), (vv[:, None] + ov.ravel()[None]).ravel()], axis=1)
+    return uv, np.repeat(pix, s * s)
 
 
 def _chunks(n: int, parts: int) -> list[tuple[int, int]]:

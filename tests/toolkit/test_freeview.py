@@ -150,20 +150,32 @@ def test_a_view_that_misses_the_mesh_is_empty(scene):
     assert r.alpha.max() == 0 and r.rgb.max() == 0
 
 
-def test_the_visual_hull_trims_a_mesh_fatter_than_the_person(scene):
-    V, F, cams, images, masks = scene
-    fat = V.copy()
+def _main_sphere_resized(V, radius):
+    """The scene's vertices with the main sphere (radius 0.3 m) at ``radius``."""
+    out = V.copy()
     centre = np.array([0.0, 0.0, 1.0])
-    big = np.linalg.norm(V - centre, axis=1) < 0.31  # the main sphere, 4 cm (about 3 px) too fat
-    fat[big] = centre + (V[big] - centre) * (0.34 / 0.3)
+    big = np.linalg.norm(V - centre, axis=1) < 0.31
+    out[big] = centre + (V[big] - centre) * (radius / 0.3)
+    return out
+
+
+def _between_view_and_iou(V, F):
+    """A view between two input cameras, its true image and mask, and the IoU of a render's coverage."""
     a = np.pi / 8
     view = look_at("v", [3 * np.cos(a), 3 * np.sin(a), 1.2], [0, 0, 1], size=(128, 128), focal_px=250)
-    _, gm = exact_image(V, F, view)
+    gt, gm = exact_image(V, F, view)
 
     def iou(r):
         c = r.alpha > 0.5
         return (c & gm).sum() / (c | gm).sum()
 
+    return view, gt, gm, iou
+
+
+def test_the_visual_hull_trims_a_mesh_fatter_than_the_person(scene):
+    V, F, cams, images, masks = scene
+    fat = _main_sphere_resized(V, 0.34)  # 4 cm (about 3 px) too fat
+    view, _, _, iou = _between_view_and_iou(V, F)
     plain = ViewTexturer(fat, F, cams, images, masks=masks, hull_px=None).render(view)
     trimmed = ViewTexturer(fat, F, cams, images, masks=masks).render(view)
     assert iou(plain) < 0.9
@@ -333,3 +345,30 @@ def test_renders_do_not_depend_on_threads(scene):
     b = ViewTexturer(V, F, cams, images, masks=masks, threads=2).render(view)
     assert a.alpha.max() == 1.0
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+def test_the_visual_hull_grows_a_mesh_thinner_than_the_person(scene):
+    V, F, cams, images, masks = scene
+    thin = _main_sphere_resized(V, 0.28)  # 2 cm (about 1.6 px) too thin
+    view, gt, gm, iou = _between_view_and_iou(V, F)
+    plain = ViewTexturer(thin, F, cams, images, masks=masks, hull_grow_m=0).render(view)
+    grown = ViewTexturer(thin, F, cams, images, masks=masks).render(view)
+    assert iou(plain) < 0.95
+    assert iou(grown) > iou(plain) + 0.02
+    added = (grown.alpha >= 1) & (plain.alpha == 0)
+    assert added.sum() > 50 and gm[added].mean() > 0.9
+    assert (grown.cameras_used[added] > 0).all()
+    # coloured from the cameras that saw it: closer to the truth than the rendered pixels around
+    import cv2
+
+    around = cv2.inpaint(np.clip(np.rint(plain.rgb), 0, 255).astype(np.uint8), added.astype(np.uint8), 3,
+                         cv2.INPAINT_TELEA)
+    assert psnr(grown.rgb[added], gt[added]) > psnr(around[added].astype(float), gt[added]) + 3.0
+    one = ViewTexturer(thin, F, cams, images, masks=masks, threads=1).render(view)
+    assert all(np.array_equal(x, y) for x, y in zip(grown, one))
+    # a mesh that explains every silhouette has no residual: the render does not change
+    exact = ViewTexturer(V, F, cams, images, masks=masks).render(view)
+    off = ViewTexturer(V, F, cams, images, masks=masks, hull_grow_m=0).render(view)
+    assert all(np.array_equal(x, y) for x, y in zip(exact, off))
+    with pytest.raises(ValueError, match="hull_grow_m"):
+        ViewTexturer(V, F, cams, images, masks=masks, hull_grow_m=-0.01)
