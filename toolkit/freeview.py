@@ -430,6 +430,7 @@ def _hull_grow_loop(o: np.ndarray, d: np.ndarray, t0: np.ndarray, steps: np.ndar
     w = np.empty(m, np.float32)
     scratch = np.empty(m, np.float32)
     cc = np.zeros((m, 3), np.float32)
+    last = 0  # the camera that rejected the last point: it mostly rejects the next too
     for r in range(lo, hi):
         t_out[r] = np.inf
         col[r, 0] = col[r, 1] = col[r, 2] = 0.0
@@ -442,14 +443,27 @@ def _hull_grow_loop(o: np.ndarray, d: np.ndarray, t0: np.ndarray, steps: np.ndar
             pz = np.float32(o[2] + np.float64(d[r, 2] * t))
             inside = True
             seen = False  # on some camera's residual
-            for i in range(m):
-                pen[i] = np.inf
+            for q in range(m):
+                i = last if q == 0 else (q - 1 if q - 1 < last else q)
                 if not hull[i]:
                     continue
                 qu, qv, qz = _project_point(cams, i, px, py, pz)
                 if _outside(cams, crops, i, maps, starts, -inside_px, qu, qv, qz):
                     inside = False
+                    last = i
                     break
+                if not seen:
+                    hb, wb = int(crops[i, 7]), int(crops[i, 8])
+                    ru, rv = int(np.rint(qu - crops[i, 0])), int(np.rint(qv - crops[i, 1]))
+                    seen = ru >= 0 and ru < wb and rv >= 0 and rv < hb and residual[starts[i] + rv * wb + ru] != 0
+            if not (inside and seen):
+                continue
+            # the point's colour from the cameras whose residual holds it
+            for i in range(m):
+                pen[i] = np.inf
+                if not hull[i]:
+                    continue
+                qu, qv, qz = _project_point(cams, i, px, py, pz)
                 hb, wb = int(crops[i, 7]), int(crops[i, 8])
                 lu, lv = qu - crops[i, 0], qv - crops[i, 1]
                 ru, rv = int(np.rint(lu)), int(np.rint(lv))
@@ -458,8 +472,9 @@ def _hull_grow_loop(o: np.ndarray, d: np.ndarray, t0: np.ndarray, steps: np.ndar
                 # the silhouette's taps of the bilinear sample, renormalised
                 x = min(max(lu, np.float32(0.0)), np.float32(wb - 1))
                 y = min(max(lv, np.float32(0.0)), np.float32(hb - 1))
-                i00 = min(int(y), max(hb - 2, 0)) * wb + min(int(x), max(wb - 2, 0))
-                fx, fy = np.float64(x) - min(int(x), max(wb - 2, 0)), np.float64(y) - min(int(y), max(hb - 2, 0))
+                a0, b0 = min(int(x), max(wb - 2, 0)), min(int(y), max(hb - 2, 0))
+                i00 = b0 * wb + a0
+                fx, fy = np.float64(x) - a0, np.float64(y) - b0
                 msk, img = masks[i], images[i]
                 sw = 0.0
                 c0 = c1 = c2 = 0.0
@@ -478,9 +493,6 @@ def _hull_grow_loop(o: np.ndarray, d: np.ndarray, t0: np.ndarray, steps: np.ndar
                 dc = np.sqrt(tx * tx + ty * ty + tz * tz)
                 dot = -(d[r, 0] * tx + d[r, 1] * ty + d[r, 2] * tz) / dc
                 pen[i] = np.arccos(min(max(dot, np.float32(-1.0)), np.float32(1.0)))
-                seen = True
-            if not (inside and seen):
-                continue
             t_out[r] = t
             _blend_row(pen, ones, k, w, scratch)
             for i in range(m):
