@@ -41,6 +41,15 @@ def _output(root, name):
 
 
 @pytest.fixture(scope="module")
+def runner():
+    """One real two-worker LocalCluster for the module's two runs on workers (one start-up,
+    7 s of CPU, fewer): the run with a killed worker comes second, and the cluster's nanny
+    restarts the worker it lost as it would for a user's run."""
+    with open_runner(workers=2) as r:
+        yield r
+
+
+@pytest.fixture(scope="module")
 def serial(session):
     out = _output(session, "serial")
     return out, refine_frames(session / "sim" / "take", out, FRAMES)
@@ -53,12 +62,11 @@ def test_serial_run_writes_every_mesh(serial):
     assert np.abs(res.raw_displacement).max() > 0  # the refinement did move vertices
 
 
-def test_two_workers_give_the_serial_result(session, serial):
+def test_two_workers_give_the_serial_result(session, serial, runner):
     out_s, res_s = serial
     out = _output(session, "dask")
-    with open_runner(workers=2) as runner:
-        assert runner.workers == 2
-        res = refine_frames(session / "sim" / "take", out, FRAMES, runner=runner)
+    assert runner.workers == 2
+    res = refine_frames(session / "sim" / "take", out, FRAMES, runner=runner)
     np.testing.assert_array_equal(res.displacement, res_s.displacement)
     for f in FRAMES:
         a = read_mesh(out / "meshes" / f"{f:06d}.ply").V
@@ -66,32 +74,30 @@ def test_two_workers_give_the_serial_result(session, serial):
         assert np.abs(a - b).max() <= 1e-9
 
 
-def test_a_killed_worker_loses_nothing(session, serial):
+def test_a_killed_worker_loses_nothing(session, serial, runner):
     _, res_s = serial
     out = _output(session, "killed")
     work = out / ".work" / "refine"
     killed = []
+    client = runner.client
 
-    with open_runner(workers=2) as runner:
-        client = runner.client
+    def kill_one():
+        # once the first frame is on disk, kill a worker that is busy with another
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and not (work.is_dir() and any(work.iterdir())):
+            time.sleep(0.05)
+        busy = [w for w, tasks in client.processing().items() if tasks]
+        if busy:
+            killed.append(busy[0])
+            try:
+                client.run(os._exit, 1, workers=[busy[0]], wait=False)
+            except Exception:  # the worker may die before it answers
+                pass
 
-        def kill_one():
-            # once the first frame is on disk, kill a worker that is busy with another
-            deadline = time.monotonic() + 300
-            while time.monotonic() < deadline and not (work.is_dir() and any(work.iterdir())):
-                time.sleep(0.05)
-            busy = [w for w, tasks in client.processing().items() if tasks]
-            if busy:
-                killed.append(busy[0])
-                try:
-                    client.run(os._exit, 1, workers=[busy[0]], wait=False)
-                except Exception:  # the worker may die before it answers
-                    pass
-
-        t = threading.Thread(target=kill_one, daemon=True)
-        t.start()
-        res = refine_frames(session / "sim" / "take", out, FRAMES, runner=runner)
-        t.join(timeout=60)
+    t = threading.Thread(target=kill_one, daemon=True)
+    t.start()
+    res = refine_frames(session / "sim" / "take", out, FRAMES, runner=runner)
+    t.join(timeout=60)
     assert killed, "no worker was busy to be killed"
     np.testing.assert_array_equal(res.displacement, res_s.displacement)
 
