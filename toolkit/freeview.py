@@ -116,7 +116,8 @@ class FreeViewRender(NamedTuple):
     alpha : (h, w) float32
         Coverage in [0, 1]: the fraction of the pixel's sample rays that hit the surface.
     cameras_used : (h, w) uint8
-        Number of input cameras blended at the pixel. 0 where no input camera sees the
+        Number of input cameras blended at the pixel (at least 1 where the outline grew
+        into the visual hull, whose samples do not count theirs). 0 where no input camera sees the
         surface point: those pixels are filled from the rendered pixels around them
         (``cv2.inpaint``, Telea's method).
     """
