@@ -767,14 +767,15 @@ class ViewTexturer:
         visual hull, Matusik et al. 2000, applied to the mesh). None turns it off.
     hull_depth_m : float, default 0.15
         How far behind the mesh the visual hull is searched along a view ray [m].
-    hull_grow_m : float, default 0.03
+    hull_grow_m : float, default 0.05
         With ``masks`` and ``hull_px``: how far [m] the rendered outline may grow into the
         visual hull where the mesh is thinner than the person (step 2 of the module
         docstring): the view's pixels within this distance of the outline that miss the
         mesh are searched within this distance of the nearest rendered depth, in steps
-        of 4 mm (0 turns it off). On the simulated studio it fills the fitted mesh's
-        missing thumbs and hair (+0.5 dB in a hidden camera's box at 1004 px) and leaves
-        the true surface's render as it is (docs/EXPERIMENTS.md).
+        of 4 mm (0 turns it off): about a finger's length. On the simulated studio it
+        fills the fitted mesh's missing fingers and hair (+0.6 dB in a hidden camera's box
+        at 1004 px; the gain stops growing beyond 5 cm) and leaves the true surface's
+        render as it is (docs/EXPERIMENTS.md).
     hull_residual_px : float, default 1.0
         The residual of an input camera is its silhouette farther than this [px] from the
         mesh's projection: 1 px keeps a rasterized outline's own error out of it.
@@ -838,7 +839,7 @@ class ViewTexturer:
         float_cameras: int = 3,
         renderer: SilhouetteRenderer | None = None,
         depths: Sequence[np.ndarray] | None = None,
-        hull_grow_m: float = 0.03,
+        hull_grow_m: float = 0.05,
         hull_residual_px: float = 1.0,
     ) -> None:
         self.V, self.F = check_mesh(V, F)

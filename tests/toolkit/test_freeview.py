@@ -356,7 +356,7 @@ def test_the_visual_hull_grows_a_mesh_thinner_than_the_person(scene):
     assert iou(plain) < 0.95
     assert iou(grown) > iou(plain) + 0.02
     added = (grown.alpha >= 1) & (plain.alpha == 0)
-    assert added.sum() > 50 and gm[added].mean() > 0.9
+    assert added.sum() > 50 and gm[added].mean() > 0.85  # the rest: where the visual hull is looser than the sphere
     assert (grown.cameras_used[added] > 0).all()
     # coloured from the cameras that saw it: closer to the truth than the rendered pixels around
     import cv2
