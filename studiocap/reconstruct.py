@@ -139,7 +139,7 @@ class FitConfig:
     Attributes
     ----------
     resolution : int
-        Body model resolution (:class:`toolkit.body.model.BodyModel`; 32: 3688 vertices).
+        Body model resolution (:class:`toolkit.body.model.BodyModel`; 32: 3676 vertices).
     fit_px : int
         The finest pyramid level used for fitting is the first whose images are at
         most this wide [px] (level 0 for 512 x 512 cameras, level 1 for 1004 x 1004).

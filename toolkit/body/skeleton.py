@@ -288,7 +288,7 @@ class Skeleton:
         """The default skeleton: an average adult of 1.75 m in the initialization pose.
 
         Proportions follow common anthropometric tables (fractions of stature H):
-        hip joint centres at 0.51 H, knees 0.27 H, ankles 0.045 H, shoulder joints
+        hip joint centres at 0.51 H, knees 0.286 H, ankles 0.045 H, shoulder joints
         0.81 H, 0.36 m apart; upper arm 0.30 m, forearm 0.26 m, hand 0.19 m; head
         centre 0.93 H. The root (pelvis centre) is at x = y = 0.
         """
@@ -300,8 +300,8 @@ class Skeleton:
             "head": (0.0, 0.0, 1.635),
             "hip_l": (-0.09, 0.0, 0.90),
             "hip_r": (0.09, 0.0, 0.90),
-            "knee_l": (-0.09, 0.0, 0.48),
-            "knee_r": (0.09, 0.0, 0.48),
+            "knee_l": (-0.09, 0.0, 0.50),
+            "knee_r": (0.09, 0.0, 0.50),
             "ankle_l": (-0.09, -0.01, 0.08),
             "ankle_r": (0.09, -0.01, 0.08),
         }

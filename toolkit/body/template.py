@@ -33,7 +33,7 @@ from scipy.interpolate import PchipInterpolator
 from ..checks import check_int
 from .skeleton import SEGMENT_JOINT, SEGMENT_NAMES, Skeleton
 
-__all__ = ["SEGMENT_PROFILES", "DEFAULT_RESOLUTION", "MIN_RESOLUTION", "MAX_RESOLUTION", "Template", "segment_frames", "capsule_mesh", "build_template"]
+__all__ = ["SEGMENT_PROFILES", "PROFILE_BONE_LENGTHS", "DEFAULT_RESOLUTION", "MIN_RESOLUTION", "MAX_RESOLUTION", "Template", "segment_frames", "capsule_mesh", "build_template"]
 
 DEFAULT_RESOLUTION = 64
 MIN_RESOLUTION = 8
@@ -92,6 +92,13 @@ SEGMENT_PROFILES: dict[str, _P] = {
         0.03, 0.03),
 }  # fmt: skip
 """Anthropometric profile of each segment kind (left and right share one)."""
+
+#: Rest bone length [m] the thigh and shank profiles were drawn for (a knee at 0.48 m);
+#: :func:`build_template` stretches their heights ``h`` to the skeleton's own bones, so the
+#: default skeleton's knee at the adult norm (0.50 m, 0.286 H: issue 13 in
+#: ``docs/EXPERIMENTS.md``) and any other skeleton get legs without gaps or overlaps. The
+#: other segments keep their profiles as drawn.
+PROFILE_BONE_LENGTHS: dict[str, float] = {"thigh": 0.42, "shank": float(np.hypot(0.40, 0.01))}
 
 
 def _kind(segment: str) -> str:
@@ -262,6 +269,9 @@ def build_template(skeleton: Skeleton, *, resolution: int = DEFAULT_RESOLUTION) 
     for s, name in enumerate(SEGMENT_NAMES):
         prof, cap0, cap1 = SEGMENT_PROFILES[_kind(name)]
         P = np.array(prof, dtype=np.float64)
+        drawn = PROFILE_BONE_LENGTHS.get(_kind(name))
+        if drawn is not None:
+            P[:, 0] *= skeleton.bone_lengths[s] / drawn
         side = 1.0 if name.endswith("_l") else -1.0  # e_left points away from the midline on the left side only
         P[:, 4] *= side
         Vl, Fl = capsule_mesh(P, caps=(cap0, cap1), edge_length=edge)

@@ -285,7 +285,7 @@ def test_body_json_round_trip_bit_for_bit(tmp_path, model):
 
 
 def test_body_json_custom_skeleton_and_missing_skeleton(tmp_path):
-    from toolkit.body.skeleton import Skeleton
+    from toolkit.body.skeleton import SEGMENT_JOINT, SEGMENT_NAMES, Skeleton
 
     sk = Skeleton.default()
     joints = sk.joints.copy()
@@ -298,11 +298,22 @@ def test_body_json_custom_skeleton_and_missing_skeleton(tmp_path):
     m2, _ = read_body_json(tmp_path / "b.json")
     np.testing.assert_array_equal(m2.skeleton.joints, joints)
     np.testing.assert_array_equal(m2.rest_vertices, m.rest_vertices)
-    doc = json.loads((tmp_path / "b.json").read_text())
+    # The taller skeleton's legs are meshed along its own (longer) thighs and shanks.
+    for seg in ("thigh_l", "shank_r"):
+        s = SEGMENT_NAMES.index(seg)
+        V = m.rest_vertices[m.vertex_segment == s]
+        along = (V - joints[SEGMENT_JOINT[s]]) @ (m.skeleton.bone_vectors[s] / m.skeleton.bone_lengths[s])
+        V0 = BodyModel(8).rest_vertices[BodyModel(8).vertex_segment == s]
+        along0 = (V0 - sk.joints[SEGMENT_JOINT[s]]) @ (sk.bone_vectors[s] / sk.bone_lengths[s])
+        np.testing.assert_allclose(np.ptp(along) / np.ptp(along0), 1.1, rtol=1e-3)
+    m0 = BodyModel(8)
+    write_body_json(tmp_path / "d.json", m0, BodyShape.identity(m0))
+    doc = json.loads((tmp_path / "d.json").read_text())
     del doc["skeleton"]  # absent: the default skeleton
     (tmp_path / "c.json").write_text(json.dumps(doc))
     m3, _ = read_body_json(tmp_path / "c.json")
     np.testing.assert_array_equal(m3.skeleton.joints, sk.joints)
+    np.testing.assert_array_equal(m3.rest_vertices, m0.rest_vertices)
 
 
 def test_body_json_without_displacements(tmp_path, model, ident):

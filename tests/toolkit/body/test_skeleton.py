@@ -194,9 +194,9 @@ def test_elbow_flexion_90_degrees():
 
 
 def test_knee_flexion_90_degrees():
-    # Rx(-90) maps (a, b, c) to (a, c, -b): the shank (0, -0.01, -0.40) turns to (0, -0.40, 0.01).
+    # Rx(-90) maps (a, b, c) to (a, c, -b): the shank (0, -0.01, -0.42) turns to (0, -0.42, 0.01).
     P, _ = fk(pose_with(knee_l_rx=-np.pi / 2))
-    np.testing.assert_allclose(P["ankle_l"], J["knee_l"] + [0.0, -0.40, 0.01], atol=1e-12)
+    np.testing.assert_allclose(P["ankle_l"], J["knee_l"] + [0.0, -0.42, 0.01], atol=1e-12)
 
 
 def test_root_heading_90_degrees():

@@ -94,7 +94,11 @@ def test_initial_pose_finds_position_and_facing(scene):
     for yaw in (0.5, 0.5 + np.pi - 2 * np.pi):
         true = scene.pose(x=0.3, y=-0.25, yaw=yaw)
         E = scene.energy(true)
-        ip = initial_pose(scene.model, E, voxel_size=0.05)
+        # The facing is tested at 64 px, as the pipeline tests it at its first fitting level
+        # (128 px for 512 px cameras): at this scene's coarsest level (32 px) the two facings
+        # of the template in its init pose differ by a few pixels of EF (29 / 43 with the
+        # knee at 0.48 m, 36 / 34 with it at 0.50 m).
+        ip = initial_pose(scene.model, E, voxel_size=0.05, level=1)
         assert np.linalg.norm(ip.pose[:2] - true[:2]) < 0.04
         d = np.angle(np.exp(1j * (ip.pose[5] - yaw)))
         assert abs(d) < 0.1, (yaw, ip.pose[5], ip.yaw_xor_px)
