@@ -454,9 +454,8 @@ def _hull_grow_loop(o: np.ndarray, d: np.ndarray, t0: np.ndarray, steps: np.ndar
                     last = i
                     break
                 if not seen:
-                    hb, wb = int(crops[i, 7]), int(crops[i, 8])
-                    ru, rv = int(np.rint(qu - crops[i, 0])), int(np.rint(qv - crops[i, 1]))
-                    seen = ru >= 0 and ru < wb and rv >= 0 and rv < hb and residual[starts[i] + rv * wb + ru] != 0
+                    seen = _on_residual(residual, starts[i], int(crops[i, 7]), int(crops[i, 8]), qu - crops[i, 0],
+                                        qv - crops[i, 1])
             if not (inside and seen):
                 continue
             # the point's colour from the cameras whose residual holds it
@@ -467,15 +466,10 @@ def _hull_grow_loop(o: np.ndarray, d: np.ndarray, t0: np.ndarray, steps: np.ndar
                 qu, qv, qz = _project_point(cams, i, px, py, pz)
                 hb, wb = int(crops[i, 7]), int(crops[i, 8])
                 lu, lv = qu - crops[i, 0], qv - crops[i, 1]
-                ru, rv = int(np.rint(lu)), int(np.rint(lv))
-                if not (ru >= 0 and ru < wb and rv >= 0 and rv < hb and residual[starts[i] + rv * wb + ru]):
+                if not _on_residual(residual, starts[i], hb, wb, lu, lv):
                     continue
                 # the silhouette's taps of the bilinear sample, renormalised
-                x = min(max(lu, np.float32(0.0)), np.float32(wb - 1))
-                y = min(max(lv, np.float32(0.0)), np.float32(hb - 1))
-                a0, b0 = min(int(x), max(wb - 2, 0)), min(int(y), max(hb - 2, 0))
-                i00 = b0 * wb + a0
-                fx, fy = np.float64(x) - a0, np.float64(y) - b0
+                i00, fx, fy = _tap_base(hb, wb, lu, lv)
                 msk, img = masks[i], images[i]
                 sw = 0.0
                 c0 = c1 = c2 = 0.0
@@ -543,13 +537,7 @@ def _footprint_at_loop(depth: np.ndarray, hb: int, wb: int, x: Any, y: Any, z: A
     ``depth`` (flat), at depth ``z`` with tolerance ``tol`` (float32): the flat index of
     the top-left tap, the fractions ``fx, fy`` (float64), a bit per tap whose depth
     agrees (:func:`_tap_weight_loop`) and the support (float32)."""
-    x = min(max(x, np.float32(0.0)), np.float32(wb - 1))
-    y = min(max(y, np.float32(0.0)), np.float32(hb - 1))
-    u0 = min(int(x), max(wb - 2, 0))
-    v0 = min(int(y), max(hb - 2, 0))
-    fx = np.float64(x) - u0
-    fy = np.float64(y) - v0
-    i00 = v0 * wb + u0
+    i00, fx, fy = _tap_base(hb, wb, x, y)
     bits = 0
     support = np.float32(0.0)
     for j in range(4):
@@ -559,6 +547,23 @@ def _footprint_at_loop(depth: np.ndarray, hb: int, wb: int, x: Any, y: Any, z: A
         else:
             support = np.float32(np.float64(support) + 0.0)
     return i00, fx, fy, bits, support
+
+
+def _tap_base_loop(hb: int, wb: int, x: Any, y: Any) -> tuple[int, float, float]:
+    """The bilinear sample at ``(x, y)`` [px] of an ``(hb, wb)`` image, clamped to it: the
+    flat index of its top-left tap and the fractions ``fx, fy`` (float64)."""
+    x = min(max(x, np.float32(0.0)), np.float32(wb - 1))
+    y = min(max(y, np.float32(0.0)), np.float32(hb - 1))
+    u0 = min(int(x), max(wb - 2, 0))
+    v0 = min(int(y), max(hb - 2, 0))
+    return v0 * wb + u0, np.float64(x) - u0, np.float64(y) - v0
+
+
+def _on_residual_loop(residual: np.ndarray, start: int, hb: int, wb: int, x: Any, y: Any) -> bool:
+    """Whether ``(x, y)`` [px], to the nearest pixel, lies on a camera's ``(hb, wb)``
+    residual (stored flat from ``start`` in ``residual``)."""
+    ru, rv = int(np.rint(x)), int(np.rint(y))
+    return ru >= 0 and ru < wb and rv >= 0 and rv < hb and residual[start + rv * wb + ru] != 0
 
 
 def _tap_index_loop(i00: int, j: int, hb: int, wb: int) -> int:
@@ -722,6 +727,8 @@ _lerp = numba.njit(cache=True, nogil=True, inline="always")(_lerp_loop)
 _bilinear_at = numba.njit(cache=True, nogil=True, inline="always")(_bilinear_at_loop)
 _outside = numba.njit(cache=True, nogil=True, inline="always")(_outside_loop)
 _footprint_at = numba.njit(cache=True, nogil=True, inline="always")(_footprint_at_loop)
+_tap_base = numba.njit(cache=True, nogil=True, inline="always")(_tap_base_loop)
+_on_residual = numba.njit(cache=True, nogil=True, inline="always")(_on_residual_loop)
 _tap_index = numba.njit(cache=True, nogil=True, inline="always")(_tap_index_loop)
 _tap_weight = numba.njit(cache=True, nogil=True, inline="always")(_tap_weight_loop)
 _gather_at = numba.njit(cache=True, nogil=True, inline="always")(_gather_at_loop)
