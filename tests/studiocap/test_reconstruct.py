@@ -149,18 +149,23 @@ class _QuickDefaults(FitConfig):
 
 
 @pytest.fixture(scope="module")
-def frame_range_run(tmp_path_factory):
+def frame_range_run(tmp_path_factory, tiny_reconstruction):
     """``studiocap reconstruct --frames 1:2 --no-refine`` (TINY's budgets) on a 2-frame take
     without masks (background subtraction) whose camera c3 dropped frame 1: one fit read by
-    the tests of the command line and of the frame range. Returns ``(take, out, stdout)``."""
+    the tests of the command line, of the frame range and of a shorter rerun. Its output
+    folder first holds a copy of an earlier, longer run's output (the 3 frames of
+    ``tiny_reconstruction``). Returns ``(take, out, stdout)``."""
     import contextlib
     import io
+    import shutil
 
     import studiocap.reconstruct
 
     root = tmp_path_factory.mktemp("frame_range")
     take, out = root / "take", root / "cli"
     write_take(take, n=2, masks=False, drop=("c3", 1))
+    shutil.copytree(tiny_reconstruction[0] / "out", out)  # meshes/ and meshes_stc/ of frames 0-2
+    assert len(list((out / "meshes").glob("*.ply"))) == len(list((out / "meshes_stc").glob("*.ply"))) == 3
     buf = io.StringIO()
     with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(buf):
         mp.setattr(studiocap.reconstruct, "FitConfig", _QuickDefaults)
@@ -178,6 +183,14 @@ def test_command_line(frame_range_run):
     assert (out / "meshes" / "000001.ply").read_bytes() == (out / "meshes_stc" / "000001.ply").read_bytes()
     rep = json.loads((out / "report.json").read_text())
     assert rep["refined"] is False and "STC" in rep["meshes_note"]
+
+
+def test_a_shorter_rerun_leaves_no_stale_meshes(frame_range_run):
+    # the output folder held the meshes of frames 0-2 of an earlier run (frame_range_run);
+    # a run of frame 1 alone leaves only its own meshes there
+    _, out, _ = frame_range_run
+    assert sorted(p.name for p in (out / "meshes").glob("*.ply")) == ["000001.ply"]
+    assert sorted(p.name for p in (out / "meshes_stc").glob("*.ply")) == ["000001.ply"]
 
 
 @pytest.mark.parametrize(

@@ -37,7 +37,11 @@ def test_the_markers_find_a_detector_s_high_hips_and_reach_the_report(tmp_path):
         for c in tk.rig:
             write_openpose_frame(frame_path(tmp_path / "kp", c.name, i), [Keypoints2D(c.project(X), np.full(len(X), 0.9))])
     cfg = dataclasses.replace(TINY, keypoint_markers=True)
-    reconstruct_take(tmp_path / "take", tmp_path / "out", refine=False, config=cfg, keypoints=tmp_path / "kp")
+    # The offsets come from the skeleton adaptation's frames (the take's init frame 0, before
+    # any tracking), so fitting frame 0 alone gives the same offsets as fitting all 3 frames
+    # (measured: equal to the 0.1 mm the report keeps) for about half the CPU.
+    reconstruct_take(tmp_path / "take", tmp_path / "out", refine=False, config=cfg, keypoints=tmp_path / "kp",
+                     frame_range=(0, 1))
     rep = json.loads((tmp_path / "out" / "report.json").read_text())
     o = np.array(rep["keypoint_marker_offsets_mm"])
     assert o.shape == (13, 3) and rep["config"]["keypoint_markers"] is True

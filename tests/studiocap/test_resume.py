@@ -85,16 +85,6 @@ def test_sigkill_then_resume_gives_the_uninterrupted_output(take, uninterrupted,
     _same_output(out, uninterrupted)
 
 
-def test_a_shorter_rerun_leaves_no_stale_meshes(take, uninterrupted, tmp_path):
-    import shutil
-
-    out = tmp_path / "rerun"
-    shutil.copytree(uninterrupted, out)
-    reconstruct_take(take, out, config=TINY, frame_range=(0, 1), refine=False)  # 1 of the 3 frames
-    assert sorted(p.name for p in (out / "meshes").glob("*.ply")) == ["000000.ply"]
-    assert sorted(p.name for p in (out / "meshes_stc").glob("*.ply")) == ["000000.ply"]
-
-
 def test_resume_of_another_run_is_refused(take, uninterrupted, tmp_path):
     import shutil
 
