@@ -174,13 +174,32 @@ def scaleout_example_run(tmp_path_factory):
     """``examples/scaleout_reconstruct.py --workers 2 --frames 3`` run once for all workers:
     a tiny session (4 cameras at 64 px) reconstructed serially and as tasks on a two-worker
     LocalCluster, read by the example's test and by tests/studiocap/test_scaleout_reconstruct.py.
+    The run holds port 8787 (Dask's default dashboard port) while it starts its cluster and
+    keeps the warnings it raised.
 
-    Returns ``(folder, exit_code, stdout)``: ``folder/sim``, ``folder/serial`` and
-    ``folder/tasks`` (the cluster's output). Tests read it and never write into it.
+    Returns ``(folder, exit_code, stdout)``: ``folder/sim``, ``folder/serial``,
+    ``folder/tasks`` (the cluster's output) and ``folder/warnings.json`` (the warnings'
+    messages). Tests read it and never write into it.
     """
 
     def make(d: Path) -> None:
-        rc, out = run_example("scaleout_reconstruct", ["--out", str(d), "--workers", "2", "--frames", "3"])
+        import json
+        import socket
+        import warnings
+
+        s = socket.socket()
+        try:
+            s.bind(("127.0.0.1", 8787))
+            s.listen()
+        except OSError:
+            pass  # something holds 8787 already: the same situation
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                rc, out = run_example("scaleout_reconstruct", ["--out", str(d), "--workers", "2", "--frames", "3"])
+        finally:
+            s.close()
+        (d / "warnings.json").write_text(json.dumps([str(w.message) for w in caught]))
         (d / "run.txt").write_text(f"{rc}\n{out}")
 
     d = shared_once(tmp_path_factory, "scaleout_example", make)

@@ -5,20 +5,19 @@ the progress lines count the run's tasks in one total.
 The session is tiny (4 cameras at 64 px, a coarse model, few evaluations): the point is
 the wiring, not the fit's accuracy. Both runs are those of examples/scaleout_reconstruct.py
 (``--workers 2 --frames 3``), made once for the suite (``scaleout_example_run`` in
-tests/conftest.py) and also read by the example's test.
+tests/conftest.py) and also read by the example's test; that run started its cluster while
+port 8787 was held.
 """
 
 from __future__ import annotations
 
 import json
 import re
-import socket
-import warnings
 
 import numpy as np
 import pytest
 
-from studiocap.scaleout import open_runner, read_frame_silhouettes
+from studiocap.scaleout import read_frame_silhouettes
 from toolkit.mesh import read_mesh
 
 pytestmark = pytest.mark.slow  # a long end-to-end file: scheduled first (tests/conftest.py)
@@ -65,18 +64,8 @@ def test_progress_counts_the_whole_run(runs):
     assert {c[1] for c in counts} == {2 * N}
 
 
-def test_no_dashboard_port_warning():
-    s = socket.socket()
-    try:
-        s.bind(("127.0.0.1", 8787))
-        s.listen()
-    except OSError:
-        pass  # something holds 8787 already: the same situation
-    try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            with open_runner(workers=1) as runner:
-                assert runner.workers == 1
-    finally:
-        s.close()
-    assert not [w for w in caught if "8787" in str(w.message)]
+def test_no_dashboard_port_warning(scaleout_example_run):
+    # the example's open_runner(workers=2) started while 8787 (Dask's default dashboard
+    # port) was held (tests/conftest.py): no warning about the port
+    messages = json.loads((scaleout_example_run[0] / "warnings.json").read_text())
+    assert not [m for m in messages if "8787" in m]
