@@ -17,7 +17,16 @@ Three parts (``--part``, default all):
 - ``real``: the Pose2Sim demo (``../shared/data/pose2sim-demo``): its Qualisys
   calibration imported by :func:`calib.formats.read_rig_any`, MediaPipe on the videos,
   triangulation; the RMS reprojection error per camera over the 13 joints' landmarks.
-  Target: <= 10 px in every camera.
+  Target: <= 10 px in every camera. ``--frame-offsets cam03=3`` shifts a camera's
+  frames as ``studiocap ingest --frame-offsets`` does. Block ``joints13``: the 13 joints
+  as ``studiocap keypoints`` triangulates them
+  (:func:`studiocap.take_keypoints.triangulate_take_keypoints`), per camera the RMS over
+  the inliers, over every detection (the rejected ones included) and the share rejected;
+  the mean residual of the inliers (a constant image offset) and the RMS about it; each
+  camera held out (scored against the joints triangulated from the other cameras alone,
+  which it cannot pull); per joint the worst camera's figures; and the inlier RMS
+  against the RANSAC threshold (``--thresholds``), which shows how much of the inlier
+  figure the threshold sets.
 
 - ``fit``: the figures of a reconstruction with keypoints against a simulated session's
   truth (``--out OUT --session DIR``; OUT from ``studiocap reconstruct``): mean joint
@@ -62,6 +71,7 @@ from toolkit.fit.keypoint_pose import (
     mirror_pairs,
     pose_from_keypoints,
 )
+from studiocap.take_keypoints import triangulate_take_keypoints
 from toolkit.fit.triangulate import (
     estimate_frame_offsets,
     estimate_image_offsets,
@@ -128,6 +138,73 @@ def _detect_all(images_by_cam: list[list[np.ndarray]], max_side: int) -> tuple[n
                 kp = det.detect(img)
                 uv[i, j], conf[i, j] = kp.uv, kp.confidence
     return uv, conf
+
+
+def _parse_offsets(text: str | None) -> dict[str, int]:
+    from ingest.importer import parse_frame_offsets
+
+    return parse_frame_offsets(text) if text else {}
+
+
+def _rms(e: np.ndarray, axis=None) -> np.ndarray:
+    """RMS over the finite entries of ``e`` [px] (NaN where none)."""
+    use = np.isfinite(e)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.sqrt((np.where(use, e, 0.0) ** 2).sum(axis=axis) / use.sum(axis=axis))
+
+
+def _joints13(cams, uv33: np.ndarray, conf33: np.ndarray, threshold_px: float, thresholds: list[float]) -> dict:
+    """The 13 joints' figures per camera (the ``joints13`` block of the module docstring)."""
+    names = [c.name for c in cams]
+    J2, C2 = joints_from_landmarks(uv33, conf33, MEDIAPIPE_NAMES)
+    fr = range(len(J2))
+    kps = triangulate_take_keypoints(cams, fr, J2, C2, threshold_px=threshold_px)
+    P = kps.points
+    f = len(P)
+    proj = np.stack([c.project(np.nan_to_num(P.reshape(-1, 3))).reshape(f, -1, 2) for c in cams], axis=1)
+    proj[np.broadcast_to(~np.isfinite(P[:, None, :, :1]), proj.shape)] = np.nan
+    res = np.where((kps.conf > 0)[..., None], proj - kps.uv, np.nan)  # inliers, exchanged order
+    mean = np.nanmean(res, axis=(0, 2))  # (c, 2)
+    about = np.linalg.norm(res - mean[None, :, None], axis=-1)
+    out: dict = {
+        "rms_px_inliers": dict(zip(names, np.round(kps.camera_rms(), 2).tolist())),
+        "rms_px_all_detections": dict(zip(names, np.round(kps.camera_rms(inliers_only=False), 2).tolist())),
+        "rejected_fraction": dict(zip(names, np.round(kps.outlier_fraction, 3).tolist())),
+        "rms_px_inliers_over_all_cameras": round(kps.rms(), 2),
+        "rms_px_all_detections_over_all_cameras": round(kps.rms(inliers_only=False), 2),
+        "detections_inliers_all": [kps.detections(), kps.detections(inliers_only=False)],
+        "inlier_mean_residual_px": {n: np.round(m, 2).tolist() for n, m in zip(names, mean)},
+        "inlier_rms_px_about_the_mean": dict(zip(names, np.round(_rms(about, axis=(0, 2)), 2).tolist())),
+    }
+    held = {}
+    for j, n in enumerate(names):
+        C = C2.copy()
+        C[:, j] = 0.0
+        X = triangulate_take_keypoints(cams, fr, J2, C, threshold_px=threshold_px).points
+        pj = cams[j].project(np.nan_to_num(X.reshape(-1, 3))).reshape(f, -1, 2)
+        r = pj - J2[:, j]
+        ok = (C2[:, j] >= 0.3) & np.isfinite(X[..., 0]) & np.isfinite(r).all(axis=-1)
+        d = np.linalg.norm(r[ok], axis=1)
+        held[n] = {"rms_px": round(float(_rms(d)), 2), "median_px": round(float(np.median(d)), 2),
+                   "mean_residual_px": np.round(r[ok].mean(axis=0), 2).tolist(), "detections": int(ok.sum())}
+    out["held_out"] = held
+    worst = int(np.nanargmax(kps.camera_rms()))
+    e, inl = kps.detection_px[:, worst], kps.conf[:, worst] > 0
+    out["per_joint_worst_camera"] = {
+        "camera": names[worst],
+        **{jn: {"rms_px_inliers": round(float(_rms(np.where(inl[:, k], e[:, k], np.nan))), 2),
+                "rms_px_all": round(float(_rms(e[:, k])), 2),
+                "rejected_fraction": round(float(1 - inl[:, k].sum() / max(np.isfinite(e[:, k]).sum(), 1)), 3),
+                "mean_residual_px": np.round(np.nanmean(res[:, worst, k], axis=0), 2).tolist()}
+           for k, jn in enumerate(KEYPOINT_JOINTS)}}
+    sweep = {}
+    for thr in thresholds:
+        kt = triangulate_take_keypoints(cams, fr, J2, C2, threshold_px=thr)
+        sweep[f"{thr:g}"] = {"rms_px_inliers": np.round(kt.camera_rms(), 2).tolist(),
+                             "rms_px_all_detections": np.round(kt.camera_rms(inliers_only=False), 2).tolist(),
+                             "rejected_fraction": np.round(kt.outlier_fraction, 3).tolist()}
+    out["threshold_sweep"] = sweep
+    return out
 
 
 def _triangulate(cams, uv, conf, threshold_px, names=MEDIAPIPE_NAMES):
@@ -201,14 +278,34 @@ def part_real(args: argparse.Namespace, tmp: Path) -> dict:
 
     rig = read_rig_any(DEMO / "calibration" / "Calib.qca.txt")
     cams = list(rig)
-    imgs = []
-    for cam in cams:
-        frames = list(iter_video_frames(DEMO / "videos" / f"{cam.name}.mp4"))
-        imgs.append(frames[:: args.real_step])
-    n = min(len(x) for x in imgs)
-    imgs = [x[:n] for x in imgs]
-    sizes = {cam.name: list(im[0].shape[1::-1]) for cam, im in zip(cams, imgs)}
-    uv, conf = _detect_all(imgs, args.max_side)
+    offsets = _parse_offsets(args.frame_offsets)
+    unknown = set(offsets) - {c.name for c in cams}
+    if unknown:
+        raise SystemExit(f"--frame-offsets: no camera {sorted(unknown)} in the rig")
+    import cv2
+
+    # take frame t of a camera with offset d is its video frame t + d (studiocap ingest --frame-offsets)
+    ds = [offsets.get(cam.name, 0) for cam in cams]
+    lengths = [int(cv2.VideoCapture(str(DEMO / "videos" / f"{cam.name}.mp4")).get(cv2.CAP_PROP_FRAME_COUNT)) for cam in cams]
+    t0, t1 = max(0, -min(ds)), min(m - d for m, d in zip(lengths, ds))
+    takes = list(range(t0, t1, args.real_step))
+    n = len(takes)
+    uv = np.full((n, len(cams), len(MEDIAPIPE_NAMES), 2), np.nan)
+    conf = np.zeros((n, len(cams), len(MEDIAPIPE_NAMES)))
+    sizes, cpu = {}, 0.0
+    with MediaPipePose(max_side_px=args.max_side, tracking=args.tracking) as det:
+        for j, (cam, d) in enumerate(zip(cams, ds)):  # one camera's frames in order, streamed
+            det.reset()
+            want = {t + d: i for i, t in enumerate(takes)}
+            for k, img in enumerate(iter_video_frames(DEMO / "videos" / f"{cam.name}.mp4")):
+                if k in want:
+                    sizes[cam.name] = list(img.shape[1::-1])
+                    c0 = time.process_time()
+                    kp = det.detect(img)
+                    cpu += time.process_time() - c0
+                    uv[want[k], j], conf[want[k], j] = kp.uv, kp.confidence
+    cpu_per_image = cpu / (n * len(cams))
+    joints13 = _joints13(cams, uv, conf, args.threshold_px, [float(x) for x in args.thresholds.split(",")])
     uvb, confb = uv[:, :, _BODY_LANDMARKS], conf[:, :, _BODY_LANDMARKS]
     tris = _triangulate(cams, uvb, confb, args.threshold_px, [MEDIAPIPE_NAMES[i] for i in _BODY_LANDMARKS])
     per_frame = np.array([reprojection_rms(t) for t in tris])  # (f, c)
@@ -243,8 +340,12 @@ def part_real(args: argparse.Namespace, tmp: Path) -> dict:
         shifted.append(dataclasses.replace(cam, K=K))
     fixes["rms_px_inliers_synced_and_offset"] = _rms_inliers(shifted, uvs, cfs, args.threshold_px, names)
     return {
+        "joints13": joints13,
         **fixes,
-        "frames": n, "frame_step": args.real_step, "video_sizes": sizes, "rig_sizes": {c.name: list(c.size) for c in cams},
+        "frames": n, "frame_step": args.real_step, "frame_offsets": offsets, "max_side_px": args.max_side,
+        "tracking": args.tracking, "cpu_s_per_image_with_decoding_excluded": round(cpu_per_image, 4),
+        "load_average_1min": round(os.getloadavg()[0], 1),
+        "video_sizes": sizes, "rig_sizes": {c.name: list(c.size) for c in cams},
         "rms_px_inliers": dict(zip(names, np.round(np.sqrt(sq / np.maximum(cnt, 1)), 2).tolist())),
         "rms_px_all_detections": dict(zip(names, np.round(np.sqrt(sq_all / np.maximum(cnt_all, 1)), 2).tolist())),
         "worst_frame_rms_px": dict(zip(names, np.round(np.nanmax(per_frame, axis=0), 2).tolist())),
@@ -337,6 +438,10 @@ def main() -> None:
     ap.add_argument("--max-side", type=int, default=512, help="downscale images to this longer side before MediaPipe")
     ap.add_argument("--threshold-px", type=float, default=20.0)
     ap.add_argument("--real-step", type=int, default=2, help="every n-th frame of the real videos")
+    ap.add_argument("--frame-offsets", default=None, metavar="CAM=N,...",
+                    help="real part: a camera's frame t is its video frame t + N (as studiocap ingest --frame-offsets)")
+    ap.add_argument("--tracking", action="store_true", help="real part: MediaPipe in tracking mode (one camera's frames in order)")
+    ap.add_argument("--thresholds", default="10,15,20,30", help="real part: RANSAC thresholds [px] of the threshold sweep")
     args = ap.parse_args()
     res = {}
     with tempfile.TemporaryDirectory() as d:

@@ -167,6 +167,11 @@ class TakeKeypoints:
         Cameras whose left and right were exchanged.
     outlier_fraction : (c,) float64
         Per camera, the share of its detections the triangulation rejected.
+    detection_px : (f, c, 13) float64 or None
+        Distance between every detection (at least ``min_confidence``, inlier or not, in
+        the exchanged order where ``swapped``) and its reprojected triangulated joint [px];
+        NaN where either is missing. The RMS over it (``inliers_only=False``) cannot be
+        lowered by rejecting more detections. None when not computed.
     """
 
     camera_names: tuple[str, ...]
@@ -180,30 +185,44 @@ class TakeKeypoints:
     reprojection_px: np.ndarray
     swapped: np.ndarray
     outlier_fraction: np.ndarray
+    detection_px: np.ndarray | None = None
 
-    def _squared_errors(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per camera, the sum of squared reprojection errors [px^2] and the number of inlier detections."""
+    def _squared_errors(self, inliers_only: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Per camera, the sum of squared reprojection errors [px^2] and the number of detections
+        (the inliers, or with ``inliers_only=False`` every detection of a triangulated joint)."""
+        if not inliers_only:
+            if self.detection_px is None:
+                raise ValueError("these keypoints hold no per-detection errors (detection_px); "
+                                 "triangulate them with triangulate_take_keypoints")
+            use = np.isfinite(self.detection_px)
+            sq = np.where(use, self.detection_px, 0.0) ** 2
+            return sq.sum(axis=(0, 2)), use.sum(axis=(0, 2))
         n = (self.conf > 0).sum(axis=2)
         r = np.where(np.isfinite(self.reprojection_px), self.reprojection_px, 0.0)
         return (r ** 2 * n).sum(axis=0), n.sum(axis=0)
 
-    def camera_rms(self) -> np.ndarray:
-        """(c,) float64: per camera, RMS reprojection error over all its inlier detections [px] (NaN: none)."""
-        sq, tot = self._squared_errors()
+    def camera_rms(self, *, inliers_only: bool = True) -> np.ndarray:
+        """(c,) float64: per camera, RMS reprojection error over all its inlier detections [px] (NaN: none).
+
+        With ``inliers_only=False``, over every detection of a triangulated joint, the
+        rejected ones included (:attr:`detection_px`)."""
+        sq, tot = self._squared_errors(inliers_only)
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(tot > 0, np.sqrt(sq / np.maximum(tot, 1)), np.nan)
 
-    def rms(self) -> float:
+    def rms(self, *, inliers_only: bool = True) -> float:
         """RMS reprojection error over every inlier detection of every camera [px] (NaN: none).
 
         The single figure a triangulation reports (Pose2Sim's "reprojection error for all
-        points on all frames"); :meth:`camera_rms` gives it per camera."""
-        sq, tot = self._squared_errors()
+        points on all frames"); :meth:`camera_rms` gives it per camera. With
+        ``inliers_only=False``, over every detection of a triangulated joint."""
+        sq, tot = self._squared_errors(inliers_only)
         return float(np.sqrt(sq.sum() / tot.sum())) if tot.sum() else float("nan")
 
-    def detections(self) -> int:
-        """The number of inlier detections (joint, camera, frame) the triangulation kept."""
-        return int(self._squared_errors()[1].sum())
+    def detections(self, *, inliers_only: bool = True) -> int:
+        """The number of inlier detections (joint, camera, frame) the triangulation kept (with
+        ``inliers_only=False``: every detection of a triangulated joint)."""
+        return int(self._squared_errors(inliers_only)[1].sum())
 
     def row(self, frame: int) -> int | None:
         """The row of ``frame`` (None if not gathered)."""
@@ -280,6 +299,7 @@ def triangulate_take_keypoints(cameras: Sequence[Any], frames: Sequence[int], uv
     P = np.full((f, k, 3), np.nan)
     Pc = np.zeros((f, k))
     rms = np.full((f, c), np.nan)
+    every = np.full((f, c, k), np.nan)
     swapped = np.zeros((f, c), dtype=bool)
     tris = []
     a, b = MIRROR_PAIRS[:, 0], MIRROR_PAIRS[:, 1]
@@ -293,9 +313,10 @@ def triangulate_take_keypoints(cameras: Sequence[Any], frames: Sequence[int], uv
         conf[i] = np.where(tri.inliers, conf[i], 0.0)
         P[i], Pc[i] = tri.points, tri.confidence
         rms[i] = reprojection_rms(tri)
+        every[i] = tri.reprojection_px
         swapped[i] = tri.swapped
     frac = camera_outlier_fraction(tris)[0] if tris else np.full(c, np.nan)
-    return TakeKeypoints(names, frs, J2, C2, uv, conf, P, Pc, rms, swapped, frac)
+    return TakeKeypoints(names, frs, J2, C2, uv, conf, P, Pc, rms, swapped, frac, every)
 
 
 class SyncEstimate(NamedTuple):

@@ -72,8 +72,11 @@ def _say_triangulation(take: Any, folder: Any, frames: list[int]) -> None:
     kps = gather_keypoints(take, OpenPoseFolder(folder), frames)
     per_cam = ", ".join(f"{c} {r:.2f}" for c, r in zip(kps.camera_names, kps.camera_rms()))
     rejected = ", ".join(f"{c} {100 * f:.0f} %" for c, f in zip(kps.camera_names, kps.outlier_fraction))
+    every = ", ".join(f"{c} {r:.2f}" for c, r in zip(kps.camera_names, kps.camera_rms(inliers_only=False)))
     print(f"studiocap keypoints: through the take's rig the 13 joints triangulate with {kps.rms():.2f} px RMS "
-          f"reprojection over {kps.detections()} detections ({per_cam}); rejected as outliers: {rejected}")
+          f"reprojection over {kps.detections()} detections ({per_cam}); rejected as outliers: {rejected}; "
+          f"over all {kps.detections(inliers_only=False)} detections, the rejected included: "
+          f"{kps.rms(inliers_only=False):.2f} px ({every})")
     sync = estimate_take_sync(kps, list(take.rig))
     if sync is None:
         print("studiocap keypoints: sync not checked (it needs 3 or more cameras and 21 or more consecutive frames)")
