@@ -53,7 +53,7 @@ def test_example_from_a_keypoint_folder(session, tmp_path):
     assert doc["format"] == "studiocap-keypoints3d/1" and len(doc["frames"]) == 2
 
 
-@pytest.mark.skipif(not mediapipe_available(), reason="mediapipe (the keypoints extra) is not installed")
+@pytest.mark.skipif("not mediapipe_available()", reason="mediapipe (the keypoints extra) is not installed")
 def test_example_with_mediapipe(session, tmp_path):
     recs = _example().main([str(session / "take"), "--out", str(tmp_path / "out"), "--frames", "1"])
     assert len(recs) == 1 and "position_m" in recs[0]

@@ -22,7 +22,7 @@ def test_bad_take_is_one_line_exit_2(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1 and "nope" in r.stderr
 
 
-@pytest.mark.skipif(not mediapipe_available(), reason="mediapipe (the keypoints extra) is not installed")
+@pytest.mark.skipif("not mediapipe_available()", reason="mediapipe (the keypoints extra) is not installed")
 def test_writes_the_keypoint_folder(keypoint_session, tmp_path, capsys):
     sim = keypoint_session  # tests/conftest.py: the template actor, 8 cameras at 384 px, 2 frames
     out = tmp_path / "kp"

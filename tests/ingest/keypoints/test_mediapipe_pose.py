@@ -8,7 +8,7 @@ import pytest
 
 from ingest.keypoints import MEDIAPIPE_NAMES, KeypointDetector, MediaPipePose, mediapipe_available
 
-pytestmark = pytest.mark.skipif(not mediapipe_available(), reason="mediapipe (the keypoints extra) is not installed")
+pytestmark = pytest.mark.skipif("not mediapipe_available()", reason="mediapipe (the keypoints extra) is not installed")
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ DEMO = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "pose2si
 
 pytestmark = [
     pytest.mark.skipif(not DEMO.is_dir(), reason=f"the Pose2Sim demo footage is absent ({DEMO})"),
-    pytest.mark.skipif(not mediapipe_available(), reason="mediapipe (the keypoints extra) is not installed"),
+    pytest.mark.skipif("not mediapipe_available()", reason="mediapipe (the keypoints extra) is not installed"),
 ]
 
 
