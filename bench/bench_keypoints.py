@@ -26,7 +26,8 @@ Three parts (``--part``, default all):
   camera held out (scored against the joints triangulated from the other cameras alone,
   which it cannot pull); per joint the worst camera's figures; and the inlier RMS
   against the RANSAC threshold (``--thresholds``), which shows how much of the inlier
-  figure the threshold sets.
+  figure the threshold sets. ``--variant two-pass|flip``: the detector inputs of session 8
+  (EXPERIMENTS), kept to reproduce its table; neither is MediaPipePose's behaviour.
 
 - ``fit``: the figures of a reconstruction with keypoints against a simulated session's
   truth (``--out OUT --session DIR``; OUT from ``studiocap reconstruct``): mean joint
@@ -138,6 +139,43 @@ def _detect_all(images_by_cam: list[list[np.ndarray]], max_side: int) -> tuple[n
                 kp = det.detect(img)
                 uv[i, j], conf[i, j] = kp.uv, kp.confidence
     return uv, conf
+
+
+_MIRROR33 = np.array([MEDIAPIPE_NAMES.index(n.replace("left", "right")) if "left" in n else
+                      MEDIAPIPE_NAMES.index(n.replace("right", "left")) if "right" in n else i
+                      for i, n in enumerate(MEDIAPIPE_NAMES)])
+
+
+class _Variant:
+    """A detector input tried in session 8 (EXPERIMENTS), around a MediaPipePose ``det``:
+    ``two-pass`` detects, then detects again in the full-resolution crop around the person
+    (the landmarks' box plus 25 % each side); ``flip`` averages the detections of the image
+    and of its mirror image (left and right exchanged back), confidence the smaller."""
+
+    def __init__(self, det: MediaPipePose, kind: str) -> None:
+        self.det, self.kind = det, kind
+
+    def detect(self, img: np.ndarray):
+        from ingest.keypoints import Keypoints2D
+
+        a = self.det.detect(img)
+        if self.kind == "flip":
+            b = self.det.detect(np.ascontiguousarray(img[:, ::-1]))
+            buv, bc = b.uv[_MIRROR33].copy(), b.confidence[_MIRROR33]
+            buv[:, 0] = (img.shape[1] - 1) - buv[:, 0]
+            if not np.any(a.confidence > 0) or not np.any(bc > 0):
+                return a if np.any(a.confidence > 0) else Keypoints2D(buv, bc)
+            return Keypoints2D(0.5 * (a.uv + buv), np.minimum(a.confidence, bc))
+        ok = a.confidence > 0.3
+        if ok.sum() < 5:
+            return a
+        lo, hi = a.uv[ok].min(axis=0), a.uv[ok].max(axis=0)
+        c, side = (lo + hi) / 2, (hi - lo).max() * 1.5
+        h, w = img.shape[:2]
+        x0, y0 = int(max(0, c[0] - side / 2)), int(max(0, c[1] - side / 2))
+        x1, y1 = int(min(w, c[0] + side / 2)), int(min(h, c[1] + side / 2))
+        b = self.det.detect(np.ascontiguousarray(img[y0:y1, x0:x1]))
+        return Keypoints2D(b.uv + [x0, y0], b.confidence) if np.any(b.confidence > 0) else a
 
 
 def _parse_offsets(text: str | None) -> dict[str, int]:
@@ -293,9 +331,10 @@ def part_real(args: argparse.Namespace, tmp: Path) -> dict:
     uv = np.full((n, len(cams), len(MEDIAPIPE_NAMES), 2), np.nan)
     conf = np.zeros((n, len(cams), len(MEDIAPIPE_NAMES)))
     sizes, cpu = {}, 0.0
-    with MediaPipePose(max_side_px=args.max_side, tracking=args.tracking) as det:
+    with MediaPipePose(max_side_px=args.max_side, tracking=args.tracking) as mp:
+        det = mp if args.variant == "plain" else _Variant(mp, args.variant)
         for j, (cam, d) in enumerate(zip(cams, ds)):  # one camera's frames in order, streamed
-            det.reset()
+            mp.reset()
             want = {t + d: i for i, t in enumerate(takes)}
             for k, img in enumerate(iter_video_frames(DEMO / "videos" / f"{cam.name}.mp4")):
                 if k in want:
@@ -343,7 +382,7 @@ def part_real(args: argparse.Namespace, tmp: Path) -> dict:
         "joints13": joints13,
         **fixes,
         "frames": n, "frame_step": args.real_step, "frame_offsets": offsets, "max_side_px": args.max_side,
-        "tracking": args.tracking, "cpu_s_per_image_with_decoding_excluded": round(cpu_per_image, 4),
+        "tracking": args.tracking, "variant": args.variant, "cpu_s_per_image_with_decoding_excluded": round(cpu_per_image, 4),
         "load_average_1min": round(os.getloadavg()[0], 1),
         "video_sizes": sizes, "rig_sizes": {c.name: list(c.size) for c in cams},
         "rms_px_inliers": dict(zip(names, np.round(np.sqrt(sq / np.maximum(cnt, 1)), 2).tolist())),
@@ -441,6 +480,8 @@ def main() -> None:
     ap.add_argument("--frame-offsets", default=None, metavar="CAM=N,...",
                     help="real part: a camera's frame t is its video frame t + N (as studiocap ingest --frame-offsets)")
     ap.add_argument("--tracking", action="store_true", help="real part: MediaPipe in tracking mode (one camera's frames in order)")
+    ap.add_argument("--variant", choices=("plain", "two-pass", "flip"), default="plain",
+                    help="real part: the detector's input (see _Variant; session 8 of EXPERIMENTS)")
     ap.add_argument("--thresholds", default="10,15,20,30", help="real part: RANSAC thresholds [px] of the threshold sweep")
     args = ap.parse_args()
     res = {}
