@@ -60,7 +60,7 @@ def fit_one_frame(*, size: int = 256, resolution: int = 24, seed: int = 0, out: 
     true, start = true_and_start_pose(model, shape, rng)
     target = model.evaluate(shape, true)
     masks = [rasterize_silhouette(target.V, target.F, c) for c in cams]
-    energy = SilhouetteEnergy(masks, cams, levels=3)
+    energy = SilhouetteEnergy(masks, cams, levels=3, closed=True)  # the body model's segments are closed meshes
     before = model.evaluate(shape, start)
     fit = fit_pose(model, shape, start, energy, levels=list(range(energy.n_levels - 1, -1, -1)), rng=seed)
     after = model.evaluate(shape, fit.pose)

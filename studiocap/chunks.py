@@ -143,7 +143,8 @@ class KeptSilhouetteEnergy:
         if not names:
             raise ValueError(f"{self._take.path}: frame {frame} has no image in any camera")
         by_name = {c.name: c for c in self._take.rig}
-        return SilhouetteEnergy(masks, [by_name[n] for n in names], levels=self.n_levels, coarsest_px=self.coarsest_px)
+        return SilhouetteEnergy(masks, [by_name[n] for n in names], levels=self.n_levels, coarsest_px=self.coarsest_px,
+                                closed=True)  # the body model's segments are closed
 
 
 # -- chunked tracking -------------------------------------------------------------------

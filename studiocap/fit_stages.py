@@ -121,7 +121,7 @@ def frame_energy(take: Take, silhouettes: Callable[[int], tuple[list[str], list[
         term = keypoints.term(frame, cams, scale_px=cfg.keypoint_scale_px, offsets=markers)
         weight = cfg.keypoint_weight
     return SilhouetteEnergy(masks, cams, levels=n_levels, coarsest_px=COARSEST_PX, keypoints=term,
-                            keypoint_weight=weight)
+                            keypoint_weight=weight, closed=True)  # the body model's segments are closed
 
 
 def spread_frames(frames: Sequence[int], n: int) -> list[int]:

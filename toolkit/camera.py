@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import cv2
+import numba
 import numpy as np
 
 from .checks import check_array, check_camera_name, check_image_size, check_points, check_positive
@@ -47,6 +48,29 @@ _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-1
 
 class RigFileError(ValueError):
     """A rig file that cannot be read: the message names the file and the problem."""
+
+
+def _to_pixels_loop(Xc: np.ndarray, fx: float, fy: float, cx: float, cy: float, k1: float, k2: float, p1: float,
+                    p2: float, k3: float, distort: bool, out: np.ndarray) -> None:
+    """Camera coordinates ``(k, 3)`` [m] to pixels ``out (k, 2)`` [px] by OpenCV's model
+    (compiled by numba below, :data:`_to_pixels`; the plain function is kept for the tests)."""
+    for i in range(Xc.shape[0]):
+        z = Xc[i, 2]
+        iz = 1.0 / z if z != 0.0 else 1.0
+        x = Xc[i, 0] * iz
+        y = Xc[i, 1] * iz
+        if distort:
+            r2 = x * x + y * y
+            radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            xy2 = 2.0 * x * y
+            xd = x * radial + p1 * xy2 + p2 * (r2 + 2.0 * x * x)
+            yd = y * radial + p1 * (r2 + 2.0 * y * y) + p2 * xy2
+            x, y = xd, yd
+        out[i, 0] = fx * x + cx
+        out[i, 1] = fy * y + cy
+
+
+_to_pixels = numba.njit(cache=True, nogil=True)(_to_pixels_loop)
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,6 +104,8 @@ class Camera:
     R: np.ndarray = field(default_factory=lambda: np.eye(3))
     t: np.ndarray = field(default_factory=lambda: np.zeros(3))
     color_transform: np.ndarray | None = None
+    #: fx, fy, cx, cy, k1, k2, p1, p2, k3 and has_distortion as Python scalars (set from K and dist)
+    _pixel_model: tuple[Any, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -117,6 +143,9 @@ class Camera:
             if isinstance(val, np.ndarray):
                 val.setflags(write=False)
             object.__setattr__(self, key, val)
+        # the projection's scalars, read once (project_with_depth runs per evaluation in the fits)
+        object.__setattr__(self, "_pixel_model", (float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]),
+                                                  *dist.tolist(), bool((dist != 0).any())))
 
     # -- derived quantities -------------------------------------------------------
     @property
@@ -149,7 +178,7 @@ class Camera:
 
     @property
     def has_distortion(self) -> bool:
-        return bool((self.dist != 0).any())
+        return self._pixel_model[-1]
 
     # -- geometry -----------------------------------------------------------------
     def world_to_camera(self, X: Any) -> np.ndarray:
@@ -175,25 +204,34 @@ class Camera:
             Pixel coordinates [px]; points behind the camera still get a value (as
             from OpenCV), check :meth:`depth` for visibility.
         """
+        return self.project_with_depth(X)[0]
+
+    def project_with_depth(self, X: Any) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`project` and :meth:`depth` in one pass.
+
+        Parameters
+        ----------
+        X : (k, 3) float
+            World points [m].
+
+        Returns
+        -------
+        uv : (k, 2) float64
+            Pixel coordinates [px], as :meth:`project`.
+        z : (k,) float64
+            Camera z [m] (negative behind the camera), as :meth:`depth`.
+        """
         X = check_points(X, name="X")
-        # The OpenCV model written out in numpy (cv2.projectPoints costs ~5x more on
-        # the fitting's per-evaluation vertex counts); tests check it against
-        # cv2.projectPoints. Like OpenCV, a point with z == 0 is divided by 1.
+        # The OpenCV model written out (cv2.projectPoints costs ~5x more on the fitting's
+        # per-evaluation vertex counts); tests check it against cv2.projectPoints. The
+        # rotation is numpy's product, the rest one compiled pass (_to_pixels) with
+        # numpy's operations in numpy's order, so the pixels are numpy's to the bit.
+        # Like OpenCV, a point with z == 0 is divided by 1.
         Xc = X @ self.R.T + self.t
-        z = Xc[:, 2]
-        iz = np.divide(1.0, z, out=np.ones_like(z), where=z != 0)
-        x = Xc[:, 0] * iz
-        y = Xc[:, 1] * iz
-        if self.has_distortion:
-            k1, k2, p1, p2, k3 = self.dist.tolist()  # Python floats: the same products, less overhead
-            r2 = x * x + y * y
-            radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-            xy2 = 2.0 * x * y
-            xd = x * radial + p1 * xy2 + p2 * (r2 + 2.0 * x * x)
-            yd = y * radial + p1 * (r2 + 2.0 * y * y) + p2 * xy2
-            x, y = xd, yd
-        K = self.K
-        return np.stack([K[0, 0] * x + K[0, 2], K[1, 1] * y + K[1, 2]], axis=1)
+        out = np.empty((len(Xc), 2))
+        fx, fy, cx, cy, k1, k2, p1, p2, k3, distort = self._pixel_model
+        _to_pixels(Xc, fx, fy, cx, cy, k1, k2, p1, p2, k3, distort, out)
+        return out, Xc[:, 2]
 
     def in_image(self, uv: Any) -> np.ndarray:
         """Which pixel positions lie inside the image area.

@@ -66,6 +66,22 @@ def test_project_matches_cv2_project_points(dist):
     np.testing.assert_allclose(cam0.project(X0), ref0.reshape(-1, 2), rtol=1e-12)
 
 
+@pytest.mark.parametrize("dist", [np.zeros(5), DIST])
+def test_project_with_depth_is_project_and_depth_and_the_compiled_pass_is_the_plain_one(dist):
+    from toolkit.camera import _to_pixels_loop
+
+    cam = make_camera(dist=dist, seed=5)
+    X = np.random.default_rng(6).normal(size=(300, 3)) * 2
+    uv, z = cam.project_with_depth(X)
+    np.testing.assert_array_equal(uv, cam.project(X))
+    np.testing.assert_array_equal(z, cam.depth(X))
+    plain = np.empty_like(uv)
+    _to_pixels_loop(X @ cam.R.T + cam.t, cam.K[0, 0], cam.K[1, 1], cam.K[0, 2], cam.K[1, 2], *cam.dist.tolist(),
+                    cam.has_distortion, plain)
+    np.testing.assert_array_equal(uv, plain)
+    assert cam.has_distortion == bool(np.any(dist))
+
+
 def test_project_by_hand():
     K = np.array([[100.0, 0, 50], [0, 200.0, 40], [0, 0, 1]])
     cam = Camera("h", (100, 80), K, t=[0, 0, 2.0])

@@ -15,6 +15,7 @@ from toolkit.mesh import icosphere, per_vertex_normals
 from toolkit.render import (
     SilhouetteRenderer,
     rasterize_silhouette,
+    rasterize_silhouettes,
     render_depth,
     render_silhouette,
     vertex_visibility,
@@ -496,3 +497,24 @@ def test_raycasting_scene_by_hand():
     np.testing.assert_allclose(t, [2.0, np.inf])
     # no triangles: an empty scene that every ray misses
     assert np.all(np.isinf(raycasting_scene(V, np.zeros((0, 3), int)).cast_rays(rays)["t_hit"].numpy()))
+
+
+def test_rasterize_silhouettes_equals_one_call_per_camera():
+    V, F = icosphere(3, 0.5)
+    V = V * [1.0, 0.7, 1.3]
+    cams = [look_at(f"c{i}", [2.5 * np.cos(a), 2.5 * np.sin(a), 0.6], [0.0, 0.0, 0.0], size=(64 + 8 * i, 56),
+                    focal_px=90.0, dist=DIST) for i, a in enumerate((0.3, 1.9, 4.0))]
+    each = [rasterize_silhouette(V, F, c) for c in cams]
+    for got in (rasterize_silhouettes(V, F, cams), rasterize_silhouettes(V, F, cams, cull_back_faces=True)):
+        for a, b in zip(got, each):
+            np.testing.assert_array_equal(a, b)
+    # in place, ORed into what is already set
+    out = [np.zeros((c.height, c.width), bool) for c in cams]
+    out[1][0, 0] = True
+    got = rasterize_silhouettes(V, F, cams, out=out)
+    assert np.shares_memory(got[1], out[1]) and got[1][0, 0]
+    np.testing.assert_array_equal(got[0], each[0])
+    with pytest.raises(ValueError, match=r"one image per camera \(3\)"):
+        rasterize_silhouettes(V, F, cams, out=out[:2])
+    with pytest.raises(ValueError, match=r"out\[2\] must be a writeable"):
+        rasterize_silhouettes(V, F, cams, out=[out[0], out[1], np.zeros((3, 3), bool)])

@@ -17,7 +17,7 @@ the limb is several pixels away. It is computed as ``const + sum(W[model])`` wit
 ``W = 1 + d_out`` outside and ``-(1 + d_in)`` inside the image silhouette
 (:func:`smooth_weights`).
 
-Speed: the model is rasterized with :func:`toolkit.render.rasterize_silhouette`.
+Speed: the model is rasterized with :func:`toolkit.render.rasterize_silhouettes`.
 While a fit moves only some segments (a limb), the silhouettes of the fixed rest are
 rendered once (:meth:`SilhouetteEnergy.render`) and passed as ``base``; each
 evaluation then rasterizes only the moving triangles and ORs them in.
@@ -41,7 +41,7 @@ import numpy as np
 
 from ..camera import Camera, check_cameras
 from ..checks import check_image_mask, check_int, check_mesh, check_nonnegative
-from ..render import rasterize_silhouette
+from ..render import rasterize_silhouettes
 from .keypoint_pose import KeypointTerm
 from ..silhouette import (
     XorEnergy,
@@ -118,10 +118,17 @@ class SilhouetteEnergy:
         the pose fit adds :meth:`keypoint_cost` to EF. Default: none (EF alone).
     keypoint_weight : float, default 1
         Weight of that term (module docstring); 0 switches it off.
+    closed : bool, default False
+        Every mesh given to this energy is closed, each component, and wound
+        counter-clockwise seen from outside, as the body model's segments are
+        (:class:`toolkit.body.model.BodyModel`): the rasterizer then fills the faces
+        towards the camera only (``cull_back_faces`` of
+        :func:`toolkit.render.rasterize_silhouettes`), the same silhouettes for about
+        half the filling. Leave it off for other meshes (an open one loses pixels).
     """
 
     def __init__(self, masks: Sequence[Any], cameras: Sequence[Camera], *, levels: int = 3, coarsest_px: int = 32,
-                 keypoints: Any = None, keypoint_weight: float = 1.0) -> None:
+                 keypoints: Any = None, keypoint_weight: float = 1.0, closed: bool = False) -> None:
         if len(masks) != len(cameras):
             raise ValueError(f"masks and cameras must have the same length, got {len(masks)} and {len(cameras)}")
         cameras = check_cameras(cameras)
@@ -144,6 +151,7 @@ class SilhouetteEnergy:
             raise ValueError(f"keypoints must hold the same {len(cameras)} cameras, got {len(keypoints.cameras)}")
         self.keypoints = keypoints
         self.keypoint_weight = check_nonnegative(keypoint_weight, name="keypoint_weight")
+        self.closed = bool(closed)
 
     @property
     def has_keypoints(self) -> bool:
@@ -238,11 +246,9 @@ class SilhouetteEnergy:
                 if np.shape(b) != (cam.height, cam.width):
                     raise ValueError(f"base[{i}] must have the level's image shape {(cam.height, cam.width)}, "
                                      f"got {np.shape(b)}")
-        out = []
-        for i, cam in enumerate(lev.cameras):
-            m = np.zeros((cam.height, cam.width), dtype=bool) if base is None else np.array(base[i], dtype=bool, order="C")
-            out.append(rasterize_silhouette(V, F, cam, out=m) if len(F) else m)
-        return out
+        out = [np.zeros((cam.height, cam.width), dtype=bool) if base is None else np.array(base[i], dtype=bool, order="C")
+               for i, cam in enumerate(lev.cameras)]
+        return rasterize_silhouettes(V, F, lev.cameras, cull_back_faces=self.closed, out=out) if len(F) else out
 
     def xor(self, V: Any, F: Any, *, level: int = 0, base: Sequence[np.ndarray] | None = None) -> XorEnergy:
         """EF: XOR pixels between model and image silhouettes at ``level``, per camera."""

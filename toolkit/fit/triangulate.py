@@ -98,8 +98,9 @@ def _project_all(cameras: Sequence[Camera], X: np.ndarray) -> tuple[np.ndarray, 
     """Project (m, 3) points (NaN allowed) into every camera: uv (c, m, 2), depth (c, m)."""
     good = np.all(np.isfinite(X), axis=1)
     Xs = np.where(good[:, None], X, 0.0)
-    uv = np.stack([cam.project(Xs) for cam in cameras])
-    depth = np.stack([cam.depth(Xs) for cam in cameras])
+    both = [cam.project_with_depth(Xs) for cam in cameras]
+    uv = np.stack([b[0] for b in both])
+    depth = np.stack([b[1] for b in both])
     uv[:, ~good] = np.nan
     depth[:, ~good] = np.nan
     return uv, depth

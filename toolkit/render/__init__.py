@@ -9,12 +9,12 @@ see a vertex). Two silhouette paths, both sampling at pixel centres:
   :func:`raycasting_scene`, the one builder of Open3D ray-casting scenes), distortion
   respected exactly;
 - :mod:`toolkit.render.raster`: rasterizing with straight edges in the distorted image
-  (:func:`rasterize_silhouette`), the fast path for the fitting energy, and a depth
+  (:func:`rasterize_silhouette`, :func:`rasterize_silhouettes` for several cameras), the fast path for the fitting energy, and a depth
   z-buffer (:meth:`SilhouetteRenderer.rasterize_depth`) for the free-viewpoint renderer.
 """
 
 from . import raster, raycast
-from .raster import rasterize_silhouette
+from .raster import rasterize_silhouette, rasterize_silhouettes
 from .raycast import SilhouetteRenderer, projected_box, raycasting_scene, render_depth, render_silhouette, vertex_visibility
 
 __all__ = [*raycast.__all__, *raster.__all__]

@@ -17,16 +17,17 @@ counter-clockwise seen from outside (which matters only for back-face culling).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import cv2
 import numba
 import numpy as np
 
-from ..camera import Camera, check_camera
+from ..camera import Camera, check_camera, check_cameras
 from ..checks import check_mesh
 
-__all__ = ["rasterize_silhouette"]
+__all__ = ["rasterize_silhouette", "rasterize_silhouettes"]
 
 
 def _fill_triangles_loop(uv: np.ndarray, z: np.ndarray, F: np.ndarray, mask: np.ndarray, front_only: bool) -> None:
@@ -195,12 +196,52 @@ def rasterize_silhouette(V: Any, F: Any, camera: Camera, *, cull_back_faces: boo
     """
     V, F = check_mesh(V, F, allow_empty=True)
     cam = check_camera(camera)
-    if out is not None:
-        if not isinstance(out, np.ndarray) or out.dtype != bool or out.shape != (cam.height, cam.width) \
-                or not out.flags.c_contiguous or not out.flags.writeable:
-            raise ValueError(f"out must be a writeable C-contiguous ({cam.height}, {cam.width}) bool array, got "
-                             f"{getattr(out, 'dtype', type(out).__name__)} {getattr(out, 'shape', '')}")
-    return _rasterize(V, F, cam, bool(cull_back_faces), out)
+    return _rasterize(V, F, cam, bool(cull_back_faces), None if out is None else _check_out(out, cam, name="out"))
+
+
+def rasterize_silhouettes(V: Any, F: Any, cameras: Sequence[Camera], *, cull_back_faces: bool = False,
+                          out: Sequence[np.ndarray] | None = None) -> list[np.ndarray]:
+    """:func:`rasterize_silhouette` of one mesh in several cameras, the input checked once.
+
+    The fitting energy's per-evaluation call (:meth:`toolkit.fit.energy.SilhouetteEnergy.render`):
+    the same silhouettes as one :func:`rasterize_silhouette` per camera, without
+    checking the mesh again for every camera.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertices in the world [m].
+    F : (m, 3) int
+        Triangles.
+    cameras : sequence of Camera
+    cull_back_faces : bool, default False
+        As :func:`rasterize_silhouette`.
+    out : sequence of (h_i, w_i) bool, optional
+        One image per camera, filled in place and returned (as ``out`` of
+        :func:`rasterize_silhouette`).
+
+    Returns
+    -------
+    list of (h_i, w_i) bool
+        One silhouette per camera, in the order of ``cameras``.
+    """
+    V, F = check_mesh(V, F, allow_empty=True)
+    cams = check_cameras(cameras)
+    if out is not None and len(out) != len(cams):
+        raise ValueError(f"out must hold one image per camera ({len(cams)}), got {len(out)}")
+    outs = [None] * len(cams) if out is None else [_check_out(o, c, name=f"out[{i}]") for i, (o, c) in
+                                                   enumerate(zip(out, cams))]
+    cull = bool(cull_back_faces)
+    return [_rasterize(V, F, c, cull, o) for c, o in zip(cams, outs)]
+
+
+def _check_out(out: Any, cam: Camera, *, name: str) -> np.ndarray:
+    """``out`` of the rasterizers: a writeable C-contiguous bool image of the camera's size."""
+    if not isinstance(out, np.ndarray) or out.dtype != bool or out.shape != (cam.height, cam.width) \
+            or not out.flags.c_contiguous or not out.flags.writeable:
+        raise ValueError(f"{name} must be a writeable C-contiguous ({cam.height}, {cam.width}) bool array, got "
+                         f"{getattr(out, 'dtype', type(out).__name__)} {getattr(out, 'shape', '')}")
+    return out
 
 
 def _rasterize(V: np.ndarray, F: np.ndarray, cam: Camera, cull: bool, out: np.ndarray | None = None) -> np.ndarray:
@@ -208,8 +249,8 @@ def _rasterize(V: np.ndarray, F: np.ndarray, cam: Camera, cull: bool, out: np.nd
     mask = np.zeros((cam.height, cam.width), dtype=np.uint8) if out is None else out.view(np.uint8)
     if len(F) == 0:
         return mask.view(bool)
-    z = V @ cam.R[2] + cam.t[2]
-    _fill_triangles(cam.project(V), z, F, mask, cull)
+    uv, z = cam.project_with_depth(V)
+    _fill_triangles(uv, z, F, mask, cull)
     return mask.view(bool)
 
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..camera import Camera, check_camera, check_cameras
 from ..checks import check_mesh, check_nonnegative, check_positive, check_vertex_values
-from .raster import _band_kernel, _fill_depth, _raster_band, _rasterize
+from .raster import _band_kernel, _fill_depth, _raster_band, rasterize_silhouettes
 
 __all__ = [
     "SilhouetteRenderer",
@@ -319,9 +319,8 @@ class SilhouetteRenderer:
         return out
 
     def rasterize(self, V: Any, F: Any, *, cull_back_faces: bool = False) -> list[np.ndarray]:
-        """Silhouettes in every camera by the fast path, :func:`rasterize_silhouette`."""
-        V, F = check_mesh(V, F, allow_empty=True)
-        return [_rasterize(V, F, cam, bool(cull_back_faces)) for cam in self._cameras]
+        """Silhouettes in every camera by the fast path, :func:`rasterize_silhouettes`."""
+        return rasterize_silhouettes(V, F, self._cameras, cull_back_faces=cull_back_faces)
 
 
 def render_silhouette(V: Any, F: Any, camera: Camera, *, crop: bool = True, margin_px: float = 2.0) -> np.ndarray:

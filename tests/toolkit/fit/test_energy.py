@@ -124,3 +124,30 @@ def test_outline_px_hand_worked(camera):
     E = SilhouetteEnergy([rasterize_silhouette(V, F, camera)] * 2, [camera, camera], levels=2)
     assert E.outline_px(0) == 2 * 28
     assert E.outline_px(1) == 2 * 12
+
+
+def test_closed_meshes_rendered_front_faces_only_give_the_same_energy():
+    # The body model's segments are closed and wound outwards: filling the faces towards
+    # the camera alone (closed=True, what the pipeline uses) gives the same silhouettes,
+    # for the whole body and for a moving limb ORed into the rest.
+    from toolkit.body.model import BodyModel, BodyShape
+    from toolkit.fit.blocks import SegmentSplit, moved_segments
+
+    model = BodyModel(resolution=8)
+    shape = BodyShape.identity()
+    pose = model.rest_pose(shape)
+    pose[[6, 9, 20]] = [0.4, -0.7, 0.9]  # bend a few joints so that limbs overlap the trunk
+    body = model.evaluate(shape, pose)
+    cams = [look_at(f"c{i}", (3 * np.cos(a), 3 * np.sin(a), 1.2), (0.0, 0.0, 0.9), size=(80, 80), focal_px=90.0)
+            for i, a in enumerate((0.2, 1.8, 3.3))]
+    target = [rasterize_silhouette(body.V + [0.02, 0.0, 0.0], body.F, c) for c in cams]
+    open_, closed = (SilhouetteEnergy(target, cams, levels=2, closed=c) for c in (False, True))
+    segs = moved_segments(("elbow_l",))
+    split = SegmentSplit(model.faces, model.vertex_segment, segs)
+    for lev in (0, 1):
+        assert closed.xor(body.V, body.F, level=lev).total == open_.xor(body.V, body.F, level=lev).total > 0
+        for a, b in zip(closed.render(body.V, body.F, level=lev), open_.render(body.V, body.F, level=lev)):
+            np.testing.assert_array_equal(a, b)
+        base = closed.render(body.V, split.faces_fixed, level=lev)
+        part = model.evaluate(shape, pose, segments=segs)
+        assert closed.xor(part.V, part.F, level=lev, base=base).total == open_.xor(body.V, body.F, level=lev).total
