@@ -23,6 +23,7 @@ import numpy as np
 
 from ingest.take import Take
 from toolkit.body.model import BodyModel, BodyShape, PosedBody, write_body_json, write_poses_json, write_posed_ply
+from toolkit.body.skeleton import SEGMENT_NAMES
 from toolkit.checks import Progress, say
 from toolkit.fit.energy import SilhouetteEnergy
 from toolkit.fit.pose import fit_pose
@@ -158,13 +159,25 @@ def initialize_actor(model: BodyModel, energy: SilhouetteEnergy, *, levels: FitL
     return ip
 
 
+#: Segments the keypoint start does not scale by the keypoints' lengths: the hips' and the
+#: shoulders' widths, the trunk between them, the neck and the thighs are measured between a 2D
+#: detector's hip and shoulder landmarks, which mark the body's surface, not the joint centres
+#: (on the independent actor MediaPipe's triangulated hips sit 3 cm inward and 3 cm up of the
+#: rig's hip joints, its shoulders 1-2 cm inward and 2-3 cm down). Measured so, the pelvis came
+#: out 15 % narrow and the thighs 6-10 % long, the hips 7-8 cm high, and the silhouettes' skeleton
+#: adaptation did not undo it. They start from the limbs' median scale (the body's size) and are
+#: left to the adaptation, as in the init-pose start (docs/EXPERIMENTS.md, session 8).
+SURFACE_LANDMARK_SEGMENTS = ("pelvis", "abdomen", "thorax", "head", "thigh_l", "thigh_r")
+
+
 class KeypointStart(NamedTuple):
     """Where and how a fit with keypoints starts (:func:`keypoint_start`).
 
     Attributes
     ----------
     shape : BodyShape
-        The template with bone scales from the keypoints' bone lengths.
+        The template with bone scales from the keypoints' bone lengths (those of
+        :data:`SURFACE_LANDMARK_SEGMENTS` at the limbs' median).
     start_frame : int
         The frame tracking starts from.
     frames : list of int
@@ -207,7 +220,8 @@ def keypoint_start(model: BodyModel, kps: TakeKeypoints, energy: EnergyOf, *, ca
                    progress: Progress | None = None, warnings: list[str] | None = None) -> KeypointStart:
     """Initialization from 3D keypoints in any frame.
 
-    Bone scales from the bone lengths (medians over ``candidates``); the start frame is
+    Bone scales from the bone lengths (medians over ``candidates``), but for
+    :data:`SURFACE_LANDMARK_SEGMENTS`, which start from the limbs' median scale; the start frame is
     the first init frame that shows the init pose, else the candidate frame with the
     most confident keypoints; the adaptation frames are those init frames, else
     ``cfg.diverse_frames`` candidates chosen for pose diversity. Each adaptation frame's
@@ -219,6 +233,9 @@ def keypoint_start(model: BodyModel, kps: TakeKeypoints, energy: EnergyOf, *, ca
     rows = [kps.row(f) for f in candidates]
     use = [r for r in rows if r is not None]
     scales = bone_scales_from_keypoints(model.skeleton, kps.points[use], kps.point_conf[use])
+    landmark = [SEGMENT_NAMES.index(n) for n in SURFACE_LANDMARK_SEGMENTS]
+    limbs = np.setdiff1d(np.arange(len(scales)), landmark)
+    scales[landmark] = float(np.nanmedian(scales[limbs]))
     scales = np.clip(scales, *SCALE_BOUNDS)
     shape = BodyShape.identity(model)._replace(bone_scales=scales)
     poses: dict[int, np.ndarray] = {}
