@@ -142,7 +142,9 @@ def test_sigint_in_the_first_moments_of_record(tmp_path, after_s):
     lines = err.strip().splitlines()
     assert p.returncode in (130, -signal.SIGINT) and len(lines) <= 1, err
     if lines:
-        assert "before the command started; nothing was written" in lines[0] or "frame sets" in lines[0]
+        # interrupted while loading, before the recording started, or while recording
+        assert ("before the command started; nothing was written" in lines[0]
+                or "before the recording started; nothing was written" in lines[0] or "frame sets" in lines[0])
     if "nothing was written" in err:
         assert not os.path.lexists(out)
 
