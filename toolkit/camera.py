@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import cv2
+import numba
 import numpy as np
 
 from .checks import check_array, check_camera_name, check_image_size, check_points, check_positive
@@ -69,18 +70,7 @@ def _to_pixels_loop(Xc: np.ndarray, fx: float, fy: float, cx: float, cy: float, 
         out[i, 1] = fy * y + cy
 
 
-_TO_PIXELS: Any = None
-
-
-def _to_pixels(*args: Any) -> None:
-    """:func:`_to_pixels_loop` compiled by numba on first use (numba is imported then, not
-    with this module: the command line's start-up does not wait for it)."""
-    global _TO_PIXELS
-    if _TO_PIXELS is None:
-        import numba
-
-        _TO_PIXELS = numba.njit(cache=True, nogil=True)(_to_pixels_loop)
-    _TO_PIXELS(*args)
+_to_pixels = numba.njit(cache=True, nogil=True)(_to_pixels_loop)
 
 
 @dataclass(frozen=True, eq=False)

@@ -26,7 +26,7 @@ def _floats5(text: str) -> tuple[float, ...]:
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     from studiocap.simulate.actors import ACTORS
-    from studiocap.simulate.choices import MOTIONS  # not .motion: that loads the body model
+    from studiocap.simulate.motion import MOTIONS
 
     p = sub.add_parser(
         "simulate",

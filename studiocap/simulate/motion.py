@@ -34,10 +34,9 @@ import numpy as np
 from toolkit.body.skeleton import N_PARAMS, PARAM_NAMES, check_pose, clip_to_limits
 from toolkit.checks import check_choice, check_int, check_nonnegative, check_positive, check_rng
 
-from .choices import MOTIONS
-
 __all__ = ["Motion", "MOTIONS", "actor_motion"]
 
+MOTIONS = ("both", "walk", "taichi", "squat", "still")
 
 _I = {n: i for i, n in enumerate(PARAM_NAMES)}
 _D = np.pi / 180.0
