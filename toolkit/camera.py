@@ -221,13 +221,12 @@ class Camera:
         z : (k,) float64
             Camera z [m] (negative behind the camera), as :meth:`depth`.
         """
-        X = check_points(X, name="X")
         # The OpenCV model written out (cv2.projectPoints costs ~5x more on the fitting's
         # per-evaluation vertex counts); tests check it against cv2.projectPoints. The
-        # rotation is numpy's product, the rest one compiled pass (_to_pixels) with
-        # numpy's operations in numpy's order, so the pixels are numpy's to the bit.
-        # Like OpenCV, a point with z == 0 is divided by 1.
-        Xc = X @ self.R.T + self.t
+        # rotation is numpy's product (world_to_camera), the rest one compiled pass
+        # (_to_pixels) with numpy's operations in numpy's order, so the pixels are numpy's
+        # to the bit. Like OpenCV, a point with z == 0 is divided by 1.
+        Xc = self.world_to_camera(X)
         out = np.empty((len(Xc), 2))
         fx, fy, cx, cy, k1, k2, p1, p2, k3, distort = self._pixel_model
         _to_pixels(Xc, fx, fy, cx, cy, k1, k2, p1, p2, k3, distort, out)
