@@ -298,14 +298,40 @@ def tracking_stage(model: BodyModel, shape: BodyShape, energy: EnergyOf, start_p
                    rng: np.random.Generator, progress: Progress | None = None,
                    keypoints: TakeKeypoints | None = None, markers: np.ndarray | None = None) -> TrackResult:
     """The first tracking pass over ``frame_range`` from ``start_frame`` (Sect. 6.2);
-    with ``keypoints`` a frame whose energy jumps is re-initialized from its own (moved
+    with ``keypoints`` a frame whose energy jumps, or whose hip line turns more than
+    :data:`TRACK_HIP_TURN_DEG` from its keypoints', is re-initialized from its own (moved
     from the markers to the joints when ``markers`` are given)."""
     lv = levels.levels
     track_levels = lv[:-1] if cfg.track_coarse_only and len(lv) > 1 else lv
     reinit = None if keypoints is None else _reinit_from(model, shape, keypoints, markers)
+    doubt = None if keypoints is None else _doubt_from(model, shape, keypoints)
     return track_from(model, shape, energy, start_pose, start_frame=start_frame, span=frame_range,
-                      levels=track_levels, options=cfg.pose_options(cfg.track_sweeps), reinit=reinit, rng=rng,
-                      progress=progress)
+                      levels=track_levels, options=cfg.pose_options(cfg.track_sweeps), reinit=reinit, doubt=doubt,
+                      rng=rng, progress=progress)
+
+
+#: Tracking refits a frame from its own keypoints when the fitted hip line is turned more
+#: than this from the keypoints' [deg]. A fit that tracks well stays within 16 degrees of
+#: them (simulated walks, Tai Chi, squats, both actors); the template actor's walk
+#: tracked backwards from frame 22 drifted, its pelvis turned 23-35 degrees against the
+#: legs in frames 0-6 while each frame's energy changed smoothly (docs/EXPERIMENTS.md,
+#: session 9). Issue 14 asks for the facing within 30 degrees.
+TRACK_HIP_TURN_DEG = 20.0
+
+
+def _doubt_from(model: BodyModel, shape: BodyShape, kps: TakeKeypoints) -> Callable[[int, np.ndarray], bool]:
+    """Whether a frame's fitted pose is turned from its keypoints' hip line by more than
+    :data:`TRACK_HIP_TURN_DEG` (False where the frame has no hip keypoints)."""
+    from toolkit.fit.keypoint_pose import hip_line_turn_deg
+
+    def doubt(frame: int, pose: np.ndarray) -> bool:
+        r = kps.row(frame)
+        if r is None:
+            return False
+        positions = np.array(list(model.joint_positions(shape, pose).values()))
+        return bool(hip_line_turn_deg(positions, kps.points[r], kps.point_conf[r]) > TRACK_HIP_TURN_DEG)
+
+    return doubt
 
 
 def _reinit_from(model: BodyModel, shape: BodyShape, kps: TakeKeypoints,

@@ -34,6 +34,8 @@ The keypoint branch of the fit (issue 14), beside the silhouette energy of Sect.
 - :func:`check_init_pose`: whether a frame's 3D keypoints show the init pose of
   Sect. 6.1 (the protocol is detected, not assumed); :func:`diverse_frames`: frames
   for the skeleton adaptation when the take has no init-pose frames.
+- :func:`hip_line_turn_deg`: how far a fitted skeleton's hip line is turned from the
+  keypoints' (tracking's check that a pose has not drifted from its frame's keypoints).
 """
 
 from __future__ import annotations
@@ -75,6 +77,7 @@ __all__ = [
     "KeypointPose",
     "pose_from_keypoints",
     "KEYPOINT_SEGMENTS",
+    "hip_line_turn_deg",
     "marker_positions",
     "marker_displacements",
     "KeypointTerm",
@@ -837,6 +840,39 @@ def _angle_deg(u: np.ndarray, v: np.ndarray) -> float:
     if not (nu > 1e-9 and nv > 1e-9) or not (np.isfinite(nu) and np.isfinite(nv)):
         return math.nan
     return math.degrees(math.acos(float(np.clip(np.dot(u, v) / (nu * nv), -1.0, 1.0))))
+
+
+def hip_line_turn_deg(positions: Any, joints: Any, confidence: Any = None, *, min_confidence: float = 0.3) -> float:
+    """How far a skeleton's hip line is turned about +Z from the 3D keypoints' [deg].
+
+    The angle between the horizontal parts of the left-to-right hip vectors. A
+    detector's hips are surface landmarks, not the femoral heads, but the line through
+    them is parallel to the joints' (on the simulated walks, Tai Chi and squats a fit
+    that tracks well stays within 16 degrees of its keypoints; one that drifted in a
+    turn, with the pelvis twisted against the legs, was 23-32 degrees off).
+
+    Parameters
+    ----------
+    positions : (17, 3) float
+        The skeleton's joints [m] (:data:`~toolkit.body.skeleton.JOINT_NAMES` order).
+    joints : (13, 3) float
+        :data:`KEYPOINT_JOINTS` positions [m] (NaN where missing).
+    confidence : (13,) float, optional
+        Default 1 where finite; a hip below ``min_confidence`` counts as missing.
+    min_confidence : float, default 0.3
+
+    Returns
+    -------
+    float
+        In [0, 180] degrees; NaN where a hip keypoint is missing or a hip line is vertical.
+    """
+    P = check_array(positions, name="positions", shape=(len(JOINT_NAMES), 3))
+    X, c = _check_joints(joints, confidence)
+    hl, hr = _K["hip_l"], _K["hip_r"]
+    if not (c[hl] >= min_confidence and c[hr] >= min_confidence):
+        return math.nan
+    up = np.array([1.0, 1.0, 0.0])
+    return _angle_deg((P[_J["hip_r"]] - P[_J["hip_l"]]) * up, (X[hr] - X[hl]) * up)
 
 
 def check_init_pose(joints: Any, confidence: Any = None, *, arm_deg: tuple[float, float] = (20.0, 105.0),

@@ -11,7 +11,11 @@ the final shape. This module is that one home:
   first result with random restarts, and with keypoints the pose re-initialized from
   the frame's own 3D keypoints, ``reinit``) and the best result is kept. With
   keypoints in the frames' energies (:class:`~toolkit.fit.energy.SilhouetteEnergy`)
-  the energy compared is EF plus the keypoint term (:attr:`~.pose.PoseFit.objective`);
+  the energy compared is EF plus the keypoint term (:attr:`~.pose.PoseFit.objective`).
+  A frame whose pose contradicts its own keypoints (``doubt``: e.g. the hip line turned
+  from theirs, a slow drift in a turn that no single frame's energy shows as a jump) is
+  refitted from its re-initialization too. The frame after a re-initialized one starts
+  from that pose alone (no velocity across the jump);
 - :func:`track_from`: forward from a start frame to the end of a span, then backward
   to its beginning (the start frame is the init frame, the only pose located without a
   prediction);
@@ -43,6 +47,9 @@ EnergyOf = Callable[[int], SilhouetteEnergy]
 
 #: A frame's pose re-initialized from its own keypoints, by frame index (None: none).
 ReinitOf = Callable[[int], "np.ndarray | None"]
+
+#: Whether a fitted pose ``(35,)`` of a frame contradicts that frame's own observations.
+DoubtOf = Callable[[int, np.ndarray], bool]
 
 
 @dataclass(frozen=True)
@@ -141,6 +148,7 @@ def track_poses(
     retry_ratio: float = 0.05,
     retry_factor: float = 1.5,
     reinit: ReinitOf | None = None,
+    doubt: DoubtOf | None = None,
     rng: np.random.Generator | int | None = None,
     progress: Progress | None = None,
     history: Sequence[np.ndarray] | None = None,
@@ -173,6 +181,11 @@ def track_poses(
         The frame's pose from its own keypoints (e.g.
         :func:`toolkit.fit.keypoint_pose.pose_from_keypoints`): one more hypothesis of
         a retried frame, the re-initialization. Called only for retried frames.
+    doubt : callable ``(frame, pose) -> bool``, optional
+        Whether a frame's fitted pose contradicts the frame's own keypoints (e.g.
+        :func:`toolkit.fit.keypoint_pose.hip_line_turn_deg` above a limit). Such a frame,
+        when its energy did not jump, is refitted from ``reinit`` alone, and the result
+        kept if its energy is lower (counted as retried). Used only with ``reinit``.
     rng : Generator, int or None
         For the restarts.
     progress : Progress, optional
@@ -211,15 +224,20 @@ def track_poses(
     for i, frame in enumerate(order):
         e = get(frame)
         lv = (list(range(e.n_levels - 1, 0, -1)) or [0]) if levels is None else list(levels)
-        pred = predict_pose((past + poses)[-2:]) if past or poses else start
+        # after a re-initialization the previous frames give no velocity: predict from the last pose
+        pred = predict_pose((past + poses)[-(1 if i and reinitialized[i - 1] else 2):]) if past or poses else start
         r = options.fit(model, shape, pred, e, levels=lv, rng=gen)
         total += r.n_evals
         area = max(_silhouette_area(e, lv[-1]), 1)
         typical = float(np.median(objectives[:i])) if i else 0.0
-        if r.objective > retry_ratio * area and r.objective > retry_factor * typical:
+        jumped = r.objective > retry_ratio * area and r.objective > retry_factor * typical
+        doubted = not jumped and reinit is not None and doubt is not None and bool(doubt(frame, r.pose))
+        if jumped or doubted:
             retried[i] = True
-            hyps = [((past + poses)[-1], 2)] if past or poses else []
-            hyps.append((r.pose, 2))  # the first result itself, refitted with restarts
+            hyps = []
+            if jumped:
+                hyps = [((past + poses)[-1], 2)] if past or poses else []
+                hyps.append((r.pose, 2))  # the first result itself, refitted with restarts
             p_kp = reinit(frame) if reinit is not None else None
             if p_kp is not None:
                 hyps.append((check_pose(p_kp, name=f"reinit({frame})"), 0))
@@ -230,7 +248,8 @@ def track_poses(
                     r = r2
                     reinitialized[i] = p_kp is not None and j == len(hyps) - 1
             if reinitialized[i]:
-                say(progress, f"frame {frame}: re-initialized from its keypoints (energy {typical:.0f} -> "
+                why = "its pose disagreed with them" if doubted else f"energy {typical:.0f} px typical"
+                say(progress, f"frame {frame}: re-initialized from its keypoints ({why}; energy now "
                                f"{r.objective:.0f} px)")
         poses.append(r.pose)
         xors[i] = r.xor_px
@@ -253,6 +272,7 @@ def track_from(
     levels: Sequence[int] | None = None,
     options: PoseOptions = PoseOptions(),
     reinit: ReinitOf | None = None,
+    doubt: DoubtOf | None = None,
     rng: np.random.Generator | int | None = None,
     progress: Progress | None = None,
 ) -> TrackResult:
@@ -264,7 +284,7 @@ def track_from(
 
     Parameters
     ----------
-    model, shape, energies, levels, options, reinit, rng, progress
+    model, shape, energies, levels, options, reinit, doubt, rng, progress
         As :func:`track_poses` (``energies`` by frame index).
     start_pose : (35,) float
         The pose of ``start_frame`` before tracking (the init-frame fit).
@@ -287,11 +307,11 @@ def track_from(
     parts = []
     if fwd:
         parts.append(track_poses(model, shape, energies, start_pose, frames=fwd, levels=levels, options=options,
-                                 reinit=reinit, rng=gen, progress=progress))
+                                 reinit=reinit, doubt=doubt, rng=gen, progress=progress))
     if bwd:
         back_start = parts[0].poses[0] if parts else start_pose
         parts.append(track_poses(model, shape, energies, back_start, frames=bwd, levels=levels, options=options,
-                                 reinit=reinit, rng=gen, progress=progress))
+                                 reinit=reinit, doubt=doubt, rng=gen, progress=progress))
     if not parts:
         return TrackResult(np.zeros((0, len(PARAM_NAMES))), np.zeros(0, np.int64), np.zeros(0, bool), 0,
                            np.zeros(0, np.int64))

@@ -5,7 +5,7 @@ import pytest
 
 from toolkit.body.skeleton import JOINT_NAMES
 from toolkit.fit.energy import SilhouetteEnergy
-from toolkit.fit.keypoint_pose import KEYPOINT_JOINTS, KeypointTerm
+from toolkit.fit.keypoint_pose import KEYPOINT_JOINTS, KeypointTerm, hip_line_turn_deg
 from toolkit.fit.pose import fit_pose_block
 from toolkit.fit.tracking import PoseOptions, track_poses
 
@@ -69,3 +69,59 @@ def test_tracking_reinitializes_a_frame_from_its_keypoints(scene):
                     reinit=reinit, retry_ratio=0.0, retry_factor=0.0, rng=0)
     assert calls == [0] and r.reinitialized is not None and r.reinitialized[0]
     assert abs(np.angle(np.exp(1j * (r.poses[0][5] - truth[5])))) < 0.3
+
+
+def test_hip_line_turn_measures_the_turn_about_the_vertical(scene):
+    p = scene.pose(yaw=0.5)
+    X = scene.joints(p)[KJ]
+    turned = p.copy()
+    turned[5] += np.radians(25)
+    turned[3] += np.radians(10)  # a lean does not count: the angle is about +Z
+    assert hip_line_turn_deg(scene.joints(p), X) == pytest.approx(0.0, abs=1e-6)
+    assert hip_line_turn_deg(scene.joints(turned), X) == pytest.approx(25.0, abs=1.5)
+    conf = np.ones(len(KEYPOINT_JOINTS))
+    conf[KEYPOINT_JOINTS.index("hip_r")] = 0.1
+    assert np.isnan(hip_line_turn_deg(scene.joints(turned), X, conf))
+    with pytest.raises(ValueError, match="positions"):
+        hip_line_turn_deg(scene.joints(p)[:13], X)
+
+
+def test_tracking_refits_a_frame_whose_pose_doubts_its_keypoints(scene):
+    truth = scene.pose(yaw=0.5)
+    e = _energy(scene, truth, levels=2)
+    X = scene.joints(truth)[KJ]
+    drifted = truth.copy()
+    drifted[5] += np.radians(35)  # the pelvis turned, as a slow drift in a turn leaves it
+    calls = []
+
+    def reinit(frame):
+        calls.append(frame)
+        return truth
+
+    def doubt(frame, pose):
+        return hip_line_turn_deg(scene.joints(pose), X) > 20.0
+
+    opts = PoseOptions(max_evals=5, sweeps=1)  # too few evaluations to undo the turn alone
+    kw = dict(levels=[1], options=opts, reinit=reinit, retry_ratio=np.inf, rng=0)
+    plain = track_poses(scene.model, scene.shape, [e], drifted, **kw)
+    assert calls == [] and not plain.retried[0]  # the energy did not jump: no retry without doubt
+    assert abs(np.angle(np.exp(1j * (plain.poses[0][5] - truth[5])))) > np.radians(20)
+    r = track_poses(scene.model, scene.shape, [e], drifted, doubt=doubt, **kw)
+    assert calls == [0] and r.retried[0] and r.reinitialized[0]
+    assert abs(np.angle(np.exp(1j * (r.poses[0][5] - truth[5])))) < np.radians(5)
+
+
+def test_the_frame_after_a_reinitialization_starts_without_velocity(scene):
+    truth = scene.pose(yaw=0.5)
+    e = _energy(scene, truth, levels=2)
+    drifted = truth.copy()
+    drifted[5] += np.radians(35)
+    X = scene.joints(truth)[KJ]
+    # frames 0 and 1 keep the drift (too few evaluations to undo it); frame 1 is doubted and re-initialized
+    r = track_poses(scene.model, scene.shape, [e, e, e], drifted, frames=[0, 1, 2], levels=[1],
+                    options=PoseOptions(max_evals=5, sweeps=1), reinit=lambda f: truth,
+                    doubt=lambda f, p: f == 1 and hip_line_turn_deg(scene.joints(p), X) > 20.0,
+                    retry_ratio=np.inf, rng=0)
+    assert r.reinitialized.tolist() == [False, True, False]
+    # frame 2 starts from the re-initialized pose, not from 2 * truth - drifted (35 degrees the other way)
+    assert abs(np.angle(np.exp(1j * (r.poses[2][5] - truth[5])))) < np.radians(5)
