@@ -390,6 +390,29 @@ def test_mesh_file_layout_by_hand(tmp_path):
     assert not list(tmp_path.glob(".*tmp*"))  # the atomic write leaves no temporary file
 
 
+def test_mesh_file_bytes_equal_plyfile_s_own_writer(tmp_path):
+    # the faces are written as one packed block; plyfile's row-by-row writer gives the same bytes
+    from plyfile import PlyData, PlyElement
+
+    V, F = icosphere(2)
+    labels = np.arange(len(V)) % 16
+    for lab, extra in ((None, []), (labels, [("label", "<i4")])):
+        vd = np.empty(len(V), dtype=[("x", "<f8"), ("y", "<f8"), ("z", "<f8")] + extra)
+        vd["x"], vd["y"], vd["z"] = V.T
+        if lab is not None:
+            vd["label"] = lab
+        fd = np.empty(len(F), dtype=[("vertex_indices", "<i4", (3,))])
+        fd["vertex_indices"] = F
+        ref = tmp_path / "ref.ply"
+        PlyData([PlyElement.describe(vd, "vertex"),
+                 PlyElement.describe(fd, "face", len_types={"vertex_indices": "u1"}, val_types={"vertex_indices": "i4"})],
+                text=False, byte_order="<", comments=["studiocap"]).write(str(ref))
+        write_mesh(tmp_path / "m.ply", V, F, labels=lab)
+        assert (tmp_path / "m.ply").read_bytes() == ref.read_bytes()
+    write_mesh(tmp_path / "e.ply", V, np.zeros((0, 3), int))  # no faces: an empty face element
+    assert read_vertex_labels(tmp_path / "e.ply") is None
+
+
 def test_read_vertex_labels_of_other_files(tmp_path):
     bad = tmp_path / "bad.ply"
     bad.write_bytes(b"this is not a ply file")
