@@ -48,8 +48,10 @@ issue 14) the pipeline changes in four places:
   :func:`toolkit.fit.keypoint_pose.pose_from_keypoints`) refined by the silhouette
   energy, and the skeleton is adapted on frames chosen for pose diversity
   (:func:`toolkit.fit.keypoint_pose.diverse_frames`);
-- a tracked frame whose energy jumps is re-initialized from its own keypoints
-  (``reinit`` of :func:`toolkit.fit.tracking.track_poses`).
+- a tracked frame whose energy jumps, or whose hip line turns more than
+  :data:`.fit_stages.TRACK_HIP_TURN_DEG` from its keypoints' (a slow drift), is
+  re-initialized from its own keypoints (``reinit`` and ``doubt`` of
+  :func:`toolkit.fit.tracking.track_poses`).
 
 Without keypoints the silhouette-only pipeline above runs unchanged. Warnings a user
 can act on (a facing decided by a near tie, frames with too few keypoints, a camera whose
