@@ -322,13 +322,15 @@ TRACK_HIP_TURN_DEG = 20.0
 def _doubt_from(model: BodyModel, shape: BodyShape, kps: TakeKeypoints) -> Callable[[int, np.ndarray], bool]:
     """Whether a frame's fitted pose is turned from its keypoints' hip line by more than
     :data:`TRACK_HIP_TURN_DEG` (False where the frame has no hip keypoints)."""
+    from toolkit.body.skeleton import forward_kinematics
     from toolkit.fit.keypoint_pose import hip_line_turn_deg
 
     def doubt(frame: int, pose: np.ndarray) -> bool:
         r = kps.row(frame)
         if r is None:
             return False
-        positions = np.array(list(model.joint_positions(shape, pose).values()))
+        positions = forward_kinematics(model.skeleton, pose, bone_scales=shape.bone_scales,
+                                       joint_offsets=shape.joint_offsets).positions
         return bool(hip_line_turn_deg(positions, kps.points[r], kps.point_conf[r]) > TRACK_HIP_TURN_DEG)
 
     return doubt

@@ -131,8 +131,7 @@ def write_mesh(path: str | os.PathLike, V: Any, F: Any, *, labels: Any = None, l
     vd["x"], vd["y"], vd["z"] = V[:, 0], V[:, 1], V[:, 2]
     if lab is not None:
         vd[label_name] = lab
-    fd = np.empty(len(F), dtype=[("vertex_indices", "<i4", (3,))])
-    fd["vertex_indices"] = F
+    fd = np.empty(len(F), dtype=[("vertex_indices", "<i4", (3,))])  # for the header: its length and type only
     elements = [
         PlyElement.describe(vd, "vertex"),
         PlyElement.describe(fd, "face", len_types={"vertex_indices": "u1"}, val_types={"vertex_indices": "i4"}),
