@@ -334,11 +334,17 @@ class SyncEstimate(NamedTuple):
     gain : dict of str to float
         Per camera, the median distance at the take's own alignment over the one at the
         offset found (1: no better).
+    unconfirmed : dict of str to (int, int, int)
+        Cameras whose offset over the whole take (first) the two halves of the take did
+        not both find (their own offsets second and third): not applied. A camera that
+        slips during the take (a frame dropped half-way) looks like this, and so does a
+        detector's bias in a slow motion.
     """
 
     offsets: dict[str, int]
     cost_px: np.ndarray
     gain: dict[str, float]
+    unconfirmed: dict[str, tuple[int, int, int]] = {}
 
     def late(self) -> dict[str, int]:
         """The cameras with an offset (name -> frames)."""
@@ -347,12 +353,18 @@ class SyncEstimate(NamedTuple):
     def sentence(self) -> str | None:
         """What a user should do about it, or None when the cameras look synchronized."""
         late = self.late()
-        if not late:
-            return None
-        parts = ", ".join(f"{c} {d:+d} ({self.gain[c]:.2f}x closer)" for c, d in late.items())
-        arg = ",".join(f"{c}={d}" for c, d in late.items())
-        return (f"the person's motion says the cameras are not synchronized: frames late {parts}; "
-                f"import the footage again with 'studiocap ingest ... --frame-offsets {arg}'")
+        said = []
+        if late:
+            parts = ", ".join(f"{c} {d:+d} ({self.gain[c]:.2f}x closer)" for c, d in late.items())
+            arg = ",".join(f"{c}={d}" for c, d in late.items())
+            said.append(f"the person's motion says the cameras are not synchronized: frames late {parts}; "
+                        f"import the footage again with 'studiocap ingest ... --frame-offsets {arg}'")
+        if self.unconfirmed:
+            parts = ", ".join(f"{c} {d:+d} over the whole take ({self.gain[c]:.2f}x closer) but {a:+d} / {b:+d} "
+                              f"in its two halves" for c, (d, a, b) in self.unconfirmed.items())
+            said.append(f"the cameras' sync is not clear from the person's motion: {parts}; not applied (a camera "
+                        f"that drops a frame during the take, or too slow a motion, looks like this)")
+        return "; ".join(said) if said else None
 
 
 def estimate_take_sync(kps: TakeKeypoints, cameras: Sequence[Any], *, max_offset: int = 5,
@@ -362,7 +374,13 @@ def estimate_take_sync(kps: TakeKeypoints, cameras: Sequence[Any], *, max_offset
     :func:`toolkit.fit.triangulate.estimate_frame_offsets` on the detected joints; an
     offset is kept only where it brings the camera's detections ``min_gain`` times closer
     to the other cameras' points than the take's own alignment (a person standing still
-    gives every offset the same cost).
+    gives every offset the same cost), and where each half of the take, estimated on its
+    own (offsets up to the one found), finds it too. The halves guard against a
+    detector's pose-dependent bias: in a slow motion it can make a one-frame shift look
+    a few tenths of a pixel closer over the whole take (a simulated squat of 24 frames,
+    perfectly synchronized, gave one camera -1 at 1.16x), but not in both halves alike.
+    A half too short to hold the offset (``2 |d| + 1`` frames) leaves the whole take's
+    estimate to stand.
 
     Parameters
     ----------
@@ -386,13 +404,26 @@ def estimate_take_sync(kps: TakeKeypoints, cameras: Sequence[Any], *, max_offset
     offs, cost = estimate_frame_offsets(cameras, kps.detected_uv, kps.detected_conf, max_offset=max_offset)
     m = max_offset
     out, gain = {}, {}
+    half = len(fr) // 2
+    halves: dict[int, list[np.ndarray]] = {}  # |d| -> the halves' offsets estimated up to |d|
+    unconfirmed: dict[str, tuple[int, int, int]] = {}
     for j, name in enumerate(kps.camera_names):
         d = int(offs[j])
         here, there = cost[j, m], (cost[j, m - d] if abs(d) <= m else np.nan)
         g = float(there / here) if np.isfinite(here) and np.isfinite(there) and here > 0 else 1.0
         gain[name] = round(g, 3)
-        out[name] = d if d and g >= min_gain else 0
-    return SyncEstimate(out, cost, gain)
+        keep = bool(d) and g >= min_gain
+        if keep and half > 2 * abs(d):
+            if abs(d) not in halves:
+                halves[abs(d)] = [estimate_frame_offsets(cameras, kps.detected_uv[sl], kps.detected_conf[sl],
+                                                         max_offset=abs(d))[0]
+                                  for sl in (slice(0, half), slice(half, None))]
+            a, b = (int(o[j]) for o in halves[abs(d)])
+            keep = a == b == d
+            if not keep:
+                unconfirmed[name] = (d, a, b)
+        out[name] = d if keep else 0
+    return SyncEstimate(out, cost, gain, unconfirmed)
 
 
 def keypoint_warnings(kps: TakeKeypoints, *, min_joints: int = MIN_JOINTS, outlier_fraction: float = 0.25,

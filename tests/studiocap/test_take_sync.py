@@ -56,3 +56,19 @@ def test_a_person_standing_still_gives_no_offset_and_short_takes_are_not_judged(
     assert estimate_take_sync(short, cams) is None
     gaps = replace(still, frames=np.arange(F) * 2)
     assert estimate_take_sync(gaps, cams) is None
+
+
+def test_a_camera_that_slips_during_the_take_is_not_shifted_but_said():
+    cams = _cams()
+    kps = _kps(cams, 0.08, {})
+    # camera 3 drops two frames at frame 12: from there its frame t shows the instant t + 2
+    slipped = _kps(cams, 0.08, {3: 2})
+    uv = kps.detected_uv.copy()
+    uv[12:, 3] = slipped.detected_uv[12:, 3]
+    kps = replace(kps, detected_uv=uv)
+    sync = estimate_take_sync(kps, cams)
+    assert sync is not None and sync.late() == {}
+    # the whole take finds -2, the first half 0, the second -2: not applied, and said
+    assert sync.unconfirmed == {"c3": (-2, 0, -2)}
+    assert "not applied" in sync.sentence() and "--frame-offsets" not in sync.sentence()
+    assert any("c3 -2 over the whole take" in w for w in keypoint_warnings(kps, sync=sync))
