@@ -41,7 +41,7 @@ from toolkit.body.model import BodyModel, BodyShape
 from toolkit.checks import Progress
 from toolkit.fit.chunks import Chunk, StitchedTrack, plan_chunks, stitch_chunks
 from toolkit.fit.energy import SilhouetteEnergy
-from toolkit.fit.tracking import PoseOptions, TrackResult, track_poses
+from toolkit.fit.tracking import DoubtOf, PoseOptions, ReinitOf, TrackResult, track_poses
 
 from .scaleout import Runner, SerialRunner, count_tasks, read_frame_silhouettes, tally, write_frame_silhouettes
 
@@ -159,7 +159,8 @@ class ChunkResult(NamedTuple):
 
 def track_chunk_task(chunk: Chunk, start: Any, energy: Callable[[int], SilhouetteEnergy], resolution: int,
                      shape: BodyShape, levels: list[int] | None, options: PoseOptions, seed: int,
-                     started_from: str, continue_track: bool = True) -> ChunkResult:
+                     started_from: str, continue_track: bool = True, reinit: ReinitOf | None = None,
+                     doubt: DoubtOf | None = None) -> ChunkResult:
     """Track one chunk over its frames (in its tracking order) from ``start``.
 
     ``start`` is a pose ``(35,)``, or the previous chunk's :class:`ChunkResult` (a Dask
@@ -170,7 +171,8 @@ def track_chunk_task(chunk: Chunk, start: Any, energy: Callable[[int], Silhouett
     chain of chunks tracks what the serial run tracks. The first backward chunk starts
     from the pose at ``chunk.anchor`` (the start frame), as the serial backward pass does.
     With ``continue_track`` False every chunk starts from the pose at its anchor alone
-    (no history: its first frames are predicted without velocity).
+    (no history: its first frames are predicted without velocity). ``reinit`` and
+    ``doubt`` are :func:`toolkit.fit.tracking.track_poses`'.
     """
     history = None
     if isinstance(start, ChunkResult):
@@ -183,7 +185,8 @@ def track_chunk_task(chunk: Chunk, start: Any, energy: Callable[[int], Silhouett
         pose0 = np.asarray(start, dtype=np.float64)
     model = BodyModel(resolution=resolution)
     tr = track_poses(model, shape, energy, pose0, frames=list(chunk.frames), levels=levels, options=options,
-                     rng=np.random.default_rng([int(seed), int(chunk.frames[0])]), history=history)
+                     rng=np.random.default_rng([int(seed), int(chunk.frames[0])]), history=history, reinit=reinit,
+                     doubt=doubt)
     joints = np.array([model.evaluate(shape, p).joints for p in tr.poses])
     return ChunkResult(chunk, tr, joints, started_from)
 
@@ -231,6 +234,8 @@ def track_chunked(
     runner: Runner | None = None,
     progress: Progress | None = None,
     continue_track: bool = True,
+    reinit: ReinitOf | None = None,
+    doubt: DoubtOf | None = None,
 ) -> ChunkedTracking:
     """Pose tracking over ``span`` in overlapping chunks, one task per chunk.
 
@@ -263,6 +268,11 @@ def track_chunked(
         A chunk started from the previous chunk continues its track (the two poses
         before its first frame predict it, :func:`track_chunk_task`); False starts it
         from the pose at its first frame alone.
+    reinit, doubt : callable, optional
+        As :func:`toolkit.fit.tracking.track_poses` (a frame re-initialized from its own
+        keypoints where its energy jumps or its pose contradicts them, e.g. the
+        pipeline's ``studiocap.fit_stages`` check of the hip line); called in the tasks,
+        so picklable for a Dask runner (closures are: Dask pickles with cloudpickle).
 
     Returns
     -------
@@ -286,7 +296,8 @@ def track_chunked(
             else:
                 start, how = handles[c.previous], "previous chunk"
         handles.append(run.submit(track_chunk_task, c, start, energy, int(resolution), shared, lv, options,
-                                  int(seed), how, bool(continue_track), key=f"track-chunk-{c.index}-{c.frames[0]}"))
+                                  int(seed), how, bool(continue_track), reinit, doubt,
+                                  key=f"track-chunk-{c.index}-{c.frames[0]}"))
     results: list[ChunkResult] = []
     for j, h in enumerate(handles, start=1):
         r = run.result(h)
@@ -300,5 +311,8 @@ def track_chunked(
     rows = [where[(int(s), int(f))] for f, s in zip(st.frames, st.source)]
     xor = np.array([by_index[int(s)].track.xor_px[i] for s, i in zip(st.source, rows)], dtype=np.int64)
     retried = np.array([by_index[int(s)].track.retried[i] for s, i in zip(st.source, rows)], dtype=bool)
-    track = TrackResult(st.poses, xor, retried, sum(r.track.n_evals for r in results), st.frames)
+    reinitialized = None
+    if all(r.track.reinitialized is not None for r in results):
+        reinitialized = np.array([by_index[int(s)].track.reinitialized[i] for s, i in zip(st.source, rows)], dtype=bool)
+    track = TrackResult(st.poses, xor, retried, sum(r.track.n_evals for r in results), st.frames, reinitialized)
     return ChunkedTracking(track, st, results)

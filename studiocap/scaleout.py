@@ -209,7 +209,12 @@ def _is_future(x: Any) -> bool:
 
 def _token(fn: Callable[..., Any], args: Sequence[Any]) -> str:
     h = hashlib.sha1(fn.__name__.encode())
-    h.update(pickle.dumps(args))
+    try:
+        h.update(pickle.dumps(args))
+    except (pickle.PicklingError, AttributeError, TypeError):  # closures: as Dask itself pickles them
+        import cloudpickle
+
+        h.update(cloudpickle.dumps(args))
     return h.hexdigest()[:10]
 
 

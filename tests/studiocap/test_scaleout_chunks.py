@@ -158,3 +158,18 @@ def test_reconstruct_keypoints_as_tasks_equal_the_serial_detection(sim, runner, 
     assert len(files) >= 8
     for rel in files:
         assert (tmp_path / "dask" / rel).read_bytes() == (tmp_path / "serial" / rel).read_bytes(), rel
+
+
+def test_chunks_re_initialize_a_doubted_frame_from_its_keypoints(sim, runner):
+    """``reinit`` and ``doubt`` reach the chunks' tracking (as the pipeline's serial
+    tracking uses them): a frame whose pose is doubted is refitted from its own pose,
+    in this process and on the workers alike (the callables pickled to them)."""
+    _, _, _, poses, _ = sim
+    true = {f: p.copy() for f, p in poses.items()}
+    kw = dict(_kw(sim), reinit=lambda f: true[f], doubt=lambda f, pose: f == 4)
+    serial = track_chunked(*_args(sim), **kw)
+    assert serial.track.retried[4] and serial.track.reinitialized[4]
+    assert not serial.track.reinitialized[[0, 1, 2, 3, 5]].any()
+    dask = track_chunked(*_args(sim), **kw, runner=runner)
+    np.testing.assert_array_equal(dask.track.poses, serial.track.poses)
+    np.testing.assert_array_equal(dask.track.reinitialized, serial.track.reinitialized)
