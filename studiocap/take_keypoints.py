@@ -336,7 +336,7 @@ class SyncEstimate(NamedTuple):
         offset found (1: no better).
     unconfirmed : dict of str to (int, int, int)
         Cameras whose offset over the whole take (first) the two halves of the take did
-        not both find (their own offsets second and third): not applied. A camera that
+        not both find (their own offsets second and third): no offset proposed. A camera that
         slips during the take (a frame dropped half-way) looks like this, and so does a
         detector's bias in a slow motion.
     """
@@ -362,7 +362,7 @@ class SyncEstimate(NamedTuple):
         if self.unconfirmed:
             parts = ", ".join(f"{c} {d:+d} over the whole take ({self.gain[c]:.2f}x closer) but {a:+d} / {b:+d} "
                               f"in its two halves" for c, (d, a, b) in self.unconfirmed.items())
-            said.append(f"the cameras' sync is not clear from the person's motion: {parts}; not applied (a camera "
+            said.append(f"the cameras' sync is not clear from the person's motion: {parts}; no offset proposed (a camera "
                         f"that drops a frame during the take, or too slow a motion, looks like this)")
         return "; ".join(said) if said else None
 

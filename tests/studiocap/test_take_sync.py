@@ -68,7 +68,7 @@ def test_a_camera_that_slips_during_the_take_is_not_shifted_but_said():
     kps = replace(kps, detected_uv=uv)
     sync = estimate_take_sync(kps, cams)
     assert sync is not None and sync.late() == {}
-    # the whole take finds -2, the first half 0, the second -2: not applied, and said
+    # the whole take finds -2, the first half 0, the second -2: no offset proposed, and said
     assert sync.unconfirmed == {"c3": (-2, 0, -2)}
-    assert "not applied" in sync.sentence() and "--frame-offsets" not in sync.sentence()
+    assert "no offset proposed" in sync.sentence() and "--frame-offsets" not in sync.sentence()
     assert any("c3 -2 over the whole take" in w for w in keypoint_warnings(kps, sync=sync))
