@@ -226,7 +226,12 @@ class Camera:
         # rotation is numpy's product (world_to_camera), the rest one compiled pass
         # (_to_pixels) with numpy's operations in numpy's order, so the pixels are numpy's
         # to the bit. Like OpenCV, a point with z == 0 is divided by 1.
-        Xc = self.world_to_camera(X)
+        return self._project_checked(check_points(X, name="X"))
+
+    def _project_checked(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`project_with_depth` of points already checked (``(k, 3)`` finite
+        float64): the rasterizer's per-camera call on a mesh it checked once."""
+        Xc = X @ self.R.T + self.t
         out = np.empty((len(Xc), 2))
         fx, fy, cx, cy, k1, k2, p1, p2, k3, distort = self._pixel_model
         _to_pixels(Xc, fx, fy, cx, cy, k1, k2, p1, p2, k3, distort, out)

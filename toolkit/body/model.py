@@ -56,7 +56,9 @@ from .skeleton import (
     SEGMENT_JOINT,
     SEGMENT_NAMES,
     Skeleton,
+    _kinematics,
     check_bone_scales,
+    check_pose,
     forward_kinematics,
 )
 from .template import DEFAULT_RESOLUTION, Template, build_template
@@ -305,7 +307,7 @@ class BodyModel:
         PosedBody
         """
         shape = self.check_shape(shape)
-        kin = forward_kinematics(self.skeleton, pose, bone_scales=shape.bone_scales, joint_offsets=shape.joint_offsets)
+        kin = _kinematics(self.skeleton, check_pose(pose), shape.bone_scales, shape.joint_offsets)
         seg_idx = range(N_SEGMENTS) if segments is None else self.segment_indices(segments)
         T = np.zeros((N_SEGMENTS, 4, 4))
         T[:, 3, 3] = 1.0

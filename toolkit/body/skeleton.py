@@ -467,7 +467,11 @@ def joint_rotations(pose: Any) -> np.ndarray:
     (17, 3, 3) float
         ``R_root = Rz Ry Rx``; other joints ``Rx Ry Rz`` (see the module docstring).
     """
-    p = check_pose(pose)
+    return _joint_rotations(check_pose(pose))
+
+
+def _joint_rotations(p: np.ndarray) -> np.ndarray:
+    """:func:`joint_rotations` of a checked pose."""
     flat = np.zeros(len(JOINT_NAMES) * 3)
     flat[_ANGLE_SLOTS] = p[6:]
     flat[0:3] = p[3:6]
@@ -504,14 +508,22 @@ def forward_kinematics(skeleton: Skeleton, pose: Any, *, bone_scales: Any = None
         raise TypeError(f"skeleton must be a Skeleton, got {type(skeleton).__name__}")
     p = check_pose(pose)
     scales = np.ones(len(SEGMENT_NAMES)) if bone_scales is None else check_bone_scales(bone_scales)
-    R = joint_rotations(p)
+    if joint_offsets is not None:
+        joint_offsets = check_array(joint_offsets, name="joint_offsets", shape=(len(JOINT_NAMES), 3))
+    return _kinematics(skeleton, p, scales, joint_offsets)
+
+
+def _kinematics(skeleton: Skeleton, p: np.ndarray, scales: np.ndarray, joint_offsets: np.ndarray | None) -> Kinematics:
+    """:func:`forward_kinematics` of checked input (the body model's per-evaluation call
+    on a shape it checked: the same arithmetic without checking every array again)."""
+    R = _joint_rotations(p)
     A = skeleton.frames
     L = A @ R @ A.transpose(0, 2, 1)
     # Each joint's rest offset from its parent, scaled by the segment its parent drives.
     parent_scale = np.where(_PARENT_SEGMENT >= 0, scales[_PARENT_SEGMENT], 1.0)
     J = skeleton.joints
     if joint_offsets is not None:
-        J = J + check_array(joint_offsets, name="joint_offsets", shape=(len(JOINT_NAMES), 3))
+        J = J + joint_offsets
     offsets = (J[1:] - J[_PARENTS_1]) * parent_scale[:, None]
     Q = np.empty((len(JOINT_NAMES), 3, 3))
     P = np.empty((len(JOINT_NAMES), 3))

@@ -249,7 +249,7 @@ def _rasterize(V: np.ndarray, F: np.ndarray, cam: Camera, cull: bool, out: np.nd
     mask = np.zeros((cam.height, cam.width), dtype=np.uint8) if out is None else out.view(np.uint8)
     if len(F) == 0:
         return mask.view(bool)
-    uv, z = cam.project_with_depth(V)
+    uv, z = cam._project_checked(V)  # V checked by the caller (check_mesh)
     _fill_triangles(uv, z, F, mask, cull)
     return mask.view(bool)
 
