@@ -183,7 +183,10 @@ class Camera:
     # -- geometry -----------------------------------------------------------------
     def world_to_camera(self, X: Any) -> np.ndarray:
         """World points ``(k, 3)`` [m] to camera coordinates ``(k, 3)`` [m]."""
-        X = check_points(X, name="X")
+        return self._to_camera(check_points(X, name="X"))
+
+    def _to_camera(self, X: np.ndarray) -> np.ndarray:
+        """:meth:`world_to_camera` of checked points."""
         return X @ self.R.T + self.t
 
     def depth(self, X: Any) -> np.ndarray:
@@ -231,7 +234,7 @@ class Camera:
     def _project_checked(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`project_with_depth` of points already checked (``(k, 3)`` finite
         float64): the rasterizer's per-camera call on a mesh it checked once."""
-        Xc = X @ self.R.T + self.t
+        Xc = self._to_camera(X)
         out = np.empty((len(Xc), 2))
         fx, fy, cx, cy, k1, k2, p1, p2, k3, distort = self._pixel_model
         _to_pixels(Xc, fx, fy, cx, cy, k1, k2, p1, p2, k3, distort, out)
