@@ -309,10 +309,13 @@ def track_chunked(
     where = {(r.chunk.index, int(f)): i for r in results for i, f in enumerate(r.track.frames)}
     by_index = {r.chunk.index: r for r in results}
     rows = [where[(int(s), int(f))] for f, s in zip(st.frames, st.source)]
-    xor = np.array([by_index[int(s)].track.xor_px[i] for s, i in zip(st.source, rows)], dtype=np.int64)
-    retried = np.array([by_index[int(s)].track.retried[i] for s, i in zip(st.source, rows)], dtype=bool)
-    reinitialized = None
-    if all(r.track.reinitialized is not None for r in results):
-        reinitialized = np.array([by_index[int(s)].track.reinitialized[i] for s, i in zip(st.source, rows)], dtype=bool)
-    track = TrackResult(st.poses, xor, retried, sum(r.track.n_evals for r in results), st.frames, reinitialized)
+
+    def stitched(field: str, dtype: type) -> np.ndarray:
+        """A per-frame field of the tracks, each frame's from the chunk its pose came from."""
+        return np.array([getattr(by_index[int(s)].track, field)[i] for s, i in zip(st.source, rows)], dtype=dtype)
+
+    reinit_kept = all(r.track.reinitialized is not None for r in results)
+    track = TrackResult(st.poses, stitched("xor_px", np.int64), stitched("retried", bool),
+                        sum(r.track.n_evals for r in results), st.frames,
+                        stitched("reinitialized", bool) if reinit_kept else None)
     return ChunkedTracking(track, st, results)

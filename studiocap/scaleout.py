@@ -41,7 +41,6 @@ from __future__ import annotations
 import hashlib
 import io
 import os
-import pickle
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict
@@ -208,13 +207,10 @@ def _is_future(x: Any) -> bool:
 
 
 def _token(fn: Callable[..., Any], args: Sequence[Any]) -> str:
-    h = hashlib.sha1(fn.__name__.encode())
-    try:
-        h.update(pickle.dumps(args))
-    except (pickle.PicklingError, AttributeError, TypeError):  # closures: as Dask itself pickles them
-        import cloudpickle
+    import cloudpickle  # as Dask pickles a task's arguments: closures included
 
-        h.update(cloudpickle.dumps(args))
+    h = hashlib.sha1(fn.__name__.encode())
+    h.update(cloudpickle.dumps(args))
     return h.hexdigest()[:10]
 
 
