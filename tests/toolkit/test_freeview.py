@@ -7,7 +7,7 @@ import pytest
 
 from toolkit.camera import look_at
 from toolkit.freeview import ViewTexturer, render_free_view, rgba_image, to_camera_colors
-from toolkit.freeview import _depth_aware_sample
+from toolkit.freeview.kernels import _depth_aware_sample
 from toolkit.image_quality import psnr
 from toolkit.mesh import icosphere
 from toolkit.render import raycasting_scene
@@ -297,7 +297,7 @@ def test_compiled_bilinear_sample_is_opencvs_remap():
     do not depend on which of the two samples)."""
     import cv2
 
-    from toolkit.freeview import _bilinear_at, _bilinear_at_loop
+    from toolkit.freeview.kernels import _bilinear_at, _bilinear_at_loop
 
     rng = np.random.default_rng(2)
     img = rng.uniform(-20, 40, (30, 20)).astype(np.float32)
@@ -315,7 +315,7 @@ def test_compiled_bilinear_sample_is_opencvs_remap():
 def test_compiled_projection_is_the_vectorised_one():
     from dataclasses import replace
 
-    from toolkit.freeview import _camera_rows, _project, _project_point
+    from toolkit.freeview.kernels import _camera_rows, _project, _project_point
 
     cams = [look_at("a", [3, 0.5, 1.5], [0, 0, 1], size=(64, 48), focal_px=70),
             replace(look_at("b", [0.2, 3, 1.2], [0, 0, 1], size=(64, 48), focal_px=70),
@@ -331,7 +331,7 @@ def test_compiled_projection_is_the_vectorised_one():
 
 @pytest.mark.parametrize("m", [1, 3, 7, 8, 9, 16, 21])
 def test_compiled_row_sum_is_numpys(m):
-    from toolkit.freeview import _pairwise_sum
+    from toolkit.freeview.kernels import _pairwise_sum
 
     a = (np.random.default_rng(m).random((400, m)) ** 3 * 10).astype(np.float32)
     got = np.array([_pairwise_sum(row, 0, m) for row in a], np.float32)
