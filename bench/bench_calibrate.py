@@ -68,7 +68,7 @@ def main() -> None:
         total = time.perf_counter() - t
         e = compare_rigs(res.rig, rig)
         tm = res.timings_s
-        print(f"[model {name}] detection {tm['detect']:.1f} s, solve {tm['solve']:.1f} s, colour {tm['colour']:.1f} s, "
+        print(f"[model {name}] detection {tm['detect']:.1f} s, solve {tm['solve']:.1f} s, colour {tm['color']:.1f} s, "
               f"total {total:.1f} s (load average now {os.getloadavg()[0]:.1f})")
         print(f"  views per camera: {[d.n_detected for d in res.detections]}")
         print(f"  RMS {res.rig.error_px:.3f} px; per camera {np.round(res.calibration.bundle.camera_rms_px, 3).tolist()}")
@@ -76,8 +76,8 @@ def main() -> None:
         print(f"  centre error max {1000 * e.centre_m.max():.2f} mm (mean {1000 * e.centre_m.mean():.2f} mm)")
         print(f"  rotation error max {e.rotation_deg.max():.3f} deg (mean {e.rotation_deg.mean():.3f} deg)")
         print(f"  alignment: scale {e.scale:.5f}, up axis off by {e.up_deg:.3f} deg before alignment")
-        if res.colour is not None:
-            c = res.colour
+        if res.color is not None:
+            c = res.color
             print(f"  colour difference {c.before:.2f} -> {c.after:.2f} levels ({100 * c.reduction:.1f} % less)")
     if tmp is not None:
         tmp.cleanup()

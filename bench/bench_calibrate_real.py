@@ -86,7 +86,7 @@ def bench_caliscope(data: Path) -> None:
     ref = read_caliscope_rotations(src / "camera_array.toml")
     lines: list[str] = []
     t, cpu = time.perf_counter(), time.process_time()
-    res = calibrate_images(src, board, colour=False, progress=lines.append)
+    res = calibrate_images(src, board, color=False, progress=lines.append)
     wall, cpu = time.perf_counter() - t, time.process_time() - cpu
     print("\n".join("  | " + ln for ln in lines))
     rig = res.rig

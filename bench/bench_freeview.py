@@ -110,7 +110,7 @@ def main() -> int:
     rig = None
     if all(c.color_transform is None for c in take.rig):
         # a simulated take carries no colour calibration: blend in the reference colours
-        # through the true colour transforms (what calib.colour estimates, README: -94 %)
+        # through the true colour transforms (what calib.color estimates, README: -94 %)
         truth_rig = read_rig(sim / "truth" / "rig.toml")
         rig = Rig(tuple(truth_rig[c.name] for c in take.rig))
         print("input colours: the true colour transforms of truth/rig.toml (the take has none)")

@@ -12,7 +12,7 @@ Modules, in the order a calibration runs:
 - :mod:`calib.points` — poses from hand-clicked points of known 3D points (``calibrate --points``);
 - :mod:`calib.world` — the world frame (+Z up, metres, floor at z = 0);
 - :mod:`calib.solve` — :func:`calib.solve.calibrate_rig`, the steps above in one call;
-- :mod:`calib.colour` — 3x4 affine colour transforms into the reference camera's colours (Sect. 4);
+- :mod:`calib.color` — 3x4 affine colour transforms into the reference camera's colours (Sect. 4);
 - :mod:`calib.pipeline` — a folder of footage to a rig, as ``studiocap calibrate`` does;
 - :mod:`calib.report`, :mod:`calib.compare` — report, figures against a known rig;
 - :mod:`calib.formats` — rig files of other tools in and out (Qualisys, caliscope, anipose,

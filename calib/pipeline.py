@@ -3,7 +3,7 @@
 ``IMAGES/<cam>/`` (images, the n-th file of every camera the same instant) or
 ``IMAGES/<cam>.mp4``: detection (threads across cameras), the geometric calibration
 (:func:`calib.solve.calibrate_rig`), then the colour transforms into the reference
-camera's colours (:mod:`calib.colour`) from frames seen by several cameras.
+camera's colours (:mod:`calib.color`) from frames seen by several cameras.
 
 Unsynchronized cameras: an ``IMAGES/timestamps.csv`` (caliscope's
 ``sync_index,cam_id,frame_time``, FORMATS.md) says which frame of each camera belongs to
@@ -27,7 +27,7 @@ from toolkit.camera import Camera, Rig
 from toolkit.fileio import read_image, read_video_frame
 
 from .boards import Board
-from .colour import ColorCalibration, estimate_color_transforms, sample_board_colors
+from .color import ColorCalibration, estimate_color_transforms, sample_board_colors
 from .detect import CameraDetections, Detection, detect_cameras, list_camera_sources
 from .points import ClickedPoints, PointsPose, pose_from_points
 from .solve import RigCalibration, calibrate_rig
@@ -54,15 +54,15 @@ class FolderCalibration(NamedTuple):
         The calibrated rig, colour transforms included (when estimated).
     calibration : RigCalibration or None
         ``None`` when every camera was posed from clicked points.
-    colour : ColorCalibration or None
+    color : ColorCalibration or None
     detections : list of CameraDetections
     timings_s : dict
-        ``detect``, ``solve``, ``colour`` [s].
+        ``detect``, ``solve``, ``color`` [s].
     """
 
     rig: Rig
     calibration: RigCalibration | None
-    colour: ColorCalibration | None
+    color: ColorCalibration | None
     detections: list[CameraDetections]
     timings_s: dict[str, float]
 
@@ -156,8 +156,8 @@ def calibrate_images(
     images_dir: str | os.PathLike,
     board: Board,
     *,
-    colour: bool = True,
-    max_colour_frames: int = 24,
+    color: bool = True,
+    max_color_frames: int = 24,
     workers: int | None = None,
     progress: Callable[[str], None] | None = None,
     points: ClickedPoints | None = None,
@@ -170,9 +170,9 @@ def calibrate_images(
     images_dir : path
         ``<cam>/`` image folders or ``<cam>.mp4`` videos.
     board : Board
-    colour : bool
+    color : bool
         Estimate the colour transforms (needs the board seen by several cameras at once).
-    max_colour_frames : int
+    max_color_frames : int
         Frames (evenly spaced among those seen by two or more cameras) sampled for colour.
     workers : int or None
         Threads for detection, intrinsics and colour sampling.
@@ -214,20 +214,20 @@ def calibrate_images(
         rig = Rig(cameras=tuple(posed[k].camera for k in sources), error_px=float(np.sqrt(np.mean(
             [p.rms_px**2 for p in posed.values()]))), metadata={"posed_from_points": ",".join(posed)})
         t2 = time.perf_counter()
-        return FolderCalibration(rig=rig, calibration=None, colour=None, detections=[],
-                                 timings_s={"detect": t1 - t0, "solve": t2 - t1, "colour": 0.0})
+        return FolderCalibration(rig=rig, calibration=None, color=None, detections=[],
+                                 timings_s={"detect": t1 - t0, "solve": t2 - t1, "color": 0.0})
     cal = calibrate_rig(dets, board, workers=workers, progress=say, **solve_options)
     t2 = time.perf_counter()
     rig = cal.rig
     col = None
-    if colour and len(rig) > 1:
+    if color and len(rig) > 1:
         seen = np.zeros(max(len(d.frames) for d in dets), dtype=int)
         for r in cal.intrinsics:
             seen[r.frames] += 1
         shared = np.flatnonzero(seen >= 2)
         shared = np.array([f for f in shared if int(f) in cal.board_poses], dtype=int)
-        if len(shared) > max_colour_frames:
-            shared = shared[np.linspace(0, len(shared) - 1, max_colour_frames).round().astype(int)]
+        if len(shared) > max_color_frames:
+            shared = shared[np.linspace(0, len(shared) - 1, max_color_frames).round().astype(int)]
         load_frame = frame_loader(sources)
         names = rig.names
 
@@ -252,8 +252,8 @@ def calibrate_images(
         rig = replace(rig, cameras=tuple(by_name[k] for k in order if k in by_name),
                       metadata={**rig.metadata, "posed_from_points": ",".join(posed)})
     t3 = time.perf_counter()
-    return FolderCalibration(rig=rig, calibration=cal, colour=col, detections=dets,
-                             timings_s={"detect": t1 - t0, "solve": t2 - t1, "colour": t3 - t2})
+    return FolderCalibration(rig=rig, calibration=cal, color=col, detections=dets,
+                             timings_s={"detect": t1 - t0, "solve": t2 - t1, "color": t3 - t2})
 
 
 

@@ -17,13 +17,13 @@ import numpy as np
 
 from toolkit.fileio import write_json
 
-from .colour import ColorCalibration
+from .color import ColorCalibration
 from .solve import RigCalibration
 
 __all__ = ["calibration_summary", "coverage_image", "write_report"]
 
 
-def calibration_summary(cal: RigCalibration, colour: ColorCalibration | None = None) -> dict[str, Any]:
+def calibration_summary(cal: RigCalibration, color: ColorCalibration | None = None) -> dict[str, Any]:
     """The report's figures as plain JSON-able data."""
     names = cal.rig.names
     out: dict[str, Any] = {
@@ -53,11 +53,11 @@ def calibration_summary(cal: RigCalibration, colour: ColorCalibration | None = N
                 "distinct_views": m.support.n_distinct, "max_tilt_deg": m.support.max_tilt_deg,
                 "coverage": m.support.coverage, "warnings": list(m.support.warnings),
             }
-    if colour is not None:
+    if color is not None:
         out["colour"] = {
-            "mean_difference_before": colour.before, "mean_difference_after": colour.after,
-            "reduction": colour.reduction, "pairs": colour.n_pairs, "inlier_fraction": colour.inlier_fraction,
-            "linked": {n: bool(v) for n, v in zip(names, colour.linked)},
+            "mean_difference_before": color.before, "mean_difference_after": color.after,
+            "reduction": color.reduction, "pairs": color.n_pairs, "inlier_fraction": color.inlier_fraction,
+            "linked": {n: bool(v) for n, v in zip(names, color.linked)},
         }
     return out
 
@@ -76,10 +76,10 @@ def coverage_image(cal: RigCalibration, camera: int, *, max_side: int = 480) -> 
     uv = obs.uv[sel] * s
     err = np.linalg.norm(cal.bundle.residuals[sel], axis=1)
     for (u, v), e in zip(uv, err):
-        colour = (80, 220, 80) if e < 0.5 else (230, 220, 60) if e < 1.0 else (240, 60, 60)
+        color = (80, 220, 80) if e < 0.5 else (230, 220, 60) if e < 1.0 else (240, 60, 60)
         if not np.isfinite(e):
-            colour = (120, 120, 120)
-        cv2.circle(img, (int(round(u)), int(round(v))), 2, colour, -1, lineType=cv2.LINE_AA)
+            color = (120, 120, 120)
+        cv2.circle(img, (int(round(u)), int(round(v))), 2, color, -1, lineType=cv2.LINE_AA)
     cv2.putText(img, f"{cam.name}: {int(sel.sum())} corners", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
     return img
 
@@ -125,13 +125,13 @@ def _plot_overlap(cal: RigCalibration, path: Path) -> None:
     plt.close(fig)
 
 
-def write_report(folder: str | os.PathLike, cal: RigCalibration, colour: ColorCalibration | None = None) -> Path:
+def write_report(folder: str | os.PathLike, cal: RigCalibration, color: ColorCalibration | None = None) -> Path:
     """Write the report folder; returns the path of its ``index.html``."""
     if not isinstance(cal, RigCalibration):
         raise TypeError(f"cal must be a RigCalibration, got {type(cal).__name__}")
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
-    summary = calibration_summary(cal, colour)
+    summary = calibration_summary(cal, color)
     write_json(out / "summary.json", summary, indent=1)  # strict JSON: NaN as null
     for c, cam in enumerate(cal.rig):
         cv2.imwrite(str(out / f"coverage_{cam.name}.png"), cv2.cvtColor(coverage_image(cal, c), cv2.COLOR_RGB2BGR))
@@ -154,10 +154,10 @@ def write_report(folder: str | os.PathLike, cal: RigCalibration, colour: ColorCa
         models = ("<h2>Intrinsics: estimated, held and why</h2><table><tr><th>camera</th><th>estimated</th><th>held</th>"
                   f"<th>why</th><th>warnings</th></tr>{models}</table>")
     col = ""
-    if colour is not None:
+    if color is not None:
         col = (f"<h2>Colour</h2><p>Mean colour difference between cameras on the same board patch: "
-               f"{colour.before:.2f} before, {colour.after:.2f} after ({100 * colour.reduction:.1f}% less), "
-               f"{colour.n_pairs} pairs, {100 * colour.inlier_fraction:.0f}% inliers.</p>")
+               f"{color.before:.2f} before, {color.after:.2f} after ({100 * color.reduction:.1f}% less), "
+               f"{color.n_pairs} pairs, {100 * color.inlier_fraction:.0f}% inliers.</p>")
     cov = "".join(f'<img src="coverage_{html.escape(c.name)}.png" alt="coverage {html.escape(c.name)}"> ' for c in cal.rig)
     page = f"""<!doctype html><html><head><meta charset="utf-8"><title>studiocap calibration</title>
 <style>body{{font-family:sans-serif}} td,th{{padding:2px 8px;text-align:right}} img{{margin:4px}}</style></head><body>

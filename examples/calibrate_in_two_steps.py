@@ -59,7 +59,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     write_rig(intr.rig, out / "intrinsics.toml")
     print("step 2: extrinsics with those intrinsics held")
     known = {c.name: c for c in intr.rig}
-    res = calibrate_images(ext_dir, board, progress=print, known=known, colour=False)
+    res = calibrate_images(ext_dir, board, progress=print, known=known, color=False)
     write_rig(res.rig, out / "rig.toml")
     print(f"wrote {out / 'intrinsics.toml'} and {out / 'rig.toml'} (RMS {res.rig.error_px:.3f} px)")
     if truth is not None:

@@ -4,7 +4,7 @@ Without ``--images`` the script first simulates footage of the default studio (8
 cameras, ChArUco board with a colour chart, per-camera colour responses, noise), so it
 runs anywhere; with ``--images DIR --board board.toml`` it calibrates your footage.
 It then detects the board (``calib.detect``), solves intrinsics, extrinsics and the
-world frame (``calib.solve``), the colour transforms (``calib.colour``, through
+world frame (``calib.solve``), the colour transforms (``calib.color``, through
 ``calib.pipeline``), writes ``rig.toml``, EasyMocap files and the report, and, for
 simulated footage, prints the errors against the true rig.
 
@@ -60,7 +60,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     result = calibrate_images(images, board, progress=print, fix_k3=True, zero_tangent=True, fix_aspect=True)
     write_rig(result.rig, out / "rig.toml")
     write_easymocap(result.rig, out / "easymocap")
-    index = write_report(out / "report", result.calibration, result.colour)
+    index = write_report(out / "report", result.calibration, result.color)
     print(f"rig: {out / 'rig.toml'}  report: {index}")
     if truth is not None:
         e = compare_rigs(result.rig, truth)

@@ -97,7 +97,7 @@ def silhouette_iou_per_camera(take_dir: Path, truth_dir: Path) -> dict[str, floa
     return out
 
 
-def plate_colour_error(take_dir: Path, rig_path: Path) -> float:
+def plate_color_error(take_dir: Path, rig_path: Path) -> float:
     """Mean absolute difference [levels] of the take's clean plates from the studio's true colours.
 
     The true colours are the noise-free render of the empty studio
@@ -136,8 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {cam}: mean silhouette IoU {v:.4f}")
     for line in s.warnings:
         print(f"  warning: {line}")
-    before = plate_colour_error(session / "take", session / "truth" / "rig.toml")
-    after = plate_colour_error(take, session / "truth" / "rig.toml")
+    before = plate_color_error(session / "take", session / "truth" / "rig.toml")
+    after = plate_color_error(take, session / "truth" / "rig.toml")
     print(f"clean plates differ from the true studio colours by {before:.1f} levels before, "
           f"{after:.1f} after the colour transforms")
     return 0

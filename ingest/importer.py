@@ -580,12 +580,12 @@ def import_footage(
                 warnings.append(note)
                 say(f"warning: {note}")
 
-    def colour(cam: Camera, img: np.ndarray) -> np.ndarray:
+    def color(cam: Camera, img: np.ndarray) -> np.ndarray:
         return cam.apply_color_transform(img) if apply_color else img
 
     out_rig = Rig(tuple(replace(c, color_transform=None) for c in rig_obj), error_px=rig_obj.error_px,
                   metadata=dict(rig_obj.metadata)) if apply_color else rig_obj
-    plates_ref = {c.name: (None if plates[c.name] is None else colour(c, plates[c.name])) for c in rig_obj}
+    plates_ref = {c.name: (None if plates[c.name] is None else color(c, plates[c.name])) for c in rig_obj}
     opts = dict(background_options or {})
     problems: list[str] = []
     n_masks = 0
@@ -624,7 +624,7 @@ def import_footage(
                         say(f"{problems[-1]}: frame {i} of camera {c.name!r} written as dropped")
                         w.mark_dropped(c.name, i)
                         continue
-                    w.write_image(c.name, i, colour(c, img))
+                    w.write_image(c.name, i, color(c, img))
                     if masks:
                         # on the camera's own colours: a colour transform can clip, and
                         # subtraction compares a camera only with its own plate

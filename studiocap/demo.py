@@ -99,7 +99,7 @@ def run_demo(
     t = time.perf_counter()
     say("demo [2/5] calibrating the rig from the board footage")
     board = read_board(session.calibration / "board.toml")
-    calibration = calibrate_images(session.calibration, board, colour=True, progress=say,
+    calibration = calibrate_images(session.calibration, board, color=True, progress=say,
                                    world=("board", 0))
     rig = calibration.rig
     write_rig(rig, out / "rig.toml")

@@ -51,7 +51,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "centre and k1 k2 up to OpenCV's full model; degenerate views are refused), 'full' (fx fy cx "
                         "cy, k1 k2 p1 p2 k3, OpenCV's) or 'studio' (square pixels, radial k1 k2 only, as "
                         "machine-vision studio lenses)")
-    p.add_argument("--no-colour", action="store_true", help="skip the colour calibration")
+    p.add_argument("--no-color", "--no-colour", dest="no_color", action="store_true", help="skip the colour calibration")
     p.add_argument("--easymocap", metavar="DIR", help="also write EasyMocap intri.yml / extri.yml into DIR")
     p.add_argument("--workers", type=int, default=None, metavar="N", help="threads for detection (default 2)")
     p.add_argument("--quiet", action="store_true", help="print only errors")
@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         from calib.points import read_points
 
         points = read_points(args.points)
-    result = calibrate_images(args.images, board, colour=not args.no_colour, workers=args.workers, progress=say,
+    result = calibrate_images(args.images, board, color=not args.no_color, workers=args.workers, progress=say,
                               points=points, **opts)
     write_rig(result.rig, out)
     say(f"wrote {out} ({len(result.rig)} cameras, RMS {result.rig.error_px:.3f} px)")
@@ -117,8 +117,8 @@ def run(args: argparse.Namespace) -> int:
         say(f"wrote {pi} and {pe}")
     if not args.no_report and result.calibration is not None:
         folder = Path(args.report) if args.report else out.with_name(out.stem + "_report")
-        index = write_report(folder, result.calibration, result.colour)
+        index = write_report(folder, result.calibration, result.color)
         say(f"wrote the report {index}")
     t = result.timings_s
-    say(f"time: detection {t['detect']:.1f} s, solve {t['solve']:.1f} s, colour {t['colour']:.1f} s")
+    say(f"time: detection {t['detect']:.1f} s, solve {t['solve']:.1f} s, colour {t['color']:.1f} s")
     return 0

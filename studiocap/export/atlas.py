@@ -9,7 +9,7 @@ web viewer) needs one colour per surface point. For each frame this module
    vertices on a seam are duplicated, ``vmapping`` gives each atlas vertex's mesh vertex);
 2. bakes the colours: every texel whose centre lies in a chart triangle is the surface
    point at its barycentric coordinates, textured from the input cameras as if seen
-   along its normal (:meth:`toolkit.freeview.ViewTexturer.surface_colours`: visibility
+   along its normal (:meth:`toolkit.freeview.ViewTexturer.surface_colors`: visibility
    by the depth test, Unstructured-Lumigraph weights, rim ramps); texels no camera sees
    and the gutter are filled from their neighbours (``cv2.inpaint``), so bilinear lookups
    at chart borders do not pick up the empty background;
@@ -163,7 +163,7 @@ def bake_atlas(atlas: TextureAtlas, texturer: Any, *, fill_px: int = 3) -> Textu
     T = atlas.V[atlas.F[fid]]  # (k, 3, 3)
     X = l0[:, None] * T[:, 0] + l1[:, None] * T[:, 1] + l2[:, None] * T[:, 2]
     N = face_normals(atlas.V, atlas.F)[fid]
-    col, seen = texturer.surface_colours(X, N)
+    col, seen = texturer.surface_colors(X, N)
     image = np.zeros((h, w, 3), np.uint8)
     image[ty[seen], tx[seen]] = np.clip(np.rint(col[seen]), 0, 255).astype(np.uint8)
     coverage = np.zeros((h, w), bool)

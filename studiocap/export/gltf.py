@@ -119,8 +119,8 @@ def glb_bytes(perf: Performance, *, name: str = "performance") -> bytes:
 
     pos = (perf.bind_vertices @ _C.T).astype(np.float32)
     attrs = g.Attributes(POSITION=add(pos, _FLOAT, "VEC3", target=_ARRAY, minmax=True))
-    if perf.colours is not None:
-        attrs.COLOR_0 = add(perf.colours[0].astype(np.float32), _FLOAT, "VEC3", target=_ARRAY)
+    if perf.colors is not None:
+        attrs.COLOR_0 = add(perf.colors[0].astype(np.float32), _FLOAT, "VEC3", target=_ARRAY)
     joints4 = np.zeros((n, 4), dtype=np.uint8)
     joints4[:, 0] = perf.vertex_joint
     weights4 = np.zeros((n, 4), dtype=np.float32)
@@ -211,7 +211,7 @@ class GlbPerformance(NamedTuple):
     bind_vertices : (n, 3) float64
         The mesh's POSITION [m].
     faces : (m, 3) int64
-    colours : (n, 3) float64 or None
+    colors : (n, 3) float64 or None
     times : (k,) float64
         Key times of the animation [s].
     joints : (k, 17, 3) float64
@@ -222,7 +222,7 @@ class GlbPerformance(NamedTuple):
 
     bind_vertices: np.ndarray
     faces: np.ndarray
-    colours: np.ndarray | None
+    colors: np.ndarray | None
     times: np.ndarray
     joints: np.ndarray
     vertices: np.ndarray
@@ -306,4 +306,4 @@ def read_glb(path: str | os.PathLike) -> GlbPerformance:
                 if wt:
                     Vm += wt * t
         verts[f] = np.einsum("nab,nb->na", M[J, :3, :3], Vm) + M[J, :3, 3]
-    return GlbPerformance(bind_vertices=V @ _C, faces=Fc, colours=cols, times=times, joints=joints, vertices=verts)
+    return GlbPerformance(bind_vertices=V @ _C, faces=Fc, colors=cols, times=times, joints=joints, vertices=verts)

@@ -56,7 +56,7 @@ class Performance:
         The refined surface of ``meshes/<frame>.ply`` [m], world.
     faces : (m, 3) int64
         The body model's triangles (counter-clockwise seen from outside).
-    colours : (k, n, 3) float64 in [0, 1] or None
+    colors : (k, n, 3) float64 in [0, 1] or None
         Vertex colours of the meshes where their PLY files have them.
     bind_vertices : (n, 3) float64
         The fitted body in the bind pose [m].
@@ -81,7 +81,7 @@ class Performance:
     joints: np.ndarray
     vertices: np.ndarray
     faces: np.ndarray
-    colours: np.ndarray | None
+    colors: np.ndarray | None
     bind_vertices: np.ndarray
     bind_joints: np.ndarray
     vertex_joint: np.ndarray
@@ -122,7 +122,7 @@ def read_ply_vertices(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray |
     -------
     V : (n, 3) float64
         [m].
-    colours : (n, 3) float64 in [0, 1] or None
+    colors : (n, 3) float64 in [0, 1] or None
         From the vertex properties ``red green blue`` (8-bit, or float in [0, 1]) where present.
 
     Raises
@@ -200,7 +200,7 @@ def read_performance(out: str | os.PathLike, *, fps: float = 25.0, surface: str 
         raise ValueError(f"{pj}: repeated frame indices")
     n = model.n_vertices
     V = np.empty((len(frames), n, 3))
-    colours: list[np.ndarray | None] = []
+    colors: list[np.ndarray | None] = []
     for i, f in enumerate(frames):
         mp = root / surface / f"{f:06d}.ply"
         if not mp.is_file():
@@ -209,9 +209,9 @@ def read_performance(out: str | os.PathLike, *, fps: float = 25.0, surface: str 
         if len(Vf) != n:
             raise ValueError(f"{mp}: {len(Vf)} vertices, the body model of body.json has {n}")
         V[i] = Vf
-        colours.append(cf)
-    have = [c for c in colours if c is not None and len(c) == n]
-    cols = np.stack(have) if len(have) == len(colours) else None
+        colors.append(cf)
+    have = [c for c in colors if c is not None and len(c) == n]
+    cols = np.stack(have) if len(have) == len(colors) else None
 
     rest = model.rest_pose(shape)
     bind = model.evaluate(shape, rest)
@@ -230,7 +230,7 @@ def read_performance(out: str | os.PathLike, *, fps: float = 25.0, surface: str 
         Ql[i, 1:] = np.einsum("jba,jbc->jac", kin.rotations[par[1:]], kin.rotations[1:])
     return Performance(
         model=model, shape=shape, frames=frames, fps=fps, poses=poses, joints=joints, vertices=V,
-        faces=np.asarray(model.faces, dtype=np.int64), colours=cols, bind_vertices=bind.V.copy(),
+        faces=np.asarray(model.faces, dtype=np.int64), colors=cols, bind_vertices=bind.V.copy(),
         bind_joints=bind.joints.copy(), vertex_joint=vj.astype(np.int64), local_rotations=Ql,
         world_rotations=Qw, model_vertices=MV,
     )

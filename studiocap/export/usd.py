@@ -100,10 +100,10 @@ def write_usd(perf: Performance, path: str | os.PathLike) -> None:
         a = Vt.Vec3fArray.FromNumpy(V.astype(np.float32))
         pts.Set(a, Usd.TimeCode(f))
         ext.Set(UsdGeom.PointBased.ComputeExtent(a), Usd.TimeCode(f))
-    if perf.colours is not None:
+    if perf.colors is not None:
         pv = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray,
                                                      UsdGeom.Tokens.vertex)
-        for f, c in zip(frames, perf.colours):
+        for f, c in zip(frames, perf.colors):
             pv.Set(Vt.Vec3fArray.FromNumpy(c.astype(np.float32)), Usd.TimeCode(f))
 
     UsdSkel.Root.Define(stage, "/Performance/Skel")

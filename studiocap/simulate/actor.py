@@ -229,7 +229,7 @@ def actor_albedo(model: BodyModel) -> Callable[[np.ndarray, np.ndarray], np.ndar
     return clothing_albedo(lambda X, fid: _regions(model, X, face_seg[fid]))
 
 
-_COLOURS = {
+_COLORS = {
     "hair": np.array([0.20, 0.12, 0.07]),
     "skin": np.array([0.86, 0.60, 0.46]),
     "shirt_a": np.array([0.78, 0.14, 0.12]),  # red
@@ -261,7 +261,7 @@ def clothing_albedo(
     """
     if not callable(regions):
         raise TypeError(f"regions must be callable, got {type(regions).__name__}")
-    cols = _COLOURS
+    cols = _COLORS
 
     def albedo(points: np.ndarray, face_ids: np.ndarray) -> np.ndarray:
         X = np.asarray(points, dtype=np.float64)

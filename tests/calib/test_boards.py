@@ -51,7 +51,7 @@ def test_bad_board(kw, match):
         charuco(**kw)
 
 
-def test_square_centres_colour_and_count():
+def test_square_centres_color_and_count():
     for b in (charuco(), Board("chessboard", 5, 4, 0.04)):
         black, white = b.square_centres()
         assert len(black) + len(white) == b.squares_x * b.squares_y
@@ -73,7 +73,7 @@ def test_chart_patch_centres_hand_worked():
     assert ch.extent_m == pytest.approx((12 * 0.12 - 0.02, 0.22))
 
 
-def test_chart_bad_colours():
+def test_chart_bad_colors():
     with pytest.raises(ValueError, match="chart colors must have shape"):
         ColorChart(origin_m=(0, 0), patch_m=0.1, columns=5, rows=5)
 

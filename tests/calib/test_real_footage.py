@@ -38,7 +38,7 @@ def caliscope():
     s = cb["square_size_override_cm"] / 100
     board = Board("charuco", cb["columns"], cb["rows"], s, s * cb["aruco_scale"], cb["dictionary"])
     lines: list[str] = []
-    return src, calibrate_images(src, board, colour=False, progress=lines.append), lines
+    return src, calibrate_images(src, board, color=False, progress=lines.append), lines
 
 
 def test_caliscope_rig_agrees_with_caliscope(caliscope):

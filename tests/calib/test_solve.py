@@ -52,8 +52,8 @@ def test_simulated_studio_figures(studio, calibrated):
     np.testing.assert_allclose([c.centre[2] for c in res.rig], [c.centre[2] for c in rig], atol=0.01)
 
 
-def test_colour_difference_reduced(calibrated):
-    col = calibrated.colour
+def test_color_difference_reduced(calibrated):
+    col = calibrated.color
     assert col is not None and col.linked.all()
     assert col.reduction >= 0.8  # issue: >= 80 %
     for c in calibrated.rig:

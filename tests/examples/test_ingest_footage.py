@@ -21,7 +21,7 @@ def example():
     return mod
 
 
-def test_example_imports_footage_with_good_silhouettes_and_aligned_colours(example, tmp_path, capsys):
+def test_example_imports_footage_with_good_silhouettes_and_aligned_colors(example, tmp_path, capsys):
     assert example.main(["--out", str(tmp_path), "--size", "120", "--frames", "5", "--cameras", "4"]) == 0
     out = capsys.readouterr().out
     assert (tmp_path / "footage" / "c0.mp4").is_file() and (tmp_path / "footage" / "c1" / "img_5.png").is_file()

@@ -244,7 +244,7 @@ def test_report_json_has_no_nan_or_infinity(tiny_output):
     assert json.loads(text)["config"] == dataclasses.asdict(TINY)
 
 
-def test_overlay_colours_hand_worked():
+def test_overlay_colors_hand_worked():
     model = np.zeros((2, 3), bool)
     image = np.zeros((2, 3), bool)
     model[0, 0] = image[0, 0] = True   # agree

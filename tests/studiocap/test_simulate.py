@@ -219,7 +219,7 @@ def test_session_layout_passes_the_shared_checker(session, check_layout):
         check_layout(kind, d)
 
 
-def test_session_take_has_exact_geometry_no_colour_no_masks(session):
+def test_session_take_has_exact_geometry_no_color_no_masks(session):
     t = Take.open(session / "take")
     assert t.frames == 12 and len(t.cameras) == 8 and t.init_frames == [0, 1, 2, 3]
     assert all(c.color_transform is None for c in t.rig)

@@ -115,7 +115,7 @@ def test_depth_aware_sample_ignores_the_occluders_pixels():
     np.testing.assert_allclose(col, [[200.0]])
 
 
-def test_colour_transform_round_trip():
+def test_color_transform_round_trip():
     from dataclasses import replace
 
     cam = look_at("c", [3, 0, 1], [0, 0, 1], size=(8, 8), focal_px=10)
@@ -256,20 +256,20 @@ def test_floating_textures_bad_options(scene):
         ViewTexturer(V, F, cams, images, float_cameras=1)
 
 
-def test_surface_colours_are_the_surface_texture(scene):
+def test_surface_colors_are_the_surface_texture(scene):
     """The big sphere's vertices textured along their normals (for an atlas): the true
     colour field wherever a camera sees them, and nearly all of them are seen."""
     V, F, cams, images, masks = scene
     n1 = 10 * 4**4 + 2  # the big sphere's vertices
     X, N = V[:n1], (V[:n1] - [0, 0, 1]) / 0.3
-    col, seen = ViewTexturer(V, F, cams, images, masks=masks).surface_colours(X, N)
+    col, seen = ViewTexturer(V, F, cams, images, masks=masks).surface_colors(X, N)
     assert col.shape == (n1, 3) and seen.dtype == bool
     assert seen.mean() > 0.8
     assert psnr(col[seen], solid_texture(X[seen])) > 35.0
-    empty, none = ViewTexturer(V, F, cams, images).surface_colours(np.zeros((0, 3)), np.zeros((0, 3)))
+    empty, none = ViewTexturer(V, F, cams, images).surface_colors(np.zeros((0, 3)), np.zeros((0, 3)))
     assert empty.shape == (0, 3) and none.shape == (0,)
     with pytest.raises(ValueError, match="N must have the shape of X"):
-        ViewTexturer(V, F, cams, images).surface_colours(X, N[:5])
+        ViewTexturer(V, F, cams, images).surface_colors(X, N[:5])
 
 
 def test_the_view_casts_every_pixel_the_full_cast_hits(scene):

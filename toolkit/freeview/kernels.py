@@ -31,7 +31,7 @@ def _depth_aware_sample(image: np.ndarray, depth: np.ndarray, uv: np.ndarray, z:
 
     Returns
     -------
-    colour : (k, c) float32
+    color : (k, c) float32
     support : (k,) float32
         The bilinear weight of the agreeing pixels, in [0, 1]; 0 = occluded.
     """
@@ -428,10 +428,10 @@ def _blend_loop(pen: np.ndarray, edge: np.ndarray, k: int, W: np.ndarray) -> Non
 def _texture_loop(X: np.ndarray, N: np.ndarray, to_view: np.ndarray, foot: np.ndarray, moved: np.ndarray,
                   uv: np.ndarray, z: np.ndarray, cams: np.ndarray, crops: np.ndarray, depths: Any, edges: Any,
                   masks: Any, images: Any, params: np.ndarray, k: int, lo: int, hi: int,
-                  W: np.ndarray, col: np.ndarray, colours: np.ndarray, keep_colours: bool) -> None:
+                  W: np.ndarray, col: np.ndarray, colors: np.ndarray, keep_colors: bool) -> None:
     """Visibility, ULR weights and blended colour of the samples ``lo..hi - 1``
     (:meth:`ViewTexturer._texture`): fills ``W`` ``(n, m)``, ``col`` ``(n, 3)`` and, with
-    ``keep_colours``, each camera's colour ``colours`` ``(n, m, 3)`` where it is blended.
+    ``keep_colors``, each camera's colour ``colours`` ``(n, m, 3)`` where it is blended.
 
     ``cams``, ``crops`` are :func:`_camera_rows`, :func:`_crop_rows`; ``depths``, ``edges``,
     ``masks`` (tuples) each camera's crops of the depth, rim distance and silhouette, flat,
@@ -505,8 +505,8 @@ def _texture_loop(X: np.ndarray, N: np.ndarray, to_view: np.ndarray, foot: np.nd
             _gather_at(img, hb, wb, tap[i, r], frac[i, r, 0], frac[i, r, 1], bits[i, r], sup[i, r], c3)
             for ch in range(3):
                 col[s, ch] += wi * c3[ch]
-                if keep_colours:
-                    colours[s, i, ch] = c3[ch]
+                if keep_colors:
+                    colors[s, i, ch] = c3[ch]
 
 
 #: The compiled kernels; the small helpers are inlined into them at numba's IR level.

@@ -489,7 +489,7 @@ class ViewTexturer:
         return keep, X[keep], moved[keep], uv[:, keep], z[:, keep]
 
     def _texture(self, X: np.ndarray, N: np.ndarray, to_view: np.ndarray, foot_view: np.ndarray,
-                 moved: np.ndarray, uv: np.ndarray, z: np.ndarray, *, keep_colours: bool = False
+                 moved: np.ndarray, uv: np.ndarray, z: np.ndarray, *, keep_colors: bool = False
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Visibility (steps 3 and 5 of the module docstring), ULR weights (step 4) and the
         blended colour of the float32 points ``X`` ``(n, 3)`` with normals ``N``, seen
@@ -502,15 +502,15 @@ class ViewTexturer:
         -------
         W : (n, n_cam) float32
             The blending weights, rows summing to 1 (0 where no camera sees the point).
-        colours : (n, 3) float32
+        colors : (n, 3) float32
             The blended colours.
         per_camera : (n, n_cam, 3) float32 or None
-            With ``keep_colours``, each camera's depth-aware colour where it is blended.
+            With ``keep_colors``, each camera's depth-aware colour where it is blended.
         """
         n, m = len(X), len(self._views)
         W = np.zeros((n, m), np.float32)
         col = np.zeros((n, 3), np.float32)
-        per_camera = np.zeros((n, m, 3) if keep_colours else (0, m, 3), np.float32)
+        per_camera = np.zeros((n, m, 3) if keep_colors else (0, m, 3), np.float32)
         params = np.array([self.depth_tol_m, self.resolution_weight, self.edge_px], np.float32)
         depths, edges, masks, images = self._flat
         X, N = np.ascontiguousarray(X, np.float32), np.ascontiguousarray(N, np.float32)
@@ -520,10 +520,10 @@ class ViewTexturer:
 
         def part(r: tuple[int, int]) -> None:
             _texture_kernel(X, N, to_view, foot_view, moved, uv, z, self._cam_rows, self._crops, depths, edges,
-                            masks, images, params, self.k, r[0], r[1], W, col, per_camera, keep_colours)
+                            masks, images, params, self.k, r[0], r[1], W, col, per_camera, keep_colors)
 
         self._map(part, _chunks(n, self.threads))
-        return W, col, per_camera if keep_colours else None
+        return W, col, per_camera if keep_colors else None
 
     def _blend(self, pen: np.ndarray, edge: np.ndarray) -> np.ndarray:
         """ULR weights ``(n, n_cam)`` float32 from penalties (inf = invisible) and rim ramps
@@ -533,7 +533,7 @@ class ViewTexturer:
         _blend_kernel(pen, np.ascontiguousarray(edge, np.float32), self.k, W)
         return W
 
-    def surface_colours(self, X: Any, N: Any) -> tuple[np.ndarray, np.ndarray]:
+    def surface_colors(self, X: Any, N: Any) -> tuple[np.ndarray, np.ndarray]:
         """View-independent colours of surface points, for a texture atlas.
 
         Each point is textured as if seen along its normal, from the distance of the
@@ -550,7 +550,7 @@ class ViewTexturer:
 
         Returns
         -------
-        colours : (n, 3) float32
+        colors : (n, 3) float32
             In the rig's reference colour space, 0..255; 0 where no camera sees the point.
         seen : (n,) bool
             Whether some input camera sees the point.
@@ -623,13 +623,13 @@ class ViewTexturer:
                 to_view = view.centre.astype(np.float32) - smp.X
                 d_view = np.sqrt(np.einsum("ij,ij->i", to_view, to_view))
                 to_view /= d_view[:, None]
-                W, col, colours = self._texture(smp.X, smp.N, to_view, d_view / np.float32(view.K[0, 0]), smp.moved,
-                                                smp.uv, smp.z, keep_colours=self.float_textures)
-                if colours is not None:
+                W, col, colors = self._texture(smp.X, smp.N, to_view, d_view / np.float32(view.K[0, 0]), smp.moved,
+                                                smp.uv, smp.z, keep_colors=self.float_textures)
+                if colors is not None:
                     per_camera = []
                     for i in range(W.shape[1]):
                         rows = np.flatnonzero(W[:, i] > 0)
-                        per_camera.append((rows, colours[rows, i], W[rows, i]))
+                        per_camera.append((rows, colors[rows, i], W[rows, i]))
                 n_used = (W > 0).sum(axis=1).astype(np.uint8)
                 spix, sweight = smp.pix, smp.weight
                 if grown is not None and len(grown[0]):  # the grown samples, one camera's colour or more

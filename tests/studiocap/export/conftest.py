@@ -29,7 +29,7 @@ def perf(recon):
 
 
 @pytest.fixture(scope="session")
-def recon_coloured(recon, tmp_path_factory) -> Path:
+def recon_colored(recon, tmp_path_factory) -> Path:
     """The same folder with vertex colours in every ``meshes/`` PLY (written by Open3D)."""
     import open3d as o3d
 

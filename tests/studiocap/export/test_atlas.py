@@ -15,7 +15,7 @@ from toolkit.mesh import icosphere  # noqa: E402
 from toolkit.render import raycasting_scene  # noqa: E402
 
 
-def colour_field(X):
+def color_field(X):
     """A view-independent colour field on the surface (0..255)."""
     return 127.5 + 100 * np.stack([np.sin(12 * X[:, 0]), np.sin(10 * X[:, 1] + 1), np.cos(14 * X[:, 2])], 1)
 
@@ -33,7 +33,7 @@ def exact_image(V, F, cam):
     o, d, t, _, _ = cast(V, F, cam)
     ok = np.isfinite(t)
     img = np.zeros((len(o), 3))
-    img[ok] = colour_field(o[ok] + d[ok] * t[ok, None])
+    img[ok] = color_field(o[ok] + d[ok] * t[ok, None])
     return img.reshape(cam.height, cam.width, 3), ok.reshape(cam.height, cam.width)
 
 
@@ -57,7 +57,7 @@ def test_the_layout_keeps_the_mesh(baked):
     assert atlas.coverage.shape == (h, w) and 0.3 < atlas.coverage.mean() < 1.0
 
 
-def test_the_baked_atlas_renders_the_surface_colours(baked):
+def test_the_baked_atlas_renders_the_surface_colors(baked):
     """A view no camera had, coloured by the atlas alone (texel lookup at each hit's
     texture coordinates), matches the true colour field."""
     import cv2

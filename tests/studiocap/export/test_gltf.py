@@ -85,13 +85,13 @@ def test_no_refinement_writes_no_targets(recon, glb):
     assert np.abs(read_glb(back_path).vertices - perf.vertices).max() < 1e-6
 
 
-def test_vertex_colours(recon_coloured, gltf_validator, tmp_path):
-    perf = read_performance(recon_coloured)
-    assert perf.colours is not None
+def test_vertex_colors(recon_colored, gltf_validator, tmp_path):
+    perf = read_performance(recon_colored)
+    assert perf.colors is not None
     p = tmp_path / "c.glb"
     write_glb(perf, p)
     back = read_glb(p)
-    assert back.colours is not None and np.abs(back.colours - perf.colours[0]).max() < 1e-6
+    assert back.colors is not None and np.abs(back.colors - perf.colors[0]).max() < 1e-6
     assert gltf_validator(p)["numErrors"] == 0
 
 

@@ -19,7 +19,7 @@ def test_shapes_and_frames(perf):
     assert perf.frames.tolist() == list(range(FRAMES))
     assert perf.vertices.shape == (FRAMES, n, 3) and perf.poses.shape == (FRAMES, 35)
     assert perf.joints.shape == (FRAMES, 17, 3) and perf.local_rotations.shape == (FRAMES, 17, 3, 3)
-    assert perf.colours is None
+    assert perf.colors is None
 
 
 def test_bind_pose_skin_reproduces_the_model_surface(perf):
@@ -90,12 +90,12 @@ def test_mesh_of_another_model_is_refused(recon, tmp_path):
         read_performance(broken)
 
 
-def test_read_ply_vertices_colours_and_errors(recon, recon_coloured, tmp_path):
+def test_read_ply_vertices_colors_and_errors(recon, recon_colored, tmp_path):
     from studiocap.export.performance import read_ply_vertices
 
     V, c = read_ply_vertices(recon / "meshes" / "000000.ply")
     assert V.shape[1] == 3 and c is None
-    V2, c2 = read_ply_vertices(recon_coloured / "meshes" / "000000.ply")
+    V2, c2 = read_ply_vertices(recon_colored / "meshes" / "000000.ply")
     np.testing.assert_allclose(V2, V)
     assert c2.shape == V.shape and 0 <= c2.min() and c2.max() <= 1
     with pytest.raises(ValueError, match="no such mesh file"):

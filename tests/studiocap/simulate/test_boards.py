@@ -70,7 +70,7 @@ def test_floor_poses_lie_on_the_floor():
     np.testing.assert_array_equal(poses, p2)  # seeded
 
 
-def test_colour_response_and_inversion(tmp_path):
+def test_color_response_and_inversion(tmp_path):
     rig = studio_rig(n_cameras=1, size=(200, 200))
     A = np.array([[[0.5, 0, 0, 10.0], [0, 1, 0, 0], [0, 0, 1, 0]]])
     a = write_calibration_footage(tmp_path / "a", rig, n_frames=1, noise_sigma=0, blur_sigma=0, rng=0)

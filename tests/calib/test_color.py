@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from calib.boards import INK_RGB, PAPER_RGB, Board, ColorChart
-from calib.colour import (
+from calib.color import (
     estimate_color_transforms,
     pair_color_difference,
     sample_board_colors,
