@@ -429,6 +429,84 @@ def _container_rate(footage: Mapping[str, _Footage], given: float | None, warnin
     return 25.0
 
 
+def _source_range(frames: Any, frame_offsets: Mapping[str, int] | None, cameras: Sequence[str],
+                  say: Callable[[str], None]) -> tuple[int, int | None, dict[str, int], int]:
+    """The source frames to import ``(start, stop)``, the checked per-camera offsets and
+    ``lead`` (the first source frame every camera has); ``start`` is raised to ``lead``."""
+    start, stop = (0, None) if frames is None else parse_frame_range(frames)
+    offsets = check_frame_offsets(frame_offsets, cameras)
+    lead = max(0, -min(offsets.values(), default=0))
+    if start < lead:
+        say(f"frame offsets {offsets}: the take starts at source frame {lead}, the first instant every camera has")
+        if stop is not None and stop <= lead:
+            raise FootageError(f"frames {start}:{stop}: with frame offsets {offsets} no instant in that range is "
+                               f"filmed by every camera (the first is source frame {lead})")
+        start = lead
+    return start, stop, offsets, lead
+
+
+def _require_plates(root: Path, plates: Mapping[str, np.ndarray | None]) -> None:
+    missing = [c for c, p in plates.items() if p is None]
+    if missing:
+        raise FootageError(
+            f"{root / 'background'}: no clean plate for camera(s) {missing} (expected background/<cam>.png, "
+            "background/<cam>/ images or background/<cam>.mp4 of the empty studio); silhouettes need one, "
+            "or a plate estimated from the take (--background take) or a person segmentation (--background segment)"
+        )
+
+
+def _plate_from_take(cam: Camera, f: _Footage, files: list[Path | None] | None, start: int, stop: int | None,
+                     say: Callable[[str], None], warnings: list[str]) -> np.ndarray:
+    """A clean plate of one camera estimated from its footage (``--background take``)."""
+    samples = _sample_frames(f, files, start, stop, PLATE_FRAMES)
+    samples = [im for im in samples if tuple(im.shape[1::-1]) == tuple(cam.size)]
+    if not samples:
+        raise FootageError(f"{f.path}: no readable frame of camera {cam.name!r} to estimate its background from")
+    est = background_from_frames(samples)
+    note = est.report(cam.name)
+    say(f"{cam.name}: background estimated from {est.samples} frames of the take")
+    if note:
+        warnings.append(note)
+        say(f"warning: {note}")
+    return est.plate
+
+
+def _subtraction_options(f: _Footage, options: Mapping[str, Any]) -> dict[str, Any]:
+    """Background-subtraction options for one camera's footage: lossy footage (video,
+    JPEG) blurs colour at the person's border, so it gets :data:`LOSSY_OPTIONS` first."""
+    lossy = f.kind == "video" or any(p.suffix.lower() in (".jpg", ".jpeg") for p in f.files[:1])
+    return {**LOSSY_OPTIONS, **options} if lossy else dict(options)
+
+
+def _write_camera(w: TakeWriter, cam: Camera, src: Iterator[tuple[np.ndarray | None, str]], *,
+                  color: Callable[[Camera, np.ndarray], np.ndarray], plate: np.ndarray | None, segmenter: Any,
+                  options: Mapping[str, Any], problems: list[str], say: Callable[[str], None]) -> tuple[int, int]:
+    """Write one camera's frames (and, with a ``plate`` or a ``segmenter``, its masks)
+    into the take; a frame that cannot be read or has the wrong size is marked dropped.
+    Returns ``(frames seen, masks written)``."""
+    n_here = n_masks = 0
+    if segmenter is not None:
+        segmenter.reset()
+    for i, (img, where) in enumerate(src):
+        n_here = i + 1
+        if img is not None and tuple(img.shape[1::-1]) != tuple(cam.size):
+            problems.append(f"{where}: size {img.shape[1]}x{img.shape[0]} differs from the rig's size "
+                            f"{cam.width}x{cam.height} of camera {cam.name!r}")
+            img = None
+        if img is None:
+            say(f"{problems[-1]}: frame {i} of camera {cam.name!r} written as dropped")
+            w.mark_dropped(cam.name, i)
+            continue
+        w.write_image(cam.name, i, color(cam, img))
+        if segmenter is not None or plate is not None:
+            # on the camera's own colours: a colour transform can clip, and
+            # subtraction compares a camera only with its own plate
+            m = segmenter.mask(img) if segmenter is not None else subtract_background(img, plate, **options)
+            w.write_mask(cam.name, i, m)
+            n_masks += 1
+    return n_here, n_masks
+
+
 def import_footage(
     source_dir: str | os.PathLike,
     rig: Rig | str | os.PathLike,
@@ -517,16 +595,8 @@ def import_footage(
         raise ValueError(f"background must be one of {BACKGROUND_MODES}, got {background!r}")
     if person != "auto" and person not in PERSON_MODES:
         raise ValueError(f"person must be 'auto' or one of {PERSON_MODES}, got {person!r}")
-    start, stop = (0, None) if frames is None else parse_frame_range(frames)
-    offsets = check_frame_offsets(frame_offsets, rig_obj.names)
-    lead = max(0, -min(offsets.values(), default=0))
     say = check_progress(progress)
-    if start < lead:
-        say(f"frame offsets {offsets}: the take starts at source frame {lead}, the first instant every camera has")
-        if stop is not None and stop <= lead:
-            raise FootageError(f"frames {start}:{stop}: with frame offsets {offsets} no instant in that range is "
-                               f"filmed by every camera (the first is source frame {lead})")
-        start = lead
+    start, stop, offsets, lead = _source_range(frames, frame_offsets, rig_obj.names, say)
     root = Path(os.fspath(source_dir))
     footage = find_footage(root, rig_obj)
     warnings: list[str] = []
@@ -544,13 +614,7 @@ def import_footage(
                                "calibrate the rig's colours first or import without --apply-color")
     plates: dict[str, np.ndarray | None] = {c.name: _plate(root, c) for c in rig_obj}
     if masks and background == "plate":
-        missing = [c for c, p in plates.items() if p is None]
-        if missing:
-            raise FootageError(
-                f"{root / 'background'}: no clean plate for camera(s) {missing} (expected background/<cam>.png, "
-                "background/<cam>/ images or background/<cam>.mp4 of the empty studio); silhouettes need one, "
-                "or a plate estimated from the take (--background take) or a person segmentation (--background segment)"
-            )
+        _require_plates(root, plates)
     aligned = align_footage({c: f.numbers for c, f in footage.items() if f.kind == "images"})
     announced = max(len(aligned.frames[c]) if f.kind == "images" else f.n_frames for c, f in footage.items())
     if announced and start >= announced:
@@ -563,22 +627,10 @@ def import_footage(
         segmenter = PersonSegmenter()
     if masks and background == "take":
         for c in rig_obj:
-            if plates[c.name] is not None:
-                continue
-            f = footage[c.name]
-            d = offsets.get(c.name, 0)
-            samples = _sample_frames(f, aligned.frames.get(c.name), start + d, None if stop is None else stop + d,
-                                     PLATE_FRAMES)
-            samples = [im for im in samples if tuple(im.shape[1::-1]) == tuple(c.size)]
-            if not samples:
-                raise FootageError(f"{f.path}: no readable frame of camera {c.name!r} to estimate its background from")
-            est = background_from_frames(samples)
-            plates[c.name] = est.plate
-            note = est.report(c.name)
-            say(f"{c.name}: background estimated from {est.samples} frames of the take")
-            if note:
-                warnings.append(note)
-                say(f"warning: {note}")
+            if plates[c.name] is None:
+                d = offsets.get(c.name, 0)
+                plates[c.name] = _plate_from_take(c, footage[c.name], aligned.frames.get(c.name), start + d,
+                                                  None if stop is None else stop + d, say, warnings)
 
     def color(cam: Camera, img: np.ndarray) -> np.ndarray:
         return cam.apply_color_transform(img) if apply_color else img
@@ -605,37 +657,14 @@ def import_footage(
                     w.write_background(c.name, plates_ref[c.name])
             for c in rig_obj:
                 f = footage[c.name]
-                n_here = 0
-                if segmenter is not None:
-                    segmenter.reset()
-                # lossy footage blurs colour at the person's border (ingest.background)
-                lossy = f.kind == "video" or any(p.suffix.lower() in (".jpg", ".jpeg") for p in f.files[:1])
-                opts_c = {**LOSSY_OPTIONS, **opts} if lossy else opts
                 d = offsets.get(c.name, 0)
                 src = _frames(f, problems, aligned.frames.get(c.name), aligned.first, start + d,
                               None if stop is None else stop + d)
-                for i, (img, where) in enumerate(src):
-                    n_here = i + 1
-                    if img is not None and tuple(img.shape[1::-1]) != tuple(c.size):
-                        problems.append(f"{where}: size {img.shape[1]}x{img.shape[0]} differs from the rig's size "
-                                        f"{c.width}x{c.height} of camera {c.name!r}")
-                        img = None
-                    if img is None:
-                        say(f"{problems[-1]}: frame {i} of camera {c.name!r} written as dropped")
-                        w.mark_dropped(c.name, i)
-                        continue
-                    w.write_image(c.name, i, color(c, img))
-                    if masks:
-                        # on the camera's own colours: a colour transform can clip, and
-                        # subtraction compares a camera only with its own plate
-                        if segmenter is not None:
-                            m = segmenter.mask(img)
-                        else:
-                            m = subtract_background(img, plates[c.name], **opts_c)
-                        w.write_mask(c.name, i, m)
-                        n_masks += 1
-                got[c.name] = n_here
-                say(f"{c.name}: {n_here} frames from {f.path}" + (f", {n_masks} masks so far" if masks else ""))
+                got[c.name], n_cam = _write_camera(w, c, src, color=color, plate=plates[c.name] if masks else None,
+                                                   segmenter=segmenter if masks else None,
+                                                   options=_subtraction_options(f, opts), problems=problems, say=say)
+                n_masks += n_cam
+                say(f"{c.name}: {got[c.name]} frames from {f.path}" + (f", {n_masks} masks so far" if masks else ""))
             # a video may hold more (or fewer) frames than its container announced: the take
             # spans the longest footage, shorter cameras get their missing frames as dropped
             n_frames = max(got.values())
