@@ -10,9 +10,9 @@ Three parts (``--part``, default all):
   <= 0.2 s per frame and camera on 2 cores.
 - ``sim``: a simulated session (``--session DIR`` or one made at 512 px, 8 frames):
   MediaPipe in every camera and frame, triangulation through the take's rig, the 13
-  joints from the landmarks (:func:`toolkit.fit.keypoint_pose.joints_from_landmarks`)
+  joints from the landmarks (:func:`toolkit.fit.landmarks.joints_from_landmarks`)
   against ``truth/poses.json``; then the pose from keypoints (bone scales from the
-  lengths, :func:`~toolkit.fit.keypoint_pose.pose_from_keypoints`) against the truth.
+  lengths, :func:`~toolkit.fit.keypoint_start.pose_from_keypoints`) against the truth.
   Also the hip correction that would fit the truth best (inset, drop), for the record.
 - ``real``: the Pose2Sim demo (``../shared/data/pose2sim-demo``): its Qualisys
   calibration imported by :func:`calib.formats.read_rig_any`, MediaPipe on the videos,
@@ -65,13 +65,8 @@ sys.path.insert(0, str(ROOT))
 from ingest.keypoints import MEDIAPIPE_NAMES, MediaPipePose
 from ingest.take import Take
 from toolkit.body.skeleton import JOINT_NAMES, Skeleton
-from toolkit.fit.keypoint_pose import (
-    KEYPOINT_JOINTS,
-    bone_scales_from_keypoints,
-    joints_from_landmarks,
-    mirror_pairs,
-    pose_from_keypoints,
-)
+from toolkit.fit.keypoint_start import bone_scales_from_keypoints, pose_from_keypoints
+from toolkit.fit.landmarks import KEYPOINT_JOINTS, joints_from_landmarks, mirror_pairs
 from studiocap.take_keypoints import triangulate_take_keypoints
 from toolkit.fit.triangulate import (
     estimate_frame_offsets,
@@ -438,7 +433,7 @@ def _body_frame_bias(out: Path, F: np.ndarray, Tm: np.ndarray, frames: list[int]
     """Per joint the median of (fitted - true) and (keypoint - true) in the true body
     frame [mm]: [right, forward, up] of the actor (right from the true hip line, up the
     true trunk orthogonalized to it)."""
-    from toolkit.fit.keypoint_pose import read_keypoints3d
+    from toolkit.fit.keypoints3d_file import read_keypoints3d
 
     K = {fr.frame: fr.points for fr in read_keypoints3d(out / "keypoints3d.json").frames}
     hl, hr = KEYPOINT_JOINTS.index("hip_l"), KEYPOINT_JOINTS.index("hip_r")

@@ -186,7 +186,7 @@ def tracking_side_by_side(sim: Path, *, length: int, overlap: int, noise_m: floa
     as ``reconstruct`` does), chunks as a chain (each started from the previous chunk's
     track, a Dask future dependency: continuing it, and for comparison restarted from
     the pose of its first frame alone) and chunks started from keypoints (a perfect detector's joints with ``noise_m`` Gaussian
-    noise per coordinate, through :func:`toolkit.fit.keypoint_pose.pose_from_keypoints`
+    noise per coordinate, through :func:`toolkit.fit.keypoint_start.pose_from_keypoints`
     with the shape's bone scales), independent. Prints each run's mean joint error
     against the truth (:func:`studiocap.evaluate.joint_errors`, the 13 joints of
     ``studiocap evaluate``), its mean joint distance to the serial run, and the overlap
@@ -202,7 +202,8 @@ def tracking_side_by_side(sim: Path, *, length: int, overlap: int, noise_m: floa
     from studiocap.scaleout import open_runner
     from toolkit.body.model import read_body_json, read_poses_json
     from toolkit.body.skeleton import JOINT_NAMES
-    from toolkit.fit.keypoint_pose import KEYPOINT_JOINTS, pose_from_keypoints
+    from toolkit.fit.keypoint_start import pose_from_keypoints
+    from toolkit.fit.landmarks import KEYPOINT_JOINTS
     from toolkit.fit.tracking import track_from
 
     take = Take.open(sim / "take")

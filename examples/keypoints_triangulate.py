@@ -4,7 +4,7 @@ Detects MediaPipe Pose landmarks in every camera (or reads them from a keypoint 
 written by ``studiocap keypoints`` or by another tool in the OpenPose layout),
 triangulates them through the take's rig with outlier cameras rejected, writes
 ``OUT/keypoints3d.json`` and prints, per frame, the RMS reprojection error per camera
-and the actor's position and facing from :func:`toolkit.fit.keypoint_pose.pose_from_keypoints`.
+and the actor's position and facing from :func:`toolkit.fit.keypoint_start.pose_from_keypoints`.
 
 Run: ``.venv/bin/python examples/keypoints_triangulate.py TAKE --out OUT [--keypoints DIR] [--frames N]``
 (needs the ``keypoints`` extra unless ``--keypoints`` is given).
@@ -21,15 +21,9 @@ import numpy as np
 from ingest.keypoints import DetectingSource, MediaPipePose, OpenPoseFolder, keypoint_arrays
 from ingest.take import Take
 from toolkit.body.skeleton import Skeleton
-from toolkit.fit.keypoint_pose import (
-    KEYPOINT_JOINTS,
-    Keypoints3DFrame,
-    bone_scales_from_keypoints,
-    joints_from_landmarks,
-    mirror_pairs,
-    pose_from_keypoints,
-    write_keypoints3d,
-)
+from toolkit.fit.keypoint_start import bone_scales_from_keypoints, pose_from_keypoints
+from toolkit.fit.keypoints3d_file import Keypoints3DFrame, write_keypoints3d
+from toolkit.fit.landmarks import KEYPOINT_JOINTS, joints_from_landmarks, mirror_pairs
 from toolkit.fit.triangulate import reprojection_rms, triangulate_keypoints
 
 

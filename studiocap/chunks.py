@@ -6,7 +6,7 @@ overlapping chunks (:func:`toolkit.fit.chunks.plan_chunks`), each tracked by one
 (:func:`track_chunk_task`, :func:`toolkit.fit.tracking.track_poses` over the chunk):
 
 - a chunk whose first frame has a pose of its own (from keypoints:
-  ``start_pose_of(frame)``, e.g. :func:`toolkit.fit.keypoint_pose.pose_from_keypoints`
+  ``start_pose_of(frame)``, e.g. :func:`toolkit.fit.keypoint_start.pose_from_keypoints`
   of the frame's 3D keypoints) starts from it and depends on no other chunk, so chunks
   run side by side;
 - otherwise it starts from the previous chunk's pose at its first frame, which that

@@ -80,7 +80,7 @@ def keypoint_rows(take: Take, kps: TakeKeypoints, posed: dict[int, PosedBody], f
     reprojection error (``keypoint_reprojection_px``); with ``overlay_dir`` the
     pictures ``overlays/keypoints/<cam>/<frame>.png`` (:func:`studiocap.overlays.keypoint_overlay`:
     detections, reprojected 3D keypoints, the model's joints)."""
-    from toolkit.fit.keypoint_pose import KEYPOINT_JOINTS
+    from toolkit.fit.landmarks import KEYPOINT_JOINTS
 
     from .overlays import keypoint_overlay, write_overlay
 

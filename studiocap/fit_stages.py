@@ -199,7 +199,7 @@ def init_pose_frames(take: Take, kps: TakeKeypoints, *, progress: Progress | Non
                      warnings: list[str] | None = None) -> list[int]:
     """The take's init frames whose keypoints show the init pose; [] (with a warning)
     unless most of them do."""
-    from toolkit.fit.keypoint_pose import check_init_pose
+    from toolkit.fit.keypoint_checks import check_init_pose
 
     listed = [i for i in take.init_frames if kps.row(i) is not None]
     if not listed:
@@ -228,7 +228,8 @@ def keypoint_start(model: BodyModel, kps: TakeKeypoints, energy: EnergyOf, *, ca
     pose comes from its keypoints and is refined by the frame's energy (silhouettes and
     keypoints) at the coarse levels.
     """
-    from toolkit.fit.keypoint_pose import bone_scales_from_keypoints, diverse_frames, pose_from_keypoints
+    from toolkit.fit.keypoint_checks import diverse_frames
+    from toolkit.fit.keypoint_start import bone_scales_from_keypoints, pose_from_keypoints
 
     rows = [kps.row(f) for f in candidates]
     use = [r for r in rows if r is not None]
@@ -323,7 +324,7 @@ def _doubt_from(model: BodyModel, shape: BodyShape, kps: TakeKeypoints) -> Calla
     """Whether a frame's fitted pose is turned from its keypoints' hip line by more than
     :data:`TRACK_HIP_TURN_DEG` (False where the frame has no hip keypoints)."""
     from toolkit.body.skeleton import forward_kinematics
-    from toolkit.fit.keypoint_pose import hip_line_turn_deg
+    from toolkit.fit.keypoint_checks import hip_line_turn_deg
 
     def doubt(frame: int, pose: np.ndarray) -> bool:
         r = kps.row(frame)
@@ -342,7 +343,8 @@ def _reinit_from(model: BodyModel, shape: BodyShape, kps: TakeKeypoints,
     few). With ``markers`` the keypoints are moved from the markers to the joints with the
     bones' rotations of a first solve, then solved again."""
     from toolkit.body.skeleton import SEGMENT_JOINT, forward_kinematics
-    from toolkit.fit.keypoint_pose import marker_displacements, pose_from_keypoints
+    from toolkit.fit.keypoint_start import pose_from_keypoints
+    from toolkit.fit.keypoint_term import marker_displacements
 
     def reinit(frame: int) -> np.ndarray | None:
         r = kps.row(frame)
@@ -373,7 +375,7 @@ def keypoint_markers_stage(model: BodyModel, fit: SkeletonFit, frames: Sequence[
     towards the keypoints; re-fitting them to the silhouettes alone first was tried and
     moved no offset by more than 3 mm at 256 px (``docs/EXPERIMENTS.md``), so it is not done."""
     from toolkit.fit.keypoint_markers import estimate_marker_offsets
-    from toolkit.fit.keypoint_pose import KEYPOINT_JOINTS
+    from toolkit.fit.landmarks import KEYPOINT_JOINTS
 
     rows = [(int(f), kps.row(f), p) for f, p in zip(frames, fit.poses)]
     rows = [(f, r, p) for f, r, p in rows if r is not None]

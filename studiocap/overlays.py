@@ -31,7 +31,7 @@ DETECTED_RGB = (60, 230, 60)
 REPROJECTED_RGB = (255, 60, 255)
 MODEL_JOINT_RGB = (255, 220, 40)
 
-#: Bones drawn between the 13 keypoint joints (toolkit.fit.keypoint_pose.KEYPOINT_JOINTS order).
+#: Bones drawn between the 13 keypoint joints (toolkit.fit.landmarks.KEYPOINT_JOINTS order).
 _BONES = ((1, 2), (1, 3), (3, 5), (2, 4), (4, 6), (7, 8), (7, 9), (9, 11), (8, 10), (10, 12), (1, 7), (2, 8))
 
 MODEL_ONLY_RGB = (255, 40, 40)

@@ -37,7 +37,7 @@ issue 14) the pipeline changes in four places:
 - the keypoints are triangulated with the rig (``keypoints3d.json``) and every frame's
   energy adds the keypoint reprojection term to EF (:mod:`toolkit.fit.energy`);
 - the take's init frames are used only if their keypoints show the init pose
-  (:func:`toolkit.fit.keypoint_pose.check_init_pose`): detected, not assumed; where they
+  (:func:`toolkit.fit.keypoint_checks.check_init_pose`): detected, not assumed; where they
   do, the actor is placed and its skeleton adapted on their silhouettes alone, as without
   keypoints, and the keypoints join from tracking on: a detector's keypoints are not the
   anatomical joint centres (MediaPipe's hips and ankles sit 3-4 cm above the joints of an
@@ -45,9 +45,9 @@ issue 14) the pipeline changes in four places:
   where the silhouettes do not move them (docs/EXPERIMENTS.md, session 6);
 - without them, tracking starts in the frame with the best keypoints, from the pose of
   its 3D keypoints (position, facing, joint angles; bone scales from the bone lengths,
-  :func:`toolkit.fit.keypoint_pose.pose_from_keypoints`) refined by the silhouette
+  :func:`toolkit.fit.keypoint_start.pose_from_keypoints`) refined by the silhouette
   energy, and the skeleton is adapted on frames chosen for pose diversity
-  (:func:`toolkit.fit.keypoint_pose.diverse_frames`);
+  (:func:`toolkit.fit.keypoint_checks.diverse_frames`);
 - a tracked frame whose energy jumps, or whose hip line turns more than
   :data:`.fit_stages.TRACK_HIP_TURN_DEG` from its keypoints' (a slow drift), is
   re-initialized from its own keypoints (``reinit`` and ``doubt`` of

@@ -8,7 +8,7 @@ also starts from any frame and keeps the facing right; this module gathers them:
   the ``keypoints`` extra is installed (written to ``OUT/keypoints2d/``, the same
   layout), or none (silhouettes alone), with the sentence ``reconstruct`` prints;
 - :func:`gather_keypoints`: the 13 joints of FORMATS.md per camera and frame
-  (:func:`toolkit.fit.keypoint_pose.joints_from_landmarks`), triangulated with the rig
+  (:func:`toolkit.fit.landmarks.joints_from_landmarks`), triangulated with the rig
   (:func:`toolkit.fit.triangulate.triangulate_keypoints`: confidence weights, RANSAC
   over cameras, left/right repair); the 2D joints the pose fit compares with are the
   inlier detections, exchanged where the triangulation found a camera's left and right
@@ -30,13 +30,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from toolkit.fit.keypoint_pose import (
-    KEYPOINT_JOINTS,
-    Keypoints3DFrame,
-    KeypointTerm,
-    joints_from_landmarks,
-    write_keypoints3d,
-)
+from toolkit.fit.keypoint_term import KeypointTerm
+from toolkit.fit.keypoints3d_file import Keypoints3DFrame, write_keypoints3d
+from toolkit.fit.landmarks import KEYPOINT_JOINTS, joints_from_landmarks
 from toolkit.fit.triangulate import (
     camera_outlier_fraction,
     estimate_frame_offsets,
@@ -237,7 +233,7 @@ class TakeKeypoints:
     def term(self, frame: int, cameras: Sequence[Any], **options: Any) -> KeypointTerm | None:
         """The keypoint term of ``frame`` for ``cameras`` (:class:`toolkit.camera.Camera`,
         any subset of the rig, in the energy's order); None if the frame has none.
-        ``options`` go to :class:`~toolkit.fit.keypoint_pose.KeypointTerm`."""
+        ``options`` go to :class:`~toolkit.fit.keypoint_term.KeypointTerm`."""
         i = self.row(frame)
         if i is None:
             return None

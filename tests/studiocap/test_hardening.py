@@ -167,7 +167,7 @@ def test_evaluate_reads_report_json_strictly(tmp_path):
 
 def test_keypoints3d_readers_are_strict(tmp_path):
     from studiocap.export.keypoints3d import read_keypoints3d as read_easymocap
-    from toolkit.fit.keypoint_pose import read_keypoints3d
+    from toolkit.fit.keypoints3d_file import read_keypoints3d
 
     p = tmp_path / "keypoints3d.json"
     p.write_text('{"format": "studiocap-keypoints3d/1", "names": ["a"], "frames": [{"frame": 0, "points": [[Infinity, 0, 0]]}]}')

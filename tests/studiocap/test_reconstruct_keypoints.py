@@ -13,7 +13,7 @@ from studiocap.reconstruct import reconstruct_take
 from studiocap.take_keypoints import gather_keypoints, keypoint_warnings
 from ingest.keypoints import OpenPoseFolder
 from toolkit.body.skeleton import JOINT_NAMES
-from toolkit.fit.keypoint_pose import read_keypoints3d
+from toolkit.fit.keypoints3d_file import read_keypoints3d
 
 from .test_reconstruct import TINY, write_take
 

@@ -13,7 +13,7 @@ from ingest.take import Take
 from studiocap.cli import build_parser
 from studiocap.reconstruct import reconstruct_take
 from toolkit.body.skeleton import JOINT_NAMES
-from toolkit.fit.keypoint_pose import KEYPOINT_JOINTS
+from toolkit.fit.landmarks import KEYPOINT_JOINTS
 
 from .test_reconstruct import TINY, write_take
 

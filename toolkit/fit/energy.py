@@ -23,7 +23,7 @@ rendered once (:meth:`SilhouetteEnergy.render`) and passed as ``base``; each
 evaluation then rasterizes only the moving triangles and ORs them in.
 
 Keypoints (issue 14): a frame's energy may also hold the frame's 2D body keypoints
-(:class:`toolkit.fit.keypoint_pose.KeypointTerm`, ``keypoints=``). The pose fit
+(:class:`toolkit.fit.keypoint_term.KeypointTerm`, ``keypoints=``). The pose fit
 (:mod:`.pose`) then adds :meth:`SilhouetteEnergy.keypoint_cost` to EF: the robust
 reprojection error of the model's joints, expressed in pixels of EF at the level
 (``weight * outline_px * factor * rho / scale``: with every joint ``r`` pixels off,
@@ -42,7 +42,7 @@ import numpy as np
 from ..camera import Camera, check_cameras
 from ..checks import check_image_mask, check_int, check_mesh, check_nonnegative
 from ..render import rasterize_silhouettes
-from .keypoint_pose import KeypointTerm
+from .keypoint_term import KeypointTerm
 from ..silhouette import (
     XorEnergy,
     distance_fields,
@@ -114,7 +114,7 @@ class SilhouetteEnergy:
     coarsest_px : int
         Levels are not made smaller than this many pixels across.
     keypoints : KeypointTerm, optional
-        The frame's 2D keypoints for the same cameras (:mod:`toolkit.fit.keypoint_pose`);
+        The frame's 2D keypoints for the same cameras (:mod:`toolkit.fit.keypoint_term`);
         the pose fit adds :meth:`keypoint_cost` to EF. Default: none (EF alone).
     keypoint_weight : float, default 1
         Weight of that term (module docstring); 0 switches it off.
@@ -168,7 +168,7 @@ class SilhouetteEnergy:
         rotations : (16, 3, 3) float, optional
             The segments' world rotations (``PosedBody.segment_transforms[:, :3, :3]``);
             required when the term compares the keypoints with virtual markers
-            (:meth:`~toolkit.fit.keypoint_pose.KeypointTerm.points`).
+            (:meth:`~toolkit.fit.keypoint_term.KeypointTerm.points`).
         level : int
         """
         term = self.keypoints

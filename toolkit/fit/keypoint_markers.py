@@ -6,13 +6,13 @@ heads, its ankles 3-4 cm inward and up, its shoulders inward and down (docs/EXPE
 issue 14), while on another body they lie within 1.5 cm. Marker-based motion capture
 meets the same problem with skin markers and registers each marker to the skeleton as a
 point rigidly attached to its bone, with an offset per marker and subject. This module
-does that for the keypoints (:data:`~toolkit.fit.keypoint_pose.KEYPOINT_JOINTS`): the
+does that for the keypoints (:data:`~toolkit.fit.landmarks.KEYPOINT_JOINTS`): the
 offset of each keypoint from its joint, in the frame of its bone
-(:data:`~toolkit.fit.keypoint_pose.KEYPOINT_SEGMENTS`), estimated on frames whose poses
+(:data:`~toolkit.fit.landmarks.KEYPOINT_SEGMENTS`), estimated on frames whose poses
 the silhouettes fix (after the skeleton adaptation of Sect. 6.1), as a robust,
 confidence-weighted mean of the keypoint-minus-joint vectors expressed in bone
 coordinates, shrunk towards zero and capped. The keypoint term then compares each
-keypoint with its marker (:class:`~toolkit.fit.keypoint_pose.KeypointTerm`,
+keypoint with its marker (:class:`~toolkit.fit.keypoint_term.KeypointTerm`,
 ``offsets=``).
 
 A bone's frame is the world frame at the rest pose, carried by the bone: +X the actor's
@@ -27,7 +27,7 @@ import numpy as np
 
 from ..body.skeleton import JOINT_NAMES, SEGMENT_NAMES
 from ..checks import check_array, check_nonnegative, check_positive
-from .keypoint_pose import KEYPOINT_JOINTS, KEYPOINT_SEGMENTS
+from .landmarks import KEYPOINT_JOINTS, KEYPOINT_SEGMENTS
 
 __all__ = ["MarkerOffsets", "estimate_marker_offsets"]
 
@@ -47,7 +47,7 @@ class MarkerOffsets(NamedTuple):
     ----------
     offsets : (13, 3) float64
         Each keypoint's offset from its joint in its bone's frame [m]
-        (:data:`~toolkit.fit.keypoint_pose.KEYPOINT_JOINTS` order; zeros where too few
+        (:data:`~toolkit.fit.landmarks.KEYPOINT_JOINTS` order; zeros where too few
         observations).
     n_observations : (13,) int64
         Observations (frames with the keypoint triangulated) behind each offset; with

@@ -179,11 +179,11 @@ def track_poses(
         energies, EF plus the keypoint term is compared instead of EF.
     reinit : callable ``frame -> (35,) float or None``, optional
         The frame's pose from its own keypoints (e.g.
-        :func:`toolkit.fit.keypoint_pose.pose_from_keypoints`): one more hypothesis of
+        :func:`toolkit.fit.keypoint_start.pose_from_keypoints`): one more hypothesis of
         a retried frame, the re-initialization. Called only for retried frames.
     doubt : callable ``(frame, pose) -> bool``, optional
         Whether a frame's fitted pose contradicts the frame's own keypoints (e.g.
-        :func:`toolkit.fit.keypoint_pose.hip_line_turn_deg` above a limit). Such a frame,
+        :func:`toolkit.fit.keypoint_checks.hip_line_turn_deg` above a limit). Such a frame,
         when its energy did not jump, is refitted from ``reinit`` alone, and the result
         kept if its energy is lower (counted as retried). Used only with ``reinit``.
     rng : Generator, int or None

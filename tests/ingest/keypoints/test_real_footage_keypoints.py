@@ -23,7 +23,7 @@ pytestmark = [
 def test_keypoints_of_the_demo_agree_across_cameras():
     from calib.formats import read_rig_any
     from toolkit.fileio import read_video_frame
-    from toolkit.fit.keypoint_pose import mirror_pairs
+    from toolkit.fit.landmarks import mirror_pairs
     from toolkit.fit.triangulate import reprojection_rms, triangulate_keypoints
 
     rig = read_rig_any(DEMO / "calibration" / "Calib.qca.txt")

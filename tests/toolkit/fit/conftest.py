@@ -1,9 +1,11 @@
 """A small synthetic studio for the fitting tests: 8 cameras at 128 x 128, a coarse body."""
 
+import numpy as np
 import pytest
 
 from studiocap.simulate.rig import studio_rig
 from toolkit.body.model import BodyModel, BodyShape
+from toolkit.body.skeleton import PARAM_NAMES, Skeleton
 from toolkit.fit.energy import SilhouetteEnergy
 from toolkit.render import rasterize_silhouette
 
@@ -34,3 +36,30 @@ class Scene:
 @pytest.fixture(scope="session")
 def scene():
     return Scene()
+
+
+@pytest.fixture(scope="module")
+def skeleton():
+    return Skeleton.default()
+
+
+P = {n: i for i, n in enumerate(PARAM_NAMES)}
+
+
+def _sample_pose(heading=0.0, seated=False):
+    p = np.zeros(len(PARAM_NAMES))
+    p[0:3] = 0.4, -0.3, 0.95
+    p[P["root_rz"]] = heading
+    p[P["shoulder_r_rx"]], p[P["elbow_r_rx"]], p[P["shoulder_l_ry"]] = 0.8, 1.1, -0.4
+    if seated:
+        p[2] = 0.55
+        for s in "lr":
+            p[P[f"hip_{s}_rx"]], p[P[f"knee_{s}_rx"]] = 1.45, -1.5
+    return p
+
+
+@pytest.fixture(scope="session")
+def sample_pose():
+    """``sample_pose(heading=0.0, seated=False)``: a (35,) pose off-centre, turned by
+    ``heading``, the arms moved; ``seated``: hips and knees bent (the keypoint tests)."""
+    return _sample_pose

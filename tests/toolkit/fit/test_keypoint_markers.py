@@ -7,7 +7,8 @@ from scipy.spatial.transform import Rotation
 from toolkit.body.skeleton import JOINT_NAMES, SEGMENT_JOINT, SEGMENT_NAMES, forward_kinematics
 from toolkit.fit.energy import SilhouetteEnergy
 from toolkit.fit.keypoint_markers import estimate_marker_offsets
-from toolkit.fit.keypoint_pose import KEYPOINT_JOINTS, KEYPOINT_SEGMENTS, KeypointTerm, marker_positions
+from toolkit.fit.keypoint_term import KeypointTerm, marker_positions
+from toolkit.fit.landmarks import KEYPOINT_JOINTS, KEYPOINT_SEGMENTS
 from toolkit.fit.pose import fit_pose_block
 
 KJ = [JOINT_NAMES.index(n) for n in KEYPOINT_JOINTS]

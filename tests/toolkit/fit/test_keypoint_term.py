@@ -1,11 +1,15 @@
-"""The keypoint term in the pose energy (issue 14): cost, the pose fit, tracking's re-initialization."""
+"""The keypoint term (toolkit.fit.keypoint_term, issue 14): the robust losses, its cost, in the pose
+energy and the pose fit, tracking's re-initialization and its hip-line check."""
 
 import numpy as np
 import pytest
 
-from toolkit.body.skeleton import JOINT_NAMES
+from toolkit.body.skeleton import JOINT_NAMES, forward_kinematics
+from toolkit.camera import look_at
 from toolkit.fit.energy import SilhouetteEnergy
-from toolkit.fit.keypoint_pose import KEYPOINT_JOINTS, KeypointTerm, hip_line_turn_deg
+from toolkit.fit.keypoint_checks import hip_line_turn_deg
+from toolkit.fit.keypoint_term import KeypointTerm, keypoint_energy, robust_loss
+from toolkit.fit.landmarks import KEYPOINT_JOINTS
 from toolkit.fit.pose import fit_pose_block
 from toolkit.fit.tracking import PoseOptions, track_poses
 
@@ -21,6 +25,39 @@ def _term(scene, pose):
 def _energy(scene, pose, *, weight=1.0, levels=2):
     return SilhouetteEnergy(scene.masks(pose), scene.cameras, levels=levels, keypoints=_term(scene, pose),
                             keypoint_weight=weight)
+
+
+def test_robust_losses():
+    r = np.array([0.0, 1.0, 10.0, 1000.0])
+    np.testing.assert_allclose(robust_loss(r, loss="l2"), r * r)
+    np.testing.assert_allclose(robust_loss(r, loss="huber", scale=10), [0, 0.5, 50, 10 * 995])
+    gm = robust_loss(r, loss="geman_mcclure", scale=10)
+    np.testing.assert_allclose(gm[:3], [0, 100 / 101, 50])
+    assert gm[3] < 100  # saturates at scale^2
+    with pytest.raises(ValueError, match="loss"):
+        robust_loss(r, loss="cauchy")
+
+
+def test_keypoint_energy_is_zero_at_the_truth_and_robust_to_an_outlier(skeleton, sample_pose):
+    cams = [look_at(f"c{i}", [3 * np.cos(a), 3 * np.sin(a), 1.5], [0, 0, 1], size=(320, 320), focal_px=300)
+            for i, a in enumerate(np.linspace(0, 2 * np.pi, 4, endpoint=False))]
+    X = forward_kinematics(skeleton, sample_pose()).positions[KJ]
+    uv = np.stack([c.project(X) for c in cams])
+    conf = np.ones((4, 13))
+    term = KeypointTerm(cams, uv, conf)
+    assert term(X) == pytest.approx(0.0, abs=1e-12)
+    moved = X + [0.05, 0, 0]
+    assert term(moved) > 0
+    assert keypoint_energy(moved, cams, uv, conf) == pytest.approx(term(moved))
+    uv_bad = uv.copy()
+    uv_bad[0, 0] += 300.0
+    gm = KeypointTerm(cams, uv_bad, conf)(X)
+    l2 = KeypointTerm(cams, uv_bad, conf, loss="l2")(X)
+    assert gm <= 100.0 / 52 + 1e-9 and l2 > 1000
+    assert term.of_positions(forward_kinematics(skeleton, sample_pose()).positions) == pytest.approx(0.0, abs=1e-12)
+    assert KeypointTerm(cams, uv, np.zeros((4, 13)))(X) == 0.0
+    with pytest.raises(ValueError, match="uv must have shape"):
+        KeypointTerm(cams, uv[:, :5], conf)
 
 
 def test_keypoint_cost_is_zero_at_the_truth_and_grows_with_the_offset(scene):
