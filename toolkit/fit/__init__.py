@@ -12,6 +12,15 @@
 - :mod:`.shape_block`: the engine of shape values fitted over several frames;
 - :mod:`.skeleton_scale`: bone-scale fitting and the skeleton adaptation of Sect. 6.1;
 - :mod:`.spatio_temporal`: key-frame selection and the spatio-temporal FFD of Sect. 6.2.
+- :mod:`.surface_offsets`: the static normal-displacement layer fitted over the key frames;
+- :mod:`.chunks`: tracking in overlapping chunks (the plan and the stitching).
+
+Beyond the paper, the keypoint branch (issue 14): :mod:`.landmarks` (a detector's
+landmarks to the 13 joints), :mod:`.triangulate` (robust triangulation, sync from the
+person's motion), :mod:`.keypoint_start` (bone scales and a pose from 3D keypoints),
+:mod:`.keypoint_term` and :mod:`.keypoint_markers` (the keypoint reprojection term of the
+pose energy), :mod:`.keypoint_checks` (the init pose detected, diverse frames, the facing
+check) and :mod:`.keypoints3d_file` (``keypoints3d.json``).
 """
 
 from .blocks import POSE_BLOCKS
