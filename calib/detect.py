@@ -284,7 +284,7 @@ def list_camera_sources(images_dir: str | os.PathLike) -> dict[str, list[Path | 
     found = scan_footage(root, what="calibration images")
     if not found:
         raise ValueError(f"{root}: holds no camera folders with images (expected {root}/<cam>/000000.png or {root}/<cam>.mp4)")
-    aligned = align_footage({k: v for k, v in found.items() if v.kind == "images"})
+    aligned = align_footage({k: v for k, v in found.items() if v.kind == "images"}, where=root)
     return {k: (aligned.frames[k] if v.kind == "images" else v.path) for k, v in found.items()}
 
 

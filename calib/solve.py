@@ -197,6 +197,11 @@ def calibrate_rig(
     if unknown:
         raise ValueError(f"known names cameras not in the detections: {unknown} (cameras: {names})")
     check_int(min_views, name="min_views", minimum=1)
+    for d in dets:
+        kc = known.get(d.name)
+        if kc is not None and tuple(kc.size) != tuple(d.image_size):
+            raise ValueError(f"camera {d.name}: the known intrinsics are for {kc.width}x{kc.height} px images, its "
+                             f"footage is {d.image_size[0]}x{d.image_size[1]} px (give the rig of this camera)")
     require_detections(dets, min_views=min_views, board=board)
     say("detections (frames with the board / frames): " + ", ".join(f"{d.name} {d.n_detected}/{len(d.frames)}" for d in dets))
 

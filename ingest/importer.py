@@ -46,9 +46,11 @@ from toolkit.camera import Camera, Rig, read_rig
 from toolkit.checks import check_camera_name, check_int, check_positive, check_progress
 from toolkit.fileio import (
     IMAGE_EXTENSIONS,
+    PLATES_FOLDER,
     VIDEO_EXTENSIONS,
     VideoReader,
     align_footage,
+    check_output_location,
     read_image,
     scan_image_folder,
 )
@@ -356,7 +358,7 @@ def _sample_frames(f: _Footage, files: list[Path | None] | None, start: int, sto
 
 
 def _plate(root: Path, cam: Camera) -> np.ndarray | None:
-    d = root / "background"
+    d = root / PLATES_FOLDER
     for ext in VIDEO_EXTENSIONS:
         p = d / f"{cam.name}{ext}"
         if p.is_file():
@@ -596,6 +598,8 @@ def import_footage(
     if person != "auto" and person not in PERSON_MODES:
         raise ValueError(f"person must be 'auto' or one of {PERSON_MODES}, got {person!r}")
     say = check_progress(progress)
+    # with overwrite the take folder is swapped in whole: it must not hold the footage it reads
+    check_output_location(out, {"footage folder": source_dir}, replaces=True, error=FootageError)
     start, stop, offsets, lead = _source_range(frames, frame_offsets, rig_obj.names, say)
     root = Path(os.fspath(source_dir))
     footage = find_footage(root, rig_obj)
@@ -603,7 +607,7 @@ def import_footage(
     rate = _container_rate(footage, fps, warnings)
     for line in warnings:
         say(f"warning: {line}")
-    known = set(rig_obj.names) | {"background"}
+    known = set(rig_obj.names) | {PLATES_FOLDER}
     extra = sorted(p.name for p in root.iterdir() if p.is_dir() and p.name not in known)
     if extra:
         say(f"ignoring folders that are not cameras of the rig: {extra}")
@@ -615,7 +619,8 @@ def import_footage(
     plates: dict[str, np.ndarray | None] = {c.name: _plate(root, c) for c in rig_obj}
     if masks and background == "plate":
         _require_plates(root, plates)
-    aligned = align_footage({c: f.numbers for c, f in footage.items() if f.kind == "images"})
+    aligned = align_footage({c: f.numbers for c, f in footage.items() if f.kind == "images"}, error=FootageError,
+                            where=root)
     announced = max(len(aligned.frames[c]) if f.kind == "images" else f.n_frames for c, f in footage.items())
     if announced and start >= announced:
         raise FootageError(f"{root}: frames {start}:{'' if stop is None else stop} start after the footage's "

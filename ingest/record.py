@@ -77,6 +77,10 @@ __all__ = ["record", "Recorder", "RecordResult", "RecordProgress", "RecordInterr
            "placeholder_rig", "parse_source", "SOURCE_KINDS"]
 
 
+#: Most writer threads a recorder starts (each holds a frame set's images in flight).
+MAX_WRITERS = 64
+
+
 class RecordProgress(NamedTuple):
     """A progress report, about once a second.
 
@@ -224,7 +228,7 @@ class Recorder:
         self.names = [d.name for d in self.devices]
         if len(set(self.names)) != len(self.names):
             raise ValueError(f"device names must be distinct, got {self.names}")
-        self.n_writers = check_int(n_writers, name="n_writers", minimum=1)
+        self.n_writers = check_int(n_writers, name="n_writers", minimum=1, maximum=MAX_WRITERS)
         self.time_base = check_choice(time_base, ("auto", "device", "host"), name="time_base")
         self.qmax = 4 * len(self.devices) if queue_frames is None else check_int(queue_frames, name="queue_frames",
                                                                               minimum=1)

@@ -18,12 +18,17 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from toolkit.checks import Progress
+from toolkit.fileio import check_output_location
 
 if TYPE_CHECKING:
     from studiocap.reconstruct import FitConfig
 
 
-__all__ = ["DemoConfig", "demo_actor", "run_demo"]
+__all__ = ["DEMO_ENTRIES", "DemoConfig", "demo_actor", "run_demo"]
+
+#: What a demo writes into its output folder (a rerun replaces these, and only these).
+DEMO_ENTRIES = ("session", "rig.toml", "calibration", "footage", "take", "recon", "report.html", "figures", "demo.json",
+                "viewer")
 
 
 @dataclass(frozen=True)
@@ -76,7 +81,12 @@ def run_demo(
 
     cfg = config or DemoConfig.default()
     say = progress or (lambda _m: None)
-    out = Path(out)
+    out = check_output_location(out, {})  # not the filesystem root
+    if out.is_dir():
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in DEMO_ENTRIES and not p.name.startswith("."))
+        if foreign:
+            raise ValueError(f"{out}: holds {', '.join(foreign[:5])}{', ...' if len(foreign) > 5 else ''}, which is not "
+                             "a demo's; give an empty or new folder (a demo replaces only its own entries)")
     out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
     t_all = time.perf_counter()

@@ -35,6 +35,7 @@ import numpy as np
 
 from toolkit.body.model import read_poses_json
 from toolkit.fileio import json_safe, read_json
+from toolkit.mesh import read_mesh
 
 __all__ = [
     "REQUIRED_JOINTS",
@@ -57,11 +58,7 @@ REQUIRED_JOINTS = (
 
 
 def _read_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
-    import open3d as o3d
-
-    m = o3d.io.read_triangle_mesh(os.fspath(path))
-    V = np.asarray(m.vertices, dtype=np.float64)
-    F = np.asarray(m.triangles, dtype=np.int64)
+    V, F = read_mesh(path)  # a damaged PLY is refused, naming the file
     if len(V) == 0 or len(F) == 0:
         raise ValueError(f"{path}: not a readable triangle mesh (no vertices or faces)")
     return V, F
@@ -237,6 +234,12 @@ def silhouette_ious(V: np.ndarray, F: np.ndarray, cameras, masks) -> list[float]
 def joint_errors(rec_poses: dict, true_poses: dict, *, joints: Iterable[str] = REQUIRED_JOINTS) -> dict[int, np.ndarray]:
     """Per frame, the position error [m] of each named joint, ``{frame: (n_joints,)}``."""
     joints = list(joints)
+    for doc, what in ((rec_poses, "the reconstruction's poses.json"), (true_poses, "the truth's poses.json")):
+        absent = [j for j in joints if j not in doc["joints"]]
+        lacking = [fr["frame"] for fr in doc["frames"] if "positions" not in fr]
+        if absent or lacking:
+            raise ValueError(f"{what}: " + (f"lacks the joints {absent}" if absent else
+                                            f"frames {lacking[:3]} lack 'positions'"))
     ri = [rec_poses["joints"].index(j) for j in joints]
     ti = [true_poses["joints"].index(j) for j in joints]
     truth = {fr["frame"]: np.asarray(fr["positions"], dtype=float) for fr in true_poses["frames"]}

@@ -26,14 +26,14 @@ import numpy as np
 
 from ingest.take import Take
 from toolkit.camera import Camera, Rig, look_at, read_rig
-from toolkit.fileio import atomic_write, read_image
+from toolkit.fileio import atomic_write, check_output_location, check_real_folders, read_image
 from toolkit.freeview import FreeViewRender, ViewRays, ViewTexturer, default_threads, rgba_image, to_camera_colors
 from toolkit.image_quality import compare_views
 from toolkit.mesh import read_mesh
 from toolkit.render import SilhouetteRenderer
 
 __all__ = ["RenderSummary", "output_frames", "orbit_cameras", "frame_views", "FrameRenderer", "render_frame",
-           "render_output", "write_video", "HiddenViewFigures", "evaluate_hidden_views"]
+           "render_output", "check_render_destination", "write_video", "HiddenViewFigures", "evaluate_hidden_views"]
 
 #: Where the meshes of each kind of result sit in a reconstruction output folder.
 MESH_DIRS = {"refined": "meshes", "stc": "meshes_stc"}
@@ -350,6 +350,27 @@ def render_frame(
     return out
 
 
+def check_render_destination(dest: str | os.PathLike, out_dir: str | os.PathLike, take: str | os.PathLike,
+                             cameras: Sequence[str]) -> Path:
+    """Refuse a render folder that would write over the inputs: the take (or inside it:
+    renders named like its images would replace them), the reconstruction folder itself
+    or its ``meshes*/`` and ``.work/``, and camera folders that are links elsewhere.
+    Returns ``dest`` as a Path.
+
+    Raises
+    ------
+    ValueError
+        Naming ``dest`` and the input.
+    """
+    out = Path(out_dir)
+    d = check_output_location(dest, {"take": take, "reconstruction's meshes": out / "meshes",
+                                     "silhouette fit's meshes": out / "meshes_stc", "work folder": out / ".work"})
+    if d.resolve() == out.resolve():
+        raise ValueError(f"{d}: is the reconstruction folder itself; give a folder for the renders (e.g. {out / 'renders'})")
+    check_real_folders(d, list(cameras))
+    return d
+
+
 def render_output(
     out_dir: str | os.PathLike,
     take: Take | str | os.PathLike,
@@ -416,7 +437,7 @@ def render_output(
     if mesh_dir not in MESH_DIRS.values():
         raise ValueError(f"mesh_dir must be one of {sorted(MESH_DIRS.values())}, got {mesh_dir!r}")
     todo = output_frames(out_dir, mesh_dir=mesh_dir, frames=frames)
-    dest = Path(dest)
+    dest = check_render_destination(dest, out_dir, tk.path, [c.name for c in cams])
     for c in cams:
         (dest / c.name).mkdir(parents=True, exist_ok=True)
     seq: dict[str, list[np.ndarray]] = {c.name: [] for c in cams}

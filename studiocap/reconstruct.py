@@ -102,7 +102,7 @@ from .fit_stages import (
     tracking_stage,
     write_fit,
 )
-from .run_state import begin_run, finish_run, read_finished_fit, run_key
+from .run_state import abandon_run, begin_run, check_output_folder, finish_run, read_finished_fit, run_key
 from .chunks import KeptSilhouettes
 from .scaleout import WORK_DIR, refine_frames, write_frame_silhouettes
 from .silhouettes import SilhouetteCache, frame_silhouettes
@@ -362,8 +362,12 @@ def reconstruct_take(
         users as for the command line, which holds the same lock: it is reentrant).
     """
     with OutputLock(out, what="reconstruction output"):
-        return _reconstruct_take(take, out, frame_range=frame_range, refine=refine, overlays=overlays, config=config,
-                                 progress=progress, runner=runner, resume=resume, keypoints=keypoints)
+        try:
+            return _reconstruct_take(take, out, frame_range=frame_range, refine=refine, overlays=overlays,
+                                     config=config, progress=progress, runner=runner, resume=resume, keypoints=keypoints)
+        except (ValueError, TypeError) as exc:  # a refused input: not a run to resume
+            abandon_run(Path(out), str(exc))
+            raise
 
 
 def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
@@ -378,11 +382,14 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
     _check_world_frame(tk, progress)
     a, b = (None, None) if frame_range is None else frame_range
     a = 0 if a is None else check_int(a, name="frame_range start", minimum=0)
-    b = tk.frames if b is None else min(check_int(b, name="frame_range stop", minimum=0), tk.frames)
+    asked = tk.frames if b is None else check_int(b, name="frame_range stop", minimum=0)
+    b = min(asked, tk.frames)
     if a >= b:
-        raise ValueError(f"{tk.path}: frames {a}:{b} (frame_range, --frames) select no frame of the take "
+        raise ValueError(f"{tk.path}: frames {a}:{asked} (frame_range, --frames) select no frame of the take "
                          f"({tk.frames} frames: 0:{tk.frames})")
     out = Path(out)
+    check_output_folder(out, inputs={"take": tk.path, "keypoint folder": keypoints
+                                     if isinstance(keypoints, (str, os.PathLike)) else None})
     out.mkdir(parents=True, exist_ok=True)
     model = BodyModel(resolution=cfg.resolution)  # a bad resolution is refused before anything is written
     key = run_key(tk, cfg, a, b, refine, keypoints)

@@ -1,7 +1,8 @@
 """The state of a reconstruction run in its output folder: interrupted runs and ``--resume``.
 
-``OUT/.work/run.json`` marks a run in progress (``running``) or finished (``done``)
-with the key of its take, frames and options (:func:`run_key`); ``OUT/.work/fit.json``
+``OUT/.work/run.json`` marks a run in progress (``running``), finished (``done``) or
+stopped by a refused input (``failed``, with the reason) with the key of its take,
+frames and options (:func:`run_key`); ``OUT/.work/fit.json``
 holds a finished silhouette fit, which a resumed run reads back
 (:func:`read_finished_fit`) instead of fitting again. See ``docs/FORMATS.md``
 (interrupted runs).
@@ -11,6 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import uuid
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -18,14 +21,14 @@ import numpy as np
 
 from ingest.take import Take
 from toolkit.body.model import BodyModel, BodyShape, PosedBody
-from toolkit.fileio import write_json
+from toolkit.fileio import check_output_location, check_real_folders, write_json
 
 from .scaleout import WORK_DIR
 
 if TYPE_CHECKING:
     from .reconstruct import FitConfig
 
-__all__ = ["begin_run", "finish_run", "read_finished_fit", "run_key"]
+__all__ = ["OUTPUT_FILES", "check_output_folder", "check_beside_output", "begin_run", "abandon_run", "finish_run", "read_finished_fit", "run_key"]
 
 
 def run_key(take: Take, cfg: FitConfig, a: int, b: int, refine: bool, keypoints: Any = None) -> str:
@@ -42,6 +45,53 @@ def run_key(take: Take, cfg: FitConfig, a: int, b: int, refine: bool, keypoints:
     if kp not in (None, False):
         h.update(repr(("keypoints", kp)).encode())
     return h.hexdigest()[:16]
+
+
+#: The runs this process has begun and not finished: output folder -> the token in its run.json.
+_ACTIVE: dict[str, str] = {}
+
+#: What a reconstruction writes into its output folder (besides ``overlays/`` and ``.work/``).
+OUTPUT_FILES = ("body.json", "poses.json", "report.json", "keypoints3d.json", "meshes", "meshes_stc")
+
+
+def check_output_folder(out: Path, *, inputs: dict[str, Any]) -> None:
+    """Refuse an output folder a run would damage: the take or another input (or inside
+    one, :func:`toolkit.fileio.check_output_location`), sub-folders that are links into
+    another folder, and a folder that holds a reconstruction's files (``meshes/*.ply``,
+    ``poses.json``, ...) but no run of studiocap's (no ``.work/run.json``): a run replaces
+    those files and deletes meshes of frames it does not write.
+
+    Raises
+    ------
+    ValueError
+        Naming the folder and what is wrong.
+    """
+    check_output_location(out, inputs)
+    check_real_folders(out, ("meshes", "meshes_stc", WORK_DIR, "overlays"))
+    if not out.is_dir() or (out / WORK_DIR / "run.json").is_file():
+        return
+    found = [n for n in OUTPUT_FILES if (out / n).is_file() or any((out / n).glob("*.ply"))]
+    if found:
+        raise ValueError(f"{out}: holds {', '.join(found)} of no studiocap run (no .work/run.json); a reconstruction "
+                         "would replace or delete them: give an empty or new folder")
+
+
+def check_beside_output(target: str | os.PathLike, out: str | os.PathLike, **others: str | os.PathLike | None) -> Path:
+    """Refuse a file that a command reading the reconstruction ``out`` would write over
+    what it reads: one of ``out``'s :data:`OUTPUT_FILES`, anything inside its mesh
+    folders or ``.work/``, or an input in ``others`` (name -> path: the truth, the take),
+    or inside one. Beside them (``OUT/performance.glb``) is fine. Returns ``target``.
+
+    Raises
+    ------
+    ValueError
+        Naming ``target`` and the input.
+    """
+    o = Path(out)
+    inputs: dict[str, Any] = {f"reconstruction's {n}": o / n for n in OUTPUT_FILES}
+    inputs["reconstruction's work folder"] = o / WORK_DIR
+    inputs.update({k.replace("_", " "): v for k, v in others.items()})
+    return check_output_location(target, inputs)
 
 
 def begin_run(out: Path, key: str, *, resume: bool) -> dict[str, Any] | None:
@@ -66,7 +116,9 @@ def begin_run(out: Path, key: str, *, resume: bool) -> dict[str, Any] | None:
                          f"continue it, or write to another folder")
     if resume and state is not None and state.get("key") not in (None, key):
         raise ValueError(f"{out}: the run there used another take, frames or options; --resume cannot continue it")
-    write_json(marker, {"state": "running", "key": key})
+    token = uuid.uuid4().hex
+    write_json(marker, {"state": "running", "key": key, "run": token})
+    _ACTIVE[str(out.resolve())] = token
     if not resume:
         return None
     fit = out / WORK_DIR / "fit.json"
@@ -94,6 +146,20 @@ def read_finished_fit(out: Path, model: BodyModel, frames: list[int], fit: dict[
     return shape, posed, info
 
 
+def abandon_run(out: Path, reason: str) -> None:
+    """Mark the run this process began in ``out`` as ``failed`` (a refused input, not an
+    interruption), so that the next run is not taken for one to resume; a run begun by
+    another process or call is left as it is."""
+    token = _ACTIVE.pop(str(Path(out).resolve()), None)
+    marker = Path(out) / WORK_DIR / "run.json"
+    try:
+        state = json.loads(marker.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return
+    if token is not None and state.get("run") == token and state.get("state") == "running":
+        write_json(marker, {**state, "state": "failed", "reason": reason})
+
+
 def finish_run(out: Path, key: str, frames: list[int]) -> None:
     """Remove meshes of frames this run did not write (an earlier, longer run's), then
     mark the run done."""
@@ -104,4 +170,5 @@ def finish_run(out: Path, key: str, frames: list[int]) -> None:
             for p in d.glob("*.ply"):
                 if p.name not in keep and not p.is_symlink():
                     p.unlink()
+    _ACTIVE.pop(str(out.resolve()), None)
     write_json(out / WORK_DIR / "run.json", {"state": "done", "key": key})

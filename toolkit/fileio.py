@@ -40,7 +40,7 @@ import shutil
 import stat
 import threading
 import tomllib
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -58,6 +58,8 @@ __all__ = [
     "read_json",
     "check_ply_header",
     "check_format_tag",
+    "check_output_location",
+    "check_real_folders",
     "natural_key",
     "frame_number",
     "CameraFootage",
@@ -86,7 +88,10 @@ def atomic_write(path: str | os.PathLike, data: bytes | str, *, fsync: bool = Fa
 
     The data go to a hidden temporary file in the same folder, which is then renamed
     over ``path`` (``os.replace``, atomic on POSIX); on any failure the temporary file
-    is removed and ``path`` is untouched. A ``str`` is written as UTF-8.
+    is removed and ``path`` is untouched. A ``str`` is written as UTF-8. A ``path`` that
+    is a folder, a device, a FIFO or a socket is refused (``OSError``): renaming over it
+    would replace the folder entry, not write to it. A symbolic link is replaced by the
+    file, never written through.
 
     Parameters
     ----------
@@ -101,6 +106,11 @@ def atomic_write(path: str | os.PathLike, data: bytes | str, *, fsync: bool = Fa
         ``path``.
     """
     p = Path(os.fspath(path))
+    if p.is_dir() and not p.is_symlink():
+        raise IsADirectoryError(f"{p}: is a folder; give a file name to write")
+    if os.path.lexists(p) and not p.is_symlink() and not p.is_file():
+        # a device, FIFO or socket: renaming over it would replace the node (/dev/null)
+        raise OSError(f"{p}: not a regular file (a device, FIFO or socket); not replaced")
     raw = data.encode("utf-8") if isinstance(data, str) else bytes(data)
     tmp = p.with_name(f".{p.name}.tmp{os.getpid()}.{threading.get_ident()}")
     try:
@@ -380,7 +390,36 @@ def scan_image_folder(folder: str | os.PathLike, *, error: type[ValueError] = Va
             a, b = sorted((got[n].name, p.name))
             raise error(f"{d}: two images of frame {n} ({a} and {b})")
         got[n] = p
-    return {n: got[n] for n in sorted(got)}
+    out = {n: got[n] for n in sorted(got)}
+    _check_numbering(list(out), lambda n: out[n], where=d, error=error)
+    return out
+
+
+#: Largest span of frame numbers per image, beyond a slack (:func:`_check_numbering`): the
+#: numbering of a camera's images may have gaps (dropped frames), but not of this size.
+MAX_SPAN_PER_IMAGE = 4
+_SPAN_SLACK = 100
+
+
+def _check_numbering(numbers: list[int], file_of: Any, *, where: Any, error: type[ValueError]) -> None:
+    """Refuse a numbering whose span is far larger than its count of images (sorted
+    ``numbers``): one stray file (``IMG_20241225_081500.png`` among ``000000.png``...)
+    would otherwise make a take of tens of thousands of empty frames, or exhaust memory."""
+    if len(numbers) < 2:
+        return
+    span = numbers[-1] - numbers[0] + 1
+    if span <= MAX_SPAN_PER_IMAGE * len(numbers) + _SPAN_SLACK:
+        return
+    low_gap, high_gap = numbers[1] - numbers[0], numbers[-1] - numbers[-2]
+    odd = file_of(numbers[-1] if high_gap >= low_gap else numbers[0])
+    raise error(f"{where}: {len(numbers)} images numbered {numbers[0]}..{numbers[-1]} span {span} frames; "
+                f"{Path(str(odd)).name} lies far from the others (a stray file? the frame number is the last "
+                "run of digits in the name)")
+
+
+#: The folder of clean plates in a footage folder (``background/<cam>.png``, ``<cam>/`` or
+#: ``<cam>.mp4``): not a camera.
+PLATES_FOLDER = "background"
 
 
 def scan_footage(root: str | os.PathLike, *, error: type[ValueError] = ValueError,
@@ -398,8 +437,9 @@ def scan_footage(root: str | os.PathLike, *, error: type[ValueError] = ValueErro
     -------
     dict of str to CameraFootage
         In natural order of the camera names (``c2`` before ``c10``). Folders without
-        images (e.g. ``background/`` holding only plates) are left out, as are hidden
-        entries; a camera with both a folder and a video keeps the folder.
+        images are left out, as are hidden entries and ``background/`` (the clean plates
+        of the footage layout, :data:`PLATES_FOLDER`, never a camera); a camera with both
+        a folder and a video keeps the folder.
 
     Raises
     ------
@@ -412,7 +452,7 @@ def scan_footage(root: str | os.PathLike, *, error: type[ValueError] = ValueErro
     out: dict[str, CameraFootage] = {}
     videos: dict[str, Path] = {}
     for p in r.iterdir():
-        if not _visible(p):
+        if not _visible(p) or p.name == PLATES_FOLDER:
             continue
         if p.is_dir():
             files = scan_image_folder(p, error=error)
@@ -425,17 +465,28 @@ def scan_footage(root: str | os.PathLike, *, error: type[ValueError] = ValueErro
     return {k: out[k] for k in sorted(out, key=natural_key)}
 
 
-def align_footage(cameras: Mapping[str, CameraFootage] | Mapping[str, Mapping[int, Path]]) -> AlignedFootage:
+def align_footage(cameras: Mapping[str, CameraFootage] | Mapping[str, Mapping[int, Path]], *,
+                  error: type[ValueError] = ValueError, where: Any = None) -> AlignedFootage:
     """Put image footage of several cameras on one frame numbering, gaps as None.
 
     Frame index 0 is the smallest frame number of any camera; every camera's list runs
     to the largest number of any camera. A camera's missing numbers are its gaps.
-    Videos (no files) get empty lists.
+    Videos (no files) get empty lists. Raises ``error`` where the cameras' numbers
+    together span far more frames than any camera has images (cameras numbered from
+    different starts, ``0..99`` and ``5000..5099``): they would not line up; ``where``
+    (the footage folder) leads the message.
     """
     files = {k: (v.files if isinstance(v, CameraFootage) else dict(v)) for k, v in cameras.items()}
     numbers = [n for f in files.values() for n in f]
     if not numbers:
         return AlignedFootage(0, {k: [] for k in files}, {k: [] for k in files})
+    most = max(len(f) for f in files.values())
+    lo, hi = min(numbers), max(numbers)
+    if most >= 2 and hi - lo + 1 > MAX_SPAN_PER_IMAGE * most + _SPAN_SLACK:
+        firsts = ", ".join(f"{k} {min(f)}..{max(f)}" for k, f in files.items() if f)
+        raise error(f"{'' if where is None else f'{where}: '}the cameras' image numbers do not line up ({firsts}): "
+                    f"together they span {hi - lo + 1} "
+                    f"frames for at most {most} images per camera")
     first, last = min(numbers), max(numbers)
     frames = {k: [f.get(n) for n in range(first, last + 1)] for k, f in files.items()}
     gaps = {k: [i for i, p in enumerate(v) if p is None] for k, v in frames.items()}
@@ -568,6 +619,57 @@ def read_video_frame(path: str | os.PathLike, index: int, *, error: type[ValueEr
     if not ok:
         raise error(f"{os.fspath(path)}: cannot read frame {index}")
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+# -- where an output may go -------------------------------------------------------------
+def check_output_location(out: str | os.PathLike, inputs: Mapping[str, str | os.PathLike | None], *,
+                          replaces: bool = False, error: type[ValueError] = ValueError) -> Path:
+    """Refuse an output path that would write over a command's own inputs.
+
+    ``out`` (a folder or a file, existing or not; links resolved) must not be the
+    filesystem root, nor any of ``inputs`` (name -> path; None entries are skipped),
+    nor lie inside one: a take written into its own footage folder, renders into the
+    take's ``images/``, keypoints into a camera folder. With ``replaces`` (an output
+    that is swapped in whole, ``--overwrite``), ``out`` must not hold an input either:
+    replacing it would delete the input.
+
+    Returns
+    -------
+    pathlib.Path
+        ``out`` as given.
+
+    Raises
+    ------
+    error
+        Naming ``out`` and the input.
+    """
+    o = Path(os.fspath(out))
+    r = o.resolve()
+    if r == Path(r.anchor):
+        raise error(f"{o}: is the filesystem root; give a folder of its own")
+    for name, given in inputs.items():
+        if given is None:
+            continue
+        i = Path(os.fspath(given)).resolve()
+        if r == i:
+            raise error(f"{o}: is the {name} itself ({given}); give another output")
+        if i in r.parents:
+            raise error(f"{o}: lies inside the {name} ({given}); give an output outside it")
+        if replaces and r in i.parents:
+            raise error(f"{o}: holds the {name} ({given}), which replacing it would delete; give another output")
+    return o
+
+
+def check_real_folders(folder: str | os.PathLike, names: Sequence[str], *,
+                       error: type[ValueError] = ValueError) -> None:
+    """Refuse symbolic links among the sub-folders ``names`` of an output ``folder``:
+    a command that writes and deletes files in them must not do so through a link into
+    another folder."""
+    d = Path(os.fspath(folder))
+    for n in names:
+        if (d / n).is_symlink():
+            raise error(f"{d / n}: is a symbolic link; studiocap writes and deletes files only in real folders "
+                        "of its output (remove the link)")
 
 
 # -- replacing a folder ----------------------------------------------------------------

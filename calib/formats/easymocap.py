@@ -24,6 +24,8 @@ import numpy as np
 
 from toolkit.camera import Camera, Rig
 
+from .opencv import open_storage
+
 __all__ = ["read_easymocap", "write_easymocap"]
 
 
@@ -96,8 +98,7 @@ def read_easymocap(folder: str | os.PathLike, *, image_size: tuple[int, int] | N
     for p in (pi, pe):
         if not p.is_file():
             raise ValueError(f"{p}: no such EasyMocap camera file")
-    fi = cv2.FileStorage(str(pi), cv2.FILE_STORAGE_READ)
-    fe = cv2.FileStorage(str(pe), cv2.FILE_STORAGE_READ)
+    fi, fe = open_storage(pi), open_storage(pe)
     try:
         names = _read_names(fi, pi)
         cams = []

@@ -40,7 +40,7 @@ import numpy as np
 
 from toolkit.camera import Camera, Rig
 
-__all__ = ["read_opencv", "read_opencv_camera", "write_opencv"]
+__all__ = ["open_storage", "read_opencv", "read_opencv_camera", "write_opencv"]
 
 SUFFIXES = (".xml", ".yml", ".yaml", ".json")
 _K = ("camera_matrix", "cameraMatrix", "K", "intrinsic_matrix", "intrinsics", "mtx", "M")
@@ -82,6 +82,19 @@ def _int(fs: cv2.FileStorage, key: str) -> int | None:
     return None if n.empty() else int(round(n.real()))
 
 
+def open_storage(path: str | os.PathLike) -> cv2.FileStorage:
+    """Open an OpenCV FileStorage file (XML/YAML/JSON) for reading; a file it cannot parse
+    is a ValueError naming it (OpenCV raises ``cv2.error`` or a bare ``SystemError``)."""
+    p = Path(path)
+    try:
+        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
+    except (cv2.error, SystemError):  # cv2 raises SystemError for some parse errors, its text says nothing more
+        raise ValueError(f"{p}: not an OpenCV FileStorage file (XML/YAML/JSON): cannot be parsed") from None
+    if not fs.isOpened():
+        raise ValueError(f"{p}: not an OpenCV FileStorage file (XML/YAML/JSON)")
+    return fs
+
+
 def read_opencv_camera(path: str | os.PathLike) -> Camera:
     """Read one camera from one ``cv2.FileStorage`` file (keys in the module docstring).
 
@@ -94,12 +107,7 @@ def read_opencv_camera(path: str | os.PathLike) -> Camera:
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"{p}: no such OpenCV camera file")
-    try:
-        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
-    except (cv2.error, SystemError):  # cv2 raises SystemError for some parse errors, its text says nothing more
-        raise ValueError(f"{p}: not an OpenCV FileStorage file (XML/YAML/JSON): cannot be parsed") from None
-    if not fs.isOpened():
-        raise ValueError(f"{p}: not an OpenCV FileStorage file (XML/YAML/JSON)")
+    fs = open_storage(p)
     try:
         found = _node(fs, _K)
         if found is None:

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from toolkit.camera import Rig
+from toolkit.checks import check_camera_name
 from toolkit.fileio import read_toml
 
 from . import anipose, caliscope, easymocap, opencv, qualisys, studiocap
@@ -152,7 +153,19 @@ def read_rig_any(path: str | os.PathLike, fmt: str | None = None) -> Rig:
     """
     p = _resolve(Path(path)) if fmt not in ("easymocap", "opencv") else Path(path)
     fmt = guess_format(p) if fmt is None else _check_name(fmt, name="fmt")
-    return FORMATS[fmt].read(p)
+    return _plain_names(FORMATS[fmt].read(p), p)
+
+
+def _plain_names(rig: Rig, path: Path) -> Rig:
+    """``rig`` if every camera name is a plain name (:func:`toolkit.checks.check_camera_name`):
+    names become file and folder names (an OpenCV file per camera, ``images/<cam>/``), so a
+    name such as ``../x`` from a foreign file must never reach a writer."""
+    for c in rig:
+        try:
+            check_camera_name(c.name, name="camera name")
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: {exc}") from None
+    return rig
 
 
 def write_rig_any(rig: Rig, path: str | os.PathLike, fmt: str | None = None) -> Path:
@@ -160,4 +173,5 @@ def write_rig_any(rig: Rig, path: str | os.PathLike, fmt: str | None = None) -> 
     if not isinstance(rig, Rig):
         raise TypeError(f"rig must be a Rig, got {type(rig).__name__}")
     fmt = guess_output_format(path) if fmt is None else _check_name(fmt, name="fmt")
+    _plain_names(rig, Path(path))
     return Path(FORMATS[fmt].write(rig, Path(path)))

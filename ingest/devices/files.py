@@ -273,7 +273,7 @@ def open_folder_devices(folder: str | os.PathLike, *, fps: float | None = None, 
     """
     root = Path(os.fspath(folder))
     found = scan_footage(root)  # natural order: c2 before c10
-    first = align_footage({k: v for k, v in found.items() if v.kind == "images"}).first
+    first = align_footage({k: v for k, v in found.items() if v.kind == "images"}, where=root).first
     out: list[_FileCamera] = []
     for f in found.values():
         if f.kind == "images":

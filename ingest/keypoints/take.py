@@ -18,6 +18,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from toolkit.checks import check_progress
+from toolkit.fileio import check_output_location
 
 from .openpose import frame_path, write_names, write_openpose_frame
 from .protocol import KeypointDetector, KeypointSource
@@ -78,8 +79,16 @@ def detect_take(take: Any, detector: KeypointDetector, out: str | os.PathLike, *
     unknown = [c for c in cams if c not in take.cameras]
     if unknown:
         raise ValueError(f"cameras {unknown} are not cameras of the take {list(take.cameras)}")
+    if not cams:
+        raise ValueError("no cameras to detect keypoints in")
+    if len(set(cams)) != len(cams):
+        raise ValueError(f"cameras must not repeat, got {cams}")
     frs = list(range(take.frames)) if frames is None else [int(f) for f in frames]
-    root = Path(out)
+    if not frs or min(frs) < 0 or max(frs) >= take.frames:
+        where = getattr(take, "path", "the take")
+        raise ValueError(f"{where}: frames {frs[:3]}{'...' if len(frs) > 3 else ''} are not frames of the take "
+                         f"(0:{take.frames})" if frs else "no frames to detect keypoints in")
+    root = check_output_location(out, {"take": getattr(take, "path", None)})  # never into the take's folders
     root.mkdir(parents=True, exist_ok=True)
     write_names(root, detector.names)
     found: dict[str, int] = {}

@@ -33,8 +33,11 @@ def run(args: argparse.Namespace) -> int:
     cfg = DemoConfig.quick() if args.quick else DemoConfig.default()
     cfg = replace(cfg, seed=args.seed)
     if args.frames is not None:
-        if args.frames < 9:
-            raise ValueError(f"--frames must be at least 9 (8 initialization frames and one more), got {args.frames}")
+        from .simulate import MAX_FRAMES
+
+        if not 9 <= args.frames <= MAX_FRAMES:
+            raise ValueError(f"--frames must lie in [9, {MAX_FRAMES}] (8 initialization frames and one more), "
+                             f"got {args.frames}")
         cfg = replace(cfg, frames=args.frames)
     run_demo(args.out, config=cfg, progress=lambda msg: print(msg, file=sys.stderr, flush=True))
     return 0

@@ -94,16 +94,26 @@ def run(args: argparse.Namespace) -> int:
         raise OSError(f"{out}: no such reconstruction output folder")
     if not truth.is_dir():
         raise OSError(f"{truth}: no such truth folder")
+    from studiocap.run_state import check_beside_output
+    from toolkit.fileio import atomic_write
+
+    for target in (args.json, args.picture):
+        if target:
+            check_beside_output(target, out, truth_folder=truth, take=args.take)
+    if args.picture and Path(args.picture).suffix.lower() not in (".png", ".jpg", ".jpeg"):
+        raise ValueError(f"--picture {args.picture}: give a .png or .jpg file name")
     frames = None
     if args.frames is not None:
         a, b = args.frames
+        if a is not None and b is not None and b <= a:
+            raise ValueError(f"--frames {a}:{b} selects no frame")
         frames = range(a or 0, b if b is not None else 10**9)
     ev = evaluate_output(out, truth, frames=frames, silhouettes=not args.no_silhouettes, take=args.take,
                          renders=not args.no_renders)
     doc = ev.as_dict()
     print(format_evaluation(doc))
     if args.json:
-        Path(args.json).write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
+        atomic_write(args.json, json.dumps(doc, indent=1, allow_nan=False) + "\n")
     if args.picture:
         from studiocap.evaluate import write_surface_error_picture
 

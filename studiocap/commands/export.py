@@ -53,7 +53,10 @@ def run(args: argparse.Namespace) -> int:
 
     from ..export import export_performance, read_performance
 
+    from ..run_state import check_beside_output
+
     fmt = args.fmt or guess_format(args.out)
+    check_beside_output(args.out, args.recon)  # never over the reconstruction it reads
     perf = read_performance(args.recon, fps=args.fps, surface=args.surface)
     path = export_performance(perf, fmt, args.out)
     print(f"studiocap export: {fmt}, {len(perf.frames)} frames -> {path}", file=sys.stderr)

@@ -49,6 +49,9 @@ def run(args: argparse.Namespace) -> int:
     if args.frames is not None:
         a, b = args.frames
         frames = range(take.frames)[slice(a, b)]
+        if not frames:
+            raise ValueError(f"--frames {'' if a is None else a}:{'' if b is None else b} selects no frame of "
+                             f"{take.path} (0:{take.frames})")
     cams = None if args.cameras is None else [c for c in args.cameras.split(",") if c]
     progress = None if args.quiet else (lambda msg: print(f"[keypoints] {msg}", file=sys.stderr, flush=True))
     with MediaPipePose(tracking=args.tracking, max_side_px=args.max_side) as det:

@@ -75,6 +75,12 @@ def run(args: argparse.Namespace) -> int:
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"--size: {exc}") from None
         rig = read_rig(args.rig) if args.rig else None
+        kind, _, where = str(args.source).partition(":")
+        if kind == "files" and where:
+            from toolkit.fileio import check_output_location
+
+            # --overwrite swaps the whole take folder in: it must not hold the footage it reads
+            check_output_location(args.out, {"source footage": where}, replaces=True)
         devices = open_source(args.source, fps=args.fps, size=args.size, software_trigger=args.software_trigger)
     except KeyboardInterrupt:
         print(f"studiocap record: interrupted before the recording started; nothing was written to {args.out}",

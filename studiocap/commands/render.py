@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from ingest.take import Take
     from toolkit.mesh import read_mesh
 
-    from ..freeview import MESH_DIRS, orbit_cameras, output_frames, render_output, write_video
+    from ..freeview import MESH_DIRS, check_render_destination, orbit_cameras, output_frames, render_output, write_video
 
     if args.rig is None and args.orbit <= 0 and not args.atlas:
         raise ValueError("give --rig VIEWS.toml, --orbit N, --atlas, or several")
@@ -87,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
     names = [c.name for c in views]
     if len(set(names)) != len(names):
         raise ValueError(f"camera names must be unique, got {names}")
+    check_render_destination(args.out, args.output, take.path, names + ["atlas"])
     say = None if args.quiet else (lambda msg: print(f"render: {msg}", file=sys.stderr, flush=True))
     if args.atlas:
         from ..export.atlas import write_frame_atlases

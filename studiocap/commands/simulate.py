@@ -14,6 +14,9 @@ from ._common import parse_size
 __all__ = ["add_parser", "run"]
 
 
+#: Most frames a simulated take may have (``simulate`` and ``demo``).
+MAX_FRAMES = 100_000
+
 def _floats5(text: str) -> tuple[float, ...]:
     try:
         vals = tuple(float(x) for x in text.split(","))
@@ -76,8 +79,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     from studiocap.simulate.session import simulate_session
 
-    if not 1 <= args.frames <= 100_000:  # bounded before the motion arrays are allocated
-        raise ValueError(f"--frames must lie in [1, 100000], got {args.frames}")
+    if not 1 <= args.frames <= MAX_FRAMES:  # bounded before the motion arrays are allocated
+        raise ValueError(f"--frames must lie in [1, {MAX_FRAMES}], got {args.frames}")
     if args.seed < 0:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
     if not 1 <= args.cameras <= 256:

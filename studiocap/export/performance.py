@@ -27,7 +27,7 @@ import numpy as np
 from toolkit.body.model import BodyModel, BodyShape, read_body_json, read_poses_json
 from toolkit.body.skeleton import JOINT_NAMES, JOINT_PARENTS, PARAM_NAMES, SEGMENT_JOINT, forward_kinematics
 from toolkit.checks import check_positive
-from toolkit.fileio import check_ply_header
+from toolkit.mesh.io import ply_vertices, read_ply
 
 __all__ = ["Performance", "read_performance", "read_ply_vertices", "Z_UP_TO_Y_UP"]
 
@@ -130,22 +130,11 @@ def read_ply_vertices(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray |
     ValueError
         Naming the file: missing, not PLY, or without x, y, z vertex properties.
     """
-    from plyfile import PlyData, PlyElementParseError, PlyHeaderParseError
-
     p = os.fspath(path)
-    check_ply_header(p, what="not a PLY mesh with vertices")  # a regular file whose element counts fit its size, before plyfile allocates
-    try:
-        # Triangles: the known list length lets plyfile read the faces in one block
-        # (element by element it takes ~0.4 s per mesh of 3,688 vertices).
-        v = PlyData.read(p, known_list_len={"face": {"vertex_indices": 3}})["vertex"].data
-    except FileNotFoundError:
-        raise ValueError(f"{p}: no such mesh file") from None
-    except (PlyHeaderParseError, PlyElementParseError, KeyError, ValueError) as exc:
-        raise ValueError(f"{p}: not a PLY mesh with vertices ({exc})") from None
+    ply = read_ply(p)
+    V = ply_vertices(ply, p)
+    v = ply["vertex"].data
     names = v.dtype.names or ()
-    if not {"x", "y", "z"} <= set(names):
-        raise ValueError(f"{p}: the vertices have no x, y, z properties")
-    V = np.column_stack([v["x"], v["y"], v["z"]]).astype(np.float64)
     cols = None
     if {"red", "green", "blue"} <= set(names):
         cols = np.column_stack([v["red"], v["green"], v["blue"]]).astype(np.float64)

@@ -442,7 +442,7 @@ def test_mesh_file_errors(tmp_path):
         read_vertex_labels(tmp_path / "missing.ply")
     bad = tmp_path / "bad.ply"
     bad.write_bytes(b"this is not a ply file")
-    with pytest.raises(ValueError, match="bad.ply: not a readable mesh file"):
+    with pytest.raises(ValueError, match="bad.ply: not a readable PLY mesh file"):
         read_mesh(bad)
     V, F = icosphere(0)
     with pytest.raises(ValueError, match=r"labels must have shape \(12,\)"):
@@ -453,6 +453,35 @@ def test_mesh_file_errors(tmp_path):
         write_mesh(tmp_path / "x.ply", V, F, labels=np.full(12, 2**40))
     with pytest.raises(TypeError, match="labels must hold integers"):
         write_mesh(tmp_path / "x.ply", V, F, labels=np.full(12, 0.5))
+
+
+def test_read_mesh_refuses_a_damaged_ply_and_splits_polygons(tmp_path):
+    V, F = icosphere(1)
+    good = tmp_path / "good.ply"
+    write_mesh(good, V, F, labels=np.arange(len(V)))
+    m = read_mesh(good)
+    np.testing.assert_array_equal(m.V, V)
+    np.testing.assert_array_equal(m.F, F)
+    raw = good.read_bytes()
+    body = raw.index(b"end_header\n") + len(b"end_header\n")
+    faces = body + len(V) * 28  # x, y, z doubles and the int label per vertex
+    assert raw[faces] == 3
+    # the first face's vertex count changed from 3 to 7: the rows after it no longer line up
+    damaged = tmp_path / "damaged.ply"
+    damaged.write_bytes(raw[:faces] + bytes([7]) + raw[faces + 1:])
+    with pytest.raises(ValueError, match="damaged.ply: not a readable PLY mesh file"):
+        read_mesh(damaged)
+    # a face index beyond the vertices: named, not passed on to a renderer
+    far = tmp_path / "far.ply"
+    far.write_bytes(raw[:faces + 1] + np.int32(10**6).tobytes() + raw[faces + 5:])
+    with pytest.raises(ValueError, match="far.ply: F indices must lie in"):
+        read_mesh(far)
+    # a quad is split into two triangles (a fan, as Open3D reads convex polygons)
+    quad = tmp_path / "quad.ply"
+    quad.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+                     b"property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+                     b"end_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n")
+    np.testing.assert_array_equal(read_mesh(quad).F, [[0, 1, 2], [0, 2, 3]])
 
 
 def test_exposed_vertices_of_two_overlapping_spheres():

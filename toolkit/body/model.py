@@ -466,7 +466,34 @@ def read_poses_json(path: str | os.PathLike) -> dict[str, Any]:
     for key in ("params", "joints", "frames"):
         if key not in doc:
             raise ValueError(f"{p}: lacks the key {key!r}")
+    _check_pose_frames(doc, p)
     return doc
+
+
+def _check_pose_frames(doc: dict[str, Any], p: str) -> None:
+    """Every entry of ``frames``: a whole ``frame`` >= 0 (each once), ``values`` of one
+    finite number per parameter, and where given ``positions`` of a point per joint."""
+    if not isinstance(doc["frames"], list) or not isinstance(doc["params"], list) or not isinstance(doc["joints"], list):
+        raise ValueError(f"{p}: params, joints and frames must be lists")
+    n_par, n_joint, seen = len(doc["params"]), len(doc["joints"]), set()
+    for i, fr in enumerate(doc["frames"]):
+        f = fr.get("frame") if isinstance(fr, dict) else None
+        if isinstance(f, bool) or not isinstance(f, int) or f < 0:
+            raise ValueError(f"{p}: frames[{i}]: 'frame' must be a whole number >= 0, got {f!r}")
+        if f in seen:
+            raise ValueError(f"{p}: frame {f} is listed twice")
+        seen.add(f)
+        for key, shape in (("values", (n_par,)), ("positions", (n_joint, 3))):
+            if key not in fr:
+                if key == "values":
+                    raise ValueError(f"{p}: frame {f} lacks 'values'")
+                continue
+            try:
+                a = np.asarray(fr[key], dtype=float)
+            except (TypeError, ValueError):
+                a = None
+            if a is None or a.shape != shape or not np.isfinite(a).all():
+                raise ValueError(f"{p}: frame {f}: {key!r} must be {' x '.join(map(str, shape))} finite numbers")
 
 
 def read_body_json(path: str | os.PathLike) -> tuple[BodyModel, BodyShape]:

@@ -4,8 +4,9 @@ Written as binary little-endian PLY through ``plyfile`` (Open3D's triangle-mesh 
 drop custom vertex attributes, and its point-cloud writer, which keeps them, drops
 faces): vertices as ``double x, y, z`` [m], the label as ``int <label_name>``, faces as
 ``list uchar int vertex_indices``, counter-clockwise seen from outside. Files are
-replaced atomically (:func:`toolkit.fileio.atomic_write`). Meshes are read by Open3D,
-which also reads the other common formats (OBJ, STL, OFF, glTF).
+replaced atomically (:func:`toolkit.fileio.atomic_write`). PLY files are read by
+``plyfile`` too (:func:`read_ply`: a damaged file is refused, not misread); the other
+common formats (OBJ, STL, OFF, glTF) by Open3D.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from ..checks import check_array, check_mesh
 from ..fileio import atomic_write, check_ply_header
 from .quantities import Mesh
 
-__all__ = ["read_mesh", "read_vertex_labels", "write_mesh"]
+__all__ = ["read_mesh", "read_ply", "ply_vertices", "read_vertex_labels", "write_mesh"]
 
 
 def read_mesh(path: str | os.PathLike) -> Mesh:
@@ -40,19 +41,84 @@ def read_mesh(path: str | os.PathLike) -> Mesh:
     ValueError
         Naming the file: missing, unreadable or without vertices.
     """
-    import open3d as o3d
-
     p = os.fspath(path)
     if p.lower().endswith(".ply"):
-        check_ply_header(p)  # a regular file whose element counts fit its size, before Open3D allocates
-    elif not os.path.isfile(p):
-        raise ValueError(f"{p}: no such mesh file")
-    m = o3d.io.read_triangle_mesh(p)
-    V = np.asarray(m.vertices, dtype=np.float64).copy()
-    F = np.asarray(m.triangles, dtype=np.int64).reshape(-1, 3).copy()
+        ply = read_ply(p)
+        V = ply_vertices(ply, p)
+        F = _ply_triangles(ply, p)
+    else:
+        import open3d as o3d
+
+        if not os.path.isfile(p):
+            raise ValueError(f"{p}: no such mesh file")
+        m = o3d.io.read_triangle_mesh(p)
+        V = np.asarray(m.vertices, dtype=np.float64).copy()
+        F = np.asarray(m.triangles, dtype=np.int64).reshape(-1, 3).copy()
     if len(V) == 0:
-        raise ValueError(f"{p}: not a readable mesh file (Open3D found no vertices)")
-    return Mesh(*check_mesh(V, F, allow_empty=True))
+        raise ValueError(f"{p}: not a readable mesh file (no vertices)")
+    try:
+        return Mesh(*check_mesh(V, F, allow_empty=True))
+    except (TypeError, ValueError) as exc:  # non-finite vertices, face indices out of range
+        raise ValueError(f"{p}: {exc}") from None
+
+
+def read_ply(path: str | os.PathLike) -> Any:
+    """Read a PLY file with ``plyfile``; the ``PlyData``, with a ``vertex`` element.
+
+    The header is checked first (:func:`toolkit.fileio.check_ply_header`: a regular
+    file whose element counts fit its size). Triangle faces are read as one fixed-size
+    block (fast); a file with other polygons is read row by row. A damaged file (a face
+    whose vertex count disagrees with the data, a truncated body) is refused rather
+    than misread.
+
+    Raises
+    ------
+    ValueError
+        Naming the file: missing, not PLY, damaged, or without a vertex element.
+    """
+    from plyfile import PlyData, PlyElementParseError, PlyHeaderParseError
+
+    p = os.fspath(path)
+    check_ply_header(p, what="not a readable PLY mesh file")
+    try:
+        try:
+            ply = PlyData.read(p, known_list_len={"face": {"vertex_indices": 3}})
+        except PlyElementParseError:
+            ply = PlyData.read(p)  # other polygons: row by row
+        ply["vertex"]
+    except (PlyHeaderParseError, PlyElementParseError, KeyError, ValueError, EOFError) as exc:
+        raise ValueError(f"{p}: not a readable PLY mesh file ({exc})") from None
+    return ply
+
+
+def ply_vertices(ply: Any, path: str | os.PathLike) -> np.ndarray:
+    """The ``(n, 3)`` float64 vertex positions of a :func:`read_ply` result (``path`` names
+    the file in errors)."""
+    v = ply["vertex"].data
+    if not {"x", "y", "z"} <= set(v.dtype.names or ()):
+        raise ValueError(f"{os.fspath(path)}: the PLY vertices have no x, y, z properties")
+    return np.column_stack([v["x"], v["y"], v["z"]]).astype(np.float64)
+
+
+def _ply_triangles(ply: Any, path: str) -> np.ndarray:
+    """The faces of a :func:`read_ply` result as ``(m, 3)`` int64 triangles (polygons
+    split into fans, as Open3D's reader does for convex faces)."""
+    if "face" not in ply:
+        return np.zeros((0, 3), np.int64)
+    data = ply["face"].data
+    key = next((k for k in ("vertex_indices", "vertex_index") if k in (data.dtype.names or ())), None)
+    if key is None:
+        raise ValueError(f"{path}: the PLY faces have no vertex_indices property")
+    idx = data[key]
+    if idx.dtype != object:
+        return np.asarray(idx, dtype=np.int64).reshape(-1, 3)
+    tris: list[tuple[int, int, int]] = []
+    for face in idx:
+        f = np.asarray(face, dtype=np.int64).ravel()
+        if len(f) < 3:
+            raise ValueError(f"{path}: not a readable PLY mesh file (a face with {len(f)} vertices: a damaged file?)")
+        tris.extend((int(f[0]), int(f[i]), int(f[i + 1])) for i in range(1, len(f) - 1))
+    return np.array(tris, dtype=np.int64).reshape(-1, 3)
 
 
 def read_vertex_labels(path: str | os.PathLike, *, name: str = "label") -> np.ndarray | None:
@@ -74,20 +140,7 @@ def read_vertex_labels(path: str | os.PathLike, *, name: str = "label") -> np.nd
     ValueError
         Naming the file: missing, or not a PLY file with a vertex element.
     """
-    from plyfile import PlyData, PlyElementParseError, PlyHeaderParseError
-
-    p = os.fspath(path)
-    if not os.path.isfile(p):
-        raise ValueError(f"{p}: no such mesh file")
-    try:
-        try:
-            # triangles: the faces are read as one fixed-size block (memory-mapped, fast)
-            ply = PlyData.read(p, known_list_len={"face": {"vertex_indices": 3}})
-        except PlyElementParseError:
-            ply = PlyData.read(p)  # other polygons: row by row
-        vertex = ply["vertex"]
-    except (PlyHeaderParseError, PlyElementParseError, KeyError, ValueError) as exc:
-        raise ValueError(f"{p}: not a readable PLY mesh file ({exc})") from None
+    vertex = read_ply(path)["vertex"]
     if name not in vertex.data.dtype.names:
         return None
     return np.asarray(vertex[name]).reshape(-1).astype(np.int64)

@@ -101,7 +101,7 @@ def test_read_ply_vertices_colors_and_errors(recon, recon_colored, tmp_path):
     with pytest.raises(ValueError, match="no such mesh file"):
         read_ply_vertices(tmp_path / "absent.ply")
     (tmp_path / "x.ply").write_text("not a ply")
-    with pytest.raises(ValueError, match=r"x\.ply: not a PLY mesh"):
+    with pytest.raises(ValueError, match=r"x\.ply: not a readable PLY mesh file"):
         read_ply_vertices(tmp_path / "x.ply")
 
 

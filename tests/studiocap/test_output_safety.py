@@ -1,0 +1,174 @@
+"""Outputs never written over their inputs, through links, or outside their folder (session 11's sweep).
+
+Each case is a user's mistake found by running the command line on bad input: a rig
+whose camera name climbs out of the output, a reconstruction into a folder of someone
+else's meshes or through a link, renders into the take, a take written over its own
+footage, an evaluation over the poses it reads, a device node replaced by a file, a
+stray image number that made a take of 10^20 frames. All are refused before anything
+is written, naming the path.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from toolkit.camera import Camera, Rig
+from toolkit.fileio import atomic_write, check_output_location, check_real_folders, scan_image_folder
+
+
+def _rig(name: str = "c0") -> Rig:
+    K = [[300.0, 0, 160.0], [0, 300.0, 120.0], [0, 0, 1]]
+    return Rig(cameras=(Camera(name, size=(320, 240), K=K, R=np.eye(3), t=[0.0, 0.0, 3.0]),))
+
+
+def test_output_location_is_never_an_input_nor_inside_one(tmp_path):
+    take = tmp_path / "take"
+    (take / "images").mkdir(parents=True)
+    check_output_location(tmp_path / "out", {"take": take})  # beside it: fine
+    with pytest.raises(ValueError, match="is the take itself"):
+        check_output_location(take, {"take": take})
+    with pytest.raises(ValueError, match="lies inside the take"):
+        check_output_location(take / "images" / "rec", {"take": take})
+    with pytest.raises(ValueError, match="holds the footage"):
+        check_output_location(tmp_path, {"footage": take}, replaces=True)
+    with pytest.raises(ValueError, match="filesystem root"):
+        check_output_location("/", {})
+    link = tmp_path / "link"
+    link.symlink_to(take, target_is_directory=True)
+    with pytest.raises(ValueError, match="is the take itself"):  # links are resolved
+        check_output_location(link, {"take": take})
+    (tmp_path / "out" / "meshes").mkdir(parents=True)
+    (tmp_path / "out" / "c0").symlink_to(take, target_is_directory=True)
+    check_real_folders(tmp_path / "out", ["meshes"])
+    with pytest.raises(ValueError, match="c0: is a symbolic link"):
+        check_real_folders(tmp_path / "out", ["meshes", "c0"])
+
+
+def test_atomic_write_refuses_a_device_fifo_or_folder(tmp_path):
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    with pytest.raises(OSError, match="not a regular file"):
+        atomic_write(fifo, b"x")
+    assert fifo.exists() and not fifo.is_file()  # the node is still there
+    with pytest.raises(OSError, match="is a folder"):
+        atomic_write(tmp_path, b"x")
+    target = tmp_path / "t.txt"
+    target.write_text("old")
+    link = tmp_path / "l.txt"
+    link.symlink_to(target)
+    atomic_write(link, "new")  # a link is replaced by the file, never written through
+    assert target.read_text() == "old" and link.read_text() == "new" and not link.is_symlink()
+
+
+def test_a_stray_image_number_is_refused_not_read_as_a_huge_take(tmp_path):
+    d = tmp_path / "c0"
+    d.mkdir()
+    for n in ("000000.png", "000001.png", "000003.png"):  # a dropped frame is fine
+        (d / n).write_bytes(b"")
+    assert list(scan_image_folder(d)) == [0, 1, 3]
+    (d / "IMG_20241225_081500.png").write_bytes(b"")
+    with pytest.raises(ValueError, match="IMG_20241225_081500.png lies far from the others"):
+        scan_image_folder(d)
+
+
+def test_a_foreign_rig_s_camera_names_never_reach_a_writer(tmp_path):
+    from calib.formats import read_rig_any, write_rig_any
+
+    with pytest.raises(ValueError, match=r"camera name '\.\./evil' is not a plain camera name"):
+        write_rig_any(_rig("../evil"), tmp_path / "ocv", "opencv")
+    assert not list(tmp_path.rglob("*.yml"))
+    folder = tmp_path / "ocv"
+    write_rig_any(_rig("c0"), folder, "opencv")  # one c0.yml
+    p = folder / "c0.yml"
+    p.write_text(p.read_text().replace("camera_name: c0", 'camera_name: "../evil"'))
+    with pytest.raises(ValueError, match=r"ocv: camera name '\.\./evil'"):
+        read_rig_any(folder)
+
+
+def test_reconstruction_output_checks(tmp_path):
+    from studiocap.run_state import abandon_run, begin_run, check_beside_output, check_output_folder
+
+    take = tmp_path / "take"
+    take.mkdir()
+    out = tmp_path / "out"
+    check_output_folder(out, inputs={"take": take})  # new: fine
+    (out / "meshes").mkdir(parents=True)
+    (out / "meshes" / "mine.ply").write_text("someone's mesh")
+    with pytest.raises(ValueError, match="holds meshes of no studiocap run"):
+        check_output_folder(out, inputs={"take": take})
+    with pytest.raises(ValueError, match="lies inside the take"):
+        check_output_folder(take / "rec", inputs={"take": take})
+    linked = tmp_path / "linked"
+    linked.mkdir()
+    (linked / "meshes").symlink_to(out / "meshes", target_is_directory=True)
+    with pytest.raises(ValueError, match="meshes: is a symbolic link"):
+        check_output_folder(linked, inputs={"take": take})
+    # a run refused mid-way is marked failed, not left for --resume to find
+    run = tmp_path / "run"
+    run.mkdir()
+    begin_run(run, "k1", resume=False)
+    abandon_run(run, "typo: no such keypoint folder")
+    state = json.loads((run / ".work" / "run.json").read_text())
+    assert state["state"] == "failed" and "typo" in state["reason"]
+    assert begin_run(run, "k2", resume=False) is None  # the next run starts without --resume
+    # a run another process began (an interruption) is not touched by this process's abandon
+    (run / ".work" / "run.json").write_text(json.dumps({"state": "running", "key": "k3", "run": "elsewhere"}))
+    abandon_run(run, "again")
+    assert json.loads((run / ".work" / "run.json").read_text())["state"] == "running"
+    # exports and evaluations go beside a reconstruction, never over what they read
+    check_beside_output(run / "performance.glb", run)
+    for bad in (run / "poses.json", run / "meshes" / "x.ply", run / ".work" / "e.json"):
+        with pytest.raises(ValueError, match="reconstruction's"):
+            check_beside_output(bad, run)
+    with pytest.raises(ValueError, match="inside the truth folder"):
+        check_beside_output(tmp_path / "truth" / "e.json", run, truth_folder=tmp_path / "truth")
+
+
+def test_renders_never_go_into_the_take_or_over_the_meshes(tmp_path):
+    from studiocap.freeview import check_render_destination
+
+    take, out = tmp_path / "take", tmp_path / "out"
+    (take / "images").mkdir(parents=True)
+    (out / "meshes").mkdir(parents=True)
+    assert check_render_destination(out / "renders", out, take, ["h0"]) == out / "renders"
+    for bad, why in ((take / "images", "inside the take"), (out, "reconstruction folder itself"),
+                     (out / "meshes", "reconstruction's meshes itself")):
+        with pytest.raises(ValueError, match=why):
+            check_render_destination(bad, out, take, ["h0"])
+
+
+def test_demo_refuses_a_folder_of_other_files(tmp_path):
+    from studiocap.demo import run_demo
+
+    (tmp_path / "keep.txt").write_text("mine")
+    with pytest.raises(ValueError, match="holds keep.txt, which is not a demo's"):
+        run_demo(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt"]
+
+
+def test_damaged_poses_and_rig_files_are_named_not_misread(tmp_path):
+    from calib.formats import read_rig_any, write_rig_any
+    from toolkit.body.model import POSES_FORMAT, read_poses_json
+
+    def poses(frames):
+        p = tmp_path / "poses.json"
+        p.write_text(json.dumps({"format": POSES_FORMAT, "params": ["a", "b"], "joints": ["j"], "frames": frames}))
+        return p
+
+    ok = {"frame": 0, "values": [0.0, 1.0], "positions": [[0.0, 0.0, 1.0]]}
+    assert len(read_poses_json(poses([ok]))["frames"]) == 1
+    for frames, why in (([ok, ok], "frame 0 is listed twice"), ([{**ok, "frame": "0"}], "'frame' must be a whole"),
+                        ([{**ok, "frame": -1}], "'frame' must be a whole"), ([{**ok, "values": [0.0]}], "'values' must be 2"),
+                        ([{**ok, "positions": [[0.0, 1.0]]}], "'positions' must be 1 x 3")):
+        with pytest.raises(ValueError, match=f"poses.json: .*{why}"):
+            read_poses_json(poses(frames))
+    folder = tmp_path / "em"
+    write_rig_any(_rig("c0"), folder, "easymocap")
+    (folder / "extri.yml").write_text("")  # truncated to nothing
+    with pytest.raises(ValueError, match="extri.yml: not an OpenCV FileStorage file"):
+        read_rig_any(folder)
