@@ -473,6 +473,18 @@ def _plate_from_take(cam: Camera, f: _Footage, files: list[Path | None] | None, 
     return est.plate
 
 
+def _check_subtraction_options(options: Mapping[str, Any]) -> None:
+    """Refuse bad background-subtraction options before anything is written: the
+    subtraction itself checks them, run once on a tiny blank image pair (lossy
+    footage's defaults included)."""
+    blank = np.zeros((8, 8, 3), np.uint8)
+    for opts in (dict(options), {**LOSSY_OPTIONS, **options}):
+        try:
+            subtract_background(blank, blank, **opts)
+        except (TypeError, ValueError) as exc:
+            raise FootageError(f"background options: {exc}; nothing written") from None
+
+
 def _subtraction_options(f: _Footage, options: Mapping[str, Any]) -> dict[str, Any]:
     """Background-subtraction options for one camera's footage: lossy footage (video,
     JPEG) blurs colour at the person's border, so it gets :data:`LOSSY_OPTIONS` first."""
@@ -625,6 +637,14 @@ def import_footage(
     if announced and start >= announced:
         raise FootageError(f"{root}: frames {start}:{'' if stop is None else stop} start after the footage's "
                            f"{announced} frames")
+    opts = dict(background_options or {})
+    if masks and background != "segment":
+        _check_subtraction_options(opts)
+    if announced:
+        n_take = (announced if stop is None else min(stop, announced)) - start
+        late = [int(i) for i in init_frames if isinstance(i, (int, np.integer)) and not isinstance(i, bool) and i >= n_take]
+        if late:
+            raise FootageError(f"init_frames {late}: the take will have {n_take} frames (0:{n_take}); nothing written")
     segmenter = None
     if masks and background == "segment":
         from .segmentation import PersonSegmenter
@@ -643,7 +663,6 @@ def import_footage(
     out_rig = Rig(tuple(replace(c, color_transform=None) for c in rig_obj), error_px=rig_obj.error_px,
                   metadata=dict(rig_obj.metadata)) if apply_color else rig_obj
     plates_ref = {c.name: (None if plates[c.name] is None else color(c, plates[c.name])) for c in rig_obj}
-    opts = dict(background_options or {})
     problems: list[str] = []
     n_masks = 0
     got: dict[str, int] = {}

@@ -225,6 +225,13 @@ def write_opencv(rig: Rig, path: str | os.PathLike, *, ext: str = "yml") -> Path
         out.parent.mkdir(parents=True, exist_ok=True)
         _write_one(rig[0], out)
         return out
+    if out.is_dir():  # a folder of camera files is read whole: another rig's files would join this one
+        ours = {f"{c.name}.{ext}" for c in rig}
+        other = sorted(q.name for q in out.iterdir() if q.suffix.lower() in SUFFIXES and q.name not in ours)
+        if other:
+            raise ValueError(f"{out}: holds camera files not of this rig ({', '.join(other[:4])}"
+                             f"{', ...' if len(other) > 4 else ''}), which a reader would take as cameras; give an "
+                             "empty folder or remove them")
     out.mkdir(parents=True, exist_ok=True)
     for c in rig:
         _write_one(c, out / f"{c.name}.{ext}")

@@ -64,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
     from calib.pipeline import calibrate_images
     from calib.report import write_report
     from toolkit.camera import read_rig, write_rig
+    from toolkit.fileio import check_output_location
 
     def say(line: str) -> None:
         if not args.quiet:
@@ -73,6 +74,9 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.parent.exists() and not out.parent.is_dir():
         raise ValueError(f"{out}: {out.parent} is not a folder")
+    report = None if args.no_report else (Path(args.report) if args.report else out.with_name(out.stem + "_report"))
+    if report is not None:  # a report (PNGs) among the footage would be read as a camera by the next calibration
+        check_output_location(report, {"calibration images": args.images})
     out.parent.mkdir(parents=True, exist_ok=True)
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
@@ -115,9 +119,8 @@ def run(args: argparse.Namespace) -> int:
     if args.easymocap:
         pi, pe = write_easymocap(result.rig, args.easymocap)
         say(f"wrote {pi} and {pe}")
-    if not args.no_report and result.calibration is not None:
-        folder = Path(args.report) if args.report else out.with_name(out.stem + "_report")
-        index = write_report(folder, result.calibration, result.color)
+    if report is not None and result.calibration is not None:
+        index = write_report(report, result.calibration, result.color)
         say(f"wrote the report {index}")
     t = result.timings_s
     say(f"time: detection {t['detect']:.1f} s, solve {t['solve']:.1f} s, colour {t['color']:.1f} s")

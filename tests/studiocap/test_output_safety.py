@@ -172,3 +172,32 @@ def test_damaged_poses_and_rig_files_are_named_not_misread(tmp_path):
     (folder / "extri.yml").write_text("")  # truncated to nothing
     with pytest.raises(ValueError, match="extri.yml: not an OpenCV FileStorage file"):
         read_rig_any(folder)
+
+
+def test_ingest_checks_its_options_before_writing_and_rig_folders_stay_one_rig(tmp_path):
+    import cv2
+
+    from calib.formats import write_rig_any
+    from ingest.importer import FootageError, import_footage
+
+    src = tmp_path / "footage"
+    (src / "c0").mkdir(parents=True)
+    (src / "background").mkdir()
+    img = np.full((240, 320, 3), 90, np.uint8)
+    for i in range(3):
+        cv2.imwrite(str(src / "c0" / f"{i:06d}.png"), img)
+    cv2.imwrite(str(src / "background" / "c0.png"), img)
+    for kw, why in (({"background_options": {"noise_sigma": -1.0}}, "noise_sigma must be >= 0"),
+                    ({"init_frames": [5]}, r"init_frames \[5\]: the take will have 3 frames")):
+        with pytest.raises(FootageError, match=why):
+            import_footage(src, _rig(), tmp_path / "take", **kw)
+        assert not (tmp_path / "take").exists()  # nothing written
+    with pytest.raises(FootageError, match="is the footage folder itself"):
+        import_footage(src, _rig(), src, overwrite=True)
+    assert sorted(p.name for p in (src / "c0").iterdir()) == ["000000.png", "000001.png", "000002.png"]
+    # an OpenCV folder of another rig's cameras is not mixed with this one's
+    folder = tmp_path / "ocv"
+    write_rig_any(_rig("c0"), folder, "opencv")
+    write_rig_any(_rig("c0"), folder, "opencv")  # the same rig again: fine
+    with pytest.raises(ValueError, match=r"holds camera files not of this rig \(c0.yml\)"):
+        write_rig_any(_rig("c9"), folder, "opencv")
