@@ -30,7 +30,7 @@ from typing import Any, NamedTuple
 import cv2
 import numpy as np
 
-from toolkit.checks import check_int
+from toolkit.checks import check_camera_name, check_int
 from toolkit.fileio import IMAGE_EXTENSIONS, align_footage, iter_video_frames, read_image, scan_footage
 
 from .boards import Board
@@ -284,6 +284,11 @@ def list_camera_sources(images_dir: str | os.PathLike) -> dict[str, list[Path | 
     found = scan_footage(root, what="calibration images")
     if not found:
         raise ValueError(f"{root}: holds no camera folders with images (expected {root}/<cam>/000000.png or {root}/<cam>.mp4)")
+    for k in found:  # camera names become rig names and file names
+        try:
+            check_camera_name(k, name="camera folder name")
+        except ValueError as exc:
+            raise ValueError(f"{root / k}: {exc}") from None
     aligned = align_footage({k: v for k, v in found.items() if v.kind == "images"}, where=root)
     return {k: (aligned.frames[k] if v.kind == "images" else v.path) for k, v in found.items()}
 
@@ -345,7 +350,13 @@ def detect_cameras(
             if img is None:  # a gap in the camera's numbering: no board there
                 frames.append(None)
                 continue
-            size = (img.shape[1], img.shape[0])
+            here = (img.shape[1], img.shape[0])
+            if size != (0, 0) and here != size:
+                src = sources[name]
+                where = src[len(frames)] if isinstance(src, list) else f"{src} frame {len(frames)}"
+                raise ValueError(f"{where}: {here[0]}x{here[1]} px, camera {name!r}'s other images are "
+                                 f"{size[0]}x{size[1]} px")
+            size = here
             d = detect_board(img, board, min_corners=min_corners, detector=detector, mirrored_first=mirrored)
             if d is not None:
                 mirrored = d.mirrored

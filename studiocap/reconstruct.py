@@ -428,7 +428,7 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
         if source.source is not None:
             kps = gather_keypoints(tk, source.source, kp_frames, threshold_px=cfg.keypoint_threshold_px)
             sync = estimate_take_sync(kps, [tk.rig[c] for c in kps.camera_names])
-            for w in keypoint_warnings(kps, sync=sync):
+            for w in keypoint_warnings(kps, sync=sync, sizes={c.name: tuple(c.size) for c in tk.rig}):
                 say_warning(progress, warnings, w)
             write_take_keypoints3d(out / "keypoints3d.json", kps, out_frames)
 

@@ -99,6 +99,11 @@ def refine_principal_points(take: Any, source: Any, *, fit_frames: Sequence[int]
         raise ValueError(f"{take.path}: fit and check frames must be non-empty and within the take's {n} frames, "
                          f"got {bad[:5] or 'an empty list'}")
     kf = gather_keypoints(take, source, fit, threshold_px=threshold_px)
+    seen = np.isfinite(kf.detected_uv).all(axis=-1).any(axis=(0, 2))  # (f, c, 13, 2) -> per camera
+    if int(np.count_nonzero(seen)) < 2:
+        raise ValueError(f"{getattr(source, 'folder', 'the keypoints')}: keypoints in {int(np.count_nonzero(seen))} of the take's "
+                         f"cameras {rig.names}; refining the rig needs detections in at least two (keypoints of "
+                         "another take?)")
     # An offset camera also pulls the points the others are compared with: move the camera
     # that stands out most, estimate again (at most twice per camera), until none is off
     # by more than min_shift_px.
@@ -123,5 +128,9 @@ def refine_principal_points(take: Any, source: Any, *, fit_frames: Sequence[int]
     after = triangulate_take_keypoints(list(new), check, kc.detected_uv, kc.detected_conf,
                                        threshold_px=threshold_px).camera_rms()
     names = rig.names
+    lost = [n for n, v in zip(names, before.tolist()) if not np.isfinite(v)]
+    if lost:
+        raise ValueError(f"{getattr(source, 'folder', 'the keypoints')}: no keypoint of camera(s) {lost} triangulates through "
+                         f"the rig in the check frames (keypoints of another take or rig?); no rig written")
     return RigRefinement(new, shift, dict(zip(names, before.tolist())), dict(zip(names, after.tolist())), fit, check)
 

@@ -423,7 +423,8 @@ def estimate_take_sync(kps: TakeKeypoints, cameras: Sequence[Any], *, max_offset
 
 
 def keypoint_warnings(kps: TakeKeypoints, *, min_joints: int = MIN_JOINTS, outlier_fraction: float = 0.25,
-                      reprojection_ratio: float = 2.0, sync: SyncEstimate | None = None) -> list[str]:
+                      reprojection_ratio: float = 2.0, sync: SyncEstimate | None = None,
+                      sizes: dict[str, tuple[int, int]] | None = None) -> list[str]:
     """Warnings a user can act on, one sentence each.
 
     - frames where fewer than ``min_joints`` of the 13 joints could be triangulated (the
@@ -432,9 +433,21 @@ def keypoint_warnings(kps: TakeKeypoints, *, min_joints: int = MIN_JOINTS, outli
       ``outlier_fraction`` and twice as often as the median camera, or whose median
       reprojection error is ``reprojection_ratio`` times the others' (its calibration,
       its sync, or its image size);
-    - cameras whose frames are late or early (``sync``, from :func:`estimate_take_sync`).
+    - cameras whose frames are late or early (``sync``, from :func:`estimate_take_sync`);
+    - with ``sizes`` (camera -> image ``(width, height)``), a camera a tenth or more of
+      whose detections lie outside its image (keypoints of another take or image size).
     """
     out = []
+    for j, cam in enumerate(kps.camera_names):
+        if sizes is None or cam not in sizes:
+            continue
+        uv = kps.detected_uv[:, j].reshape(-1, 2)
+        uv = uv[np.isfinite(uv).all(axis=1)]
+        w, h = sizes[cam]
+        off = (uv[:, 0] < -0.05 * w) | (uv[:, 0] > 1.05 * w) | (uv[:, 1] < -0.05 * h) | (uv[:, 1] > 1.05 * h)
+        if len(uv) and off.mean() >= 0.1:
+            out.append(f"camera {cam}: {100 * off.mean():.0f} % of its keypoints lie outside its {w}x{h} image: "
+                       "keypoints of another take or another image size?")
     few = [int(fr) for fr in kps.frames if kps.n_joints(int(fr)) < min_joints]
     if few:
         shown = ", ".join(str(x) for x in few[:10]) + (" ..." if len(few) > 10 else "")

@@ -201,3 +201,19 @@ def test_ingest_checks_its_options_before_writing_and_rig_folders_stay_one_rig(t
     write_rig_any(_rig("c0"), folder, "opencv")  # the same rig again: fine
     with pytest.raises(ValueError, match=r"holds camera files not of this rig \(c0.yml\)"):
         write_rig_any(_rig("c9"), folder, "opencv")
+
+
+
+def test_keypoints_outside_the_images_are_warned_about():
+    from studiocap.take_keypoints import TakeKeypoints, keypoint_warnings
+
+    f, c = 4, 2
+    uv = np.full((f, c, 13, 2), 100.0)
+    uv[:, 1] = 900.0  # camera b: every keypoint beyond its 256 px image
+    kps = TakeKeypoints(camera_names=("a", "b"), frames=np.arange(f), detected_uv=uv, detected_conf=np.ones((f, c, 13)),
+                        uv=uv, conf=np.ones((f, c, 13)), points=np.zeros((f, 13, 3)), point_conf=np.ones((f, 13)),
+                        reprojection_px=np.ones((f, c)), swapped=np.zeros((f, c), bool), outlier_fraction=np.zeros(c))
+    said = keypoint_warnings(kps, sizes={"a": (256, 256), "b": (256, 256)})
+    assert said == ["camera b: 100 % of its keypoints lie outside its 256x256 image: keypoints of another take or "
+                    "another image size?"]
+    assert keypoint_warnings(kps) == []  # without the image sizes nothing is said
