@@ -57,6 +57,9 @@ REQUIRED_JOINTS = (
 )
 
 
+#: A mean joint error beyond which the truth is probably another take's [m].
+SUSPECT_JOINT_ERROR_M = 0.25
+
 def _read_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     V, F = read_mesh(path)  # a damaged PLY is refused, naming the file
     if len(V) == 0 or len(F) == 0:
@@ -293,6 +296,9 @@ class Evaluation:
         (:func:`studiocap.freeview.evaluate_hidden_views`): ``psnr_box_db``,
         ``ssim_box``, ``psnr_image_db``, ``ssim_image``, ``mask_iou``. Empty without
         hidden cameras or a take.
+    warnings : list of str
+        What makes the figures doubtful: frames a stage's meshes lack (its figures cover
+        fewer frames), a joint error so large that the truth is probably another take's.
     """
 
     frames: list[int] = field(default_factory=list)
@@ -304,6 +310,7 @@ class Evaluation:
     report_iou_mean: float = float("nan")
     per_frame: list[dict] = field(default_factory=list)
     free_viewpoint: dict[str, dict] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict:
         """The figures as strict-JSON-ready data (non-finite values become None)."""
@@ -318,6 +325,7 @@ class Evaluation:
             "report_iou_mean": self.report_iou_mean,
             "per_frame": self.per_frame,
             "free_viewpoint": self.free_viewpoint,
+            "warnings": self.warnings,
         })
 
 
@@ -444,6 +452,14 @@ def evaluate_output(
                 for c, v in zip(rig, vals):
                     per.setdefault(c.name, []).append(v)
         ev.per_frame.append(row)
+    for stage, sub in _STAGES:
+        lacking = [f for f in wanted if not (out_dir / sub / f"{f:06d}.ply").is_file()]
+        if lacking and len(lacking) < len(wanted):
+            ev.warnings.append(f"{out_dir / sub}: no mesh file of frame(s) {lacking[:5]}{' ...' if len(lacking) > 5 else ''}: "
+                               f"its figures cover {len(wanted) - len(lacking)} of the {len(wanted)} frames")
+    if np.isfinite(ev.joint_error_mean_m) and ev.joint_error_mean_m > SUSPECT_JOINT_ERROR_M:
+        ev.warnings.append(f"mean joint error {1000 * ev.joint_error_mean_m:.0f} mm: is {truth_dir} the truth of the "
+                           "take this reconstruction was made from?")
     for stage, lst in sums.items():
         ev.surface[stage] = {k: _nanmean([getattr(s, a) for s in lst]) for k, a in _SURFACE_KEYS}
     for stage, kinds in ious.items():

@@ -420,6 +420,12 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
         raise ValueError(f"{tk.path}: {refusal}")
     for w in sil_warnings:
         say_warning(progress, warnings, w)
+    for cam, lost in tk.dropped().items():  # the fit uses the other cameras in those frames: say so
+        lost = [f for f in lost if a <= f < b]
+        if lost:
+            shown = ", ".join(map(str, lost[:8])) + (" ..." if len(lost) > 8 else "")
+            say_warning(progress, warnings, f"camera {cam} has no image in {len(lost)} of the {b - a} frames "
+                                            f"({shown}): the fit uses the other cameras there")
     with clock.stage("keypoints"):
         kp_frames = list(range(min([a, *listed_init]), b))
         source = open_keypoint_source(tk, keypoints, out, frames=kp_frames, progress=progress, runner=runner)

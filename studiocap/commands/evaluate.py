@@ -83,6 +83,7 @@ def format_evaluation(doc: dict) -> str:
     lines.append(f"joints: mean {mm(doc['joint_error_mean_m'])} mm")
     for j, e in doc["joint_error_per_joint_m"].items():
         lines.append(f"  {j:11s} mean {mm(e)} mm, max {mm(doc['joint_error_max_m'].get(j))} mm")
+    lines += [f"warning: {w}" for w in doc.get("warnings", [])]
     return "\n".join(lines)
 
 

@@ -122,7 +122,27 @@ def test_evaluate_output_of_the_truth_itself(perfect):
     assert "refined" not in ev.surface
     doc = ev.as_dict()
     assert doc["format"] == "studiocap-evaluation/1" and doc["report_iou_mean"] is None
+    assert doc["warnings"] == []
     json.dumps(doc, allow_nan=False)
+
+
+def test_evaluate_says_what_makes_its_figures_doubtful(perfect, tmp_path):
+    import shutil
+
+    from studiocap.evaluate import evaluate_output
+
+    out0, truth = perfect
+    out = tmp_path / "out"
+    shutil.copytree(out0, out)
+    (out / "meshes_stc" / "000001.ply").unlink()  # one frame's mesh lost
+    doc = json.loads((out / "poses.json").read_text())
+    for fr in doc["frames"]:
+        fr["positions"] = [[x + 1.0, y, z] for x, y, z in fr["positions"]]  # a metre off: another take's truth?
+    (out / "poses.json").write_text(json.dumps(doc))
+    ev = evaluate_output(out, truth, silhouettes=False, renders=False)
+    assert len(ev.warnings) == 2
+    assert "meshes_stc: no mesh file of frame(s) [1]: its figures cover 1 of the 2 frames" in ev.warnings[0]
+    assert ev.warnings[1].startswith("mean joint error 1000 mm")
 
 
 def test_cli_evaluate_prints_and_writes_strict_json(perfect, tmp_path, capsys):

@@ -217,3 +217,21 @@ def test_keypoints_outside_the_images_are_warned_about():
     assert said == ["camera b: 100 % of its keypoints lie outside its 256x256 image: keypoints of another take or "
                     "another image size?"]
     assert keypoint_warnings(kps) == []  # without the image sizes nothing is said
+
+
+def test_reconstruct_says_which_camera_lacks_images(tmp_path):
+    import shutil
+
+    from studiocap.reconstruct import FitConfig, reconstruct_take
+    from studiocap.simulate.session import simulate_session
+
+    s = simulate_session(tmp_path / "s", actor="template", n_frames=2, size=(96, 96), calibration_frames=0,
+                         init_frames=1, resolution=16)
+    take = tmp_path / "take"
+    shutil.copytree(s.take, take)
+    (take / "images" / "c3" / "000001.png").unlink()
+    cfg = FitConfig(resolution=16, k=1, stc_iterations=1, skeleton_iterations=1, fit_px=96)
+    res = reconstruct_take(take, tmp_path / "out", refine=False, config=cfg, keypoints=False)
+    said = json.loads((tmp_path / "out" / "report.json").read_text())["warnings"]
+    assert "camera c3 has no image in 1 of the 2 frames (1): the fit uses the other cameras there" in said
+    assert res is not None
