@@ -310,9 +310,12 @@ def parse_frame_offsets(text: str) -> dict[str, int]:
         try:
             if not sep or not name.strip():
                 raise ValueError
-            out[name.strip()] = int(d)
+            off = int(d)
         except ValueError:
             raise ValueError(f"frame offsets must be CAM=D[,CAM=D...] with whole numbers D, got {item!r}") from None
+        if name.strip() in out:
+            raise ValueError(f"frame offsets name camera {name.strip()!r} twice ({text!r})")
+        out[name.strip()] = off
     return out
 
 

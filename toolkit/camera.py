@@ -111,11 +111,17 @@ class Camera:
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"camera name must be a non-empty string, got {self.name!r}")
         try:
+            if any(isinstance(v, (bool, np.bool_)) for v in self.size):
+                raise TypeError("a bool is not a size")
             size = tuple(int(s) for s in check_array(self.size, name="size", shape=(2,), dtype=np.int64))
         except (ValueError, TypeError):
             size = ()
         if len(size) != 2 or min(size) <= 0:
             raise ValueError(f"camera {self.name!r}: size must be (width, height) > 0, got {self.size!r}")
+        try:
+            check_image_size(size)
+        except ValueError as exc:
+            raise ValueError(f"camera {self.name!r}: {exc}") from None
         K = check_array(self.K, name=f"camera {self.name!r} K", shape=(3, 3))
         if K[0, 0] <= 0 or K[1, 1] <= 0 or abs(K[2, 2] - 1) > 1e-9 or K[1, 0] or K[2, 0] or K[2, 1]:
             raise ValueError(f"camera {self.name!r}: K must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0")

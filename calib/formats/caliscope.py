@@ -83,7 +83,10 @@ def read_caliscope(path: str | os.PathLike) -> Rig:
     data = read_toml(p, missing="no such caliscope camera file")
     cams, errors = [], []
     for key, sec in sorted(_tables(data, p), key=lambda kv: _id(kv[0], kv[1], p)):
-        if sec.get("ignore", False):
+        ignore = sec.get("ignore", False)
+        if not isinstance(ignore, bool):
+            raise ValueError(f"{p}: [{key}] ignore must be true or false, got {ignore!r}")
+        if ignore:
             continue
         if sec.get("fisheye", False):
             raise ValueError(f"{p}: [{key}] is a fisheye camera, which studiocap's pinhole model cannot represent")

@@ -106,6 +106,8 @@ def guess_format(path: str | os.PathLike) -> str:
     p = _resolve(Path(path))
     if p.is_dir():
         return _guess_folder(p)
+    if os.path.lexists(p) and not p.is_file():
+        raise ValueError(f"{p}: not a regular file (a device, FIFO or broken link is not read as a rig)")
     if not p.is_file():
         raise ValueError(f"{p}: no such rig file or folder")
     low = p.name.lower()
@@ -153,7 +155,11 @@ def read_rig_any(path: str | os.PathLike, fmt: str | None = None) -> Rig:
     """
     p = _resolve(Path(path)) if fmt not in ("easymocap", "opencv") else Path(path)
     fmt = guess_format(p) if fmt is None else _check_name(fmt, name="fmt")
-    return _plain_names(FORMATS[fmt].read(p), p)
+    try:
+        rig = FORMATS[fmt].read(p)
+    except (TypeError, ValueError) as exc:  # a reader's checks (Camera, Rig) need not know the file
+        raise ValueError(str(exc) if str(exc).startswith(str(p)) else f"{p}: {exc}") from None
+    return _plain_names(rig, p)
 
 
 def _plain_names(rig: Rig, path: Path) -> Rig:

@@ -7,6 +7,7 @@ biomechanics tools read; see :mod:`studiocap.export` and docs/FORMATS.md.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 __all__ = ["add_parser", "run", "guess_format"]
 
@@ -55,7 +56,12 @@ def run(args: argparse.Namespace) -> int:
 
     from ..run_state import check_beside_output
 
+    if not str(args.out).strip():
+        raise ValueError("--out must name a file (or a folder for keypoints3d)")
     fmt = args.fmt or guess_format(args.out)
+    named = Path(args.out).suffix.lower()
+    if args.fmt and named and _SUFFIX.get(named, fmt) != fmt:
+        raise ValueError(f"{args.out}: the suffix {named!r} names {_SUFFIX[named]}, not --format {fmt}")
     check_beside_output(args.out, args.recon)  # never over the reconstruction it reads
     perf = read_performance(args.recon, fps=args.fps, surface=args.surface)
     path = export_performance(perf, fmt, args.out)

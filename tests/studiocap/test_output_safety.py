@@ -235,3 +235,27 @@ def test_reconstruct_says_which_camera_lacks_images(tmp_path):
     said = json.loads((tmp_path / "out" / "report.json").read_text())["warnings"]
     assert "camera c3 has no image in 1 of the 2 frames (1): the fit uses the other cameras there" in said
     assert res is not None
+
+
+def test_small_misreads_are_refused(tmp_path, capsys):
+    from calib.formats import read_rig_any
+    from ingest.importer import parse_frame_offsets
+    from studiocap.cli import main
+
+    with pytest.raises(ValueError, match="name camera 'c0' twice"):
+        parse_frame_offsets("c0=1,c0=2")
+    K = [[300.0, 0, 160.0], [0, 300.0, 120.0], [0, 0, 1]]
+    with pytest.raises(ValueError, match="size must be"):
+        Camera("c0", size=(True, True), K=K)  # TOML's size = [true, true] is not 1 x 1
+    with pytest.raises(ValueError, match="camera 'c0'"):
+        Camera("c0", size=(999_999, 240), K=K)
+    cal = tmp_path / "camera_array.toml"
+    cal.write_text('[cam_0]\nport = 0\nignore = "false"\nsize = [320, 240]\n')
+    with pytest.raises(ValueError, match=r"\[cam_0\] ignore must be true or false"):
+        read_rig_any(cal)
+    fifo = tmp_path / "rig.toml"
+    os.mkfifo(fifo)
+    with pytest.raises(ValueError, match="not a regular file"):
+        read_rig_any(fifo)
+    assert main(["export", str(tmp_path / "nowhere"), "--format", "bvh", "--out", str(tmp_path / "a.glb")]) == 2
+    assert "the suffix '.glb' names glb, not --format bvh" in capsys.readouterr().err
