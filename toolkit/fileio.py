@@ -399,22 +399,26 @@ def scan_image_folder(folder: str | os.PathLike, *, error: type[ValueError] = Va
 #: numbering of a camera's images may have gaps (dropped frames), but not of this size.
 MAX_SPAN_PER_IMAGE = 4
 _SPAN_SLACK = 100
+#: Most frames a numbering may span at all (a take of ten million frames is not footage).
+MAX_SPAN_FRAMES = 10_000_000
 
 
 def _check_numbering(numbers: list[int], file_of: Any, *, where: Any, error: type[ValueError]) -> None:
-    """Refuse a numbering whose span is far larger than its count of images (sorted
-    ``numbers``): one stray file (``IMG_20241225_081500.png`` among ``000000.png``...)
-    would otherwise make a take of tens of thousands of empty frames, or exhaust memory."""
+    """Refuse a numbering with one gap far wider than the others (sorted ``numbers``):
+    one stray file (``IMG_20241225_081500.png`` among ``000000.png``...) would otherwise
+    make a take of tens of thousands of empty frames, or exhaust memory. An even sparse
+    numbering (every 100th frame kept) is fine, up to :data:`MAX_SPAN_FRAMES`."""
     if len(numbers) < 2:
         return
     span = numbers[-1] - numbers[0] + 1
-    if span <= MAX_SPAN_PER_IMAGE * len(numbers) + _SPAN_SLACK:
-        return
-    low_gap, high_gap = numbers[1] - numbers[0], numbers[-1] - numbers[-2]
-    odd = file_of(numbers[-1] if high_gap >= low_gap else numbers[0])
-    raise error(f"{where}: {len(numbers)} images numbered {numbers[0]}..{numbers[-1]} span {span} frames; "
-                f"{Path(str(odd)).name} lies far from the others (a stray file? the frame number is the last "
-                "run of digits in the name)")
+    gaps = np.diff(np.asarray(numbers, dtype=object))
+    k = int(np.argmax(gaps))
+    odd = file_of(numbers[k + 1] if k + 1 == len(numbers) - 1 or k > 0 else numbers[0])
+    wide = span > MAX_SPAN_PER_IMAGE * len(numbers) + _SPAN_SLACK and gaps[k] > 100 * np.median(gaps) + 100
+    if wide or span > MAX_SPAN_FRAMES:
+        raise error(f"{where}: {len(numbers)} images numbered {numbers[0]}..{numbers[-1]} span {span} frames; "
+                    f"{Path(str(odd)).name} lies far from the others (a stray file? the frame number is the last "
+                    "run of digits in the name)")
 
 
 #: The folder of clean plates in a footage folder (``background/<cam>.png``, ``<cam>/`` or

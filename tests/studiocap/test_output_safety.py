@@ -259,3 +259,14 @@ def test_small_misreads_are_refused(tmp_path, capsys):
         read_rig_any(fifo)
     assert main(["export", str(tmp_path / "nowhere"), "--format", "bvh", "--out", str(tmp_path / "a.glb")]) == 2
     assert "the suffix '.glb' names glb, not --format bvh" in capsys.readouterr().err
+
+
+def test_an_even_sparse_numbering_is_footage_a_lone_far_number_is_not(tmp_path):
+    d = tmp_path / "c0"
+    d.mkdir()
+    for n in range(0, 1000, 100):  # every 100th frame kept: fine
+        (d / f"frame{n:06d}.png").write_bytes(b"")
+    assert len(scan_image_folder(d)) == 10
+    (d / "frame099999999999.png").write_bytes(b"")
+    with pytest.raises(ValueError, match="frame099999999999.png lies far from the others"):
+        scan_image_folder(d)
