@@ -58,6 +58,9 @@ PAPER_RGB = 205.0
 INK_RGB = 30.0
 
 
+#: Largest square of a calibration board [m] (a board given in millimetres is refused).
+MAX_SQUARE_M = 1.0
+
 class BoardFileError(ValueError):
     """A ``board.toml`` that cannot be read: the message names the file and the problem."""
 
@@ -163,6 +166,9 @@ class Board:
         check_int(self.squares_x, name="squares_x", minimum=3)
         check_int(self.squares_y, name="squares_y", minimum=3 if self.type == "chessboard" else 2)
         check_positive(self.square_length_m, name="square_length_m")
+        if self.square_length_m > MAX_SQUARE_M:  # a board's lengths in millimetres, say
+            raise ValueError(f"square_length_m is in metres: {self.square_length_m:g} m squares are no calibration "
+                             f"board (at most {MAX_SQUARE_M:g} m; millimetres given?)")
         if self.type == "charuco":
             if self.marker_length_m is None:
                 raise ValueError("marker_length_m is required for a charuco board")

@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from toolkit.camera import Camera, Rig
-from toolkit.fileio import read_image, read_video_frame
+from toolkit.fileio import PLATES_FOLDER, read_image, read_video_frame
 
 from .boards import Board
 from .color import ColorCalibration, estimate_color_transforms, sample_board_colors
@@ -190,6 +190,9 @@ def calibrate_images(
     say = progress or (lambda s: None)
     sources = list_camera_sources(images_dir)
     say(f"{len(sources)} cameras in {images_dir}: {', '.join(sources)}")
+    others = [q for q in Path(images_dir).iterdir() if q.is_dir() and not q.name.startswith(".")]
+    for empty in sorted(q.name for q in others if q.name not in sources and q.name != PLATES_FOLDER):
+        say(f"warning: {Path(images_dir) / empty}: no images; not a camera of the calibrated rig")
     t0 = time.perf_counter()
 
     def det_progress(name: str, done: int, total: int) -> None:

@@ -85,8 +85,11 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
     if not 1 <= args.cameras <= 256:
         raise ValueError(f"--cameras must lie in [1, 256], got {args.cameras}")
-    if args.hidden_cameras < 0:
-        raise ValueError(f"--hidden-cameras must be >= 0, got {args.hidden_cameras}")
+    if not 0 <= args.hidden_cameras <= max(1, args.cameras // 2):
+        raise ValueError(f"--hidden-cameras must lie in [0, {max(1, args.cameras // 2)}] (at most half of "
+                         f"--cameras {args.cameras}), got {args.hidden_cameras}")
+    if not 0 <= args.init_frames <= args.frames:
+        raise ValueError(f"--init-frames must lie in [0, --frames {args.frames}], got {args.init_frames}")
     s = simulate_session(
         args.out, n_frames=args.frames, size=args.size, seed=args.seed, n_cameras=args.cameras, fov_deg=args.fov,
         distortion=args.distortion, motion=args.motion, actor=args.actor, hidden_cameras=args.hidden_cameras,

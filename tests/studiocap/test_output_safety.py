@@ -270,3 +270,16 @@ def test_an_even_sparse_numbering_is_footage_a_lone_far_number_is_not(tmp_path):
     (d / "frame099999999999.png").write_bytes(b"")
     with pytest.raises(ValueError, match="frame099999999999.png lies far from the others"):
         scan_image_folder(d)
+
+
+def test_a_board_in_millimetres_and_simulate_s_clamps_are_refused(tmp_path, capsys):
+    from calib.boards import Board
+    from studiocap.cli import main
+
+    with pytest.raises(ValueError, match="millimetres given"):
+        Board(type="chessboard", squares_x=9, squares_y=7, square_length_m=25.0)
+    assert main(["simulate", "--out", str(tmp_path / "s"), "--frames", "2", "--hidden-cameras", "5"]) == 2
+    assert "--hidden-cameras must lie in [0, 4]" in capsys.readouterr().err
+    assert main(["simulate", "--out", str(tmp_path / "s"), "--frames", "2", "--init-frames", "10"]) == 2
+    assert "--init-frames must lie in [0, --frames 2]" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()
