@@ -58,8 +58,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--hidden-cameras", type=int, default=1, metavar="N",
                    help="cameras the take does not contain, for evaluation: truth/hidden/ (default 1; at most half the cameras)")
     p.add_argument("--fps", type=float, default=25.0, help="frame rate [1/s] (default 25)")
-    p.add_argument("--init-frames", type=int, default=8, metavar="K",
-                   help="frames of the initialization pose at the start (default 8)")
+    p.add_argument("--init-frames", type=int, default=None, metavar="K",
+                   help="frames of the initialization pose at the start (default 8, or all frames of a shorter take)")
     p.add_argument("--resolution", type=int, default=32, metavar="R",
                    help="body template resolution (default 32, about 4k vertices)")
     p.add_argument("--noise", type=float, default=2.0, metavar="SIGMA", help="sensor noise [grey levels] (default 2)")
@@ -88,7 +88,9 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.hidden_cameras <= max(1, args.cameras // 2):
         raise ValueError(f"--hidden-cameras must lie in [0, {max(1, args.cameras // 2)}] (at most half of "
                          f"--cameras {args.cameras}), got {args.hidden_cameras}")
-    if not 0 <= args.init_frames <= args.frames:
+    if args.init_frames is None:
+        args.init_frames = min(8, args.frames)
+    elif not 0 <= args.init_frames <= args.frames:  # given: never clamped
         raise ValueError(f"--init-frames must lie in [0, --frames {args.frames}], got {args.init_frames}")
     s = simulate_session(
         args.out, n_frames=args.frames, size=args.size, seed=args.seed, n_cameras=args.cameras, fov_deg=args.fov,
