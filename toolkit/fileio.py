@@ -413,7 +413,7 @@ def _check_numbering(numbers: list[int], file_of: Any, *, where: Any, error: typ
     span = numbers[-1] - numbers[0] + 1
     gaps = np.diff(np.asarray(numbers, dtype=object))
     k = int(np.argmax(gaps))
-    odd = file_of(numbers[k + 1] if k + 1 == len(numbers) - 1 or k > 0 else numbers[0])
+    odd = file_of(numbers[0] if k == 0 and len(numbers) > 2 else numbers[k + 1])  # the file beyond the wide gap
     wide = span > MAX_SPAN_PER_IMAGE * len(numbers) + _SPAN_SLACK and gaps[k] > 100 * np.median(gaps) + 100
     if wide or span > MAX_SPAN_FRAMES:
         raise error(f"{where}: {len(numbers)} images numbered {numbers[0]}..{numbers[-1]} span {span} frames; "

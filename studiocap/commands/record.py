@@ -60,7 +60,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     try:  # a Ctrl-C before the recording starts (loading, checking, opening the source): nothing written
         from ingest.record import RecordInterrupted, open_source, record
-        from ingest.sources import MAX_FPS, MIN_FPS, check_image_size
+        from ingest.sources import MAX_FPS, MIN_FPS, check_image_size, parse_source
         from toolkit.camera import read_rig
 
         if not 0 < args.seconds <= MAX_SECONDS:  # NaN too
@@ -75,12 +75,12 @@ def run(args: argparse.Namespace) -> int:
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"--size: {exc}") from None
         rig = read_rig(args.rig) if args.rig else None
-        kind, _, where = str(args.source).partition(":")
-        if kind == "files" and where:
+        kind, where = parse_source(args.source)
+        if kind == "files":
             from toolkit.fileio import check_output_location
 
             # --overwrite swaps the whole take folder in: it must not hold the footage it reads
-            check_output_location(args.out, {"source footage": where}, replaces=True)
+            check_output_location(args.out, {"source footage": where[0]}, replaces=True)
         devices = open_source(args.source, fps=args.fps, size=args.size, software_trigger=args.software_trigger)
     except KeyboardInterrupt:
         print(f"studiocap record: interrupted before the recording started; nothing was written to {args.out}",
