@@ -31,7 +31,8 @@ from toolkit.checks import (
     check_rng,
 )
 
-__all__ = ["CalibrationFootage", "board_poses", "default_board", "render_board_view", "write_calibration_footage"]
+__all__ = ["CalibrationFootage", "MIN_SQUARE_PX", "board_poses", "board_views", "default_board", "render_board_view",
+           "write_calibration_footage"]
 
 
 class CalibrationFootage(NamedTuple):
@@ -116,6 +117,7 @@ def board_poses(
     close_fraction: float = 0.35,
     volume_m: tuple[float, float, float] = (4.0, 4.0, 3.0),
     origin_board: bool = False,
+    min_views: int = 0,
     rng: np.random.Generator | int | None = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Board poses moved through the studio at varied tilts, some lying on the floor.
@@ -141,6 +143,13 @@ def board_poses(
 
     Every pose is spun in its plane at random (by up to +-35 deg when standing).
 
+    With ``min_views`` > 0, a camera that would see the board in fewer than ``min_views``
+    frames (:func:`board_views`; the cameras far from most boards, with few of them
+    facing it) gets frames re-aimed at it: boards held 2.2 to 3.4 m in front of it,
+    replacing the least seen frames no other camera needs (never a floor frame), as long
+    as such frames remain. Where every camera sees the board in ``min_views`` frames the
+    poses are those drawn without it, and ``rng`` is left as it would be without it.
+
     Returns
     -------
     poses : (n_frames, 4, 4) float64
@@ -148,6 +157,7 @@ def board_poses(
     on_floor : (n_frames,) bool
     """
     n = check_int(n_frames, name="n_frames", minimum=1)
+    min_views = check_int(min_views, name="min_views", minimum=0)
     gen = check_rng(rng)
     centres = np.array([c.centre for c in rig])
     n_floor = int(round(check_nonnegative(floor_fraction, name="floor_fraction") * n))
@@ -172,21 +182,7 @@ def board_poses(
             poses[f] = _frame_from_facing(centre, np.array([0.0, 0.0, 1.0]), gen.uniform(-np.pi, np.pi), board)
             continue
         if kind[f] == 1:
-            ci = int(gen.integers(len(rig)))
-            cam = rig[ci]
-            for _ in range(20):
-                uv = np.array([[gen.uniform(-0.1, 1.1) * cam.width, gen.uniform(-0.1, 1.1) * cam.height]])
-                ray = cam.rays(uv)[1][0]
-                centre = cam.centre + gen.uniform(1.6, 2.8) * ray
-                if centre[2] > 0.4:
-                    break
-            d = cam.centre - centre
-            d /= np.linalg.norm(d)
-            tilt_axis = np.cross(d, gen.normal(size=3))
-            tilt_axis /= np.linalg.norm(tilt_axis)
-            ang = np.radians(gen.uniform(-50, 50))
-            facing = d * np.cos(ang) + np.cross(tilt_axis, d) * np.sin(ang)
-            poses[f] = _frame_from_facing(centre, facing, np.radians(gen.uniform(-35, 35)), board)
+            poses[f] = _pose_before_camera(rig[int(gen.integers(len(rig)))], board, gen)
             continue
         centre = np.array([gen.uniform(-0.4, 0.4) * vx, gen.uniform(-0.4, 0.4) * vy, gen.uniform(0.3, 0.8 * vz)])
         cam_c = centres[gen.integers(len(centres))]
@@ -195,7 +191,115 @@ def board_poses(
         el = np.arctan2(d[2], np.hypot(d[0], d[1])) + np.radians(gen.uniform(-25, 25))
         facing = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
         poses[f] = _frame_from_facing(centre, facing, np.radians(gen.uniform(-35, 35)), board)
+    if min_views:
+        poses = _aim_at_short_cameras(rig, board, poses, kind != 2, min_views=min_views, gen=gen)
     return poses, kind == 2
+
+
+def _pose_before_camera(cam: Camera, board: Board, gen: np.random.Generator, *,
+                        distance_m: tuple[float, float] = (1.6, 2.8), border: float = 0.1,
+                        tilt_deg: float = 50.0) -> np.ndarray:
+    """Board -> world of a board held in front of ``cam``: on the ray through a random pixel
+    (up to ``border`` of the image beyond its edges; negative: within the central part),
+    ``distance_m`` from the camera and at least 0.4 m above the floor where 20 tries allow,
+    facing the camera tilted by up to ``tilt_deg``, spun in its plane by up to +-35 deg."""
+    for _ in range(20):
+        uv = np.array([[gen.uniform(-border, 1 + border) * cam.width, gen.uniform(-border, 1 + border) * cam.height]])
+        ray = cam.rays(uv)[1][0]
+        centre = cam.centre + gen.uniform(*distance_m) * ray
+        if centre[2] > 0.4:
+            break
+    d = cam.centre - centre
+    d /= np.linalg.norm(d)
+    tilt_axis = np.cross(d, gen.normal(size=3))
+    tilt_axis /= np.linalg.norm(tilt_axis)
+    ang = np.radians(gen.uniform(-tilt_deg, tilt_deg))
+    facing = d * np.cos(ang) + np.cross(tilt_axis, d) * np.sin(ang)
+    return _frame_from_facing(centre, facing, np.radians(gen.uniform(-35, 35)), board)
+
+
+#: The smallest side [px] of a projected board square (its Jacobian's smaller singular
+#: value) at which :func:`board_views` counts a view: ChArUco markers must be decoded
+#: (4 x 4 bits and a border in 0.75 of a square), chessboard corners only found. Measured
+#: on the simulated footage at 384 and 512 px: below about 9 px (ChArUco) and 6 px
+#: (chessboard) the detector finds almost no board, above about 12 and 9 px almost every one.
+MIN_SQUARE_PX = {"charuco": 11.0, "chessboard": 8.0}
+
+
+def board_views(rig: Rig, board: Board, poses: Any) -> np.ndarray:
+    """The views in which a board detector can be expected to find the board.
+
+    A view counts when the printed side faces the camera, every inner corner lies in
+    front of it, at least half of them (ChArUco, found in part) or all of them
+    (chessboard) project into the image, and the median projected square is at least
+    :data:`MIN_SQUARE_PX` on its shorter side (the smaller singular value of its two edge
+    vectors: an oblique square is as small as it is thin). A geometric estimate: on the
+    simulated footage (ChArUco at 384 and 512 px, chessboard at 512 px) it agrees with
+    the detector in 96 to 97 % of the views.
+
+    Parameters
+    ----------
+    rig : Rig
+    board : Board
+    poses : (n_frames, 4, 4) float
+        Board -> world.
+
+    Returns
+    -------
+    (n_cameras, n_frames) bool
+    """
+    T = check_array(poses, name="poses", shape=(None, 4, 4))
+    cols, rows = board.pattern_size
+    X = np.einsum("fij,kj->fki", T[:, :3, :3], board.corner_points()) + T[:, None, :3, 3]  # (f, k, 3) world
+    out = np.zeros((len(rig), len(T)), dtype=bool)
+    need = board.n_corners if board.type == "chessboard" else (board.n_corners + 1) // 2
+    for c, cam in enumerate(rig):
+        front = np.einsum("fi,fi->f", T[:, :3, 3] - cam.centre, T[:, :3, 2]) > 0
+        ahead = (cam.depth(X.reshape(-1, 3)) > 0).reshape(len(T), board.n_corners).all(axis=1)
+        ok = front & ahead
+        if not ok.any():
+            continue
+        uv = cam.project(X[ok].reshape(-1, 3)).reshape(-1, rows, cols, 2)
+        inside = ((uv[..., 0] >= 0) & (uv[..., 0] <= cam.width - 1) & (uv[..., 1] >= 0)
+                  & (uv[..., 1] <= cam.height - 1)).reshape(len(uv), -1).sum(axis=1)
+        J = np.stack([np.diff(uv, axis=2)[:, :-1], np.diff(uv, axis=1)[:, :, :-1]], axis=-1)
+        side = np.median(np.linalg.svd(J, compute_uv=False)[..., -1].reshape(len(uv), -1), axis=1)
+        out[c, ok] = (inside >= need) & (side >= MIN_SQUARE_PX[board.type])
+    return out
+
+
+def _aim_at_short_cameras(rig: Rig, board: Board, poses: np.ndarray, movable: np.ndarray, *, min_views: int,
+                          gen: np.random.Generator) -> np.ndarray:
+    """``poses`` with frames re-aimed until every camera has ``min_views`` :func:`board_views`
+    where possible: the least seen frame that no camera needs (each camera seeing it keeps
+    ``min_views`` without it) among ``movable`` ones becomes a board held 2.2 to 3.4 m in
+    front of the camera shortest of views, the one of 30 draws that most cameras see. The
+    draws come from a child of ``gen`` (``Generator.spawn``): ``gen``'s own stream, and so
+    what is drawn from it afterwards, is the same whether or not a frame was re-aimed."""
+    views = board_views(rig, board, poses)
+    if views.sum(axis=1).min() >= min_views:
+        return poses
+    poses = poses.copy()
+    child = gen.spawn(1)[0]
+    given_up: set[int] = set()
+    while True:
+        counts = views.sum(axis=1)
+        short = [int(c) for c in np.argsort(counts, kind="stable") if counts[c] < min_views and c not in given_up]
+        if not short:
+            return poses
+        c = short[0]
+        spare = [f for f in np.flatnonzero(movable & ~views[c]) if np.all(counts[views[:, f]] > min_views)]
+        best = None
+        for _ in range(30 if spare else 0):
+            T = _pose_before_camera(rig[c], board, child, distance_m=(2.2, 3.4), border=-0.2, tilt_deg=40.0)
+            seen = board_views(rig, board, T[None])[:, 0]
+            if seen[c] and (best is None or seen.sum() > best[1].sum()):
+                best = (T, seen)
+        if best is None:
+            given_up.add(c)
+            continue
+        f = min(spare, key=lambda f: int(views[:, f].sum()))
+        poses[f], views[:, f] = best
 
 
 def _background(cam: Camera, gen: np.random.Generator) -> np.ndarray:
@@ -378,6 +482,7 @@ def write_calibration_footage(
     close_fraction: float = 0.35,
     inverted: bool = False,
     origin_board: bool = False,
+    min_views: int = 0,
     workers: int | None = None,
     rng: np.random.Generator | int | None = 0,
 ) -> CalibrationFootage:
@@ -409,6 +514,9 @@ def write_calibration_footage(
         Frame 0 is the board laid on the floor at the world origin (see
         :func:`board_poses`), so ``studiocap calibrate --floor-frame 0`` recovers the
         simulation's world frame.
+    min_views : int, default 0
+        Re-aim frames so that every camera sees the board in at least this many (see
+        :func:`board_poses`); 0 keeps the poses as drawn.
     workers : int or None
         Threads, one camera each at a time (default: ``min(2, os.cpu_count())``).
     rng : Generator, int or None
@@ -432,7 +540,7 @@ def write_calibration_footage(
     blur = check_nonnegative(blur_sigma, name="blur_sigma")
     gen = check_rng(rng)
     poses, on_floor = board_poses(rig, board, n, floor_fraction=floor_fraction, close_fraction=close_fraction,
-                                  origin_board=origin_board, rng=gen)
+                                  origin_board=origin_board, min_views=min_views, rng=gen)
     seeds = gen.integers(0, 2**63 - 1, size=len(rig))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -171,6 +171,9 @@ def simulate_session(out_dir: str | os.PathLike, *, overwrite: bool = False, **o
 
 #: What a folder holding a simulated session has (one of them is enough).
 _SESSION_PARTS = ("take", "truth", "calibration", "calibration_chessboard")
+#: Frames in which every camera sees the board in the calibration footage, where the frames
+#: allow (:func:`studiocap.simulate.boards.board_poses`): ``calibrate`` needs 3 per camera.
+CALIBRATION_MIN_VIEWS = 4
 
 
 def _simulate_session(
@@ -239,7 +242,8 @@ def _simulate_session(
     detail : bool
         Add the dynamic surface detail (muscle bulge, cloth ripples).
     calibration_frames : int
-        Board poses in the calibration footage; 0 writes none.
+        Board poses in the calibration footage; 0 writes none. Frames are re-aimed at a
+        camera that would see the board in fewer than :data:`CALIBRATION_MIN_VIEWS` of them.
     board : {'charuco', 'chessboard', 'both'}
         The board of ``calibration/``; 'both' is ChArUco there and a chessboard in
         ``calibration_chessboard/``.
@@ -353,7 +357,7 @@ def _simulate_session(
         for kind, folder in boards:
             say(f"simulate: calibration footage, {n_calib} poses of a {kind} board -> {folder}")
             write_calibration_footage(folder, rig, n_frames=n_calib, board=kind, color_responses=A,
-                                      origin_board=True, rng=g_calib)
+                                      origin_board=True, min_views=CALIBRATION_MIN_VIEWS, rng=g_calib)
         timings["calibration"] = time.perf_counter() - t4
     say(f"simulate: done in {time.perf_counter() - t0:.1f} s")
     return SessionSummary(out=out, take=take_dir, calibration=calib_dir, truth=truth_dir, frames=n,

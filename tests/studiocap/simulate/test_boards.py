@@ -140,3 +140,60 @@ def test_default_chessboard_is_not_symmetric_under_a_half_turn():
     b = default_board("chessboard")
     # odd x odd squares look the same turned by 180 deg: corner 0 would be ambiguous
     assert (b.squares_x * b.squares_y) % 2 == 0
+
+
+def _facing_pose(board, centre, towards):
+    """Board -> world of ``board`` centred at ``centre`` with its printed side (board -z) towards ``towards``."""
+    ez = np.asarray(centre, float) - np.asarray(towards, float)
+    ez /= np.linalg.norm(ez)
+    ex = np.cross([0.0, 0.0, 1.0], ez)
+    ex /= np.linalg.norm(ex)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([ex, np.cross(ez, ex), ez], axis=1)
+    w, h = board.extent_m
+    T[:3, 3] = np.asarray(centre, float) - T[:3, :3] @ [w / 2, h / 2, 0.0]
+    return T
+
+
+def test_board_views_needs_the_printed_side_the_whole_pattern_and_large_enough_squares():
+    from studiocap.simulate.boards import MIN_SQUARE_PX, board_views
+    from toolkit.camera import Rig, look_at
+
+    cam = look_at("c0", [0.0, -4.0, 1.0], [0.0, 0.0, 1.0], size=(640, 480), focal_px=400.0)
+    b = default_board("chessboard", image_width=640)  # squares of 0.155 m
+    at = lambda d: _facing_pose(b, [0.0, d - 4.0, 1.0], cam.centre)  # noqa: E731 - d metres from the camera
+    near = at(3.0)  # squares 0.155 * 400 / 3 = 20.7 px: counted
+    far = at(0.155 * 400 / (MIN_SQUARE_PX["chessboard"] - 1))  # squares 7 px: too small
+    back = near.copy()
+    back[:3, [0, 2]] *= -1  # turned round: the camera sees the back of the card
+    aside = near.copy()
+    aside[0, 3] += 2.4  # half the pattern beyond the image's edge: a chessboard is found whole or not at all
+    views = board_views(Rig((cam,)), b, [near, far, back, aside])
+    np.testing.assert_array_equal(views, [[True, False, False, False]])
+    assert board_views(Rig((cam,)), b, np.empty((0, 4, 4))).shape == (1, 0)
+
+
+def test_min_views_re_aims_frames_at_a_camera_that_sees_few_boards_and_nothing_else():
+    from studiocap.simulate.boards import board_views
+
+    rig = studio_rig(size=(512, 512))
+    b = default_board(image_width=512)
+    drawn, floor = board_poses(rig, b, 30, origin_board=True, rng=3)
+    assert board_views(rig, b, drawn).sum(axis=1).min() < 4  # c1 sees the board in 3 frames
+    gen = np.random.default_rng(3)
+    poses, floor2 = board_poses(rig, b, 30, origin_board=True, min_views=4, rng=gen)
+    assert board_views(rig, b, poses).sum(axis=1).min() >= 4
+    np.testing.assert_array_equal(floor2, floor)
+    moved = np.flatnonzero((poses != drawn).any(axis=(1, 2)))
+    assert 1 <= len(moved) <= 3 and not floor[moved].any()  # a few frames, never a floor frame
+    # the caller's stream goes on as without re-aiming (the chessboard of a session is drawn next)
+    again = np.random.default_rng(3)
+    board_poses(rig, b, 30, origin_board=True, rng=again)
+    assert gen.integers(1 << 62) == again.integers(1 << 62)
+    # where every camera sees the board in min_views frames, nothing changes
+    ok, _ = board_poses(rig, b, 30, origin_board=True, rng=0)
+    np.testing.assert_array_equal(board_poses(rig, b, 30, origin_board=True, min_views=4, rng=0)[0], ok)
+    # too few frames to give every camera its views: as many as the frames allow, no error
+    assert board_poses(rig, b, 2, origin_board=True, min_views=4, rng=0)[0].shape == (2, 4, 4)
+    with pytest.raises(ValueError, match="min_views must be >= 0"):
+        board_poses(rig, b, 10, min_views=-1)
