@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -38,6 +39,7 @@ __all__ = [
     "look_at",
     "apply_affine_color",
     "RIG_FORMAT",
+    "RIG_MEANING",
 ]
 
 RIG_FORMAT = "studiocap-rig/1"
@@ -507,6 +509,24 @@ class Rig:
         return replace(self, cameras=tuple(self[n] for n in names))
 
 
+#: The ``[metadata]`` keys of a rig file that would change what its numbers mean, and the
+#: one meaning studiocap reads (any spelling in the tuple; the first is what it writes).
+#: Another value is refused, never ignored (a rig in millimetres read as metres).
+RIG_MEANING = {"units": (("m", "metre", "metres", "meter", "meters"), "metres: convert the translations to metres"),
+               "up": (("+z", "z"), "a world with +Z up: rotate the world so that +Z is up")}
+
+
+def _check_rig_meaning(table: dict, path: str, *, where: str) -> None:
+    """Refuse ``units`` and ``up`` values of ``table`` other than those of :data:`RIG_MEANING`."""
+    for key, (allowed, fix) in RIG_MEANING.items():
+        if key not in table:
+            continue
+        v = table[key]
+        if not isinstance(v, str) or v.strip().lower() not in allowed:
+            raise RigFileError(f"{path}: {where}{key} = {v!r} is not supported; studiocap reads rigs in {fix} "
+                               f"and set {key} = \"{allowed[0]}\"")
+
+
 def _need(section: dict, key: str, path: str, sec: str) -> Any:
     if key not in section:
         raise RigFileError(f"{path}: [{sec}] lacks the key {key!r}")
@@ -516,11 +536,17 @@ def _need(section: dict, key: str, path: str, sec: str) -> Any:
 def read_rig(path: str | os.PathLike) -> Rig:
     """Read a ``rig.toml`` (also plain aniposelib ``calibration.toml`` files).
 
+    ``[metadata]`` may hold any keys (kept in ``Rig.metadata``), but ``units`` and ``up``
+    only with the meaning studiocap reads, metres and +Z up (:data:`RIG_MEANING`); a
+    top-level key other than ``[metadata]`` and the ``[cam_i]`` tables is ignored with a
+    warning (``UserWarning``) naming the file.
+
     Raises
     ------
     RigFileError
         Naming the file and the problem: missing file, bad TOML, unknown format
-        version, missing keys, wrong shapes.
+        version, units other than metres, an up axis other than +Z, missing keys,
+        wrong shapes.
     """
     path = os.fspath(path)
     data = read_toml(path, missing="no such rig file", error=RigFileError)
@@ -530,6 +556,12 @@ def read_rig(path: str | os.PathLike) -> Rig:
     meta = dict(meta)
     if meta.get("format") is not None:  # plain aniposelib files have no tag
         check_format_tag(meta["format"], RIG_FORMAT, path=path, key="metadata.format", error=RigFileError)
+    _check_rig_meaning(meta, path, where="metadata.")
+    _check_rig_meaning(data, path, where="")  # misplaced, but meant: refused as well
+    stray = [k for k in data if k != "metadata" and not k.startswith("cam_")]
+    if stray:
+        warnings.warn(f"{path}: top-level key(s) {', '.join(map(repr, stray))} ignored (a rig.toml holds "
+                      "[metadata] and [cam_0] .. [cam_n] tables)", stacklevel=2)
     keys = [k for k in data if k.startswith("cam_")]
     try:
         keys.sort(key=lambda k: int(k[4:]))

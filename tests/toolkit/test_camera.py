@@ -332,6 +332,10 @@ translation = [0.0, 0.0, 2.0]
         (GOOD_CAM.replace("cam_0", "cam_x"), "camera sections must be named cam_0 .. cam_n"),
         (GOOD_CAM + GOOD_CAM.replace("cam_0", "cam_1"), r"camera names must be unique"),
         ("this is [not toml", "not valid TOML"),
+        ("[metadata]\nunits = 'mm'\n" + GOOD_CAM, r"metadata.units = 'mm' is not supported; studiocap reads rigs in metres"),
+        ("[metadata]\nunits = 1000\n" + GOOD_CAM, r"metadata.units = 1000 is not supported"),
+        ("[metadata]\nup = '-z'\n" + GOOD_CAM, r"metadata.up = '-z' is not supported; .* a world with \+Z up"),
+        ("up = 'y'\n" + GOOD_CAM, r"bad_rig.toml: up = 'y' is not supported"),  # misplaced, still meant
     ],
 )
 def test_read_rig_errors_name_the_file(tmp_path, text, match):
@@ -341,6 +345,14 @@ def test_read_rig_errors_name_the_file(tmp_path, text, match):
         read_rig(p)
     assert str(p) in str(info.value)
     assert isinstance(info.value, ValueError)
+
+
+def test_read_rig_takes_metres_and_z_up_in_any_spelling_and_warns_of_stray_keys(tmp_path):
+    p = tmp_path / "rig.toml"
+    p.write_text("scale = 1000\n[metadata]\nunits = 'metres'\nup = '+Z'\nnote = 'kept'\n" + GOOD_CAM)
+    with pytest.warns(UserWarning, match=r"rig.toml: top-level key\(s\) 'scale' ignored"):
+        rig = read_rig(p)
+    assert rig.metadata["note"] == "kept" and rig.names == ["c0"]
 
 
 def test_read_rig_missing_file_and_plain_calibration(tmp_path):

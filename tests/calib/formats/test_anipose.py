@@ -44,3 +44,13 @@ def test_fisheye_refused(tmp_path):
         read_anipose(p)
     with pytest.raises(ValueError, match="no such anipose calibration file"):
         read_anipose(tmp_path / "absent.toml")
+
+
+def test_units_other_than_metres_are_refused_in_every_toml_rig_format(tmp_path):
+    from calib.formats import read_rig_any
+
+    rig = studio_rig(n_cameras=1, size=(320, 240))
+    p = write_anipose(rig, tmp_path / "calibration.toml")
+    p.write_text(p.read_text().replace("[metadata]", '[metadata]\nunits = "mm"'))
+    with pytest.raises(ValueError, match=r"calibration.toml: metadata.units = 'mm' is not supported"):
+        read_rig_any(p)
