@@ -3,8 +3,10 @@
 Every subcommand lives in its own module of :mod:`studiocap.commands` with two
 functions: ``add_parser(subparsers)`` and ``run(args) -> int``. A user's mistake
 (a ``ValueError`` or ``OSError``: a bad file, a missing camera, a wrong option) is
-printed as one line naming the file and the problem, with exit status 2; a traceback
-means a bug in studiocap.
+printed as one line naming the file and the problem, with exit status 2
+(:func:`toolkit.fileio.explain_os_error`: a file where an output folder must be is said
+as such, not as errno's text); a warning is one line too; a traceback means a bug in
+studiocap.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -51,17 +54,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     previous = _end_of_loading(previous)
     try:
-        return int(args._run(args) or 0)
+        with warnings.catch_warnings():  # restores Python's display afterwards
+            warnings.showwarning = _one_line_warning(args.command)
+            return int(args._run(args) or 0)
     except KeyboardInterrupt:
         print(f"studiocap {args.command}: interrupted", file=sys.stderr)
         return 130
     except (ValueError, OSError) as exc:
-        msg = " ".join(str(exc).split()) or type(exc).__name__
+        from toolkit.fileio import explain_os_error
+
+        msg = explain_os_error(exc) if isinstance(exc, OSError) else " ".join(str(exc).split()) or type(exc).__name__
         print(f"studiocap {args.command}: error: {msg}", file=sys.stderr)
         return 2
     finally:
         _restore_terminate(previous)
         _ending()
+
+
+def _one_line_warning(command: str) -> Any:
+    """A ``warnings.showwarning`` printing ``studiocap COMMAND: warning: MESSAGE`` on one
+    line (the library's warnings name the file; Python's own display adds its source line)."""
+
+    def show(message: Any, category: Any, filename: str, lineno: int, file: Any = None, line: Any = None) -> None:
+        print(f"studiocap {command}: warning: {' '.join(str(message).split())}", file=sys.stderr if file is None else file)
+
+    return show
 
 
 def _ending() -> None:

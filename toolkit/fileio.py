@@ -60,6 +60,8 @@ __all__ = [
     "check_format_tag",
     "check_output_location",
     "check_real_folders",
+    "file_in_the_way",
+    "explain_os_error",
     "natural_key",
     "frame_number",
     "CameraFootage",
@@ -662,6 +664,43 @@ def check_output_location(out: str | os.PathLike, inputs: Mapping[str, str | os.
         if replaces and r in i.parents:
             raise error(f"{o}: holds the {name} ({given}), which replacing it would delete; give another output")
     return o
+
+
+def file_in_the_way(path: str | os.PathLike) -> Path | None:
+    """The first part of ``path``, from the root down and ``path`` itself last, that
+    exists and is not a folder (a file, a device, a broken link): where a folder of
+    ``path`` would have to be. None where there is no such part."""
+    p = Path(os.fspath(path))
+    for q in (*reversed(p.parents), p):
+        if os.path.lexists(q) and not q.is_dir():
+            return q
+    return None
+
+
+def explain_os_error(exc: OSError) -> str:
+    """One line for a user saying what an ``OSError`` means, naming the file.
+
+    A folder that could not be made because a file stands where it or one of its parents
+    must be (errno's ``[Errno 17] File exists`` or ``[Errno 20] Not a directory``, from
+    any ``mkdir`` or ``open`` of an output) says so: ``cannot create OUT/x: OUT is a
+    file, not a folder``. Any other error is its own text.
+    """
+    if isinstance(exc, (FileExistsError, NotADirectoryError)):
+        for name in (exc.filename, exc.filename2):
+            if name is None:
+                continue
+            target = Path(os.fsdecode(name))
+            q = file_in_the_way(target)
+            if q is None:
+                continue
+            what = "a broken link" if q.is_symlink() and not q.exists() else \
+                   "a file" if q.is_file() else "not a folder (a device, pipe or socket)"
+            what = what if what.startswith("not") else f"{what}, not a folder"
+            if q == target:
+                return f"cannot create the folder {target}: it is {what}" if isinstance(exc, FileExistsError) \
+                    else f"{target}: is {what}"
+            return f"cannot create {target}: {q} is {what}"
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def check_real_folders(folder: str | os.PathLike, names: Sequence[str], *,

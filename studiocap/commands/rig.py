@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import warnings
 
 from ._common import parse_frames
 
@@ -110,12 +109,7 @@ def _read(args: argparse.Namespace):
     from calib.formats import guess_format, read_rig_any
 
     fmt = args.from_fmt or guess_format(args.input)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        rig = read_rig_any(args.input, fmt)
-    for w in caught:
-        print(f"studiocap rig: warning: {' '.join(str(w.message).split())}", file=sys.stderr)
-    return rig, fmt
+    return read_rig_any(args.input, fmt), fmt  # a reader's warnings: one line each (studiocap.cli)
 
 
 def _warn_axes(rig, path: str) -> int:

@@ -283,3 +283,42 @@ def test_a_board_in_millimetres_and_simulate_s_clamps_are_refused(tmp_path, caps
     assert main(["simulate", "--out", str(tmp_path / "s"), "--frames", "2", "--init-frames", "10"]) == 2
     assert "--init-frames must lie in [0, --frames 2]" in capsys.readouterr().err
     assert not (tmp_path / "s").exists()
+
+
+def test_a_file_where_an_output_folder_must_be_is_said_so_not_as_errno(tmp_path, capsys):
+    from studiocap.cli import main
+    from studiocap.simulate.rig import studio_rig
+    from toolkit.camera import write_rig
+    from toolkit.fileio import explain_os_error, file_in_the_way
+
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    assert file_in_the_way(afile / "a" / "b") == afile and file_in_the_way(tmp_path / "new" / "b") is None
+    for make, said in [(lambda: (afile / "sub").mkdir(parents=True, exist_ok=True),
+                        f"cannot create {afile / 'sub'}: {afile} is a file, not a folder"),
+                       (lambda: afile.mkdir(parents=True, exist_ok=True),
+                        f"cannot create the folder {afile}: it is a file, not a folder"),
+                       (lambda: open(afile / "x.json", "w"), f"cannot create {afile / 'x.json'}: {afile} is a file")]:
+        with pytest.raises(OSError) as info:
+            make()
+        assert "Errno" in str(info.value) and explain_os_error(info.value).startswith(said)
+    assert explain_os_error(PermissionError(13, "Permission denied", "x")) == "[Errno 13] Permission denied: 'x'"
+    # through a command: one line, exit status 2
+    write_rig(studio_rig(n_cameras=2, size=(64, 64)), tmp_path / "rig.toml")
+    assert main(["rig", "convert", str(tmp_path / "rig.toml"), str(afile / "out" / "rig.toml")]) == 2
+    err = capsys.readouterr().err
+    assert err == f"studiocap rig: error: cannot create {afile / 'out'}: {afile} is a file, not a folder\n"
+
+
+def test_a_warning_of_the_command_line_is_one_line(tmp_path, capsys):
+    from studiocap.cli import main
+    from studiocap.simulate.rig import studio_rig
+    from toolkit.camera import write_rig
+
+    rig = tmp_path / "rig.toml"
+    write_rig(studio_rig(n_cameras=2, size=(64, 64)), rig)
+    rig.write_text("scale = 1000\n" + rig.read_text())
+    assert main(["rig", "check", str(rig)]) == 0
+    err = capsys.readouterr().err
+    assert err == f"studiocap rig: warning: {rig}: top-level key(s) 'scale' ignored (a rig.toml holds [metadata] and " \
+                  "[cam_0] .. [cam_n] tables)\n"
