@@ -50,6 +50,7 @@ from toolkit.fileio import (
     VIDEO_EXTENSIONS,
     VideoReader,
     align_footage,
+    camera_footage,
     check_output_location,
     read_image,
     scan_image_folder,
@@ -149,11 +150,6 @@ class _Footage(NamedTuple):
     numbers: dict[int, Path] = {}  # images only: frame number -> file
 
 
-def _camera_videos(root: Path, cam: str) -> list[Path]:
-    """``root/<cam>.<ext>`` videos that exist, in :data:`VIDEO_EXTENSIONS` order."""
-    return [root / f"{cam}{ext}" for ext in VIDEO_EXTENSIONS if (root / f"{cam}{ext}").is_file()]
-
-
 def footage_sizes(source_dir: str | os.PathLike, cameras: Sequence[str]) -> dict[str, tuple[int, int]]:
     """The image size ``(width, height)`` [px] of each camera's footage in ``source_dir``.
 
@@ -171,19 +167,18 @@ def footage_sizes(source_dir: str | os.PathLike, cameras: Sequence[str]) -> dict
     out = {}
     for cam in cameras:
         check_camera_name(cam, name="camera name")
-        folder, videos = root / cam, _camera_videos(root, cam)
-        numbers = _image_files(folder) if folder.is_dir() else {}
-        if numbers:
-            first = next(iter(numbers.values()))
+        found = camera_footage(root, cam, error=FootageError)
+        if found is None:
+            raise FootageError(f"{root}: no footage for camera {cam!r} (expected the folder {cam}/ or the video {cam}.mp4)")
+        if found.kind == "images":
+            first = next(iter(found.files.values()))
             img = _read_rgb(first)
             if img is None:
                 raise FootageError(f"{first}: unreadable image (not a valid image file)")
             out[cam] = (int(img.shape[1]), int(img.shape[0]))
-        elif videos:
-            vr = VideoReader(videos[0], reader="opencv", error=FootageError)
-            out[cam] = (int(vr.size[0]), int(vr.size[1]))
         else:
-            raise FootageError(f"{root}: no footage for camera {cam!r} (expected the folder {cam}/ or the video {cam}.mp4)")
+            vr = VideoReader(found.path, reader="opencv", error=FootageError)
+            out[cam] = (int(vr.size[0]), int(vr.size[1]))
     return out
 
 
@@ -200,8 +195,9 @@ def find_footage(source_dir: str | os.PathLike, rig: Rig) -> dict[str, _Footage]
     ------
     FootageError
         If ``source_dir`` is missing or a camera has no footage (or an empty folder, or
-        an unreadable video, or a video of another size than the rig's camera), naming
-        the folder or file.
+        an unreadable video, or a video of another size than the rig's camera) or two
+        sources of it (``<cam>/`` images and a video, or two videos:
+        :func:`toolkit.fileio.camera_footage`), naming the folder or files.
     """
     root = Path(os.fspath(source_dir))
     if not root.is_dir():
@@ -213,30 +209,29 @@ def find_footage(source_dir: str | os.PathLike, rig: Rig) -> dict[str, _Footage]
         except ValueError as exc:
             raise FootageError(str(exc)) from None
         folder = root / cam
-        videos = _camera_videos(root, cam)
-        if folder.is_dir():
-            numbers = _image_files(folder)
-            if not numbers:
-                raise FootageError(f"{folder}: no images (expected {', '.join(IMAGE_EXTENSIONS)}) for camera {cam!r}")
-            out[cam] = _Footage(cam, "images", folder, list(numbers.values()), len(numbers), numbers)
-        elif videos:
-            try:
-                vr = VideoReader(videos[0], reader="opencv", error=FootageError)
-            except FootageError:
-                raise FootageError(f"{videos[0]}: cannot open the video of camera {cam!r}") from None
-            n = vr.frame_count
-            cam_size = tuple(rig[cam].size)
-            if vr.size[0] > 0 and tuple(vr.size) != cam_size:
-                raise FootageError(f"{videos[0]}: size {vr.size[0]}x{vr.size[1]} differs from the rig's size "
-                                   f"{cam_size[0]}x{cam_size[1]} of camera {cam!r} (a rig for another video "
-                                   "window, or a cropped or scaled video; 'studiocap rig convert RIG NEW.toml "
-                                   "--sizes-from FOOTAGE_DIR' takes the footage's sizes)")
-            out[cam] = _Footage(cam, "video", videos[0], [], n)
-        else:
+        found = camera_footage(root, cam, error=FootageError)
+        if found is None and folder.is_dir():
+            raise FootageError(f"{folder}: no images (expected {', '.join(IMAGE_EXTENSIONS)}) for camera {cam!r}")
+        if found is None:
             raise FootageError(
                 f"{root}: no footage for the rig's camera {cam!r} (expected the folder {folder.name}/ "
                 f"or the video {cam}.mp4)"
             )
+        if found.kind == "images":
+            numbers = found.files
+            out[cam] = _Footage(cam, "images", folder, list(numbers.values()), len(numbers), numbers)
+            continue
+        try:
+            vr = VideoReader(found.path, reader="opencv", error=FootageError)
+        except FootageError:
+            raise FootageError(f"{found.path}: cannot open the video of camera {cam!r}") from None
+        cam_size = tuple(rig[cam].size)
+        if vr.size[0] > 0 and tuple(vr.size) != cam_size:
+            raise FootageError(f"{found.path}: size {vr.size[0]}x{vr.size[1]} differs from the rig's size "
+                               f"{cam_size[0]}x{cam_size[1]} of camera {cam!r} (a rig for another video "
+                               "window, or a cropped or scaled video; 'studiocap rig convert RIG NEW.toml "
+                               "--sizes-from FOOTAGE_DIR' takes the footage's sizes)")
+        out[cam] = _Footage(cam, "video", found.path, [], vr.frame_count)
     return out
 
 

@@ -67,6 +67,7 @@ __all__ = [
     "CameraFootage",
     "AlignedFootage",
     "scan_footage",
+    "camera_footage",
     "scan_image_folder",
     "align_footage",
     "read_image",
@@ -444,31 +445,64 @@ def scan_footage(root: str | os.PathLike, *, error: type[ValueError] = ValueErro
     dict of str to CameraFootage
         In natural order of the camera names (``c2`` before ``c10``). Folders without
         images are left out, as are hidden entries and ``background/`` (the clean plates
-        of the footage layout, :data:`PLATES_FOLDER`, never a camera); a camera with both
-        a folder and a video keeps the folder.
+        of the footage layout, :data:`PLATES_FOLDER`, never a camera).
 
     Raises
     ------
     error
-        If ``root`` is not a folder, or as :func:`scan_image_folder`.
+        If ``root`` is not a folder, if a camera has two sources of footage (a folder of
+        images and a video, or two videos: :func:`camera_footage`), or as
+        :func:`scan_image_folder`.
     """
     r = Path(os.fspath(root))
     if not r.is_dir():
         raise error(f"{r}: no such folder of {what}")
-    out: dict[str, CameraFootage] = {}
-    videos: dict[str, Path] = {}
+    folders: dict[str, Path] = {}
+    videos: dict[str, list[Path]] = {}
     for p in r.iterdir():
         if not _visible(p) or p.name == PLATES_FOLDER:
             continue
         if p.is_dir():
-            files = scan_image_folder(p, error=error)
-            if files:
-                out[p.name] = CameraFootage(p.name, "images", p, files)
+            folders[p.name] = p
         elif p.suffix.lower() in VIDEO_EXTENSIONS and p.is_file():
-            videos.setdefault(p.stem, p)
-    for name, p in videos.items():
-        out.setdefault(name, CameraFootage(name, "video", p, {}))
+            videos.setdefault(p.stem, []).append(p)
+    found = (_one_source(r, n, folders.get(n), videos.get(n, []), error=error) for n in folders.keys() | videos.keys())
+    out = {f.name: f for f in found if f is not None}
     return {k: out[k] for k in sorted(out, key=natural_key)}
+
+
+def camera_footage(root: str | os.PathLike, name: str, *,
+                   error: type[ValueError] = ValueError) -> CameraFootage | None:
+    """The footage of the camera ``name`` in the footage folder ``root``, as :func:`scan_footage`
+    finds it: the folder ``root/<name>/`` of images or the video ``root/<name>.<ext>``
+    (:data:`VIDEO_EXTENSIONS`, any case); None where there is neither (a folder without
+    images is none).
+
+    Raises
+    ------
+    error
+        If the camera has two sources of footage, a folder with images and a video or two
+        videos (``c0/`` and ``c0.mp4``, ``c0.mp4`` and ``c0.avi``), naming both: which one
+        is the camera's is not for studiocap to guess. Or as :func:`scan_image_folder`.
+    """
+    r = Path(os.fspath(root))
+    folder = r / name
+    videos = [p for p in r.iterdir()
+              if p.stem == name and p.suffix.lower() in VIDEO_EXTENSIONS and _visible(p) and p.is_file()]
+    return _one_source(r, name, folder if folder.is_dir() else None, videos, error=error)
+
+
+def _one_source(root: Path, name: str, folder: Path | None, videos: list[Path], *,
+                error: type[ValueError]) -> CameraFootage | None:
+    files = scan_image_folder(folder, error=error) if folder is not None else {}
+    sources = ([folder] if files else []) + sorted(videos)
+    if len(sources) > 1:
+        kinds = "an image folder and a video" if files else "two videos"
+        raise error(f"{sources[0]} and {sources[1]}: footage of camera {name!r} twice ({kinds}); keep one of them "
+                    f"(move the other out of {root})")
+    if folder is not None and files:
+        return CameraFootage(name, "images", folder, files)
+    return CameraFootage(name, "video", videos[0], {}) if videos else None
 
 
 def align_footage(cameras: Mapping[str, CameraFootage] | Mapping[str, Mapping[int, Path]], *,

@@ -163,6 +163,10 @@ def test_errors_name_the_folder_and_problem(tmp_path):
     (src / "background" / "c1.png").write_bytes(b"junk")
     with pytest.raises(FootageError, match=r"c1.png: unreadable clean plate of camera 'c1'"):
         import_footage(src, _rig(), tmp_path / "t3", masks=False)
+    (src / "c0.mp4").write_bytes(b"")  # beside the images of c0: which is c0's?
+    with pytest.raises(FootageError, match=r"c0 and .*c0.mp4: footage of camera 'c0' twice"):
+        import_footage(src, _rig(), tmp_path / "t4", masks=False)
+    (src / "c0.mp4").unlink()
     for p in (src / "c0").iterdir():
         p.unlink()
     with pytest.raises(FootageError, match=r"c0: no images"):

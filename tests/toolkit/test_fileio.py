@@ -12,6 +12,7 @@ from toolkit.checks import check_camera_name
 from toolkit.fileio import (
     align_footage,
     atomic_write,
+    camera_footage,
     frame_number,
     natural_key,
     read_bytes,
@@ -76,6 +77,25 @@ def test_scan_footage_matches_frames_by_number_and_reports_gaps(tmp_path):
     assert al.gaps["c1"] == al.gaps["c10"] == list(range(2, 9)) and al.gaps["c2"] == list(range(2, 10))
     assert al.frames["c2"][10].name == "img_0011.jpg"
     assert int(read_image(al.frames["c10"][9])[0, 0, 0]) == 10
+
+
+def test_a_camera_with_two_sources_of_footage_is_refused_naming_both(tmp_path):
+    (tmp_path / "c0").mkdir()
+    _img(tmp_path / "c0" / "000000.png")
+    (tmp_path / "c1.mp4").write_bytes(b"")
+    (tmp_path / "c2").mkdir()  # a folder without images is no footage: the video is c2's
+    (tmp_path / "c2.MP4").write_bytes(b"")
+    assert {k: v.kind for k, v in scan_footage(tmp_path).items()} == {"c0": "images", "c1": "video", "c2": "video"}
+    assert camera_footage(tmp_path, "c2").path.name == "c2.MP4" and camera_footage(tmp_path, "c9") is None
+    (tmp_path / "c0.mp4").write_bytes(b"")
+    both = rf"{tmp_path / 'c0'} and {tmp_path / 'c0.mp4'}: footage of camera 'c0' twice \(an image folder and a video\)"
+    for scan in (lambda: scan_footage(tmp_path), lambda: camera_footage(tmp_path, "c0")):
+        with pytest.raises(ValueError, match=both):
+            scan()
+    (tmp_path / "c0.mp4").unlink()
+    (tmp_path / "c1.avi").write_bytes(b"")
+    with pytest.raises(ValueError, match=r"c1.avi and .*c1.mp4: footage of camera 'c1' twice \(two videos\)"):
+        scan_footage(tmp_path)
 
 
 def test_scan_image_folder_refuses_ambiguous_names(tmp_path):
