@@ -18,6 +18,7 @@ from .take import DetectSummary, detect_take, keypoint_arrays
 from .protocol import (
     BODY25_NAMES,
     COCO_NAMES,
+    MAX_KEYPOINT_PX,
     MEDIAPIPE_NAMES,
     DetectingSource,
     KeypointDetector,
@@ -30,6 +31,7 @@ from .protocol import (
 __all__ = [
     "BODY25_NAMES",
     "COCO_NAMES",
+    "MAX_KEYPOINT_PX",
     "MEDIAPIPE_NAMES",
     "DetectSummary",
     "DetectingSource",

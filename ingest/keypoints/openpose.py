@@ -83,7 +83,9 @@ def read_openpose_frame(path: str | os.PathLike, *, n_keypoints: int | None = No
     ------
     ValueError
         Naming the file: not JSON, no ``people`` list, a ``pose_keypoints_2d`` whose
-        length is not a multiple of 3 or not ``3 * n_keypoints``.
+        length is not a multiple of 3 or not ``3 * n_keypoints``, a coordinate that is
+        infinite or beyond :data:`~ingest.keypoints.protocol.MAX_KEYPOINT_PX` (a keypoint
+        with confidence 0 is missing, whatever its coordinates).
     """
     p = Path(path)
     data = read_json(p, missing="no such keypoint file")
@@ -101,7 +103,7 @@ def read_openpose_frame(path: str | os.PathLike, *, n_keypoints: int | None = No
         conf = np.clip(a[:, 2], 0.0, 1.0)
         uv = a[:, :2].copy()
         uv[conf <= 0] = np.nan
-        out.append(check_keypoints(uv, conf, name=str(p)))
+        out.append(check_keypoints(uv, conf, name=f"{p}: people[{i}]"))
     return out
 
 

@@ -29,7 +29,14 @@ __all__ = [
     "COCO_NAMES",
     "names_for_count",
     "check_keypoints",
+    "MAX_KEYPOINT_PX",
 ]
+
+#: The largest keypoint coordinate accepted [px], either sign: far beyond any image
+#: (``toolkit.checks.MAX_IMAGE_SIDE`` is 16384 px), yet bounded, so that a stray ``1e308``
+#: in a keypoint file is refused where it is read, not met later as a triangulation
+#: whose SVD does not converge.
+MAX_KEYPOINT_PX = 1e6
 
 MEDIAPIPE_NAMES: tuple[str, ...] = (
     "nose", "left_eye_inner", "left_eye", "left_eye_outer", "right_eye_inner", "right_eye",
@@ -92,7 +99,8 @@ class Keypoints2D(NamedTuple):
 
 
 def check_keypoints(uv: Any, confidence: Any, *, name: str = "keypoints") -> Keypoints2D:
-    """Check and normalize keypoints: ``uv (k, 2)`` (NaN allowed), ``confidence (k,)`` in [0, 1].
+    """Check and normalize keypoints: ``uv (k, 2)`` [px] (NaN allowed, else within
+    :data:`MAX_KEYPOINT_PX` of 0), ``confidence (k,)`` in [0, 1].
 
     A keypoint with a NaN position gets confidence 0; NaN confidences become 0.
     """
@@ -100,6 +108,10 @@ def check_keypoints(uv: Any, confidence: Any, *, name: str = "keypoints") -> Key
     conf = check_array(confidence, name=f"{name} confidence", shape=(len(uv),), finite=False)
     if np.any(np.isinf(uv)):
         raise ValueError(f"{name} uv must be finite or NaN, got infinite values")
+    far = np.flatnonzero((np.abs(uv) > MAX_KEYPOINT_PX).any(axis=1))
+    if len(far):
+        raise ValueError(f"{name} keypoint {far[0]} lies at {uv[far[0]].tolist()} px, beyond the "
+                         f"{MAX_KEYPOINT_PX:g} px a keypoint may lie from the image ({len(far)} such)")
     conf = np.nan_to_num(conf, nan=0.0)
     if np.any((conf < 0) | (conf > 1)):
         raise ValueError(f"{name} confidence must lie in [0, 1], got {conf.min():g}..{conf.max():g}")

@@ -75,7 +75,12 @@ def test_names_file(tmp_path):
 
 
 @pytest.mark.parametrize("text, match", [("[", "not valid JSON"), ('{"x": 1}', "no 'people' list"),
-                                         ('{"people": [{"pose_keypoints_2d": [1, 2]}]}', "list of numbers")])
+                                         ('{"people": [{"pose_keypoints_2d": [1, 2]}]}', "list of numbers"),
+                                         ('{"people": [{"pose_keypoints_2d": [5, 6, 1, 1e308, 2, 0.9]}]}',
+                                          r"000000.json: people\[0\] keypoint 1 lies at \[1e\+308, 2.0\] px, beyond "
+                                          r"the 1e\+06 px"),
+                                         ('{"people": [{"pose_keypoints_2d": [1e400, 2, 0.9]}]}',
+                                          r"000000.json: people\[0\] uv must be finite")])
 def test_bad_files_name_the_file(tmp_path, text, match):
     p = tmp_path / "000000.json"
     p.write_text(text)
@@ -102,6 +107,16 @@ def test_check_keypoints():
         check_keypoints([[1.0, 2.0]], [1.5])
     with pytest.raises(ValueError, match=r"uv must have shape \(k, 2\)"):
         check_keypoints([[1.0, 2.0, 3.0]], [0.5])
+    assert check_keypoints([[-1e6, 1e6]], [1.0]).confidence[0] == 1.0  # the bound itself is a keypoint
+    with pytest.raises(ValueError, match=r"keypoint 0 lies at \[-1000000.5, 2.0\] px"):
+        check_keypoints([[-1e6 - 0.5, 2.0]], [1.0])
+
+
+def test_a_missing_keypoint_may_hold_any_coordinates(tmp_path):
+    p = tmp_path / "000000.json"
+    p.write_text('{"people": [{"pose_keypoints_2d": [1e308, -1e308, 0, 5, 6, 0.9]}]}')
+    (kp,) = read_openpose_frame(p)
+    assert np.isnan(kp.uv[0]).all() and kp.confidence.tolist() == [0.0, 0.9]
 
 
 class _FakeDetector:
