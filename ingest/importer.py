@@ -43,7 +43,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from toolkit.camera import Camera, Rig, read_rig
-from toolkit.checks import check_camera_name, check_int, check_positive, check_progress
+from toolkit.checks import check_camera_name, check_fps, check_int, check_progress
 from toolkit.fileio import (
     IMAGE_EXTENSIONS,
     PLATES_FOLDER,
@@ -418,14 +418,18 @@ def _container_rate(footage: Mapping[str, _Footage], given: float | None, warnin
             warnings.append(f"the videos' frame rates differ: {', '.join(f'{c} {r:g}' for c, r in rates.items())} "
                             "(frames are matched by number, not by time)")
     if given is not None:
-        rate = check_positive(given, name="fps")
+        rate = check_fps(given, name="fps")
         off = {c: r for c, r in rates.items() if abs(r - rate) > 0.001 * rate}
         if off:
             warnings.append(f"fps {rate:g} differs from the frame rate of the video(s) "
                             f"{', '.join(f'{c} ({r:g})' for c, r in off.items())}: the take says {rate:g}")
         return rate
     if rates:
-        return float(np.median(list(rates.values())))
+        try:
+            return check_fps(float(np.median(list(rates.values()))), name="their frame rate")
+        except ValueError as exc:  # a container's rate of 0 or 90000: not the camera's
+            raise FootageError(f"{', '.join(str(footage[c].path) for c in rates)}: {exc}; give the take's with "
+                               "fps (--fps)") from None
     return 25.0
 
 
@@ -602,7 +606,7 @@ def import_footage(
     """
     rig_obj = rig if isinstance(rig, Rig) else read_rig(rig)
     if fps is not None:
-        check_positive(fps, name="fps")
+        check_fps(fps, name="fps")
     if background not in BACKGROUND_MODES:
         raise ValueError(f"background must be one of {BACKGROUND_MODES}, got {background!r}")
     if person != "auto" and person not in PERSON_MODES:

@@ -15,7 +15,15 @@ from collections.abc import Sequence
 from typing import Any
 
 from toolkit.camera import Rig, look_at
-from toolkit.checks import MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, check_image_size, check_int, check_positive
+from toolkit.checks import (
+    MAX_FPS,
+    MAX_IMAGE_PIXELS,
+    MAX_IMAGE_SIDE,
+    MIN_FPS,
+    check_fps,
+    check_image_size,
+    check_int,
+)
 
 from .devices.clock import Clock
 from .devices.protocol import Device
@@ -24,21 +32,10 @@ __all__ = ["SOURCE_KINDS", "MIN_FPS", "MAX_FPS", "MAX_IMAGE_SIDE", "MAX_IMAGE_PI
            "parse_source", "open_source", "placeholder_rig"]
 
 SOURCE_KINDS = ("sim", "aravis", "gentl", "v4l2", "files")
-#: The frame rates the recorder accepts [1/s] (below 0.1 a take would wait minutes per frame).
-MIN_FPS = 0.1
-MAX_FPS = 1000.0
-#: The largest image side [px] and image area [px] the recorder accepts.
-# the image-size bounds of every reader and writer (toolkit.checks.check_image_size)
+# the frame rates (toolkit.checks.check_fps, MIN_FPS, MAX_FPS) and the image-size bounds
+# (toolkit.checks.check_image_size) are those of every reader and writer
 #: The most memory the simulated cameras' buffer pools may take [bytes].
 MAX_SIM_POOL_BYTES = 4 * 2**30
-
-
-def check_fps(fps: Any, *, name: str = "fps") -> float:
-    """A frame rate in ``[MIN_FPS, MAX_FPS]`` [1/s] (a rate of 1e-6 would wait days for a frame)."""
-    v = check_positive(fps, name=name)
-    if not MIN_FPS <= v <= MAX_FPS:
-        raise ValueError(f"{name} must lie in [{MIN_FPS:g}, {MAX_FPS:g}] frames per second, got {fps!r}")
-    return v
 
 
 def placeholder_rig(names: Sequence[str], size: tuple[int, int], *, radius_m: float = 3.0,

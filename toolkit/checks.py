@@ -40,6 +40,9 @@ __all__ = [
     "CAMERA_NAME_PATTERN",
     "check_finite_number",
     "check_image_size",
+    "check_fps",
+    "MIN_FPS",
+    "MAX_FPS",
     "MAX_IMAGE_SIDE",
     "MAX_IMAGE_PIXELS",
     "image_content_problem",
@@ -334,6 +337,21 @@ def check_image_size(size: Any, *, name: str = "size") -> tuple[int, int]:
         raise ValueError(f"{name} {w}x{h} is {w * h / 2**20:.0f} Mpx, more than the {MAX_IMAGE_PIXELS // 2**20} Mpx "
                          "studiocap accepts")
     return w, h
+
+
+#: The frame rates studiocap records, writes and reads [1/s]: below 0.1 a recording would
+#: wait minutes per frame, and an export's key times would run to centuries (1e-300).
+MIN_FPS = 0.1
+MAX_FPS = 1000.0
+
+
+def check_fps(fps: Any, *, name: str = "fps") -> float:
+    """A frame rate [1/s] in ``[MIN_FPS, MAX_FPS]``, returned as float: of a recording, a
+    take, a simulated session, an export (bools and strings are refused)."""
+    v = check_positive(check_finite_number(fps, name=name), name=name)
+    if not MIN_FPS <= v <= MAX_FPS:
+        raise ValueError(f"{name} must lie in [{MIN_FPS:g}, {MAX_FPS:g}] frames per second, got {fps!r}")
+    return v
 
 
 # -- content: what a user would want told about images and silhouettes (issue 19) ------

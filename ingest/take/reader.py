@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from toolkit.camera import Rig, RigFileError, read_rig
-from toolkit.checks import check_camera_name, check_image_mask, check_int, check_positive
+from toolkit.checks import check_camera_name, check_fps, check_image_mask, check_int
 from toolkit.fileio import atomic_write, read_image, read_toml
 
 from .format import (
@@ -101,7 +101,7 @@ class Take:
         try:
             if isinstance(take["fps"], bool) or not isinstance(take["fps"], (int, float)):
                 raise TypeError(f"fps must be a number, got {type(take['fps']).__name__} {take['fps']!r}")
-            check_positive(take["fps"], name="fps")
+            check_fps(take["fps"], name="fps")
             check_int(take["frames"], name="frames", minimum=0)
         except (TypeError, ValueError) as exc:
             raise TakeError(f"{toml_path}: [take] {exc}") from None

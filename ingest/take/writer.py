@@ -34,9 +34,9 @@ import numpy as np
 from toolkit.camera import Rig, write_rig
 from toolkit.checks import (
     check_camera_name,
+    check_fps,
     check_image_mask,
     check_int,
-    check_positive,
     image_content_problem,
     mask_content_problem,
 )
@@ -122,7 +122,7 @@ class TakeWriter:
     rig : toolkit.camera.Rig
         The rig; written as ``rig.toml``. With ``cameras``, only that subset.
     fps : float
-        Frame rate [1/s].
+        Frame rate [1/s], in [0.1, 1000] (:func:`toolkit.checks.check_fps`).
     cameras : sequence of str, optional
         Camera names to write (default: all of the rig's, in rig order).
     init_frames : sequence of int
@@ -172,7 +172,7 @@ class TakeWriter:
     ) -> None:
         if not isinstance(rig, Rig):
             raise TypeError(f"rig must be a toolkit.camera.Rig, got {type(rig).__name__}")
-        self.fps = check_positive(fps, name="fps")
+        self.fps = check_fps(fps, name="fps")
         if cameras is not None:
             cameras = list(cameras)
             unknown = [c for c in cameras if c not in rig.names]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["add_cluster_options", "open_cluster", "parse_frames", "parse_size"]
+__all__ = ["add_cluster_options", "check_fps_option", "open_cluster", "parse_frames", "parse_size"]
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -28,6 +28,14 @@ def parse_frames(text: str) -> tuple[int | None, int | None]:
         return (int(a) if a else None), (int(b) if b else None)
     except ValueError:
         raise argparse.ArgumentTypeError(f"frames must be A:B, got {text!r}") from None
+
+
+def check_fps_option(fps: float | None) -> float | None:
+    """``--fps`` (None: not given) checked as every frame rate is
+    (:func:`toolkit.checks.check_fps`: [0.1, 1000] frames per second), before any work."""
+    from toolkit.checks import check_fps
+
+    return None if fps is None else check_fps(fps, name="--fps")
 
 
 def add_cluster_options(p: argparse.ArgumentParser, *, what: str) -> None:

@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ._common import check_fps_option
+
 __all__ = ["add_parser", "run", "guess_format"]
 
 _SUFFIX = {".glb": "glb", ".usda": "usd", ".usdc": "usd", ".usd": "usd", ".abc": "abc", ".bvh": "bvh", ".trc": "trc"}
@@ -43,7 +45,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--format", choices=FORMATS, default=None, dest="fmt",
                    help="output format (default: from the suffix of --out; no suffix = keypoints3d)")
     p.add_argument("--out", required=True, metavar="FILE", help="file to write (a folder for keypoints3d)")
-    p.add_argument("--fps", type=float, default=25.0, help="frame rate of the take (default 25)")
+    p.add_argument("--fps", type=float, default=25.0, help="frame rate of the take [1/s], 0.1 to 1000 (default 25)")
     p.add_argument("--surface", choices=("meshes", "meshes_stc"), default="meshes",
                    help="surface to export: the refined meshes/ (default) or the silhouette fit's meshes_stc/")
     return p
@@ -56,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..run_state import check_beside_output
 
+    check_fps_option(args.fps)
     if not str(args.out).strip():
         raise ValueError("--out must name a file (or a folder for keypoints3d)")
     fmt = args.fmt or guess_format(args.out)

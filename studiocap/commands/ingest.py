@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 
+from ._common import check_fps_option
+
 __all__ = ["add_parser", "run", "parse_init_frames"]
 
 
@@ -39,7 +41,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="map the images through the rig's colour transforms (the take's rig then has none)")
     p.add_argument("--no-masks", action="store_true", help="do not extract silhouettes")
     p.add_argument("--fps", type=float, default=None,
-                   help="frame rate of the footage [1/s] (default: the videos' own, 25 for image folders; "
+                   help="frame rate of the footage [1/s], 0.1 to 1000 (default: the videos' own, 25 for image folders; "
                    "a rate that differs from the videos' is warned of)")
     p.add_argument("--frames", default=None, metavar="A:B",
                    help="import only source frames A to B-1 (take frames 0..B-A-1; either end may be left out)")
@@ -82,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
 
     from pathlib import Path
 
+    check_fps_option(args.fps)
     had_take = args.overwrite and (Path(args.out) / "take.toml").is_file()
     try:
         s = import_footage(

@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ._common import parse_size
+from ._common import check_fps_option, parse_size
 
 __all__ = ["add_parser", "run", "MAX_SECONDS"]
 
@@ -60,15 +60,12 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     try:  # a Ctrl-C before the recording starts (loading, checking, opening the source): nothing written
         from ingest.record import RecordInterrupted, open_source, record
-        from ingest.sources import MAX_FPS, MIN_FPS, check_image_size, parse_source
+        from ingest.sources import check_image_size, parse_source
         from toolkit.camera import read_rig
 
         if not 0 < args.seconds <= MAX_SECONDS:  # NaN too
             raise ValueError(f"--seconds must lie in (0, {MAX_SECONDS:g}] (24 hours), got {args.seconds:g}")
-        if args.fps is not None and not args.fps > 0:
-            raise ValueError(f"--fps must be > 0, got {args.fps}")
-        if args.fps is not None and not MIN_FPS <= args.fps <= MAX_FPS:
-            raise ValueError(f"--fps must lie in [{MIN_FPS:g}, {MAX_FPS:g}] frames per second, got {args.fps:g}")
+        check_fps_option(args.fps)
         if args.size is not None:
             try:
                 check_image_size(args.size)

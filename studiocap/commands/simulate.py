@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import parse_size
+from ._common import check_fps_option, parse_size
 
 __all__ = ["add_parser", "run"]
 
@@ -57,7 +57,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "(the body model's own template, reshaped by seed: an identity test that needs no data)")
     p.add_argument("--hidden-cameras", type=int, default=1, metavar="N",
                    help="cameras the take does not contain, for evaluation: truth/hidden/ (default 1; at most half the cameras)")
-    p.add_argument("--fps", type=float, default=25.0, help="frame rate [1/s] (default 25)")
+    p.add_argument("--fps", type=float, default=25.0, help="frame rate [1/s], 0.1 to 1000 (default 25)")
     p.add_argument("--init-frames", type=int, default=None, metavar="K",
                    help="frames of the initialization pose at the start (default 8, or all frames of a shorter take)")
     p.add_argument("--resolution", type=int, default=32, metavar="R",
@@ -79,6 +79,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     from studiocap.simulate.session import simulate_session
 
+    check_fps_option(args.fps)
     if not 1 <= args.frames <= MAX_FRAMES:  # bounded before the motion arrays are allocated
         raise ValueError(f"--frames must lie in [1, {MAX_FRAMES}], got {args.frames}")
     if args.seed < 0:

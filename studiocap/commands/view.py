@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 
+from ._common import check_fps_option
+
 __all__ = ["add_parser", "run"]
 
 
@@ -24,7 +26,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     p.add_argument("recon", metavar="OUT", help="the reconstruction output folder (body.json, poses.json, meshes/)")
     p.add_argument("--out", default=None, metavar="DIR", help="folder of the page (default OUT/view)")
-    p.add_argument("--fps", type=float, default=25.0, help="frame rate of the take (default 25)")
+    p.add_argument("--fps", type=float, default=25.0, help="frame rate of the take [1/s], 0.1 to 1000 (default 25)")
     p.add_argument("--no-open", action="store_true", help="write the page only")
     return p
 
@@ -37,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
     from ..export import read_performance
     from ..export.viewer import write_viewer
 
+    check_fps_option(args.fps)
     folder = Path(args.out) if args.out else Path(args.recon) / "view"
     page = write_viewer(read_performance(args.recon, fps=args.fps), folder, title=f"studiocap: {Path(args.recon).resolve().name}")
     print(page)

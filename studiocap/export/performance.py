@@ -26,7 +26,7 @@ import numpy as np
 
 from toolkit.body.model import BodyModel, BodyShape, read_body_json, read_poses_json
 from toolkit.body.skeleton import JOINT_NAMES, JOINT_PARENTS, PARAM_NAMES, SEGMENT_JOINT, forward_kinematics
-from toolkit.checks import check_positive
+from toolkit.checks import check_fps
 from toolkit.mesh.io import ply_vertices, read_ply
 
 __all__ = ["Performance", "read_performance", "read_ply_vertices", "Z_UP_TO_Y_UP"]
@@ -151,7 +151,7 @@ def read_performance(out: str | os.PathLike, *, fps: float = 25.0, surface: str 
     out : path
         The folder (``body.json``, ``poses.json``, ``meshes/<frame>.ply``).
     fps : float, default 25
-        Frame rate of the take [1/s] (the output folder does not record it).
+        Frame rate of the take [1/s], in [0.1, 1000] (the output folder does not record it).
     surface : {'meshes', 'meshes_stc'}
         Which surfaces to export: the refined ones or the silhouette fit's.
 
@@ -170,7 +170,7 @@ def read_performance(out: str | os.PathLike, *, fps: float = 25.0, surface: str 
         raise ValueError(f"{root}: no such reconstruction output folder")
     if surface not in ("meshes", "meshes_stc"):
         raise ValueError(f"surface must be 'meshes' or 'meshes_stc', got {surface!r}")
-    fps = check_positive(fps, name="fps")
+    fps = check_fps(fps, name="fps")
     model, shape = read_body_json(root / "body.json")
     doc = read_poses_json(root / "poses.json")
     pj = root / "poses.json"

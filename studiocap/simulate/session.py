@@ -41,7 +41,7 @@ from ingest.take import TakeWriter
 from toolkit.body.model import write_poses_json
 from toolkit.body.skeleton import JOINT_NAMES
 from toolkit.camera import Camera, Rig, look_at, write_rig
-from toolkit.checks import check_choice, check_int, check_nonnegative, check_positive, check_progress
+from toolkit.checks import check_choice, check_fps, check_int, check_nonnegative, check_positive, check_progress
 from toolkit.scene import StudioRenderer, sensor_image
 
 from .actors import ACTORS, make_actor
@@ -266,7 +266,7 @@ def _simulate_session(
         raise ValueError(f"fov_deg must lie in [1, 150] degrees (a pinhole camera sees less than 180), got {fov_deg!r}")
     if motion not in MOTIONS:
         raise ValueError(f"motion must be one of {{{', '.join(map(repr, MOTIONS))}}}, got {motion!r}")
-    rate = check_positive(fps, name="fps")
+    rate = check_fps(fps, name="fps")
     sigma = check_nonnegative(noise_sigma, name="noise_sigma")
     strength = check_nonnegative(color_strength, name="color_strength")
     n_calib = check_int(calibration_frames, name="calibration_frames", minimum=0)

@@ -322,3 +322,16 @@ def test_a_warning_of_the_command_line_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err == f"studiocap rig: warning: {rig}: top-level key(s) 'scale' ignored (a rig.toml holds [metadata] and " \
                   "[cam_0] .. [cam_n] tables)\n"
+
+
+@pytest.mark.parametrize("command", [["export", "OUT", "--out", "x.bvh"], ["view", "OUT", "--no-open"],
+                                     ["simulate", "--out", "s", "--frames", "2"], ["ingest", "SRC", "--rig", "r.toml", "--out", "t"],
+                                     ["record", "sim:1", "--out", "t", "--seconds", "0.1"]])
+def test_every_fps_option_is_bounded_alike(tmp_path, capsys, monkeypatch, command):
+    from studiocap.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(command + ["--fps", "1e-300"]) == 2
+    err = capsys.readouterr().err
+    assert err.endswith(": error: --fps must lie in [0.1, 1000] frames per second, got 1e-300\n") and err.count("\n") == 1
+    assert os.listdir(tmp_path) == []  # refused before anything is read or written

@@ -9,6 +9,7 @@ from toolkit.checks import (
     check_array,
     check_choice,
     check_faces,
+    check_fps,
     check_image,
     check_image_mask,
     check_int,
@@ -189,6 +190,20 @@ def test_scalar_checkers():
         check_nonnegative(-0.1, name="s")
     with pytest.raises(ValueError, match="s must be finite"):
         check_nonnegative(np.inf, name="s")
+
+
+def test_check_fps_bounds_every_frame_rate():
+    assert check_fps(25, name="fps") == 25.0 and check_fps(0.1, name="fps") == 0.1 and check_fps(1000.0) == 1000.0
+    for bad, exc, match in [
+        (1e-300, ValueError, r"--fps must lie in \[0.1, 1000\] frames per second, got 1e-300"),
+        (1000.5, ValueError, r"--fps must lie in \[0.1, 1000\]"),
+        (0.0, ValueError, "--fps must be > 0"),
+        (float("nan"), ValueError, "--fps must be finite"),
+        ("25", TypeError, "--fps must be a number, got str"),
+        (True, TypeError, "--fps must be a number, got bool"),
+    ]:
+        with pytest.raises(exc, match=match):
+            check_fps(bad, name="--fps")
 
 
 def test_check_int():
