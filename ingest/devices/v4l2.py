@@ -20,7 +20,9 @@ cannot be loaded there): the linuxpy path is tested against a faked kernel only.
 
 from __future__ import annotations
 
+import errno
 import os
+import stat
 import time
 from typing import Any
 
@@ -46,6 +48,19 @@ def linuxpy_video() -> Any:
 
 
 _FOURCC = {"YUYV": "YUYV", "MJPG": "MJPG", "RGB24": "RGB3", "GREY": "GREY"}
+
+
+def _check_device_node(path: str) -> None:
+    """Refuse an existing ``path`` that is no character device (a file, a folder): it is not
+    opened, and the message says so rather than the ioctl's "Inappropriate ioctl for device".
+    A path that does not exist is left to the opening, which names it."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return
+    if not stat.S_ISCHR(mode):
+        kind = "a folder" if stat.S_ISDIR(mode) else "a regular file" if stat.S_ISREG(mode) else "not a character device"
+        raise ValueError(f"v4l2: {path} is not a video device ({kind}; expected a capture device such as /dev/video0)")
 
 
 class V4L2Camera(DeviceBase):
@@ -110,6 +125,7 @@ class V4L2Camera(DeviceBase):
             self._open_opencv()
             return
         vd = self._vd
+        _check_device_node(self.path)
         dev = vd.Device(self.path)
         try:
             dev.open()
@@ -129,12 +145,19 @@ class V4L2Camera(DeviceBase):
                 raise ValueError(f"v4l2: {self.path} delivers {self._dev_fourcc}; studiocap reads YUYV, MJPG, RGB24, GREY")
             if self.fps is None:
                 self.fps = float(dev.get_fps(vd.BufferType.VIDEO_CAPTURE))
+        except OSError as exc:
+            dev.close()
+            if exc.errno == errno.ENOTTY:  # a character device, but no V4L2 one (/dev/null, a tty)
+                raise ValueError(f"v4l2: {self.path} is not a video device (it answers no V4L2 query; "
+                                 "expected a capture device such as /dev/video0)") from None
+            raise ValueError(f"v4l2: {self.path}: {exc.strerror or exc}") from None
         except BaseException:
             dev.close()
             raise
         self._dev = dev
 
     def _open_opencv(self) -> None:
+        _check_device_node(self.path)
         cap = cv2.VideoCapture(self.path, cv2.CAP_V4L2)
         if not cap.isOpened():
             raise ValueError(f"v4l2: OpenCV cannot open {self.path} (no such V4L2 device?)")

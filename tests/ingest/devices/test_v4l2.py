@@ -190,6 +190,24 @@ def test_missing_device_is_a_clear_error():
             V4L2Camera("/dev/video3").open()
 
 
+@pytest.mark.parametrize("backend", ["linuxpy", "opencv"])
+def test_a_file_or_folder_is_not_a_video_device(tmp_path, backend):
+    f = tmp_path / "passwd"
+    f.write_text("root:x:0:0\n")
+    with pytest.raises(ValueError, match=rf"v4l2: {f} is not a video device \(a regular file; expected a capture "
+                                         r"device such as /dev/video0\)"):
+        V4L2Camera(str(f), backend=backend).open()
+    with pytest.raises(ValueError, match=rf"v4l2: {tmp_path} is not a video device \(a folder"):
+        V4L2Camera(str(tmp_path), backend=backend).open()
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/null"), reason="no /dev/null")
+def test_a_character_device_without_v4l2_is_not_a_video_device():
+    # the real kernel: /dev/null opens, and its first V4L2 ioctl fails with ENOTTY
+    with pytest.raises(ValueError, match=r"v4l2: /dev/null is not a video device \(it answers no V4L2 query"):
+        V4L2Camera("/dev/null").open()
+
+
 def test_bad_arguments():
     with pytest.raises(ValueError, match="path must be a device path"):
         V4L2Camera("")
