@@ -36,21 +36,17 @@ def test_write_is_plain_aniposelib(tmp_path):
     assert CameraGroup.load(str(tmp_path / "calibration.toml")).get_names() == rig.names
 
 
-def test_fisheye_refused(tmp_path):
-    rig = studio_rig(n_cameras=1, size=(320, 240))
-    p = write_anipose(rig, tmp_path / "calibration.toml")
-    p.write_text(p.read_text().replace("fisheye = false", "fisheye = true"))
-    with pytest.raises(ValueError, match=r"calibration.toml: \[cam_0\] is a fisheye camera"):
-        read_anipose(p)
-    with pytest.raises(ValueError, match="no such anipose calibration file"):
-        read_anipose(tmp_path / "absent.toml")
-
-
-def test_units_other_than_metres_are_refused_in_every_toml_rig_format(tmp_path):
+@pytest.mark.parametrize("old, new, match", [
+    ("fisheye = false", "fisheye = true", r"calibration.toml: \[cam_0\] is a fisheye camera"),
+    ("[metadata]", '[metadata]\nunits = "mm"', r"calibration.toml: metadata.units = 'mm' is not supported"),
+])
+def test_fisheye_and_units_other_than_metres_are_refused(tmp_path, old, new, match):
     from calib.formats import read_rig_any
 
-    rig = studio_rig(n_cameras=1, size=(320, 240))
-    p = write_anipose(rig, tmp_path / "calibration.toml")
-    p.write_text(p.read_text().replace("[metadata]", '[metadata]\nunits = "mm"'))
-    with pytest.raises(ValueError, match=r"calibration.toml: metadata.units = 'mm' is not supported"):
-        read_rig_any(p)
+    p = write_anipose(studio_rig(n_cameras=1, size=(320, 240)), tmp_path / "calibration.toml")
+    p.write_text(p.read_text().replace(old, new))
+    for read in (read_anipose, read_rig_any):
+        with pytest.raises(ValueError, match=match):
+            read(p)
+    with pytest.raises(ValueError, match="no such anipose calibration file"):
+        read_anipose(tmp_path / "absent.toml")
