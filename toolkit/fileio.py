@@ -727,9 +727,12 @@ def explain_os_error(exc: OSError) -> str:
             q = file_in_the_way(target)
             if q is None:
                 continue
-            what = "a broken link" if q.is_symlink() and not q.exists() else \
-                   "a file" if q.is_file() else "not a folder (a device, pipe or socket)"
-            what = what if what.startswith("not") else f"{what}, not a folder"
+            if q.is_file():
+                what = "a file, not a folder"
+            elif q.is_symlink() and not q.exists():
+                what = "a broken link, not a folder"
+            else:
+                what = "not a folder (a device, pipe or socket)"
             if q == target:
                 return f"cannot create the folder {target}: it is {what}" if isinstance(exc, FileExistsError) \
                     else f"{target}: is {what}"
