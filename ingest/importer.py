@@ -427,9 +427,9 @@ def _container_rate(footage: Mapping[str, _Footage], given: float | None, warnin
     if rates:
         try:
             return check_fps(float(np.median(list(rates.values()))), name="their frame rate")
-        except ValueError as exc:  # a container's rate of 0 or 90000: not the camera's
-            raise FootageError(f"{', '.join(str(footage[c].path) for c in rates)}: {exc}; give the take's with "
-                               "fps (--fps)") from None
+        except ValueError as exc:  # a container's 90000 (a broken header): not the camera's rate
+            raise FootageError(f"{', '.join(str(footage[c].path) for c in rates)}: {exc}; give the take's frame "
+                               "rate (--fps)") from None
     return 25.0
 
 

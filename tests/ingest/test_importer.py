@@ -241,6 +241,10 @@ def test_clean_plate_as_video_frame_range_and_container_rate(tmp_path):
         import_footage(src, truth["rig"], tmp_path / "take3", frames="3:1")
     with pytest.raises(FootageError, match="start after the footage's 4 frames"):
         import_footage(src, truth["rig"], tmp_path / "take3", frames="9:")
+    _video(src / "c1.mp4", truth["images"]["c1"], fps=90000.0)  # a container rate no camera has
+    with pytest.raises(FootageError, match=r"c1.mp4: their frame rate must lie in \[0.1, 1000\] frames per second, "
+                                           r"got 90000.0; give the take's frame rate \(--fps\)"):
+        import_footage(src, truth["rig"], tmp_path / "take4", masks=False)
 
 
 def test_stray_blob_seen_by_one_camera_is_removed(tmp_path):
