@@ -41,7 +41,7 @@ from ingest.take import TakeWriter
 from toolkit.body.model import write_poses_json
 from toolkit.body.skeleton import JOINT_NAMES
 from toolkit.camera import Camera, Rig, look_at, write_rig
-from toolkit.checks import check_choice, check_int, check_nonnegative, check_positive, check_progress
+from toolkit.checks import check_choice, check_fps, check_int, check_nonnegative, check_positive, check_progress
 from toolkit.scene import StudioRenderer, sensor_image
 
 from .actors import ACTORS, make_actor
@@ -171,6 +171,9 @@ def simulate_session(out_dir: str | os.PathLike, *, overwrite: bool = False, **o
 
 #: What a folder holding a simulated session has (one of them is enough).
 _SESSION_PARTS = ("take", "truth", "calibration", "calibration_chessboard")
+#: Frames in which every camera sees the board in the calibration footage, where the frames
+#: allow (:func:`studiocap.simulate.boards.board_poses`): ``calibrate`` needs 3 per camera.
+CALIBRATION_MIN_VIEWS = 4
 
 
 def _simulate_session(
@@ -239,7 +242,8 @@ def _simulate_session(
     detail : bool
         Add the dynamic surface detail (muscle bulge, cloth ripples).
     calibration_frames : int
-        Board poses in the calibration footage; 0 writes none.
+        Board poses in the calibration footage; 0 writes none. Frames are re-aimed at a
+        camera that would see the board in fewer than :data:`CALIBRATION_MIN_VIEWS` of them.
     board : {'charuco', 'chessboard', 'both'}
         The board of ``calibration/``; 'both' is ChArUco there and a chessboard in
         ``calibration_chessboard/``.
@@ -262,7 +266,7 @@ def _simulate_session(
         raise ValueError(f"fov_deg must lie in [1, 150] degrees (a pinhole camera sees less than 180), got {fov_deg!r}")
     if motion not in MOTIONS:
         raise ValueError(f"motion must be one of {{{', '.join(map(repr, MOTIONS))}}}, got {motion!r}")
-    rate = check_positive(fps, name="fps")
+    rate = check_fps(fps, name="fps")
     sigma = check_nonnegative(noise_sigma, name="noise_sigma")
     strength = check_nonnegative(color_strength, name="color_strength")
     n_calib = check_int(calibration_frames, name="calibration_frames", minimum=0)
@@ -353,7 +357,7 @@ def _simulate_session(
         for kind, folder in boards:
             say(f"simulate: calibration footage, {n_calib} poses of a {kind} board -> {folder}")
             write_calibration_footage(folder, rig, n_frames=n_calib, board=kind, color_responses=A,
-                                      origin_board=True, rng=g_calib)
+                                      origin_board=True, min_views=CALIBRATION_MIN_VIEWS, rng=g_calib)
         timings["calibration"] = time.perf_counter() - t4
     say(f"simulate: done in {time.perf_counter() - t0:.1f} s")
     return SessionSummary(out=out, take=take_dir, calibration=calib_dir, truth=truth_dir, frames=n,
