@@ -36,6 +36,7 @@ __all__ = [
     "check_per_camera",
     "read_rig",
     "write_rig",
+    "camera_from_table",
     "look_at",
     "apply_affine_color",
     "RIG_FORMAT",
@@ -533,6 +534,47 @@ def _need(section: dict, key: str, path: str, sec: str) -> Any:
     return section[key]
 
 
+def camera_from_table(section: Any, *, path: str | os.PathLike, table: str) -> Camera:
+    """One camera from an aniposelib-style table (``name``, ``size``, ``matrix``,
+    ``distortions``, ``rotation`` as a Rodrigues vector, ``translation``, optional
+    ``color_transform``), world -> camera as :class:`Camera`.
+
+    Parameters
+    ----------
+    section : dict
+        The parsed table.
+    path : path
+        The file, named in every error.
+    table : str
+        The table's name, named in every error (``cam_0``).
+
+    Raises
+    ------
+    RigFileError
+        ``"<path>: [<table>] <problem>"``: not a table, a missing key, a wrong shape.
+    """
+    path = os.fspath(path)
+    if not isinstance(section, dict):
+        raise RigFileError(f"{path}: [{table}] must be a table, got {type(section).__name__}")
+    s, k = section, table
+    try:
+        cam = Camera(
+            name=check_camera_name(_need(s, "name", path, k), name="name"),
+            size=tuple(_need(s, "size", path, k)),
+            K=np.asarray(_need(s, "matrix", path, k), dtype=float),
+            dist=np.asarray(_need(s, "distortions", path, k), dtype=float),
+            R=cv2.Rodrigues(check_array(_need(s, "rotation", path, k), name="rotation", shape=(3,)))[0],
+            t=np.asarray(_need(s, "translation", path, k), dtype=float),
+            color_transform=None if "color_transform" not in s else np.asarray(s["color_transform"], dtype=float),
+        )
+        check_image_size(cam.size, name=f"camera {cam.name!r} size")  # before any image is allocated
+    except RigFileError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise RigFileError(f"{path}: [{k}] {exc}") from None
+    return cam
+
+
 def read_rig(path: str | os.PathLike) -> Rig:
     """Read a ``rig.toml`` (also plain aniposelib ``calibration.toml`` files).
 
@@ -571,28 +613,7 @@ def read_rig(path: str | os.PathLike) -> Rig:
         raise RigFileError(f"{path}: no [cam_i] sections")
     if [int(k[4:]) for k in keys] != list(range(len(keys))):
         raise RigFileError(f"{path}: camera sections must be numbered cam_0 .. cam_{len(keys) - 1} without gaps, got {keys}")
-    cams = []
-    for k in keys:
-        s = data[k]
-        if not isinstance(s, dict):
-            raise RigFileError(f"{path}: [{k}] must be a table, got {type(s).__name__}")
-        try:
-            cams.append(
-                Camera(
-                    name=check_camera_name(_need(s, "name", path, k), name="name"),
-                    size=tuple(_need(s, "size", path, k)),
-                    K=np.asarray(_need(s, "matrix", path, k), dtype=float),
-                    dist=np.asarray(_need(s, "distortions", path, k), dtype=float),
-                    R=cv2.Rodrigues(check_array(_need(s, "rotation", path, k), name="rotation", shape=(3,)))[0],
-                    t=np.asarray(_need(s, "translation", path, k), dtype=float),
-                    color_transform=None if "color_transform" not in s else np.asarray(s["color_transform"], dtype=float),
-                )
-            )
-            check_image_size(cams[-1].size, name=f"camera {cams[-1].name!r} size")  # before any image is allocated
-        except RigFileError:
-            raise
-        except (ValueError, TypeError) as exc:
-            raise RigFileError(f"{path}: [{k}] {exc}") from None
+    cams = [camera_from_table(data[k], path=path, table=k) for k in keys]
     error = meta.pop("error_px", None)
     meta.pop("format", None)
     if error is not None and (isinstance(error, bool) or not isinstance(error, (int, float)) or not math.isfinite(error)

@@ -31,7 +31,6 @@ A rig import, not a paper method (the paper assumes a calibrated rig, Sect. 4).
 from __future__ import annotations
 
 import os
-import re
 import warnings
 from pathlib import Path
 
@@ -39,6 +38,8 @@ import cv2
 import numpy as np
 
 from toolkit.camera import Camera, Rig
+
+from .common import camera_files, write_camera_files
 
 __all__ = ["open_storage", "read_opencv", "read_opencv_camera", "write_opencv"]
 
@@ -48,10 +49,6 @@ _DIST = ("distortion_coefficients", "dist_coeffs", "distCoeffs", "dist", "D", "d
 _ROT = ("R", "rotation_matrix", "Rot", "rotation", "rvec", "rotation_vector")
 _TRANS = ("T", "t", "tvec", "translation", "translation_vector")
 _RT = ("extrinsics", "extrinsic", "RT", "Rt", "world_to_camera")
-
-
-def _natural(p: Path) -> list:
-    return [int(s) if s.isdigit() else s.lower() for s in re.split(r"(\d+)", p.name)]
 
 
 def _node(fs: cv2.FileStorage, keys: tuple[str, ...]) -> tuple[str, cv2.FileNode] | None:
@@ -175,7 +172,7 @@ def read_opencv(path: str | os.PathLike) -> Rig:
     """
     p = Path(path)
     if p.is_dir():
-        files = sorted((f for f in p.iterdir() if f.is_file() and f.suffix.lower() in SUFFIXES), key=_natural)
+        files = camera_files(p, SUFFIXES)
         cams = []
         for f in files:
             try:
@@ -214,25 +211,6 @@ def write_opencv(rig: Rig, path: str | os.PathLike, *, ext: str = "yml") -> Path
     When ``path`` ends in ``.xml``, ``.yml``, ``.yaml`` or ``.json`` and the rig has one
     camera, that file is written instead. Returns the folder or file written.
     """
-    if not isinstance(rig, Rig):
-        raise TypeError(f"rig must be a Rig, got {type(rig).__name__}")
     if ext not in ("xml", "yml", "yaml", "json"):
         raise ValueError(f"ext must be one of xml, yml, yaml, json, got {ext!r}")
-    out = Path(path)
-    if out.suffix.lower() in SUFFIXES:
-        if len(rig) != 1:
-            raise ValueError(f"{out}: one OpenCV file holds one camera; give a folder for {len(rig)} cameras")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        _write_one(rig[0], out)
-        return out
-    if out.is_dir():  # a folder of camera files is read whole: another rig's files would join this one
-        ours = {f"{c.name}.{ext}" for c in rig}
-        other = sorted(q.name for q in out.iterdir() if q.suffix.lower() in SUFFIXES and q.name not in ours)
-        if other:
-            raise ValueError(f"{out}: holds camera files not of this rig ({', '.join(other[:4])}"
-                             f"{', ...' if len(other) > 4 else ''}), which a reader would take as cameras; give an "
-                             "empty folder or remove them")
-    out.mkdir(parents=True, exist_ok=True)
-    for c in rig:
-        _write_one(c, out / f"{c.name}.{ext}")
-    return out
+    return write_camera_files(rig, path, _write_one, suffix=f".{ext}", suffixes=SUFFIXES, what="OpenCV")

@@ -44,6 +44,8 @@ import numpy as np
 from toolkit.camera import Camera, Rig
 from toolkit.fileio import read_bytes
 
+from .common import nearest_rotation
+
 __all__ = ["read_qualisys", "write_qualisys", "looks_like_qualisys"]
 
 #: Sensor sub-pixel units per pixel in a .qca.txt ``<intrinsic>``.
@@ -164,10 +166,7 @@ def read_qualisys(path: str | os.PathLike, *, binning_factor: int = 1, pose2sim_
             dist = dist / SUBPIXELS / binning_factor
         tr = _child(tag, "transform", p, name)
         M = np.array([[_float(tr, f"r{a}{b}", p) for b in (1, 2, 3)] for a in (1, 2, 3)])
-        if not np.allclose(M @ M.T, np.eye(3), atol=1e-5) or np.linalg.det(M) < 0:
-            raise ValueError(f"{p}: camera {name!r} <transform> r11..r33 is not a rotation")
-        U, _, Vt = np.linalg.svd(M)  # nearest rotation: the file keeps ~16 digits, Camera checks 1e-6
-        R = _FLIP @ (U @ Vt)
+        R = _FLIP @ nearest_rotation(M, path=p, what=f"camera {name!r} <transform> r11..r33")
         centre_m = np.array([_float(tr, k, p) for k in "xyz"]) / 1000.0
         K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
         try:
