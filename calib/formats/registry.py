@@ -35,7 +35,8 @@ FORMATS: dict[str, RigFormat] = {
     f.name: f
     for f in (
         RigFormat("studiocap", studiocap.read_studiocap, studiocap.write_studiocap, "studiocap rig.toml"),
-        RigFormat("anipose", anipose.read_anipose, anipose.write_anipose, "anipose / aniposelib / Pose2Sim calibration.toml"),
+        RigFormat("anipose", anipose.read_anipose, anipose.write_anipose,
+                  "anipose / aniposelib / Pose2Sim calibration.toml, FreeMoCap *_camera_calibration.toml (read)"),
         RigFormat("caliscope", caliscope.read_caliscope, caliscope.write_caliscope, "caliscope camera_array.toml"),
         RigFormat("easymocap", easymocap.read_easymocap, lambda rig, p: Path(easymocap.write_easymocap(rig, p)[0]).parent,
                   "EasyMocap folder with intri.yml and extri.yml"),
@@ -61,7 +62,7 @@ def _toml_kind(path: Path) -> str:
     cams = [v for k, v in data.items() if k.startswith("cam_") and isinstance(v, dict)]
     if cams and all("name" not in v and ("port" in v or "cam_id" in v) for v in cams):
         return "caliscope"  # older caliscope config.toml: [cam_<port>] tables
-    if cams:
+    if cams or anipose.looks_like_anipose(data):  # FreeMoCap names its tables by camera
         return "anipose"
     raise ValueError(f"{path}: a TOML file that is no rig format studiocap knows (no [cam_i] or [cameras.N] sections)")
 
