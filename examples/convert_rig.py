@@ -13,14 +13,17 @@ difference over a 3D grid of points that every camera sees (in front of it, in i
 from __future__ import annotations
 
 import argparse
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 DEMO = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pose2sim-demo" / "calibration" / "Calib.qca.txt"
+#: Where each format is written under OUT/<format>/ (a file, or a folder of camera files);
+#: a format not listed is written to a folder named after it.
 TARGETS = {"studiocap": "rig.toml", "anipose": "calibration.toml", "caliscope": "camera_array.toml",
-           "easymocap": "easymocap", "opencv": "opencv", "qualisys": "rig.qca.txt"}
+           "easymocap": "easymocap", "opencv": "opencv", "qualisys": "rig.qca.txt", "vicon": "rig.xcp"}
 
 
 def visible_grid(cam, centres: np.ndarray, *, steps: int = 25) -> np.ndarray:
@@ -69,7 +72,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not problems:
         print("units and axes: metres, +Z up")
     for name in FORMAT_NAMES:
-        path = write_rig_any(rig, out / name / TARGETS[name], name)
+        with warnings.catch_warnings(record=True) as caught:  # what a format cannot hold (Vicon: tangential terms)
+            warnings.simplefilter("always")
+            path = write_rig_any(rig, out / name / TARGETS.get(name, name), name)
+        for w in caught:
+            print(f"warning: {name}: {w.message}")
         back = read_rig_any(path, name)
         print(f"{name:>10}: {path}  max reprojection difference {max_pixel_difference(rig, back):.2e} px")
     try:

@@ -17,7 +17,7 @@ from toolkit.camera import Rig
 from toolkit.checks import check_camera_name
 from toolkit.fileio import read_toml
 
-from . import anipose, caliscope, easymocap, opencv, qualisys, studiocap
+from . import anipose, caliscope, easymocap, opencv, qualisys, studiocap, vicon
 
 __all__ = ["RigFormat", "FORMATS", "FORMAT_NAMES", "guess_format", "guess_output_format", "read_rig_any", "write_rig_any"]
 
@@ -42,6 +42,7 @@ FORMATS: dict[str, RigFormat] = {
                   "EasyMocap folder with intri.yml and extri.yml"),
         RigFormat("opencv", opencv.read_opencv, opencv.write_opencv, "OpenCV FileStorage XML/YAML, one file per camera or a folder"),
         RigFormat("qualisys", qualisys.read_qualisys, qualisys.write_qualisys, "Qualisys .qca.txt (XML)"),
+        RigFormat("vicon", vicon.read_vicon, vicon.write_vicon, "Vicon .xcp (XML)"),
     )
 }
 FORMAT_NAMES: tuple[str, ...] = tuple(FORMATS)
@@ -69,7 +70,7 @@ def _toml_kind(path: Path) -> str:
 
 def _rig_files(root: Path) -> list[Path]:
     found = [root / n for n in ("rig.toml", "calibration.toml", "camera_array.toml") if (root / n).is_file()]
-    return found + sorted(p for p in root.iterdir() if p.is_file() and p.name.lower().endswith((".qca.txt", ".qca")))
+    return found + sorted(p for p in root.iterdir() if p.is_file() and p.name.lower().endswith((".qca.txt", ".qca", ".xcp")))
 
 
 def _resolve(path: Path) -> Path:
@@ -89,7 +90,7 @@ def _guess_folder(root: Path) -> str:
     if any(p.suffix.lower() in opencv.SUFFIXES for p in root.iterdir() if p.is_file()):
         return "opencv"
     raise ValueError(f"{root}: a folder with no rig files (intri.yml/extri.yml, OpenCV .xml/.yml per camera, "
-                     "rig.toml, calibration.toml, camera_array.toml or .qca.txt)")
+                     "rig.toml, calibration.toml, camera_array.toml, .qca.txt or .xcp)")
 
 
 def guess_format(path: str | os.PathLike) -> str:
@@ -114,6 +115,8 @@ def guess_format(path: str | os.PathLike) -> str:
     low = p.name.lower()
     if qualisys.looks_like_qualisys(p):
         return "qualisys"
+    if vicon.looks_like_vicon(p):
+        return "vicon"
     if low.endswith(".toml"):
         return _toml_kind(p)
     if low in ("intri.yml", "extri.yml"):
@@ -129,6 +132,8 @@ def guess_output_format(path: str | os.PathLike) -> str:
     low = p.name.lower()
     if low.endswith((".qca.txt", ".qca")):
         return "qualisys"
+    if p.suffix.lower() == ".xcp":
+        return "vicon"
     if low == "camera_array.toml":
         return "caliscope"
     if low == "calibration.toml":

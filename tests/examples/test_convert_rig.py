@@ -7,6 +7,7 @@ import re
 
 import pytest
 
+from calib.formats import FORMAT_NAMES
 from studiocap.simulate.rig import studio_rig
 from toolkit.camera import write_rig
 
@@ -25,6 +26,6 @@ def test_example_converts_to_every_format(example, tmp_path, capsys):
     out = capsys.readouterr().out
     assert "metres, +Z up" in out
     diffs = [float(x) for x in re.findall(r"max reprojection difference (\S+) px", out)]
-    assert len(diffs) == 7 and max(diffs) <= 0.01  # six formats and aniposelib
+    assert len(diffs) == len(FORMAT_NAMES) + 1 and max(diffs) <= 0.01  # every format, and aniposelib
     assert (tmp_path / "out" / "qualisys" / "rig.qca.txt").is_file()
     assert (tmp_path / "out" / "easymocap" / "easymocap" / "intri.yml").is_file()

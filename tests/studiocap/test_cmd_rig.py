@@ -74,3 +74,12 @@ def test_broken_file_of_a_given_format(tmp_path, capsys):
     assert "cams.qca.txt: no video camera" not in err and "cams.qca.txt: camera 'a' lacks <fov_video>" in err
 
 
+
+
+def test_writer_warnings_are_one_line_each(tmp_path, capsys):
+    cams = tuple(replace(c, dist=np.array([-0.1, 0.05, 0.002, -0.001, 0.0])) for c in studio_rig(n_cameras=2, size=(320, 240)))
+    write_rig_any(Rig(cameras=cams), tmp_path / "rig.toml")
+    assert main(["rig", "convert", str(tmp_path / "rig.toml"), str(tmp_path / "rig.xcp")]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and all(e.startswith("studiocap rig: warning: camera 'c") and "Vicon's radial model" in e
+                                 for e in err)

@@ -16,6 +16,7 @@ TARGETS = {
     "easymocap": "emc",
     "opencv": "cams",
     "qualisys": "rig.qca.txt",
+    "vicon": "rig.xcp",
 }
 
 
@@ -42,6 +43,7 @@ def _rigs(qualisys_demo):
     return {"studio": studio_rig(n_cameras=4, size=(800, 600)), "qualisys": read_rig_any(qualisys_demo)}
 
 
+@pytest.mark.filterwarnings("ignore:camera .*Vicon's radial model")  # the demo's tangential terms
 @pytest.mark.parametrize("fmt", FORMAT_NAMES)
 def test_round_trip_same_pixels(tmp_path, qualisys_demo, fmt):
     for label, rig in _rigs(qualisys_demo).items():
@@ -53,6 +55,7 @@ def test_round_trip_same_pixels(tmp_path, qualisys_demo, fmt):
         assert max_pixel_difference(rig, back) <= 0.01, (label, fmt)
 
 
+@pytest.mark.filterwarnings("ignore:camera .*Vicon's radial model")
 def test_chain_through_every_format(tmp_path, qualisys_demo):
     rig = read_rig_any(qualisys_demo)
     cur = rig
@@ -80,6 +83,7 @@ def test_guess_output_format():
     assert guess_output_format("out/rig.toml") == "studiocap"
     assert guess_output_format("out/intri.yml") == "easymocap"
     assert guess_output_format("cam0.xml") == "opencv"
+    assert guess_output_format("x/Calib.xcp") == "vicon"
     with pytest.raises(ValueError, match="cannot tell which rig format to write"):
         guess_output_format("out/folder")
 
@@ -99,7 +103,7 @@ def test_unknown_and_broken(tmp_path):
     with pytest.raises(ValueError, match="take.toml: not valid TOML"):
         read_rig_any(p)
     with pytest.raises(ValueError, match="fmt must be one of"):
-        read_rig_any(p, "vicon")
+        read_rig_any(p, "optitrack")
     (tmp_path / "empty").mkdir()
     with pytest.raises(ValueError, match="empty: a folder with no rig files"):
         read_rig_any(tmp_path / "empty")
