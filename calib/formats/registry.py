@@ -17,7 +17,7 @@ from toolkit.camera import Rig
 from toolkit.checks import check_camera_name
 from toolkit.fileio import read_toml
 
-from . import anipose, caliscope, easymocap, opencv, qualisys, studiocap, vicon
+from . import anipose, caliscope, easymocap, opencap, opencv, qualisys, studiocap, vicon
 
 __all__ = ["RigFormat", "FORMATS", "FORMAT_NAMES", "guess_format", "guess_output_format", "read_rig_any", "write_rig_any"]
 
@@ -43,6 +43,7 @@ FORMATS: dict[str, RigFormat] = {
         RigFormat("opencv", opencv.read_opencv, opencv.write_opencv, "OpenCV FileStorage XML/YAML, one file per camera or a folder"),
         RigFormat("qualisys", qualisys.read_qualisys, qualisys.write_qualisys, "Qualisys .qca.txt (XML)"),
         RigFormat("vicon", vicon.read_vicon, vicon.write_vicon, "Vicon .xcp (XML)"),
+        RigFormat("opencap", opencap.read_opencap, opencap.write_opencap, "OpenCap .pickle per camera, or a folder of them"),
     )
 }
 FORMAT_NAMES: tuple[str, ...] = tuple(FORMATS)
@@ -87,10 +88,12 @@ def _resolve(path: Path) -> Path:
 def _guess_folder(root: Path) -> str:
     if (root / "intri.yml").is_file() and (root / "extri.yml").is_file():
         return "easymocap"
+    if opencap.looks_like_opencap_folder(root):
+        return "opencap"
     if any(p.suffix.lower() in opencv.SUFFIXES for p in root.iterdir() if p.is_file()):
         return "opencv"
-    raise ValueError(f"{root}: a folder with no rig files (intri.yml/extri.yml, OpenCV .xml/.yml per camera, "
-                     "rig.toml, calibration.toml, camera_array.toml, .qca.txt or .xcp)")
+    raise ValueError(f"{root}: a folder with no rig files (intri.yml/extri.yml, OpenCV .xml/.yml or OpenCap .pickle "
+                     "per camera, rig.toml, calibration.toml, camera_array.toml, .qca.txt or .xcp)")
 
 
 def guess_format(path: str | os.PathLike) -> str:
@@ -121,6 +124,8 @@ def guess_format(path: str | os.PathLike) -> str:
         return _toml_kind(p)
     if low in ("intri.yml", "extri.yml"):
         return "easymocap"
+    if p.suffix.lower() == opencap.SUFFIX:
+        return "opencap"
     if p.suffix.lower() in (".xml", ".yml", ".yaml", ".json"):
         return "opencv"
     raise ValueError(f"{p}: cannot tell the rig format from the file; give it (one of {', '.join(FORMATS)})")
@@ -132,8 +137,8 @@ def guess_output_format(path: str | os.PathLike) -> str:
     low = p.name.lower()
     if low.endswith((".qca.txt", ".qca")):
         return "qualisys"
-    if p.suffix.lower() == ".xcp":
-        return "vicon"
+    if p.suffix.lower() in (".xcp", opencap.SUFFIX):
+        return {".xcp": "vicon", opencap.SUFFIX: "opencap"}[p.suffix.lower()]
     if low == "camera_array.toml":
         return "caliscope"
     if low == "calibration.toml":
@@ -159,7 +164,7 @@ def read_rig_any(path: str | os.PathLike, fmt: str | None = None) -> Rig:
     ValueError
         An unknown format name, an unreadable or broken file; one line naming the file.
     """
-    p = _resolve(Path(path)) if fmt not in ("easymocap", "opencv") else Path(path)
+    p = _resolve(Path(path)) if fmt not in ("easymocap", "opencv", "opencap") else Path(path)
     fmt = guess_format(p) if fmt is None else _check_name(fmt, name="fmt")
     try:
         rig = FORMATS[fmt].read(p)

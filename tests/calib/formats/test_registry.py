@@ -17,6 +17,7 @@ TARGETS = {
     "opencv": "cams",
     "qualisys": "rig.qca.txt",
     "vicon": "rig.xcp",
+    "opencap": "ocap",
 }
 
 
@@ -84,6 +85,7 @@ def test_guess_output_format():
     assert guess_output_format("out/intri.yml") == "easymocap"
     assert guess_output_format("cam0.xml") == "opencv"
     assert guess_output_format("x/Calib.xcp") == "vicon"
+    assert guess_output_format("cam0.pickle") == "opencap"
     with pytest.raises(ValueError, match="cannot tell which rig format to write"):
         guess_output_format("out/folder")
 
