@@ -23,7 +23,8 @@ DEMO = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pose2si
 #: Where each format is written under OUT/<format>/ (a file, or a folder of camera files);
 #: a format not listed is written to a folder named after it.
 TARGETS = {"studiocap": "rig.toml", "anipose": "calibration.toml", "caliscope": "camera_array.toml",
-           "easymocap": "easymocap", "opencv": "opencv", "qualisys": "rig.qca.txt", "vicon": "rig.xcp", "opencap": "opencap"}
+           "easymocap": "easymocap", "opencv": "opencv", "qualisys": "rig.qca.txt", "vicon": "rig.xcp",
+           "opencap": "opencap", "biocv": "biocv"}
 
 
 def visible_grid(cam, centres: np.ndarray, *, steps: int = 25) -> np.ndarray:

@@ -17,7 +17,7 @@ from toolkit.camera import Rig
 from toolkit.checks import check_camera_name
 from toolkit.fileio import read_toml
 
-from . import anipose, caliscope, easymocap, opencap, opencv, qualisys, studiocap, vicon
+from . import anipose, biocv, caliscope, easymocap, opencap, opencv, qualisys, studiocap, vicon
 
 __all__ = ["RigFormat", "FORMATS", "FORMAT_NAMES", "guess_format", "guess_output_format", "read_rig_any", "write_rig_any"]
 
@@ -44,6 +44,7 @@ FORMATS: dict[str, RigFormat] = {
         RigFormat("qualisys", qualisys.read_qualisys, qualisys.write_qualisys, "Qualisys .qca.txt (XML)"),
         RigFormat("vicon", vicon.read_vicon, vicon.write_vicon, "Vicon .xcp (XML)"),
         RigFormat("opencap", opencap.read_opencap, opencap.write_opencap, "OpenCap .pickle per camera, or a folder of them"),
+        RigFormat("biocv", biocv.read_biocv, biocv.write_biocv, "bioCV / mc_dev .calib text per camera, or a folder of them"),
     )
 }
 FORMAT_NAMES: tuple[str, ...] = tuple(FORMATS)
@@ -90,10 +91,12 @@ def _guess_folder(root: Path) -> str:
         return "easymocap"
     if opencap.looks_like_opencap_folder(root):
         return "opencap"
+    if biocv.looks_like_biocv_folder(root):
+        return "biocv"
     if any(p.suffix.lower() in opencv.SUFFIXES for p in root.iterdir() if p.is_file()):
         return "opencv"
-    raise ValueError(f"{root}: a folder with no rig files (intri.yml/extri.yml, OpenCV .xml/.yml or OpenCap .pickle "
-                     "per camera, rig.toml, calibration.toml, camera_array.toml, .qca.txt or .xcp)")
+    raise ValueError(f"{root}: a folder with no rig files (intri.yml/extri.yml, OpenCV .xml/.yml, OpenCap .pickle or "
+                     "bioCV .calib per camera, rig.toml, calibration.toml, camera_array.toml, .qca.txt or .xcp)")
 
 
 def guess_format(path: str | os.PathLike) -> str:
@@ -101,7 +104,8 @@ def guess_format(path: str | os.PathLike) -> str:
 
     A folder is an EasyMocap folder (``intri.yml`` and ``extri.yml``), else stands for the
     one rig file it holds (``rig.toml``, ``calibration.toml``, ``camera_array.toml``,
-    ``*.qca.txt``), else is a folder of OpenCV camera files.
+    ``*.qca.txt``, ``*.xcp``), else is a folder of camera files (OpenCap ``.pickle``, bioCV
+    ``.calib``, OpenCV ``.xml``/``.yml``).
 
     Raises
     ------
@@ -126,6 +130,8 @@ def guess_format(path: str | os.PathLike) -> str:
         return "easymocap"
     if p.suffix.lower() == opencap.SUFFIX:
         return "opencap"
+    if biocv.looks_like_biocv(p):
+        return "biocv"
     if p.suffix.lower() in (".xml", ".yml", ".yaml", ".json"):
         return "opencv"
     raise ValueError(f"{p}: cannot tell the rig format from the file; give it (one of {', '.join(FORMATS)})")
@@ -137,8 +143,8 @@ def guess_output_format(path: str | os.PathLike) -> str:
     low = p.name.lower()
     if low.endswith((".qca.txt", ".qca")):
         return "qualisys"
-    if p.suffix.lower() in (".xcp", opencap.SUFFIX):
-        return {".xcp": "vicon", opencap.SUFFIX: "opencap"}[p.suffix.lower()]
+    if p.suffix.lower() in (".xcp", opencap.SUFFIX, biocv.SUFFIX):
+        return {".xcp": "vicon", opencap.SUFFIX: "opencap", biocv.SUFFIX: "biocv"}[p.suffix.lower()]
     if low == "camera_array.toml":
         return "caliscope"
     if low == "calibration.toml":
@@ -164,7 +170,7 @@ def read_rig_any(path: str | os.PathLike, fmt: str | None = None) -> Rig:
     ValueError
         An unknown format name, an unreadable or broken file; one line naming the file.
     """
-    p = _resolve(Path(path)) if fmt not in ("easymocap", "opencv", "opencap") else Path(path)
+    p = _resolve(Path(path)) if fmt not in ("easymocap", "opencv", "opencap", "biocv") else Path(path)
     fmt = guess_format(p) if fmt is None else _check_name(fmt, name="fmt")
     try:
         rig = FORMATS[fmt].read(p)

@@ -18,6 +18,7 @@ TARGETS = {
     "qualisys": "rig.qca.txt",
     "vicon": "rig.xcp",
     "opencap": "ocap",
+    "biocv": "bcv",
 }
 
 
@@ -86,6 +87,7 @@ def test_guess_output_format():
     assert guess_output_format("cam0.xml") == "opencv"
     assert guess_output_format("x/Calib.xcp") == "vicon"
     assert guess_output_format("cam0.pickle") == "opencap"
+    assert guess_output_format("00.calib") == "biocv"
     with pytest.raises(ValueError, match="cannot tell which rig format to write"):
         guess_output_format("out/folder")
 
