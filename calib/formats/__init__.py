@@ -1,7 +1,12 @@
 """Rig files of other tools in and out: one module per format, a registry that guesses the format.
 
 - :mod:`calib.formats.studiocap` — ``rig.toml``;
+- :mod:`calib.formats.anipose` — aniposelib / Pose2Sim ``calibration.toml`` (FreeMoCap's too, read);
+- :mod:`calib.formats.caliscope`, :mod:`calib.formats.easymocap`, :mod:`calib.formats.opencv`;
 - :mod:`calib.formats.qualisys` — Qualisys Track Manager ``.qca.txt``;
+- :mod:`calib.formats.vicon` — Vicon ``.xcp``; :mod:`calib.formats.opencap` — OpenCap ``.pickle``
+  (a restricted unpickler); :mod:`calib.formats.biocv` — bioCV / mc_dev ``.calib``;
+- :mod:`calib.formats.common` — what several of them share (folders of camera files);
 - :mod:`calib.formats.registry` — :func:`read_rig_any`, :func:`write_rig_any`, format guessing;
 - :mod:`calib.formats.axes` — :func:`check_rig_axes`: millimetres, +Z down, +Z not up.
 

@@ -134,6 +134,9 @@ def guess_format(path: str | os.PathLike) -> str:
         return "biocv"
     if p.suffix.lower() in (".xml", ".yml", ".yaml", ".json"):
         return "opencv"
+    if p.suffix.lower() in (".cal", ".mcal"):
+        raise ValueError(f"{p}: OptiTrack Motive calibrations are not read; write the cameras as a Pose2Sim "
+                         "calibration.toml, as Pose2Sim advises (docs/FORMATS.md, 'Rig formats')")
     raise ValueError(f"{p}: cannot tell the rig format from the file; give it (one of {', '.join(FORMATS)})")
 
 

@@ -33,7 +33,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         description="Read IN and write OUT; each format is guessed from the file (IN: name and "
                         "content, OUT: name) when not given. Formats: " + listing + ".",
                         epilog="Poses are world -> camera (X_cam = R X + t, OpenCV camera frame), metres. "
-                        "A warning is printed when the rig looks like millimetres or its +Z is not up.")
+                        "A warning is printed when the rig looks like millimetres or its +Z is not up. "
+                        "OptiTrack (Motive) calibrations are not read: write the cameras as a calibration.toml, "
+                        "as Pose2Sim advises (docs/FORMATS.md).")
     c.add_argument("input", metavar="IN", help="rig file or folder to read")
     c.add_argument("output", metavar="OUT", help="rig file or folder to write")
     c.add_argument("--from", dest="from_fmt", choices=names, metavar="FMT", help=f"format of IN ({', '.join(names)})")

@@ -120,3 +120,11 @@ def test_unknown_and_broken(tmp_path):
         read_rig_any(tmp_path / "d")
     with pytest.raises(TypeError, match="rig must be a Rig"):
         write_rig_any("rig", tmp_path / "rig.toml")
+
+
+def test_optitrack_is_pointed_to_calibration_toml(tmp_path):
+    p = tmp_path / "Calibration.cal"
+    p.write_bytes(b"\x00\x01binary")
+    with pytest.raises(ValueError, match="Calibration.cal: OptiTrack Motive calibrations are not read; write the "
+                                         "cameras as a Pose2Sim calibration.toml"):
+        read_rig_any(p)
