@@ -17,7 +17,7 @@ from toolkit.camera import Rig
 from toolkit.checks import check_camera_name
 from toolkit.fileio import read_toml
 
-from . import anipose, caliscope, easymocap, opencv, qualisys, studiocap
+from . import anipose, biocv, caliscope, easymocap, opencap, opencv, qualisys, studiocap, vicon
 
 __all__ = ["RigFormat", "FORMATS", "FORMAT_NAMES", "guess_format", "guess_output_format", "read_rig_any", "write_rig_any"]
 
@@ -35,12 +35,16 @@ FORMATS: dict[str, RigFormat] = {
     f.name: f
     for f in (
         RigFormat("studiocap", studiocap.read_studiocap, studiocap.write_studiocap, "studiocap rig.toml"),
-        RigFormat("anipose", anipose.read_anipose, anipose.write_anipose, "anipose / aniposelib / Pose2Sim calibration.toml"),
+        RigFormat("anipose", anipose.read_anipose, anipose.write_anipose,
+                  "anipose / aniposelib / Pose2Sim calibration.toml, FreeMoCap *_camera_calibration.toml (read)"),
         RigFormat("caliscope", caliscope.read_caliscope, caliscope.write_caliscope, "caliscope camera_array.toml"),
         RigFormat("easymocap", easymocap.read_easymocap, lambda rig, p: Path(easymocap.write_easymocap(rig, p)[0]).parent,
                   "EasyMocap folder with intri.yml and extri.yml"),
         RigFormat("opencv", opencv.read_opencv, opencv.write_opencv, "OpenCV FileStorage XML/YAML, one file per camera or a folder"),
         RigFormat("qualisys", qualisys.read_qualisys, qualisys.write_qualisys, "Qualisys .qca.txt (XML)"),
+        RigFormat("vicon", vicon.read_vicon, vicon.write_vicon, "Vicon .xcp (XML)"),
+        RigFormat("opencap", opencap.read_opencap, opencap.write_opencap, "OpenCap .pickle per camera, or a folder of them"),
+        RigFormat("biocv", biocv.read_biocv, biocv.write_biocv, "bioCV / mc_dev .calib text per camera, or a folder of them"),
     )
 }
 FORMAT_NAMES: tuple[str, ...] = tuple(FORMATS)
@@ -61,14 +65,14 @@ def _toml_kind(path: Path) -> str:
     cams = [v for k, v in data.items() if k.startswith("cam_") and isinstance(v, dict)]
     if cams and all("name" not in v and ("port" in v or "cam_id" in v) for v in cams):
         return "caliscope"  # older caliscope config.toml: [cam_<port>] tables
-    if cams:
+    if cams or anipose.looks_like_anipose(data):  # FreeMoCap names its tables by camera
         return "anipose"
     raise ValueError(f"{path}: a TOML file that is no rig format studiocap knows (no [cam_i] or [cameras.N] sections)")
 
 
 def _rig_files(root: Path) -> list[Path]:
     found = [root / n for n in ("rig.toml", "calibration.toml", "camera_array.toml") if (root / n).is_file()]
-    return found + sorted(p for p in root.iterdir() if p.is_file() and p.name.lower().endswith((".qca.txt", ".qca")))
+    return found + sorted(p for p in root.iterdir() if p.is_file() and p.name.lower().endswith((".qca.txt", ".qca", ".xcp")))
 
 
 def _resolve(path: Path) -> Path:
@@ -85,10 +89,14 @@ def _resolve(path: Path) -> Path:
 def _guess_folder(root: Path) -> str:
     if (root / "intri.yml").is_file() and (root / "extri.yml").is_file():
         return "easymocap"
+    if opencap.looks_like_opencap_folder(root):
+        return "opencap"
+    if biocv.looks_like_biocv_folder(root):
+        return "biocv"
     if any(p.suffix.lower() in opencv.SUFFIXES for p in root.iterdir() if p.is_file()):
         return "opencv"
-    raise ValueError(f"{root}: a folder with no rig files (intri.yml/extri.yml, OpenCV .xml/.yml per camera, "
-                     "rig.toml, calibration.toml, camera_array.toml or .qca.txt)")
+    raise ValueError(f"{root}: a folder with no rig files (intri.yml/extri.yml, OpenCV .xml/.yml, OpenCap .pickle or "
+                     "bioCV .calib per camera, rig.toml, calibration.toml, camera_array.toml, .qca.txt or .xcp)")
 
 
 def guess_format(path: str | os.PathLike) -> str:
@@ -96,7 +104,8 @@ def guess_format(path: str | os.PathLike) -> str:
 
     A folder is an EasyMocap folder (``intri.yml`` and ``extri.yml``), else stands for the
     one rig file it holds (``rig.toml``, ``calibration.toml``, ``camera_array.toml``,
-    ``*.qca.txt``), else is a folder of OpenCV camera files.
+    ``*.qca.txt``, ``*.xcp``), else is a folder of camera files (OpenCap ``.pickle``, bioCV
+    ``.calib``, OpenCV ``.xml``/``.yml``).
 
     Raises
     ------
@@ -113,12 +122,21 @@ def guess_format(path: str | os.PathLike) -> str:
     low = p.name.lower()
     if qualisys.looks_like_qualisys(p):
         return "qualisys"
+    if vicon.looks_like_vicon(p):
+        return "vicon"
     if low.endswith(".toml"):
         return _toml_kind(p)
     if low in ("intri.yml", "extri.yml"):
         return "easymocap"
+    if p.suffix.lower() == opencap.SUFFIX:
+        return "opencap"
+    if biocv.looks_like_biocv(p):
+        return "biocv"
     if p.suffix.lower() in (".xml", ".yml", ".yaml", ".json"):
         return "opencv"
+    if p.suffix.lower() in (".cal", ".mcal"):
+        raise ValueError(f"{p}: OptiTrack Motive calibrations are not read; write the cameras as a Pose2Sim "
+                         "calibration.toml, as Pose2Sim advises (docs/FORMATS.md, 'Rig formats')")
     raise ValueError(f"{p}: cannot tell the rig format from the file; give it (one of {', '.join(FORMATS)})")
 
 
@@ -128,6 +146,8 @@ def guess_output_format(path: str | os.PathLike) -> str:
     low = p.name.lower()
     if low.endswith((".qca.txt", ".qca")):
         return "qualisys"
+    if p.suffix.lower() in (".xcp", opencap.SUFFIX, biocv.SUFFIX):
+        return {".xcp": "vicon", opencap.SUFFIX: "opencap", biocv.SUFFIX: "biocv"}[p.suffix.lower()]
     if low == "camera_array.toml":
         return "caliscope"
     if low == "calibration.toml":
@@ -153,7 +173,7 @@ def read_rig_any(path: str | os.PathLike, fmt: str | None = None) -> Rig:
     ValueError
         An unknown format name, an unreadable or broken file; one line naming the file.
     """
-    p = _resolve(Path(path)) if fmt not in ("easymocap", "opencv") else Path(path)
+    p = _resolve(Path(path)) if fmt not in ("easymocap", "opencv", "opencap", "biocv") else Path(path)
     fmt = guess_format(p) if fmt is None else _check_name(fmt, name="fmt")
     try:
         rig = FORMATS[fmt].read(p)

@@ -16,6 +16,9 @@ TARGETS = {
     "easymocap": "emc",
     "opencv": "cams",
     "qualisys": "rig.qca.txt",
+    "vicon": "rig.xcp",
+    "opencap": "ocap",
+    "biocv": "bcv",
 }
 
 
@@ -42,6 +45,7 @@ def _rigs(qualisys_demo):
     return {"studio": studio_rig(n_cameras=4, size=(800, 600)), "qualisys": read_rig_any(qualisys_demo)}
 
 
+@pytest.mark.filterwarnings("ignore:camera .*Vicon's radial model")  # the demo's tangential terms
 @pytest.mark.parametrize("fmt", FORMAT_NAMES)
 def test_round_trip_same_pixels(tmp_path, qualisys_demo, fmt):
     for label, rig in _rigs(qualisys_demo).items():
@@ -53,6 +57,7 @@ def test_round_trip_same_pixels(tmp_path, qualisys_demo, fmt):
         assert max_pixel_difference(rig, back) <= 0.01, (label, fmt)
 
 
+@pytest.mark.filterwarnings("ignore:camera .*Vicon's radial model")
 def test_chain_through_every_format(tmp_path, qualisys_demo):
     rig = read_rig_any(qualisys_demo)
     cur = rig
@@ -80,6 +85,9 @@ def test_guess_output_format():
     assert guess_output_format("out/rig.toml") == "studiocap"
     assert guess_output_format("out/intri.yml") == "easymocap"
     assert guess_output_format("cam0.xml") == "opencv"
+    assert guess_output_format("x/Calib.xcp") == "vicon"
+    assert guess_output_format("cam0.pickle") == "opencap"
+    assert guess_output_format("00.calib") == "biocv"
     with pytest.raises(ValueError, match="cannot tell which rig format to write"):
         guess_output_format("out/folder")
 
@@ -99,7 +107,7 @@ def test_unknown_and_broken(tmp_path):
     with pytest.raises(ValueError, match="take.toml: not valid TOML"):
         read_rig_any(p)
     with pytest.raises(ValueError, match="fmt must be one of"):
-        read_rig_any(p, "vicon")
+        read_rig_any(p, "optitrack")
     (tmp_path / "empty").mkdir()
     with pytest.raises(ValueError, match="empty: a folder with no rig files"):
         read_rig_any(tmp_path / "empty")
@@ -112,3 +120,11 @@ def test_unknown_and_broken(tmp_path):
         read_rig_any(tmp_path / "d")
     with pytest.raises(TypeError, match="rig must be a Rig"):
         write_rig_any("rig", tmp_path / "rig.toml")
+
+
+def test_optitrack_is_pointed_to_calibration_toml(tmp_path):
+    p = tmp_path / "Calibration.cal"
+    p.write_bytes(b"\x00\x01binary")
+    with pytest.raises(ValueError, match="Calibration.cal: OptiTrack Motive calibrations are not read; write the "
+                                         "cameras as a Pose2Sim calibration.toml"):
+        read_rig_any(p)
