@@ -46,7 +46,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         previous = _terminate_as_interrupt()
         parser = build_parser()  # imports every command: a Ctrl-C may come in the middle
-        args = parser.parse_args(argv)
+        args = parser.parse_args(_joined_ranges(sys.argv[1:] if argv is None else argv))
     except KeyboardInterrupt:
         _restore_terminate(previous)
         print("studiocap: interrupted before the command started; nothing was written", file=sys.stderr)
@@ -69,6 +69,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         _restore_terminate(previous)
         _ending()
+
+
+#: The options whose value is a frame range ``A:B``.
+RANGE_OPTIONS = ("--frames", "--init-frames", "--fit-frames", "--check-frames")
+
+
+def _joined_ranges(argv: Sequence[str]) -> list[str]:
+    """``--frames -1:2`` as ``--frames=-1:2``: argparse takes a value that starts with a dash
+    and is no plain negative number for an option and says "expected one argument"; joined,
+    the range's own check says what is wrong with it."""
+    out: list[str] = []
+    for token in argv:
+        if out and out[-1] in RANGE_OPTIONS and token.startswith("-") and ":" in token:
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
 
 
 def _one_line_warning(command: str) -> Any:

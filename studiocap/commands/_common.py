@@ -23,11 +23,16 @@ def parse_frames(text: str) -> tuple[int | None, int | None]:
     a, sep, b = text.partition(":")
     try:
         if not sep:
-            i = int(a)
-            return i, i + 1
-        return (int(a) if a else None), (int(b) if b else None)
+            start, stop = int(a), int(a) + 1
+        else:
+            start, stop = (int(a) if a.strip() else None), (int(b) if b.strip() else None)
     except ValueError:
         raise argparse.ArgumentTypeError(f"frames must be A:B, got {text!r}") from None
+    if (start is not None and start < 0) or (stop is not None and stop < 0):
+        raise argparse.ArgumentTypeError(f"frames must be A:B with frame numbers >= 0 (a half-open range), got {text!r}")
+    if start is not None and stop is not None and stop <= start:
+        raise argparse.ArgumentTypeError(f"frames must be A:B with A < B (a half-open range: A:A+1 is frame A), got {text!r}")
+    return start, stop
 
 
 def check_fps_option(fps: float | None) -> float | None:

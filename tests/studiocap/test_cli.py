@@ -44,3 +44,15 @@ def test_user_error_is_one_line_exit_2(tmp_path):
     assert "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert str(missing) in r.stderr or "not yet available" in r.stderr
+
+
+@pytest.mark.parametrize(("value", "says"), [("-1:2", "frame numbers >= 0"), ("3:3", "A < B"), ("4:2", "A < B"),
+                                             ("x:2", "must be A:B")])
+def test_a_bad_frame_range_is_said_as_such(value, says, tmp_path, capsys):
+    # "--frames -1:2" used to get argparse's "expected one argument" (the value starts with a dash)
+    with pytest.raises(SystemExit) as exc:
+        main(["reconstruct", str(tmp_path), "--out", str(tmp_path / "out"), "--frames", value])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --frames" in err and says in err and value in err
+    assert not (tmp_path / "out").exists()
