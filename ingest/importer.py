@@ -355,42 +355,55 @@ def _sample_frames(f: _Footage, files: list[Path | None] | None, start: int, sto
     return [img for _, img in _video_frames(f.path, start, stop, step)]
 
 
+def _plate_sources(d: Path, name: str) -> list[Path]:
+    """Every clean plate of camera ``name`` in the plates folder ``d``: videos, single images
+    (any case of :data:`VIDEO_EXTENSIONS`, :data:`IMAGE_EXTENSIONS`) and an image folder."""
+    if not d.is_dir():
+        return []
+    suffixes = set(VIDEO_EXTENSIONS) | set(IMAGE_EXTENSIONS)
+    found = sorted(p for p in d.iterdir() if p.stem == name and p.suffix.lower() in suffixes and p.is_file())
+    return found + ([d / name] if (d / name).is_dir() else [])
+
+
 def _plate(root: Path, cam: Camera) -> np.ndarray | None:
+    """The clean plate of one camera from ``root/background/``: a video (the median of up to
+    :data:`PLATE_FRAMES` of its frames), one image, or a folder of images (their median);
+    None where there is none. Two of them for one camera are refused, naming both."""
     d = root / PLATES_FOLDER
-    for ext in VIDEO_EXTENSIONS:
-        p = d / f"{cam.name}{ext}"
-        if p.is_file():
-            try:
-                n = VideoReader(p, reader="opencv", error=FootageError).frame_count
-            except FootageError:
-                raise FootageError(f"{p}: cannot open the clean-plate video of camera {cam.name!r}") from None
-            imgs = [img for _, img in _video_frames(p, 0, None, max(1, n // PLATE_FRAMES))]
-            if not imgs:
-                raise FootageError(f"{p}: no frame of the clean-plate video of camera {cam.name!r} can be decoded")
-            _check_size(imgs[0], cam, p)
-            return median_background(imgs)
-    for ext in IMAGE_EXTENSIONS:
-        p = d / f"{cam.name}{ext}"
-        if p.is_file():
-            img = _read_rgb(p)
-            if img is None:
-                raise FootageError(f"{p}: unreadable clean plate of camera {cam.name!r}")
-            _check_size(img, cam, p)
-            return img
-    folder = d / cam.name
-    if folder.is_dir():
-        files = _image_files(folder)
+    sources = _plate_sources(d, cam.name)
+    if len(sources) > 1:
+        raise FootageError(f"{sources[0]} and {sources[1]}: clean plate of camera {cam.name!r} twice; keep one of them "
+                           f"(move the other out of {d})")
+    if not sources:
+        return None
+    p = sources[0]
+    if p.is_dir():
+        files = _image_files(p)
         if not files:
-            raise FootageError(f"{folder}: no images of the empty studio for camera {cam.name!r}")
+            raise FootageError(f"{p}: no images of the empty studio for camera {cam.name!r}")
         imgs = []
-        for p in files.values():
-            img = _read_rgb(p)
+        for f in files.values():
+            img = _read_rgb(f)
             if img is None:
-                raise FootageError(f"{p}: unreadable image of the empty studio")
-            _check_size(img, cam, p)
+                raise FootageError(f"{f}: unreadable image of the empty studio")
+            _check_size(img, cam, f)
             imgs.append(img)
         return median_background(imgs)
-    return None
+    if p.suffix.lower() in VIDEO_EXTENSIONS:
+        try:
+            n = VideoReader(p, reader="opencv", error=FootageError).frame_count
+        except FootageError:
+            raise FootageError(f"{p}: cannot open the clean-plate video of camera {cam.name!r}") from None
+        imgs = [img for _, img in _video_frames(p, 0, None, max(1, n // PLATE_FRAMES))]
+        if not imgs:
+            raise FootageError(f"{p}: no frame of the clean-plate video of camera {cam.name!r} can be decoded")
+        _check_size(imgs[0], cam, p)
+        return median_background(imgs)
+    img = _read_rgb(p)
+    if img is None:
+        raise FootageError(f"{p}: unreadable clean plate of camera {cam.name!r}")
+    _check_size(img, cam, p)
+    return img
 
 
 def _check_size(img: np.ndarray, cam: Camera, where: Any) -> None:

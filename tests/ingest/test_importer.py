@@ -247,6 +247,20 @@ def test_clean_plate_as_video_frame_range_and_container_rate(tmp_path):
         import_footage(src, truth["rig"], tmp_path / "take4", masks=False)
 
 
+def test_a_camera_with_two_clean_plates_is_refused_naming_both(tmp_path):
+    src = tmp_path / "src"
+    truth = make_source(src)
+    plate = src / "background" / "c2.png"
+    (src / "background" / "c2").mkdir()
+    (src / "background" / "c2" / "000000.png").write_bytes(plate.read_bytes())
+    with pytest.raises(FootageError, match=r"c2.png and .*c2: clean plate of camera 'c2' twice"):
+        import_footage(src, truth["rig"], tmp_path / "take")
+    assert not (tmp_path / "take").exists()
+    plate.unlink()  # the folder alone is the plate
+    import_footage(src, truth["rig"], tmp_path / "take")
+    assert Take.open(tmp_path / "take").background("c2") is not None
+
+
 def test_stray_blob_seen_by_one_camera_is_removed(tmp_path):
     src = tmp_path / "src"
     truth = make_source(src)
