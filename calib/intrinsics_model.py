@@ -308,6 +308,10 @@ def select_intrinsics(
                              fix_principal_point=chosen.fix_principal_point, zero_tangent=chosen.zero_tangent,
                              fix_k3=chosen.fix_k3, max_views=max_views)
     fuller = [m.name for m in cands if len(m.free) > len(chosen.free)]
+    if not np.isfinite(best):  # every fold lacked the 3 training views a calibration needs
+        reason = (f"too few views ({len(views)}) to compare the models on held-out views: "
+                  f"the simplest, '{chosen.name}', kept")
+        return ModelChoice(r, chosen.name, chosen.free, _held_words(chosen.free), reason, heldout, sup)
     reason = f"held-out RMS {heldout[chosen.name]:.3f} px"
     if fuller:
         reason += " (" + ", ".join(f"'{nm}' {heldout[nm]:.3f}" for nm in fuller) + " px: no better on unseen views)"

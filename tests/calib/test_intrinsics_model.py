@@ -61,6 +61,14 @@ def test_model_choice_holds_what_the_views_do_not_need():
     assert set(ch2.heldout_px) == {"f k1 k2", "f c k1 k2"}
 
 
+def test_too_few_views_to_compare_models_keep_the_simplest_and_say_so():
+    vs = [v for v in views(12, np.random.default_rng(3)) if v is not None][:4]
+    ch = select_intrinsics(vs, BOARD, CAM.size)
+    assert ch.model == MODELS[0].name
+    assert "too few views (4) to compare the models on held-out views" in ch.reason and "inf" not in ch.reason
+    assert abs(ch.intrinsics.K[0, 0] - 600) < 15
+
+
 def test_rig_calibration_names_the_camera_with_degenerate_views():
     from calib.detect import CameraDetections
     from calib.solve import calibrate_rig
