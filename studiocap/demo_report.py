@@ -144,7 +144,7 @@ def write_demo_report(
     rows = [(k, v) for k, v in timings_s.items()]
     rep.table(rows, header=("demo stage", "seconds"))
     n_frames = max(1, len(result.frames))
-    iterations = max(1, int(recon_report.get("config", {}).get("skeleton_iterations", 3)))
+    iterations = max(1, int(recon_report["config"]["skeleton_iterations"]))  # report.json always holds it
     ours = {
         "skeleton adaptation, per iteration": stage.get("skeleton_adaptation", float("nan")) / iterations,
         "spatio-temporal FFD, K = 5": stage.get("stc", float("nan")),

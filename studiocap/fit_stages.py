@@ -144,18 +144,28 @@ FACING_TIE = 0.05
 
 
 def initialize_actor(model: BodyModel, energy: SilhouetteEnergy, *, levels: FitLevels, cfg: FitConfig,
+                     keypoints: TakeKeypoints | None = None, frame: int | None = None,
                      progress: Progress | None = None, warnings: list[str] | None = None) -> InitialPose:
     """Position, height, facing and a first pose of the actor in an init frame (from the
-    silhouettes alone); a facing decided by a near tie is added to ``warnings``."""
-    ip = initial_pose(model, energy, level=levels.levels[0], method=cfg.method)
+    silhouettes; with ``keypoints`` of that ``frame`` their hip line decides the facing).
+    A facing decided by a near tie of the silhouettes alone, or against them by the
+    keypoints, is added to ``warnings``."""
+    r = None if keypoints is None or frame is None else keypoints.row(frame)
+    hips = None if r is None else (keypoints.points[r], keypoints.point_conf[r])
+    ip = initial_pose(model, energy, level=levels.levels[0], method=cfg.method, keypoints=hips)
     say(progress, f"init: actor at {np.round(ip.placement.position[:2], 3).tolist()} m, "
                    f"height {ip.placement.height_m:.2f} m, "
                    f"facing EF {ip.yaw_xor_px.tolist()} px -> yaw {math.degrees(ip.pose[5]):.0f} deg")
     ef = np.sort(np.asarray(ip.yaw_xor_px, dtype=float))
-    if len(ef) == 2 and ef[1] > 0 and (ef[1] - ef[0]) / ef[1] < FACING_TIE:
-        say_warning(progress, warnings, f"the facing was decided by a near tie ({100 * (ef[1] - ef[0]) / ef[1]:.1f} % "
-                                  f"difference in EF between the two facings): it may be 180 degrees off; give 2D "
-                                  f"keypoints (--keypoints DIR, or install the keypoints extra) to decide it")
+    gap = 0.0 if len(ef) != 2 or ef[1] <= 0 else (ef[1] - ef[0]) / ef[1]
+    if ip.xor_px > ef[0]:  # the keypoints chose the facing the silhouettes liked less
+        say_warning(progress, warnings, f"the facing was decided by the 2D keypoints' hip line against the "
+                                        f"silhouettes, which favoured the other facing by {100 * gap:.1f} % in EF")
+    elif len(ef) == 2 and gap < FACING_TIE and ip.facing_from == "silhouettes":
+        fix = ("the frame's keypoints do not show both hips" if hips is not None else
+               "give 2D keypoints (--keypoints DIR, or install the keypoints extra) to decide it")
+        say_warning(progress, warnings, f"the facing was decided by a near tie ({100 * gap:.1f} % "
+                                        f"difference in EF between the two facings): it may be 180 degrees off; {fix}")
     return ip
 
 

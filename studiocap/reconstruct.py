@@ -78,7 +78,7 @@ import numpy as np
 
 from ingest.take import Take
 from toolkit.body.model import POSES_FORMAT, BodyModel, BodyShape, write_posed_ply
-from toolkit.checks import Progress, check_int, say, silhouette_problems
+from toolkit.checks import Progress, check_int, frames_text, say, silhouette_problems
 from toolkit.fileio import OutputLock, write_json
 from toolkit.fit.energy import SilhouetteEnergy
 from toolkit.fit.skeleton_scale import InitialPose
@@ -423,7 +423,7 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
     for cam, lost in tk.dropped().items():  # the fit uses the other cameras in those frames: say so
         lost = [f for f in lost if a <= f < b]
         if lost:
-            shown = ", ".join(map(str, lost[:8])) + (" ..." if len(lost) > 8 else "")
+            shown = frames_text(lost, 8)
             say_warning(progress, warnings, f"camera {cam} has no image in {len(lost)} of the {b - a} frames "
                                             f"({shown}): the fit uses the other cameras there")
     with clock.stage("keypoints"):
@@ -461,6 +461,7 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
                 init_energies = [frame_energy(tk, sils, i, n_levels=levels.n_levels, config=cfg) for i in init_frames]
                 with _in_take(tk, f"init frame {init_frames[0]}"):
                     start: InitialPose | KeypointStart = initialize_actor(model, init_energies[0], levels=levels, cfg=cfg,
+                                                                          keypoints=kps, frame=init_frames[0],
                                                                           progress=progress, warnings=warnings)
             else:
                 with _in_take(tk, f"placing the actor from the keypoints of frames {a}:{b}"):

@@ -30,6 +30,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from toolkit.checks import frames_text
 from toolkit.fit.keypoint_term import KeypointTerm
 from toolkit.fit.keypoints3d_file import Keypoints3DFrame, write_keypoints3d
 from toolkit.fit.landmarks import KEYPOINT_JOINTS, joints_from_landmarks
@@ -429,10 +430,11 @@ def keypoint_warnings(kps: TakeKeypoints, *, min_joints: int = MIN_JOINTS, outli
 
     - frames where fewer than ``min_joints`` of the 13 joints could be triangulated (the
       person hidden, out of the picture, or too few cameras agree);
-    - a camera whose detections the triangulation rejected more often than
-      ``outlier_fraction`` and twice as often as the median camera, or whose median
-      reprojection error is ``reprojection_ratio`` times the others' (its calibration,
-      its sync, or its image size);
+    - a camera whose median reprojection error is ``reprojection_ratio`` times the
+      others' (its calibration, its sync, or its image size), or, said apart, whose
+      detections the triangulation rejected more often than ``outlier_fraction`` and
+      twice as often as the median camera while those kept agree (more often the
+      detector losing the person in that view);
     - cameras whose frames are late or early (``sync``, from :func:`estimate_take_sync`);
     - with ``sizes`` (camera -> image ``(width, height)``), a camera a tenth or more of
       whose detections lie outside its image (keypoints of another take or image size).
@@ -450,7 +452,7 @@ def keypoint_warnings(kps: TakeKeypoints, *, min_joints: int = MIN_JOINTS, outli
                        "keypoints of another take or another image size?")
     few = [int(fr) for fr in kps.frames if kps.n_joints(int(fr)) < min_joints]
     if few:
-        shown = ", ".join(str(x) for x in few[:10]) + (" ..." if len(few) > 10 else "")
+        shown = frames_text(few, 10)
         out.append(f"{len(few)} frame(s) with fewer than {min_joints} of 13 keypoints triangulated ({shown}): "
                    f"the fit there rests on the silhouettes")
     frac = kps.outlier_fraction
@@ -461,10 +463,16 @@ def keypoint_warnings(kps: TakeKeypoints, *, min_joints: int = MIN_JOINTS, outli
         r_o = np.nanmedian(med_rms[others]) if len(others) and np.isfinite(med_rms[others]).any() else np.nan
         bad_frac = frac[j] > outlier_fraction and (not np.isfinite(f_o) or frac[j] > 2 * f_o)
         bad_rms = np.isfinite(r_o) and med_rms[j] > reprojection_ratio * max(r_o, 3.0)
-        if bad_frac or bad_rms:
+        if bad_rms:
             out.append(f"camera {cam}: its keypoints disagree with the other cameras ({100 * frac[j]:.0f} % of its "
                        f"detections rejected, median reprojection {med_rms[j]:.1f} px against {r_o:.1f} px): check "
                        f"its sync (studiocap keypoints), its calibration (studiocap rig refine) and its image size")
+        elif bad_frac:  # its kept detections agree: more often a detector missing the person than a bad camera
+            others_pct = "" if not np.isfinite(f_o) else f" against {100 * f_o:.0f} % of the other cameras'"
+            out.append(f"camera {cam}: {100 * frac[j]:.0f} % of its keypoint detections were rejected by the "
+                       f"triangulation{others_pct}, though those kept reproject as well as the others' ({med_rms[j]:.1f} "
+                       f"px against {r_o:.1f} px): the detector may lose the person in this view (small, cut off "
+                       f"or turned away); if not, check its sync (studiocap keypoints) and calibration (studiocap rig refine)")
     said = None if sync is None else sync.sentence()
     if said:
         out.append(said)

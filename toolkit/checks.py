@@ -50,6 +50,7 @@ __all__ = [
     "SilhouetteAgreement",
     "silhouette_agreement",
     "silhouette_problems",
+    "frames_text",
     "Progress",
     "say",
 ]
@@ -502,6 +503,12 @@ def silhouette_agreement(masks: Sequence[Any], cameras: Sequence[Any], *, bounds
     return SilhouetteAgreement(agreement, hull, h)
 
 
+def frames_text(frames: Sequence[int], shown: int = 5) -> str:
+    """``'0, 1, 2, 3, 4, ...'``: the first ``shown`` frame numbers of a message, and an
+    ellipsis when there are more."""
+    return ", ".join(map(str, frames[:shown])) + (", ..." if len(frames) > shown else "")
+
+
 def silhouette_problems(frames: Any, cameras: Any, *, min_agreement: float = 0.4) -> tuple[list[str], str | None]:
     """What a user should be told about a take's silhouettes before fitting to them.
 
@@ -565,17 +572,17 @@ def silhouette_problems(frames: Any, cameras: Any, *, min_agreement: float = 0.4
     if checked and 2 * len(empty_hull) >= len(checked):
         why = "; ".join(f"without camera {c!r} they do in {len(fr)} of them" for c, fr in blamed.items())
         return [], (f"the silhouettes agree on no point in space (an empty visual hull through rig.toml) in "
-                    f"{len(empty_hull)} of the {len(checked)} frames checked ({empty_hull[:5]})"
+                    f"{len(empty_hull)} of the {len(checked)} frames checked ({frames_text(empty_hull)})"
                     + (f"; {why} (check that camera's masks, clean plate and calibration)" if why else
                        " (check rig.toml and the masks)"))
     out = []
     for c, by_kind in per_cam.items():
         for k, frs in by_kind.items():
-            out.append(f"camera {c!r}: masks {k} in {len(frs)} of the {len(checked)} frames checked ({frs[:5]})")
+            out.append(f"camera {c!r}: masks {k} in {len(frs)} of the {len(checked)} frames checked ({frames_text(frs)})")
     for c, frs in low.items():
         if 2 * len(frs) >= len(checked):
             out.append(f"camera {c!r}: silhouettes disagree with the other cameras' in {len(frs)} of the {len(checked)} "
-                       f"frames checked ({frs[:5]}; voxel carving through the rig): a wrong camera in rig.toml, "
+                       f"frames checked ({frames_text(frs)}; voxel carving through the rig): a wrong camera in rig.toml, "
                        "masks of another camera or frame, or a moved camera")
     return out, None
 

@@ -45,7 +45,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="finest fitting level: the first pyramid level at most this wide (default 512)")
     p.add_argument("--key-frames", type=int, default=None, metavar="K", help="key frames of the spatio-temporal FFD (default 5)")
     p.add_argument("--stc-iterations", type=int, default=None, help="rounds of FFD fit and re-posing (default 2)")
-    p.add_argument("--skeleton-iterations", type=int, default=None, help="rounds of the skeleton adaptation (default 3)")
+    p.add_argument("--skeleton-iterations", type=int, default=None, help="rounds of the skeleton adaptation (default 4)")
     p.add_argument("--method", choices=("bobyqa", "sbplx", "neldermead", "lbfgs"), default=None,
                    help="optimizer (default bobyqa; lbfgs uses numerical gradients of the distance-weighted XOR)")
     add_cluster_options(p, what="the per-frame stages (silhouettes, keypoints, refinement)")

@@ -56,3 +56,18 @@ def test_a_bad_frame_range_is_said_as_such(value, says, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "argument --frames" in err and says in err and value in err
     assert not (tmp_path / "out").exists()
+
+
+def test_reconstruct_help_gives_the_fit_s_own_defaults(capsys):
+    import re
+
+    from studiocap.reconstruct import FitConfig
+
+    with pytest.raises(SystemExit):
+        main(["reconstruct", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    cfg = FitConfig()
+    for flag, value in (("--resolution", cfg.resolution), ("--fit-px", cfg.fit_px), ("--key-frames", cfg.k),
+                        ("--stc-iterations", cfg.stc_iterations), ("--skeleton-iterations", cfg.skeleton_iterations)):
+        m = re.search(re.escape(flag) + r"[^(]*\(default (\d+)\)", text)
+        assert m and int(m.group(1)) == value, (flag, value)

@@ -96,3 +96,19 @@ def test_a_camera_whose_keypoints_disagree_is_named(tmp_path, kp_take):
     assert any(w.startswith("camera c3:") for w in warn), warn
     assert not any(w.startswith("camera c0:") for w in warn)
     assert kps.n_joints(0) == 13 and np.all(kps.conf[:, 3] == 0)
+
+
+def test_a_camera_with_many_rejected_but_agreeing_detections_is_not_blamed_on_its_calibration():
+    from types import SimpleNamespace
+
+    n = 4
+    kps = SimpleNamespace(camera_names=[f"c{i}" for i in range(n)], detected_uv=np.full((3, n, 13, 2), np.nan),
+                          frames=np.arange(3), n_joints=lambda f: 13,
+                          outlier_fraction=np.array([0.05, 0.04, 0.30, 0.05]),
+                          reprojection_px=np.array([[3.0, 3.2, 2.5, 3.4]] * 3))
+    (w,) = keypoint_warnings(kps)
+    assert w.startswith("camera c2: 30 % of its keypoint detections were rejected") and "reproject as well" in w
+    assert "the detector may lose the person in this view" in w
+    kps.reprojection_px = np.array([[3.0, 3.2, 9.5, 3.4]] * 3)
+    (w,) = keypoint_warnings(kps)
+    assert "its keypoints disagree with the other cameras" in w and "calibration" in w

@@ -26,10 +26,11 @@ from typing import NamedTuple
 import numpy as np
 
 from ..body.model import BodyModel, BodyShape
-from ..body.skeleton import JOINT_NAMES, JOINT_PARENTS, SEGMENT_JOINT, SEGMENT_NAMES, check_pose
+from ..body.skeleton import JOINT_NAMES, JOINT_PARENTS, SEGMENT_JOINT, SEGMENT_NAMES, check_pose, forward_kinematics
 from ..checks import Progress, check_int, check_nonnegative, check_positive, check_rng
 from .blocks import moved_segments, param_indices
 from .energy import SilhouetteEnergy
+from .keypoint_checks import hip_line_turn_deg
 from .placement import ActorPlacement, locate_actor
 from .pose import fit_pose, fit_pose_block
 from .shape_block import fit_shape_block, replace_shape
@@ -268,6 +269,8 @@ class InitialPose(NamedTuple):
     placement : ActorPlacement
     yaw_xor_px : (2,) int64
         EF of each candidate facing (``placement.yaw_candidates`` order).
+    facing_from : {'silhouettes', 'keypoints'}
+        What decided the facing: the lower EF, or the keypoints' hip line.
     """
 
     shape: BodyShape
@@ -275,6 +278,7 @@ class InitialPose(NamedTuple):
     xor_px: int
     placement: ActorPlacement
     yaw_xor_px: np.ndarray
+    facing_from: str = "silhouettes"
 
 
 def _template_height(model: BodyModel, shape: BodyShape) -> float:
@@ -290,8 +294,13 @@ def initial_pose(
     voxel_size: float = 0.03,
     scale_from_height: bool = True,
     method: str = "bobyqa",
+    keypoints: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> InitialPose:
     """Locate the actor in an init frame and fit a first pose, both facings tried.
+
+    The facing with the lower EF wins; with ``keypoints`` whose hips are seen, the facing
+    whose fitted hip line lies nearer to the keypoints' does (front and back outlines of
+    a standing body differ by a few per cent of EF, the keypoints tell them apart).
 
     Parameters
     ----------
@@ -306,6 +315,12 @@ def initial_pose(
         Hull voxel [m].
     scale_from_height : bool
         Scale all bones uniformly by (hull height / template height) first.
+    method : str
+        nlopt algorithm (:func:`~.pose.fit_pose`).
+    keypoints : ((13, 3) float, (13,) float), optional
+        The frame's 3D keypoints [m] (:data:`~.landmarks.KEYPOINT_JOINTS` order, NaN where
+        missing) and their confidences; only the hips are used
+        (:func:`~.keypoint_checks.hip_line_turn_deg`).
 
     Returns
     -------
@@ -333,6 +348,13 @@ def initial_pose(
         results.append(r)
     xors = np.array([r.xor_px for r in results], dtype=np.int64)
     best = int(np.argmin(xors))
+    if keypoints is not None:
+        turns = [hip_line_turn_deg(forward_kinematics(model.skeleton, r.pose, bone_scales=shape.bone_scales,
+                                                      joint_offsets=shape.joint_offsets).positions, *keypoints)
+                 for r in results]
+        if all(np.isfinite(turns)):
+            best = int(np.argmin(turns))
+            return InitialPose(shape, results[best].pose, int(xors[best]), place, xors, "keypoints")
     return InitialPose(shape, results[best].pose, int(xors[best]), place, xors)
 
 
@@ -392,7 +414,8 @@ def adapt_skeleton(
     blocks : sequence of sequence of str
         Bone-scale blocks (:data:`SCALE_BLOCKS`).
     progress : Progress, optional
-        One line after every iteration.
+        One line after every iteration: the summed EF and the image width of its level
+        (EF is counted in that level's pixels, so it grows from a coarse level to a finer one).
     rng : Generator, int or None
         For the pose fits.
 
@@ -419,5 +442,6 @@ def adapt_skeleton(
         P = [f.pose for f in fits]
         hist.append(float(sum(f.xor_px for f in fits)))
         if progress is not None:
-            progress(f"skeleton adaptation iteration {it + 1}: EF {hist[-1]:.0f} px")
+            w = max(c.width for c in energies[0].level(lev).cameras)
+            progress(f"skeleton adaptation iteration {it + 1}: EF {hist[-1]:.0f} px in {w} px images")
     return SkeletonFit(shape, np.array(P), np.array(hist), total)

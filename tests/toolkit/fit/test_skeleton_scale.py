@@ -106,6 +106,31 @@ def test_initial_pose_finds_position_and_facing(scene):
         assert ip.yaw_xor_px.max() > ip.yaw_xor_px.min()
 
 
+def test_initial_pose_takes_the_facing_of_the_keypoints_hip_line(scene):
+    from toolkit.body.skeleton import JOINT_NAMES, forward_kinematics
+    from toolkit.fit.landmarks import KEYPOINT_JOINTS
+
+    true = scene.pose(x=0.3, y=-0.25, yaw=0.5)
+    E = scene.energy(true)
+    P = forward_kinematics(scene.model.skeleton, true, bone_scales=scene.shape.bone_scales).positions
+    J = P[[JOINT_NAMES.index(n) for n in KEYPOINT_JOINTS]]
+    conf = np.ones(len(KEYPOINT_JOINTS))
+    agree = initial_pose(scene.model, E, voxel_size=0.05, level=1, keypoints=(J, conf))
+    assert agree.facing_from == "keypoints" and agree.xor_px == min(agree.yaw_xor_px)
+    assert abs(np.angle(np.exp(1j * (agree.pose[5] - 0.5)))) < 0.1
+    # keypoints of a person facing the other way (left and right hips exchanged): they decide
+    swapped = J.copy()
+    hl, hr = KEYPOINT_JOINTS.index("hip_l"), KEYPOINT_JOINTS.index("hip_r")
+    swapped[[hl, hr]] = J[[hr, hl]]
+    other = initial_pose(scene.model, E, voxel_size=0.05, level=1, keypoints=(swapped, conf))
+    assert other.facing_from == "keypoints" and other.xor_px == max(other.yaw_xor_px)
+    assert abs(np.angle(np.exp(1j * (other.pose[5] - 0.5 - np.pi)))) < 0.3
+    # hips unseen: the silhouettes decide
+    conf[hl] = 0.0
+    alone = initial_pose(scene.model, E, voxel_size=0.05, level=1, keypoints=(swapped, conf))
+    assert alone.facing_from == "silhouettes" and alone.xor_px == min(alone.yaw_xor_px)
+
+
 def test_adapt_skeleton_lowers_the_energy(scene):
     true = scaled(scene, thigh_l=1.1, thigh_r=1.1, thorax=1.08)
     p = scene.pose()
