@@ -681,8 +681,9 @@ def import_footage(
     problems: list[str] = []
     n_masks = 0
     got: dict[str, int] = {}
-    span = f" (source frames {start}:{'' if stop is None else stop})" if frames is not None else ""
-    say(f"importing {len(rig_obj)} cameras, {announced} frames{span} from {root} into {out}")
+    span = f" (source frames {start}:{'' if stop is None else stop} of {announced})" if frames is not None else ""
+    count = f"{n_take} frames" if announced else "the frames"
+    say(f"importing {len(rig_obj)} cameras, {count}{span} from {root} into {out}")
     meta: dict[str, Any] = {}
     if frames is not None or lead:
         meta["source_frames"] = [start, -1 if stop is None else stop]

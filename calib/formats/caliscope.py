@@ -105,7 +105,7 @@ def read_caliscope(path: str | os.PathLike) -> Rig:
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{p}: [{key}] {exc}") from None
         e = sec.get("error")
-        if isinstance(e, (int, float)) and math.isfinite(e):
+        if isinstance(e, (int, float)) and math.isfinite(e) and e > 0:  # 0: not calibrated (or written without one)
             errors.append(float(e))
     if not cams:
         raise ValueError(f"{p}: every camera is marked ignore = true")

@@ -49,6 +49,13 @@ def test_round_trip_keeps_names_and_ids(tmp_path):
         np.testing.assert_array_equal(b.t, a.t)
 
 
+def test_a_rig_without_an_error_comes_back_without_one(tmp_path):
+    rig = studio_rig(size=(320, 240)).subset(["c0", "c1"])
+    assert rig.error_px is None
+    back = read_caliscope(write_caliscope(rig, tmp_path / "camera_array.toml"))
+    assert back.error_px is None  # caliscope's file holds error = 0.0: not a perfect calibration
+
+
 def test_older_layout_and_ignore(tmp_path):
     p = tmp_path / "config.toml"
     p.write_text(OLD)
