@@ -309,6 +309,10 @@ def calibrate_rig(
     cams, boards = apply_world_frame(wf, ba.cameras, ba.boards)
     ba = ba._replace(cameras=cams, boards=boards)
     say(f"  RMS {ba.rms_px:.3f} px; per camera: " + ", ".join(f"{nm} {e:.3f}" for nm, e in zip(names, ba.camera_rms_px)))
+    moved = [f"{names[c]} {intrinsics[c].K[0, 0]:.1f} -> {ba.Ks[c][0, 0]:.1f}" for c in range(n)
+             if refine[c] and abs(ba.Ks[c][0, 0] / intrinsics[c].K[0, 0] - 1) > 0.001]
+    if moved:  # the per-camera lines above gave each camera's own estimate
+        say("  focal lengths after the adjustment (fx, px; the rig holds these): " + ", ".join(moved))
     say(f"world frame: {wf.description}")
     cameras = tuple(
         Camera(name=names[c], size=dets[c].image_size, K=ba.Ks[c], dist=ba.dists[c], R=cams[c][:3, :3], t=cams[c][:3, 3])

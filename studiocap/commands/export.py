@@ -54,6 +54,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     import sys
 
+    from toolkit.checks import frames_text
+
     from ..export import export_performance, read_performance
 
     from ..run_state import check_beside_output
@@ -68,5 +70,15 @@ def run(args: argparse.Namespace) -> int:
     check_beside_output(args.out, args.recon)  # never over the reconstruction it reads
     perf = read_performance(args.recon, fps=args.fps, surface=args.surface)
     path = export_performance(perf, fmt, args.out)
-    print(f"studiocap export: {fmt}, {len(perf.frames)} frames -> {path}", file=sys.stderr)
+    n = len(perf.frames)
+    print(f"studiocap export: {fmt}, {n} frame{'' if n == 1 else 's'} -> {path}", file=sys.stderr)
+    span = int(perf.frames[-1] - perf.frames[0] + 1)
+    if fmt in UNIFORM_RATE_FORMATS and span > n:
+        held = sorted(set(range(int(perf.frames[0]), int(perf.frames[-1]) + 1)) - {int(f) for f in perf.frames})
+        print(f"studiocap export: warning: {args.recon} lacks frame(s) {frames_text(held)}; {fmt} has one frame "
+              f"rate, so {path} holds {span} frames, each missing one a copy of the frame before", file=sys.stderr)
     return 0
+
+
+#: Formats with one frame rate and no frame numbers: a gap is filled by the frame before.
+UNIFORM_RATE_FORMATS = ("bvh", "abc")

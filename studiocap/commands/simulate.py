@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from ._common import check_fps_option, parse_size
 
@@ -100,5 +101,7 @@ def run(args: argparse.Namespace) -> int:
         color_strength=args.color_strength, detail=not args.no_detail, calibration_frames=args.calibration_frames,
         board=args.board, overwrite=args.overwrite, progress=not args.quiet,
     )
-    print(f"wrote {s.take}, {s.calibration}, {s.truth} ({s.frames} frames, {len(s.cameras)} cameras)")
+    wrote = [s.take] + ([s.calibration] if Path(s.calibration).is_dir() else []) + [s.truth]
+    print(f"wrote {', '.join(map(str, wrote))} ({s.frames} frame{'' if s.frames == 1 else 's'}, "
+          f"{len(s.cameras)} cameras)")
     return 0

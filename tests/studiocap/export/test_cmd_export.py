@@ -42,3 +42,21 @@ def test_view_writes_the_page(recon, tmp_path, capsys):
     assert main(["view", str(recon), "--out", str(tmp_path / "v"), "--no-open"]) == 0
     assert (tmp_path / "v" / "index.html").is_file()
     assert str(tmp_path / "v" / "index.html") in capsys.readouterr().out
+
+
+def test_a_gap_is_warned_of_where_the_format_fills_it(recon, tmp_path, capsys):
+    import json
+    import shutil
+
+    gap = tmp_path / "gap"
+    shutil.copytree(recon, gap)
+    for sub in ("meshes", "meshes_stc"):
+        (gap / sub / "000002.ply").unlink()
+    doc = json.loads((gap / "poses.json").read_text())
+    doc["frames"] = [f for f in doc["frames"] if f["frame"] != 2]
+    (gap / "poses.json").write_text(json.dumps(doc))
+    assert main(["export", str(gap), "--out", str(tmp_path / "p.bvh")]) == 0
+    err = capsys.readouterr().err
+    assert "lacks frame(s) 2; bvh has one frame rate" in err and "a copy of the frame before" in err
+    assert main(["export", str(gap), "--out", str(tmp_path / "p.glb")]) == 0
+    assert "warning" not in capsys.readouterr().err  # glTF keeps each frame's time
