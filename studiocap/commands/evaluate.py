@@ -41,8 +41,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-def format_evaluation(doc: dict) -> str:
-    """Human-readable lines of an ``Evaluation.as_dict()``, millimetres and IoU."""
+def format_evaluation(doc: dict, *, refined: bool = True) -> str:
+    """Human-readable lines of an ``Evaluation.as_dict()``, millimetres and IoU; with
+    ``refined=False`` (``reconstruct --no-refine``) ``meshes/`` is named as the silhouette
+    fit it holds."""
 
     def mm(x) -> str:
         return "-" if x is None else f"{1000 * x:.1f}"
@@ -54,7 +56,8 @@ def format_evaluation(doc: dict) -> str:
     lines = [f"frames: {len(fr)}" + (f" ({fr[0]}..{fr[-1]})" if fr else "")]
     if doc.get("report_iou_mean") is not None:
         lines.append(f"IoU in the input cameras, report.json (against the take's masks): {iou(doc['report_iou_mean'])}")
-    for stage, name in (("stc", "silhouette fit (meshes_stc)"), ("refined", "refined (meshes)")):
+    meshes = "refined (meshes)" if refined else "meshes (not refined, --no-refine: the silhouette fit again)"
+    for stage, name in (("stc", "silhouette fit (meshes_stc)"), ("refined", meshes)):
         sil, sur = doc["silhouette"].get(stage), doc["surface"].get(stage)
         if not sil and not sur:
             continue
@@ -112,7 +115,12 @@ def run(args: argparse.Namespace) -> int:
     ev = evaluate_output(out, truth, frames=frames, silhouettes=not args.no_silhouettes, take=args.take,
                          renders=not args.no_renders)
     doc = ev.as_dict()
-    print(format_evaluation(doc))
+    report = out / "report.json"
+    try:
+        refined = bool(json.loads(report.read_text()).get("refined", True)) if report.is_file() else True
+    except (OSError, ValueError, AttributeError):
+        refined = True  # the figures do not depend on it: only their label
+    print(format_evaluation(doc, refined=refined))
     if args.json:
         atomic_write(args.json, json.dumps(doc, indent=1, allow_nan=False) + "\n")
     if args.picture:
