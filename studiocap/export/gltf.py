@@ -162,7 +162,7 @@ def glb_bytes(perf: Performance, *, name: str = "performance") -> bytes:
     gl.scenes.append(g.Scene(name=name, nodes=[0, 1]))
     gl.scene = 0
 
-    times = ((perf.frames - perf.frames[0]) / perf.fps).astype(np.float32)
+    times = (perf.frames / perf.fps).astype(np.float32)  # the take's clock, as USD's time codes and Alembic's samples
     t_acc = add(times, _FLOAT, "SCALAR", minmax=True)
     samplers: list = []
     channels: list = []

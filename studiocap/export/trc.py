@@ -5,7 +5,8 @@ model of Sect. 5), tab separated, metres, in OpenSim's +Y-up frame the way Pose2
 converts a Z-up world (``zup2yup``): studio ``(x, y, z)`` is TRC ``(y, z, x)``, so an
 actor facing the studio's +Y faces OpenSim's +X with the right side towards +Z. Marker
 names are Pose2Sim's (``Head``, ``RShoulder``, ...); ``Frame#`` is the frame index + 1,
-``Time`` is ``(frame - first) / fps`` [s].
+``Time`` is ``frame / fps`` [s], the take's clock, as the other formats place a frame
+(a reconstruction of frames 3:6 starts at ``3 / fps``).
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ def trc_text(perf: Performance, *, file_name: str = "performance.trc") -> str:
         "\t\t" + "\t".join(f"X{i + 1}\tY{i + 1}\tZ{i + 1}" for i in range(m)),
         "",
     ]
-    times = (perf.frames - perf.frames[0]) / perf.fps
+    times = perf.frames / perf.fps  # the take's clock: frame f at f / fps, in every format
     for i in range(k):
         vals = "\t".join(f"{x:.7f}" for x in M[i].reshape(-1))
         lines.append(f"{int(perf.frames[i]) + 1}\t{times[i]:.6f}\t{vals}")

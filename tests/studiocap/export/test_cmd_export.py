@@ -60,3 +60,37 @@ def test_a_gap_is_warned_of_where_the_format_fills_it(recon, tmp_path, capsys):
     assert "lacks frame(s) 2; bvh has one frame rate" in err and "a copy of the frame before" in err
     assert main(["export", str(gap), "--out", str(tmp_path / "p.glb")]) == 0
     assert "warning" not in capsys.readouterr().err  # glTF keeps each frame's time
+
+
+def test_every_format_puts_a_frame_at_the_same_time(tmp_path):
+    """A reconstruction of frames 3:5: glTF, TRC, Alembic and USD place frame f at f / fps."""
+    import shutil
+
+    import pytest
+
+    from studiocap.export import read_performance
+    from studiocap.export.gltf import read_glb, write_glb
+    from studiocap.export.sample import write_sample_output
+    from studiocap.export.trc import read_trc, write_trc
+
+    out = write_sample_output(tmp_path / "all", frames=5, resolution=12, rng=3)
+    sub = tmp_path / "sub"
+    shutil.copytree(out, sub)
+    import json
+
+    doc = json.loads((sub / "poses.json").read_text())
+    doc["frames"] = [f for f in doc["frames"] if f["frame"] >= 3]
+    (sub / "poses.json").write_text(json.dumps(doc))
+    for d in ("meshes", "meshes_stc"):
+        for f in (0, 1, 2):
+            (sub / d / f"{f:06d}.ply").unlink()
+    perf = read_performance(sub, fps=25.0)
+    assert list(perf.frames) == [3, 4]
+    write_glb(perf, tmp_path / "p.glb")
+    assert read_glb(tmp_path / "p.glb").times == pytest.approx([3 / 25, 4 / 25])
+    write_trc(perf, tmp_path / "p.trc")
+    assert read_trc(tmp_path / "p.trc")[1] == pytest.approx([3 / 25, 4 / 25])
+    from studiocap.export.usd import read_usd, write_usd
+
+    write_usd(perf, tmp_path / "p.usda")
+    assert read_usd(tmp_path / "p.usda")[0] == pytest.approx([3, 4])  # time codes, 25 per second
