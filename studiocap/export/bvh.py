@@ -24,6 +24,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from toolkit.body.skeleton import JOINT_NAMES, JOINT_PARENTS, SEGMENT_END, SEGMENT_JOINT, SEGMENT_NAMES
+from toolkit.fileio import atomic_write
 
 from .performance import Z_UP_TO_Y_UP, Performance
 
@@ -99,7 +100,4 @@ def bvh_text(perf: Performance) -> str:
 
 def write_bvh(perf: Performance, path: str | os.PathLike) -> None:
     """Write the skeleton motion of a performance as a BVH file (module docstring)."""
-    text = bvh_text(perf)
-    p = os.fspath(path)
-    with open(p, "w", encoding="ascii") as fh:
-        fh.write(text)
+    atomic_write(path, bvh_text(perf))  # ASCII text: whole or not at all

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from toolkit.body.skeleton import JOINT_NAMES
+from toolkit.fileio import atomic_write
 
 from .performance import Performance
 
@@ -65,7 +66,7 @@ def trc_text(perf: Performance, *, file_name: str = "performance.trc") -> str:
 def write_trc(perf: Performance, path: str | os.PathLike) -> None:
     """Write the 13 joints of a performance as a Pose2Sim/OpenSim ``.trc`` file."""
     p = Path(path)
-    p.write_text(trc_text(perf, file_name=p.name), encoding="ascii")
+    atomic_write(p, trc_text(perf, file_name=p.name))  # ASCII text: whole or not at all
 
 
 def read_trc(path: str | os.PathLike) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:

@@ -29,6 +29,8 @@ import shutil
 import sys
 from pathlib import Path
 
+from toolkit.fileio import atomic_write
+
 from .gltf import glb_bytes
 from .performance import Performance
 
@@ -185,11 +187,9 @@ def write_viewer(perf: Performance, folder: str | os.PathLike, *, title: str = "
         shutil.copyfile(src / rel, out / "three" / name)
     shutil.copyfile(src / "LICENSE", out / "three" / "LICENSE")
     data = glb_bytes(perf)
-    (out / "performance.glb").write_bytes(data)
-    (out / "performance.glb.js").write_text(
-        "window.STUDIOCAP_GLB = \"" + base64.b64encode(data).decode("ascii") + "\";\n", encoding="ascii"
-    )
+    atomic_write(out / "performance.glb", data)
+    atomic_write(out / "performance.glb.js", "window.STUDIOCAP_GLB = \"" + base64.b64encode(data).decode("ascii") + "\";\n")
     safe = "".join(ch for ch in title if ch not in "<>&\"'")
     page = out / "index.html"
-    page.write_text(_PAGE.replace("__TITLE__", safe), encoding="utf-8")
+    atomic_write(page, _PAGE.replace("__TITLE__", safe))  # last: a page only where its files are whole
     return page
