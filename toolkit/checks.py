@@ -578,7 +578,9 @@ def silhouette_problems(frames: Any, cameras: Any, *, min_agreement: float = 0.4
     out = []
     for c, by_kind in per_cam.items():
         for k, frs in by_kind.items():
-            out.append(f"camera {c!r}: masks {k} in {len(frs)} of the {len(checked)} frames checked ({frames_text(frs)})")
+            every = len(frs) == len(checked) and len(checked) > 1
+            out.append(f"camera {c!r}: masks {k} in {len(frs)} of the {len(checked)} frames checked ({frames_text(frs)})"
+                       + ("; the fit still uses it, so check its images, masks and clean plate" if every else ""))
     for c, frs in low.items():
         if 2 * len(frs) >= len(checked):
             out.append(f"camera {c!r}: silhouettes disagree with the other cameras' in {len(frs)} of the {len(checked)} "
