@@ -72,17 +72,14 @@ def triangulated_rms(rig, obs) -> tuple[float, int]:  # noqa: ANN001
 
 
 def bench_caliscope(data: Path) -> None:
-    from calib.boards import Board, write_board  # noqa: F401
+    from calib.boards import read_board
     from calib.pipeline import calibrate_images
 
     src = data / "caliscope-4cam-charuco"
     if not src.is_dir():
         print(f"caliscope: {src} absent, skipped")
         return
-    cb = tomllib.loads((src / "charuco.toml").read_text())
-    s = cb["square_size_override_cm"] / 100
-    board = Board(type="charuco", squares_x=cb["columns"], squares_y=cb["rows"], square_length_m=s,
-                  marker_length_m=s * cb["aruco_scale"], dictionary=cb["dictionary"])
+    board = read_board(src / "charuco.toml")  # caliscope's own board file
     ref = read_caliscope_rotations(src / "camera_array.toml")
     lines: list[str] = []
     t, cpu = time.perf_counter(), time.process_time()

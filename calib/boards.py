@@ -327,7 +327,8 @@ def board_texture(board: Board, *, px_per_square: int = 48, margin_squares: floa
 # -- board.toml ---------------------------------------------------------------------
 
 def read_board(path: str | os.PathLike) -> Board:
-    """Read a ``board.toml`` (FORMATS.md), with the optional ``chart_*`` keys.
+    """Read a ``board.toml`` (FORMATS.md), with the optional ``chart_*`` keys, or caliscope's
+    ``charuco.toml`` (recognized by its ``columns``, ``rows`` and ``aruco_scale`` keys).
 
     Raises
     ------
@@ -337,6 +338,8 @@ def read_board(path: str | os.PathLike) -> Board:
     """
     path = os.fspath(path)
     data = read_toml(path, missing="no such board file", error=BoardFileError)
+    if "format" not in data and {"columns", "rows", "aruco_scale"} <= set(data):
+        return _caliscope_board(data, path)
     check_format_tag(data.get("format"), BOARD_FORMAT, path=path, error=BoardFileError)
     for key in ("type", "squares_x", "squares_y", "square_length_m"):
         if key not in data:
@@ -366,6 +369,41 @@ def read_board(path: str | os.PathLike) -> Board:
         raise BoardFileError(f"{path}: lacks the key {exc.args[0]!r}") from None
     except (ValueError, TypeError) as exc:
         raise BoardFileError(f"{path}: {exc}") from None
+
+
+#: caliscope's board units, in metres.
+_CALISCOPE_UNITS_M = {"inch": 0.0254, "cm": 0.01}
+
+
+def _caliscope_board(data: dict, path: str) -> Board:
+    """A ChArUco :class:`Board` from caliscope's ``charuco.toml``, read as caliscope's
+    ``Charuco.board`` builds its OpenCV board: the square is the measured
+    ``square_size_override_cm`` where given (older files spell it ``overide``), else the
+    largest square the sheet holds, ``min(board_height / rows, board_width / columns)`` in
+    ``units`` (``inch`` or ``cm``); the marker is ``aruco_scale`` of the square. An inverted
+    print needs nothing more (the detector tries both polarities). caliscope's
+    ``legacy_pattern`` (OpenCV's pre-4.6 layout) matters only for an even number of rows,
+    which studiocap does not draw: refused there."""
+    try:
+        cols, rows = int(data["columns"]), int(data["rows"])
+        override = data.get("square_size_override_cm", data.get("square_size_overide_cm"))
+        if override:
+            square = float(override) / 100
+        else:
+            unit = data.get("units", "inch")
+            if unit not in _CALISCOPE_UNITS_M:
+                raise ValueError(f"units must be one of {sorted(_CALISCOPE_UNITS_M)}, got {unit!r}")
+            u = _CALISCOPE_UNITS_M[unit]
+            square = min(float(data["board_height"]) * u / rows, float(data["board_width"]) * u / cols)
+        if data.get("legacy_pattern") and rows % 2 == 0:
+            raise ValueError("legacy_pattern = true with an even number of rows (OpenCV's pre-4.6 ChArUco layout) "
+                             "is not supported")
+        return Board(type="charuco", squares_x=cols, squares_y=rows, square_length_m=square,
+                     marker_length_m=square * float(data["aruco_scale"]), dictionary=str(data.get("dictionary", "DICT_4X4_50")))
+    except KeyError as exc:
+        raise BoardFileError(f"{path}: caliscope charuco.toml lacks the key {exc.args[0]!r}") from None
+    except (ValueError, TypeError) as exc:
+        raise BoardFileError(f"{path}: caliscope charuco.toml: {exc}") from None
 
 
 def write_board(board: Board, path: str | os.PathLike) -> None:

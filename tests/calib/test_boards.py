@@ -125,3 +125,24 @@ def test_texture_maps_board_points_to_pixels():
     assert np.all(at(-0.03, 0.05) == round(PAPER_RGB))  # the white margin
     with pytest.raises(TypeError, match="board must be a Board"):
         board_texture("charuco")
+
+
+def test_caliscope_charuco_toml_is_read_as_caliscope_builds_its_board(tmp_path):
+    from calib.boards import BoardFileError, read_board
+
+    p = tmp_path / "charuco.toml"
+    p.write_text('columns = 4\nrows = 5\nboard_height = 11.0\nboard_width = 8.5\ndictionary = "DICT_4X4_1000"\n'
+                 'units = "inch"\naruco_scale = 0.75\nsquare_size_override_cm = 5.4\ninverted = true\n'
+                 'legacy_pattern = false\n')
+    b = read_board(p)
+    assert (b.type, b.squares_x, b.squares_y, b.dictionary) == ("charuco", 4, 5, "DICT_4X4_1000")
+    assert b.square_length_m == pytest.approx(0.054) and b.marker_length_m == pytest.approx(0.0405)
+    # no measured square: the largest the sheet holds, min(11 in / 5, 8.5 in / 4)
+    p.write_text(p.read_text().replace("square_size_override_cm = 5.4\n", ""))
+    assert read_board(p).square_length_m == pytest.approx(8.5 * 0.0254 / 4)
+    p.write_text(p.read_text().replace("rows = 5", "rows = 6").replace("legacy_pattern = false", "legacy_pattern = true"))
+    with pytest.raises(BoardFileError, match=r"charuco.toml: caliscope charuco.toml: legacy_pattern"):
+        read_board(p)
+    p.write_text("columns = 4\naruco_scale = 0.75\nrows = 5\n")
+    with pytest.raises(BoardFileError, match="lacks the key 'board_height'"):
+        read_board(p)

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import os
 import sys
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -30,13 +29,12 @@ pytestmark = pytest.mark.slow  # two calibrations of real footage: scheduled fir
 
 @pytest.fixture(scope="session")
 def caliscope():
-    from calib.boards import Board
+    from calib.boards import read_board
     from calib.pipeline import calibrate_images
 
     src = need("caliscope-4cam-charuco")
-    cb = tomllib.loads((src / "charuco.toml").read_text())
-    s = cb["square_size_override_cm"] / 100
-    board = Board("charuco", cb["columns"], cb["rows"], s, s * cb["aruco_scale"], cb["dictionary"])
+    board = read_board(src / "charuco.toml")  # caliscope's own board file
+    assert board.square_length_m == pytest.approx(0.054) and board.marker_length_m == pytest.approx(0.0405)
     lines: list[str] = []
     return src, calibrate_images(src, board, color=False, progress=lines.append), lines
 
