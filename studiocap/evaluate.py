@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from toolkit.body.model import read_poses_json
+from toolkit.checks import frames_text
 from toolkit.fileio import json_safe, read_json
 from toolkit.mesh import read_mesh
 
@@ -455,7 +456,7 @@ def evaluate_output(
     for stage, sub in _STAGES:
         lacking = [f for f in wanted if not (out_dir / sub / f"{f:06d}.ply").is_file()]
         if lacking and len(lacking) < len(wanted):
-            ev.warnings.append(f"{out_dir / sub}: no mesh file of frame(s) {lacking[:5]}{' ...' if len(lacking) > 5 else ''}: "
+            ev.warnings.append(f"{out_dir / sub}: no mesh file of frame(s) {frames_text(lacking)}: "
                                f"its figures cover {len(wanted) - len(lacking)} of the {len(wanted)} frames")
     if np.isfinite(ev.joint_error_mean_m) and ev.joint_error_mean_m > SUSPECT_JOINT_ERROR_M:
         ev.warnings.append(f"mean joint error {1000 * ev.joint_error_mean_m:.0f} mm: is {truth_dir} the truth of the "
@@ -471,9 +472,33 @@ def evaluate_output(
             d[f"{kind}_min"] = float(min(cams.values())) if cams else float("nan")
         ev.silhouette[stage] = d
     take_dir = Path(take) if take is not None else truth_dir.parent / "take"
+    shifted = _renumbered(take_dir)
+    if shifted:
+        ev.warnings.append(f"{take_dir}: {shifted}; the evaluation compares frame f with the truth's frame f, "
+                           f"so its figures are not of the same instants")
     if renders and (truth_dir / "hidden" / "rig.toml").is_file() and (take_dir / "take.toml").is_file():
         ev.free_viewpoint = _free_viewpoint(out_dir, truth_dir, take_dir, wanted)
     return ev
+
+
+def _renumbered(take_dir: Path) -> str:
+    """What renumbered the take's frames against its footage's (``take.toml``'s
+    ``source_frames`` starting after 0, or ``frame_offsets``), '' for nothing or no take."""
+    import tomllib
+
+    try:
+        meta = tomllib.loads((take_dir / "take.toml").read_text(encoding="utf-8")).get("take", {})
+    except (OSError, ValueError):
+        return ""
+    said = []
+    src = meta.get("source_frames") if isinstance(meta, dict) else None
+    if isinstance(src, list) and src and isinstance(src[0], int) and src[0] > 0:
+        said.append(f"imported from the footage's frames {src[0]} on (take.toml source_frames): its frame f is the "
+                    f"footage's frame f + {src[0]}")  # the truth numbers the footage's frames
+    offs = meta.get("frame_offsets") if isinstance(meta, dict) else None
+    if isinstance(offs, dict) and any(offs.values()):
+        said.append("its cameras were shifted against each other (take.toml frame_offsets)")
+    return "; ".join(said)
 
 
 def _free_viewpoint(out_dir: Path, truth_dir: Path, take_dir: Path, frames: list[int]) -> dict[str, dict]:

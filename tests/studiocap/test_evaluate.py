@@ -141,8 +141,14 @@ def test_evaluate_says_what_makes_its_figures_doubtful(perfect, tmp_path):
     (out / "poses.json").write_text(json.dumps(doc))
     ev = evaluate_output(out, truth, silhouettes=False, renders=False)
     assert len(ev.warnings) == 2
-    assert "meshes_stc: no mesh file of frame(s) [1]: its figures cover 1 of the 2 frames" in ev.warnings[0]
+    assert "meshes_stc: no mesh file of frame(s) 1: its figures cover 1 of the 2 frames" in ev.warnings[0]
     assert ev.warnings[1].startswith("mean joint error 1000 mm")
+    # a take imported from the footage's frames 2 on: its frame 0 is not the truth's frame 0
+    take = tmp_path / "take"
+    take.mkdir()
+    (take / "take.toml").write_text('[take]\nformat = "studiocap-take/1"\nsource_frames = [2, 5]\n')
+    ev = evaluate_output(out, truth, silhouettes=False, renders=False, take=take)
+    assert any("imported from the footage's frames 2 on" in w and "not of the same instants" in w for w in ev.warnings)
 
 
 def test_cli_evaluate_prints_and_writes_strict_json(perfect, tmp_path, capsys):
