@@ -78,7 +78,7 @@ import numpy as np
 
 from ingest.take import Take
 from toolkit.body.model import POSES_FORMAT, BodyModel, BodyShape, write_posed_ply
-from toolkit.checks import Progress, check_int, frames_text, say, silhouette_problems
+from toolkit.checks import Progress, cameras_all_foreground, check_int, frames_text, say, silhouette_problems
 from toolkit.fileio import OutputLock, write_json
 from toolkit.fit.energy import SilhouetteEnergy
 from toolkit.fit.skeleton_scale import InitialPose
@@ -420,6 +420,14 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
         raise ValueError(f"{tk.path}: {refusal}")
     for w in sil_warnings:
         say_warning(progress, warnings, w)
+    left_out = cameras_all_foreground({f: sils(f) for f in checked})
+    if left_out and len(tk.cameras) - len(left_out) >= 2:
+        sils.exclude = set(left_out)
+        say_warning(progress, warnings, f"camera(s) {', '.join(left_out)} left out of the fit and the refinement: their "
+                                        f"masks are all foreground in every frame checked (black images, or a wrong "
+                                        f"clean plate?)")
+    else:
+        left_out = []
     for cam, lost in tk.dropped().items():  # the fit uses the other cameras in those frames: say so
         lost = [f for f in lost if a <= f < b]
         if lost:
@@ -510,7 +518,8 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
             for f in out_frames:  # the silhouettes computed above, kept for the refinement tasks
                 if kept is None or f not in kept.frames:
                     write_frame_silhouettes(out, f, *sils(f))
-            refine_frames(tk, out, out_frames, runner=runner, seed=cfg.seed, resume=resume, progress=progress)
+            refine_frames(tk, out, out_frames, runner=runner, seed=cfg.seed, resume=resume, exclude_cameras=left_out,
+                          progress=progress)
     else:
         for f in out_frames:
             write_posed_ply(out / "meshes" / f"{f:06d}.ply", posed[f], model)
@@ -534,6 +543,7 @@ def _reconstruct_take(take: str | os.PathLike | Take, out: str | os.PathLike, *,
         "workers": 1 if runner is None else int(runner.workers),
         "fit_to": source.description,
         "keypoints_used": kps is not None,
+        "cameras_left_out": list(left_out),
         "warnings": all_warnings,
         "config": dataclasses.asdict(cfg),
     }

@@ -67,6 +67,7 @@ class SilhouetteCache:
     cache). ``seconds`` and ``cpu_seconds`` add up the time spent computing them.
     ``compute(take, frame)`` makes a frame's silhouettes (default :func:`frame_silhouettes`;
     a distributed run reads those its per-frame tasks kept, :mod:`studiocap.chunks`).
+    The cameras in ``exclude`` (a set, settable) are left out of what the cache returns.
     """
 
     def __init__(self, take: Take, *, max_bytes: int = 1 << 30,
@@ -78,6 +79,7 @@ class SilhouetteCache:
         self._max_bytes = max_bytes
         self.seconds = 0.0
         self.cpu_seconds = 0.0
+        self.exclude: set[str] = set()
 
     def __call__(self, frame: int) -> tuple[list[str], list[np.ndarray]]:
         if frame in self._packed:
@@ -94,4 +96,5 @@ class SilhouetteCache:
             self.seconds += time.perf_counter() - t0
             self.cpu_seconds += time.process_time() - c0
         names, packed = self._packed[frame]
-        return list(names), [np.unpackbits(b, count=h * w).reshape(h, w).view(bool) for b, (h, w) in packed]
+        kept = [(n, b, hw) for n, (b, hw) in zip(names, packed) if n not in self.exclude]
+        return [n for n, _, _ in kept], [np.unpackbits(b, count=h * w).reshape(h, w).view(bool) for _, b, (h, w) in kept]

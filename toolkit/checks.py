@@ -50,6 +50,7 @@ __all__ = [
     "SilhouetteAgreement",
     "silhouette_agreement",
     "silhouette_problems",
+    "cameras_all_foreground",
     "frames_text",
     "Progress",
     "say",
@@ -503,6 +504,31 @@ def silhouette_agreement(masks: Sequence[Any], cameras: Sequence[Any], *, bounds
     return SilhouetteAgreement(agreement, hull, h)
 
 
+def cameras_all_foreground(frames: Any) -> list[str]:
+    """Cameras whose silhouette is all foreground (:func:`mask_content_problem`) in every
+    frame checked where they have one, over two frames or more: a dead camera (black
+    images), a wrong clean plate. Such a mask says nothing about the person, and its XOR
+    energy pulls the model to fill the image. (All background is kept: a camera that does
+    not see the person says where the person is not.)
+
+    Parameters
+    ----------
+    frames : mapping of int to (names, masks)
+        As for :func:`silhouette_problems`.
+
+    Returns
+    -------
+    list of str
+        In the order the frames name them.
+    """
+    seen: dict[str, list[bool]] = {}
+    for f in sorted(frames):
+        names, masks = frames[f]
+        for c, m in zip(names, masks):
+            seen.setdefault(c, []).append(mask_content_problem(m) == "all foreground")
+    return [c for c, full in seen.items() if len(full) >= 2 and all(full)]
+
+
 def frames_text(frames: Sequence[int], shown: int = 5) -> str:
     """``'0, 1, 2, 3, 4, ...'``: the first ``shown`` frame numbers of a message, and an
     ellipsis when there are more."""
@@ -578,9 +604,7 @@ def silhouette_problems(frames: Any, cameras: Any, *, min_agreement: float = 0.4
     out = []
     for c, by_kind in per_cam.items():
         for k, frs in by_kind.items():
-            every = len(frs) == len(checked) and len(checked) > 1
-            out.append(f"camera {c!r}: masks {k} in {len(frs)} of the {len(checked)} frames checked ({frames_text(frs)})"
-                       + ("; the fit still uses it, so check its images, masks and clean plate" if every else ""))
+            out.append(f"camera {c!r}: masks {k} in {len(frs)} of the {len(checked)} frames checked ({frames_text(frs)})")
     for c, frs in low.items():
         if 2 * len(frs) >= len(checked):
             out.append(f"camera {c!r}: silhouettes disagree with the other cameras' in {len(frs)} of the {len(checked)} "

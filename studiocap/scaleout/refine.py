@@ -105,6 +105,7 @@ def refine_frames(
     seed: int = 0,
     sigma_frames: float = 1.0,
     resume: bool = False,
+    exclude_cameras: Sequence[str] = (),
     progress: Callable[[str], None] | None = None,
 ) -> RefinedFrames:
     """The dynamic refinement (Sect. 7) of every frame of an output, one task per frame.
@@ -133,6 +134,9 @@ def refine_frames(
     resume : bool, default False
         Reuse the raw displacements of frames already refined by an earlier run with
         the same options, seed and cameras (``OUT/.work/refine/``).
+    exclude_cameras : sequence of str
+        Cameras left out (``reconstruct`` leaves out a camera whose masks are all
+        foreground).
     progress : callable(str), optional
 
     Returns
@@ -146,7 +150,9 @@ def refine_frames(
         raise ValueError("no frames to refine")
     opt = options if options is not None else RefineOptions()
     run = runner if runner is not None else SerialRunner()
-    cams = refinement_cameras(tk, todo)
+    cams = [c for c in refinement_cameras(tk, todo) if c not in set(exclude_cameras)]
+    if not cams:
+        raise ValueError(f"{tk.path}: every camera that recorded frames {todo[0]}:{todo[-1] + 1} is left out; cannot refine")
     key = _options_key(opt, seed, cams)
     first = read_mesh(out / "meshes_stc" / f"{todo[0]:06d}.ply")
     n = len(first.V)

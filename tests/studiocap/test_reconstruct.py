@@ -29,7 +29,7 @@ TINY = FitConfig(resolution=12, fit_px=96, coarse_levels=1, n_init_frames=1, ske
                                                                pose_evals=15, pose_sweeps=1))
 
 
-def write_take(path, *, n=3, size=96, masks=True, background=True, drop=None):
+def write_take(path, *, n=3, size=96, masks=True, background=True, drop=None, full_mask=None):
     rig = studio_rig(size=(size, size))
     model = BodyModel(resolution=12)
     shape = BodyShape.identity(model)
@@ -51,7 +51,7 @@ def write_take(path, *, n=3, size=96, masks=True, background=True, drop=None):
                 m = rasterize_silhouette(V, model.faces, c)
                 w.write_image(c.name, i, np.where(m[..., None], 200, 30).astype(np.uint8).repeat(3, axis=2))
                 if masks:
-                    w.write_mask(c.name, i, m)
+                    w.write_mask(c.name, i, np.ones_like(m) if c.name == full_mask else m)
         if background:
             for c in rig:
                 w.write_background(c.name, np.full((size, size, 3), 30, np.uint8))
@@ -280,3 +280,14 @@ def test_silhouette_cache_drops_the_least_recently_used_beyond_its_budget(tmp_pa
     # 0 stays (used again before 2 arrived); 1 was dropped for 2, then read again.
     assert calls == [0, 1, 2, 1]
     np.testing.assert_array_equal(cache(2)[1][3], real(Take.open(take), 2)[1][3])
+
+
+def test_a_camera_whose_masks_are_all_foreground_is_left_out(tmp_path):
+    write_take(tmp_path / "take", n=2, full_mask="c5")  # a dead camera, or a wrong clean plate
+    lines: list[str] = []
+    res = reconstruct_take(tmp_path / "take", tmp_path / "out", refine=True, config=TINY, progress=lines.append)
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["cameras_left_out"] == ["c5"]
+    assert any("camera(s) c5 left out of the fit and the refinement" in w for w in report["warnings"])
+    assert "c5" not in res.mean_iou and min(res.mean_iou.values()) > 0.8
+    assert all("c5" not in row["silhouette_iou"] for row in report["frames"])
