@@ -332,6 +332,12 @@ class Recorder:
             fps = check_fps(float(dev_fps))
         self.fps = fps
         self.n_sets = max(1, int(round(self.seconds * fps)))
+        # recorded footage (record files:): frames are synced by their numbers, and the take
+        # ends with the footage instead of padding --seconds with empty sets
+        self.footage = all(getattr(d, "footage", False) for d in devices)
+        spans = [getattr(d, "footage_frames", None) for d in devices] if self.footage else []
+        if spans and all(spans):
+            self.n_sets = max(1, min(self.n_sets, max(spans)))
         rig = self.rig_given
         if rig is None:
             size0 = sizes[names[0]]
@@ -357,9 +363,13 @@ class Recorder:
         styles = {self.to_cam[d.name]: d.frame_id_style for d in devices}
         # software triggers come when the host sends them, not on a period: the n-th
         # frame of each camera answers the n-th trigger, so ids alone decide the set
-        self.sync = Synchronizer(cam_names, fps=fps, by=self.by, tolerance=self.tolerance, frame_id_style=styles,
-                                 realign_after=None if self.software_trigger else 3,
-                                 align="first" if self.software_trigger and self.by == "frame_id" else "time")
+        if self.footage:
+            self.sync = Synchronizer(cam_names, fps=fps, by="frame_id", tolerance=self.tolerance, frame_id_style=styles,
+                                     realign_after=None, align="id")
+        else:
+            self.sync = Synchronizer(cam_names, fps=fps, by=self.by, tolerance=self.tolerance, frame_id_style=styles,
+                                     realign_after=None if self.software_trigger else 3,
+                                     align="first" if self.software_trigger and self.by == "frame_id" else "time")
         # flush_interval_s=0: take.toml follows every completed set (a small atomic rewrite,
         # ~0.2 ms), so a SIGKILL loses no complete set
         self.writer = TakeWriter(self.out, rig, fps=fps, flush_interval_s=0.0,

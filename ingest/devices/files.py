@@ -49,6 +49,15 @@ VIDEO_SUFFIXES = VIDEO_EXTENSIONS
 
 class _FileCamera(DeviceBase):
     frame_id_style = "u64"
+    #: Recorded footage: its frame ids are frame numbers on one numbering for all cameras
+    #: of a footage folder (the recorder syncs them by id, :class:`~ingest.sync.Synchronizer`
+    #: ``align='id'``), and it ends (:attr:`footage_frames`).
+    footage = True
+
+    @property
+    def footage_frames(self) -> int | None:
+        """Frames the footage spans (the last frame id + 1); None where unknown."""
+        return None
 
     def __init__(self, name: str, *, fps: float, pixel_format: str, pace: bool, clock: Clock | None) -> None:
         self.name = name
@@ -181,6 +190,10 @@ class ImageFolderCamera(_FileCamera):
     def __len__(self) -> int:
         return len(self.files)
 
+    @property
+    def footage_frames(self) -> int | None:
+        return self.numbers[-1] - self.first + 1
+
     def open(self) -> None:
         if not self._open:
             first = read_image(self.files[0])
@@ -242,6 +255,10 @@ class VideoFileCamera(_FileCamera):
 
     def open(self) -> None:
         self._open = True
+
+    @property
+    def footage_frames(self) -> int | None:
+        return self._video.frame_count or None  # the container's count (0: it does not say)
 
     def close(self) -> None:
         self.stop()

@@ -127,10 +127,12 @@ class Synchronizer:
         ``by='frame_id'``: consecutive frames off their expected time by the same number
         of sets before the camera is re-aligned by time. None: never (software-triggered
         cameras, whose frame times follow the irregular triggers, not a period).
-    align : {'time', 'first'}
+    align : {'time', 'first', 'id'}
         How a camera's first frame finds its set: by its time on the timeline, or
         ``'first'``: it is set 0 (software trigger: the first frame of every camera
-        answers the first trigger; a camera that lost that frame is then off by one).
+        answers the first trigger; a camera that lost that frame is then off by one), or
+        ``'id'``: its frame id is its set (recorded footage, whose ids are frame numbers
+        on one numbering for all cameras: ``record files:``).
     """
 
     def __init__(self, cameras: Sequence[str], *, fps: float, by: str = "frame_id", tolerance: float = 0.25,
@@ -151,9 +153,9 @@ class Synchronizer:
             check_choice(styles.get(c), FRAME_ID_STYLES, name=f"frame_id_style[{c!r}]")
         self.reorder_window = check_int(reorder_window, name="reorder_window", minimum=0)
         self.start_after = 3 * len(cams) if start_after is None else check_int(start_after, name="start_after", minimum=1)
-        self.align = check_choice(align, ("time", "first"), name="align")
-        if self.align == "first" and self.by != "frame_id":
-            raise ValueError("align='first' needs by='frame_id'")
+        self.align = check_choice(align, ("time", "first", "id"), name="align")
+        if self.align != "time" and self.by != "frame_id":
+            raise ValueError(f"align={self.align!r} needs by='frame_id'")
         self.realign_after = None if realign_after is None else check_int(realign_after, name="realign_after", minimum=1)
         self._cams = {c: _Cam(styles[c]) for c in cams}
         self._pending: list[FrameMeta] = []
@@ -248,9 +250,9 @@ class Synchronizer:
                         out += self._commit(cs, hm, hu, hb, True)
                 return out
             return self._flush_held(cs) + self._commit(cs, m, u, k, forward)
-        if self.align == "first" and cs.s0 is None:
-            cs.s0, cs.u0 = 0, u
-            return self._commit(cs, m, u, 0, forward)
+        if self.align != "time" and cs.s0 is None:
+            cs.s0, cs.u0 = (0 if self.align == "first" else int(m.frame_id)), u
+            return self._commit(cs, m, u, cs.s0, forward)
         k = by_time
         if self.by == "timestamp" and abs(t - self.expected_time_ns(k)) > tol:
             cs.counts["unmatched"] += 1

@@ -151,3 +151,26 @@ def test_camera_names_that_are_paths_are_refused(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "'../../escape' is not a plain camera name" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "escape").exists() and not (tmp_path / "t" / "escape").exists()
+
+
+def test_recorded_footage_keeps_its_frame_numbers_and_ends_with_it(tmp_path):
+    # record files: put a camera's frame n into another set by host time, and padded the take to
+    # --seconds x fps with empty sets after the footage's end
+    import cv2
+    import numpy as np
+
+    src = tmp_path / "src"
+    for cam, numbers in (("a", range(0, 5)), ("b", range(1, 5)), ("c", [0, 1, 3, 4])):  # b lost 0, c lost 2
+        (src / cam).mkdir(parents=True)
+        for n in numbers:
+            cv2.imwrite(str(src / cam / f"{n:06d}.png"), np.full((6, 8, 3), 10 * n, np.uint8))
+    out = tmp_path / "take"
+    assert main(["record", f"files:{src}", "--out", str(out), "--seconds", "10", "--fps", "100", "--quiet"]) == 0
+    t = Take.open(out)
+    assert t.frames == 5  # the footage's frames 0..4, not 1000 sets
+    for cam, numbers in (("a", range(0, 5)), ("b", range(1, 5)), ("c", [0, 1, 3, 4])):
+        for n in range(5):
+            img = t.image(cam, n) if n in numbers else None
+            assert (img is None) == (n not in numbers)
+            if img is not None:
+                assert int(img[0, 0, 0]) == 10 * n  # frame n of the take is the footage's frame n
