@@ -24,7 +24,7 @@ import numpy as np
 
 from ..checks import check_array, check_choice, check_int, check_rng
 
-__all__ = ["METHODS", "OptimizeResult", "central_gradient", "minimize"]
+__all__ = ["METHODS", "OptimizeResult", "central_gradient", "minimize", "InterruptGuard"]
 
 #: Method names accepted by :func:`minimize`, and the nlopt algorithm behind each.
 METHODS = {
@@ -33,6 +33,43 @@ METHODS = {
     "sbplx": nlopt.LN_SBPLX,
     "neldermead": nlopt.LN_NELDERMEAD,
 }
+
+
+class InterruptGuard:
+    """Carry a Ctrl-C out of an nlopt run.
+
+    A ``KeyboardInterrupt`` raised inside an objective does not always leave nlopt as
+    raised: its gradient-based LD_LBFGS turns it into an ``nlopt`` runtime error, returns
+    normally, or leaves Python's error indicator set (a ``SystemError`` later), so a run
+    could go on after Ctrl-C or end in a traceback. ``guard.objective(f)`` wraps an nlopt
+    objective ``f(x, grad)``: on Ctrl-C it stops the run (``opt.force_stop()``) and returns
+    at once, and every later call too; after ``opt.optimize`` (and whatever it raised),
+    ``guard.check()`` raises the ``KeyboardInterrupt``.
+
+    Parameters
+    ----------
+    opt : nlopt.opt
+    """
+
+    def __init__(self, opt: Any) -> None:
+        self._opt = opt
+        self.interrupted = False
+
+    def objective(self, f: Callable[[np.ndarray, np.ndarray], float]) -> Callable[[np.ndarray, np.ndarray], float]:
+        def run(x: np.ndarray, grad: np.ndarray) -> float:
+            try:
+                return 0.0 if self.interrupted else f(x, grad)
+            except KeyboardInterrupt:
+                self.interrupted = True
+                self._opt.force_stop()
+                return 0.0
+
+        return run
+
+    def check(self) -> None:
+        """Raise ``KeyboardInterrupt`` if the run was interrupted."""
+        if self.interrupted:
+            raise KeyboardInterrupt
 
 
 class OptimizeResult(NamedTuple):
@@ -241,7 +278,8 @@ def _local_search(
             return f_counted(x)
 
     opt = nlopt.opt(METHODS[method], n)
-    opt.set_min_objective(objective)
+    guard = InterruptGuard(opt)
+    opt.set_min_objective(guard.objective(objective))
     # nlopt treats lower == upper as a fixed coordinate for the bounded methods.
     opt.set_lower_bounds(lo)
     opt.set_upper_bounds(hi)
@@ -260,6 +298,7 @@ def _local_search(
         # Piecewise-constant energies regularly end the line search in round-off or an
         # nlopt "failure"; the best point evaluated is still the answer.
         status = type(exc).__name__
+    guard.check()
     if failure:
         raise failure[0]
     if not np.isfinite(best["f"]):

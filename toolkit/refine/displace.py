@@ -28,6 +28,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from ..fit.optimize import InterruptGuard
 from ..silhouette import signed_distance
 from .options import DisplacementWeights, RefineOptions
 from .rim import RimCameras, rim_cameras
@@ -160,15 +161,17 @@ def _polish(E: SeedEnergy, r0: np.ndarray, e0: np.ndarray, *, step: float, max_e
         return f
 
     opt = nlopt.opt(nlopt.LD_LBFGS, s)
+    guard = InterruptGuard(opt)  # LD_LBFGS swallows a Ctrl-C raised in the objective
     opt.set_lower_bounds(lo)
     opt.set_upper_bounds(hi)
-    opt.set_min_objective(objective)
+    opt.set_min_objective(guard.objective(objective))
     opt.set_maxeval(max_evaluations)
     opt.set_xtol_abs(1e-4 * step)
     try:
         opt.optimize(r0.copy())
     except (nlopt.RoundoffLimited, nlopt.exception, RuntimeError, ValueError):
         pass  # a non-smooth energy can stop the line search; keep the best point seen
+    guard.check()
     x = best["x"]
     ex = E.evaluate(x).total
     better = ex < e0

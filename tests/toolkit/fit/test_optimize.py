@@ -120,3 +120,25 @@ def test_errors_of_the_objective_propagate():
     for method in ("bobyqa", "lbfgs"):
         with pytest.raises(RuntimeError, match="boom in the energy"):
             minimize(bad, np.zeros(2), lower=-np.ones(2), upper=np.ones(2), step=0.1, method=method)
+
+
+def test_ctrl_c_inside_the_gradient_method_is_a_keyboard_interrupt():
+    # nlopt's LD_LBFGS turned a Ctrl-C landing in the objective into a SystemError (or lost it):
+    # seen in 3 of 6 such runs in a row before InterruptGuard
+    import os
+    import signal
+    import threading
+    import time
+
+    def fun(x):
+        s = 0.0
+        for _ in range(2000):  # Python and NumPy work: the signal lands anywhere in it
+            s += float(np.sum((x - 0.3) ** 2))
+        return s / 2000 + 1e-3 * float(np.sin(50 * x).sum())
+
+    for trial in range(6):
+        threading.Timer(0.05 + 0.03 * trial, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+        with pytest.raises(KeyboardInterrupt):
+            minimize(fun, np.zeros(6), lower=-np.ones(6), upper=np.ones(6), step=0.1, method="lbfgs",
+                     max_evals=100000)
+            time.sleep(5)  # had the run ended first, the signal lands here
