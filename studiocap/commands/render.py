@@ -41,9 +41,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--supersample", type=int, default=1, metavar="S", help="S x S rays per pixel (default 1)")
     p.add_argument("--no-video", action="store_true", help="images only, no MP4")
     p.add_argument("--atlas", action="store_true",
-                   help="also bake a texture atlas per frame: DIR/atlas/<frame>.obj/.mtl/.png and .glb (needs xatlas)")
+                   help="also bake a texture atlas per frame: DIR/atlas/<frame>.obj/.mtl/.png and .glb (needs xatlas; "
+                        "baked in this process, also with --workers or --scheduler)")
     p.add_argument("--atlas-size", type=int, default=1024, metavar="TEXELS",
-                   help="atlas resolution (default 1024)")
+                   help="atlas resolution (default 1024: the layout's longer side comes out near it, e.g. 1135 x 1170, "
+                        "as xatlas packs the charts)")
     add_cluster_options(p, what="one task per frame")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
@@ -89,15 +91,15 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"camera names must be unique, got {names}")
     check_render_destination(args.out, args.output, take.path, names + ["atlas"])
     say = None if args.quiet else (lambda msg: print(f"render: {msg}", file=sys.stderr, flush=True))
-    if args.atlas:
-        from ..export.atlas import write_frame_atlases
+    with open_cluster(args) as runner:  # first: an unreachable scheduler is said before any work
+        if args.atlas:  # baked in this process, also with a cluster (the views are the tasks)
+            from ..export.atlas import write_frame_atlases
 
-        glbs = write_frame_atlases(args.output, take, Path(args.out) / "atlas", frames=args.frames, mesh_dir=mesh_dir,
-                                   size=args.atlas_size, progress=say)
-        print(f"render: {len(glbs)} texture atlas(es) under {Path(args.out) / 'atlas'}")
-        if not views:
-            return 0
-    with open_cluster(args) as runner:
+            glbs = write_frame_atlases(args.output, take, Path(args.out) / "atlas", frames=args.frames,
+                                       mesh_dir=mesh_dir, size=args.atlas_size, progress=say)
+            print(f"render: {len(glbs)} texture atlas(es) under {Path(args.out) / 'atlas'}")
+            if not views:
+                return 0
         if runner is None:
             summary = render_output(args.output, take, views, args.out, frames=args.frames, mesh_dir=mesh_dir,
                                     supersample=args.supersample, video=not args.no_video, progress=say)

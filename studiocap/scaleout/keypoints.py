@@ -8,7 +8,7 @@ from typing import Any
 
 from ingest.take import Take
 
-from .runners import Runner, SerialRunner
+from .runners import Runner, SerialRunner, tally
 
 __all__ = ["keypoint_frame_task", "keypoint_frames"]
 
@@ -63,8 +63,9 @@ def keypoint_frames(take: Take | str | os.PathLike, keypoint_dir: str | os.PathL
         with MediaPipePose(tracking=False) as det:
             detect_take(tk, det, keypoint_dir, frames=todo, progress=progress)
         return todo
+    runner.plan(len(todo))  # the run's total (reconstruct planned its silhouette and refinement tasks)
     for j, (f, _) in enumerate(runner.map(keypoint_frame_task, todo, str(tk.path), str(keypoint_dir), key="keypoints"),
                                start=1):
         if progress is not None:
-            progress(f"keypoints of frame {f} ({j}/{len(todo)})")
+            progress(f"keypoints of frame {f} ({j}/{len(todo)}{tally(runner)})")
     return todo
