@@ -171,7 +171,7 @@ class RecordInterrupted(KeyboardInterrupt):
 
 def _print_progress(p: RecordProgress, *, seconds: float, stream: Any = None) -> None:
     stream = stream or sys.stderr
-    stream.write(f"\rrecord: {p.elapsed_s:6.1f}/{seconds:g} s  sets {p.sets:6d}  complete {p.complete_sets:6d}  "
+    stream.write(f"\rrecord: {p.elapsed_s:6.1f}/{seconds:g} s  sets {p.sets:6d}  resolved {p.complete_sets:6d}  "
                  f"written {p.written:7d}  dropped {p.dropped:5d}  queue {p.queued:3d}")
     stream.flush()
 

@@ -104,9 +104,14 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         import os
 
-        done = [f for f in sorted(os.listdir(os.path.join(args.out, "meshes"))) if f.endswith(".ply")] \
-            if os.path.isdir(os.path.join(args.out, "meshes")) else []
-        print(f"studiocap reconstruct: interrupted: {args.out} keeps what was finished ({len(done)} mesh(es) in meshes/); "
+        def count(sub: str, suffix: str) -> int:
+            d = os.path.join(args.out, *sub.split("/"))
+            return sum(f.endswith(suffix) for f in os.listdir(d)) if os.path.isdir(d) else 0
+
+        kept = [f"{n} {what}" for n, what in ((count("meshes", ".ply"), "mesh(es) in meshes/"),
+                                             (count(".work/refine", ".npz"), "refined frame(s) in .work/refine/")) if n]
+        print(f"studiocap reconstruct: interrupted: {args.out} keeps what was finished "
+              f"({', '.join(kept) if kept else 'no finished frame yet'}); "
               f"continue with the same command and --resume", file=sys.stderr)
         return 130
     if args.quiet:  # warnings are said even without progress lines
