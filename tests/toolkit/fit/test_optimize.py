@@ -136,9 +136,15 @@ def test_ctrl_c_inside_the_gradient_method_is_a_keyboard_interrupt():
             s += float(np.sum((x - 0.3) ** 2))
         return s / 2000 + 1e-3 * float(np.sin(50 * x).sum())
 
-    for trial in range(6):
-        threading.Timer(0.05 + 0.03 * trial, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
-        with pytest.raises(KeyboardInterrupt):
-            minimize(fun, np.zeros(6), lower=-np.ones(6), upper=np.ones(6), step=0.1, method="lbfgs",
-                     max_evals=100000)
-            time.sleep(5)  # had the run ended first, the signal lands here
+    # Python's own Ctrl-C handler, whatever the runner installed (an xdist worker or a shell's
+    # background job may ignore SIGINT)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        for trial in range(6):
+            threading.Timer(0.05 + 0.03 * trial, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+            with pytest.raises(KeyboardInterrupt):
+                minimize(fun, np.zeros(6), lower=-np.ones(6), upper=np.ones(6), step=0.1, method="lbfgs",
+                         max_evals=100000)
+                time.sleep(5)  # had the run ended first, the signal lands here
+    finally:
+        signal.signal(signal.SIGINT, previous)
