@@ -42,27 +42,26 @@ class InterruptGuard:
     raised: its gradient-based LD_LBFGS turns it into an ``nlopt`` runtime error, returns
     normally, or leaves Python's error indicator set (a ``SystemError`` later), so a run
     could go on after Ctrl-C or end in a traceback. ``guard.objective(f)`` wraps an nlopt
-    objective ``f(x, grad)``: on Ctrl-C it stops the run (``opt.force_stop()``) and returns
-    at once, and every later call too; after ``opt.optimize`` (and whatever it raised),
-    ``guard.check()`` raises the ``KeyboardInterrupt``.
+    objective ``f(x, grad)``: on Ctrl-C it ends the run the way nlopt provides for, by
+    raising ``nlopt.ForcedStop`` (now and on every later call); after ``opt.optimize``
+    (and whatever it raised), ``guard.check()`` raises the ``KeyboardInterrupt``.
 
-    Parameters
-    ----------
-    opt : nlopt.opt
+    The guard holds no reference to the ``nlopt.opt`` (the optimizer holds the wrapped
+    objective: a reference back would make a cycle through the optimizer that Python's
+    collector cannot see, and every run would keep its objective's data alive).
     """
 
-    def __init__(self, opt: Any) -> None:
-        self._opt = opt
+    def __init__(self) -> None:
         self.interrupted = False
 
     def objective(self, f: Callable[[np.ndarray, np.ndarray], float]) -> Callable[[np.ndarray, np.ndarray], float]:
         def run(x: np.ndarray, grad: np.ndarray) -> float:
             try:
-                return 0.0 if self.interrupted else f(x, grad)
+                if not self.interrupted:
+                    return f(x, grad)
             except KeyboardInterrupt:
                 self.interrupted = True
-                self._opt.force_stop()
-                return 0.0
+            raise nlopt.ForcedStop
 
         return run
 
@@ -278,7 +277,7 @@ def _local_search(
             return f_counted(x)
 
     opt = nlopt.opt(METHODS[method], n)
-    guard = InterruptGuard(opt)
+    guard = InterruptGuard()
     opt.set_min_objective(guard.objective(objective))
     # nlopt treats lower == upper as a fixed coordinate for the bounded methods.
     opt.set_lower_bounds(lo)

@@ -161,7 +161,7 @@ def _polish(E: SeedEnergy, r0: np.ndarray, e0: np.ndarray, *, step: float, max_e
         return f
 
     opt = nlopt.opt(nlopt.LD_LBFGS, s)
-    guard = InterruptGuard(opt)  # LD_LBFGS swallows a Ctrl-C raised in the objective
+    guard = InterruptGuard()  # LD_LBFGS swallows a Ctrl-C raised in the objective
     opt.set_lower_bounds(lo)
     opt.set_upper_bounds(hi)
     opt.set_min_objective(guard.objective(objective))
@@ -169,7 +169,7 @@ def _polish(E: SeedEnergy, r0: np.ndarray, e0: np.ndarray, *, step: float, max_e
     opt.set_xtol_abs(1e-4 * step)
     try:
         opt.optimize(r0.copy())
-    except (nlopt.RoundoffLimited, nlopt.exception, RuntimeError, ValueError):
+    except (nlopt.RoundoffLimited, nlopt.ForcedStop, nlopt.exception, RuntimeError, ValueError):
         pass  # a non-smooth energy can stop the line search; keep the best point seen
     guard.check()
     x = best["x"]

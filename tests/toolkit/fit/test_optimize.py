@@ -148,3 +148,25 @@ def test_ctrl_c_inside_the_gradient_method_is_a_keyboard_interrupt():
                 time.sleep(5)  # had the run ended first, the signal lands here
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+@pytest.mark.parametrize("method", ["lbfgs", "bobyqa"])
+def test_a_finished_run_keeps_nothing_of_its_objective_alive(method):
+    # a reference from the Ctrl-C guard back to the nlopt optimizer made a cycle the collector
+    # cannot see through nlopt: every run kept its objective's data (the demo grew to 4.5 GB)
+    import gc
+    import weakref
+
+    class Data:
+        pass
+
+    data = Data()
+    alive = weakref.ref(data)
+
+    def fun(x, data=data):
+        return float(np.sum((x - 0.3) ** 2))
+
+    minimize(fun, np.zeros(3), lower=-np.ones(3), upper=np.ones(3), step=0.1, method=method, max_evals=30)
+    del fun, data
+    gc.collect()
+    assert alive() is None
