@@ -1,0 +1,141 @@
+"""The one frame reader for image files and videos.
+
+Part of :mod:`toolkit.fileio`; import from there.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from .reading import read_bytes
+
+
+def read_image(path: str | os.PathLike, *, grey: bool = False, error: type[ValueError] = ValueError) -> np.ndarray:
+    """Read an image file as RGB ``(h, w, 3)`` uint8, or grey ``(h, w)`` uint8 with ``grey``.
+
+    A grey file is returned as grey RGB. Raises ``error`` naming the file: missing,
+    not a regular file, or not a decodable image.
+    """
+    import cv2
+
+    data = np.frombuffer(read_bytes(path, error=error), dtype=np.uint8)
+    img = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE if grey else cv2.IMREAD_COLOR) if data.size else None
+    if img is None:
+        raise error(f"{os.fspath(path)}: unreadable image (not a valid image file)")
+    return img if grey else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def _have_av() -> bool:
+    try:
+        import av  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class VideoReader:
+    """A video file read frame by frame: PyAV (``pip install av``) where installed, else OpenCV.
+
+    Parameters
+    ----------
+    path : path-like
+    reader : {'auto', 'av', 'opencv'}
+    error : ValueError subclass
+
+    Attributes
+    ----------
+    size : (int, int)
+        ``(width, height)`` [px].
+    fps : float
+        The stream's average rate [1/s] (0 if unknown).
+    frame_count : int
+        Frames the container announces (0 if unknown; decoding may give fewer or more).
+    """
+
+    def __init__(self, path: str | os.PathLike, *, reader: str = "auto", error: type[ValueError] = ValueError) -> None:
+        self.path = Path(os.fspath(path))
+        self.error = error
+        if reader not in ("auto", "av", "opencv"):
+            raise ValueError(f"reader must be one of {{'auto', 'av', 'opencv'}}, got {reader!r}")
+        if not self.path.is_file():
+            raise error(f"{self.path}: no such video file")
+        self.reader = ("av" if _have_av() else "opencv") if reader == "auto" else reader
+        if self.reader == "av":
+            import av
+
+            try:
+                with av.open(str(self.path)) as c:
+                    s = c.streams.video[0]
+                    self.size = (int(s.codec_context.width), int(s.codec_context.height))
+                    self.fps = float(s.average_rate or 0)
+                    self.frame_count = int(s.frames or 0)
+            except (av.FFmpegError, IndexError) as exc:
+                raise error(f"{self.path}: not a readable video: {exc}") from None
+        else:
+            import cv2
+
+            cap = cv2.VideoCapture(str(self.path))
+            try:
+                if not cap.isOpened():
+                    raise error(f"{self.path}: not a readable video (OpenCV)")
+                self.size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+                self.fps = float(cap.get(cv2.CAP_PROP_FPS) or 0)
+                self.frame_count = max(int(cap.get(cv2.CAP_PROP_FRAME_COUNT)), 0)
+            finally:
+                cap.release()
+
+    def frames(self, *, grey: bool = False) -> Iterator[tuple[np.ndarray, int | None]]:
+        """Yield ``(image, time_ns)`` per decoded frame: RGB ``(h, w, 3)`` (or grey
+        ``(h, w)``) uint8 and the presentation time [ns] from the stream's start (None
+        if unknown)."""
+        import cv2
+
+        if self.reader == "av":
+            import av
+
+            with av.open(str(self.path)) as c:
+                try:
+                    for fr in c.decode(video=0):
+                        t = None if fr.time is None else int(round(fr.time * 1e9))
+                        yield fr.to_ndarray(format="gray" if grey else "rgb24"), t
+                except av.FFmpegError:
+                    return  # a damaged tail ends the stream: callers count what they got
+            return
+        cap = cv2.VideoCapture(str(self.path))
+        try:
+            while True:
+                ok, bgr = cap.read()
+                if not ok:
+                    return
+                t = int(round(cap.get(cv2.CAP_PROP_POS_MSEC) * 1e6))
+                yield cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY if grey else cv2.COLOR_BGR2RGB), t
+        finally:
+            cap.release()
+
+
+def iter_video_frames(path: str | os.PathLike, *, grey: bool = False, reader: str = "auto",
+                      error: type[ValueError] = ValueError) -> Iterator[np.ndarray]:
+    """Yield the frames of a video as RGB ``(h, w, 3)`` (or grey ``(h, w)``) uint8."""
+    for img, _ in VideoReader(path, reader=reader, error=error).frames(grey=grey):
+        yield img
+
+
+def read_video_frame(path: str | os.PathLike, index: int, *, error: type[ValueError] = ValueError) -> np.ndarray:
+    """Frame ``index`` (0-based) of a video as RGB ``(h, w, 3)`` uint8 (OpenCV seek)."""
+    import cv2
+
+    cap = cv2.VideoCapture(os.fspath(path))
+    try:
+        if not cap.isOpened():
+            raise error(f"{os.fspath(path)}: cannot open the video")
+        cap.set(cv2.CAP_PROP_POS_FRAMES, int(index))
+        ok, img = cap.read()
+    finally:
+        cap.release()
+    if not ok:
+        raise error(f"{os.fspath(path)}: cannot read frame {index}")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
