@@ -336,3 +336,73 @@ def test_mutated_rig_files_of_other_tools(other_rig_files, tmp_path, data, fmt):
     if rig is not None:
         for cam in rig:
             assert np.all(np.isfinite(cam.K)) and np.all(np.isfinite(cam.R)) and np.all(np.isfinite(cam.t))
+
+
+#: The text and binary rig formats besides the TOML ones, and the name each is written as.
+OTHER_FORMATS = {"qualisys": "rig.qca.txt", "vicon": "rig.xcp", "biocv": "biocv", "opencv": "opencv",
+                 "easymocap": "easymocap", "opencap": "opencap"}
+_NUMBER = rb"-?\d+(\.\d+)?([eE][-+]?\d+)?"
+#: What a number of a text file may be replaced by: out of range, not finite, not a number, broken syntax.
+_TEXT_VALUES = [b"nan", b"inf", b"-inf", b".nan", b"1e308", b"-1e308", b"1e-320", b"-1", b"0",
+                b"99999999999999999999", b"abc", b"", b'"', b"<", b"]", b"{", b"\xff"]
+
+
+@st.composite
+def text_mutations(draw, raw: bytes):
+    """A file's bytes with one number replaced, a line deleted, cut short, or junk inserted."""
+    import re
+
+    kind = draw(st.sampled_from(["number", "number", "line", "truncate", "garbage", "non-utf8"]))
+    numbers = list(re.finditer(_NUMBER, raw))
+    if kind == "number" and numbers:
+        m = draw(st.sampled_from(numbers))
+        return raw[:m.start()] + draw(st.sampled_from(_TEXT_VALUES)) + raw[m.end():]
+    if kind == "line":
+        lines = raw.split(b"\n")
+        del lines[draw(st.integers(0, len(lines) - 1))]
+        return b"\n".join(lines)
+    if kind == "truncate":
+        return raw[: draw(st.integers(0, len(raw) - 1))]
+    at = draw(st.integers(0, len(raw)))
+    junk = draw(st.binary(min_size=1, max_size=8)) if kind == "garbage" else b"\xff\xfe\x80"
+    return raw[:at] + junk + raw[at:]
+
+
+@pytest.fixture(scope="module")
+def written_rigs(tmp_path_factory) -> dict[str, tuple[Path, dict[str, bytes]]]:
+    """Each format's rig as its writer writes it: the path to read, and the bytes of every file."""
+    from calib.formats import write_rig_any
+
+    got = {}
+    for fmt, name in OTHER_FORMATS.items():
+        p = tmp_path_factory.mktemp(fmt) / name
+        write_rig_any(_valid_rig(), p, fmt)
+        files = sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
+        got[fmt] = (p, {str(f.relative_to(p.parent)): f.read_bytes() for f in files})
+    return got
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data(), fmt=st.sampled_from(sorted(OTHER_FORMATS)))
+def test_mutated_rig_files_of_every_other_format(written_rigs, tmp_path, data, fmt):
+    """Qualisys and Vicon XML, bioCV text, OpenCV and EasyMocap FileStorage YAML, OpenCap pickles:
+    one file of the rig mutated, the reader accepts it or names the file in one line. The
+    OpenCV ones once crashed the process (OpenCV's matrix reader on a matrix without cols)."""
+    import warnings
+
+    from calib.formats import read_rig_any
+
+    written, files = written_rigs[fmt]
+    for rel, raw in files.items():
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_bytes(raw)
+    victim = data.draw(st.sampled_from(sorted(files)))
+    (tmp_path / victim).write_bytes(data.draw(text_mutations(files[victim])))
+    p = tmp_path / written.name
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a reader may warn of what it drops (a shear, a skew)
+        rig = _accepts_or_names_the_file(lambda q: read_rig_any(q, fmt), p)
+    if rig is not None:
+        for cam in rig:
+            assert np.all(np.isfinite(cam.K)) and np.all(np.isfinite(cam.R)) and np.all(np.isfinite(cam.t))
+            assert np.all(np.isfinite(cam.dist))

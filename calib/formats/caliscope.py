@@ -52,7 +52,7 @@ def _id(key: str, sec: dict, path: str) -> int:
         if k in sec:
             try:
                 return int(sec[k])
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):  # OverflowError: inf
                 raise ValueError(f"{path}: [{key}] {k} = {sec[k]!r} is not an integer") from None
     m = re.search(r"(\d+)$", key)
     if m is None:

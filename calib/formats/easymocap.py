@@ -24,7 +24,7 @@ import numpy as np
 
 from toolkit.camera import Camera, Rig
 
-from .opencv import open_storage
+from .opencv import cv2_reason, open_storage, read_matrix
 
 __all__ = ["read_easymocap", "write_easymocap"]
 
@@ -68,6 +68,8 @@ def _read_names(fs: cv2.FileStorage, path: Path) -> list[str]:
     node = fs.getNode("names")
     if node.empty():
         raise ValueError(f"{path}: lacks the 'names' list")
+    if not node.isSeq() or not all(node.at(i).isString() for i in range(node.size())):
+        raise ValueError(f"{path}: 'names' must be a list of camera names")
     return [node.at(i).string() for i in range(node.size())]
 
 
@@ -75,10 +77,10 @@ def _mat(fs: cv2.FileStorage, key: str, path: Path, shape: tuple[int, ...]) -> n
     node = fs.getNode(key)
     if node.empty():
         raise ValueError(f"{path}: lacks {key}")
-    m = node.mat()
-    if m is None or m.size != int(np.prod(shape)):
-        raise ValueError(f"{path}: {key} must have {int(np.prod(shape))} values, got {None if m is None else m.shape}")
-    return np.asarray(m, dtype=np.float64).reshape(shape)
+    m = read_matrix(node, key, path)
+    if m.size != int(np.prod(shape)):
+        raise ValueError(f"{path}: {key} must have {int(np.prod(shape))} values, got {m.shape}")
+    return m.reshape(shape)
 
 
 def read_easymocap(folder: str | os.PathLike, *, image_size: tuple[int, int] | None = None) -> Rig:
@@ -112,14 +114,19 @@ def read_easymocap(folder: str | os.PathLike, *, image_size: tuple[int, int] | N
             t = _mat(fe, f"T_{n}", pe, (3,))
             h, w = fi.getNode(f"H_{n}"), fi.getNode(f"W_{n}")
             if not h.empty() and not w.empty():
-                size = (int(w.real()), int(h.real()))
+                size = (int(round(read_matrix(w, f"W_{n}", pi).item())), int(round(read_matrix(h, f"H_{n}", pi).item())))
             elif image_size is not None:
                 size = (int(image_size[0]), int(image_size[1]))
             else:
                 size = (int(round(2 * K[0, 2] + 1)), int(round(2 * K[1, 2] + 1)))
                 warnings.warn(f"{pi}: no H_{n}/W_{n}: image size of {n!r} taken as {size[0]}x{size[1]} "
                               "from the principal point", stacklevel=2)
-            cams.append(Camera(name=n, size=size, K=K, dist=dist, R=R, t=t))
+            try:
+                cams.append(Camera(name=n, size=size, K=K, dist=dist, R=R, t=t))
+            except ValueError as exc:
+                raise ValueError(f"{pi}: camera {n!r}: {exc}") from None
+    except cv2.error as exc:  # e.g. a root that is not a map: OpenCV asserts
+        raise ValueError(f"{pi} / {pe.name}: not readable EasyMocap camera files ({cv2_reason(exc)})") from None
     finally:
         fi.release()
         fe.release()

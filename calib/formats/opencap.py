@@ -104,10 +104,10 @@ def _load(path: Path) -> dict:
         raise ValueError(f"{path}: {len(data)} bytes, too large for an OpenCap calibration pickle")
     try:
         obj = CalibrationUnpickler(io.BytesIO(data)).load()
-    except pickle.UnpicklingError as exc:
-        raise ValueError(f"{path}: not an OpenCap calibration pickle: {exc}") from None
-    except Exception as exc:  # a truncated or corrupt pickle raises EOFError, ValueError, TypeError, ...
-        raise ValueError(f"{path}: not an OpenCap calibration pickle: {type(exc).__name__}: {exc}") from None
+    except Exception as exc:  # refused globals; a truncated or corrupt pickle raises EOFError, ValueError, ...
+        what = str(exc) if isinstance(exc, pickle.UnpicklingError) else f"{type(exc).__name__}: {exc}"
+        what = " ".join(what.split())[:200]  # one line: a corrupt pickle's text may hold its own bytes
+        raise ValueError(f"{path}: not an OpenCap calibration pickle: {what}") from None
     if not isinstance(obj, dict):
         raise ValueError(f"{path}: not an OpenCap calibration pickle: holds a {type(obj).__name__}, not a dict")
     return obj

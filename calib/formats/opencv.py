@@ -41,7 +41,7 @@ from toolkit.camera import Camera, Rig
 
 from .common import camera_files, write_camera_files
 
-__all__ = ["open_storage", "read_opencv", "read_opencv_camera", "write_opencv"]
+__all__ = ["cv2_reason", "open_storage", "read_matrix", "read_opencv", "read_opencv_camera", "write_opencv"]
 
 SUFFIXES = (".xml", ".yml", ".yaml", ".json")
 _K = ("camera_matrix", "cameraMatrix", "K", "intrinsic_matrix", "intrinsics", "mtx", "M")
@@ -59,24 +59,82 @@ def _node(fs: cv2.FileStorage, keys: tuple[str, ...]) -> tuple[str, cv2.FileNode
     return None
 
 
-def _values(node: cv2.FileNode, key: str, path: Path) -> np.ndarray:
+#: The largest matrix an opencv-matrix node of a camera file may declare (a 4x4 is the largest used).
+MAX_MATRIX_VALUES = 64
+
+
+def _number(node: cv2.FileNode, key: str, path: Path) -> float:
+    """The value of a number node; a string, a table or a non-finite value is refused (``real()``
+    would give 0 for a string)."""
+    if not (node.isReal() or node.isInt()):
+        raise ValueError(f"{path}: {key} must be a number")
+    v = float(node.real())
+    if not np.isfinite(v):
+        raise ValueError(f"{path}: {key} must be finite, got {v}")
+    return v
+
+
+def _dims(node: cv2.FileNode, key: str, path: Path) -> list[int]:
+    """The dimensions of a matrix node: ``rows`` and ``cols``, or an nd-matrix's ``sizes``."""
+    sizes = node.getNode("sizes")
+    if not sizes.empty():
+        vals = [sizes] if not sizes.isSeq() else [sizes.at(i) for i in range(min(sizes.size(), 5))]
+        if sizes.isSeq() and not 1 <= sizes.size() <= 4:
+            raise ValueError(f"{path}: {key} is a malformed matrix ({sizes.size()} dimensions)")
+        dims = [_number(v, f"{key}.sizes", path) for v in vals]
+    else:
+        missing = [k for k in ("rows", "cols") if node.getNode(k).empty()]
+        if missing:
+            raise ValueError(f"{path}: {key} is a malformed matrix (it lacks {', '.join(missing)})")
+        dims = [_number(node.getNode(k), f"{key}.{k}", path) for k in ("rows", "cols")]
+    if not all(d == int(d) and 1 <= d <= MAX_MATRIX_VALUES for d in dims):
+        raise ValueError(f"{path}: {key} is a malformed matrix (dimensions {' x '.join(f'{d:g}' for d in dims)})")
+    return [int(d) for d in dims]
+
+
+def read_matrix(node: cv2.FileNode, key: str, path: Path) -> np.ndarray:
+    """The values of an ``!!opencv-matrix`` (a map with ``rows``, ``cols``, ``dt``, ``data``;
+    ``!!opencv-nd-matrix``: ``sizes`` for ``rows`` and ``cols``), a list of numbers or a
+    number, as float64 ``(rows, cols * channels)`` / ``sizes`` / ``(n,)`` / ``(1,)``.
+
+    Read node by node, not through ``FileNode.mat()``: OpenCV 5.1's matrix reader writes past
+    its buffer when a matrix lacks ``cols`` (measured: glibc aborted the process a few reads
+    later), so a damaged camera file never reaches it. Every failure names the file and key.
+    """
     if node.isSeq():
-        vals = [node.at(i).real() for i in range(node.size())]
-        return np.asarray(vals, dtype=np.float64)
+        if node.size() > MAX_MATRIX_VALUES:
+            raise ValueError(f"{path}: {key} has {node.size()} values, more than a camera file holds")
+        return np.asarray([_number(node.at(i), f"{key}[{i}]", path) for i in range(node.size())], dtype=np.float64)
     if node.isReal() or node.isInt():
-        return np.asarray([node.real()])
-    try:
-        m = node.mat()
-    except cv2.error:  # e.g. an opencv-matrix whose data do not fill rows x cols
-        raise ValueError(f"{path}: {key} is a malformed matrix (its data do not match its rows and cols)") from None
-    if m is None:
+        return np.asarray([_number(node, key, path)])
+    if not node.isMap():
         raise ValueError(f"{path}: {key} is neither a matrix nor a list of numbers")
-    return np.asarray(m, dtype=np.float64)
+    missing = [k for k in ("dt", "data") if node.getNode(k).empty()]
+    if missing:
+        raise ValueError(f"{path}: {key} is a malformed matrix (it lacks {', '.join(missing)})")
+    dims = _dims(node, key, path)
+    dt_node = node.getNode("dt")
+    dt = dt_node.string() if dt_node.isString() else ""
+    channels = int(dt[:-1]) if len(dt) > 1 and dt[:-1].isdigit() else 1
+    n = int(np.prod(dims)) * channels
+    if not dt or dt[-1] not in "ucwsifd" or not 1 <= channels <= 4 or n > MAX_MATRIX_VALUES:
+        raise ValueError(f"{path}: {key} is a malformed matrix (dimensions {' x '.join(map(str, dims))}, dt {dt!r})")
+    data = node.getNode("data")
+    if not data.isSeq() or data.size() != n:
+        raise ValueError(f"{path}: {key} is a malformed matrix (its data do not match its rows and cols)")
+    vals = np.asarray([_number(data.at(i), f"{key}.data[{i}]", path) for i in range(n)], dtype=np.float64)
+    return vals.reshape(dims if channels == 1 else [*dims, channels])
 
 
-def _int(fs: cv2.FileStorage, key: str) -> int | None:
+def _int(fs: cv2.FileStorage, key: str, path: Path) -> int | None:
     n = fs.getNode(key)
-    return None if n.empty() else int(round(n.real()))
+    return None if n.empty() else int(round(_number(n, key, path)))
+
+
+def cv2_reason(exc: cv2.error) -> str:
+    """The one-line reason of an OpenCV error (its text spans lines and names OpenCV's sources)."""
+    msg = getattr(exc, "err", "") or str(exc)
+    return " ".join(str(msg).split())[:120]
 
 
 def open_storage(path: str | os.PathLike) -> cv2.FileStorage:
@@ -109,12 +167,12 @@ def read_opencv_camera(path: str | os.PathLike) -> Camera:
         found = _node(fs, _K)
         if found is None:
             raise ValueError(f"{p}: no camera matrix (one of {', '.join(_K)})")
-        K = _values(found[1], found[0], p)
+        K = read_matrix(found[1], found[0], p)
         if K.size != 9:
             raise ValueError(f"{p}: {found[0]} must have 9 values (3x3), got {K.size}")
         K = K.reshape(3, 3)
         found = _node(fs, _DIST)
-        dist = np.zeros(5) if found is None else _values(found[1], found[0], p).ravel()
+        dist = np.zeros(5) if found is None else read_matrix(found[1], found[0], p).ravel()
         if dist.size > 5:
             if np.any(dist[5:] != 0):
                 raise ValueError(f"{p}: {found[0]} has {dist.size} values: the terms after k3 (rational, thin prism, "
@@ -123,14 +181,14 @@ def read_opencv_camera(path: str | os.PathLike) -> Camera:
         R = t = None
         rt = _node(fs, _RT)
         if rt is not None:
-            M = _values(rt[1], rt[0], p)
+            M = read_matrix(rt[1], rt[0], p)
             if M.size not in (12, 16):
                 raise ValueError(f"{p}: {rt[0]} must be 3x4 or 4x4 [R | t], got {M.size} values")
             M = M.reshape(-1, 4)
             R, t = M[:3, :3], M[:3, 3]
         rot, trans = _node(fs, _ROT), _node(fs, _TRANS)
         if rot is not None:
-            R = _values(rot[1], rot[0], p)
+            R = read_matrix(rot[1], rot[0], p)
             if R.size == 3:
                 R = cv2.Rodrigues(R.reshape(3, 1))[0]
             elif R.size == 9:
@@ -138,24 +196,26 @@ def read_opencv_camera(path: str | os.PathLike) -> Camera:
             else:
                 raise ValueError(f"{p}: {rot[0]} must be 3x3 or a Rodrigues vector, got {R.size} values")
         if trans is not None:
-            t = _values(trans[1], trans[0], p).ravel()
+            t = read_matrix(trans[1], trans[0], p).ravel()
             if t.size != 3:
                 raise ValueError(f"{p}: {trans[0]} must have 3 values, got {t.size}")
         if R is None or t is None:
             raise ValueError(f"{p}: no extrinsics (rotation: one of {', '.join(_ROT)}; translation: one of "
                              f"{', '.join(_TRANS)}; or {', '.join(_RT)}): an intrinsics-only file is not a rig")
-        w, h = _int(fs, "image_width"), _int(fs, "image_height")
+        w, h = _int(fs, "image_width", p), _int(fs, "image_height", p)
         if w is None or h is None:
             sz = _node(fs, ("image_size", "imageSize", "size"))
-            if sz is not None and _values(sz[1], sz[0], p).size == 2:
-                w, h = (int(round(v)) for v in _values(sz[1], sz[0], p).ravel())
+            if sz is not None and read_matrix(sz[1], sz[0], p).size == 2:
+                w, h = (int(round(v)) for v in read_matrix(sz[1], sz[0], p).ravel())
             else:
-                w, h = _int(fs, "width"), _int(fs, "height")
+                w, h = _int(fs, "width", p), _int(fs, "height", p)
         if w is None or h is None:
             w, h = int(round(2 * K[0, 2] + 1)), int(round(2 * K[1, 2] + 1))
             warnings.warn(f"{p}: no image size: taken as {w}x{h} from the principal point", stacklevel=3)
         name_node = _node(fs, ("camera_name", "name"))
         name = name_node[1].string() if name_node is not None and name_node[1].isString() else p.name.split(".")[0]
+    except cv2.error as exc:  # e.g. a root that is not a map: OpenCV asserts
+        raise ValueError(f"{p}: not a readable OpenCV camera file ({cv2_reason(exc)})") from None
     finally:
         fs.release()
     try:

@@ -124,7 +124,7 @@ def read_qualisys(path: str | os.PathLike, *, binning_factor: int = 1, pose2sim_
     data = read_bytes(p, missing="no such Qualisys calibration file")  # a regular file only
     try:
         root = ET.fromstring(data)
-    except ET.ParseError as exc:
+    except (ET.ParseError, LookupError) as exc:  # LookupError: an unknown encoding in the declaration
         raise ValueError(f"{p}: not a Qualisys calibration (XML): {exc}") from None
     except OSError as exc:
         raise ValueError(f"{p}: cannot read: {exc}") from None
@@ -143,7 +143,7 @@ def read_qualisys(path: str | os.PathLike, *, binning_factor: int = 1, pose2sim_
             if m is None:
                 raise ValueError(f"{p}: camera {name!r} video_resolution={res!r} is not like '1080p'")
             scale = int(m.group(1)) / 1080.0
-        if int(float(tag.get("viewrotation") or 0)) != 0:
+        if _float(tag, "viewrotation", p, default=0.0) != 0.0:
             warnings.warn(f"{p}: camera {name!r} viewrotation={tag.get('viewrotation')} ignored (calibration of the unrotated image)", stacklevel=2)
         fov = _child(tag, "fov_video", p, name)
         left, top = _float(fov, "left", p), _float(fov, "top", p)

@@ -153,13 +153,22 @@ def opencv_from_vicon(K: np.ndarray, size: tuple[int, int], centre: np.ndarray, 
         ``k1 k2 p1 p2 k3``.
     worst_px : float
         The largest distance between the two models' pixels over the image [px].
+
+    Raises
+    ------
+    ValueError
+        Values so far out of range that the image maps beyond finite numbers.
     """
     uv_d = _image_grid(size)
-    uv_u = _vicon_undistort(uv_d, np.asarray(centre, dtype=float), np.asarray(w, dtype=float), aspect)
     f, c = np.array([K[0, 0], K[1, 1]]), np.array([K[0, 2], K[1, 2]])
-    xu = (uv_u - c) / f
-    A = _opencv_design(xu, f)
-    b = (uv_d - uv_u).ravel()
+    with np.errstate(all="ignore"):  # values out of range give inf or nan, refused below (LAPACK would print)
+        uv_u = _vicon_undistort(uv_d, np.asarray(centre, dtype=float), np.asarray(w, dtype=float), aspect)
+        xu = (uv_u - c) / f
+        A = _opencv_design(xu, f)
+        b = (uv_d - uv_u).ravel()
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
+        raise ValueError(f"the distortion (centre {centre[0]:g} {centre[1]:g}, w {' '.join(f'{x:g}' for x in w)}) "
+                         "maps the image beyond finite numbers: no OpenCV equivalent")
     dist = np.linalg.lstsq(A, b, rcond=None)[0]
     res = (A @ dist - b).reshape(-1, 2)
     return dist, float(np.sqrt((res ** 2).sum(axis=1)).max())
@@ -205,7 +214,10 @@ def _distortion(kf: ET.Element, K: np.ndarray, size: tuple[int, int], aspect: fl
             return stored
         warnings.warn(f"{path}: camera {name!r} VICON_RADIAL2 is not the one fitted to {_STORED} (edited in Vicon?): "
                       "VICON_RADIAL2 is used", stacklevel=3)
-    dist, worst = opencv_from_vicon(K, size, centre, w, aspect=aspect)
+    try:
+        dist, worst = opencv_from_vicon(K, size, centre, w, aspect=aspect)
+    except ValueError as exc:
+        raise ValueError(f"{path}: camera {name!r}: {exc}") from None
     if worst > FIT_WARN_PX:
         warnings.warn(f"{path}: camera {name!r}: OpenCV's k1 k2 p1 p2 k3 match Vicon's distortion within "
                       f"{worst:.2g} px only", stacklevel=3)
@@ -239,7 +251,7 @@ def read_vicon(path: str | os.PathLike, *, cameras: str = "video") -> Rig:
     data = read_bytes(p, missing="no such Vicon calibration file")
     try:
         root = ET.fromstring(data)
-    except ET.ParseError as exc:
+    except (ET.ParseError, LookupError) as exc:  # LookupError: an unknown encoding in the declaration
         raise ValueError(f"{p}: not a Vicon calibration (XML): {exc}") from None
     if root.tag != "Cameras":
         raise ValueError(f"{p}: not a Vicon calibration (no <Cameras>)")

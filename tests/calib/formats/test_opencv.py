@@ -86,3 +86,54 @@ def test_problems_name_the_file(tmp_path):
         read_opencv(tmp_path / "empty")
     with pytest.raises(ValueError, match="ext must be one of"):
         write_opencv(studio_rig(n_cameras=1), tmp_path / "x", ext="txt")
+
+
+_CAMERA = """%YAML:1.0
+---
+K: !!opencv-matrix
+   rows: 3
+   cols: 3
+   dt: d
+   data: [ 800., 0., 320., 0., 810., 240., 0., 0., 1. ]
+D: {dist}
+rvec: [ 0.1, -0.2, 0.3 ]
+tvec: [ 0.5, -0.1, 3.0 ]
+image_width: {width}
+image_height: 480
+"""
+
+
+@pytest.mark.parametrize("dist, width, problem", [
+    ("!!opencv-matrix\n   rows: 5\n   dt: d\n   data: [ 0., 0., 0., 0., 0. ]", "640", "D is a malformed matrix .it lacks cols"),
+    ("!!opencv-matrix\n   rows: 5\n   cols: 1\n   dt: d\n   data: [ 0., 0., 0. ]", "640", "D is a malformed matrix .its data do not match"),
+    ("!!opencv-matrix\n   rows: 99999999\n   cols: 1\n   dt: d\n   data: [ 0. ]", "640", "D is a malformed matrix .dimensions 1e.08 x 1"),
+    ("[ 0., zero, 0., 0., 0. ]", "640", r"D\[1\] must be a number"),
+    ("[ 0., .nan, 0., 0., 0. ]", "640", r"D\[1\] must be finite"),
+    ("[ 0., 0., 0., 0., 0. ]", ".inf", "image_width must be finite"),
+    ("[ 0., 0., 0., 0., 0. ]", "wide", "image_width must be a number"),
+])
+def test_a_damaged_matrix_is_refused_naming_the_key(tmp_path, dist, width, problem):
+    p = tmp_path / "cam.yml"
+    p.write_text(_CAMERA.format(dist=dist, width=width))
+    with pytest.raises(ValueError, match=f"cam.yml: {problem}"):
+        read_opencv_camera(p)
+
+
+def test_a_matrix_without_cols_never_reaches_opencv_s_matrix_reader(tmp_path):
+    # OpenCV 5.1's FileNode.mat() writes past its buffer for an opencv-matrix without
+    # `cols` (glibc then aborts the process a few reads later: measured with the fuzzing
+    # of tests/test_fuzz_readers.py). The reader reads matrices node by node instead; in a
+    # fresh interpreter with glibc's heap checks on, 200 reads of such a file end normally.
+    import os
+    import subprocess
+    import sys
+
+    p = tmp_path / "nocols.yml"
+    p.write_text(_CAMERA.format(dist="!!opencv-matrix\n   rows: 5\n   dt: d\n   data: [ 0., 0., 0., 0., 0. ]",
+                                width="640"))
+    code = ("import sys\nfrom calib.formats.opencv import read_opencv_camera\nfor _ in range(200):\n"
+            "    try:\n        read_opencv_camera(sys.argv[1])\n    except ValueError:\n        pass\n"
+            "    junk = [bytearray(64) for _ in range(2000)]\nprint('done')\n")
+    env = dict(os.environ, MALLOC_CHECK_="3", PYTHONMALLOC="malloc")
+    run = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True, text=True, env=env, timeout=120)
+    assert run.returncode == 0 and run.stdout.strip() == "done", run.stderr[-500:]
