@@ -508,3 +508,14 @@ def test_exposed_vertices_rejects_bad_labels():
     a = icosphere(1, 1.0)
     with pytest.raises(ValueError, match="labels"):
         exposed_vertices(a.V, a.F, labels=np.zeros(3, int))
+
+
+@pytest.mark.parametrize("count", [b"-1", b"256", b"4294967295"])
+def test_a_text_ply_whose_face_length_overflows_its_type_is_named(tmp_path, count):
+    # plyfile raised OverflowError for a list length outside its uchar type (found by fuzzing)
+    p = tmp_path / "text.ply"
+    p.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                  b"property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+                  b"end_header\n0 0 0\n1 0 0\n1 1 0\n" + count + b" 0 1 2\n")
+    with pytest.raises(ValueError, match="text.ply: not a readable PLY mesh file"):
+        read_mesh(p)

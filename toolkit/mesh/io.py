@@ -86,7 +86,8 @@ def read_ply(path: str | os.PathLike) -> Any:
         except PlyElementParseError:
             ply = PlyData.read(p)  # other polygons: row by row
         ply["vertex"]
-    except (PlyHeaderParseError, PlyElementParseError, KeyError, ValueError, EOFError) as exc:
+    except (PlyHeaderParseError, PlyElementParseError, KeyError, ValueError, EOFError, OverflowError) as exc:
+        # OverflowError: a text PLY whose list length does not fit its type (-1 for a uchar)
         raise ValueError(f"{p}: not a readable PLY mesh file ({exc})") from None
     return ply
 
