@@ -232,7 +232,7 @@ def test_read_json_is_strict_and_names_the_file(tmp_path):
     write_json(p, {"x": float("nan"), "y": [1.0, float("inf")]})
     assert read_json(p) == {"x": None, "y": [1.0, None]}
     for text, match in ((b'{"x": NaN}', "NaN is not a number of strict JSON"), (b"[1,", "not valid JSON"),
-                        (b"\xff\xfe", "not UTF-8")):
+                        (b"\xff\xfe", "not UTF-8"), (b"[1.5, 1e400]", "the number 1e400 is beyond the range of a float")):
         p.write_bytes(text)
         with pytest.raises(ValueError, match=rf"a.json: .*{match}"):
             read_json(p)

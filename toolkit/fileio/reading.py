@@ -6,6 +6,7 @@ Part of :mod:`toolkit.fileio`; import from there.
 from __future__ import annotations
 
 import json
+import math
 import os
 import stat
 import tomllib
@@ -68,6 +69,15 @@ def _no_constant(name: str) -> Any:
     raise ValueError(f"{name} is not a number of strict JSON")
 
 
+def _finite_float(text: str) -> float:
+    """A JSON number as a float; one beyond the float range (``1e400``, which Python reads as
+    infinity) is refused as ``NaN`` and ``Infinity`` are."""
+    x = float(text)
+    if not math.isfinite(x):
+        raise ValueError(f"the number {text[:40]} is beyond the range of a float")
+    return x
+
+
 def read_json(path: str | os.PathLike, *, missing: str = "no such file", error: type[ValueError] = ValueError,
               max_bytes: int = 1 << 30) -> Any:
     """Load a strict JSON file (a regular file only, UTF-8, no ``NaN`` or ``Infinity``).
@@ -75,7 +85,7 @@ def read_json(path: str | os.PathLike, *, missing: str = "no such file", error: 
     Every failure is ``error("<path>: <problem>")``: missing (``missing``), not a
     regular file, larger than ``max_bytes`` (checked before reading), not UTF-8, not
     JSON, or holding ``NaN``/``Infinity`` (which strict parsers refuse; studiocap never
-    writes them, :func:`write_json`).
+    writes them, :func:`write_json`) or a number beyond the float range (``1e400``).
     """
     p = os.fspath(path)
     try:
@@ -86,7 +96,7 @@ def read_json(path: str | os.PathLike, *, missing: str = "no such file", error: 
         raise error(f"{p}: {size} bytes, more than the {max_bytes} a JSON file of studiocap may have")
     data = read_bytes(p, missing=missing, error=error)
     try:
-        return json.loads(data.decode("utf-8"), parse_constant=_no_constant)
+        return json.loads(data.decode("utf-8"), parse_constant=_no_constant, parse_float=_finite_float)
     except UnicodeDecodeError as exc:
         raise error(f"{p}: not valid JSON: not UTF-8 text (byte {exc.start})") from None
     except json.JSONDecodeError as exc:

@@ -13,7 +13,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..checks import check_array
+from ..checks import check_array, check_finite_number
 from ..fileio import read_json, write_json
 
 __all__ = [
@@ -25,6 +25,8 @@ __all__ = [
 ]
 
 KEYPOINTS3D_FORMAT = "studiocap-keypoints3d/1"
+#: The largest keypoint coordinate a keypoints3d file may hold [m] (a studio spans metres).
+MAX_KEYPOINT_M = 1e4
 
 
 class Keypoints3DFrame(NamedTuple):
@@ -109,9 +111,15 @@ def read_keypoints3d(path: str | os.PathLike) -> Keypoints3D:
     rows = doc.get("frames", [])
     if not isinstance(rows, list):
         raise ValueError(f"{p}: frames must be a list")
-    frames = []
+    frames, seen = [], set()
     for i, fr in enumerate(rows):
         try:
+            f = fr["frame"]
+            if isinstance(f, bool) or not isinstance(f, int) or f < 0:
+                raise ValueError(f"'frame' must be a whole number >= 0, got {f!r}")  # 1.5 was read as 1
+            if f in seen:
+                raise ValueError(f"frame {f} is listed twice")
+            seen.add(f)
             pts = fr["points"]
             if len(pts) != len(names):
                 raise ValueError(f"{len(pts)} points for {len(names)} names")
@@ -119,10 +127,15 @@ def read_keypoints3d(path: str | os.PathLike) -> Keypoints3D:
             c = np.zeros(len(names))
             for j, q in enumerate(pts):
                 if q is not None:
-                    P[j] = [float(v) for v in q[:3]]
-                    c[j] = float(q[3]) if len(q) > 3 else 1.0
-            rep = {str(k): float(v) for k, v in dict(fr.get("reprojection_px", {})).items()}
-            frames.append(Keypoints3DFrame(int(fr["frame"]), P, c, rep))
+                    if not isinstance(q, list) or len(q) not in (3, 4):
+                        raise ValueError(f"point {j} must be [x, y, z] or [x, y, z, confidence] or null")
+                    P[j] = [check_finite_number(v, name=f"point {j}", minimum=-MAX_KEYPOINT_M, maximum=MAX_KEYPOINT_M)
+                            for v in q[:3]]
+                    c[j] = check_finite_number(q[3], name=f"point {j} confidence", minimum=0.0,
+                                               maximum=1.0) if len(q) > 3 else 1.0
+            rep = {str(k): check_finite_number(v, name=f"reprojection_px of {k}", minimum=0.0)
+                   for k, v in dict(fr.get("reprojection_px", {})).items()}
+            frames.append(Keypoints3DFrame(f, P, c, rep))
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise ValueError(f"{p}: frames[{i}] is malformed ({exc})") from None
     return Keypoints3D(tuple(names), frames)

@@ -34,3 +34,24 @@ def test_keypoints3d_reader_names_the_file(tmp_path, text, match):
     p.write_text(text)
     with pytest.raises(ValueError, match=match):
         read_keypoints3d(p)
+
+
+_HEAD = '{"format": "studiocap-keypoints3d/1", "names": ["a"], "frames": '
+
+
+@pytest.mark.parametrize("frames, match", [
+    ('[{"frame": 1.5, "points": [null]}]', "'frame' must be a whole number >= 0, got 1.5"),
+    ('[{"frame": true, "points": [null]}]', "'frame' must be a whole number"),
+    ('[{"frame": 2, "points": [null]}, {"frame": 2, "points": [null]}]', "frame 2 is listed twice"),
+    ('[{"frame": 0, "points": [[1e300, 0, 0, 1]]}]', "point 0 must be <= 10000"),
+    ('[{"frame": 0, "points": [[0, "x", 0, 1]]}]', "point 0 must be a number"),
+    ('[{"frame": 0, "points": [[0, 0, 0, 7]]}]', "point 0 confidence must be <= 1"),
+    ('[{"frame": 0, "points": [[0, 0]]}]', r"point 0 must be \[x, y, z\]"),
+    ('[{"frame": 0, "points": [null], "reprojection_px": {"c0": -2}}]', "reprojection_px of c0 must be >= 0"),
+])
+def test_keypoints3d_values_are_checked_not_cast(tmp_path, frames, match):
+    # found by fuzzing: a frame of 1.5 was read as 1, a point 1e300 m away was accepted
+    p = tmp_path / "k.json"
+    p.write_text(_HEAD + frames + "}")
+    with pytest.raises(ValueError, match=rf"k.json: frames\[\d\] is malformed \(.*{match}"):
+        read_keypoints3d(p)
