@@ -21,7 +21,7 @@ from typing import Any, NamedTuple
 import cv2
 import numpy as np
 
-from toolkit.checks import check_array, check_choice, check_int, check_nonnegative, check_positive
+from toolkit.checks import check_array, check_choice, check_finite_number, check_int, check_nonnegative, check_positive
 from toolkit.fileio import check_format_tag, read_toml, write_toml
 
 __all__ = [
@@ -60,6 +60,9 @@ INK_RGB = 30.0
 
 #: Largest square of a calibration board [m] (a board given in millimetres is refused).
 MAX_SQUARE_M = 1.0
+#: Smallest square and marker of a calibration board [m] (a board given in kilometres, or a
+#: scale that makes the markers vanish, is refused).
+MIN_SQUARE_M = 1e-3
 
 class BoardFileError(ValueError):
     """A ``board.toml`` that cannot be read: the message names the file and the problem."""
@@ -169,10 +172,15 @@ class Board:
         if self.square_length_m > MAX_SQUARE_M:  # a board's lengths in millimetres, say
             raise ValueError(f"square_length_m is in metres: {self.square_length_m:g} m squares are no calibration "
                              f"board (at most {MAX_SQUARE_M:g} m; millimetres given?)")
+        if self.square_length_m < MIN_SQUARE_M:
+            raise ValueError(f"square_length_m is in metres: {self.square_length_m:g} m squares are no calibration "
+                             f"board (at least {MIN_SQUARE_M:g} m)")
         if self.type == "charuco":
             if self.marker_length_m is None:
                 raise ValueError("marker_length_m is required for a charuco board")
             m = check_positive(self.marker_length_m, name="marker_length_m")
+            if m < MIN_SQUARE_M:
+                raise ValueError(f"marker_length_m must be at least {MIN_SQUARE_M:g} m, got {m:g}")
             if m >= self.square_length_m:
                 raise ValueError(
                     f"marker_length_m must be < square_length_m ({self.square_length_m}), got {self.marker_length_m}"
@@ -385,21 +393,35 @@ def _caliscope_board(data: dict, path: str) -> Board:
     ``legacy_pattern`` (OpenCV's pre-4.6 layout) matters only for an even number of rows,
     which studiocap does not draw: refused there."""
     try:
-        cols, rows = int(data["columns"]), int(data["rows"])
+        cols = check_int(data["columns"], name="columns", minimum=3)
+        rows = check_int(data["rows"], name="rows", minimum=2)
+        for key in ("inverted", "legacy_pattern"):
+            if key in data and not isinstance(data[key], bool):
+                raise ValueError(f"{key} must be true or false, got {data[key]!r}")
+        unit = data.get("units", "inch")
+        if unit not in _CALISCOPE_UNITS_M:
+            raise ValueError(f"units must be one of {sorted(_CALISCOPE_UNITS_M)}, got {unit!r}")
         override = data.get("square_size_override_cm", data.get("square_size_overide_cm"))
-        if override:
-            square = float(override) / 100
+        if isinstance(override, bool):
+            raise ValueError(f"square_size_override_cm must be a number, got {override!r}")
+        if override is not None and override != 0:  # 0, as in caliscope's own `if override:`, is "not measured"
+            square = check_finite_number(override, name="square_size_override_cm", minimum=0.0) / 100
         else:
-            unit = data.get("units", "inch")
-            if unit not in _CALISCOPE_UNITS_M:
-                raise ValueError(f"units must be one of {sorted(_CALISCOPE_UNITS_M)}, got {unit!r}")
             u = _CALISCOPE_UNITS_M[unit]
-            square = min(float(data["board_height"]) * u / rows, float(data["board_width"]) * u / cols)
+            height = check_finite_number(data["board_height"], name="board_height", minimum=0.0)
+            width = check_finite_number(data["board_width"], name="board_width", minimum=0.0)
+            square = min(height * u / rows, width * u / cols)
+        scale = check_finite_number(data["aruco_scale"], name="aruco_scale", minimum=0.0)
+        if not 0.0 < scale < 1.0:
+            raise ValueError(f"aruco_scale must lie between 0 and 1 (the marker's share of its square), got {scale:g}")
         if data.get("legacy_pattern") and rows % 2 == 0:
             raise ValueError("legacy_pattern = true with an even number of rows (OpenCV's pre-4.6 ChArUco layout) "
                              "is not supported")
+        dictionary = data.get("dictionary", "DICT_4X4_50")
+        if not isinstance(dictionary, str):
+            raise ValueError(f"dictionary must be an OpenCV dictionary name, got {dictionary!r}")
         return Board(type="charuco", squares_x=cols, squares_y=rows, square_length_m=square,
-                     marker_length_m=square * float(data["aruco_scale"]), dictionary=str(data.get("dictionary", "DICT_4X4_50")))
+                     marker_length_m=square * scale, dictionary=dictionary)
     except KeyError as exc:
         raise BoardFileError(f"{path}: caliscope charuco.toml lacks the key {exc.args[0]!r}") from None
     except (ValueError, TypeError) as exc:

@@ -146,3 +146,28 @@ def test_caliscope_charuco_toml_is_read_as_caliscope_builds_its_board(tmp_path):
     p.write_text("columns = 4\naruco_scale = 0.75\nrows = 5\n")
     with pytest.raises(BoardFileError, match="lacks the key 'board_height'"):
         read_board(p)
+
+
+_CHARUCO = ('columns = 4\nrows = 5\nboard_height = 11.0\nboard_width = 8.5\ndictionary = "DICT_4X4_1000"\n'
+            'units = "inch"\naruco_scale = 0.75\nsquare_size_override_cm = 5.4\ninverted = true\nlegacy_pattern = false\n')
+
+
+@pytest.mark.parametrize("old, new, match", [
+    ("columns = 4", "columns = 4.5", "columns must be an integer"),
+    ("rows = 5", "rows = true", "rows must be an integer"),
+    ("aruco_scale = 0.75", "aruco_scale = 1e-300", "marker_length_m must be at least 0.001 m"),
+    ("aruco_scale = 0.75", "aruco_scale = 1.5", "aruco_scale must lie between 0 and 1"),
+    ("square_size_override_cm = 5.4", "square_size_override_cm = 1e-300", r"square_length_m is in metres: .* \(at least 0.001 m\)"),
+    ("square_size_override_cm = 5.4", "square_size_override_cm = true", "square_size_override_cm must be a number"),
+    ("square_size_override_cm = 5.4", "square_size_override_cm = -5.4", "square_size_override_cm must be >= 0"),
+    ("inverted = true", 'inverted = "x"', "inverted must be true or false"),
+    ('units = "inch"', 'units = "mm"', "units must be one of"),
+])
+def test_caliscope_charuco_toml_values_are_checked_not_cast(tmp_path, old, new, match):
+    # found by fuzzing: columns 4.5 was read as 4, a scale of 1e-300 gave markers of 5e-302 m
+    from calib.boards import BoardFileError, read_board
+
+    p = tmp_path / "charuco.toml"
+    p.write_text(_CHARUCO.replace(old, new))
+    with pytest.raises(BoardFileError, match=f"charuco.toml: caliscope charuco.toml: {match}"):
+        read_board(p)
