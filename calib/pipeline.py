@@ -14,6 +14,7 @@ that were not taken at the same instants (``studiocap calibrate --intrinsics-onl
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from pathlib import Path
@@ -24,7 +25,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from toolkit.camera import Camera, Rig
-from toolkit.fileio import PLATES_FOLDER, read_image, read_video_frame
+from toolkit.fileio import PLATES_FOLDER, read_bytes, read_image, read_video_frame
 
 from .boards import Board
 from .color import ColorCalibration, estimate_color_transforms, sample_board_colors
@@ -43,6 +44,8 @@ __all__ = [
 ]
 
 TIMESTAMPS_FILE = "timestamps.csv"
+#: The largest sync index a timestamps file may hold (a day at 10,000 frames per second).
+MAX_SYNC_INDEX = 10**9
 
 
 class FolderCalibration(NamedTuple):
@@ -107,18 +110,34 @@ def read_timestamps(path: str | os.PathLike, names: list[str]) -> dict[str, np.n
         A missing column or a bad value (naming the file and the line).
     """
     import csv
+    import io
 
+    data = read_bytes(path, missing="no such timestamps file")  # a regular file only: a pipe never blocks
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a timestamps CSV: not UTF-8 text (byte {exc.start})") from None
     rows: dict[str, list[tuple[float, int]]] = {}
-    with open(path, newline="") as fh:
-        reader = csv.DictReader(fh)
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    try:
+        fields = reader.fieldnames
         need = {"sync_index", "cam_id", "frame_time"}
-        if reader.fieldnames is None or not need <= set(reader.fieldnames):
-            raise ValueError(f"{path}: needs the columns sync_index,cam_id,frame_time, got {reader.fieldnames}")
+        if fields is None or not need <= set(fields):
+            raise ValueError(f"{path}: needs the columns sync_index,cam_id,frame_time, got {fields}")
         for i, row in enumerate(reader, start=2):
+            cam, t, idx = row.get("cam_id"), row.get("frame_time"), row.get("sync_index")
+            if cam is None or t is None or idx is None or not cam.strip():
+                raise ValueError(f"{path}: line {i}: needs a sync_index, a cam_id and a frame_time")
             try:
-                rows.setdefault(row["cam_id"].strip(), []).append((float(row["frame_time"]), int(row["sync_index"])))
-            except (TypeError, ValueError) as exc:
+                time_s, sync = float(t), int(idx)
+            except ValueError as exc:
                 raise ValueError(f"{path}: line {i}: bad value ({exc})") from None
+            if not math.isfinite(time_s) or not 0 <= sync <= MAX_SYNC_INDEX:
+                raise ValueError(f"{path}: line {i}: frame_time must be finite and sync_index a whole number in "
+                                 f"[0, {MAX_SYNC_INDEX}], got {t!r} and {idx!r}")
+            rows.setdefault(cam.strip(), []).append((time_s, sync))
+    except csv.Error as exc:
+        raise ValueError(f"{path}: not a timestamps CSV ({exc})") from None
     out: dict[str, np.ndarray] = {}
     for name in names:
         ids = [k for k in rows if _camera_id_matches(name, k)]

@@ -37,3 +37,25 @@ def test_bad_timestamps_files(tmp_path):
         align_by_timestamps(dets, read_timestamps(f, ["c0"]), f)
     with pytest.raises(ValueError, match="no rows for camera"):
         align_by_timestamps([CameraDetections("zz", (8, 8), [D])], {}, f)
+
+
+@pytest.mark.parametrize("body, match", [
+    (b"1,0,nan\n", "line 2: frame_time must be finite"),
+    (b"-3,0,1.0\n", "line 2: frame_time must be finite and sync_index a whole number"),
+    (b"1,0\n", "line 2: needs a sync_index, a cam_id and a frame_time"),
+    (b"1,0,1.0\n2,\xff\xfe,2.0\n", "not UTF-8 text"),
+])
+def test_timestamps_values_are_checked(tmp_path, body, match):
+    # a short row raised AttributeError and non-UTF-8 bytes UnicodeDecodeError (found by fuzzing)
+    f = tmp_path / "timestamps.csv"
+    f.write_bytes(b"sync_index,cam_id,frame_time\n" + body)
+    with pytest.raises(ValueError, match=f"timestamps.csv: .*{match}"):
+        read_timestamps(f, ["cam_0"])
+
+
+def test_a_pipe_named_timestamps_csv_is_refused_not_waited_on(tmp_path):
+    import os
+
+    os.mkfifo(tmp_path / "timestamps.csv")
+    with pytest.raises(ValueError, match="timestamps.csv: .*not a regular file"):
+        read_timestamps(tmp_path / "timestamps.csv", ["cam_0"])
