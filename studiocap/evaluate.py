@@ -35,7 +35,7 @@ import numpy as np
 
 from toolkit.body.model import read_poses_json
 from toolkit.checks import frames_text
-from toolkit.fileio import json_safe, read_json
+from toolkit.fileio import json_safe, read_json, read_toml
 from toolkit.mesh import read_mesh
 
 __all__ = [
@@ -484,10 +484,8 @@ def evaluate_output(
 def _renumbered(take_dir: Path) -> str:
     """What renumbered the take's frames against its footage's (``take.toml``'s
     ``source_frames`` starting after 0, or ``frame_offsets``), '' for nothing or no take."""
-    import tomllib
-
-    try:
-        meta = tomllib.loads((take_dir / "take.toml").read_text(encoding="utf-8")).get("take", {})
+    try:  # read_toml: a regular file only (a pipe named take.toml is not waited on)
+        meta = read_toml(take_dir / "take.toml", missing="no take.toml").get("take", {})
     except (OSError, ValueError):
         return ""
     said = []
