@@ -80,7 +80,7 @@ def test_names_file(tmp_path):
                                           r"000000.json: people\[0\] keypoint 1 lies at \[1e\+308, 2.0\] px, beyond "
                                           r"the 1e\+06 px"),
                                          ('{"people": [{"pose_keypoints_2d": [1e400, 2, 0.9]}]}',
-                                          r"000000.json: people\[0\] uv must be finite")])
+                                          r"000000.json: not valid JSON: the number 1e400 is beyond the range")])
 def test_bad_files_name_the_file(tmp_path, text, match):
     p = tmp_path / "000000.json"
     p.write_text(text)
