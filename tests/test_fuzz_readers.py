@@ -1,7 +1,9 @@
 """Property-based hardening of every file reader: mutated valid files give one clear error.
 
-Readers: rig.toml (and the anipose and caliscope rig files), board.toml, take.toml,
-sync.csv, the points file, body.json, poses.json and OpenPose keypoint JSON.
+Readers: rig.toml and every rig format of ``rig convert`` (anipose, caliscope, Qualisys,
+Vicon, bioCV, OpenCV, EasyMocap, OpenCap), board.toml and caliscope's charuco.toml,
+take.toml, sync.csv, caliscope's timestamps.csv, the points file, body.json, poses.json,
+keypoints3d.json and OpenPose keypoint JSON.
 
 Each reader gets a valid file written by its own writer, then hypothesis mutates it:
 a value replaced by a value of another type (integer, float, NaN, infinity, string,
@@ -244,18 +246,25 @@ def json_files(tmp_path_factory) -> dict[str, bytes]:
     write_poses_json(d / "poses.json", np.zeros((2, len(PARAM_NAMES))), np.zeros((2, len(JOINT_NAMES), 3)))
     uv = np.array([[10.0, 20.0], [np.nan, np.nan], [30.5, 40.0]])
     write_openpose_frame(d / "kp.json", [Keypoints2D(uv, np.array([0.9, 0.0, 0.5]))])
-    return {n: (d / n).read_bytes() for n in ("body.json", "poses.json", "kp.json")}
+    from toolkit.fit.keypoints3d_file import Keypoints3DFrame, write_keypoints3d
+
+    pts = np.array([[0.1, 0.2, 1.0], [np.nan, np.nan, np.nan], [0.3, -0.2, 0.9]])
+    write_keypoints3d(d / "keypoints3d.json", ["a", "b", "c"],
+                      [Keypoints3DFrame(f, pts, np.array([0.9, 0.0, 0.7]), {"c0": 1.5}) for f in (0, 1, 2)])
+    return {n: (d / n).read_bytes() for n in ("body.json", "poses.json", "kp.json", "keypoints3d.json")}
 
 
 def _json_reader(name):
     from ingest.keypoints.openpose import read_openpose_frame
     from toolkit.body.model import read_body_json, read_poses_json
+    from toolkit.fit.keypoints3d_file import read_keypoints3d
 
-    return {"body.json": read_body_json, "poses.json": read_poses_json, "kp.json": read_openpose_frame}[name]
+    return {"body.json": read_body_json, "poses.json": read_poses_json, "kp.json": read_openpose_frame,
+            "keypoints3d.json": read_keypoints3d}[name]
 
 
 @SETTINGS
-@given(data=st.data(), name=st.sampled_from(["body.json", "poses.json", "kp.json"]))
+@given(data=st.data(), name=st.sampled_from(["body.json", "poses.json", "kp.json", "keypoints3d.json"]))
 def test_mutated_json_files(json_files, tmp_path, data, name):
     p = tmp_path / name
     p.write_bytes(data.draw(json_mutations(json_files[name])))
@@ -264,6 +273,43 @@ def test_mutated_json_files(json_files, tmp_path, data, name):
         for kp in got:
             ok = np.isfinite(kp.uv).all(axis=1)
             assert np.all(np.isfinite(kp.confidence)) and np.all(kp.confidence[~ok] == 0)
+    if got is not None and name == "keypoints3d.json":  # what is accepted is what was meant
+        frames = [f.frame for f in got.frames]
+        assert all(type(f) is int and f >= 0 for f in frames) and len(set(frames)) == len(frames)
+        for f in got.frames:
+            seen = np.isfinite(f.points).all(axis=1)
+            assert np.all(np.abs(f.points[seen]) <= 1e4) and np.all((f.confidence >= 0) & (f.confidence <= 1))
+
+
+CHARUCO_TOML = (b'columns = 4\nrows = 5\nboard_height = 11.0\nboard_width = 8.5\ndictionary = "DICT_4X4_1000"\n'
+                b'units = "inch"\naruco_scale = 0.75\nsquare_size_override_cm = 5.4\ninverted = true\n'
+                b'legacy_pattern = false\n')
+
+
+@SETTINGS
+@given(data=st.data())
+def test_mutated_caliscope_charuco_toml(tmp_path, data):
+    """caliscope's board file (read by calibrate --board): a board that is accepted is a usable one."""
+    p = tmp_path / "charuco.toml"
+    p.write_bytes(data.draw(mutations(CHARUCO_TOML)))
+    board = _accepts_or_names_the_file(read_board, p)
+    if board is not None:
+        assert isinstance(board.squares_x, int) and isinstance(board.squares_y, int)
+        assert 1e-3 <= board.marker_length_m < board.square_length_m <= 1.0
+
+
+@SETTINGS
+@given(data=st.data())
+def test_mutated_timestamps_csv(tmp_path, data):
+    """caliscope's timestamps.csv (read by calibrate where the footage has one)."""
+    from calib.pipeline import read_timestamps
+
+    text = b"sync_index,cam_id,frame_time\n0,0,10.5\n0,1,10.51\n1,0,10.54\n1,1,10.55\n"
+    p = tmp_path / "timestamps.csv"
+    p.write_bytes(data.draw(text_mutations(text)))
+    got = _accepts_or_names_the_file(lambda q: read_timestamps(q, ["cam_0", "cam_1"]), p)
+    if got is not None:
+        assert all(np.all(v >= 0) for v in got.values())
 
 
 POINTS_TOML = b"""format = "studiocap-points/1"
