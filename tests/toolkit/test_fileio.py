@@ -117,6 +117,32 @@ def test_read_image_errors_name_the_file(tmp_path):
         read_image(tmp_path / "y.png")
 
 
+def _png_of_zeros(path, w, h):
+    """A grey PNG of w x h zeros written by hand: a few hundred KB for hundreds of megapixels."""
+    import struct
+    import zlib
+
+    def chunk(tag, data):
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
+
+    rows = zlib.compressobj(9)
+    body = b"".join(rows.compress(b"\x00" + bytes(w)) for _ in range(h)) + rows.flush()
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 0))
+                     + chunk(b"IDAT", body) + chunk(b"IEND", b""))
+    return path
+
+
+@pytest.mark.parametrize("w, h, match", [(20000, 100, "image width must be <= 16384"),
+                                         (9000, 9000, "image 9000x9000 is 77 Mpx, more than the 64 Mpx")])
+def test_an_image_too_large_is_refused_from_its_header(tmp_path, w, h, match):
+    # a few hundred KB of PNG declaring 81 Mpx was decoded whole (20000 x 20000: 2.4 GB of memory)
+    p = _png_of_zeros(tmp_path / "big.png", w, h)
+    assert p.stat().st_size < 200_000
+    with pytest.raises(ValueError, match=f"big.png: {match}"):
+        read_image(p)
+    assert read_image(_png_of_zeros(tmp_path / "ok.png", 64, 48)).shape == (48, 64, 3)
+
+
 def test_replace_folder_never_follows_links_out(tmp_path):
     outside = tmp_path / "outside"
     outside.mkdir()

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..checks import MAX_IMAGE_PIXELS, check_image_size
 from .reading import read_bytes
 
 
@@ -18,15 +19,43 @@ def read_image(path: str | os.PathLike, *, grey: bool = False, error: type[Value
     """Read an image file as RGB ``(h, w, 3)`` uint8, or grey ``(h, w)`` uint8 with ``grey``.
 
     A grey file is returned as grey RGB. Raises ``error`` naming the file: missing,
-    not a regular file, or not a decodable image.
+    not a regular file, larger than ``toolkit.checks.check_image_size`` allows (read from
+    the file's header before anything is decoded: a 400 KB PNG can hold 20000 x 20000
+    pixels, 1.2 GB decoded), or not a decodable image.
     """
     import cv2
 
-    data = np.frombuffer(read_bytes(path, error=error), dtype=np.uint8)
+    raw = read_bytes(path, error=error)
+    _check_header_size(raw, path, error=error)
+    data = np.frombuffer(raw, dtype=np.uint8)
     img = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE if grey else cv2.IMREAD_COLOR) if data.size else None
     if img is None:
         raise error(f"{os.fspath(path)}: unreadable image (not a valid image file)")
     return img if grey else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def _check_header_size(raw: bytes, path: str | os.PathLike, *, error: type[ValueError]) -> None:
+    """Refuse an image whose header declares more pixels than studiocap reads, before decoding.
+
+    The header is read by Pillow (``Image.open`` parses it and decodes nothing); a file Pillow
+    cannot parse is left to OpenCV's decoder, which says whether it is an image at all.
+    """
+    import io
+
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(io.BytesIO(raw)) as im:
+            size = im.size
+    except Image.DecompressionBombError:  # Pillow's own limit (179 Mpx) is above ours
+        raise error(f"{os.fspath(path)}: the image declares more than {Image.MAX_IMAGE_PIXELS * 2 // 2**20} Mpx, "
+                    f"more than the {MAX_IMAGE_PIXELS // 2**20} Mpx studiocap accepts") from None
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError):
+        return
+    try:
+        check_image_size(size, name="image")
+    except (TypeError, ValueError) as exc:
+        raise error(f"{os.fspath(path)}: {exc}") from None
 
 
 def _have_av() -> bool:
@@ -87,6 +116,11 @@ class VideoReader:
                 self.frame_count = max(int(cap.get(cv2.CAP_PROP_FRAME_COUNT)), 0)
             finally:
                 cap.release()
+        if self.size[0] > 0 and self.size[1] > 0:  # bounded before a frame is decoded (0: not announced)
+            try:
+                check_image_size(self.size, name="its frames")
+            except (TypeError, ValueError) as exc:
+                raise error(f"{self.path}: {exc}") from None
 
     def frames(self, *, grey: bool = False) -> Iterator[tuple[np.ndarray, int | None]]:
         """Yield ``(image, time_ns)`` per decoded frame: RGB ``(h, w, 3)`` (or grey
