@@ -48,7 +48,7 @@ def _check_header_size(raw: bytes, path: str | os.PathLike, *, error: type[Value
         with Image.open(io.BytesIO(raw)) as im:
             size = im.size
     except Image.DecompressionBombError:  # Pillow's own limit (179 Mpx) is above ours
-        raise error(f"{os.fspath(path)}: the image declares more than {Image.MAX_IMAGE_PIXELS * 2 // 2**20} Mpx, "
+        raise error(f"{os.fspath(path)}: the image declares more pixels than Pillow opens (a decompression bomb?), "
                     f"more than the {MAX_IMAGE_PIXELS // 2**20} Mpx studiocap accepts") from None
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError):
         return
