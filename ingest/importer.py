@@ -30,12 +30,17 @@ subtraction (:func:`ingest.background.subtract_background`). Problems are named 
 file or folder: a rig camera without footage, or an unreadable plate, is an error; a
 frame that cannot be read or has the wrong size is reported, written as dropped, and the
 import carries on.
+
+The import's parts, one module each: :mod:`ingest.footage` (each camera's images or video,
+found and read), :mod:`ingest.plates` (clean plates, read or estimated),
+:mod:`ingest.frame_ranges` (``frames`` and ``frame_offsets``); this module runs them and
+writes the take.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -43,22 +48,14 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from toolkit.camera import Camera, Rig, read_rig
-from toolkit.checks import check_camera_name, check_fps, check_int, check_progress
-from toolkit.fileio import (
-    IMAGE_EXTENSIONS,
-    PLATES_FOLDER,
-    VIDEO_EXTENSIONS,
-    VideoReader,
-    align_footage,
-    camera_footage,
-    check_output_location,
-    read_image,
-    scan_image_folder,
-)
+from toolkit.checks import check_fps, check_progress
+from toolkit.fileio import IMAGE_EXTENSIONS, PLATES_FOLDER, VIDEO_EXTENSIONS, VideoReader, align_footage, check_output_location
 
-from .background import LOSSY_OPTIONS, median_background, subtract_background
-from .background_model import background_from_frames
+from .background import LOSSY_OPTIONS, subtract_background
+from .footage import Footage, FootageError, find_footage, footage_frames, footage_sizes
+from .frame_ranges import check_frame_offsets, parse_frame_offsets, parse_frame_range, source_range
 from .mask_cleanup import PERSON_MODES, clean_take_masks
+from .plates import PLATE_FRAMES, camera_plate, plate_from_take, require_plates
 from .take import TakeWriter
 
 __all__ = ["ImportSummary", "FootageError", "find_footage", "import_footage", "IMAGE_EXTENSIONS", "VIDEO_EXTENSIONS",
@@ -67,13 +64,6 @@ __all__ = ["ImportSummary", "FootageError", "find_footage", "import_footage", "I
 
 #: Where silhouettes come from: clean plates, a plate estimated from the take, a person segmentation.
 BACKGROUND_MODES = ("plate", "take", "segment")
-#: Frames of a clean-plate video (or of a take, for ``background='take'``) the median is taken over.
-PLATE_FRAMES = 48
-
-
-
-class FootageError(ValueError):
-    """Footage that cannot be imported: the message names the file or folder and the problem."""
 
 
 class ImportSummary(NamedTuple):
@@ -109,312 +99,7 @@ class ImportSummary(NamedTuple):
     fps: float = 25.0
 
 
-def parse_frame_range(text: Any) -> tuple[int, int | None]:
-    """``'A:B'`` (half-open, either end may be left out) or a pair to ``(A, B or None)``.
-
-    Raises
-    ------
-    ValueError
-        If it is not a range of frame numbers with ``0 <= A < B``.
-    """
-    if isinstance(text, str):
-        if ":" not in text:
-            raise ValueError(f"frames must be A:B (source frames A to B-1), got {text!r}")
-        a_s, b_s = text.split(":", 1)
-        try:
-            a, b = int(a_s) if a_s.strip() else 0, (int(b_s) if b_s.strip() else None)
-        except ValueError:
-            raise ValueError(f"frames must be A:B with whole numbers, got {text!r}") from None
-    else:
-        try:
-            a, b = text
-        except (TypeError, ValueError):
-            raise ValueError(f"frames must be 'A:B' or a pair (A, B), got {text!r}") from None
-        a = check_int(a, name="frames[0]", minimum=0)
-        b = None if b is None else check_int(b, name="frames[1]", minimum=0)
-    if a < 0 or (b is not None and b <= a):
-        raise ValueError(f"frames must satisfy 0 <= A < B, got {text!r}")
-    return a, b
-
-
-def _image_files(folder: Path) -> dict[int, Path]:
-    return scan_image_folder(folder, error=FootageError)
-
-
-class _Footage(NamedTuple):
-    cam: str
-    kind: str  # 'images' or 'video'
-    path: Path
-    files: list[Path]  # images only, in increasing frame number
-    n_frames: int
-    numbers: dict[int, Path] = {}  # images only: frame number -> file
-
-
-def footage_sizes(source_dir: str | os.PathLike, cameras: Sequence[str]) -> dict[str, tuple[int, int]]:
-    """The image size ``(width, height)`` [px] of each camera's footage in ``source_dir``.
-
-    The layout of :func:`find_footage` (``<cam>/`` images or ``<cam>.mp4`` videos); the
-    first image of a folder, the video's own size.
-
-    Raises
-    ------
-    FootageError
-        A camera without footage or whose footage cannot be read, naming the file.
-    """
-    root = Path(os.fspath(source_dir))
-    if not root.is_dir():
-        raise FootageError(f"{root}: no such footage folder")
-    out = {}
-    for cam in cameras:
-        check_camera_name(cam, name="camera name")
-        found = camera_footage(root, cam, error=FootageError)
-        if found is None:
-            raise FootageError(f"{root}: no footage for camera {cam!r} (expected the folder {cam}/ or the video {cam}.mp4)")
-        if found.kind == "images":
-            first = next(iter(found.files.values()))
-            img = _read_rgb(first)
-            if img is None:
-                raise FootageError(f"{first}: unreadable image (not a valid image file)")
-            out[cam] = (int(img.shape[1]), int(img.shape[0]))
-        else:
-            vr = VideoReader(found.path, reader="opencv", error=FootageError)
-            out[cam] = (int(vr.size[0]), int(vr.size[1]))
-    return out
-
-
-def find_footage(source_dir: str | os.PathLike, rig: Rig) -> dict[str, _Footage]:
-    """Locate every rig camera's footage in ``source_dir``.
-
-    Returns
-    -------
-    dict of str to footage
-        Per camera: ``kind`` ('images' or 'video'), ``path``, ``files`` (in increasing
-        frame number), ``n_frames``, ``numbers`` (frame number -> file).
-
-    Raises
-    ------
-    FootageError
-        If ``source_dir`` is missing or a camera has no footage (or an empty folder, or
-        an unreadable video, or a video of another size than the rig's camera) or two
-        sources of it (``<cam>/`` images and a video, or two videos:
-        :func:`toolkit.fileio.camera_footage`), naming the folder or files.
-    """
-    root = Path(os.fspath(source_dir))
-    if not root.is_dir():
-        raise FootageError(f"{root}: no such footage folder")
-    out = {}
-    for cam in rig.names:
-        try:
-            check_camera_name(cam, name="rig camera name")
-        except ValueError as exc:
-            raise FootageError(str(exc)) from None
-        folder = root / cam
-        found = camera_footage(root, cam, error=FootageError)
-        if found is None and folder.is_dir():
-            raise FootageError(f"{folder}: no images (expected {', '.join(IMAGE_EXTENSIONS)}) for camera {cam!r}")
-        if found is None:
-            raise FootageError(
-                f"{root}: no footage for the rig's camera {cam!r} (expected the folder {folder.name}/ "
-                f"or the video {cam}.mp4)"
-            )
-        if found.kind == "images":
-            numbers = found.files
-            out[cam] = _Footage(cam, "images", folder, list(numbers.values()), len(numbers), numbers)
-            continue
-        try:
-            vr = VideoReader(found.path, reader="opencv", error=FootageError)
-        except FootageError:
-            raise FootageError(f"{found.path}: cannot open the video of camera {cam!r}") from None
-        cam_size = tuple(rig[cam].size)
-        if vr.size[0] > 0 and tuple(vr.size) != cam_size:
-            raise FootageError(f"{found.path}: size {vr.size[0]}x{vr.size[1]} differs from the rig's size "
-                               f"{cam_size[0]}x{cam_size[1]} of camera {cam!r} (a rig for another video "
-                               "window, or a cropped or scaled video; 'studiocap rig convert RIG NEW.toml "
-                               "--sizes-from FOOTAGE_DIR' takes the footage's sizes)")
-        out[cam] = _Footage(cam, "video", found.path, [], vr.frame_count)
-    return out
-
-
-def _read_rgb(path: Path) -> np.ndarray | None:
-    try:
-        return read_image(path, error=FootageError)
-    except FootageError:
-        return None
-
-
-def _video_frames(path: Path, start: int, stop: int | None, step: int = 1) -> Iterator[tuple[int, np.ndarray]]:
-    """Yield ``(n, rgb)`` for decoded frames ``start <= n < stop`` (every ``step``-th) of a video.
-
-    OpenCV, as the frame count of :func:`find_footage`: the two agree on what is a frame.
-    Frames before ``start`` and between steps are grabbed (demuxed and decoded) but not
-    converted; nothing after ``stop`` is read.
-    """
-    import cv2
-
-    cap = cv2.VideoCapture(str(path))
-    try:
-        n = 0
-        while stop is None or n < stop:
-            if n < start or (n - start) % step:
-                if not cap.grab():
-                    return
-            else:
-                ok, bgr = cap.read()
-                if not ok:
-                    return
-                yield n, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-            n += 1
-    finally:
-        cap.release()
-
-
-def check_frame_offsets(offsets: Mapping[str, Any] | None, cameras: Sequence[str]) -> dict[str, int]:
-    """Per-camera frame offsets (see :func:`import_footage`), checked against the rig's cameras.
-
-    Returns
-    -------
-    dict of str to int
-        Every camera of ``cameras``, 0 where ``offsets`` does not name it.
-
-    Raises
-    ------
-    ValueError
-        A camera the rig does not have, or an offset that is not a whole number.
-    """
-    out = {c: 0 for c in cameras}
-    for name, d in (offsets or {}).items():
-        if name not in out:
-            raise ValueError(f"frame_offsets: the rig has no camera {name!r} (cameras: {list(cameras)})")
-        out[name] = check_int(d, name=f"frame_offsets[{name!r}]")
-    return out
-
-
-def parse_frame_offsets(text: str) -> dict[str, int]:
-    """``'cam03=3,cam01=-1'`` to ``{'cam03': 3, 'cam01': -1}``.
-
-    Raises
-    ------
-    ValueError
-        If an item is not ``CAM=D`` with a whole number ``D``.
-    """
-    out: dict[str, int] = {}
-    for item in (x.strip() for x in str(text).split(",")):
-        if not item:
-            continue
-        name, sep, d = item.partition("=")
-        try:
-            if not sep or not name.strip():
-                raise ValueError
-            off = int(d)
-        except ValueError:
-            raise ValueError(f"frame offsets must be CAM=D[,CAM=D...] with whole numbers D, got {item!r}") from None
-        if name.strip() in out:
-            raise ValueError(f"frame offsets name camera {name.strip()!r} twice ({text!r})")
-        out[name.strip()] = off
-    return out
-
-
-def _frames(f: _Footage, problems: list[str], files: list[Path | None] | None = None,
-            first: int = 0, start: int = 0, stop: int | None = None) -> Iterator[tuple[np.ndarray | None, str]]:
-    """Yield ``(rgb or None, where)`` per frame of one camera's footage, source frames ``start..stop-1``.
-
-    ``files`` are the camera's images on the common numbering (None for a gap, see
-    :func:`toolkit.fileio.align_footage`), ``first`` the number of frame 0.
-    """
-    if f.kind == "images":
-        every = f.files if files is None else files
-        for i, p in enumerate(every[start:stop], start=start):
-            if p is None:
-                problems.append(f"{f.path}: camera {f.cam!r} has no frame {i} (no image numbered {first + i})")
-                yield None, f"{f.path} frame {i}"
-                continue
-            img = _read_rgb(p)
-            if img is None:
-                problems.append(f"{p}: unreadable image (not a valid image file)")
-            yield img, str(p)
-        return
-    i = start
-    for n, img in _video_frames(f.path, start, stop):
-        yield img, f"{f.path} frame {n}"
-        i = n + 1
-    end = f.n_frames if stop is None else min(stop, f.n_frames)
-    for j in range(i, end):  # the container announced more frames than decode
-        problems.append(f"{f.path}: frame {j} cannot be decoded")
-        yield None, f"{f.path} frame {j}"
-
-
-def _sample_frames(f: _Footage, files: list[Path | None] | None, start: int, stop: int | None,
-                   count: int) -> list[np.ndarray]:
-    """About ``count`` readable frames of one camera spread evenly over source frames ``start..stop-1``."""
-    if f.kind == "images":
-        every = [p for p in (f.files if files is None else files)[start:stop] if p is not None]
-        idx = np.unique(np.linspace(0, len(every) - 1, min(count, len(every))).round().astype(int)) if every else []
-        return [img for img in (_read_rgb(every[i]) for i in idx) if img is not None]
-    end = f.n_frames if stop is None else (min(stop, f.n_frames) if f.n_frames else stop)
-    step = max(1, (end - start) // count) if end else 1
-    return [img for _, img in _video_frames(f.path, start, stop, step)]
-
-
-def _plate_sources(d: Path, name: str) -> list[Path]:
-    """Every clean plate of camera ``name`` in the plates folder ``d``: videos, single images
-    (any case of :data:`VIDEO_EXTENSIONS`, :data:`IMAGE_EXTENSIONS`) and an image folder."""
-    if not d.is_dir():
-        return []
-    suffixes = set(VIDEO_EXTENSIONS) | set(IMAGE_EXTENSIONS)
-    found = sorted(p for p in d.iterdir() if p.stem == name and p.suffix.lower() in suffixes and p.is_file())
-    return found + ([d / name] if (d / name).is_dir() else [])
-
-
-def _plate(root: Path, cam: Camera) -> np.ndarray | None:
-    """The clean plate of one camera from ``root/background/``: a video (the median of up to
-    :data:`PLATE_FRAMES` of its frames), one image, or a folder of images (their median);
-    None where there is none. Two of them for one camera are refused, naming both."""
-    d = root / PLATES_FOLDER
-    sources = _plate_sources(d, cam.name)
-    if len(sources) > 1:
-        raise FootageError(f"{sources[0]} and {sources[1]}: clean plate of camera {cam.name!r} twice; keep one of them "
-                           f"(move the other out of {d})")
-    if not sources:
-        return None
-    p = sources[0]
-    if p.is_dir():
-        files = _image_files(p)
-        if not files:
-            raise FootageError(f"{p}: no images of the empty studio for camera {cam.name!r}")
-        imgs = []
-        for f in files.values():
-            img = _read_rgb(f)
-            if img is None:
-                raise FootageError(f"{f}: unreadable image of the empty studio")
-            _check_size(img, cam, f)
-            imgs.append(img)
-        return median_background(imgs)
-    if p.suffix.lower() in VIDEO_EXTENSIONS:
-        try:
-            n = VideoReader(p, reader="opencv", error=FootageError).frame_count
-        except FootageError:
-            raise FootageError(f"{p}: cannot open the clean-plate video of camera {cam.name!r}") from None
-        imgs = [img for _, img in _video_frames(p, 0, None, max(1, n // PLATE_FRAMES))]
-        if not imgs:
-            raise FootageError(f"{p}: no frame of the clean-plate video of camera {cam.name!r} can be decoded")
-        _check_size(imgs[0], cam, p)
-        return median_background(imgs)
-    img = _read_rgb(p)
-    if img is None:
-        raise FootageError(f"{p}: unreadable clean plate of camera {cam.name!r}")
-    _check_size(img, cam, p)
-    return img
-
-
-def _check_size(img: np.ndarray, cam: Camera, where: Any) -> None:
-    h, w = img.shape[:2]
-    if (w, h) != tuple(cam.size):
-        raise FootageError(f"{where}: size {w}x{h} differs from the rig's size {cam.width}x{cam.height} of camera {cam.name!r}")
-
-
-
-
-def _container_rate(footage: Mapping[str, _Footage], given: float | None, warnings: list[str]) -> float:
+def _container_rate(footage: Mapping[str, Footage], given: float | None, warnings: list[str]) -> float:
     """The take's frame rate: ``given``, else the videos' own (25 for image folders)."""
     rates = {}
     for c, f in footage.items():
@@ -446,48 +131,6 @@ def _container_rate(footage: Mapping[str, _Footage], given: float | None, warnin
     return 25.0
 
 
-def _source_range(frames: Any, frame_offsets: Mapping[str, int] | None, cameras: Sequence[str],
-                  say: Callable[[str], None]) -> tuple[int, int | None, dict[str, int], int]:
-    """The source frames to import ``(start, stop)``, the checked per-camera offsets and
-    ``lead`` (the first source frame every camera has); ``start`` is raised to ``lead``."""
-    start, stop = (0, None) if frames is None else parse_frame_range(frames)
-    offsets = check_frame_offsets(frame_offsets, cameras)
-    lead = max(0, -min(offsets.values(), default=0))
-    if start < lead:
-        say(f"frame offsets {offsets}: the take starts at source frame {lead}, the first instant every camera has")
-        if stop is not None and stop <= lead:
-            raise FootageError(f"frames {start}:{stop}: with frame offsets {offsets} no instant in that range is "
-                               f"filmed by every camera (the first is source frame {lead})")
-        start = lead
-    return start, stop, offsets, lead
-
-
-def _require_plates(root: Path, plates: Mapping[str, np.ndarray | None]) -> None:
-    missing = [c for c, p in plates.items() if p is None]
-    if missing:
-        raise FootageError(
-            f"{root / 'background'}: no clean plate for camera(s) {missing} (expected background/<cam>.png, "
-            "background/<cam>/ images or background/<cam>.mp4 of the empty studio); silhouettes need one, "
-            "or a plate estimated from the take (--background take) or a person segmentation (--background segment)"
-        )
-
-
-def _plate_from_take(cam: Camera, f: _Footage, files: list[Path | None] | None, start: int, stop: int | None,
-                     say: Callable[[str], None], warnings: list[str]) -> np.ndarray:
-    """A clean plate of one camera estimated from its footage (``--background take``)."""
-    samples = _sample_frames(f, files, start, stop, PLATE_FRAMES)
-    samples = [im for im in samples if tuple(im.shape[1::-1]) == tuple(cam.size)]
-    if not samples:
-        raise FootageError(f"{f.path}: no readable frame of camera {cam.name!r} to estimate its background from")
-    est = background_from_frames(samples)
-    note = est.report(cam.name)
-    say(f"{cam.name}: background estimated from {est.samples} frames of the take")
-    if note:
-        warnings.append(note)
-        say(f"warning: {note}")
-    return est.plate
-
-
 def _check_subtraction_options(options: Mapping[str, Any]) -> None:
     """Refuse bad background-subtraction options before anything is written: the
     subtraction itself checks them, run once on a tiny blank image pair (lossy
@@ -500,7 +143,7 @@ def _check_subtraction_options(options: Mapping[str, Any]) -> None:
             raise FootageError(f"background options: {exc}; nothing written") from None
 
 
-def _subtraction_options(f: _Footage, options: Mapping[str, Any]) -> dict[str, Any]:
+def _subtraction_options(f: Footage, options: Mapping[str, Any]) -> dict[str, Any]:
     """Background-subtraction options for one camera's footage: lossy footage (video,
     JPEG) blurs colour at the person's border, so it gets :data:`LOSSY_OPTIONS` first."""
     lossy = f.kind == "video" or any(p.suffix.lower() in (".jpg", ".jpeg") for p in f.files[:1])
@@ -627,7 +270,7 @@ def import_footage(
     say = check_progress(progress)
     # with overwrite the take folder is swapped in whole: it must not hold the footage it reads
     check_output_location(out, {"footage folder": source_dir}, replaces=True, error=FootageError)
-    start, stop, offsets, lead = _source_range(frames, frame_offsets, rig_obj.names, say)
+    start, stop, offsets, lead = source_range(frames, frame_offsets, rig_obj.names, say)
     root = Path(os.fspath(source_dir))
     footage = find_footage(root, rig_obj)
     warnings: list[str] = []
@@ -643,9 +286,9 @@ def import_footage(
         if lacking:
             raise FootageError(f"apply_color: the rig has no color_transform for camera(s) {lacking}; "
                                "calibrate the rig's colours first or import without --apply-color")
-    plates: dict[str, np.ndarray | None] = {c.name: _plate(root, c) for c in rig_obj}
+    plates: dict[str, np.ndarray | None] = {c.name: camera_plate(root, c) for c in rig_obj}
     if masks and background == "plate":
-        _require_plates(root, plates)
+        require_plates(root, plates)
     aligned = align_footage({c: f.numbers for c, f in footage.items() if f.kind == "images"}, error=FootageError,
                             where=root)
     announced = max(len(aligned.frames[c]) if f.kind == "images" else f.n_frames for c, f in footage.items())
@@ -669,7 +312,7 @@ def import_footage(
         for c in rig_obj:
             if plates[c.name] is None:
                 d = offsets.get(c.name, 0)
-                plates[c.name] = _plate_from_take(c, footage[c.name], aligned.frames.get(c.name), start + d,
+                plates[c.name] = plate_from_take(c, footage[c.name], aligned.frames.get(c.name), start + d,
                                                   None if stop is None else stop + d, say, warnings)
 
     def color(cam: Camera, img: np.ndarray) -> np.ndarray:
@@ -698,7 +341,7 @@ def import_footage(
             for c in rig_obj:
                 f = footage[c.name]
                 d = offsets.get(c.name, 0)
-                src = _frames(f, problems, aligned.frames.get(c.name), aligned.first, start + d,
+                src = footage_frames(f, problems, aligned.frames.get(c.name), aligned.first, start + d,
                               None if stop is None else stop + d)
                 got[c.name], n_cam = _write_camera(w, c, src, color=color, plate=plates[c.name] if masks else None,
                                                    segmenter=segmenter if masks else None,
