@@ -21,7 +21,12 @@ def read_bytes(path: str | os.PathLike, *, missing: str = "no such file",
     ``/dev/zero``, or a link to one) is refused without reading from it: opening uses
     ``O_NONBLOCK`` so a pipe cannot block, and the type is checked on the open file.
     """
-    p = os.fspath(path)
+    return _read_regular(os.fspath(path), missing=missing, error=error)[0]
+
+
+def _read_regular(p: str, *, missing: str, error: type[Exception], limit: int | None = None) -> tuple[bytes, int]:
+    """``(the first limit bytes, or all, of the regular file p, its size)``: the one place that
+    opens an input (:func:`read_bytes`, :func:`check_ply_header`)."""
     try:
         fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     except FileNotFoundError:
@@ -36,8 +41,10 @@ def read_bytes(path: str | os.PathLike, *, missing: str = "no such file",
             raise error(f"{p}: cannot read: is a folder, not a file")
         if not stat.S_ISREG(st.st_mode):
             raise error(f"{p}: cannot read: not a regular file (a pipe, socket or device is not read)")
+        if limit is not None:
+            return os.pread(fd, limit, 0), st.st_size
         with os.fdopen(fd, "rb", closefd=False) as f:
-            return f.read()
+            return f.read(), st.st_size
     except OSError as exc:
         raise error(f"{p}: cannot read: {exc.strerror or exc}") from None
     finally:
@@ -117,22 +124,7 @@ def check_ply_header(path: str | os.PathLike, *, error: type[ValueError] = Value
     file that is not PLY at all is not).
     """
     p = os.fspath(path)
-    fd = None
-    try:
-        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise error(f"{p}: cannot read: not a regular file (a pipe, socket or device is not read)")
-        head = os.pread(fd, 65536, 0)
-    except FileNotFoundError:
-        raise error(f"{p}: no such mesh file") from None
-    except IsADirectoryError:
-        raise error(f"{p}: cannot read: is a folder, not a file") from None
-    except OSError as exc:
-        raise error(f"{p}: cannot read: {exc.strerror or exc}") from None
-    finally:
-        if fd is not None:
-            os.close(fd)
+    head, size = _read_regular(p, missing="no such mesh file", error=error, limit=65536)
     end = head.find(b"end_header")
     if not head.startswith(b"ply") or end < 0:
         raise error(f"{p}: {what} (no 'ply' ... 'end_header' header in its first 64 KiB)")
@@ -144,9 +136,9 @@ def check_ply_header(path: str | os.PathLike, *, error: type[ValueError] = Value
                 n = int(parts[2])
             except ValueError:
                 raise error(f"{p}: PLY header: element {parts[1]!r} has no count ({parts[2]!r})") from None
-            if n < 0 or n > st.st_size:
+            if n < 0 or n > size:
                 raise error(f"{p}: PLY header announces {n} {parts[1]} elements, more than the file's "
-                            f"{st.st_size} bytes can hold (a damaged or truncated file)")
+                            f"{size} bytes can hold (a damaged or truncated file)")
             counts[parts[1]] = n
     return counts
 
