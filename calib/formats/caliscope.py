@@ -50,8 +50,11 @@ def _tables(data: dict, path: str) -> list[tuple[str, dict]]:
 def _id(key: str, sec: dict, path: str) -> int:
     for k in ("cam_id", "port"):
         if k in sec:
+            v = sec[k]
             try:
-                return int(sec[k])
+                if isinstance(v, bool) or (isinstance(v, float) and not v.is_integer()):
+                    raise ValueError  # 1.5 or true is no camera number (int() would cut it to 1)
+                return int(v)
             except (TypeError, ValueError, OverflowError):  # OverflowError: inf
                 raise ValueError(f"{path}: [{key}] {k} = {sec[k]!r} is not an integer") from None
     m = re.search(r"(\d+)$", key)
