@@ -201,7 +201,7 @@ def picture(take_dir: Path, frame: int, out: Path, height: int = 480) -> None:
 
 
 def bench_pose2sim(data: Path, work: Path, *, frames: str, background: str, picture_path: Path | None) -> None:
-    from toolkit.camera import write_rig
+    from toolkit.rig_file import write_rig
 
     if not data.is_dir():
         print(f"pose2sim: {data} absent, skipped")

@@ -34,7 +34,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from ingest.take import Take  # noqa: E402
 from studiocap.commands._common import parse_frames  # noqa: E402
 from studiocap.freeview import FrameRenderer, evaluate_hidden_views, frame_views, output_frames  # noqa: E402
-from toolkit.camera import Rig, read_rig  # noqa: E402
+from toolkit.camera import Rig
+from toolkit.rig_file import read_rig
 from toolkit.mesh import read_mesh  # noqa: E402
 
 

@@ -42,7 +42,7 @@ import cv2
 import numpy as np
 
 from studiocap.evaluate import evaluate_output
-from toolkit.camera import read_rig
+from toolkit.rig_file import read_rig
 from toolkit.mesh import read_mesh, read_vertex_labels, write_mesh
 from toolkit.refine import RefineOptions, parse_refine_options, refine_sequence
 from toolkit.render import render_silhouette

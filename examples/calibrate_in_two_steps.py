@@ -34,7 +34,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from calib.boards import read_board
     from calib.compare import compare_rigs
     from calib.pipeline import calibrate_images, calibrate_intrinsics_images
-    from toolkit.camera import write_rig
+    from toolkit.rig_file import write_rig
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -35,7 +35,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from calib.easymocap import write_easymocap
     from calib.pipeline import calibrate_images
     from calib.report import write_report
-    from toolkit.camera import write_rig
+    from toolkit.rig_file import write_rig
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

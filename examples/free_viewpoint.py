@@ -25,7 +25,7 @@ import numpy as np
 from ingest.take import Take
 from studiocap.freeview import orbit_cameras
 from studiocap.simulate.session import simulate_session
-from toolkit.camera import read_rig
+from toolkit.rig_file import read_rig
 from toolkit.fileio import read_image
 from toolkit.freeview import ViewTexturer, rgba_image, to_camera_colors
 from toolkit.image_quality import compare_views

@@ -36,10 +36,10 @@ import numpy as np
 from ingest.importer import import_footage
 from ingest.take import Take
 from studiocap.simulate.session import simulate_session
-from toolkit.camera import read_rig
+from toolkit.rig_file import read_rig
 from toolkit.scene import StudioRenderer
 
-__all__ = ["make_footage", "silhouette_iou_per_camera", "plate_colour_error", "main"]
+__all__ = ["make_footage", "silhouette_iou_per_camera", "plate_color_error", "main"]
 
 
 def make_footage(session: Path, footage: Path, *, video_camera: str | None = None, plates: str = "png") -> list[str]:

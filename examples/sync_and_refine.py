@@ -26,7 +26,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from ingest.take import Take
     from studiocap.rig_refine import refine_principal_points
     from studiocap.take_keypoints import estimate_take_sync, gather_keypoints
-    from toolkit.camera import write_rig
+    from toolkit.rig_file import write_rig
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("take", help="take folder")

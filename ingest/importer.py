@@ -47,7 +47,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from toolkit.camera import Camera, Rig, read_rig
+from toolkit.camera import Camera, Rig
+from toolkit.rig_file import read_rig
 from toolkit.checks import check_fps, check_progress
 from toolkit.fileio import IMAGE_EXTENSIONS, PLATES_FOLDER, VIDEO_EXTENSIONS, VideoReader, align_footage, check_output_location
 

@@ -77,7 +77,7 @@ def run_demo(
     from ingest.importer import import_footage
     from studiocap.reconstruct import reconstruct_take
     from studiocap.simulate.session import simulate_session
-    from toolkit.camera import write_rig
+    from toolkit.rig_file import write_rig
 
     cfg = config or DemoConfig.default()
     say = progress or (lambda _m: None)

@@ -125,7 +125,7 @@ def write_demo_report(
     """Write ``out/report.html`` (and ``out/figures/``) for a finished demo run."""
     from calib.compare import compare_rigs
     from studiocap.evaluate import evaluate_output, surface_error
-    from toolkit.camera import read_rig
+    from toolkit.rig_file import read_rig
     from toolkit.mesh import read_mesh
 
     recon = Path(result.out)

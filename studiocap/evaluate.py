@@ -403,7 +403,7 @@ def evaluate_output(
         Joint errors; for ``meshes_stc/`` (silhouette fit) and ``meshes/`` (refined) the
         surface errors and silhouette IoUs, averaged over frames.
     """
-    from toolkit.camera import read_rig
+    from toolkit.rig_file import read_rig
 
     out_dir, truth_dir = Path(out_dir), Path(truth_dir)
     rec = read_poses_json(out_dir / "poses.json")
@@ -501,7 +501,8 @@ def _renumbered(take_dir: Path) -> str:
 
 def _free_viewpoint(out_dir: Path, truth_dir: Path, take_dir: Path, frames: list[int]) -> dict[str, dict]:
     from ingest.take import Take
-    from toolkit.camera import Rig, read_rig
+    from toolkit.camera import Rig
+    from toolkit.rig_file import read_rig
 
     from .freeview import evaluate_hidden_views
 

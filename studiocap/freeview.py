@@ -25,7 +25,8 @@ import cv2
 import numpy as np
 
 from ingest.take import Take
-from toolkit.camera import Camera, Rig, look_at, read_rig
+from toolkit.camera import Camera, Rig, look_at
+from toolkit.rig_file import read_rig
 from toolkit.fileio import atomic_write, check_output_location, check_real_folders, read_image
 from toolkit.freeview import FreeViewRender, ViewRays, ViewTexturer, default_threads, rgba_image, to_camera_colors
 from toolkit.image_quality import compare_views

@@ -28,7 +28,8 @@ from hypothesis import strategies as st
 
 from calib.boards import Board, read_board, write_board
 from ingest.take import Take
-from toolkit.camera import Rig, look_at, read_rig, write_rig
+from toolkit.camera import Rig, look_at
+from toolkit.rig_file import read_rig, write_rig
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 

@@ -41,7 +41,8 @@ from typing import Any
 
 import numpy as np
 
-from toolkit.camera import Rig, camera_from_table, read_rig
+from toolkit.camera import Rig
+from toolkit.rig_file import camera_from_table, read_rig
 from toolkit.fileformat import read_toml
 from toolkit.fileio import natural_key
 
@@ -91,7 +92,7 @@ def _error_px(meta: dict) -> float | None:
 def read_anipose(path: str | os.PathLike) -> Rig:
     """Read an aniposelib (or FreeMoCap) ``calibration.toml`` into a Rig, translations in metres.
 
-    ``[cam_i]`` files go through :func:`toolkit.camera.read_rig` (its checks: numbering, units
+    ``[cam_i]`` files go through :func:`toolkit.rig_file.read_rig` (its checks: numbering, units
     and up axis other than metres and +Z refused); FreeMoCap's tables named by camera are read
     table by table. FreeMoCap's millimetres are converted (module docstring).
 

@@ -9,13 +9,14 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from toolkit.camera import RIG_FORMAT, Rig, read_rig, write_rig
+from toolkit.camera import Rig
+from toolkit.rig_file import RIG_FORMAT, read_rig, write_rig
 
 __all__ = ["read_studiocap", "write_studiocap", "looks_like_studiocap"]
 
 
 def read_studiocap(path: str | os.PathLike) -> Rig:
-    """Read a ``rig.toml``; see :func:`toolkit.camera.read_rig`."""
+    """Read a ``rig.toml``; see :func:`toolkit.rig_file.read_rig`."""
     return read_rig(path)
 
 

@@ -30,7 +30,7 @@ The offline statistics are in :mod:`ingest.sync.statistics`, the ``take.toml`` /
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 

@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from toolkit.camera import Rig, RigFileError, read_rig
+from toolkit.camera import Rig
+from toolkit.rig_file import RigFileError, read_rig
 from toolkit.checks import check_camera_name, check_fps, check_image_mask, check_int
 from toolkit.fileio import atomic_write, read_image, read_toml
 

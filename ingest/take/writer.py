@@ -31,7 +31,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from toolkit.camera import Rig, write_rig
+from toolkit.camera import Rig
+from toolkit.rig_file import write_rig
 from toolkit.checks import (
     check_camera_name,
     check_fps,

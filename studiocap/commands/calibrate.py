@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     from calib.easymocap import write_easymocap
     from calib.pipeline import calibrate_images
     from calib.report import write_report
-    from toolkit.camera import read_rig, write_rig
+    from toolkit.rig_file import read_rig, write_rig
     from toolkit.fileio import check_output_location
 
     def say(line: str) -> None:

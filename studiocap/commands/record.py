@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     try:  # a Ctrl-C before the recording starts (loading, checking, opening the source): nothing written
         from ingest.record import RecordInterrupted, open_source, record
         from ingest.sources import check_image_size, parse_source
-        from toolkit.camera import read_rig
+        from toolkit.rig_file import read_rig
 
         if not 0 < args.seconds <= MAX_SECONDS:  # NaN too
             raise ValueError(f"--seconds must lie in (0, {MAX_SECONDS:g}] (24 hours), got {args.seconds:g}")

@@ -104,7 +104,8 @@ def run(args: argparse.Namespace) -> int:
             summary = render_output(args.output, take, views, args.out, frames=args.frames, mesh_dir=mesh_dir,
                                     supersample=args.supersample, video=not args.no_video, progress=say)
         else:  # one task per frame; the workers read the views from a rig file beside the images
-            from toolkit.camera import Rig, write_rig
+            from toolkit.camera import Rig
+            from toolkit.rig_file import write_rig
 
             from ..scaleout import render_frames
 

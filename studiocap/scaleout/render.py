@@ -18,7 +18,7 @@ def render_frame_task(frame: int, out_dir: str, take_path: str, views_path: str,
     """Render one frame of a reconstruction in every camera of the rig file
     ``views_path`` (:func:`studiocap.freeview.render_output` of that frame; each PNG
     written atomically). Returns the PNG paths."""
-    from toolkit.camera import read_rig
+    from toolkit.rig_file import read_rig
 
     from ..freeview import render_output
 
@@ -40,7 +40,7 @@ def render_frames(out_dir: str | os.PathLike, take: Take | str | os.PathLike, vi
     (:func:`studiocap.freeview.write_video`). With ``resume`` frames whose PNGs are all
     there are not rendered again. Returns the frames rendered in this call.
     """
-    from toolkit.camera import read_rig
+    from toolkit.rig_file import read_rig
 
     from ..freeview import output_frames, write_video
 

@@ -40,7 +40,8 @@ import numpy as np
 from ingest.take import TakeWriter
 from toolkit.body.model import write_poses_json
 from toolkit.body.skeleton import JOINT_NAMES
-from toolkit.camera import Camera, Rig, look_at, write_rig
+from toolkit.camera import Camera, Rig, look_at
+from toolkit.rig_file import write_rig
 from toolkit.checks import check_choice, check_fps, check_int, check_nonnegative, check_positive, check_progress
 from toolkit.scene import StudioRenderer, sensor_image
 

@@ -7,7 +7,7 @@ import pytest
 
 from calib.formats.easymocap import read_easymocap, write_easymocap
 from studiocap.simulate.rig import studio_rig
-from toolkit.camera import write_rig
+from toolkit.rig_file import write_rig
 
 
 def test_easymocap_round_trip(tmp_path):

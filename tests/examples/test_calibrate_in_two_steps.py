@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 
-from toolkit.camera import read_rig
+from toolkit.rig_file import read_rig
 
 
 def test_two_steps_on_simulated_sessions(repo_root, tmp_path, capsys):

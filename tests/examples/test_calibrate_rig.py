@@ -6,7 +6,7 @@ import importlib.util
 
 import pytest
 
-from toolkit.camera import read_rig
+from toolkit.rig_file import read_rig
 
 
 @pytest.fixture(scope="module")

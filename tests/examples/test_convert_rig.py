@@ -9,7 +9,7 @@ import pytest
 
 from calib.formats import FORMAT_NAMES
 from studiocap.simulate.rig import studio_rig
-from toolkit.camera import write_rig
+from toolkit.rig_file import write_rig
 
 
 @pytest.fixture(scope="module")

@@ -71,7 +71,7 @@ def test_bad_offsets_are_refused_naming_the_problem(tmp_path):
 
 def test_the_command_takes_frame_offsets_and_refuses_bad_ones(tmp_path, capsys):
     from studiocap.cli import main
-    from toolkit.camera import write_rig
+    from toolkit.rig_file import write_rig
 
     rig = _source(tmp_path / "src")
     write_rig(rig, tmp_path / "rig.toml")

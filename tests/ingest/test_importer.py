@@ -11,7 +11,8 @@ import pytest
 
 from ingest.importer import FootageError, find_footage, import_footage
 from ingest.take import Take
-from toolkit.camera import Rig, look_at, write_rig
+from toolkit.camera import Rig, look_at
+from toolkit.rig_file import write_rig
 from toolkit.mesh import icosphere
 from toolkit.scene import StudioRenderer, sensor_image
 

@@ -20,7 +20,7 @@ from ingest.devices.clock import VirtualClock
 from ingest.devices.simulated import Faults, SimulatedRig, decode_frame_number
 from ingest.record import open_source, parse_source, placeholder_rig, record
 from ingest.take import Take, TakeWriter
-from toolkit.camera import read_rig, write_rig
+from toolkit.rig_file import read_rig, write_rig
 
 ROOT = Path(__file__).resolve().parents[2]
 FPS = 50.0

@@ -19,7 +19,8 @@ from ingest.take import (
     TakeWriter,
     frame_file_name,
 )
-from toolkit.camera import Rig, look_at, write_rig
+from toolkit.camera import Rig, look_at
+from toolkit.rig_file import write_rig
 
 W, H = 8, 6
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from studiocap.cli import main
-from toolkit.camera import read_rig
+from toolkit.rig_file import read_rig
 
 
 @pytest.fixture(scope="module")
@@ -107,7 +107,7 @@ def test_intrinsics_only_creates_the_folder_and_reports_counts(footage, tmp_path
 
 
 def test_cameras_posed_from_clicked_points(footage, tmp_path, capsys):
-    from toolkit.camera import write_rig
+    from toolkit.rig_file import write_rig
 
     rig, images = footage
     blank = tmp_path / "scene"

@@ -141,7 +141,7 @@ def test_overwrite_replaces_the_take_whole_and_never_follows_links(tmp_path, cap
 
 def test_camera_names_that_are_paths_are_refused(tmp_path, capsys):
     from ingest.record import placeholder_rig
-    from toolkit.camera import write_rig
+    from toolkit.rig_file import write_rig
 
     rig = placeholder_rig(["c0", "../../escape"], (16, 16))
     write_rig(rig, tmp_path / "rig.toml")

@@ -16,7 +16,7 @@ import pytest
 from studiocap.cli import main
 from studiocap.freeview import evaluate_hidden_views, orbit_cameras, output_frames
 from studiocap.simulate.session import simulate_session
-from toolkit.camera import read_rig
+from toolkit.rig_file import read_rig
 
 
 @pytest.fixture(scope="module")

@@ -288,7 +288,7 @@ def test_a_board_in_millimetres_and_simulate_s_clamps_are_refused(tmp_path, caps
 def test_a_file_where_an_output_folder_must_be_is_said_so_not_as_errno(tmp_path, capsys):
     from studiocap.cli import main
     from studiocap.simulate.rig import studio_rig
-    from toolkit.camera import write_rig
+    from toolkit.rig_file import write_rig
     from toolkit.fileio import explain_os_error, file_in_the_way
 
     afile = tmp_path / "afile"
@@ -313,7 +313,7 @@ def test_a_file_where_an_output_folder_must_be_is_said_so_not_as_errno(tmp_path,
 def test_a_warning_of_the_command_line_is_one_line(tmp_path, capsys):
     from studiocap.cli import main
     from studiocap.simulate.rig import studio_rig
-    from toolkit.camera import write_rig
+    from toolkit.rig_file import write_rig
 
     rig = tmp_path / "rig.toml"
     write_rig(studio_rig(n_cameras=2, size=(64, 64)), rig)

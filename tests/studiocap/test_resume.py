@@ -99,7 +99,8 @@ def test_a_rig_with_z_down_is_refused_before_any_fit(take, tmp_path):
     import shutil
     from dataclasses import replace
 
-    from toolkit.camera import Rig, read_rig, write_rig
+    from toolkit.camera import Rig
+    from toolkit.rig_file import read_rig, write_rig
 
     flipped = tmp_path / "take"
     shutil.copytree(take, flipped)

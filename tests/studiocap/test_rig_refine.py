@@ -10,7 +10,8 @@ from ingest.keypoints import COCO_NAMES, Keypoints2D, OpenPoseFolder, write_name
 from ingest.keypoints.openpose import frame_path
 from ingest.take import Take, TakeWriter
 from studiocap.rig_refine import refine_principal_points
-from toolkit.camera import Rig, look_at, read_rig
+from toolkit.camera import Rig, look_at
+from toolkit.rig_file import read_rig
 
 W, H, F = 160, 120, 12
 SHIFT = np.array([4.0, -6.0])
@@ -72,7 +73,7 @@ def test_convert_takes_the_image_sizes_from_the_footage_and_says_which_changed(t
     import cv2
 
     from studiocap.cli import main
-    from toolkit.camera import write_rig
+    from toolkit.rig_file import write_rig
 
     rig = Rig(tuple(look_at(f"c{i}", [3.0, 0.5 * i, 1.5], [0, 0, 1.0], size=(W, H), focal_px=150.0) for i in range(2)))
     write_rig(rig, tmp_path / "rig.toml")

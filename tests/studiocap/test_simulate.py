@@ -20,7 +20,7 @@ from studiocap.simulate.rig import color_responses, invert_color_response
 from studiocap.simulate.session import simulate_session
 from toolkit.body.model import BodyModel, BodyShape, read_body_json
 from toolkit.body.skeleton import PARAM_NAMES, SEGMENT_NAMES, Skeleton, forward_kinematics, within_limits
-from toolkit.camera import read_rig
+from toolkit.rig_file import read_rig
 from toolkit.mesh import read_mesh, vertex_adjacency
 
 I = {n: i for i, n in enumerate(PARAM_NAMES)}

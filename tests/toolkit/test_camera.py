@@ -9,16 +9,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from toolkit.camera import (
-    RIG_FORMAT,
-    Camera,
-    Rig,
-    RigFileError,
-    apply_affine_color,
-    look_at,
-    read_rig,
-    write_rig,
-)
+from toolkit.camera import Camera, Rig, apply_affine_color, look_at
+from toolkit.rig_file import RIG_FORMAT, RigFileError, read_rig, write_rig
 
 DIST = np.array([-0.28, 0.09, 0.0015, -0.002, -0.012])
 

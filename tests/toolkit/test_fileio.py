@@ -182,7 +182,8 @@ def test_camera_names_refused(name):
 
 
 def test_read_rig_refuses_camera_names_that_are_paths(tmp_path):
-    from toolkit.camera import RigFileError, look_at, read_rig, write_rig, Rig
+    from toolkit.camera import look_at, Rig
+    from toolkit.rig_file import RigFileError, read_rig, write_rig
 
     rig = Rig(tuple(look_at(n, (3.0, 0, 1.5), (0, 0, 1), size=(8, 6), focal_px=10.0) for n in ("c0", "c1")))
     write_rig(rig, tmp_path / "rig.toml")
