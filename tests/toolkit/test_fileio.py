@@ -283,3 +283,16 @@ def test_check_ply_header_bounds_element_counts(tmp_path):
     p.write_bytes(b"not a mesh")
     with pytest.raises(ValueError, match=r"m.ply: not a readable mesh file"):
         check_ply_header(p)
+
+
+def test_a_video_path_that_is_a_pipe_or_a_folder_is_said_as_such(tmp_path):
+    from toolkit.fileio import VideoReader
+
+    os.mkfifo(tmp_path / "c0.mp4")
+    with pytest.raises(ValueError, match="c0.mp4: cannot read: not a regular file"):
+        VideoReader(tmp_path / "c0.mp4")
+    (tmp_path / "c1.mp4").mkdir()
+    with pytest.raises(ValueError, match="c1.mp4: cannot read: is a folder"):
+        VideoReader(tmp_path / "c1.mp4")
+    with pytest.raises(ValueError, match="c2.mp4: no such video file"):
+        VideoReader(tmp_path / "c2.mp4")

@@ -90,8 +90,11 @@ class VideoReader:
         self.error = error
         if reader not in ("auto", "av", "opencv"):
             raise ValueError(f"reader must be one of {{'auto', 'av', 'opencv'}}, got {reader!r}")
-        if not self.path.is_file():
-            raise error(f"{self.path}: no such video file")
+        if not self.path.is_file():  # a pipe or a device is never opened: a decoder would block on it
+            there = os.path.lexists(self.path)
+            raise error(f"{self.path}: " + ("cannot read: not a regular file (a pipe, socket or device is not read)"
+                                             if there and not self.path.is_dir() else
+                                             "cannot read: is a folder, not a file" if there else "no such video file"))
         self.reader = ("av" if _have_av() else "opencv") if reader == "auto" else reader
         if self.reader == "av":
             import av
