@@ -402,10 +402,10 @@ def _caliscope_board(data: dict, path: str) -> Board:
         if unit not in _CALISCOPE_UNITS_M:
             raise ValueError(f"units must be one of {sorted(_CALISCOPE_UNITS_M)}, got {unit!r}")
         override = data.get("square_size_override_cm", data.get("square_size_overide_cm"))
-        if isinstance(override, bool):
-            raise ValueError(f"square_size_override_cm must be a number, got {override!r}")
-        if override is not None and override != 0:  # 0, as in caliscope's own `if override:`, is "not measured"
-            square = check_finite_number(override, name="square_size_override_cm", minimum=0.0) / 100
+        measured = None if override is None else check_finite_number(override, name="square_size_override_cm",
+                                                                      minimum=0.0)
+        if measured:  # 0, as in caliscope's own `if override:`, is "not measured"
+            square = measured / 100
         else:
             u = _CALISCOPE_UNITS_M[unit]
             height = check_finite_number(data["board_height"], name="board_height", minimum=0.0)

@@ -78,9 +78,9 @@ def _dims(node: cv2.FileNode, key: str, path: Path) -> list[int]:
     """The dimensions of a matrix node: ``rows`` and ``cols``, or an nd-matrix's ``sizes``."""
     sizes = node.getNode("sizes")
     if not sizes.empty():
-        vals = [sizes] if not sizes.isSeq() else [sizes.at(i) for i in range(min(sizes.size(), 5))]
         if sizes.isSeq() and not 1 <= sizes.size() <= 4:
             raise ValueError(f"{path}: {key} is a malformed matrix ({sizes.size()} dimensions)")
+        vals = [sizes.at(i) for i in range(sizes.size())] if sizes.isSeq() else [sizes]
         dims = [_number(v, f"{key}.sizes", path) for v in vals]
     else:
         missing = [k for k in ("rows", "cols") if node.getNode(k).empty()]

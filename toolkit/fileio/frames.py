@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..checks import MAX_IMAGE_PIXELS, check_image_size
-from .reading import read_bytes
+from .reading import mode_problem, read_bytes
 
 
 def read_image(path: str | os.PathLike, *, grey: bool = False, error: type[ValueError] = ValueError) -> np.ndarray:
@@ -90,11 +90,14 @@ class VideoReader:
         self.error = error
         if reader not in ("auto", "av", "opencv"):
             raise ValueError(f"reader must be one of {{'auto', 'av', 'opencv'}}, got {reader!r}")
-        if not self.path.is_file():  # a pipe or a device is never opened: a decoder would block on it
-            there = os.path.lexists(self.path)
-            raise error(f"{self.path}: " + ("cannot read: not a regular file (a pipe, socket or device is not read)"
-                                             if there and not self.path.is_dir() else
-                                             "cannot read: is a folder, not a file" if there else "no such video file"))
+        try:  # a pipe or a device is never opened: a decoder would block on it
+            problem = mode_problem(os.stat(self.path).st_mode)
+        except FileNotFoundError:
+            problem = "no such video file"
+        except OSError as exc:
+            problem = f"cannot read: {exc.strerror or exc}"
+        if problem:
+            raise error(f"{self.path}: {problem}")
         self.reader = ("av" if _have_av() else "opencv") if reader == "auto" else reader
         if self.reader == "av":
             import av

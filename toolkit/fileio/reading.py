@@ -24,6 +24,16 @@ def read_bytes(path: str | os.PathLike, *, missing: str = "no such file",
     return _read_regular(os.fspath(path), missing=missing, error=error)[0]
 
 
+def mode_problem(mode: int) -> str | None:
+    """Why a file of this ``st_mode`` is not read as an input, or None for a regular file: a
+    folder, or a pipe, socket or device (reading one could block)."""
+    if stat.S_ISDIR(mode):
+        return "cannot read: is a folder, not a file"
+    if not stat.S_ISREG(mode):
+        return "cannot read: not a regular file (a pipe, socket or device is not read)"
+    return None
+
+
 def _read_regular(p: str, *, missing: str, error: type[Exception], limit: int | None = None) -> tuple[bytes, int]:
     """``(the first limit bytes, or all, of the regular file p, its size)``: the one place that
     opens an input (:func:`read_bytes`, :func:`check_ply_header`)."""
@@ -37,10 +47,9 @@ def _read_regular(p: str, *, missing: str, error: type[Exception], limit: int | 
         raise error(f"{p}: cannot read: {exc.strerror or exc}") from None
     try:
         st = os.fstat(fd)
-        if stat.S_ISDIR(st.st_mode):
-            raise error(f"{p}: cannot read: is a folder, not a file")
-        if not stat.S_ISREG(st.st_mode):
-            raise error(f"{p}: cannot read: not a regular file (a pipe, socket or device is not read)")
+        problem = mode_problem(st.st_mode)
+        if problem:
+            raise error(f"{p}: {problem}")
         if limit is not None:
             return os.pread(fd, limit, 0), st.st_size
         with os.fdopen(fd, "rb", closefd=False) as f:
