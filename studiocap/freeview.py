@@ -27,7 +27,7 @@ import numpy as np
 from ingest.take import Take
 from toolkit.camera import Camera, Rig, look_at
 from toolkit.rig_file import read_rig
-from toolkit.fileio import atomic_write, check_output_location, check_real_folders, read_image
+from toolkit.fileio import atomic_write, check_output_location, check_real_folders, png_params, read_image
 from toolkit.freeview import FreeViewRender, ViewRays, ViewTexturer, default_threads, rgba_image, to_camera_colors
 from toolkit.image_quality import compare_views
 from toolkit.mesh import read_mesh
@@ -201,7 +201,7 @@ def _kept_mask(kept: dict[str, np.ndarray], cam: Camera) -> np.ndarray | None:
 
 
 def _png_rgba(rgba: np.ndarray) -> bytes:
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGRA))
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGRA), png_params())
     if not ok:  # pragma: no cover - cv2 encodes any uint8 image
         raise OSError("could not encode a PNG")
     return buf.tobytes()

@@ -41,7 +41,7 @@ from toolkit.checks import (
     image_content_problem,
     mask_content_problem,
 )
-from toolkit.fileio import OutputLock, atomic_write, replace_folder, write_toml
+from toolkit.fileio import OutputLock, atomic_write, png_params, replace_folder, write_toml
 
 from .format import TAKE_FORMAT, TakeError, encode_mask, format_sync_rows, frame_file_name, frame_index, toml_value
 
@@ -288,7 +288,7 @@ class TakeWriter:
         if img.shape not in ((h, w, 3), (h, w)):
             raise ValueError(f"rgb for camera {cam!r} must have shape ({h}, {w}, 3) or ({h}, {w}), got {img.shape}")
         out = img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
-        params = ([cv2.IMWRITE_PNG_COMPRESSION, self.png_compression] if self.image_ext == ".png"
+        params = (png_params(level=self.png_compression) if self.image_ext == ".png"
                   else [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
         ok, buf = cv2.imencode(self.image_ext, out, params)
         if not ok:  # pragma: no cover - cv2 fails only on unsupported input, checked above
@@ -373,7 +373,7 @@ class TakeWriter:
     def write_background(self, cam: str, rgb: Any) -> Path:
         """Write the clean plate of ``cam`` (``(h, w, 3)`` uint8 RGB) as ``background/<cam>.png``."""
         self._check_open()
-        data = cv2.imencode(".png", self._bgr_checked(rgb, cam), [cv2.IMWRITE_PNG_COMPRESSION, 3])[1].tobytes()
+        data = cv2.imencode(".png", self._bgr_checked(rgb, cam), png_params())[1].tobytes()
         d = self.path / "background"
         d.mkdir(parents=True, exist_ok=True)
         path = d / f"{cam}.png"

@@ -23,6 +23,7 @@ import numpy as np
 
 from calib.boards import Board, ColorChart, board_texture, write_board
 from toolkit.camera import Camera, Rig, apply_affine_color
+from toolkit.fileio import png_params
 from toolkit.checks import (
     check_array,
     check_choice,
@@ -450,7 +451,7 @@ def _render_camera(job: dict[str, Any]) -> np.ndarray:
     if sigma > 0:
         stream = np.round(sigma * gen.standard_normal(size + extra, dtype=np.float32)).astype(np.int16)
     visible = np.zeros(len(job["poses"]), dtype=bool)
-    params = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
+    params = png_params(huffman=True)  # sensor noise leaves LZ77 no repeats to find
     for f, pose in enumerate(job["poses"]):
         scene, visible[f], (u0, v0, u1, v1) = render_board_view(cam, pose, texture, bg, rays=rays)
         img = bg_cam.copy()

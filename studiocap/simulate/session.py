@@ -41,6 +41,7 @@ from ingest.take import TakeWriter
 from toolkit.body.model import write_poses_json
 from toolkit.body.skeleton import JOINT_NAMES
 from toolkit.camera import Camera, Rig, look_at
+from toolkit.fileio import png_params
 from toolkit.rig_file import write_rig
 from toolkit.checks import check_choice, check_fps, check_int, check_nonnegative, check_positive, check_progress
 from toolkit.scene import StudioRenderer, sensor_image
@@ -87,7 +88,7 @@ def _write_json(path: Path, doc: dict) -> None:
 
 
 def _write_image(path: Path, rgb: np.ndarray) -> None:
-    if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[:, :, ::-1]), [cv2.IMWRITE_PNG_COMPRESSION, 3]):
+    if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[:, :, ::-1]), png_params()):
         raise OSError(f"{path}: cannot write the image")
 
 

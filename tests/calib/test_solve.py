@@ -26,7 +26,9 @@ STUDIO = dict(fix_k3=True, zero_tangent=True, fix_aspect=True, intrinsics_model=
 def studio(tmp_path_factory):
     rig = studio_rig(size=(SIZE, SIZE))
     out = tmp_path_factory.mktemp("calib_footage")
-    footage = write_calibration_footage(out, rig, n_frames=80, color_responses=color_responses(8), rng=1)
+    # 64 board poses (80 until session 14: a third of the file's time for the same margins;
+    # measured with 64: focal 0.09 %, centre 3.7 mm, rotation 0.11 deg, RMS 0.20 px)
+    footage = write_calibration_footage(out, rig, n_frames=64, color_responses=color_responses(8), rng=1)
     return rig, out, footage
 
 
@@ -157,7 +159,7 @@ def test_automatic_camera_model_on_the_same_footage(studio, calibrated):
     res = calibrate_rig(calibrated.detections, footage.board, progress=lines.append)
     e = compare_rigs(res.rig, rig)
     assert e.focal_rel.max() < 0.005 and res.rig.error_px < 0.3
-    assert e.centre_m.max() < 0.010  # 7.3 mm measured at 480 px (4.5 mm with the studio model given)
+    assert e.centre_m.max() < 0.010  # 4.0 mm measured at 480 px (3.7 mm with the studio model given)
     assert e.rotation_deg.max() < 0.1 * 1004 / SIZE
     assert all(m is not None and "k3" not in m.free for m in res.models)  # the truth has no k3
     assert "held: " in "\n".join(lines)

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 SCRIPT = Path(__file__).resolve().parents[2] / "examples" / "refine_one_frame.py"
 
 
@@ -23,7 +25,11 @@ def test_example_refines_the_bump_with_both_option_sets():
     assert after["defaults"] < before and after["paper"] < before
 
 
-def test_example_rejects_an_unknown_option():
-    res = run("--size", "64", "--option", "stencil=0.01")
-    assert res.returncode == 2
-    assert "unknown refinement option(s) stencil" in res.stderr
+def test_example_rejects_an_unknown_option(capsys):
+    # in this process (the test above runs the script as a user would)
+    from tests.conftest import run_example
+
+    with pytest.raises(SystemExit) as info:
+        run_example("refine_one_frame", ["--size", "64", "--option", "stencil=0.01"])
+    assert info.value.code == 2
+    assert "unknown refinement option(s) stencil" in capsys.readouterr().err

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import cv2
@@ -33,8 +32,23 @@ def footage(tmp_path_factory) -> Path:
     return root
 
 
-def run_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "studiocap", "ingest", *args], capture_output=True, text=True)
+@pytest.fixture
+def run_cli(capsys):
+    """``studiocap ingest ARGS`` in this process (``main``, as the console script calls it;
+    ``tests/studiocap/test_cli.py`` runs the console script itself): its exit status and
+    what it wrote, as a finished subprocess would give them, without a second interpreter
+    start-up (about 1.5 s of CPU each)."""
+
+    def run(*args: str) -> subprocess.CompletedProcess:
+        capsys.readouterr()
+        try:
+            rc = main(["ingest", *args])
+        except SystemExit as exc:  # argparse's usage errors
+            rc = exc.code
+        cap = capsys.readouterr()
+        return subprocess.CompletedProcess(["studiocap", "ingest", *args], rc, cap.out, cap.err)
+
+    return run
 
 
 def test_ingest_writes_a_valid_take_with_masks(footage, tmp_path, capsys, check_layout):
@@ -55,7 +69,7 @@ def test_ingest_writes_a_valid_take_with_masks(footage, tmp_path, capsys, check_
     check_layout("take", out)
 
 
-def test_ingest_apply_color_uses_the_rig_transforms(footage, tmp_path):
+def test_ingest_apply_color_uses_the_rig_transforms(footage, tmp_path, run_cli):
     out = tmp_path / "take"
     r = run_cli(str(footage / "footage"), "--rig", str(footage / "sim" / "truth" / "rig.toml"), "--out", str(out),
                 "--apply-color", "--no-masks", "--quiet")
@@ -67,7 +81,7 @@ def test_ingest_apply_color_uses_the_rig_transforms(footage, tmp_path):
     assert not np.array_equal(t.image("c0", 0), raw.image("c0", 0))
 
 
-def test_ingest_reports_a_corrupt_frame_and_carries_on(footage, tmp_path):
+def test_ingest_reports_a_corrupt_frame_and_carries_on(footage, tmp_path, run_cli):
     src = tmp_path / "src"
     shutil.copytree(footage / "footage", src)
     (src / "c1" / "000001.png").write_bytes(b"garbage")
@@ -78,7 +92,7 @@ def test_ingest_reports_a_corrupt_frame_and_carries_on(footage, tmp_path):
     assert Take.open(tmp_path / "take").dropped() == {"c0": [], "c1": [1], "c2": []}
 
 
-def test_ingest_user_errors_are_one_line_exit_2(footage, tmp_path):
+def test_ingest_user_errors_are_one_line_exit_2(footage, tmp_path, run_cli):
     rig = str(footage / "sim" / "truth" / "rig.toml")
     src = tmp_path / "src"
     shutil.copytree(footage / "footage", src)

@@ -1,8 +1,6 @@
 """``studiocap keypoints TAKE --out DIR``: OpenPose-style folder, names.json, errors in one line."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 
@@ -15,11 +13,11 @@ def test_registered():
     assert "keypoints" in COMMANDS
 
 
-def test_bad_take_is_one_line_exit_2(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "studiocap", "keypoints", str(tmp_path / "nope"), "--out", str(tmp_path / "k")],
-                       capture_output=True, text=True)
-    assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1 and "nope" in r.stderr
+def test_bad_take_is_one_line_exit_2(tmp_path, capsys):
+    assert main(["keypoints", str(tmp_path / "nope"), "--out", str(tmp_path / "k")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1 and "nope" in err
 
 
 @pytest.mark.skipif("not mediapipe_available()", reason="mediapipe (the keypoints extra) is not installed")

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import cv2
@@ -317,14 +315,15 @@ def test_cli_simulate_writes_a_session(tmp_path, capsys):
     assert t.frames == 2 and t.cameras == ["c0", "c1"] and t.image("c0", 1).shape == (40, 48, 3)
 
 
-def test_cli_simulate_user_errors_exit_2(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "studiocap", "simulate", "--actor", "template", "--out", str(tmp_path / "s"), "--frames", "0"],
-                       capture_output=True, text=True)
-    assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert r.stderr.strip().splitlines() == ["studiocap simulate: error: --frames must lie in [1, 100000], got 0"]
-    r = subprocess.run([sys.executable, "-m", "studiocap", "simulate", "--actor", "template", "--out", str(tmp_path / "s"), "--size", "big"],
-                       capture_output=True, text=True)
-    assert r.returncode == 2 and "size must be WxH" in r.stderr
+def test_cli_simulate_user_errors_exit_2(tmp_path, capsys):
+    # in this process, as the console script calls main (tests/studiocap/test_cli.py runs that)
+    assert main(["simulate", "--actor", "template", "--out", str(tmp_path / "s"), "--frames", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert err.strip().splitlines() == ["studiocap simulate: error: --frames must lie in [1, 100000], got 0"]
+    with pytest.raises(SystemExit) as exc:  # argparse's usage error
+        main(["simulate", "--actor", "template", "--out", str(tmp_path / "s"), "--size", "big"])
+    assert exc.value.code == 2 and "size must be WxH" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
         main(["simulate", "--actor", "template", "--out", str(tmp_path / "s"), "--distortion", "0.1,0"])
     assert exc.value.code == 2

@@ -15,6 +15,7 @@ from toolkit.fileio import (
     camera_footage,
     frame_number,
     natural_key,
+    png_params,
     read_bytes,
     read_image,
     read_toml,
@@ -47,6 +48,22 @@ def test_reads_refuse_pipes_and_devices_without_blocking(tmp_path):
     (tmp_path / "bad.toml").write_bytes(b"x = '\xff\xfe'")
     with pytest.raises(ValueError, match="bad.toml: not valid TOML: not UTF-8"):
         read_toml(tmp_path / "bad.toml", missing="-")
+
+
+@pytest.mark.parametrize("options", [{}, {"level": 3}, {"huffman": True}, {"level": 0}])
+def test_png_params_write_the_same_pixels(tmp_path, options):
+    # a frame with sensor noise and a flat backdrop, colour and grey
+    rng = np.random.default_rng(0)
+    img = np.full((40, 56, 3), 90, np.uint8)
+    img[10:30, 12:40] = rng.integers(0, 256, (20, 28, 3))
+    for im in (img, img[:, :, 0]):
+        ok, buf = cv2.imencode(".png", im, png_params(**options))
+        assert ok
+        back = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+        np.testing.assert_array_equal(back, im)
+    path = tmp_path / "f.png"
+    assert cv2.imwrite(str(path), img, png_params(**options))
+    np.testing.assert_array_equal(read_image(path), img[:, :, ::-1])
 
 
 def test_natural_order_and_frame_numbers():

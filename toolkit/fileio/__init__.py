@@ -38,7 +38,7 @@ output may go, whole-folder overwrite, the output lock). Import from ``toolkit.f
 
 from .footage import (IMAGE_EXTENSIONS, PLATES_FOLDER, VIDEO_EXTENSIONS, AlignedFootage, CameraFootage,
                       align_footage, camera_footage, frame_number, natural_key, scan_footage, scan_image_folder)
-from .frames import VideoReader, iter_video_frames, read_image, read_video_frame
+from .frames import VideoReader, iter_video_frames, png_params, read_image, read_video_frame
 from .outputs import (OutputLock, OutputLocked, check_output_location, check_real_folders, explain_os_error,
                       file_in_the_way, replace_folder)
 from .reading import check_format_tag, check_ply_header, read_bytes, read_json, read_toml
@@ -71,6 +71,7 @@ __all__ = [
     "read_image",
     "VideoReader",
     "iter_video_frames",
+    "png_params",
     "read_video_frame",
     "replace_folder",
     "OutputLock",

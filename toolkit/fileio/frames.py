@@ -1,4 +1,4 @@
-"""The one frame reader for image files and videos.
+"""The one frame reader for image files and videos, and the PNG options of written frames.
 
 Part of :mod:`toolkit.fileio`; import from there.
 """
@@ -13,6 +13,40 @@ import numpy as np
 
 from ..checks import MAX_IMAGE_PIXELS, check_image_size
 from .reading import mode_problem, read_bytes
+
+
+def png_params(*, level: int = 1, huffman: bool = False) -> list[int]:
+    """``cv2.imwrite`` / ``cv2.imencode`` parameters for a camera image written as PNG.
+
+    Every row is filtered by PNG's "up" predictor instead of libpng's per-row choice
+    among all five filters, which costs more than it gains on camera images. Measured on
+    this project's 2-core VM (OpenCV 5.1, ``docs/EXPERIMENTS.md``, "PNG frames"): a
+    simulated 480 px frame with sensor noise 25.8 ms / 343 KB at zlib level 3 with every
+    filter tried, 9.1 ms / 373 KB at level 1 with "up", 6.3 ms / 317 KB with Huffman
+    coding alone; a real 1920x1080 frame (Pose2Sim's) 131 ms / 1103 KB, 43 ms / 1081 KB,
+    56 ms / 1960 KB. PNG is lossless: the pixels read back are the same whichever is used.
+
+    Parameters
+    ----------
+    level : int, default 1
+        zlib compression level, 0 (stored) to 9.
+    huffman : bool, default False
+        Huffman coding alone, no string matching (``IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY``):
+        smaller and faster on images whose noise leaves no repeated strings (simulated
+        footage), larger on smooth real footage.
+
+    Returns
+    -------
+    list of int
+    """
+    import cv2
+
+    params = [cv2.IMWRITE_PNG_COMPRESSION, int(level)]
+    if huffman:
+        params += [cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
+    if hasattr(cv2, "IMWRITE_PNG_FILTER"):  # OpenCV >= 4.7; older ones choose per row
+        params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP]
+    return params
 
 
 def read_image(path: str | os.PathLike, *, grey: bool = False, error: type[ValueError] = ValueError) -> np.ndarray:
