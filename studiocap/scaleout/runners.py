@@ -16,11 +16,16 @@ __all__ = ["Runner", "SerialRunner", "DaskRunner", "open_runner", "count_tasks",
 #: refinement frame cost a worker 2.6x the CPU time it costs in this process (14.4 s
 #: against 5.5 s, measured on the project's VM, docs/EXPERIMENTS.md). Workers here keep
 #: glibc's defaults (and one OpenMP/BLAS thread), have no statistical profiler (a stack
-#: sample every 10 ms), and a system monitor every 5 s instead of every 0.5 s.
+#: sample every 10 ms), and a system monitor every 5 s instead of every 0.5 s. The event
+#: loops' health tick runs every 0.5 s instead of 20 ms and the workers check their memory
+#: every second instead of every 0.1 s: an idle two-worker cluster spent 0.105 s of CPU a
+#: second, 0.018 s with both (``docs/EXPERIMENTS.md``, session 14).
 WORKER_CONFIG = {
     "distributed.nanny.pre-spawn-environ": {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1},
     "distributed.worker.profile.enabled": False,
     "distributed.admin.system-monitor.interval": "5s",
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.worker.memory.monitor-interval": "1s",
 }
 
 
