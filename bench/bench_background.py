@@ -246,6 +246,7 @@ def main() -> None:
     ap.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                     help="a background option of subtract_background (repeatable)")
     ap.add_argument("--work", type=Path, default=None, help="keep the footage and takes here")
+    ap.add_argument("--no-fusion", action="store_true", help="each frame's mask on its own (import_footage(fuse_masks=False))")
     ap.add_argument("--pose2sim", type=Path, default=None, metavar="DIR", help="the Pose2Sim demo instead")
     ap.add_argument("--range", default="0:30", help="frames of the Pose2Sim demo to import (default 0:30)")
     ap.add_argument("--background", default="segment", choices=("segment", "take"),
@@ -277,7 +278,8 @@ def main() -> None:
                 make_source(take, src, codec, crf=a.crf)
             out = Path(tmp) / f"take_{tag}"
             t0 = time.perf_counter()
-            import_footage(src, take.rig, out, overwrite=True, person=a.person, background_options=opts)
+            import_footage(src, take.rig, out, overwrite=True, person=a.person, background_options=opts,
+                           fuse_masks=not a.no_fusion)
             dt = time.perf_counter() - t0
             ious = mask_iou(out, session / "truth")
             worst = min(min(v) for v in ious.values())

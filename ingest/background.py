@@ -54,6 +54,7 @@ __all__ = [
     "clean_mask",
     "refine_mask_edges",
     "subtract_background",
+    "foreground_evidence",
     "median_background",
     "MaskSummary",
     "extract_masks",
@@ -307,20 +308,25 @@ def refine_mask_edges(
     """
     I, E = _pair(image, background)
     m = check_image_mask(mask, name="mask", shape=I.shape[:2])
+    return _soft_edges(m, I, E, radius_px=radius_px, eps=eps) > 0.5
+
+
+def _soft_edges(mask: np.ndarray, I: np.ndarray, E: np.ndarray, *, radius_px: int, eps: float) -> np.ndarray:
+    """:func:`refine_mask_edges` before its threshold at one half: the filtered mask,
+    ``(h, w)`` float32, of the bool ``mask`` and the paired image and plate ``I``, ``E``."""
     r = check_int(radius_px, name="radius_px", minimum=1)
     e = check_positive(eps, name="eps")
-    out = np.zeros(m.shape, bool)
-    if not m.any():
+    out = np.zeros(mask.shape, np.float32)
+    if not mask.any():
         return out
     # windows without a mask pixel filter to 0: only the mask's bounding box (with a
     # margin of two radii) is filtered, with the same result
-    ys, xs = np.nonzero(m.any(axis=1))[0], np.nonzero(m.any(axis=0))[0]
-    h, w = m.shape
+    ys, xs = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
+    h, w = mask.shape
     y0, y1 = max(int(ys[0]) - 2 * r - 1, 0), min(int(ys[-1]) + 2 * r + 2, h)
     x0, x1 = max(int(xs[0]) - 2 * r - 1, 0), min(int(xs[-1]) + 2 * r + 2, w)
     guide = np.abs(I[y0:y1, x0:x1] - E[y0:y1, x0:x1]).astype(np.float32)
-    soft = cv2.ximgproc.guidedFilter(guide, m[y0:y1, x0:x1].astype(np.float32), r, float(e))
-    out[y0:y1, x0:x1] = soft > 0.5
+    out[y0:y1, x0:x1] = cv2.ximgproc.guidedFilter(guide, mask[y0:y1, x0:x1].astype(np.float32), r, float(e))
     return out
 
 
@@ -373,6 +379,43 @@ def subtract_background(
     (h, w) bool
         True where the person is; shadows, highlights and noise are background.
     """
+    evidence = foreground_evidence(image, background, noise_sigma=noise_sigma, k_sigma=k_sigma, chroma_tol=chroma_tol,
+                                   shadow_alpha=shadow_alpha, highlight_alpha=highlight_alpha, dark_level=dark_level,
+                                   weak_fraction=weak_fraction, chroma_ring=chroma_ring, edge_radius_px=edge_radius_px,
+                                   edge_eps=edge_eps)
+    return clean_mask(evidence > 0.5, min_blob_px=min_blob_px, min_blob_fraction=min_blob_fraction,
+                      max_hole_px=max_hole_px, max_hole_fraction=max_hole_fraction, open_radius_px=open_radius_px)
+
+
+def foreground_evidence(
+    image: Any,
+    background: Any,
+    *,
+    noise_sigma: Any = 2.5,
+    k_sigma: float = 3.0,
+    chroma_tol: float = 0.03,
+    shadow_alpha: float = 0.45,
+    highlight_alpha: float = 1.25,
+    dark_level: float = 20.0,
+    weak_fraction: float = 1.0,
+    chroma_ring: bool = False,
+    edge_radius_px: int = 0,
+    edge_eps: float = 50.0,
+) -> np.ndarray:
+    """:func:`subtract_background` before its threshold and clean-up: how much of each
+    pixel is person.
+
+    Parameters are those of :func:`subtract_background` (the clean-up's aside).
+
+    Returns
+    -------
+    (h, w) float32
+        1 or 0 per pixel from the colour test; with ``edge_radius_px`` the guided filter's
+        output, between 0 and 1 along the outline (a local affine fit: it may overshoot by
+        a tenth or so), :func:`refine_mask_edges` before its threshold at one half.
+        :func:`subtract_background` keeps the pixels above one half;
+        :mod:`ingest.mask_fusion` averages this with the neighbouring frames' first.
+    """
     test = dict(k_sigma=k_sigma, chroma_tol=chroma_tol, shadow_alpha=shadow_alpha, highlight_alpha=highlight_alpha,
                 dark_level=dark_level)
     dist = background_distortion(image, background)
@@ -394,9 +437,9 @@ def subtract_background(
         inner = cv2.erode(fg.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
         fg &= ~(~inner & (dy < k_sigma * np.asarray(noise_sigma, np.float64) * np.sqrt(2.0)))
     if check_int(edge_radius_px, name="edge_radius_px", minimum=0):
-        fg = refine_mask_edges(fg, image, background, radius_px=edge_radius_px, eps=edge_eps)
-    return clean_mask(fg, min_blob_px=min_blob_px, min_blob_fraction=min_blob_fraction,
-                      max_hole_px=max_hole_px, max_hole_fraction=max_hole_fraction, open_radius_px=open_radius_px)
+        I, E = _pair(image, background)
+        return _soft_edges(fg, I, E, radius_px=edge_radius_px, eps=edge_eps)
+    return fg.astype(np.float32)
 
 
 def median_background(images: Sequence[Any]) -> np.ndarray:

@@ -26,7 +26,8 @@ through the rig, by default).
 :func:`import_footage` writes a take (``ingest.take.TakeWriter``): images, clean plates,
 optionally the rig's colour transforms applied (then the take's rig carries none, its
 images being in the reference colour space already) and silhouettes by background
-subtraction (:func:`ingest.background.subtract_background`). Problems are named with the
+subtraction (:func:`ingest.background.subtract_background`; for lossy footage each frame's
+fused with its neighbours', :mod:`ingest.mask_fusion`). Problems are named with the
 file or folder: a rig camera without footage, or an unreadable plate, is an error; a
 frame that cannot be read or has the wrong size is reported, written as dropped, and the
 import carries on.
@@ -53,6 +54,7 @@ from toolkit.checks import check_fps, check_progress
 from toolkit.fileio import IMAGE_EXTENSIONS, PLATES_FOLDER, VIDEO_EXTENSIONS, VideoReader, align_footage, check_output_location
 
 from .background import LOSSY_OPTIONS, subtract_background
+from .mask_fusion import MaskStream
 from .footage import Footage, FootageError, find_footage, footage_frames, footage_sizes
 from .frame_ranges import check_frame_offsets, parse_frame_offsets, parse_frame_range, source_range
 from .mask_cleanup import PERSON_MODES, clean_take_masks
@@ -153,13 +155,17 @@ def _subtraction_options(f: Footage, options: Mapping[str, Any]) -> dict[str, An
 
 def _write_camera(w: TakeWriter, cam: Camera, src: Iterator[tuple[np.ndarray | None, str]], *,
                   color: Callable[[Camera, np.ndarray], np.ndarray], plate: np.ndarray | None, segmenter: Any,
-                  options: Mapping[str, Any], problems: list[str], say: Callable[[str], None]) -> tuple[int, int]:
+                  options: Mapping[str, Any], fuse: bool, problems: list[str],
+                  say: Callable[[str], None]) -> tuple[int, int]:
     """Write one camera's frames (and, with a ``plate`` or a ``segmenter``, its masks)
     into the take; a frame that cannot be read or has the wrong size is marked dropped.
     Returns ``(frames seen, masks written)``."""
     n_here = n_masks = 0
     if segmenter is not None:
         segmenter.reset()
+    # lossy footage's masks are fused with the neighbouring frames' (ingest.mask_fusion): a
+    # frame's mask is written once the next frame has been read
+    stream = MaskStream(plate, options, fuse=fuse) if segmenter is None and plate is not None else None
     for i, (img, where) in enumerate(src):
         n_here = i + 1
         if img is not None and tuple(img.shape[1::-1]) != tuple(cam.size):
@@ -171,11 +177,18 @@ def _write_camera(w: TakeWriter, cam: Camera, src: Iterator[tuple[np.ndarray | N
             w.mark_dropped(cam.name, i)
             continue
         w.write_image(cam.name, i, color(cam, img))
-        if segmenter is not None or plate is not None:
-            # on the camera's own colours: a colour transform can clip, and
-            # subtraction compares a camera only with its own plate
-            m = segmenter.mask(img) if segmenter is not None else subtract_background(img, plate, **options)
-            w.write_mask(cam.name, i, m)
+        # masks on the camera's own colours: a colour transform can clip, and
+        # subtraction compares a camera only with its own plate
+        if segmenter is not None:
+            w.write_mask(cam.name, i, segmenter.mask(img))
+            n_masks += 1
+        elif stream is not None:
+            for j, m in stream.push(i, img):
+                w.write_mask(cam.name, j, m)
+                n_masks += 1
+    if stream is not None:
+        for j, m in stream.finish():
+            w.write_mask(cam.name, j, m)
             n_masks += 1
     return n_here, n_masks
 
@@ -195,6 +208,7 @@ def import_footage(
     background: str = "plate",
     person: str = "auto",
     background_options: Mapping[str, Any] | None = None,
+    fuse_masks: bool = True,
     progress: bool | Callable[[str], None] = False,
 ) -> ImportSummary:
     """Import multi-view footage into a take.
@@ -247,6 +261,10 @@ def import_footage(
     background_options : mapping, optional
         Keyword options of :func:`ingest.background.subtract_background`; for video
         and JPEG footage they default to :data:`ingest.background.LOSSY_OPTIONS`.
+    fuse_masks : bool, default True
+        Where the outline is refined (lossy footage), average each frame's silhouette
+        evidence with its neighbouring frames', moved onto it by the optical flow
+        (:mod:`ingest.mask_fusion`); False gives each frame's own.
     progress : bool or callable
         True prints progress lines to stderr; a callable receives them.
 
@@ -346,7 +364,8 @@ def import_footage(
                               None if stop is None else stop + d)
                 got[c.name], n_cam = _write_camera(w, c, src, color=color, plate=plates[c.name] if masks else None,
                                                    segmenter=segmenter if masks else None,
-                                                   options=_subtraction_options(f, opts), problems=problems, say=say)
+                                                   options=_subtraction_options(f, opts), fuse=bool(fuse_masks),
+                                                   problems=problems, say=say)
                 n_masks += n_cam
                 say(f"{c.name}: {got[c.name]} frames from {f.path}" + (f", {n_masks} masks so far" if masks else ""))
             # a video may hold more (or fewer) frames than its container announced: the take

@@ -63,6 +63,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="sensor noise of the footage [grey levels] for background subtraction (default 2.5)")
     p.add_argument("--shadow-alpha", type=float, default=0.45, metavar="A",
                    help="darkest brightness ratio a cast shadow can cause (default 0.45)")
+    p.add_argument("--no-mask-fusion", action="store_true",
+                   help="each frame's silhouette on its own; by default those of lossy footage (video, JPEG) are "
+                   "averaged with the neighbouring frames' along the optical flow")
     p.add_argument("--overwrite", action="store_true", help="replace an existing take at TAKE")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
@@ -92,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
             frames=None if args.frames is None else parse_frame_range(args.frames), frame_offsets=args.frame_offsets,
             init_frames=args.init_frames, overwrite=args.overwrite, background=args.background, person=args.person,
             background_options={"noise_sigma": args.noise_sigma, "shadow_alpha": args.shadow_alpha},
-            progress=not args.quiet,
+            fuse_masks=not args.no_mask_fusion, progress=not args.quiet,
         )
     except KeyboardInterrupt:  # Ctrl-C or SIGTERM: say what is left at TAKE
         from ingest.take import interrupted_take_note, trim_to_complete_frames
