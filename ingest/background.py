@@ -430,14 +430,13 @@ def foreground_evidence(
         keep[np.unique(lab[fg & low])] = True
         keep[0] = False
         fg |= keep[lab]
+    I, E = _pair(image, background) if chroma_ring or edge_radius_px else (None, None)
     if chroma_ring:
-        I, E = _pair(image, background)
         luma = np.array([0.299, 0.587, 0.114])
         dy = np.abs((I - E) @ luma)
         inner = cv2.erode(fg.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
         fg &= ~(~inner & (dy < k_sigma * np.asarray(noise_sigma, np.float64) * np.sqrt(2.0)))
     if check_int(edge_radius_px, name="edge_radius_px", minimum=0):
-        I, E = _pair(image, background)
         return _soft_edges(fg, I, E, radius_px=edge_radius_px, eps=edge_eps)
     return fg.astype(np.float32)
 

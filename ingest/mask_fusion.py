@@ -19,6 +19,7 @@ the next frame was dropped).
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Mapping
 from typing import Any
 
@@ -30,8 +31,8 @@ from .background import clean_mask, foreground_evidence, subtract_background
 __all__ = ["fuse_evidence", "MaskStream", "CLEAN_OPTIONS"]
 
 #: The options of :func:`ingest.background.subtract_background` that belong to its clean-up
-#: (:func:`ingest.background.clean_mask`); the others are :func:`foreground_evidence`'s.
-CLEAN_OPTIONS = ("min_blob_px", "min_blob_fraction", "max_hole_px", "max_hole_fraction", "open_radius_px")
+#: (the keywords of :func:`ingest.background.clean_mask`); the others are :func:`foreground_evidence`'s.
+CLEAN_OPTIONS = tuple(p.name for p in inspect.signature(clean_mask).parameters.values() if p.kind is p.KEYWORD_ONLY)
 
 _MARGIN_PX = 16
 
@@ -126,8 +127,9 @@ class MaskStream:
         self.fuse = bool(fuse) and int(self.options.get("edge_radius_px", 0)) > 0
         self._clean = {k: self.options[k] for k in CLEAN_OPTIONS if k in self.options}
         self._evidence_options = {k: v for k, v in self.options.items() if k not in CLEAN_OPTIONS}
-        # the frames read whose masks are not out yet, oldest first: (index, evidence, luma)
-        self._held: list[tuple[int, np.ndarray, np.ndarray]] = []
+        # (index, evidence, luma): the frame read whose mask is not out yet, and the frame
+        # just before it (None after a gap or at the start)
+        self._pending: tuple[int, np.ndarray, np.ndarray] | None = None
         self._before: tuple[int, np.ndarray, np.ndarray] | None = None
 
     def push(self, index: int, image: np.ndarray) -> list[tuple[int, np.ndarray]]:
@@ -135,26 +137,25 @@ class MaskStream:
         if not self.fuse:
             return [(index, subtract_background(image, self.plate, **self.options))]
         out = []
-        if self._held and self._held[-1][0] != index - 1:
-            out += self.finish()  # a gap (a dropped frame): the held frame has no next neighbour
-        self._held.append((index, foreground_evidence(image, self.plate, **self._evidence_options), _luma(image)))
-        if len(self._held) == 2:
-            out.append(self._emit(self._held[0], self._held[1]))
-            self._before = self._held.pop(0)
+        if self._pending is not None and self._pending[0] != index - 1:
+            out += self.finish()  # a gap (a dropped frame): the pending frame has no next neighbour
+        frame = (index, foreground_evidence(image, self.plate, **self._evidence_options), _luma(image))
+        if self._pending is not None:
+            out.append(self._emit(self._pending, frame))
+            self._before = self._pending
+        self._pending = frame
         return out
 
     def finish(self) -> list[tuple[int, np.ndarray]]:
-        """The masks still held (the last frame's, and after a gap the frame before it)."""
-        if not self.fuse or not self._held:
+        """The mask still pending (the last frame's, or after a gap the frame before it)."""
+        if self._pending is None:
             return []
-        frame = self._held.pop(0)
-        out = [self._emit(frame, None)]
-        self._before = None
+        out = [self._emit(self._pending, None)]
+        self._pending = self._before = None
         return out
 
     def _emit(self, frame: tuple[int, np.ndarray, np.ndarray],
               after: tuple[int, np.ndarray, np.ndarray] | None) -> tuple[int, np.ndarray]:
         i, e, y = frame
-        neighbours = [(n[1], n[2]) for n in (self._before, after) if n is not None and abs(n[0] - i) == 1]
-        fused = fuse_evidence(e, y, neighbours)
-        return i, clean_mask(fused > 0.5, **self._clean)
+        neighbours = [(n[1], n[2]) for n in (self._before, after) if n is not None]
+        return i, clean_mask(fuse_evidence(e, y, neighbours) > 0.5, **self._clean)

@@ -44,7 +44,7 @@ def png_params(*, level: int = 1, huffman: bool = False) -> list[int]:
     params = [cv2.IMWRITE_PNG_COMPRESSION, int(level)]
     if huffman:
         params += [cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
-    if hasattr(cv2, "IMWRITE_PNG_FILTER"):  # OpenCV >= 4.7; older ones choose per row
+    if hasattr(cv2, "IMWRITE_PNG_FILTER"):  # builds without the option choose per row, as before
         params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP]
     return params
 
